@@ -62,8 +62,10 @@ class ControlCycle:
         self.cruise = float(cruise)
         self.ttl_ms = int(ttl_ms)
         self.goal_tolerance_m = float(goal_tolerance_m)
+        self.last_result = None  # the GuidanceResult of the last step, None when it did not run
 
     def step(self, estimate: Estimate, hard_hits, soft_hits=None) -> WheelCommand:
+        self.last_result = None
         if not estimate.usable:
             return WheelCommand(0.0, 0.0, 0, True, f"estimate not usable: {estimate.reason}", "")
         x, y, theta = estimate.x, estimate.y, estimate.theta
@@ -71,6 +73,7 @@ class ControlCycle:
             return WheelCommand(0.0, 0.0, 0, True, "target reached", "")
         velocity = (estimate.v * math.cos(theta), estimate.v * math.sin(theta))
         result = self.guidance.step((x, y), theta, velocity, self.target, hard_hits, soft_hits)
+        self.last_result = result
         left, right = wheel_multipliers(misalignment(result.theta_target, theta))
         return WheelCommand(left * self.cruise, right * self.cruise, self.ttl_ms, False, "",
                             result.mode)

@@ -80,7 +80,7 @@ class McapRecorder:
         self._put("/command", t, {"left": cmd.left, "right": cmd.right, "ttl_ms": cmd.ttl_ms,
                                   "stop": cmd.stop, "reason": cmd.reason, "mode": cmd.mode})
 
-    def cycle(self, t: float, scan, est, hits, cmd) -> None:
+    def cycle(self, t: float, scan, est, hits, cmd, result=None) -> None:
         self._put("/scan", scan.host_time, {"ranges_mm": scan.ranges_mm.tolist(),
                                             "angles_rad": [round(a, 6) for a in scan.angles.tolist()],
                                             "host_time": scan.host_time, "seq": scan.seq})

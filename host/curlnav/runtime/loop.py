@@ -401,7 +401,7 @@ class Runtime:
             timing[stage].append(dt)
         self.stats.cycles += 1
         if self.recorder:
-            self.recorder.cycle(t3, scan, est, hits, command)
+            self.recorder.cycle(t3, scan, est, hits, command, self.cycle.last_result)
         return command
 
     def run(self, duration_s: float | None = None, until=None) -> str:
