@@ -23,6 +23,7 @@ COMMAND_MODULES: list[str] = [
     "curlnav.sim.vuno",
     "curlnav.calibration.cli",
     "curlnav.runtime.twin", "curlnav.runtime.replay", "curlnav.runtime.cli",
+    "curlnav.runtime.monitor",
 ]
 
 
