@@ -14,6 +14,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 from curlnav.drivers._link import Device, SerialLink, reopen
 from curlnav.drivers.errors import DeviceStatusError, DeviceTimeout, DriverError, ProtocolError
@@ -151,10 +152,12 @@ def quaternion_heading_deg(w: float, x: float, y: float, z: float) -> float:
 
 class Bno055(Device):
     def __init__(self, port: str, baudrate: int = 115200, timeout: float = 0.1,
-                 logger: logging.Logger | None = None, retries: int = 3, mode: int = MODE_NDOF):
+                 logger: logging.Logger | None = None, retries: int = 3, mode: int = MODE_NDOF,
+                 clock: Callable[[], float] = time.monotonic):
         if retries < 0:
             raise ValueError(f"retries must be >= 0, got {retries}")
         self.log = logger or logging.getLogger("curlnav.drivers.bno055")
+        self.clock = clock  # stamps readings; a simulation passes its own time
         self.link = SerialLink(port, baudrate, timeout, self.log)
         self.port = port
         self.retries = retries
@@ -258,7 +261,7 @@ class Bno055(Device):
     def orientation(self) -> Orientation:
         raw = self.read(EUL_DATA, 6)
         h, r, p = (int.from_bytes(raw[i:i + 2], "little", signed=True) / EUL_LSB_PER_DEG for i in (0, 2, 4))
-        return Orientation(h % 360.0, r, p, time.monotonic())
+        return Orientation(h % 360.0, r, p, self.clock())
 
     def heading_deg(self) -> float:
         return self.orientation().heading_deg

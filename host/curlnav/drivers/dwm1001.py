@@ -15,6 +15,7 @@ import math
 import struct
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 from curlnav.drivers._link import Device, SerialLink, reopen
 from curlnav.drivers.errors import DeviceDisconnected, DeviceStatusError, DeviceTimeout, DriverError, ProtocolError
@@ -52,8 +53,10 @@ class DwmStats:
 
 
 class Dwm1001(Device):
-    def __init__(self, port: str, baudrate: int = 115200, timeout: float = 0.5, logger: logging.Logger | None = None):
+    def __init__(self, port: str, baudrate: int = 115200, timeout: float = 0.5, logger: logging.Logger | None = None,
+                 clock: Callable[[], float] = time.monotonic):
         self.log = logger or logging.getLogger("curlnav.drivers.dwm1001")
+        self.clock = clock  # stamps positions; a simulation passes its own time
         self.link = SerialLink(port, baudrate, timeout, self.log)
         self.port = port
         self.timeout = timeout
@@ -107,7 +110,7 @@ class Dwm1001(Device):
         if qf > 100:
             raise ProtocolError(self.port, f"dwm_pos_get: quality factor {qf} is above 100")
         self.stats.positions += 1
-        return UwbPosition(x / 1000.0, y / 1000.0, z / 1000.0, qf, time.monotonic())
+        return UwbPosition(x / 1000.0, y / 1000.0, z / 1000.0, qf, self.clock())
 
     # -- shell mode ----------------------------------------------------------------------------------
     def enter_shell(self) -> None:
@@ -180,7 +183,7 @@ class Dwm1001(Device):
                 self.stats.lines_without_position += 1
                 continue
             self.stats.positions += 1
-            return UwbPosition(*pos, time.monotonic())
+            return UwbPosition(*pos, self.clock())
 
     def read_latest_position(self) -> UwbPosition:
         """The newest position of the stream: lines already waiting are read and the older skipped."""

@@ -14,6 +14,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -150,8 +151,9 @@ class Scan:
     cluster: int
     timestamp_ms: int  # the sensor's raw 24-bit timer at step 0
     sensor_time: float  # seconds, unwrapped across timer wraps
-    host_time: float  # time.monotonic() when the last byte arrived
+    host_time: float  # the driver's clock (time.monotonic() unless given) when the last byte arrived
     seq: int
+    wall_time: float = 0.0  # time.monotonic() at the same moment (latency is measured on it)
 
     @property
     def steps(self) -> np.ndarray:
@@ -202,6 +204,7 @@ class Urg04lx(Device):
         last_step: int = LAST_STEP,
         cluster: int = 1,
         encoding: int = 3,
+        clock: Callable[[], float] = time.monotonic,
     ):
         if encoding not in (2, 3):
             raise ValueError(f"encoding must be 2 (MS/GS) or 3 (MD/GD) characters, got {encoding!r}")
@@ -210,6 +213,7 @@ class Urg04lx(Device):
         if not 1 <= cluster <= 99:
             raise ValueError(f"cluster count must be 1..99, got {cluster!r}")
         self.log = logger or logging.getLogger("curlnav.drivers.urg04lx")
+        self.clock = clock  # stamps scans; a simulation passes its own time
         self.link = SerialLink(port, baudrate, timeout, self.log)
         self.port = port
         self.timeout = timeout
@@ -487,7 +491,8 @@ class Urg04lx(Device):
             raise ProtocolError(self.port, f"{what}: {exc}") from exc
         self.stats.scans += 1
         self._seq += 1
-        return Scan(ranges, req.first, req.cluster, raw_ts, self._unwrap(raw_ts), time.monotonic(), self._seq)
+        return Scan(ranges, req.first, req.cluster, raw_ts, self._unwrap(raw_ts), self.clock(), self._seq,
+                    time.monotonic())
 
     def _skip_to_blank(self, deadline: float) -> None:
         """After a bad line, drop the rest of that scan (up to its empty line or the next echo)."""

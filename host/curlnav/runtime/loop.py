@@ -40,6 +40,7 @@ from curlnav.estimation.odometry import WheelGeometry
 from curlnav.guidance import GuidanceConfig
 from curlnav.perception.lidar import LidarMount, scan_hits
 from curlnav.protocol import PROTOCOL_VERSION, Hello, HelloReply, StreamDecoder, Telemetry, encode, next_seq
+from curlnav.runtime.clock import WallClock
 from curlnav.runtime.config import RuntimeConfig
 from curlnav.runtime.cycle import ControlCycle, WheelCommand
 
@@ -64,12 +65,16 @@ class FirmwarePort:
     msg)`. Any serial error marks the link lost (`connected` False) until `connect()` works."""
 
     def __init__(self, port: str, baudrate: int = 115200, on_telemetry=None,
-                 handshake_timeout_s: float = 1.0, silence_s: float = 0.5):
+                 handshake_timeout_s: float = 1.0, silence_s: float = 0.5, clock=None):
         self.port, self.baudrate = port, baudrate
         self.on_telemetry = on_telemetry or (lambda t, m: None)
         self.handshake_timeout_s = handshake_timeout_s
         self.silence_s = silence_s  # the firmware streams telemetry; this long without a byte: lost
+        self.clock = clock or WallClock()
         self.last_rx = 0.0
+        self.tx_bytes = 0  # written to the port, in all (across reconnects)
+        self.rx_bytes = 0  # read from the port and fully processed, in all
+        self._rx_done = threading.Condition()
         self.seq = 0
         self.hello: HelloReply | None = None
         self.handshakes = 0
@@ -87,7 +92,7 @@ class FirmwarePort:
     def connected(self) -> bool:
         if self._ser is None or self.hello is None:
             return False
-        if time.monotonic() - self.last_rx > self.silence_s:
+        if self.clock.now() - self.last_rx > self.silence_s:
             self._lost(f"no byte from the firmware for {self.silence_s:g} s")
             return False
         return True
@@ -104,10 +109,10 @@ class FirmwarePort:
         self._hello_seen.clear()
         self._reader = threading.Thread(target=self._read_loop, args=(self._ser,), daemon=True)
         self._reader.start()
-        deadline = time.monotonic() + self.handshake_timeout_s
-        while time.monotonic() < deadline:
+        deadline = self.clock.now() + self.handshake_timeout_s
+        while self.clock.now() < deadline:
             self._write(encode(Hello(PROTOCOL_VERSION), self._next()))
-            if self._hello_seen.wait(0.1):
+            if self.clock.wait(self._hello_seen, 0.1):
                 self.handshakes += 1
                 return self.hello
         self.close()
@@ -125,6 +130,7 @@ class FirmwarePort:
         try:
             with self._lock:
                 ser.write(data)
+                self.tx_bytes += len(data)
         except (serial.SerialException, OSError) as exc:
             self._lost(f"write failed: {exc}")
             raise FirmwareLinkLost(f"{self.port}: {self.last_error}") from None
@@ -145,14 +151,18 @@ class FirmwarePort:
         decoder = StreamDecoder()
         while not self._stop.is_set():
             try:
-                data = ser.read(4096)
+                # the first byte (waiting up to the timeout), then whatever else is there:
+                # read(n) alone would sit out the timeout until n bytes came
+                data = ser.read(1)
+                if data and ser.in_waiting:
+                    data += ser.read(ser.in_waiting)
             except (serial.SerialException, OSError, TypeError) as exc:
                 if not self._stop.is_set():
                     self._lost(f"read failed: {exc}")
                 return
             if not data:
                 continue
-            now = time.monotonic()
+            now = self.clock.now()
             self.last_rx = now
             latest = None
             for frame in decoder.feed(data):
@@ -172,6 +182,15 @@ class FirmwarePort:
                     self.telemetry_rejected += 1
                     log.warning("telemetry rejected: %s", exc)
             self.bad_frames = sum(decoder.errors.values())  # counted and dropped, never silent
+            with self._rx_done:
+                self.rx_bytes += len(data)
+                self._rx_done.notify_all()
+
+    def wait_processed(self, total: int, timeout: float) -> bool:
+        """Block until `total` bytes (counted over the port's life) have been read and handled:
+        a lockstep simulation's way of knowing the firmware's output of a step has arrived."""
+        with self._rx_done:
+            return self._rx_done.wait_for(lambda: self.rx_bytes >= total, timeout)
 
     def close(self) -> None:
         self._stop.set()
@@ -217,8 +236,12 @@ class Runtime:
 
     def __init__(self, config: RuntimeConfig, target, *, lidar_timeout_s: float = 0.2,
                  estimator: Estimator | None = None, guidance: GuidanceConfig | None = None,
-                 recorder=None):
+                 recorder=None, clock=None, camera=None):
         self.config = config
+        self.clock = clock or WallClock()
+        # camera(t, estimate) -> (M, 2) world-frame soft obstacles, or None: the soft hits of a
+        # cycle (the twin's simulated camera; None: the robot sees hard obstacles only)
+        self.camera = camera
         r, g = config.robot, config.guidance
         self.geometry = WheelGeometry(r.wheel_radius_m, r.track_m, r.ticks_per_rev)
         ekf = EkfConfig(max_heading_age_s=g.stale_after_s)
@@ -233,11 +256,13 @@ class Runtime:
         self.cycle = ControlCycle(target, config=guidance, cruise=g.cruise,
                                   ttl_ms=config.firmware.ttl_ms,
                                   goal_tolerance_m=g.goal_tolerance_m)
-        self.lidar = Urg04lx(config.lidar.port, config.lidar.baudrate, timeout=lidar_timeout_s)
-        self.imu = Bno055(config.imu.port)
-        self.uwb = Dwm1001(config.uwb.port)
+        now = self.clock.now
+        self.lidar = Urg04lx(config.lidar.port, config.lidar.baudrate, timeout=lidar_timeout_s,
+                             clock=now)
+        self.imu = Bno055(config.imu.port, clock=now)
+        self.uwb = Dwm1001(config.uwb.port, clock=now)
         self.firmware = FirmwarePort(config.firmware.port, config.firmware.baudrate,
-                                     on_telemetry=self._on_telemetry)
+                                     on_telemetry=self._on_telemetry, clock=self.clock)
         self.recorder = recorder
         self.stats = RuntimeStats()
         self.events: list[Event] = []
@@ -248,6 +273,7 @@ class Runtime:
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._stopped_for = ""  # why the robot is standing, "" while it drives
+        self._lidar_lost = False
 
     # ---- sensors, read continuously ----------------------------------------------------------
 
@@ -257,21 +283,27 @@ class Runtime:
         if self.recorder:
             self.recorder.telemetry(t, msg)
 
+    def _poll_once(self, name: str, driver, read) -> bool:
+        """One reading into the estimator; a failing device is logged and reconnected."""
+        try:
+            read()
+            return True
+        except DriverError as exc:
+            log.warning("%s: %s", name, exc)
+            try:
+                driver.reconnect(attempts=3, delay=0.1)
+            except DriverError:
+                self._stop.wait(0.2)
+            return False
+
     def _poll(self, name: str, driver, read, period_s: float) -> None:
         while not self._stop.is_set():
-            try:
-                read()
-            except DriverError as exc:
-                log.warning("%s: %s", name, exc)
-                try:
-                    driver.reconnect(attempts=3, delay=0.1)
-                except DriverError:
-                    self._stop.wait(0.2)
+            self._poll_once(name, driver, read)
             self._stop.wait(period_s)
 
     def _read_imu(self) -> None:
         heading = self.imu.heading_deg()
-        t = time.monotonic()
+        t = self.clock.now()
         with self._est_lock:
             self.estimator.on_imu_heading_deg(t, heading)
 
@@ -280,15 +312,26 @@ class Runtime:
         with self._est_lock:
             self.estimator.on_uwb(pos.host_time, pos.x_m, pos.y_m)
 
+    def poll_imu(self) -> bool:
+        """One IMU heading now (what the IMU thread does every 10 ms; a lockstep twin calls it)."""
+        return self._poll_once("imu", self.imu, self._read_imu)
+
+    def poll_uwb(self) -> bool:
+        """One UWB position now (the UWB thread's 10 Hz reading)."""
+        return self._poll_once("uwb", self.uwb, self._read_uwb)
+
     # ---- life cycle ---------------------------------------------------------------------------
 
-    def start(self) -> None:
-        """Open every device (the firmware handshake first, so nothing moves unannounced)."""
+    def start(self, sensor_threads: bool = True) -> None:
+        """Open every device (the firmware handshake first, so nothing moves unannounced).
+        Without `sensor_threads` the IMU and UWB are read only by `poll_imu`/`poll_uwb`."""
         self.firmware.connect()
         self.lidar.open()
         self.lidar.start()
         self.imu.open()
         self.uwb.open()
+        if not sensor_threads:
+            return
         for name, driver, read, period in (("imu", self.imu, self._read_imu, 0.01),
                                            ("uwb", self.uwb, self._read_uwb, 0.1)):
             th = threading.Thread(target=self._poll, args=(name, driver, read, period),
@@ -309,7 +352,7 @@ class Runtime:
         self.firmware.close()
 
     def _event(self, kind: str, detail: str) -> None:
-        self.events.append(Event(time.monotonic(), kind, detail))
+        self.events.append(Event(self.clock.now(), kind, detail))
         log.info("%s: %s", kind, detail)
 
     def _send(self, command: WheelCommand, t: float | None = None) -> None:
@@ -332,7 +375,7 @@ class Runtime:
                 self._event("resume", f"driving again (was: {self._stopped_for})")
                 self._stopped_for = ""
         if self.recorder:
-            self.recorder.command(time.monotonic() if t is None else t, command)
+            self.recorder.command(self.clock.now() if t is None else t, command)
 
     def stop_robot(self, reason: str) -> None:
         self._send(WheelCommand(0.0, 0.0, 0, True, reason, ""))
@@ -367,12 +410,15 @@ class Runtime:
     def step(self, scan) -> WheelCommand:
         """Run one cycle for a scan that has just arrived, and send its command."""
         timing = self.stats.timing_s
+        now = self.clock.now()  # the cycle's time: its estimate, its hits and its command
+        arrived = scan.wall_time or scan.host_time
         t0 = time.monotonic()
-        timing["wait"].append(t0 - scan.host_time)
+        timing["wait"].append(t0 - arrived)
         with self._est_lock:
-            est = self.estimator.estimate(t0)
+            est = self.estimator.estimate(now)
         self.last_estimate = est
         t1 = time.monotonic()
+        soft = None
         if est.usable:
             self.history.add(est.t, est.x, est.y, est.theta)
 
@@ -384,32 +430,62 @@ class Runtime:
 
             _, seen = scan_hits(scan, pose_at, None, self.mount)
             hits = seen.points
+            if self.camera is not None:
+                soft = self.camera(now, est)
         else:
             hits = None
         t2 = time.monotonic()
         if est.usable:
-            command = self.cycle.step(est, hits)
+            command = self.cycle.step(est, hits, soft)
         elif est.reason.startswith("aligning"):
             command = self._alignment_command(scan)
         else:
             command = self.cycle.step(est, hits)  # a STOP with the estimate's reason
         t3 = time.monotonic()
-        self._send(command, t3)  # logged at t3, the time of its cycle's pose and hits
+        self._send(command, now)
         t4 = time.monotonic()
         for stage, dt in (("estimate", t1 - t0), ("perceive", t2 - t1), ("guide", t3 - t2),
-                          ("send", t4 - t3), ("total", t4 - scan.host_time)):
+                          ("send", t4 - t3), ("total", t4 - arrived)):
             timing[stage].append(dt)
         self.stats.cycles += 1
         if self.recorder:
-            self.recorder.cycle(t3, scan, est, hits, command, self.cycle.last_result)
+            self.recorder.cycle(now, scan, est, hits, command, self.cycle.last_result)
         return command
+
+    def cycle_once(self) -> WheelCommand | None:
+        """One pass of the loop: make sure the firmware is there, take the latest scan, run its
+        cycle. A lost LIDAR stops the robot and is retried. Returns the command sent, if any."""
+        if not self._ensure_firmware():
+            return None
+        try:
+            scan = self.lidar.read_latest_scan()
+        except DriverError as exc:
+            self.stop_robot(f"lidar lost: {exc}")
+            if not self._lidar_lost:
+                self._event("lidar_lost", str(exc))
+                self._lidar_lost = True
+            try:
+                self.lidar.reconnect(attempts=1, delay=0.05)
+            except DriverError:
+                self._stop.wait(0.05)
+            return None
+        if self._lidar_lost:
+            self._event("lidar_back", f"scans again (reconnects {self.lidar.stats.reconnects})")
+            self._lidar_lost = False
+        return self.step(scan)
+
+    def finish(self) -> None:
+        """STOP (when the firmware is there), record the end, close every device."""
+        if self.firmware.connected:
+            self.stop_robot(self.outcome or "runtime ending")
+        self._event("end", self.outcome or "error")
+        self.close()
 
     def run(self, duration_s: float | None = None, until=None) -> str:
         """Start, loop until the target is reached, `duration_s` passes, `until()` is true or
         Ctrl-C; always STOP and close at the end. Returns the outcome."""
         self.start()
         end = None if duration_s is None else time.monotonic() + duration_s
-        lidar_lost = False
         try:
             while not self._stop.is_set():
                 if end is not None and time.monotonic() >= end:
@@ -418,34 +494,14 @@ class Runtime:
                 if until is not None and until():
                     self.outcome = "stopped"
                     break
-                if not self._ensure_firmware():
-                    continue
-                try:
-                    scan = self.lidar.read_latest_scan()
-                except DriverError as exc:
-                    self.stop_robot(f"lidar lost: {exc}")
-                    if not lidar_lost:
-                        self._event("lidar_lost", str(exc))
-                        lidar_lost = True
-                    try:
-                        self.lidar.reconnect(attempts=1, delay=0.05)
-                    except DriverError:
-                        self._stop.wait(0.05)
-                    continue
-                if lidar_lost:
-                    self._event("lidar_back", f"scans again (reconnects {self.lidar.stats.reconnects})")
-                    lidar_lost = False
-                command = self.step(scan)
-                if command.stop and command.reason == "target reached":
+                command = self.cycle_once()
+                if command is not None and command.stop and command.reason == "target reached":
                     self.outcome = "target reached"
                     break
         except KeyboardInterrupt:
             self.outcome = "interrupted"
         finally:
-            if self.firmware.connected:
-                self.stop_robot(self.outcome or "runtime ending")
-            self._event("end", self.outcome or "error")
-            self.close()
+            self.finish()
         return self.outcome
 
     def request_stop(self) -> None:

@@ -1,16 +1,22 @@
-"""`curlnav twin SCENARIO`: the whole robot's digital twin, paced to real time.
+"""`curlnav twin SCENARIO`: the whole robot's digital twin.
 
 The runtime (`Runtime`, its real drivers, estimator and control cycle) runs unchanged; only
 what is at the other end of its serial ports is simulated: the fake URG-04LX serves scans
 ray-cast from the scenario's world at the simulated pose, the fake BNO055 reports its heading
 and the fake DWM1001 its position, and the port the runtime takes for the UNO is the virtual
-UNO's pty with the firmware ELF in it. The loop closes through physics: a thread reads the
-emulated motors' wheel angles, and the kinematic model of `curlnav sim` moves the robot by the
-speeds they give; collisions and the target are judged as in `curlnav sim`, and the same
-picture and result.json are written.
+UNO's pty with the firmware ELF in it. The loop closes through physics: the emulated motors'
+wheel angles give the wheel speeds, and the kinematic model of `curlnav sim` moves the robot;
+collisions and the target are judged as in `curlnav sim`, and the same picture and
+result.json are written.
 
-The harness runs free, paced to the wall clock (`run-realtime`), because the drivers and
-fakes keep time with the host's clock; a run takes as long as the robot needs to drive it.
+Lockstep (the default): simulated time advances in steps of `STEP_S`. Each step runs the
+firmware for that long (after every byte the runtime wrote has reached it, and until every
+byte it sent back has been read and handled by the runtime), moves the robot, then reads the
+IMU (every step) and the UWB tag (every 100 ms) through their drivers, and runs one control
+cycle whenever the URG's stream sends a scan (every 100 ms). The runtime's clock is the
+simulated one, so a run gives the same result every time and takes as long as the machine
+needs, usually less than the robot would. `--realtime` instead runs the emulator paced to the
+wall clock with the runtime's own threads, exactly as on the robot.
 """
 
 from __future__ import annotations
@@ -26,6 +32,12 @@ from pathlib import Path
 import numpy as np
 
 from curlnav.cli import CliError
+from curlnav.drivers.fakes.urg import DUE_TOLERANCE_S
+
+STEP_S = 0.01  # lockstep: simulated seconds per step (firmware, physics and the IMU's rate)
+UWB_PERIOD_S = 0.1  # the DWM1001's 10 Hz position rate
+POST_RADIUS_M = 0.05  # a point obstacle of the paper's worlds, as a post the LIDAR can see
+SETTLE_S = 1.0  # after the runtime stops at the target: time for the robot to come to rest
 
 
 class Physics:
@@ -44,52 +56,105 @@ class Physics:
         self.lock = threading.Lock()
         self._stop = threading.Event()
         self.error: Exception | None = None
+        self.t = 0.0
+        self._rev: tuple[float, float] | None = None
 
     def pose(self, t: float = 0.0):
         with self.lock:
             return self.state.pose
 
-    def run(self, mode_fn) -> None:
+    def advance(self, dt: float, mode: str) -> str:
+        """Move the robot by the wheels' turning since the last call (dt seconds); returns the
+        outcome once there is one: "collision", "reached" or "timeout"."""
         from curlnav.sim.kinematics import euler_step
         from curlnav.sim.runner import swept_poses
 
         s = self.scenario
+        w = self.uno.wheels()
+        new_rev = (w["left_rev"], w["right_rev"])
+        rev, self._rev = self._rev or new_rev, new_rev
+        vl, vr = ((a - b) * 2.0 * math.pi * self.radius / dt for a, b in zip(new_rev, rev))
+        with self.lock:
+            p0 = np.array(self.state.pose)
+            self.state = euler_step(self.state, vl, vr, s.track, dt)
+            p1 = np.array(self.state.pose)
+        self.t += dt
+        self.poses.append(p1)
+        self.wheel_speeds.append((vl, vr))
+        self.modes.append(mode)
+        if s.world.collides(s.footprint, swept_poses(p0, p1, s.footprint)).any():
+            self.collision_pose = p1
+            self.outcome = "collision"
+        elif math.dist(p1[:2], s.target) <= s.goal_tolerance:
+            self.outcome = "reached"
+        elif self.t > s.max_time:
+            self.outcome = "timeout"
+        return self.outcome
+
+    def start_wheels(self) -> None:
+        w = self.uno.wheels()
+        self._rev = (w["left_rev"], w["right_rev"])
+
+    def run(self, mode_fn) -> None:
+        """Real-time mode: advance every `period` wall seconds until there is an outcome."""
         try:
-            w = self.uno.wheels()
-            rev = (w["left_rev"], w["right_rev"])
+            self.start_wheels()
             last = time.monotonic()
-            start = last
             while not self._stop.wait(self.period):
-                w = self.uno.wheels()
                 now = time.monotonic()
-                dt = now - last
-                new_rev = (w["left_rev"], w["right_rev"])
-                vl, vr = ((a - b) * 2.0 * math.pi * self.radius / dt for a, b in zip(new_rev, rev))
-                rev, last = new_rev, now
-                with self.lock:
-                    p0 = np.array(self.state.pose)
-                    self.state = euler_step(self.state, vl, vr, s.track, dt)
-                    p1 = np.array(self.state.pose)
-                self.poses.append(p1)
-                self.wheel_speeds.append((vl, vr))
-                self.modes.append(mode_fn())
-                touching = s.world.collides(s.footprint, swept_poses(p0, p1, s.footprint))
-                if touching.any():
-                    self.collision_pose = p1
-                    self.outcome = "collision"
+                if self.advance(now - last, mode_fn()):
                     return
-                if math.dist(p1[:2], s.target) <= s.goal_tolerance:
-                    self.outcome = "reached"
-                    return
-                if now - start > s.max_time:
-                    self.outcome = "timeout"
-                    return
+                last = now
         except Exception as exc:  # reported by run_twin, never lost
             self.error = exc
             self.outcome = "error"
 
     def stop(self) -> None:
         self._stop.set()
+
+
+class LockstepClock:
+    """Simulated time for the runtime (see `curlnav.runtime.clock`): waiting advances the world.
+
+    `t` is the runtime's clock; `world_t` is the time the simulated sensors see, moved on only
+    once the robot has moved, so a scan is never cast from a pose of the step before."""
+
+    def __init__(self, uno, physics: Physics, step_s: float = STEP_S):
+        self.uno, self.physics, self.step_s = uno, physics, step_s
+        self.t = self.world_t = 0.0
+        self.port = None  # the runtime's FirmwarePort, once it exists
+        self.host_offset = uno.host_bytes  # bytes the set-up wrote to the pty before the runtime
+        self.fw_offset = uno.fw_bytes  # and read from it
+        self.mode = lambda: "stop"
+        self.steps = 0
+
+    def now(self) -> float:
+        return self.t
+
+    def advance(self) -> str:
+        """One step of the world; returns the physics' outcome ("" while running)."""
+        port = self.port
+        self.t = round(self.t + self.step_s, 9)
+        sent = self.host_offset + (port.tx_bytes if port is not None else 0)
+        total = self.uno.step_for(self.step_s * 1000.0, sent)
+        if port is not None and not port.wait_processed(total - self.fw_offset, 10.0):
+            raise RuntimeError(f"twin: the runtime read {port.rx_bytes} of the "
+                               f"{total - self.fw_offset} bytes the firmware sent")
+        outcome = self.physics.advance(self.step_s, self.mode())
+        self.world_t = self.t
+        self.steps += 1
+        return outcome
+
+    def wait(self, event: threading.Event, timeout: float) -> bool:
+        end = self.t + timeout - 1e-9
+        while not event.is_set() and self.t < end:
+            self.advance()
+        return event.is_set()
+
+    def sleep(self, seconds: float) -> None:
+        end = self.t + seconds - 1e-9
+        while self.t < end:
+            self.advance()
 
 
 def _measure_ticks_per_rev(link, uno) -> float:
@@ -111,23 +176,93 @@ def _measure_ticks_per_rev(link, uno) -> float:
     return (t1.left_ticks - t0.left_ticks) / rev
 
 
-def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=None):
-    """Run the twin of `scenario`; returns (RunResult, runtime)."""
+def twin_scenario(scenario, max_time: float | None = None):
+    """The scenario as the twin's sensors meet it: the paper's mathematical point obstacles
+    become posts of `POST_RADIUS_M` (the LIDAR cannot see a point; collisions count against
+    the posts too)."""
+    world = scenario.world
+    if len(world.points) and world.point_radius == 0:
+        scenario = replace(scenario, world=replace(world, point_radius=POST_RADIUS_M))
+    if max_time is not None:
+        scenario = replace(scenario, max_time=max_time)
+    return scenario
+
+
+def simulated_camera(scenario, truth):
+    """`Runtime(camera=...)`: the soft obstacles a forward camera sees from the true pose, put
+    into the world frame with the runtime's estimate (as the camera pipeline would), or None
+    when the world has none."""
+    from curlnav.sim.sensors import Camera
+
+    world = scenario.world
+    if not (len(world.soft_points) or len(world.soft_circles) or world.soft_polygons):
+        return None
+    camera = scenario.camera or Camera()
+
+    def soft_hits(t, est):
+        x, y, th = truth()
+        seen = camera.observe(world, (x, y, th))
+        if not len(seen):
+            return seen
+        dx, dy = seen[:, 0] - x, seen[:, 1] - y
+        c, s = math.cos(th), math.sin(th)
+        fwd, left = c * dx + s * dy, -s * dx + c * dy  # in the robot's frame
+        ce, se = math.cos(est.theta), math.sin(est.theta)
+        return np.column_stack([est.x + ce * fwd - se * left, est.y + se * fwd + ce * left])
+
+    return soft_hits
+
+
+def _lockstep(rt, clock: LockstepClock, physics: Physics, urg) -> None:
+    """Drive the runtime step by step on simulated time until the physics has an outcome."""
+    rt.start(sensor_threads=False)
+    rt.poll_imu()
+    rt.poll_uwb()
+    next_uwb = clock.t + UWB_PERIOD_S
+    try:
+        while True:
+            due = urg.next_scan_at()  # read before the step: the fake sends once world_t passes it
+            if clock.advance():
+                return
+            rt.poll_imu()
+            if clock.t >= next_uwb - 1e-9:
+                rt.poll_uwb()
+                next_uwb += UWB_PERIOD_S
+            if due is not None and clock.world_t + DUE_TOLERANCE_S >= due:
+                command = rt.cycle_once()
+                if command is not None and command.stop and command.reason == "target reached":
+                    rt.outcome = "target reached"
+                    end = clock.t + SETTLE_S
+                    while clock.t < end and not clock.advance():
+                        pass
+                    return
+    except KeyboardInterrupt:
+        rt.outcome = "interrupted"
+        raise
+    finally:
+        rt.finish()
+
+
+def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=None,
+             realtime: bool = False, sinks=None, seed: int = 1):
+    """Run the twin of `scenario`; returns (RunResult, runtime).
+
+    `sinks(target, guidance)` -> the runtime's recorder (default: the MCAP log out/run.mcap)."""
     from curlnav.drivers.fakes.bno import FakeBno055
     from curlnav.drivers.fakes.dwm import FakeDwm1001
     from curlnav.drivers.fakes.simlidar import sensor_pose, urg_raycaster
     from curlnav.drivers.fakes.urg import FakeUrg04lx, RaycastSource
     from curlnav.guidance import GuidanceConfig
+    from curlnav.runtime.clock import WallClock
     from curlnav.runtime.config import config_from_dict
     from curlnav.runtime.loop import Runtime
     from curlnav.sim.runner import RunResult, check_expectation
     from curlnav.sim.scenario import make_guidance_config
     from curlnav.sim.vuno import FirmwareLink, VirtualUno, firmware_path, plant_calibration
 
-    if max_time is not None:
-        scenario = replace(scenario, max_time=max_time)
+    scenario = twin_scenario(scenario, max_time)
     guidance = make_guidance_config(scenario, GuidanceConfig)
-    uno = VirtualUno(firmware or firmware_path(), seed=1)
+    uno = VirtualUno(firmware or firmware_path(), seed=seed)
     devices = []
     recorder = None
     try:
@@ -143,13 +278,19 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
         radius = float(uno.params()["wheel_radius"])
         ticks_per_rev = _measure_ticks_per_rev(link, uno)
         physics = Physics(scenario, uno, radius)
-        mount_x = 0.145
+        clock = WallClock() if realtime else LockstepClock(uno, physics)
+        sensor_clock = time.monotonic if realtime else (lambda: clock.world_t)
+        mount_x = 0.4 * scenario.footprint.length  # the LIDAR near the front, on the centre line
 
         def truth(t=0.0):
             return physics.pose()
 
-        urg = FakeUrg04lx(RaycastSource(urg_raycaster(scenario.world),
-                                        lambda t: sensor_pose(truth(), mount_x))).start()
+        lidar = scenario.lidar
+        raycast = urg_raycaster(scenario.world, range_noise_m=lidar.range_noise_m if lidar else 0.0,
+                                dropout=lidar.dropout if lidar else 0.0,
+                                seed=lidar.seed if lidar else seed)
+        urg = FakeUrg04lx(RaycastSource(raycast, lambda t: sensor_pose(truth(), mount_x)),
+                          clock=sensor_clock).start()
         # the BNO055's heading is a clockwise compass angle
         bno = FakeBno055(lambda t: (-math.degrees(truth()[2])) % 360.0).start()
         dwm = FakeDwm1001(lambda t: (truth()[0], truth()[1], 0.1)).start()
@@ -164,20 +305,29 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
             "guidance": {"cruise": 1.0, "goal_tolerance_m": scenario.goal_tolerance,
                          "alignment_distance_m": 0.5, "alignment_speed": 0.3},
         })
-        from curlnav.runtime.log import McapRecorder
+        if sinks is None:
+            from curlnav.runtime.log import McapRecorder
 
-        recorder = McapRecorder(out / "run.mcap", scenario.target, guidance)
-        rt = Runtime(cfg, scenario.target, guidance=guidance, recorder=recorder)
-        uno.command("run-realtime 1")
+            recorder = McapRecorder(out / "run.mcap", scenario.target, guidance)
+        else:
+            recorder = sinks(scenario.target, guidance)
+        rt = Runtime(cfg, scenario.target, guidance=guidance, recorder=recorder, clock=clock,
+                     camera=simulated_camera(scenario, truth))
         mode = lambda: (rt.last_command.mode or "stop") if rt.last_command else "stop"
-        ph = threading.Thread(target=physics.run, args=(mode,), daemon=True)
-        ph.start()
-        rt.run(duration_s=scenario.max_time + 5.0,
-               until=lambda: not ph.is_alive())
-        physics.stop()
-        ph.join(5)
-        if physics.error is not None:
-            raise physics.error
+        if realtime:
+            uno.command("run-realtime 1")
+            ph = threading.Thread(target=physics.run, args=(mode,), daemon=True)
+            ph.start()
+            rt.run(duration_s=scenario.max_time + 5.0, until=lambda: not ph.is_alive())
+            physics.stop()
+            ph.join(5)
+            if physics.error is not None:
+                raise physics.error
+            period = physics.period
+        else:
+            clock.port, clock.mode = rt.firmware, mode
+            _lockstep(rt, clock, physics, urg)
+            period = clock.step_s
         if not physics.outcome:
             physics.outcome = "timeout"
     finally:
@@ -188,9 +338,9 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
         uno.close()
 
     guide_ns = np.asarray(rt.stats.timing_s["guide"]) * 1e9
-    period = physics.period
     result = RunResult(
-        scenario=replace(scenario, dt=period), plant="firmware (virtual UNO, real time)",
+        scenario=replace(scenario, dt=period),
+        plant=f"firmware (virtual UNO, {'real time' if realtime else 'lockstep'})",
         outcome=physics.outcome, poses=np.array(physics.poses), modes=physics.modes,
         mode_switches=sum(a != b for a, b in zip(physics.modes, physics.modes[1:])
                           if {a, b} == {"sparse", "dense"}),
@@ -206,11 +356,16 @@ def register(subparsers) -> None:
         "twin", help="the whole robot's digital twin: runtime, drivers, firmware, simulated world",
         description="Run the robot runtime with its real drivers against the fake URG-04LX, "
         "BNO055 and DWM1001 and the firmware in the virtual UNO, the scenario's world and "
-        "kinematics closing the loop, paced to real time. Writes trajectory.png and "
+        "kinematics closing the loop, in lockstep on simulated time (or paced to real time "
+        "with --realtime). Writes trajectory.png and "
         "result.json like `curlnav sim`.")
     p.add_argument("scenario", help="a packaged scenario name or a path to a .toml")
     p.add_argument("--out", type=Path, help="output folder (default out/twin/SCENARIO)")
-    p.add_argument("--max-time", type=float, metavar="S", help="stop after S seconds")
+    p.add_argument("--max-time", type=float, metavar="S",
+                   help="stop after S seconds (simulated; wall seconds with --realtime)")
+    p.add_argument("--realtime", action="store_true",
+                   help="run paced to the wall clock with the runtime's own threads, as on the "
+                   "robot (default: lockstep on simulated time, deterministic)")
     p.set_defaults(func=main)
 
 
@@ -221,7 +376,7 @@ def main(args: argparse.Namespace) -> int:
 
     scenario, out = open_scenario("twin", args.scenario, args.max_time, args.out)
     try:
-        result, rt = run_twin(scenario, out, max_time=args.max_time)
+        result, rt = run_twin(scenario, out, max_time=args.max_time, realtime=args.realtime)
     except VunoError as exc:
         raise CliError(f"twin: {exc}") from None
     summary = result.summary()

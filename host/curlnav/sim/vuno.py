@@ -277,6 +277,14 @@ class VirtualUno:
         self._collect(int(reply["tx"]), self.timeout)
         return reply
 
+    def step_for(self, ms: float, host_bytes: int) -> int:
+        """Advance ms in lockstep for another program that owns the pty's traffic (the runtime's
+        own serial port): first wait until `host_bytes` bytes in all have reached the harness,
+        and read nothing back. Returns the firmware's bytes sent in all, for the reader to wait on."""
+        reply = self.command(f"step {ms:.6f} {int(host_bytes)}",
+                             timeout=self.timeout + ms / 1000.0)
+        return int(reply["tx"])
+
     def step_cycles(self, cycles: int) -> dict[str, str]:
         reply = self.command(f"step-cycles {int(cycles)} {self.host_bytes}")
         self._collect(int(reply["tx"]), self.timeout)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import random
 import time
+from collections import deque
 from collections.abc import Callable
 
 import numpy as np
@@ -60,12 +61,21 @@ class RaycastSource:
         return mm.astype(np.int32)
 
 
+#: a scan is due when the clock is within this of its time (a simulated clock's float steps)
+DUE_TOLERANCE_S = 1e-6
+
+
 class FakeUrg04lx(PtyDevice):
     FAULTS = frozenset({"bad_checksum", "truncated", "error_status", "garbage", "unplug_mid_scan", "laser_malfunction"})
 
     def __init__(self, source: ScanSource, scan_period: float = 0.1, timestamp_start_ms: int = 0,
-                 scip2_at_power_on: bool = False, name: str = "urg"):
+                 scip2_at_power_on: bool = False, name: str = "urg",
+                 clock: Callable[[], float] = time.monotonic):
         super().__init__(name)
+        self.clock = clock  # the sensor's time; a simulation passes its own
+        # (sensor timestamp ms, time.monotonic() when the scan's last byte was written): what a
+        # latency measurement matches the driver's scans against
+        self.sent_log: deque[tuple[int, float]] = deque(maxlen=4096)
         self.source = source
         self.scan_period = scan_period
         self.timestamp_start_ms = timestamp_start_ms
@@ -79,12 +89,12 @@ class FakeUrg04lx(PtyDevice):
         self.scip2 = self.scip2_at_power_on
         self.laser = False
         self._stream: tuple | None = None
-        self._t0 = time.monotonic()
+        self._t0 = self.clock()
         self._next_scan = 0.0
 
     # -- time --------------------------------------------------------------------------------------
     def timestamp_ms(self) -> int:
-        return int(self.timestamp_start_ms + (time.monotonic() - self._t0) * 1000.0) % TIMESTAMP_WRAP_MS
+        return int(self.timestamp_start_ms + (self.clock() - self._t0) * 1000.0) % TIMESTAMP_WRAP_MS
 
     # -- commands ----------------------------------------------------------------------------------
     def on_receive(self, data: bytes) -> None:
@@ -136,7 +146,7 @@ class FakeUrg04lx(PtyDevice):
             self._stream = None
             self.laser = False
             if head == b"RS":
-                self._t0 = time.monotonic()
+                self._t0 = self.clock()
                 self.timestamp_start_ms = 0
             self._reply(line, b"00")
         elif head in (b"MD", b"MS"):
@@ -186,7 +196,7 @@ class FakeUrg04lx(PtyDevice):
         self.laser = True
         width = 3 if line[:2] == b"MD" else 2
         self._stream = [line[:13], first, last, cluster, width, scans, 0]  # remaining scans, 0 = until QT
-        self._next_scan = time.monotonic()
+        self._next_scan = self.clock() + self.scan_period  # the first scan after one revolution
 
     def _one_shot(self, line: bytes) -> None:
         status, p = self._parse_range(line, with_scans=False)
@@ -203,7 +213,7 @@ class FakeUrg04lx(PtyDevice):
     # -- scans -------------------------------------------------------------------------------------
     def _values(self, first: int, last: int, cluster: int, width: int) -> np.ndarray:
         full = np.zeros(MAX_STEP + 1, dtype=np.int64)  # dead zone outside AMIN..AMAX: no reading
-        full[FIRST_STEP:LAST_STEP + 1] = self.source(self.scans_sent, time.monotonic() - self._t0)
+        full[FIRST_STEP:LAST_STEP + 1] = self.source(self.scans_sent, self.clock() - self._t0)
         v = full[first:last + 1]
         n = math.ceil(len(v) / cluster)
         padded = np.concatenate([v, np.full(n * cluster - len(v), v[-1])]).reshape(n, cluster)
@@ -215,12 +225,19 @@ class FakeUrg04lx(PtyDevice):
         return out
 
     def _scan_body(self, first: int, last: int, cluster: int, width: int) -> bytes:
-        ts = encode(self.timestamp_ms(), 4)
+        self._last_ts = self.timestamp_ms()
+        ts = encode(self._last_ts, 4)
         ts_line = ts + bytes([checksum(ts)]) + b"\n"
         return ts_line + data_lines(encode_ranges(self._values(first, last, cluster, width), width))
 
+    def next_scan_at(self) -> float | None:
+        """When the stream sends its next scan (on `clock`), None when not streaming."""
+        stream = self._stream
+        return None if stream is None else self._next_scan
+
     def on_tick(self, now: float) -> None:
-        if self._stream is None or now < self._next_scan:
+        now = self.clock()
+        if self._stream is None or now + DUE_TOLERANCE_S < self._next_scan:
             return
         self._next_scan += self.scan_period
         if self._next_scan < now:  # fell behind (host not reading): do not burst
@@ -250,6 +267,7 @@ class FakeUrg04lx(PtyDevice):
             return
         else:
             self.send(echo + status_line(b"99") + b"\n".join(lines) + b"\n\n")
+            self.sent_log.append((self._last_ts, time.monotonic()))
         self.scans_sent += 1
         self._stream[6] = sent + 1
         if scans and sent + 1 >= scans:
