@@ -2,13 +2,17 @@
 
 The configuration is checked whole before any port is opened; then the loop runs until the
 target is reached, `--duration` passes or Ctrl-C (which stops the robot, then closes every
-port). With `--log FILE` the run is recorded as MCAP for `curlnav replay`.
+port). Every run is recorded as MCAP (Foxglove opens it; `curlnav replay` runs the guidance
+again over it): to logs/run-YYYYmmdd-HHMMSS.mcap unless `--log FILE` or `--no-log`. With
+`--foxglove [HOST:]PORT` the run is also served live to Foxglove (bound to 127.0.0.1 unless a
+host is given).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import time
 from pathlib import Path
 
 from curlnav.cli import CliError
@@ -33,8 +37,27 @@ def register(subparsers) -> None:
     p.add_argument("--target", type=_target, required=True, metavar="X,Y",
                    help="target in the UWB frame, metres")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
-    p.add_argument("--log", type=Path, help="record the run as MCAP to this file")
+    logs = p.add_mutually_exclusive_group()
+    logs.add_argument("--log", type=Path, metavar="FILE",
+                      help="record the run as MCAP to FILE (default: logs/run-YYYYmmdd-HHMMSS.mcap)")
+    logs.add_argument("--no-log", action="store_true", help="do not record the run")
+    p.add_argument("--foxglove", type=_address, metavar="[HOST:]PORT",
+                   help="serve the run live to Foxglove over WebSocket on PORT (0: any free "
+                   "port), bound to 127.0.0.1 unless HOST is given")
     p.set_defaults(func=main)
+
+
+def _address(text: str) -> tuple[str, int]:
+    from curlnav.runtime.live import parse_address
+
+    try:
+        return parse_address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def default_log_path(folder: Path = Path("logs")) -> Path:
+    return folder / time.strftime("run-%Y%m%d-%H%M%S.mcap")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -48,19 +71,24 @@ def main(args: argparse.Namespace) -> int:
         raise CliError(f"run: {exc}") from None
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise CliError(f"run: --duration must be a positive number of seconds, got {args.duration}")
-    recorder = None
-    if args.log:
-        from curlnav.runtime.log import McapRecorder
+    from curlnav.runtime.live import LiveViewError, describe, make_sinks
 
-        recorder = McapRecorder(args.log, args.target)
-    rt = Runtime(config, args.target, recorder=recorder)
+    rt = Runtime(config, args.target)  # opens nothing yet: its drivers open in run()
+    log_path = None if args.no_log else (args.log or default_log_path())
+    try:
+        sinks = make_sinks(log_path, args.target, rt.cycle.guidance.config, args.foxglove,
+                           mount=rt.mount)
+    except (LiveViewError, OSError) as exc:
+        raise CliError(f"run: {exc}") from None
+    rt.recorder = sinks
     try:
         outcome = rt.run(duration_s=args.duration)
     except (DriverError, FirmwareLinkLost) as exc:
         raise CliError(f"run: {exc}") from None
     finally:
-        if recorder is not None:
-            recorder.close()
+        if sinks is not None:
+            sinks.close()
+    print(describe(sinks))
     for e in rt.events:
         print(f"{e.kind}: {e.detail}")
     t = rt.stats.summary().get("total", {})

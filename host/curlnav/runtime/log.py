@@ -1,94 +1,97 @@
-"""Run logs as MCAP (opens in Foxglove): every cycle's scan, hits, pose estimate and command,
-and the firmware's telemetry, as JSON messages with a JSON schema per topic.
+"""Run logs as MCAP, which Foxglove opens as it is: every topic of `curlnav.runtime.topics`.
 
-Topics: /scan (ranges in mm with their beam angles), /hits (world-frame points), /pose (the
-estimate the cycle steered on), /command (DRIVE ratios and TTL, or STOP with its reason),
-/telemetry (the firmware's TELEMETRY fields). The run's target and guidance constants are the
-"curlnav.run" metadata record, so `curlnav replay` can run the guidance again over the log.
-Times are the host's monotonic clock in nanoseconds.
+Scans, hits, pose, transforms, the field and the scene use Foxglove's well-known schemas
+(JSON-encoded), so the 3-D panel draws the run with no set-up; the estimate, the field's
+numbers, the commands and the telemetry are curlnav's own JSON with a JSON schema each. The
+run's target and guidance constants are the "curlnav.run" metadata record, so `curlnav replay`
+can run the guidance again over the log. Times are the host's monotonic clock.
+
+    rec = McapRecorder("run.mcap", target, guidance_config, mount=runtime.mount)
+    Runtime(..., recorder=rec); ...; rec.close()
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import threading
 from pathlib import Path
 
 from mcap.writer import Writer
 
-SCHEMAS = {
-    "/scan": {"ranges_mm": "array", "angles_rad": "array", "host_time": "number", "seq": "integer"},
-    "/hits": {"points": "array"},
-    "/pose": {"t": "number", "x": "number", "y": "number", "theta": "number", "v": "number",
-              "usable": "boolean", "reason": "string"},
-    "/command": {"left": "number", "right": "number", "ttl_ms": "integer", "stop": "boolean",
-                 "reason": "string", "mode": "string"},
-    "/telemetry": {"time_ms": "integer", "left_ticks": "integer", "right_ticks": "integer",
-                   "left_speed_tps": "integer", "right_speed_tps": "integer",
-                   "left_pwm": "integer", "right_pwm": "integer", "command_seq": "integer",
-                   "flags": "integer"},
-}
+from curlnav.runtime.topics import SCHEMAS, RunTopics
 
 
 def _ns(t: float) -> int:
-    return int(round(t * 1e9))
+    return max(0, int(round(t * 1e9)))
 
 
-def _num(v: float):
-    return None if not math.isfinite(v) else float(v)
+class TopicSink:
+    """What every sink shares: the runtime's calls become topic messages, JSON-encoded once.
+
+    The interface the runtime calls: `telemetry(t, msg)`, `command(t, cmd)`, `cycle(t, scan,
+    est, hits, cmd, result=None, soft=None)`, `close()`. A subclass writes with `write(topic,
+    log_ns, data)`."""
+
+    def __init__(self, target, guidance_config=None, mount=None):
+        self.topics = RunTopics(target, guidance_config, mount)
+        self.messages = 0
+        self._count_lock = threading.Lock()
+
+    def write(self, topic: str, log_ns: int, data: bytes) -> None:
+        raise NotImplementedError
+
+    def _emit(self, messages) -> None:
+        for topic, t, payload in messages:
+            self.write(topic, _ns(t), json.dumps(payload, allow_nan=False).encode())
+        with self._count_lock:
+            self.messages += len(messages)
+
+    def telemetry(self, t: float, msg) -> None:
+        self._emit(self.topics.telemetry(t, msg))
+
+    def command(self, t: float, cmd) -> None:
+        self._emit(self.topics.command(t, cmd))
+
+    def cycle(self, t: float, scan, est, hits, cmd, result=None, soft=None) -> None:
+        self._emit(self.topics.cycle(t, scan, est, hits, cmd, result, soft))
+
+    def close(self) -> None:
+        pass
 
 
-class McapRecorder:
-    """The runtime's recorder: pass it as `Runtime(..., recorder=McapRecorder(path, ...))`."""
+class McapRecorder(TopicSink):
+    """The runtime's recorder: pass it as `Runtime(..., recorder=McapRecorder(path, ...))`.
 
-    def __init__(self, path: str | Path, target, guidance_config=None):
+    mount: the LIDAR's pose on the robot (`Runtime.mount`), for the base_link -> laser transform."""
+
+    def __init__(self, path: str | Path, target, guidance_config=None, *, mount=None):
+        super().__init__(target, guidance_config, mount)
         self.path = Path(path)
         self._file = open(self.path, "wb")
         self._writer = Writer(self._file)
         self._writer.start(profile="", library="curlnav")
         self._lock = threading.Lock()
         self._channels = {}
-        for topic, fields in SCHEMAS.items():
-            schema = {"type": "object", "properties": {k: {"type": v} for k, v in fields.items()}}
-            sid = self._writer.register_schema(name="curlnav" + topic.replace("/", "."),
-                                               encoding="jsonschema",
-                                               data=json.dumps(schema).encode())
-            self._channels[topic] = self._writer.register_channel(topic=topic,
-                                                                  message_encoding="json",
-                                                                  schema_id=sid)
-        meta = {"target": json.dumps([float(v) for v in target])}
+        schema_ids = {}
+        for topic, schema in SCHEMAS.items():
+            name = schema["title"]
+            if name not in schema_ids:
+                schema_ids[name] = self._writer.register_schema(
+                    name=name, encoding="jsonschema", data=json.dumps(schema).encode())
+            self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding="json", schema_id=schema_ids[name])
+        meta = {"target": json.dumps(list(self.topics.target))}
         if guidance_config is not None:
             meta["guidance"] = json.dumps({f.name: getattr(guidance_config, f.name)
                                            for f in dataclasses.fields(guidance_config) if f.init})
         self._writer.add_metadata("curlnav.run", meta)
-        self.messages = 0
 
-    def _put(self, topic: str, t: float, payload: dict) -> None:
-        data = json.dumps(payload).encode()
+    def write(self, topic: str, log_ns: int, data: bytes) -> None:
         with self._lock:
             if self._writer is None:
                 return
-            self._writer.add_message(self._channels[topic], _ns(t), data, _ns(t))
-            self.messages += 1
-
-    def telemetry(self, t: float, msg) -> None:
-        self._put("/telemetry", t, {k: int(getattr(msg, k)) for k in SCHEMAS["/telemetry"]})
-
-    def command(self, t: float, cmd) -> None:
-        self._put("/command", t, {"left": cmd.left, "right": cmd.right, "ttl_ms": cmd.ttl_ms,
-                                  "stop": cmd.stop, "reason": cmd.reason, "mode": cmd.mode})
-
-    def cycle(self, t: float, scan, est, hits, cmd, result=None) -> None:
-        self._put("/scan", scan.host_time, {"ranges_mm": scan.ranges_mm.tolist(),
-                                            "angles_rad": [round(a, 6) for a in scan.angles.tolist()],
-                                            "host_time": scan.host_time, "seq": scan.seq})
-        self._put("/pose", t, {"t": est.t, "x": _num(est.x), "y": _num(est.y),
-                               "theta": _num(est.theta), "v": _num(est.v),
-                               "usable": bool(est.usable), "reason": est.reason})
-        if hits is not None:
-            self._put("/hits", t, {"points": [[round(x, 4), round(y, 4)] for x, y in hits.tolist()]})
+            self._writer.add_message(self._channels[topic], log_ns, data, log_ns)
 
     def close(self) -> None:
         with self._lock:

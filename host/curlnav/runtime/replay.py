@@ -1,9 +1,10 @@
 """`curlnav replay LOG`: run the guidance again over a recorded run and plot it.
 
-For every cycle of the log where the estimate was usable, the recorded pose and hits go
-through a fresh `ControlCycle` with the run's own target and guidance constants (the log's
-metadata); the wheel ratios it gives are compared with the command the robot sent, and the
-path, the hits and both commands are drawn in replay.png.
+For every cycle of the log where the estimate was usable, the recorded estimate (/estimate)
+and hits (/hits and /hits/soft, float64 as the cycle had them) go through a fresh `ControlCycle` with the
+run's own target and guidance constants (the log's metadata); the wheel ratios it gives are
+compared with the command the robot sent, and the path, the hits and both commands are drawn
+in replay.png.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 from curlnav.cli import CliError
 
 
-AGREE = 1e-3  # wheel ratio; what the log's rounding of hits can move a command by is far less
+AGREE = 1e-6  # wheel ratio; the log keeps the hits and the estimate exactly, so replay repeats
 
 
 @dataclass(frozen=True)
@@ -37,16 +38,18 @@ def replay(path: str | Path):
     from curlnav.guidance import GuidanceConfig
     from curlnav.runtime.cycle import ControlCycle
     from curlnav.runtime.log import read_log
+    from curlnav.runtime.topics import unpack_points
 
     meta, topics = read_log(path)
     if "target" not in meta:
         raise ValueError(f"{path}: no curlnav.run metadata (not a curlnav run log?)")
     cfg = GuidanceConfig(**meta.get("guidance", {}))
-    hits = {t: np.asarray(m["points"], dtype=float).reshape(-1, 2) for t, m in topics["/hits"]}
+    hits = {t: unpack_points(m)[0] for t, m in topics["/hits"]}
+    soft = {t: unpack_points(m)[0] for t, m in topics.get("/hits/soft", [])}
     commands = {t: m for t, m in topics["/command"]}
     cycle = ControlCycle(meta["target"], config=cfg, cruise=1.0, ttl_ms=300)
     times, recorded, replayed, poses, modes = [], [], [], [], []
-    for t, p in topics["/pose"]:
+    for t, p in topics["/estimate"]:
         if not p["usable"] or t not in hits or t not in commands:
             continue
         rec = commands[t]
@@ -56,7 +59,7 @@ def replay(path: str | Path):
         cycle.goal_tolerance_m = 1e-9  # the run decided when it arrived; replay every cycle
         # the run's cruise ratio: the larger wheel ratio of a DRIVE is the cruise
         cycle.cruise = max(abs(rec["left"]), abs(rec["right"])) or 1.0
-        cmd = cycle.step(est, hits[t])
+        cmd = cycle.step(est, hits[t], soft.get(t))
         times.append(t)
         recorded.append((rec["left"], rec["right"]))
         replayed.append((cmd.left, cmd.right))
@@ -123,7 +126,7 @@ def main(args: argparse.Namespace) -> int:
     agree = int(np.sum(diff < AGREE))
     png = plot_replay(times, recorded, replayed, poses, hits, meta, out / "replay.png")
     print(f"replayed {len(times)} guided cycles: {agree} agree with the commands sent within "
-          f"{AGREE:g} of full speed (hits are logged to 0.1 mm), "
+          f"{AGREE:g} of full speed, "
           f"largest wheel ratio difference {float(diff.max()):.3g}, "
           f"{sum(m == 'dense' for m in modes)} dense")
     print(f"picture: {png}")
