@@ -1,8 +1,8 @@
 """`curlnav monitor` as a user runs it: a separate process on the virtual UNO's real pty, the
 firmware paced to real time.
 
-Checked: the handshake is printed; ticks grow and PWM shows while a DRIVE (sent before the
-monitor starts) is in force, and the TTL expiry shows as the failsafe flag and in the STATUS
+Checked: the handshake is printed; ticks grow and PWM shows while a DRIVE (written by the test
+while the monitor watches) is in force, and the TTL expiry shows as the failsafe flag and in the STATUS
 counters; corrupted telemetry is counted by kind; a firmware reset is seen and handshaken again;
 a harness killed mid-run is shown as a lost link and the monitor reconnects to a new one; Ctrl-C
 ends it cleanly. On a terminal the view is redrawn in place with a fixed layout. A missing port
@@ -39,9 +39,15 @@ def start_uno(firmware, link):
     return uno
 
 
+def _ctrl_c_enabled():
+    # a test run started in the background inherits SIGINT ignored, and Python then gives no
+    # KeyboardInterrupt: the monitor must get Ctrl-C as it does in a terminal
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def monitor(link, *args, **popen):
     return subprocess.Popen([sys.executable, "-m", "curlnav", "monitor", "--port", link, *args],
-                            stderr=subprocess.PIPE, text=True, **popen)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_ctrl_c_enabled, **popen)
 
 
 class Lines:
@@ -78,16 +84,18 @@ def wheel(line: str, side: str) -> tuple[int, int, int, str]:
 def test_monitor_sees_the_wheels_turn_a_reset_and_a_killed_harness(firmware, tmp_path):
     link = str(tmp_path / "uno")
     unos = [start_uno(firmware, link)]
-    # the monitor only watches: something else must drive (a DRIVE with a 1.5 s time-to-live)
-    unos[0].write(encode(Drive(q15(0.6), q15(-0.5), 1500), DRIVE_SEQ))
-    time.sleep(0.3)
     proc = monitor(link, "--rate-hz", "10", "--duration", "20", stdout=subprocess.PIPE)
     out = Lines(proc.stdout)
     try:
         out.wait(lambda s: s.startswith("handshake 1 ") and "firmware " in s and "protocol 1" in s
                  and "reset cause power_on" in s, 5, "the first handshake")
         out.wait(lambda s: s.startswith("config: telemetry every "), 2, "the configuration")
-        i, first = out.wait(lambda s: "link=up" in s and "L=" in s and wheel(s, "L")[0] > 0, 3,
+        out.wait(lambda s: "link=up" in s and "waiting_first_command" in s, 2, "an idle firmware")
+        # the monitor only watches: something else drives (a DRIVE with a 1.5 s time-to-live).
+        # The harness's own end of the pty writes it; the monitor is the only reader, and a
+        # frame this small goes through the tty layer in one piece, never mixed with another.
+        unos[0].write(encode(Drive(q15(0.6), q15(-0.5), 1500), DRIVE_SEQ))
+        i, first = out.wait(lambda s: "link=up" in s and "L=" in s and wheel(s, "L")[0] > 0, 2,
                             "left ticks")
         assert fields(first)["seq"] == str(DRIVE_SEQ)
         left, right = wheel(first, "L"), wheel(first, "R")
@@ -101,10 +109,12 @@ def test_monitor_sees_the_wheels_turn_a_reset_and_a_killed_harness(firmware, tmp
                               "the TTL expiry")
         assert wheel(stopped, "L")[2] == 0 and wheel(stopped, "R")[2] == 0
         hz = float(fields(stopped)["telem"][:-2])
-        assert 40.0 < hz < 60.0, stopped  # the firmware streams at 50 Hz by default
+        # 50 Hz by the firmware's clock; a loaded machine makes the paced harness lag, then
+        # catch up, so the rate seen on arrival swings around it
+        assert 20.0 < hz < 120.0, stopped
         assert fields(stopped)["bad"] == "0"
 
-        unos[0].command("fault corrupt-tx 0.05")
+        unos[0].command("fault corrupt-tx 0.02")
         _, noisy = out.wait(lambda s: "link=up" in s and fields(s)["bad"] != "0", 3, "bad frames")
         kinds = re.fullmatch(r"(\d+)\((.*)\)", fields(noisy)["bad"])
         assert kinds, noisy

@@ -68,7 +68,8 @@ def _enum_name(enum_type, value: int) -> str:
 
 
 class _Tap:
-    """The serial port as the port's reader sees it, with every byte read also handed to `sink`."""
+    """The serial port as the port's reader sees it, with every byte read also handed to `sink`;
+    everything else (in_waiting, timeouts...) is the port's own."""
 
     def __init__(self, ser, sink):
         self._ser, self._sink = ser, sink
@@ -78,6 +79,9 @@ class _Tap:
         if data:
             self._sink(data)
         return data
+
+    def __getattr__(self, name):
+        return getattr(self._ser, name)
 
 
 @dataclass
@@ -145,9 +149,11 @@ class MonitorPort(FirmwarePort):
             self._config_seen.clear()
         try:
             reply = super().connect()
-        except FirmwareLinkLost:
+        except FirmwareLinkLost as exc:
             if not os.path.exists(self.port):
                 raise FirmwareLinkLost(f"{self.port}: no such device") from None
+            if self.last_nack.startswith("HELLO "):
+                raise FirmwareLinkLost(f"{exc} (the firmware refused HELLO: {self.last_nack})") from None
             raise
         self.connected_at = time.monotonic()
         self.last_hello = reply
@@ -441,7 +447,7 @@ class _Session:
     def _reconnect(self, tick: float) -> None:
         port = self.port
         if self.end is not None:  # a handshake that cannot answer must not outlast --duration
-            port.handshake_timeout_s = min(HANDSHAKE_TIMEOUT_S, max(0.2, self.end - tick))
+            port.handshake_timeout_s = round(min(HANDSHAKE_TIMEOUT_S, max(0.2, self.end - tick)), 1)
         if self._was_up:
             self.display.event(f"link lost: {port.last_error or 'no reply'}; reconnecting")
             self._was_up = False
