@@ -171,6 +171,12 @@ class MonitorPort(FirmwarePort):
         self.request(GetStatus())
 
     def _read_loop(self, ser) -> None:
+        # what waited in the OS buffer before the port was opened is old news: a view shows
+        # now (a HELLO_REPLY lost to this is asked for again in 0.1 s)
+        try:
+            ser.reset_input_buffer()
+        except (OSError, ValueError):
+            pass  # a port that cannot do this fails its first read, which the reader reports
         super()._read_loop(_Tap(ser, self._on_bytes))
 
     def _on_bytes(self, data: bytes) -> None:
