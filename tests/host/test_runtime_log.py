@@ -260,3 +260,20 @@ def test_run_records_by_default_and_closes_the_log_when_a_port_is_missing(tmp_pa
                 ["--foxglove", "70000"]):
         with pytest.raises(SystemExit):
             main(run + bad)
+
+
+def test_field_split_when_the_soft_hits_were_not_passed_on():
+    from curlnav.runtime.topics import RunTopics, stamp
+
+    cfg = GuidanceConfig()
+    cycle = ControlCycle(TARGET, config=cfg, cruise=0.5)
+    est = _estimate(1.0, 0.2, 0.1, 0.05)
+    hard, soft = np.array([[1.2, 0.2], [1.3, 0.25]]), np.array([[0.9, 0.05]])
+    cycle.step(est, hard, soft)
+    topics = RunTopics(TARGET, cfg)
+    given = topics.field(stamp(1.0), est, hard, soft, cycle.last_result)
+    inferred = topics.field(stamp(1.0), est, hard, None, cycle.last_result)
+    assert abs(given["S"]["x"]) + abs(given["S"]["y"]) > 1e-3
+    for axis in "xy":
+        assert math.isclose(inferred["S"][axis], given["S"][axis], rel_tol=1e-9, abs_tol=1e-12)
+        assert inferred["H"][axis] == given["H"][axis]

@@ -246,7 +246,8 @@ class RunTopics:
 
     def field(self, ts: dict, est, hits, soft, result) -> dict:
         """G = T + H + S at the robot: G and its heading from the step, the split recomputed
-        from the step's own D factors (T alone is the field with no hits)."""
+        from the step's own D factors (T alone is the field with no hits; S is G - T - H when
+        the soft hits themselves were not passed on)."""
         here = np.array([[est.x, est.y]])
         none = np.empty((0, 2))
         hard = none if hits is None else np.asarray(hits, dtype=float).reshape(-1, 2)
@@ -255,13 +256,18 @@ class RunTopics:
         d_soft = np.asarray(result.d_soft, dtype=float)
         if len(d_hard) != len(hard):
             hard, d_hard = none, np.empty(0)  # not the hits the step saw: no split to show
-        if len(d_soft) != len(soft_pts):
-            soft_pts, d_soft = none, np.empty(0)
-        T = field_at(here, self.target, none, None, np.empty(0), None, self.config)[0]
-        H = field_at(here, self.target, hard, None, d_hard, None, self.config)[0] - T
-        S = (field_at(here, self.target, none, soft_pts, np.empty(0), d_soft, self.config)[0] - T
-             if len(soft_pts) else np.zeros(2))
         gx, gy = (float(v) for v in result.field)
+        # T = T0 (r_T - r_0) / |r_T - r_0|, zero on the target itself
+        u = np.array(self.target) - here[0]
+        distance = math.hypot(u[0], u[1])
+        T = self.config.t0 * u / distance if distance > 0.0 else np.zeros(2)
+        H = field_at(here, self.target, hard, None, d_hard, None, self.config)[0] - T
+        if len(d_soft) and len(d_soft) == len(soft_pts):
+            S = field_at(here, self.target, none, soft_pts, np.empty(0), d_soft, self.config)[0] - T
+        elif len(d_soft):  # the step had soft hits this sink was not given: S is what is left
+            S = np.array([gx, gy]) - T - H
+        else:
+            S = np.zeros(2)
         xy = lambda v: {"x": float(v[0]), "y": float(v[1])}  # noqa: E731
         return {"timestamp": ts, "frame_id": WORLD, "position": xy((est.x, est.y)),
                 "G": {"x": gx, "y": gy}, "norm": math.hypot(gx, gy),
