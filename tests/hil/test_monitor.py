@@ -144,7 +144,7 @@ def test_monitor_sees_the_wheels_turn_a_reset_and_a_killed_harness(firmware, tmp
     err = proc.stderr.read()
     assert "Traceback" not in err, err
     out._thread.join(2)
-    assert out.lines[-1].startswith("monitor: ") and "3 handshakes" in out.lines[-1]
+    assert out.lines[-1].startswith("monitor: ") and "handshakes 3," in out.lines[-1]
 
 
 def test_monitor_redraws_a_fixed_layout_on_a_terminal(firmware, tmp_path):
@@ -170,12 +170,13 @@ def test_monitor_redraws_a_fixed_layout_on_a_terminal(firmware, tmp_path):
     text = data.decode()
     screens = text.split("\x1b[H")[1:]
     assert len(screens) == 8
-    layouts = [[line.split()[0] if line.split() else "" for line in s.split("\x1b[K")[:-1]]
-               for s in screens]
+    # the labels (the first ten columns) of every line, on every refresh
+    layouts = [[line.lstrip("\r\n")[:10] for line in s.split("\x1b[K")[:-1]] for s in screens]
     assert all(layout == layouts[0] for layout in layouts), f"the layout moved: {layouts}"
     last = screens[-1].replace("\x1b[K", "")
-    assert "link      UP" in last and "firmware 1." in last and "telemetry every 20 ms" in last
-    assert re.search(r"left\s+0\s+0\s+\+0\s+stop", last)
+    assert "link      UP, handshakes 1" in last and "firmware  1." in last
+    assert "config    telemetry every 20 ms" in last
+    assert re.search(r"left +0 +0 +\+0  stop", last)
     assert "[x] waiting_first_command" in last and "[ ] failsafe_stopped" in last
     assert re.search(r"telemetry \d+\.\d Hz \(configured 50\.0 Hz\)", last)
     assert "\x1b[?25h" in text and "monitor: 8 refreshes" in text  # cursor back, summary
@@ -194,7 +195,9 @@ def test_views_keep_their_layout_before_anything_is_known():
                 telemetry_hz=49.8, status=Status(3, 1, 0, 2, 0, 1, 0, 0x04, 42), status_age_s=0.4,
                 frames={"TELEMETRY": 147, "STATUS": 3}, bad={"crc": 3, "cobs": 1})
     assert len(screen_lines(empty)) == len(screen_lines(full))
-    assert "LOST, retrying: /dev/ttyACM0: no HELLO_REPLY" in screen_lines(empty)[2]
+    assert screen_lines(empty)[2].startswith("link      LOST, retrying, handshakes 0")
+    assert screen_lines(empty)[3] == "          /dev/ttyACM0: no HELLO_REPLY within 2.5 s"
+    assert max(len(line) for line in screen_lines(full)) <= 80
     assert plain_line(empty).startswith("t=0.00 link=lost reason='/dev/ttyACM0: no HELLO_REPLY")
     screen = "\n".join(screen_lines(full))
     assert "reset cause watchdog" in screen and "last reset cause brown_out" in screen

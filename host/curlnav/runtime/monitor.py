@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shutil
 import sys
 import threading
 import time
@@ -304,58 +305,69 @@ def plain_line(view: View) -> str:
     return " ".join(words)
 
 
-SCREEN_TITLE = "curlnav monitor (read-only: sends HELLO, GET_CONFIG and GET_STATUS, never a drive command)"
-
-
 def screen_lines(view: View) -> list[str]:
-    """The fixed layout: the same lines in the same places whatever is known yet."""
+    """The fixed layout, in 80 columns: the same lines in the same places whatever is known yet."""
     t, s, h, c = view.telemetry, view.status, view.hello, view.config
-    link = ("UP" if view.link_up else "LOST, retrying: " + view.link_error)
     up = f"up {view.up_s:.1f} s" if view.up_s is not None else "down"
     lines = [
-        SCREEN_TITLE,
-        f"port      {view.port} at {view.baudrate} baud, {view.elapsed_s:.1f} s   (Ctrl-C to quit)",
-        f"link      {link}",
-        f"          handshakes {view.handshakes}, {up}, last byte {_ms(view.last_rx_age_s)} ago, "
-        f"firmware restarts seen {view.restarts}",
-        "hello     " + (describe_hello(h) if h else "-"),
-        "config    " + (describe_config(c) if c else "-"),
-        "",
-        f"{'':10}{'ticks':>12}{'speed t/s':>12}{'PWM o/oo':>10}  direction",
+        f"curlnav monitor  {view.port} at {view.baudrate} baud, {view.elapsed_s:.1f} s",
+        "read-only: sends HELLO, GET_CONFIG and GET_STATUS, never a drive.  Ctrl-C quits",
+        f"link      {'UP' if view.link_up else 'LOST, retrying'}, handshakes {view.handshakes}, "
+        f"{up}, last byte {_ms(view.last_rx_age_s)} ago",
+        "          " + (f"firmware restarts seen {view.restarts}, last NACK {view.last_nack or '-'}"
+                        if view.link_up else view.link_error),
     ]
+    if h is None:
+        lines += ["firmware  -", "          capabilities -"]
+    else:
+        cause = " ".join(flag_names(h.reset_cause, ResetCauseFlag)) or "none"
+        caps = " ".join(flag_names(h.capabilities, CapabilityFlag)) or "none"
+        lines += [f"firmware  {h.fw_major}.{h.fw_minor}.{h.fw_patch} build {h.build_id:08x}, "
+                  f"protocol {h.protocol_version}, reset cause {cause}",
+                  f"          capabilities {caps}"]
+    if c is None:
+        lines += ["config    -", "          -"]
+    else:
+        telem = f"every {c.telemetry_period_ms} ms" if c.telemetry_period_ms else "off"
+        lines += [f"config    telemetry {telem}, default TTL {c.default_ttl_ms} ms, "
+                  f"stop {_enum_name(StopMode, c.stop_mode)}",
+                  f"          encoders {_enum_name(EncoderMode, c.encoder_mode)}, "
+                  f"{_enum_name(ControlMode, c.control_mode)}, {c.ticks_per_rev} ticks/rev"]
+    lines += ["", f"{'':10}{'ticks':>12}{'speed t/s':>12}{'PWM permille':>14}  direction"]
     for side in ("left", "right"):
         if t is None:
-            lines.append(f"{side:10}{'-':>12}{'-':>12}{'-':>10}  -")
+            lines.append(f"{side:10}{'-':>12}{'-':>12}{'-':>14}  -")
         else:
             pwm = getattr(t, f"{side}_pwm")
             lines.append(f"{side:10}{getattr(t, f'{side}_ticks'):>12}"
-                         f"{getattr(t, f'{side}_speed_tps'):>12}{pwm:>+10d}  {_direction(pwm)}")
+                         f"{getattr(t, f'{side}_speed_tps'):>12}{pwm:>+14d}  {_direction(pwm)}")
     if t is None:
-        lines += ["command   -", "flags     -"]
+        lines += ["command   -", "flags     -", "          -"]
     else:
         lines.append(f"command   seq {t.command_seq}, firmware clock {t.time_ms / 1000.0:.3f} s")
         marks = [f"[{'x' if t.flags & f else ' '}] {f.name.lower()}" for f in StatusFlag]
-        extra = flag_names(t.flags & ~sum(StatusFlag), StatusFlag)
-        lines.append("flags     " + "  ".join(marks) + (f"  +{','.join(extra)}" if extra else ""))
+        unnamed = flag_names(t.flags & ~sum(StatusFlag), StatusFlag)
+        half = (len(marks) + 1) // 2
+        lines.append("flags     " + "  ".join(marks[:half]))
+        lines.append("          " + "  ".join(marks[half:] + [f"+{b}" for b in unnamed]))
     configured = (f" (configured {1000.0 / c.telemetry_period_ms:.1f} Hz)"
                   if c and c.telemetry_period_ms else "")
     rate = "-" if view.telemetry_hz is None else f"{view.telemetry_hz:.1f} Hz"
     lines.append(f"telemetry {rate}{configured}")
     if s is None:
-        lines += ["status    -", "          resets -"]
+        lines += ["status    -", "          -"]
     else:
         cause = " ".join(flag_names(s.reset_cause, ResetCauseFlag)) or "none"
-        lines.append(f"status    crc {s.crc_errors}, framing {s.framing_errors}, rx overruns "
-                     f"{s.rx_overruns}, stale drives {s.stale_drives_dropped}, invalid "
-                     f"{s.invalid_commands}, TTL expiries {s.ttl_expiries}, tx dropped "
-                     f"{s.tx_dropped}")
-        lines.append(f"          resets {s.resets}, last reset cause {cause}"
-                     f"   ({_ms(view.status_age_s)} ago)")
+        lines += [f"status    crc {s.crc_errors}, framing {s.framing_errors}, overruns "
+                  f"{s.rx_overruns}, stale drives {s.stale_drives_dropped}, invalid "
+                  f"{s.invalid_commands} ({_ms(view.status_age_s)} ago)",
+                  f"          TTL expiries {s.ttl_expiries}, tx dropped {s.tx_dropped}, resets "
+                  f"{s.resets}, last reset cause {cause}"]
     frames = ", ".join(f"{name.lower()} {n}" for name, n in sorted(view.frames.items())) or "none"
-    lines.append(f"frames    {frames}")
-    lines.append(f"bad       {view.bad_total}: " + ", ".join(f"{r} {view.bad.get(r, 0)}" for r in REASONS)
-                 + f"   (+{view.joined_mid_frame} partial at connect)")
-    lines.append(f"last NACK {view.last_nack or '-'}")
+    counts = [f"{r} {view.bad.get(r, 0)}" for r in REASONS]
+    lines += [f"frames    {frames}",
+              f"bad       {view.bad_total}: " + ", ".join(counts[:5]),
+              "          " + ", ".join(counts[5:]) + f"; partial at connect {view.joined_mid_frame}"]
     return lines
 
 
@@ -378,8 +390,11 @@ class Display:
             self.out.write(plain_line(view) + "\n")
         else:
             # home, each line cleared to its end, the rest of the screen cleared: no flicker
+            # a line wider than the terminal would wrap and push the layout down: cut it
+            width = max(20, shutil.get_terminal_size().columns - 1)
             prefix = "\x1b[H" if self._drawn else "\x1b[?25l\x1b[2J\x1b[H"
-            self.out.write(prefix + "".join(f"{line}\x1b[K\n" for line in screen_lines(view)) + "\x1b[J")
+            self.out.write(prefix + "".join(f"{line[:width]}\x1b[K\n" for line in screen_lines(view))
+                           + "\x1b[J")
             self._drawn = True
         self.out.flush()
 
@@ -490,9 +505,9 @@ class _Session:
 
     def summary(self) -> str:
         view = self.port.snapshot(self.started)
-        return (f"monitor: {self.refreshes} refreshes in {view.elapsed_s:.1f} s, "
-                f"{self.port.handshakes} handshakes, {view.frames.get('TELEMETRY', 0)} telemetry "
-                f"frames, {view.bad_total} bad frames")
+        return (f"monitor: {self.refreshes} refreshes in {view.elapsed_s:.1f} s; handshakes "
+                f"{self.port.handshakes}, telemetry frames {view.frames.get('TELEMETRY', 0)}, "
+                f"bad frames {view.bad_total}")
 
 
 def main(args: argparse.Namespace, out=None) -> int:
@@ -511,7 +526,7 @@ def main(args: argparse.Namespace, out=None) -> int:
             pass  # Ctrl-C is how a live view is meant to end
         finally:
             session.port.close()
-        display.close()
+            display.close()
         out.write(session.summary() + "\n")
         out.flush()
     except BrokenPipeError:
