@@ -13,6 +13,8 @@ Measurements:
     IMU (BNO055)        z = theta - b                          R_imu = sigma_imu^2
     odometry (encoders) z = [v, omega]                         R_odo = diag(sigma_v^2, sigma_w^2)
 UWB fixes whose Mahalanobis distance exceeds the 99.9 % chi-square gate are rejected and counted.
+When `reseed_after` fixes in a row are rejected, the filter is what is wrong (odometry that
+drifted, a wheel that slipped): the position is re-seeded from the fix, and that is counted too.
 
 Each sensor's last accepted measurement time is kept; `estimate(now)` flags the ones older than
 their limit, and `Estimate.usable` is False once position or heading is too old to steer on.
@@ -44,6 +46,7 @@ class EkfConfig:
     offset_walk: float = math.radians(0.05)  # rad/sqrt(s), IMU frame drift
     tag_offset: tuple[float, float] = (0.0, 0.0)  # UWB antenna in the robot frame, m
     gate: float = CHI2_2DOF_999
+    reseed_after: int = 5  # consecutive rejected UWB fixes that re-seed the position from the fix
     # A sensor is stale beyond these ages (s); the estimate is unusable once position or heading is.
     max_age: dict = field(default_factory=lambda: {"uwb": 0.5, "imu": 0.2, "odometry": 0.2})
     max_position_age_s: float = 1.5  # dead reckoning on odometry + IMU is trusted this long
@@ -54,6 +57,8 @@ class EkfConfig:
         for name in ("sigma_uwb_m", "sigma_imu_rad", "sigma_odo_v", "sigma_odo_w", "accel_noise", "alpha_noise"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"EKF {name} must be positive, got {getattr(self, name)!r}")
+        if not (isinstance(self.reseed_after, int) and self.reseed_after >= 1):
+            raise ValueError(f"EKF reseed_after must be a whole number >= 1, got {self.reseed_after!r}")
         unknown = set(self.max_age) - set(SENSORS)
         if unknown:
             raise ValueError(f"EKF max_age names unknown sensors {sorted(unknown)}; known: {SENSORS}")
@@ -101,6 +106,8 @@ class PoseEkf:
         self.t: float | None = None
         self.last = {name: -math.inf for name in SENSORS}
         self.rejected_uwb = 0
+        self.rejected_in_row = 0
+        self.reseeded_uwb = 0
 
     @property
     def initialised(self) -> bool:
@@ -179,7 +186,20 @@ class PoseEkf:
         S = H @ self.P @ H.T + R
         if float(innovation @ np.linalg.solve(S, innovation)) > self.cfg.gate:
             self.rejected_uwb += 1
-            return False
+            self.rejected_in_row += 1
+            if self.rejected_in_row < self.cfg.reseed_after:
+                return False
+            # the fixes agree with each other, not with the filter: start position afresh
+            self.X[0] += innovation[0]
+            self.X[1] += innovation[1]
+            self.P[0:2, :] = 0.0
+            self.P[:, 0:2] = 0.0
+            self.P[0, 0] = self.P[1, 1] = self.cfg.sigma_uwb_m**2
+            self.reseeded_uwb += 1
+            self.rejected_in_row = 0
+            self.last["uwb"] = max(t, self.last["uwb"])
+            return True
+        self.rejected_in_row = 0
         self._update([x, y], h, H, R)
         self.last["uwb"] = max(t, self.last["uwb"])
         return True

@@ -9,7 +9,7 @@ obstacle list. It answers with the two wheel multipliers (ratios of the robot's 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -43,6 +43,7 @@ class Observation:
     angles: np.ndarray  # (S,) beam angles relative to the heading, rad, right to left
     ranges: np.ndarray  # (S,) m, NaN where a beam returned nothing
     hits: np.ndarray  # (K, 2) the finite returns in the world frame
+    soft: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))  # (M, 2) camera soft obstacles
 
 
 @dataclass

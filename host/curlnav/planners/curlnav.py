@@ -91,6 +91,7 @@ class CurlnavPlanner:
 
     def reset(self, pose: np.ndarray, goal: np.ndarray) -> None:
         self.guidance.reset()
+        self.last_result = None  # the GuidanceResult of the last step (the field it steered by)
         self.sign = 0.0  # rotation in use: +1 counter-clockwise (obstacle on the left), -1
         self.escape_sign = 0.0  # forced rotation while escaping a loop or a stall
         self.failed: list[float] = []  # rotations that failed since the last progress
@@ -121,7 +122,7 @@ class CurlnavPlanner:
             return Command(0.0, 0.0, mode="no-way-through", gave_up=True)
 
         # 1. The field: the paper's guidance, with our rotation when it is dense.
-        res = self.guidance.step(pose[:2], heading, obs.velocity, goal, obs.hits)
+        res = self.guidance.step(pose[:2], heading, obs.velocity, goal, obs.hits, obs.soft)
         phi_goal = wrap(math.atan2(goal[1] - y, goal[0] - x) - heading)
         if self.escape_sign:
             rotation, mode = self.escape_sign, "escape"
@@ -138,6 +139,10 @@ class CurlnavPlanner:
         else:
             field = res.field
         phi_field = wrap(math.atan2(field[1], field[0]) - heading) if np.any(field) else phi_goal
+        if field is not res.field:  # what the logs show: the field this cycle steered by
+            res.field = field
+            res.theta_target = heading + phi_field
+        self.last_result = res
 
         # 2. Safety: the nearest open heading, a speed the free distance allows, a checked move.
         free = self._free_distance(local, self.candidates)

@@ -48,8 +48,11 @@ class PaperPlanner:
 
     def reset(self, pose: np.ndarray, goal: np.ndarray) -> None:
         self.guidance.reset()
+        self.last_result = None
 
     def step(self, obs: Observation) -> Command:
-        res = self.guidance.step(obs.pose[:2], obs.pose[2], obs.velocity, obs.goal, obs.hits)
+        res = self.guidance.step(obs.pose[:2], obs.pose[2], obs.velocity, obs.goal, obs.hits,
+                                 obs.soft)
+        self.last_result = res
         left, right = wheel_multipliers(misalignment(res.theta_target, obs.pose[2]))
         return Command(left * self.ratio, right * self.ratio, mode=res.mode)

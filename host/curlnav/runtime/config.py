@@ -1,12 +1,13 @@
 """The robot's configuration: one TOML file, checked whole before anything opens a port.
 
-    [robot]     wheel_radius_m, track_m, ticks_per_rev, length_m, width_m
+    [robot]     wheel_radius_m, track_m, ticks_per_rev, length_m, width_m, max_speed_mps
     [lidar]     port, baudrate, mount_x_m, mount_y_m, mount_yaw_deg, upside_down
     [imu]       port, calibration (optional BNO055 calibration file)
     [uwb]       port
     [firmware]  port, baudrate, ttl_ms, telemetry_period_ms
-    [guidance]  cruise, goal_tolerance_m, clearance_m, stale_after_s, alignment_speed,
-                alignment_distance_m (the start-up straight run for the heading)
+    [guidance]  planner ("curlnav" or "paper"), cruise, goal_tolerance_m, clearance_m,
+                stale_after_s, alignment_speed, alignment_distance_m (the start-up straight
+                run for the heading)
 
 Every key has a type and a range; `load_config` raises `ConfigError` naming the first key that
 is missing, unknown, of the wrong type or out of range, so a typo never starts the motors.
@@ -56,6 +57,12 @@ def _port(v):
     return "" if v.strip() else "must name a serial port (e.g. /dev/ttyACM0)"
 
 
+def _choice(*options):
+    def check(v):
+        return "" if v in options else f"must be one of {', '.join(repr(o) for o in options)}"
+    return check
+
+
 def _baud(v):
     return "" if v in (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 1000000) \
         else "must be a standard baud rate (e.g. 115200)"
@@ -68,6 +75,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "ticks_per_rev": (float, REQUIRED, _positive),
         "length_m": (float, 0.2, _positive),
         "width_m": (float, 0.1, _positive),
+        "max_speed_mps": (float, 1.0, _range(0.01, 20.0)),  # wheel speed at full command
     },
     "lidar": {
         "port": (str, REQUIRED, _port),
@@ -91,6 +99,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "telemetry_period_ms": (int, 20, _range(5, 1000)),
     },
     "guidance": {
+        "planner": (str, "curlnav", _choice("curlnav", "paper")),
         "cruise": (float, 0.5, _range(0.01, 1.0)),
         "goal_tolerance_m": (float, 0.3, _positive),
         "clearance_m": (float, 0.15, _range(0.0, 5.0)),
@@ -108,6 +117,7 @@ class RobotConfig:
     ticks_per_rev: float
     length_m: float
     width_m: float
+    max_speed_mps: float
 
 
 @dataclass(frozen=True)
@@ -141,6 +151,7 @@ class FirmwareConfig:
 
 @dataclass(frozen=True)
 class GuidanceSettings:
+    planner: str
     cruise: float
     goal_tolerance_m: float
     clearance_m: float

@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from curlnav.estimation.ekf import Estimate
 from curlnav.guidance import CurlGuidance, GuidanceConfig
 from curlnav.protocol import Drive, Stop, encode
@@ -38,16 +40,18 @@ class WheelCommand:
 
 
 class ControlCycle:
-    """Estimate -> guidance -> steering -> wheel command, for one target.
+    """Estimate -> planner (guidance and steering) -> wheel command, for one target.
 
-    cruise: the ratio of full speed the wheels get on a straight line (the paper's cruise speed,
-    as a fraction of the robot's top speed); ttl_ms: the DRIVE time-to-live, after which the
-    firmware stops the motors unless a newer command came; goal_tolerance_m: the distance at
-    which the target counts as reached and the robot stops.
+    planner: a `curlnav.planners` planner (the runtime's default is `curlnav`: the paper's
+    guidance with its escape and safety layers), or None for the paper's guidance and steering
+    as printed, with `config`; cruise: the ratio of full speed the wheels get on a straight
+    line (the paper's planner); ttl_ms: the DRIVE time-to-live, after which the firmware stops
+    the motors unless a newer command came; goal_tolerance_m: the distance at which the target
+    counts as reached and the robot stops.
     """
 
     def __init__(self, target, *, config: GuidanceConfig | None = None, cruise: float = 1.0,
-                 ttl_ms: int = 300, goal_tolerance_m: float = 0.3):
+                 ttl_ms: int = 300, goal_tolerance_m: float = 0.3, planner=None):
         tx, ty = (float(v) for v in target)
         if not (math.isfinite(tx) and math.isfinite(ty)):
             raise ValueError(f"target must be finite, got ({tx}, {ty})")
@@ -59,12 +63,16 @@ class ControlCycle:
             raise ValueError(f"goal_tolerance_m must be positive, got {goal_tolerance_m}")
         self.target = (tx, ty)
         self.guidance = CurlGuidance(config)
+        self.planner = planner
+        self._planner_started = False
         self.cruise = float(cruise)
         self.ttl_ms = int(ttl_ms)
         self.goal_tolerance_m = float(goal_tolerance_m)
         self.last_result = None  # the GuidanceResult of the last step, None when it did not run
 
-    def step(self, estimate: Estimate, hard_hits, soft_hits=None) -> WheelCommand:
+    def step(self, estimate: Estimate, hard_hits, soft_hits=None, scan=None) -> WheelCommand:
+        """`scan`: (beam angles from the heading, ranges in m with NaN for no return), for a
+        planner that reads the raw scan."""
         self.last_result = None
         if not estimate.usable:
             return WheelCommand(0.0, 0.0, 0, True, f"estimate not usable: {estimate.reason}", "")
@@ -72,8 +80,32 @@ class ControlCycle:
         if math.hypot(self.target[0] - x, self.target[1] - y) <= self.goal_tolerance_m:
             return WheelCommand(0.0, 0.0, 0, True, "target reached", "")
         velocity = (estimate.v * math.cos(theta), estimate.v * math.sin(theta))
+        if self.planner is not None:
+            return self._plan(estimate, velocity, hard_hits, soft_hits, scan)
         result = self.guidance.step((x, y), theta, velocity, self.target, hard_hits, soft_hits)
         self.last_result = result
         left, right = wheel_multipliers(misalignment(result.theta_target, theta))
         return WheelCommand(left * self.cruise, right * self.cruise, self.ttl_ms, False, "",
                             result.mode)
+
+    def _plan(self, est: Estimate, velocity, hard_hits, soft_hits, scan) -> WheelCommand:
+        from curlnav.planners import Observation
+
+        pose = np.array([est.x, est.y, est.theta])
+        goal = np.array(self.target)
+        if not self._planner_started:
+            self.planner.reset(pose, goal)
+            self._planner_started = True
+        angles, ranges = scan if scan is not None else (np.empty(0), np.empty(0))
+        empty = np.empty((0, 2))
+        obs = Observation(time=est.t, pose=pose, velocity=np.array(velocity), goal=goal,
+                          angles=angles, ranges=ranges,
+                          hits=empty if hard_hits is None else np.asarray(hard_hits),
+                          soft=empty if soft_hits is None else np.asarray(soft_hits))
+        cmd = self.planner.step(obs)
+        self.last_result = getattr(self.planner, "last_result", None)
+        if cmd.gave_up:
+            return WheelCommand(0.0, 0.0, 0, True, "no way through", cmd.mode)
+        left = min(1.0, max(-1.0, cmd.left))
+        right = min(1.0, max(-1.0, cmd.right))
+        return WheelCommand(left, right, self.ttl_ms, False, "", cmd.mode)

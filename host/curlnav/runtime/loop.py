@@ -253,9 +253,17 @@ class Runtime:
                                 math.radians(config.lidar.mount_yaw_deg), config.lidar.upside_down)
         guidance = guidance or GuidanceConfig(robot_length=r.length_m, robot_width=r.width_m,
                                               clearance=g.clearance_m)
+        planner = None
+        if g.planner != "paper":
+            from curlnav.planners import RobotSpec, make_planner
+
+            robot = RobotSpec(length=r.length_m, width=r.width_m, track=r.track_m,
+                              max_speed=r.max_speed_mps)
+            planner = make_planner(g.planner, robot, {"clearance": g.clearance_m,
+                                                      "cruise_speed": g.cruise * r.max_speed_mps})
         self.cycle = ControlCycle(target, config=guidance, cruise=g.cruise,
                                   ttl_ms=config.firmware.ttl_ms,
-                                  goal_tolerance_m=g.goal_tolerance_m)
+                                  goal_tolerance_m=g.goal_tolerance_m, planner=planner)
         now = self.clock.now
         self.lidar = Urg04lx(config.lidar.port, config.lidar.baudrate, timeout=lidar_timeout_s,
                              clock=now)
@@ -436,7 +444,10 @@ class Runtime:
             hits = None
         t2 = time.monotonic()
         if est.usable:
-            command = self.cycle.step(est, hits, soft)
+            ranges = scan.ranges_mm / 1000.0
+            ranges[scan.ranges_mm < 20] = np.nan  # below 20: the sensor's error codes
+            beams = (scan.angles + self.mount.yaw, ranges)
+            command = self.cycle.step(est, hits, soft, beams)
         elif est.reason.startswith("aligning"):
             command = self._alignment_command(scan)
         else:
@@ -449,7 +460,7 @@ class Runtime:
             timing[stage].append(dt)
         self.stats.cycles += 1
         if self.recorder:
-            self.recorder.cycle(now, scan, est, hits, command, self.cycle.last_result)
+            self.recorder.cycle(now, scan, est, hits, command, self.cycle.last_result, soft)
         return command
 
     def cycle_once(self) -> WheelCommand | None:

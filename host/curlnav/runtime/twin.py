@@ -36,6 +36,7 @@ from curlnav.drivers.fakes.urg import DUE_TOLERANCE_S
 
 STEP_S = 0.01  # lockstep: simulated seconds per step (firmware, physics and the IMU's rate)
 UWB_PERIOD_S = 0.1  # the DWM1001's 10 Hz position rate
+UWB_SIGMA_M = 0.05  # scatter of the simulated DWM1001's fixes (its datasheet gives +-10 cm)
 POST_RADIUS_M = 0.05  # a point obstacle of the paper's worlds, as a post the LIDAR can see
 SETTLE_S = 1.0  # after the runtime stops at the target: time for the robot to come to rest
 
@@ -159,7 +160,9 @@ class LockstepClock:
 
 def _measure_ticks_per_rev(link, uno) -> float:
     """Telemetry ticks per wheel revolution, measured: a short run, ticks against wheel angle
-    (what a wheel turned by hand against its encoder count gives on the real robot)."""
+    (what a wheel turned by hand against its encoder count gives on the real robot). Both ends
+    are read at a standstill: telemetry is a few milliseconds old when it arrives, which on a
+    turning wheel would miss ticks."""
     from curlnav.protocol import Drive, Stop
 
     link.telemetry.clear()
@@ -167,9 +170,9 @@ def _measure_ticks_per_rev(link, uno) -> float:
     t0, w0 = link.telemetry[-1], uno.wheels()
     link.send(Drive(16384, 16384, 1000))
     link.step(400)
-    t1, w1 = link.telemetry[-1], uno.wheels()
     link.send(Stop())
-    link.step(300)
+    link.step(600)
+    t1, w1 = link.telemetry[-1], uno.wheels()
     rev = w1["left_rev"] - w0["left_rev"]
     if rev <= 0.05:
         raise RuntimeError(f"twin: the left wheel turned {rev:.3f} rev in the encoder check")
@@ -244,7 +247,7 @@ def _lockstep(rt, clock: LockstepClock, physics: Physics, urg) -> None:
 
 
 def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=None,
-             realtime: bool = False, sinks=None, seed: int = 1):
+             realtime: bool = False, sinks=None, seed: int = 1, planner: str = "curlnav"):
     """Run the twin of `scenario`; returns (RunResult, runtime).
 
     `sinks(target, guidance)` -> the runtime's recorder (default: the MCAP log out/run.mcap)."""
@@ -293,16 +296,27 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
                           clock=sensor_clock).start()
         # the BNO055's heading is a clockwise compass angle
         bno = FakeBno055(lambda t: (-math.degrees(truth()[2])) % 360.0).start()
-        dwm = FakeDwm1001(lambda t: (truth()[0], truth()[1], 0.1)).start()
+        uwb_rng = np.random.default_rng(seed)
+
+        def uwb_fix(t):  # the tag's fix: the true position with the DWM1001's scatter
+            x, y, _ = truth()
+            dx, dy = uwb_rng.normal(0.0, UWB_SIGMA_M, 2)
+            return x + dx, y + dy, 0.1
+
+        dwm = FakeDwm1001(uwb_fix).start()
         devices = [urg, bno, dwm]
         cfg = config_from_dict({
             "robot": {"wheel_radius_m": radius, "track_m": scenario.track,
-                      "ticks_per_rev": ticks_per_rev,
-                      "length_m": guidance.robot_length, "width_m": guidance.robot_width},
+                      "ticks_per_rev": ticks_per_rev, "length_m": scenario.footprint.length,
+                      "width_m": scenario.footprint.width,
+                      "max_speed_mps": scenario.cruise_speed},
             "lidar": {"port": urg.path, "mount_x_m": mount_x},
             "imu": {"port": bno.path}, "uwb": {"port": dwm.path},
             "firmware": {"port": uno.pty, "ttl_ms": 300},
-            "guidance": {"cruise": 1.0, "goal_tolerance_m": scenario.goal_tolerance,
+            "guidance": {"planner": planner, "cruise": 1.0,
+                         # the robot aims inside the judged circle: its estimate is off by
+                         # centimetres, and the judge goes by the true pose
+                         "goal_tolerance_m": 0.5 * scenario.goal_tolerance,
                          "alignment_distance_m": 0.5, "alignment_speed": 0.3},
         })
         if sinks is None:
@@ -329,7 +343,8 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
             _lockstep(rt, clock, physics, urg)
             period = clock.step_s
         if not physics.outcome:
-            physics.outcome = "timeout"
+            # the runtime stopped where it believed the target was, outside the judged circle
+            physics.outcome = "stopped-short" if rt.outcome == "target reached" else "timeout"
     finally:
         if recorder is not None:
             recorder.close()
