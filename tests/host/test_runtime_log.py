@@ -277,3 +277,21 @@ def test_field_split_when_the_soft_hits_were_not_passed_on():
     for axis in "xy":
         assert math.isclose(inferred["S"][axis], given["S"][axis], rel_tol=1e-9, abs_tol=1e-12)
         assert inferred["H"][axis] == given["H"][axis]
+
+
+def test_replay_says_when_the_log_lacks_the_soft_hits_a_cycle_had(tmp_path, capsys):
+    cfg = GuidanceConfig()
+    rec = McapRecorder(tmp_path / "run.mcap", TARGET, cfg)
+    cycle = ControlCycle(TARGET, config=cfg, cruise=0.5)
+    scan = Scan(np.full(682, 3000, dtype=np.int32), 44, 1, 0, 1.0, 1.0, 0)
+    for k in range(3):
+        t = 1.0 + 0.1 * k
+        est = _estimate(t, 0.1 * k, 0.0, 0.0)
+        hits, soft = np.array([[1.0, 0.3]]), np.array([[0.6, 0.02]])
+        cmd = cycle.step(est, hits, soft)
+        rec.command(t, cmd)
+        rec.cycle(t, scan, est, hits, cmd, cycle.last_result)  # the soft hits not passed on
+    rec.close()
+    assert main(["replay", str(tmp_path / "run.mcap")]) == 0
+    out = capsys.readouterr().out
+    assert "3 of those cycles were guided with soft hits that the log does not hold" in out

@@ -10,7 +10,6 @@ in replay.png.
 from __future__ import annotations
 
 import argparse
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,7 +33,9 @@ class LoggedEstimate:
 
 
 def replay(path: str | Path):
-    """(times, recorded (K, 2), replayed (K, 2), poses (K, 3), all hit points, modes) of a log."""
+    """(times, recorded (K, 2), replayed (K, 2), poses (K, 3), all hit points, modes, meta) of
+    a log; meta is the run's metadata plus "soft_hits_not_logged": the replayed cycles whose
+    guidance had soft hits the log does not hold (those cannot be repeated)."""
     from curlnav.guidance import GuidanceConfig
     from curlnav.runtime.cycle import ControlCycle
     from curlnav.runtime.log import read_log
@@ -47,6 +48,8 @@ def replay(path: str | Path):
     hits = {t: unpack_points(m)[0] for t, m in topics["/hits"]}
     soft = {t: unpack_points(m)[0] for t, m in topics.get("/hits/soft", [])}
     commands = {t: m for t, m in topics["/command"]}
+    soft_counts = {t: m["soft_hits"] for t, m in topics.get("/field", [])}
+    meta["soft_hits_not_logged"] = 0
     cycle = ControlCycle(meta["target"], config=cfg, cruise=1.0, ttl_ms=300)
     times, recorded, replayed, poses, modes = [], [], [], [], []
     for t, p in topics["/estimate"]:
@@ -60,6 +63,8 @@ def replay(path: str | Path):
         # the run's cruise ratio: the larger wheel ratio of a DRIVE is the cruise
         cycle.cruise = max(abs(rec["left"]), abs(rec["right"])) or 1.0
         cmd = cycle.step(est, hits[t], soft.get(t))
+        if soft_counts.get(t, 0) and t not in soft:
+            meta["soft_hits_not_logged"] += 1
         times.append(t)
         recorded.append((rec["left"], rec["right"]))
         replayed.append((cmd.left, cmd.right))
@@ -129,5 +134,8 @@ def main(args: argparse.Namespace) -> int:
           f"{AGREE:g} of full speed, "
           f"largest wheel ratio difference {float(diff.max()):.3g}, "
           f"{sum(m == 'dense' for m in modes)} dense")
+    if meta["soft_hits_not_logged"]:
+        print(f"{meta['soft_hits_not_logged']} of those cycles were guided with soft hits that "
+              f"the log does not hold (no /hits/soft): they cannot agree")
     print(f"picture: {png}")
     return 0

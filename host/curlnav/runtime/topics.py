@@ -165,6 +165,10 @@ def unpack_points(msg: dict) -> tuple[np.ndarray, np.ndarray]:
     return np.column_stack((rows["x"], rows["y"])), rows["d"].astype(float)
 
 
+def _xy(v) -> dict:
+    return {"x": float(v[0]), "y": float(v[1])}
+
+
 def _d_counts(d) -> dict:
     d = np.asarray(d)
     return {"plus": int(np.sum(d > 0)), "minus": int(np.sum(d < 0)), "zero": int(np.sum(d == 0))}
@@ -268,12 +272,11 @@ class RunTopics:
             S = np.array([gx, gy]) - T - H
         else:
             S = np.zeros(2)
-        xy = lambda v: {"x": float(v[0]), "y": float(v[1])}  # noqa: E731
-        return {"timestamp": ts, "frame_id": WORLD, "position": xy((est.x, est.y)),
+        return {"timestamp": ts, "frame_id": WORLD, "position": _xy((est.x, est.y)),
                 "G": {"x": gx, "y": gy}, "norm": math.hypot(gx, gy),
                 "theta_target": float(result.theta_target), "heading": float(est.theta),
                 "mode": result.mode, "mode_switched": bool(result.mode_switched),
-                "T": xy(T), "H": xy(H), "S": xy(S),
+                "T": _xy(T), "H": _xy(H), "S": _xy(S),
                 "hard_hits": len(result.d_hard), "soft_hits": len(result.d_soft),
                 "d_hard": _d_counts(result.d_hard), "d_soft": _d_counts(result.d_soft)}
 
