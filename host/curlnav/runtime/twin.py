@@ -247,10 +247,14 @@ def _lockstep(rt, clock: LockstepClock, physics: Physics, urg) -> None:
 
 
 def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=None,
-             realtime: bool = False, sinks=None, seed: int = 1, planner: str = "curlnav"):
+             realtime: bool = False, sinks=None, seed: int = 1, planner: str = "curlnav",
+             before_close=None):
     """Run the twin of `scenario`; returns (RunResult, runtime).
 
-    `sinks(target, guidance)` -> the runtime's recorder (default: the MCAP log out/run.mcap)."""
+    `sinks(target, guidance)` -> the runtime's recorder (default: the MCAP log out/run.mcap).
+    `before_close(devices)` is called once the run is over and before anything is closed, with
+    {"uno", "urg", "bno", "dwm", "physics", "clock", "runtime"} (for measurements that need
+    the harness or the fakes still running)."""
     from curlnav.drivers.fakes.bno import FakeBno055
     from curlnav.drivers.fakes.dwm import FakeDwm1001
     from curlnav.drivers.fakes.simlidar import sensor_pose, urg_raycaster
@@ -345,6 +349,9 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
         if not physics.outcome:
             # the runtime stopped where it believed the target was, outside the judged circle
             physics.outcome = "stopped-short" if rt.outcome == "target reached" else "timeout"
+        if before_close is not None:
+            before_close({"uno": uno, "urg": urg, "bno": bno, "dwm": dwm, "physics": physics,
+                          "clock": clock, "runtime": rt})
     finally:
         if recorder is not None:
             recorder.close()
