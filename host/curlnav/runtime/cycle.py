@@ -109,3 +109,22 @@ class ControlCycle:
         left = min(1.0, max(-1.0, cmd.left))
         right = min(1.0, max(-1.0, cmd.right))
         return WheelCommand(left, right, self.ttl_ms, False, "", cmd.mode)
+
+
+def control_cycle(config, target, guidance: GuidanceConfig | None = None) -> ControlCycle:
+    """The control cycle a runtime configuration asks for (`curlnav.runtime.config`): its
+    planner for its robot, or the paper's guidance with `guidance` (default: the robot's size
+    and clearance). `curlnav replay` rebuilds the cycle of a logged run the same way."""
+    r, g = config.robot, config.guidance
+    planner = None
+    if g.planner != "paper":
+        from curlnav.planners import RobotSpec, make_planner
+
+        robot = RobotSpec(length=r.length_m, width=r.width_m, track=r.track_m,
+                          max_speed=r.max_speed_mps)
+        planner = make_planner(g.planner, robot, {"clearance": g.clearance_m,
+                                                  "cruise_speed": g.cruise * r.max_speed_mps})
+    guidance = guidance or GuidanceConfig(robot_length=r.length_m, robot_width=r.width_m,
+                                          clearance=g.clearance_m)
+    return ControlCycle(target, config=guidance, cruise=g.cruise, ttl_ms=config.firmware.ttl_ms,
+                        goal_tolerance_m=g.goal_tolerance_m, planner=planner)

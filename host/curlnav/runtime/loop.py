@@ -42,7 +42,7 @@ from curlnav.perception.lidar import LidarMount, scan_hits
 from curlnav.protocol import PROTOCOL_VERSION, Hello, HelloReply, StreamDecoder, Telemetry, encode, next_seq
 from curlnav.runtime.clock import WallClock
 from curlnav.runtime.config import RuntimeConfig
-from curlnav.runtime.cycle import ControlCycle, WheelCommand
+from curlnav.runtime.cycle import ControlCycle, WheelCommand, control_cycle
 
 log = logging.getLogger("curlnav.runtime")
 
@@ -251,19 +251,7 @@ class Runtime:
         self.history = PoseHistory()
         self.mount = LidarMount(config.lidar.mount_x_m, config.lidar.mount_y_m,
                                 math.radians(config.lidar.mount_yaw_deg), config.lidar.upside_down)
-        guidance = guidance or GuidanceConfig(robot_length=r.length_m, robot_width=r.width_m,
-                                              clearance=g.clearance_m)
-        planner = None
-        if g.planner != "paper":
-            from curlnav.planners import RobotSpec, make_planner
-
-            robot = RobotSpec(length=r.length_m, width=r.width_m, track=r.track_m,
-                              max_speed=r.max_speed_mps)
-            planner = make_planner(g.planner, robot, {"clearance": g.clearance_m,
-                                                      "cruise_speed": g.cruise * r.max_speed_mps})
-        self.cycle = ControlCycle(target, config=guidance, cruise=g.cruise,
-                                  ttl_ms=config.firmware.ttl_ms,
-                                  goal_tolerance_m=g.goal_tolerance_m, planner=planner)
+        self.cycle = control_cycle(config, target, guidance)
         now = self.clock.now
         self.lidar = Urg04lx(config.lidar.port, config.lidar.baudrate, timeout=lidar_timeout_s,
                              clock=now)
