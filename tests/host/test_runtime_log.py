@@ -250,6 +250,9 @@ def test_run_records_by_default_and_closes_the_log_when_a_port_is_missing(tmp_pa
     assert len(logs) == 1 and f"log: recording to logs/{logs[0].name}" in out
     meta, topics = read_log(logs[0])  # closed properly: readable, with the run's metadata
     assert meta["target"] == [2.0, 0.0] and meta["guidance"]["robot_length"] == 0.31
+    from curlnav.runtime.config import config_from_dict, load_config
+
+    assert config_from_dict(meta["runtime"]) == load_config(config)  # the whole configuration
     assert main(run + ["--log", "chosen/here.mcap"]) == 2
     assert read_log(tmp_path / "chosen" / "here.mcap")[0]["target"] == [2.0, 0.0]
     capsys.readouterr()

@@ -77,7 +77,7 @@ def main(args: argparse.Namespace) -> int:
     log_path = None if args.no_log else (args.log or default_log_path())
     try:
         sinks = make_sinks(log_path, args.target, rt.cycle.guidance.config, args.foxglove,
-                           mount=rt.mount)
+                           mount=rt.mount, config=config)
     except (LiveViewError, OSError) as exc:
         raise CliError(f"run: {exc}") from None
     rt.recorder = sinks

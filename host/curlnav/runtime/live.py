@@ -127,10 +127,12 @@ class Sinks(TopicSink):
 
 
 def make_sinks(log_path: str | Path | None, target, guidance=None, foxglove=None, *,
-               mount=None, announce=print) -> Sinks | None:
+               mount=None, config=None, announce=print) -> Sinks | None:
     """The sinks a run asked for: an MCAP log at `log_path` (None: no log), a live view at
     `foxglove` (None: none; else "[HOST:]PORT", a port number or (host, port)); None when
-    neither. `announce` is given the lines that say where the log and the view are.
+    neither. guidance: the run's GuidanceConfig; mount: its LidarMount; config: its
+    RuntimeConfig (kept in the log's metadata). `announce` is given the lines that say where
+    the log and the view are.
     Raises ValueError for a bad address, LiveViewError when the server cannot start, OSError
     when the log cannot be created."""
     sinks = []
@@ -142,7 +144,8 @@ def make_sinks(log_path: str | Path | None, target, guidance=None, foxglove=None
         log_path = Path(log_path)
         try:
             log_path.parent.mkdir(parents=True, exist_ok=True)
-            sinks.append(McapRecorder(log_path, target, guidance, mount=mount))
+            sinks.append(McapRecorder(log_path, target, guidance, mount=mount,
+                                      runtime_config=config))
         except OSError:
             for s in sinks:
                 s.close()

@@ -63,9 +63,12 @@ class TopicSink:
 class McapRecorder(TopicSink):
     """The runtime's recorder: pass it as `Runtime(..., recorder=McapRecorder(path, ...))`.
 
-    mount: the LIDAR's pose on the robot (`Runtime.mount`), for the base_link -> laser transform."""
+    mount: the LIDAR's pose on the robot (`Runtime.mount`), for the base_link -> laser transform;
+    runtime_config: the run's `RuntimeConfig`, kept whole in the metadata (its planner, robot
+    and settings: what a replay needs to rebuild the run's control cycle)."""
 
-    def __init__(self, path: str | Path, target, guidance_config=None, *, mount=None):
+    def __init__(self, path: str | Path, target, guidance_config=None, *, mount=None,
+                 runtime_config=None):
         super().__init__(target, guidance_config, mount)
         self.path = Path(path)
         self._file = open(self.path, "wb")
@@ -85,6 +88,8 @@ class McapRecorder(TopicSink):
         if guidance_config is not None:
             meta["guidance"] = json.dumps({f.name: getattr(guidance_config, f.name)
                                            for f in dataclasses.fields(guidance_config) if f.init})
+        if runtime_config is not None:
+            meta["runtime"] = json.dumps(dataclasses.asdict(runtime_config))
         self._writer.add_metadata("curlnav.run", meta)
 
     def write(self, topic: str, log_ns: int, data: bytes) -> None:
