@@ -137,6 +137,7 @@ class MonitorPort(FirmwarePort):
         self.status_requested_at = 0.0
         self._arrivals: deque[float] = deque()
         self._config_seen = threading.Event()
+        self._telemetry_seen = threading.Event()
 
     def connect(self) -> HelloReply:
         """Open, handshake, then ask for the configuration and the counters."""
@@ -148,6 +149,7 @@ class MonitorPort(FirmwarePort):
             self._arrivals.clear()
             self.telemetry = self.status = self.config = None
             self._config_seen.clear()
+            self._telemetry_seen.clear()
         try:
             reply = super().connect()
         except FirmwareLinkLost as exc:
@@ -160,7 +162,9 @@ class MonitorPort(FirmwarePort):
         self.last_hello = reply
         self.request(GetConfig())
         self.request_status()
-        self._config_seen.wait(0.3)  # so that the first view already shows it
+        # so that the first view already shows the configuration and a telemetry frame
+        if self._config_seen.wait(0.3) and self.config.telemetry_period_ms:
+            self._telemetry_seen.wait(min(0.5, 2.0 * self.config.telemetry_period_ms / 1000.0))
         return reply
 
     def request(self, msg: Message) -> None:
@@ -211,6 +215,7 @@ class MonitorPort(FirmwarePort):
     def _on_telemetry_frame(self, now: float, msg: Telemetry) -> None:
         old = self.telemetry
         self.telemetry = msg
+        self._telemetry_seen.set()
         self._arrivals.append(now)
         while self._arrivals and self._arrivals[0] < now - RATE_WINDOW_S:
             self._arrivals.popleft()
