@@ -1,9 +1,16 @@
-# The simulator room: `make demo` runs the paper's sparse scenario and shows where the picture is.
-## demo        run the paper's Figure 4 scenario in the simulator (out/demo/trajectory.png)
+# The simulator room. `make demo` runs the digital twin of the paper's sparse scenario (the
+# runtime, its drivers and the firmware in the virtual UNO) and shows where the picture is.
+## demo        the whole robot's twin in the paper's Figure 4 scenario (out/demo/trajectory.png)
 .PHONY: demo
-demo: setup
-	$(VENV)/bin/curlnav sim paper-sparse --out out/demo
-	@echo "demo picture: $(CURDIR)/out/demo/trajectory.png (numbers in out/demo/result.json)"
+demo: setup vuno firmware
+	$(VENV)/bin/curlnav twin paper-sparse --out out/demo
+	@echo "demo picture: $(CURDIR)/out/demo/trajectory.png (numbers in out/demo/result.json, log out/demo/run.mcap)"
+
+## demo-sim    the same scenario in the plain simulator (guidance fed the obstacles directly)
+.PHONY: demo-sim
+demo-sim: setup
+	$(VENV)/bin/curlnav sim paper-sparse --out out/demo-sim
+	@echo "picture: $(CURDIR)/out/demo-sim/trajectory.png"
 
 ## bench-sim   time the simulated LIDAR, collision check and steps -> build/bench/sim.json
 .PHONY: bench-sim

@@ -269,6 +269,8 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
 
     scenario = twin_scenario(scenario, max_time)
     guidance = make_guidance_config(scenario, GuidanceConfig)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
     uno = VirtualUno(firmware or firmware_path(), seed=seed)
     devices = []
     recorder = None
