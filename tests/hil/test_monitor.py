@@ -122,9 +122,11 @@ def test_monitor_sees_the_wheels_turn_a_reset_and_a_killed_harness(firmware, tmp
         unos[0].command("fault clear")
 
         unos[0].command("reset brownout")
-        out.wait(lambda s: s.startswith("link lost: firmware restarted"), 3, "the reset")
+        out.wait(lambda s: s.startswith("firmware restarted (its clock went from "), 3, "the reset")
         out.wait(lambda s: s.startswith("handshake 2 ") and "reset cause brown_out" in s, 4,
                  "the handshake after the reset")
+        # on the port as it was open: reopening a real UNO would reset it again (DTR)
+        assert not [s for s in out.lines if s.startswith("link lost")]
 
         unos[0].proc.kill()  # the harness dies mid-run, as a board whose cable is pulled
         i, _ = out.wait(lambda s: s.startswith("link lost: "), 3, "the lost link")

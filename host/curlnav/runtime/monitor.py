@@ -29,9 +29,11 @@ from curlnav.protocol import (
     FrameError,
     GetConfig,
     GetStatus,
+    Hello,
     HelloReply,
     Message,
     Nack,
+    PROTOCOL_VERSION,
     Status,
     StreamDecoder,
     Telemetry,
@@ -130,7 +132,8 @@ class MonitorPort(FirmwarePort):
         self.status_at = 0.0
         self.config: Config | None = None
         self.restarts = 0                        # firmware resets seen as its clock going back
-        self.joined_mid_frame = 0                # bytes before a connection's first delimiter
+        self.joined_mid_frame = 0                # partial frames a connection began inside
+        self.restart_pending = ""                # why a new handshake is due on the open port
         self._synced = False
         self.last_nack = ""
         self.connected_at = 0.0
@@ -159,13 +162,35 @@ class MonitorPort(FirmwarePort):
                 raise FirmwareLinkLost(f"{exc} (the firmware refused HELLO: {self.last_nack})") from None
             raise
         self.connected_at = time.monotonic()
+        self.restart_pending = ""
+        self._after_hello(reply)
+        return reply
+
+    def rehandshake(self) -> HelloReply:
+        """HELLO again on the port as it is open, after the firmware restarted. Reopening would
+        reset a real UNO once more (DTR) and hide the cause of the reset that happened."""
+        self.restart_pending = ""
+        self._hello_seen.clear()
+        deadline = time.monotonic() + self.handshake_timeout_s
+        while time.monotonic() < deadline:
+            self.request(Hello(PROTOCOL_VERSION))
+            if self._hello_seen.wait(0.1):
+                self.handshakes += 1
+                self._after_hello(self.hello)
+                return self.hello
+        self._lost(f"no HELLO_REPLY within {self.handshake_timeout_s:g} s after a restart")
+        raise FirmwareLinkLost(f"{self.port}: {self.last_error}")
+
+    def _after_hello(self, reply: HelloReply) -> None:
         self.last_hello = reply
+        self._config_seen.clear()
+        self._telemetry_seen.clear()
         self.request(GetConfig())
         self.request_status()
         # so that the first view already shows the configuration and a telemetry frame
-        if self._config_seen.wait(0.3) and self.config.telemetry_period_ms:
-            self._telemetry_seen.wait(min(0.5, 2.0 * self.config.telemetry_period_ms / 1000.0))
-        return reply
+        config = self.config if self._config_seen.wait(0.3) else None
+        if config is not None and config.telemetry_period_ms:
+            self._telemetry_seen.wait(min(0.5, 2.0 * config.telemetry_period_ms / 1000.0))
 
     def request(self, msg: Message) -> None:
         """Send one query (never a command that moves anything)."""
@@ -222,9 +247,8 @@ class MonitorPort(FirmwarePort):
         # time_ms wraps after 49 days; a step back of less than half the range is a reset
         if old is not None and 0 < old.time_ms - msg.time_ms < 2**31:
             self.restarts += 1
-            self.status = None
-            self._lost(f"firmware restarted (its clock went from {old.time_ms} ms "
-                       f"to {msg.time_ms} ms)")
+            self.status = self.config = None
+            self.restart_pending = (f"its clock went from {old.time_ms} ms to {msg.time_ms} ms")
 
     @staticmethod
     def _silence_for(config: Config) -> float:
@@ -485,10 +509,21 @@ class _Session:
         self._was_up = True
         self.display.event(f"handshake {port.handshakes} on {port.port}: {describe_hello(reply)}")
 
+    def _rehandshake(self) -> None:
+        self.display.event(f"firmware restarted ({self.port.restart_pending}); handshaking again")
+        try:
+            reply = self.port.rehandshake()
+        except FirmwareLinkLost:
+            return  # not connected now: the next step reopens the port
+        self.display.event(f"handshake {self.port.handshakes} on {self.port.port}: "
+                           f"{describe_hello(reply)}")
+
     def run(self) -> None:
         period = 1.0 / self.args.rate_hz
         while True:
             tick = time.monotonic()
+            if self.port.restart_pending and self.port.connected:
+                self._rehandshake()
             if not self.port.connected:
                 self._reconnect(tick)
             elif tick - self.port.status_requested_at >= STATUS_PERIOD_S:
