@@ -254,3 +254,38 @@ def test_a_hung_harness_times_out_and_is_stopped(testfw):
         assert uno.proc.poll() is not None             # killed, not left stopped
     finally:
         uno.close()
+
+
+def test_delimiter_times_follow_each_frame_onto_the_wire(testfw):
+    """`get rx-delims`: one entry per 0x00 that went into the UART, after its write, in order."""
+    import time
+
+    frames = [bytes([0x05, 0x11, 0x22, 0x33, 0x44, 0x00]), bytes([0x03, 0x7F, 0x7F, 0x00]),
+              bytes([0x02, 0x41, 0x00])]
+    with VirtualUno(testfw) as uno:
+        uno.step(5)                          # boot: the UART receives from here on
+        uno.write(frames[0] + frames[1])     # lockstep: they arrive in the step, cycles count
+        uno.step(5)
+        lock = uno.rx_delimiter_times()
+        assert (lock.total, lock.first, len(lock.wall_s)) == (2, 0, 2)
+        # 6 bytes of 1496 cycles, then 4 more: each delimiter at the end of its stop bit
+        assert lock.cycles[1] - lock.cycles[0] == 4 * 1496
+        uno.command("run-realtime")
+        written = []
+        for i in range(6):
+            uno.write(frames[i % 3])
+            written.append(time.monotonic())
+            time.sleep(0.03)
+        deadline = time.monotonic() + 3.0
+        while uno.rx_delimiter_times(2).total < 8 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        live = uno.rx_delimiter_times(2)
+        uno.command("pause")
+        assert (live.total, live.first, len(live.wall_s)) == (8, 2, 6)
+        assert all(b > a for a, b in zip(live.wall_s, live.wall_s[1:]))
+        assert all(b > a for a, b in zip(live.cycles, live.cycles[1:]))
+        for wrote, arrived in zip(written, live.wall_s):
+            assert wrote < arrived < wrote + 1.0
+        assert uno.rx_delimiter_times(8).wall_s == []
+        with pytest.raises(VunoError, match="since=9 is past the 8"):
+            uno.rx_delimiter_times(9)

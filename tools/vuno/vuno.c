@@ -72,6 +72,8 @@
 #define LATENCY_WINDOW_CYCLES (10u * F_CPU_HZ / 1000u)
 #define LATENCY_MAX_SAMPLES 65536
 #define QUEUE_SIZE (1u << 20)
+/* host->firmware delimiters whose arrival times are kept: minutes of 10 Hz DRIVEs */
+#define RXD_RING 8192
 
 /* Faults on one direction of the line, and their bookkeeping by frame: a frame is damaged when
  * any of its bytes (its delimiter included) was corrupted or dropped. */
@@ -132,6 +134,11 @@ static struct {
 	uint32_t *lat_first;       /* frame end -> the first one changed */
 	uint64_t lat_count, lat_unchanged;
 	uint16_t ocr_last[2];
+
+	/* each 0x00 the UART received from the host: the host's CLOCK_MONOTONIC and the cycle */
+	double *rxd_wall;
+	avr_cycle_count_t *rxd_cycle;
+	uint64_t rxd_count;
 
 	/* ISR and main-loop accounting */
 	avr_cycle_count_t isr_start[64];
@@ -412,6 +419,24 @@ static int line_fault(struct line_faults *f, uint8_t orig, uint8_t *out)
 	return kept;
 }
 
+/* A frame's end on the host's clock. In real time: the paced wall time of the end of the
+ * delimiter's stop bit, or the moment the harness handed it to the UART if the emulator ran
+ * late (inside a 1 ms slice it runs ahead of the clock, so the handing-over alone would make
+ * the wire look faster than its baud rate). In lockstep only the latter, which says nothing
+ * more than when the step ran. With the cycle of that end. */
+static void rxd_record(avr_cycle_count_t end)
+{
+	double t = wall_now();
+	if (V.realtime) {
+		double paced = V.rt_wall0 + (end - V.rt_cycle0) / (F_CPU_HZ * V.realtime_speed);
+		if (paced > t)
+			t = paced;
+	}
+	V.rxd_wall[V.rxd_count % RXD_RING] = t;
+	V.rxd_cycle[V.rxd_count % RXD_RING] = end;
+	V.rxd_count++;
+}
+
 static avr_cycle_count_t feed_tick(avr_t *avr, avr_cycle_count_t when, void *param)
 {
 	(void)param;
@@ -436,8 +461,10 @@ static avr_cycle_count_t feed_tick(avr_t *avr, avr_cycle_count_t when, void *par
 		} else {
 			avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT), b);
 			V.rx_fed++;
-			if (b == 0)
+			if (b == 0) {
 				lat_frame_end(when + period);   /* the stop bit of the delimiter ends here */
+				rxd_record(when + period);
+			}
 		}
 	}
 	return when + period;
@@ -880,6 +907,37 @@ static struct sample_stats stats_of(const uint32_t *samples, uint64_t n)
 	return r;
 }
 
+/* Delimiter times from index `since` on (as many as the ring still holds): `first` is the
+ * index of the first one listed, so a reader sees any it was too slow to fetch. */
+static void cmd_get_rx_delims(uint64_t since)
+{
+	if (since > V.rxd_count) {
+		reply("error get rx-delims: since=%" PRIu64 " is past the %" PRIu64 " delimiters received",
+				since, V.rxd_count);
+		return;
+	}
+	uint64_t first = V.rxd_count > RXD_RING && since < V.rxd_count - RXD_RING
+			? V.rxd_count - RXD_RING : since;
+	uint64_t n = V.rxd_count - first;
+	size_t cap = 128 + n * 48, used = 0;
+	char *buf = malloc(cap);
+	if (!buf) {
+		reply("error get rx-delims: out of memory for %" PRIu64 " times", n);
+		return;
+	}
+	used += snprintf(buf + used, cap - used, "ok total=%" PRIu64 " first=%" PRIu64 " count=%" PRIu64
+			" realtime=%d wall_s=", V.rxd_count, first, n, V.realtime);
+	for (uint64_t i = first; i < V.rxd_count; i++)
+		used += snprintf(buf + used, cap - used, "%s%.6f", i > first ? "," : "",
+				V.rxd_wall[i % RXD_RING]);
+	used += snprintf(buf + used, cap - used, " cycles=");
+	for (uint64_t i = first; i < V.rxd_count; i++)
+		used += snprintf(buf + used, cap - used, "%s%" PRIu64, i > first ? "," : "",
+				(uint64_t)V.rxd_cycle[i % RXD_RING]);
+	reply("%s", buf);
+	free(buf);
+}
+
 static void cmd_get_latency(void)
 {
 	uint64_t n = V.lat_count < LATENCY_MAX_SAMPLES ? V.lat_count : LATENCY_MAX_SAMPLES;
@@ -1016,7 +1074,7 @@ static void cmd_help(void)
 {
 	reply("ok commands: step <ms> [host_bytes] | step-cycles <n> [host_bytes] | sync <host_bytes> |"
 			" run-realtime [speed] | pause | cycles | get wheels|pwm|eeprom [off len]|faults|status|"
-			"latency|isr|load|params | set <param> <value> | fault corrupt <rate> [any] |"
+			"latency|isr|load|params | get rx-delims [since] | set <param> <value> | fault corrupt <rate> [any] |"
 			" fault drop <rate> | fault corrupt-tx|drop-tx <rate> | fault silence <ms> | fault clear | reset [external|power|brownout] |"
 			" eeprom corrupt [offset [count]] | eeprom erase | stats reset | quit");
 }
@@ -1107,9 +1165,15 @@ static int handle(char *line)
 			cmd_get_load();
 		else if (!strcmp(what, "params"))
 			cmd_get_params();
-		else
+		else if (!strcmp(what, "rx-delims")) {
+			uint64_t since = 0;
+			if (argc >= 3 && parse_u64(argv[2], &since) < 0)
+				reply("error get rx-delims: since '%s' is not a whole number", argv[2]);
+			else
+				cmd_get_rx_delims(since);
+		} else
 			reply("error get: unknown item '%s' (wheels, pwm, eeprom, faults, status, latency, isr,"
-					" load, params)", what);
+					" load, params, rx-delims)", what);
 	} else if (!strcmp(c, "set")) {
 		if (argc != 3)
 			reply("error set: expected 'set <param> <value>'");
@@ -1300,7 +1364,9 @@ int main(int argc, char **argv)
 	V.txq.buf = malloc(QUEUE_SIZE);
 	V.lat_samples = calloc(LATENCY_MAX_SAMPLES, sizeof *V.lat_samples);
 	V.lat_first = calloc(LATENCY_MAX_SAMPLES, sizeof *V.lat_first);
-	if (!V.rxq.buf || !V.txq.buf || !V.lat_samples || !V.lat_first)
+	V.rxd_wall = calloc(RXD_RING, sizeof *V.rxd_wall);
+	V.rxd_cycle = calloc(RXD_RING, sizeof *V.rxd_cycle);
+	if (!V.rxq.buf || !V.txq.buf || !V.lat_samples || !V.lat_first || !V.rxd_wall || !V.rxd_cycle)
 		return fprintf(stderr, "vuno: out of memory\n"), 1;
 
 	/* UART0: no console echo, no usleep when the firmware polls */

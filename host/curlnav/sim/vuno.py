@@ -27,7 +27,7 @@ import time
 import weakref
 from collections import deque
 from pathlib import Path
-from typing import Iterable
+from typing import Iterable, NamedTuple
 
 import serial
 
@@ -84,6 +84,15 @@ def firmware_path() -> Path:
     """The firmware ELF: $CURLNAV_FIRMWARE, else build/firmware/curlnav.elf in the source tree."""
     env = os.environ.get("CURLNAV_FIRMWARE")
     return Path(env) if env else REPO_ROOT / "build" / "firmware" / "curlnav.elf"
+
+
+class RxDelimiters(NamedTuple):
+    """`VirtualUno.rx_delimiter_times()`: delimiters `first`.. of the `total` received so far."""
+
+    total: int
+    first: int
+    wall_s: list[float]
+    cycles: list[int]
 
 
 def _parse_reply(line: str) -> dict[str, str]:
@@ -305,6 +314,18 @@ class VirtualUno:
 
     def params(self) -> dict[str, str]:
         return self.get("params")
+
+    def rx_delimiter_times(self, since: int = 0) -> RxDelimiters:
+        """When each 0x00 from the host went into the firmware's UART, from the `since`-th on:
+        the host's time.monotonic() (a wire time only while running in real time; in lockstep it
+        is when the step ran) and the simulated cycle at the end of its stop bit."""
+        reply = self.get(f"rx-delims {int(since)}")
+        wall = [float(v) for v in reply["wall_s"].split(",") if v]
+        cycles = [int(v) for v in reply["cycles"].split(",") if v]
+        if not len(wall) == len(cycles) == int(reply["count"]):
+            raise VunoError(f"rx-delims reply lists {len(wall)} times and {len(cycles)} cycles "
+                            f"for count={reply['count']}")
+        return RxDelimiters(int(reply["total"]), int(reply["first"]), wall, cycles)
 
     def set(self, name: str, value: float | int | str) -> None:
         self.command(f"set {name} {value}")
@@ -566,6 +587,7 @@ def _cli_main(args) -> int:
 
 
 __all__ = [
-    "F_CPU_HZ", "FirmwareLink", "FirmwarePlant", "VirtualUno", "VunoError", "firmware_path",
+    "F_CPU_HZ", "FirmwareLink", "FirmwarePlant", "RxDelimiters", "VirtualUno", "VunoError",
+    "firmware_path",
     "harness_path", "live_harnesses", "plant_calibration", "q15",
 ]
