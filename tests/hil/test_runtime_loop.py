@@ -191,3 +191,33 @@ cruise = 0.5
     meta, topics = read_log(log)
     assert meta["target"] == [50.0, 0.0] and len(topics["/scan"]) == cycles
     assert topics["/telemetry"] and topics["/command"][-1][1]["stop"]
+
+
+def test_start_gives_the_board_its_settings_and_calibration_file(rig, tmp_path):
+    from dataclasses import replace
+
+    from curlnav.calibration.files import load_file, write_messages
+    from curlnav.calibration.sweep import read_calibration
+    from curlnav.runtime.loop import RequestLink
+    from curlnav.sim.vuno import plant_calibration
+
+    cfg, urg, bno, dwm, unos, link = rig
+    _, messages = plant_calibration(unos[0].params())
+    path = write_messages(tmp_path / "motors.toml", messages, "test")
+    cfg = replace(cfg, firmware=replace(cfg.firmware, calibration=str(path),
+                                        telemetry_period_ms=40))
+    rt = Runtime(cfg, target=(50.0, 0.0))
+    rt.firmware.connect()
+    try:
+        rt._setup_firmware()
+        configured = events(rt, "firmware_configured")
+        assert configured and "motor calibration" in configured[0].detail
+        assert "telemetry every 40 ms" in configured[0].detail
+        held = read_calibration(RequestLink(rt.firmware))
+        assert [(c.branch, c.c0, c.c1, c.deadband_pwm) for c in held] == \
+            [(m.branch, m.c0, m.c1, m.deadband_pwm) for m in load_file(path)]
+        # a second start finds the board as configured and changes nothing
+        rt._setup_firmware()
+        assert len(events(rt, "firmware_configured")) == 1
+    finally:
+        rt.firmware.close()

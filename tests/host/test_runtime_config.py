@@ -60,6 +60,9 @@ def test_good_config_loads_with_defaults(tmp_path):
     ('port = "/dev/ttyACM0"', 'port = "/dev/ttyACM0"\nbaudrate = 12345', "lidar.baudrate",
      "baud rate"),
     ("[guidance]", "[gudiance]", "gudiance", "unknown section"),
+    ("cruise = 0.5", 'cruise = 0.5\nplanner = "astar"', "guidance.planner", "'curlnav', 'paper'"),
+    ("ttl_ms = 300", "ttl_ms = 300\ntelemetry_period_ms = 5", "firmware.telemetry_period_ms",
+     "10..1000"),
 ])
 def test_bad_config_is_refused_naming_the_key(tmp_path, old, new, key, words):
     assert old in GOOD
@@ -84,3 +87,17 @@ def test_curlnav_run_refuses_a_broken_config_before_opening_anything(tmp_path, c
     assert main(["run", "--config", str(bad), "--target", "1,2"]) == 2
     err = capsys.readouterr().err
     assert "firmware.ttl_ms: must be in 50..2000, got -1" in err and "/dev/" not in err
+
+
+@pytest.mark.parametrize("section,text,words", [
+    ("firmware", "format = 1\n[[branch]]\nindex = 0\n", "needs [[branch]] tables"),
+    ("firmware", "not toml [", "not TOML"),
+    ("imu", '{"device": "BNO055", "offsets_hex": "zz"}', "not hexadecimal"),
+    ("imu", '{"device": "MPU6050"}', "not a BNO055 calibration file"),
+])
+def test_a_calibration_file_that_does_not_read_is_refused_at_load(tmp_path, section, text, words):
+    (tmp_path / "cal.file").write_text(text)
+    port = {"firmware": 'port = "/dev/ttyACM2"', "imu": 'port = "/dev/ttyUSB0"'}[section]
+    with pytest.raises(ConfigError) as err:
+        load_config(write(tmp_path, GOOD.replace(port, port + '\ncalibration = "cal.file"', 1)))
+    assert err.value.key == f"{section}.calibration" and words in str(err.value)

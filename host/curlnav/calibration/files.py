@@ -26,16 +26,32 @@ def _num(x: float) -> str:
     return repr(float(x)) if math.isfinite(x) else "nan"
 
 
-def write_file(path: Path, result: Result, source: str) -> Path:
-    lines = [
+def _header(source: str, common_top_speed_tps: float) -> list[str]:
+    return [
         "# curlnav motor calibration: PWM(u) = c0 + c1 u + c2 u^2 + c3 u^3 (PWM permille),",
         "# u = wheel speed / common_top_speed_tps; q16 is what the firmware is given (Q16.16).",
         f"format = {FILE_FORMAT}",
         f'created = "{_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}"',
         f'source = "{source}"',
-        f"common_top_speed_tps = {_num(result.w_common)}",
-        f"min_r2 = {_num(result.min_r2)}",
-    ]
+    ] + ([f"common_top_speed_tps = {_num(common_top_speed_tps)}"]
+         if math.isfinite(common_top_speed_tps) else [])
+
+
+def write_messages(path: Path, messages: list[SetCalibration], source: str,
+                   common_top_speed_tps: float = math.nan) -> Path:
+    """A calibration file holding only what the board is given (no fit behind it: e.g. the
+    exact calibration of a simulated motor); `load_file` reads it like any other."""
+    lines = _header(source, common_top_speed_tps)
+    for m in messages:
+        lines += ["", "[[branch]]", f"index = {m.branch}", f'name = "{BRANCH_NAMES[m.branch]}"',
+                  f"q16 = [{m.c0}, {m.c1}, {m.c2}, {m.c3}]", f"deadband_pwm = {m.deadband_pwm}"]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def write_file(path: Path, result: Result, source: str) -> Path:
+    lines = _header(source, result.w_common) + [f"min_r2 = {_num(result.min_r2)}"]
     for fit, fixed in zip(result.fits, result.fixed):
         lines += [
             "",

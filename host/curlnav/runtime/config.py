@@ -2,9 +2,11 @@
 
     [robot]     wheel_radius_m, track_m, ticks_per_rev, length_m, width_m, max_speed_mps
     [lidar]     port, baudrate, mount_x_m, mount_y_m, mount_yaw_deg, upside_down
-    [imu]       port, calibration (optional BNO055 calibration file)
+    [imu]       port, calibration (optional BNO055 calibration file, written to the IMU at start)
     [uwb]       port
-    [firmware]  port, baudrate, ttl_ms, telemetry_period_ms
+    [firmware]  port, baudrate, ttl_ms, telemetry_period_ms, calibration (optional motor
+                calibration file from `curlnav calibrate`: the board is given it at start
+                unless it holds it already)
     [guidance]  planner ("curlnav" or "paper"), cruise, goal_tolerance_m, clearance_m,
                 stale_after_s, alignment_speed, alignment_distance_m (the start-up straight
                 run for the heading)
@@ -96,7 +98,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "port": (str, REQUIRED, _port),
         "baudrate": (int, 115200, _baud),
         "ttl_ms": (int, 300, _range(50, 2000)),
-        "telemetry_period_ms": (int, 20, _range(5, 1000)),
+        "telemetry_period_ms": (int, 20, _range(10, 1000)),
+        "calibration": (str, "", lambda v: ""),
     },
     "guidance": {
         "planner": (str, "curlnav", _choice("curlnav", "paper")),
@@ -147,6 +150,7 @@ class FirmwareConfig:
     baudrate: int
     ttl_ms: int
     telemetry_period_ms: int
+    calibration: str
 
 
 @dataclass(frozen=True)
@@ -219,13 +223,39 @@ def config_from_dict(data: dict, source: str = "", base_dir: Path | None = None)
                 raise ConfigError(name, f"{problem}, got {value!r}", source)
             values[key] = value
         sections[section] = values
-    cal = sections["imu"]["calibration"]
-    if cal:
+    for section, read in (("imu", _read_imu_calibration), ("firmware", _read_motor_calibration)):
+        cal = sections[section]["calibration"]
+        if not cal:
+            continue
         path = Path(cal) if base_dir is None or Path(cal).is_absolute() else base_dir / cal
         if not path.is_file():
-            raise ConfigError("imu.calibration", f"file {path} does not exist", source)
-        sections["imu"]["calibration"] = str(path)
+            raise ConfigError(f"{section}.calibration", f"file {path} does not exist", source)
+        problem = read(path)
+        if problem:
+            raise ConfigError(f"{section}.calibration", problem, source)
+        sections[section]["calibration"] = str(path)
     return RuntimeConfig(**{s: _CLASSES[s](**v) for s, v in sections.items()})
+
+
+def _read_imu_calibration(path: Path) -> str:
+    from curlnav.drivers.bno055 import Calibration
+
+    try:
+        Calibration.load(path)
+    except ValueError as exc:
+        return str(exc)
+    return ""
+
+
+def _read_motor_calibration(path: Path) -> str:
+    from curlnav.calibration.fit import CalibrationError
+    from curlnav.calibration.files import load_file
+
+    try:
+        load_file(path)
+    except CalibrationError as exc:
+        return str(exc)
+    return ""
 
 
 def load_config(path: str | Path) -> RuntimeConfig:

@@ -23,7 +23,9 @@ import logging
 import math
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import serial
@@ -75,6 +77,7 @@ class FirmwarePort:
         self.tx_bytes = 0  # written to the port, in all (across reconnects)
         self.rx_bytes = 0  # read from the port and fully processed, in all
         self._rx_done = threading.Condition()
+        self._replies: deque = deque(maxlen=256)
         self.seq = 0
         self.hello: HelloReply | None = None
         self.handshakes = 0
@@ -135,6 +138,19 @@ class FirmwarePort:
             self._lost(f"write failed: {exc}")
             raise FirmwareLinkLost(f"{self.port}: {self.last_error}") from None
 
+    def send_message(self, msg) -> int:
+        """Write any host-to-firmware message now; returns its sequence number."""
+        seq = self._next()
+        self._write(encode(msg, seq))
+        return seq
+
+    def replies(self) -> list:
+        """The reply frames (not telemetry) received since the last call, oldest first."""
+        out = []
+        while self._replies:
+            out.append(self._replies.popleft())
+        return out
+
     def send(self, command: WheelCommand) -> int:
         """Write one command frame now; returns its sequence number."""
         if not self.connected:
@@ -173,6 +189,8 @@ class FirmwarePort:
                 elif isinstance(msg, HelloReply):
                     self.hello = msg
                     self._hello_seen.set()
+                else:  # ACK, NACK, CONFIG, CALIBRATION, STATUS: for whoever made a request
+                    self._replies.append(frame)
             # the tick counters are cumulative: of frames that arrived together, the newest
             # says all (and they would share one arrival time)
             if latest is not None:
@@ -204,6 +222,55 @@ class FirmwarePort:
                 pass
         self._ser = None
         self.hello = None
+
+
+class RequestLink:
+    """The runtime's firmware port as a request/reply link (`curlnav.calibration.sweep.Link`:
+    send, step), so the calibration module's requests and upload run over it unchanged."""
+
+    def __init__(self, port: FirmwarePort):
+        self.port = port
+
+    def send(self, msg) -> int:
+        return self.port.send_message(msg)
+
+    def step(self, ms: float) -> list:
+        self.port.clock.sleep(ms / 1000.0)
+        return self.port.replies()
+
+
+class FirmwareSetupError(RuntimeError):
+    """The firmware refused the configured settings or calibration."""
+
+
+def configure_firmware(link: RequestLink, ttl_ms: int, telemetry_period_ms: int,
+                       calibration=None) -> list[str]:
+    """Give the board the configuration's settings (SET_CONFIG, keeping what the file does not
+    set) and, when given, the motor calibration (SET_CALIBRATION per branch, read back), each
+    only if the board does not hold it already. Returns what was changed, for the events."""
+    from curlnav.calibration.fit import CalibrationError
+    from curlnav.calibration.sweep import read_calibration, request, upload
+    from curlnav.protocol import Ack, Config, GetConfig, SetConfig
+
+    changed = []
+    try:
+        have = request(link, GetConfig(), Config)
+        fields = {f.name: getattr(have, f.name) for f in SetConfig.FIELDS}
+        want = dict(fields, telemetry_period_ms=telemetry_period_ms, default_ttl_ms=ttl_ms)
+        if want != fields:
+            request(link, SetConfig(**want), Ack)
+            changed.append(f"settings (telemetry every {telemetry_period_ms} ms, "
+                           f"TTL {ttl_ms} ms)")
+        if calibration:
+            held = [(c.branch, c.c0, c.c1, c.c2, c.c3, c.deadband_pwm)
+                    for c in read_calibration(link)]
+            given = [(m.branch, m.c0, m.c1, m.c2, m.c3, m.deadband_pwm) for m in calibration]
+            if held != given:
+                upload(link, calibration, save=False)
+                changed.append("motor calibration")
+    except CalibrationError as exc:
+        raise FirmwareSetupError(f"firmware set-up: {exc}") from None
+    return changed
 
 
 @dataclass
@@ -259,6 +326,16 @@ class Runtime:
         self.uwb = Dwm1001(config.uwb.port, clock=now)
         self.firmware = FirmwarePort(config.firmware.port, config.firmware.baudrate,
                                      on_telemetry=self._on_telemetry, clock=self.clock)
+        # both calibration files are read now, so a bad one is refused before any port opens
+        self.imu_calibration = self.motor_calibration = None
+        if config.imu.calibration:
+            from curlnav.drivers.bno055 import Calibration
+
+            self.imu_calibration = Calibration.load(config.imu.calibration)
+        if config.firmware.calibration:
+            from curlnav.calibration.files import load_file
+
+            self.motor_calibration = load_file(Path(config.firmware.calibration))
         self.recorder = recorder
         self.stats = RuntimeStats()
         self.events: list[Event] = []
@@ -322,9 +399,13 @@ class Runtime:
         """Open every device (the firmware handshake first, so nothing moves unannounced).
         Without `sensor_threads` the IMU and UWB are read only by `poll_imu`/`poll_uwb`."""
         self.firmware.connect()
+        self._setup_firmware()
         self.lidar.open()
         self.lidar.start()
         self.imu.open()
+        if self.imu_calibration is not None:
+            self.imu.write_calibration(self.imu_calibration)
+            self._event("imu_calibrated", f"offsets from {self.config.imu.calibration}")
         self.uwb.open()
         if not sensor_threads:
             return
@@ -388,7 +469,20 @@ class Runtime:
             return False
         self._event("firmware_back", f"handshake again: firmware {reply.fw_major}."
                     f"{reply.fw_minor}.{reply.fw_patch}, reset cause {reply.reset_cause:#x}")
+        try:
+            self._setup_firmware()  # a board that reset has its defaults back
+        except (FirmwareSetupError, FirmwareLinkLost) as exc:
+            self._event("firmware_lost", str(exc))
+            self.firmware.close()
+            return False
         return True
+
+    def _setup_firmware(self) -> None:
+        fw = self.config.firmware
+        changed = configure_firmware(RequestLink(self.firmware), fw.ttl_ms,
+                                     fw.telemetry_period_ms, self.motor_calibration)
+        if changed:
+            self._event("firmware_configured", ", ".join(changed))
 
     # ---- one cycle ----------------------------------------------------------------------------
 

@@ -225,7 +225,9 @@ def _lockstep(rt, clock: LockstepClock, physics: Physics, urg) -> None:
     try:
         while True:
             due = urg.next_scan_at()  # read before the step: the fake sends once world_t passes it
-            if clock.advance():
+            outcome = clock.advance()
+            if outcome:
+                rt.outcome = f"simulation: {outcome}"
                 return
             rt.poll_imu()
             if clock.t >= next_uwb - 1e-9:
@@ -259,6 +261,7 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
     from curlnav.drivers.fakes.dwm import FakeDwm1001
     from curlnav.drivers.fakes.simlidar import sensor_pose, urg_raycaster
     from curlnav.drivers.fakes.urg import FakeUrg04lx, RaycastSource
+    from curlnav.calibration.files import write_messages
     from curlnav.guidance import GuidanceConfig
     from curlnav.runtime.clock import WallClock
     from curlnav.runtime.config import config_from_dict
@@ -275,13 +278,14 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
     devices = []
     recorder = None
     try:
-        # what the lab calibration does once on the real robot, before it runs
+        # the lab calibration of the real robot, as the file `curlnav calibrate` writes; the
+        # runtime gives it to the board at start
         link = FirmwareLink(uno)
         link.step(20)
         link.hello()
         w_common, calibration = plant_calibration(uno.params())
-        for msg in calibration:
-            link.expect_ack(msg)
+        calibration_file = write_messages(out / "motor-calibration.toml", calibration,
+                                          "the virtual UNO's motor model (exact)")
         radius = scenario.cruise_speed / (2.0 * math.pi * w_common)  # ratio 1 = cruise speed
         uno.set("wheel_radius", f"{radius:.9g}")
         radius = float(uno.params()["wheel_radius"])
@@ -318,7 +322,7 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
                       "max_speed_mps": scenario.cruise_speed},
             "lidar": {"port": urg.path, "mount_x_m": mount_x},
             "imu": {"port": bno.path}, "uwb": {"port": dwm.path},
-            "firmware": {"port": uno.pty, "ttl_ms": 300},
+            "firmware": {"port": uno.pty, "ttl_ms": 300, "calibration": str(calibration_file)},
             "guidance": {"planner": planner, "cruise": 1.0,
                          # the robot aims inside the judged circle: its estimate is off by
                          # centimetres, and the judge goes by the true pose
