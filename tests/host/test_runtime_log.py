@@ -209,8 +209,9 @@ def test_hits_scan_pose_and_transforms_are_what_the_cycle_had(run_log):
     stop = [m for _, m in topics["/scene"] if m["deletions"]]
     assert len(stop) == 1 and stop[0]["deletions"][0]["id"] == "field"
     est5 = [m for _, m in topics["/estimate"] if not m["usable"]]
-    assert est5 == [{"t": 10.5, "x": None, "y": None, "theta": None, "v": 0.2, "omega": 0.01,
-                     "usable": False, "reason": "no UWB fix yet", "stale": []}]
+    assert est5 == [{"t": 10.5, "scan_time": 10.49, "x": None, "y": None, "theta": None,
+                     "v": 0.2, "omega": 0.01, "usable": False, "reason": "no UWB fix yet",
+                     "stale": []}]
 
 
 def test_replay_repeats_the_commands(run_log, tmp_path, capsys):
@@ -298,3 +299,61 @@ def test_replay_says_when_the_log_lacks_the_soft_hits_a_cycle_had(tmp_path, caps
     assert main(["replay", str(tmp_path / "run.mcap")]) == 0
     out = capsys.readouterr().out
     assert "3 of those cycles were guided with soft hits that the log does not hold" in out
+
+
+def test_replay_rebuilds_the_runs_own_planner_from_its_configuration(tmp_path, capsys):
+    from curlnav.perception.lidar import scan_hits
+    from curlnav.runtime.config import config_from_dict
+    from curlnav.runtime.cycle import control_cycle
+
+    ports = {"port": str(tmp_path / "none")}
+    config = config_from_dict({
+        "robot": {"wheel_radius_m": 0.03, "track_m": 0.15, "ticks_per_rev": 360},
+        "lidar": {**ports, "mount_yaw_deg": 5.0}, "imu": ports, "uwb": ports, "firmware": ports,
+        "guidance": {"planner": "curlnav", "cruise": 0.6}})
+    cycle = control_cycle(config, TARGET)
+    mount = LidarMount(config.lidar.mount_x_m, config.lidar.mount_y_m, math.radians(5.0))
+    rec = McapRecorder(tmp_path / "run.mcap", TARGET, cycle.guidance.config, mount=mount,
+                       runtime_config=config)
+    for k in range(25):  # the way the runtime calls its cycle (loop.Runtime.step)
+        t = 5.0 + 0.1 * k
+        ranges = np.full(682, 4000, dtype=np.int32)
+        ranges[300:380] = 900 - 10 * k  # something ahead, closing in
+        ranges[:3] = 5
+        scan = Scan(ranges, 44, 1, 0, t - 0.02, t - 0.02, k)
+        est = _estimate(t, 0.03 * k, 0.0, 0.01 * k)
+        _, seen = scan_hits(scan, lambda _t: (est.x, est.y, est.theta), None, mount)
+        beams = scan.ranges_mm / 1000.0
+        beams[scan.ranges_mm < 20] = np.nan
+        cmd = cycle.step(est, seen.points, None, (scan.angles + mount.yaw, beams))
+        rec.command(t, cmd)
+        rec.cycle(t, scan, est, seen.points, cmd, cycle.last_result)
+    rec.close()
+    assert main(["replay", str(tmp_path / "run.mcap"), "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "replayed 25 guided cycles: 25 agree" in out
+    assert "control cycle: the run's own (curlnav planner)" in out
+    # the scan a planner is given, rebuilt from /scan as the runtime built it
+    from curlnav.runtime.replay import _beams
+
+    _, topics = read_log(tmp_path / "run.mcap")
+    angles, ranges = _beams(topics["/scan"][-1][1], math.radians(5.0))
+    assert np.allclose(angles, scan.angles + mount.yaw, rtol=0, atol=1e-12)
+    assert np.array_equal(ranges, beams, equal_nan=True)
+
+
+def test_a_log_cut_short_is_read_up_to_its_last_whole_chunk(tmp_path, capsys):
+    path = tmp_path / "run.mcap"
+    record_run(path, cycles=60)
+    whole = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(whole[: len(whole) // 2])  # the power went mid-run: no summary, no end
+    meta, topics = read_log(cut)
+    assert meta["truncated"] is True and meta["target"] == list(TARGET)
+    kept = len(topics["/estimate"])
+    assert 10 < kept < 60
+    assert [t for t, _ in topics["/estimate"]] == sorted(t for t, _ in topics["/estimate"])
+    assert main(["replay", str(cut), "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert " agree " in out and "the log was cut short" in out
+    assert "truncated" not in read_log(path)[0]

@@ -72,7 +72,8 @@ class McapRecorder(TopicSink):
         super().__init__(target, guidance_config, mount)
         self.path = Path(path)
         self._file = open(self.path, "wb")
-        self._writer = Writer(self._file)
+        # chunks of 256 KiB: a run cut short loses at most its last few seconds
+        self._writer = Writer(self._file, chunk_size=256 * 1024)
         self._writer.start(profile="", library="curlnav")
         self._lock = threading.Lock()
         self._channels = {}
@@ -108,17 +109,53 @@ class McapRecorder(TopicSink):
 
 
 def read_log(path: str | Path) -> tuple[dict, dict[str, list[tuple[float, dict]]]]:
-    """(metadata of the run, {topic: [(t seconds, message)]}) of a log written by McapRecorder."""
+    """(metadata of the run, {topic: [(t seconds, message)]}) of a log written by McapRecorder.
+
+    A log that was cut short (the recorder never closed it: power lost, the process killed) has
+    no summary at its end; it is then read from the start up to its last whole chunk, and the
+    metadata gets "truncated": True."""
+    from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
     topics: dict[str, list[tuple[float, dict]]] = {t: [] for t in SCHEMAS}
     meta: dict = {}
     with open(path, "rb") as f:
-        reader = make_reader(f)
-        for record in reader.iter_metadata():
-            if record.name == "curlnav.run":
-                meta = {k: json.loads(v) for k, v in record.metadata.items()}
-        for _schema, channel, message in reader.iter_messages():
-            topics.setdefault(channel.topic, []).append((message.log_time / 1e9,
-                                                         json.loads(message.data)))
+        try:
+            reader = make_reader(f)
+            for record in reader.iter_metadata():
+                if record.name == "curlnav.run":
+                    meta = {k: json.loads(v) for k, v in record.metadata.items()}
+            for _schema, channel, message in reader.iter_messages():
+                topics.setdefault(channel.topic, []).append((message.log_time / 1e9,
+                                                             json.loads(message.data)))
+            return meta, topics
+        except McapError:
+            f.seek(0)
+            if f.read(8)[1:5] != b"MCAP":
+                raise
+    return _read_cut_short(path, SCHEMAS)
+
+
+def _read_cut_short(path, known) -> tuple[dict, dict[str, list[tuple[float, dict]]]]:
+    from mcap.records import Channel, Message, Metadata
+    from mcap.stream_reader import StreamReader
+
+    topics: dict[str, list[tuple[float, dict]]] = {t: [] for t in known}
+    meta: dict = {}
+    channels: dict[int, str] = {}
+    with open(path, "rb") as f:
+        try:
+            for record in StreamReader(f).records:
+                if isinstance(record, Channel):
+                    channels[record.id] = record.topic
+                elif isinstance(record, Message) and record.channel_id in channels:
+                    topics.setdefault(channels[record.channel_id], []).append(
+                        (record.log_time / 1e9, json.loads(record.data)))
+                elif isinstance(record, Metadata) and record.name == "curlnav.run":
+                    meta = {k: json.loads(v) for k, v in record.metadata.items()}
+        except Exception:  # noqa: BLE001 - the cut: mcap fails in whatever way the bytes stop
+            pass
+    for messages in topics.values():
+        messages.sort(key=lambda m: m[0])
+    meta["truncated"] = True
     return meta, topics

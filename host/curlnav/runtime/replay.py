@@ -1,15 +1,20 @@
-"""`curlnav replay LOG`: run the guidance again over a recorded run and plot it.
+"""`curlnav replay LOG`: run the control cycle again over a recorded run and plot it.
 
-For every cycle of the log where the estimate was usable, the recorded estimate (/estimate)
-and hits (/hits and /hits/soft, float64 as the cycle had them) go through a fresh `ControlCycle` with the
-run's own target and guidance constants (the log's metadata); the wheel ratios it gives are
-compared with the command the robot sent, and the path, the hits and both commands are drawn
-in replay.png.
+For every cycle of the log where the estimate was usable, the recorded estimate (/estimate),
+hits (/hits and /hits/soft, float64 as the cycle had them) and, for a planner that reads it,
+the scan (/scan) go through a fresh control cycle; the wheel ratios it gives are compared with
+the command the robot sent, and the path, the hits and both commands are drawn in replay.png.
+
+The cycle is rebuilt from the log's metadata: with the run's whole configuration (what
+`curlnav run` records) it is the run's own (`control_cycle`: its planner, cruise, tolerance)
+and every usable cycle is repeated, STOPs included; with only the target and guidance
+constants, it is the paper's guidance, replayed on the cycles that drove.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,12 +37,38 @@ class LoggedEstimate:
     reason: str
 
 
+def logged_config(meta: dict):
+    """The RuntimeConfig a log holds, or None. Its calibration files are left out: they set up
+    the hardware, not the cycle, and need not exist where the log is replayed."""
+    from curlnav.runtime.config import ConfigError, config_from_dict
+
+    if "runtime" not in meta:
+        return None
+    data = {section: dict(values) for section, values in meta["runtime"].items()}
+    for section in ("imu", "firmware"):
+        data.get(section, {}).pop("calibration", None)
+    try:
+        return config_from_dict(data, "the log's runtime configuration")
+    except ConfigError as exc:
+        raise ValueError(f"the run's configuration no longer loads: {exc}") from None
+
+
+def _beams(scan: dict, yaw: float):
+    """A /scan message as the runtime gives it to a planner: beam angles from the heading and
+    ranges in metres, NaN where the sensor gave an error code."""
+    ranges = np.asarray(scan["ranges"], dtype=float)
+    angles = np.linspace(scan["start_angle"], scan["end_angle"], len(ranges))
+    ranges[ranges < 0.020] = np.nan
+    return angles + yaw, ranges
+
+
 def replay(path: str | Path):
     """(times, recorded (K, 2), replayed (K, 2), poses (K, 3), all hit points, modes, meta) of
     a log; meta is the run's metadata plus "soft_hits_not_logged": the replayed cycles whose
-    guidance had soft hits the log does not hold (those cannot be repeated)."""
+    guidance had soft hits the log does not hold (those cannot be repeated), and "cycle":
+    which control cycle was rebuilt."""
     from curlnav.guidance import GuidanceConfig
-    from curlnav.runtime.cycle import ControlCycle
+    from curlnav.runtime.cycle import ControlCycle, control_cycle
     from curlnav.runtime.log import read_log
     from curlnav.runtime.topics import unpack_points
 
@@ -48,21 +79,34 @@ def replay(path: str | Path):
     hits = {t: unpack_points(m)[0] for t, m in topics["/hits"]}
     soft = {t: unpack_points(m)[0] for t, m in topics.get("/hits/soft", [])}
     commands = {t: m for t, m in topics["/command"]}
+    scans = {round(t * 1e9): m for t, m in topics["/scan"]}
     soft_counts = {t: m["soft_hits"] for t, m in topics.get("/field", [])}
     meta["soft_hits_not_logged"] = 0
-    cycle = ControlCycle(meta["target"], config=cfg, cruise=1.0, ttl_ms=300)
+    runtime = logged_config(meta)
+    if runtime is not None:
+        cycle = control_cycle(runtime, meta["target"], cfg)
+        yaw = math.radians(runtime.lidar.mount_yaw_deg)
+        meta["cycle"] = f"the run's own ({runtime.guidance.planner} planner)"
+    else:
+        cycle = ControlCycle(meta["target"], config=cfg, cruise=1.0, ttl_ms=300)
+        meta["cycle"] = "the paper's guidance (the log holds no runtime configuration)"
     times, recorded, replayed, poses, modes = [], [], [], [], []
     for t, p in topics["/estimate"]:
-        if not p["usable"] or t not in hits or t not in commands:
+        if not p["usable"] or t not in commands:
             continue
         rec = commands[t]
-        if rec["stop"] or rec["mode"] not in ("sparse", "dense"):
-            continue
         est = LoggedEstimate(p["t"], p["x"], p["y"], p["theta"], p["v"], True, "")
-        cycle.goal_tolerance_m = 1e-9  # the run decided when it arrived; replay every cycle
-        # the run's cruise ratio: the larger wheel ratio of a DRIVE is the cruise
-        cycle.cruise = max(abs(rec["left"]), abs(rec["right"])) or 1.0
-        cmd = cycle.step(est, hits[t], soft.get(t))
+        if runtime is not None:  # the run's cycle, called as the runtime called it
+            scan = scans.get(round(p["scan_time"] * 1e9)) if "scan_time" in p else None
+            beams = _beams(scan, yaw) if scan is not None else None
+            cmd = cycle.step(est, hits.get(t), soft.get(t), beams)
+        else:
+            if t not in hits or rec["stop"] or rec["mode"] not in ("sparse", "dense"):
+                continue
+            cycle.goal_tolerance_m = 1e-9  # the run decided when it arrived; replay every cycle
+            # the run's cruise ratio: the larger wheel ratio of a DRIVE is the cruise
+            cycle.cruise = max(abs(rec["left"]), abs(rec["right"])) or 1.0
+            cmd = cycle.step(est, hits[t], soft.get(t))
         if soft_counts.get(t, 0) and t not in soft:
             meta["soft_hits_not_logged"] += 1
         times.append(t)
@@ -134,6 +178,9 @@ def main(args: argparse.Namespace) -> int:
           f"{AGREE:g} of full speed, "
           f"largest wheel ratio difference {float(diff.max()):.3g}, "
           f"{sum(m == 'dense' for m in modes)} dense")
+    print(f"control cycle: {meta['cycle']}")
+    if meta.get("truncated"):
+        print("the log was cut short (never closed): read up to its last whole chunk")
     if meta["soft_hits_not_logged"]:
         print(f"{meta['soft_hits_not_logged']} of those cycles were guided with soft hits that "
               f"the log does not hold (no /hits/soft): they cannot agree")

@@ -13,7 +13,8 @@ draws it with no set-up:
     /scene       foxglove.SceneUpdate     an arrow along the field G at the robot; the target
 The rest are curlnav's own, with a JSON schema each (Foxglove's raw-message and plot panels):
     /field       curlnav.Field            G, theta_target, mode, the split T + H + S, D counts
-    /estimate    curlnav.Estimate         the estimate as the cycle saw it (replay runs on it)
+    /estimate    curlnav.Estimate         the estimate as the cycle saw it, and its scan's time
+                                          (replay runs on them)
     /command     curlnav.Command          DRIVE ratios and TTL, or STOP and its reason
     /telemetry   curlnav.Telemetry        the firmware's TELEMETRY fields
 
@@ -95,8 +96,9 @@ SCHEMAS: dict[str, dict] = {
                        "mode": {"enum": ["sparse", "dense"]}, "mode_switched": _BOOL,
                        "T": _XY, "H": _XY, "S": _XY, "hard_hits": _UINT, "soft_hits": _UINT,
                        "d_hard": _D_COUNTS, "d_soft": _D_COUNTS}, "curlnav.Field"),
-    "/estimate": _object({"t": _NUMBER, "x": _NULLABLE, "y": _NULLABLE, "theta": _NULLABLE,
-                          "v": _NULLABLE, "omega": _NULLABLE, "usable": _BOOL, "reason": _STRING,
+    "/estimate": _object({"t": _NUMBER, "scan_time": _NUMBER, "x": _NULLABLE, "y": _NULLABLE,
+                          "theta": _NULLABLE, "v": _NULLABLE, "omega": _NULLABLE,
+                          "usable": _BOOL, "reason": _STRING,
                           "stale": {"type": "array", "items": _STRING}}, "curlnav.Estimate"),
     "/command": _object({"left": _NUMBER, "right": _NUMBER, "ttl_ms": _UINT, "stop": _BOOL,
                          "reason": _STRING, "mode": _STRING}, "curlnav.Command"),
@@ -206,9 +208,10 @@ class RunTopics:
         ts = stamp(t)
         out = [("/scan", scan.host_time, self.scan(scan))]
         out.append(("/estimate", t, {
-            "t": float(est.t), "x": _finite(est.x), "y": _finite(est.y),
-            "theta": _finite(est.theta), "v": _finite(est.v), "omega": _finite(est.omega),
-            "usable": bool(est.usable), "reason": est.reason, "stale": sorted(est.stale)}))
+            "t": float(est.t), "scan_time": float(scan.host_time), "x": _finite(est.x),
+            "y": _finite(est.y), "theta": _finite(est.theta), "v": _finite(est.v),
+            "omega": _finite(est.omega), "usable": bool(est.usable), "reason": est.reason,
+            "stale": sorted(est.stale)}))
         posed = all(math.isfinite(v) for v in (est.x, est.y, est.theta))
         if posed:
             out.append(("/pose", t, {"timestamp": ts, "frame_id": WORLD,
