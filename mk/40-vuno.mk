@@ -27,7 +27,7 @@ $(VUNO_TESTFW): tools/vuno/testfw/testfw.c mk/40-vuno.mk
 test-hil: setup vuno firmware firmware-tb6612
 	$(PY) -m pytest -q -m "not twin" tests/hil
 
-## test-twin        the digital twin end to end (paced to real time; not in make test)
+## test-twin        the digital twin paced to real time (the lockstep twin's tests are in make test)
 .PHONY: test-twin
 test-twin: setup vuno firmware
 	$(PY) -m pytest -q -m twin tests/hil

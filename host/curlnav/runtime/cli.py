@@ -63,7 +63,7 @@ def default_log_path(folder: Path = Path("logs")) -> Path:
 def main(args: argparse.Namespace) -> int:
     from curlnav.drivers.errors import DriverError
     from curlnav.runtime.config import ConfigError, load_config
-    from curlnav.runtime.loop import FirmwareLinkLost, Runtime
+    from curlnav.runtime.loop import FirmwareLinkLost, FirmwareSetupError, Runtime
 
     try:
         config = load_config(args.config)
@@ -83,7 +83,7 @@ def main(args: argparse.Namespace) -> int:
     rt.recorder = sinks
     try:
         outcome = rt.run(duration_s=args.duration)
-    except (DriverError, FirmwareLinkLost) as exc:
+    except (DriverError, FirmwareLinkLost, FirmwareSetupError) as exc:
         raise CliError(f"run: {exc}") from None
     finally:
         if sinks is not None:

@@ -249,11 +249,10 @@ def _lockstep(rt, clock: LockstepClock, physics: Physics, urg) -> None:
 
 
 def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=None,
-             realtime: bool = False, sinks=None, seed: int = 1, planner: str = "curlnav",
-             before_close=None):
-    """Run the twin of `scenario`; returns (RunResult, runtime).
-
-    `sinks(target, guidance)` -> the runtime's recorder (default: the MCAP log out/run.mcap).
+             realtime: bool = False, foxglove=None, seed: int = 1, planner: str = "curlnav",
+             before_close=None, announce=lambda line: None):
+    """Run the twin of `scenario`; returns (RunResult, runtime). The run is logged to
+    out/run.mcap, and served live to Foxglove at `foxglove` ("[HOST:]PORT") when given.
     `before_close(devices)` is called once the run is over and before anything is closed, with
     {"uno", "urg", "bno", "dwm", "physics", "clock", "runtime"} (for measurements that need
     the harness or the fakes still running)."""
@@ -265,6 +264,7 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
     from curlnav.guidance import GuidanceConfig
     from curlnav.runtime.clock import WallClock
     from curlnav.runtime.config import config_from_dict
+    from curlnav.runtime.live import make_sinks
     from curlnav.runtime.loop import Runtime
     from curlnav.sim.runner import RunResult, check_expectation
     from curlnav.sim.scenario import make_guidance_config
@@ -329,14 +329,11 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
                          "goal_tolerance_m": 0.5 * scenario.goal_tolerance,
                          "alignment_distance_m": 0.5, "alignment_speed": 0.3},
         })
-        if sinks is None:
-            from curlnav.runtime.log import McapRecorder
-
-            recorder = McapRecorder(out / "run.mcap", scenario.target, guidance)
-        else:
-            recorder = sinks(scenario.target, guidance)
-        rt = Runtime(cfg, scenario.target, guidance=guidance, recorder=recorder, clock=clock,
+        rt = Runtime(cfg, scenario.target, guidance=guidance, clock=clock,
                      camera=simulated_camera(scenario, truth))
+        recorder = make_sinks(out / "run.mcap", scenario.target, guidance, foxglove,
+                              mount=rt.mount, config=cfg, announce=announce)
+        rt.recorder = recorder
         mode = lambda: (rt.last_command.mode or "stop") if rt.last_command else "stop"
         if realtime:
             uno.command("run-realtime 1")
@@ -379,6 +376,12 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
     return result, rt
 
 
+def _address(text: str):
+    from curlnav.runtime.cli import _address as address
+
+    return address(text)
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "twin", help="the whole robot's digital twin: runtime, drivers, firmware, simulated world",
@@ -391,6 +394,9 @@ def register(subparsers) -> None:
     p.add_argument("--out", type=Path, help="output folder (default out/twin/SCENARIO)")
     p.add_argument("--max-time", type=float, metavar="S",
                    help="stop after S seconds (simulated; wall seconds with --realtime)")
+    p.add_argument("--foxglove", type=_address, metavar="[HOST:]PORT",
+                   help="serve the run live to Foxglove over WebSocket on PORT (0: any free "
+                   "port), bound to 127.0.0.1 unless HOST is given")
     p.add_argument("--realtime", action="store_true",
                    help="run paced to the wall clock with the runtime's own threads, as on the "
                    "robot (default: lockstep on simulated time, deterministic)")
@@ -400,12 +406,15 @@ def register(subparsers) -> None:
 def main(args: argparse.Namespace) -> int:
     from curlnav.sim.cli import open_scenario
     from curlnav.sim.plot import plot_trajectory
+    from curlnav.runtime.live import LiveViewError, describe
+    from curlnav.runtime.loop import FirmwareSetupError
     from curlnav.sim.vuno import VunoError
 
     scenario, out = open_scenario("twin", args.scenario, args.max_time, args.out)
     try:
-        result, rt = run_twin(scenario, out, max_time=args.max_time, realtime=args.realtime)
-    except VunoError as exc:
+        result, rt = run_twin(scenario, out, max_time=args.max_time, realtime=args.realtime,
+                              foxglove=args.foxglove, announce=print)
+    except (VunoError, LiveViewError, FirmwareSetupError) as exc:
         raise CliError(f"twin: {exc}") from None
     summary = result.summary()
     summary["runtime"] = {"cycles": rt.stats.cycles, "drives": rt.stats.drives,
@@ -422,7 +431,7 @@ def main(args: argparse.Namespace) -> int:
           f"p99 {t.get('p99_ms', float('nan')):.2f} ms")
     print(f"picture: {png}")
     print(f"numbers: {out / 'result.json'}")
-    print(f"log: {out / 'run.mcap'} ({rt.recorder.messages} messages)")
+    print(describe(rt.recorder))
     if not result.expectation_met:
         for problem in result.expectation_problems:
             print(f"NOT AS EXPECTED: {problem}")
