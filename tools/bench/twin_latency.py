@@ -8,8 +8,9 @@ Three clocks are read, all of them `time.monotonic()` (CLOCK_MONOTONIC):
   - the fake URG logs when it wrote each scan's last byte to its pty (`sent_log`), keyed by the
     scan's sensor timestamp, which the driver's `Scan.timestamp_ms` carries;
   - the runtime keeps its per-stage times for each cycle, and the driver stamps each scan
-    (`Scan.wall_time`) as it finishes parsing it; the firmware port's writes are timed as they
-    return (a probe wrapped around `FirmwarePort._write`, here only);
+    (`Scan.wall_time`) as it finishes parsing it; two probes, wrapped around the runtime's own
+    methods in this process only, note each cycle's scan (`Runtime.step`) and time each frame
+    the firmware port writes, as the write starts and as it returns (`FirmwarePort._write`);
   - the harness stamps each 0x00 from the host as it goes into the emulated UART
     (`get rx-delims`), paced to the end of its stop bit.
 The runtime writes one frame per cycle, HELLOs when it connects and a STOP at the end; every
@@ -40,7 +41,6 @@ import serial
 from curlnav.drivers.urg04lx import FIRST_STEP, LAST_STEP, decode
 from curlnav.protocol import Drive, encode
 from curlnav.runtime import loop
-from curlnav.runtime.log import McapRecorder
 from curlnav.runtime.twin import run_twin
 from curlnav.sim.scenario import ScenarioError, load_scenario
 from curlnav.sim.vuno import VunoError
@@ -86,19 +86,19 @@ def probe_firmware_writes() -> None:
     loop.FirmwarePort._write = timed_write
 
 
-class CycleTap:
-    """The runtime's recorder (the MCAP log, as on the robot), noting each cycle's scan."""
+def probe_cycles() -> None:
+    """Note each cycle's scan (sensor timestamp, `Scan.wall_time`) once the cycle is done, in
+    the order of the runtime's own per-stage lists."""
+    original = loop.Runtime.step
 
-    def __init__(self, recorder):
-        self.recorder = recorder
-        self.scans: list[tuple[int, float]] = []  # (sensor timestamp ms, Scan.wall_time)
+    def noted_step(self, scan):
+        command = original(self, scan)
+        if not hasattr(self, "bench_scans"):
+            self.bench_scans = []
+        self.bench_scans.append((scan.timestamp_ms, scan.wall_time))
+        return command
 
-    def cycle(self, t, scan, *rest, **kw):
-        self.scans.append((scan.timestamp_ms, scan.wall_time))
-        return self.recorder.cycle(t, scan, *rest, **kw)
-
-    def __getattr__(self, name):
-        return getattr(self.recorder, name)
+    loop.Runtime.step = noted_step
 
 
 def wait_delivered(uno, host_bytes: int, timeout: float = 5.0) -> dict[str, str]:
@@ -126,9 +126,10 @@ def delimiters(uno, since: int):
 
 # ---- the twin run --------------------------------------------------------------------------
 
-def runtime_samples(devices, tap: CycleTap) -> tuple[dict[str, list[float]], dict]:
+def runtime_samples(devices) -> tuple[dict[str, list[float]], dict]:
     uno, urg, rt = devices["uno"], devices["urg"], devices["runtime"]
     port = rt.firmware
+    scans = getattr(rt, "bench_scans", [])
     writes = getattr(port, "bench_writes", [])
     if any(n != 1 for _, _, n, _ in writes):
         raise BenchError("a firmware port write held other than one frame")
@@ -153,11 +154,11 @@ def runtime_samples(devices, tap: CycleTap) -> tuple[dict[str, list[float]], dic
     sizes = set()
     sent = dict(urg.sent_log)
     timing = rt.stats.timing_s
-    if len(tap.scans) != len(timing["total"]):
-        raise BenchError(f"{len(tap.scans)} cycles recorded, {len(timing['total'])} timed")
+    if len(scans) != len(timing["total"]):
+        raise BenchError(f"{len(scans)} cycles noted, {len(timing['total'])} timed")
     out: dict[str, list[float]] = {key: [] for key, _ in STAGES + (WRITE_CALL,)}
     unmatched = {"scan": 0, "frame": 0}
-    for i, (ts, have) in enumerate(tap.scans):
+    for i, (ts, have) in enumerate(scans):
         t0 = have + timing["wait"][i]
         t3 = t0 + timing["estimate"][i] + timing["perceive"][i] + timing["guide"][i]
         t4 = have + timing["total"][i]
@@ -178,7 +179,7 @@ def runtime_samples(devices, tap: CycleTap) -> tuple[dict[str, list[float]], dic
         out["total"].append(wire[k] - last_byte)
         out["write_call"].append(returns[k] - starts[k])
         sizes.add(writes[k][3])
-    info = {"cycles": len(tap.scans), "frames": len(writes), "setup_frames": offset,
+    info = {"cycles": len(scans), "frames": len(writes), "setup_frames": offset,
             "unmatched_cycles": unmatched, "cycle_frame_bytes": sorted(sizes)}
     return out, info
 
@@ -272,7 +273,8 @@ def main() -> int:
     p.add_argument("--floor-scans", type=int, default=40, metavar="N",
                    help="scans timed for the transport floor after each run (default 40, 4 s)")
     p.add_argument("--out", type=Path, default=REPO / "build" / "bench",
-                   help="folder for latency.txt, latency.json and the runs' MCAP logs")
+                   help="folder for latency.txt, latency.json and the runs' output "
+                   "(twin-latency/runN: MCAP log)")
     args = p.parse_args()
     if args.max_time is not None and not (math.isfinite(args.max_time) and args.max_time > 0):
         p.error(f"--max-time must be a positive number of seconds, got {args.max_time}")
@@ -285,7 +287,6 @@ def main() -> int:
     except ScenarioError as exc:
         p.error(str(exc))
     run_dir = args.out / "twin-latency"
-    run_dir.mkdir(parents=True, exist_ok=True)
 
     out_lines: list[str] = []
 
@@ -297,25 +298,20 @@ def main() -> int:
     say(f"twin latency: scenario {scenario.name}, {args.runs} run(s) paced to the wall clock; "
         f"{os.cpu_count()} CPUs, load average at start {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
     probe_firmware_writes()
+    probe_cycles()
     t_start = time.monotonic()
     pooled: dict[str, list[float]] = {}
     pooled_floor: dict[str, list[float]] = {}
     runs = []
     for n in range(args.runs):
-        taps: list[CycleTap] = []
-
-        def sinks(target, guidance):
-            taps.append(CycleTap(McapRecorder(run_dir / f"run{n + 1}.mcap", target, guidance)))
-            return taps[-1]
-
         measured: dict = {}
 
         def before_close(devices):
-            measured["run"], measured["run_info"] = runtime_samples(devices, taps[-1])
+            measured["run"], measured["run_info"] = runtime_samples(devices)
             measured["floor"], measured["floor_info"] = floor_samples(devices, args.floor_scans)
 
-        result, rt = run_twin(scenario, run_dir, max_time=args.max_time, realtime=True,
-                              sinks=sinks, before_close=before_close)
+        result, rt = run_twin(scenario, run_dir / f"run{n + 1}", max_time=args.max_time,
+                              realtime=True, before_close=before_close)
         if "floor" not in measured:
             raise BenchError("the twin ended before its measurements were taken")
         info = measured["run_info"]
