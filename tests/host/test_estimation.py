@@ -282,3 +282,35 @@ def test_estimator_takes_the_firmware_telemetry_across_the_int32_wrap():
     est.on_telemetry(0.0, Telemetry(0, top - 50, top - 50, 0, 0, 0, 0, 0, 0))
     est.on_telemetry(0.1, Telemetry(100, -(2**31) + 49, -(2**31) + 49, 0, 0, 0, 0, 0, 0))  # 100 ticks on, wrapped
     assert est.odometry.v == pytest.approx(100 * GEOM.metres_per_tick / 0.1)
+
+
+def test_wheel_speeds_come_from_the_firmware_clock_not_the_arrival_times():
+    from curlnav.estimation.estimator import Estimator
+    from curlnav.protocol.messages import Telemetry
+
+    est = Estimator(GEOM)
+    rng = np.random.default_rng(4)
+    speeds = []
+    # 50 Hz telemetry, 20 ticks a frame, arriving with up to 15 ms of jitter (a loaded host)
+    for k in range(50):
+        arrival = 0.02 * k + rng.uniform(0.0, 0.015)
+        est.on_telemetry(arrival, Telemetry(20 * k, 20 * k, 20 * k, 0, 0, 0, 0, 0, 0))
+        if k:
+            speeds.append(est.odometry.v)
+    assert np.allclose(speeds, 1000 * GEOM.metres_per_tick)  # 20 ticks / 20 ms, every time
+
+
+def test_a_firmware_restart_is_a_fresh_reference_not_a_jump():
+    from curlnav.estimation.estimator import Estimator
+    from curlnav.protocol.messages import Telemetry
+
+    est = Estimator(GEOM)
+    est.on_telemetry(0.00, Telemetry(5000, 4000, 4000, 0, 0, 0, 0, 0, 0))
+    est.on_telemetry(0.02, Telemetry(5020, 4010, 4010, 0, 0, 0, 0, 0, 0))
+    moved = est.odometry.pose.copy()
+    # the board reset: its clock and counters start again
+    est.on_telemetry(0.04, Telemetry(3, 0, 0, 0, 0, 0, 0, 0, 0))
+    np.testing.assert_array_equal(est.odometry.pose, moved)
+    est.on_telemetry(0.06, Telemetry(23, 10, 10, 0, 0, 0, 0, 0, 0))
+    assert est.odometry.v == pytest.approx(10 * GEOM.metres_per_tick / 0.02)
+    assert est.odometry.pose[0] == pytest.approx(moved[0] + 10 * GEOM.metres_per_tick)

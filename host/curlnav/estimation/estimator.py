@@ -18,6 +18,8 @@ from curlnav.estimation.alignment import HeadingAlignment, HeadingOffset
 from curlnav.estimation.ekf import SENSORS, EkfConfig, Estimate, PoseEkf, wrap
 from curlnav.estimation.odometry import Odometry, WheelGeometry
 
+MAX_TELEMETRY_GAP_S = 1.0  # longer between two TELEMETRY frames (firmware clock): start afresh
+
 
 def imu_yaw_from_heading_deg(heading_deg: float) -> float:
     return float(wrap(-math.radians(heading_deg)))
@@ -29,6 +31,7 @@ class Estimator:
         self.ekf = PoseEkf(config)
         self.alignment = alignment or HeadingAlignment(min_distance_m=2.0, sigma_uwb_m=config.sigma_uwb_m)
         self.odometry = Odometry(geometry, counter_bits)
+        self._fw_ms: int | None = None  # the last TELEMETRY's firmware time
         self.aligned: HeadingOffset | None = None
         self.aligned_at: float | None = None
         self.last_fix: tuple[float, float] | None = None
@@ -58,16 +61,25 @@ class Estimator:
         else:
             self.alignment.add_imu(yaw)
 
-    def on_encoders(self, t: float, left: int, right: int) -> None:
+    def on_encoders(self, t: float, left: int, right: int, dt: float | None = None) -> None:
         first = self.odometry.t is None
-        self.odometry.update(t, left, right)
+        self.odometry.update(t, left, right, dt)
         if self.ekf.initialised and not first:
             self.ekf.update_odometry(t, self.odometry.v, self.odometry.omega)
 
     def on_telemetry(self, t: float, telemetry) -> None:
         """The firmware's TELEMETRY message (`curlnav.protocol.messages.Telemetry`): its
-        cumulative int32 tick counts are the wheel odometry."""
-        self.on_encoders(t, telemetry.left_ticks, telemetry.right_ticks)
+        cumulative int32 tick counts are the wheel odometry, over the firmware's own time_ms."""
+        fw_ms = int(telemetry.time_ms)
+        last, self._fw_ms = self._fw_ms, fw_ms
+        dt = None if last is None else ((fw_ms - last) % (1 << 32)) / 1000.0
+        if dt is not None and not 0.0 < dt <= MAX_TELEMETRY_GAP_S:
+            # the firmware restarted (its clock and counters began again) or was silent for
+            # long: the next frame is a fresh reference, not a move
+            self.odometry.restart()
+            self.odometry.update(t, telemetry.left_ticks, telemetry.right_ticks)
+            return
+        self.on_encoders(t, telemetry.left_ticks, telemetry.right_ticks, dt)
 
     def estimate(self, t: float) -> Estimate:
         if self.ekf.initialised:

@@ -78,8 +78,15 @@ class Odometry:
         self.omega = 0.0
         self.t: float | None = None
 
-    def update(self, t: float, left: int, right: int) -> tuple[float, float]:
-        """(d, d_theta) since the previous sample; the first sample only sets the reference."""
+    def restart(self) -> None:
+        """Forget the reference counts (the counter restarted); the pose is kept."""
+        self._last = None
+        self.t = None
+
+    def update(self, t: float, left: int, right: int, dt: float | None = None) -> tuple[float, float]:
+        """(d, d_theta) since the previous sample; the first sample only sets the reference.
+        `dt`: the time between the two samples on the clock that counted the ticks (the
+        firmware's), when known; the host's arrival times jitter and would make the speeds do so."""
         if self._last is None:
             self._last = (t, left, right)
             self.t = t
@@ -91,7 +98,8 @@ class Odometry:
         d, dtheta = float(pair[0][0]), float(pair[1][0])
         mid = self.pose[2] + dtheta / 2.0
         self.pose += (d * math.cos(mid), d * math.sin(mid), dtheta)
-        self.v, self.omega = d / (t - t0), dtheta / (t - t0)
+        span = dt if dt is not None and dt > 0 else t - t0
+        self.v, self.omega = d / span, dtheta / span
         self._last = (t, left, right)
         self.t = t
         return d, dtheta
