@@ -273,8 +273,8 @@ def test_delimiter_times_follow_each_frame_onto_the_wire(testfw):
         uno.command("run-realtime")
         written = []
         for i in range(6):
-            uno.write(frames[i % 3])
             written.append(time.monotonic())
+            uno.write(frames[i % 3])
             time.sleep(0.03)
         deadline = time.monotonic() + 3.0
         while uno.rx_delimiter_times(2).total < 8 and time.monotonic() < deadline:
@@ -284,8 +284,9 @@ def test_delimiter_times_follow_each_frame_onto_the_wire(testfw):
         assert (live.total, live.first, len(live.wall_s)) == (8, 2, 6)
         assert all(b > a for a, b in zip(live.wall_s, live.wall_s[1:]))
         assert all(b > a for a, b in zip(live.cycles, live.cycles[1:]))
-        for wrote, arrived in zip(written, live.wall_s):
-            assert wrote < arrived < wrote + 1.0
+        for wrote, arrived, frame in zip(written, live.wall_s, frames * 2):
+            # never sooner than its bytes take on the line (1496 cycles each at 16 MHz)
+            assert wrote + len(frame) * 1496 / 16e6 - 1e-6 < arrived < wrote + 1.0
         assert uno.rx_delimiter_times(8).wall_s == []
         with pytest.raises(VunoError, match="since=9 is past the 8"):
             uno.rx_delimiter_times(9)

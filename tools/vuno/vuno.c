@@ -139,6 +139,12 @@ static struct {
 	double *rxd_wall;
 	avr_cycle_count_t *rxd_cycle;
 	uint64_t rxd_count;
+	/* the line in wall time (real-time mode): when each read from the pty came in, by the
+	 * count of host bytes queued once it was in, and when the line is next free */
+	struct { uint64_t end; double wall; } rx_reads[256];
+	unsigned rx_reads_head, rx_reads_tail;
+	uint64_t rx_queued, rx_popped;
+	double rx_line_free;
 
 	/* ISR and main-loop accounting */
 	avr_cycle_count_t isr_start[64];
@@ -419,18 +425,37 @@ static int line_fault(struct line_faults *f, uint8_t orig, uint8_t *out)
 	return kept;
 }
 
-/* A frame's end on the host's clock. In real time: the paced wall time of the end of the
- * delimiter's stop bit, or the moment the harness handed it to the UART if the emulator ran
- * late (inside a 1 ms slice it runs ahead of the clock, so the handing-over alone would make
- * the wire look faster than its baud rate). In lockstep only the latter, which says nothing
- * more than when the step ran. With the cycle of that end. */
-static void rxd_record(avr_cycle_count_t end)
+/* One byte leaves the queue for the line: in real time, the wall time its stop bit ends on a
+ * line of this baud rate that took it when the host's write came in (a real UART's pace, which
+ * an emulator catching up on the clock would otherwise beat). */
+static double line_byte_end(avr_cycle_count_t period)
+{
+	uint64_t idx = V.rx_popped++;
+	if (!V.realtime)
+		return 0.0;
+	while (V.rx_reads_head != V.rx_reads_tail && V.rx_reads[V.rx_reads_head % 256].end <= idx)
+		V.rx_reads_head++;
+	double came = V.rx_reads_head != V.rx_reads_tail ? V.rx_reads[V.rx_reads_head % 256].wall : 0.0;
+	if (came > V.rx_line_free)
+		V.rx_line_free = came;
+	V.rx_line_free += period / (F_CPU_HZ * V.realtime_speed);
+	return V.rx_line_free;
+}
+
+/* A frame's end on the host's clock. In real time the latest of: the paced wall time of the
+ * delimiter's stop bit's end (inside a 1 ms slice the emulator runs ahead of the clock), that
+ * end on a real line (`line_byte_end`), and the moment the harness handed it to the UART (an
+ * emulator behind the clock). In lockstep only the last, which says no more than when the
+ * step ran. With the cycle of that end. */
+static void rxd_record(avr_cycle_count_t end, double line_end)
 {
 	double t = wall_now();
 	if (V.realtime) {
 		double paced = V.rt_wall0 + (end - V.rt_cycle0) / (F_CPU_HZ * V.realtime_speed);
 		if (paced > t)
 			t = paced;
+		if (line_end > t)
+			t = line_end;
 	}
 	V.rxd_wall[V.rxd_count % RXD_RING] = t;
 	V.rxd_cycle[V.rxd_count % RXD_RING] = end;
@@ -448,6 +473,7 @@ static avr_cycle_count_t feed_tick(avr_t *avr, avr_cycle_count_t when, void *par
 		return when + period;
 	}
 	uint8_t orig = q_pop(&V.rxq), b = orig;
+	double line_end = line_byte_end(period);
 	int fed;
 	if (avr->cycle < V.silence_until) {
 		V.rx_silenced++;
@@ -463,7 +489,7 @@ static avr_cycle_count_t feed_tick(avr_t *avr, avr_cycle_count_t when, void *par
 			V.rx_fed++;
 			if (b == 0) {
 				lat_frame_end(when + period);   /* the stop bit of the delimiter ends here */
-				rxd_record(when + period);
+				rxd_record(when + period, line_end);
 			}
 		}
 	}
@@ -691,10 +717,24 @@ static void pty_read_host(void)
 		ssize_t n = read(V.pty_master, buf, sizeof buf);
 		if (n <= 0)
 			return;
-		for (ssize_t i = 0; i < n; i++)
+		for (ssize_t i = 0; i < n; i++) {
 			if (q_push(&V.rxq, buf[i]) < 0)
 				V.rx_queue_overflow++;
+			else
+				V.rx_queued++;
+		}
 		V.host_bytes_in += (uint64_t)n;
+		if (V.realtime) {
+			/* a full ring adds to its newest read: those bytes then count as come earlier,
+			 * which only ever loosens the line's pace */
+			if (V.rx_reads_tail - V.rx_reads_head == 256) {
+				V.rx_reads[(V.rx_reads_tail - 1) % 256].end = V.rx_queued;
+			} else {
+				V.rx_reads[V.rx_reads_tail % 256].end = V.rx_queued;
+				V.rx_reads[V.rx_reads_tail % 256].wall = wall_now();
+				V.rx_reads_tail++;
+			}
+		}
 	}
 }
 
@@ -1125,6 +1165,7 @@ static int handle(char *line)
 			V.realtime = 1;
 			V.realtime_speed = speed;
 			V.rt_wall0 = wall_now();
+			V.rx_line_free = 0.0;
 			V.rt_cycle0 = V.avr->cycle;
 			reply("ok realtime speed=%g", speed);
 		}
