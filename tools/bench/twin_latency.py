@@ -5,14 +5,16 @@ Run with `make bench-latency` (or `.venv/bin/python tools/bench/twin_latency.py`
 paced to the wall clock (`run_twin(..., realtime=True)`): the runtime's own threads and
 drivers, the fake URG-04LX, BNO055 and DWM1001 on ptys, the firmware ELF in the virtual UNO.
 Three clocks are read, all of them `time.monotonic()` (CLOCK_MONOTONIC):
-  - the fake URG logs when it wrote each scan's last byte to its pty (`sent_log`), keyed by the
-    scan's sensor timestamp, which the driver's `Scan.timestamp_ms` carries;
+  - each scan the fake URG-04LX writes to its pty is stamped as its write starts (a probe on
+    its `send`; see `probe_scan_writes`), keyed by the scan's sensor timestamp, which the
+    driver's `Scan.timestamp_ms` carries;
   - the runtime keeps its per-stage times for each cycle, and the driver stamps each scan
     (`Scan.wall_time`) as it finishes parsing it; two probes, wrapped around the runtime's own
     methods in this process only, note each cycle's scan (`Runtime.step`) and time each frame
     the firmware port writes, as the write starts and as it returns (`FirmwarePort._write`);
   - the harness stamps each 0x00 from the host as it goes into the emulated UART
-    (`get rx-delims`), paced to the end of its stop bit.
+    (`get rx-delims`): the end of its stop bit, paced to the clock and never sooner than a
+    115200-baud line would carry it from the host's write.
 The runtime writes one frame per cycle, HELLOs when it connects and a STOP at the end; every
 frame it writes is matched to one delimiter, in order, after all of them have reached the UART.
 
@@ -86,6 +88,33 @@ def probe_firmware_writes() -> None:
     loop.FirmwarePort._write = timed_write
 
 
+def probe_scan_writes() -> None:
+    """Stamp each scan the fake URG sends as its write starts. The whole scan (about 2 KB) goes
+    in one write to a pty that takes 20 KB, so its last byte is in within the system call; the
+    fake's own `sent_log` stamp, taken after the write returns, waits for the interpreter lock
+    and can come after the runtime has already sent the scan's DRIVE."""
+    from curlnav.drivers.fakes.urg import FakeUrg04lx
+
+    original = FakeUrg04lx.send
+
+    def stamped_send(self, data: bytes) -> None:
+        start = time.monotonic()
+        original(self, data)
+        lines = data.split(b"\n", 3)
+        if len(lines) > 2 and lines[0][:2] in (b"MD", b"MS") and lines[1][:2] == b"99":
+            if not hasattr(self, "bench_sent"):
+                self.bench_sent = {}
+            self.bench_sent[self._last_ts] = start
+
+    FakeUrg04lx.send = stamped_send
+
+
+def lateness(urg) -> list[float]:
+    """How much later than the write's start the fake's own sent_log stamps are."""
+    own = dict(urg.sent_log)
+    return [own[ts] - t for ts, t in getattr(urg, "bench_sent", {}).items() if ts in own]
+
+
 def probe_cycles() -> None:
     """Note each cycle's scan (sensor timestamp, `Scan.wall_time`) once the cycle is done, in
     the order of the runtime's own per-stage lists."""
@@ -152,7 +181,7 @@ def runtime_samples(devices) -> tuple[dict[str, list[float]], dict]:
     starts = np.array([w[0] for w in writes])
     returns = np.array([w[1] for w in writes])
     sizes = set()
-    sent = dict(urg.sent_log)
+    sent = getattr(urg, "bench_sent", {})
     timing = rt.stats.timing_s
     if len(scans) != len(timing["total"]):
         raise BenchError(f"{len(scans)} cycles noted, {len(timing['total'])} timed")
@@ -219,7 +248,7 @@ def floor_samples(devices, scans: int) -> tuple[dict[str, list[float]], dict]:
         if time.monotonic() > deadline:
             raise BenchError(f"{got.total - start} delimiters for the floor's {len(taken)} frames")
         time.sleep(0.01)
-    sent = dict(urg.sent_log)
+    sent = getattr(urg, "bench_sent", {})
     out: dict[str, list[float]] = {"reader": [], "write": [], "wire": [], "total": [],
                                    "write_call": []}
     for (ts, have, began, returned), arrived in zip(taken, got.wall_s):
@@ -297,6 +326,7 @@ def main() -> int:
     load0 = os.getloadavg()
     say(f"twin latency: scenario {scenario.name}, {args.runs} run(s) paced to the wall clock; "
         f"{os.cpu_count()} CPUs, load average at start {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
+    probe_scan_writes()
     probe_firmware_writes()
     probe_cycles()
     t_start = time.monotonic()
@@ -309,6 +339,7 @@ def main() -> int:
         def before_close(devices):
             measured["run"], measured["run_info"] = runtime_samples(devices)
             measured["floor"], measured["floor_info"] = floor_samples(devices, args.floor_scans)
+            measured["late"] = lateness(devices["urg"])
 
         result, rt = run_twin(scenario, run_dir / f"run{n + 1}", max_time=args.max_time,
                               realtime=True, before_close=before_close)
@@ -324,6 +355,7 @@ def main() -> int:
             f"{measured['floor_info']['scans']} scans, {len(DRIVE_FRAME)}-byte frames")
         for key, values in measured["run"].items():
             pooled.setdefault(key, []).extend(values)
+        pooled.setdefault("sent_log_late", []).extend(measured["late"])
         for key, values in measured["floor"].items():
             pooled_floor.setdefault(key, []).extend(values)
         runs.append({"outcome": result.outcome, **info, "floor_scans": measured["floor_info"]["scans"],
@@ -345,6 +377,11 @@ def main() -> int:
     say("floor: a bare reader on the same fake URG writes a DRIVE-sized frame to the same virtual UNO"
         " as soon as a scan's end is in; its rows: the scan's end read, reader -> write starts, the"
         " write -> its last byte into the UART, and the total")
+    late = summary(pooled["sent_log_late"])
+    say()
+    say(f"scan times: stamped as the fake URG's write of the scan starts; its own sent_log stamp "
+        f"(after the write returns) is later by median {late['median_ms']:.3f} ms, p99 "
+        f"{late['p99_ms']:.3f} ms, max {late['max_ms']:.3f} ms (n {late['n']})")
     say()
     rt_total, fl_total = run["total"], floor["total"]
     if rt_total["n"] and fl_total["n"]:
@@ -359,7 +396,7 @@ def main() -> int:
         "load_average_start": load0, "load_average_end": load1,
         "python": platform.python_version(),
         "stages": {key: {"label": label, **run[key]} for key, label in STAGES + (WRITE_CALL,)},
-        "floor": floor,
+        "floor": floor, "sent_log_late": late,
         "samples_ms": {"run": {k: [round(v * 1000.0, 4) for v in vals] for k, vals in pooled.items()},
                        "floor": {k: [round(v * 1000.0, 4) for v in vals]
                                  for k, vals in pooled_floor.items()}},
