@@ -577,9 +577,9 @@ class Runtime:
     def run(self, duration_s: float | None = None, until=None) -> str:
         """Start, loop until the target is reached, `duration_s` passes, `until()` is true or
         Ctrl-C; always STOP and close at the end. Returns the outcome."""
-        self.start()
         end = None if duration_s is None else time.monotonic() + duration_s
         try:
+            self.start()  # inside: a device that fails to open closes the ones before it
             while not self._stop.is_set():
                 if end is not None and time.monotonic() >= end:
                     self.outcome = "duration"
