@@ -139,7 +139,7 @@ static struct {
 	double *rxd_wall;
 	avr_cycle_count_t *rxd_cycle;
 	uint64_t rxd_count;
-	/* the line in wall time (real-time mode): when each read from the pty came in, by the
+	/* the line in wall time, for real-time mode: when each read from the pty came in, by the
 	 * count of host bytes queued once it was in, and when the line is next free */
 	struct { uint64_t end; double wall; } rx_reads[256];
 	unsigned rx_reads_head, rx_reads_tail;
@@ -431,10 +431,10 @@ static int line_fault(struct line_faults *f, uint8_t orig, uint8_t *out)
 static double line_byte_end(avr_cycle_count_t period)
 {
 	uint64_t idx = V.rx_popped++;
-	if (!V.realtime)
-		return 0.0;
 	while (V.rx_reads_head != V.rx_reads_tail && V.rx_reads[V.rx_reads_head % 256].end <= idx)
 		V.rx_reads_head++;
+	if (!V.realtime)
+		return 0.0;
 	double came = V.rx_reads_head != V.rx_reads_tail ? V.rx_reads[V.rx_reads_head % 256].wall : 0.0;
 	if (came > V.rx_line_free)
 		V.rx_line_free = came;
@@ -724,16 +724,14 @@ static void pty_read_host(void)
 				V.rx_queued++;
 		}
 		V.host_bytes_in += (uint64_t)n;
-		if (V.realtime) {
-			/* a full ring adds to its newest read: those bytes then count as come earlier,
-			 * which only ever loosens the line's pace */
-			if (V.rx_reads_tail - V.rx_reads_head == 256) {
-				V.rx_reads[(V.rx_reads_tail - 1) % 256].end = V.rx_queued;
-			} else {
-				V.rx_reads[V.rx_reads_tail % 256].end = V.rx_queued;
-				V.rx_reads[V.rx_reads_tail % 256].wall = wall_now();
-				V.rx_reads_tail++;
-			}
+		/* a full ring adds to its newest read: those bytes then count as come earlier, which
+		 * only ever loosens the line's pace */
+		if (V.rx_reads_tail - V.rx_reads_head == 256) {
+			V.rx_reads[(V.rx_reads_tail - 1) % 256].end = V.rx_queued;
+		} else {
+			V.rx_reads[V.rx_reads_tail % 256].end = V.rx_queued;
+			V.rx_reads[V.rx_reads_tail % 256].wall = wall_now();
+			V.rx_reads_tail++;
 		}
 	}
 }
