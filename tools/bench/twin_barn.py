@@ -1,0 +1,511 @@
+"""The digital twin on BARN's worlds against the plain simulator: how much of the navigation
+benchmark's result survives the real stack (drivers, EKF, firmware, the virtual UNO's motors).
+
+Run with `make bench-twin` (or `.venv/bin/python tools/bench/twin_barn.py --help`). For each
+BARN world the program
+  - builds the world's scenario from the packaged `barn-10` scenario (Jackal footprint, BARN's
+    start and goal, the URG-04LX with its noise): the template's text with its `barn` file and
+    title changed, loaded by `curlnav.sim.scenario.load_scenario` like any scenario file;
+  - runs `run_twin(scenario, out)` in lockstep (deterministic), in a process of its own (each
+    run starts a harness and three fake devices);
+  - runs, as the baseline in the same run, the navigation benchmark's own per-world function
+    (`curlnav.bench.nav.run_world`, perfect pose, no firmware, no drivers) twice: with the
+    benchmark's setup as `curlnav bench nav` runs it (2 m/s Jackal, 270-degree 10 m LIDAR),
+    and with the twin's robot and LIDAR (1 m/s, track 0.43 m, URG-04LX 240 degrees 5.6 m), so
+    that what differs between the second and the twin is the stack, not the sensor or the speed.
+It prints a line per world and writes OUT/twin-barn.md (the summary and the worlds where the
+twin and the simulator disagree), OUT/twin-barn.json (per world) and, per world,
+OUT/twin-barn/<world>/ with the twin's result.json and trajectory.png (run.mcap kept for the
+runs that did not reach the goal, or for all with --keep-logs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import math
+import multiprocessing
+import os
+import platform
+import re
+import shlex
+import signal
+import statistics
+import sys
+import tempfile
+import time
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_WORLDS = REPO.parent / "shared" / "worlds" / "barn"
+TEMPLATE = "barn-10"  # the packaged scenario every world's scenario is made from
+PLANNER = "curlnav"
+# The twin's runtime configuration leaves guidance.clearance_m at its default and drives at
+# cruise 1.0 of the robot's top speed (curlnav.runtime.twin.run_twin); the matched baseline's
+# planner gets the same two settings.
+RUNTIME_CLEARANCE_M = 0.15
+RUNTIME_CRUISE = 1.0
+
+
+class BenchError(RuntimeError):
+    """A request the program cannot run (bad world list, missing directory); no traceback."""
+
+
+class WallLimit(Exception):
+    """A twin run that took longer than --wall-limit wall seconds."""
+
+
+# ---- which worlds ---------------------------------------------------------------------------
+
+def parse_world_numbers(spec: str, available: list[int]) -> list[int]:
+    """BARN world numbers from "10", "0-98", "10,12,40-60" (ranges inclusive; a range takes the
+    worlds of the directory inside it, a single number must be one of them)."""
+    have = set(available)
+    chosen: set[int] = set()
+    for part in spec.split(","):
+        part = part.strip()
+        m = re.fullmatch(r"(\d+)(?:\s*-\s*(\d+))?", part)
+        if not m:
+            raise BenchError(f"--worlds: {part!r} is not a world number or a range A-B "
+                             f"(in {spec!r})")
+        lo = int(m.group(1))
+        hi = int(m.group(2)) if m.group(2) is not None else None
+        if hi is None:
+            if lo not in have:
+                raise BenchError(f"--worlds: BARN world {lo} is not in the worlds directory "
+                                 f"(it has {len(have)} worlds, {min(have)} to {max(have)})")
+            chosen.add(lo)
+        else:
+            if hi < lo:
+                raise BenchError(f"--worlds: range {part!r} ends before it starts")
+            inside = [n for n in available if lo <= n <= hi]
+            if not inside:
+                raise BenchError(f"--worlds: no world of the directory lies in {part!r}")
+            chosen.update(inside)
+    return [n for n in available if n in chosen]
+
+
+def select_worlds(args) -> list:
+    from curlnav.bench.worlds import WorldsError, load_barn_dir
+
+    try:
+        worlds = load_barn_dir(args.worlds_dir)
+    except WorldsError as exc:
+        raise BenchError(str(exc)) from None
+    numbers = [int(w.name.split("-")[1]) for w in worlds]
+    if args.worlds:
+        keep = set(parse_world_numbers(args.worlds, numbers))
+        worlds = [w for w, n in zip(worlds, numbers) if n in keep]
+    if args.every < 1:
+        raise BenchError(f"--every must be at least 1, got {args.every}")
+    worlds = worlds[::args.every]
+    if args.limit is not None:
+        if args.limit < 1:
+            raise BenchError(f"--limit must be at least 1, got {args.limit}")
+        worlds = worlds[:args.limit]
+    return worlds
+
+
+# ---- one world's scenario -------------------------------------------------------------------
+
+def template_path() -> Path:
+    from curlnav.sim.scenario import find_scenario
+
+    return find_scenario(TEMPLATE)
+
+
+def world_scenario(template_text: str, csv_path: Path, name: str, folder: Path):
+    """The template scenario with BARN world `csv_path` in it, as a file in `folder`, loaded
+    (and so checked) by the scenario module itself."""
+    from curlnav.sim.scenario import load_scenario
+
+    number = int(name.split("-")[1])
+    edits = ((r'^barn\s*=\s*"[^"]*"', f"barn = {json.dumps(str(csv_path))}"),
+             (r'^title\s*=\s*"[^"]*"', f"title = \"BARN world {number} through the LIDAR\""))
+    text = template_text
+    for pattern, line in edits:
+        text, n = re.subn(pattern, line, text, count=2, flags=re.MULTILINE)
+        if n != 1:
+            raise BenchError(f"{TEMPLATE}.toml: expected one line matching {pattern!r}, "
+                             f"found {n}: the template has changed")
+    path = folder / f"{name}.toml"
+    path.write_text(text, encoding="utf-8")
+    return load_scenario(path)
+
+
+def matched_setup(scenario):
+    """The navigation benchmark's setup with the twin's robot, LIDAR and planner settings."""
+    from curlnav.bench.nav import BenchSetup
+    from curlnav.planners import RobotSpec
+
+    lidar = scenario.lidar
+    robot = RobotSpec(length=scenario.footprint.length, width=scenario.footprint.width,
+                      track=scenario.track, max_speed=scenario.cruise_speed)
+    return replace(BenchSetup(), robot=robot, lidar_fov_deg=lidar.fov_deg,
+                   lidar_beams=lidar.steps, lidar_min_m=lidar.min_range_m,
+                   lidar_max_m=lidar.max_range_m, lidar_noise_m=lidar.range_noise_m,
+                   lidar_dropout=lidar.dropout,
+                   planner_settings=(("clearance", RUNTIME_CLEARANCE_M),
+                                     ("cruise_speed", RUNTIME_CRUISE * scenario.cruise_speed)))
+
+
+# ---- one world, in a worker process ---------------------------------------------------------
+
+def _sim_record(res: dict) -> dict:
+    keep = ("outcome", "time_s", "path_length_m", "final_distance_m", "steps", "contact_pose",
+            "contact_speed_mps", "score")
+    return {k: res[k] for k in keep}
+
+
+def estimation_error(log_path: Path, poses: np.ndarray, step_s: float) -> dict:
+    """The runtime's estimate in each cycle (the run log's /estimate) against the true pose
+    at the same simulated time: median, max and last position error, max heading error."""
+    from curlnav.runtime.log import read_log
+
+    _, topics = read_log(log_path)
+    pos, head, at = [], [], []
+    for _, m in topics.get("/estimate", []):
+        if not m["usable"] or m["x"] is None or m["theta"] is None:
+            continue
+        k = min(len(poses) - 1, max(0, round(m["t"] / step_s)))
+        x, y, th = poses[k]
+        pos.append(math.hypot(m["x"] - x, m["y"] - y))
+        head.append(abs(math.degrees(math.remainder(m["theta"] - th, 2 * math.pi))))
+        at.append(m["t"])
+    if not pos:
+        return {"cycles_estimated": 0}
+    worst = int(np.argmax(pos))
+    return {"cycles_estimated": len(pos),
+            "position_median_m": round(float(np.median(pos)), 4),
+            "position_max_m": round(float(pos[worst]), 4),
+            "position_max_at_s": round(at[worst], 2),
+            "position_last_m": round(float(pos[-1]), 4),
+            "heading_median_deg": round(float(np.median(head)), 3),
+            "heading_max_deg": round(float(np.max(head)), 3),
+            "heading_last_deg": round(float(head[-1]), 3)}
+
+
+def run_twin_world(scenario, out: Path, keep_log: bool) -> dict:
+    from curlnav.runtime.twin import STEP_S, run_twin
+    from curlnav.sim.plot import plot_trajectory
+
+    t0 = time.monotonic()
+    result, rt = run_twin(scenario, out)
+    wall = time.monotonic() - t0
+    summary = result.summary()
+    timing = rt.stats.summary()
+    total = timing.get("total", {})
+    ekf = rt.estimator.ekf
+    stops = collections.Counter(e.detail for e in rt.events if e.kind == "stop")
+    summary["runtime"] = {"cycles": rt.stats.cycles, "drives": rt.stats.drives,
+                          "stops": rt.stats.stops,
+                          "stale_scans_skipped": rt.lidar.stats.stale_skipped,
+                          "timing_ms": timing,
+                          "events": [[round(e.t, 3), e.kind, e.detail] for e in rt.events]}
+    (out / "result.json").write_text(json.dumps(summary, indent=2) + "\n")
+    plot_trajectory(result, out / "trajectory.png")
+    log = out / "run.mcap"
+    record = {
+        "outcome": result.outcome,
+        "error": None,
+        "simulated_time_s": summary["simulated_time_s"],
+        "path_length_m": summary["path_length_m"],
+        "final_distance_m": summary["final_distance_m"],
+        "collision_pose": summary["collision_pose"],
+        "wall_s": round(wall, 2),
+        "cycles": rt.stats.cycles,
+        "drives": rt.stats.drives,
+        "stops": rt.stats.stops,
+        "stop_reasons": dict(stops),
+        "runtime_outcome": rt.outcome,
+        "uwb_rejected": ekf.rejected_uwb,
+        "uwb_reseeded": ekf.reseeded_uwb,
+        "scan_to_drive_median_ms": round(total["median_ms"], 3) if total else None,
+        "scan_to_drive_p99_ms": round(total["p99_ms"], 3) if total else None,
+        "stale_scans_skipped": rt.lidar.stats.stale_skipped,
+        "lidar_dropped_scans": rt.lidar.stats.dropped_scans,
+        "firmware_bad_frames": rt.firmware.bad_frames,
+        "estimation": estimation_error(log, result.poses, STEP_S) if log.is_file() else {},
+        "folder": str(out),
+    }
+    if log.is_file() and not keep_log and result.outcome == "reached":
+        log.unlink()
+    return record
+
+
+def _on_alarm(signum, frame):
+    raise WallLimit()
+
+
+def run_one(job: dict) -> dict:
+    """One world: both simulator baselines, then the twin (its failures recorded, not raised)."""
+    from curlnav.bench.nav import BenchSetup, run_world
+
+    nav, out = job["nav"], Path(job["out"])
+    record = {"world": nav.name, "reference_path_m": nav.reference_path_m}
+    with tempfile.TemporaryDirectory(prefix="twin-barn-") as tmp:
+        scenario = world_scenario(job["template_text"], Path(job["csv"]), nav.name, Path(tmp))
+        t0 = time.monotonic()
+        record["sim"] = _sim_record(run_world(nav, PLANNER, BenchSetup()))
+        record["sim_matched"] = _sim_record(run_world(nav, PLANNER, matched_setup(scenario)))
+        record["sim_wall_s"] = round(time.monotonic() - t0, 2)
+        out.mkdir(parents=True, exist_ok=True)
+        signal.signal(signal.SIGALRM, _on_alarm)
+        signal.alarm(job["wall_limit"])
+        t0 = time.monotonic()
+        try:
+            record["twin"] = run_twin_world(scenario, out, job["keep_logs"])
+        except WallLimit:
+            record["twin"] = {"outcome": "error", "wall_s": round(time.monotonic() - t0, 2),
+                              "error": f"no outcome within the wall-time limit of "
+                                       f"{job['wall_limit']} s", "folder": str(out)}
+        except Exception as exc:  # a run that broke is a result too: counted and shown
+            record["twin"] = {"outcome": "error", "wall_s": round(time.monotonic() - t0, 2),
+                              "error": f"{type(exc).__name__}: {exc}", "folder": str(out)}
+        finally:
+            signal.alarm(0)
+    return record
+
+
+# ---- the report -----------------------------------------------------------------------------
+
+def succeeded(outcome: str) -> bool:
+    return outcome in ("success", "reached")
+
+
+RUNS = (("sim", "sim, bench nav setup (2 m/s, 270 deg 10 m LIDAR)"),
+        ("sim_matched", "sim, the twin's robot and LIDAR (1 m/s, URG-04LX)"),
+        ("twin", "twin (runtime, drivers, EKF, firmware in the virtual UNO)"))
+
+
+def _time(r: dict, key: str) -> float:
+    return r[key]["time_s"] if key != "twin" else r["twin"]["simulated_time_s"]
+
+
+def summarize(records: list[dict]) -> dict:
+    n = len(records)
+    out = {"worlds": n}
+    all_reach = [r for r in records if all(succeeded(r[k]["outcome"]) for k, _ in RUNS)]
+    for key, _ in RUNS:
+        outcomes = collections.Counter(r[key]["outcome"] for r in records)
+        wins = [r for r in records if succeeded(r[key]["outcome"])]
+        out[key] = {
+            "success_rate": round(len(wins) / n, 4) if n else None,
+            "outcomes": dict(sorted(outcomes.items())),
+            "collisions": outcomes.get("collision", 0),
+            "timeouts": outcomes.get("timeout", 0),
+            "mean_time_s": round(statistics.fmean(_time(r, key) for r in wins), 2)
+            if wins else None,
+            "mean_time_all_reach_s": round(statistics.fmean(_time(r, key) for r in all_reach), 2)
+            if all_reach else None,
+        }
+    twins = [r["twin"] for r in records if r["twin"]["outcome"] != "error"]
+    if twins:
+        med = lambda xs: round(statistics.median(xs), 3) if xs else None
+        est = [t["estimation"] for t in twins if t["estimation"].get("cycles_estimated")]
+        out["twin_runtime"] = {
+            "runs": len(twins),
+            "wall_s_median": med([t["wall_s"] for t in twins]),
+            "wall_s_total": round(sum(r["twin"]["wall_s"] for r in records), 1),
+            "cycles_median": med([t["cycles"] for t in twins]),
+            "stops_total": sum(t["stops"] for t in twins),
+            "worlds_with_stops_beyond_the_last": sum(t["stops"] > 1 for t in twins),
+            "uwb_rejected_total": sum(t["uwb_rejected"] for t in twins),
+            "uwb_reseeded_total": sum(t["uwb_reseeded"] for t in twins),
+            "worlds_with_rejected_uwb": sum(t["uwb_rejected"] > 0 for t in twins),
+            "scan_to_drive_median_ms": med([t["scan_to_drive_median_ms"] for t in twins
+                                            if t["scan_to_drive_median_ms"] is not None]),
+            "lidar_dropped_scans_total": sum(t["lidar_dropped_scans"] for t in twins),
+            "firmware_bad_frames_total": sum(t["firmware_bad_frames"] for t in twins),
+            "estimate_position_median_m": med([e["position_median_m"] for e in est]),
+            "estimate_position_max_m": max((e["position_max_m"] for e in est), default=None),
+            "estimate_heading_max_deg": max((e["heading_max_deg"] for e in est), default=None),
+        }
+    out["all_three_reach"] = len(all_reach)
+    out["disagree_with_sim"] = [r["world"] for r in records if disagrees(r, "sim")]
+    out["disagree_with_sim_matched"] = [r["world"] for r in records if disagrees(r, "sim_matched")]
+    return out
+
+
+def disagrees(r: dict, key: str) -> bool:
+    return succeeded(r[key]["outcome"]) != succeeded(r["twin"]["outcome"])
+
+
+def _fmt(v, spec: str = "{}") -> str:
+    return "-" if v is None else spec.format(v)
+
+
+def _twin_detail(t: dict) -> str:
+    if t["outcome"] == "error":
+        return t["error"]
+    bits = []
+    if t.get("collision_pose"):
+        x, y, th = t["collision_pose"]
+        bits.append(f"contact at ({x:.2f}, {y:.2f}) heading {math.degrees(th):.0f} deg")
+    reasons = {k: v for k, v in t.get("stop_reasons", {}).items() if k != "target reached"}
+    if reasons:
+        bits.append("stopped: " + "; ".join(f"{k} (x{v})" for k, v in reasons.items()))
+    e = t.get("estimation", {})
+    if e.get("cycles_estimated"):
+        bits.append(f"estimate off by {e['position_last_m'] * 100:.0f} cm / "
+                    f"{e['heading_last_deg']:.1f} deg at the end (max {e['position_max_m'] * 100:.0f} cm)")
+    if t.get("uwb_rejected"):
+        bits.append(f"UWB rejected {t['uwb_rejected']}, reseeded {t['uwb_reseeded']}")
+    return "; ".join(bits) or "-"
+
+
+def markdown(report: dict) -> str:
+    s, records = report["summary"], report["worlds"]
+    lines = ["| run | worlds | success | collisions | timeouts | other failures | "
+             "mean time s (its successes) | mean time s (worlds all three reach) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for key, label in RUNS:
+        r = s[key]
+        other = s["worlds"] - round(r["success_rate"] * s["worlds"]) - r["collisions"] - r["timeouts"]
+        lines.append(f"| {label} | {s['worlds']} | {_fmt(r['success_rate'], '{:.3f}')} | "
+                     f"{r['collisions']} | {r['timeouts']} | {other} | "
+                     f"{_fmt(r['mean_time_s'], '{:.1f}')} | "
+                     f"{_fmt(r['mean_time_all_reach_s'], '{:.1f}')} |")
+    lines.append("")
+    tr = s.get("twin_runtime")
+    if tr:
+        lines.append(
+            f"Twin runtime over {tr['runs']} runs: {tr['cycles_median']:g} cycles per run "
+            f"(median), {tr['stops_total']} STOPs in all, scan->DRIVE median "
+            f"{_fmt(tr['scan_to_drive_median_ms'], '{:.2f}')} ms (median of the runs' medians, "
+            f"wall clock), UWB fixes rejected {tr['uwb_rejected_total']} (in "
+            f"{tr['worlds_with_rejected_uwb']} worlds), re-seeded {tr['uwb_reseeded_total']}, "
+            f"LIDAR scans dropped {tr['lidar_dropped_scans_total']}, bad firmware frames "
+            f"{tr['firmware_bad_frames_total']}; estimate vs truth: position error median "
+            f"{_fmt(tr['estimate_position_median_m'] and tr['estimate_position_median_m'] * 100, '{:.1f}')}"
+            f" cm, max {_fmt(tr['estimate_position_max_m'] and tr['estimate_position_max_m'] * 100, '{:.0f}')}"
+            f" cm, heading max {_fmt(tr['estimate_heading_max_deg'], '{:.1f}')} deg. Wall time "
+            f"per twin run {tr['wall_s_median']:.1f} s (median), {report['jobs']} processes, "
+            f"{report['wall_time_s']:.0f} s in all.")
+        lines.append("")
+    outcomes = ", ".join(f"{k}: " + ", ".join(f"{o} {n}" for o, n in s[k]["outcomes"].items())
+                         for k, _ in RUNS)
+    lines.append(f"Outcomes: {outcomes}.")
+    lines.append("")
+    bad = [r for r in records if disagrees(r, "sim") or disagrees(r, "sim_matched")]
+    lines.append(f"Worlds where the twin and a simulator run disagree (reached or not): {len(bad)}")
+    lines.append("")
+    if bad:
+        lines += ["| world | sim | sim, twin's robot | twin | what the twin saw |",
+                  "|---|---|---|---|---|"]
+        for r in bad:
+            t = r["twin"]
+            cell = lambda o, tt: f"{o} {tt:.1f} s" if tt is not None else o
+            lines.append(
+                f"| {r['world']} | {cell(r['sim']['outcome'], r['sim']['time_s'])} | "
+                f"{cell(r['sim_matched']['outcome'], r['sim_matched']['time_s'])} | "
+                f"{cell(t['outcome'], t.get('simulated_time_s'))} | {_twin_detail(t)} |")
+        lines.append("")
+    lines.append(f"Command: `{report['command']}`; planner {PLANNER}; scenario template "
+                 f"{TEMPLATE}; worlds from {report['worlds_dir']}.")
+    return "\n".join(lines) + "\n"
+
+
+def progress_line(i: int, n: int, r: dict, elapsed: float) -> str:
+    t = r["twin"]
+    twin = (f"{t['outcome']} {t['simulated_time_s']:.1f} s" if t["outcome"] != "error"
+            else f"error ({t['error'][:60]})")
+    flag = "  DISAGREE" if disagrees(r, "sim") or disagrees(r, "sim_matched") else ""
+    return (f"[{i:3d}/{n}] {r['world']}  twin {twin}, wall {t['wall_s']:.1f} s  |  "
+            f"sim {r['sim']['outcome']} {r['sim']['time_s']:.1f} s  "
+            f"sim(twin's robot) {r['sim_matched']['outcome']} {r['sim_matched']['time_s']:.1f} s"
+            f"  [{elapsed / 60:.1f} min]{flag}")
+
+
+# ---- main -----------------------------------------------------------------------------------
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        description="The digital twin (lockstep) on BARN worlds against the plain simulator's "
+                    "navigation benchmark on the same worlds; writes OUT/twin-barn.md and .json.")
+    p.add_argument("--worlds-dir", type=Path, default=DEFAULT_WORLDS,
+                   help=f"a BARN-format directory (default {DEFAULT_WORLDS})")
+    p.add_argument("--worlds", metavar="SPEC",
+                   help="BARN world numbers, as in world_NNN.csv: '10', '0-98', '10,40-60' "
+                        "(default: every world of the directory)")
+    p.add_argument("--every", type=int, default=1, metavar="K", help="every K-th selected world")
+    p.add_argument("--limit", type=int, metavar="N", help="at most N worlds")
+    p.add_argument("--jobs", type=int, default=2, metavar="N",
+                   help="worker processes, a fresh one per world (default 2)")
+    p.add_argument("--out", type=Path, default=REPO / "build" / "bench",
+                   help="output folder (default build/bench)")
+    p.add_argument("--keep-logs", action="store_true",
+                   help="keep every world's run.mcap (default: only those that did not reach)")
+    p.add_argument("--wall-limit", type=int, default=600, metavar="S",
+                   help="a twin run without an outcome after S wall seconds is an error "
+                        "(default 600)")
+    args = p.parse_args(argv)
+    try:
+        if args.jobs < 1:
+            raise BenchError(f"--jobs must be at least 1, got {args.jobs}")
+        if args.wall_limit < 1:
+            raise BenchError(f"--wall-limit must be at least 1 s, got {args.wall_limit}")
+        worlds = select_worlds(args)
+        from curlnav.bench.nav import BenchSetup
+        from curlnav.sim.vuno import firmware_path, harness_path
+
+        for path, how in ((harness_path(), "make vuno"), (firmware_path(), "make firmware")):
+            if not Path(path).is_file():
+                raise BenchError(f"{path} is missing: build it with `{how}`")
+        template = template_path()
+        template_text = template.read_text(encoding="utf-8")
+        csv_of = lambda nav: args.worlds_dir / f"world_{int(nav.name.split('-')[1]):03d}.csv"
+        with tempfile.TemporaryDirectory() as tmp:  # refuse a broken template before forking
+            first = world_scenario(template_text, csv_of(worlds[0]), worlds[0].name, Path(tmp))
+        setups = {"sim": asdict(BenchSetup()), "sim_matched": asdict(matched_setup(first))}
+        args.out.mkdir(parents=True, exist_ok=True)
+    except BenchError as exc:
+        print(f"twin_barn: {exc}", file=sys.stderr)
+        return 2
+
+    folder = args.out / "twin-barn"
+    jobs = [{"nav": nav, "csv": str(csv_of(nav)),
+             "out": str(folder / nav.name), "template_text": template_text,
+             "keep_logs": args.keep_logs, "wall_limit": args.wall_limit} for nav in worlds]
+    command = " ".join(shlex.quote(a) for a in [Path(sys.argv[0]).name] + (argv or sys.argv[1:]))
+    print(f"twin_barn: {len(jobs)} BARN worlds, twin (lockstep) + 2 simulator baselines each, "
+          f"{args.jobs} processes; {time.strftime('%H:%M:%S')}", flush=True)
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    records: dict[str, dict] = {}
+    t0 = time.monotonic()
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(args.jobs, maxtasksperchild=1) as pool:
+        for i, rec in enumerate(pool.imap_unordered(run_one, jobs), start=1):
+            records[rec["world"]] = rec
+            print(progress_line(i, len(jobs), rec, time.monotonic() - t0), flush=True)
+    ordered = [records[nav.name] for nav in worlds]
+    report = {
+        "command": command,
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "machine": {"python": platform.python_version(), "cpus": os.cpu_count()},
+        "worlds_dir": str(args.worlds_dir),
+        "template": str(template),
+        "planner": PLANNER,
+        "setups": setups,
+        "jobs": args.jobs,
+        "wall_time_s": round(time.monotonic() - t0, 1),
+        "summary": summarize(ordered),
+        "worlds": ordered,
+    }
+    md = markdown(report)
+    (args.out / "twin-barn.json").write_text(json.dumps(report, indent=1) + "\n")
+    (args.out / "twin-barn.md").write_text(md)
+    print()
+    print(md, end="")
+    print(f"wrote {args.out / 'twin-barn.md'} and {args.out / 'twin-barn.json'}; per world: "
+          f"{folder}/<world>/")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
