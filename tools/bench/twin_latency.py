@@ -74,8 +74,8 @@ class BenchError(RuntimeError):
 # ---- the probes ----------------------------------------------------------------------------
 
 def probe_firmware_writes() -> None:
-    """Time every frame the firmware port writes, as the write returns (for this process only:
-    the port's own code is unchanged, the wrapper adds one clock read per frame)."""
+    """Time every frame the firmware port writes, as the write starts and as it returns (in
+    this process only: the port's own code is unchanged, the wrapper adds two clock reads)."""
     original = loop.FirmwarePort._write
 
     def timed_write(self, data: bytes) -> None:
