@@ -449,8 +449,10 @@ def main(argv: list[str] | None = None) -> int:
             raise BenchError(f"--jobs must be at least 1, got {args.jobs}")
         if args.wall_limit < 1:
             raise BenchError(f"--wall-limit must be at least 1 s, got {args.wall_limit}")
+        args.worlds_dir = args.worlds_dir.resolve()  # the scenario files live elsewhere
         worlds = select_worlds(args)
         from curlnav.bench.nav import BenchSetup
+        from curlnav.sim.scenario import ScenarioError
         from curlnav.sim.vuno import firmware_path, harness_path
 
         for path, how in ((harness_path(), "make vuno"), (firmware_path(), "make firmware")):
@@ -460,7 +462,11 @@ def main(argv: list[str] | None = None) -> int:
         template_text = template.read_text(encoding="utf-8")
         csv_of = lambda nav: args.worlds_dir / f"world_{int(nav.name.split('-')[1]):03d}.csv"
         with tempfile.TemporaryDirectory() as tmp:  # refuse a broken template before forking
-            first = world_scenario(template_text, csv_of(worlds[0]), worlds[0].name, Path(tmp))
+            try:
+                first = world_scenario(template_text, csv_of(worlds[0]), worlds[0].name,
+                                       Path(tmp))
+            except ScenarioError as exc:
+                raise BenchError(str(exc)) from None
         setups = {"sim": asdict(BenchSetup()), "sim_matched": asdict(matched_setup(first))}
         args.out.mkdir(parents=True, exist_ok=True)
     except BenchError as exc:
