@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import logging
 import math
 import multiprocessing
 import os
@@ -57,6 +58,23 @@ class BenchError(RuntimeError):
 
 class WallLimit(Exception):
     """A twin run that took longer than --wall-limit wall seconds."""
+
+
+class Warnings(logging.Handler):
+    """The warnings the runtime and its drivers log during one run (a timed-out reply and its
+    retry, a reconnect): counted per world, the first few kept word for word."""
+
+    KEEP = 8
+
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.count = 0
+        self.first: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.count += 1
+        if len(self.first) < self.KEEP:
+            self.first.append(f"{record.name}: {record.getMessage()}"[:300])
 
 
 # ---- which worlds ---------------------------------------------------------------------------
@@ -254,6 +272,8 @@ def run_one(job: dict) -> dict:
         record["sim_matched"] = _sim_record(run_world(nav, PLANNER, matched_setup(scenario)))
         record["sim_wall_s"] = round(time.monotonic() - t0, 2)
         out.mkdir(parents=True, exist_ok=True)
+        warnings = Warnings()
+        logging.getLogger().addHandler(warnings)
         signal.signal(signal.SIGALRM, _on_alarm)
         signal.alarm(job["wall_limit"])
         t0 = time.monotonic()
@@ -268,6 +288,9 @@ def run_one(job: dict) -> dict:
                               "error": f"{type(exc).__name__}: {exc}", "folder": str(out)}
         finally:
             signal.alarm(0)
+            logging.getLogger().removeHandler(warnings)
+        record["twin"]["warnings"] = warnings.count
+        record["twin"]["warnings_first"] = warnings.first
     return record
 
 
@@ -321,6 +344,8 @@ def summarize(records: list[dict]) -> dict:
                                             if t["scan_to_drive_median_ms"] is not None]),
             "lidar_dropped_scans_total": sum(t["lidar_dropped_scans"] for t in twins),
             "firmware_bad_frames_total": sum(t["firmware_bad_frames"] for t in twins),
+            "warnings_total": sum(t["warnings"] for t in twins),
+            "worlds_with_warnings": sum(t["warnings"] > 0 for t in twins),
             "estimate_position_median_m": med([e["position_median_m"] for e in est]),
             "estimate_position_max_m": max((e["position_max_m"] for e in est), default=None),
             "estimate_heading_max_deg": max((e["heading_max_deg"] for e in est), default=None),
@@ -355,6 +380,8 @@ def _twin_detail(t: dict) -> str:
                     f"{e['heading_last_deg']:.1f} deg at the end (max {e['position_max_m'] * 100:.0f} cm)")
     if t.get("uwb_rejected"):
         bits.append(f"UWB rejected {t['uwb_rejected']}, reseeded {t['uwb_reseeded']}")
+    if t.get("warnings"):
+        bits.append(f"{t['warnings']} runtime warnings")
     return "; ".join(bits) or "-"
 
 
@@ -380,7 +407,8 @@ def markdown(report: dict) -> str:
             f"wall clock), UWB fixes rejected {tr['uwb_rejected_total']} (in "
             f"{tr['worlds_with_rejected_uwb']} worlds), re-seeded {tr['uwb_reseeded_total']}, "
             f"LIDAR scans dropped {tr['lidar_dropped_scans_total']}, bad firmware frames "
-            f"{tr['firmware_bad_frames_total']}; estimate vs truth: position error median "
+            f"{tr['firmware_bad_frames_total']}, runtime warnings {tr['warnings_total']} (in "
+            f"{tr['worlds_with_warnings']} worlds); estimate vs truth: position error median "
             f"{_fmt(tr['estimate_position_median_m'] and tr['estimate_position_median_m'] * 100, '{:.1f}')}"
             f" cm, max {_fmt(tr['estimate_position_max_m'] and tr['estimate_position_max_m'] * 100, '{:.0f}')}"
             f" cm, heading max {_fmt(tr['estimate_heading_max_deg'], '{:.1f}')} deg. Wall time "
@@ -414,6 +442,8 @@ def progress_line(i: int, n: int, r: dict, elapsed: float) -> str:
     t = r["twin"]
     twin = (f"{t['outcome']} {t['simulated_time_s']:.1f} s" if t["outcome"] != "error"
             else f"error ({t['error'][:60]})")
+    if t.get("warnings"):
+        twin += f", {t['warnings']} warnings"
     flag = "  DISAGREE" if disagrees(r, "sim") or disagrees(r, "sim_matched") else ""
     return (f"[{i:3d}/{n}] {r['world']}  twin {twin}, wall {t['wall_s']:.1f} s  |  "
             f"sim {r['sim']['outcome']} {r['sim']['time_s']:.1f} s  "
