@@ -397,6 +397,9 @@ def register(subparsers) -> None:
     p.add_argument("--foxglove", type=_address, metavar="[HOST:]PORT",
                    help="serve the run live to Foxglove over WebSocket on PORT (0: any free "
                    "port), bound to 127.0.0.1 unless HOST is given")
+    p.add_argument("--planner", choices=("curlnav", "paper"), default="curlnav",
+                   help="the runtime's planner (default curlnav; paper: the paper's guidance "
+                   "and steering as printed)")
     p.add_argument("--realtime", action="store_true",
                    help="run paced to the wall clock with the runtime's own threads, as on the "
                    "robot (default: lockstep on simulated time, deterministic)")
@@ -413,12 +416,17 @@ def main(args: argparse.Namespace) -> int:
     scenario, out = open_scenario("twin", args.scenario, args.max_time, args.out)
     try:
         result, rt = run_twin(scenario, out, max_time=args.max_time, realtime=args.realtime,
-                              foxglove=args.foxglove, announce=print)
+                              foxglove=args.foxglove, announce=print, planner=args.planner)
     except (VunoError, LiveViewError, FirmwareSetupError) as exc:
         raise CliError(f"twin: {exc}") from None
     summary = result.summary()
-    summary["runtime"] = {"cycles": rt.stats.cycles, "drives": rt.stats.drives,
-                          "stops": rt.stats.stops, "stale_scans_skipped": rt.lidar.stats.stale_skipped,
+    ekf = rt.estimator.ekf
+    summary["runtime"] = {"planner": args.planner, "cycles": rt.stats.cycles,
+                          "drives": rt.stats.drives, "stops": rt.stats.stops,
+                          "stale_scans_skipped": rt.lidar.stats.stale_skipped,
+                          "dropped_scans": rt.lidar.stats.dropped_scans,
+                          "firmware_bad_frames": rt.firmware.bad_frames,
+                          "uwb_rejected": ekf.rejected_uwb, "uwb_reseeded": ekf.reseeded_uwb,
                           "timing_ms": rt.stats.summary(),
                           "events": [[round(e.t, 3), e.kind, e.detail] for e in rt.events]}
     (out / "result.json").write_text(json.dumps(summary, indent=2) + "\n")
