@@ -63,6 +63,8 @@ def test_good_config_loads_with_defaults(tmp_path):
     ("cruise = 0.5", 'cruise = 0.5\nplanner = "astar"', "guidance.planner", "'curlnav', 'paper'"),
     ("ttl_ms = 300", "ttl_ms = 300\ntelemetry_period_ms = 5", "firmware.telemetry_period_ms",
      "10..1000"),
+    ("cruise = 0.5", "cruise = 0.5\nsigma2 = 6.0", "guidance.sigma2", "only the paper's planner"),
+    ("cruise = 0.5", "cruise = 0.5\nt0 = -1.0", "guidance.t0", "0.0..100.0"),
 ])
 def test_bad_config_is_refused_naming_the_key(tmp_path, old, new, key, words):
     assert old in GOOD
@@ -101,3 +103,16 @@ def test_a_calibration_file_that_does_not_read_is_refused_at_load(tmp_path, sect
     with pytest.raises(ConfigError) as err:
         load_config(write(tmp_path, GOOD.replace(port, port + '\ncalibration = "cal.file"', 1)))
     assert err.value.key == f"{section}.calibration" and words in str(err.value)
+
+
+def test_field_constants_reach_the_planner_the_file_names(tmp_path):
+    from curlnav.runtime.cycle import control_cycle
+
+    cfg = load_config(write(tmp_path, GOOD.replace("cruise = 0.5", "cruise = 0.5\nt0 = 0.2\ns0 = 0.5")))
+    planner = control_cycle(cfg, (1.0, 0.0)).planner
+    assert planner.name == "curlnav" and planner.settings.t0 == 0.2 and planner.settings.s0 == 0.5
+    assert planner.settings.h0 == 1.0  # left out: the planner's own default
+    paper = GOOD.replace("cruise = 0.5", 'cruise = 0.5\nplanner = "paper"\nsigma2 = 6.0\nt0 = 0.01')
+    cycle = control_cycle(load_config(write(tmp_path, paper)), (1.0, 0.0))
+    assert cycle.planner is None
+    assert cycle.guidance.config.sigma2 == 6.0 and cycle.guidance.config.t0 == 0.01

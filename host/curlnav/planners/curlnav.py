@@ -44,6 +44,7 @@ class CurlnavSettings:
     # Guidance (see docs/tuning.md for how each relates to robot size and speed).
     t0: float = 0.3
     h0: float = 1.0
+    s0: float = 1.0  # soft (camera) obstacles as strong as hard ones unless told otherwise
     clearance: float = 0.15  # m: sigma from (max(L, W)/2 + clearance)^2 / ln 2
     pass_margin: float = 0.06  # m each side: gaps wider than width + 2 margins stay sparse
     # Speed.
@@ -79,7 +80,7 @@ class CurlnavPlanner:
         self.settings = self.s = s = settings or CurlnavSettings()
         # A gap counts as passable when the robot's width and the safety margins fit: the
         # safety layer, not the field, keeps the distance (see docs/tuning.md).
-        self.config = GuidanceConfig(t0=s.t0, h0=s.h0, s0=s.h0, robot_length=robot.width,
+        self.config = GuidanceConfig(t0=s.t0, h0=s.h0, s0=s.s0, robot_length=robot.width,
                                      robot_width=robot.length, clearance=s.clearance,
                                      pass_width=robot.width + 2 * s.pass_margin)
         self.guidance = CurlGuidance(self.config)

@@ -9,7 +9,8 @@
                 unless it holds it already)
     [guidance]  planner ("curlnav" or "paper"), cruise, goal_tolerance_m, clearance_m,
                 stale_after_s, alignment_speed, alignment_distance_m (the start-up straight
-                run for the heading)
+                run for the heading), and the field constants t0, h0, s0 (each planner's own
+                default when left out) and sigma2 (the paper's planner only)
 
 Every key has a type and a range; `load_config` raises `ConfigError` naming the first key that
 is missing, unknown, of the wrong type or out of range, so a typo never starts the motors.
@@ -109,6 +110,10 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "stale_after_s": (float, 0.3, _range(0.05, 5.0)),
         "alignment_speed": (float, 0.3, _range(0.0, 1.0)),
         "alignment_distance_m": (float, 2.0, _range(0.2, 20.0)),
+        "t0": (float, None, _range(0.0, 100.0)),
+        "h0": (float, None, _range(0.0, 100.0)),
+        "s0": (float, None, _range(0.0, 100.0)),
+        "sigma2": (float, None, _range(1e-4, 1e4)),
     },
 }
 
@@ -162,6 +167,15 @@ class GuidanceSettings:
     stale_after_s: float
     alignment_speed: float
     alignment_distance_m: float
+    t0: float | None
+    h0: float | None
+    s0: float | None
+    sigma2: float | None
+
+    def constants(self) -> dict[str, float]:
+        """The field constants the file sets (the planner's defaults stand for the others)."""
+        return {k: v for k, v in (("t0", self.t0), ("h0", self.h0), ("s0", self.s0),
+                                  ("sigma2", self.sigma2)) if v is not None}
 
 
 @dataclass(frozen=True)
@@ -212,7 +226,8 @@ def config_from_dict(data: dict, source: str = "", base_dir: Path | None = None)
         values = {}
         for key, (kind, default, check) in keys.items():
             name = f"{section}.{key}"
-            if key not in table:
+            if key not in table or (table[key] is None and default is None):
+                # (None: "not set" in a configuration kept as a dict, e.g. in a run's log)
                 if default is REQUIRED:
                     raise ConfigError(name, "is required", source)
                 values[key] = default
@@ -223,6 +238,10 @@ def config_from_dict(data: dict, source: str = "", base_dir: Path | None = None)
                 raise ConfigError(name, f"{problem}, got {value!r}", source)
             values[key] = value
         sections[section] = values
+    g = sections["guidance"]
+    if g["sigma2"] is not None and g["planner"] != "paper":
+        raise ConfigError("guidance.sigma2", "only the paper's planner takes it (planner = "
+                          f"'paper'); {g['planner']!r} sizes its field from clearance_m", source)
     for section, read in (("imu", _read_imu_calibration), ("firmware", _read_motor_calibration)):
         cal = sections[section]["calibration"]
         if not cal:

@@ -123,8 +123,9 @@ def control_cycle(config, target, guidance: GuidanceConfig | None = None) -> Con
         robot = RobotSpec(length=r.length_m, width=r.width_m, track=r.track_m,
                           max_speed=r.max_speed_mps)
         planner = make_planner(g.planner, robot, {"clearance": g.clearance_m,
-                                                  "cruise_speed": g.cruise * r.max_speed_mps})
+                                                  "cruise_speed": g.cruise * r.max_speed_mps,
+                                                  **g.constants()})
     guidance = guidance or GuidanceConfig(robot_length=r.length_m, robot_width=r.width_m,
-                                          clearance=g.clearance_m)
+                                          clearance=g.clearance_m, **g.constants())
     return ControlCycle(target, config=guidance, cruise=g.cruise, ttl_ms=config.firmware.ttl_ms,
                         goal_tolerance_m=g.goal_tolerance_m, planner=planner)
