@@ -20,6 +20,7 @@ COMMAND_MODULES: list[str] = [
     "curlnav.perception.cli",
     "curlnav.estimation.cli",
     "curlnav.drivers.cli",
+    "curlnav.drivers.imucal",
     "curlnav.sim.vuno",
     "curlnav.calibration.cli",
     "curlnav.runtime.twin", "curlnav.runtime.replay", "curlnav.runtime.cli",

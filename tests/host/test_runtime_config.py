@@ -116,3 +116,10 @@ def test_field_constants_reach_the_planner_the_file_names(tmp_path):
     cycle = control_cycle(load_config(write(tmp_path, paper)), (1.0, 0.0))
     assert cycle.planner is None
     assert cycle.guidance.config.sigma2 == 6.0 and cycle.guidance.config.t0 == 0.01
+
+
+def test_the_documented_example_configuration_loads():
+    from pathlib import Path
+
+    cfg = load_config(Path(__file__).resolve().parents[2] / "docs" / "robot.example.toml")
+    assert cfg.guidance.planner == "curlnav" and cfg.robot.max_speed_mps == 0.8
