@@ -41,6 +41,14 @@ def test_twin_of_paper_sparse_reaches_the_target_and_its_log_replays(tmp_path, f
     assert meta["target"] == [40.0, 17.5]
     assert len(topics["/scan"]) == rt["cycles"] and len(topics["/telemetry"]) > 100
     assert topics["/hits"] and topics["/field"] and topics["/command"] and topics["/estimate"]
+    # the field's split is the planner's own: |T| = its T0, and T + H + S = G
+    t0 = meta["guidance"]["t0"]
+    assert t0 == 0.3  # the curlnav planner's, not the paper's 0.01 of the scenario file
+    for _, f in topics["/field"]:
+        assert math.hypot(f["T"]["x"], f["T"]["y"]) == pytest.approx(t0)
+        for axis in "xy":
+            assert f["T"][axis] + f["H"][axis] + f["S"][axis] == pytest.approx(f["G"][axis], abs=1e-9)
+    assert any(f["soft_hits"] for _, f in topics["/field"])  # the camera saw the soft obstacles
     assert main(["replay", str(tmp_path / "run.mcap")]) == 0
     replayed = capsys.readouterr().out
     cycles, agree = (int(w) for w in replayed.split()[1:5:3])

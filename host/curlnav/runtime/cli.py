@@ -76,7 +76,7 @@ def main(args: argparse.Namespace) -> int:
     rt = Runtime(config, args.target)  # opens nothing yet: its drivers open in run()
     log_path = None if args.no_log else (args.log or default_log_path())
     try:
-        sinks = make_sinks(log_path, args.target, rt.cycle.guidance.config, args.foxglove,
+        sinks = make_sinks(log_path, args.target, rt.cycle.guidance_config, args.foxglove,
                            mount=rt.mount, config=config)
     except (LiveViewError, OSError) as exc:
         raise CliError(f"run: {exc}") from None

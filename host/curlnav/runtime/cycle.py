@@ -70,6 +70,13 @@ class ControlCycle:
         self.goal_tolerance_m = float(goal_tolerance_m)
         self.last_result = None  # the GuidanceResult of the last step, None when it did not run
 
+    @property
+    def guidance_config(self) -> GuidanceConfig:
+        """The constants the field is computed with: the planner's own, else the paper's."""
+        if self.planner is not None:
+            return self.planner.guidance.config
+        return self.guidance.config
+
     def step(self, estimate: Estimate, hard_hits, soft_hits=None, scan=None) -> WheelCommand:
         """`scan`: (beam angles from the heading, ranges in m with NaN for no return), for a
         planner that reads the raw scan."""

@@ -331,7 +331,7 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
         })
         rt = Runtime(cfg, scenario.target, guidance=guidance, clock=clock,
                      camera=simulated_camera(scenario, truth))
-        recorder = make_sinks(out / "run.mcap", scenario.target, guidance, foxglove,
+        recorder = make_sinks(out / "run.mcap", scenario.target, rt.cycle.guidance_config, foxglove,
                               mount=rt.mount, config=cfg, announce=announce)
         rt.recorder = recorder
         mode = lambda: (rt.last_command.mode or "stop") if rt.last_command else "stop"
@@ -370,7 +370,8 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
         mode_switches=sum(a != b for a, b in zip(physics.modes, physics.modes[1:])
                           if {a, b} == {"sparse", "dense"}),
         compute_ns=guide_ns, wheel_speeds=np.array(physics.wheel_speeds).reshape(-1, 2),
-        first=None, first_hard=np.empty((0, 2)), first_soft=np.empty((0, 2)), config=guidance,
+        first=None, first_hard=np.empty((0, 2)), first_soft=np.empty((0, 2)),
+        config=rt.cycle.guidance_config,
         collision_pose=physics.collision_pose)
     result.expectation_problems = check_expectation(result)
     return result, rt
