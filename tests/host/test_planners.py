@@ -212,3 +212,31 @@ def test_a_long_way_turn_on_the_spot_is_not_reversed_halfway():
     # Driving again ends the turn.
     assert planner._checked(nothing, 1.0, -0.5, -0.2) == (1.0, -0.5)
     assert planner.turn_dir == 0.0
+
+
+def test_a_soft_obstacle_on_the_way_is_gone_round_but_never_blocks():
+    from dataclasses import replace
+
+    pose, goal = np.array([0.0, 0.0, math.pi / 2]), np.array([0.0, 10.0])
+    patch = np.array([[x, y] for x in np.arange(-0.3, 0.31, 0.1) for y in (1.5, 1.6, 1.7)])
+
+    def turn(soft, **settings):
+        planner = make_planner("curlnav")
+        planner.settings = planner.s = replace(planner.s, **settings)
+        planner.reset(pose, goal)
+        obs = observe(pose, goal)
+        obs.soft = soft
+        cmd = planner.step(obs)
+        return cmd.right - cmd.left, forward_speed(cmd)
+
+    straight, v_open = turn(np.empty((0, 2)))
+    assert straight == pytest.approx(0.0) and v_open > 0
+    swerve, v_soft = turn(patch)
+    assert abs(swerve) > 0.05 and v_soft > 0  # turns off the patch, still driving
+    # with the preference switched off only the (small) soft field acts: much less of a turn
+    weak, _ = turn(patch, soft_cost=0.0)
+    assert abs(weak) < abs(swerve)
+    # soft everywhere ahead: no heading is free of it, so it drives on (soft is passable)
+    everywhere = np.array([[x, y] for x in np.arange(-4, 4.01, 0.2) for y in np.arange(0.5, 4, 0.2)])
+    _, v_all = turn(everywhere)
+    assert v_all > 0

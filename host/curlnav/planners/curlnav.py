@@ -59,6 +59,11 @@ class CurlnavSettings:
     min_lookahead: float = 0.35  # m: the least free corridor accepted when nothing better is open
     brake_time: float = 0.45  # s: speed <= free distance ahead / brake_time
     side_gain: float = 5.0  # m/s per m of side clearance (slow down when squeezing through)
+    # Soft (camera) obstacles can be crossed, but a heading whose corridor meets one within
+    # soft_lookahead costs this much more (in radians of heading error): the robot goes round
+    # them where a free way round is near, and over them where it is not.
+    soft_cost: float = 1.0
+    soft_lookahead: float = 2.5  # m
     rollout_time: float = 0.6  # s of motion checked ahead for contact
     backup_speed: float = 0.3  # m/s, creeping, and backing out of a dead end along its track
     motor_lag: float = 0.1  # s: time constant of the wheels' response (the roll-out uses it)
@@ -147,7 +152,11 @@ class CurlnavPlanner:
 
         # 2. Safety: the nearest open heading, a speed the free distance allows, a checked move.
         free = self._free_distance(local, self.candidates)
-        phi = self._open_heading(free, phi_field, phi_goal, rotation)
+        soft_cost = None
+        if len(obs.soft):
+            soft_free = self._free_distance(self._to_robot(obs.soft, pose), self.candidates)
+            soft_cost = s.soft_cost * (soft_free < s.soft_lookahead)
+        phi = self._open_heading(free, phi_field, phi_goal, rotation, soft_cost)
         v, omega = self._speed(local, free, phi)
         v, omega = self._checked(local, v, omega, phi)
         self.last_phi = phi
@@ -272,7 +281,7 @@ class CurlnavPlanner:
         return np.clip(d.min(axis=1), 0.0, reach)
 
     def _open_heading(self, free: np.ndarray, phi_field: float, phi_goal: float,
-                      rotation: float) -> float:
+                      rotation: float, soft_cost: np.ndarray | None = None) -> float:
         """The candidate heading nearest the field's that is open; with a rotation in force,
         ties and near-ties go its way (+1: to the right of the blocked heading)."""
         s = self.s
@@ -290,6 +299,8 @@ class CurlnavPlanner:
                 # Not while escaping: then the robot follows the obstacles, as a bug does.
                 if not self.escape_sign:
                     cost = cost + s.goal_weight * np.abs(wrap(self.candidates - phi_goal))
+                if soft_cost is not None:
+                    cost = cost + soft_cost
                 return float(self.candidates[np.argmin(np.where(ok, cost, np.inf))])
         return float(self.candidates[int(np.argmax(free))])
 
