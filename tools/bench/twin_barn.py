@@ -179,32 +179,57 @@ def _sim_record(res: dict) -> dict:
     return {k: res[k] for k in keep}
 
 
-def estimation_error(log_path: Path, poses: np.ndarray, step_s: float) -> dict:
-    """The runtime's estimate in each cycle (the run log's /estimate) against the true pose
-    at the same simulated time: median, max and last position error, max heading error."""
+TURN_BANDS = ((0.0, 0.2, "straight"), (1.0, math.inf, "turning"))  # |omega| rad/s
+
+
+def log_checks(log_path: Path, poses: np.ndarray, step_s: float, circles: np.ndarray) -> dict:
+    """From the run log: the runtime's estimate in each cycle (/estimate) against the true pose
+    at the same simulated time (median, max and last position error, heading error), and how
+    far the cycle's LIDAR hits (/hits, in the world frame as the runtime placed them) lie from
+    the surface of the nearest obstacle, by how fast the robot turned (estimate's omega)."""
     from curlnav.runtime.log import read_log
+    from curlnav.runtime.topics import unpack_points
 
     _, topics = read_log(log_path)
     pos, head, at = [], [], []
-    for _, m in topics.get("/estimate", []):
+    omega = {}
+    for ts, m in topics.get("/estimate", []):
         if not m["usable"] or m["x"] is None or m["theta"] is None:
             continue
+        omega[round(ts, 6)] = abs(m["omega"]) if m["omega"] is not None else None
         k = min(len(poses) - 1, max(0, round(m["t"] / step_s)))
         x, y, th = poses[k]
         pos.append(math.hypot(m["x"] - x, m["y"] - y))
         head.append(abs(math.degrees(math.remainder(m["theta"] - th, 2 * math.pi))))
         at.append(m["t"])
     if not pos:
-        return {"cycles_estimated": 0}
+        return {"estimation": {"cycles_estimated": 0}, "hits_off": {}}
     worst = int(np.argmax(pos))
-    return {"cycles_estimated": len(pos),
-            "position_median_m": round(float(np.median(pos)), 4),
-            "position_max_m": round(float(pos[worst]), 4),
-            "position_max_at_s": round(at[worst], 2),
-            "position_last_m": round(float(pos[-1]), 4),
-            "heading_median_deg": round(float(np.median(head)), 3),
-            "heading_max_deg": round(float(np.max(head)), 3),
-            "heading_last_deg": round(float(head[-1]), 3)}
+    estimation = {"cycles_estimated": len(pos),
+                  "position_median_m": round(float(np.median(pos)), 4),
+                  "position_max_m": round(float(pos[worst]), 4),
+                  "position_max_at_s": round(at[worst], 2),
+                  "position_last_m": round(float(pos[-1]), 4),
+                  "heading_median_deg": round(float(np.median(head)), 3),
+                  "heading_max_deg": round(float(np.max(head)), 3),
+                  "heading_last_deg": round(float(head[-1]), 3)}
+    per_cycle = []  # (|omega|, median and 90th percentile of |hit to surface|)
+    for ts, m in topics.get("/hits", []):
+        w = omega.get(round(ts, 6))
+        hits, _ = unpack_points(m)
+        if w is None or not len(hits) or not len(circles):
+            continue
+        d = np.hypot(hits[:, None, 0] - circles[None, :, 0], hits[:, None, 1] - circles[None, :, 1])
+        off = np.abs(np.min(d - circles[None, :, 2], axis=1))
+        per_cycle.append((w, float(np.median(off)), float(np.percentile(off, 90))))
+    hits_off = {}
+    for lo, hi, band in TURN_BANDS:
+        rows = [c for c in per_cycle if lo <= c[0] < hi]
+        if rows:
+            hits_off[band] = {"cycles": len(rows),
+                              "median_m": round(float(np.median([c[1] for c in rows])), 4),
+                              "p90_m": round(float(np.median([c[2] for c in rows])), 4)}
+    return {"estimation": estimation, "hits_off": hits_off}
 
 
 def run_twin_world(scenario, out: Path, keep_log: bool) -> dict:
@@ -247,7 +272,8 @@ def run_twin_world(scenario, out: Path, keep_log: bool) -> dict:
         "stale_scans_skipped": rt.lidar.stats.stale_skipped,
         "lidar_dropped_scans": rt.lidar.stats.dropped_scans,
         "firmware_bad_frames": rt.firmware.bad_frames,
-        "estimation": estimation_error(log, result.poses, STEP_S) if log.is_file() else {},
+        **(log_checks(log, result.poses, STEP_S, scenario.world.hard_circles()) if log.is_file()
+           else {"estimation": {}, "hits_off": {}}),
         "folder": str(out),
     }
     if log.is_file() and not keep_log and result.outcome == "reached":
@@ -305,6 +331,17 @@ RUNS = (("sim", "sim, bench nav setup (2 m/s, 270 deg 10 m LIDAR)"),
         ("twin", "twin (runtime, drivers, EKF, firmware in the virtual UNO)"))
 
 
+def gave_up(r: dict, key: str) -> bool:
+    """The planner said "no way through" and the run did not reach: the simulator ends there,
+    the twin's runtime stops the robot and stands until the time is up."""
+    run = r[key]
+    if succeeded(run["outcome"]):
+        return False
+    if key != "twin":
+        return run["outcome"] == "no-way-through"
+    return "no way through" in run.get("stop_reasons", {})
+
+
 def _time(r: dict, key: str) -> float:
     return r[key]["time_s"] if key != "twin" else r["twin"]["simulated_time_s"]
 
@@ -320,7 +357,9 @@ def summarize(records: list[dict]) -> dict:
             "success_rate": round(len(wins) / n, 4) if n else None,
             "outcomes": dict(sorted(outcomes.items())),
             "collisions": outcomes.get("collision", 0),
-            "timeouts": outcomes.get("timeout", 0),
+            "gave_up": sum(gave_up(r, key) for r in records),
+            "timeouts": sum(r[key]["outcome"] == "timeout" and not gave_up(r, key)
+                            for r in records),
             "mean_time_s": round(statistics.fmean(_time(r, key) for r in wins), 2)
             if wins else None,
             "mean_time_all_reach_s": round(statistics.fmean(_time(r, key) for r in all_reach), 2)
@@ -336,6 +375,8 @@ def summarize(records: list[dict]) -> dict:
             "wall_s_total": round(sum(r["twin"]["wall_s"] for r in records), 1),
             "cycles_median": med([t["cycles"] for t in twins]),
             "stops_total": sum(t["stops"] for t in twins),
+            "stops_where_it_never_gave_up": sum(
+                t["stops"] for t in twins if "no way through" not in t["stop_reasons"]),
             "worlds_with_stops_beyond_the_last": sum(t["stops"] > 1 for t in twins),
             "uwb_rejected_total": sum(t["uwb_rejected"] for t in twins),
             "uwb_reseeded_total": sum(t["uwb_reseeded"] for t in twins),
@@ -349,6 +390,9 @@ def summarize(records: list[dict]) -> dict:
             "estimate_position_median_m": med([e["position_median_m"] for e in est]),
             "estimate_position_max_m": max((e["position_max_m"] for e in est), default=None),
             "estimate_heading_max_deg": max((e["heading_max_deg"] for e in est), default=None),
+            **{f"hits_off_{band}_{q}_m": med([t["hits_off"][band][f"{q}_m"] for t in twins
+                                              if band in t.get("hits_off", {})])
+               for _, _, band in TURN_BANDS for q in ("median", "p90")},
         }
     out["all_three_reach"] = len(all_reach)
     out["disagree_with_sim"] = [r["world"] for r in records if disagrees(r, "sim")]
@@ -371,13 +415,19 @@ def _twin_detail(t: dict) -> str:
     if t.get("collision_pose"):
         x, y, th = t["collision_pose"]
         bits.append(f"contact at ({x:.2f}, {y:.2f}) heading {math.degrees(th):.0f} deg")
-    reasons = {k: v for k, v in t.get("stop_reasons", {}).items() if k != "target reached"}
+    # the STOP that ends every run ("simulation: ...", "target reached") says nothing
+    reasons = {k: v for k, v in t.get("stop_reasons", {}).items()
+               if k != "target reached" and not k.startswith("simulation:")}
     if reasons:
         bits.append("stopped: " + "; ".join(f"{k} (x{v})" for k, v in reasons.items()))
     e = t.get("estimation", {})
     if e.get("cycles_estimated"):
         bits.append(f"estimate off by {e['position_last_m'] * 100:.0f} cm / "
                     f"{e['heading_last_deg']:.1f} deg at the end (max {e['position_max_m'] * 100:.0f} cm)")
+    turning = t.get("hits_off", {}).get("turning")
+    if turning:
+        bits.append(f"hits off the obstacles when turning: median {turning['median_m'] * 100:.0f}"
+                    f" cm, p90 {turning['p90_m'] * 100:.0f} cm")
     if t.get("uwb_rejected"):
         bits.append(f"UWB rejected {t['uwb_rejected']}, reseeded {t['uwb_reseeded']}")
     if t.get("warnings"):
@@ -385,16 +435,29 @@ def _twin_detail(t: dict) -> str:
     return "; ".join(bits) or "-"
 
 
+def _hits_sentence(tr: dict) -> str:
+    cm = lambda v: _fmt(v and v * 100, "{:.1f}")
+    if tr.get("hits_off_straight_median_m") is None:
+        return ""
+    return ("LIDAR hits as the runtime placed them, distance to the nearest obstacle's surface "
+            "(median over runs of each run's per-cycle median / 90th percentile): driving "
+            f"straight (|omega| < 0.2 rad/s) {cm(tr['hits_off_straight_median_m'])} / "
+            f"{cm(tr['hits_off_straight_p90_m'])} cm, turning (|omega| >= 1 rad/s) "
+            f"{cm(tr['hits_off_turning_median_m'])} / {cm(tr['hits_off_turning_p90_m'])} cm. ")
+
+
 def markdown(report: dict) -> str:
     s, records = report["summary"], report["worlds"]
-    lines = ["| run | worlds | success | collisions | timeouts | other failures | "
-             "mean time s (its successes) | mean time s (worlds all three reach) |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| run | worlds | success | collisions | gave up (no way through) | "
+             "timeouts (still trying) | other failures | mean time s (its successes) | "
+             "mean time s (worlds all three reach) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for key, label in RUNS:
         r = s[key]
-        other = s["worlds"] - round(r["success_rate"] * s["worlds"]) - r["collisions"] - r["timeouts"]
+        other = (s["worlds"] - round(r["success_rate"] * s["worlds"]) - r["collisions"]
+                 - r["gave_up"] - r["timeouts"])
         lines.append(f"| {label} | {s['worlds']} | {_fmt(r['success_rate'], '{:.3f}')} | "
-                     f"{r['collisions']} | {r['timeouts']} | {other} | "
+                     f"{r['collisions']} | {r['gave_up']} | {r['timeouts']} | {other} | "
                      f"{_fmt(r['mean_time_s'], '{:.1f}')} | "
                      f"{_fmt(r['mean_time_all_reach_s'], '{:.1f}')} |")
     lines.append("")
@@ -402,7 +465,8 @@ def markdown(report: dict) -> str:
     if tr:
         lines.append(
             f"Twin runtime over {tr['runs']} runs: {tr['cycles_median']:g} cycles per run "
-            f"(median), {tr['stops_total']} STOPs in all, scan->DRIVE median "
+            f"(median), {tr['stops_total']} STOPs in all ({tr['stops_where_it_never_gave_up']} "
+            f"in the runs where the planner never gave up), scan->DRIVE median "
             f"{_fmt(tr['scan_to_drive_median_ms'], '{:.2f}')} ms (median of the runs' medians, "
             f"wall clock), UWB fixes rejected {tr['uwb_rejected_total']} (in "
             f"{tr['worlds_with_rejected_uwb']} worlds), re-seeded {tr['uwb_reseeded_total']}, "
@@ -411,7 +475,8 @@ def markdown(report: dict) -> str:
             f"{tr['worlds_with_warnings']} worlds); estimate vs truth: position error median "
             f"{_fmt(tr['estimate_position_median_m'] and tr['estimate_position_median_m'] * 100, '{:.1f}')}"
             f" cm, max {_fmt(tr['estimate_position_max_m'] and tr['estimate_position_max_m'] * 100, '{:.0f}')}"
-            f" cm, heading max {_fmt(tr['estimate_heading_max_deg'], '{:.1f}')} deg. Wall time "
+            f" cm, heading max {_fmt(tr['estimate_heading_max_deg'], '{:.1f}')} deg. "
+            + _hits_sentence(tr) + "Wall time "
             f"per twin run {tr['wall_s_median']:.1f} s (median), {report['jobs']} processes, "
             f"{report['wall_time_s']:.0f} s in all.")
         lines.append("")
@@ -473,7 +538,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--wall-limit", type=int, default=600, metavar="S",
                    help="a twin run without an outcome after S wall seconds is an error "
                         "(default 600)")
+    p.add_argument("--from-json", type=Path, metavar="FILE",
+                   help="run nothing: summarise the per-world results of an earlier run's "
+                        "twin-barn.json again (rewrites it and the .md next to it)")
     args = p.parse_args(argv)
+    if args.from_json:
+        return rewrite(args.from_json)
     try:
         if args.jobs < 1:
             raise BenchError(f"--jobs must be at least 1, got {args.jobs}")
@@ -540,6 +610,22 @@ def main(argv: list[str] | None = None) -> int:
     print(md, end="")
     print(f"wrote {args.out / 'twin-barn.md'} and {args.out / 'twin-barn.json'}; per world: "
           f"{folder}/<world>/")
+    return 0
+
+
+def rewrite(path: Path) -> int:
+    """The summary and markdown of a saved report, from its per-world records."""
+    try:
+        report = json.loads(path.read_text())
+        report["summary"] = summarize(report["worlds"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        print(f"twin_barn: {path}: not a twin-barn report: {exc}", file=sys.stderr)
+        return 2
+    md = markdown(report)
+    path.write_text(json.dumps(report, indent=1) + "\n")
+    path.with_suffix(".md").write_text(md)
+    print(md, end="")
+    print(f"rewrote {path} and {path.with_suffix('.md')} from its {len(report['worlds'])} worlds")
     return 0
 
 
