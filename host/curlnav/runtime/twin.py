@@ -22,6 +22,7 @@ wall clock with the runtime's own threads, exactly as on the robot.
 from __future__ import annotations
 
 import argparse
+import bisect
 import json
 import math
 import threading
@@ -59,10 +60,27 @@ class Physics:
         self.error: Exception | None = None
         self.t = 0.0
         self._rev: tuple[float, float] | None = None
+        self.now = lambda: self.t  # the clock the poses are stamped with (the sensors' clock)
+        self.times = [0.0]
 
     def pose(self, t: float = 0.0):
         with self.lock:
             return self.state.pose
+
+    def pose_at(self, t: float):
+        """The true pose at time t (on `now`'s clock), between the steps' poses: what a sensor
+        that took a while to measure saw from."""
+        with self.lock:
+            i = bisect.bisect_right(self.times, t)
+            if i <= 0:
+                return tuple(self.poses[0])
+            if i >= len(self.times):
+                return tuple(self.poses[-1])
+            t0, t1 = self.times[i - 1], self.times[i]
+            p0, p1 = self.poses[i - 1], self.poses[i]
+        w = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
+        dth = math.remainder(p1[2] - p0[2], 2.0 * math.pi)
+        return (p0[0] + w * (p1[0] - p0[0]), p0[1] + w * (p1[1] - p0[1]), p0[2] + w * dth)
 
     def advance(self, dt: float, mode: str) -> str:
         """Move the robot by the wheels' turning since the last call (dt seconds); returns the
@@ -75,12 +93,13 @@ class Physics:
         new_rev = (w["left_rev"], w["right_rev"])
         rev, self._rev = self._rev or new_rev, new_rev
         vl, vr = ((a - b) * 2.0 * math.pi * self.radius / dt for a, b in zip(new_rev, rev))
+        self.t += dt
         with self.lock:
             p0 = np.array(self.state.pose)
             self.state = euler_step(self.state, vl, vr, s.track, dt)
             p1 = np.array(self.state.pose)
-        self.t += dt
-        self.poses.append(p1)
+            self.poses.append(p1)
+            self.times.append(self.now())
         self.wheel_speeds.append((vl, vr))
         self.modes.append(mode)
         if s.world.collides(s.footprint, swept_poses(p0, p1, s.footprint)).any():
@@ -101,6 +120,8 @@ class Physics:
         try:
             self.start_wheels()
             last = time.monotonic()
+            self.now = time.monotonic
+            self.times[-1] = last
             while not self._stop.wait(self.period):
                 now = time.monotonic()
                 if self.advance(now - last, mode_fn()):
@@ -258,7 +279,7 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
     the harness or the fakes still running)."""
     from curlnav.drivers.fakes.bno import FakeBno055
     from curlnav.drivers.fakes.dwm import FakeDwm1001
-    from curlnav.drivers.fakes.simlidar import sensor_pose, urg_raycaster
+    from curlnav.drivers.fakes.simlidar import sensor_pose, swept_urg_raycaster
     from curlnav.drivers.fakes.urg import FakeUrg04lx, RaycastSource
     from curlnav.calibration.files import write_messages
     from curlnav.guidance import GuidanceConfig
@@ -299,11 +320,15 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
             return physics.pose()
 
         lidar = scenario.lidar
-        raycast = urg_raycaster(scenario.world, range_noise_m=lidar.range_noise_m if lidar else 0.0,
-                                dropout=lidar.dropout if lidar else 0.0,
-                                seed=lidar.seed if lidar else seed)
-        urg = FakeUrg04lx(RaycastSource(raycast, lambda t: sensor_pose(truth(), mount_x)),
-                          clock=sensor_clock).start()
+        raycast = swept_urg_raycaster(
+            scenario.world, range_noise_m=lidar.range_noise_m if lidar else 0.0,
+            dropout=lidar.dropout if lidar else 0.0, seed=lidar.seed if lidar else seed)
+
+        def sweep_poses(t):  # the sensor's pose `before` seconds before the scan goes out
+            sent = sensor_clock()
+            return lambda before: sensor_pose(physics.pose_at(sent - before), mount_x)
+
+        urg = FakeUrg04lx(RaycastSource(raycast, sweep_poses), clock=sensor_clock).start()
         # the BNO055's heading is a clockwise compass angle
         bno = FakeBno055(lambda t: (-math.degrees(truth()[2])) % 360.0).start()
         uwb_rng = np.random.default_rng(seed)
