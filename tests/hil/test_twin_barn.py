@@ -3,8 +3,9 @@ worlds (`make test-twin`), and the world selection's refusals (quick, no twin)."
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import json
+import sys
 
 import pytest
 
@@ -16,11 +17,11 @@ WORLDS = REPO_ROOT.parent / "shared" / "worlds" / "barn"
 
 
 def _program():
-    spec = importlib.util.spec_from_file_location("twin_barn",
-                                                  REPO_ROOT / "tools" / "bench" / "twin_barn.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    # imported by name, so that the worker processes it spawns can import it too
+    folder = str(REPO_ROOT / "tools" / "bench")
+    if folder not in sys.path:
+        sys.path.insert(0, folder)
+    return importlib.import_module("twin_barn")
 
 
 @pytest.mark.parametrize("spec, problem", [
