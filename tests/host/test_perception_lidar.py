@@ -160,3 +160,42 @@ def test_lidar_replay_command_refuses_bad_input(tmp_path, capsys):
     assert main(["lidar-replay", "--log", str(bad)]) == 2
     assert "short.dat:1: 4 tokens" in capsys.readouterr().err
     assert main(["lidar-replay", "--ticks-per-rev", "0"]) == 2
+
+
+def test_a_swept_scan_of_a_turning_robot_lands_on_the_obstacles_where_perception_puts_it():
+    """The twin's fake URG casts each part of the sweep from the pose of its moment; perception
+    projects the scan from the pose at the middle beam's time. Turning at 2 rad/s, the hits
+    land on the surfaces; a scan cast from one pose (at sending) would put them 62 ms of turn
+    away."""
+    from curlnav.drivers.fakes.simlidar import sensor_pose, swept_urg_raycaster, urg_raycaster
+    from curlnav.perception.lidar import SCAN_PERIOD_S, scan_hits, scan_time
+    from curlnav.drivers.urg04lx import Scan
+    from curlnav.sim.world import World
+
+    world = World(circles=[[3.0, 0.0, 0.3], [0.0, 3.0, 0.3], [-2.5, 1.5, 0.3], [2.0, -2.0, 0.3]])
+    omega, sent = 2.0, 1.0
+    pose_at = lambda t: (0.0, 0.0, omega * t)  # turning on the spot
+    mount = LidarMount()
+    ranges = swept_urg_raycaster(world)(lambda before: sensor_pose(pose_at(sent - before), mount.x))
+    one_pose = urg_raycaster(world)(sensor_pose(pose_at(sent), mount.x))
+
+    def surface_error(r, deskew=True):
+        mm = np.where(np.isfinite(r), np.rint(r * 1000), 0).astype(np.int64)
+        scan = Scan(mm, 44, 1, 0, 0.0, sent, 1)
+        t, hits = scan_hits(scan, pose_at, None, mount, deskew=deskew)
+        assert t == pytest.approx(scan_time(scan))
+        pts = hits.points
+        d = np.hypot(pts[:, None, 0] - world.circles[None, :, 0], pts[:, None, 1] - world.circles[None, :, 1])
+        return np.abs(d - world.circles[None, :, 2]).min(axis=1), len(pts)
+
+    swept, n = surface_error(ranges)
+    assert n > 50
+    # each beam placed from its own moment's pose: on the surface to the raycast's sector steps
+    assert np.median(swept) < 0.01 and np.percentile(swept, 90) < 0.03
+    # the middle beam's pose for all: the ends of the sweep are off by up to 50 ms of turn
+    middle_only, _ = surface_error(ranges, deskew=False)
+    assert np.percentile(middle_only, 90) > 3 * np.percentile(swept, 90)
+    # a scan cast from one pose (at sending) is not what the sensor sees: 62 ms of turn off
+    single, _ = surface_error(one_pose)
+    assert np.median(single) > 5 * np.median(swept)
+    assert SCAN_PERIOD_S == 0.1

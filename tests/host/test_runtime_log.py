@@ -250,7 +250,10 @@ def test_run_records_by_default_and_closes_the_log_when_a_port_is_missing(tmp_pa
     logs = list((tmp_path / "logs").glob("run-*.mcap"))
     assert len(logs) == 1 and f"log: recording to logs/{logs[0].name}" in out
     meta, topics = read_log(logs[0])  # closed properly: readable, with the run's metadata
-    assert meta["target"] == [2.0, 0.0] and meta["guidance"]["robot_length"] == 0.31
+    # the constants the planner ran with: the curlnav planner's (its T0, and the paper's L
+    # across the axle = the robot's width, W along it = the configured length)
+    assert meta["target"] == [2.0, 0.0] and meta["guidance"]["robot_width"] == 0.31
+    assert meta["guidance"]["t0"] == 0.3
     from curlnav.runtime.config import config_from_dict, load_config
 
     assert config_from_dict(meta["runtime"]) == load_config(config)  # the whole configuration

@@ -83,25 +83,37 @@ def scan_to_robot_frame(ranges_m: np.ndarray, angles: np.ndarray, mount: LidarMo
 
 def scan_to_hits(ranges_mm, angles, robot_pose, mount: LidarMount = LidarMount(),
                  filt: LidarFilter = LidarFilter()) -> Hits:
-    """Raw ranges in millimetres (error codes included) -> world-frame hits at `robot_pose` = (x, y, theta)."""
+    """Raw ranges in millimetres (error codes included) -> world-frame hits at `robot_pose` =
+    (x, y, theta), or at one pose per beam ((N, 3): where the robot was as each was measured)."""
     raw = np.asarray(ranges_mm, dtype=float)
     angles = np.asarray(angles, dtype=float)
     if raw.shape != angles.shape or raw.ndim != 1:
         raise ValueError(f"ranges {raw.shape} and angles {angles.shape} must be matching 1-D arrays")
+    poses = np.asarray(robot_pose, dtype=float)
+    if poses.shape not in ((3,), (len(raw), 3)):
+        raise ValueError(f"robot_pose must be (x, y, theta) or one per beam ({len(raw)}, 3), "
+                         f"got shape {poses.shape}")
     r = raw / 1000.0
     finite = np.isfinite(r)
     error = finite & (r < filt.min_range_m)
     out = ~finite | (r > filt.max_range_m)
     ok = ~error & ~out
+    beam = np.flatnonzero(ok)
     p_r = scan_to_robot_frame(r[ok], angles[ok], mount)
     x0, x1, y0, y1 = filt.body
     on_robot = (p_r[:, 0] >= x0) & (p_r[:, 0] <= x1) & (p_r[:, 1] >= y0) & (p_r[:, 1] <= y1)
-    p_r, kept_r = p_r[~on_robot], r[ok][~on_robot]
+    p_r, kept_r, beam = p_r[~on_robot], r[ok][~on_robot], beam[~on_robot]
     n_valid = len(p_r)
     if filt.decimate > 1:
-        p_r, kept_r = p_r[:: filt.decimate], kept_r[:: filt.decimate]
-    x, y, theta = (float(v) for v in robot_pose)
-    p_w = p_r @ rotation(theta).T + (x, y)
+        p_r, kept_r, beam = p_r[:: filt.decimate], kept_r[:: filt.decimate], beam[:: filt.decimate]
+    if poses.ndim == 1:
+        x, y, theta = (float(v) for v in poses)
+        p_w = p_r @ rotation(theta).T + (x, y)
+    else:
+        P = poses[beam]
+        c, s = np.cos(P[:, 2]), np.sin(P[:, 2])
+        p_w = np.column_stack([c * p_r[:, 0] - s * p_r[:, 1] + P[:, 0],
+                               s * p_r[:, 0] + c * p_r[:, 1] + P[:, 1]])
     if filt.min_spacing_m > 0 and len(p_w):
         cells = np.floor(p_w / filt.min_spacing_m).astype(np.int64)
         _, first = np.unique(cells, axis=0, return_index=True)
@@ -115,6 +127,15 @@ def scan_to_hits(ranges_mm, angles, robot_pose, mount: LidarMount = LidarMount()
 
 SCAN_PERIOD_S = 0.1  # URG-04LX: 600 rpm
 STEPS_PER_TURN = 1024
+
+
+def _sweep_offset(scan) -> np.ndarray:
+    """Each beam's measuring time relative to the middle beam's, seconds."""
+    mid_step = float(scan.first_step + scan.cluster * len(scan.ranges_mm) / 2.0)
+    return (np.asarray(scan.steps, dtype=float) - mid_step) / STEPS_PER_TURN * SCAN_PERIOD_S
+
+
+DESKEW_SAMPLES = 9  # poses asked for across a sweep; the beams between are interpolated
 
 
 def scan_time(scan, clock=None) -> float:
@@ -131,7 +152,17 @@ def scan_time(scan, clock=None) -> float:
     return clock.to_host(scan.sensor_time, scan.host_time) + sweep
 
 
-def scan_hits(scan, pose_at, clock=None, mount: LidarMount = LidarMount(), filt: LidarFilter = LidarFilter()):
-    """(time, Hits) of a driver `Scan`, with the robot pose `pose_at(time)` at the moment it was measured."""
+def scan_hits(scan, pose_at, clock=None, mount: LidarMount = LidarMount(), filt: LidarFilter = LidarFilter(),
+              deskew: bool = True):
+    """(time of the middle beam, Hits) of a driver `Scan`. With `deskew` each beam is placed from
+    the robot pose `pose_at(t)` of its own moment in the 100 ms sweep (a robot turning at 2 rad/s
+    turns 0.07 rad between the middle and the ends); otherwise all from the middle beam's."""
     t = scan_time(scan, clock)
-    return t, scan_to_hits(scan.ranges_mm, scan.angles, pose_at(t), mount, filt)
+    if not deskew or len(scan.ranges_mm) < 2:
+        return t, scan_to_hits(scan.ranges_mm, scan.angles, pose_at(t), mount, filt)
+    offsets = _sweep_offset(scan)
+    at = np.linspace(offsets[0], offsets[-1], DESKEW_SAMPLES)
+    samples = np.array([pose_at(t + dt) for dt in at], dtype=float)
+    samples[:, 2] = np.unwrap(samples[:, 2])
+    poses = np.column_stack([np.interp(offsets, at, samples[:, k]) for k in range(3)])
+    return t, scan_to_hits(scan.ranges_mm, scan.angles, poses, mount, filt)
