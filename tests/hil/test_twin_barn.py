@@ -14,6 +14,7 @@ from curlnav.bench.worlds import load_barn_dir
 from curlnav.sim.vuno import REPO_ROOT
 
 WORLDS = REPO_ROOT.parent / "shared" / "worlds" / "barn"
+pytestmark = pytest.mark.skipif(not WORLDS.is_dir(), reason=f"{WORLDS} is not there")
 
 
 def _program():
