@@ -49,6 +49,7 @@ from curlnav.runtime.cycle import ControlCycle, WheelCommand, control_cycle
 log = logging.getLogger("curlnav.runtime")
 
 STAGES = ("wait", "estimate", "perceive", "guide", "send", "total")
+FINAL_REASONS = ("target reached", "no way through")  # a STOP that ends the run
 
 
 def _kind(reason: str) -> str:
@@ -588,8 +589,8 @@ class Runtime:
                     self.outcome = "stopped"
                     break
                 command = self.cycle_once()
-                if command is not None and command.stop and command.reason == "target reached":
-                    self.outcome = "target reached"
+                if command is not None and command.stop and command.reason in FINAL_REASONS:
+                    self.outcome = command.reason  # "target reached" or "no way through"
                     break
         except KeyboardInterrupt:
             self.outcome = "interrupted"

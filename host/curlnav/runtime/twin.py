@@ -34,6 +34,7 @@ import numpy as np
 
 from curlnav.cli import CliError
 from curlnav.drivers.fakes.urg import DUE_TOLERANCE_S
+from curlnav.runtime.loop import FINAL_REASONS
 
 STEP_S = 0.01  # lockstep: simulated seconds per step (firmware, physics and the IMU's rate)
 UWB_PERIOD_S = 0.1  # the DWM1001's 10 Hz position rate
@@ -256,8 +257,8 @@ def _lockstep(rt, clock: LockstepClock, physics: Physics, urg) -> None:
                 next_uwb += UWB_PERIOD_S
             if due is not None and clock.world_t + DUE_TOLERANCE_S >= due:
                 command = rt.cycle_once()
-                if command is not None and command.stop and command.reason == "target reached":
-                    rt.outcome = "target reached"
+                if command is not None and command.stop and command.reason in FINAL_REASONS:
+                    rt.outcome = command.reason
                     end = clock.t + SETTLE_S
                     while clock.t < end and not clock.advance():
                         pass
@@ -376,7 +377,8 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
             period = clock.step_s
         if not physics.outcome:
             # the runtime stopped where it believed the target was, outside the judged circle
-            physics.outcome = "stopped-short" if rt.outcome == "target reached" else "timeout"
+            physics.outcome = {"target reached": "stopped-short",
+                               "no way through": "no-way-through"}.get(rt.outcome, "timeout")
         if before_close is not None:
             before_close({"uno": uno, "urg": urg, "bno": bno, "dwm": dwm, "physics": physics,
                           "clock": clock, "runtime": rt})
