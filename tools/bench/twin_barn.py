@@ -332,14 +332,13 @@ RUNS = (("sim", "sim, bench nav setup (2 m/s, 270 deg 10 m LIDAR)"),
 
 
 def gave_up(r: dict, key: str) -> bool:
-    """The planner said "no way through" and the run did not reach: the simulator ends there,
-    the twin's runtime stops the robot and stands until the time is up."""
+    """The planner said "no way through" and the run did not reach (a twin run of an older
+    runtime stopped the robot then and stood until its time was up)."""
     run = r[key]
     if succeeded(run["outcome"]):
         return False
-    if key != "twin":
-        return run["outcome"] == "no-way-through"
-    return "no way through" in run.get("stop_reasons", {})
+    return run["outcome"] == "no-way-through" or (
+        key == "twin" and "no way through" in run.get("stop_reasons", {}))
 
 
 def _time(r: dict, key: str) -> float:
