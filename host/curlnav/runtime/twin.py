@@ -272,12 +272,13 @@ def _lockstep(rt, clock: LockstepClock, physics: Physics, urg) -> None:
 
 def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=None,
              realtime: bool = False, foxglove=None, seed: int = 1, planner: str = "curlnav",
-             before_close=None, announce=lambda line: None):
+             before_close=None, announce=lambda line: None, mount_x: float | None = None):
     """Run the twin of `scenario`; returns (RunResult, runtime). The run is logged to
     out/run.mcap, and served live to Foxglove at `foxglove` ("[HOST:]PORT") when given.
     `before_close(devices)` is called once the run is over and before anything is closed, with
     {"uno", "urg", "bno", "dwm", "physics", "clock", "runtime"} (for measurements that need
-    the harness or the fakes still running)."""
+    the harness or the fakes still running). `mount_x`: the LIDAR's offset ahead of the robot's
+    centre (default 0.4 of the footprint's length)."""
     from curlnav.drivers.fakes.bno import FakeBno055
     from curlnav.drivers.fakes.dwm import FakeDwm1001
     from curlnav.drivers.fakes.simlidar import sensor_pose, swept_urg_raycaster
@@ -315,7 +316,8 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
         physics = Physics(scenario, uno, radius)
         clock = WallClock() if realtime else LockstepClock(uno, physics)
         sensor_clock = time.monotonic if realtime else (lambda: clock.world_t)
-        mount_x = 0.4 * scenario.footprint.length  # the LIDAR near the front, on the centre line
+        if mount_x is None:  # the LIDAR near the front, on the centre line
+            mount_x = 0.4 * scenario.footprint.length
 
         def truth(t=0.0):
             return physics.pose()
