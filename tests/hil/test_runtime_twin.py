@@ -72,7 +72,7 @@ def test_lockstep_twin_repeats_itself_exactly(tmp_path, firmware):
     assert a.outcome == b.outcome == "timeout"  # 3 s is not enough for 20 m
     assert len(a.poses) == len(b.poses) > 250
     np.testing.assert_array_equal(a.poses, b.poses)
-    assert [c.frame(0) for c in [rt_a.last_command]] == [c.frame(0) for c in [rt_b.last_command]]
+    assert rt_a.last_command.frame(0) == rt_b.last_command.frame(0)
     assert math.dist(a.poses[-1][:2], a.poses[0][:2]) > 3.0  # it did drive
 
 

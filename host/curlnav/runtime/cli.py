@@ -41,10 +41,15 @@ def register(subparsers) -> None:
     logs.add_argument("--log", type=Path, metavar="FILE",
                       help="record the run as MCAP to FILE (default: logs/run-YYYYmmdd-HHMMSS.mcap)")
     logs.add_argument("--no-log", action="store_true", help="do not record the run")
+    add_foxglove_option(p)
+    p.set_defaults(func=main)
+
+
+def add_foxglove_option(p) -> None:
+    """`--foxglove [HOST:]PORT`, for every command that runs the runtime (run, twin)."""
     p.add_argument("--foxglove", type=_address, metavar="[HOST:]PORT",
                    help="serve the run live to Foxglove over WebSocket on PORT (0: any free "
                    "port), bound to 127.0.0.1 unless HOST is given")
-    p.set_defaults(func=main)
 
 
 def _address(text: str) -> tuple[str, int]:

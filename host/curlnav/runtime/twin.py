@@ -406,13 +406,9 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
     return result, rt
 
 
-def _address(text: str):
-    from curlnav.runtime.cli import _address as address
-
-    return address(text)
-
-
 def register(subparsers) -> None:
+    from curlnav.runtime.cli import add_foxglove_option
+
     p = subparsers.add_parser(
         "twin", help="the whole robot's digital twin: runtime, drivers, firmware, simulated world",
         description="Run the robot runtime with its real drivers against the fake URG-04LX, "
@@ -424,9 +420,7 @@ def register(subparsers) -> None:
     p.add_argument("--out", type=Path, help="output folder (default out/twin/SCENARIO)")
     p.add_argument("--max-time", type=float, metavar="S",
                    help="stop after S seconds (simulated; wall seconds with --realtime)")
-    p.add_argument("--foxglove", type=_address, metavar="[HOST:]PORT",
-                   help="serve the run live to Foxglove over WebSocket on PORT (0: any free "
-                   "port), bound to 127.0.0.1 unless HOST is given")
+    add_foxglove_option(p)
     p.add_argument("--planner", choices=("curlnav", "paper"), default="curlnav",
                    help="the runtime's planner (default curlnav; paper: the paper's guidance "
                    "and steering as printed)")
@@ -437,7 +431,7 @@ def register(subparsers) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from curlnav.sim.cli import open_scenario
+    from curlnav.sim.cli import open_scenario, report_expectation
     from curlnav.sim.plot import plot_trajectory
     from curlnav.runtime.live import LiveViewError, describe
     from curlnav.runtime.loop import FirmwareSetupError
@@ -470,9 +464,4 @@ def main(args: argparse.Namespace) -> int:
     print(f"picture: {png}")
     print(f"numbers: {out / 'result.json'}")
     print(describe(rt.recorder))
-    if not result.expectation_met:
-        for problem in result.expectation_problems:
-            print(f"NOT AS EXPECTED: {problem}")
-        return 1
-    print(f"as expected ({' or '.join(scenario.expect.outcomes)})")
-    return 0
+    return report_expectation(result)

@@ -82,11 +82,16 @@ def main(args: argparse.Namespace) -> int:
     print(f"numbers: {out / 'result.json'}")
     if args.animate:
         print(f"animation: {animate_trajectory(result, out / 'trajectory.gif')}")
+    return report_expectation(result)
+
+
+def report_expectation(result) -> int:
+    """Print whether a run met its scenario's expectation; the exit status (0 met, 1 not)."""
     if not result.expectation_met:
         for problem in result.expectation_problems:
             print(f"NOT AS EXPECTED: {problem}")
         return 1
-    print(f"as expected ({' or '.join(scenario.expect.outcomes)})")
+    print(f"as expected ({' or '.join(result.scenario.expect.outcomes)})")
     return 0
 
 
