@@ -233,6 +233,7 @@ class RequestLink:
         self.port = port
 
     def send(self, msg) -> int:
+        self.port.replies()  # what came before this request cannot be its answer
         return self.port.send_message(msg)
 
     def step(self, ms: float) -> list:
