@@ -240,3 +240,30 @@ def test_a_soft_obstacle_on_the_way_is_gone_round_but_never_blocks():
     everywhere = np.array([[x, y] for x in np.arange(-4, 4.01, 0.2) for y in np.arange(0.5, 4, 0.2)])
     _, v_all = turn(everywhere)
     assert v_all > 0
+
+
+def _free_distance_plain(planner, local, phis, reach=4.0):
+    """The corridor test written out on every (point, heading) pair: what the pair search of
+    CurlnavPlanner._free_distance must give."""
+    c, s = np.cos(phis)[:, None], np.sin(phis)[:, None]
+    along = c * local[:, 0] + s * local[:, 1]
+    lateral = c * local[:, 1] - s * local[:, 0]
+    in_path = (np.abs(lateral) < planner.half_w) & (along > -planner.robot.length / 2)
+    d = np.where(in_path, along - planner.front, reach).min(axis=1)
+    return np.clip(d, 0.0, reach)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_free_distance_by_pairs_equals_the_plain_test_on_every_heading(seed):
+    planner = make_planner("curlnav")
+    rng = np.random.default_rng(seed)
+    n = len(planner.candidates)
+    for trial in range(40):
+        # Points right beside and behind the body, in reach and just out of it (r ~ 4.3 m).
+        scale = rng.choice([0.4, 1.0, 2.5, 4.6])
+        local = rng.uniform(-1, 1, (int(rng.integers(1, 300)), 2)) * scale
+        phi0 = -math.pi if trial % 2 else float(rng.uniform(-4, 4))
+        got = planner._free_distance(local, phi0)
+        want = _free_distance_plain(planner, local, phi0 + np.arange(n) * (2 * math.pi / n))
+        np.testing.assert_allclose(got, want, atol=1e-9)
+    assert np.array_equal(planner._free_distance(np.empty((0, 2))), np.full(n, 4.0))

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from curlnav.guidance import DENSE, CurlGuidance, GuidanceConfig, field_at
+from curlnav.guidance import DENSE, CurlGuidance, GuidanceConfig
 from curlnav.planners.base import Command, Observation, RobotSpec, clip_command
 
 TWO_PI = 2.0 * math.pi
@@ -92,6 +92,8 @@ class CurlnavPlanner:
         self.candidates = np.radians(np.arange(-180.0, 180.0, 3.0))
         self.half_w = robot.width / 2 + s.margin
         self.front = robot.length / 2 + s.margin
+        self._times: dict[float, np.ndarray] = {}  # roll-out sample times by horizon
+        self.local_r = np.empty(0)
 
     # -- state -------------------------------------------------------------------------------
 
@@ -122,6 +124,7 @@ class CurlnavPlanner:
         self.trail.append(tuple(float(v) for v in pose))
         self.v_now = float(obs.velocity @ (math.cos(heading), math.sin(heading)))  # signed
         local = self._to_robot(self.mem_pts, pose)  # recent hits in the robot frame
+        self.local_r = np.hypot(local[:, 0], local[:, 1])  # and their ranges
         dist_goal = math.dist((x, y), goal)
 
         if self._watch_progress(t, (x, y), dist_goal):
@@ -134,7 +137,7 @@ class CurlnavPlanner:
             rotation, mode = self.escape_sign, "escape"
         elif res.mode == DENSE:
             if not self.sign:  # chosen once, held until the robot makes progress
-                self.sign = self._shorter_way(local, phi_goal, dist_goal)
+                self.sign = self._shorter_way(local, phi_goal, dist_goal, self.local_r)
             rotation, mode = self.sign, "dense"
         else:
             rotation, mode = 0.0, "sparse"
@@ -151,10 +154,10 @@ class CurlnavPlanner:
         self.last_result = res
 
         # 2. Safety: the nearest open heading, a speed the free distance allows, a checked move.
-        free = self._free_distance(local, self.candidates)
+        free = self._free_distance(local, dist=self.local_r)
         soft_cost = None
         if len(obs.soft):
-            soft_free = self._free_distance(self._to_robot(obs.soft, pose), self.candidates)
+            soft_free = self._free_distance(self._to_robot(obs.soft, pose))
             soft_cost = s.soft_cost * (soft_free < s.soft_lookahead)
         phi = self._open_heading(free, phi_field, phi_goal, rotation, soft_cost)
         v, omega = self._speed(local, free, phi)
@@ -177,12 +180,25 @@ class CurlnavPlanner:
         if math.hypot(*m) < 1e-3:
             m = np.array([math.cos(heading), math.sin(heading)])
         rel = obs.hits - pose[:2]
+        # A hit adds h0 r exp(-r^2 / sigma^2) to the field: from 6 sigma on (a factor below
+        # 1e-15) it is lost in rounding, and the step need not look at it.
+        near = np.einsum("ij,ij->i", rel, rel) < 36.0 * self.config.sigma2_effective
+        hits, rel = obs.hits[near], rel[near]
         ahead = rel @ m > 0
         lateral = (m[0] * rel[:, 1] - m[1] * rel[:, 0]) / math.hypot(*m)  # > 0: on the left
         # rotation +1 goes round with the group on the left; -1 with it on the right.
         far_side = rotation * lateral < -self.half_w
         d = np.where(far_side, -rotation, rotation) * ahead
-        return field_at(pose[None, :2], obs.goal, obs.hits, None, d, None, self.config)[0]
+        # G = T0 (r_T - r_0)/|r_T - r_0| + H0 sum_i D_i (y_i - y0, -(x_i - x0)) exp(-r_i^2/sigma^2),
+        # as guidance.field_at computes it, without its input checks (these hits are a scan's).
+        cfg = self.config
+        to_goal = np.asarray(obs.goal, dtype=float) - pose[:2]
+        norm = math.hypot(to_goal[0], to_goal[1])
+        g = cfg.t0 * to_goal / norm if norm > 0 else np.zeros(2)
+        if len(rel):
+            w = cfg.h0 * d * np.exp(np.einsum("ij,ij->i", rel, rel) * (-1.0 / cfg.sigma2_effective))
+            g = g + np.array([w @ rel[:, 1], -(w @ rel[:, 0])])
+        return g
 
     # -- loop and stall escape ---------------------------------------------------------------
 
@@ -218,16 +234,21 @@ class CurlnavPlanner:
             self.visits = {cell: t}
         return False
 
-    def _shorter_way(self, local: np.ndarray, phi_goal: float, dist_goal: float) -> float:
+    def _shorter_way(self, local: np.ndarray, phi_goal: float, dist_goal: float,
+                     dist: np.ndarray | None = None) -> float:
         """The rotation that goes round the blocking group the shorter way, as the scan shows
         it: from the goal's bearing, sweep left and right to the first open heading, and
         compare robot -> edge of the group -> goal on both sides. +1 passes on the right of
         the group (counter-clockwise round it), -1 on the left."""
-        phis = phi_goal + np.radians(np.arange(0.0, 181.0, 3.0))
+        # The headings phi_goal +- k * 3 degrees (k = 0 .. 60), from one grid starting at the
+        # goal's bearing: k to the left, -k (mod the grid) to the right.
+        n = len(self.candidates)
+        grid = self._free_distance(local, phi_goal, dist)
+        steps = np.arange(0, n // 2 + 1)
         cost = []
         for side in (1.0, -1.0):
-            ang = wrap(phi_goal + side * (phis - phi_goal))
-            free = self._free_distance(local, ang)
+            ang = wrap(phi_goal + side * steps * (TWO_PI / n))
+            free = grid[(side * steps).astype(np.int64) % n]
             need = min(self.s.lookahead * 2, dist_goal)
             open_ = np.flatnonzero(free >= need)
             if len(open_) == 0:
@@ -248,14 +269,13 @@ class CurlnavPlanner:
         """Keep the hits of the last `memory_time` seconds near the robot, thinned to one per
         4 cm cell: the rear the LIDAR cannot see was in view a moment ago."""
         s = self.s
-        pts = np.vstack([self.mem_pts, obs.hits])
-        ts = np.concatenate([self.mem_t, np.full(len(obs.hits), obs.time)])
+        # The new hits first: np.unique keeps the first point of each cell (its sort is
+        # stable), so a cell seen now takes the new point; the memory has one point per cell.
+        pts = np.concatenate([obs.hits, self.mem_pts])
+        ts = np.concatenate([np.full(len(obs.hits), obs.time), self.mem_t])
         near = np.hypot(pts[:, 0] - obs.pose[0], pts[:, 1] - obs.pose[1]) < 3.0
         keep = near & (ts > obs.time - s.memory_time)
         pts, ts = pts[keep], ts[keep]
-        # Newest first, so that np.unique keeps the latest point of each cell.
-        order = np.argsort(-ts, kind="stable")
-        pts, ts = pts[order], ts[order]
         keys = np.floor(pts / 0.04).astype(np.int64)
         _, first = np.unique(keys[:, 0] * 1_000_003 + keys[:, 1], return_index=True)
         self.mem_pts, self.mem_t = pts[first], ts[first]
@@ -266,19 +286,53 @@ class CurlnavPlanner:
         dx, dy = pts[:, 0] - pose[0], pts[:, 1] - pose[1]
         return np.column_stack([c * dx + s * dy, -s * dx + c * dy])
 
-    def _free_distance(self, local: np.ndarray, phis: np.ndarray) -> np.ndarray:
-        """For each heading (robot frame), how far the robot's front can drive along it before
-        its corridor (width + margins) meets a hit; 0 if something already sits beside it."""
+    def _free_distance(self, local: np.ndarray, phi0: float = -math.pi,
+                       dist: np.ndarray | None = None) -> np.ndarray:
+        """For each heading of the regular grid phi0 + k 2 pi / C (k = 0 .. C-1, robot frame;
+        the default phi0 gives `self.candidates`), how far the robot's front can drive along it
+        before its corridor (width + margins) meets a hit; 0 if something already sits beside it.
+
+        A point at range r and bearing theta lies in the corridor of heading phi when
+        |r sin(theta - phi)| < half width, that is |theta - phi| < asin(half width / r): a
+        contiguous run of grid headings, found by two roundings. So only the (point, heading)
+        pairs that matter are computed (a few per point), not points x headings. The points
+        so close that they can lie in the corridor of a heading they are behind take the plain
+        test on every heading."""
+        n = len(self.candidates)
+        step = TWO_PI / n
         reach = 4.0
+        free = np.full(n, reach)
         if len(local) == 0:
-            return np.full(len(phis), reach)
-        # One product gives every point's along- and across-track coordinate for every heading.
-        basis = np.vstack([np.cos(phis), np.sin(phis), -np.sin(phis), np.cos(phis)])  # (4, C)
-        proj = local @ basis.reshape(2, -1, order="F").reshape(2, 2 * len(phis))
-        along, lateral = proj[:, 0::2].T, proj[:, 1::2].T  # (C, K)
-        in_path = (np.abs(lateral) < self.half_w) & (along > -self.robot.length / 2)
-        d = np.where(in_path, along - self.front, reach)
-        return np.clip(d.min(axis=1), 0.0, reach)
+            return free
+        x, y = local[:, 0], local[:, 1]
+        r = np.hypot(x, y) if dist is None else dist
+        hw = self.half_w
+        # Beyond hypot(half width, half length) a point is in no corridor it is behind.
+        close = r < math.hypot(hw, self.robot.length / 2)
+        # In a corridor, along > sqrt(r^2 - half width^2): beyond that no point is in reach.
+        far = ~close & (r < math.hypot(reach + self.front, hw))
+        if close.any():
+            phis = phi0 + step * np.arange(n)
+            cx, cy = x[close], y[close]
+            c, s_ = np.cos(phis)[:, None], np.sin(phis)[:, None]
+            along = c * cx + s_ * cy
+            lateral = c * cy - s_ * cx
+            in_path = (np.abs(lateral) < hw) & (along > -self.robot.length / 2)
+            free = np.minimum(free, np.where(in_path, along - self.front, reach).min(axis=1))
+        if far.any():
+            rf = r[far]
+            rel = np.arctan2(y[far], x[far]) - phi0
+            half = np.arcsin(hw / rf)
+            lo = np.ceil((rel - half) / step).astype(np.int64)
+            count = np.floor((rel + half) / step).astype(np.int64) - lo + 1
+            count = np.minimum(np.maximum(count, 0), n)
+            total = int(count.sum())
+            if total:
+                start = np.cumsum(count) - count
+                k = np.repeat(lo - start, count) + np.arange(total)
+                d = np.repeat(rf, count) * np.cos(np.repeat(rel, count) - step * k) - self.front
+                np.minimum.at(free, k % n, d)
+        return np.maximum(free, 0.0, out=free)
 
     def _open_heading(self, free: np.ndarray, phi_field: float, phi_goal: float,
                       rotation: float, soft_cost: np.ndarray | None = None) -> float:
@@ -307,12 +361,17 @@ class CurlnavPlanner:
     def _speed(self, local: np.ndarray, free: np.ndarray, phi: float) -> tuple[float, float]:
         """Forward speed and turn rate to follow heading `phi` (robot frame)."""
         s = self.s
-        omega = float(np.clip(s.turn_gain * phi, -s.max_turn_rate, s.max_turn_rate))
+        omega = min(max(s.turn_gain * phi, -s.max_turn_rate), s.max_turn_rate)
         if abs(phi) > s.turn_in_place:
             return 0.0, omega
         ahead = float(free[np.argmin(np.abs(self.candidates))])
         v = min(s.cruise_speed, ahead / s.brake_time)
         # Squeezing between obstacles: slow down with the clearance around the body.
+        # Only points that can bring the limit below the cruise speed matter: the clearance
+        # is at least the range minus the footprint's half diagonal.
+        bound = (math.hypot(self.robot.length, self.robot.width) / 2 + s.margin / 2
+                 + max(0.0, (s.cruise_speed - 0.25) / s.side_gain) + 1e-6)
+        local = local[self.local_r < bound]
         if len(local):
             du = np.maximum(np.abs(local[:, 0]) - self.robot.length / 2, 0.0)
             dv = np.maximum(np.abs(local[:, 1]) - self.robot.width / 2, 0.0)
@@ -329,10 +388,12 @@ class CurlnavPlanner:
         if len(local) == 0:
             return False
         v0 = self.v_now
-        near = local[np.hypot(local[:, 0], local[:, 1]) < 1.0 + max(abs(v), abs(v0)) * horizon]
+        near = local[self.local_r < 1.0 + max(abs(v), abs(v0)) * horizon]
         if len(near) == 0:
             return False
-        ts = np.linspace(0.0, horizon, 7)[1:]
+        ts = self._times.get(horizon)
+        if ts is None:
+            ts = self._times[horizon] = np.linspace(0.0, horizon, 7)[1:]
         tau = s.motor_lag
         dist = v * ts + (v0 - v) * tau * (1.0 - np.exp(-ts / tau))
         th = omega * ts
