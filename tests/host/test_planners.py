@@ -267,3 +267,45 @@ def test_free_distance_by_pairs_equals_the_plain_test_on_every_heading(seed):
         want = _free_distance_plain(planner, local, phi0 + np.arange(n) * (2 * math.pi / n))
         np.testing.assert_allclose(got, want, atol=1e-9)
     assert np.array_equal(planner._free_distance(np.empty((0, 2))), np.full(n, 4.0))
+
+
+# -- the local map and its route ----------------------------------------------------------------
+
+def _wall_with_gap(gap, y=2.0, x0=-3.0, x1=3.0, step=0.01):
+    """Hits along a wall across y, with one opening of `gap` m centred at x = 0.1 (off the
+    cells' grid on purpose)."""
+    xs = np.arange(x0, x1, step)
+    xs = xs[np.abs(xs - 0.1) > gap / 2]
+    return np.column_stack([xs, np.full(len(xs), y)])
+
+
+@pytest.mark.parametrize("gap, passes", [(0.30, False), (0.38, False), (0.60, True),
+                                         (0.80, True)])
+def test_local_map_routes_through_a_gap_only_when_the_robot_fits(gap, passes):
+    from curlnav.planners.localmap import LocalMap
+
+    m = LocalMap(radius=ROBOT.width / 2 + 0.03)
+    pose = np.array([0.0, 0.0, math.pi / 2])
+    # A closed box round the robot (so the route cannot go round the wall) with the wall.
+    box = np.vstack([_wall_with_gap(gap), [(x, -1.5) for x in np.arange(-3, 3, 0.01)],
+                     [(-3.0, y) for y in np.arange(-1.5, 2, 0.01)],
+                     [(3.0, y) for y in np.arange(-1.5, 2, 0.01)]])
+    m.update(0.0, pose, box)
+    wp = m.route(0.1, pose, (0.1, 4.0))
+    assert (wp is not None) == passes
+    if passes:  # the way leads to the opening, not elsewhere
+        assert wp[1] > 0.5 and abs(wp[0] - 0.1) < 0.6
+
+
+def test_local_map_forgets_and_explores_beyond_what_it_knows():
+    from curlnav.planners.localmap import LocalMap
+
+    m = LocalMap(memory_s=5.0)
+    pose = np.array([0.0, 0.0, 0.0])
+    m.update(0.0, pose, _wall_with_gap(0.0, y=1.0, x0=-1.0, x1=1.0))
+    # A short wall in the open: the way goes round it, through cells never seen.
+    wp = m.route(0.1, pose, (0.0, 3.0))
+    assert wp is not None and abs(wp[0]) > 0.3
+    # Seen 10 s ago with a memory of 5 s: forgotten, the way is straight.
+    wp = m.route(10.0, pose, (0.0, 3.0))
+    assert abs(wp[0]) < 0.15 and wp[1] > 1.0

@@ -31,6 +31,7 @@ import numpy as np
 
 from curlnav.guidance import DENSE, CurlGuidance, GuidanceConfig
 from curlnav.planners.base import Command, Observation, RobotSpec, clip_command
+from curlnav.planners.localmap import LocalMap
 
 TWO_PI = 2.0 * math.pi
 
@@ -72,8 +73,15 @@ class CurlnavSettings:
     cell: float = 0.5  # m: grid of the visit memory
     loop_age: float = 8.0  # s: a cell left this long ago and entered again is a loop
     stall_time: float = 12.0  # s without getting `progress` closer to the goal is a stall
-    max_failures: int = 4  # loops or stalls (each way in turn) before "no way through"
+    max_failures: int = 4  # loops or stalls (each way in turn) before the route is searched
     progress: float = 1.0  # m closer to the goal that counts as progress (and ends an escape)
+    # Route: when both rotations have failed, the way out is searched on a local map of the
+    # hits of the last `map_memory` seconds (12.8 m round the robot); "no way through" only
+    # when that map has no way left, or after `max_routes` routes have failed too.
+    map_memory: float = 30.0  # s
+    route_margin: float = 0.03  # m added to the half width: the route's clearance from hits
+    route_every: float = 1.0  # s between searches while following a route
+    max_routes: int = 6
 
 
 class CurlnavPlanner:
@@ -93,6 +101,7 @@ class CurlnavPlanner:
         self.half_w = robot.width / 2 + s.margin
         self.front = robot.length / 2 + s.margin
         self._times: dict[float, np.ndarray] = {}  # roll-out sample times by horizon
+        self.map = LocalMap(memory_s=s.map_memory, radius=robot.width / 2 + s.route_margin)
         self.local_r = np.empty(0)
 
     # -- state -------------------------------------------------------------------------------
@@ -113,6 +122,11 @@ class CurlnavPlanner:
         self.turn_dir = 0.0  # direction of the turn on the spot in progress, 0 when driving
         self.trail: deque = deque(maxlen=int(10 / 0.1))  # own recent poses, newest last
         self.events: list[tuple[float, str]] = []
+        self.map.reset()
+        self.routing = False  # following a route on the local map
+        self.routes = 0  # routes that failed since the last progress
+        self.route_time = -math.inf
+        self.waypoint = None
 
     # -- one cycle ---------------------------------------------------------------------------
 
@@ -126,14 +140,31 @@ class CurlnavPlanner:
         local = self._to_robot(self.mem_pts, pose)  # recent hits in the robot frame
         self.local_r = np.hypot(local[:, 0], local[:, 1])  # and their ranges
         dist_goal = math.dist((x, y), goal)
+        self.map.update(t, pose, obs.hits)
 
         if self._watch_progress(t, (x, y), dist_goal):
-            return Command(0.0, 0.0, mode="no-way-through", gave_up=True)
+            # Both rotations failed: look for the way on the map, give up only without one.
+            self.failed.clear()
+            if self.routing:
+                self.routes += 1
+            if self.routes >= s.max_routes or not self._route(t, pose, goal):
+                self.events.append((t, "no way through"))
+                return Command(0.0, 0.0, mode="no-way-through", gave_up=True)
+            self.routing = True
+            self.escape_sign = 0.0
+            self.best_time = t  # the route has its own time to make progress
+            self.events.append((t, "route"))
+        elif self.routing and t - self.route_time >= s.route_every:
+            if not self._route(t, pose, goal):
+                self.events.append((t, "no way through"))
+                return Command(0.0, 0.0, mode="no-way-through", gave_up=True)
 
         # 1. The field: the paper's guidance, with our rotation when it is dense.
         res = self.guidance.step(pose[:2], heading, obs.velocity, goal, obs.hits, obs.soft)
         phi_goal = wrap(math.atan2(goal[1] - y, goal[0] - x) - heading)
-        if self.escape_sign:
+        if self.routing:
+            rotation, mode = 0.0, "route"
+        elif self.escape_sign:
             rotation, mode = self.escape_sign, "escape"
         elif res.mode == DENSE:
             if not self.sign:  # chosen once, held until the robot makes progress
@@ -145,6 +176,8 @@ class CurlnavPlanner:
             if res.mode == DENSE:
                 self.guidance.dense_sign = rotation
             field = self._dense_field(obs, rotation)
+        elif self.routing:
+            field = self.waypoint - pose[:2]
         else:
             field = res.field
         phi_field = wrap(math.atan2(field[1], field[0]) - heading) if np.any(field) else phi_goal
@@ -213,6 +246,10 @@ class CurlnavPlanner:
             self.escape_sign = 0.0
             self.sign = 0.0
             self.visits.clear()
+            if self.routing:
+                self.events.append((t, "route done"))
+            self.routing = False
+            self.routes = 0
         cell = (math.floor(xy[0] / s.cell), math.floor(xy[1] / s.cell))
         looped = False
         if cell != self.cell:
@@ -233,6 +270,13 @@ class CurlnavPlanner:
             self.best_time = t  # give the new rotation its own time
             self.visits = {cell: t}
         return False
+
+    def _route(self, t: float, pose, goal) -> bool:
+        """Search the local map for the way to the goal and aim at a point along it; False
+        when the map has none."""
+        self.route_time = t
+        self.waypoint = self.map.route(t, pose, goal)
+        return self.waypoint is not None
 
     def _shorter_way(self, local: np.ndarray, phi_goal: float, dist_goal: float,
                      dist: np.ndarray | None = None) -> float:
@@ -351,7 +395,7 @@ class CurlnavPlanner:
                 cost = err + 0.1 * np.abs(wrap(self.candidates - self.last_phi)) / math.pi
                 # The goal's bearing pulls too: a way towards the goal that opens is taken.
                 # Not while escaping: then the robot follows the obstacles, as a bug does.
-                if not self.escape_sign:
+                if not (self.escape_sign or self.routing):
                     cost = cost + s.goal_weight * np.abs(wrap(self.candidates - phi_goal))
                 if soft_cost is not None:
                     cost = cost + soft_cost

@@ -1,0 +1,173 @@
+"""A short-lived local map for the `curlnav` planner: where the LIDAR saw something lately, and
+the way from the robot towards the goal that it leaves open.
+
+The map is a square window of cells around the robot (it moves with the robot in whole cells).
+The hits are kept on a grid four times as fine: each fine cell remembers the last hit that fell
+into it (where, and when), and forgets it after `memory_s`: what the planner knows is what it
+saw in the last seconds, not a survey. A route is a grid search from the robot to the goal over
+the cells the robot's centre may occupy: a cell is closed when a remembered hit lies within
+`radius` of its centre (the hit's own position, not its cell's, so a gap narrower than the
+robot stays shut whatever the cells' alignment). Cells never seen count as open, and the goal,
+when it lies beyond the window, is reached through the window's edge at the straight-line
+distance from there: the route explores what the map does not know. The search is A*, bounded
+by the window's size.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numpy as np
+
+SQRT2 = math.sqrt(2.0)
+FINE = 4  # hits are kept on a grid this many times finer than the route's
+
+
+class LocalMap:
+    def __init__(self, cell: float = 0.1, size: int = 128, memory_s: float = 30.0,
+                 radius: float = 0.245):
+        if not (cell > 0 and size >= 8 and memory_s > 0 and radius > 0):
+            raise ValueError(f"local map: cell, size, memory and radius must be positive, got "
+                             f"{cell!r}, {size!r}, {memory_s!r}, {radius!r}")
+        self.cell, self.size, self.memory_s, self.radius = float(cell), int(size), memory_s, radius
+        # The cells a hit can close, relative to its own: a point in cell (0, 0) is at least
+        # (|di| - 1/2) cells from the centre of cell di.
+        k = int(math.ceil(radius / cell)) + 1
+        ox, oy = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij")
+        gap = np.hypot(np.maximum(np.abs(ox) - 0.5, 0), np.maximum(np.abs(oy) - 0.5, 0))
+        keep = gap * cell < radius
+        self._offsets = np.column_stack([ox[keep], oy[keep]])
+        self.reset()
+
+    def reset(self) -> None:
+        q = FINE * self.size
+        self.origin = None  # (i, j) of the window's first cell on the world grid of cells
+        self.seen = np.full((q, q), -np.inf)  # time of the last hit in each fine cell
+        self.px = np.zeros((q, q))  # and where it was
+        self.py = np.zeros((q, q))
+
+    # -- memory -------------------------------------------------------------------------------
+
+    def _recentre(self, x: float, y: float) -> None:
+        n, c = self.size, self.cell
+        want = np.floor(np.array([x, y]) / c).astype(int) - n // 2
+        if self.origin is None:
+            self.origin = want
+            return
+        shift = want - self.origin
+        if np.all(np.abs(shift) <= n // 8):  # keep the window until the robot is well off centre
+            return
+        q = FINE * n
+        sx, sy = FINE * int(shift[0]), FINE * int(shift[1])
+        for name in ("seen", "px", "py"):
+            a = getattr(self, name)
+            moved = np.full_like(a, -np.inf if name == "seen" else 0.0)
+            src = a[max(sx, 0):q + min(sx, 0), max(sy, 0):q + min(sy, 0)]
+            moved[max(-sx, 0):max(-sx, 0) + src.shape[0],
+                  max(-sy, 0):max(-sy, 0) + src.shape[1]] = src
+            setattr(self, name, moved)
+        self.origin = want
+
+    def update(self, t: float, pose, hits: np.ndarray) -> None:
+        """Remember this scan's hits (world frame) at time `t`, the window centred on `pose`."""
+        self._recentre(float(pose[0]), float(pose[1]))
+        if len(hits) == 0:
+            return
+        ij = np.floor(hits * (FINE / self.cell)).astype(np.int64) - FINE * self.origin
+        ok = np.all((ij >= 0) & (ij < FINE * self.size), axis=1)
+        i, j = ij[ok, 0], ij[ok, 1]
+        self.seen[i, j] = t
+        self.px[i, j] = hits[ok, 0]
+        self.py[i, j] = hits[ok, 1]
+
+    def centre(self, i, j) -> np.ndarray:
+        return (np.stack([i, j], axis=-1) + self.origin + 0.5) * self.cell
+
+    def closed(self, t: float) -> np.ndarray:
+        """(size, size) bool: the cells the robot's centre may not occupy."""
+        n = self.size
+        fi, fj = np.nonzero(self.seen > t - self.memory_s)
+        out = np.zeros((n, n), dtype=bool)
+        if len(fi) == 0:
+            return out
+        px, py = self.px[fi, fj], self.py[fi, fj]
+        ci = fi[:, None] // FINE + self._offsets[None, :, 0]
+        cj = fj[:, None] // FINE + self._offsets[None, :, 1]
+        cx = (ci + self.origin[0] + 0.5) * self.cell
+        cy = (cj + self.origin[1] + 0.5) * self.cell
+        near = (cx - px[:, None]) ** 2 + (cy - py[:, None]) ** 2 < self.radius ** 2
+        near &= (ci >= 0) & (ci < n) & (cj >= 0) & (cj < n)
+        out[ci[near], cj[near]] = True
+        return out
+
+    # -- route ----------------------------------------------------------------------------------
+
+    def route(self, t: float, pose, goal, ahead: float = 1.2) -> np.ndarray | None:
+        """The point `ahead` metres along the shortest 8-connected way from the robot's cell to
+        the goal through open cells (a goal beyond the window is reached from the window's
+        edge, straight), or None when there is none. A* with the straight-line distance as
+        its estimate: usually it opens a few hundred cells, at worst each reachable one once."""
+        n, c = self.size, self.cell
+        closed = self.closed(t).ravel().tolist()
+        gx, gy = float(goal[0]), float(goal[1])
+        si, sj = (int(v) for v in np.floor(np.asarray(pose[:2], dtype=float) / c) - self.origin)
+        if not (0 <= si < n and 0 <= sj < n):
+            return None
+        ox, oy = (self.origin[0] + 0.5) * c, (self.origin[1] + 0.5) * c
+        gi, gj = math.floor(gx / c) - self.origin[0], math.floor(gy / c) - self.origin[1]
+        goal_inside = 0 <= gi < n and 0 <= gj < n
+        goal_cell = gi * n + gj if goal_inside else -1
+        start = si * n + sj
+        # The robot's own cell may be closed (it stands close to something): start from it
+        # all the same, it is where the robot is.
+        closed[start] = False
+        h = lambda i, j: math.hypot(ox + i * c - gx, oy + j * c - gy)
+        best = {start: 0.0}
+        came = {start: -1}
+        frontier = [(h(si, sj), 0.0, start)]
+        steps = [(1, 0, c), (-1, 0, c), (0, 1, c), (0, -1, c), (1, 1, c * SQRT2),
+                 (1, -1, c * SQRT2), (-1, 1, c * SQRT2), (-1, -1, c * SQRT2)]
+        end = None
+        EXIT = -2  # the goal beyond the window, one straight step from any edge cell
+        while frontier:
+            f, g, k = heapq.heappop(frontier)
+            if k == EXIT or k == goal_cell:
+                end = k
+                break
+            if g > best.get(k, math.inf):
+                continue
+            i, j = divmod(k, n)
+            if not goal_inside and (i == 0 or j == 0 or i == n - 1 or j == n - 1):
+                ge = g + h(i, j)
+                if ge < best.get(EXIT, math.inf):
+                    best[EXIT], came[EXIT] = ge, k
+                    heapq.heappush(frontier, (ge, ge, EXIT))
+            for di, dj, w in steps:
+                a, b = i + di, j + dj
+                if not (0 <= a < n and 0 <= b < n):
+                    continue
+                m = a * n + b
+                if closed[m] or (di and dj and (closed[a * n + j] or closed[i * n + b])):
+                    continue  # no corner cutting between two closed cells
+                ng = g + w
+                if ng < best.get(m, math.inf):
+                    best[m], came[m] = ng, k
+                    heapq.heappush(frontier, (ng + h(a, b), ng, m))
+        if end is None:
+            return None
+        path = []
+        k = came[end] if end == EXIT else end
+        while k != -1:
+            path.append(k)
+            k = came[k]
+        path.reverse()  # from the robot's cell on
+        length, k = 0.0, path[0]
+        for m in path[1:]:
+            (i0, j0), (i1, j1) = divmod(k, n), divmod(m, n)
+            length += c * math.hypot(i1 - i0, j1 - j0)
+            k = m
+            if length >= ahead:
+                break
+        i, j = divmod(k, n)
+        return self.centre(i, j)
