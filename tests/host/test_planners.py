@@ -130,30 +130,48 @@ def test_a_tight_spot_never_drives_into_what_it_saw():
     assert abs(cmd.left - cmd.right) < 1e-9  # no turn on the spot either: it would touch
 
 
-def test_circling_without_progress_flips_the_rotation_then_gives_up():
-    planner = make_planner("curlnav")
-    s = planner.settings
-    goal = np.array([0.0, 0.0])  # the robot circles its goal 1.5 m out: never closer
+def _circle_the_goal(planner, fence=()):
+    """Drive the robot round its goal 1.5 m out (never closer) for up to 120 s; the rotations
+    the planner escaped with, the time it gave up (None) and the last command."""
+    goal = np.array([0.0, 0.0])
     r, w = 1.5, 1.0 / 1.5
     planner.reset(np.array([r, 0.0, math.pi / 2]), goal)
-    signs, gave_up_at = [], None
+    signs, gave_up_at, modes = [], None, []
     for k in range(int(120 / 0.1)):
         t = 0.1 * k
         th = w * t
         pose = (r * math.cos(th), r * math.sin(th), th + math.pi / 2)
-        cmd = planner.step(observe(pose, goal, time=t, speed=1.0))
+        cmd = planner.step(observe(pose, goal, fence, time=t, speed=1.0))
+        modes.append(cmd.mode)
         if planner.escape_sign and (not signs or signs[-1] != planner.escape_sign):
             signs.append(planner.escape_sign)
         if cmd.gave_up:
             gave_up_at = t
             break
+    return signs, gave_up_at, cmd, modes
+
+
+def test_circling_round_a_fenced_goal_flips_the_rotation_then_gives_up():
+    planner = make_planner("curlnav")
+    s = planner.settings
+    # The goal stands inside a closed fence 0.6 m round it: the local map has no way in.
+    fence = [(0.6 * math.cos(a), 0.6 * math.sin(a)) for a in np.arange(0, 2 * math.pi, 0.02)]
+    signs, gave_up_at, cmd, _ = _circle_the_goal(planner, fence)
     assert gave_up_at is not None, "never reported no way through"
     assert cmd.mode == "no-way-through"
     assert len(signs) >= 2 and all(a == -b for a, b in zip(signs, signs[1:]))
     # Each failure waits at least for a lap (loop) or the stall time, whichever comes first.
-    lap = 2 * math.pi / w
+    lap = 2 * math.pi / (1.0 / 1.5)
     assert gave_up_at >= s.max_failures * min(lap, s.stall_time) - 1.0
     assert gave_up_at <= (s.max_failures + 1) * s.stall_time
+
+
+def test_circling_in_the_open_follows_a_route_instead_of_giving_up():
+    planner = make_planner("curlnav")
+    signs, gave_up_at, cmd, modes = _circle_the_goal(planner)
+    assert gave_up_at is None, "gave up although nothing stands between robot and goal"
+    assert len(signs) >= 2 and "route" in modes
+    assert planner.routing and planner.waypoint is not None
 
 
 def test_progress_resets_the_escape():
