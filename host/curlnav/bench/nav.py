@@ -155,7 +155,10 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup,
         "final_distance_m": round(math.dist(state.pose[:2], nav.goal), 4),
         "modes": dict(sorted(modes.items())),
         "compute_us_median": round(float(np.median(us)), 1) if len(us) else None,
+        "compute_us_p99": round(float(np.percentile(us, 99)), 1) if len(us) else None,
         "compute_us_max": round(float(np.max(us)), 1) if len(us) else None,
+        # Every step's planner compute time, us (the summary's percentiles pool them).
+        "compute_us": [round(float(v)) for v in us],
         "contact_pose": None if contact is None else [round(float(v), 4) for v in contact],
         # Signed forward speed at the contact, m/s (< 0: backing into something).
         "contact_speed_mps": None if contact_speed is None else round(contact_speed, 4),
@@ -266,7 +269,7 @@ def summarize(results: list[dict]) -> dict:
     blocked = [r for r in results if not r["passable"]]
     rate = lambda rs, o: round(sum(r["outcome"] == o for r in rs) / len(rs), 4) if rs else None
     successes = [r for r in passable if r["outcome"] == "success"]
-    medians = [r["compute_us_median"] for r in results if r["compute_us_median"] is not None]
+    steps_us = np.array([v for r in results for v in r.get("compute_us", ())], dtype=float)
     out = {
         "worlds": n,
         "passable_worlds": len(passable),
@@ -283,7 +286,10 @@ def summarize(results: list[dict]) -> dict:
         "collisions": sum(r["outcome"] == "collision" for r in results),
         "collisions_backing_up": sum(r["outcome"] == "collision"
                                      and (r.get("contact_speed_mps") or 0.0) < 0 for r in results),
-        "compute_us_median": round(statistics.median(medians), 1) if medians else None,
+        # The planner's compute per step, over every step of every world.
+        "compute_us_median": round(float(np.median(steps_us)), 1) if len(steps_us) else None,
+        "compute_us_p99": round(float(np.percentile(steps_us, 99)), 1) if len(steps_us) else None,
+        "compute_us_max": round(float(steps_us.max()), 1) if len(steps_us) else None,
     }
     kinds = sorted({r.get("kind", "") for r in results})
     if len(kinds) > 1:

@@ -129,6 +129,8 @@ def run(args) -> int:
             out.parent.mkdir(parents=True, exist_ok=True)
             out.write_text(json.dumps(report, indent=1) + "\n")
     print(text_table(reports))
+    for line in target_lines(reports):
+        print(line)
     if args.markdown:
         md = Path(args.markdown)
         md.parent.mkdir(parents=True, exist_ok=True)
@@ -147,6 +149,8 @@ COLUMNS = [
     ("path / ref", "mean_path_ratio", "{:.2f}"),
     ("mean time s", "mean_time_s", "{:.1f}"),
     ("us / step", "compute_us_median", "{:.0f}"),
+    ("p99 us", "compute_us_p99", "{:.0f}"),
+    ("max us", "compute_us_max", "{:.0f}"),
     ("collisions backing up", "collisions_backing_up", "{}"),
 ]
 BLOCKED = [
@@ -178,6 +182,54 @@ def text_table(reports) -> str:
     return "\n".join(out)
 
 
+# The targets the navigation benchmark is held to (one set of planner defaults for all).
+TARGETS = {"success_rate": 0.99, "kind_success_rate": 0.98, "mean_score": 0.45,
+           "collisions": 0, "compute_us_median": 500.0, "compute_us_p99": 2000.0}
+
+
+def target_lines(reports) -> list[str]:
+    """One line per planner: each target as met or not, with the number it is judged on:
+    success, collisions and (on BARN) the mean score over the passable worlds; success per
+    generated kind; "no way through" where no way exists; the compute per step (median, p99)."""
+    t = TARGETS
+    out = []
+    for r in reports:
+        s = r["summary"]
+        label = r.get("label", r["planner"])
+        items = []
+
+        def judge(name, value, ok, fmt="{:.3f}"):
+            items.append(f"{name} {'-' if value is None else fmt.format(value)} "
+                         f"{'met' if ok else 'NOT met'}")
+
+        by_kind = s.get("by_kind") or {}
+        kinds = [k for k in by_kind if by_kind[k]["passable"]]
+        if "barn" in kinds or not kinds:
+            sr = s["success_rate"]
+            judge(f"success >= {t['success_rate']}", sr, sr is not None and sr >= t["success_rate"])
+        for k in kinds:
+            if k == "barn":
+                continue
+            c = by_kind[k]
+            rate = c["success"] / c["passable"]
+            judge(f"{k} success >= {t['kind_success_rate']}", rate,
+                  rate >= t["kind_success_rate"])
+        judge("collisions == 0", s["collisions"], s["collisions"] == 0, "{}")
+        if "barn" in kinds or not kinds:
+            ms = s["mean_score"]
+            judge(f"mean score >= {t['mean_score']}", ms, ms is not None and ms >= t["mean_score"])
+        if "blocked_worlds" in s:
+            nwt = s["blocked_no_way_through_rate"]
+            judge("blocked: no way through == 1", nwt, nwt == 1.0)
+        med, p99 = s.get("compute_us_median"), s.get("compute_us_p99")
+        judge(f"us/step median <= {t['compute_us_median']:.0f}", med,
+              med is not None and med <= t["compute_us_median"], "{:.0f}")
+        judge(f"p99 <= {t['compute_us_p99']:.0f}", p99,
+              p99 is not None and p99 <= t["compute_us_p99"], "{:.0f}")
+        out.append(f"targets {label}: " + "; ".join(items))
+    return out
+
+
 def markdown_table(reports) -> str:
     head, rows = _rows(reports)
     s = reports[0]["setup"]
@@ -194,8 +246,11 @@ def markdown_table(reports) -> str:
         f"{s['robot']['max_speed']} m/s; LIDAR {s['lidar_fov_deg']:g} degrees, "
         f"{s['lidar_beams']} beams, {s['lidar_max_m']:g} m, noise {s['lidar_noise_m']:g} m, "
         f"dropout {s['lidar_dropout']:g}; seed {s['seed']}. Rates and mean score over the "
-        "passable worlds; path / ref and time over the successes; us / step is the median "
-        "planner compute time per cycle.",
+        "passable worlds; path / ref and time over the successes; us / step, p99 us and max us "
+        "are the median, 99th percentile and largest planner compute time per cycle over every "
+        "step of every world.",
+        "",
+        *[f"- {line}" for line in target_lines(reports)],
         "",
         f"BARN's published ROS DWA baseline (Gazebo, 50 worlds x 10 runs): success "
         f"{BARN_DWA['success_rate']}, collision {BARN_DWA['collision_rate']}, timeout "
