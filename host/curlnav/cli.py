@@ -25,6 +25,7 @@ COMMAND_MODULES: list[str] = [
     "curlnav.calibration.cli",
     "curlnav.runtime.twin", "curlnav.runtime.replay", "curlnav.runtime.cli",
     "curlnav.runtime.monitor",
+    "curlnav.ros.cli",
 ]
 
 
