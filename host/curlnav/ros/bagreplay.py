@@ -154,18 +154,20 @@ def _beams(scan: Scan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def replay_bag(path: str | Path, scan_topic: str, odom_topic: str, target: tuple[float, float], *,
                imu_topic: str | None = None, config: Any = None, mount: LidarMount | None = None,
-               fallback_mount: LidarMount | None = None, deskew: bool = True) -> BagReplay:
+               fallback_mount: LidarMount | None = None, deskew: bool = True,
+               limit: int | None = None) -> BagReplay:
     """Run the cycle over the bag; BagError for a bag that cannot be used. `config`: the
     robot's `RuntimeConfig` (default `default_config()`); `mount`: the LIDAR's mount, instead
-    of the bag's transforms; `fallback_mount`: used where the bag has no such transform."""
+    of the bag's transforms; `fallback_mount`: used where the bag has no such transform;
+    `limit`: replay only the first that many scans."""
     from curlnav.estimation.ekf import Estimate
     from curlnav.runtime.cycle import control_cycle
 
     path = Path(path)
     config = config or default_config()
-    wanted = {scan_topic: (LASER_SCAN, "the scans"), odom_topic: (ODOMETRY, "the odometry")}
+    wanted = [(scan_topic, LASER_SCAN, "the scans"), (odom_topic, ODOMETRY, "the odometry")]
     if imu_topic:
-        wanted[imu_topic] = (IMU, "the IMU")
+        wanted.append((imu_topic, IMU, "the IMU"))
     scans: list[Scan] = []
     odom: list[tuple[float, float, float, float, float, float]] = []
     imu: list[tuple[float, float]] = []
@@ -175,7 +177,7 @@ def replay_bag(path: str | Path, scan_topic: str, odom_topic: str, target: tuple
         tf_topics = [t for t, info in reader.topics.items()
                      if t in ("/tf_static", "/tf", "tf_static", "tf") and info.msgtype == TF_MESSAGE]
         tf_topics.sort(key=lambda t: "static" not in t)  # static transforms take precedence
-        for topic, _, msg in read_messages(reader, path, list(wanted) + tf_topics):
+        for topic, _, msg in read_messages(reader, path, [w[0] for w in wanted] + tf_topics):
             if topic == scan_topic:
                 n = len(msg.ranges)
                 inc = float(msg.angle_increment)
@@ -201,6 +203,8 @@ def replay_bag(path: str | Path, scan_topic: str, odom_topic: str, target: tuple
                     child = tf.child_frame_id.lstrip("/")
                     if child not in transforms:  # first seen (static first) wins
                         transforms[child] = (tf.header.frame_id.lstrip("/"), tf.transform)
+    if limit is not None:
+        scans = scans[:limit]
     odom.sort()
     o = np.array(odom, dtype=float)
     yaw = np.unwrap(o[:, 3])

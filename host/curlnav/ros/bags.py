@@ -19,7 +19,10 @@ class BagError(ValueError):
 
 
 def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(a) for a in exc.args) if exc.args else type(exc).__name__
+    def flat(args: tuple) -> list[str]:
+        return [x for a in args for x in (flat(a) if isinstance(a, tuple) else [str(a)])]
+
+    text = " ".join(flat(exc.args)) if exc.args else type(exc).__name__
     return " ".join(text.split()) or type(exc).__name__
 
 
@@ -39,9 +42,9 @@ def bag_kind(path: Path) -> str:
 
 
 @contextmanager
-def open_bag(path: str | Path, wanted: dict[str, tuple[str, str]]) -> Iterator[Any]:
+def open_bag(path: str | Path, wanted: list[tuple[str, str, str]]) -> Iterator[Any]:
     """An open `rosbags.highlevel.AnyReader` of the bag at `path`, checked to hold every topic
-    of `wanted` ({topic: (type, what it is for)}) with that type ("sensor_msgs/msg/LaserScan":
+    of `wanted` ([(topic, type, what it is for)]) with that type ("sensor_msgs/msg/LaserScan":
     rosbags names ROS 1 types the same way)."""
     from rosbags.highlevel import AnyReader
 
@@ -53,10 +56,11 @@ def open_bag(path: str | Path, wanted: dict[str, tuple[str, str]]) -> Iterator[A
         reader = AnyReader([path], default_typestore=typestore(2) if kind == "ROS 2" else None)
         reader.open()
     except Exception as exc:  # noqa: BLE001 - rosbags' and the storage's errors alike
-        raise BagError(f"{path}: not a readable {kind} bag ({_one_line(exc)})") from None
+        raise BagError(f"{path}: not a readable {kind} bag, cut short or damaged "
+                       f"({_one_line(exc)})") from None
     try:
         topics = reader.topics
-        for topic, (msgtype, what) in wanted.items():
+        for topic, msgtype, what in wanted:
             info = topics.get(topic)
             if info is None:
                 have = ", ".join(f"{t} ({i.msgtype})" for t, i in sorted(topics.items())) or "none"

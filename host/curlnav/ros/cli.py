@@ -61,6 +61,7 @@ def register(subparsers: Any) -> None:
                    help="the LIDAR's mount on the robot, instead of the bag's transforms")
     b.add_argument("--no-deskew", action="store_true",
                    help="place every beam from the scan's stamp, even with a time_increment")
+    b.add_argument("--limit", type=int, metavar="N", help="replay only the first N scans")
     b.add_argument("--out", type=Path, help="output folder (default out/bag-replay/BAG-NAME)")
     b.set_defaults(func=bag_replay_main)
 
@@ -97,6 +98,8 @@ def bag_replay_main(args: argparse.Namespace) -> int:
     from curlnav.ros.bags import BagError
 
     tx, ty = _numbers(args.target, 2, "--target")
+    if args.limit is not None and args.limit < 1:
+        raise CliError(f"bag-replay: --limit must be at least 1, got {args.limit}")
     mount = fallback = None
     if args.mount:
         mx, my, myaw = _numbers(args.mount, 3, "--mount")
@@ -115,7 +118,7 @@ def bag_replay_main(args: argparse.Namespace) -> int:
     try:
         rep = replay_bag(args.bag, args.scan, args.odom, (tx, ty), imu_topic=args.imu,
                          config=config, mount=mount, fallback_mount=fallback,
-                         deskew=not args.no_deskew)
+                         deskew=not args.no_deskew, limit=args.limit)
     except BagError as exc:
         raise CliError(f"bag-replay: {exc}") from None
     out = args.out or Path("out") / "bag-replay" / args.bag.name
