@@ -29,12 +29,13 @@ from curlnav.drivers.urglog import UrgLog  # noqa: E402
 from curlnav.estimation.odometry import MINES_ROBOT, integrate  # noqa: E402
 from curlnav.perception.lidar import SCAN_PERIOD_S, STEPS_PER_TURN, LidarFilter, LidarMount  # noqa: E402
 from curlnav.ros import msgs as M  # noqa: E402
+from rosbags.typesys.store import Typestore  # noqa: E402
 
 DEFAULT_LOG = ROOT.parent / "shared" / "data" / "urg04lx-mines" / "exp1.dat"
 NAME = "urg04lx-mines"
 
 
-def _messages(ts: object, log: UrgLog) -> list[tuple[str, int, object]]:
+def _messages(ts: Typestore, log: UrgLog) -> list[tuple[str, int, object]]:
     poses = integrate(log.left_ticks, log.right_ticks, MINES_ROBOT)
     times = np.round(log.time_s * 1e9).astype(np.int64)
     mount = LidarMount()  # the Mines robot: 0.145 m ahead of the axle, facing forward

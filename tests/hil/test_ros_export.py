@@ -37,25 +37,28 @@ def _ns(t: float) -> int:
 
 
 def _stamp(msg: Any) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
-def _log_stamp(msg: dict) -> int:
-    return msg["timestamp"]["sec"] * 1_000_000_000 + msg["timestamp"]["nsec"]
+def _log_stamp(msg: dict[str, Any]) -> int:
+    return int(msg["timestamp"]["sec"]) * 1_000_000_000 + int(msg["timestamp"]["nsec"])
 
 
 def _yaw(q: Any) -> float:
     return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
 
 
-def read_bag(bag: Path) -> tuple[dict[str, str], dict[str, list[tuple[int, Any]]], Any]:
+def read_bag(bag: Path) -> tuple[dict[str, str | None], dict[str, list[tuple[int, Any]]],
+                                 tuple[int, int]]:
     from rosbags.highlevel import AnyReader
+    from rosbags.interfaces import ConnectionExtRosbag2
 
     out: dict[str, list[tuple[int, Any]]] = defaultdict(list)
     with AnyReader([bag]) as reader:  # the bag's own definitions, no type store of ours
         types = {t: i.msgtype for t, i in reader.topics.items()}
         counts = {t: i.msgcount for t, i in reader.topics.items()}
         for conn, t, raw in reader.messages():
+            assert isinstance(conn.ext, ConnectionExtRosbag2)
             assert conn.ext.serialization_format == "cdr"
             out[conn.topic].append((t, reader.deserialize(raw, conn.msgtype)))
         span = (reader.start_time, reader.end_time)
@@ -70,8 +73,13 @@ def check_round_trip(log: Path, bag: Path) -> dict[str, int]:
     assert info["storage_identifier"] == "mcap"
     types, msgs, (start, end) = read_bag(bag)
     assert types == EXPECTED_TYPES
-    times = lambda topic: [_ns(t) for t, _ in topics[topic]]  # noqa: E731
-    bag_times = lambda topic: [t for t, _ in msgs[topic]]  # noqa: E731
+
+    def times(topic: str) -> list[int]:
+        return [_ns(t) for t, _ in topics[topic]]
+
+    def bag_times(topic: str) -> list[int]:
+        return [t for t, _ in msgs[topic]]
+
     all_log = sorted(_ns(t) for items in topics.values() for t, _ in items)
     assert start == all_log[0] and end - 1 <= all_log[-1] <= end  # the bag's time range is the log's
 
@@ -159,7 +167,8 @@ def twin_run(tmp_path_factory: pytest.TempPathFactory, firmware: Path) -> Path:
     return out / "run.mcap"
 
 
-def test_a_twin_run_exported_round_trips_through_rosbags(twin_run, tmp_path, capsys):
+def test_a_twin_run_exported_round_trips_through_rosbags(twin_run: Path, tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
     bag = tmp_path / "bag"
     assert main(["log", "export", str(twin_run), "--ros2", str(bag)]) == 0
     printed = capsys.readouterr().out
@@ -169,7 +178,8 @@ def test_a_twin_run_exported_round_trips_through_rosbags(twin_run, tmp_path, cap
     assert re.search(rf"^  /scan +{counts['/scan']}  sensor_msgs/msg/LaserScan$", printed, re.M)
 
 
-def test_export_refuses_to_overwrite_and_bad_logs(twin_run, tmp_path, capsys):
+def test_export_refuses_to_overwrite_and_bad_logs(twin_run: Path, tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
     bag = tmp_path / "bag"
     bag.mkdir()
     assert main(["log", "export", str(twin_run), "--ros2", str(bag)]) == 2

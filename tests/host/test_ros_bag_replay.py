@@ -58,7 +58,7 @@ def _agree(rep: BagReplay, lidar: Replay, n: int) -> float:
     return worst
 
 
-def test_ros1_bag_replay_hits_are_lidar_replays_to_the_millimetre(bags, lidar, tmp_path):
+def test_ros1_bag_hits_are_lidar_replays(bags: dict[str, Path], lidar: Replay) -> None:
     rep = replay_bag(bags["ros1"], "/scan", "/odom", (5.0, 0.0))
     assert rep.kind == "ROS 1" and len(rep.cycles) == len(lidar.hits) == 756
     worst = _agree(rep, lidar, 756)
@@ -72,14 +72,15 @@ def test_ros1_bag_replay_hits_are_lidar_replays_to_the_millimetre(bags, lidar, t
     assert s["odometry_path_m"] == pytest.approx(lidar.totals["path_length_m"], rel=1e-9)
 
 
-def test_ros2_mcap_bag_replay_hits_are_lidar_replays_to_the_millimetre(bags, lidar):
+def test_ros2_mcap_bag_hits_are_lidar_replays(bags: dict[str, Path], lidar: Replay) -> None:
     rep = replay_bag(bags["mcap"], "/scan", "/odom", (5.0, 0.0), limit=300)
     assert rep.kind == "ROS 2" and len(rep.cycles) == 300
     assert _agree(rep, lidar, 300) < MM
 
 
-def test_bag_replay_cli_on_the_sqlite_bag_writes_commands_picture_summary(bags, lidar, tmp_path,
-                                                                          capsys):
+def test_cli_on_the_sqlite_bag_writes_commands_picture_summary(
+        bags: dict[str, Path], lidar: Replay, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "out"
     status = main(["bag-replay", str(bags["sqlite"]), "--scan", "/scan", "--odom", "/odom",
                    "--target", "5,0", "--limit", "200", "--out", str(out)])
@@ -104,7 +105,8 @@ def _fails(capsys: pytest.CaptureFixture[str], *args: str) -> str:
     return err
 
 
-def test_a_missing_topic_is_named(bags, capsys, tmp_path):
+def test_a_missing_topic_is_named(bags: dict[str, Path], capsys: pytest.CaptureFixture[str],
+                                  tmp_path: Path) -> None:
     err = _fails(capsys, str(bags["ros1"]), "--scan", "/base_scan", "--odom", "/odom",
                  "--out", str(tmp_path))
     assert "no topic /base_scan" in err and "sensor_msgs/msg/LaserScan" in err and "/scan (" in err
@@ -113,14 +115,18 @@ def test_a_missing_topic_is_named(bags, capsys, tmp_path):
     assert "no topic /imu" in err and "sensor_msgs/msg/Imu" in err
 
 
-def test_a_topic_of_the_wrong_type_is_named(bags, capsys, tmp_path):
+def test_a_topic_of_the_wrong_type_is_named(bags: dict[str, Path],
+                                            capsys: pytest.CaptureFixture[str],
+                                            tmp_path: Path) -> None:
     err = _fails(capsys, str(bags["mcap"]), "--scan", "/odom", "--odom", "/odom",
                  "--out", str(tmp_path))
     assert "topic /odom is nav_msgs/msg/Odometry, not sensor_msgs/msg/LaserScan" in err
 
 
 @pytest.mark.parametrize("which", ["ros1", "mcap", "sqlite"])
-def test_a_truncated_bag_is_refused_in_one_line(bags, capsys, tmp_path, which):
+def test_a_truncated_bag_is_refused_in_one_line(bags: dict[str, Path],
+                                                capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                                                which: str) -> None:
     src = bags[which]
     if src.is_dir():
         cut = tmp_path / src.name
@@ -135,7 +141,7 @@ def test_a_truncated_bag_is_refused_in_one_line(bags, capsys, tmp_path, which):
     assert str(cut) in err and "cut short or damaged" in err
 
 
-def test_paths_that_are_not_bags(tmp_path, capsys):
+def test_paths_that_are_not_bags(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     (tmp_path / "empty").mkdir()
     err = _fails(capsys, str(tmp_path / "empty"), "--scan", "/scan", "--odom", "/odom")
     assert "without metadata.yaml is not a ROS 2 bag" in err
@@ -150,9 +156,12 @@ def test_paths_that_are_not_bags(tmp_path, capsys):
 
 
 def _synthetic_bag(path: Path, *, time_increment: float, tf: bool = True,
-                   angle_min: float = 0.0, n: int = 5) -> Path:
-    """A ROS 2 bag: a robot driving along x at 1 m/s (odometry every 10 ms for 1 s) and one scan
-    at t = 0.5 s whose n beams all look 2 m ahead (angle increments of 1e-6 rad)."""
+                   angle_min: float = 0.0, ranges: list[float] | None = None,
+                   imu_yaw_rate: float | None = None, imu_orientation: bool = True) -> Path:
+    """A ROS 2 bag: a robot driving along x at 1 m/s (odometry every 10 ms for 1 s, heading 0)
+    and one scan at t = 0.5 s whose beams all look the same way (angle increments of 1e-6 rad),
+    2 m unless `ranges` says otherwise; with `imu_yaw_rate`, an IMU on /imu turning from 0.3 rad
+    at that rate (its own heading, not the odometry's)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     ts = M.typestore(2)
@@ -168,33 +177,68 @@ def _synthetic_bag(path: Path, *, time_increment: float, tf: bool = True,
             t = base + k * 10_000_000
             w.write(odom, t, M.serialize(ts, 2, M.odometry(ts, t, "odom", "base_link", k * 0.01,
                                                            0.0, 0.0, 1.0, 0.0)))
+        if imu_yaw_rate is not None:
+            imu = w.add_connection("/imu", M.IMU, typestore=ts)
+            for k in range(101):
+                t = base + k * 10_000_000
+                m = M.imu(ts, t, "imu", 0.3 + imu_yaw_rate * k * 0.01, imu_yaw_rate)
+                if not imu_orientation:
+                    m.orientation_covariance[0] = -1.0
+                w.write(imu, t, M.serialize(ts, 2, m))
         t = base + 500_000_000
         msg = M.laser_scan(ts, t, "lidar", angle_min=angle_min, angle_increment=1e-6,
-                           ranges=np.full(n, 2.0), range_min=0.1, range_max=4.0,
+                           ranges=np.array(ranges or [2.0] * 5), range_min=0.1, range_max=4.0,
                            time_increment=time_increment)
         w.write(scan, t, M.serialize(ts, 2, msg))
     return path
 
 
-def test_each_beam_is_placed_from_the_pose_of_its_own_time(tmp_path):
+def _points(rep: BagReplay) -> np.ndarray:
+    hits = rep.cycles[0].hits
+    assert hits is not None
+    return hits.points
+
+
+def test_each_beam_is_placed_from_the_pose_of_its_own_time(tmp_path: Path) -> None:
     bag = _synthetic_bag(tmp_path / "b", time_increment=0.05)
     rep = replay_bag(bag, "/scan", "/odom", (10.0, 0.0))
-    x = rep.cycles[0].hits.points[:, 0]
+    x = _points(rep)[:, 0]
     # the robot is at 0.5 + 0.05 i m when beam i is measured; mount 0.1 m, range 2 m
     assert x == pytest.approx(0.5 + 0.05 * np.arange(5) + 0.1 + 2.0, abs=1e-6)
     flat = replay_bag(bag, "/scan", "/odom", (10.0, 0.0), deskew=False)
-    assert flat.cycles[0].hits.points[:, 0] == pytest.approx(np.full(5, 2.6), abs=1e-6)
+    assert _points(flat)[:, 0] == pytest.approx(np.full(5, 2.6), abs=1e-6)
 
 
-def test_angles_and_range_limits_come_from_the_message(tmp_path):
-    bag = _synthetic_bag(tmp_path / "b", time_increment=0.0, angle_min=math.pi / 2, n=3)
+def test_angles_and_range_limits_come_from_the_message(tmp_path: Path) -> None:
+    # range_min 0.1 and range_max 4 m, the message's: not the URG-04LX's 0.02 and 5.6 m
+    bag = _synthetic_bag(tmp_path / "b", time_increment=0.0, angle_min=math.pi / 2,
+                         ranges=[2.0, 0.05, 2.0, 4.5, 2.0, math.inf])
     rep = replay_bag(bag, "/scan", "/odom", (10.0, 0.0))
-    # beams at 90 degrees: 2 m to the left of the sensor
-    assert rep.cycles[0].hits.points[:, 1] == pytest.approx(np.full(3, 2.0), abs=1e-5)
-    assert rep.cycles[0].hits.points[:, 0] == pytest.approx(np.full(3, 0.6), abs=1e-5)
+    hits = rep.cycles[0].hits
+    assert hits is not None and (hits.error_codes, hits.out_of_range) == (1, 2)
+    # beams at 90 degrees: 2 m to the left of the sensor, 0.1 m ahead of the robot at x = 0.5
+    assert _points(rep)[:, 1] == pytest.approx(np.full(3, 2.0), abs=1e-5)
+    assert _points(rep)[:, 0] == pytest.approx(np.full(3, 0.6), abs=1e-5)
 
 
-def test_a_bag_without_the_mount_transform_asks_for_one(tmp_path, capsys):
+def test_the_heading_comes_from_the_imu_when_asked(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    bag = _synthetic_bag(tmp_path / "b", time_increment=0.0, imu_yaw_rate=0.5)
+    rep = replay_bag(bag, "/scan", "/odom", (10.0, 0.0), imu_topic="/imu")
+    # the IMU turned 0.25 rad by the scan, from the odometry's heading at its first reading
+    yaw = 0.25
+    assert rep.cycles[0].pose == pytest.approx((0.5, 0.0, yaw))
+    assert _points(rep)[0] == pytest.approx((0.5 + 2.1 * math.cos(yaw), 2.1 * math.sin(yaw)),
+                                            abs=1e-5)
+    bad = _synthetic_bag(tmp_path / "c", time_increment=0.0, imu_yaw_rate=0.5,
+                         imu_orientation=False)
+    err = _fails(capsys, str(bad), "--scan", "/scan", "--odom", "/odom", "--imu", "/imu",
+                 "--out", str(tmp_path))
+    assert "/imu has no orientation" in err
+
+
+def test_a_bag_without_the_mount_transform_asks_for_one(tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
     bag = _synthetic_bag(tmp_path / "b", time_increment=0.0, tf=False)
     err = _fails(capsys, str(bag), "--scan", "/scan", "--odom", "/odom", "--out", str(tmp_path))
     assert "no transform base_link -> lidar" in err and "--mount" in err

@@ -81,7 +81,7 @@ class Track:
             return math.inf
         i = int(np.searchsorted(self.t, t))
         near = [abs(self.t[j] - t) for j in (i - 1, i) if 0 <= j < len(self.t)]
-        return min(near)
+        return float(min(near))
 
 
 @dataclass
@@ -110,7 +110,7 @@ class BagReplay:
     planner: str
     odom_frame: str
     robot_frame: str
-    summary: dict = field(default_factory=dict)
+    summary: dict[str, Any] = field(default_factory=dict)
 
 
 def _ros_kind(path: Path) -> str:
@@ -282,12 +282,12 @@ def replay_bag(path: str | Path, scan_topic: str, odom_topic: str, target: tuple
     return rep
 
 
-def summarise(rep: BagReplay) -> dict:
+def summarise(rep: BagReplay) -> dict[str, Any]:
     cs = rep.cycles
     stops = Counter(c.reason for c in cs if c.stop)
     modes = [c.mode for c in cs if c.mode in ("sparse", "dense")]
     switches = sum(a != b for a, b in zip(modes, modes[1:]))
-    posed = [c for c in cs if c.pose is not None]
+    poses = [c.pose for c in cs if c.pose is not None]
     path_m = float(np.hypot(np.diff(rep.track.x), np.diff(rep.track.y)).sum())
     hits = sum(len(c.hits) for c in cs if c.hits is not None)
     return {
@@ -298,10 +298,10 @@ def summarise(rep: BagReplay) -> dict:
         "cycles": len(cs), "drives": sum(not c.stop for c in cs),
         "stops": sum(c.stop for c in cs), "stop_reasons": dict(stops.most_common()),
         "mode_switches": switches, "dense_cycles": modes.count("dense"),
-        "posed_cycles": len(posed), "hits": hits,
+        "posed_cycles": len(poses), "hits": hits,
         "time_s": [cs[0].t, cs[-1].t] if cs else [],
         "odometry_path_m": path_m,
-        "final_distance_m": (math.dist(posed[-1].pose[:2], rep.target) if posed else None),
+        "final_distance_m": (math.dist(poses[-1][:2], rep.target) if poses else None),
     }
 
 
@@ -339,7 +339,8 @@ def plot(rep: BagReplay, path: Path) -> Path:
     ax.plot(rep.track.x, rep.track.y, "-", color="tab:green", lw=1.2, label="odometry path")
     ax.plot(*rep.target, "*", ms=16, color="green", label="target")
     every = max(1, len(posed) // 40)
-    for i, c in enumerate(posed[::every]):
+    for c in posed[::every]:
+        assert c.pose is not None
         x, y, _ = c.pose
         if c.theta_target is not None:
             col = "tab:orange" if c.mode == "dense" else "tab:blue"

@@ -19,7 +19,7 @@ class BagError(ValueError):
 
 
 def _one_line(exc: BaseException) -> str:
-    def flat(args: tuple) -> list[str]:
+    def flat(args: tuple[Any, ...]) -> list[str]:
         return [x for a in args for x in (flat(a) if isinstance(a, tuple) else [str(a)])]
 
     text = " ".join(flat(exc.args)) if exc.args else type(exc).__name__

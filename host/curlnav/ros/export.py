@@ -70,14 +70,13 @@ def _frame(name: str) -> str:
     return MAP if name == WORLD else name
 
 
-def _robot(meta: dict) -> dict | None:
+def _robot(meta: dict[str, Any]) -> dict[str, Any] | None:
     runtime = meta.get("runtime")
-    if not isinstance(runtime, dict) or not isinstance(runtime.get("robot"), dict):
-        return None
-    return runtime["robot"]
+    robot = runtime.get("robot") if isinstance(runtime, dict) else None
+    return dict(robot) if isinstance(robot, dict) else None
 
 
-def read_log_raw(path: Path) -> tuple[dict, list[tuple[str, int, dict]]]:
+def read_log_raw(path: Path) -> tuple[dict[str, Any], list[tuple[str, int, dict[str, Any]]]]:
     """(the run's metadata, [(topic, log time ns, message)] in log order) of a curlnav MCAP log,
     through `curlnav.runtime.log.read_log` (a log cut short is read up to its last chunk)."""
     from curlnav.runtime.log import read_log
@@ -146,7 +145,7 @@ def export_ros2(log: str | Path, out: str | Path, *, overwrite: bool = False) ->
 
 
 class _Converter:
-    def __init__(self, bag: _Bag, meta: dict, report: ExportReport):
+    def __init__(self, bag: _Bag, meta: dict[str, Any], report: ExportReport):
         self.bag, self.ts, self.meta, self.report = bag, bag.ts, meta, report
         self.target = tuple(float(v) for v in meta["target"])
         robot = _robot(meta)
@@ -164,7 +163,7 @@ class _Converter:
         self.last_xy: tuple[float, float] | None = None
         self.segment = 0
 
-    def run(self, messages: list[tuple[str, int, dict]]) -> None:
+    def run(self, messages: list[tuple[str, int, dict[str, Any]]]) -> None:
         handlers = {"/scan": self.scan, "/hits": self.hits, "/hits/soft": self.hits,
                     "/estimate": self.estimate, "/pose": self.pose, "/tf": self.tf,
                     "/command": self.command, "/field": self.field, "/scene": self.scene,
@@ -180,10 +179,10 @@ class _Converter:
             self.report.notes.append(f"{topic}: {n} messages of a topic this export does not know")
 
     @staticmethod
-    def _stamp(msg: dict) -> int:
+    def _stamp(msg: dict[str, Any]) -> int:
         return int(msg["timestamp"]["sec"]) * 1_000_000_000 + int(msg["timestamp"]["nsec"])
 
-    def scan(self, topic: str, t: int, msg: dict) -> None:
+    def scan(self, topic: str, t: int, msg: dict[str, Any]) -> None:
         ranges = np.asarray(msg["ranges"], dtype=float)
         n = len(ranges)
         inc = (msg["end_angle"] - msg["start_angle"]) / (n - 1) if n > 1 else 0.0
@@ -192,27 +191,27 @@ class _Converter:
             angle_increment=inc, ranges=ranges, range_min=self.range_min,
             range_max=self.range_max, time_increment=0.0, scan_time=SCAN_PERIOD_S))
 
-    def hits(self, topic: str, t: int, msg: dict) -> None:
+    def hits(self, topic: str, t: int, msg: dict[str, Any]) -> None:
         from curlnav.runtime.topics import unpack_points
 
         points, d = unpack_points(msg)
         self.bag.write(topic, t, M.point_cloud(self.ts, self._stamp(msg), _frame(msg["frame_id"]),
                                                points, d))
 
-    def estimate(self, topic: str, t: int, msg: dict) -> None:
+    def estimate(self, topic: str, t: int, msg: dict[str, Any]) -> None:
         if any(msg[k] is None for k in ("x", "y", "theta")):
             return  # no pose yet (aligning, or lost): nothing to place in the map
         self.bag.write("/estimate", t, M.odometry(
             self.ts, t, MAP, BASE, msg["x"], msg["y"], msg["theta"], msg["v"] or 0.0,
             msg["omega"] or 0.0))
 
-    def pose(self, topic: str, t: int, msg: dict) -> None:
+    def pose(self, topic: str, t: int, msg: dict[str, Any]) -> None:
         p = msg["pose"]
         yaw = M.quaternion_yaw(M.quaternion(self.ts, **p["orientation"]))
         self.bag.write("/pose", t, M.pose_stamped(self.ts, self._stamp(msg), _frame(msg["frame_id"]),
                                                   p["position"]["x"], p["position"]["y"], yaw))
 
-    def tf(self, topic: str, t: int, msg: dict) -> None:
+    def tf(self, topic: str, t: int, msg: dict[str, Any]) -> None:
         tr, q = msg["translation"], msg["rotation"]
         tf = M.transform(self.ts, self._stamp(msg), _frame(msg["parent_frame_id"]),
                          msg["child_frame_id"], tr["x"], tr["y"], M.quaternion(self.ts, **q))
@@ -223,7 +222,7 @@ class _Converter:
             return
         self.bag.write("/tf", t, M.tf_message(self.ts, [tf]))
 
-    def command(self, topic: str, t: int, msg: dict) -> None:
+    def command(self, topic: str, t: int, msg: dict[str, Any]) -> None:
         left, right = float(msg["left"]), float(msg["right"])
         if self.track is not None and self.speed is not None:
             v = 0.5 * (left + right) * self.speed
@@ -239,17 +238,17 @@ class _Converter:
         self.bag.write("/diagnostics", t, M.diagnostics(self.ts, t, "curlnav: command", level,
                                                         text, values))
 
-    def field(self, topic: str, t: int, msg: dict) -> None:
+    def field(self, topic: str, t: int, msg: dict[str, Any]) -> None:
         values = [msg["G"]["x"], msg["G"]["y"], msg["theta_target"], msg["T"]["x"], msg["T"]["y"],
                   msg["H"]["x"], msg["H"]["y"], msg["S"]["x"], msg["S"]["y"],
                   1.0 if msg["mode"] == "dense" else 0.0, 1.0 if msg["mode_switched"] else 0.0]
         self.bag.write("/guidance/field", t, M.float64_array(self.ts, FIELD_LABELS, values))
 
-    def scene(self, topic: str, t: int, msg: dict) -> None:
+    def scene(self, topic: str, t: int, msg: dict[str, Any]) -> None:
         """The log's scene (the field arrow or its deletion, the target) as markers, plus the
         path's newest segment (one LINE_STRIP per segment: the path grows, the message not)."""
         ts = self.ts
-        kinds = ts.types["visualization_msgs/msg/Marker"]
+        kinds: Any = ts.types["visualization_msgs/msg/Marker"]  # its constants: ARROW, ADD, ...
         markers = []
         for deletion in msg["deletions"]:
             markers.append(M.marker(ts, self._stamp(deletion), MAP, deletion["id"], 0, 0,
@@ -282,7 +281,7 @@ class _Converter:
                     scale=(s["x"], s["y"], s["z"]), rgba=(c["r"], c["g"], c["b"], c["a"])))
         self.bag.write("/guidance/markers", t, M.marker_array(ts, markers))
 
-    def telemetry(self, topic: str, t: int, msg: dict) -> None:
+    def telemetry(self, topic: str, t: int, msg: dict[str, Any]) -> None:
         if self.ticks is None:
             return
         turn = 2.0 * math.pi / self.ticks
@@ -302,7 +301,7 @@ def describe(report: ExportReport) -> str:
     return "\n".join(lines)
 
 
-def metadata_json(meta: dict) -> str:
+def metadata_json(meta: dict[str, Any]) -> str:
     """The run's metadata (target, guidance, runtime configuration), kept in the bag's custom
     data (metadata.yaml's custom_data, key "curlnav.run")."""
     return json.dumps(meta, sort_keys=True)
