@@ -136,6 +136,8 @@ def export_ros2(log: str | Path, out: str | Path, *, overwrite: bool = False) ->
     bag = _Bag(out)
     bag.writer.set_custom_data("curlnav.run", metadata_json(meta))
     report = ExportReport(out, log_messages=len(messages))
+    if meta.get("truncated"):
+        report.notes.append("the log was cut short (never closed): read up to its last whole chunk")
     try:
         _Converter(bag, meta, report).run(messages)
     finally:

@@ -1,0 +1,78 @@
+"""`curlnav log export` of a log with no robot configuration (as `McapRecorder` writes one for a
+bare control cycle) and an upside-down LIDAR: the commands still go in as ratios and
+diagnostics, the mount's transform reads back as the same mount, and what is left out is said.
+The twin run's full round trip is tests/hil/test_ros_export.py."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+
+from curlnav.cli import main
+from curlnav.drivers.urg04lx import Scan
+from curlnav.estimation.ekf import Estimate
+from curlnav.guidance import GuidanceConfig
+from curlnav.perception.lidar import LidarMount
+from curlnav.protocol import Telemetry
+from curlnav.ros.bagreplay import _mount_from_tf
+from curlnav.runtime.cycle import ControlCycle
+from curlnav.runtime.log import McapRecorder
+
+TARGET = (4.0, 0.0)
+MOUNT = LidarMount(0.12, 0.02, 0.1, upside_down=True)
+
+
+def _log(path: Path, cycles: int = 6) -> Path:
+    cfg = GuidanceConfig()
+    rec = McapRecorder(path, TARGET, cfg, mount=MOUNT)
+    cycle = ControlCycle(TARGET, config=cfg, cruise=0.5)
+    ranges = np.full(682, 2500, dtype=np.int32)
+    wall = np.column_stack((np.full(5, 1.5), np.linspace(-0.3, 0.3, 5)))
+    for k in range(cycles):
+        t = 1000.0 + 0.1 * k  # the host's monotonic clock: uptime, not zero
+        est = Estimate(t, 0.1 * k, 0.0, 0.0, 0.3, 0.0, 0.0, np.eye(6), {}, frozenset(), True, "")
+        cmd = cycle.step(est, wall, None)
+        rec.command(t, cmd)
+        rec.cycle(t, Scan(ranges, 44, 1, 0, t - 0.01, t - 0.01, k), est, wall, cmd,
+                  cycle.last_result)
+        rec.telemetry(t + 0.005, Telemetry(k, 10 * k, 11 * k, 5, 6, 100, -100, k, 0))
+    rec.close()
+    return path
+
+
+def test_a_log_without_the_robot_exports_what_it_can_and_says_what_not(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    log = _log(tmp_path / "run.mcap")
+    bag = tmp_path / "bag"
+    assert main(["log", "export", str(log), "--ros2", str(bag)]) == 0
+    printed = capsys.readouterr().out
+    assert "note: /cmd_vel and /joint_states left out" in printed
+    with AnyReader([bag]) as reader:
+        topics = {t: (i.msgtype, i.msgcount) for t, i in reader.topics.items()}
+        assert "/cmd_vel" not in topics and "/joint_states" not in topics
+        assert topics["/wheel_ratios"] == ("std_msgs/msg/Float64MultiArray", 6)
+        assert topics["/scan"] == ("sensor_msgs/msg/LaserScan", 6)
+        assert reader.start_time == 1000 * 10**9 - 10**7  # the first scan's time, to the ns
+        (conn,) = [c for c in reader.connections if c.topic == "/tf_static"]
+        (_, _, raw), = list(reader.messages(connections=[conn]))
+        (tf,) = reader.deserialize(raw, conn.msgtype).transforms  # type: ignore[attr-defined]
+    mount = _mount_from_tf({tf.child_frame_id: (tf.header.frame_id, tf.transform)}, "base_link",
+                           "laser")
+    assert mount.upside_down and mount.x == pytest.approx(MOUNT.x)
+    assert mount.y == pytest.approx(MOUNT.y) and mount.yaw == pytest.approx(MOUNT.yaw)
+    assert math.isfinite(mount.yaw)
+
+
+def test_export_refuses_what_is_not_a_run_log(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["log", "export", str(tmp_path / "none.mcap"), "--ros2", str(tmp_path / "b")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 64)
+    assert main(["log", "export", str(junk), "--ros2", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert str(junk) in err and len(err.splitlines()) == 1
