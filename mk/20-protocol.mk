@@ -1,5 +1,5 @@
 # mk/20-protocol.mk: the wire protocol: generated code, native C tests, Python tests, fuzzing, size.
-## test-protocol-c    native cmocka tests of the C codec against protocol/vectors
+## test-protocol-c    native Unity tests of the C codec against protocol/vectors (tests/protocol/c/test_*/)
 ## test-protocol-py   Python protocol tests (vectors, properties, CLI, generated files fresh)
 ## test-protocol-avr  the vectors checked by the avr-gcc build of the codec, run in simavr
 ## test-protocol-fuzz libFuzzer + ASan/UBSan on the C stream decoder, bounded (PROTO_FUZZ_SECONDS)
@@ -28,12 +28,21 @@ $(PROTO_BUILD)/cnp_vectors.h: $(PROTO_VECTORS) protocol/messages.toml tools/prot
 	@mkdir -p $(@D)
 	$(PY) tools/protogen.py --c-vectors $@
 
-$(PROTO_BUILD)/test_cnp: tests/protocol/c/test_cnp.c $(PROTO_C) $(PROTO_H) $(PROTO_BUILD)/cnp_vectors.h
+# One program per suite folder tests/protocol/c/test_<name>/ (PlatformIO's layout; the same
+# suites run under `pio test -e native`), with the sources of tests/protocol/c/ beside it.
+PROTO_C_SUITES := $(sort $(patsubst %/,%,$(dir $(wildcard tests/protocol/c/test_*/*.c))))
+PROTO_C_TESTS := $(patsubst tests/protocol/c/%,$(PROTO_BUILD)/%,$(PROTO_C_SUITES))
+define proto_c_suite
+$(PROTO_BUILD)/$(notdir $(1)): $(wildcard $(1)/*.c $(1)/*.h) $(wildcard tests/protocol/c/*.c tests/protocol/c/*.h) \
+    $(PROTO_C) $(PROTO_H) $(PROTO_BUILD)/cnp_vectors.h $(UNITY_OBJ)
 	$(CC) $(PROTO_CFLAGS) -Wno-conversion -g -O1 -fsanitize=address,undefined -fno-sanitize-recover=all \
-	    -I$(PROTO_BUILD) tests/protocol/c/test_cnp.c $(PROTO_C) -lcmocka -o $@
+	    -I$(PROTO_BUILD) -Itests/protocol/c -I$(1) -isystem $(UNITY_SRC) \
+	    $(wildcard $(1)/*.c tests/protocol/c/*.c) $(PROTO_C) $(UNITY_OBJ) -o $$@
+endef
+$(foreach s,$(PROTO_C_SUITES),$(eval $(call proto_c_suite,$(s))))
 
-test-protocol-c: $(PROTO_BUILD)/test_cnp
-	$(PROTO_BUILD)/test_cnp
+test-protocol-c: $(PROTO_C_TESTS)
+	@set -e; for t in $(PROTO_C_TESTS); do echo "-- $$t"; $$t; done
 
 # On AVR pack/unpack take the memcpy path, which the native build never compiles: run the
 # vectors through it. An ATmega1284P only for its 16 KB of RAM (the tables do not fit in 2 KB).

@@ -1,8 +1,8 @@
-# 30-firmware.mk: the UNO firmware: avr-gcc build with size/float budget, native cmocka
+# 30-firmware.mk: the UNO firmware: avr-gcc build with size/float budget, native Unity
 # suites, and the offline arduino-cli compile of the same sources.
 ## firmware              build build/firmware/curlnav.elf and .hex (L298N) and print the size
 ## firmware-tb6612       the same firmware for the TB6612FNG bridge (build/firmware-tb6612/)
-## test-firmware-native  native cmocka tests of the firmware logic (ASan + UBSan)
+## test-firmware-native  native Unity suites of the firmware logic (tests/firmware/test_*/, ASan + UBSan)
 ## test-firmware-budget  flash <= 12 KB, data+bss <= 1 KB, no floating point linked
 ## test-firmware-arduino arduino-cli compile of firmware/ (offline), compared with make firmware
 ## profile-firmware      cycles of one DRIVE (last byte -> PWM) by source file, in simavr
@@ -48,23 +48,31 @@ test-firmware-budget: $(FW_ELF) $(BUILD)/firmware-tb6612/curlnav.elf
 NATIVE_OUT := $(BUILD)/firmware-native
 NATIVE_CFLAGS := -std=gnu11 -O1 -g -Wall -Wextra -Werror -fsanitize=address,undefined \
 	-fno-sanitize-recover=all -fno-omit-frame-pointer -I$(FW_DIR)/src -Itests/firmware -I$(NATIVE_OUT)
-NATIVE_TESTS := $(patsubst tests/firmware/%.c,$(NATIVE_OUT)/%,$(sort $(wildcard tests/firmware/test_*.c)))
-NATIVE_SUPPORT := tests/firmware/fake_board.c tests/firmware/fake_board.h tests/firmware/fwtest.h
+NATIVE_SUPPORT := $(wildcard tests/firmware/*.c tests/firmware/*.h)
 
 $(NATIVE_OUT)/vectors.h: protocol/vectors/messages.json protocol/vectors/streams.json tests/firmware/gen_vectors.py
 	@mkdir -p $(NATIVE_OUT)
 	python3 tests/firmware/gen_vectors.py protocol/vectors $@
 
-# The logic and the fake board are compiled once into a library the suites link.
-NATIVE_OBJ := $(patsubst %.c,$(NATIVE_OUT)/obj/%.o,$(FW_LOGIC_SRC) tests/firmware/fake_board.c)
+# The logic and the shared test sources of tests/firmware/ (the fake board) are compiled once
+# into a library the suites link.
+NATIVE_OBJ := $(patsubst %.c,$(NATIVE_OUT)/obj/%.o,$(FW_LOGIC_SRC) $(wildcard tests/firmware/*.c))
 $(NATIVE_OUT)/obj/%.o: %.c $(FW_HDR) $(NATIVE_SUPPORT) mk/30-firmware.mk
 	@mkdir -p $(dir $@)
-	gcc $(NATIVE_CFLAGS) -c -o $@ $<
+	gcc $(NATIVE_CFLAGS) -isystem $(UNITY_SRC) -c -o $@ $<
 $(NATIVE_OUT)/libfw.a: $(NATIVE_OBJ)
 	ar rcs $@ $^
 
-$(NATIVE_OUT)/test_%: tests/firmware/test_%.c $(NATIVE_OUT)/libfw.a $(FW_HDR) $(NATIVE_SUPPORT) $(NATIVE_OUT)/vectors.h
-	gcc $(NATIVE_CFLAGS) -o $@ $< $(NATIVE_OUT)/libfw.a -lcmocka
+# One program per suite folder tests/firmware/test_<name>/ (PlatformIO's layout: the same
+# suites run under `pio test -e native`), from every C file in that folder.
+NATIVE_SUITES := $(sort $(patsubst %/,%,$(dir $(wildcard tests/firmware/test_*/*.c))))
+NATIVE_TESTS := $(patsubst tests/firmware/%,$(NATIVE_OUT)/%,$(NATIVE_SUITES))
+define native_suite
+$(NATIVE_OUT)/$(notdir $(1)): $(wildcard $(1)/*.c $(1)/*.h) $(NATIVE_OUT)/libfw.a $(FW_HDR) $(NATIVE_SUPPORT) \
+    $(NATIVE_OUT)/vectors.h $(UNITY_OBJ)
+	gcc $(NATIVE_CFLAGS) -I$(1) -isystem $(UNITY_SRC) -o $$@ $(wildcard $(1)/*.c) $(NATIVE_OUT)/libfw.a $(UNITY_OBJ)
+endef
+$(foreach s,$(NATIVE_SUITES),$(eval $(call native_suite,$(s))))
 
 # The AVR build of the calibration (its MUL assembly) must equal the portable code, which the
 # suites above check against exact arithmetic: every u, run in simavr.

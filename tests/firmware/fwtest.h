@@ -1,16 +1,33 @@
-/* fwtest.h: cmocka includes and frame helpers shared by the native firmware tests. */
+/* fwtest.h: Unity, two assertion helpers and the frame helpers shared by the native firmware
+ * tests (one suite per folder tests/firmware/test_<name>/, each with its own main()). */
 #ifndef FWTEST_H
 #define FWTEST_H
 
-#include <setjmp.h>
-#include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <stdio.h>
 #include <string.h>
 
-#include <cmocka.h>
+#include <unity.h>
 
 #include "proto/cnp_frame.h"
+
+/* A failure with a formatted message (Unity's TEST_FAIL_MESSAGE takes a fixed string). */
+#define FW_FAIL(...)                                                                           \
+    do {                                                                                       \
+        char fw_fail_msg_[192];                                                                \
+        snprintf(fw_fail_msg_, sizeof fw_fail_msg_, __VA_ARGS__);                              \
+        TEST_FAIL_MESSAGE(fw_fail_msg_);                                                       \
+    } while (0)
+
+/* len bytes equal; zero bytes are trivially equal (Unity refuses to compare nothing). */
+#define FW_ASSERT_BYTES(expected, actual, len)                                                 \
+    do {                                                                                       \
+        size_t fw_len_ = (len);                                                                \
+        if (fw_len_ > 0) {                                                                     \
+            TEST_ASSERT_EQUAL_MEMORY((expected), (actual), fw_len_);                           \
+        }                                                                                      \
+    } while (0)
 
 /* One decoded reply frame. */
 typedef struct {
@@ -28,7 +45,7 @@ static inline size_t fw_parse_replies(const uint8_t *bytes, size_t n, fw_reply_t
     size_t count = 0;
     for (size_t i = 0; i < n; i++) {
         cnp_dec_status_t st = cnp_decoder_feed(&d, bytes[i]);
-        assert_true(st == CNP_DEC_NONE || st == CNP_DEC_FRAME);
+        TEST_ASSERT_TRUE(st == CNP_DEC_NONE || st == CNP_DEC_FRAME);
         if (st == CNP_DEC_FRAME && count < cap) {
             out[count].msg_id = d.msg_id;
             out[count].seq = d.seq;

@@ -1,17 +1,35 @@
-/* test_cnp.c: native cmocka tests of the firmware's protocol codec (firmware/src/proto).
+/* test_cnp.c: native Unity tests of the firmware's protocol codec (firmware/src/proto).
  * The shared vectors come from protocol/vectors (messages.json, streams.json) via the generated cnp_vectors.h. */
-#include <setjmp.h>
-#include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include <cmocka.h>
+#include <unity.h>
 
 #include "cnp_frame.h"
 #include "cnp_vectors.h"
+
+void setUp(void) {}
+void tearDown(void) {}
+
+/* A failure with a formatted message (Unity's TEST_FAIL_MESSAGE takes a fixed string). */
+#define CNP_FAIL(...)                                                                          \
+    do {                                                                                       \
+        char cnp_fail_msg_[192];                                                               \
+        snprintf(cnp_fail_msg_, sizeof cnp_fail_msg_, __VA_ARGS__);                            \
+        TEST_FAIL_MESSAGE(cnp_fail_msg_);                                                      \
+    } while (0)
+
+/* len bytes equal; zero bytes are trivially equal (Unity refuses to compare nothing). */
+#define CNP_ASSERT_BYTES(expected, actual, len)                                                \
+    do {                                                                                       \
+        size_t cnp_len_ = (len);                                                               \
+        if (cnp_len_ > 0) {                                                                    \
+            TEST_ASSERT_EQUAL_MEMORY((expected), (actual), cnp_len_);                          \
+        }                                                                                      \
+    } while (0)
 
 /* Deterministic pseudo-random bytes (xorshift32) so a failure reproduces. */
 static uint32_t rng_state = 0x12345678u;
@@ -54,29 +72,26 @@ static const char *event_kind(cnp_dec_status_t st, const cnp_decoder_t *d)
     }
 }
 
-static void test_crc_check_value(void **state)
+static void test_crc_check_value(void)
 {
-    (void)state;
     const char *check = CRC_CHECK_INPUT;
-    assert_int_equal(cnp_crc16((const uint8_t *)check, strlen(check)), CRC_CHECK_VALUE);
-    assert_int_equal(cnp_crc16(NULL, 0), CNP_CRC16_INIT);
+    TEST_ASSERT_EQUAL_INT(CRC_CHECK_VALUE, cnp_crc16((const uint8_t *)check, strlen(check)));
+    TEST_ASSERT_EQUAL_INT(CNP_CRC16_INIT, cnp_crc16(NULL, 0));
 }
 
-static void test_crc_matches_bitwise_reference(void **state)
+static void test_crc_matches_bitwise_reference(void)
 {
-    (void)state;
     uint8_t buf[64];
     for (int round = 0; round < 2000; round++) {
         size_t n = rng_next() % sizeof buf;
         for (size_t i = 0; i < n; i++)
             buf[i] = (uint8_t)rng_next();
-        assert_int_equal(cnp_crc16(buf, n), crc16_bitwise(buf, n));
+        TEST_ASSERT_EQUAL_INT(crc16_bitwise(buf, n), cnp_crc16(buf, n));
     }
 }
 
-static void test_cobs_round_trip(void **state)
+static void test_cobs_round_trip(void)
 {
-    (void)state;
     uint8_t in[CNP_COBS_MAX_INPUT], enc[CNP_COBS_MAX_INPUT + 1], dec[CNP_COBS_MAX_INPUT];
     for (int round = 0; round < 3000; round++) {
         size_t n = rng_next() % (sizeof in + 1);
@@ -84,55 +99,52 @@ static void test_cobs_round_trip(void **state)
         for (size_t i = 0; i < n; i++)
             in[i] = (rng_next() % 4 < zero_odds) ? 0 : (uint8_t)(rng_next() % 255 + 1);
         size_t m = cnp_cobs_encode(in, n, enc, sizeof enc);
-        assert_int_equal(m, n + 1);
-        assert_null(memchr(enc, 0, m));
-        assert_int_equal(cnp_cobs_decode(enc, m, dec, sizeof dec), (int)n);
-        assert_memory_equal(dec, in, n);
+        TEST_ASSERT_EQUAL_INT(n + 1, m);
+        TEST_ASSERT_NULL(memchr(enc, 0, m));
+        TEST_ASSERT_EQUAL_INT((int)n, cnp_cobs_decode(enc, m, dec, sizeof dec));
+        CNP_ASSERT_BYTES(in, dec, n);
     }
 }
 
-static void test_cobs_limits(void **state)
+static void test_cobs_limits(void)
 {
-    (void)state;
     uint8_t in[CNP_COBS_MAX_INPUT + 1], out[CNP_COBS_MAX_INPUT + 2];
     memset(in, 0x55, sizeof in);
     /* 254 non-zero bytes: a single 0xFF run with nothing after it. */
-    assert_int_equal(cnp_cobs_encode(in, 254, out, sizeof out), 255);
-    assert_int_equal(out[0], 0xFF);
-    assert_int_equal(cnp_cobs_encode(in, 255, out, sizeof out), 0);
-    assert_int_equal(cnp_cobs_encode(in, 10, out, 10), 0);
+    TEST_ASSERT_EQUAL_INT(255, cnp_cobs_encode(in, 254, out, sizeof out));
+    TEST_ASSERT_EQUAL_INT(0xFF, out[0]);
+    TEST_ASSERT_EQUAL_INT(0, cnp_cobs_encode(in, 255, out, sizeof out));
+    TEST_ASSERT_EQUAL_INT(0, cnp_cobs_encode(in, 10, out, 10));
     /* Decoder refusals: code past the end, embedded zero, result too large for the buffer. */
     const uint8_t past_end[] = {0x05, 0x11, 0x22};
     const uint8_t embedded_zero[] = {0x03, 0x11, 0x00};
     const uint8_t fine[] = {0x03, 0x11, 0x22, 0x02, 0x33};
     uint8_t dec[8];
-    assert_int_equal(cnp_cobs_decode(past_end, sizeof past_end, dec, sizeof dec), -1);
-    assert_int_equal(cnp_cobs_decode(embedded_zero, sizeof embedded_zero, dec, sizeof dec), -1);
-    assert_int_equal(cnp_cobs_decode(fine, sizeof fine, dec, sizeof dec), 4);
-    assert_memory_equal(dec, ((const uint8_t[]){0x11, 0x22, 0x00, 0x33}), 4);
-    assert_int_equal(cnp_cobs_decode(fine, sizeof fine, dec, 3), -1);
+    TEST_ASSERT_EQUAL_INT(-1, cnp_cobs_decode(past_end, sizeof past_end, dec, sizeof dec));
+    TEST_ASSERT_EQUAL_INT(-1, cnp_cobs_decode(embedded_zero, sizeof embedded_zero, dec, sizeof dec));
+    TEST_ASSERT_EQUAL_INT(4, cnp_cobs_decode(fine, sizeof fine, dec, sizeof dec));
+    CNP_ASSERT_BYTES(((const uint8_t[]){0x11, 0x22, 0x00, 0x33}), dec, 4);
+    TEST_ASSERT_EQUAL_INT(-1, cnp_cobs_decode(fine, sizeof fine, dec, 3));
 }
 
-static void test_message_vectors_pack_and_encode(void **state)
+static void test_message_vectors_pack_and_encode(void)
 {
-    (void)state;
     for (size_t i = 0; i < MSG_VECTOR_COUNT; i++) {
         const msg_vector_t *v = &MSG_VECTORS[i];
         uint8_t payload[CNP_MAX_PAYLOAD], frame[CNP_MAX_FRAME];
         uint8_t n = v->pack(payload);
         if (n != v->payload_len || memcmp(payload, v->payload, n) != 0)
-            fail_msg("vector %s: packed payload differs", v->name);
+            CNP_FAIL("vector %s: packed payload differs", v->name);
         size_t f = cnp_frame_encode(v->msg_id, v->seq, payload, n, frame, sizeof frame);
         if (f != v->frame_len || memcmp(frame, v->frame, f) != 0)
-            fail_msg("vector %s: encoded frame differs", v->name);
+            CNP_FAIL("vector %s: encoded frame differs", v->name);
         if (v->check_valid() != v->valid)
-            fail_msg("vector %s: valid() says %d, vector says %d", v->name, !v->valid, v->valid);
+            CNP_FAIL("vector %s: valid() says %d, vector says %d", v->name, !v->valid, v->valid);
     }
 }
 
-static void test_message_vectors_decode(void **state)
+static void test_message_vectors_decode(void)
 {
-    (void)state;
     cnp_decoder_t d;
     cnp_decoder_init(&d);
     /* One decoder for all vectors in a row: it must come back clean after every frame. */
@@ -144,30 +156,29 @@ static void test_message_vectors_decode(void **state)
             if (st == CNP_DEC_NONE)
                 continue;
             if (st != CNP_DEC_FRAME || k != v->frame_len - 1)
-                fail_msg("vector %s: status %d at byte %zu", v->name, st, k);
+                CNP_FAIL("vector %s: status %d at byte %zu", v->name, st, k);
             frames++;
-            assert_int_equal(d.version, CNP_PROTOCOL_VERSION);
-            assert_int_equal(d.msg_id, v->msg_id);
-            assert_int_equal(d.seq, v->seq);
-            assert_int_equal(d.payload_len, v->payload_len);
-            assert_memory_equal(d.payload, v->payload, v->payload_len);
+            TEST_ASSERT_EQUAL_INT(CNP_PROTOCOL_VERSION, d.version);
+            TEST_ASSERT_EQUAL_INT(v->msg_id, d.msg_id);
+            TEST_ASSERT_EQUAL_INT(v->seq, d.seq);
+            TEST_ASSERT_EQUAL_INT(v->payload_len, d.payload_len);
+            CNP_ASSERT_BYTES(v->payload, d.payload, v->payload_len);
             if (!v->unpack_matches(d.payload, d.payload_len))
-                fail_msg("vector %s: unpacked fields differ", v->name);
+                CNP_FAIL("vector %s: unpacked fields differ", v->name);
             bool valid = !v->valid;
-            assert_true(vec_unpack_any(d.msg_id, d.payload, d.payload_len, &valid));
-            assert_int_equal(valid, v->valid);
+            TEST_ASSERT_TRUE(vec_unpack_any(d.msg_id, d.payload, d.payload_len, &valid));
+            TEST_ASSERT_EQUAL_INT(v->valid, valid);
             if (v->payload_len > 0 && v->unpack_matches(d.payload, (uint8_t)(d.payload_len - 1)))
-                fail_msg("vector %s: unpack accepted a short payload", v->name);
+                CNP_FAIL("vector %s: unpack accepted a short payload", v->name);
             if (v->unpack_matches(d.payload, (uint8_t)(d.payload_len + 1)))
-                fail_msg("vector %s: unpack accepted a long payload", v->name);
+                CNP_FAIL("vector %s: unpack accepted a long payload", v->name);
         }
-        assert_int_equal(frames, 1);
+        TEST_ASSERT_EQUAL_INT(1, frames);
     }
 }
 
-static void test_stream_vectors(void **state)
+static void test_stream_vectors(void)
 {
-    (void)state;
     for (size_t i = 0; i < STREAM_VECTOR_COUNT; i++) {
         const stream_vector_t *v = &STREAM_VECTORS[i];
         cnp_decoder_t d;
@@ -179,36 +190,33 @@ static void test_stream_vectors(void **state)
             if (!kind)
                 continue;
             if (seen >= v->event_count)
-                fail_msg("stream %s: unexpected extra event %s", v->name, kind);
+                CNP_FAIL("stream %s: unexpected extra event %s", v->name, kind);
             const stream_event_t *e = &v->events[seen++];
             if (strcmp(kind, e->kind) != 0)
-                fail_msg("stream %s: event %zu is %s, expected %s", v->name, seen, kind, e->kind);
+                CNP_FAIL("stream %s: event %zu is %s, expected %s", v->name, seen, kind, e->kind);
             if (e->msg_id >= 0 && (d.msg_id != e->msg_id || d.seq != e->seq))
-                fail_msg("stream %s: event %zu header %02X/%u, expected %02X/%d", v->name, seen,
-                         d.msg_id, d.seq, e->msg_id, e->seq);
+                CNP_FAIL("stream %s: event %zu header %02X/%u, expected %02X/%d", v->name, seen, d.msg_id, d.seq, e->msg_id, e->seq);
         }
         if (seen != v->event_count)
-            fail_msg("stream %s: %zu events, expected %zu", v->name, seen, v->event_count);
+            CNP_FAIL("stream %s: %zu events, expected %zu", v->name, seen, v->event_count);
     }
 }
 
-static void test_oversize_reported_at_the_overflowing_byte(void **state)
+static void test_oversize_reported_at_the_overflowing_byte(void)
 {
-    (void)state;
     cnp_decoder_t d;
     cnp_decoder_init(&d);
     for (int i = 0; i < CNP_MAX_ENCODED; i++)
-        assert_int_equal(cnp_decoder_feed(&d, 0x42), CNP_DEC_NONE);
-    assert_int_equal(cnp_decoder_feed(&d, 0x42), CNP_DEC_ERR_OVERSIZE);
+        TEST_ASSERT_EQUAL_INT(CNP_DEC_NONE, cnp_decoder_feed(&d, 0x42));
+    TEST_ASSERT_EQUAL_INT(CNP_DEC_ERR_OVERSIZE, cnp_decoder_feed(&d, 0x42));
     for (int i = 0; i < 1000; i++) /* reported once, then silence until the delimiter */
-        assert_int_equal(cnp_decoder_feed(&d, (uint8_t)(i % 255 + 1)), CNP_DEC_NONE);
-    assert_int_equal(cnp_decoder_feed(&d, 0x00), CNP_DEC_NONE);
-    assert_int_equal(d.len, 0);
+        TEST_ASSERT_EQUAL_INT(CNP_DEC_NONE, cnp_decoder_feed(&d, (uint8_t)(i % 255 + 1)));
+    TEST_ASSERT_EQUAL_INT(CNP_DEC_NONE, cnp_decoder_feed(&d, 0x00));
+    TEST_ASSERT_EQUAL_INT(0, d.len);
 }
 
-static void test_encode_in_place_and_limits(void **state)
+static void test_encode_in_place_and_limits(void)
 {
-    (void)state;
     uint8_t frame[CNP_MAX_FRAME], expect[CNP_MAX_FRAME];
     cnp_telemetry_t t = {.time_ms = 99, .left_ticks = -5, .right_ticks = 70000, .left_speed_tps = 3,
                          .right_speed_tps = -3, .left_pwm = 900, .right_pwm = -900,
@@ -216,24 +224,23 @@ static void test_encode_in_place_and_limits(void **state)
     uint8_t payload[CNP_MAX_PAYLOAD];
     uint8_t n = cnp_telemetry_pack(&t, payload);
     size_t want = cnp_frame_encode(CNP_MSG_TELEMETRY, 513, payload, n, expect, sizeof expect);
-    assert_int_equal(want, (size_t)n + 8);
+    TEST_ASSERT_EQUAL_INT((size_t)n + 8, want);
     /* The firmware's way: pack straight into the frame buffer, encode over it. */
     uint8_t m = cnp_telemetry_pack(&t, frame + 1 + CNP_HEADER_LEN);
     size_t got = cnp_frame_encode(CNP_MSG_TELEMETRY, 513, frame + 1 + CNP_HEADER_LEN, m, frame,
                                   sizeof frame);
-    assert_int_equal(got, want);
-    assert_memory_equal(frame, expect, want);
+    TEST_ASSERT_EQUAL_INT(want, got);
+    CNP_ASSERT_BYTES(expect, frame, want);
     /* Exactly enough room works, one byte less is refused; so is an oversize payload. */
-    assert_int_equal(cnp_frame_encode(CNP_MSG_TELEMETRY, 1, payload, n, frame, (size_t)n + 8), n + 8);
-    assert_int_equal(cnp_frame_encode(CNP_MSG_TELEMETRY, 1, payload, n, frame, (size_t)n + 7), 0);
+    TEST_ASSERT_EQUAL_INT(n + 8, cnp_frame_encode(CNP_MSG_TELEMETRY, 1, payload, n, frame, (size_t)n + 8));
+    TEST_ASSERT_EQUAL_INT(0, cnp_frame_encode(CNP_MSG_TELEMETRY, 1, payload, n, frame, (size_t)n + 7));
     uint8_t big[CNP_MAX_PAYLOAD + 1] = {0};
-    assert_int_equal(cnp_frame_encode(0x3F, 1, big, CNP_MAX_PAYLOAD, frame, sizeof frame), CNP_MAX_FRAME);
-    assert_int_equal(cnp_frame_encode(0x3F, 1, big, CNP_MAX_PAYLOAD + 1, frame, sizeof frame), 0);
+    TEST_ASSERT_EQUAL_INT(CNP_MAX_FRAME, cnp_frame_encode(0x3F, 1, big, CNP_MAX_PAYLOAD, frame, sizeof frame));
+    TEST_ASSERT_EQUAL_INT(0, cnp_frame_encode(0x3F, 1, big, CNP_MAX_PAYLOAD + 1, frame, sizeof frame));
 }
 
-static void test_every_single_bit_flip_is_rejected(void **state)
+static void test_every_single_bit_flip_is_rejected(void)
 {
-    (void)state;
     for (size_t i = 0; i < MSG_VECTOR_COUNT; i++) {
         const msg_vector_t *v = &MSG_VECTORS[i];
         for (size_t bit = 0; bit < (v->frame_len - 1) * 8; bit++) {
@@ -246,23 +253,22 @@ static void test_every_single_bit_flip_is_rejected(void **state)
                 /* FRAME or VERSION would both mean the CRC let the change through */
                 cnp_dec_status_t st = cnp_decoder_feed(&d, frame[k]);
                 if (st == CNP_DEC_FRAME || st == CNP_DEC_ERR_VERSION)
-                    fail_msg("vector %s: bit %zu flipped still decodes", v->name, bit);
+                    CNP_FAIL("vector %s: bit %zu flipped still decodes", v->name, bit);
             }
         }
     }
 }
 
-static void test_random_garbage_never_breaks_the_decoder(void **state)
+static void test_random_garbage_never_breaks_the_decoder(void)
 {
-    (void)state;
     cnp_decoder_t d;
     cnp_decoder_init(&d);
     for (long i = 0; i < 200000; i++) {
         uint8_t b = (rng_next() % 16 == 0) ? 0 : (uint8_t)rng_next();
         cnp_dec_status_t st = cnp_decoder_feed(&d, b);
-        assert_true(d.len <= CNP_MAX_ENCODED);
+        TEST_ASSERT_TRUE(d.len <= CNP_MAX_ENCODED);
         if (st == CNP_DEC_FRAME || st == CNP_DEC_ERR_VERSION)
-            assert_true(d.payload_len <= CNP_MAX_PAYLOAD);
+            TEST_ASSERT_TRUE(d.payload_len <= CNP_MAX_PAYLOAD);
     }
     /* and it still decodes a good frame after one delimiter */
     cnp_decoder_feed(&d, 0);
@@ -270,60 +276,57 @@ static void test_random_garbage_never_breaks_the_decoder(void **state)
     cnp_dec_status_t last = CNP_DEC_NONE;
     for (size_t k = 0; k < v->frame_len; k++)
         last = cnp_decoder_feed(&d, v->frame[k]);
-    assert_int_equal(last, CNP_DEC_FRAME);
+    TEST_ASSERT_EQUAL_INT(CNP_DEC_FRAME, last);
 }
 
-static void test_seq_newer_wraps(void **state)
+static void test_seq_newer_wraps(void)
 {
-    (void)state;
-    assert_true(cnp_seq_newer(1, 0));
-    assert_false(cnp_seq_newer(0, 0));
-    assert_false(cnp_seq_newer(0, 1));
-    assert_true(cnp_seq_newer(0, 65535));
-    assert_true(cnp_seq_newer(5, 65530));
-    assert_false(cnp_seq_newer(65530, 5));
-    assert_true(cnp_seq_newer(32767, 0));
-    assert_false(cnp_seq_newer(32768, 0)); /* exactly half-way round counts as older */
+    TEST_ASSERT_TRUE(cnp_seq_newer(1, 0));
+    TEST_ASSERT_FALSE(cnp_seq_newer(0, 0));
+    TEST_ASSERT_FALSE(cnp_seq_newer(0, 1));
+    TEST_ASSERT_TRUE(cnp_seq_newer(0, 65535));
+    TEST_ASSERT_TRUE(cnp_seq_newer(5, 65530));
+    TEST_ASSERT_FALSE(cnp_seq_newer(65530, 5));
+    TEST_ASSERT_TRUE(cnp_seq_newer(32767, 0));
+    TEST_ASSERT_FALSE(cnp_seq_newer(32768, 0)); /* exactly half-way round counts as older */
 }
 
-static void test_valid_ranges(void **state)
+static void test_valid_ranges(void)
 {
-    (void)state;
     cnp_set_config_t c = {.telemetry_period_ms = 0, .default_ttl_ms = 1, .stop_mode = 1,
                           .encoder_mode = 1, .control_mode = 1, .ticks_per_rev = 1,
                           .max_speed_tps = 1, .kp = 0, .ki = 0};
-    assert_true(cnp_set_config_valid(&c));
+    TEST_ASSERT_TRUE(cnp_set_config_valid(&c));
     c.telemetry_period_ms = 9;
-    assert_false(cnp_set_config_valid(&c));
+    TEST_ASSERT_FALSE(cnp_set_config_valid(&c));
     c.telemetry_period_ms = 10;
-    assert_true(cnp_set_config_valid(&c));
+    TEST_ASSERT_TRUE(cnp_set_config_valid(&c));
     c.control_mode = 2;
-    assert_false(cnp_set_config_valid(&c));
+    TEST_ASSERT_FALSE(cnp_set_config_valid(&c));
     cnp_drive_t dr = {.left = -32767, .right = 32767, .ttl_ms = 0};
-    assert_true(cnp_drive_valid(&dr));
+    TEST_ASSERT_TRUE(cnp_drive_valid(&dr));
     dr.right = -32768;
-    assert_false(cnp_drive_valid(&dr));
-    assert_int_equal(cnp_msg_len(CNP_MSG_TELEMETRY), CNP_TELEMETRY_LEN);
-    assert_int_equal(cnp_msg_len(0x00), -1);
-    assert_int_equal(cnp_msg_len(0xFF), -1);
+    TEST_ASSERT_FALSE(cnp_drive_valid(&dr));
+    TEST_ASSERT_EQUAL_INT(CNP_TELEMETRY_LEN, cnp_msg_len(CNP_MSG_TELEMETRY));
+    TEST_ASSERT_EQUAL_INT(-1, cnp_msg_len(0x00));
+    TEST_ASSERT_EQUAL_INT(-1, cnp_msg_len(0xFF));
 }
 
 int main(void)
 {
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_crc_check_value),
-        cmocka_unit_test(test_crc_matches_bitwise_reference),
-        cmocka_unit_test(test_cobs_round_trip),
-        cmocka_unit_test(test_cobs_limits),
-        cmocka_unit_test(test_message_vectors_pack_and_encode),
-        cmocka_unit_test(test_message_vectors_decode),
-        cmocka_unit_test(test_stream_vectors),
-        cmocka_unit_test(test_oversize_reported_at_the_overflowing_byte),
-        cmocka_unit_test(test_encode_in_place_and_limits),
-        cmocka_unit_test(test_every_single_bit_flip_is_rejected),
-        cmocka_unit_test(test_random_garbage_never_breaks_the_decoder),
-        cmocka_unit_test(test_seq_newer_wraps),
-        cmocka_unit_test(test_valid_ranges),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
+    UNITY_BEGIN();
+    RUN_TEST(test_crc_check_value);
+    RUN_TEST(test_crc_matches_bitwise_reference);
+    RUN_TEST(test_cobs_round_trip);
+    RUN_TEST(test_cobs_limits);
+    RUN_TEST(test_message_vectors_pack_and_encode);
+    RUN_TEST(test_message_vectors_decode);
+    RUN_TEST(test_stream_vectors);
+    RUN_TEST(test_oversize_reported_at_the_overflowing_byte);
+    RUN_TEST(test_encode_in_place_and_limits);
+    RUN_TEST(test_every_single_bit_flip_is_rejected);
+    RUN_TEST(test_random_garbage_never_breaks_the_decoder);
+    RUN_TEST(test_seq_newer_wraps);
+    RUN_TEST(test_valid_ranges);
+    return UNITY_END();
 }

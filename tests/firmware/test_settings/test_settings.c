@@ -5,12 +5,12 @@
 #include "fake_board.h"
 #include "settings.h"
 
-static int setup(void **state)
+void setUp(void)
 {
-    (void)state;
     fake_board_reset(false);
-    return 0;
 }
+
+void tearDown(void) {}
 
 /* poll the writer until it idles; returns the last non-NONE result */
 static settings_save_result_t run_writer(unsigned max_polls)
@@ -45,71 +45,67 @@ static void custom(settings_t *s)
     }
 }
 
-static void test_blank_eeprom_gives_defaults(void **state)
+static void test_blank_eeprom_gives_defaults(void)
 {
-    (void)state;
     settings_t s;
     settings_load(&s);
-    assert_true(s.config_defaults);
-    assert_true(s.calib_defaults);
-    assert_int_equal(s.config.telemetry_period_ms, 20);
-    assert_int_equal(s.calib[0].c[1], 1000 << 16);
-    assert_int_equal(s.resets, 1);
+    TEST_ASSERT_TRUE(s.config_defaults);
+    TEST_ASSERT_TRUE(s.calib_defaults);
+    TEST_ASSERT_EQUAL_INT(20, s.config.telemetry_period_ms);
+    TEST_ASSERT_EQUAL_INT(1000 << 16, s.calib[0].c[1]);
+    TEST_ASSERT_EQUAL_INT(1, s.resets);
 }
 
-static void test_round_trip_and_reset_counter(void **state)
+static void test_round_trip_and_reset_counter(void)
 {
-    (void)state;
     settings_t s;
     settings_load(&s);
     custom(&s);
-    assert_true(settings_save_start(&s));
-    assert_false(settings_save_start(&s)); /* busy until this one is done */
-    assert_int_equal(run_writer(2000), SETTINGS_SAVE_OK);
-    assert_false(settings_save_pending());
+    TEST_ASSERT_TRUE(settings_save_start(&s));
+    TEST_ASSERT_FALSE(settings_save_start(&s)); /* busy until this one is done */
+    TEST_ASSERT_EQUAL_INT(SETTINGS_SAVE_OK, run_writer(2000));
+    TEST_ASSERT_FALSE(settings_save_pending());
 
     settings_t r;
     settings_load(&r);
     run_writer(100);
-    assert_false(r.config_defaults);
-    assert_false(r.calib_defaults);
-    assert_memory_equal(&r.config, &s.config, sizeof r.config);
+    TEST_ASSERT_FALSE(r.config_defaults);
+    TEST_ASSERT_FALSE(r.calib_defaults);
+    FW_ASSERT_BYTES(&s.config, &r.config, sizeof r.config);
     for (int i = 0; i < 4; i++) {
-        assert_memory_equal(r.calib[i].c, s.calib[i].c, sizeof r.calib[i].c);
-        assert_int_equal(r.calib[i].deadband_pwm, s.calib[i].deadband_pwm);
+        FW_ASSERT_BYTES(s.calib[i].c, r.calib[i].c, sizeof r.calib[i].c);
+        TEST_ASSERT_EQUAL_INT(s.calib[i].deadband_pwm, r.calib[i].deadband_pwm);
     }
-    assert_int_equal(r.resets, 2);
+    TEST_ASSERT_EQUAL_INT(2, r.resets);
     settings_load(&r);
     run_writer(100);
-    assert_int_equal(r.resets, 3);
+    TEST_ASSERT_EQUAL_INT(3, r.resets);
 }
 
-static void test_one_flipped_bit_restores_that_record_only(void **state)
+static void test_one_flipped_bit_restores_that_record_only(void)
 {
-    (void)state;
     settings_t s;
     settings_load(&s);
     custom(&s);
     settings_save_start(&s);
-    assert_int_equal(run_writer(2000), SETTINGS_SAVE_OK);
+    TEST_ASSERT_EQUAL_INT(SETTINGS_SAVE_OK, run_writer(2000));
 
     fake_eeprom[SETTINGS_CONFIG_ADDR + 5] ^= 0x04;
     settings_t r;
     settings_load(&r);
-    assert_true(r.config_defaults);
-    assert_false(r.calib_defaults);
-    assert_int_equal(r.config.telemetry_period_ms, 20);
-    assert_int_equal(r.calib[2].deadband_pwm, 102);
+    TEST_ASSERT_TRUE(r.config_defaults);
+    TEST_ASSERT_FALSE(r.calib_defaults);
+    TEST_ASSERT_EQUAL_INT(20, r.config.telemetry_period_ms);
+    TEST_ASSERT_EQUAL_INT(102, r.calib[2].deadband_pwm);
 
     fake_eeprom[SETTINGS_CALIB_ADDR + 40] ^= 0x80;
     settings_load(&r);
-    assert_true(r.calib_defaults);
-    assert_int_equal(r.calib[2].deadband_pwm, 0);
+    TEST_ASSERT_TRUE(r.calib_defaults);
+    TEST_ASSERT_EQUAL_INT(0, r.calib[2].deadband_pwm);
 }
 
-static void test_other_version_gives_defaults(void **state)
+static void test_other_version_gives_defaults(void)
 {
-    (void)state;
     settings_t s;
     settings_load(&s);
     custom(&s);
@@ -122,13 +118,12 @@ static void test_other_version_gives_defaults(void **state)
     img[SETTINGS_CONFIG_ADDR + 3 + SETTINGS_CONFIG_PAYLOAD] = (uint8_t)(crc >> 8);
     settings_t r;
     settings_parse(&r, img);
-    assert_true(r.config_defaults);
-    assert_false(r.calib_defaults);
+    TEST_ASSERT_TRUE(r.config_defaults);
+    TEST_ASSERT_FALSE(r.calib_defaults);
 }
 
-static void test_valid_crc_but_out_of_range_value_refused(void **state)
+static void test_valid_crc_but_out_of_range_value_refused(void)
 {
-    (void)state;
     settings_t s;
     settings_load(&s);
     custom(&s);
@@ -137,12 +132,11 @@ static void test_valid_crc_but_out_of_range_value_refused(void **state)
     settings_serialise(&s, img);
     settings_t r;
     settings_parse(&r, img);
-    assert_true(r.config_defaults);
+    TEST_ASSERT_TRUE(r.config_defaults);
 }
 
-static void test_writer_waits_for_ready_and_skips_equal_bytes(void **state)
+static void test_writer_waits_for_ready_and_skips_equal_bytes(void)
 {
-    (void)state;
     settings_t s;
     settings_load(&s);
     run_writer(100);
@@ -150,46 +144,44 @@ static void test_writer_waits_for_ready_and_skips_equal_bytes(void **state)
     fake_eeprom_busy_polls = 3;
     unsigned before = fake_eeprom_writes;
     settings_save_start(&s);
-    assert_int_equal(settings_poll(), SETTINGS_SAVE_NONE);
-    assert_int_equal(fake_eeprom_writes, before + 1);
+    TEST_ASSERT_EQUAL_INT(SETTINGS_SAVE_NONE, settings_poll());
+    TEST_ASSERT_EQUAL_INT(before + 1, fake_eeprom_writes);
     for (int i = 0; i < 3; i++) { /* busy: no write */
         settings_poll();
-        assert_int_equal(fake_eeprom_writes, before + 1);
+        TEST_ASSERT_EQUAL_INT(before + 1, fake_eeprom_writes);
     }
-    assert_int_equal(run_writer(5000), SETTINGS_SAVE_OK);
+    TEST_ASSERT_EQUAL_INT(SETTINGS_SAVE_OK, run_writer(5000));
     /* saving the same again writes nothing */
     before = fake_eeprom_writes;
     settings_save_start(&s);
-    assert_int_equal(run_writer(5000), SETTINGS_SAVE_OK);
-    assert_int_equal(fake_eeprom_writes, before);
+    TEST_ASSERT_EQUAL_INT(SETTINGS_SAVE_OK, run_writer(5000));
+    TEST_ASSERT_EQUAL_INT(before, fake_eeprom_writes);
 }
 
-static void test_failed_write_is_reported(void **state)
+static void test_failed_write_is_reported(void)
 {
-    (void)state;
     settings_t s;
     settings_load(&s);
     run_writer(100);
     custom(&s);
     fake_eeprom_stuck_addr = SETTINGS_CALIB_ADDR + 10;
     settings_save_start(&s);
-    assert_int_equal(run_writer(5000), SETTINGS_SAVE_FAILED);
-    assert_false(settings_save_pending());
+    TEST_ASSERT_EQUAL_INT(SETTINGS_SAVE_FAILED, run_writer(5000));
+    TEST_ASSERT_FALSE(settings_save_pending());
     settings_t r;
     settings_load(&r);
-    assert_true(r.calib_defaults); /* the broken record is not trusted */
+    TEST_ASSERT_TRUE(r.calib_defaults); /* the broken record is not trusted */
 }
 
 int main(void)
 {
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test_setup(test_blank_eeprom_gives_defaults, setup),
-        cmocka_unit_test_setup(test_round_trip_and_reset_counter, setup),
-        cmocka_unit_test_setup(test_one_flipped_bit_restores_that_record_only, setup),
-        cmocka_unit_test_setup(test_other_version_gives_defaults, setup),
-        cmocka_unit_test_setup(test_valid_crc_but_out_of_range_value_refused, setup),
-        cmocka_unit_test_setup(test_writer_waits_for_ready_and_skips_equal_bytes, setup),
-        cmocka_unit_test_setup(test_failed_write_is_reported, setup),
-    };
-    return cmocka_run_group_tests_name("settings", tests, NULL, NULL);
+    UNITY_BEGIN();
+    RUN_TEST(test_blank_eeprom_gives_defaults);
+    RUN_TEST(test_round_trip_and_reset_counter);
+    RUN_TEST(test_one_flipped_bit_restores_that_record_only);
+    RUN_TEST(test_other_version_gives_defaults);
+    RUN_TEST(test_valid_crc_but_out_of_range_value_refused);
+    RUN_TEST(test_writer_waits_for_ready_and_skips_equal_bytes);
+    RUN_TEST(test_failed_write_is_reported);
+    return UNITY_END();
 }

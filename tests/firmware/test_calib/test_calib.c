@@ -5,6 +5,9 @@
 #include "calib.h"
 #include "fw_config.h"
 
+void setUp(void) {}
+void tearDown(void) {}
+
 #define Q16(x) ((int32_t)((x) * 65536.0))
 
 /* exact PWM(u) in permille, rounded half up, clamped to 0..1000 (128-bit: c3 u^3 needs 76 bits) */
@@ -55,21 +58,19 @@ static int model_pwm(const calib_branch_t *b, uint32_t u)
     return (int)((acc + 0x8000) >> 16);
 }
 
-static void test_default_is_identity_for_every_u(void **state)
+static void test_default_is_identity_for_every_u(void)
 {
-    (void)state;
     calib_branch_t b;
     calib_default(&b);
     for (uint32_t u = 0; u <= 32767; u++) {
         int want = (int)((u * 1000u + 16384u) / 32768u);
-        assert_int_equal(calib_poly(&b, (uint16_t)u), want);
+        TEST_ASSERT_EQUAL_INT(want, calib_poly(&b, (uint16_t)u));
     }
 }
 
 /* fitted-looking cubics: within one permille of exact for every u, and equal to the model */
-static void test_realistic_cubics_exhaustive(void **state)
+static void test_realistic_cubics_exhaustive(void)
 {
-    (void)state;
     const calib_branch_t sets[] = {
         {{Q16(95.5), Q16(1210.25), Q16(-610.75), Q16(290.125)}, 80},
         {{Q16(60.0), Q16(400.0), Q16(900.0), Q16(-360.0)}, 55},
@@ -82,18 +83,17 @@ static void test_realistic_cubics_exhaustive(void **state)
             int got = calib_poly(&sets[s], (uint16_t)u);
             int want = exact_pwm(&sets[s], u);
             if (got - want > 1 || want - got > 1) {
-                fail_msg("set %zu u %u: got %d, exact %d", s, u, got, want);
+                FW_FAIL("set %zu u %u: got %d, exact %d", s, u, got, want);
             }
-            assert_int_equal(got, model_pwm(&sets[s], u));
+            TEST_ASSERT_EQUAL_INT(model_pwm(&sets[s], u), got);
         }
     }
 }
 
 /* every combination of extreme coefficients: no overflow (UBSan traps), always in range,
  * and exactly the saturating model */
-static void test_extreme_coefficients_exhaustive(void **state)
+static void test_extreme_coefficients_exhaustive(void)
 {
-    (void)state;
     const int32_t edge[] = {INT32_MIN, -1, 0, Q16(1000.0), INT32_MAX};
     calib_branch_t b = {{0, 0, 0, 0}, 0};
     for (int i0 = 0; i0 < 5; i0++)
@@ -106,73 +106,69 @@ static void test_extreme_coefficients_exhaustive(void **state)
                     b.c[3] = edge[i3];
                     for (uint32_t u = 0; u <= 32767; u++) {
                         int got = calib_poly(&b, (uint16_t)u);
-                        assert_in_range(got, 0, 1000);
-                        assert_int_equal(got, model_pwm(&b, u));
+                        TEST_ASSERT_INT_WITHIN(500, 500, got);
+                        TEST_ASSERT_EQUAL_INT(model_pwm(&b, u), got);
                     }
                 }
 }
 
-static void test_u_above_one_is_clamped(void **state)
+static void test_u_above_one_is_clamped(void)
 {
-    (void)state;
     calib_branch_t b;
     calib_default(&b);
-    assert_int_equal(calib_poly(&b, 40000), calib_poly(&b, 32767));
-    assert_int_equal(calib_poly(&b, 65535), 1000);
+    TEST_ASSERT_EQUAL_INT(calib_poly(&b, 32767), calib_poly(&b, 40000));
+    TEST_ASSERT_EQUAL_INT(1000, calib_poly(&b, 65535));
 }
 
-static void test_dead_band_and_zero_threshold(void **state)
+static void test_dead_band_and_zero_threshold(void)
 {
-    (void)state;
     calib_branch_t br[CALIB_BRANCHES];
     for (int i = 0; i < 4; i++) {
         calib_default(&br[i]);
     }
     br[CALIB_BRANCH(0, 0)].deadband_pwm = 150;
     /* below the zero threshold: nothing, in both directions */
-    assert_int_equal(calib_drive(br, 0, FW_ZERO_THRESHOLD_Q15 - 1), 0);
-    assert_int_equal(calib_drive(br, 0, -(FW_ZERO_THRESHOLD_Q15 - 1)), 0);
-    assert_int_equal(calib_drive(br, 0, 0), 0);
+    TEST_ASSERT_EQUAL_INT(0, calib_drive(br, 0, FW_ZERO_THRESHOLD_Q15 - 1));
+    TEST_ASSERT_EQUAL_INT(0, calib_drive(br, 0, -(FW_ZERO_THRESHOLD_Q15 - 1)));
+    TEST_ASSERT_EQUAL_INT(0, calib_drive(br, 0, 0));
     /* at the threshold: starts at the dead-band edge */
-    assert_int_equal(calib_drive(br, 0, FW_ZERO_THRESHOLD_Q15), 150);
+    TEST_ASSERT_EQUAL_INT(150, calib_drive(br, 0, FW_ZERO_THRESHOLD_Q15));
     /* once the polynomial exceeds the edge, it is used unchanged */
-    assert_int_equal(calib_drive(br, 0, 16384), 500);
-    assert_int_equal(calib_drive(br, 0, 32767), 1000);
+    TEST_ASSERT_EQUAL_INT(500, calib_drive(br, 0, 16384));
+    TEST_ASSERT_EQUAL_INT(1000, calib_drive(br, 0, 32767));
     /* reverse has its own branch (no dead band set here): sign kept, polynomial value */
-    assert_int_equal(calib_drive(br, 0, -16384), -500);
-    assert_int_equal(calib_drive(br, 0, -32767), -1000);
+    TEST_ASSERT_EQUAL_INT(-500, calib_drive(br, 0, -16384));
+    TEST_ASSERT_EQUAL_INT(-1000, calib_drive(br, 0, -32767));
     /* smallest moving command in reverse with a dead band */
     br[CALIB_BRANCH(0, 1)].deadband_pwm = 90;
-    assert_int_equal(calib_drive(br, 0, -FW_ZERO_THRESHOLD_Q15), -90);
+    TEST_ASSERT_EQUAL_INT(-90, calib_drive(br, 0, -FW_ZERO_THRESHOLD_Q15));
     /* a dead band beyond full scale is capped */
     br[CALIB_BRANCH(1, 0)].deadband_pwm = 5000;
-    assert_int_equal(calib_drive(br, 1, 1000), 1000);
+    TEST_ASSERT_EQUAL_INT(1000, calib_drive(br, 1, 1000));
 }
 
-static void test_branch_selection(void **state)
+static void test_branch_selection(void)
 {
-    (void)state;
     calib_branch_t br[CALIB_BRANCHES];
     for (int i = 0; i < 4; i++) {
         br[i].c[0] = Q16(100.0 * (i + 1)); /* constant PWM, one per branch */
         br[i].c[1] = br[i].c[2] = br[i].c[3] = 0;
         br[i].deadband_pwm = 0;
     }
-    assert_int_equal(calib_drive(br, 0, 20000), 100);  /* left forward = branch 0 */
-    assert_int_equal(calib_drive(br, 0, -20000), -200); /* left reverse = branch 1 */
-    assert_int_equal(calib_drive(br, 1, 20000), 300);  /* right forward = branch 2 */
-    assert_int_equal(calib_drive(br, 1, -20000), -400); /* right reverse = branch 3 */
+    TEST_ASSERT_EQUAL_INT(100, calib_drive(br, 0, 20000));  /* left forward = branch 0 */
+    TEST_ASSERT_EQUAL_INT(-200, calib_drive(br, 0, -20000)); /* left reverse = branch 1 */
+    TEST_ASSERT_EQUAL_INT(300, calib_drive(br, 1, 20000));  /* right forward = branch 2 */
+    TEST_ASSERT_EQUAL_INT(-400, calib_drive(br, 1, -20000)); /* right reverse = branch 3 */
 }
 
 int main(void)
 {
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_default_is_identity_for_every_u),
-        cmocka_unit_test(test_realistic_cubics_exhaustive),
-        cmocka_unit_test(test_extreme_coefficients_exhaustive),
-        cmocka_unit_test(test_u_above_one_is_clamped),
-        cmocka_unit_test(test_dead_band_and_zero_threshold),
-        cmocka_unit_test(test_branch_selection),
-    };
-    return cmocka_run_group_tests_name("calib", tests, NULL, NULL);
+    UNITY_BEGIN();
+    RUN_TEST(test_default_is_identity_for_every_u);
+    RUN_TEST(test_realistic_cubics_exhaustive);
+    RUN_TEST(test_extreme_coefficients_exhaustive);
+    RUN_TEST(test_u_above_one_is_clamped);
+    RUN_TEST(test_dead_band_and_zero_threshold);
+    RUN_TEST(test_branch_selection);
+    return UNITY_END();
 }

@@ -3,6 +3,9 @@
  * the body), in the receiver check order of protocol/SPEC.md; and the encoder's empty payload. */
 #include "fwtest.h"
 
+void setUp(void) {}
+void tearDown(void) {}
+
 /* The reference receiver: buffer up to CNP_MAX_ENCODED bytes, judge at the 0x00. */
 typedef struct {
     uint8_t enc[CNP_MAX_ENCODED];
@@ -62,9 +65,8 @@ static uint32_t rng_next(void)
 /* Good frames (payload 0..48 bytes, many zeros, any version), each with a chance of a flipped
  * byte, a cut or a stray delimiter, between runs of noise: every verdict and every result
  * field must be the reference's. */
-static void test_incremental_equals_whole_frame_decode(void **state)
+static void test_incremental_equals_whole_frame_decode(void)
 {
-    (void)state;
     cnp_decoder_t d;
     ref_t r = {0};
     unsigned seen[CNP_DEC_ERR_VERSION + 1] = {0};
@@ -76,7 +78,7 @@ static void test_incremental_equals_whole_frame_decode(void **state)
             payload[i] = (rng_next() % 3 == 0) ? 0 : (uint8_t)rng_next();
         size_t n = cnp_frame_encode((uint8_t)rng_next(), (uint16_t)rng_next(), payload, len, frame,
                                     sizeof frame);
-        assert_int_equal(n, (size_t)len + 8);
+        TEST_ASSERT_EQUAL_INT((size_t)len + 8, n);
         switch (rng_next() % 8) {
         case 0: frame[rng_next() % (n - 1)] ^= (uint8_t)(1u + rng_next() % 255u); break;
         case 1: n = 1 + rng_next() % (n - 1); break; /* cut: the next frame's bytes run on */
@@ -97,28 +99,27 @@ static void test_incremental_equals_whole_frame_decode(void **state)
         for (size_t i = 0; i < n + noise; i++) {
             uint8_t b = i < n ? frame[i] : (rng_next() % 40 == 0 ? 0 : (uint8_t)rng_next());
             cnp_dec_status_t got = cnp_decoder_feed(&d, b), want = ref_feed(&r, b);
-            assert_int_equal(got, want);
-            assert_true(d.len <= CNP_MAX_ENCODED);
+            TEST_ASSERT_EQUAL_INT(want, got);
+            TEST_ASSERT_TRUE(d.len <= CNP_MAX_ENCODED);
             seen[got]++;
             if (got == CNP_DEC_FRAME || got == CNP_DEC_ERR_VERSION) {
-                assert_int_equal(d.version, r.version);
-                assert_int_equal(d.msg_id, r.msg_id);
-                assert_int_equal(d.seq, r.seq);
-                assert_int_equal(d.payload_len, r.payload_len);
-                assert_memory_equal(d.payload, r.body + CNP_HEADER_LEN, d.payload_len);
+                TEST_ASSERT_EQUAL_INT(r.version, d.version);
+                TEST_ASSERT_EQUAL_INT(r.msg_id, d.msg_id);
+                TEST_ASSERT_EQUAL_INT(r.seq, d.seq);
+                TEST_ASSERT_EQUAL_INT(r.payload_len, d.payload_len);
+                FW_ASSERT_BYTES(r.body + CNP_HEADER_LEN, d.payload, d.payload_len);
             }
         }
     }
     /* the streams reached every verdict */
     for (int v = CNP_DEC_FRAME; v <= CNP_DEC_ERR_VERSION; v++)
-        assert_true(seen[v] > 0);
+        TEST_ASSERT_TRUE(seen[v] > 0);
 }
 
 /* A COBS code byte of 0xFF is a full 254-byte run: no zero follows it, and a frame that is
  * only the start of one is bad COBS. */
-static void test_full_run_code_and_cut_run(void **state)
+static void test_full_run_code_and_cut_run(void)
 {
-    (void)state;
     cnp_decoder_t d;
     ref_t r = {0};
     const uint8_t streams[][6] = {
@@ -128,39 +129,37 @@ static void test_full_run_code_and_cut_run(void **state)
     cnp_decoder_init(&d);
     for (size_t s = 0; s < sizeof streams / sizeof streams[0]; s++)
         for (size_t i = 0; i < sizeof streams[s]; i++)
-            assert_int_equal(cnp_decoder_feed(&d, streams[s][i]), ref_feed(&r, streams[s][i]));
+            TEST_ASSERT_EQUAL_INT(ref_feed(&r, streams[s][i]), cnp_decoder_feed(&d, streams[s][i]));
     const uint8_t cut[] = {0x05, 1, 2, 0};
     for (size_t i = 0; i + 1 < sizeof cut; i++)
-        assert_int_equal(cnp_decoder_feed(&d, cut[i]), CNP_DEC_NONE);
-    assert_int_equal(cnp_decoder_feed(&d, 0), CNP_DEC_ERR_COBS);
+        TEST_ASSERT_EQUAL_INT(CNP_DEC_NONE, cnp_decoder_feed(&d, cut[i]));
+    TEST_ASSERT_EQUAL_INT(CNP_DEC_ERR_COBS, cnp_decoder_feed(&d, 0));
 }
 
 /* No payload at all may come as NULL (memmove must not see it); the frame still decodes. */
-static void test_encode_empty_payload_from_null(void **state)
+static void test_encode_empty_payload_from_null(void)
 {
-    (void)state;
     uint8_t frame[CNP_MAX_FRAME];
     size_t n = cnp_frame_encode(CNP_MSG_GET_STATUS, 0xBEEF, NULL, 0, frame, sizeof frame);
-    assert_int_equal(n, 8);
+    TEST_ASSERT_EQUAL_INT(8, n);
     cnp_decoder_t d;
     cnp_decoder_init(&d);
     for (size_t i = 0; i + 1 < n; i++)
-        assert_int_equal(cnp_decoder_feed(&d, frame[i]), CNP_DEC_NONE);
-    assert_int_equal(cnp_decoder_feed(&d, frame[n - 1]), CNP_DEC_FRAME);
-    assert_int_equal(d.msg_id, CNP_MSG_GET_STATUS);
-    assert_int_equal(d.seq, 0xBEEF);
-    assert_int_equal(d.payload_len, 0);
+        TEST_ASSERT_EQUAL_INT(CNP_DEC_NONE, cnp_decoder_feed(&d, frame[i]));
+    TEST_ASSERT_EQUAL_INT(CNP_DEC_FRAME, cnp_decoder_feed(&d, frame[n - 1]));
+    TEST_ASSERT_EQUAL_INT(CNP_MSG_GET_STATUS, d.msg_id);
+    TEST_ASSERT_EQUAL_INT(0xBEEF, d.seq);
+    TEST_ASSERT_EQUAL_INT(0, d.payload_len);
     uint8_t out[4];
-    assert_int_equal(cnp_cobs_encode(NULL, 0, out, sizeof out), 1);
-    assert_int_equal(out[0], 0x01);
+    TEST_ASSERT_EQUAL_INT(1, cnp_cobs_encode(NULL, 0, out, sizeof out));
+    TEST_ASSERT_EQUAL_INT(0x01, out[0]);
 }
 
 int main(void)
 {
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_incremental_equals_whole_frame_decode),
-        cmocka_unit_test(test_full_run_code_and_cut_run),
-        cmocka_unit_test(test_encode_empty_payload_from_null),
-    };
-    return cmocka_run_group_tests_name("frame", tests, NULL, NULL);
+    UNITY_BEGIN();
+    RUN_TEST(test_incremental_equals_whole_frame_decode);
+    RUN_TEST(test_full_run_code_and_cut_run);
+    RUN_TEST(test_encode_empty_payload_from_null);
+    return UNITY_END();
 }

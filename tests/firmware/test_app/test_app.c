@@ -16,7 +16,7 @@ static void send_frame(uint8_t id, const uint8_t *payload, uint8_t len)
     static const uint8_t none[1] = {0}; /* cnp_frame_encode wants a pointer even for len 0 */
     uint8_t f[CNP_MAX_FRAME];
     size_t n = cnp_frame_encode(id, host_seq++, payload ? payload : none, len, f, sizeof f);
-    assert_true(n > 0);
+    TEST_ASSERT_TRUE(n > 0);
     fake_rx_push(f, n);
 }
 
@@ -64,15 +64,15 @@ static const fw_reply_t *find(size_t n, uint8_t id)
     return r;
 }
 
-static int setup(void **state)
+void setUp(void)
 {
-    (void)state;
     fake_board_reset(false);
     host_seq = 1;
     app_init();
     collect();
-    return 0;
 }
+
+void tearDown(void) {}
 
 static cnp_status_t get_status(void)
 {
@@ -80,9 +80,9 @@ static cnp_status_t get_status(void)
     settle();
     size_t n = collect();
     const fw_reply_t *r = find(n, CNP_MSG_STATUS);
-    assert_non_null(r);
+    TEST_ASSERT_NOT_NULL(r);
     cnp_status_t s;
-    assert_true(cnp_status_unpack(r->payload, r->len, &s));
+    TEST_ASSERT_TRUE(cnp_status_unpack(r->payload, r->len, &s));
     return s;
 }
 
@@ -90,58 +90,55 @@ static void expect_nack(uint8_t msg_id, uint16_t seq, uint8_t error)
 {
     size_t n = collect();
     const fw_reply_t *r = find(n, CNP_MSG_NACK);
-    assert_non_null(r);
+    TEST_ASSERT_NOT_NULL(r);
     cnp_nack_t m;
-    assert_true(cnp_nack_unpack(r->payload, r->len, &m));
-    assert_int_equal(m.msg_id, msg_id);
-    assert_int_equal(m.seq, seq);
-    assert_int_equal(m.error, error);
+    TEST_ASSERT_TRUE(cnp_nack_unpack(r->payload, r->len, &m));
+    TEST_ASSERT_EQUAL_INT(msg_id, m.msg_id);
+    TEST_ASSERT_EQUAL_INT(seq, m.seq);
+    TEST_ASSERT_EQUAL_INT(error, m.error);
 }
 
 static void expect_ack(uint8_t msg_id, uint16_t seq)
 {
     size_t n = collect();
     const fw_reply_t *r = find(n, CNP_MSG_ACK);
-    assert_non_null(r);
+    TEST_ASSERT_NOT_NULL(r);
     cnp_ack_t m;
-    assert_true(cnp_ack_unpack(r->payload, r->len, &m));
-    assert_int_equal(m.msg_id, msg_id);
-    assert_int_equal(m.seq, seq);
+    TEST_ASSERT_TRUE(cnp_ack_unpack(r->payload, r->len, &m));
+    TEST_ASSERT_EQUAL_INT(msg_id, m.msg_id);
+    TEST_ASSERT_EQUAL_INT(seq, m.seq);
 }
 
 /* ---- boot, DRIVE, latest-wins, TTL ---------------------------------------------------- */
 
-static void test_boot_motors_off_and_telemetry_says_waiting(void **state)
+static void test_boot_motors_off_and_telemetry_says_waiting(void)
 {
-    (void)state;
     run_ms(100);
-    assert_int_equal(fake_motor[0].permille, 0);
-    assert_int_equal(fake_motor[1].permille, 0);
+    TEST_ASSERT_EQUAL_INT(0, fake_motor[0].permille);
+    TEST_ASSERT_EQUAL_INT(0, fake_motor[1].permille);
     size_t n = collect();
     /* default period 20 ms: 5 telemetry frames in 100 ms, or the newest of them */
-    assert_true(n >= 1);
+    TEST_ASSERT_TRUE(n >= 1);
     const fw_reply_t *r = find(n, CNP_MSG_TELEMETRY);
-    assert_non_null(r);
+    TEST_ASSERT_NOT_NULL(r);
     cnp_telemetry_t t;
-    assert_true(cnp_telemetry_unpack(r->payload, r->len, &t));
-    assert_int_equal(t.time_ms, 100);
-    assert_int_equal(t.flags, CNP_STATUS_WAITING_FIRST_COMMAND | CNP_STATUS_CALIBRATION_DEFAULTS |
-                                  CNP_STATUS_CONFIG_DEFAULTS);
+    TEST_ASSERT_TRUE(cnp_telemetry_unpack(r->payload, r->len, &t));
+    TEST_ASSERT_EQUAL_INT(100, t.time_ms);
+    TEST_ASSERT_EQUAL_INT(CNP_STATUS_WAITING_FIRST_COMMAND | CNP_STATUS_CALIBRATION_DEFAULTS |
+                                  CNP_STATUS_CONFIG_DEFAULTS, t.flags);
 }
 
-static void test_drive_applied_before_any_tick(void **state)
+static void test_drive_applied_before_any_tick(void)
 {
-    (void)state;
     drive(16384, -8192, 0);
     settle(); /* the clock has not moved */
-    assert_int_equal(fake_motor[0].permille, 500);
-    assert_int_equal(fake_motor[1].permille, -250);
-    assert_int_equal(app_slot()->kind, CMD_DRIVE);
+    TEST_ASSERT_EQUAL_INT(500, fake_motor[0].permille);
+    TEST_ASSERT_EQUAL_INT(-250, fake_motor[1].permille);
+    TEST_ASSERT_EQUAL_INT(CMD_DRIVE, app_slot()->kind);
 }
 
-static void test_stale_and_invalid_drives_dropped_and_counted(void **state)
+static void test_stale_and_invalid_drives_dropped_and_counted(void)
 {
-    (void)state;
     host_seq = 100;
     drive(16384, 16384, 0);
     settle();
@@ -152,99 +149,94 @@ static void test_stale_and_invalid_drives_dropped_and_counted(void **state)
     host_seq = 101;
     drive(-32768, 0, 0); /* -32768 is not a ratio */
     settle();
-    assert_int_equal(fake_motor[0].permille, 500);
+    TEST_ASSERT_EQUAL_INT(500, fake_motor[0].permille);
     const app_counters_t *c = app_counters();
-    assert_int_equal(c->stale_drives_dropped, 2);
-    assert_int_equal(c->invalid_commands, 1);
+    TEST_ASSERT_EQUAL_INT(2, c->stale_drives_dropped);
+    TEST_ASSERT_EQUAL_INT(1, c->invalid_commands);
     /* an invalid frame does not consume the sequence: 101 is still newer */
     host_seq = 101;
     drive(0, 32767, 0);
     settle();
-    assert_int_equal(fake_motor[1].permille, 1000);
+    TEST_ASSERT_EQUAL_INT(1000, fake_motor[1].permille);
     cnp_status_t s = get_status();
-    assert_int_equal(s.stale_drives_dropped, 2);
-    assert_int_equal(s.invalid_commands, 1);
+    TEST_ASSERT_EQUAL_INT(2, s.stale_drives_dropped);
+    TEST_ASSERT_EQUAL_INT(1, s.invalid_commands);
 }
 
-static void test_sequence_wrap_through_the_link(void **state)
+static void test_sequence_wrap_through_the_link(void)
 {
-    (void)state;
     host_seq = 65535;
     drive(3277, 3277, 0);
     drive(6554, 6554, 0); /* seq 0 */
     settle();
-    assert_int_equal(app_slot()->seq, 0);
-    assert_int_equal(fake_motor[0].permille, 200);
-    assert_int_equal(app_counters()->stale_drives_dropped, 0);
+    TEST_ASSERT_EQUAL_INT(0, app_slot()->seq);
+    TEST_ASSERT_EQUAL_INT(200, fake_motor[0].permille);
+    TEST_ASSERT_EQUAL_INT(0, app_counters()->stale_drives_dropped);
 }
 
-static void test_ttl_failsafe_stops_and_reports(void **state)
+static void test_ttl_failsafe_stops_and_reports(void)
 {
-    (void)state;
     drive(16384, 16384, 100);
     settle();
     run_ms(99);
-    assert_int_equal(fake_motor[0].permille, 500);
+    TEST_ASSERT_EQUAL_INT(500, fake_motor[0].permille);
     run_ms(1);
-    assert_int_equal(fake_motor[0].permille, 0);
-    assert_true(fake_motor[0].brake); /* default stop mode: brake */
-    assert_int_equal(app_slot()->kind, CMD_EXPIRED);
-    assert_int_equal(app_counters()->ttl_expiries, 1);
+    TEST_ASSERT_EQUAL_INT(0, fake_motor[0].permille);
+    TEST_ASSERT_TRUE(fake_motor[0].brake); /* default stop mode: brake */
+    TEST_ASSERT_EQUAL_INT(CMD_EXPIRED, app_slot()->kind);
+    TEST_ASSERT_EQUAL_INT(1, app_counters()->ttl_expiries);
     run_ms(20);
     size_t n = collect();
     const fw_reply_t *r = find(n, CNP_MSG_TELEMETRY);
-    assert_non_null(r);
+    TEST_ASSERT_NOT_NULL(r);
     cnp_telemetry_t t;
     cnp_telemetry_unpack(r->payload, r->len, &t);
-    assert_true(t.flags & CNP_STATUS_FAILSAFE_STOPPED);
-    assert_false(t.flags & CNP_STATUS_WAITING_FIRST_COMMAND);
-    assert_int_equal(t.left_pwm, 0);
-    assert_int_equal(get_status().ttl_expiries, 1);
+    TEST_ASSERT_TRUE(t.flags & CNP_STATUS_FAILSAFE_STOPPED);
+    TEST_ASSERT_FALSE(t.flags & CNP_STATUS_WAITING_FIRST_COMMAND);
+    TEST_ASSERT_EQUAL_INT(0, t.left_pwm);
+    TEST_ASSERT_EQUAL_INT(1, get_status().ttl_expiries);
 }
 
-static void test_default_ttl_applies_for_zero(void **state)
+static void test_default_ttl_applies_for_zero(void)
 {
-    (void)state;
     drive(16384, 16384, 0);
     settle();
     run_ms(199);
-    assert_int_equal(fake_motor[0].permille, 500);
+    TEST_ASSERT_EQUAL_INT(500, fake_motor[0].permille);
     run_ms(1);
-    assert_int_equal(fake_motor[0].permille, 0);
+    TEST_ASSERT_EQUAL_INT(0, fake_motor[0].permille);
 }
 
-static void test_raw_pwm_and_stop(void **state)
+static void test_raw_pwm_and_stop(void)
 {
-    (void)state;
     cnp_raw_pwm_t m = {.left = 733, .right = -1000, .ttl_ms = 0};
     uint8_t p[CNP_RAW_PWM_LEN];
     send_frame(CNP_MSG_RAW_PWM, p, cnp_raw_pwm_pack(&m, p));
     settle();
-    assert_int_equal(fake_motor[0].permille, 733);
-    assert_int_equal(fake_motor[1].permille, -1000);
-    assert_true(app_status_flags() & CNP_STATUS_RAW_PWM);
+    TEST_ASSERT_EQUAL_INT(733, fake_motor[0].permille);
+    TEST_ASSERT_EQUAL_INT(-1000, fake_motor[1].permille);
+    TEST_ASSERT_TRUE(app_status_flags() & CNP_STATUS_RAW_PWM);
     m.left = 1001; /* out of range */
     send_frame(CNP_MSG_RAW_PWM, p, cnp_raw_pwm_pack(&m, p));
     settle();
-    assert_int_equal(fake_motor[0].permille, 733);
-    assert_int_equal(app_counters()->invalid_commands, 1);
+    TEST_ASSERT_EQUAL_INT(733, fake_motor[0].permille);
+    TEST_ASSERT_EQUAL_INT(1, app_counters()->invalid_commands);
     host_seq = 3; /* an older sequence: STOP still obeyed */
     send_frame(CNP_MSG_STOP, NULL, 0);
     settle();
-    assert_int_equal(fake_motor[0].permille, 0);
-    assert_int_equal(fake_motor[1].permille, 0);
-    assert_int_equal(app_slot()->kind, CMD_STOPPED);
-    assert_int_equal(app_slot()->seq, 3);
+    TEST_ASSERT_EQUAL_INT(0, fake_motor[0].permille);
+    TEST_ASSERT_EQUAL_INT(0, fake_motor[1].permille);
+    TEST_ASSERT_EQUAL_INT(CMD_STOPPED, app_slot()->kind);
+    TEST_ASSERT_EQUAL_INT(3, app_slot()->seq);
     run_ms(1000); /* a stop is not a failsafe and does not expire */
-    assert_false(app_status_flags() & CNP_STATUS_FAILSAFE_STOPPED);
-    assert_int_equal(app_counters()->ttl_expiries, 0);
+    TEST_ASSERT_FALSE(app_status_flags() & CNP_STATUS_FAILSAFE_STOPPED);
+    TEST_ASSERT_EQUAL_INT(0, app_counters()->ttl_expiries);
 }
 
 /* ---- telemetry ----------------------------------------------------------------------- */
 
-static void test_telemetry_packing(void **state)
+static void test_telemetry_packing(void)
 {
-    (void)state;
     host_seq = 4242;
     drive(-16384, 32767, 1000);
     settle();
@@ -253,27 +245,26 @@ static void test_telemetry_packing(void **state)
     run_ms(20);
     size_t n = collect();
     const fw_reply_t *r = find(n, CNP_MSG_TELEMETRY);
-    assert_non_null(r);
-    assert_int_equal(r->len, CNP_TELEMETRY_LEN);
+    TEST_ASSERT_NOT_NULL(r);
+    TEST_ASSERT_EQUAL_INT(CNP_TELEMETRY_LEN, r->len);
     cnp_telemetry_t t;
-    assert_true(cnp_telemetry_unpack(r->payload, r->len, &t));
-    assert_int_equal(t.time_ms, 20);
-    assert_int_equal(t.left_ticks, -123456);
-    assert_int_equal(t.right_ticks, 2000000000);
-    assert_int_equal(t.left_pwm, -500);
-    assert_int_equal(t.right_pwm, 1000);
-    assert_int_equal(t.command_seq, 4242);
-    assert_int_equal(t.flags, CNP_STATUS_CALIBRATION_DEFAULTS | CNP_STATUS_CONFIG_DEFAULTS);
+    TEST_ASSERT_TRUE(cnp_telemetry_unpack(r->payload, r->len, &t));
+    TEST_ASSERT_EQUAL_INT(20, t.time_ms);
+    TEST_ASSERT_EQUAL_INT(-123456, t.left_ticks);
+    TEST_ASSERT_EQUAL_INT(2000000000, t.right_ticks);
+    TEST_ASSERT_EQUAL_INT(-500, t.left_pwm);
+    TEST_ASSERT_EQUAL_INT(1000, t.right_pwm);
+    TEST_ASSERT_EQUAL_INT(4242, t.command_seq);
+    TEST_ASSERT_EQUAL_INT(CNP_STATUS_CALIBRATION_DEFAULTS | CNP_STATUS_CONFIG_DEFAULTS, t.flags);
     /* the speed estimate: the counts jumped once, within the 40 ms window */
-    assert_int_equal(t.left_speed_tps, -INT16_MAX);
+    TEST_ASSERT_EQUAL_INT(-INT16_MAX, t.left_speed_tps);
     /* byte layout is the protocol's: time_ms little-endian first */
-    assert_int_equal(r->payload[0], 20);
-    assert_int_equal(r->payload[1], 0);
+    TEST_ASSERT_EQUAL_INT(20, r->payload[0]);
+    TEST_ASSERT_EQUAL_INT(0, r->payload[1]);
 }
 
-static void test_telemetry_period_and_off(void **state)
+static void test_telemetry_period_and_off(void)
 {
-    (void)state;
     cnp_set_config_t c = {.telemetry_period_ms = 0, .default_ttl_ms = 200, .stop_mode = 0,
                           .encoder_mode = 0, .control_mode = 0, .ticks_per_rev = 20,
                           .max_speed_tps = 1000, .kp = 128, .ki = 256};
@@ -282,7 +273,7 @@ static void test_telemetry_period_and_off(void **state)
     settle();
     collect();
     run_ms(500);
-    assert_int_equal(collect(), 0);
+    TEST_ASSERT_EQUAL_INT(0, collect());
     c.telemetry_period_ms = 50;
     send_frame(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
     settle();
@@ -296,14 +287,13 @@ static void test_telemetry_period_and_off(void **state)
             frames += replies[k].msg_id == CNP_MSG_TELEMETRY;
         }
     }
-    assert_int_equal(frames, 10);
+    TEST_ASSERT_EQUAL_INT(10, frames);
 }
 
 /* telemetry waits for a frame that is arriving, so the DRIVE behind it is not delayed, but
  * never longer than FW_TELEMETRY_DEFER_MS */
-static void test_telemetry_defers_to_an_arriving_frame(void **state)
+static void test_telemetry_defers_to_an_arriving_frame(void)
 {
-    (void)state;
     run_ms(19);
     collect();
     uint8_t f[CNP_MAX_FRAME];
@@ -312,41 +302,40 @@ static void test_telemetry_defers_to_an_arriving_frame(void **state)
     size_t n = cnp_frame_encode(CNP_MSG_DRIVE, host_seq++, p, cnp_drive_pack(&m, p), f, sizeof f);
     fake_rx_push(f, 5); /* the first bytes of a DRIVE, then telemetry falls due */
     run_ms(1);
-    assert_null(find(collect(), CNP_MSG_TELEMETRY));
+    TEST_ASSERT_NULL(find(collect(), CNP_MSG_TELEMETRY));
     fake_rx_push(f + 5, n - 5); /* the rest: DRIVE first, telemetry right after */
     settle();
-    assert_int_equal(fake_motor[0].permille, 500);
-    assert_non_null(find(collect(), CNP_MSG_TELEMETRY));
+    TEST_ASSERT_EQUAL_INT(500, fake_motor[0].permille);
+    TEST_ASSERT_NOT_NULL(find(collect(), CNP_MSG_TELEMETRY));
 
     /* a frame that never ends (a stuck line) holds telemetry back by at most the limit */
     run_ms(19);
     collect();
     fake_rx_push(f, 5);
     run_ms(FW_TELEMETRY_DEFER_MS);
-    assert_null(find(collect(), CNP_MSG_TELEMETRY));
+    TEST_ASSERT_NULL(find(collect(), CNP_MSG_TELEMETRY));
     run_ms(1);
-    assert_non_null(find(collect(), CNP_MSG_TELEMETRY));
+    TEST_ASSERT_NOT_NULL(find(collect(), CNP_MSG_TELEMETRY));
 }
 
 /* ---- HELLO, errors, NACKs ------------------------------------------------------------ */
 
-static void test_hello_reply_and_bad_version(void **state)
+static void test_hello_reply_and_bad_version(void)
 {
-    (void)state;
     fake_reset_cause = CNP_RESET_CAUSE_WATCHDOG;
     uint8_t v = 1;
     send_frame(CNP_MSG_HELLO, &v, 1);
     settle();
     size_t n = collect();
     const fw_reply_t *r = find(n, CNP_MSG_HELLO_REPLY);
-    assert_non_null(r);
+    TEST_ASSERT_NOT_NULL(r);
     cnp_hello_reply_t h;
-    assert_true(cnp_hello_reply_unpack(r->payload, r->len, &h));
-    assert_int_equal(h.protocol_version, 1);
-    assert_int_equal(h.fw_major, FW_VERSION_MAJOR);
-    assert_int_equal(h.reset_cause, CNP_RESET_CAUSE_WATCHDOG);
-    assert_true(h.capabilities & CNP_CAPABILITY_RAW_PWM);
-    assert_true(h.capabilities & CNP_CAPABILITY_EEPROM);
+    TEST_ASSERT_TRUE(cnp_hello_reply_unpack(r->payload, r->len, &h));
+    TEST_ASSERT_EQUAL_INT(1, h.protocol_version);
+    TEST_ASSERT_EQUAL_INT(FW_VERSION_MAJOR, h.fw_major);
+    TEST_ASSERT_EQUAL_INT(CNP_RESET_CAUSE_WATCHDOG, h.reset_cause);
+    TEST_ASSERT_TRUE(h.capabilities & CNP_CAPABILITY_RAW_PWM);
+    TEST_ASSERT_TRUE(h.capabilities & CNP_CAPABILITY_EEPROM);
 
     v = 2;
     uint16_t seq = host_seq;
@@ -355,9 +344,8 @@ static void test_hello_reply_and_bad_version(void **state)
     expect_nack(CNP_MSG_HELLO, seq, CNP_NACK_ERROR_UNSUPPORTED_VERSION);
 }
 
-static void test_hello_restarts_the_sequence(void **state)
+static void test_hello_restarts_the_sequence(void)
 {
-    (void)state;
     host_seq = 30000;
     drive(3277, 3277, 0);
     settle();
@@ -366,12 +354,11 @@ static void test_hello_restarts_the_sequence(void **state)
     send_frame(CNP_MSG_HELLO, &v, 1);
     drive(6554, 6554, 0);
     settle();
-    assert_int_equal(fake_motor[0].permille, 200);
+    TEST_ASSERT_EQUAL_INT(200, fake_motor[0].permille);
 }
 
-static void test_unknown_and_bad_length_nacked(void **state)
+static void test_unknown_and_bad_length_nacked(void)
 {
-    (void)state;
     uint16_t seq = host_seq;
     send_frame(0x3E, NULL, 0);
     settle();
@@ -389,12 +376,11 @@ static void test_unknown_and_bad_length_nacked(void **state)
     send_frame(CNP_MSG_GET_STATUS, junk, 1);
     settle();
     expect_nack(CNP_MSG_GET_STATUS, seq, CNP_NACK_ERROR_BAD_LENGTH);
-    assert_int_equal(app_counters()->invalid_commands, 4);
+    TEST_ASSERT_EQUAL_INT(4, app_counters()->invalid_commands);
 }
 
-static void test_corrupt_frames_counted(void **state)
+static void test_corrupt_frames_counted(void)
 {
-    (void)state;
     uint8_t f[CNP_MAX_FRAME];
     cnp_drive_t m = {.left = 16384, .right = 16384, .ttl_ms = 0};
     uint8_t p[CNP_DRIVE_LEN];
@@ -409,21 +395,20 @@ static void test_corrupt_frames_counted(void **state)
     uint8_t truncated[] = {0x02, 0x01, 0x00}; /* one byte of body */
     fake_rx_push(truncated, sizeof truncated);
     settle();
-    assert_int_equal(fake_motor[0].permille, 0);
+    TEST_ASSERT_EQUAL_INT(0, fake_motor[0].permille);
     cnp_status_t s = get_status();
-    assert_int_equal(s.crc_errors, 1);
-    assert_int_equal(s.framing_errors, 2);
+    TEST_ASSERT_EQUAL_INT(1, s.crc_errors);
+    TEST_ASSERT_EQUAL_INT(2, s.framing_errors);
     /* the stream resynchronises: the next good frame works */
     drive(16384, 16384, 0);
     settle();
-    assert_int_equal(fake_motor[0].permille, 500);
+    TEST_ASSERT_EQUAL_INT(500, fake_motor[0].permille);
 }
 
 /* a noisy line: 200 000 random bytes (zeros included, so many would-be frames end) never
  * move a motor, never crash (ASan/UBSan), and the next good frame still works */
-static void test_random_bytes_never_move_the_motors(void **state)
+static void test_random_bytes_never_move_the_motors(void)
 {
-    (void)state;
     uint32_t x = 0x12345678u;
     for (int chunk = 0; chunk < 200; chunk++) {
         uint8_t noise[1000];
@@ -435,24 +420,23 @@ static void test_random_bytes_never_move_the_motors(void **state)
         settle();
         run_ms(1);
         collect();
-        assert_int_equal(fake_motor[0].permille, 0);
-        assert_int_equal(fake_motor[1].permille, 0);
+        TEST_ASSERT_EQUAL_INT(0, fake_motor[0].permille);
+        TEST_ASSERT_EQUAL_INT(0, fake_motor[1].permille);
     }
-    assert_int_equal(app_slot()->kind, CMD_WAITING);
+    TEST_ASSERT_EQUAL_INT(CMD_WAITING, app_slot()->kind);
     const app_counters_t *c = app_counters();
-    assert_true(c->crc_errors + c->framing_errors > 1000);
+    TEST_ASSERT_TRUE(c->crc_errors + c->framing_errors > 1000);
     uint8_t zero = 0;
     fake_rx_push(&zero, 1); /* end whatever partial frame the noise left */
     drive(16384, 16384, 0);
     settle();
-    assert_int_equal(fake_motor[0].permille, 500);
+    TEST_ASSERT_EQUAL_INT(500, fake_motor[0].permille);
 }
 
 /* ---- configuration and calibration over the link ------------------------------------- */
 
-static void test_set_config_refuses_out_of_range_whole(void **state)
+static void test_set_config_refuses_out_of_range_whole(void)
 {
-    (void)state;
     cnp_set_config_t c = {.telemetry_period_ms = 5, /* below 10 */
                           .default_ttl_ms = 300, .stop_mode = 0, .encoder_mode = 1,
                           .control_mode = 0, .ticks_per_rev = 20, .max_speed_tps = 1000,
@@ -462,27 +446,27 @@ static void test_set_config_refuses_out_of_range_whole(void **state)
     send_frame(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
     settle();
     expect_nack(CNP_MSG_SET_CONFIG, seq, CNP_NACK_ERROR_OUT_OF_RANGE);
-    assert_int_equal(app_settings()->config.default_ttl_ms, 200); /* nothing changed */
-    assert_int_equal(app_settings()->config.encoder_mode, 0);
+    TEST_ASSERT_EQUAL_INT(200, app_settings()->config.default_ttl_ms); /* nothing changed */
+    TEST_ASSERT_EQUAL_INT(0, app_settings()->config.encoder_mode);
 
     c.telemetry_period_ms = 100;
     seq = host_seq;
     send_frame(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
     settle();
     expect_ack(CNP_MSG_SET_CONFIG, seq);
-    assert_int_equal(app_settings()->config.default_ttl_ms, 300);
-    assert_int_equal(fake_encoder_mode, 1);
-    assert_false(app_status_flags() & CNP_STATUS_CONFIG_DEFAULTS);
+    TEST_ASSERT_EQUAL_INT(300, app_settings()->config.default_ttl_ms);
+    TEST_ASSERT_EQUAL_INT(1, fake_encoder_mode);
+    TEST_ASSERT_FALSE(app_status_flags() & CNP_STATUS_CONFIG_DEFAULTS);
 
     send_frame(CNP_MSG_GET_CONFIG, NULL, 0);
     settle();
     size_t n = collect();
     const fw_reply_t *r = find(n, CNP_MSG_CONFIG);
-    assert_non_null(r);
+    TEST_ASSERT_NOT_NULL(r);
     cnp_config_t got;
-    assert_true(cnp_config_unpack(r->payload, r->len, &got));
-    assert_int_equal(got.telemetry_period_ms, 100);
-    assert_int_equal(got.encoder_mode, 1);
+    TEST_ASSERT_TRUE(cnp_config_unpack(r->payload, r->len, &got));
+    TEST_ASSERT_EQUAL_INT(100, got.telemetry_period_ms);
+    TEST_ASSERT_EQUAL_INT(1, got.encoder_mode);
 }
 
 static void set_branch(uint8_t branch, int32_t c0, int32_t c1, uint16_t deadband)
@@ -496,12 +480,11 @@ static void set_branch(uint8_t branch, int32_t c0, int32_t c1, uint16_t deadband
 /* The calibration of a DRIVE is worked out while the end of its frame arrives: a frame that
  * then fails its CRC, or ends early, moves nothing, and a change of calibration is in use
  * at once even for the ratios worked out under the old one. */
-static void test_look_ahead_changes_nothing_it_should_not(void **state)
+static void test_look_ahead_changes_nothing_it_should_not(void)
 {
-    (void)state;
     drive(8192, 8192, 0);
     settle();
-    assert_int_equal(fake_motor[0].permille, 250);
+    TEST_ASSERT_EQUAL_INT(250, fake_motor[0].permille);
 
     uint8_t f[CNP_MAX_FRAME];
     cnp_drive_t m = {.left = 32767, .right = 32767, .ttl_ms = 0};
@@ -515,26 +498,25 @@ static void test_look_ahead_changes_nothing_it_should_not(void **state)
     uint8_t zero = 0;
     fake_rx_push(&zero, 1);
     settle();
-    assert_int_equal(fake_motor[0].permille, 250);
-    assert_int_equal(fake_motor[1].permille, 250);
-    assert_int_equal(app_slot()->left, 8192);
+    TEST_ASSERT_EQUAL_INT(250, fake_motor[0].permille);
+    TEST_ASSERT_EQUAL_INT(250, fake_motor[1].permille);
+    TEST_ASSERT_EQUAL_INT(8192, app_slot()->left);
     cnp_status_t st = get_status();
-    assert_int_equal(st.crc_errors + st.framing_errors, 2);
+    TEST_ASSERT_EQUAL_INT(2, st.crc_errors + st.framing_errors);
 
     drive(8192, 8192, 0); /* the same ratios as in force, worked out ahead again */
     settle();
     set_branch(0, 100 << 16, 800 << 16, 0); /* left forward: 100 + 800 u */
     settle();
-    assert_int_equal(fake_motor[0].permille, 300); /* the new calibration, at once */
-    assert_int_equal(fake_motor[1].permille, 250);
+    TEST_ASSERT_EQUAL_INT(300, fake_motor[0].permille); /* the new calibration, at once */
+    TEST_ASSERT_EQUAL_INT(250, fake_motor[1].permille);
     drive(8192, 8192, 0);
     settle();
-    assert_int_equal(fake_motor[0].permille, 300);
+    TEST_ASSERT_EQUAL_INT(300, fake_motor[0].permille);
 }
 
-static void test_calibration_set_get_save_reboot(void **state)
+static void test_calibration_set_get_save_reboot(void)
 {
-    (void)state;
     uint16_t seq = host_seq;
     set_branch(2, 100 << 16, 800 << 16, 120); /* right forward */
     settle();
@@ -551,30 +533,30 @@ static void test_calibration_set_get_save_reboot(void **state)
     /* in use at once: right forward at u = 0.5 is 100 + 400 = 500, small u gets the edge */
     drive(16384, 16384, 0);
     settle();
-    assert_int_equal(fake_motor[1].permille, 500);
+    TEST_ASSERT_EQUAL_INT(500, fake_motor[1].permille);
     drive(200, 200, 0);
     settle();
-    assert_int_equal(fake_motor[1].permille, 120);
-    assert_int_equal(fake_motor[0].permille, 6); /* left: defaults, no dead band */
+    TEST_ASSERT_EQUAL_INT(120, fake_motor[1].permille);
+    TEST_ASSERT_EQUAL_INT(6, fake_motor[0].permille); /* left: defaults, no dead band */
 
     uint8_t b = 2;
     send_frame(CNP_MSG_GET_CALIBRATION, &b, 1);
     settle();
     size_t n = collect();
     const fw_reply_t *r = find(n, CNP_MSG_CALIBRATION);
-    assert_non_null(r);
+    TEST_ASSERT_NOT_NULL(r);
     cnp_calibration_t cal;
-    assert_true(cnp_calibration_unpack(r->payload, r->len, &cal));
-    assert_int_equal(cal.c0, 100 << 16);
-    assert_int_equal(cal.c1, 800 << 16);
-    assert_int_equal(cal.deadband_pwm, 120);
+    TEST_ASSERT_TRUE(cnp_calibration_unpack(r->payload, r->len, &cal));
+    TEST_ASSERT_EQUAL_INT(100 << 16, cal.c0);
+    TEST_ASSERT_EQUAL_INT(800 << 16, cal.c1);
+    TEST_ASSERT_EQUAL_INT(120, cal.deadband_pwm);
 
     /* SAVE: acknowledged only once the EEPROM holds it */
     fake_eeprom_busy_polls = 3;
     seq = host_seq;
     send_frame(CNP_MSG_SAVE_CALIBRATION, NULL, 0);
     settle();
-    assert_null(find(collect(), CNP_MSG_ACK));
+    TEST_ASSERT_NULL(find(collect(), CNP_MSG_ACK));
     uint16_t busy_seq = host_seq;
     send_frame(CNP_MSG_SAVE_CALIBRATION, NULL, 0);
     settle();
@@ -587,27 +569,26 @@ static void test_calibration_set_get_save_reboot(void **state)
         if (a) {
             cnp_ack_t m;
             cnp_ack_unpack(a->payload, a->len, &m);
-            assert_int_equal(m.msg_id, CNP_MSG_SAVE_CALIBRATION);
-            assert_int_equal(m.seq, seq);
+            TEST_ASSERT_EQUAL_INT(CNP_MSG_SAVE_CALIBRATION, m.msg_id);
+            TEST_ASSERT_EQUAL_INT(seq, m.seq);
             acked = true;
         }
     }
-    assert_true(acked);
-    assert_false(app_status_flags() & CNP_STATUS_CALIBRATION_DEFAULTS);
+    TEST_ASSERT_TRUE(acked);
+    TEST_ASSERT_FALSE(app_status_flags() & CNP_STATUS_CALIBRATION_DEFAULTS);
 
     /* reboot: restored from EEPROM, not defaults; the reset counter moved on */
     fake_board_reset(true);
     app_init();
-    assert_false(app_status_flags() & CNP_STATUS_CALIBRATION_DEFAULTS);
-    assert_false(app_status_flags() & CNP_STATUS_CONFIG_DEFAULTS);
-    assert_int_equal(app_settings()->calib[2].deadband_pwm, 120);
-    assert_int_equal(app_settings()->resets, 2);
-    assert_int_equal(get_status().resets, 2);
+    TEST_ASSERT_FALSE(app_status_flags() & CNP_STATUS_CALIBRATION_DEFAULTS);
+    TEST_ASSERT_FALSE(app_status_flags() & CNP_STATUS_CONFIG_DEFAULTS);
+    TEST_ASSERT_EQUAL_INT(120, app_settings()->calib[2].deadband_pwm);
+    TEST_ASSERT_EQUAL_INT(2, app_settings()->resets);
+    TEST_ASSERT_EQUAL_INT(2, get_status().resets);
 }
 
-static void test_save_failure_nacked(void **state)
+static void test_save_failure_nacked(void)
 {
-    (void)state;
     run_ms(50); /* let the boot counter write finish */
     collect();
     fake_eeprom_stuck_addr = 30;
@@ -622,19 +603,18 @@ static void test_save_failure_nacked(void **state)
         if (r) {
             cnp_nack_t m;
             cnp_nack_unpack(r->payload, r->len, &m);
-            assert_int_equal(m.seq, seq);
-            assert_int_equal(m.error, CNP_NACK_ERROR_EEPROM_WRITE_FAILED);
+            TEST_ASSERT_EQUAL_INT(seq, m.seq);
+            TEST_ASSERT_EQUAL_INT(CNP_NACK_ERROR_EEPROM_WRITE_FAILED, m.error);
             nacked = true;
         }
     }
-    assert_true(nacked);
+    TEST_ASSERT_TRUE(nacked);
 }
 
 /* closed loop: a simulated wheel that turns at 2 ticks/s per permille; the PI brings the
  * measured speed to ratio * max_speed_tps even though the calibration is off by a lot */
-static void test_closed_loop_reaches_target_speed(void **state)
+static void test_closed_loop_reaches_target_speed(void)
 {
-    (void)state;
     cnp_set_config_t c = {.telemetry_period_ms = 0, .default_ttl_ms = 5000, .stop_mode = 1,
                           .encoder_mode = 0, .control_mode = 1, .ticks_per_rev = 20,
                           .max_speed_tps = 1000, .kp = 64, .ki = 256};
@@ -656,18 +636,17 @@ static void test_closed_loop_reaches_target_speed(void **state)
         run_ms(1);
     }
     const control_t *ctl = app_control();
-    assert_in_range(ctl->speed[0].tps, 475, 525);
-    assert_in_range(ctl->speed[1].tps, 475, 525);
-    assert_in_range(fake_motor[0].permille, 230, 270);
-    assert_in_range(fake_motor[1].permille, 470, 530);
-    assert_true(app_status_flags() & CNP_STATUS_CLOSED_LOOP);
+    TEST_ASSERT_INT_WITHIN(25, 500, ctl->speed[0].tps);
+    TEST_ASSERT_INT_WITHIN(25, 500, ctl->speed[1].tps);
+    TEST_ASSERT_INT_WITHIN(20, 250, fake_motor[0].permille);
+    TEST_ASSERT_INT_WITHIN(30, 500, fake_motor[1].permille);
+    TEST_ASSERT_TRUE(app_status_flags() & CNP_STATUS_CLOSED_LOOP);
 }
 
 /* ---- the shared protocol vectors through the firmware -------------------------------- */
 
-static void test_stream_vectors(void **state)
+static void test_stream_vectors(void)
 {
-    (void)state;
     for (size_t i = 0; i < sizeof vec_streams / sizeof vec_streams[0]; i++) {
         const vec_stream_t *v = &vec_streams[i];
         fake_board_reset(false);
@@ -678,25 +657,24 @@ static void test_stream_vectors(void **state)
         const app_counters_t *c = app_counters();
         /* the firmware counts every verdict of the frame layer and the message layer */
         if (c->crc_errors != v->count[VEC_CRC]) {
-            fail_msg("stream %s: crc_errors %u, want %u", v->name, c->crc_errors, v->count[VEC_CRC]);
+            FW_FAIL("stream %s: crc_errors %u, want %u", v->name, c->crc_errors, v->count[VEC_CRC]);
         }
         unsigned framing = v->count[VEC_OVERSIZE] + v->count[VEC_COBS] + v->count[VEC_TRUNCATED];
         if (c->framing_errors != framing) {
-            fail_msg("stream %s: framing_errors %u, want %u", v->name, c->framing_errors, framing);
+            FW_FAIL("stream %s: framing_errors %u, want %u", v->name, c->framing_errors, framing);
         }
         /* version, unknown id and bad length are refused (a bad-length DRIVE silently, the rest
          * with a NACK), and so is a good frame with a firmware->host id */
         unsigned refused = v->count[VEC_VERSION] + v->count[VEC_UNKNOWN_ID] +
                            v->count[VEC_BAD_LENGTH] + v->count[VEC_FW_TO_HOST_FRAME];
         if (c->invalid_commands != refused) {
-            fail_msg("stream %s: invalid_commands %u, want %u", v->name, c->invalid_commands, refused);
+            FW_FAIL("stream %s: invalid_commands %u, want %u", v->name, c->invalid_commands, refused);
         }
     }
 }
 
-static void test_message_vectors(void **state)
+static void test_message_vectors(void)
 {
-    (void)state;
     for (size_t i = 0; i < sizeof vec_messages / sizeof vec_messages[0]; i++) {
         const vec_message_t *v = &vec_messages[i];
         fake_board_reset(false);
@@ -705,47 +683,46 @@ static void test_message_vectors(void **state)
         fake_rx_push(v->frame, v->len);
         settle();
         const app_counters_t *c = app_counters();
-        assert_int_equal(c->crc_errors + c->framing_errors, 0);
+        TEST_ASSERT_EQUAL_INT(0, c->crc_errors + c->framing_errors);
         bool refused = c->invalid_commands > 0;
         /* a HELLO with another version is a good frame but refused; so is every invalid one */
         bool want_refused = !v->valid || (strcmp(v->message, "HELLO") == 0 &&
                                           v->protocol_version != CNP_PROTOCOL_VERSION);
         if (refused != want_refused) {
-            fail_msg("message %s (%s): refused %d, want %d", v->name, v->message, refused, want_refused);
+            FW_FAIL("message %s (%s): refused %d, want %d", v->name, v->message, refused, want_refused);
         }
         if (v->valid && (strcmp(v->message, "DRIVE") == 0 || strcmp(v->message, "RAW_PWM") == 0)) {
-            assert_int_equal(app_slot()->left, v->left);
-            assert_int_equal(app_slot()->right, v->right);
-            assert_int_equal(app_slot()->seq, v->seq);
+            TEST_ASSERT_EQUAL_INT(v->left, app_slot()->left);
+            TEST_ASSERT_EQUAL_INT(v->right, app_slot()->right);
+            TEST_ASSERT_EQUAL_INT(v->seq, app_slot()->seq);
         }
     }
 }
 
 int main(void)
 {
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test_setup(test_boot_motors_off_and_telemetry_says_waiting, setup),
-        cmocka_unit_test_setup(test_drive_applied_before_any_tick, setup),
-        cmocka_unit_test_setup(test_stale_and_invalid_drives_dropped_and_counted, setup),
-        cmocka_unit_test_setup(test_sequence_wrap_through_the_link, setup),
-        cmocka_unit_test_setup(test_ttl_failsafe_stops_and_reports, setup),
-        cmocka_unit_test_setup(test_default_ttl_applies_for_zero, setup),
-        cmocka_unit_test_setup(test_raw_pwm_and_stop, setup),
-        cmocka_unit_test_setup(test_telemetry_packing, setup),
-        cmocka_unit_test_setup(test_telemetry_period_and_off, setup),
-        cmocka_unit_test_setup(test_telemetry_defers_to_an_arriving_frame, setup),
-        cmocka_unit_test_setup(test_hello_reply_and_bad_version, setup),
-        cmocka_unit_test_setup(test_hello_restarts_the_sequence, setup),
-        cmocka_unit_test_setup(test_unknown_and_bad_length_nacked, setup),
-        cmocka_unit_test_setup(test_corrupt_frames_counted, setup),
-        cmocka_unit_test_setup(test_random_bytes_never_move_the_motors, setup),
-        cmocka_unit_test_setup(test_set_config_refuses_out_of_range_whole, setup),
-        cmocka_unit_test_setup(test_look_ahead_changes_nothing_it_should_not, setup),
-        cmocka_unit_test_setup(test_calibration_set_get_save_reboot, setup),
-        cmocka_unit_test_setup(test_save_failure_nacked, setup),
-        cmocka_unit_test_setup(test_closed_loop_reaches_target_speed, setup),
-        cmocka_unit_test_setup(test_stream_vectors, setup),
-        cmocka_unit_test_setup(test_message_vectors, setup),
-    };
-    return cmocka_run_group_tests_name("app", tests, NULL, NULL);
+    UNITY_BEGIN();
+    RUN_TEST(test_boot_motors_off_and_telemetry_says_waiting);
+    RUN_TEST(test_drive_applied_before_any_tick);
+    RUN_TEST(test_stale_and_invalid_drives_dropped_and_counted);
+    RUN_TEST(test_sequence_wrap_through_the_link);
+    RUN_TEST(test_ttl_failsafe_stops_and_reports);
+    RUN_TEST(test_default_ttl_applies_for_zero);
+    RUN_TEST(test_raw_pwm_and_stop);
+    RUN_TEST(test_telemetry_packing);
+    RUN_TEST(test_telemetry_period_and_off);
+    RUN_TEST(test_telemetry_defers_to_an_arriving_frame);
+    RUN_TEST(test_hello_reply_and_bad_version);
+    RUN_TEST(test_hello_restarts_the_sequence);
+    RUN_TEST(test_unknown_and_bad_length_nacked);
+    RUN_TEST(test_corrupt_frames_counted);
+    RUN_TEST(test_random_bytes_never_move_the_motors);
+    RUN_TEST(test_set_config_refuses_out_of_range_whole);
+    RUN_TEST(test_look_ahead_changes_nothing_it_should_not);
+    RUN_TEST(test_calibration_set_get_save_reboot);
+    RUN_TEST(test_save_failure_nacked);
+    RUN_TEST(test_closed_loop_reaches_target_speed);
+    RUN_TEST(test_stream_vectors);
+    RUN_TEST(test_message_vectors);
+    return UNITY_END();
 }
