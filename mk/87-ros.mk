@@ -1,6 +1,6 @@
 # 87-ros.mk: ROS interop through bags (host/curlnav/ros). The tests run in test-host
 # (tests/host/test_ros_bag_replay.py, bags written into pytest's temporary folder) and test-hil
-# (tests/hil/test_ros_export.py, the twin run's export round trip).
+# (tests/hil/test_ros_twin_export.py, the twin run's export round trip).
 ## ros-bags     the real URG-04LX log as a ROS 1 bag and a ROS 2 bag (MCAP) -> build/ros/
 ## bag-replay   curlnav bag-replay on build/ros/urg04lx-mines.bag -> out/bag-replay/ (commands, picture, summary)
 .PHONY: ros-bags bag-replay

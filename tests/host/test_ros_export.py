@@ -1,7 +1,7 @@
 """`curlnav log export` of a log with no robot configuration (as `McapRecorder` writes one for a
 bare control cycle) and an upside-down LIDAR: the commands still go in as ratios and
 diagnostics, the mount's transform reads back as the same mount, and what is left out is said.
-The twin run's full round trip is tests/hil/test_ros_export.py."""
+The twin run's full round trip is tests/hil/test_ros_twin_export.py."""
 
 from __future__ import annotations
 
