@@ -93,7 +93,8 @@ class Cycle:
     right: float
     stop: bool
     reason: str
-    mode: str
+    mode: str  # the planner's ("sparse", "dense", "escape", ...), "" when it did not run
+    guidance_mode: str  # the field's own sparse/dense mode, "" when the guidance did not run
     theta_target: float | None  # the field's heading, when the guidance ran
     chosen: float | None  # the heading the planner chose (its safety layer's), when it says
 
@@ -250,7 +251,7 @@ def replay_bag(path: str | Path, scan_topic: str, odom_topic: str, target: tuple
                            np.zeros((5, 5)), {"odometry": gap}, frozenset({"odometry"}), False, why)
             cmd = cycle.step(est, None)
             cycles.append(Cycle(scan.t, None, None, cmd.left, cmd.right, cmd.stop, cmd.reason,
-                                cmd.mode, None, None))
+                                cmd.mode, "", None, None))
             continue
         x, y, theta = (float(v) for v in track.at(np.array([scan.t]))[0])
         v = float(np.interp(scan.t, track.t, track.v))
@@ -273,7 +274,7 @@ def replay_bag(path: str | Path, scan_topic: str, odom_topic: str, target: tuple
         res = cycle.last_result
         phi = getattr(cycle.planner, "last_phi", None) if cycle.planner is not None else None
         cycles.append(Cycle(scan.t, (x, y, theta), hits, cmd.left, cmd.right, cmd.stop,
-                            cmd.reason, cmd.mode,
+                            cmd.reason, cmd.mode, "" if res is None else str(res.mode),
                             None if res is None else float(res.theta_target),
                             None if (phi is None or res is None or cmd.stop) else theta + float(phi)))
     rep = BagReplay(path, _ros_kind(path), cycles, track, mount, source, target,
@@ -285,8 +286,9 @@ def replay_bag(path: str | Path, scan_topic: str, odom_topic: str, target: tuple
 def summarise(rep: BagReplay) -> dict[str, Any]:
     cs = rep.cycles
     stops = Counter(c.reason for c in cs if c.stop)
-    modes = [c.mode for c in cs if c.mode in ("sparse", "dense")]
+    modes = [c.guidance_mode for c in cs if c.guidance_mode in ("sparse", "dense")]
     switches = sum(a != b for a, b in zip(modes, modes[1:]))
+    planner_modes = Counter(c.mode for c in cs if c.mode)
     poses = [c.pose for c in cs if c.pose is not None]
     path_m = float(np.hypot(np.diff(rep.track.x), np.diff(rep.track.y)).sum())
     hits = sum(len(c.hits) for c in cs if c.hits is not None)
@@ -298,6 +300,7 @@ def summarise(rep: BagReplay) -> dict[str, Any]:
         "cycles": len(cs), "drives": sum(not c.stop for c in cs),
         "stops": sum(c.stop for c in cs), "stop_reasons": dict(stops.most_common()),
         "mode_switches": switches, "dense_cycles": modes.count("dense"),
+        "planner_modes": dict(planner_modes.most_common()),
         "posed_cycles": len(poses), "hits": hits,
         "time_s": [cs[0].t, cs[-1].t] if cs else [],
         "odometry_path_m": path_m,
@@ -311,12 +314,12 @@ def write_outputs(rep: BagReplay, out: Path) -> dict[str, Path]:
              "picture": out / "bag-replay.png"}
     with open(files["commands"], "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["t_s", "left", "right", "stop", "reason", "mode", "x", "y", "theta",
-                    "hits", "theta_target", "chosen_heading"])
+        w.writerow(["t_s", "left", "right", "stop", "reason", "mode", "field_mode", "x", "y",
+                    "theta", "hits", "theta_target", "chosen_heading"])
         for c in rep.cycles:
             x, y, th = c.pose if c.pose is not None else ("", "", "")
             w.writerow([f"{c.t:.6f}", f"{c.left:.6f}", f"{c.right:.6f}", int(c.stop), c.reason,
-                        c.mode, x, y, th, len(c.hits) if c.hits is not None else 0,
+                        c.mode, c.guidance_mode, x, y, th, len(c.hits) if c.hits is not None else 0,
                         "" if c.theta_target is None else f"{c.theta_target:.6f}",
                         "" if c.chosen is None else f"{c.chosen:.6f}"])
     files["summary"].write_text(json.dumps(rep.summary, indent=2) + "\n")
@@ -343,7 +346,7 @@ def plot(rep: BagReplay, path: Path) -> Path:
         assert c.pose is not None
         x, y, _ = c.pose
         if c.theta_target is not None:
-            col = "tab:orange" if c.mode == "dense" else "tab:blue"
+            col = "tab:orange" if c.guidance_mode == "dense" else "tab:blue"
             ax.annotate("", xy=(x + 0.5 * math.cos(c.theta_target), y + 0.5 * math.sin(c.theta_target)),
                         xytext=(x, y), arrowprops={"arrowstyle": "->", "color": col, "lw": 1})
         if c.chosen is not None:
@@ -382,8 +385,10 @@ def plot(rep: BagReplay, path: Path) -> Path:
 def describe(rep: BagReplay) -> str:
     s = rep.summary
     stops = ", ".join(f"{n} {r}" for r, n in s["stop_reasons"].items()) or "none"
+    modes = ", ".join(f"{m} {n}" for m, n in s["planner_modes"].items()) or "none"
     return (f"{s['kind']} bag {rep.bag}: {s['cycles']} cycles ({s['posed_cycles']} with a pose), "
-            f"{s['drives']} DRIVE, {s['stops']} STOP ({stops}), {s['mode_switches']} mode "
-            f"switches, {s['dense_cycles']} dense; {s['hits']} hits; planner {s['planner']}; "
+            f"{s['drives']} DRIVE, {s['stops']} STOP ({stops}); field: {s['mode_switches']} mode "
+            f"switches, {s['dense_cycles']} dense; planner {s['planner']} ({modes}); "
+            f"{s['hits']} hits; "
             f"LIDAR mount ({rep.mount.x:.3f}, {rep.mount.y:.3f}) m, "
             f"{math.degrees(rep.mount.yaw):.1f} deg from {rep.mount_source}")
