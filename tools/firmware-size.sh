@@ -2,7 +2,8 @@
 # firmware-size.sh: size report, budget check and build comparison for the curlnav firmware ELF.
 #   firmware-size.sh ELF              print flash and static RAM use
 #   firmware-size.sh --check ELF      also fail unless flash <= 12 KB, data+bss <= 1 KB, no float
-#   firmware-size.sh --compare A B    fail unless A and B have the same section sizes
+#   firmware-size.sh --compare A B [WHAT]  fail unless A and B have the same section sizes
+#                                   (WHAT names build B; default: the arduino-cli build)
 set -euo pipefail
 
 FLASH_BUDGET=12288
@@ -44,7 +45,7 @@ check() {
 }
 
 compare() {
-    local a=$1 b=$2 fail=0
+    local a=$1 b=$2 what=${3:-the arduino-cli build} fail=0
     for s in .text .data .bss; do
         local sa sb
         sa=$(section "$a" "$s"); sb=$(section "$b" "$s")
@@ -52,15 +53,15 @@ compare() {
         [ "$sa" = "$sb" ] || fail=1
     done
     if [ "$fail" -ne 0 ]; then
-        echo "FAIL: the arduino-cli build differs from make firmware" >&2
+        echo "FAIL: $what differs from make firmware" >&2
         return 1
     fi
-    echo "arduino-cli build equals make firmware in .text, .data and .bss"
+    echo "$what equals make firmware in .text, .data and .bss"
 }
 
 case "${1:-}" in
     --check) check "$2" ;;
-    --compare) compare "$2" "$3" ;;
-    -*) echo "usage: $0 [--check] ELF | --compare ELF ELF" >&2; exit 2 ;;
+    --compare) compare "$2" "$3" "${4:-}" ;;
+    -*) echo "usage: $0 [--check] ELF | --compare ELF ELF [WHAT]" >&2; exit 2 ;;
     *) report "$1" ;;
 esac

@@ -1,6 +1,8 @@
 /* test_app.c: the whole firmware logic through its byte stream: frames in over the fake UART,
  * PWM out on the fake motors, replies and telemetry decoded from the transmit queue. Also
  * runs the shared protocol vectors through the firmware's receive path. */
+#include <unity.h>
+
 #include "fwtest.h"
 
 #include "app.h"

@@ -1,5 +1,7 @@
 /* test_calib.c: the fixed-point calibration against exact arithmetic, exhaustively over every
  * representable u (0..32767), and the dead band. */
+#include <unity.h>
+
 #include "fwtest.h"
 
 #include "calib.h"

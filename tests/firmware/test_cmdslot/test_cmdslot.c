@@ -1,4 +1,6 @@
 /* test_cmdslot.c: latest-wins by wrap-aware sequence number, STOP, and the time-to-live. */
+#include <unity.h>
+
 #include "fwtest.h"
 
 #include "cmdslot.h"

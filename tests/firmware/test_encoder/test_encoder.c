@@ -1,4 +1,6 @@
 /* test_encoder.c: quadrature decoding, single-channel direction, windowed speed. */
+#include <unity.h>
+
 #include "fwtest.h"
 
 #include "encoder.h"

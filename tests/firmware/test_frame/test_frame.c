@@ -1,6 +1,8 @@
 /* test_frame.c: the byte-at-a-time stream decoder against a reference that holds the encoded
  * frame and decides everything at the delimiter (whole-frame COBS decode, then the CRC over
  * the body), in the receiver check order of protocol/SPEC.md; and the encoder's empty payload. */
+#include <unity.h>
+
 #include "fwtest.h"
 
 void setUp(void) {}

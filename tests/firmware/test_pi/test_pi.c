@@ -1,4 +1,6 @@
 /* test_pi.c: the integer PI: proportional action, integral, anti-windup, a closed loop. */
+#include <unity.h>
+
 #include "fwtest.h"
 
 #include "pi.h"

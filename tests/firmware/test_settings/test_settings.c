@@ -1,5 +1,7 @@
 /* test_settings.c: EEPROM records: defaults on blank/corrupt/old-version data, round trip,
  * the reset counter, the non-blocking writer and its read-back check. */
+#include <unity.h>
+
 #include "fwtest.h"
 
 #include "fake_board.h"

@@ -1,4 +1,6 @@
 /* test_txq.c: whole frames only, drops counted, newest telemetry replaces an unsent one. */
+#include <unity.h>
+
 #include "fwtest.h"
 
 #include "fake_board.h"
