@@ -12,6 +12,8 @@ PIO_ENV ?= uno
 PIO_LOG := $(BUILD)/platformio
 # every RUN_TEST of the suites pio test finds must have run and passed
 PIO_TEST_CASES = $(shell cat $(wildcard tests/firmware/test_*/*.c tests/protocol/c/test_*/*.c) | grep -c '^ *RUN_TEST\>')
+# platformio.ini keeps warnings warnings (a user's avr-gcc may be newer); here any in our sources fails
+pio_no_warnings = ! grep -E '^(firmware|tests)/[^ ]+:[0-9]+:[0-9]+: warning:' $(1) || { echo "FAIL: warnings in $(1)" >&2; exit 1; }
 # one pio at a time in this work tree (.pio/ is shared by its builds)
 PIO_LOCK := flock .pio/.curlnav.lock
 
@@ -31,12 +33,14 @@ test-platformio: pio-setup $(FW_ELF) $(BUILD)/firmware-tb6612/curlnav.elf
 	   id=$$(sed -n "s/^FW_BUILD_ID=\([^ ]*\) ($${env%%:*})$$/\1/p" $(PIO_LOG)/run.log | tail -1); \
 	   [ "$$id" = "$(FW_BUILD_ID)" ] || { echo "FAIL: pio $${env%%:*} has build id '$$id', make firmware $(FW_BUILD_ID)" >&2; exit 1; }; \
 	   bash tools/firmware-size.sh --compare $${env#*:} .pio/build/$${env%%:*}/firmware.elf "the PlatformIO build $${env%%:*}"; \
-	 done; echo "build id $(FW_BUILD_ID) in both"
+	 done; echo "build id $(FW_BUILD_ID) in both"; \
+	 $(call pio_no_warnings,$(PIO_LOG)/run.log)
 	@set -e; echo "pio test -e native (log in $(PIO_LOG)/test.log)"; \
 	 $(PIO_LOCK) $(PIO) test -e native > $(PIO_LOG)/test.log 2>&1 || { cat $(PIO_LOG)/test.log; exit 1; }; \
 	 sed -n '/^=* SUMMARY =*$$/,$$p' $(PIO_LOG)/test.log; \
 	 ran=$$(sed -n 's/^=* \([0-9]*\) test cases: \([0-9]*\) succeeded in .*/\1 \2/p' $(PIO_LOG)/test.log); \
-	 [ "$$ran" = "$(PIO_TEST_CASES) $(PIO_TEST_CASES)" ] || { echo "FAIL: pio test ran '$$ran' (cases, succeeded), the suites register $(PIO_TEST_CASES)" >&2; exit 1; }
+	 [ "$$ran" = "$(PIO_TEST_CASES) $(PIO_TEST_CASES)" ] || { echo "FAIL: pio test ran '$$ran' (cases, succeeded), the suites register $(PIO_TEST_CASES)" >&2; exit 1; }; \
+	 $(call pio_no_warnings,$(PIO_LOG)/test.log)
 
 flash: pio-setup
 	@test -n "$(PORT)" || { echo "flash: no PORT: make flash PORT=/dev/ttyACM0 (PIO_ENV=uno_tb6612 for the TB6612FNG)" >&2; exit 2; }
