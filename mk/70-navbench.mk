@@ -1,6 +1,8 @@
 # Navigation benchmark: the planners on BARN's worlds, summary table for the README.
 ## bench-nav   all 150 BARN worlds (and 48 generated ones) x the paper, curlnav and apf planners -> build/bench/nav-*.json, nav-summary.md
 NAV_WORLDS ?= ../shared/worlds/barn
+# The curlnav planner's step is timed against its version at this revision (same run, same scans).
+NAV_STEP_BASELINE ?= 0918c7f
 .PHONY: bench-nav
 bench-nav: setup
 	@mkdir -p $(BUILD)/bench
@@ -9,6 +11,8 @@ bench-nav: setup
 	$(VENV)/bin/curlnav bench nav --generate all --count 48 --seed 1 --planner paper --planner curlnav \
 		--planner apf --out $(BUILD)/bench/nav-generated-{planner}.json \
 		--markdown $(BUILD)/bench/nav-generated.md
+	$(VENV)/bin/curlnav bench steptime --worlds $(NAV_WORLDS) --every 10 --baseline $(NAV_STEP_BASELINE) \
+		--out $(BUILD)/bench/nav-steptime.json
 	@echo "summary tables: $(BUILD)/bench/nav-summary.md (BARN), $(BUILD)/bench/nav-generated.md"
 
 ## bench-nav-tuning  sweeps of the guidance and safety settings on every 3rd BARN world -> build/bench/tuning/*.md (docs/tuning.md)

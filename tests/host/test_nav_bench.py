@@ -180,6 +180,40 @@ def test_summary_rates():
     assert s["blocked_worlds"] == 1 and s["blocked_no_way_through_rate"] == 1.0
 
 
+def test_summary_pools_every_step_for_the_compute_percentiles():
+    rows = [dict(passable=True, outcome="success", score=0.5, path_ratio=1.0, time_s=5.0,
+                 compute_us=list(range(1, 100))),  # 1 .. 99 us
+            dict(passable=True, outcome="success", score=0.5, path_ratio=1.0, time_s=5.0,
+                 compute_us=[5000])]  # one slow step in another world
+    s = summarize(rows)
+    assert s["compute_us_median"] == 50.5
+    assert s["compute_us_max"] == 5000
+    assert s["compute_us_p99"] == pytest.approx(np.percentile(list(range(1, 100)) + [5000], 99),
+                                                abs=0.05)
+
+
+def test_target_lines_judge_each_target_with_its_number():
+    from curlnav.bench.navcli import target_lines
+
+    def report(label, **summary):
+        base = dict(success_rate=0.993, collisions=0, mean_score=0.46, compute_us_median=400.0,
+                    compute_us_p99=1900.0, by_kind={"barn": {"passable": 150, "success": 149}})
+        return {"planner": label, "label": label, "summary": {**base, **summary}}
+
+    good, bad = target_lines([report("a"), report("b", success_rate=0.98, collisions=2,
+                                                     mean_score=0.3, compute_us_p99=2500.0)])
+    assert good == ("targets a: success >= 0.99 0.993 met; collisions == 0 0 met; mean score "
+                    ">= 0.45 0.460 met; us/step median <= 500 400 met; p99 <= 2000 1900 met")
+    assert "success >= 0.99 0.980 NOT met" in bad and "collisions == 0 2 NOT met" in bad
+    assert "mean score >= 0.45 0.300 NOT met" in bad and "p99 <= 2000 2500 NOT met" in bad
+    gen = {"by_kind": {"forest": {"passable": 12, "success": 11},
+                       "gap": {"passable": 8, "success": 8}},
+           "blocked_worlds": 4, "blocked_no_way_through_rate": 0.75}
+    (line,) = target_lines([report("c", **gen)])
+    assert "forest success >= 0.98 0.917 NOT met" in line and "gap success >= 0.98 1.000 met" in line
+    assert "blocked: no way through == 1 0.750 NOT met" in line and "mean score" not in line
+
+
 # -- command line ------------------------------------------------------------------------------
 
 def test_cli_writes_reports_and_a_markdown_table(tmp_path, capsys):
@@ -235,3 +269,25 @@ def test_the_shared_barn_worlds_load():
     assert len(worlds) == 150
     assert all(181 <= len(w.world.circles) <= 365 for w in worlds)
     assert all(w.passable and w.reference_path_m > 10.0 for w in worlds)
+
+
+def test_steptime_times_the_planner_against_a_git_revision(tmp_path, capsys):
+    barn = Path(__file__).resolve().parents[3] / "shared" / "worlds" / "barn"
+    if not barn.is_dir():
+        pytest.skip("no ../shared/worlds/barn")
+    out = tmp_path / "steptime.json"
+    assert main(["bench", "steptime", "--worlds", str(barn), "--every", "150",
+                 "--baseline", "HEAD", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "curlnav step, current: median" in printed and "baseline HEAD" in printed
+    rep = json.loads(out.read_text())
+    assert rep["worlds"] == 1 and rep["current"]["steps"] == rep["baseline_step"]["steps"] > 10
+    assert 0 < rep["current"]["median_us"] <= rep["current"]["p99_us"] <= rep["current"]["max_us"]
+
+
+def test_steptime_refuses_an_unknown_revision(capsys):
+    barn = Path(__file__).resolve().parents[3] / "shared" / "worlds" / "barn"
+    if not barn.is_dir():
+        pytest.skip("no ../shared/worlds/barn")
+    assert main(["bench", "steptime", "--worlds", str(barn), "--baseline", "no-such-rev"]) == 2
+    assert "--baseline no-such-rev: cannot read" in capsys.readouterr().err

@@ -74,8 +74,10 @@ def world_seed(seed: int, name: str) -> int:
 
 
 def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup,
-              record_path: bool = False) -> dict:
-    """One run of `planner_name` in `nav`; returns the per-world result (a JSON-ready dict)."""
+              record_path: bool = False, step_hook=None) -> dict:
+    """One run of `planner_name` in `nav`; returns the per-world result (a JSON-ready dict).
+    `step_hook(obs, planner)`, if given, is called instead of `planner.step(obs)` (and must
+    return its command): `curlnav bench steptime` times a baseline on the same observations."""
     robot = setup.robot
     planner = make_planner(planner_name, robot, dict(setup.planner_settings))
     lidar = Lidar(fov_deg=setup.lidar_fov_deg, steps=setup.lidar_beams,
@@ -106,7 +108,7 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup,
         obs = Observation(time=k * dt, pose=pose, velocity=np.array(state.velocity), goal=goal,
                           angles=lidar.angles, ranges=ranges, hits=lidar.hits(ranges, pose))
         t0 = time.perf_counter_ns()
-        cmd = planner.step(obs)
+        cmd = planner.step(obs) if step_hook is None else step_hook(obs, planner)
         compute.append(time.perf_counter_ns() - t0)
         steps = k + 1
         modes[cmd.mode] = modes.get(cmd.mode, 0) + 1

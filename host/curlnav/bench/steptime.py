@@ -1,0 +1,114 @@
+"""`curlnav bench steptime`: the `curlnav` planner's compute per step against an earlier version
+of itself, in the same process, on the same observations.
+
+    curlnav bench steptime --worlds ../shared/worlds/barn --every 10 --baseline 0918c7f
+
+The robot is driven by the current planner through each world (the navigation benchmark's own
+world step, LIDAR and seed); at every cycle the baseline planner, the file
+host/curlnav/planners/curlnav.py as it was at git revision BASELINE, loaded from the
+repository's history, is given the same observation (it keeps its own state) and both steps are
+timed, alternating which goes first. Prints and writes median, p99 and max for both.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from curlnav.bench import nav
+from curlnav.bench.worlds import WorldsError, load_barn_dir
+from curlnav.cli import CliError
+from curlnav.planners import make_planner
+from curlnav.planners.base import Observation
+
+PLANNER_FILE = "host/curlnav/planners/curlnav.py"
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "steptime", help="the curlnav planner's step time against an earlier git revision",
+        description="Time the curlnav planner's step against its version at a git revision, "
+                    "same process, same observations; print median, p99 and max.")
+    p.add_argument("--worlds", metavar="DIR", required=True, help="a BARN-format directory")
+    p.add_argument("--every", type=int, default=10, metavar="K", help="every K-th world (10)")
+    p.add_argument("--baseline", metavar="REV", required=True,
+                   help=f"git revision whose {PLANNER_FILE} is the baseline")
+    p.add_argument("--out", metavar="FILE.json", help="write the numbers here")
+    p.set_defaults(func=run)
+
+
+def load_baseline(rev: str):
+    """The planner class of PLANNER_FILE at git revision `rev` (a module of its own)."""
+    root = Path(__file__).resolve().parents[3]
+    try:
+        src = subprocess.run(["git", "-C", str(root), "show", f"{rev}:{PLANNER_FILE}"],
+                             capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError) as exc:
+        detail = getattr(exc, "stderr", "") or str(exc)
+        raise CliError(f"--baseline {rev}: cannot read {PLANNER_FILE} there: "
+                       f"{detail.strip().splitlines()[-1] if detail.strip() else exc}") from None
+    tmp = Path(tempfile.mkdtemp()) / "curlnav_baseline.py"
+    tmp.write_text(src)
+    spec = importlib.util.spec_from_file_location("curlnav_baseline", tmp)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["curlnav_baseline"] = module
+    spec.loader.exec_module(module)
+    return module.CurlnavPlanner
+
+
+def stats(us: list[float]) -> dict:
+    a = np.asarray(us, dtype=float)
+    return {"steps": len(a), "median_us": round(float(np.median(a)), 1),
+            "p99_us": round(float(np.percentile(a, 99)), 1), "max_us": round(float(a.max()), 1)}
+
+
+def run(args) -> int:
+    if args.every < 1:
+        raise CliError(f"--every must be at least 1, got {args.every}")
+    try:
+        worlds = load_barn_dir(args.worlds)[::args.every]
+    except WorldsError as exc:
+        raise CliError(str(exc)) from None
+    Baseline = load_baseline(args.baseline)
+    setup = nav.BenchSetup()
+    times = {"current": [], "baseline": []}
+    for w in worlds:
+        base = Baseline(setup.robot)
+        goal = np.asarray(w.goal, dtype=float)
+        base.reset(np.array(w.start, dtype=float), goal)
+        clock = [0]
+
+        def timed_step(obs: Observation, planner):
+            # Both step on the same observation; who goes first alternates (cache warmth).
+            order = [("current", planner), ("baseline", base)]
+            if clock[0] % 2:
+                order.reverse()
+            clock[0] += 1
+            cmd = None
+            for name, p in order:
+                t0 = time.perf_counter_ns()
+                c = p.step(obs)
+                times[name].append((time.perf_counter_ns() - t0) / 1e3)
+                if name == "current":
+                    cmd = c
+            return cmd
+
+        nav.run_world(w, "curlnav", setup, step_hook=timed_step)
+    result = {"baseline": args.baseline, "worlds": len(worlds), "beams": setup.lidar_beams,
+              "current": stats(times["current"]), "baseline_step": stats(times["baseline"])}
+    for name, key in (("current", "current"), (f"baseline {args.baseline}", "baseline_step")):
+        r = result[key]
+        print(f"curlnav step, {name}: median {r['median_us']:.0f} us, p99 {r['p99_us']:.0f} us, "
+              f"max {r['max_us']:.0f} us over {r['steps']} steps ({len(worlds)} worlds, "
+              f"{setup.lidar_beams} beams)")
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+    return 0
