@@ -283,6 +283,8 @@ def test_steptime_times_the_planner_against_a_git_revision(tmp_path, capsys):
     rep = json.loads(out.read_text())
     assert rep["worlds"] == 1 and rep["current"]["steps"] == rep["baseline_step"]["steps"] > 10
     assert 0 < rep["current"]["median_us"] <= rep["current"]["p99_us"] <= rep["current"]["max_us"]
+    assert rep["current_cpu"]["steps"] == rep["baseline_cpu"]["steps"] == rep["current"]["steps"]
+    assert "current, CPU: median" in printed
 
 
 def test_steptime_refuses_an_unknown_revision(capsys):

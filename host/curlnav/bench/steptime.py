@@ -7,7 +7,9 @@ The robot is driven by the current planner through each world (the navigation be
 world step, LIDAR and seed); at every cycle the baseline planner, the file
 host/curlnav/planners/curlnav.py as it was at git revision BASELINE, loaded from the
 repository's history, is given the same observation (it keeps its own state) and both steps are
-timed, alternating which goes first. Prints and writes median, p99 and max for both.
+timed, alternating which goes first. Prints and writes median, p99 and max for both, of the
+wall time and of the thread's CPU time (the latter leaves out the time the process waited for
+a core: on a loaded machine it is the fairer comparison).
 """
 
 from __future__ import annotations
@@ -79,6 +81,7 @@ def run(args) -> int:
     Baseline = load_baseline(args.baseline)
     setup = nav.BenchSetup()
     times = {"current": [], "baseline": []}
+    cpu = {"current": [], "baseline": []}
     for w in worlds:
         base = Baseline(setup.robot)
         goal = np.asarray(w.goal, dtype=float)
@@ -93,17 +96,21 @@ def run(args) -> int:
             clock[0] += 1
             cmd = None
             for name, p in order:
-                t0 = time.perf_counter_ns()
+                c0, t0 = time.thread_time_ns(), time.perf_counter_ns()
                 c = p.step(obs)
                 times[name].append((time.perf_counter_ns() - t0) / 1e3)
+                cpu[name].append((time.thread_time_ns() - c0) / 1e3)
                 if name == "current":
                     cmd = c
             return cmd
 
         nav.run_world(w, "curlnav", setup, step_hook=timed_step)
     result = {"baseline": args.baseline, "worlds": len(worlds), "beams": setup.lidar_beams,
-              "current": stats(times["current"]), "baseline_step": stats(times["baseline"])}
-    for name, key in (("current", "current"), (f"baseline {args.baseline}", "baseline_step")):
+              "current": stats(times["current"]), "baseline_step": stats(times["baseline"]),
+              "current_cpu": stats(cpu["current"]), "baseline_cpu": stats(cpu["baseline"])}
+    for name, key in (("current", "current"), (f"baseline {args.baseline}", "baseline_step"),
+                      ("current, CPU", "current_cpu"),
+                      (f"baseline {args.baseline}, CPU", "baseline_cpu")):
         r = result[key]
         print(f"curlnav step, {name}: median {r['median_us']:.0f} us, p99 {r['p99_us']:.0f} us, "
               f"max {r['max_us']:.0f} us over {r['steps']} steps ({len(worlds)} worlds, "

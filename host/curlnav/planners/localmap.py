@@ -1,10 +1,10 @@
 """A short-lived local map for the `curlnav` planner: where the LIDAR saw something lately, and
 the way from the robot towards the goal that it leaves open.
 
-The map is a square window of cells around the robot (it moves with the robot in whole cells).
-The hits are kept on a grid four times as fine: each fine cell remembers the last hit that fell
-into it (where, and when), and forgets it after `memory_s`: what the planner knows is what it
-saw in the last seconds, not a survey. A route is a grid search from the robot to the goal over
+The planner's cycle only appends each scan's hits to the memory, which forgets them after
+`memory_s`: what the planner knows is what it saw in the last seconds, not a survey. When a
+route is wanted, the map is built: a square window of cells centred on the robot, the hits on a
+grid four times as fine, each fine cell keeping the newest hit that fell into it (where it was). A route is a grid search from the robot to the goal over
 the cells the robot's centre may occupy: a cell is closed when a remembered hit lies within
 `radius` of its centre (the hit's own position, not its cell's, so a gap narrower than the
 robot stays shut whatever the cells' alignment). Cells never seen count as open, and the goal,
@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections import deque
 
 import numpy as np
 
@@ -41,57 +42,47 @@ class LocalMap:
         self.reset()
 
     def reset(self) -> None:
-        q = FINE * self.size
         self.origin = None  # (i, j) of the window's first cell on the world grid of cells
-        self.seen = np.full((q, q), -np.inf)  # time of the last hit in each fine cell
-        self.px = np.zeros((q, q))  # and where it was
-        self.py = np.zeros((q, q))
+        self.scans: deque = deque()  # (time, hits) of the last memory_s seconds, oldest first
 
     # -- memory -------------------------------------------------------------------------------
 
-    def _recentre(self, x: float, y: float) -> None:
-        n, c = self.size, self.cell
-        want = np.floor(np.array([x, y]) / c).astype(int) - n // 2
-        if self.origin is None:
-            self.origin = want
-            return
-        shift = want - self.origin
-        if np.all(np.abs(shift) <= n // 8):  # keep the window until the robot is well off centre
-            return
-        q = FINE * n
-        sx, sy = FINE * int(shift[0]), FINE * int(shift[1])
-        for name in ("seen", "px", "py"):
-            a = getattr(self, name)
-            moved = np.full_like(a, -np.inf if name == "seen" else 0.0)
-            src = a[max(sx, 0):q + min(sx, 0), max(sy, 0):q + min(sy, 0)]
-            moved[max(-sx, 0):max(-sx, 0) + src.shape[0],
-                  max(-sy, 0):max(-sy, 0) + src.shape[1]] = src
-            setattr(self, name, moved)
-        self.origin = want
-
     def update(self, t: float, pose, hits: np.ndarray) -> None:
-        """Remember this scan's hits (world frame) at time `t`, the window centred on `pose`."""
-        self._recentre(float(pose[0]), float(pose[1]))
-        if len(hits) == 0:
+        """Remember this scan's hits (world frame) at time `t`. A cycle only appends: the map
+        is built when a route is searched."""
+        self.scans.append((t, hits))
+        while self.scans and self.scans[0][0] <= t - self.memory_s:
+            self.scans.popleft()
+
+    def _window(self, t: float, pose) -> None:
+        """Centre the window on `pose` and keep, per fine cell, the newest remembered hit."""
+        n, c = self.size, self.cell
+        self.origin = np.floor(np.asarray(pose[:2], dtype=float) / c).astype(int) - n // 2
+        recent = [h for ts, h in reversed(self.scans) if ts > t - self.memory_s and len(h)]
+        if not recent:
+            self.points = np.empty((0, 2))
+            self.fine = np.empty((0, 2), dtype=np.int64)
             return
-        ij = np.floor(hits * (FINE / self.cell)).astype(np.int64) - FINE * self.origin
-        ok = np.all((ij >= 0) & (ij < FINE * self.size), axis=1)
-        i, j = ij[ok, 0], ij[ok, 1]
-        self.seen[i, j] = t
-        self.px[i, j] = hits[ok, 0]
-        self.py[i, j] = hits[ok, 1]
+        pts = np.concatenate(recent)  # newest first
+        ij = np.floor(pts * (FINE / c)).astype(np.int64) - FINE * self.origin
+        ok = np.all((ij >= 0) & (ij < FINE * n), axis=1)
+        pts, ij = pts[ok], ij[ok]
+        _, first = np.unique(ij[:, 0] * (FINE * n) + ij[:, 1], return_index=True)
+        self.points, self.fine = pts[first], ij[first]
 
     def centre(self, i, j) -> np.ndarray:
         return (np.stack([i, j], axis=-1) + self.origin + 0.5) * self.cell
 
-    def closed(self, t: float) -> np.ndarray:
-        """(size, size) bool: the cells the robot's centre may not occupy."""
+    def closed(self, t: float, pose) -> np.ndarray:
+        """(size, size) bool: the cells of the window round `pose` that the robot's centre
+        may not occupy."""
         n = self.size
-        fi, fj = np.nonzero(self.seen > t - self.memory_s)
+        self._window(t, pose)
         out = np.zeros((n, n), dtype=bool)
-        if len(fi) == 0:
+        if len(self.points) == 0:
             return out
-        px, py = self.px[fi, fj], self.py[fi, fj]
+        fi, fj = self.fine[:, 0], self.fine[:, 1]
+        px, py = self.points[:, 0], self.points[:, 1]
         ci = fi[:, None] // FINE + self._offsets[None, :, 0]
         cj = fj[:, None] // FINE + self._offsets[None, :, 1]
         cx = (ci + self.origin[0] + 0.5) * self.cell
@@ -109,7 +100,7 @@ class LocalMap:
         edge, straight), or None when there is none. A* with the straight-line distance as
         its estimate: usually it opens a few hundred cells, at worst each reachable one once."""
         n, c = self.size, self.cell
-        closed = self.closed(t).ravel().tolist()
+        closed = self.closed(t, pose).ravel().tolist()
         gx, gy = float(goal[0]), float(goal[1])
         si, sj = (int(v) for v in np.floor(np.asarray(pose[:2], dtype=float) / c) - self.origin)
         if not (0 <= si < n and 0 <= sj < n):
