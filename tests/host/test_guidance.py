@@ -32,9 +32,9 @@ def step(hits, *, position=(0.0, 0.0), heading=0.0, velocity=FORWARD, target=(10
 
 def test_default_config_is_the_papers():
     assert CFG.sigma2_effective == pytest.approx(6.0, rel=1e-12)
-    assert (CFG.t0, CFG.h0, CFG.s0, CFG.robot_length, CFG.robot_width) == (0.01, 1.0, 1.0, 0.2, 0.1)
+    assert (CFG.t0, CFG.h0, CFG.s0, CFG.track, CFG.wheelbase) == (0.01, 1.0, 1.0, 0.2, 0.1)
     # sigma^2 = (max(L, W)/2 + clearance)^2 / ln 2: half intensity at half size + clearance
-    radius = max(CFG.robot_length, CFG.robot_width) / 2 + CFG.clearance
+    radius = max(CFG.track, CFG.wheelbase) / 2 + CFG.clearance
     assert math.exp(-radius**2 / CFG.sigma2_effective) == pytest.approx(0.5)
     assert CFG.pass_width_effective == pytest.approx(2 * radius)
     assert CFG.exit_width == pytest.approx(2.0 * CFG.pass_width_effective)
@@ -43,13 +43,13 @@ def test_default_config_is_the_papers():
 def test_config_overrides():
     cfg = GuidanceConfig(sigma2=2.0, pass_width=1.5, hysteresis=3.0)
     assert (cfg.sigma2_effective, cfg.pass_width_effective, cfg.exit_width) == (2.0, 1.5, 4.5)
-    cfg = GuidanceConfig(robot_length=0.4, robot_width=0.3, clearance=0.3)
+    cfg = GuidanceConfig(track=0.4, wheelbase=0.3, clearance=0.3)
     assert cfg.sigma2_effective == pytest.approx(0.5**2 / math.log(2))
 
 
 @pytest.mark.parametrize("field, value", [
-    ("t0", math.nan), ("h0", -1.0), ("s0", math.inf), ("robot_length", 0.0),
-    ("robot_width", -0.1), ("clearance", -0.5), ("sigma2", 0.0), ("pass_width", -1.0),
+    ("t0", math.nan), ("h0", -1.0), ("s0", math.inf), ("track", 0.0),
+    ("wheelbase", -0.1), ("clearance", -0.5), ("sigma2", 0.0), ("pass_width", -1.0),
     ("hysteresis", 0.5), ("standstill_speed", 0.0), ("t0", "0.01"), ("h0", True),
 ])
 def test_bad_config_is_refused_naming_the_field(field, value):

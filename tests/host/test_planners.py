@@ -236,7 +236,18 @@ def test_a_soft_obstacle_on_the_way_is_gone_round_but_never_blocks():
     # with the preference switched off only the (small) soft field acts: much less of a turn
     weak, _ = turn(patch, soft_cost=0.0)
     assert abs(weak) < abs(swerve)
-    # soft everywhere ahead: no heading is free of it, so it drives on (soft is passable)
+    # soft everywhere ahead (8 m wide): it never stops or gives up; the field (soft hits count
+    # in dense mode too) takes it round, and within 6 s it is past the patch
     everywhere = np.array([[x, y] for x in np.arange(-4, 4.01, 0.2) for y in np.arange(0.5, 4, 0.2)])
-    _, v_all = turn(everywhere)
-    assert v_all > 0
+    planner = make_planner("curlnav")
+    planner.reset(pose, goal)
+    p, v, r = pose.copy(), 0.0, planner.robot
+    for k in range(60):
+        obs = observe(p, goal, time=0.1 * k, speed=v)
+        obs.soft = everywhere
+        cmd = planner.step(obs)
+        assert not cmd.gave_up and (cmd.left, cmd.right) != (0.0, 0.0)
+        vl, vr = cmd.left * r.max_speed, cmd.right * r.max_speed
+        v, w = (vl + vr) / 2, (vr - vl) / r.track
+        p = p + np.array([v * math.cos(p[2]) * 0.1, v * math.sin(p[2]) * 0.1, w * 0.1])
+    assert p[1] > 4.0

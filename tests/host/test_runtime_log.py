@@ -252,7 +252,7 @@ def test_run_records_by_default_and_closes_the_log_when_a_port_is_missing(tmp_pa
     meta, topics = read_log(logs[0])  # closed properly: readable, with the run's metadata
     # the constants the planner ran with: the curlnav planner's (its T0, and the paper's L
     # across the axle = the robot's width, W along it = the configured length)
-    assert meta["target"] == [2.0, 0.0] and meta["guidance"]["robot_width"] == 0.31
+    assert meta["target"] == [2.0, 0.0] and meta["guidance"]["wheelbase"] == 0.31
     assert meta["guidance"]["t0"] == 0.3
     from curlnav.runtime.config import config_from_dict, load_config
 

@@ -16,8 +16,8 @@ UWB fixes whose Mahalanobis distance exceeds the 99.9 % chi-square gate are reje
 When `reseed_after` fixes in a row are rejected, the filter is what is wrong (odometry that
 drifted, a wheel that slipped): the position is re-seeded from the fix, and that is counted too.
 
-Each sensor's last accepted measurement time is kept; `estimate(now)` flags the ones older than
-their limit, and `Estimate.usable` is False once position or heading is too old to steer on.
+Each sensor's last accepted measurement time is kept; `estimate(now)` (a prediction that leaves
+the filter unchanged) flags the ones older than their limit, and `Estimate.usable` is False once position or heading is too old to steer on.
 """
 
 from __future__ import annotations
@@ -130,16 +130,22 @@ class PoseEkf:
         dt = t - self.t
         if dt < 0:
             # Readings from different ports arrive a few milliseconds out of order: one slightly
-            # older than the filter is applied at the filter's time. Much older is a caller bug.
+            # older than the filter is applied at the filter's time. Much older is refused (the
+            # caller counts it and goes on).
             if dt < -self.cfg.max_lag_s:
                 raise ValueError(f"EKF time went backwards: {t} is {-dt:.3f} s before {self.t} "
                                  f"(more than max_lag_s = {self.cfg.max_lag_s} s)")
             return
         if dt == 0:
             return
+        self.X, self.P = self._predicted(dt)
+        self.t = t
+
+    def _predicted(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """State and covariance dt seconds after the filter's time (the filter unchanged)."""
         x, y, th, v, w, b = self.X
         c, s = math.cos(th), math.sin(th)
-        self.X = np.array([x + v * c * dt, y + v * s * dt, float(wrap(th + w * dt)), v, w, b])
+        X = np.array([x + v * c * dt, y + v * s * dt, float(wrap(th + w * dt)), v, w, b])
         F = np.eye(6)
         F[0, 2], F[0, 3] = -v * s * dt, c * dt
         F[1, 2], F[1, 3] = v * c * dt, s * dt
@@ -152,8 +158,7 @@ class PoseEkf:
         Q[4, 2] = Q[2, 4]
         for i in (0, 1):
             Q[i, i] = qa * dt**3 / 3
-        self.P = F @ self.P @ F.T + Q
-        self.t = t
+        return X, F @ self.P @ F.T + Q
 
     def _update(self, z, h, H, R, angle_rows=()) -> float:
         """Standard EKF update; returns the squared Mahalanobis distance of the innovation."""
@@ -222,7 +227,11 @@ class PoseEkf:
 
     # -- output ------------------------------------------------------------------------------------
     def estimate(self, now: float) -> Estimate:
-        self.predict(now)
+        """The pose at `now`, predicted from the filter's latest reading. The filter itself is
+        left where it is: a reading that arrives a moment later, stamped before `now`, is
+        still applied (an estimate moving the filter forward would make it look stale)."""
+        self._require()
+        X, P = self._predicted(now - self.t) if now > self.t else (self.X, self.P)
         ages = {name: max(0.0, now - self.last[name]) for name in SENSORS}
         stale = frozenset(n for n in SENSORS if ages[n] > self.cfg.max_age.get(n, math.inf))
         # Without UWB, odometry and IMU dead-reckon the position, but only for a while.
@@ -231,6 +240,6 @@ class PoseEkf:
             reasons.append(f"no UWB position for {ages['uwb']:.2f} s (limit {self.cfg.max_position_age_s} s)")
         if ages["imu"] > self.cfg.max_heading_age_s:
             reasons.append(f"no IMU heading for {ages['imu']:.2f} s (limit {self.cfg.max_heading_age_s} s)")
-        x, y, th, v, w, b = self.X
-        return Estimate(now, float(x), float(y), float(th), float(v), float(w), float(b), self.P.copy(),
+        x, y, th, v, w, b = X
+        return Estimate(now, float(x), float(y), float(th), float(v), float(w), float(b), P.copy(),
                         ages, stale, not reasons, "; ".join(reasons))

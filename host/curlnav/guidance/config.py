@@ -23,8 +23,9 @@ class GuidanceConfig:
     t0: float = 0.01  # target field strength T0
     h0: float = 1.0  # hard obstacle (LIDAR) field strength H0
     s0: float = 1.0  # soft obstacle (camera) field strength S0
-    robot_length: float = 0.2  # L: distance between the wheels sharing an axle, m
-    robot_width: float = 0.1  # W: distance between the wheel axes, m
+    # The paper's L and W: the robot's size as the field sees it (max(L, W) is its footprint).
+    track: float = 0.2  # L: distance between the wheels sharing an axle (across the robot), m
+    wheelbase: float = 0.1  # W: distance between the axles (along the robot), m
     clearance: float = DEFAULT_CLEARANCE  # free distance wanted between footprint and obstacle, m
     sigma2: float | None = None  # Gaussian width, m^2; None: (max(L, W)/2 + clearance)^2 / ln 2
     # Mode switch: sparse while the two obstacles that straddle the robot-to-target line are at
@@ -41,11 +42,11 @@ class GuidanceConfig:
     def __post_init__(self) -> None:
         for name in ("t0", "h0", "s0"):
             _require(name, getattr(self, name), minimum=0.0, strict=False)
-        for name in ("robot_length", "robot_width", "standstill_speed"):
+        for name in ("track", "wheelbase", "standstill_speed"):
             _require(name, getattr(self, name), minimum=0.0, strict=True)
         _require("clearance", self.clearance, minimum=0.0, strict=False)
         _require("hysteresis", self.hysteresis, minimum=1.0, strict=False)
-        half_size = max(self.robot_length, self.robot_width) / 2.0
+        half_size = max(self.track, self.wheelbase) / 2.0
         if self.sigma2 is None:
             sigma2 = (half_size + self.clearance) ** 2 / math.log(2.0)
         else:

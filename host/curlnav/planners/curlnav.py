@@ -85,8 +85,9 @@ class CurlnavPlanner:
         self.settings = self.s = s = settings or CurlnavSettings()
         # A gap counts as passable when the robot's width and the safety margins fit: the
         # safety layer, not the field, keeps the distance (see docs/tuning.md).
-        self.config = GuidanceConfig(t0=s.t0, h0=s.h0, s0=s.s0, robot_length=robot.width,
-                                     robot_width=robot.length, clearance=s.clearance,
+        # The field's size is the body's: its width across (L), its length along (W).
+        self.config = GuidanceConfig(t0=s.t0, h0=s.h0, s0=s.s0, track=robot.width,
+                                     wheelbase=robot.length, clearance=s.clearance,
                                      pass_width=robot.width + 2 * s.pass_margin)
         self.guidance = CurlGuidance(self.config)
         self.candidates = np.radians(np.arange(-180.0, 180.0, 3.0))
@@ -102,7 +103,9 @@ class CurlnavPlanner:
         self.escape_sign = 0.0  # forced rotation while escaping a loop or a stall
         self.failed: list[float] = []  # rotations that failed since the last progress
         self.best = math.dist(pose[:2], goal)
-        self.best_time = 0.0
+        # the clock of the observations is the host's (seconds since it booted, not since the
+        # run began): every time kept per run starts at the first observation
+        self.best_time: float | None = None
         self.visits: dict[tuple[int, int], float] = {}  # cell -> last time seen inside it
         self.cell = None
         self.mem_pts = np.empty((0, 2))
@@ -117,6 +120,8 @@ class CurlnavPlanner:
     def step(self, obs: Observation) -> Command:
         s = self.s
         t, pose, goal = obs.time, obs.pose, obs.goal
+        if self.best_time is None:
+            self.best_time = t
         x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
         self._remember(obs)
         self.trail.append(tuple(float(v) for v in pose))
@@ -141,12 +146,14 @@ class CurlnavPlanner:
         if rotation:
             if res.mode == DENSE:
                 self.guidance.dense_sign = rotation
-            field = self._dense_field(obs, rotation)
+            field, d_hard, d_soft = self._dense_field(obs, rotation)
+            # what the logs show: the field this cycle steered by, and the D factors it was
+            # made with (so that the logged T + H + S adds up to the logged G)
+            res.field, res.d_hard, res.d_soft = field, d_hard, d_soft
         else:
             field = res.field
         phi_field = wrap(math.atan2(field[1], field[0]) - heading) if np.any(field) else phi_goal
-        if field is not res.field:  # what the logs show: the field this cycle steered by
-            res.field = field
+        if rotation:
             res.theta_target = heading + phi_field
         self.last_result = res
 
@@ -165,24 +172,32 @@ class CurlnavPlanner:
                                    (v + omega * half) / self.robot.max_speed)
         return Command(left, right, mode=mode)
 
-    def _dense_field(self, obs: Observation, rotation: float) -> np.ndarray:
+    def _dense_field(self, obs: Observation, rotation: float):
         """Dense mode's field with one change: only the group being gone round turns with the
         common rotation. Hits clearly on the other side of the robot's path (beyond its half
         width) take the opposite sign, so that they too push the robot forward instead of
         back (with one sign for all, an obstacle on the far side pushes the robot round it and
-        the robot orbits in the open)."""
+        the robot orbits in the open). Soft hits (the camera's) take the same rule. Returns the
+        field and the D factors of the hard and the soft hits."""
         pose = obs.pose
         heading = float(pose[2])
         m = np.asarray(obs.velocity, dtype=float)
         if math.hypot(*m) < 1e-3:
             m = np.array([math.cos(heading), math.sin(heading)])
-        rel = obs.hits - pose[:2]
-        ahead = rel @ m > 0
-        lateral = (m[0] * rel[:, 1] - m[1] * rel[:, 0]) / math.hypot(*m)  # > 0: on the left
-        # rotation +1 goes round with the group on the left; -1 with it on the right.
-        far_side = rotation * lateral < -self.half_w
-        d = np.where(far_side, -rotation, rotation) * ahead
-        return field_at(pose[None, :2], obs.goal, obs.hits, None, d, None, self.config)[0]
+
+        def factors(pts):
+            pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+            rel = pts - pose[:2]
+            ahead = rel @ m > 0
+            lateral = (m[0] * rel[:, 1] - m[1] * rel[:, 0]) / math.hypot(*m)  # > 0: on the left
+            # rotation +1 goes round with the group on the left; -1 with it on the right.
+            far_side = rotation * lateral < -self.half_w
+            return np.where(far_side, -rotation, rotation) * ahead
+
+        d_hard, d_soft = factors(obs.hits), factors(obs.soft)
+        field = field_at(pose[None, :2], obs.goal, obs.hits, obs.soft, d_hard, d_soft,
+                         self.config)[0]
+        return field, d_hard, d_soft
 
     # -- loop and stall escape ---------------------------------------------------------------
 

@@ -32,8 +32,8 @@ class PaperSettings:
 def guidance_config(robot: RobotSpec, s) -> GuidanceConfig:
     """The guidance configuration for `robot`: the paper's L is the width across the wheels,
     its W the length along the heading."""
-    return GuidanceConfig(t0=s.t0, h0=s.h0, s0=s.h0, robot_length=robot.width,
-                          robot_width=robot.length, clearance=s.clearance)
+    return GuidanceConfig(t0=s.t0, h0=s.h0, s0=s.h0, track=robot.width,
+                          wheelbase=robot.length, clearance=s.clearance)
 
 
 class PaperPlanner:

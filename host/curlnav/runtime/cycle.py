@@ -132,7 +132,8 @@ def control_cycle(config, target, guidance: GuidanceConfig | None = None) -> Con
         planner = make_planner(g.planner, robot, {"clearance": g.clearance_m,
                                                   "cruise_speed": g.cruise * r.max_speed_mps,
                                                   **g.constants()})
-    guidance = guidance or GuidanceConfig(robot_length=r.length_m, robot_width=r.width_m,
+    # the field's L is across the robot (its width), W along it (its length), as the planners'
+    guidance = guidance or GuidanceConfig(track=r.width_m, wheelbase=r.length_m,
                                           clearance=g.clearance_m, **g.constants())
     return ControlCycle(target, config=guidance, cruise=g.cruise, ttl_ms=config.firmware.ttl_ms,
                         goal_tolerance_m=g.goal_tolerance_m, planner=planner)

@@ -40,7 +40,7 @@ from curlnav.estimation.estimator import Estimator
 from curlnav.estimation.history import PoseHistory
 from curlnav.estimation.odometry import WheelGeometry
 from curlnav.guidance import GuidanceConfig
-from curlnav.perception.lidar import LidarMount, scan_hits
+from curlnav.perception.lidar import LidarFilter, LidarMount, scan_hits, scan_to_robot_frame
 from curlnav.protocol import PROTOCOL_VERSION, Hello, HelloReply, StreamDecoder, Telemetry, encode, next_seq
 from curlnav.runtime.clock import WallClock
 from curlnav.runtime.config import RuntimeConfig
@@ -55,6 +55,14 @@ FINAL_REASONS = ("target reached", "no way through")  # a STOP that ends the run
 def _kind(reason: str) -> str:
     """A stop reason without its numbers: a reason whose ages grow each cycle is one event."""
     return "".join(c for c in reason if not (c.isdigit() or c == "."))
+
+
+def robot_body(length_m: float, width_m: float, mount: LidarMount) -> tuple[float, float, float, float]:
+    """The robot's own body in its frame (x_min, x_max, y_min, y_max), for the LIDAR's self-hit
+    filter: the configured length and width about the robot's centre, stretched to take in the
+    sensor itself where it sits out beyond them (its own bracket and cable are in view)."""
+    hl, hw = length_m / 2.0, width_m / 2.0
+    return (min(-hl, mount.x), max(hl, mount.x), min(-hw, mount.y), max(hw, mount.y))
 
 
 class FirmwareLinkLost(RuntimeError):
@@ -197,7 +205,7 @@ class FirmwarePort:
             if latest is not None:
                 try:
                     self.on_telemetry(now, latest)
-                except ValueError as exc:
+                except Exception as exc:  # noqa: BLE001 - counted; the reader goes on
                     self.telemetry_rejected += 1
                     log.warning("telemetry rejected: %s", exc)
             self.bad_frames = sum(decoder.errors.values())  # counted and dropped, never silent
@@ -320,6 +328,7 @@ class Runtime:
         self.history = PoseHistory()
         self.mount = LidarMount(config.lidar.mount_x_m, config.lidar.mount_y_m,
                                 math.radians(config.lidar.mount_yaw_deg), config.lidar.upside_down)
+        self.lidar_filter = LidarFilter(body=robot_body(r.length_m, r.width_m, self.mount))
         self.cycle = control_cycle(config, target, guidance)
         now = self.clock.now
         self.lidar = Urg04lx(config.lidar.port, config.lidar.baudrate, timeout=lidar_timeout_s,
@@ -349,6 +358,9 @@ class Runtime:
         self._threads: list[threading.Thread] = []
         self._stopped_for = ""  # why the robot is standing, "" while it drives
         self._lidar_lost = False
+        self.rejected_readings: dict[str, int] = {}  # per sensor: readings counted and dropped
+        self._late: dict[str, float] = {}
+        self.started_at: float | None = None  # clock.now() when run() began
 
     # ---- sensors, read continuously ----------------------------------------------------------
 
@@ -359,7 +371,9 @@ class Runtime:
             self.recorder.telemetry(t, msg)
 
     def _poll_once(self, name: str, driver, read) -> bool:
-        """One reading into the estimator; a failing device is logged and reconnected."""
+        """One reading into the estimator; a failing device is logged and reconnected, a
+        reading the estimator refuses (older than the filter: the thread was late) is counted,
+        logged and dropped. Nothing a reading does ends the reader."""
         try:
             read()
             return True
@@ -370,22 +384,51 @@ class Runtime:
             except DriverError:
                 self._stop.wait(0.2)
             return False
+        except Exception as exc:  # noqa: BLE001 - a reader thread must outlive any one reading
+            n = self.rejected_readings[name] = self.rejected_readings.get(name, 0) + 1
+            log.warning("%s: reading dropped (%d so far): %s", name, n, exc)
+            if n == 1:
+                self._event("reading_dropped", f"{name}: {exc}")
+            return False
 
     def _poll(self, name: str, driver, read, period_s: float) -> None:
         while not self._stop.is_set():
             self._poll_once(name, driver, read)
             self._stop.wait(period_s)
 
-    def _read_imu(self) -> None:
-        heading = self.imu.heading_deg()
-        t = self.clock.now()
+    def take_reading(self, name: str) -> tuple:
+        """One reading of a sensor ("imu" or "uwb"), stamped, not yet given to the estimator."""
+        if name == "imu":
+            heading = self.imu.heading_deg()
+            return (self.clock.now(), heading)
+        pos = self.uwb.pos_get()
+        return (pos.host_time, pos.x_m, pos.y_m)
+
+    def give_reading(self, name: str, reading: tuple) -> None:
+        """A reading taken by `take_reading` (maybe a while ago) into the estimator."""
         with self._est_lock:
-            self.estimator.on_imu_heading_deg(t, heading)
+            if name == "imu":
+                self.estimator.on_imu_heading_deg(*reading)
+            else:
+                self.estimator.on_uwb(*reading)
+
+    def _read(self, name: str) -> None:
+        reading = self.take_reading(name)
+        late = self._late.pop(name, 0.0)
+        if late > 0.0:  # a fault the twin injects: the thread is descheduled mid-reading
+            self._stop.wait(late)
+        self.give_reading(name, reading)
+
+    def _read_imu(self) -> None:
+        self._read("imu")
 
     def _read_uwb(self) -> None:
-        pos = self.uwb.pos_get()
-        with self._est_lock:
-            self.estimator.on_uwb(pos.host_time, pos.x_m, pos.y_m)
+        self._read("uwb")
+
+    def make_late(self, name: str, seconds: float) -> None:
+        """The reader thread of `name` stalls for `seconds` between taking its next reading and
+        giving it to the estimator (what a busy host does to a thread): a fault for tests."""
+        self._late[name] = float(seconds)
 
     def poll_imu(self) -> bool:
         """One IMU heading now (what the IMU thread does every 10 ms; a lockstep twin calls it)."""
@@ -394,6 +437,11 @@ class Runtime:
     def poll_uwb(self) -> bool:
         """One UWB position now (the UWB thread's 10 Hz reading)."""
         return self._poll_once("uwb", self.uwb, self._read_uwb)
+
+    def give_late(self, name: str, reading: tuple) -> bool:
+        """A reading taken a while ago given now, as a late reader thread does (lockstep)."""
+        driver = self.imu if name == "imu" else self.uwb
+        return self._poll_once(name, driver, lambda: self.give_reading(name, reading))
 
     # ---- life cycle ---------------------------------------------------------------------------
 
@@ -489,13 +537,21 @@ class Runtime:
     # ---- one cycle ----------------------------------------------------------------------------
 
     def _alignment_command(self, scan) -> WheelCommand:
-        """Straight ahead until the estimator has its heading, unless the way is blocked."""
+        """Straight ahead until the estimator has its heading, unless the way is blocked: a
+        return within 30 degrees of the robot's heading (the beams turned by the LIDAR's mount,
+        measured from the robot's centre, its own body left out) closer than half its length
+        + its length + the clearance."""
         speed = self.config.guidance.alignment_speed
-        ahead = np.abs(scan.angles) < math.radians(30.0)
-        r = scan.ranges_mm[ahead] / 1000.0
-        r = r[r > 0.02]
-        limit = self.config.guidance.clearance_m + self.config.robot.length_m
-        if speed <= 0.0 or (r.size and float(r.min()) < limit):
+        r = scan.ranges_mm / 1000.0
+        valid = scan.ranges_mm >= 20  # below 20: the sensor's error codes
+        p = scan_to_robot_frame(r[valid], scan.angles[valid], self.mount)
+        x0, x1, y0, y1 = self.lidar_filter.body
+        off_body = ~((p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1))
+        ahead = off_body & (np.abs(np.arctan2(p[:, 1], p[:, 0])) < math.radians(30.0))
+        length = self.config.robot.length_m
+        limit = self.config.guidance.clearance_m + 1.5 * length
+        near = np.hypot(p[ahead, 0], p[ahead, 1]) < limit
+        if speed <= 0.0 or near.any():
             return WheelCommand(0.0, 0.0, 0, True, "aligning: the way ahead is blocked", "")
         return WheelCommand(speed, speed, self.config.firmware.ttl_ms, False, "", "align")
 
@@ -520,7 +576,7 @@ class Runtime:
                 except ValueError:
                     return est.x, est.y, est.theta
 
-            _, seen = scan_hits(scan, pose_at, None, self.mount)
+            _, seen = scan_hits(scan, pose_at, None, self.mount, self.lidar_filter)
             hits = seen.points
             if self.camera is not None:
                 soft = self.camera(now, est)
@@ -580,6 +636,7 @@ class Runtime:
         """Start, loop until the target is reached, `duration_s` passes, `until()` is true or
         Ctrl-C; always STOP and close at the end. Returns the outcome."""
         end = None if duration_s is None else time.monotonic() + duration_s
+        self.started_at = self.clock.now()
         try:
             self.start()  # inside: a device that fails to open closes the ones before it
             while not self._stop.is_set():

@@ -75,7 +75,12 @@ def replay(path: str | Path):
     meta, topics = read_log(path)
     if "target" not in meta:
         raise ValueError(f"{path}: no curlnav.run metadata (not a curlnav run log?)")
-    cfg = GuidanceConfig(**meta.get("guidance", {}))
+    logged = dict(meta.get("guidance", {}))
+    # logs written before the paper's L and W were named track and wheelbase
+    for old, new in (("robot_length", "track"), ("robot_width", "wheelbase")):
+        if old in logged:
+            logged[new] = logged.pop(old)
+    cfg = GuidanceConfig(**logged)
     hits = {t: unpack_points(m)[0] for t, m in topics["/hits"]}
     soft = {t: unpack_points(m)[0] for t, m in topics.get("/hits/soft", [])}
     commands = {t: m for t, m in topics["/command"]}

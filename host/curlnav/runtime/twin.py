@@ -27,13 +27,14 @@ import json
 import math
 import threading
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from curlnav.cli import CliError
 from curlnav.drivers.fakes.urg import DUE_TOLERANCE_S
+from curlnav.drivers.urg04lx import TIMESTAMP_WRAP_MS
 from curlnav.runtime.loop import FINAL_REASONS
 
 STEP_S = 0.01  # lockstep: simulated seconds per step (firmware, physics and the IMU's rate)
@@ -46,7 +47,7 @@ SETTLE_S = 1.0  # after the runtime stops at the target: time for the robot to c
 class Physics:
     """The simulated robot: wheel speeds from the virtual UNO's motors, pose by Euler steps."""
 
-    def __init__(self, scenario, uno, radius_m: float, period_s: float = 0.02):
+    def __init__(self, scenario, uno, radius_m: float, period_s: float = 0.02, epoch: float = 0.0):
         from curlnav.sim.kinematics import DiffDriveState
 
         self.scenario, self.uno, self.radius, self.period = scenario, uno, radius_m, period_s
@@ -61,8 +62,9 @@ class Physics:
         self.error: Exception | None = None
         self.t = 0.0
         self._rev: tuple[float, float] | None = None
-        self.now = lambda: self.t  # the clock the poses are stamped with (the sensors' clock)
-        self.times = [0.0]
+        # the clock the poses are stamped with (the sensors' clock): `epoch` + simulated time
+        self.now = lambda: epoch + self.t
+        self.times = [epoch]
 
     def pose(self, t: float = 0.0):
         with self.lock:
@@ -142,9 +144,10 @@ class LockstepClock:
     `t` is the runtime's clock; `world_t` is the time the simulated sensors see, moved on only
     once the robot has moved, so a scan is never cast from a pose of the step before."""
 
-    def __init__(self, uno, physics: Physics, step_s: float = STEP_S):
+    def __init__(self, uno, physics: Physics, step_s: float = STEP_S, start: float = 0.0):
         self.uno, self.physics, self.step_s = uno, physics, step_s
-        self.t = self.world_t = 0.0
+        self.start = start
+        self.t = self.world_t = start  # a robot's clock starts at its uptime, not at 0
         self.port = None  # the runtime's FirmwarePort, once it exists
         self.host_offset = uno.host_bytes  # bytes the set-up wrote to the pty before the runtime
         self.fw_offset = uno.fw_bytes  # and read from it
@@ -157,7 +160,8 @@ class LockstepClock:
     def advance(self) -> str:
         """One step of the world; returns the physics' outcome ("" while running)."""
         port = self.port
-        self.t = round(self.t + self.step_s, 9)
+        # counted from the start, not summed: at an uptime of weeks, sums of 0.01 drift
+        self.t = self.start + round((self.steps + 1) * self.step_s, 9)
         sent = self.host_offset + (port.tx_bytes if port is not None else 0)
         total = self.uno.step_for(self.step_s * 1000.0, sent)
         if port is not None and not port.wait_processed(total - self.fw_offset, 10.0):
@@ -201,6 +205,63 @@ def _measure_ticks_per_rev(link, uno) -> float:
     return (t1.left_ticks - t0.left_ticks) / rev
 
 
+def robot_clocks_at(seed: int) -> dict:
+    """Where a robot's clocks stand when a run starts, drawn from `seed`: the host's monotonic
+    clock at an uptime between an hour and three weeks (whole milliseconds), and the URG's 24-bit
+    millisecond time stamp 2 to 20 s before it wraps."""
+    rng = np.random.default_rng([seed, 14])
+    return {"uptime_s": round(float(rng.uniform(3600.0, 21 * 86400.0)), 3),
+            "urg_ms": int(TIMESTAMP_WRAP_MS - rng.integers(2000, 20000))}
+
+
+class OffsetClock:
+    """The wall clock as a host that booted a while ago has it: monotonic time + an offset."""
+
+    def __init__(self, offset: float):
+        self.offset = offset
+
+    def now(self) -> float:
+        return time.monotonic() + self.offset
+
+    @staticmethod
+    def wait(event: threading.Event, timeout: float) -> bool:
+        return event.wait(timeout)
+
+    @staticmethod
+    def sleep(seconds: float) -> None:
+        time.sleep(seconds)
+
+
+class _Process:
+    def __init__(self, proc):
+        self.proc = proc
+
+    def cancel(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait()
+
+
+def _realtime_pauses(rt, pauses) -> list:
+    """Real-time faults: a reader made late by `Runtime.make_late`, the host process stopped
+    (SIGSTOP) and continued (SIGCONT) by a small process of its own, as a frozen host is."""
+    import os
+    import subprocess
+
+    timers = []
+    for p in pauses:
+        if p.what == "host":
+            cmd = f"sleep {p.at_s}; kill -STOP {os.getpid()}; sleep {p.for_s}; kill -CONT {os.getpid()}"
+            timers.append(_Process(subprocess.Popen(["sh", "-c", cmd], start_new_session=True)))
+            continue
+        else:
+            timer = threading.Timer(p.at_s, rt.make_late, (p.what, p.for_s))
+            timer.daemon = True
+            timer.start()
+        timers.append(timer)
+    return timers
+
+
 def twin_scenario(scenario, max_time: float | None = None):
     """The scenario as the twin's sensors meet it: the paper's mathematical point obstacles
     become posts of `POST_RADIUS_M` (the LIDAR cannot see a point; collisions count against
@@ -238,22 +299,92 @@ def simulated_camera(scenario, truth):
     return soft_hits
 
 
-def _lockstep(rt, clock: LockstepClock, physics: Physics, urg) -> None:
-    """Drive the runtime step by step on simulated time until the physics has an outcome."""
-    rt.start(sensor_threads=False)
-    rt.poll_imu()
-    rt.poll_uwb()
-    next_uwb = clock.t + UWB_PERIOD_S
+@dataclass(frozen=True)
+class Pause:
+    """A fault: `what` ("imu" or "uwb": that reader thread; "host": the whole host process)
+    stops for `for_s` seconds, `at_s` seconds into the run. A paused reader has taken its
+    reading and gives it to the estimator only when it goes on (a thread descheduled mid-way);
+    a paused host runs nothing (no cycle, no reading) while the world and the firmware go on."""
+
+    what: str
+    at_s: float
+    for_s: float
+
+    WHATS = ("imu", "uwb", "host")
+
+    def __post_init__(self) -> None:
+        if self.what not in self.WHATS:
+            raise ValueError(f"pause: {self.what!r} is not one of {', '.join(self.WHATS)}")
+        for name in ("at_s", "for_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"pause: {name} must be a number of seconds >= 0, got {v!r}")
+
+    @classmethod
+    def parse(cls, text: str) -> "Pause":
+        """WHAT@AT:FOR, e.g. imu@3:0.3 (the IMU thread, 3 s in, for 300 ms) or host@5:1."""
+        try:
+            what, rest = text.split("@")
+            at, dur = rest.split(":")
+            return cls(what.strip(), float(at), float(dur))
+        except ValueError as exc:
+            raise ValueError(f"--pause must be WHAT@AT:FOR (WHAT one of imu, uwb, host; AT and "
+                             f"FOR in seconds), got {text!r}: {exc}") from None
+
+    def report(self, events, t0: float) -> dict:
+        """What the run did about it, from the runtime's events (times since the run's start)."""
+        start, end = t0 + self.at_s, t0 + self.at_s + self.for_s
+        stops = [e for e in events if e.kind == "stop" and e.t >= start]
+        first_stop = stops[0] if stops else None
+        resumed = [e for e in events if e.kind == "resume" and first_stop is not None
+                   and e.t > first_stop.t]
+        return {"pause": self.what, "at_s": self.at_s, "for_s": self.for_s,
+                "stopped_after_s": None if first_stop is None else round(first_stop.t - start, 3),
+                "stop_reason": None if first_stop is None else first_stop.detail,
+                "drove_again_after_s": None if not resumed else round(resumed[0].t - end, 3),
+                "dropped": [e.detail for e in events if e.kind == "reading_dropped"
+                            and e.t >= start]}
+
+
+def _lockstep(rt, clock: LockstepClock, physics: Physics, urg, pauses=()) -> None:
+    """Drive the runtime step by step on simulated time until the physics has an outcome, with
+    the `Pause` faults injected. Ctrl-C ends the run as on the robot (`rt.finish()`: STOP)."""
+    pending = sorted(pauses, key=lambda p: p.at_s)
+    held: dict[str, tuple[float, tuple]] = {}  # reader -> (when it goes on, its reading)
     try:
+        rt.start(sensor_threads=False)
+        rt.poll_imu()
+        rt.poll_uwb()
+        next_uwb = clock.t + UWB_PERIOD_S
         while True:
             due = urg.next_scan_at()  # read before the step: the fake sends once world_t passes it
             outcome = clock.advance()
             if outcome:
                 rt.outcome = f"simulation: {outcome}"
                 return
-            rt.poll_imu()
+            while pending and clock.t - clock.start >= pending[0].at_s - 1e-9:
+                p = pending.pop(0)
+                if p.what == "host":  # nothing of the host runs; the world goes on
+                    end = clock.t + p.for_s
+                    while clock.t < end - 1e-9:
+                        if clock.advance():
+                            rt.outcome = f"simulation: {physics.outcome}"
+                            return
+                    due = urg.next_scan_at()
+                else:
+                    try:
+                        held[p.what] = (clock.t + p.for_s, rt.take_reading(p.what))
+                    except Exception:  # noqa: BLE001 - a failed read is the poll's to report
+                        pass
+            for name, (until, reading) in list(held.items()):
+                if clock.t >= until - 1e-9:
+                    del held[name]
+                    rt.give_late(name, reading)
+            if "imu" not in held:
+                rt.poll_imu()
             if clock.t >= next_uwb - 1e-9:
-                rt.poll_uwb()
+                if "uwb" not in held:
+                    rt.poll_uwb()
                 next_uwb += UWB_PERIOD_S
             if due is not None and clock.world_t + DUE_TOLERANCE_S >= due:
                 command = rt.cycle_once()
@@ -265,20 +396,26 @@ def _lockstep(rt, clock: LockstepClock, physics: Physics, urg) -> None:
                     return
     except KeyboardInterrupt:
         rt.outcome = "interrupted"
-        raise
     finally:
         rt.finish()
 
 
 def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=None,
              realtime: bool = False, foxglove=None, seed: int = 1, planner: str = "curlnav",
-             before_close=None, announce=lambda line: None, mount_x: float | None = None):
+             before_close=None, announce=lambda line: None, mount_x: float | None = None,
+             robot_clocks: bool = True, pauses=()):
     """Run the twin of `scenario`; returns (RunResult, runtime). The run is logged to
     out/run.mcap, and served live to Foxglove at `foxglove` ("[HOST:]PORT") when given.
     `before_close(devices)` is called once the run is over and before anything is closed, with
     {"uno", "urg", "bno", "dwm", "physics", "clock", "runtime"} (for measurements that need
     the harness or the fakes still running). `mount_x`: the LIDAR's offset ahead of the robot's
-    centre (default 0.4 of the footprint's length)."""
+    centre (default: the scenario's [twin] lidar_mount_x_m, else 0.4 of the footprint's length).
+
+    `robot_clocks` (the default): the clocks start where a robot's do, drawn from `seed`: the
+    host's monotonic clock at an uptime of hours to weeks (`robot_clocks_at(seed)`), the URG's
+    24-bit time stamp seconds before its wrap. `pauses`: `Pause` faults (a reader thread or the
+    whole host stops for a while); the result's `faults` say what the run did about each.
+    Ctrl-C ends the run as on the robot: STOP, log closed, outcome "interrupted"."""
     from curlnav.drivers.fakes.bno import FakeBno055
     from curlnav.drivers.fakes.dwm import FakeDwm1001
     from curlnav.drivers.fakes.simlidar import sensor_pose, swept_urg_raycaster
@@ -313,11 +450,20 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
         uno.set("wheel_radius", f"{radius:.9g}")
         radius = float(uno.params()["wheel_radius"])
         ticks_per_rev = _measure_ticks_per_rev(link, uno)
-        physics = Physics(scenario, uno, radius)
-        clock = WallClock() if realtime else LockstepClock(uno, physics)
-        sensor_clock = time.monotonic if realtime else (lambda: clock.world_t)
-        if mount_x is None:  # the LIDAR near the front, on the centre line
-            mount_x = 0.4 * scenario.footprint.length
+        clocks = robot_clocks_at(seed) if robot_clocks else {"uptime_s": 0.0, "urg_ms": 0}
+        if realtime:
+            physics = Physics(scenario, uno, radius)
+            clock = OffsetClock(clocks["uptime_s"] - time.monotonic())
+            sensor_clock = time.monotonic
+        else:
+            physics = Physics(scenario, uno, radius, epoch=clocks["uptime_s"])
+            clock = LockstepClock(uno, physics, start=clocks["uptime_s"])
+            sensor_clock = lambda: clock.world_t  # noqa: E731
+        tw = scenario.twin
+        if mount_x is None:  # the LIDAR near the front, on the centre line, unless told
+            mount_x = tw.get("lidar_mount_x_m", 0.4 * scenario.footprint.length)
+        mount_y = tw.get("lidar_mount_y_m", 0.0)
+        mount_yaw_deg = tw.get("lidar_mount_yaw_deg", 0.0)
 
         def truth(t=0.0):
             return physics.pose()
@@ -329,9 +475,11 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
 
         def sweep_poses(t):  # the sensor's pose `before` seconds before the scan goes out
             sent = sensor_clock()
-            return lambda before: sensor_pose(physics.pose_at(sent - before), mount_x)
+            return lambda before: sensor_pose(physics.pose_at(sent - before), mount_x, mount_y,
+                                              math.radians(mount_yaw_deg))
 
-        urg = FakeUrg04lx(RaycastSource(raycast, sweep_poses), clock=sensor_clock).start()
+        urg = FakeUrg04lx(RaycastSource(raycast, sweep_poses), clock=sensor_clock,
+                          timestamp_start_ms=clocks["urg_ms"]).start()
         # the BNO055's heading is a clockwise compass angle
         bno = FakeBno055(lambda t: (-math.degrees(truth()[2])) % 360.0).start()
         uwb_rng = np.random.default_rng(seed)
@@ -348,7 +496,8 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
                       "ticks_per_rev": ticks_per_rev, "length_m": scenario.footprint.length,
                       "width_m": scenario.footprint.width,
                       "max_speed_mps": scenario.cruise_speed},
-            "lidar": {"port": urg.path, "mount_x_m": mount_x},
+            "lidar": {"port": urg.path, "mount_x_m": mount_x, "mount_y_m": mount_y,
+                      "mount_yaw_deg": mount_yaw_deg},
             "imu": {"port": bno.path}, "uwb": {"port": dwm.path},
             "firmware": {"port": uno.pty, "ttl_ms": 300, "calibration": str(calibration_file)},
             "guidance": {"planner": planner, "cruise": 1.0,
@@ -367,20 +516,31 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
             uno.command("run-realtime 1")
             ph = threading.Thread(target=physics.run, args=(mode,), daemon=True)
             ph.start()
-            rt.run(duration_s=scenario.max_time + 5.0, until=lambda: not ph.is_alive())
+            faults = _realtime_pauses(rt, pauses)
+            try:
+                rt.run(duration_s=scenario.max_time + 5.0, until=lambda: not ph.is_alive())
+            finally:
+                for f in faults:
+                    f.cancel()
             physics.stop()
             ph.join(5)
             if physics.error is not None:
                 raise physics.error
             period = physics.period
+            t0 = rt.started_at
         else:
             clock.port, clock.mode = rt.firmware, mode
-            _lockstep(rt, clock, physics, urg)
+            _lockstep(rt, clock, physics, urg, pauses)
             period = clock.step_s
-        if not physics.outcome:
+            t0 = clock.start
+        if rt.outcome == "interrupted":
+            physics.outcome = "interrupted"
+        elif not physics.outcome:
             # the runtime stopped where it believed the target was, outside the judged circle
             physics.outcome = {"target reached": "stopped-short",
                                "no way through": "no-way-through"}.get(rt.outcome, "timeout")
+        rt.clocks = dict(clocks, lidar_timestamp_wraps=rt.lidar.stats.timestamp_wraps)
+        rt.faults = [p.report(rt.events, t0) for p in pauses]
         if before_close is not None:
             before_close({"uno": uno, "urg": urg, "bno": bno, "dwm": dwm, "physics": physics,
                           "clock": clock, "runtime": rt})

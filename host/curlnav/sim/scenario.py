@@ -210,6 +210,9 @@ class Scenario:
     plant_kind: str
     motor: dict[str, float]
     expect: Expectation
+    # [twin]: how `curlnav twin` mounts the robot's LIDAR (lidar_mount_x_m, lidar_mount_y_m,
+    # lidar_mount_yaw_deg); the simulator's LIDAR sits at the robot's centre
+    twin: dict[str, float] = dataclasses.field(default_factory=dict)
 
     def make_plant(self, kind: str | None = None) -> Plant:
         kind = kind or self.plant_kind
@@ -342,6 +345,12 @@ def _parse(data: dict, path: Path) -> Scenario:
     if np.any(expect.visits[:, 2] <= 0):
         exp.fail("visits", "radii must be positive")
     exp.done()
+    tw = top.table("twin")
+    twin = {key: tw.number(key) for key in ("lidar_mount_x_m", "lidar_mount_y_m")
+            if tw.has(key)}
+    if tw.has("lidar_mount_yaw_deg"):
+        twin["lidar_mount_yaw_deg"] = tw.number("lidar_mount_yaw_deg", lo=-180.0, hi=180.0)
+    tw.done()
     top.done()
 
     scenario = Scenario(
@@ -350,7 +359,7 @@ def _parse(data: dict, path: Path) -> Scenario:
         cruise_speed=cruise, target=target, dt=dt, max_time=max_time, goal_tolerance=goal_tol,
         stall_time=stall_time, stall_progress=stall_progress, sensing=sensing,
         guidance=guidance_kw, lidar=lidar, camera=camera, plant_kind=plant_kind, motor=motor,
-        expect=expect,
+        expect=expect, twin=twin,
     )
     make_guidance_config(scenario, GuidanceConfig)  # refuse bad constants now, not mid-run
     return scenario
@@ -435,9 +444,9 @@ def make_guidance_config(scenario: Scenario, config_cls):
     """The scenario's [guidance] table as a `config_cls` (GuidanceConfig), checking each key."""
     known = {f.name for f in dataclasses.fields(config_cls) if f.init}
     # The robot's size comes from [robot], once, so the footprint and the guidance agree.
-    known -= {"robot_length", "robot_width"}
+    known -= {"track", "wheelbase"}
     for key, value in scenario.guidance.items():
-        if key in ("robot_length", "robot_width"):
+        if key in ("track", "wheelbase", "robot_length", "robot_width"):
             raise ScenarioError(f"{scenario.path}: guidance.{key}: set by robot.track_m and "
                                 "robot.wheelbase_m, not here")
         if key not in known:
@@ -447,7 +456,7 @@ def make_guidance_config(scenario: Scenario, config_cls):
             raise ScenarioError(f"{scenario.path}: guidance.{key}: must be a number or a "
                                 f"string, got {value!r}")
     try:
-        return config_cls(robot_length=scenario.track, robot_width=scenario.wheelbase,
+        return config_cls(track=scenario.track, wheelbase=scenario.wheelbase,
                           **scenario.guidance)
     except (TypeError, ValueError) as exc:
         raise ScenarioError(f"{scenario.path}: guidance: {exc}") from exc
