@@ -5,17 +5,32 @@ target is reached, `--duration` passes or Ctrl-C (which stops the robot, then cl
 port). Every run is recorded as MCAP (Foxglove opens it; `curlnav replay` runs the guidance
 again over it): to logs/run-YYYYmmdd-HHMMSS.mcap unless `--log FILE` or `--no-log`. With
 `--foxglove [HOST:]PORT` the run is also served live to Foxglove (bound to 127.0.0.1 unless a
-host is given).
+host is given). The runtime's own log (events, dropped readings, device trouble) goes to stderr
+and to a text file next to the MCAP log (run-...log), at `--log-level`; the run's outcome and
+counts to run-...result.json.
+
+Exit status (run and twin): 0 the run did what was asked (target reached, or --duration passed;
+for twin: the scenario's expectation met), 1 a failure at run time (a device that does not
+open or answer, the firmware refusing its set-up, the run ending elsewhere than asked), 2 bad
+usage (options, configuration file, scenario), 130 interrupted (Ctrl-C: STOP sent, log closed,
+outcome "interrupted").
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import logging
 import math
+import sys
 import time
 from pathlib import Path
 
 from curlnav.cli import CliError
+
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+LOG_LEVELS = ("debug", "info", "warning", "error")
+LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 
 
 def _target(text: str) -> tuple[float, float]:
@@ -42,7 +57,45 @@ def register(subparsers) -> None:
                       help="record the run as MCAP to FILE (default: logs/run-YYYYmmdd-HHMMSS.mcap)")
     logs.add_argument("--no-log", action="store_true", help="do not record the run")
     add_foxglove_option(p)
+    add_log_level_option(p)
     p.set_defaults(func=main)
+
+
+def add_log_level_option(p) -> None:
+    """`--log-level`, for every command that runs the runtime (run, twin)."""
+    p.add_argument("--log-level", choices=LOG_LEVELS, default="info",
+                   help="what of the runtime's own log is kept, to stderr (warnings and worse) "
+                   "and the log file (this level and worse; default info)")
+
+
+def configure_logging(level: str, file: Path | None) -> Path | None:
+    """The runtime's log ("curlnav.*" loggers): warnings and worse (or `level`, if higher) to
+    stderr, `level` and worse to `file` when given. Returns the file."""
+    root = logging.getLogger("curlnav")
+    for h in list(root.handlers):
+        if getattr(h, "_curlnav_cli", False):
+            root.removeHandler(h)
+            h.close()
+    lvl = getattr(logging, level.upper())
+    root.setLevel(lvl)
+    handlers = [logging.StreamHandler(sys.stderr)]
+    handlers[0].setLevel(max(lvl, logging.WARNING))
+    if file is not None:
+        Path(file).parent.mkdir(parents=True, exist_ok=True)
+        handlers.append(logging.FileHandler(file, encoding="utf-8"))
+        handlers[-1].setLevel(lvl)
+    for h in handlers:
+        h._curlnav_cli = True
+        h.setFormatter(logging.Formatter(LOG_FORMAT))
+        root.addHandler(h)
+    return file
+
+
+def runtime_failure(message: str) -> int:
+    """A failure at run time (not bad usage): one line on stderr, exit status 1."""
+    logging.getLogger("curlnav.runtime").error("%s", message)
+    print(f"curlnav: {message}", file=sys.stderr)
+    return EXIT_FAILURE
 
 
 def add_foxglove_option(p) -> None:
@@ -78,21 +131,34 @@ def main(args: argparse.Namespace) -> int:
         raise CliError(f"run: --duration must be a positive number of seconds, got {args.duration}")
     from curlnav.runtime.live import LiveViewError, describe, make_sinks
 
-    rt = Runtime(config, args.target)  # opens nothing yet: its drivers open in run()
-    log_path = None if args.no_log else (args.log or default_log_path())
     try:
+        rt = Runtime(config, args.target)  # opens nothing yet: its drivers open in run()
+    except (ValueError, OSError) as exc:  # a calibration file that does not load
+        raise CliError(f"run: {exc}") from None
+    log_path = None if args.no_log else (args.log or default_log_path())
+    text_log = result_path = None
+    if log_path is not None:
+        text_log = log_path.with_suffix(".log")
+        result_path = log_path.with_suffix(".result.json")
+    try:
+        configure_logging(args.log_level, text_log)
         sinks = make_sinks(log_path, args.target, rt.cycle.guidance_config, args.foxglove,
                            mount=rt.mount, config=config)
     except (LiveViewError, OSError) as exc:
-        raise CliError(f"run: {exc}") from None
+        return runtime_failure(f"run: {exc}")
     rt.recorder = sinks
+    failure = None
     try:
-        outcome = rt.run(duration_s=args.duration)
+        outcome = rt.run(duration_s=args.duration)  # Ctrl-C inside: STOP, "interrupted"
     except (DriverError, FirmwareLinkLost, FirmwareSetupError) as exc:
-        raise CliError(f"run: {exc}") from None
+        outcome, failure = "error", f"run: {exc}"
+    except KeyboardInterrupt:  # between the loop's end and here: the loop has finished
+        outcome = rt.outcome = "interrupted"
     finally:
         if sinks is not None:
             sinks.close()
+    if result_path is not None:
+        write_run_result(result_path, rt, outcome, failure)
     print(describe(sinks))
     for e in rt.events:
         print(f"{e.kind}: {e.detail}")
@@ -100,4 +166,22 @@ def main(args: argparse.Namespace) -> int:
     print(f"{outcome}: {rt.stats.cycles} cycles, {rt.stats.drives} DRIVE, {rt.stats.stops} STOP, "
           f"scan->DRIVE written median {t.get('median_ms', float('nan')):.2f} ms "
           f"p99 {t.get('p99_ms', float('nan')):.2f} ms")
-    return 0 if outcome in ("target reached", "duration") else 1
+    if failure is not None:
+        return runtime_failure(failure)
+    if outcome == "interrupted":
+        return EXIT_INTERRUPTED
+    return EXIT_OK if outcome in ("target reached", "duration") else EXIT_FAILURE
+
+
+def write_run_result(path: Path, rt, outcome: str, failure: str | None) -> None:
+    """The run's result.json: its outcome (as the loop ended it), counts, dropped readings,
+    timings and events."""
+    ekf = rt.estimator.ekf
+    result = {"outcome": outcome, "error": failure, "cycles": rt.stats.cycles,
+              "drives": rt.stats.drives, "stops": rt.stats.stops,
+              "firmware_bad_frames": rt.firmware.bad_frames,
+              "telemetry_rejected": rt.firmware.telemetry_rejected,
+              "uwb_rejected": ekf.rejected_uwb, "readings_dropped": dict(rt.rejected_readings),
+              "timing_ms": rt.stats.summary(),
+              "events": [[round(e.t, 3), e.kind, e.detail] for e in rt.events]}
+    path.write_text(json.dumps(result, indent=2) + "\n")

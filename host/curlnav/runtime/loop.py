@@ -361,6 +361,8 @@ class Runtime:
         self.rejected_readings: dict[str, int] = {}  # per sensor: readings counted and dropped
         self._late: dict[str, float] = {}
         self.started_at: float | None = None  # clock.now() when run() began
+        self.finished = False
+        self.self_hits = 0  # returns dropped as the robot's own body (its box), in all
 
     # ---- sensors, read continuously ----------------------------------------------------------
 
@@ -578,6 +580,7 @@ class Runtime:
 
             _, seen = scan_hits(scan, pose_at, None, self.mount, self.lidar_filter)
             hits = seen.points
+            self.self_hits += seen.self_hits
             if self.camera is not None:
                 soft = self.camera(now, est)
         else:
@@ -626,7 +629,11 @@ class Runtime:
         return self.step(scan)
 
     def finish(self) -> None:
-        """STOP (when the firmware is there), record the end, close every device."""
+        """STOP (when the firmware is there), record the end, close every device. Once: a
+        second call (a Ctrl-C that came while the first was under way) does nothing."""
+        if self.finished:
+            return
+        self.finished = True
         if self.firmware.connected:
             self.stop_robot(self.outcome or "runtime ending")
         self._event("end", self.outcome or "error")

@@ -32,13 +32,15 @@ from pathlib import Path
 
 import numpy as np
 
-from curlnav.cli import CliError
+from curlnav.runtime.cli import (EXIT_INTERRUPTED, add_foxglove_option, add_log_level_option,
+                                 configure_logging, runtime_failure)
 from curlnav.drivers.fakes.urg import DUE_TOLERANCE_S
 from curlnav.drivers.urg04lx import TIMESTAMP_WRAP_MS
 from curlnav.runtime.loop import FINAL_REASONS
 
 STEP_S = 0.01  # lockstep: simulated seconds per step (firmware, physics and the IMU's rate)
 UWB_PERIOD_S = 0.1  # the DWM1001's 10 Hz position rate
+SCAN_PERIOD_S = 0.1  # the URG-04LX's 10 scans a second
 UWB_SIGMA_M = 0.05  # scatter of the simulated DWM1001's fixes (its datasheet gives +-10 cm)
 POST_RADIUS_M = 0.05  # a point obstacle of the paper's worlds, as a post the LIDAR can see
 SETTLE_S = 1.0  # after the runtime stops at the target: time for the robot to come to rest
@@ -208,10 +210,10 @@ def _measure_ticks_per_rev(link, uno) -> float:
 def robot_clocks_at(seed: int) -> dict:
     """Where a robot's clocks stand when a run starts, drawn from `seed`: the host's monotonic
     clock at an uptime between an hour and three weeks (whole milliseconds), and the URG's 24-bit
-    millisecond time stamp 2 to 20 s before it wraps."""
+    millisecond time stamp 1 to 6 s before it wraps."""
     rng = np.random.default_rng([seed, 14])
     return {"uptime_s": round(float(rng.uniform(3600.0, 21 * 86400.0)), 3),
-            "urg_ms": int(TIMESTAMP_WRAP_MS - rng.integers(2000, 20000))}
+            "urg_ms": int(TIMESTAMP_WRAP_MS - rng.integers(1000, 6000))}
 
 
 class OffsetClock:
@@ -301,16 +303,17 @@ def simulated_camera(scenario, truth):
 
 @dataclass(frozen=True)
 class Pause:
-    """A fault: `what` ("imu" or "uwb": that reader thread; "host": the whole host process)
-    stops for `for_s` seconds, `at_s` seconds into the run. A paused reader has taken its
-    reading and gives it to the estimator only when it goes on (a thread descheduled mid-way);
-    a paused host runs nothing (no cycle, no reading) while the world and the firmware go on."""
+    """A fault: `what` ("imu" or "uwb": that reader thread; "host": the whole host process;
+    "lidar": the LIDAR's cable) stops for `for_s` seconds, `at_s` seconds into the run. A paused
+    reader has taken its reading and gives it to the estimator only when it goes on (a thread
+    descheduled mid-way); a paused host runs nothing (no cycle, no reading) while the world,
+    the sensors and the firmware go on; a pulled LIDAR cable is put back after `for_s`."""
 
     what: str
     at_s: float
     for_s: float
 
-    WHATS = ("imu", "uwb", "host")
+    WHATS = ("imu", "uwb", "host", "lidar")
 
     def __post_init__(self) -> None:
         if self.what not in self.WHATS:
@@ -322,19 +325,34 @@ class Pause:
 
     @classmethod
     def parse(cls, text: str) -> "Pause":
-        """WHAT@AT:FOR, e.g. imu@3:0.3 (the IMU thread, 3 s in, for 300 ms) or host@5:1."""
+        """WHAT@AT:FOR, e.g. imu@3:0.3 (the IMU thread, 3 s in, for 300 ms), host@5:1 or
+        lidar@4:1 (the LIDAR unplugged 4 s in, plugged back 1 s later)."""
         try:
             what, rest = text.split("@")
             at, dur = rest.split(":")
             return cls(what.strip(), float(at), float(dur))
         except ValueError as exc:
-            raise ValueError(f"--pause must be WHAT@AT:FOR (WHAT one of imu, uwb, host; AT and "
+            raise ValueError(f"--pause must be WHAT@AT:FOR (WHAT one of imu, uwb, host, lidar; AT and "
                              f"FOR in seconds), got {text!r}: {exc}") from None
 
-    def report(self, events, t0: float) -> dict:
-        """What the run did about it, from the runtime's events (times since the run's start)."""
+    def report(self, events, t0: float, physics=None) -> dict:
+        """What the run did about it, from the runtime's events (times since the run's start)
+        and, given the `physics` on the same clock, the wheels: when they stood still after
+        the fault began (a STOP, or the firmware's time-to-live), and turned again after it."""
         start, end = t0 + self.at_s, t0 + self.at_s + self.for_s
-        stops = [e for e in events if e.kind == "stop" and e.t >= start]
+        wheels = {}
+        if physics is not None and physics.wheel_speeds:
+            t = np.asarray(physics.times[1:len(physics.wheel_speeds) + 1])
+            v = np.abs(np.asarray(physics.wheel_speeds)).max(axis=1)
+            still = np.flatnonzero((t >= start) & (v < 0.02))
+            wheels["wheels_still_after_s"] = (None if not len(still)
+                                              else round(float(t[still[0]] - start), 3))
+            if len(still):
+                moving = np.flatnonzero((t > max(end, t[still[0]])) & (v > 0.05))
+                wheels["wheels_turning_again_after_s"] = (
+                    None if not len(moving) else round(float(t[moving[0]] - end), 3))
+        # the runtime's STOP for it: during the fault or within a second after
+        stops = [e for e in events if e.kind == "stop" and start <= e.t <= end + 1.0]
         first_stop = stops[0] if stops else None
         resumed = [e for e in events if e.kind == "resume" and first_stop is not None
                    and e.t > first_stop.t]
@@ -343,7 +361,7 @@ class Pause:
                 "stop_reason": None if first_stop is None else first_stop.detail,
                 "drove_again_after_s": None if not resumed else round(resumed[0].t - end, 3),
                 "dropped": [e.detail for e in events if e.kind == "reading_dropped"
-                            and e.t >= start]}
+                            and e.t >= start], **wheels}
 
 
 def _lockstep(rt, clock: LockstepClock, physics: Physics, urg, pauses=()) -> None:
@@ -351,6 +369,8 @@ def _lockstep(rt, clock: LockstepClock, physics: Physics, urg, pauses=()) -> Non
     the `Pause` faults injected. Ctrl-C ends the run as on the robot (`rt.finish()`: STOP)."""
     pending = sorted(pauses, key=lambda p: p.at_s)
     held: dict[str, tuple[float, tuple]] = {}  # reader -> (when it goes on, its reading)
+    replug_at = None  # when a pulled LIDAR cable goes back in
+    next_try = -math.inf  # with no scan coming: when the loop tries the LIDAR again
     try:
         rt.start(sensor_threads=False)
         rt.poll_imu()
@@ -371,11 +391,17 @@ def _lockstep(rt, clock: LockstepClock, physics: Physics, urg, pauses=()) -> Non
                             rt.outcome = f"simulation: {physics.outcome}"
                             return
                     due = urg.next_scan_at()
+                elif p.what == "lidar":
+                    urg.unplug()
+                    replug_at = clock.t + p.for_s
                 else:
                     try:
                         held[p.what] = (clock.t + p.for_s, rt.take_reading(p.what))
                     except Exception:  # noqa: BLE001 - a failed read is the poll's to report
                         pass
+            if replug_at is not None and clock.t >= replug_at - 1e-9:
+                urg.replug()
+                replug_at = None
             for name, (until, reading) in list(held.items()):
                 if clock.t >= until - 1e-9:
                     del held[name]
@@ -386,7 +412,13 @@ def _lockstep(rt, clock: LockstepClock, physics: Physics, urg, pauses=()) -> Non
                 if "uwb" not in held:
                     rt.poll_uwb()
                 next_uwb += UWB_PERIOD_S
-            if due is not None and clock.world_t + DUE_TOLERANCE_S >= due:
+            # a cycle when a scan is due; with none coming (the LIDAR away, its stream not
+            # started again), every scan period, as the robot's loop keeps trying to read one
+            stalled = due is None or clock.world_t > due + SCAN_PERIOD_S + DUE_TOLERANCE_S
+            if stalled and clock.t < next_try - 1e-9:
+                continue
+            if stalled or clock.world_t + DUE_TOLERANCE_S >= due:
+                next_try = clock.t + SCAN_PERIOD_S
                 command = rt.cycle_once()
                 if command is not None and command.stop and command.reason in FINAL_REASONS:
                     rt.outcome = command.reason
@@ -436,7 +468,8 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
     out.mkdir(parents=True, exist_ok=True)
     uno = VirtualUno(firmware or firmware_path(), seed=seed)
     devices = []
-    recorder = None
+    recorder = rt = None
+    interrupted = False
     try:
         # the lab calibration of the real robot, as the file `curlnav calibrate` writes; the
         # runtime gives it to the board at start
@@ -540,7 +573,15 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
             physics.outcome = {"target reached": "stopped-short",
                                "no way through": "no-way-through"}.get(rt.outcome, "timeout")
         rt.clocks = dict(clocks, lidar_timestamp_wraps=rt.lidar.stats.timestamp_wraps)
-        rt.faults = [p.report(rt.events, t0) for p in pauses]
+        rt.faults = [p.report(rt.events, t0, None if realtime else physics) for p in pauses]
+    except KeyboardInterrupt:  # outside the runtime's loop (which ends itself): end it too
+        interrupted = True
+        if rt is not None:
+            rt.outcome = "interrupted"
+            rt.finish()
+            physics.outcome = "interrupted"
+            period = physics.period if realtime else STEP_S
+            rt.clocks, rt.faults = clocks, []
         if before_close is not None:
             before_close({"uno": uno, "urg": urg, "bno": bno, "dwm": dwm, "physics": physics,
                           "clock": clock, "runtime": rt})
@@ -551,6 +592,8 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
             dev.close()
         uno.close()
 
+    if interrupted and rt is None:
+        raise KeyboardInterrupt
     guide_ns = np.asarray(rt.stats.timing_s["guide"]) * 1e9
     result = RunResult(
         scenario=replace(scenario, dt=period),
@@ -567,8 +610,6 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
 
 
 def register(subparsers) -> None:
-    from curlnav.runtime.cli import add_foxglove_option
-
     p = subparsers.add_parser(
         "twin", help="the whole robot's digital twin: runtime, drivers, firmware, simulated world",
         description="Run the robot runtime with its real drivers against the fake URG-04LX, "
@@ -587,7 +628,24 @@ def register(subparsers) -> None:
     p.add_argument("--realtime", action="store_true",
                    help="run paced to the wall clock with the runtime's own threads, as on the "
                    "robot (default: lockstep on simulated time, deterministic)")
+    p.add_argument("--pause", type=_pause, action="append", default=[], metavar="WHAT@AT:FOR",
+                   help="a fault: the IMU or UWB reader thread (imu, uwb) or the whole host "
+                   "(host) stops for FOR seconds, AT seconds into the run (repeatable); "
+                   "result.json's faults say what the run did")
+    p.add_argument("--zero-clocks", action="store_true",
+                   help="start every clock at 0 (default: where a robot's are, an uptime of "
+                   "hours to weeks and the LIDAR's time stamp near its wrap)")
+    p.add_argument("--seed", type=int, default=1,
+                   help="seed of the clocks' start and the sensors' noise (default 1)")
+    add_log_level_option(p)
     p.set_defaults(func=main)
+
+
+def _pause(text: str) -> Pause:
+    try:
+        return Pause.parse(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def main(args: argparse.Namespace) -> int:
@@ -598,21 +656,21 @@ def main(args: argparse.Namespace) -> int:
     from curlnav.sim.vuno import VunoError
 
     scenario, out = open_scenario("twin", args.scenario, args.max_time, args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    log_file = configure_logging(args.log_level, out / "run.log")
     try:
         result, rt = run_twin(scenario, out, max_time=args.max_time, realtime=args.realtime,
-                              foxglove=args.foxglove, announce=print, planner=args.planner)
+                              foxglove=args.foxglove, announce=print, planner=args.planner,
+                              seed=args.seed, robot_clocks=not args.zero_clocks,
+                              pauses=args.pause)
     except (VunoError, LiveViewError, FirmwareSetupError) as exc:
-        raise CliError(f"twin: {exc}") from None
+        return runtime_failure(f"twin: {exc}")
+    except KeyboardInterrupt:  # before the runtime existed: nothing moved, nothing to stop
+        (out / "result.json").write_text(json.dumps({"outcome": "interrupted"}) + "\n")
+        print(f"interrupted before the run began; numbers: {out / 'result.json'}")
+        return EXIT_INTERRUPTED
     summary = result.summary()
-    ekf = rt.estimator.ekf
-    summary["runtime"] = {"planner": args.planner, "cycles": rt.stats.cycles,
-                          "drives": rt.stats.drives, "stops": rt.stats.stops,
-                          "stale_scans_skipped": rt.lidar.stats.stale_skipped,
-                          "dropped_scans": rt.lidar.stats.dropped_scans,
-                          "firmware_bad_frames": rt.firmware.bad_frames,
-                          "uwb_rejected": ekf.rejected_uwb, "uwb_reseeded": ekf.reseeded_uwb,
-                          "timing_ms": rt.stats.summary(),
-                          "events": [[round(e.t, 3), e.kind, e.detail] for e in rt.events]}
+    summary["runtime"] = twin_runtime_summary(rt, args.planner)
     (out / "result.json").write_text(json.dumps(summary, indent=2) + "\n")
     png = plot_trajectory(result, out / "trajectory.png")
     t = summary["runtime"]["timing_ms"].get("total", {})
@@ -624,4 +682,23 @@ def main(args: argparse.Namespace) -> int:
     print(f"picture: {png}")
     print(f"numbers: {out / 'result.json'}")
     print(describe(rt.recorder))
+    print(f"log: {log_file}")
+    if summary["outcome"] == "interrupted":
+        return EXIT_INTERRUPTED
     return report_expectation(result)
+
+
+def twin_runtime_summary(rt, planner: str) -> dict:
+    """result.json's "runtime": counts, timings, events, clocks and what each fault did."""
+    ekf = rt.estimator.ekf
+    return {"planner": planner, "outcome": rt.outcome, "cycles": rt.stats.cycles,
+            "drives": rt.stats.drives, "stops": rt.stats.stops,
+            "stale_scans_skipped": rt.lidar.stats.stale_skipped,
+            "dropped_scans": rt.lidar.stats.dropped_scans,
+            "firmware_bad_frames": rt.firmware.bad_frames,
+            "telemetry_rejected": rt.firmware.telemetry_rejected,
+            "uwb_rejected": ekf.rejected_uwb, "uwb_reseeded": ekf.reseeded_uwb,
+            "readings_dropped": dict(rt.rejected_readings), "self_hits": rt.self_hits,
+            "clocks": getattr(rt, "clocks", {}), "faults": getattr(rt, "faults", []),
+            "timing_ms": rt.stats.summary(),
+            "events": [[round(e.t, 3), e.kind, e.detail] for e in rt.events]}

@@ -130,8 +130,11 @@ class VirtualUno:
         self._stderr: deque[str] = deque(maxlen=200)
         self._lines: queue.Queue[str | None] = queue.Queue()
         self._serial: serial.Serial | None = None
+        # a session of its own: Ctrl-C at the terminal is the controller's to handle (it stops
+        # the robot through this harness, then closes it), not a signal that kills the board
         self.proc = subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True, bufsize=1)
+                                     stderr=subprocess.PIPE, text=True, bufsize=1,
+                                     start_new_session=True)
         _live.add(self)
         self._finalizer = weakref.finalize(self, _kill, self.proc)
         # the reader threads hold the streams, not self, so a forgotten VirtualUno is collected
