@@ -4,7 +4,10 @@
 ## bench-twin  the lockstep twin on all 150 BARN worlds vs the simulator (same planner) -> build/bench/twin-barn.md, .json (TWIN_BARN_ARGS="--every 3" for a quicker look)
 .PHONY: bench-twin
 TWIN_BARN_WORLDS ?= ../shared/worlds/barn
+# the twin as a robot: its clocks at a seeded uptime (the default) and, in every run, the IMU
+# reader late by 300 ms 4 s in and the whole host frozen for 300 ms 6 s in
+TWIN_BARN_FAULTS ?= --pause imu@4:0.3 --pause host@6:0.3
 TWIN_BARN_ARGS ?=
 bench-twin: setup vuno firmware
 	@mkdir -p $(BUILD)/bench
-	$(PY) tools/bench/twin_barn.py --worlds-dir $(TWIN_BARN_WORLDS) --out $(BUILD)/bench --jobs 2 $(TWIN_BARN_ARGS)
+	$(PY) tools/bench/twin_barn.py --worlds-dir $(TWIN_BARN_WORLDS) --out $(BUILD)/bench --jobs 2 $(TWIN_BARN_FAULTS) $(TWIN_BARN_ARGS)

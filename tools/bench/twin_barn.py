@@ -182,11 +182,13 @@ def _sim_record(res: dict) -> dict:
 TURN_BANDS = ((0.0, 0.2, "straight"), (1.0, math.inf, "turning"))  # |omega| rad/s
 
 
-def log_checks(log_path: Path, poses: np.ndarray, step_s: float, circles: np.ndarray) -> dict:
+def log_checks(log_path: Path, poses: np.ndarray, step_s: float, circles: np.ndarray,
+               t0: float = 0.0) -> dict:
     """From the run log: the runtime's estimate in each cycle (/estimate) against the true pose
     at the same simulated time (median, max and last position error, heading error), and how
     far the cycle's LIDAR hits (/hits, in the world frame as the runtime placed them) lie from
-    the surface of the nearest obstacle, by how fast the robot turned (estimate's omega)."""
+    the surface of the nearest obstacle, by how fast the robot turned (estimate's omega).
+    `t0`: the runtime's clock when the simulation began (the twin's uptime)."""
     from curlnav.runtime.log import read_log
     from curlnav.runtime.topics import unpack_points
 
@@ -197,11 +199,11 @@ def log_checks(log_path: Path, poses: np.ndarray, step_s: float, circles: np.nda
         if not m["usable"] or m["x"] is None or m["theta"] is None:
             continue
         omega[round(ts, 6)] = abs(m["omega"]) if m["omega"] is not None else None
-        k = min(len(poses) - 1, max(0, round(m["t"] / step_s)))
+        k = min(len(poses) - 1, max(0, round((m["t"] - t0) / step_s)))
         x, y, th = poses[k]
         pos.append(math.hypot(m["x"] - x, m["y"] - y))
         head.append(abs(math.degrees(math.remainder(m["theta"] - th, 2 * math.pi))))
-        at.append(m["t"])
+        at.append(m["t"] - t0)
     if not pos:
         return {"estimation": {"cycles_estimated": 0}, "hits_off": {}}
     worst = int(np.argmax(pos))
@@ -232,12 +234,13 @@ def log_checks(log_path: Path, poses: np.ndarray, step_s: float, circles: np.nda
     return {"estimation": estimation, "hits_off": hits_off}
 
 
-def run_twin_world(scenario, out: Path, keep_log: bool) -> dict:
-    from curlnav.runtime.twin import STEP_S, run_twin
+def run_twin_world(scenario, out: Path, keep_log: bool, pauses=(), robot_clocks=True) -> dict:
+    from curlnav.runtime.twin import STEP_S, Pause, run_twin
     from curlnav.sim.plot import plot_trajectory
 
     t0 = time.monotonic()
-    result, rt = run_twin(scenario, out)
+    result, rt = run_twin(scenario, out, robot_clocks=robot_clocks,
+                          pauses=[Pause.parse(p) for p in pauses])
     wall = time.monotonic() - t0
     summary = result.summary()
     timing = rt.stats.summary()
@@ -272,7 +275,12 @@ def run_twin_world(scenario, out: Path, keep_log: bool) -> dict:
         "stale_scans_skipped": rt.lidar.stats.stale_skipped,
         "lidar_dropped_scans": rt.lidar.stats.dropped_scans,
         "firmware_bad_frames": rt.firmware.bad_frames,
-        **(log_checks(log, result.poses, STEP_S, scenario.world.hard_circles()) if log.is_file()
+        "readings_dropped": dict(rt.rejected_readings),
+        "self_hits": rt.self_hits,
+        "clocks": rt.clocks,
+        "faults": rt.faults,
+        **(log_checks(log, result.poses, STEP_S, scenario.world.hard_circles(),
+                      rt.clocks["uptime_s"]) if log.is_file()
            else {"estimation": {}, "hits_off": {}}),
         "folder": str(out),
     }
@@ -304,7 +312,8 @@ def run_one(job: dict) -> dict:
         signal.alarm(job["wall_limit"])
         t0 = time.monotonic()
         try:
-            record["twin"] = run_twin_world(scenario, out, job["keep_logs"])
+            record["twin"] = run_twin_world(scenario, out, job["keep_logs"], job["pauses"],
+                                            job["robot_clocks"])
         except WallLimit:
             record["twin"] = {"outcome": "error", "wall_s": round(time.monotonic() - t0, 2),
                               "error": f"no outcome within the wall-time limit of "
@@ -497,6 +506,17 @@ def markdown(report: dict) -> str:
                 f"{cell(r['sim_matched']['outcome'], r['sim_matched']['time_s'])} | "
                 f"{cell(t['outcome'], t.get('simulated_time_s'))} | {_twin_detail(t)} |")
         lines.append("")
+    opts = report.get("twin_options")
+    if opts:
+        dropped = sum(sum(r["twin"].get("readings_dropped", {}).values()) for r in records)
+        self_hits = sum(r["twin"].get("self_hits", 0) for r in records)
+        clocks = ("at a seeded uptime (hours to weeks), the URG stamp near its wrap"
+                  if opts["robot_clocks"] else "from 0")
+        lines.append(f"The twin as a robot: clocks {clocks}; faults "
+                     f"{', '.join(opts['pauses']) or 'none'} in every run; late readings "
+                     f"refused and counted {dropped}, LIDAR returns dropped as self-hits "
+                     f"{self_hits}.")
+        lines.append("")
     lines.append(f"Command: `{report['command']}`; planner {PLANNER}; scenario template "
                  f"{TEMPLATE}; worlds from {report['worlds_dir']}.")
     return "\n".join(lines) + "\n"
@@ -537,6 +557,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--wall-limit", type=int, default=600, metavar="S",
                    help="a twin run without an outcome after S wall seconds is an error "
                         "(default 600)")
+    p.add_argument("--pause", action="append", default=[], metavar="WHAT@AT:FOR",
+                   help="a fault in every twin run, as `curlnav twin --pause` (repeatable), "
+                        "e.g. imu@4:0.3 host@6:0.3")
+    p.add_argument("--zero-clocks", action="store_true",
+                   help="start the twin's clocks at 0 (default: a robot's, at a seeded uptime)")
     p.add_argument("--from-json", type=Path, metavar="FILE",
                    help="run nothing: summarise the per-world results of an earlier run's "
                         "twin-barn.json again (rewrites it and the .md next to it)")
@@ -548,6 +573,13 @@ def main(argv: list[str] | None = None) -> int:
             raise BenchError(f"--jobs must be at least 1, got {args.jobs}")
         if args.wall_limit < 1:
             raise BenchError(f"--wall-limit must be at least 1 s, got {args.wall_limit}")
+        from curlnav.runtime.twin import Pause
+
+        for text in args.pause:
+            try:
+                Pause.parse(text)
+            except ValueError as exc:
+                raise BenchError(str(exc)) from None
         args.worlds_dir = args.worlds_dir.resolve()  # the scenario files live elsewhere
         worlds = select_worlds(args)
         from curlnav.bench.nav import BenchSetup
@@ -575,7 +607,8 @@ def main(argv: list[str] | None = None) -> int:
     folder = args.out / "twin-barn"
     jobs = [{"nav": nav, "csv": str(csv_of(nav)),
              "out": str(folder / nav.name), "template_text": template_text,
-             "keep_logs": args.keep_logs, "wall_limit": args.wall_limit} for nav in worlds]
+             "keep_logs": args.keep_logs, "wall_limit": args.wall_limit,
+             "pauses": args.pause, "robot_clocks": not args.zero_clocks} for nav in worlds]
     command = " ".join(shlex.quote(a) for a in [Path(sys.argv[0]).name] + (argv or sys.argv[1:]))
     print(f"twin_barn: {len(jobs)} BARN worlds, twin (lockstep) + 2 simulator baselines each, "
           f"{args.jobs} processes; {time.strftime('%H:%M:%S')}", flush=True)
@@ -597,6 +630,7 @@ def main(argv: list[str] | None = None) -> int:
         "template": str(template),
         "planner": PLANNER,
         "setups": setups,
+        "twin_options": {"robot_clocks": not args.zero_clocks, "pauses": args.pause},
         "jobs": args.jobs,
         "wall_time_s": round(time.monotonic() - t0, 1),
         "summary": summarize(ordered),
