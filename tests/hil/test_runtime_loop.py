@@ -2,15 +2,24 @@
 and the real firmware in the virtual UNO (paced to real time, as a stand-in board).
 
 Checked: scans drive cycles and DRIVE frames turn the emulated wheels; pulling the LIDAR's cable
-stops the robot within 300 ms and it drives again when the cable is back; killing the UNO and
-starting another: the runtime reconnects and handshakes again; a heading that stops coming
-stops the robot; Ctrl-C sends STOP and closes every port.
+stops the robot and it drives again when the cable is back; killing the UNO and starting
+another: the runtime reconnects and handshakes again; a heading that stops coming stops the
+robot; Ctrl-C sends STOP and closes every port, and `curlnav run` ends with exit status 130, its
+log closed and its result "interrupted".
+
+How soon each STOP comes is asserted on the wall clock only in the `twin`-marked versions (`make
+test-twin`): a loaded machine would fail them, a slow one hide a late STOP. In `make test` the
+same bounds are asserted on the lockstep twin's clock (tests/hil/test_twin_robot.py).
 """
 
 from __future__ import annotations
 
+import json
 import math
 import os
+import signal
+import subprocess
+import sys
 import threading
 import time
 
@@ -80,7 +89,7 @@ def events(rt, kind):
     return [e for e in list(rt.events) if e.kind == kind]
 
 
-def test_lidar_unplug_stops_within_300ms_and_firmware_restart_reconnects(rig, firmware):
+def lidar_unplug_and_firmware_restart(rig, firmware, wall_clock_bounds: bool):
     cfg, urg, bno, dwm, unos, link = rig
     rt = Runtime(cfg, target=(50.0, 0.0))  # default alignment: 2 m, so it stays aligning here
     th = run_in_thread(rt, duration_s=20)
@@ -96,7 +105,8 @@ def test_lidar_unplug_stops_within_300ms_and_firmware_restart_reconnects(rig, fi
         wait_for(lambda: events(rt, "lidar_lost"), 2, "the LIDAR loss")
         stop = [e for e in events(rt, "stop") if e.detail.startswith("lidar lost")]
         assert stop, rt.events
-        assert stop[0].t - t_unplug < 0.300, f"STOP {1000 * (stop[0].t - t_unplug):.0f} ms after unplug"
+        if wall_clock_bounds:
+            assert stop[0].t - t_unplug < 0.300, f"STOP {1000 * (stop[0].t - t_unplug):.0f} ms after unplug"
         assert rt.last_command.stop
         drives = rt.stats.drives
         urg.replug()
@@ -117,11 +127,22 @@ def test_lidar_unplug_stops_within_300ms_and_firmware_restart_reconnects(rig, fi
     assert not th.is_alive()
     assert rt.last_command.stop and events(rt, "end")
     timing = rt.stats.summary()
-    assert timing["total"]["n"] >= 10 and timing["total"]["median_ms"] < 100
+    assert timing["total"]["n"] >= 10
+    if wall_clock_bounds:
+        assert timing["total"]["median_ms"] < 100
     assert rt.lidar.stats.scans > 10
 
 
-def test_stale_heading_stops_and_ctrl_c_stops_then_closes(rig):
+def test_lidar_unplug_stops_and_firmware_restart_reconnects(rig, firmware):
+    lidar_unplug_and_firmware_restart(rig, firmware, wall_clock_bounds=False)
+
+
+@pytest.mark.twin
+def test_lidar_unplug_stops_within_300ms_and_firmware_restart_reconnects(rig, firmware):
+    lidar_unplug_and_firmware_restart(rig, firmware, wall_clock_bounds=True)
+
+
+def stale_heading_and_ctrl_c(rig, wall_clock_bounds: bool):
     cfg, urg, bno, dwm, unos, link = rig
     geometry_est = Estimator(Runtime(cfg, (0, 0)).geometry, EkfConfig(max_heading_age_s=0.3),
                              alignment=HeadingAlignment(min_distance_m=0.3))
@@ -145,7 +166,8 @@ def test_stale_heading_stops_and_ctrl_c_stops_then_closes(rig):
         wait_for(lambda: any("IMU" in e.detail for e in events(rt, "stop")), 3, "a stale-heading STOP")
         stop = [e for e in events(rt, "stop") if "IMU" in e.detail][0]
         # stale after 0.3 s without a heading; the STOP goes out with the next scan
-        assert stop.t - t_silent < 0.3 + 0.3, f"{stop.t - t_silent:.3f} s"
+        if wall_clock_bounds:
+            assert stop.t - t_silent < 0.3 + 0.3, f"{stop.t - t_silent:.3f} s"
         bno.silent = False
         wait_for(lambda: not rt.last_command.stop, 3, "driving again with headings back")
         interrupt.set()
@@ -159,11 +181,16 @@ def test_stale_heading_stops_and_ctrl_c_stops_then_closes(rig):
     assert not rt.firmware.connected
 
 
-def test_curlnav_run_drives_the_stand_in_robot_and_logs(rig, tmp_path, capsys):
-    from curlnav.cli import main
-    from curlnav.runtime.log import read_log
+def test_stale_heading_stops_and_ctrl_c_stops_then_closes(rig):
+    stale_heading_and_ctrl_c(rig, wall_clock_bounds=False)
 
-    cfg, urg, bno, dwm, unos, link = rig
+
+@pytest.mark.twin
+def test_stale_heading_stops_within_600ms_and_ctrl_c_stops_then_closes(rig):
+    stale_heading_and_ctrl_c(rig, wall_clock_bounds=True)
+
+
+def robot_toml(tmp_path, urg, bno, dwm, link):
     toml = tmp_path / "robot.toml"
     toml.write_text(f"""
 [robot]
@@ -181,6 +208,48 @@ port = "{link}"
 [guidance]
 cruise = 0.5
 """)
+    return toml
+
+
+def test_ctrl_c_in_curlnav_run_ends_like_everywhere_else(rig, tmp_path):
+    """Ctrl-C in `curlnav run`: STOP sent, the MCAP log closed and readable, the result says
+    "interrupted", the runtime's log file is there, exit status 130."""
+    from curlnav.runtime.log import read_log
+
+    cfg, urg, bno, dwm, unos, link = rig
+    log = tmp_path / "run.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "curlnav", "run", "--config",
+                             str(robot_toml(tmp_path, urg, bno, dwm, link)), "--target", "50,0",
+                             "--log", str(log)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    try:
+        wait_for(lambda: urg.scans_sent > 15, 20, "the runtime to read scans")
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, (stdout, stderr)
+    assert "Traceback" not in stderr, stderr
+    assert "interrupted:" in stdout and "end: interrupted" in stdout
+    result = json.loads(log.with_suffix(".result.json").read_text())
+    assert result["outcome"] == "interrupted" and result["cycles"] > 5
+    assert result["events"][-1][1:] == ["end", "interrupted"]
+    meta, topics = read_log(log)
+    assert not meta.get("truncated")
+    last = topics["/command"][-1][1]
+    assert last["stop"] and last["reason"] == "interrupted"
+    assert "end: interrupted" in log.with_suffix(".log").read_text()
+
+
+def test_curlnav_run_drives_the_stand_in_robot_and_logs(rig, tmp_path, capsys):
+    from curlnav.cli import main
+    from curlnav.runtime.log import read_log
+
+    cfg, urg, bno, dwm, unos, link = rig
+    toml = robot_toml(tmp_path, urg, bno, dwm, link)
     log = tmp_path / "run.mcap"
     assert main(["run", "--config", str(toml), "--target", "50,0", "--duration", "1.5",
                  "--log", str(log)]) == 0

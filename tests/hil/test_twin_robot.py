@@ -193,3 +193,34 @@ def test_ctrl_c_in_a_lockstep_twin_ends_like_a_robot(tmp_path, firmware):
     events = result["runtime"]["events"]
     assert events[-1][1:] == ["end", "interrupted"]
     assert (out / "run.log").read_text().strip()  # the runtime's log, next to the MCAP log
+
+
+@pytest.mark.twin
+def test_ctrl_c_in_a_realtime_twin_ends_like_a_robot(tmp_path, firmware):
+    """The same ending paced to the wall clock, with the runtime's own threads: once ended with
+    exit status 1 and a result that called it a timeout, once with "harness is not running"
+    (the terminal's SIGINT killed the virtual UNO), once with a device-unplugged warning."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "curlnav", "twin", "twin-robot", "--realtime",
+                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=REPO, env=dict(os.environ, PYTHONUNBUFFERED="1"),
+                            start_new_session=True)
+    try:
+        for line in proc.stdout:
+            if "log: recording" in line:
+                break
+        time.sleep(3.0)
+        os.killpg(proc.pid, signal.SIGINT)  # as the terminal does: the whole process group
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, (stdout, stderr)
+    assert "not running" not in stderr and "unplugged" not in stderr, stderr
+    result = json.loads((out / "result.json").read_text())
+    assert result["outcome"] == "interrupted"
+    meta, topics = read_log(out / "run.mcap")
+    assert not meta.get("truncated")
+    last = topics["/command"][-1][1]
+    assert last["stop"] and last["reason"] == "interrupted"

@@ -244,11 +244,19 @@ def test_run_records_by_default_and_closes_the_log_when_a_port_is_missing(tmp_pa
                                 ("lidar", "imu", "uwb", "firmware")) + "[guidance]\n")
     monkeypatch.chdir(tmp_path)
     run = ["run", "--config", str(config), "--target", "2,0", "--duration", "0.3"]
-    assert main(run) == 2  # no firmware port: refused, after the log was opened
+    # no firmware port: a failure at run time (exit 1, not the usage error's 2), after the
+    # log was opened
+    assert main(run) == 1
     out, err = capsys.readouterr()
     assert "no-firmware: cannot open" in err
     logs = list((tmp_path / "logs").glob("run-*.mcap"))
     assert len(logs) == 1 and f"log: recording to logs/{logs[0].name}" in out
+    # the runtime's own log next to it (logging configured: the events are there), and the
+    # run's result
+    text = logs[0].with_suffix(".log").read_text()
+    assert "no-firmware: cannot open" in text and "end: error" in text
+    result = json.loads(logs[0].with_suffix(".result.json").read_text())
+    assert result["outcome"] == "error" and "no-firmware: cannot open" in result["error"]
     meta, topics = read_log(logs[0])  # closed properly: readable, with the run's metadata
     # the constants the planner ran with: the curlnav planner's (its T0, and the paper's L
     # across the axle = the robot's width, W along it = the configured length)
@@ -257,14 +265,15 @@ def test_run_records_by_default_and_closes_the_log_when_a_port_is_missing(tmp_pa
     from curlnav.runtime.config import config_from_dict, load_config
 
     assert config_from_dict(meta["runtime"]) == load_config(config)  # the whole configuration
-    assert main(run + ["--log", "chosen/here.mcap"]) == 2
+    assert main(run + ["--log", "chosen/here.mcap", "--log-level", "warning"]) == 1
+    assert "end: error" not in (tmp_path / "chosen" / "here.log").read_text()  # info: not kept
     assert read_log(tmp_path / "chosen" / "here.mcap")[0]["target"] == [2.0, 0.0]
     capsys.readouterr()
-    assert main(run + ["--no-log"]) == 2
+    assert main(run + ["--no-log"]) == 1
     assert "recording" not in capsys.readouterr().out
     assert len(list((tmp_path / "logs").glob("*.mcap"))) == 1
     for bad in (["--no-log", "--log", "x.mcap"], ["--foxglove", "localhost:port"],
-                ["--foxglove", "70000"]):
+                ["--foxglove", "70000"], ["--log-level", "loud"]):
         with pytest.raises(SystemExit):
             main(run + bad)
 
