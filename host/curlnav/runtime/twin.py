@@ -17,6 +17,12 @@ cycle whenever the URG's stream sends a scan (every 100 ms). The runtime's clock
 simulated one, so a run gives the same result every time and takes as long as the machine
 needs, usually less than the robot would. `--realtime` instead runs the emulator paced to the
 wall clock with the runtime's own threads, exactly as on the robot.
+
+The twin is a robot where the runtime's bugs would otherwise hide: its clocks start at a seeded
+uptime (the URG's 24-bit stamp just before its wrap), a scenario's [twin] table mounts the LIDAR
+off-centre and turned, and `Pause` faults make a reader thread or the whole host late, or pull
+the LIDAR's cable, with the result saying what the run did about each. Ctrl-C ends a run as on
+the robot: STOP, the log closed, outcome "interrupted".
 """
 
 from __future__ import annotations
@@ -244,24 +250,29 @@ class _Process:
         self.proc.wait()
 
 
-def _realtime_pauses(rt, pauses) -> list:
-    """Real-time faults: a reader made late by `Runtime.make_late`, the host process stopped
-    (SIGSTOP) and continued (SIGCONT) by a small process of its own, as a frozen host is."""
+def _realtime_pauses(rt, urg, pauses) -> list:
+    """Real-time faults: a reader made late by `Runtime.make_late`, the LIDAR unplugged and
+    plugged back by timers, the host process stopped (SIGSTOP) and continued (SIGCONT) by a
+    small process of its own, as a frozen host is. Returns what `cancel()` ends."""
     import os
     import subprocess
 
-    timers = []
+    def timer(at, fn, *args):
+        t = threading.Timer(at, fn, args)
+        t.daemon = True
+        t.start()
+        return t
+
+    out = []
     for p in pauses:
         if p.what == "host":
             cmd = f"sleep {p.at_s}; kill -STOP {os.getpid()}; sleep {p.for_s}; kill -CONT {os.getpid()}"
-            timers.append(_Process(subprocess.Popen(["sh", "-c", cmd], start_new_session=True)))
-            continue
+            out.append(_Process(subprocess.Popen(["sh", "-c", cmd], start_new_session=True)))
+        elif p.what == "lidar":
+            out += [timer(p.at_s, urg.unplug), timer(p.at_s + p.for_s, urg.replug)]
         else:
-            timer = threading.Timer(p.at_s, rt.make_late, (p.what, p.for_s))
-            timer.daemon = True
-            timer.start()
-        timers.append(timer)
-    return timers
+            out.append(timer(p.at_s, rt.make_late, p.what, p.for_s))
+    return out
 
 
 def twin_scenario(scenario, max_time: float | None = None):
@@ -549,7 +560,7 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
             uno.command("run-realtime 1")
             ph = threading.Thread(target=physics.run, args=(mode,), daemon=True)
             ph.start()
-            faults = _realtime_pauses(rt, pauses)
+            faults = _realtime_pauses(rt, urg, pauses)
             try:
                 rt.run(duration_s=scenario.max_time + 5.0, until=lambda: not ph.is_alive())
             finally:
