@@ -50,6 +50,7 @@ SCAN_PERIOD_S = 0.1  # the URG-04LX's 10 scans a second
 UWB_SIGMA_M = 0.05  # scatter of the simulated DWM1001's fixes (its datasheet gives +-10 cm)
 POST_RADIUS_M = 0.05  # a point obstacle of the paper's worlds, as a post the LIDAR can see
 SETTLE_S = 1.0  # after the runtime stops at the target: time for the robot to come to rest
+LOCKSTEP_LIDAR_TIMEOUT_S = 10.0  # wall seconds a lockstep cycle waits for a scan that is due
 
 
 class Physics:
@@ -550,8 +551,12 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
                          "goal_tolerance_m": 0.5 * scenario.goal_tolerance,
                          "alignment_distance_m": 0.5, "alignment_speed": 0.3},
         })
+        # lockstep: a cycle reads its scan only once the fake has been due to send it, so the
+        # read waits for the fake's thread, however loaded the machine (a wall-clock 0.2 s
+        # there made a busy machine's runs lose the LIDAR, and differ from run to run)
         rt = Runtime(cfg, scenario.target, guidance=guidance, clock=clock,
-                     camera=simulated_camera(scenario, truth))
+                     camera=simulated_camera(scenario, truth),
+                     lidar_timeout_s=0.2 if realtime else LOCKSTEP_LIDAR_TIMEOUT_S)
         recorder = make_sinks(out / "run.mcap", scenario.target, rt.cycle.guidance_config, foxglove,
                               mount=rt.mount, config=cfg, announce=announce)
         rt.recorder = recorder
