@@ -25,6 +25,9 @@ COMMAND_MODULES: list[str] = [
     "curlnav.calibration.cli",
     "curlnav.runtime.twin", "curlnav.runtime.replay", "curlnav.runtime.cli",
     "curlnav.runtime.monitor",
+    "curlnav.doctor.cli",
+    "curlnav.doctor.udev",
+    "curlnav.doctor.service",
 ]
 
 

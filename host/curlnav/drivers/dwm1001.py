@@ -21,9 +21,12 @@ from curlnav.drivers._link import Device, SerialLink, reopen
 from curlnav.drivers.errors import DeviceDisconnected, DeviceStatusError, DeviceTimeout, DriverError, ProtocolError
 
 TLV_POS_GET = bytes([0x02, 0x00])
+TLV_NODE_ID_GET = bytes([0x30, 0x00])
 TLV_RET_VAL = 0x40
 TLV_POS = 0x41
+TLV_NODE_ID = 0x4E
 POS_LENGTH = 13
+NODE_ID_LENGTH = 8
 ERRORS = {
     1: "unknown command or broken TLV frame",
     2: "internal error",
@@ -111,6 +114,24 @@ class Dwm1001(Device):
             raise ProtocolError(self.port, f"dwm_pos_get: quality factor {qf} is above 100")
         self.stats.positions += 1
         return UwbPosition(x / 1000.0, y / 1000.0, z / 1000.0, qf, self.clock())
+
+    def node_id(self) -> int:
+        """dwm_node_id_get: the module's 64-bit UWB address (its tag id is the low 16 bits)."""
+        if self.shell:
+            raise DriverError(self.port, "node_id() is a TLV call: leave the shell first (exit_shell())")
+        self.link.drain()
+        self.link.write(TLV_NODE_ID_GET)
+        t, n, err = self.link.read_exact(3, "dwm_node_id_get return value")
+        if t != TLV_RET_VAL or n != 1:
+            self.link.drain(quiet=0.01)
+            raise ProtocolError(self.port, f"dwm_node_id_get: expected return value TLV 0x40 0x01, got {t:#04x} {n:#04x}")
+        if err:
+            raise DeviceStatusError(self.port, f"dwm_node_id_get failed: error {err} ({ERRORS.get(err, 'unknown error')})", err)
+        t, n = self.link.read_exact(2, "dwm_node_id_get node id header")
+        if t != TLV_NODE_ID or n != NODE_ID_LENGTH:
+            self.link.drain(quiet=0.01)
+            raise ProtocolError(self.port, f"dwm_node_id_get: expected node id TLV 0x4e 0x08, got {t:#04x} {n:#04x}")
+        return int.from_bytes(self.link.read_exact(NODE_ID_LENGTH, "dwm_node_id_get node id"), "little")
 
     # -- shell mode ----------------------------------------------------------------------------------
     def enter_shell(self) -> None:

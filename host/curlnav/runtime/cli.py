@@ -42,6 +42,9 @@ def register(subparsers) -> None:
                       help="record the run as MCAP to FILE (default: logs/run-YYYYmmdd-HHMMSS.mcap)")
     logs.add_argument("--no-log", action="store_true", help="do not record the run")
     add_foxglove_option(p)
+    p.add_argument("--skip-check", action="append", default=[], metavar="NAME",
+                   help="start even though this pre-run check fails (repeatable; "
+                   "recorded in the run's log); `curlnav doctor` lists the checks")
     p.set_defaults(func=main)
 
 
@@ -65,6 +68,35 @@ def default_log_path(folder: Path = Path("logs")) -> Path:
     return folder / time.strftime("run-%Y%m%d-%H%M%S.mcap")
 
 
+def _prerun_checks(args: argparse.Namespace, config, log_path: Path | None) -> dict[str, str]:
+    """`curlnav doctor`'s checks; a failure that is not skipped refuses the start before the
+    motors' port is opened for driving. Returns what the run's log keeps of them."""
+    import json
+    import sys
+
+    from curlnav.doctor.checks import FAILED, SKIPPED, format_result, prerun_checks
+    from curlnav.doctor.cli import validate_skips
+
+    skip = validate_skips(args.skip_check, "run")
+    results = prerun_checks(config, source=str(args.config), skip=skip,
+                            log_dir=None if log_path is None else log_path.parent)
+    failed = [r for r in results if r.status == FAILED]
+    if failed:
+        for r in failed:
+            print(format_result(r), file=sys.stderr)
+        raise CliError(f"run: refused to start, pre-run checks failed: "
+                       f"{', '.join(r.name for r in failed)}; the motors' port was not opened "
+                       "for driving (`curlnav doctor --config ...` shows every check; "
+                       "--skip-check NAME overrides one)")
+    skipped = [n for n in skip]
+    counts = {s: sum(r.status == s for r in results) for s in ("passed", "warning", SKIPPED)}
+    print(f"pre-run checks: {counts['passed']} passed, {counts['warning']} warnings"
+          + (f"; skipped on request (--skip-check): {', '.join(skipped)}" if skipped else ""),
+          flush=True)
+    return {"skipped": json.dumps(skipped),
+            "results": json.dumps([r.as_dict() for r in results], default=str)}
+
+
 def main(args: argparse.Namespace) -> int:
     from curlnav.drivers.errors import DriverError
     from curlnav.runtime.config import ConfigError, load_config
@@ -78,14 +110,17 @@ def main(args: argparse.Namespace) -> int:
         raise CliError(f"run: --duration must be a positive number of seconds, got {args.duration}")
     from curlnav.runtime.live import LiveViewError, describe, make_sinks
 
-    rt = Runtime(config, args.target)  # opens nothing yet: its drivers open in run()
     log_path = None if args.no_log else (args.log or default_log_path())
+    checks = _prerun_checks(args, config, log_path)
+    rt = Runtime(config, args.target)  # opens nothing yet: its drivers open in run()
     try:
         sinks = make_sinks(log_path, args.target, rt.cycle.guidance_config, args.foxglove,
                            mount=rt.mount, config=config)
     except (LiveViewError, OSError) as exc:
         raise CliError(f"run: {exc}") from None
     rt.recorder = sinks
+    if sinks is not None and sinks.recorder is not None:
+        sinks.recorder.add_metadata("curlnav.checks", checks)
     try:
         outcome = rt.run(duration_s=args.duration)
     except (DriverError, FirmwareLinkLost, FirmwareSetupError) as exc:

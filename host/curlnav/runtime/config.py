@@ -283,6 +283,9 @@ def load_config(path: str | Path) -> RuntimeConfig:
         text = path.read_text()
     except OSError as exc:
         raise ConfigError("file", f"cannot read {path}: {exc.strerror}", str(path)) from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError("file", f"not UTF-8 text (byte {exc.start}): a TOML file is UTF-8",
+                          str(path)) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

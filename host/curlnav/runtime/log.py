@@ -93,6 +93,12 @@ class McapRecorder(TopicSink):
             meta["runtime"] = json.dumps(dataclasses.asdict(runtime_config))
         self._writer.add_metadata("curlnav.run", meta)
 
+    def add_metadata(self, name: str, values: dict[str, str]) -> None:
+        """One more metadata record (e.g. the run's pre-run checks)."""
+        with self._lock:
+            if self._writer is not None:
+                self._writer.add_metadata(name, values)
+
     def write(self, topic: str, log_ns: int, data: bytes) -> None:
         with self._lock:
             if self._writer is None:

@@ -1,9 +1,12 @@
-"""A fake Decawave DWM1001 tag on a pty: the TLV API's dwm_pos_get and the shell's lep/lec streams.
+"""A fake Decawave DWM1001 tag on a pty: the TLV API's dwm_pos_get and dwm_node_id_get, and the
+shell's lep/lec streams.
 
 Positions come from `position_fn(t) -> (x, y, z) metres` with a fixed quality factor; four
 anchors are reported in lec lines. Faults: error_status (TLV err 2, internal error), busy
 (err 4), truncated (TLV reply cut short), corrupt_line (a malformed shell line), no_position
 (a lec line with distances but no position); `silent`, `unplug()`, `replug()` from the base.
+As on the module, a TLV request is what arrives in one burst: bytes that do not make a whole
+request once the line has been idle for 25/32768 s are answered "broken TLV frame" and dropped.
 """
 
 from __future__ import annotations
@@ -15,6 +18,8 @@ from collections.abc import Callable
 from curlnav.drivers.fakes.pty import PtyDevice
 
 ANCHORS = [(0x1151, (0.0, 0.0, 1.5)), (0x1152, (6.0, 0.0, 1.5)), (0x1153, (6.0, 6.0, 1.5)), (0x1154, (0.0, 6.0, 1.5))]
+NODE_ID = 0xDECA0000C0A2591A  # the module's 64-bit UWB address; its tag id is the low 16 bits
+UART_GAP_S = 25 / 32768  # the module's UART hands a burst to the API after this much silence
 BANNER = b"\r\nDWM1001 TWR Real Time Location System (fake)\r\n\r\nHelp      :  ? or help\r\n\r\ndwm> "
 
 
@@ -22,9 +27,11 @@ class FakeDwm1001(PtyDevice):
     FAULTS = frozenset({"error_status", "busy", "truncated", "corrupt_line", "no_position"})
 
     def __init__(self, position_fn: Callable[[float], tuple[float, float, float]] = lambda t: (1.0, 2.0, 0.1),
-                 quality: int = 87, rate_hz: float = 10.0, name: str = "dwm"):
+                 quality: int = 87, rate_hz: float = 10.0, name: str = "dwm",
+                 node_id: int = NODE_ID):
         super().__init__(name)
         self.position_fn = position_fn
+        self.node_id = node_id
         self.quality = quality
         self.rate_hz = rate_hz
         self.reset()
@@ -32,6 +39,7 @@ class FakeDwm1001(PtyDevice):
     def reset(self) -> None:
         self.shell = False
         self._rx = bytearray()
+        self._rx_at = 0.0
         self._line = bytearray()
         self._first_enter: float | None = None
         self.stream: str | None = None
@@ -50,6 +58,7 @@ class FakeDwm1001(PtyDevice):
                 self._shell_byte(byte)
             return
         self._rx += data
+        self._rx_at = time.monotonic()
         while self._rx:
             if self._rx[0] == 0x0D:
                 # An Enter: a second one within a second switches to the shell.
@@ -72,6 +81,9 @@ class FakeDwm1001(PtyDevice):
             self._tlv(frame)
 
     def _tlv(self, frame: bytes) -> None:
+        if frame == b"\x30\x00":  # dwm_node_id_get
+            self.send(bytes([0x40, 0x01, 0x00, 0x4E, 0x08]) + self.node_id.to_bytes(8, "little"))
+            return
         if frame != b"\x02\x00":
             self.send(bytes([0x40, 0x01, 0x01]))  # unknown command or broken TLV frame
             return
@@ -128,6 +140,9 @@ class FakeDwm1001(PtyDevice):
         return ",".join(fields)
 
     def on_tick(self, now: float) -> None:
+        if not self.shell and self._rx and now - self._rx_at > UART_GAP_S:
+            self._rx.clear()  # a burst that was no whole request: garbage, or a cut-off one
+            self.send(bytes([0x40, 0x01, 0x01]))
         if not (self.shell and self.stream) or now < self._next:
             return
         self._next = max(self._next + 1.0 / self.rate_hz, now)
