@@ -24,6 +24,7 @@ from curlnav.doctor.devices import (
     PROBE_ORDER,
     PROBES,
     FirmwareState,
+    Probe,
     Identity,
     NotThisDevice,
     WrongProtocol,
@@ -155,7 +156,7 @@ def check_port(role: str, path: str, user: User) -> CheckResult:
 
 # ---- the devices -------------------------------------------------------------------------------
 
-def check_device(role: str, port: str, probes: dict = PROBES) -> tuple[CheckResult, Identity | None]:
+def check_device(role: str, port: str, probes: dict[str, Probe] = PROBES) -> tuple[CheckResult, Identity | None]:
     """The device on the port answers as the one its role needs; if not, who does answer."""
     try:
         ident = probes[role](port)
@@ -168,7 +169,7 @@ def check_device(role: str, port: str, probes: dict = PROBES) -> tuple[CheckResu
                        dict(ident.details)), ident
 
 
-def diagnose(role: str, port: str, exc: NotThisDevice, probes: dict = PROBES) -> CheckResult:
+def diagnose(role: str, port: str, exc: NotThisDevice, probes: dict[str, Probe] = PROBES) -> CheckResult:
     """A failed identification: another device's answer on the port, or what went wrong."""
     name = f"{role}.device"
     if isinstance(exc, WrongProtocol):
@@ -362,7 +363,7 @@ def check_logs(folder: Path | None) -> CheckResult:
 
 def prerun_checks(config: RuntimeConfig, *, source: str = "", user: User | None = None,
                   log_dir: Path | None = Path("logs"), skip: tuple[str, ...] = (),
-                  probes: dict | None = None) -> list[CheckResult]:
+                  probes: dict[str, Probe] | None = None) -> list[CheckResult]:
     """Every check after the configuration's own, for a configuration that loaded. `skip`:
     checks not run (reported as skipped, by request)."""
     user = user or User.current()
@@ -423,7 +424,7 @@ def _unversioned_hint(exc: ConfigError) -> str:
 
 def run_checks(config_path: Path, *, user: User | None = None,
                log_dir: Path | None = Path("logs"), skip: tuple[str, ...] = (),
-               probes: dict | None = None) -> list[CheckResult]:
+               probes: dict[str, Probe] | None = None) -> list[CheckResult]:
     """Load the configuration as `curlnav run` does, then every check it allows."""
     try:
         config = load_config(config_path)

@@ -53,11 +53,11 @@ def main(args: argparse.Namespace) -> int:
         from curlnav.doctor.scan import DEFAULT_PATTERNS, as_json, report, scan
 
         patterns = tuple(args.scan_glob) if args.scan_glob else DEFAULT_PATTERNS
-        results = scan(patterns)
+        found = scan(patterns)
         if args.json:
-            print(json.dumps({"ports": as_json(results)}, indent=2))
+            print(json.dumps({"ports": as_json(found)}, indent=2))
         else:
-            print("\n".join(report(results)))
+            print("\n".join(report(found)))
         if args.config is None:
             return 0
     if args.config is None:

@@ -273,7 +273,7 @@ def inspect_firmware(port: str, baudrate: int = 115200,
 def _host_version() -> int:
     from curlnav.runtime import loop
 
-    return int(loop.PROTOCOL_VERSION)  # the version the runtime's HELLO asks for
+    return int(getattr(loop, "PROTOCOL_VERSION"))  # the version the runtime's HELLO asks for
 
 
 def identify_firmware(port: str, baudrate: int = 115200,

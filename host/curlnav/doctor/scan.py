@@ -83,14 +83,13 @@ def report(results: list[ScanResult]) -> list[str]:
             by_role.setdefault(r.identity.role, r)
     lines += ["", "# robot.toml: the ports found (`curlnav udev-rules` gives them fixed names)"]
     for role in SECTIONS:
-        r = by_role.get(role)
+        hit = by_role.get(role)
         lines.append(f"[{role}]")
-        if r is None:
+        if hit is None or hit.identity is None:
             lines.append("# port = ...   not found: is it plugged in?")
         else:
-            assert r.identity is not None
-            lines.append(f'port = "{r.name}"   # {r.identity.device}'
-                         + (f", {r.identity.serial}" if r.identity.serial else ""))
+            lines.append(f'port = "{hit.name}"   # {hit.identity.device}'
+                         + (f", {hit.identity.serial}" if hit.identity.serial else ""))
     return lines
 
 

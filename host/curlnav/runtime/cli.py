@@ -14,8 +14,12 @@ import argparse
 import math
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from curlnav.cli import CliError
+
+if TYPE_CHECKING:
+    from curlnav.runtime.config import RuntimeConfig
 
 
 def _target(text: str) -> tuple[float, float]:
@@ -68,7 +72,8 @@ def default_log_path(folder: Path = Path("logs")) -> Path:
     return folder / time.strftime("run-%Y%m%d-%H%M%S.mcap")
 
 
-def _prerun_checks(args: argparse.Namespace, config, log_path: Path | None) -> dict[str, str]:
+def _prerun_checks(args: argparse.Namespace, config: RuntimeConfig,
+                   log_path: Path | None) -> dict[str, str]:
     """`curlnav doctor`'s checks; a failure that is not skipped refuses the start before the
     motors' port is opened for driving. Returns what the run's log keeps of them."""
     import json
@@ -88,7 +93,7 @@ def _prerun_checks(args: argparse.Namespace, config, log_path: Path | None) -> d
                        f"{', '.join(r.name for r in failed)}; the motors' port was not opened "
                        "for driving (`curlnav doctor --config ...` shows every check; "
                        "--skip-check NAME overrides one)")
-    skipped = [n for n in skip]
+    skipped = list(skip)
     counts = {s: sum(r.status == s for r in results) for s in ("passed", "warning", SKIPPED)}
     print(f"pre-run checks: {counts['passed']} passed, {counts['warning']} warnings"
           + (f"; skipped on request (--skip-check): {', '.join(skipped)}" if skipped else ""),
