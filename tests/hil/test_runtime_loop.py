@@ -182,9 +182,11 @@ port = "{link}"
 cruise = 0.5
 """)
     log = tmp_path / "run.mcap"
+    # the stand-in board is uncalibrated: the pre-run check that refuses that is skipped
     assert main(["run", "--config", str(toml), "--target", "50,0", "--duration", "1.5",
-                 "--log", str(log)]) == 0
+                 "--log", str(log), "--skip-check", "firmware.calibration"]) == 0
     out = capsys.readouterr().out
+    assert "skipped on request (--skip-check): firmware.calibration" in out
     assert "duration:" in out and "end: duration" in out
     cycles = int(out.split("duration: ")[1].split()[0])
     assert cycles >= 8

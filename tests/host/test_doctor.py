@@ -262,3 +262,17 @@ def test_doctor_on_the_example_config_fails_on_the_missing_ports(tmp_path, capsy
     out = capsys.readouterr().out
     assert "failed   firmware.port" in out and "/dev/curlnav/uno does not exist" in out
     assert "skipped  firmware.device" in out and "firmware.port failed" in out
+
+
+def test_run_refuses_missing_ports_before_opening_anything(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    config = tmp_path / "robot.toml"
+    config.write_text("[robot]\nwheel_radius_m = 0.03\ntrack_m = 0.15\nticks_per_rev = 360\n"
+                      + "".join(f'[{s}]\nport = "{tmp_path}/no-{s}"\n' for s in
+                                ("lidar", "imu", "uwb", "firmware")) + "[guidance]\n")
+    assert main(["run", "--config", str(config), "--target", "2,0", "--duration", "0.3"]) == 2
+    err = capsys.readouterr().err
+    assert ("run: refused to start, pre-run checks failed: lidar.port, imu.port, uwb.port, "
+            "firmware.port") in err
+    assert f"{tmp_path}/no-firmware does not exist" in err
+    assert not (tmp_path / "logs").exists()

@@ -243,7 +243,11 @@ def test_run_records_by_default_and_closes_the_log_when_a_port_is_missing(tmp_pa
                       + "".join(f'[{s}]\nport = "{tmp_path}/no-{s}"\n' for s in
                                 ("lidar", "imu", "uwb", "firmware")) + "[guidance]\n")
     monkeypatch.chdir(tmp_path)
-    run = ["run", "--config", str(config), "--target", "2,0", "--duration", "0.3"]
+    # the pre-run checks refuse missing ports before a log is opened; skipped, the ports are
+    # found missing at start, as when a device goes between the checks and the run
+    skips = [a for s in ("lidar", "imu", "uwb", "firmware") for c in ("port", "device")
+             for a in ("--skip-check", f"{s}.{c}")]
+    run = ["run", "--config", str(config), "--target", "2,0", "--duration", "0.3"] + skips
     assert main(run) == 2  # no firmware port: refused, after the log was opened
     out, err = capsys.readouterr()
     assert "no-firmware: cannot open" in err
