@@ -259,7 +259,7 @@ def test_scan_finds_every_fake(robot, tmp_path, capsys):
     assert f'[imu]\nport = "{dev / "ttyUSB0"}"   # BNO055' in paste
     assert f'[uwb]\nport = "{dev / "ttyACM2"}"   # DWM1001, 591A' in paste
     assert f'[firmware]\nport = "{dev / "ttyACM0"}"   # UNO' in paste
-    assert took < 15, f"scan took {took:.1f} s"
+    assert took < 10, f"scan took {took:.1f} s"
     assert main(["doctor", "--scan", "--json", "--scan-glob", str(dev / "tty*")]) == 0
     ports = {p["port"]: p["role"] for p in json.loads(capsys.readouterr().out)["ports"]}
     assert ports == {str(dev / "ttyACM0"): "firmware", str(dev / "ttyACM1"): "lidar",

@@ -98,15 +98,21 @@ def hupcl_is_on(path: str) -> bool | None:
 QUIET_S = 0.05  # the pause the URG driver waits for before its start-up
 
 
-def _falls_quiet(port: str, baudrate: int, within_s: float = 0.4) -> bool:
-    """Does the line pause for QUIET_S within `within_s`? (A streaming UNO never does; a URG
-    left streaming scans pauses between them.) Unopenable ports are left to the probe."""
+def _unasked(port: str, baudrate: int, within_s: float = 0.4) -> str:
+    """Why the port cannot be a sensor that speaks only when spoken to (the URG-04LX, the
+    BNO055), or "": curlnav frames arriving unasked (the firmware's telemetry), or a line that
+    never pauses for QUIET_S (a URG left streaming scans pauses between them). An unopenable
+    port is left to the probe to report."""
     import serial
+
+    from curlnav.protocol.framing import StreamDecoder
 
     try:
         ser = serial.serial_for_url(port, baudrate=baudrate, timeout=0.005)
     except (serial.SerialException, OSError, ValueError):
-        return True
+        return ""
+    decoder = StreamDecoder()
+    frames = 0
     try:
         start = last = time.monotonic()
         while True:
@@ -114,12 +120,15 @@ def _falls_quiet(port: str, baudrate: int, within_s: float = 0.4) -> bool:
             now = time.monotonic()
             if got:
                 last = now
-            elif now - last >= QUIET_S:
-                return True
+                frames += len(decoder.feed(got))
+            if frames:
+                return "curlnav firmware frames arrive unasked (its telemetry)"
+            if not got and now - last >= QUIET_S:
+                return ""
             if now - start > within_s:
-                return False
+                return f"the port streams data unasked, with no pause of {QUIET_S * 1000:.0f} ms"
     except (serial.SerialException, OSError):
-        return True
+        return ""
     finally:
         ser.close()
 
@@ -129,9 +138,9 @@ def _falls_quiet(port: str, baudrate: int, within_s: float = 0.4) -> bool:
 def identify_lidar(port: str, baudrate: int = 115200, timeout: float = 0.5) -> Identity:
     """The URG-04LX by its SCIP 2.0 start-up (the driver checks PP against the URG-04LX's
     geometry) and its VV reply. A lone LF first ends whatever partial line another probe left."""
-    if not _falls_quiet(port, baudrate):
-        raise NotThisDevice("no URG-04LX: the port streams data unasked, with no pause of "
-                            f"{QUIET_S * 1000:.0f} ms (a URG-04LX speaks when spoken to)")
+    why = _unasked(port, baudrate)
+    if why:
+        raise NotThisDevice(f"no URG-04LX: {why}")
     urg = Urg04lx(port, baudrate, timeout=timeout, logger=_QUIET)
     try:
         urg.link.open()
@@ -156,6 +165,9 @@ def identify_lidar(port: str, baudrate: int = 115200, timeout: float = 0.5) -> I
 
 def identify_imu(port: str, baudrate: int = 115200, timeout: float = 0.2) -> Identity:
     """The BNO055 by its chip id registers (0x00..0x06), read without changing its mode."""
+    why = _unasked(port, baudrate)
+    if why:
+        raise NotThisDevice(f"no BNO055: {why}")
     bno = Bno055(port, baudrate, timeout=timeout, retries=1, logger=_QUIET)
     try:
         bno.link.open()
