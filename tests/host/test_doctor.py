@@ -228,12 +228,13 @@ def test_hupcl_is_cleared_on_a_terminal():
         attrs[2] |= termios.HUPCL  # as a USB serial port starts: DTR dropped on close
         termios.tcsetattr(slave, termios.TCSANOW, attrs)
         assert hupcl_is_on(path) is True
-        assert hupcl_off(path)
+        assert hupcl_off(path) is True     # it was on: this open would have reset an UNO
         assert hupcl_is_on(path) is False
+        assert hupcl_off(path) is False    # already off
     finally:
         os.close(master)
         os.close(slave)
-    assert hupcl_off("/nonexistent/tty") is False
+    assert hupcl_off("/nonexistent/tty") is None
 
 
 def test_fake_dwm1001_node_id_and_garbage_bursts():
@@ -276,3 +277,59 @@ def test_run_refuses_missing_ports_before_opening_anything(tmp_path, capsys, mon
             "firmware.port") in err
     assert f"{tmp_path}/no-firmware does not exist" in err
     assert not (tmp_path / "logs").exists()
+
+
+def _state(reset_cause: int = 1, flags: int = 0, hupcl_was_on: bool | None = False,
+           hello_cls: type = None, config_cls: type = None, **config_extra: int):
+    from curlnav.doctor.devices import FirmwareState
+    from curlnav.protocol import Calibration, Config, HelloReply, Telemetry
+
+    hello = (hello_cls or HelloReply)(1, 1, 0, 0, 0xEF5D1D47, 15, reset_cause)
+    config = (config_cls or Config)(20, 300, 0, 0, 0, 330, 1000, 256, 0, **config_extra)
+    cal = [Calibration(b, 100 << 16, 800 << 16, 0, 0, 100) for b in range(4)]
+    return FirmwareState(hello, config, None, Telemetry(0, 0, 0, 0, 0, 0, 0, 0, flags), cal,
+                         hupcl_was_on, {})
+
+
+def _example():
+    from curlnav.runtime.config import load_config
+
+    return load_config(EXAMPLE)
+
+
+def test_firmware_state_checks():
+    from dataclasses import dataclass
+
+    from curlnav.doctor.checks import firmware_checks
+    from curlnav.protocol import Config, HelloReply, ResetCauseFlag
+    from curlnav.protocol.messages import FieldSpec
+
+    cfg = _example()
+    r = {x.name: x for x in firmware_checks(cfg, _state())}
+    assert r["firmware.reset"].status == PASSED and "power_on" in r["firmware.reset"].message
+    assert r["firmware.brownout"].status == "skipped"
+    assert r["firmware.settings"].status == PASSED
+    brown = {x.name: x for x in firmware_checks(cfg, _state(int(ResetCauseFlag.BROWN_OUT)))}
+    assert brown["firmware.reset"].status == WARNING and "brown-out" in brown["firmware.reset"].message
+    # the doctor's own open reset the board: the cause it reports is that reset's
+    ours = {x.name: x for x in firmware_checks(cfg, _state(int(ResetCauseFlag.WATCHDOG),
+                                                            hupcl_was_on=True))}
+    assert ours["firmware.reset"].status == PASSED
+    assert "opening the port reset the board" in ours["firmware.reset"].message
+
+    @dataclass(frozen=True)
+    class HelloWithBrownOut(HelloReply):
+        FIELDS = HelloReply.FIELDS + (FieldSpec("brown_out_mv", "u16", 0, 65535),)
+        brown_out_mv: int = 2700
+
+    @dataclass(frozen=True)
+    class ConfigWithMaxTtl(Config):
+        max_ttl_ms: int = 0
+
+    shown = {x.name: x for x in firmware_checks(cfg, _state(hello_cls=HelloWithBrownOut))}
+    assert shown["firmware.brownout"].status == PASSED
+    assert "HELLO_REPLY.brown_out_mv 2700" in shown["firmware.brownout"].message
+    capped = {x.name: x for x in firmware_checks(cfg, _state(config_cls=ConfigWithMaxTtl,
+                                                              max_ttl_ms=250))}
+    assert capped["firmware.settings"].status == FAILED
+    assert "firmware.ttl_ms 300 is above the board's max_ttl_ms 250" in capped["firmware.settings"].message

@@ -286,7 +286,14 @@ def firmware_checks(config: RuntimeConfig, state: FirmwareState) -> list[CheckRe
         counters = (f"; {s.resets} resets counted in EEPROM; since reset: {s.crc_errors} CRC "
                     f"errors, {s.framing_errors} framing errors, {s.rx_overruns} overruns")
     worrying = h.reset_cause & (ResetCauseFlag.BROWN_OUT | ResetCauseFlag.WATCHDOG)
-    if worrying:
+    if state.hupcl_was_on:
+        # this open pulsed DTR: the board restarted through its boot loader just now, and
+        # what it reports is that restart, not what happened before
+        out.append(CheckResult(name, PASSED, f"opening the port reset the board (DTR; HUPCL is "
+                               f"now off, so later opens will not): it reports {cause}"
+                               f"{counters}", details={"reset_cause": h.reset_cause,
+                                                       "reset_by_open": True}))
+    elif worrying:
         what = "a brown-out (the supply dipped)" if worrying & ResetCauseFlag.BROWN_OUT \
             else "the watchdog (the firmware hung)"
         out.append(CheckResult(name, WARNING, f"last reset: {cause}: {what}{counters}",
@@ -294,7 +301,8 @@ def firmware_checks(config: RuntimeConfig, state: FirmwareState) -> list[CheckRe
                                "down)" if worrying & ResetCauseFlag.BROWN_OUT else
                                "report it with `curlnav monitor` output"))
     else:
-        note = "" if state.hupcl_cleared else " (HUPCL could not be cleared: every open resets it)"
+        note = "" if state.hupcl_was_on is not None else \
+            " (HUPCL could not be cleared: every open resets the board)"
         out.append(CheckResult(name, PASSED, f"last reset: {cause}{counters}{note}",
                                details={"reset_cause": h.reset_cause}))
     # the brown-out level, where the firmware reports one

@@ -62,21 +62,23 @@ class Identity:
     warning: str = ""         # answered, but something is off (e.g. a tag with no position)
 
 
-def hupcl_off(path: str) -> bool:
+def hupcl_off(path: str) -> bool | None:
     """Clear HUPCL on the port so closing it leaves DTR up (no UNO reset on the next open).
-    False when the port cannot be opened or is not a terminal."""
+    True: it was on (the last close dropped DTR, so this open reset an UNO); False: it was
+    off already; None: the port cannot be opened or is not a terminal."""
     try:
         fd = os.open(path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
     except OSError:
-        return False
+        return None
     try:
         attrs = termios.tcgetattr(fd)
-        if attrs[2] & termios.HUPCL:
-            attrs[2] &= ~termios.HUPCL
-            termios.tcsetattr(fd, termios.TCSANOW, attrs)
+        if not attrs[2] & termios.HUPCL:
+            return False
+        attrs[2] &= ~termios.HUPCL
+        termios.tcsetattr(fd, termios.TCSANOW, attrs)
         return True
     except termios.error:
-        return False
+        return None
     finally:
         os.close(fd)
 
@@ -237,7 +239,7 @@ class FirmwareState:
     status: Status | None
     telemetry: Telemetry | None
     calibration: list[Calibration]
-    hupcl_cleared: bool
+    hupcl_was_on: bool | None   # True: opening the port reset an UNO (see hupcl_off)
     bad_frames: dict[str, int]
 
 
@@ -250,7 +252,7 @@ def inspect_firmware(port: str, baudrate: int = 115200,
     from curlnav.runtime.loop import FirmwareLinkLost, RequestLink
     from curlnav.runtime.monitor import MonitorPort
 
-    cleared = hupcl_off(port)
+    was_on = hupcl_off(port)
     fw = MonitorPort(port, baudrate)
     fw.handshake_timeout_s = handshake_s
     try:
@@ -276,7 +278,7 @@ def inspect_firmware(port: str, baudrate: int = 115200,
         deadline = time.monotonic() + 0.5
         while fw.status is None and time.monotonic() < deadline:
             time.sleep(0.01)
-        return FirmwareState(hello, fw.config, fw.status, fw.telemetry, calibration, cleared,
+        return FirmwareState(hello, fw.config, fw.status, fw.telemetry, calibration, was_on,
                              dict(fw.bad))
     finally:
         fw.close()
