@@ -283,7 +283,7 @@ def firmware_checks(config: RuntimeConfig, state: FirmwareState) -> list[CheckRe
     s = state.status
     counters = ""
     if s is not None:
-        counters = (f"; {s.resets} resets counted in EEPROM; since reset: {s.crc_errors} CRC "
+        counters = (f"; resets counted in EEPROM: {s.resets}; since reset: {s.crc_errors} CRC "
                     f"errors, {s.framing_errors} framing errors, {s.rx_overruns} overruns")
     worrying = h.reset_cause & (ResetCauseFlag.BROWN_OUT | ResetCauseFlag.WATCHDOG)
     if state.hupcl_was_on:

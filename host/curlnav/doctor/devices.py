@@ -32,7 +32,7 @@ from curlnav.protocol import Calibration, Config, HelloReply, Status, Telemetry
 # the roles a robot configuration gives its ports, with the device expected on each
 ROLES: dict[str, str] = {"lidar": "URG-04LX", "imu": "BNO055", "uwb": "DWM1001", "firmware": "UNO"}
 DESCRIPTION: dict[str, str] = {
-    "lidar": "the Hokuyo URG-04LX LIDAR", "imu": "the BNO055 IMU (on its USB-serial adapter)",
+    "lidar": "the Hokuyo URG-04LX LIDAR", "imu": "the BNO055 IMU",
     "uwb": "the DWM1001 UWB tag", "firmware": "the Arduino UNO with the curlnav firmware",
 }
 UNO_HANDSHAKE_S = 2.5  # the UNO's boot loader runs after the reset an open gives it
