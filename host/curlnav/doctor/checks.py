@@ -284,7 +284,9 @@ def firmware_checks(config: RuntimeConfig, state: FirmwareState) -> list[CheckRe
     counters = ""
     if s is not None:
         counters = (f"; resets counted in EEPROM: {s.resets}; since reset: {s.crc_errors} CRC "
-                    f"errors, {s.framing_errors} framing errors, {s.rx_overruns} overruns")
+                    f"errors, {s.framing_errors} framing errors, {s.rx_overruns} overruns"
+                    + (f", {getattr(s, 'ttl_clamped')} time-to-lives clamped to max_ttl_ms"
+                       if hasattr(s, "ttl_clamped") else ""))
     worrying = h.reset_cause & (ResetCauseFlag.BROWN_OUT | ResetCauseFlag.WATCHDOG)
     if state.hupcl_was_on:
         # this open pulsed DTR: the board restarted through its boot loader just now, and

@@ -1,8 +1,11 @@
-"""Decawave DWM1001 (UWB tag) driver over UART: the TLV API's dwm_pos_get and the shell's lep/lec.
+"""Decawave DWM1001 (UWB tag) driver over UART: the TLV API's dwm_pos_get and dwm_node_id_get,
+and the shell's lep/lec.
 
 TLV API (DWM1001 Firmware API Guide): the host sends type 0x02, length 0x00 (dwm_pos_get); the
 module answers a return-value TLV 0x40 0x01 <err> and, when err is 0, a position TLV 0x41 0x0D
 with x, y, z as int32 little-endian millimetres and a quality factor byte (0..100).
+dwm_node_id_get (type 0x30, length 0) is answered 0x40 0x01 <err> and a node id TLV 0x4E 0x08
+with the module's 64-bit UWB address, little-endian; the tag id the shell shows is its low 16 bits.
 Shell mode: two Enters within a second switch the UART to a text shell (prompt "dwm> "); `lep`
 streams "POS,x,y,z,qf" lines (metres), `lec` "DIST,n,AN0,id,x,y,z,d,...,POS,x,y,z,qf" lines;
 an Enter stops the stream, `quit` returns to the TLV API.
