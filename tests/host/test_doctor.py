@@ -333,3 +333,13 @@ def test_firmware_state_checks():
                                                               max_ttl_ms=250))}
     assert capped["firmware.settings"].status == FAILED
     assert "firmware.ttl_ms 300 is above the board's max_ttl_ms 250" in capped["firmware.settings"].message
+
+
+def test_scan_reports_ports_it_may_not_probe(tmp_path, capsys):
+    (tmp_path / "ttyACM5").write_text("")
+    assert main(["doctor", "--scan", "--scan-glob", str(tmp_path / "ttyACM*")]) == 0
+    out = capsys.readouterr().out
+    assert f"{tmp_path / 'ttyACM5'}: nothing identified (port: {tmp_path / 'ttyACM5'} is a regular file" in out
+    assert "# port = ...   not found: is it plugged in?" in out
+    assert main(["doctor", "--scan", "--scan-glob", str(tmp_path / "none*")]) == 0
+    assert "no serial ports found" in capsys.readouterr().out

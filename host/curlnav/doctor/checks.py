@@ -117,15 +117,18 @@ def _owner(st: os.stat_result) -> tuple[str, str]:
 
 
 def check_port(role: str, path: str, user: User) -> CheckResult:
+    """`role` names the check (role.port) and the device to plug in; "scan": any device."""
     name = f"{role}.port"
+    device = DESCRIPTION.get(role, "the device")
+    setting = f"correct {role}.port" if role in DESCRIPTION else "check the path"
     scan = ("`curlnav doctor --scan` shows what answers on each serial port; "
             "`curlnav udev-rules --install` gives each device a fixed name")
     if not os.path.exists(path):
         if os.path.islink(path):
             return CheckResult(name, FAILED, f"{path} links to {os.readlink(path)}, which does "
-                               "not exist (unplugged?)", f"plug in {DESCRIPTION[role]}; {scan}")
+                               "not exist (unplugged?)", f"plug in {device}; {scan}")
         return CheckResult(name, FAILED, f"{path} does not exist",
-                           f"plug in {DESCRIPTION[role]} or correct {role}.port; {scan}")
+                           f"plug in {device} or {setting}; {scan}")
     st = os.stat(path)
     real = os.path.realpath(path)
     shown = path if real == path else f"{path} -> {real}"
@@ -133,7 +136,7 @@ def check_port(role: str, path: str, user: User) -> CheckResult:
         kind = "a directory" if stat.S_ISDIR(st.st_mode) else \
             "a regular file" if stat.S_ISREG(st.st_mode) else "not a device"
         return CheckResult(name, FAILED, f"{shown} is {kind}, not a serial device "
-                           "(character device)", f"set {role}.port to the device's /dev path; {scan}")
+                           "(character device)", f"{setting}: the device's /dev path; {scan}")
     owner, group = _owner(st)
     mode = stat.filemode(st.st_mode)
     details: dict[str, object] = {"path": path, "device": real, "owner": owner, "group": group,

@@ -329,6 +329,9 @@ def identify_any(port: str, order: tuple[str, ...] = PROBE_ORDER,
     each one tried before it did not)."""
     probes = probes or PROBES
     why: dict[str, str] = {}
+    # each probe opens and closes the port: with HUPCL on, every close would drop DTR and
+    # every open reset an UNO again (only the first open after plugging in has to)
+    hupcl_off(port)
     for role in order:
         try:
             return probes[role](port), why

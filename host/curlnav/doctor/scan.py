@@ -54,13 +54,20 @@ def find_ports(patterns: tuple[str, ...] = DEFAULT_PATTERNS) -> list[str]:
 def scan(patterns: tuple[str, ...] = DEFAULT_PATTERNS,
          stable_patterns: tuple[str, ...] = STABLE_PATTERNS,
          order: tuple[str, ...] = PROBE_ORDER) -> list[ScanResult]:
+    from curlnav.doctor.checks import PASSED, User, check_port
+
     ports = find_ports(patterns)
     stable = _stable_names(stable_patterns)
-    found = identify_in_parallel(ports, order)
+    user = User.current()
+    refused = {p: check_port("scan", p, user) for p in ports}
+    found = identify_in_parallel([p for p in ports if refused[p].status == PASSED], order)
     out = []
     for port in ports:
-        ident, tried = found[port]
         link = stable.get(os.path.realpath(port), "")
+        if port in found:
+            ident, tried = found[port]
+        else:  # not a device, or not this user's to open: why, with the fix
+            ident, tried = None, {"port": f"{refused[port].message}; {refused[port].fix}"}
         out.append(ScanResult(port, ident, link if link != port else "", tried))
     return out
 
