@@ -430,7 +430,7 @@ def prerun_checks(config: RuntimeConfig, *, source: str = "", user: User | None 
     return out
 
 
-def _unversioned_hint(exc: ConfigError) -> str:
+def _config_fix(exc: ConfigError) -> str:
     return ("fix the key it names (docs/robot.example.toml explains every key)"
             if exc.key != "file" else "check the path and that the file is TOML")
 
@@ -442,7 +442,7 @@ def run_checks(config_path: Path, *, user: User | None = None,
     try:
         config = load_config(config_path)
     except ConfigError as exc:
-        out = [CheckResult("config", FAILED, str(exc), _unversioned_hint(exc))]
+        out = [CheckResult("config", FAILED, str(exc), _config_fix(exc))]
         out += [CheckResult(n, SKIPPED, "the configuration did not load")
                 for n in check_names()[1:]]
         return out
