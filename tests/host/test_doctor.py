@@ -343,3 +343,12 @@ def test_scan_reports_ports_it_may_not_probe(tmp_path, capsys):
     assert "# port = ...   not found: is it plugged in?" in out
     assert main(["doctor", "--scan", "--scan-glob", str(tmp_path / "none*")]) == 0
     assert "no serial ports found" in capsys.readouterr().out
+
+
+def test_a_tag_without_position_updates_is_a_warning():
+    from curlnav.doctor.checks import check_device
+
+    with FakeDwm1001(quality=0) as dwm:
+        result, ident = check_device("uwb", dwm.path)
+    assert ident is not None and ident.serial == "591A"
+    assert result.status == WARNING and "reports no position (quality 0)" in result.message

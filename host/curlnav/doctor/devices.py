@@ -25,7 +25,7 @@ from typing import Callable
 
 from curlnav.drivers.bno055 import CHIP_ID, CHIP_ID_VALUE, Bno055
 from curlnav.drivers.dwm1001 import Dwm1001, UwbPosition
-from curlnav.drivers.errors import DriverError
+from curlnav.drivers.errors import DeviceStatusError, DriverError
 from curlnav.drivers.urg04lx import Urg04lx
 from curlnav.protocol import Calibration, Config, HelloReply, Status, Telemetry
 
@@ -200,7 +200,10 @@ def identify_uwb(port: str, baudrate: int = 115200, timeout: float = 0.3,
         dwm.open()
         time.sleep(0.005)  # the module takes a burst as one request: let another probe's end
         dwm.link.drain(quiet=0.01)
-        node = dwm.node_id()
+        try:
+            node: int | None = dwm.node_id()
+        except DeviceStatusError:  # a module firmware without dwm_node_id_get
+            node = None
         first = dwm.pos_get()
         time.sleep(update_wait_s)
         second = dwm.pos_get()
@@ -208,15 +211,18 @@ def identify_uwb(port: str, baudrate: int = 115200, timeout: float = 0.3,
         raise NotThisDevice(f"no DWM1001: {_strip(exc, port)}") from None
     finally:
         dwm.close()
-    tag = f"{node & 0xFFFF:04X}"
+    tag = "" if node is None else f"{node & 0xFFFF:04X}"
+    node_text = "?" if node is None else f"{node:016X}"
     warning = ""
     if second.quality == 0:
         warning = ("the tag reports no position (quality 0): are the anchors powered and "
                    "in range, and the tag in the anchors' network?")
+    elif node is None:
+        warning = "the module refused dwm_node_id_get (its firmware lacks it): tag id unknown"
     return Identity("uwb", "DWM1001",
-                    f"DWM1001 tag {tag} (node id {node:016X}), position {_pos(second)}, "
+                    f"DWM1001 tag {tag or '?'} (node id {node_text}), position {_pos(second)}, "
                     f"quality {second.quality}", tag,
-                    {"node_id": f"{node:016X}", "tag_id": tag,
+                    {"node_id": node_text, "tag_id": tag,
                      "positions": [_pos_dict(first), _pos_dict(second)]}, warning)
 
 
