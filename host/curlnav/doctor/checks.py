@@ -423,7 +423,7 @@ def prerun_checks(config: RuntimeConfig, *, source: str = "", user: User | None 
     else:
         for name in fw_names:
             out.append(skipped(name) if name in skip else
-                       CheckResult(name, SKIPPED, "firmware.device failed"))
+                       CheckResult(name, SKIPPED, "needs firmware.device, which did not pass"))
     out.append(skipped("imu.calibration") if "imu.calibration" in skip
                else check_imu_calibration(config))
     out.append(skipped("logs") if "logs" in skip else check_logs(log_dir))
