@@ -95,6 +95,9 @@ def _prerun_checks(args: argparse.Namespace, config: RuntimeConfig,
                        "--skip-check NAME overrides one)")
     skipped = list(skip)
     counts = {s: sum(r.status == s for r in results) for s in ("passed", "warning", SKIPPED)}
+    for r in results:
+        if r.status == "warning":
+            print(format_result(r), flush=True)
     print(f"pre-run checks: {counts['passed']} passed, {counts['warning']} warnings"
           + (f"; skipped on request (--skip-check): {', '.join(skipped)}" if skipped else ""),
           flush=True)
