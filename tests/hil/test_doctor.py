@@ -295,8 +295,8 @@ def test_skip_check_starts_the_run_and_is_logged(robot, capsys):
 
     cfg = robot.config()
     log = robot.tmp / "run.mcap"
-    # the board's settings differ from the file's (a warning, not a failure); the IMU port
-    # check is skipped on request: the run starts, drives its alignment for 1 s, and stops
+    # the IMU port check is skipped on request: the run starts, drives its alignment for
+    # 1 s, stops, and its log says what was skipped
     assert main(["run", "--config", str(cfg), "--target", "3,0", "--duration", "1",
                  "--log", str(log), "--skip-check", "imu.port"]) == 0
     out = capsys.readouterr().out
