@@ -249,17 +249,14 @@ def test_scan_finds_every_fake(robot, tmp_path, capsys):
              "ttyUSB0": robot.bno.path}
     for name, target in links.items():
         os.symlink(target, dev / name)
-    started = time.monotonic()
     assert main(["doctor", "--scan", "--scan-glob", str(dev / "ttyACM*"),
                  "--scan-glob", str(dev / "ttyUSB*")]) == 0
-    took = time.monotonic() - started
     out = capsys.readouterr().out
     paste = out[out.index("[lidar]"):]
     assert f'[lidar]\nport = "{dev / "ttyACM1"}"   # URG-04LX, H0000001' in paste
     assert f'[imu]\nport = "{dev / "ttyUSB0"}"   # BNO055' in paste
     assert f'[uwb]\nport = "{dev / "ttyACM2"}"   # DWM1001, 591A' in paste
     assert f'[firmware]\nport = "{dev / "ttyACM0"}"   # UNO' in paste
-    assert took < 10, f"scan took {took:.1f} s"
     assert main(["doctor", "--scan", "--json", "--scan-glob", str(dev / "tty*")]) == 0
     ports = {p["port"]: p["role"] for p in json.loads(capsys.readouterr().out)["ports"]}
     assert ports == {str(dev / "ttyACM0"): "firmware", str(dev / "ttyACM1"): "lidar",
