@@ -281,8 +281,11 @@ def inspect_firmware(port: str, baudrate: int = 115200,
             calibration = read_calibration(RequestLink(fw))
         except CalibrationError as exc:
             raise NotThisDevice(f"the firmware answered HELLO but not GET_CALIBRATION: {exc}") from None
-        deadline = time.monotonic() + 0.5
-        while fw.status is None and time.monotonic() < deadline:
+        # the counters were asked for at the handshake; a TELEMETRY carries the record flags
+        period_s = (fw.config.telemetry_period_ms if fw.config else 0) / 1000.0
+        deadline = time.monotonic() + 0.5 + 3.0 * period_s
+        while (fw.status is None or (period_s and fw.telemetry is None)) \
+                and time.monotonic() < deadline:
             time.sleep(0.01)
         return FirmwareState(hello, fw.config, fw.status, fw.telemetry, calibration, was_on,
                              dict(fw.bad))
