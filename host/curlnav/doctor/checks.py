@@ -162,7 +162,10 @@ def check_port(role: str, path: str, user: User) -> CheckResult:
 def check_device(role: str, port: str, probes: dict[str, Probe] = PROBES) -> tuple[CheckResult, Identity | None]:
     """The device on the port answers as the one its role needs; if not, who does answer."""
     try:
-        ident = probes[role](port)
+        try:
+            ident = probes[role](port)
+        except NotThisDevice:
+            ident = probes[role](port)  # asked once more: one late reply is not a wrong device
     except NotThisDevice as exc:
         return diagnose(role, port, exc, probes), None
     status = WARNING if ident.warning else PASSED

@@ -137,7 +137,7 @@ def _unasked(port: str, baudrate: int, within_s: float = 0.4) -> str:
 
 # ---- the sensors ----------------------------------------------------------------------------
 
-def identify_lidar(port: str, baudrate: int = 115200, timeout: float = 0.5) -> Identity:
+def identify_lidar(port: str, baudrate: int = 115200, timeout: float = 1.0) -> Identity:
     """The URG-04LX by its SCIP 2.0 start-up (the driver checks PP against the URG-04LX's
     geometry) and its VV reply. A lone LF first ends whatever partial line another probe left."""
     why = _unasked(port, baudrate)
@@ -165,7 +165,7 @@ def identify_lidar(port: str, baudrate: int = 115200, timeout: float = 0.5) -> I
                      "serial": serial, "firmware": v.get("FIRM", ""), "protocol": v.get("PROT", "")})
 
 
-def identify_imu(port: str, baudrate: int = 115200, timeout: float = 0.2) -> Identity:
+def identify_imu(port: str, baudrate: int = 115200, timeout: float = 0.3) -> Identity:
     """The BNO055 by its chip id registers (0x00..0x06), read without changing its mode."""
     why = _unasked(port, baudrate)
     if why:
@@ -191,7 +191,7 @@ def identify_imu(port: str, baudrate: int = 115200, timeout: float = 0.2) -> Ide
                      "software": software, "bootloader": ids[6]})
 
 
-def identify_uwb(port: str, baudrate: int = 115200, timeout: float = 0.3,
+def identify_uwb(port: str, baudrate: int = 115200, timeout: float = 0.5,
                  update_wait_s: float = 0.25) -> Identity:
     """The DWM1001 by dwm_node_id_get, then two dwm_pos_get a little apart: the tag id and
     whether it has position updates (quality above 0)."""
