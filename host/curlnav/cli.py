@@ -26,6 +26,9 @@ COMMAND_MODULES: list[str] = [
     "curlnav.runtime.twin", "curlnav.runtime.replay", "curlnav.runtime.cli",
     "curlnav.runtime.monitor",
     "curlnav.ros.cli",
+    "curlnav.doctor.cli",
+    "curlnav.doctor.udev",
+    "curlnav.doctor.service",
 ]
 
 

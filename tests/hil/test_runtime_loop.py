@@ -220,7 +220,8 @@ def test_ctrl_c_in_curlnav_run_ends_like_everywhere_else(rig, tmp_path):
     log = tmp_path / "run.mcap"
     proc = subprocess.Popen([sys.executable, "-m", "curlnav", "run", "--config",
                              str(robot_toml(tmp_path, urg, bno, dwm, link)), "--target", "50,0",
-                             "--log", str(log)], stdout=subprocess.PIPE,
+                             "--log", str(log), "--skip-check", "firmware.calibration"],
+                            stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True,
                             env=dict(os.environ, PYTHONUNBUFFERED="1"))
     try:
@@ -251,9 +252,11 @@ def test_curlnav_run_drives_the_stand_in_robot_and_logs(rig, tmp_path, capsys):
     cfg, urg, bno, dwm, unos, link = rig
     toml = robot_toml(tmp_path, urg, bno, dwm, link)
     log = tmp_path / "run.mcap"
+    # the stand-in board is uncalibrated: the pre-run check that refuses that is skipped
     assert main(["run", "--config", str(toml), "--target", "50,0", "--duration", "1.5",
-                 "--log", str(log)]) == 0
+                 "--log", str(log), "--skip-check", "firmware.calibration"]) == 0
     out = capsys.readouterr().out
+    assert "skipped on request (--skip-check): firmware.calibration" in out
     assert "duration:" in out and "end: duration" in out
     cycles = int(out.split("duration: ")[1].split()[0])
     assert cycles >= 8
