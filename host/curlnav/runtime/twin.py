@@ -364,7 +364,7 @@ class Pause:
                 wheels["wheels_turning_again_after_s"] = (
                     None if not len(moving) else round(float(t[moving[0]] - end), 3))
         # the runtime's STOP for it: during the fault or within a second after
-        stops = [e for e in events if e.kind == "stop" and start <= e.t <= end + 1.0]
+        stops = [e for e in events if e.kind == "stop" and start <= e.t < end + 1.0]
         first_stop = stops[0] if stops else None
         resumed = [e for e in events if e.kind == "resume" and first_stop is not None
                    and e.t > first_stop.t]
