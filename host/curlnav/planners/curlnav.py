@@ -93,8 +93,9 @@ class CurlnavPlanner:
         self.settings = self.s = s = settings or CurlnavSettings()
         # A gap counts as passable when the robot's width and the safety margins fit: the
         # safety layer, not the field, keeps the distance (see docs/tuning.md).
-        self.config = GuidanceConfig(t0=s.t0, h0=s.h0, s0=s.s0, robot_length=robot.width,
-                                     robot_width=robot.length, clearance=s.clearance,
+        # The field's size is the body's: its width across (L), its length along (W).
+        self.config = GuidanceConfig(t0=s.t0, h0=s.h0, s0=s.s0, track=robot.width,
+                                     wheelbase=robot.length, clearance=s.clearance,
                                      pass_width=robot.width + 2 * s.pass_margin)
         self.guidance = CurlGuidance(self.config)
         self.candidates = np.radians(np.arange(-180.0, 180.0, 3.0))
@@ -113,7 +114,9 @@ class CurlnavPlanner:
         self.escape_sign = 0.0  # forced rotation while escaping a loop or a stall
         self.failed: list[float] = []  # rotations that failed since the last progress
         self.best = math.dist(pose[:2], goal)
-        self.best_time = 0.0
+        # the clock of the observations is the host's (seconds since it booted, not since the
+        # run began): every time kept per run starts at the first observation
+        self.best_time: float | None = None
         self.visits: dict[tuple[int, int], float] = {}  # cell -> last time seen inside it
         self.cell = None
         self.mem_pts = np.empty((0, 2))
@@ -133,6 +136,8 @@ class CurlnavPlanner:
     def step(self, obs: Observation) -> Command:
         s = self.s
         t, pose, goal = obs.time, obs.pose, obs.goal
+        if self.best_time is None:
+            self.best_time = t
         x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
         self._remember(obs)
         self.trail.append(tuple(float(v) for v in pose))
@@ -175,14 +180,16 @@ class CurlnavPlanner:
         if rotation:
             if res.mode == DENSE:
                 self.guidance.dense_sign = rotation
-            field = self._dense_field(obs, rotation)
+            field, d_hard, d_soft = self._dense_field(obs, rotation)
+            # what the logs show: the field this cycle steered by, and the D factors it was
+            # made with (so that the logged T + H + S adds up to the logged G)
+            res.field, res.d_hard, res.d_soft = field, d_hard, d_soft
         elif self.routing:
             field = self.waypoint - pose[:2]
         else:
             field = res.field
         phi_field = wrap(math.atan2(field[1], field[0]) - heading) if np.any(field) else phi_goal
-        if field is not res.field:  # what the logs show: the field this cycle steered by
-            res.field = field
+        if rotation:
             res.theta_target = heading + phi_field
         self.last_result = res
 
@@ -201,37 +208,48 @@ class CurlnavPlanner:
                                    (v + omega * half) / self.robot.max_speed)
         return Command(left, right, mode=mode)
 
-    def _dense_field(self, obs: Observation, rotation: float) -> np.ndarray:
+    def _dense_field(self, obs: Observation, rotation: float):
         """Dense mode's field with one change: only the group being gone round turns with the
         common rotation. Hits clearly on the other side of the robot's path (beyond its half
         width) take the opposite sign, so that they too push the robot forward instead of
         back (with one sign for all, an obstacle on the far side pushes the robot round it and
-        the robot orbits in the open)."""
+        the robot orbits in the open). Soft hits (the camera's) take the same rule. Returns the
+        field and the D factors of the hard and the soft hits."""
         pose = obs.pose
         heading = float(pose[2])
         m = np.asarray(obs.velocity, dtype=float)
         if math.hypot(*m) < 1e-3:
             m = np.array([math.cos(heading), math.sin(heading)])
-        rel = obs.hits - pose[:2]
-        # A hit adds h0 r exp(-r^2 / sigma^2) to the field: from 6 sigma on (a factor below
-        # 1e-15) it is lost in rounding, and the step need not look at it.
-        near = np.einsum("ij,ij->i", rel, rel) < 36.0 * self.config.sigma2_effective
-        hits, rel = obs.hits[near], rel[near]
-        ahead = rel @ m > 0
-        lateral = (m[0] * rel[:, 1] - m[1] * rel[:, 0]) / math.hypot(*m)  # > 0: on the left
-        # rotation +1 goes round with the group on the left; -1 with it on the right.
-        far_side = rotation * lateral < -self.half_w
-        d = np.where(far_side, -rotation, rotation) * ahead
-        # G = T0 (r_T - r_0)/|r_T - r_0| + H0 sum_i D_i (y_i - y0, -(x_i - x0)) exp(-r_i^2/sigma^2),
-        # as guidance.field_at computes it, without its input checks (these hits are a scan's).
+
+        def factors(pts):
+            pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+            rel = pts - pose[:2]
+            ahead = rel @ m > 0
+            lateral = (m[0] * rel[:, 1] - m[1] * rel[:, 0]) / math.hypot(*m)  # > 0: on the left
+            # rotation +1 goes round with the group on the left; -1 with it on the right.
+            far_side = rotation * lateral < -self.half_w
+            return np.where(far_side, -rotation, rotation) * ahead
+
+        d_hard, d_soft = factors(obs.hits), factors(obs.soft)
+        # G = T0 (r_T - r_0)/|r_T - r_0| + sum_i k_i D_i (y_i - y0, -(x_i - x0)) exp(-r_i^2/sigma^2)
+        # (k = H0 for hard hits, S0 for soft ones), as guidance.field_at computes it, without
+        # its input checks (these are a scan's hits). A hit adds k r exp(-r^2 / sigma^2): from
+        # 6 sigma on (a factor below 1e-15) it is lost in rounding, and is not summed.
         cfg = self.config
         to_goal = np.asarray(obs.goal, dtype=float) - pose[:2]
         norm = math.hypot(to_goal[0], to_goal[1])
-        g = cfg.t0 * to_goal / norm if norm > 0 else np.zeros(2)
-        if len(rel):
-            w = cfg.h0 * d * np.exp(np.einsum("ij,ij->i", rel, rel) * (-1.0 / cfg.sigma2_effective))
-            g = g + np.array([w @ rel[:, 1], -(w @ rel[:, 0])])
-        return g
+        field = cfg.t0 * to_goal / norm if norm > 0 else np.zeros(2)
+        for pts, d, k in ((obs.hits, d_hard, cfg.h0), (obs.soft, d_soft, cfg.s0)):
+            pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+            if len(pts) == 0:
+                continue
+            rel = pts - pose[:2]
+            r2 = np.einsum("ij,ij->i", rel, rel)
+            near = r2 < 36.0 * cfg.sigma2_effective
+            rel = rel[near]
+            w = k * d[near] * np.exp(r2[near] * (-1.0 / cfg.sigma2_effective))
+            field = field + np.array([w @ rel[:, 1], -(w @ rel[:, 0])])
+        return field, d_hard, d_soft
 
     # -- loop and stall escape ---------------------------------------------------------------
 
