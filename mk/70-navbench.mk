@@ -2,7 +2,7 @@
 ## bench-nav   all 150 BARN worlds (and 48 generated ones) x the paper, curlnav and apf planners -> build/bench/nav-*.json, nav-summary.md
 NAV_WORLDS ?= ../shared/worlds/barn
 # The curlnav planner's step is timed against its version at this revision (same run, same scans).
-NAV_STEP_BASELINE ?= 0918c7f
+NAV_STEP_BASELINE ?= 595fa04
 .PHONY: bench-nav
 bench-nav: setup
 	@mkdir -p $(BUILD)/bench

@@ -1,7 +1,7 @@
 """`curlnav bench steptime`: the `curlnav` planner's compute per step against an earlier version
 of itself, in the same process, on the same observations.
 
-    curlnav bench steptime --worlds ../shared/worlds/barn --every 10 --baseline 0918c7f
+    curlnav bench steptime --worlds ../shared/worlds/barn --every 10 --baseline 595fa04
 
 The robot is driven by the current planner through each world (the navigation benchmark's own
 world step, LIDAR and seed); at every cycle the baseline planner, the file
