@@ -49,7 +49,8 @@ NATIVE_OUT := $(BUILD)/firmware-native
 NATIVE_CFLAGS := -std=gnu11 -O1 -g -Wall -Wextra -Werror -fsanitize=address,undefined \
 	-fno-sanitize-recover=all -fno-omit-frame-pointer -I$(FW_DIR)/src -Itests/firmware -I$(NATIVE_OUT)
 NATIVE_TESTS := $(patsubst tests/firmware/%.c,$(NATIVE_OUT)/%,$(sort $(wildcard tests/firmware/test_*.c)))
-NATIVE_SUPPORT := tests/firmware/fake_board.c tests/firmware/fake_board.h tests/firmware/fwtest.h
+NATIVE_SUPPORT := tests/firmware/fake_board.c tests/firmware/fake_board.h tests/firmware/fwtest.h \
+	tests/firmware/app_harness.h
 
 $(NATIVE_OUT)/vectors.h: protocol/vectors/messages.json protocol/vectors/streams.json tests/firmware/gen_vectors.py
 	@mkdir -p $(NATIVE_OUT)
@@ -64,7 +65,7 @@ $(NATIVE_OUT)/libfw.a: $(NATIVE_OBJ)
 	ar rcs $@ $^
 
 $(NATIVE_OUT)/test_%: tests/firmware/test_%.c $(NATIVE_OUT)/libfw.a $(FW_HDR) $(NATIVE_SUPPORT) $(NATIVE_OUT)/vectors.h
-	gcc $(NATIVE_CFLAGS) -o $@ $< $(NATIVE_OUT)/libfw.a -lcmocka
+	gcc $(NATIVE_CFLAGS) -o $@ $< $(NATIVE_OUT)/libfw.a -lcmocka -lm
 
 # The AVR build of the calibration (its MUL assembly) must equal the portable code, which the
 # suites above check against exact arithmetic: every u, run in simavr.

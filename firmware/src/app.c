@@ -114,6 +114,7 @@ static void send_status(void)
         .tx_dropped = txq_dropped(),
         .reset_cause = board_reset_cause(),
         .resets = settings.resets,
+        .ttl_clamped = counters.ttl_clamped,
     };
     uint8_t p[CNP_STATUS_LEN];
     send(CNP_MSG_STATUS, p, cnp_status_pack(&m, p));
@@ -158,12 +159,20 @@ static void on_motion(uint8_t id, uint16_t seq, const uint8_t *p, uint8_t len)
         right = m.right;
         ttl = m.ttl_ms;
     }
+    /* the ceiling: one frame from a host that then dies must not run the motors for long */
+    bool clamped = ttl > settings.config.max_ttl_ms;
+    if (clamped) {
+        ttl = settings.config.max_ttl_ms;
+    }
     if (!cmdslot_offer(&slot, kind, seq, left, right, ttl, settings.config.default_ttl_ms,
                        board_millis())) {
         counter_bump(&counters.stale_drives_dropped);
         return;
     }
     control_apply(&control, &slot, &settings);
+    if (clamped) {
+        counter_bump(&counters.ttl_clamped);
+    }
 }
 
 static void on_set_config(uint16_t seq, const uint8_t *p, uint8_t len)
@@ -173,7 +182,7 @@ static void on_set_config(uint16_t seq, const uint8_t *p, uint8_t len)
         refuse(CNP_MSG_SET_CONFIG, seq, CNP_NACK_ERROR_BAD_LENGTH);
         return;
     }
-    if (!cnp_set_config_valid(&m)) {
+    if (!cnp_set_config_valid(&m) || m.default_ttl_ms > m.max_ttl_ms) {
         refuse(CNP_MSG_SET_CONFIG, seq, CNP_NACK_ERROR_OUT_OF_RANGE);
         return;
     }
@@ -191,6 +200,7 @@ static void on_set_config(uint16_t seq, const uint8_t *p, uint8_t len)
     c->max_speed_tps = m.max_speed_tps;
     c->kp = m.kp;
     c->ki = m.ki;
+    c->max_ttl_ms = m.max_ttl_ms;
     settings.config_defaults = false;
     board_encoder_mode(c->encoder_mode);
     if (period_changed) {

@@ -19,6 +19,7 @@ typedef struct {
     uint16_t stale_drives_dropped;
     uint16_t invalid_commands;
     uint16_t ttl_expiries;
+    uint16_t ttl_clamped; /* DRIVE/RAW_PWM whose ttl_ms was above max_ttl_ms */
 } app_counters_t;
 
 void app_init(void);

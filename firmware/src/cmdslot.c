@@ -1,6 +1,7 @@
 /* cmdslot.c: latest-wins command slot with a time-to-live failsafe. */
 #include "cmdslot.h"
 
+#include "fw_config.h"
 #include "proto/cnp_frame.h"
 
 void cmdslot_init(cmdslot_t *s)
@@ -30,6 +31,9 @@ bool cmdslot_offer(cmdslot_t *s, cmd_kind_t kind, uint16_t seq, int16_t left, in
     s->seq = seq;
     s->have_seq = true;
     s->ttl_ms = ttl_ms != 0 ? ttl_ms : default_ttl_ms;
+    if (s->ttl_ms > FW_TTL_HARD_MAX_MS) {
+        s->ttl_ms = FW_TTL_HARD_MAX_MS; /* whatever the caller and the settings say */
+    }
     s->start_ms = now_ms;
     return true;
 }
@@ -38,8 +42,12 @@ void cmdslot_stop(cmdslot_t *s, uint16_t seq)
 {
     s->kind = CMD_STOPPED;
     s->left = s->right = 0;
-    s->seq = seq;
-    s->have_seq = true;
+    /* the baseline only moves forward: an older STOP (a second tool, a late frame) must not
+     * let older DRIVEs run again, nor lock the host out until its counter catches up */
+    if (!s->have_seq || cnp_seq_newer(seq, s->seq)) {
+        s->seq = seq;
+        s->have_seq = true;
+    }
 }
 
 bool cmdslot_tick(cmdslot_t *s, uint32_t now_ms)

@@ -33,12 +33,14 @@ void cmdslot_init(cmdslot_t *s);
 /* Forget the sequence baseline (a new host session may restart its counter). */
 void cmdslot_resync(cmdslot_t *s);
 
-/* Offer a validated DRIVE or RAW_PWM; ttl_ms 0 means default_ttl_ms. Returns false, and
+/* Offer a validated DRIVE or RAW_PWM; ttl_ms 0 means default_ttl_ms, and the result is never
+ * above FW_TTL_HARD_MAX_MS (the caller clamps to the configured ceiling). Returns false, and
  * changes nothing, when seq is not newer than the command in force. */
 bool cmdslot_offer(cmdslot_t *s, cmd_kind_t kind, uint16_t seq, int16_t left, int16_t right,
                    uint16_t ttl_ms, uint16_t default_ttl_ms, uint32_t now_ms);
 
-/* STOP is never stale: it always takes effect and becomes the command in force. */
+/* STOP is never stale: it always takes effect. Its sequence becomes the baseline only when
+ * it is newer (or there is none): the baseline never moves backwards, HELLO alone resets it. */
 void cmdslot_stop(cmdslot_t *s, uint16_t seq);
 
 /* Called every control tick: true exactly once when the time-to-live runs out. */

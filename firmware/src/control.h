@@ -24,6 +24,10 @@ typedef struct {
     int16_t ahead_cmd[2];
     int16_t ahead_ff[2];
     bool ahead_valid;
+    /* closed loop on single-channel encoders: the sign of the target in force, and whether a
+     * commanded reversal is braking until the wheel has stopped turning the old way */
+    int8_t target_sign[2];
+    bool reversing[2];
 } control_t;
 
 void control_init(control_t *c);

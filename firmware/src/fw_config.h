@@ -25,6 +25,14 @@
 #define FW_SPEED_STEPS 4u
 /* Telemetry waits at most this long for a frame that is arriving to finish. */
 #define FW_TELEMETRY_DEFER_MS 3u
+/* Hard ceiling of any command's time-to-live, whatever CONFIG.max_ttl_ms says: at 2 m/s a
+ * host that dies right after a frame still lets the robot roll at most 4 m. The protocol's
+ * range of max_ttl_ms and default_ttl_ms ends here too. */
+#define FW_TTL_HARD_MAX_MS 2000u
+/* Default CONFIG.max_ttl_ms: 1 m of travel at 2 m/s, 0.5 m at 1 m/s, and still above the
+ * host's default TTL (300 ms) with room for a late control cycle. */
+#define FW_TTL_DEFAULT_MAX_MS 500u
+
 /* Commands below this magnitude (Q15, about 0.5 % of full speed) are treated as zero. */
 #define FW_ZERO_THRESHOLD_Q15 164
 

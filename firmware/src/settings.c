@@ -3,6 +3,7 @@
 #include "settings.h"
 
 #include "board.h"
+#include "fw_config.h"
 #include "proto/cnp_frame.h"
 
 /* A worst-case main-loop pass stays short: the writer reads at most this many bytes. */
@@ -26,6 +27,13 @@ void settings_default_config(cnp_config_t *c)
     c->max_speed_tps = 1000;
     c->kp = 128; /* 0.5 permille per tick/s */
     c->ki = 256; /* 1.0 permille per tick */
+    c->max_ttl_ms = FW_TTL_DEFAULT_MAX_MS;
+}
+
+bool settings_config_valid(const cnp_config_t *c)
+{
+    return cnp_config_valid(c) && c->max_ttl_ms <= FW_TTL_HARD_MAX_MS &&
+           c->default_ttl_ms <= c->max_ttl_ms;
 }
 
 void settings_default_calib(calib_branch_t calib[CALIB_BRANCHES])
@@ -112,7 +120,7 @@ void settings_parse(settings_t *s, const uint8_t *img)
     cnp_config_t c;
     p = record_open(img + SETTINGS_CONFIG_ADDR, SETTINGS_CONFIG_PAYLOAD);
     s->config_defaults = !(p && cnp_config_unpack(p, SETTINGS_CONFIG_PAYLOAD, &c) &&
-                           cnp_config_valid(&c));
+                           settings_config_valid(&c));
     if (s->config_defaults) {
         settings_default_config(&s->config);
     } else {

@@ -14,7 +14,7 @@
 extern "C" {
 #endif
 
-#define SETTINGS_VERSION 1u
+#define SETTINGS_VERSION 2u
 
 /* EEPROM layout: three records back to back, each version, length, payload, CRC-16 LE
  * (CRC over version, length and payload). */
@@ -41,6 +41,9 @@ typedef enum {
 } settings_save_result_t;
 
 void settings_default_config(cnp_config_t *c);
+/* The protocol's ranges plus what they cannot say: default_ttl_ms <= max_ttl_ms <= the hard
+ * ceiling. */
+bool settings_config_valid(const cnp_config_t *c);
 void settings_default_calib(calib_branch_t calib[CALIB_BRANCHES]);
 
 /* Reads the records (falls back to defaults per record), counts this boot and starts

@@ -276,7 +276,8 @@ static void test_telemetry_period_and_off(void **state)
     (void)state;
     cnp_set_config_t c = {.telemetry_period_ms = 0, .default_ttl_ms = 200, .stop_mode = 0,
                           .encoder_mode = 0, .control_mode = 0, .ticks_per_rev = 20,
-                          .max_speed_tps = 1000, .kp = 128, .ki = 256};
+                          .max_speed_tps = 1000, .kp = 128, .ki = 256,
+                          .max_ttl_ms = 500};
     uint8_t p[CNP_SET_CONFIG_LEN];
     send_frame(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
     settle();
@@ -456,7 +457,7 @@ static void test_set_config_refuses_out_of_range_whole(void **state)
     cnp_set_config_t c = {.telemetry_period_ms = 5, /* below 10 */
                           .default_ttl_ms = 300, .stop_mode = 0, .encoder_mode = 1,
                           .control_mode = 0, .ticks_per_rev = 20, .max_speed_tps = 1000,
-                          .kp = 1, .ki = 1};
+                          .kp = 1, .ki = 1, .max_ttl_ms = 500};
     uint8_t p[CNP_SET_CONFIG_LEN];
     uint16_t seq = host_seq;
     send_frame(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
@@ -635,9 +636,9 @@ static void test_save_failure_nacked(void **state)
 static void test_closed_loop_reaches_target_speed(void **state)
 {
     (void)state;
-    cnp_set_config_t c = {.telemetry_period_ms = 0, .default_ttl_ms = 5000, .stop_mode = 1,
+    cnp_set_config_t c = {.telemetry_period_ms = 0, .default_ttl_ms = 2000, .stop_mode = 1,
                           .encoder_mode = 0, .control_mode = 1, .ticks_per_rev = 20,
-                          .max_speed_tps = 1000, .kp = 64, .ki = 256};
+                          .max_speed_tps = 1000, .kp = 64, .ki = 256, .max_ttl_ms = 2000};
     uint8_t p[CNP_SET_CONFIG_LEN];
     send_frame(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
     settle();

@@ -108,11 +108,16 @@ static void test_stop_is_never_stale(void **state)
     assert_true(cmdslot_offer(&s, CMD_DRIVE, 100, 1, 1, 0, 250, 0));
     cmdslot_stop(&s, 50); /* older sequence, still obeyed */
     assert_int_equal(s.kind, CMD_STOPPED);
-    assert_int_equal(s.seq, 50);
+    assert_int_equal(s.seq, 100); /* ... but the baseline never moves backwards */
     assert_false(cmdslot_active(&s));
     assert_false(cmdslot_tick(&s, 1000000)); /* a stop does not expire */
-    assert_false(cmdslot_offer(&s, CMD_DRIVE, 50, 1, 1, 0, 250, 0));
-    assert_true(cmdslot_offer(&s, CMD_DRIVE, 51, 1, 1, 0, 250, 0));
+    assert_false(cmdslot_offer(&s, CMD_DRIVE, 51, 1, 1, 0, 250, 0)); /* older than DRIVE #100 */
+    assert_false(cmdslot_offer(&s, CMD_DRIVE, 100, 1, 1, 0, 250, 0));
+    assert_true(cmdslot_offer(&s, CMD_DRIVE, 101, 1, 1, 0, 250, 0));
+    cmdslot_stop(&s, 102); /* a newer STOP moves it forward */
+    assert_int_equal(s.seq, 102);
+    assert_false(cmdslot_offer(&s, CMD_DRIVE, 102, 1, 1, 0, 250, 0));
+    assert_true(cmdslot_offer(&s, CMD_DRIVE, 103, 1, 1, 0, 250, 0));
 }
 
 static void test_resync_accepts_any_next(void **state)

@@ -36,6 +36,7 @@ static void custom(settings_t *s)
     s->config.max_speed_tps = 2400;
     s->config.kp = 77;
     s->config.ki = 99;
+    s->config.max_ttl_ms = 1500;
     for (int i = 0; i < 4; i++) {
         s->calib[i].c[0] = -12345 * (i + 1);
         s->calib[i].c[1] = 65536000 + i;
@@ -115,8 +116,8 @@ static void test_other_version_gives_defaults(void **state)
     custom(&s);
     uint8_t img[SETTINGS_IMAGE_SIZE];
     settings_serialise(&s, img);
-    /* the same payload sealed as version 2: a correct CRC, but not ours */
-    img[SETTINGS_CONFIG_ADDR] = 2;
+    /* the same payload sealed as the next version: a correct CRC, but not ours */
+    img[SETTINGS_CONFIG_ADDR] = SETTINGS_VERSION + 1u;
     uint16_t crc = cnp_crc16(img + SETTINGS_CONFIG_ADDR, 2 + SETTINGS_CONFIG_PAYLOAD);
     img[SETTINGS_CONFIG_ADDR + 2 + SETTINGS_CONFIG_PAYLOAD] = (uint8_t)crc;
     img[SETTINGS_CONFIG_ADDR + 3 + SETTINGS_CONFIG_PAYLOAD] = (uint8_t)(crc >> 8);

@@ -259,6 +259,7 @@ uint8_t cnp_set_config_pack(const cnp_set_config_t *m, uint8_t *buf)
     put_u16(buf + 9, m->max_speed_tps);
     put_u16(buf + 11, m->kp);
     put_u16(buf + 13, m->ki);
+    put_u16(buf + 15, m->max_ttl_ms);
 #endif
     return CNP_SET_CONFIG_LEN;
 }
@@ -279,6 +280,7 @@ bool cnp_set_config_unpack(const uint8_t *p, uint8_t len, cnp_set_config_t *m)
     m->max_speed_tps = get_u16(p + 9);
     m->kp = get_u16(p + 11);
     m->ki = get_u16(p + 13);
+    m->max_ttl_ms = get_u16(p + 15);
 #endif
     return true;
 }
@@ -286,12 +288,13 @@ bool cnp_set_config_unpack(const uint8_t *p, uint8_t len, cnp_set_config_t *m)
 bool cnp_set_config_valid(const cnp_set_config_t *m)
 {
     return (m->telemetry_period_ms == 0 || (m->telemetry_period_ms >= 10 && m->telemetry_period_ms <= 60000))
-        && (m->default_ttl_ms >= 1 && m->default_ttl_ms <= 60000)
+        && (m->default_ttl_ms >= 1 && m->default_ttl_ms <= 2000)
         && (m->stop_mode == 0 || m->stop_mode == 1)
         && (m->encoder_mode == 0 || m->encoder_mode == 1)
         && (m->control_mode == 0 || m->control_mode == 1)
         && (m->ticks_per_rev >= 1)
-        && (m->max_speed_tps >= 1);
+        && (m->max_speed_tps >= 1)
+        && (m->max_ttl_ms >= 1 && m->max_ttl_ms <= 2000);
 }
 
 uint8_t cnp_get_config_pack(const cnp_get_config_t *m, uint8_t *buf)
@@ -535,6 +538,7 @@ uint8_t cnp_config_pack(const cnp_config_t *m, uint8_t *buf)
     put_u16(buf + 9, m->max_speed_tps);
     put_u16(buf + 11, m->kp);
     put_u16(buf + 13, m->ki);
+    put_u16(buf + 15, m->max_ttl_ms);
 #endif
     return CNP_CONFIG_LEN;
 }
@@ -555,6 +559,7 @@ bool cnp_config_unpack(const uint8_t *p, uint8_t len, cnp_config_t *m)
     m->max_speed_tps = get_u16(p + 9);
     m->kp = get_u16(p + 11);
     m->ki = get_u16(p + 13);
+    m->max_ttl_ms = get_u16(p + 15);
 #endif
     return true;
 }
@@ -562,12 +567,13 @@ bool cnp_config_unpack(const uint8_t *p, uint8_t len, cnp_config_t *m)
 bool cnp_config_valid(const cnp_config_t *m)
 {
     return (m->telemetry_period_ms == 0 || (m->telemetry_period_ms >= 10 && m->telemetry_period_ms <= 60000))
-        && (m->default_ttl_ms >= 1 && m->default_ttl_ms <= 60000)
+        && (m->default_ttl_ms >= 1 && m->default_ttl_ms <= 2000)
         && (m->stop_mode == 0 || m->stop_mode == 1)
         && (m->encoder_mode == 0 || m->encoder_mode == 1)
         && (m->control_mode == 0 || m->control_mode == 1)
         && (m->ticks_per_rev >= 1)
-        && (m->max_speed_tps >= 1);
+        && (m->max_speed_tps >= 1)
+        && (m->max_ttl_ms >= 1 && m->max_ttl_ms <= 2000);
 }
 
 uint8_t cnp_status_pack(const cnp_status_t *m, uint8_t *buf)
@@ -584,6 +590,7 @@ uint8_t cnp_status_pack(const cnp_status_t *m, uint8_t *buf)
     put_u16(buf + 12, m->tx_dropped);
     put_u8(buf + 14, m->reset_cause);
     put_u16(buf + 15, m->resets);
+    put_u16(buf + 17, m->ttl_clamped);
 #endif
     return CNP_STATUS_LEN;
 }
@@ -604,6 +611,7 @@ bool cnp_status_unpack(const uint8_t *p, uint8_t len, cnp_status_t *m)
     m->tx_dropped = get_u16(p + 12);
     m->reset_cause = get_u8(p + 14);
     m->resets = get_u16(p + 15);
+    m->ttl_clamped = get_u16(p + 17);
 #endif
     return true;
 }

@@ -83,7 +83,7 @@ extern "C" {
 #define CNP_SET_CALIBRATION_LEN 19
 #define CNP_GET_CALIBRATION_LEN 1
 #define CNP_SAVE_CALIBRATION_LEN 0
-#define CNP_SET_CONFIG_LEN 15
+#define CNP_SET_CONFIG_LEN 17
 #define CNP_GET_CONFIG_LEN 0
 #define CNP_GET_STATUS_LEN 0
 #define CNP_HELLO_REPLY_LEN 11
@@ -91,8 +91,8 @@ extern "C" {
 #define CNP_ACK_LEN 3
 #define CNP_NACK_LEN 4
 #define CNP_CALIBRATION_LEN 19
-#define CNP_CONFIG_LEN 15
-#define CNP_STATUS_LEN 17
+#define CNP_CONFIG_LEN 17
+#define CNP_STATUS_LEN 19
 
 /* HELLO (0x01, host to fw): Version handshake. Answered by HELLO_REPLY, or by NACK(unsupported_version). */
 typedef struct {
@@ -110,7 +110,7 @@ bool cnp_hello_valid(const cnp_hello_t *m);
 typedef struct {
     int16_t left; /* Q15, ratio of full speed */
     int16_t right; /* Q15, ratio of full speed */
-    uint16_t ttl_ms; /* ms, 0 = the configured default_ttl_ms */
+    uint16_t ttl_ms; /* ms, 0 = the configured default_ttl_ms; above max_ttl_ms it is clamped to max_ttl_ms (counted in STATUS.ttl_clamped) */
 } cnp_drive_t;
 uint8_t cnp_drive_pack(const cnp_drive_t *m, uint8_t *buf);
 bool cnp_drive_unpack(const uint8_t *p, uint8_t len, cnp_drive_t *m);
@@ -132,7 +132,7 @@ bool cnp_stop_valid(const cnp_stop_t *m);
 typedef struct {
     int16_t left; /* permille of full PWM */
     int16_t right; /* permille of full PWM */
-    uint16_t ttl_ms; /* ms, 0 = the configured default_ttl_ms */
+    uint16_t ttl_ms; /* ms, 0 = the configured default_ttl_ms; above max_ttl_ms it is clamped to max_ttl_ms (counted in STATUS.ttl_clamped) */
 } cnp_raw_pwm_t;
 uint8_t cnp_raw_pwm_pack(const cnp_raw_pwm_t *m, uint8_t *buf);
 bool cnp_raw_pwm_unpack(const uint8_t *p, uint8_t len, cnp_raw_pwm_t *m);
@@ -177,14 +177,16 @@ bool cnp_save_calibration_valid(const cnp_save_calibration_t *m);
 #define CNP_SET_CONFIG_TELEMETRY_PERIOD_MS_MIN (10)
 #define CNP_SET_CONFIG_TELEMETRY_PERIOD_MS_MAX (60000)
 #define CNP_SET_CONFIG_DEFAULT_TTL_MS_MIN (1)
-#define CNP_SET_CONFIG_DEFAULT_TTL_MS_MAX (60000)
+#define CNP_SET_CONFIG_DEFAULT_TTL_MS_MAX (2000)
 #define CNP_SET_CONFIG_TICKS_PER_REV_MIN (1)
 #define CNP_SET_CONFIG_TICKS_PER_REV_MAX (65535)
 #define CNP_SET_CONFIG_MAX_SPEED_TPS_MIN (1)
 #define CNP_SET_CONFIG_MAX_SPEED_TPS_MAX (65535)
+#define CNP_SET_CONFIG_MAX_TTL_MS_MIN (1)
+#define CNP_SET_CONFIG_MAX_TTL_MS_MAX (2000)
 typedef struct {
     uint16_t telemetry_period_ms; /* ms, 0 = telemetry off */
-    uint16_t default_ttl_ms; /* ms */
+    uint16_t default_ttl_ms; /* ms, the TTL of a DRIVE/RAW_PWM that gives 0; not above max_ttl_ms (SET_CONFIG refused with out_of_range) */
     uint8_t stop_mode; /* enum stop_mode */
     uint8_t encoder_mode; /* enum encoder_mode */
     uint8_t control_mode; /* enum control_mode */
@@ -192,6 +194,7 @@ typedef struct {
     uint16_t max_speed_tps; /* ticks/s that a ratio of 1.0 means in closed loop */
     uint16_t kp; /* Q8.8, permille per tick/s */
     uint16_t ki; /* Q8.8, permille per tick */
+    uint16_t max_ttl_ms; /* ms, ceiling of every command's time-to-live (the firmware's hard limit is 2000) */
 } cnp_set_config_t;
 uint8_t cnp_set_config_pack(const cnp_set_config_t *m, uint8_t *buf);
 bool cnp_set_config_unpack(const uint8_t *p, uint8_t len, cnp_set_config_t *m);
@@ -287,14 +290,16 @@ bool cnp_calibration_valid(const cnp_calibration_t *m);
 #define CNP_CONFIG_TELEMETRY_PERIOD_MS_MIN (10)
 #define CNP_CONFIG_TELEMETRY_PERIOD_MS_MAX (60000)
 #define CNP_CONFIG_DEFAULT_TTL_MS_MIN (1)
-#define CNP_CONFIG_DEFAULT_TTL_MS_MAX (60000)
+#define CNP_CONFIG_DEFAULT_TTL_MS_MAX (2000)
 #define CNP_CONFIG_TICKS_PER_REV_MIN (1)
 #define CNP_CONFIG_TICKS_PER_REV_MAX (65535)
 #define CNP_CONFIG_MAX_SPEED_TPS_MIN (1)
 #define CNP_CONFIG_MAX_SPEED_TPS_MAX (65535)
+#define CNP_CONFIG_MAX_TTL_MS_MIN (1)
+#define CNP_CONFIG_MAX_TTL_MS_MAX (2000)
 typedef struct {
     uint16_t telemetry_period_ms; /* ms, 0 = telemetry off */
-    uint16_t default_ttl_ms; /* ms */
+    uint16_t default_ttl_ms; /* ms, the TTL of a DRIVE/RAW_PWM that gives 0; not above max_ttl_ms (SET_CONFIG refused with out_of_range) */
     uint8_t stop_mode; /* enum stop_mode */
     uint8_t encoder_mode; /* enum encoder_mode */
     uint8_t control_mode; /* enum control_mode */
@@ -302,6 +307,7 @@ typedef struct {
     uint16_t max_speed_tps; /* ticks/s that a ratio of 1.0 means in closed loop */
     uint16_t kp; /* Q8.8, permille per tick/s */
     uint16_t ki; /* Q8.8, permille per tick */
+    uint16_t max_ttl_ms; /* ms, ceiling of every command's time-to-live (the firmware's hard limit is 2000) */
 } cnp_config_t;
 uint8_t cnp_config_pack(const cnp_config_t *m, uint8_t *buf);
 bool cnp_config_unpack(const uint8_t *p, uint8_t len, cnp_config_t *m);
@@ -318,6 +324,7 @@ typedef struct {
     uint16_t tx_dropped; /* frames not sent because the transmit buffer was full */
     uint8_t reset_cause; /* flags reset_cause */
     uint16_t resets; /* resets counted in EEPROM */
+    uint16_t ttl_clamped; /* DRIVE/RAW_PWM whose ttl_ms was above max_ttl_ms and was clamped to it */
 } cnp_status_t;
 uint8_t cnp_status_pack(const cnp_status_t *m, uint8_t *buf);
 bool cnp_status_unpack(const uint8_t *p, uint8_t len, cnp_status_t *m);

@@ -150,7 +150,7 @@ class Drive(Message):
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec('left', 'i16', -32767, 32767, scale='Q15', units='ratio of full speed'),
         FieldSpec('right', 'i16', -32767, 32767, scale='Q15', units='ratio of full speed'),
-        FieldSpec('ttl_ms', 'u16', 0, 65535, units='ms', doc='0 = the configured default_ttl_ms'),
+        FieldSpec('ttl_ms', 'u16', 0, 65535, units='ms', doc='0 = the configured default_ttl_ms; above max_ttl_ms it is clamped to max_ttl_ms (counted in STATUS.ttl_clamped)'),
     )
 
     left: int
@@ -182,7 +182,7 @@ class RawPwm(Message):
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec('left', 'i16', -1000, 1000, units='permille of full PWM'),
         FieldSpec('right', 'i16', -1000, 1000, units='permille of full PWM'),
-        FieldSpec('ttl_ms', 'u16', 0, 65535, units='ms', doc='0 = the configured default_ttl_ms'),
+        FieldSpec('ttl_ms', 'u16', 0, 65535, units='ms', doc='0 = the configured default_ttl_ms; above max_ttl_ms it is clamped to max_ttl_ms (counted in STATUS.ttl_clamped)'),
     )
 
     left: int
@@ -251,11 +251,11 @@ class SetConfig(Message):
     MSG_ID: ClassVar[int] = 0x20
     NAME: ClassVar[str] = "SET_CONFIG"
     DIRECTION: ClassVar[str] = "host_to_fw"
-    FORMAT: ClassVar[str] = "<HHBBBHHHH"
-    LENGTH: ClassVar[int] = 15
+    FORMAT: ClassVar[str] = "<HHBBBHHHHH"
+    LENGTH: ClassVar[int] = 17
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec('telemetry_period_ms', 'u16', 10, 60000, also=0, units='ms', doc='0 = telemetry off'),
-        FieldSpec('default_ttl_ms', 'u16', 1, 60000, units='ms'),
+        FieldSpec('default_ttl_ms', 'u16', 1, 2000, units='ms', doc='the TTL of a DRIVE/RAW_PWM that gives 0; not above max_ttl_ms (SET_CONFIG refused with out_of_range)'),
         FieldSpec('stop_mode', 'u8', 0, 255, enum='stop_mode'),
         FieldSpec('encoder_mode', 'u8', 0, 255, enum='encoder_mode'),
         FieldSpec('control_mode', 'u8', 0, 255, enum='control_mode'),
@@ -263,6 +263,7 @@ class SetConfig(Message):
         FieldSpec('max_speed_tps', 'u16', 1, 65535, units='ticks/s that a ratio of 1.0 means in closed loop'),
         FieldSpec('kp', 'u16', 0, 65535, scale='Q8.8', units='permille per tick/s'),
         FieldSpec('ki', 'u16', 0, 65535, scale='Q8.8', units='permille per tick'),
+        FieldSpec('max_ttl_ms', 'u16', 1, 2000, units='ms', doc="ceiling of every command's time-to-live (the firmware's hard limit is 2000)"),
     )
 
     telemetry_period_ms: int
@@ -274,6 +275,7 @@ class SetConfig(Message):
     max_speed_tps: int
     kp: int
     ki: int
+    max_ttl_ms: int
 
 
 @dataclass(frozen=True)
@@ -431,11 +433,11 @@ class Config(Message):
     MSG_ID: ClassVar[int] = 0xA1
     NAME: ClassVar[str] = "CONFIG"
     DIRECTION: ClassVar[str] = "fw_to_host"
-    FORMAT: ClassVar[str] = "<HHBBBHHHH"
-    LENGTH: ClassVar[int] = 15
+    FORMAT: ClassVar[str] = "<HHBBBHHHHH"
+    LENGTH: ClassVar[int] = 17
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec('telemetry_period_ms', 'u16', 10, 60000, also=0, units='ms', doc='0 = telemetry off'),
-        FieldSpec('default_ttl_ms', 'u16', 1, 60000, units='ms'),
+        FieldSpec('default_ttl_ms', 'u16', 1, 2000, units='ms', doc='the TTL of a DRIVE/RAW_PWM that gives 0; not above max_ttl_ms (SET_CONFIG refused with out_of_range)'),
         FieldSpec('stop_mode', 'u8', 0, 255, enum='stop_mode'),
         FieldSpec('encoder_mode', 'u8', 0, 255, enum='encoder_mode'),
         FieldSpec('control_mode', 'u8', 0, 255, enum='control_mode'),
@@ -443,6 +445,7 @@ class Config(Message):
         FieldSpec('max_speed_tps', 'u16', 1, 65535, units='ticks/s that a ratio of 1.0 means in closed loop'),
         FieldSpec('kp', 'u16', 0, 65535, scale='Q8.8', units='permille per tick/s'),
         FieldSpec('ki', 'u16', 0, 65535, scale='Q8.8', units='permille per tick'),
+        FieldSpec('max_ttl_ms', 'u16', 1, 2000, units='ms', doc="ceiling of every command's time-to-live (the firmware's hard limit is 2000)"),
     )
 
     telemetry_period_ms: int
@@ -454,6 +457,7 @@ class Config(Message):
     max_speed_tps: int
     kp: int
     ki: int
+    max_ttl_ms: int
 
 
 @dataclass(frozen=True)
@@ -463,8 +467,8 @@ class Status(Message):
     MSG_ID: ClassVar[int] = 0xB0
     NAME: ClassVar[str] = "STATUS"
     DIRECTION: ClassVar[str] = "fw_to_host"
-    FORMAT: ClassVar[str] = "<HHHHHHHBH"
-    LENGTH: ClassVar[int] = 17
+    FORMAT: ClassVar[str] = "<HHHHHHHBHH"
+    LENGTH: ClassVar[int] = 19
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec('crc_errors', 'u16', 0, 65535),
         FieldSpec('framing_errors', 'u16', 0, 65535, doc='bad COBS, oversize or truncated frames'),
@@ -475,6 +479,7 @@ class Status(Message):
         FieldSpec('tx_dropped', 'u16', 0, 65535, doc='frames not sent because the transmit buffer was full'),
         FieldSpec('reset_cause', 'u8', 0, 255, flags='reset_cause'),
         FieldSpec('resets', 'u16', 0, 65535, doc='resets counted in EEPROM'),
+        FieldSpec('ttl_clamped', 'u16', 0, 65535, doc='DRIVE/RAW_PWM whose ttl_ms was above max_ttl_ms and was clamped to it'),
     )
 
     crc_errors: int
@@ -486,6 +491,7 @@ class Status(Message):
     tx_dropped: int
     reset_cause: int
     resets: int
+    ttl_clamped: int
 
 
 MESSAGES: tuple[type[Message], ...] = (

@@ -1,0 +1,161 @@
+/* test_single_channel.c: the closed loop on single-channel hall encoders against a wheel with
+ * inertia. The board counts every edge in the direction of the last non-zero PWM it applied, as
+ * board_avr.c does, so a loop that drives against a wheel still turning the old way sees its
+ * speed with the wrong sign. */
+#include "app_harness.h"
+
+#include <math.h>
+
+/* a first-order wheel: tau 200 ms driven, 30 ms braked, 1 s coasting; steady speed
+ * gain * PWM ticks/s. The calibration is the identity (ratio 1.0 -> 1000 permille) and
+ * max_speed_tps 1000, so gain 1.0 is a right calibration and 0.5 a 2x error. */
+typedef struct {
+    double w[2];     /* true speed, ticks/s */
+    double frac[2];  /* ticks not yet counted */
+    int sign[2];     /* direction the board counts in: the last non-zero PWM's sign */
+    double gain;
+    int last[2];     /* sign of the last non-zero PWM seen by hold(), across calls */
+} wheel_t;
+
+static void wheel_step_1ms(wheel_t *p)
+{
+    for (int m = 0; m < 2; m++) {
+        int16_t pwm = fake_motor[m].permille;
+        double target = 0.0, tau;
+        if (pwm != 0) {
+            target = p->gain * pwm;
+            tau = 0.200;
+            p->sign[m] = pwm > 0 ? 1 : -1;
+        } else {
+            tau = fake_motor[m].brake ? 0.030 : 1.0;
+        }
+        p->w[m] = target + (p->w[m] - target) * exp(-0.001 / tau);
+        p->frac[m] += fabs(p->w[m]) * 0.001; /* a hall sensor sees edges, not their direction */
+        while (p->frac[m] >= 1.0) {
+            p->frac[m] -= 1.0;
+            fake_encoder[m] += p->sign[m];
+        }
+    }
+}
+
+static void closed_loop_single(void)
+{
+    cnp_set_config_t c = ah_config();
+    uint8_t err;
+    c.telemetry_period_ms = 0;
+    c.control_mode = CNP_CONTROL_MODE_CLOSED_LOOP;
+    c.encoder_mode = CNP_ENCODER_MODE_SINGLE_CHANNEL;
+    c.max_speed_tps = 1000;
+    c.stop_mode = CNP_STOP_MODE_BRAKE;
+    assert_int_equal(ah_set_config(&c, &err), CNP_MSG_ACK);
+}
+
+typedef struct {
+    int flips;        /* sign changes of the applied PWM (zeros skipped) */
+    int opposed_ms;   /* ms the PWM had the opposite sign of the target */
+    int backwards_ms; /* ms the wheel turned against the target by more than 5 % of it */
+} run_t;
+
+/* hold DRIVE(ratio) for ms, re-sent every 100 ms, one wheel step per firmware ms */
+static run_t hold(wheel_t *p, int16_t ratio, int ms)
+{
+    run_t r = {0, 0, 0};
+    int *last = p->last;
+    for (int t = 0; t < ms; t++) {
+        if (t % 100 == 0) {
+            ah_drive(ratio, ratio, 300);
+        }
+        wheel_step_1ms(p);
+        ah_run_ms(1);
+        for (int m = 0; m < 2; m++) {
+            int16_t pwm = fake_motor[m].permille;
+            int s = pwm > 0 ? 1 : (pwm < 0 ? -1 : 0);
+            if (s != 0 && last[m] != 0 && s != last[m]) {
+                r.flips++;
+            }
+            if (s != 0) {
+                last[m] = s;
+            }
+            if ((long)s * ratio < 0) {
+                r.opposed_ms++;
+            }
+            if (p->w[m] * ratio < 0 && fabs(p->w[m]) > 0.05 * fabs(ratio * 1000.0 / 32767)) {
+                r.backwards_ms++;
+            }
+        }
+    }
+    return r;
+}
+
+/* full forward, then full reverse: one change of sign per wheel, through a brake */
+static void test_reversal_brakes_then_reverses_once(void **state)
+{
+    (void)state;
+    closed_loop_single();
+    wheel_t p = {.sign = {1, 1}, .gain = 1.0};
+    hold(&p, 32767, 1500);
+    assert_true(p.w[0] > 900);
+    run_t r = hold(&p, -32767, 100); /* the first 100 ms after the step */
+    assert_int_equal(r.flips, 0);     /* still braking: the wheel has not stopped yet */
+    assert_int_equal(r.opposed_ms, 0);
+    r = hold(&p, -32767, 1500);
+    assert_true(r.flips <= 2); /* exactly one per wheel, the reversal itself */
+    assert_int_equal(r.opposed_ms, 0);
+    assert_true(p.w[0] < -900 && p.w[1] < -900);
+    /* and the speed the firmware measures agrees with the wheel's sign */
+    assert_true(app_control()->speed[0].tps < -800);
+}
+
+/* a 2x calibration error (the wheel gives half the speed per PWM the calibration says):
+ * the integral has to do half the work, and the output never pulls against the target */
+static void test_forward_command_never_drives_backwards(void **state)
+{
+    (void)state;
+    closed_loop_single();
+    wheel_t p = {.sign = {1, 1}, .gain = 0.5};
+    hold(&p, -16384, 2000);
+    run_t r = hold(&p, 16384, 5000);
+    assert_true(r.flips <= 2);
+    assert_int_equal(r.opposed_ms, 0);
+    assert_true(r.backwards_ms < 2 * 150); /* only while it brakes from reverse */
+    assert_in_range((long)p.w[0], 450, 550); /* and it gets there */
+    assert_in_range((long)p.w[1], 450, 550);
+}
+
+/* a step from slow to fast forward: no sign flip at all, no braking needed */
+static void test_step_same_sign_no_chatter(void **state)
+{
+    (void)state;
+    closed_loop_single();
+    wheel_t p = {.sign = {1, 1}, .gain = 2.0}; /* a 2x error the other way: overshoot */
+    hold(&p, 6554, 1500);
+    run_t r = hold(&p, 32767, 1500);
+    r.flips += hold(&p, 3277, 1500).flips; /* and a step down */
+    assert_int_equal(r.flips, 0);
+    assert_int_equal(r.opposed_ms, 0);
+}
+
+/* the integral starts again from zero when the target's sign changes */
+static void test_integral_resets_on_sign_change(void **state)
+{
+    (void)state;
+    closed_loop_single();
+    wheel_t p = {.sign = {1, 1}, .gain = 0.5};
+    hold(&p, 16384, 2000);
+    assert_true(app_control()->pi[0].integral > 0); /* it made up for the weak wheel */
+    ah_drive(-16384, -16384, 300);
+    ah_settle();
+    assert_int_equal(app_control()->pi[0].integral, 0);
+    assert_int_equal(app_control()->correction[0], 0);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test_setup(test_reversal_brakes_then_reverses_once, ah_setup),
+        cmocka_unit_test_setup(test_forward_command_never_drives_backwards, ah_setup),
+        cmocka_unit_test_setup(test_step_same_sign_no_chatter, ah_setup),
+        cmocka_unit_test_setup(test_integral_resets_on_sign_change, ah_setup),
+    };
+    return cmocka_run_group_tests_name("single_channel", tests, NULL, NULL);
+}
