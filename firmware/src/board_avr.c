@@ -96,14 +96,19 @@ void board_motor_set(uint8_t motor, int16_t permille, bool brake)
         counts = pwm_counts((uint16_t)(-permille));
         drive_sign[motor] = -1;
     }
+    /* Fast PWM with OCR = 0 still drives the pin high for one timer count per period: on an
+     * L298N that is enable pulses with IN1 = IN2, a weak brake, not a coast. A zero duty
+     * disconnects the compare output instead, and the pin falls to its PORT bit (low). */
     if (motor == BOARD_MOTOR_LEFT) {
         if (in1) { LEFT_IN1_PORT |= _BV(LEFT_IN1_BIT); } else { LEFT_IN1_PORT &= (uint8_t)~_BV(LEFT_IN1_BIT); }
         if (in2) { LEFT_IN2_PORT |= _BV(LEFT_IN2_BIT); } else { LEFT_IN2_PORT &= (uint8_t)~_BV(LEFT_IN2_BIT); }
         PWM_LEFT_OCR = counts;
+        if (counts != 0) { TCCR1A |= _BV(COM1A1); } else { TCCR1A &= (uint8_t)~_BV(COM1A1); }
     } else {
         if (in1) { RIGHT_IN1_PORT |= _BV(RIGHT_IN1_BIT); } else { RIGHT_IN1_PORT &= (uint8_t)~_BV(RIGHT_IN1_BIT); }
         if (in2) { RIGHT_IN2_PORT |= _BV(RIGHT_IN2_BIT); } else { RIGHT_IN2_PORT &= (uint8_t)~_BV(RIGHT_IN2_BIT); }
         PWM_RIGHT_OCR = counts;
+        if (counts != 0) { TCCR1A |= _BV(COM1B1); } else { TCCR1A &= (uint8_t)~_BV(COM1B1); }
     }
 }
 

@@ -114,7 +114,9 @@ static int16_t with_correction(int16_t ff, int16_t correction)
 void control_apply(control_t *c, const cmdslot_t *slot, const settings_t *s)
 {
     int16_t left = 0, right = 0;
-    uint8_t brakes = stop_brakes(s);
+    /* from boot until the first command the motors coast, whatever stop_mode says: a robot
+     * that is pushed by hand, or sits on a slope, is not fought by its own bridge */
+    uint8_t brakes = slot->kind == CMD_WAITING ? 0u : stop_brakes(s);
     bool pi_on = closed_loop(slot, s);
     if (slot->kind == CMD_RAW_PWM) {
         left = clamp_pwm(slot->left);

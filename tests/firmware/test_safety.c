@@ -1,5 +1,5 @@
 /* test_safety.c: the firmware's safety rules through its byte stream: the time-to-live
- * ceiling and a sequence baseline that never moves backwards. */
+ * ceiling, a sequence baseline that never moves backwards, the boot state. */
 #include "app_harness.h"
 
 #include "cmdslot.h"
@@ -113,6 +113,36 @@ static void test_stored_config_with_default_above_ceiling_falls_back(void **stat
     assert_true(back.config.default_ttl_ms <= back.config.max_ttl_ms);
 }
 
+/* ---- boot state ---------------------------------------------------------------------- */
+
+/* the motors coast from boot until the first command, even with stop_mode brake (the
+ * default); a STOP or an expired TTL then stops them in stop_mode */
+static void test_boot_coasts_until_the_first_command(void **state)
+{
+    (void)state;
+    assert_int_equal(app_settings()->config.stop_mode, CNP_STOP_MODE_BRAKE);
+    for (int m = 0; m < 2; m++) {
+        assert_true(fake_motor[m].writes > 0); /* set at boot, not left to chance */
+        assert_int_equal(fake_motor[m].permille, 0);
+        assert_false(fake_motor[m].brake);
+    }
+    ah_run_ms(100);
+    assert_false(fake_motor[0].brake);
+    assert_false(fake_motor[1].brake);
+    /* a configuration change before any command keeps them coasting */
+    cnp_set_config_t c = ah_config();
+    uint8_t err;
+    c.telemetry_period_ms = 50;
+    assert_int_equal(ah_set_config(&c, &err), CNP_MSG_ACK);
+    assert_false(fake_motor[0].brake);
+    ah_drive(16384, 16384, 100);
+    ah_settle();
+    ah_run_ms(100);
+    assert_int_equal(fake_motor[0].permille, 0);
+    assert_true(fake_motor[0].brake); /* after the first command: stop_mode */
+    assert_true(fake_motor[1].brake);
+}
+
 /* ---- sequence baseline --------------------------------------------------------------- */
 
 /* DRIVE #100, STOP #50 (a second tool): DRIVE #51 is older than #100 and must not run */
@@ -154,6 +184,7 @@ int main(void)
         cmocka_unit_test_setup(test_max_ttl_is_configured_checked_and_persisted, ah_setup),
         cmocka_unit_test(test_stored_config_with_default_above_ceiling_falls_back),
         cmocka_unit_test_setup(test_old_stop_does_not_move_the_baseline_back, ah_setup),
+        cmocka_unit_test_setup(test_boot_coasts_until_the_first_command, ah_setup),
     };
     return cmocka_run_group_tests_name("safety", tests, NULL, NULL);
 }

@@ -79,8 +79,8 @@ def test_drive_gives_the_calibrated_pwm_and_wheel_speed(uno, link):
         link.expect_ack(msg)
     branch = {m.branch: (m.c0, m.c1, m.c2, m.c3, m.deadband_pwm) for m in calibration}
     for left, right in ((0.5, -0.3), (-0.8, 0.9), (0.05, 0.05)):
-        link.send(Drive(q15(left), q15(right), 2000))
-        t = last_telemetry(link, 600)
+        link.send(Drive(q15(left), q15(right), 2000))   # clamped to max_ttl_ms (500)
+        t = last_telemetry(link, 480)
         want = (expected_pwm(branch[0 if left >= 0 else 1], q15(left)),
                 expected_pwm(branch[2 if right >= 0 else 3], q15(right)))
         assert (t.left_pwm, t.right_pwm) == want
@@ -313,7 +313,7 @@ def _settle(uno, link):
 
 def test_encoder_counts_match_the_wheels_exactly_up_to_top_speed(uno, link):
     link.send(RawPwm(1000, 1000, 5000))                  # full supply: the motors' top speed
-    link.step(600)
+    link.step(480)                                       # within max_ttl_ms (500)
     top = uno.wheels()
     assert top["left_rps"] > 3.0 and top["right_rps"] > 2.8
     w, t = _settle(uno, link)
@@ -373,8 +373,9 @@ def test_closed_loop_holds_both_wheels_at_the_commanded_speed(uno, link):
     cfg = link.config()
     fields = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}
     link.expect_ack(SetConfig(**{**fields, "control_mode": 1, "max_speed_tps": 1800}))
-    link.send(Drive(q15(0.5), q15(-0.5), 5000))
-    link.step(3000)
+    for _ in range(10):                                  # 3 s, each DRIVE within max_ttl_ms
+        link.send(Drive(q15(0.5), q15(-0.5), 5000))
+        link.step(300)
     t = link.telemetry[-1]
     assert t.flags & StatusFlag.CLOSED_LOOP
     counts_per_rev = 2 * int(uno.params()["ppr"])     # both edges of channel A

@@ -14,6 +14,8 @@ void plant_defaults(struct plant *p)
 	p->m[1].rev = (struct plant_branch){.gain_rps_per_v = 0.290, .deadband_v = 1.30};
 	p->m[0].gamma = 20.0;
 	p->m[1].gamma = 18.0;
+	p->m[0].load_rps2 = 0.0;
+	p->m[1].load_rps2 = 0.0;
 	p->bridge = PLANT_L298N;
 	p->supply_v = 12.0;
 	p->gamma_coast = 4.0;
@@ -100,6 +102,12 @@ void plant_step(struct plant *p, const struct plant_input in[2], double dt)
 		double w0 = m->omega;
 		m->omega = target + (w0 - target) * decay;
 		m->pos += target * dt + (w0 - target) * (1.0 - decay) / gamma;
+		/* the load slows the wheel by at most its speed: it never turns it the other way */
+		if (m->load_rps2 > 0.0) {
+			double slow = m->load_rps2 * dt;
+			double mag = fabs(m->omega) - slow;
+			m->omega = mag > 0.0 ? copysign(mag, m->omega) : 0.0;
+		}
 		m->quarter_true = (int64_t)floor(m->pos * (double)p->ppr * 4.0);
 	}
 }

@@ -16,7 +16,8 @@ struct plant_branch {
 
 struct plant_motor {
 	struct plant_branch fwd, rev;
-	double gamma;           /* 1/s, the paper's decay constant while driven */
+	double gamma;           /* 1/s, the paper's decay constant while driven (1/gamma = time constant) */
+	double load_rps2;       /* a constant load (friction, a slope): rev/s^2 against the motion */
 	/* state */
 	double omega;           /* wheel speed, rev/s, signed */
 	double pos;             /* wheel angle, revolutions, signed */

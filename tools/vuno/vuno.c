@@ -782,11 +782,13 @@ static struct param params[] = {
 	{"left.deadband_fwd", &V.plant.m[0].fwd.deadband_v},
 	{"left.deadband_rev", &V.plant.m[0].rev.deadband_v},
 	{"left.gamma", &V.plant.m[0].gamma},
+	{"left.load", &V.plant.m[0].load_rps2},
 	{"right.gain_fwd", &V.plant.m[1].fwd.gain_rps_per_v},
 	{"right.gain_rev", &V.plant.m[1].rev.gain_rps_per_v},
 	{"right.deadband_fwd", &V.plant.m[1].fwd.deadband_v},
 	{"right.deadband_rev", &V.plant.m[1].rev.deadband_v},
 	{"right.gamma", &V.plant.m[1].gamma},
+	{"right.load", &V.plant.m[1].load_rps2},
 };
 #define NPARAMS (sizeof params / sizeof params[0])
 
