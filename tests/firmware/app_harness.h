@@ -18,7 +18,7 @@ static inline void ah_send(uint8_t id, const uint8_t *payload, uint8_t len)
     static const uint8_t none[1] = {0};
     uint8_t f[CNP_MAX_FRAME];
     size_t n = cnp_frame_encode(id, ah_seq++, payload ? payload : none, len, f, sizeof f);
-    assert_true(n > 0);
+    TEST_ASSERT_TRUE(n > 0);
     fake_rx_push(f, n);
 }
 
@@ -81,14 +81,12 @@ static inline const fw_reply_t *ah_find(size_t n, uint8_t id)
     return r;
 }
 
-static inline int ah_setup(void **state)
+static inline void ah_setup(void)
 {
-    (void)state;
     fake_board_reset(false);
     ah_seq = 1;
     app_init();
     ah_collect();
-    return 0;
 }
 
 static inline cnp_status_t ah_status(void)
@@ -96,9 +94,9 @@ static inline cnp_status_t ah_status(void)
     ah_send(CNP_MSG_GET_STATUS, NULL, 0);
     ah_settle();
     const fw_reply_t *r = ah_find(ah_collect(), CNP_MSG_STATUS);
-    assert_non_null(r);
+    TEST_ASSERT_NOT_NULL(r);
     cnp_status_t s;
-    assert_true(cnp_status_unpack(r->payload, r->len, &s));
+    TEST_ASSERT_TRUE(cnp_status_unpack(r->payload, r->len, &s));
     return s;
 }
 
@@ -109,7 +107,7 @@ static inline cnp_set_config_t ah_config(void)
     uint8_t p[CNP_CONFIG_LEN];
     cnp_config_pack(c, p);
     cnp_set_config_t m;
-    assert_true(cnp_set_config_unpack(p, CNP_SET_CONFIG_LEN, &m));
+    TEST_ASSERT_TRUE(cnp_set_config_unpack(p, CNP_SET_CONFIG_LEN, &m));
     return m;
 }
 
@@ -123,11 +121,11 @@ static inline uint8_t ah_set_config(const cnp_set_config_t *m, uint8_t *error)
     const fw_reply_t *nack = ah_find(n, CNP_MSG_NACK);
     if (nack != NULL) {
         cnp_nack_t k;
-        assert_true(cnp_nack_unpack(nack->payload, nack->len, &k));
+        TEST_ASSERT_TRUE(cnp_nack_unpack(nack->payload, nack->len, &k));
         *error = k.error;
         return CNP_MSG_NACK;
     }
-    assert_non_null(ah_find(n, CNP_MSG_ACK));
+    TEST_ASSERT_NOT_NULL(ah_find(n, CNP_MSG_ACK));
     *error = 0;
     return CNP_MSG_ACK;
 }

@@ -79,8 +79,10 @@ def test_drive_gives_the_calibrated_pwm_and_wheel_speed(uno, link):
         link.expect_ack(msg)
     branch = {m.branch: (m.c0, m.c1, m.c2, m.c3, m.deadband_pwm) for m in calibration}
     for left, right in ((0.5, -0.3), (-0.8, 0.9), (0.05, 0.05)):
-        link.send(Drive(q15(left), q15(right), 2000))   # clamped to max_ttl_ms (500)
-        t = last_telemetry(link, 480)
+        link.send(Drive(q15(left), q15(right), 2000))   # clamped to max_ttl_ms (500): sent
+        link.step(300)                                  # again before it runs out
+        link.send(Drive(q15(left), q15(right), 2000))
+        t = last_telemetry(link, 300)
         want = (expected_pwm(branch[0 if left >= 0 else 1], q15(left)),
                 expected_pwm(branch[2 if right >= 0 else 3], q15(right)))
         assert (t.left_pwm, t.right_pwm) == want

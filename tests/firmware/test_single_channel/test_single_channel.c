@@ -6,6 +6,9 @@
 
 #include <math.h>
 
+void setUp(void) { ah_setup(); }
+void tearDown(void) {}
+
 /* a first-order wheel: tau 200 ms driven, 30 ms braked, 1 s coasting; steady speed
  * gain * PWM ticks/s. The calibration is the identity (ratio 1.0 -> 1000 permille) and
  * max_speed_tps 1000, so gain 1.0 is a right calibration and 0.5 a 2x error. */
@@ -47,7 +50,7 @@ static void closed_loop_single(void)
     c.encoder_mode = CNP_ENCODER_MODE_SINGLE_CHANNEL;
     c.max_speed_tps = 1000;
     c.stop_mode = CNP_STOP_MODE_BRAKE;
-    assert_int_equal(ah_set_config(&c, &err), CNP_MSG_ACK);
+    TEST_ASSERT_EQUAL_INT(CNP_MSG_ACK, ah_set_config(&c, &err));
 }
 
 typedef struct {
@@ -88,74 +91,69 @@ static run_t hold(wheel_t *p, int16_t ratio, int ms)
 }
 
 /* full forward, then full reverse: one change of sign per wheel, through a brake */
-static void test_reversal_brakes_then_reverses_once(void **state)
+static void test_reversal_brakes_then_reverses_once(void)
 {
-    (void)state;
     closed_loop_single();
     wheel_t p = {.sign = {1, 1}, .gain = 1.0};
     hold(&p, 32767, 1500);
-    assert_true(p.w[0] > 900);
+    TEST_ASSERT_TRUE(p.w[0] > 900);
     run_t r = hold(&p, -32767, 100); /* the first 100 ms after the step */
-    assert_int_equal(r.flips, 0);     /* still braking: the wheel has not stopped yet */
-    assert_int_equal(r.opposed_ms, 0);
+    TEST_ASSERT_EQUAL_INT(0, r.flips);     /* still braking: the wheel has not stopped yet */
+    TEST_ASSERT_EQUAL_INT(0, r.opposed_ms);
     r = hold(&p, -32767, 1500);
-    assert_true(r.flips <= 2); /* exactly one per wheel, the reversal itself */
-    assert_int_equal(r.opposed_ms, 0);
-    assert_true(p.w[0] < -900 && p.w[1] < -900);
+    TEST_ASSERT_TRUE(r.flips <= 2); /* exactly one per wheel, the reversal itself */
+    TEST_ASSERT_EQUAL_INT(0, r.opposed_ms);
+    TEST_ASSERT_TRUE(p.w[0] < -900 && p.w[1] < -900);
     /* and the speed the firmware measures agrees with the wheel's sign */
-    assert_true(app_control()->speed[0].tps < -800);
+    TEST_ASSERT_TRUE(app_control()->speed[0].tps < -800);
 }
 
 /* a 2x calibration error (the wheel gives half the speed per PWM the calibration says):
  * the integral has to do half the work, and the output never pulls against the target */
-static void test_forward_command_never_drives_backwards(void **state)
+static void test_forward_command_never_drives_backwards(void)
 {
-    (void)state;
     closed_loop_single();
     wheel_t p = {.sign = {1, 1}, .gain = 0.5};
     hold(&p, -16384, 2000);
     run_t r = hold(&p, 16384, 5000);
-    assert_true(r.flips <= 2);
-    assert_int_equal(r.opposed_ms, 0);
-    assert_true(r.backwards_ms < 2 * 150); /* only while it brakes from reverse */
-    assert_in_range((long)p.w[0], 450, 550); /* and it gets there */
-    assert_in_range((long)p.w[1], 450, 550);
+    TEST_ASSERT_TRUE(r.flips <= 2);
+    TEST_ASSERT_EQUAL_INT(0, r.opposed_ms);
+    TEST_ASSERT_TRUE(r.backwards_ms < 2 * 150); /* only while it brakes from reverse */
+    TEST_ASSERT_TRUE((long)p.w[0] >= 450 && (long)p.w[0] <= 550); /* and it gets there */
+    TEST_ASSERT_TRUE((long)p.w[1] >= 450 && (long)p.w[1] <= 550);
 }
 
 /* a step from slow to fast forward: no sign flip at all, no braking needed */
-static void test_step_same_sign_no_chatter(void **state)
+static void test_step_same_sign_no_chatter(void)
 {
-    (void)state;
     closed_loop_single();
     wheel_t p = {.sign = {1, 1}, .gain = 2.0}; /* a 2x error the other way: overshoot */
     hold(&p, 6554, 1500);
     run_t r = hold(&p, 32767, 1500);
     r.flips += hold(&p, 3277, 1500).flips; /* and a step down */
-    assert_int_equal(r.flips, 0);
-    assert_int_equal(r.opposed_ms, 0);
+    TEST_ASSERT_EQUAL_INT(0, r.flips);
+    TEST_ASSERT_EQUAL_INT(0, r.opposed_ms);
 }
 
 /* the integral starts again from zero when the target's sign changes */
-static void test_integral_resets_on_sign_change(void **state)
+static void test_integral_resets_on_sign_change(void)
 {
-    (void)state;
     closed_loop_single();
     wheel_t p = {.sign = {1, 1}, .gain = 0.5};
     hold(&p, 16384, 2000);
-    assert_true(app_control()->pi[0].integral > 0); /* it made up for the weak wheel */
+    TEST_ASSERT_TRUE(app_control()->pi[0].integral > 0); /* it made up for the weak wheel */
     ah_drive(-16384, -16384, 300);
     ah_settle();
-    assert_int_equal(app_control()->pi[0].integral, 0);
-    assert_int_equal(app_control()->correction[0], 0);
+    TEST_ASSERT_EQUAL_INT(0, app_control()->pi[0].integral);
+    TEST_ASSERT_EQUAL_INT(0, app_control()->correction[0]);
 }
 
 int main(void)
 {
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test_setup(test_reversal_brakes_then_reverses_once, ah_setup),
-        cmocka_unit_test_setup(test_forward_command_never_drives_backwards, ah_setup),
-        cmocka_unit_test_setup(test_step_same_sign_no_chatter, ah_setup),
-        cmocka_unit_test_setup(test_integral_resets_on_sign_change, ah_setup),
-    };
-    return cmocka_run_group_tests_name("single_channel", tests, NULL, NULL);
+    UNITY_BEGIN();
+    RUN_TEST(test_reversal_brakes_then_reverses_once);
+    RUN_TEST(test_forward_command_never_drives_backwards);
+    RUN_TEST(test_step_same_sign_no_chatter);
+    RUN_TEST(test_integral_resets_on_sign_change);
+    return UNITY_END();
 }
