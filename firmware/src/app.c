@@ -20,6 +20,7 @@ static app_counters_t counters;
 
 static uint16_t tx_seq;
 static uint32_t last_ms;
+static uint16_t passes_since_tick; /* main-loop passes since the millisecond clock moved */
 static uint32_t next_speed_ms;
 static uint32_t next_telemetry_ms;
 static uint16_t save_seq; /* sequence of the SAVE_CALIBRATION awaiting its ACK */
@@ -79,6 +80,9 @@ uint16_t app_status_flags(void)
     if (settings.config.control_mode == CNP_CONTROL_MODE_CLOSED_LOOP) {
         f |= CNP_STATUS_CLOSED_LOOP;
     }
+    if (control.runaway) {
+        f |= CNP_STATUS_RUNAWAY;
+    }
     return f;
 }
 
@@ -86,8 +90,8 @@ static void send_telemetry(uint32_t now)
 {
     cnp_telemetry_t t = {
         .time_ms = now,
-        .left_ticks = board_encoder_count(BOARD_MOTOR_LEFT),
-        .right_ticks = board_encoder_count(BOARD_MOTOR_RIGHT),
+        .left_ticks = control_count(&settings, BOARD_MOTOR_LEFT),
+        .right_ticks = control_count(&settings, BOARD_MOTOR_RIGHT),
         .left_speed_tps = control.speed[BOARD_MOTOR_LEFT].tps,
         .right_speed_tps = control.speed[BOARD_MOTOR_RIGHT].tps,
         .left_pwm = control.applied[BOARD_MOTOR_LEFT],
@@ -115,6 +119,8 @@ static void send_status(void)
         .reset_cause = board_reset_cause(),
         .resets = settings.resets,
         .ttl_clamped = counters.ttl_clamped,
+        .runaway_faults = counters.runaway_faults,
+        .fault_refused = counters.fault_refused,
     };
     uint8_t p[CNP_STATUS_LEN];
     send(CNP_MSG_STATUS, p, cnp_status_pack(&m, p));
@@ -159,6 +165,10 @@ static void on_motion(uint8_t id, uint16_t seq, const uint8_t *p, uint8_t len)
         right = m.right;
         ttl = m.ttl_ms;
     }
+    if (control.runaway) {
+        counter_bump(&counters.fault_refused); /* motors stay off until STOP or HELLO */
+        return;
+    }
     /* the ceiling: one frame from a host that then dies must not run the motors for long */
     bool clamped = ttl > settings.config.max_ttl_ms;
     if (clamped) {
@@ -188,6 +198,7 @@ static void on_set_config(uint16_t seq, const uint8_t *p, uint8_t len)
     }
     cnp_config_t *c = &settings.config;
     bool period_changed = m.telemetry_period_ms != c->telemetry_period_ms;
+    bool counts_changed = m.encoder_mode != c->encoder_mode || m.encoder_polarity != c->encoder_polarity;
     if (m.control_mode != c->control_mode) {
         control_reset(&control);
     }
@@ -201,8 +212,12 @@ static void on_set_config(uint16_t seq, const uint8_t *p, uint8_t len)
     c->kp = m.kp;
     c->ki = m.ki;
     c->max_ttl_ms = m.max_ttl_ms;
+    c->encoder_polarity = m.encoder_polarity;
     settings.config_defaults = false;
     board_encoder_mode(c->encoder_mode);
+    if (counts_changed) {
+        control_reseed(&control, &settings); /* no speed spike from the old sign */
+    }
     if (period_changed) {
         telemetry_due = false;
         next_telemetry_ms = last_ms + c->telemetry_period_ms;
@@ -251,6 +266,7 @@ static __attribute__((noinline)) void on_frame(uint8_t id, uint16_t seq, const u
             return;
         }
         cmdslot_stop(&slot, seq);
+        control_clear_fault(&control);
         control_apply(&control, &slot, &settings);
         return;
     case CNP_MSG_HELLO: {
@@ -264,6 +280,7 @@ static __attribute__((noinline)) void on_frame(uint8_t id, uint16_t seq, const u
             return;
         }
         cmdslot_resync(&slot); /* a new session may start its sequence anywhere */
+        control_clear_fault(&control);
         cnp_hello_reply_t r = {
             .protocol_version = CNP_PROTOCOL_VERSION,
             .fw_major = FW_VERSION_MAJOR,
@@ -382,9 +399,11 @@ void app_init(void)
     board_encoder_mode(settings.config.encoder_mode);
     cmdslot_init(&slot);
     control_init(&control);
+    control_reseed(&control, &settings); /* the counts with the stored polarity */
     control_apply(&control, &slot, &settings); /* motors off until the first command */
     counters = (app_counters_t){0};
     tx_seq = 0;
+    passes_since_tick = 0;
     last_ms = board_millis();
     next_speed_ms = last_ms + FW_SPEED_STEP_MS;
     next_telemetry_ms = last_ms + settings.config.telemetry_period_ms;
@@ -421,7 +440,11 @@ static inline void service_telemetry(uint32_t now)
 
 void app_poll(void)
 {
-    board_watchdog_kick();
+    /* fed once a pass (the virtual UNO counts passes by it), but only while the tick runs */
+    if (passes_since_tick < FW_TICK_STALL_PASSES) {
+        passes_since_tick++;
+        board_watchdog_kick();
+    }
     service_rx();
 
     uint32_t now = board_millis();
@@ -430,6 +453,7 @@ void app_poll(void)
         return;
     }
     last_ms = now;
+    passes_since_tick = 0;
 
     if (cmdslot_tick(&slot, now)) {
         counter_bump(&counters.ttl_expiries);
@@ -443,7 +467,9 @@ void app_poll(void)
         if (due(now, next_speed_ms)) {
             next_speed_ms = now + FW_SPEED_STEP_MS; /* fell behind: no burst of catch-up steps */
         }
-        control_speed_step(&control, &slot, &settings);
+        if (control_speed_step(&control, &slot, &settings)) {
+            counter_bump(&counters.runaway_faults);
+        }
         service_rx();
     }
 

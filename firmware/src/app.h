@@ -20,6 +20,8 @@ typedef struct {
     uint16_t invalid_commands;
     uint16_t ttl_expiries;
     uint16_t ttl_clamped; /* DRIVE/RAW_PWM whose ttl_ms was above max_ttl_ms */
+    uint16_t runaway_faults;
+    uint16_t fault_refused; /* DRIVE/RAW_PWM dropped while the runaway fault held */
 } app_counters_t;
 
 void app_init(void);

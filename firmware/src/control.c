@@ -2,6 +2,7 @@
 #include "control.h"
 
 #include "board.h"
+#include "fw_config.h"
 
 void control_init(control_t *c)
 {
@@ -11,6 +12,28 @@ void control_init(control_t *c)
     }
     control_forget(c);
     control_reset(c);
+    control_clear_fault(c);
+}
+
+int32_t control_count(const settings_t *s, uint8_t motor)
+{
+    int32_t n = board_encoder_count(motor);
+    bool inverted = s->config.encoder_mode == CNP_ENCODER_MODE_QUADRATURE &&
+                    (s->config.encoder_polarity & (1u << motor)) != 0;
+    return inverted ? (int32_t)(0u - (uint32_t)n) : n;
+}
+
+void control_reseed(control_t *c, const settings_t *s)
+{
+    for (uint8_t m = 0; m < 2; m++) {
+        encoder_speed_init(&c->speed[m], control_count(s, m));
+    }
+}
+
+void control_clear_fault(control_t *c)
+{
+    c->runaway = false;
+    c->runaway_steps[0] = c->runaway_steps[1] = 0;
 }
 
 void control_forget(control_t *c)
@@ -114,6 +137,11 @@ static int16_t with_correction(int16_t ff, int16_t correction)
 void control_apply(control_t *c, const cmdslot_t *slot, const settings_t *s)
 {
     int16_t left = 0, right = 0;
+    if (c->runaway) {
+        write_motors(c, 0, 0, stop_brakes(s)); /* held off until STOP or HELLO */
+        control_reset(c);
+        return;
+    }
     /* from boot until the first command the motors coast, whatever stop_mode says: a robot
      * that is pushed by hand, or sits on a slope, is not fought by its own bridge */
     uint8_t brakes = slot->kind == CMD_WAITING ? 0u : stop_brakes(s);
@@ -156,13 +184,22 @@ static int16_t target_tps(int16_t ratio_q15, uint16_t max_speed_tps)
     return (int16_t)(t > INT16_MAX ? INT16_MAX : (t < -INT16_MAX ? -INT16_MAX : t));
 }
 
-void control_speed_step(control_t *c, const cmdslot_t *slot, const settings_t *s)
+/* the output saturated one way while the wheel measurably turns the other */
+static bool against_the_wheel(int16_t pwm, int16_t tps)
+{
+    return (pwm >= 1000 && tps < -STOPPED_TPS) || (pwm <= -1000 && tps > STOPPED_TPS);
+}
+
+#define RUNAWAY_STEPS ((FW_RUNAWAY_MS + FW_SPEED_STEP_MS - 1u) / FW_SPEED_STEP_MS)
+
+bool control_speed_step(control_t *c, const cmdslot_t *slot, const settings_t *s)
 {
     for (uint8_t m = 0; m < 2; m++) {
-        encoder_speed_sample(&c->speed[m], board_encoder_count(m));
+        encoder_speed_sample(&c->speed[m], control_count(s, m));
     }
-    if (!closed_loop(slot, s)) {
-        return;
+    if (!closed_loop(slot, s) || c->runaway) {
+        c->runaway_steps[0] = c->runaway_steps[1] = 0;
+        return false;
     }
     int16_t cmd[2] = {slot->left, slot->right};
     int16_t pwm[2];
@@ -203,6 +240,20 @@ void control_speed_step(control_t *c, const cmdslot_t *slot, const settings_t *s
         }
         c->correction[m] = (int16_t)(out - ff);
         pwm[m] = out;
+        /* single channel takes its direction from the output, so it cannot see this */
+        if (!single && against_the_wheel(out, c->speed[m].tps)) {
+            if (++c->runaway_steps[m] >= RUNAWAY_STEPS) {
+                c->runaway = true;
+            }
+        } else {
+            c->runaway_steps[m] = 0;
+        }
+    }
+    if (c->runaway) {
+        write_motors(c, 0, 0, stop_brakes(s));
+        control_reset(c);
+        return true;
     }
     write_motors(c, pwm[0], pwm[1], brakes);
+    return false;
 }

@@ -28,6 +28,10 @@ typedef struct {
      * commanded reversal is braking until the wheel has stopped turning the old way */
     int8_t target_sign[2];
     bool reversing[2];
+    /* runaway failsafe: speed steps the output has been saturated against the wheel, and
+     * whether the fault holds the motors off (until control_clear_fault: STOP or HELLO) */
+    uint8_t runaway_steps[2];
+    bool runaway;
 } control_t;
 
 void control_init(control_t *c);
@@ -42,8 +46,18 @@ void control_apply(control_t *c, const cmdslot_t *slot, const settings_t *s);
 void control_prepare(control_t *c, const settings_t *s, int16_t left, int16_t right);
 void control_forget(control_t *c);
 
-/* Every FW_SPEED_STEP_MS: new speed estimates, then in closed loop a PI step and a new PWM. */
-void control_speed_step(control_t *c, const cmdslot_t *slot, const settings_t *s);
+/* Every FW_SPEED_STEP_MS: new speed estimates, then in closed loop a PI step and a new PWM.
+ * Returns true when this step raised the runaway fault (the motors are off from now on). */
+bool control_speed_step(control_t *c, const cmdslot_t *slot, const settings_t *s);
+
+/* A wheel's encoder count as the logic sees it: negated in quadrature mode when its bit of
+ * encoder_polarity is set. */
+int32_t control_count(const settings_t *s, uint8_t motor);
+
+/* Restart the speed estimates from the counts as they are now (after a polarity change). */
+void control_reseed(control_t *c, const settings_t *s);
+
+void control_clear_fault(control_t *c);
 
 /* Forget the PI state (e.g. control mode changed). */
 void control_reset(control_t *c);

@@ -33,6 +33,19 @@
  * host's default TTL (300 ms) with room for a late control cycle. */
 #define FW_TTL_DEFAULT_MAX_MS 500u
 
+/* The watchdog is fed only while the 1 kHz tick runs: once this many main-loop passes go by
+ * without the millisecond clock moving, the loop stops feeding it and it resets the MCU
+ * (a dead tick freezes the clock, so no time-to-live would ever expire). A pass takes at
+ * least about 100 cycles, so the limit is reached within about 7 ms of the tick stopping, and
+ * at most a few thousand, so a running tick (1 ms = 16000 cycles) never comes near it. */
+#define FW_TICK_STALL_PASSES 1000u
+
+/* Closed-loop runaway: the output saturated while the measured speed has the other sign for
+ * this long means positive feedback (an encoder whose A/B phase disagrees with its motor).
+ * Longer than a reversal at full output takes to pass through zero (tau ln 2, 140 ms for a
+ * wheel with a 200 ms time constant), short enough to stop a wheel before it gets far. */
+#define FW_RUNAWAY_MS 250u
+
 /* Commands below this magnitude (Q15, about 0.5 % of full speed) are treated as zero. */
 #define FW_ZERO_THRESHOLD_Q15 164
 

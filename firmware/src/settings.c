@@ -28,6 +28,7 @@ void settings_default_config(cnp_config_t *c)
     c->kp = 128; /* 0.5 permille per tick/s */
     c->ki = 256; /* 1.0 permille per tick */
     c->max_ttl_ms = FW_TTL_DEFAULT_MAX_MS;
+    c->encoder_polarity = 0;
 }
 
 bool settings_config_valid(const cnp_config_t *c)

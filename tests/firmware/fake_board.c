@@ -13,6 +13,7 @@ uint8_t fake_encoder_mode;
 uint8_t fake_reset_cause;
 uint16_t fake_rx_overruns;
 bool fake_led;
+unsigned fake_watchdog_kicks;
 
 uint8_t fake_eeprom[FAKE_EEPROM_SIZE];
 unsigned fake_eeprom_writes;
@@ -33,6 +34,7 @@ void fake_board_reset(bool keep_eeprom)
     fake_reset_cause = 0x01;
     fake_rx_overruns = 0;
     fake_led = false;
+    fake_watchdog_kicks = 0;
     if (!keep_eeprom) {
         memset(fake_eeprom, 0xFF, sizeof fake_eeprom);
     }
@@ -71,7 +73,7 @@ size_t fake_tx_drain(uint8_t *out, size_t cap)
 
 void board_init(void) {}
 uint8_t board_reset_cause(void) { return fake_reset_cause; }
-void board_watchdog_kick(void) {}
+void board_watchdog_kick(void) { fake_watchdog_kicks++; }
 uint32_t board_millis(void) { return fake_millis; }
 
 void board_motor_set(uint8_t motor, int16_t permille, bool brake)

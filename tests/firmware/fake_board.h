@@ -25,6 +25,7 @@ extern uint8_t fake_encoder_mode;
 extern uint8_t fake_reset_cause;
 extern uint16_t fake_rx_overruns;
 extern bool fake_led;
+extern unsigned fake_watchdog_kicks;
 
 extern uint8_t fake_eeprom[FAKE_EEPROM_SIZE];
 extern unsigned fake_eeprom_writes;     /* byte writes issued */

@@ -153,3 +153,31 @@ def test_serial_board_loads_and_drives_a_board_running_in_real_time(firmware, tm
         finally:
             board.close()
             uno.command("pause")
+
+
+def test_calibrate_finds_and_sets_an_inverted_quadrature_encoder(firmware):
+    from curlnav.calibration.sweep import find_polarity, request
+    from curlnav.protocol import Config, EncoderMode, EncoderPolarityFlag, GetConfig, SetConfig
+
+    uno, link = _board(firmware, seed=6)
+    try:
+        uno.set("quadrature", 1)
+        uno.set("left.invert", 1)                   # left A/B swapped against its motor
+        cfg = request(link, GetConfig(), Config)
+        fields = {f.name: getattr(cfg, f.name) for f in SetConfig.FIELDS}
+        link.expect_ack(SetConfig(**{**fields, "encoder_mode": EncoderMode.QUADRATURE}))
+        found = find_polarity(link)
+        assert found.before == 0 and found.after == EncoderPolarityFlag.LEFT_INVERTED
+        assert found.ticks[0] < 0 < found.ticks[1]
+        assert request(link, GetConfig(), Config).encoder_polarity == EncoderPolarityFlag.LEFT_INVERTED
+        again = find_polarity(link)                 # now both count up going forward
+        assert again.before == again.after == EncoderPolarityFlag.LEFT_INVERTED
+        assert again.ticks[0] > 0 and again.ticks[1] > 0
+    finally:
+        uno.close()
+    # single-channel encoders have no polarity to find
+    uno, link = _board(firmware, seed=6)
+    try:
+        assert find_polarity(link) is None
+    finally:
+        uno.close()

@@ -192,9 +192,9 @@ def test_views_keep_their_layout_before_anything_is_known():
     full = View(port="/dev/ttyACM0", baudrate=115200, elapsed_s=3.0, link_up=True, link_error="",
                 handshakes=1, up_s=2.9, last_rx_age_s=0.01,
                 hello=HelloReply(1, 1, 0, 0, 0xEF5D1D47, 0x0F, 0x08),
-                config=Config(20, 200, 1, 0, 0, 20, 1200, 256, 64, 500),
-                telemetry=Telemetry(2940, 512, -498, 410, -390, 620, -555, 7, 0x61),
-                telemetry_hz=49.8, status=Status(3, 1, 0, 2, 0, 1, 0, 0x04, 42, 0), status_age_s=0.4,
+                config=Config(20, 200, 1, 0, 0, 20, 1200, 256, 64, 500, 0),
+                telemetry=Telemetry(2940, 512, -498, 410, -390, 620, -555, 7, 0xA1),
+                telemetry_hz=49.8, status=Status(3, 1, 0, 2, 0, 1, 0, 0x04, 42, 0, 0, 0), status_age_s=0.4,
                 frames={"TELEMETRY": 147, "STATUS": 3}, bad={"crc": 3, "cobs": 1})
     assert len(screen_lines(empty)) == len(screen_lines(full))
     assert screen_lines(empty)[2].startswith("link      LOST, retrying, handshakes 0")
@@ -203,11 +203,11 @@ def test_views_keep_their_layout_before_anything_is_known():
     assert plain_line(empty).startswith("t=0.00 link=lost reason='/dev/ttyACM0: no HELLO_REPLY")
     screen = "\n".join(screen_lines(full))
     assert "reset cause watchdog" in screen and "last reset cause brown_out" in screen
-    assert "[x] failsafe_stopped" in screen and "[x] closed_loop" in screen and "+bit6" in screen
+    assert "[x] failsafe_stopped" in screen and "[x] closed_loop" in screen and "+bit7" in screen
     assert "TTL expiries 1" in screen and "bad       4: oversize 0, cobs 1, truncated 0, crc 3" in screen
     words = fields(plain_line(full))
     assert words["L"] == "512t,+410tps,+620pwm,fwd" and words["R"] == "-498t,-390tps,-555pwm,rev"
-    assert words["flags"] == "failsafe_stopped,closed_loop,bit6" and words["bad"] == "4(cobs:1,crc:3)"
+    assert words["flags"] == "failsafe_stopped,closed_loop,bit7" and words["bad"] == "4(cobs:1,crc:3)"
 
 
 def test_a_missing_port_is_refused_by_name(tmp_path, capsys):

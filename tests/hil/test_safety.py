@@ -1,11 +1,12 @@
 """Firmware safety rules in the virtual UNO, against a wheel with inertia: the single-channel
-closed loop through a reversal, and the time-to-live ceiling."""
+closed loop through a reversal, the quadrature runaway failsafe and encoder polarity, the
+time-to-live ceiling and the boot state."""
 
 from __future__ import annotations
 
 import dataclasses
 
-from curlnav.protocol import Drive, SetConfig, StatusFlag
+from curlnav.protocol import Drive, EncoderPolarityFlag, SetConfig, Stop, StatusFlag
 from curlnav.sim.vuno import q15
 
 MAX_TPS = 1800
@@ -81,3 +82,61 @@ def test_boot_coasts_until_the_first_command(uno, link):
     link.send(Drive(q15(0.3), q15(0.3), 100))
     link.step(150)                                  # the TTL ran out: now stop_mode applies
     assert uno.get("wheels")["left_drive"] == "brake"
+
+
+def test_inverted_quadrature_encoder_runs_away_is_stopped_then_fixed_by_polarity(uno, link):
+    _heavy_wheels(uno)
+    uno.set("quadrature", 1)
+    uno.set("right.invert", 1)                      # right A/B swapped against its motor
+    _configure(link, control_mode=1, encoder_mode=1, max_speed_tps=4 * 900)
+    link.send(Drive(q15(0.3), q15(0.3), 300))
+    tripped_ms = None
+    for ms in range(0, 1000, 10):
+        link.step(10)
+        if uno.get("pwm")["right_dir"] != "fwd" and ms > 50:
+            tripped_ms = ms
+            break
+        if ms % 100 == 90:
+            link.send(Drive(q15(0.3), q15(0.3), 300))
+    assert tripped_ms is not None and tripped_ms < 600, tripped_ms
+    link.step(30)
+    assert link.telemetry[-1].flags & StatusFlag.RUNAWAY
+    link.send(Drive(q15(0.3), q15(0.3), 300))       # refused while the fault holds
+    link.step(50)
+    assert uno.get("pwm")["left_dir"] != "fwd" and uno.get("pwm")["right_dir"] != "fwd"
+    status = link.status()
+    assert status.runaway_faults == 1 and status.fault_refused >= 1
+    link.send(Stop())
+    _configure(link, encoder_polarity=EncoderPolarityFlag.RIGHT_INVERTED)
+    for _ in range(10):
+        link.send(Drive(q15(0.3), q15(0.3), 300))
+        link.step(200)
+    t = link.telemetry[-1]
+    assert not t.flags & StatusFlag.RUNAWAY
+    assert t.right_speed_tps > 0.8 * 0.3 * 4 * 900 and uno.wheels()["right_rps"] > 0
+
+
+def test_dead_tick_starves_the_watchdog_which_resets_with_motors_off(firmware):
+    from curlnav.protocol import ResetCauseFlag
+    from curlnav.sim.vuno import FirmwareLink, VirtualUno
+
+    with VirtualUno(firmware, seed=3) as uno:
+        uno.step(20)
+        link = FirmwareLink(uno)
+        link.hello()
+        link.send(Drive(q15(0.5), q15(0.5), 300))
+        link.step(50)
+        assert uno.get("pwm")["left_dir"] == "fwd"
+        assert uno.command("fault timer2-stop")["timer2"] == "stopped"
+        # the clock is frozen: no TTL can expire; only the watchdog (250 ms) can stop this
+        link.step(200)
+        assert uno.get("status")["wdt_resets"] == "0"
+        assert uno.get("pwm")["left_dir"] == "fwd"
+        link.step(150)
+        assert uno.get("status")["wdt_resets"] == "1"
+        pwm = uno.get("pwm")
+        assert pwm["left_dir"] == pwm["right_dir"] == "coast"   # boot state: motors off
+        link.step(100)
+        reply = link.hello()
+        assert reply.reset_cause & ResetCauseFlag.WATCHDOG
+        assert link.telemetry[-1].flags & StatusFlag.WAITING_FIRST_COMMAND

@@ -16,6 +16,8 @@ void plant_defaults(struct plant *p)
 	p->m[1].gamma = 18.0;
 	p->m[0].load_rps2 = 0.0;
 	p->m[1].load_rps2 = 0.0;
+	p->m[0].invert = 0.0;
+	p->m[1].invert = 0.0;
 	p->bridge = PLANT_L298N;
 	p->supply_v = 12.0;
 	p->gamma_coast = 4.0;
@@ -108,7 +110,7 @@ void plant_step(struct plant *p, const struct plant_input in[2], double dt)
 			double mag = fabs(m->omega) - slow;
 			m->omega = mag > 0.0 ? copysign(mag, m->omega) : 0.0;
 		}
-		m->quarter_true = (int64_t)floor(m->pos * (double)p->ppr * 4.0);
+		m->quarter_true = (int64_t)floor((m->invert != 0.0 ? -m->pos : m->pos) * (double)p->ppr * 4.0);
 	}
 }
 

@@ -18,6 +18,7 @@ struct plant_motor {
 	struct plant_branch fwd, rev;
 	double gamma;           /* 1/s, the paper's decay constant while driven (1/gamma = time constant) */
 	double load_rps2;       /* a constant load (friction, a slope): rev/s^2 against the motion */
+	double invert;          /* non-zero: the encoder's A/B phase disagrees with the motor */
 	/* state */
 	double omega;           /* wheel speed, rev/s, signed */
 	double pos;             /* wheel angle, revolutions, signed */

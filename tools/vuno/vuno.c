@@ -40,6 +40,8 @@
 #define R_DDRD   0x2A
 #define R_PORTD  0x2B
 #define R_MCUSR  0x54
+#define R_TCCR2B 0xB1
+#define R_TIMSK2 0x70
 #define R_TCCR1A 0x80
 #define R_TCCR1B 0x81
 #define R_ICR1L  0x86
@@ -783,12 +785,14 @@ static struct param params[] = {
 	{"left.deadband_rev", &V.plant.m[0].rev.deadband_v},
 	{"left.gamma", &V.plant.m[0].gamma},
 	{"left.load", &V.plant.m[0].load_rps2},
+	{"left.invert", &V.plant.m[0].invert},
 	{"right.gain_fwd", &V.plant.m[1].fwd.gain_rps_per_v},
 	{"right.gain_rev", &V.plant.m[1].rev.gain_rps_per_v},
 	{"right.deadband_fwd", &V.plant.m[1].fwd.deadband_v},
 	{"right.deadband_rev", &V.plant.m[1].rev.deadband_v},
 	{"right.gamma", &V.plant.m[1].gamma},
 	{"right.load", &V.plant.m[1].load_rps2},
+	{"right.invert", &V.plant.m[1].invert},
 };
 #define NPARAMS (sizeof params / sizeof params[0])
 
@@ -1115,7 +1119,7 @@ static void cmd_help(void)
 	reply("ok commands: step <ms> [host_bytes] | step-cycles <n> [host_bytes] | sync <host_bytes> |"
 			" run-realtime [speed] | pause | cycles | get wheels|pwm|eeprom [off len]|faults|status|"
 			"latency|isr|load|params | get rx-delims [since] | set <param> <value> | fault corrupt <rate> [any] |"
-			" fault drop <rate> | fault corrupt-tx|drop-tx <rate> | fault silence <ms> | fault clear | reset [external|power|brownout] |"
+			" fault drop <rate> | fault corrupt-tx|drop-tx <rate> | fault silence <ms> | fault timer2-stop | fault clear | reset [external|power|brownout] |"
 			" eeprom corrupt [offset [count]] | eeprom erase | stats reset | quit");
 }
 
@@ -1250,6 +1254,16 @@ static int handle(char *line)
 				V.silence_until = V.avr->cycle + (avr_cycle_count_t)llround(ms * (F_CPU_HZ / 1000.0));
 				reply("ok silence_ms=%g", ms);
 			}
+		} else if (!strcmp(f, "timer2-stop")) {
+			/* the 1 kHz tick dies (a stray write, a lost interrupt enable): Timer2's clock
+			 * select and its interrupt enables are cleared through simavr's I/O path, as a
+			 * write by the firmware would be (simavr 1.6 keeps a running Timer2 counting
+			 * when only its clock select is cleared). The firmware sets both up again when
+			 * it boots. */
+			avr_core_watch_write(V.avr, R_TCCR2B, V.avr->data[R_TCCR2B] & (uint8_t)~0x07u);
+			avr_core_watch_write(V.avr, R_TIMSK2, 0);
+			reply("ok timer2=stopped tccr2b=0x%02x timsk2=0x%02x", V.avr->data[R_TCCR2B],
+					V.avr->data[R_TIMSK2]);
 		} else if (!strcmp(f, "clear")) {
 			V.rxf.corrupt_rate = V.rxf.drop_rate = V.txf.corrupt_rate = V.txf.drop_rate = 0.0;
 			V.rxf.corrupt_any = V.txf.corrupt_any = 0;
@@ -1257,7 +1271,7 @@ static int handle(char *line)
 			reply("ok faults cleared");
 		} else
 			reply("error fault: unknown fault '%s' (corrupt, drop, corrupt-tx, drop-tx, silence,"
-					" clear)", f);
+					" timer2-stop, clear)", f);
 	} else if (!strcmp(c, "reset")) {
 		const char *kind = argc > 1 ? argv[1] : "external";
 		uint8_t cause = !strcmp(kind, "external") ? MCUSR_EXTRF

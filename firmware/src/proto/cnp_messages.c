@@ -260,6 +260,7 @@ uint8_t cnp_set_config_pack(const cnp_set_config_t *m, uint8_t *buf)
     put_u16(buf + 11, m->kp);
     put_u16(buf + 13, m->ki);
     put_u16(buf + 15, m->max_ttl_ms);
+    put_u8(buf + 17, m->encoder_polarity);
 #endif
     return CNP_SET_CONFIG_LEN;
 }
@@ -281,6 +282,7 @@ bool cnp_set_config_unpack(const uint8_t *p, uint8_t len, cnp_set_config_t *m)
     m->kp = get_u16(p + 11);
     m->ki = get_u16(p + 13);
     m->max_ttl_ms = get_u16(p + 15);
+    m->encoder_polarity = get_u8(p + 17);
 #endif
     return true;
 }
@@ -294,7 +296,8 @@ bool cnp_set_config_valid(const cnp_set_config_t *m)
         && (m->control_mode == 0 || m->control_mode == 1)
         && (m->ticks_per_rev >= 1)
         && (m->max_speed_tps >= 1)
-        && (m->max_ttl_ms >= 1 && m->max_ttl_ms <= 2000);
+        && (m->max_ttl_ms >= 1 && m->max_ttl_ms <= 2000)
+        && (m->encoder_polarity <= 3);
 }
 
 uint8_t cnp_get_config_pack(const cnp_get_config_t *m, uint8_t *buf)
@@ -539,6 +542,7 @@ uint8_t cnp_config_pack(const cnp_config_t *m, uint8_t *buf)
     put_u16(buf + 11, m->kp);
     put_u16(buf + 13, m->ki);
     put_u16(buf + 15, m->max_ttl_ms);
+    put_u8(buf + 17, m->encoder_polarity);
 #endif
     return CNP_CONFIG_LEN;
 }
@@ -560,6 +564,7 @@ bool cnp_config_unpack(const uint8_t *p, uint8_t len, cnp_config_t *m)
     m->kp = get_u16(p + 11);
     m->ki = get_u16(p + 13);
     m->max_ttl_ms = get_u16(p + 15);
+    m->encoder_polarity = get_u8(p + 17);
 #endif
     return true;
 }
@@ -573,7 +578,8 @@ bool cnp_config_valid(const cnp_config_t *m)
         && (m->control_mode == 0 || m->control_mode == 1)
         && (m->ticks_per_rev >= 1)
         && (m->max_speed_tps >= 1)
-        && (m->max_ttl_ms >= 1 && m->max_ttl_ms <= 2000);
+        && (m->max_ttl_ms >= 1 && m->max_ttl_ms <= 2000)
+        && (m->encoder_polarity <= 3);
 }
 
 uint8_t cnp_status_pack(const cnp_status_t *m, uint8_t *buf)
@@ -591,6 +597,8 @@ uint8_t cnp_status_pack(const cnp_status_t *m, uint8_t *buf)
     put_u8(buf + 14, m->reset_cause);
     put_u16(buf + 15, m->resets);
     put_u16(buf + 17, m->ttl_clamped);
+    put_u16(buf + 19, m->runaway_faults);
+    put_u16(buf + 21, m->fault_refused);
 #endif
     return CNP_STATUS_LEN;
 }
@@ -612,6 +620,8 @@ bool cnp_status_unpack(const uint8_t *p, uint8_t len, cnp_status_t *m)
     m->reset_cause = get_u8(p + 14);
     m->resets = get_u16(p + 15);
     m->ttl_clamped = get_u16(p + 17);
+    m->runaway_faults = get_u16(p + 19);
+    m->fault_refused = get_u16(p + 21);
 #endif
     return true;
 }

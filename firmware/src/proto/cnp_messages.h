@@ -42,6 +42,11 @@ extern "C" {
 #define CNP_STATUS_WAITING_FIRST_COMMAND (1u << 3)
 #define CNP_STATUS_RAW_PWM (1u << 4)
 #define CNP_STATUS_CLOSED_LOOP (1u << 5)
+#define CNP_STATUS_RUNAWAY (1u << 6)
+
+/* encoder_polarity bits: CONFIG.encoder_polarity bits: a set bit negates that wheel's quadrature count (its A/B phase disagrees with its motor). */
+#define CNP_ENCODER_POLARITY_LEFT_INVERTED (1u << 0)
+#define CNP_ENCODER_POLARITY_RIGHT_INVERTED (1u << 1)
 
 /* capability bits: HELLO_REPLY.capabilities bits: what this firmware build supports. */
 #define CNP_CAPABILITY_RAW_PWM (1u << 0)
@@ -83,7 +88,7 @@ extern "C" {
 #define CNP_SET_CALIBRATION_LEN 19
 #define CNP_GET_CALIBRATION_LEN 1
 #define CNP_SAVE_CALIBRATION_LEN 0
-#define CNP_SET_CONFIG_LEN 17
+#define CNP_SET_CONFIG_LEN 18
 #define CNP_GET_CONFIG_LEN 0
 #define CNP_GET_STATUS_LEN 0
 #define CNP_HELLO_REPLY_LEN 11
@@ -91,8 +96,8 @@ extern "C" {
 #define CNP_ACK_LEN 3
 #define CNP_NACK_LEN 4
 #define CNP_CALIBRATION_LEN 19
-#define CNP_CONFIG_LEN 17
-#define CNP_STATUS_LEN 19
+#define CNP_CONFIG_LEN 18
+#define CNP_STATUS_LEN 23
 
 /* HELLO (0x01, host to fw): Version handshake. Answered by HELLO_REPLY, or by NACK(unsupported_version). */
 typedef struct {
@@ -184,6 +189,8 @@ bool cnp_save_calibration_valid(const cnp_save_calibration_t *m);
 #define CNP_SET_CONFIG_MAX_SPEED_TPS_MAX (65535)
 #define CNP_SET_CONFIG_MAX_TTL_MS_MIN (1)
 #define CNP_SET_CONFIG_MAX_TTL_MS_MAX (2000)
+#define CNP_SET_CONFIG_ENCODER_POLARITY_MIN (0)
+#define CNP_SET_CONFIG_ENCODER_POLARITY_MAX (3)
 typedef struct {
     uint16_t telemetry_period_ms; /* ms, 0 = telemetry off */
     uint16_t default_ttl_ms; /* ms, the TTL of a DRIVE/RAW_PWM that gives 0; not above max_ttl_ms (SET_CONFIG refused with out_of_range) */
@@ -195,6 +202,7 @@ typedef struct {
     uint16_t kp; /* Q8.8, permille per tick/s */
     uint16_t ki; /* Q8.8, permille per tick */
     uint16_t max_ttl_ms; /* ms, ceiling of every command's time-to-live (the firmware's hard limit is 2000) */
+    uint8_t encoder_polarity; /* flags encoder_polarity, quadrature only; curlnav calibrate finds it */
 } cnp_set_config_t;
 uint8_t cnp_set_config_pack(const cnp_set_config_t *m, uint8_t *buf);
 bool cnp_set_config_unpack(const uint8_t *p, uint8_t len, cnp_set_config_t *m);
@@ -297,6 +305,8 @@ bool cnp_calibration_valid(const cnp_calibration_t *m);
 #define CNP_CONFIG_MAX_SPEED_TPS_MAX (65535)
 #define CNP_CONFIG_MAX_TTL_MS_MIN (1)
 #define CNP_CONFIG_MAX_TTL_MS_MAX (2000)
+#define CNP_CONFIG_ENCODER_POLARITY_MIN (0)
+#define CNP_CONFIG_ENCODER_POLARITY_MAX (3)
 typedef struct {
     uint16_t telemetry_period_ms; /* ms, 0 = telemetry off */
     uint16_t default_ttl_ms; /* ms, the TTL of a DRIVE/RAW_PWM that gives 0; not above max_ttl_ms (SET_CONFIG refused with out_of_range) */
@@ -308,6 +318,7 @@ typedef struct {
     uint16_t kp; /* Q8.8, permille per tick/s */
     uint16_t ki; /* Q8.8, permille per tick */
     uint16_t max_ttl_ms; /* ms, ceiling of every command's time-to-live (the firmware's hard limit is 2000) */
+    uint8_t encoder_polarity; /* flags encoder_polarity, quadrature only; curlnav calibrate finds it */
 } cnp_config_t;
 uint8_t cnp_config_pack(const cnp_config_t *m, uint8_t *buf);
 bool cnp_config_unpack(const uint8_t *p, uint8_t len, cnp_config_t *m);
@@ -325,6 +336,8 @@ typedef struct {
     uint8_t reset_cause; /* flags reset_cause */
     uint16_t resets; /* resets counted in EEPROM */
     uint16_t ttl_clamped; /* DRIVE/RAW_PWM whose ttl_ms was above max_ttl_ms and was clamped to it */
+    uint16_t runaway_faults; /* closed loop: output saturated while the wheel turned the other way for FW_RUNAWAY_MS; motors off until STOP or HELLO */
+    uint16_t fault_refused; /* DRIVE/RAW_PWM dropped while a runaway fault held the motors off */
 } cnp_status_t;
 uint8_t cnp_status_pack(const cnp_status_t *m, uint8_t *buf);
 bool cnp_status_unpack(const uint8_t *p, uint8_t len, cnp_status_t *m);

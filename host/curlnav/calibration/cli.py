@@ -12,12 +12,14 @@ from curlnav.calibration.fit import BRANCH_NAMES, CalibrationError
 from curlnav.calibration.files import load_file, plot_agreement, plot_branches, write_file
 from curlnav.calibration.sweep import (
     Agreement,
+    Polarity,
     Progress,
     Result,
     SerialBoard,
     agreement,
     agreement_steps,
     fit_sweeps,
+    find_polarity,
     hello,
     run_sweeps,
     sweep_steps,
@@ -151,6 +153,7 @@ class Outcome:
     before: Agreement
     after: Agreement | None
     files: list[Path]
+    polarity: Polarity | None = None
 
 
 def run_calibration(link, *, out: Path, min_r2: float = 0.99, dry_run: bool = False,
@@ -159,6 +162,11 @@ def run_calibration(link, *, out: Path, min_r2: float = 0.99, dry_run: bool = Fa
     sweep, fit, report, write the files, then (unless dry_run) upload, save and check again."""
     steps = sweep_steps() + agreement_steps() * (1 if dry_run else 2)
     progress = Progress(steps, enabled=not quiet)
+    polarity = find_polarity(link, apply=not dry_run)
+    if polarity is not None and polarity.after != polarity.before:
+        print(f"encoder polarity: {polarity.before} -> {polarity.after} (forward ticks left "
+              f"{polarity.ticks[0]}, right {polarity.ticks[1]})"
+              + (" (dry run: not set)" if dry_run else ""))
     before = agreement(link, 1.0, progress=progress)
     result = fit_sweeps(run_sweeps(link, progress), min_r2=min_r2)
     before.full_speed = result.w_common
@@ -178,4 +186,4 @@ def run_calibration(link, *, out: Path, min_r2: float = 0.99, dry_run: bool = Fa
         after = agreement(link, result.w_common, progress=progress)
     _agreement_table([("before", before)] + ([("after", after)] if after else []))
     files.append(plot_agreement(out / "agreement.png", before, after))
-    return Outcome(result, before, after, files)
+    return Outcome(result, before, after, files, polarity)

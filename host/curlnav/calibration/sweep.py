@@ -30,9 +30,12 @@ from curlnav.calibration.fit import (
 from curlnav.protocol import (
     Ack,
     Calibration,
+    Config,
     Drive,
+    EncoderMode,
     Frame,
     GetCalibration,
+    GetConfig,
     Hello,
     HelloReply,
     Message,
@@ -41,6 +44,7 @@ from curlnav.protocol import (
     RawPwm,
     SaveCalibration,
     SetCalibration,
+    SetConfig,
     Stop,
     StreamDecoder,
     Telemetry,
@@ -192,6 +196,42 @@ class Meter:
                 break
             before = now
         return window(measure_ms)
+
+
+@dataclass
+class Polarity:
+    """`find_polarity`: CONFIG.encoder_polarity before and after, and the ticks that decided."""
+
+    before: int
+    after: int
+    ticks: tuple[int, int]
+
+
+def find_polarity(link: Link, pwm: int = 400, ms: float = 300.0, apply: bool = True) -> Polarity | None:
+    """Quadrature encoders: turn both wheels forward for a moment (RAW_PWM, outside the closed
+    loop) and set each wheel's bit of CONFIG.encoder_polarity so that forward counts up (in
+    RAM; SAVE_CALIBRATION persists it with the rest). None with single-channel encoders,
+    whose count takes its sign from the drive and cannot be wrong."""
+    cfg = request(link, GetConfig(), Config)
+    if cfg.encoder_mode != EncoderMode.QUADRATURE:
+        return None
+    link.send(Stop())                      # clears a runaway fault that would refuse RAW_PWM
+    meter = Meter(link)
+    start = meter.run(raw(0, 0), 100.0)
+    end = meter.run(raw(pwm, pwm), ms)
+    meter.run(raw(0, 0), 300.0)
+    ticks = (end.left_ticks - start.left_ticks, end.right_ticks - start.right_ticks)
+    if min(abs(t) for t in ticks) < 4:
+        raise CalibrationError(f"encoder polarity: a wheel hardly turned under RAW_PWM {pwm} for "
+                               f"{ms:g} ms (ticks left {ticks[0]}, right {ticks[1]})")
+    after = cfg.encoder_polarity
+    for bit, t in zip((1, 2), ticks):
+        if t < 0:
+            after ^= bit
+    if apply and after != cfg.encoder_polarity:
+        fields = {f.name: getattr(cfg, f.name) for f in SetConfig.FIELDS}
+        request(link, SetConfig(**{**fields, "encoder_polarity": after}), Ack)
+    return Polarity(cfg.encoder_polarity, after, ticks)
 
 
 def raw(left: int, right: int, ttl_ms: int = 500) -> Callable[[], Message]:

@@ -88,6 +88,14 @@ class StatusFlag(enum.IntFlag):
     WAITING_FIRST_COMMAND = 1 << 3
     RAW_PWM = 1 << 4
     CLOSED_LOOP = 1 << 5
+    RUNAWAY = 1 << 6
+
+
+class EncoderPolarityFlag(enum.IntFlag):
+    """CONFIG.encoder_polarity bits: a set bit negates that wheel's quadrature count (its A/B phase disagrees with its motor)."""
+
+    LEFT_INVERTED = 1 << 0
+    RIGHT_INVERTED = 1 << 1
 
 
 class CapabilityFlag(enum.IntFlag):
@@ -117,6 +125,7 @@ ENUMS: dict[str, type[enum.IntEnum]] = {
 }
 FLAGS: dict[str, type[enum.IntFlag]] = {
     "status": StatusFlag,
+    "encoder_polarity": EncoderPolarityFlag,
     "capability": CapabilityFlag,
     "reset_cause": ResetCauseFlag,
 }
@@ -251,8 +260,8 @@ class SetConfig(Message):
     MSG_ID: ClassVar[int] = 0x20
     NAME: ClassVar[str] = "SET_CONFIG"
     DIRECTION: ClassVar[str] = "host_to_fw"
-    FORMAT: ClassVar[str] = "<HHBBBHHHHH"
-    LENGTH: ClassVar[int] = 17
+    FORMAT: ClassVar[str] = "<HHBBBHHHHHB"
+    LENGTH: ClassVar[int] = 18
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec('telemetry_period_ms', 'u16', 10, 60000, also=0, units='ms', doc='0 = telemetry off'),
         FieldSpec('default_ttl_ms', 'u16', 1, 2000, units='ms', doc='the TTL of a DRIVE/RAW_PWM that gives 0; not above max_ttl_ms (SET_CONFIG refused with out_of_range)'),
@@ -264,6 +273,7 @@ class SetConfig(Message):
         FieldSpec('kp', 'u16', 0, 65535, scale='Q8.8', units='permille per tick/s'),
         FieldSpec('ki', 'u16', 0, 65535, scale='Q8.8', units='permille per tick'),
         FieldSpec('max_ttl_ms', 'u16', 1, 2000, units='ms', doc="ceiling of every command's time-to-live (the firmware's hard limit is 2000)"),
+        FieldSpec('encoder_polarity', 'u8', 0, 3, flags='encoder_polarity', doc='quadrature only; curlnav calibrate finds it'),
     )
 
     telemetry_period_ms: int
@@ -276,6 +286,7 @@ class SetConfig(Message):
     kp: int
     ki: int
     max_ttl_ms: int
+    encoder_polarity: int
 
 
 @dataclass(frozen=True)
@@ -433,8 +444,8 @@ class Config(Message):
     MSG_ID: ClassVar[int] = 0xA1
     NAME: ClassVar[str] = "CONFIG"
     DIRECTION: ClassVar[str] = "fw_to_host"
-    FORMAT: ClassVar[str] = "<HHBBBHHHHH"
-    LENGTH: ClassVar[int] = 17
+    FORMAT: ClassVar[str] = "<HHBBBHHHHHB"
+    LENGTH: ClassVar[int] = 18
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec('telemetry_period_ms', 'u16', 10, 60000, also=0, units='ms', doc='0 = telemetry off'),
         FieldSpec('default_ttl_ms', 'u16', 1, 2000, units='ms', doc='the TTL of a DRIVE/RAW_PWM that gives 0; not above max_ttl_ms (SET_CONFIG refused with out_of_range)'),
@@ -446,6 +457,7 @@ class Config(Message):
         FieldSpec('kp', 'u16', 0, 65535, scale='Q8.8', units='permille per tick/s'),
         FieldSpec('ki', 'u16', 0, 65535, scale='Q8.8', units='permille per tick'),
         FieldSpec('max_ttl_ms', 'u16', 1, 2000, units='ms', doc="ceiling of every command's time-to-live (the firmware's hard limit is 2000)"),
+        FieldSpec('encoder_polarity', 'u8', 0, 3, flags='encoder_polarity', doc='quadrature only; curlnav calibrate finds it'),
     )
 
     telemetry_period_ms: int
@@ -458,6 +470,7 @@ class Config(Message):
     kp: int
     ki: int
     max_ttl_ms: int
+    encoder_polarity: int
 
 
 @dataclass(frozen=True)
@@ -467,8 +480,8 @@ class Status(Message):
     MSG_ID: ClassVar[int] = 0xB0
     NAME: ClassVar[str] = "STATUS"
     DIRECTION: ClassVar[str] = "fw_to_host"
-    FORMAT: ClassVar[str] = "<HHHHHHHBHH"
-    LENGTH: ClassVar[int] = 19
+    FORMAT: ClassVar[str] = "<HHHHHHHBHHHH"
+    LENGTH: ClassVar[int] = 23
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec('crc_errors', 'u16', 0, 65535),
         FieldSpec('framing_errors', 'u16', 0, 65535, doc='bad COBS, oversize or truncated frames'),
@@ -480,6 +493,8 @@ class Status(Message):
         FieldSpec('reset_cause', 'u8', 0, 255, flags='reset_cause'),
         FieldSpec('resets', 'u16', 0, 65535, doc='resets counted in EEPROM'),
         FieldSpec('ttl_clamped', 'u16', 0, 65535, doc='DRIVE/RAW_PWM whose ttl_ms was above max_ttl_ms and was clamped to it'),
+        FieldSpec('runaway_faults', 'u16', 0, 65535, doc='closed loop: output saturated while the wheel turned the other way for FW_RUNAWAY_MS; motors off until STOP or HELLO'),
+        FieldSpec('fault_refused', 'u16', 0, 65535, doc='DRIVE/RAW_PWM dropped while a runaway fault held the motors off'),
     )
 
     crc_errors: int
@@ -492,6 +507,8 @@ class Status(Message):
     reset_cause: int
     resets: int
     ttl_clamped: int
+    runaway_faults: int
+    fault_refused: int
 
 
 MESSAGES: tuple[type[Message], ...] = (

@@ -371,14 +371,15 @@ def screen_lines(view: View) -> list[str]:
             lines.append(f"{side:10}{getattr(t, f'{side}_ticks'):>12}"
                          f"{getattr(t, f'{side}_speed_tps'):>12}{pwm:>+14d}  {_direction(pwm)}")
     if t is None:
-        lines += ["command   -", "flags     -", "          -"]
+        lines += ["command   -", "flags     -", "          -", "          -"]
     else:
         lines.append(f"command   seq {t.command_seq}, firmware clock {t.time_ms / 1000.0:.3f} s")
         marks = [f"[{'x' if t.flags & f else ' '}] {f.name.lower()}" for f in StatusFlag]
         unnamed = flag_names(t.flags & ~sum(StatusFlag), StatusFlag)
-        half = (len(marks) + 1) // 2
+        half = len(marks) // 2
         lines.append("flags     " + "  ".join(marks[:half]))
-        lines.append("          " + "  ".join(marks[half:] + [f"+{b}" for b in unnamed]))
+        lines.append("          " + "  ".join(marks[half:]))
+        lines.append("          " + ("  ".join(f"+{b}" for b in unnamed) or "-"))
     configured = (f" (configured {1000.0 / c.telemetry_period_ms:.1f} Hz)"
                   if c and c.telemetry_period_ms else "")
     rate = "-" if view.telemetry_hz is None else f"{view.telemetry_hz:.1f} Hz"

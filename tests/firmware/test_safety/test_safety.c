@@ -141,6 +141,38 @@ static void test_boot_coasts_until_the_first_command(void)
     TEST_ASSERT_TRUE(fake_motor[1].brake);
 }
 
+/* ---- watchdog ------------------------------------------------------------------------ */
+
+/* the tick dies (the clock stands still): the loop stops feeding the watchdog, so it resets
+ * the MCU instead of running a command whose time-to-live can never expire */
+static void test_watchdog_starves_when_the_tick_stops(void)
+{
+    ah_drive(16384, 16384, 100);
+    ah_settle();
+    ah_run_ms(10);
+    unsigned before = fake_watchdog_kicks;
+    TEST_ASSERT_TRUE(before > 0);
+    for (int i = 0; i < 20000; i++) { /* many passes, fake_millis frozen */
+        app_poll();
+    }
+    unsigned fed = fake_watchdog_kicks - before;
+    TEST_ASSERT_TRUE(fed <= FW_TICK_STALL_PASSES);
+    TEST_ASSERT_EQUAL_INT(500, fake_motor[0].permille); /* frozen clock: the TTL never runs out */
+    /* the tick comes back: fed again from the next pass on */
+    ah_run_ms(1);
+    app_poll();
+    TEST_ASSERT_TRUE(fake_watchdog_kicks > before + fed);
+    /* a running tick with many passes per millisecond is always fed */
+    before = fake_watchdog_kicks;
+    for (int ms = 0; ms < 20; ms++) {
+        for (int i = 0; i < 200; i++) {
+            app_poll();
+        }
+        fake_millis++;
+    }
+    TEST_ASSERT_EQUAL_INT(before + 20 * 200, fake_watchdog_kicks);
+}
+
 /* ---- sequence baseline --------------------------------------------------------------- */
 
 /* DRIVE #100, STOP #50 (a second tool): DRIVE #51 is older than #100 and must not run */
@@ -182,5 +214,6 @@ int main(void)
     RUN_TEST(test_stored_config_with_default_above_ceiling_falls_back);
     RUN_TEST(test_old_stop_does_not_move_the_baseline_back);
     RUN_TEST(test_boot_coasts_until_the_first_command);
+    RUN_TEST(test_watchdog_starves_when_the_tick_stops);
     return UNITY_END();
 }

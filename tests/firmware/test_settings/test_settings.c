@@ -37,6 +37,7 @@ static void custom(settings_t *s)
     s->config.kp = 77;
     s->config.ki = 99;
     s->config.max_ttl_ms = 1500;
+    s->config.encoder_polarity = CNP_ENCODER_POLARITY_RIGHT_INVERTED;
     for (int i = 0; i < 4; i++) {
         s->calib[i].c[0] = -12345 * (i + 1);
         s->calib[i].c[1] = 65536000 + i;
@@ -72,7 +73,11 @@ static void test_round_trip_and_reset_counter(void)
     run_writer(100);
     TEST_ASSERT_FALSE(r.config_defaults);
     TEST_ASSERT_FALSE(r.calib_defaults);
-    FW_ASSERT_BYTES(&s.config, &r.config, sizeof r.config);
+    /* every field equal: compared in the wire encoding (the struct has padding now) */
+    uint8_t want[CNP_CONFIG_LEN], got[CNP_CONFIG_LEN];
+    cnp_config_pack(&s.config, want);
+    cnp_config_pack(&r.config, got);
+    FW_ASSERT_BYTES(want, got, sizeof got);
     for (int i = 0; i < 4; i++) {
         FW_ASSERT_BYTES(s.calib[i].c, r.calib[i].c, sizeof r.calib[i].c);
         TEST_ASSERT_EQUAL_INT(s.calib[i].deadband_pwm, r.calib[i].deadband_pwm);
