@@ -214,7 +214,7 @@ static void on_set_config(uint16_t seq, const uint8_t *p, uint8_t len)
     c->max_ttl_ms = m.max_ttl_ms;
     c->encoder_polarity = m.encoder_polarity;
     settings.config_defaults = false;
-    board_encoder_mode(c->encoder_mode);
+    board_encoder_quadrature(c->encoder_mode == CNP_ENCODER_MODE_QUADRATURE);
     if (counts_changed) {
         control_reseed(&control, &settings); /* no speed spike from the old sign */
     }
@@ -396,7 +396,7 @@ void app_init(void)
     txq_init();
     cnp_decoder_init(&decoder);
     settings_load(&settings);
-    board_encoder_mode(settings.config.encoder_mode);
+    board_encoder_quadrature(settings.config.encoder_mode == CNP_ENCODER_MODE_QUADRATURE);
     cmdslot_init(&slot);
     control_init(&control);
     control_reseed(&control, &settings); /* the counts with the stored polarity */

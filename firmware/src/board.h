@@ -29,8 +29,9 @@ uint32_t board_millis(void);
  * (both inputs high, full enable) when brake is true, else coasting (both low, PWM 0). */
 void board_motor_set(uint8_t motor, int16_t permille, bool brake);
 
-/* encoder mode: 0 single channel (direction from the last applied sign), 1 quadrature. */
-void board_encoder_mode(uint8_t mode);
+/* Encoders: quadrature (A and B, x4), or single channel (A only, each edge counted in the
+ * direction of the last non-zero PWM applied). */
+void board_encoder_quadrature(bool quadrature);
 /* Ticks counted since reset, read atomically. */
 int32_t board_encoder_count(uint8_t motor);
 
@@ -50,6 +51,13 @@ uint8_t board_eeprom_read(uint16_t addr);
 void board_eeprom_write(uint16_t addr, uint8_t value);
 
 void board_led_set(bool on);
+
+/* Keeps the compiler from moving memory accesses across this point: a ring buffer's data
+ * must be written (or read) before the index an interrupt looks at is published. */
+static inline void board_barrier(void)
+{
+    __asm__ __volatile__("" ::: "memory");
+}
 
 #ifdef __cplusplus
 }

@@ -69,13 +69,17 @@ uint32_t board_millis(void)
 
 static volatile int8_t drive_sign[2] = {1, 1}; /* single-channel encoder direction */
 
-/* permille -> Timer1 counts: p * 799 / 1000 as p * 52363 >> 16 (exact for 0 and 1000) */
+/* permille -> Timer1 counts: p * PWM_TOP / 1000 as p * (PWM_TOP * 2^16 / 1000) >> 16, no
+ * division at run time (1000 is exact: full on) */
+#define PWM_PER_PERMILLE_Q16 (((uint32_t)PWM_TOP << 16) / 1000u)
+_Static_assert((999u * PWM_PER_PERMILLE_Q16 >> 16) < PWM_TOP, "999 permille must stay below full on");
+_Static_assert((500u * PWM_PER_PERMILLE_Q16 >> 16) == PWM_TOP / 2u, "half duty is half of PWM_TOP");
 static uint16_t pwm_counts(uint16_t permille)
 {
     if (permille >= 1000u) {
         return PWM_TOP;
     }
-    return (uint16_t)(((uint32_t)permille * 52363u) >> 16);
+    return (uint16_t)(((uint32_t)permille * PWM_PER_PERMILLE_Q16) >> 16);
 }
 
 void board_motor_set(uint8_t motor, int16_t permille, bool brake)
@@ -187,10 +191,10 @@ ISR(PCINT2_vect)
     enc_quad_update(BOARD_MOTOR_RIGHT);
 }
 
-void board_encoder_mode(uint8_t mode)
+void board_encoder_quadrature(bool quadrature)
 {
     uint8_t s = board_irq_save();
-    enc_quadrature = (mode == CNP_ENCODER_MODE_QUADRATURE);
+    enc_quadrature = quadrature;
     enc_state[BOARD_MOTOR_LEFT] = enc_read(BOARD_MOTOR_LEFT);
     enc_state[BOARD_MOTOR_RIGHT] = enc_read(BOARD_MOTOR_RIGHT);
     if (enc_quadrature) {
@@ -242,6 +246,7 @@ ISR(USART_RX_vect)
         lost = true;
     } else {
         rx_ring[head] = b;
+        board_barrier(); /* the byte is in the ring before the main loop can see it */
         rx_head = next;
     }
     if (lost) {
@@ -260,6 +265,7 @@ bool board_uart_getc(uint8_t *byte)
         return false;
     }
     *byte = rx_ring[tail];
+    board_barrier(); /* read before the ISR may overwrite the slot */
     rx_tail = (uint8_t)((tail + 1u) & (RX_RING_SIZE - 1u));
     return true;
 }

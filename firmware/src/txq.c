@@ -48,6 +48,7 @@ bool txq_put_frame(const uint8_t *frame, uint8_t len)
         ring[head] = frame[i];
         head = (uint8_t)((head + 1u) & RING_MASK);
     }
+    board_barrier(); /* the whole frame is in the ring before the ISR can see it */
     ring_head = head;
     board_uart_kick();
     return true;

@@ -83,7 +83,7 @@ void board_motor_set(uint8_t motor, int16_t permille, bool brake)
     fake_motor[motor].writes++;
 }
 
-void board_encoder_mode(uint8_t mode) { fake_encoder_mode = mode; }
+void board_encoder_quadrature(bool quadrature) { fake_encoder_mode = quadrature ? 1 : 0; }
 int32_t board_encoder_count(uint8_t motor) { return fake_encoder[motor]; }
 
 bool board_uart_getc(uint8_t *byte)
