@@ -12,6 +12,8 @@
     (CNP_CAPABILITY_RAW_PWM | CNP_CAPABILITY_QUADRATURE | CNP_CAPABILITY_CLOSED_LOOP |         \
      CNP_CAPABILITY_EEPROM | (CURLNAV_DRIVER == CURLNAV_DRIVER_TB6612 ? CNP_CAPABILITY_TB6612 : 0))
 
+_Static_assert(BOARD_RESET_UNKNOWN == CNP_RESET_CAUSE_UNKNOWN, "board and protocol agree");
+
 static cnp_decoder_t decoder;
 static cmdslot_t slot;
 static settings_t settings;
@@ -121,6 +123,7 @@ static void send_status(void)
         .ttl_clamped = counters.ttl_clamped,
         .runaway_faults = counters.runaway_faults,
         .fault_refused = counters.fault_refused,
+        .bod_mv = board_bod_mv(),
     };
     uint8_t p[CNP_STATUS_LEN];
     send(CNP_MSG_STATUS, p, cnp_status_pack(&m, p));

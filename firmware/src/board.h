@@ -16,9 +16,13 @@ extern "C" {
 /* Pins, timers, UART, encoders and the watchdog; motors start stopped (coast). */
 void board_init(void);
 
-/* Reset cause as MCUSR reported it (bit0 power-on, bit1 external, bit2 brown-out,
- * bit3 watchdog), captured before anything else ran. */
+/* Reset cause (bit0 power-on, bit1 external, bit2 brown-out, bit3 watchdog, bit7 unknown:
+ * the bootloader cleared MCUSR and did not hand it over), see boot_info.h. */
 uint8_t board_reset_cause(void);
+#define BOARD_RESET_UNKNOWN 0x80u
+
+/* Brown-out detector level from the extended fuse, read at boot: mV, 0 off, 0xFFFF unknown. */
+uint16_t board_bod_mv(void);
 
 void board_watchdog_kick(void);
 

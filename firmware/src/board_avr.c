@@ -2,29 +2,37 @@
  * 1 kHz tick, UART ISRs, watchdog, EEPROM. ISRs only move a byte or bump a count. */
 #include "board.h"
 
+#include <avr/boot.h>
 #include <avr/eeprom.h>
 #include <avr/interrupt.h>
 #include <avr/io.h>
+#include <avr/pgmspace.h>
 #include <avr/wdt.h>
 
 #include "board_map.h"
+#include "boot_info.h"
+
+_Static_assert(BOOT_RESET_UNKNOWN == BOARD_RESET_UNKNOWN, "boot_info.h and board.h agree");
 #include "encoder.h"
 #include "txq.h"
 
-/* ---- reset cause ------------------------------------------------------------------------
- * Read and cleared before the C runtime starts (.init3): a watchdog reset leaves the
- * watchdog running with its shortest timeout, which would reset again during start-up.
- * .noinit so the clearing of .bss that follows does not erase it. Bootloaders that clear
- * MCUSR themselves (optiboot) hand the value over in r2. */
-static uint8_t reset_cause __attribute__((section(".noinit")));
+/* ---- reset cause, brown-out level -------------------------------------------------------
+ * MCUSR and r2 are read and MCUSR cleared before the C runtime starts (.init3): a watchdog
+ * reset leaves the watchdog running with its shortest timeout, which would reset again during
+ * start-up. .noinit so the clearing of .bss that follows does not erase them. What they mean
+ * depends on the bootloader (boot_info.h), decoded in board_init. */
+static uint8_t early_mcusr __attribute__((section(".noinit")));
+static uint8_t early_r2 __attribute__((section(".noinit")));
+static uint8_t reset_cause;
+static uint16_t bod_mv;
 
 void board_early_reset_capture(void) __attribute__((naked, used, section(".init3")));
 void board_early_reset_capture(void)
 {
     uint8_t from_loader;
     __asm__ __volatile__("mov %0, r2" : "=r"(from_loader));
-    uint8_t mcusr = MCUSR;
-    reset_cause = (uint8_t)((mcusr != 0 ? mcusr : from_loader) & 0x0Fu);
+    early_r2 = from_loader;
+    early_mcusr = MCUSR;
     MCUSR = 0;
     wdt_disable();
 }
@@ -32,6 +40,18 @@ void board_early_reset_capture(void)
 uint8_t board_reset_cause(void)
 {
     return reset_cause;
+}
+
+uint16_t board_bod_mv(void)
+{
+    return bod_mv;
+}
+
+static void boot_info_init(void)
+{
+    uint16_t loader = pgm_read_word(BOOT_OPTIBOOT_VERSION_ADDR);
+    reset_cause = boot_reset_cause(early_mcusr, early_r2, loader);
+    bod_mv = boot_bod_mv(boot_lock_fuse_bits_get(GET_EXTENDED_FUSE_BITS));
 }
 
 /* ---- interrupts ------------------------------------------------------------------------ */
@@ -340,6 +360,7 @@ void board_led_set(bool on)
 void board_init(void)
 {
     cli();
+    boot_info_init();
     motors_init();
     encoders_init();
     LED_DDR |= _BV(LED_BIT);

@@ -63,7 +63,7 @@ MESSAGE_CASES: list[tuple[str, int, dict[str, int]]] = [
                         "build_id": 0x5EEDC0DE, "capabilities": 0x0F, "reset_cause": 0x01}),
     ("HELLO_REPLY", 65535, {"protocol_version": 255, "fw_major": 255, "fw_minor": 0,
                             "fw_patch": 255, "build_id": 0, "capabilities": 0xFFFF,
-                            "reset_cause": 0x0F}),
+                            "reset_cause": 0x80}),
     ("TELEMETRY", 100, {"time_ms": 123456, "left_ticks": 5120, "right_ticks": -2560,
                         "left_speed_tps": 410, "right_speed_tps": -205, "left_pwm": 620,
                         "right_pwm": -340, "command_seq": 7, "flags": 0x00}),
@@ -91,12 +91,12 @@ MESSAGE_CASES: list[tuple[str, int, dict[str, int]]] = [
     ("STATUS", 7, {"crc_errors": 3, "framing_errors": 1, "rx_overruns": 0,
                    "stale_drives_dropped": 12, "invalid_commands": 2, "ttl_expiries": 1,
                    "tx_dropped": 0, "reset_cause": 0x01, "resets": 42, "ttl_clamped": 5, "runaway_faults": 1,
-                   "fault_refused": 9}),
+                   "fault_refused": 9, "bod_mv": 4300}),
     ("STATUS", 65535, {"crc_errors": 65535, "framing_errors": 65535, "rx_overruns": 65535,
                        "stale_drives_dropped": 65535, "invalid_commands": 65535,
                        "ttl_expiries": 65535, "tx_dropped": 65535, "reset_cause": 0x0F,
                        "resets": 65535, "ttl_clamped": 65535, "runaway_faults": 65535,
-                       "fault_refused": 65535}),
+                       "fault_refused": 65535, "bod_mv": 65535}),
 ]
 
 

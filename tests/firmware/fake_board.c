@@ -11,6 +11,7 @@ fake_motor_t fake_motor[2];
 int32_t fake_encoder[2];
 uint8_t fake_encoder_mode;
 uint8_t fake_reset_cause;
+uint16_t fake_bod_mv;
 uint16_t fake_rx_overruns;
 bool fake_led;
 unsigned fake_watchdog_kicks;
@@ -32,6 +33,7 @@ void fake_board_reset(bool keep_eeprom)
     memset(fake_encoder, 0, sizeof fake_encoder);
     fake_encoder_mode = 0xFF;
     fake_reset_cause = 0x01;
+    fake_bod_mv = 2700; /* the stock UNO fuse */
     fake_rx_overruns = 0;
     fake_led = false;
     fake_watchdog_kicks = 0;
@@ -73,6 +75,7 @@ size_t fake_tx_drain(uint8_t *out, size_t cap)
 
 void board_init(void) {}
 uint8_t board_reset_cause(void) { return fake_reset_cause; }
+uint16_t board_bod_mv(void) { return fake_bod_mv; }
 void board_watchdog_kick(void) { fake_watchdog_kicks++; }
 uint32_t board_millis(void) { return fake_millis; }
 

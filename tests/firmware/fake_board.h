@@ -23,6 +23,7 @@ extern fake_motor_t fake_motor[2];
 extern int32_t fake_encoder[2];
 extern uint8_t fake_encoder_mode;
 extern uint8_t fake_reset_cause;
+extern uint16_t fake_bod_mv;
 extern uint16_t fake_rx_overruns;
 extern bool fake_led;
 extern unsigned fake_watchdog_kicks;

@@ -55,11 +55,12 @@ extern "C" {
 #define CNP_CAPABILITY_EEPROM (1u << 3)
 #define CNP_CAPABILITY_TB6612 (1u << 4)
 
-/* reset_cause bits: Reset cause bits, as the ATmega328P's MCUSR reports them. */
+/* reset_cause bits: Reset cause bits, as the ATmega328P's MCUSR reports them; unknown (bit 7, alone) when the bootloader cleared MCUSR without handing it over (the stock UNO's optiboot 4.4). */
 #define CNP_RESET_CAUSE_POWER_ON (1u << 0)
 #define CNP_RESET_CAUSE_EXTERNAL (1u << 1)
 #define CNP_RESET_CAUSE_BROWN_OUT (1u << 2)
 #define CNP_RESET_CAUSE_WATCHDOG (1u << 3)
+#define CNP_RESET_CAUSE_UNKNOWN (1u << 7)
 
 /* Message ids. */
 #define CNP_MSG_HELLO 0x01
@@ -97,7 +98,7 @@ extern "C" {
 #define CNP_NACK_LEN 4
 #define CNP_CALIBRATION_LEN 19
 #define CNP_CONFIG_LEN 18
-#define CNP_STATUS_LEN 23
+#define CNP_STATUS_LEN 25
 
 /* HELLO (0x01, host to fw): Version handshake. Answered by HELLO_REPLY, or by NACK(unsupported_version). */
 typedef struct {
@@ -338,6 +339,7 @@ typedef struct {
     uint16_t ttl_clamped; /* DRIVE/RAW_PWM whose ttl_ms was above max_ttl_ms and was clamped to it */
     uint16_t runaway_faults; /* closed loop: output saturated while the wheel turned the other way for FW_RUNAWAY_MS; motors off until STOP or HELLO */
     uint16_t fault_refused; /* DRIVE/RAW_PWM dropped while a runaway fault held the motors off */
+    uint16_t bod_mv; /* mV, brown-out detector level from the extended fuse, read at boot: 0 off, 1800, 2700 (stock UNO), 4300; 65535 unknown */
 } cnp_status_t;
 uint8_t cnp_status_pack(const cnp_status_t *m, uint8_t *buf);
 bool cnp_status_unpack(const uint8_t *p, uint8_t len, cnp_status_t *m);

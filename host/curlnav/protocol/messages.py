@@ -109,12 +109,13 @@ class CapabilityFlag(enum.IntFlag):
 
 
 class ResetCauseFlag(enum.IntFlag):
-    """Reset cause bits, as the ATmega328P's MCUSR reports them."""
+    """Reset cause bits, as the ATmega328P's MCUSR reports them; unknown (bit 7, alone) when the bootloader cleared MCUSR without handing it over (the stock UNO's optiboot 4.4)."""
 
     POWER_ON = 1 << 0
     EXTERNAL = 1 << 1
     BROWN_OUT = 1 << 2
     WATCHDOG = 1 << 3
+    UNKNOWN = 1 << 7
 
 
 ENUMS: dict[str, type[enum.IntEnum]] = {
@@ -480,8 +481,8 @@ class Status(Message):
     MSG_ID: ClassVar[int] = 0xB0
     NAME: ClassVar[str] = "STATUS"
     DIRECTION: ClassVar[str] = "fw_to_host"
-    FORMAT: ClassVar[str] = "<HHHHHHHBHHHH"
-    LENGTH: ClassVar[int] = 23
+    FORMAT: ClassVar[str] = "<HHHHHHHBHHHHH"
+    LENGTH: ClassVar[int] = 25
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec('crc_errors', 'u16', 0, 65535),
         FieldSpec('framing_errors', 'u16', 0, 65535, doc='bad COBS, oversize or truncated frames'),
@@ -495,6 +496,7 @@ class Status(Message):
         FieldSpec('ttl_clamped', 'u16', 0, 65535, doc='DRIVE/RAW_PWM whose ttl_ms was above max_ttl_ms and was clamped to it'),
         FieldSpec('runaway_faults', 'u16', 0, 65535, doc='closed loop: output saturated while the wheel turned the other way for FW_RUNAWAY_MS; motors off until STOP or HELLO'),
         FieldSpec('fault_refused', 'u16', 0, 65535, doc='DRIVE/RAW_PWM dropped while a runaway fault held the motors off'),
+        FieldSpec('bod_mv', 'u16', 0, 65535, units='mV', doc='brown-out detector level from the extended fuse, read at boot: 0 off, 1800, 2700 (stock UNO), 4300; 65535 unknown'),
     )
 
     crc_errors: int
@@ -509,6 +511,7 @@ class Status(Message):
     ttl_clamped: int
     runaway_faults: int
     fault_refused: int
+    bod_mv: int
 
 
 MESSAGES: tuple[type[Message], ...] = (
