@@ -2,6 +2,7 @@
 # suites, and the offline arduino-cli compile of the same sources.
 ## firmware              build build/firmware/curlnav.elf and .hex (L298N) and print the size
 ## firmware-tb6612       the same firmware for the TB6612FNG bridge (build/firmware-tb6612/)
+## firmware-baud         the firmware with its UART at 250000, 500000, 1000000 baud (build/firmware-baud<N>/)
 ## test-firmware-native  native Unity suites of the firmware logic (tests/firmware/test_*/, ASan + UBSan)
 ## test-firmware-budget  flash <= 12 KB, data+bss <= 1 KB, no floating point linked
 ## test-firmware-arduino arduino-cli compile of firmware/ (offline), compared with make firmware
@@ -39,6 +40,15 @@ $(1)/curlnav.elf: $(FW_SRC) $(FW_HDR) mk/30-firmware.mk
 endef
 $(eval $(call fw_build,$(FW_OUT),))
 $(eval $(call fw_build,$(BUILD)/firmware-tb6612,-DCURLNAV_DRIVER=CURLNAV_DRIVER_TB6612))
+
+# The UART at the baud rates that are exact at 16 MHz (115200 is +2.1 % off): the host's
+# firmware.baudrate must match the build that is flashed.
+FW_BAUDS := 250000 500000 1000000
+FW_BAUD_ELFS := $(foreach b,$(FW_BAUDS),$(BUILD)/firmware-baud$(b)/curlnav.elf)
+$(foreach b,$(FW_BAUDS),$(eval $(call fw_build,$(BUILD)/firmware-baud$(b),-DFW_UART_BAUD=$(b)UL)))
+.PHONY: firmware-baud
+firmware-baud: $(FW_BAUD_ELFS)
+	@for e in $(FW_BAUD_ELFS); do bash tools/firmware-size.sh $$e; done
 
 test-firmware-budget: $(FW_ELF) $(BUILD)/firmware-tb6612/curlnav.elf
 	bash tools/firmware-size.sh --check $(FW_ELF)

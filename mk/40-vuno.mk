@@ -24,7 +24,7 @@ $(VUNO_TESTFW): tools/vuno/testfw/testfw.c mk/40-vuno.mk
 	@mkdir -p $(VUNO_DIR)
 	avr-gcc -mmcu=atmega328p -DF_CPU=16000000UL -Os -Wall -Wextra -Werror -o $@ $<
 
-test-hil: setup vuno firmware firmware-tb6612
+test-hil: setup vuno firmware firmware-tb6612 firmware-baud
 	$(PY) -m pytest -q -m "not twin" tests/hil
 
 ## test-twin        the digital twin paced to real time (the lockstep twin's tests are in make test)
@@ -32,6 +32,8 @@ test-hil: setup vuno firmware firmware-tb6612
 test-twin: setup vuno firmware
 	$(PY) -m pytest -q -m twin tests/hil
 
-bench-firmware: setup vuno firmware
+bench-firmware: setup vuno firmware firmware-baud
 	@mkdir -p build/bench
-	set -o pipefail; $(PY) tools/bench/vuno_bench.py --out build/bench/firmware.json | tee build/bench/firmware.txt
+	set -o pipefail; $(PY) tools/bench/vuno_bench.py --out build/bench/firmware.json \
+	    $(foreach b,$(FW_BAUDS),--baud-firmware $(b)=$(BUILD)/firmware-baud$(b)/curlnav.elf) \
+	    | tee build/bench/firmware.txt

@@ -315,6 +315,9 @@ void board_uart_kick(void)
     board_irq_restore(s);
 }
 
+_Static_assert(FW_UART_BAUD == 115200UL || F_CPU % (8UL * FW_UART_BAUD) == 0,
+               "the offered baud rates other than 115200 are exact at F_CPU");
+
 static void uart_init(void)
 {
     /* U2X0 first: the baud rate is taken when UBRR0 is written */

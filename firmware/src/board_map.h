@@ -57,7 +57,19 @@
 /* Control tick: Timer2 CTC, 16 MHz / 128 / 125 = 1 kHz. */
 #define TICK_OCR (125u - 1u)
 
-/* UART0: 115200 8N1 with U2X: 16 MHz / (8 * (16 + 1)) = 117647 baud (+2.1 %). */
+/* UART0, 8N1 with U2X, chosen at build time (-DFW_UART_BAUD=...):
+ * 115200 (default): 16 MHz / (8 * (16 + 1)) = 117647 baud, +2.1 %: fine against the UNO's own
+ *   USB chip (the same clock, the same error), too much against a CH340 or a Jetson UART;
+ * 250000, 500000, 1000000: 16 MHz / (8 * (UBRR + 1)) exactly (UBRR 7, 3, 1). */
+#ifndef FW_UART_BAUD
+#define FW_UART_BAUD 115200UL
+#endif
+#if FW_UART_BAUD == 115200UL
 #define UART_UBRR 16u
+#elif FW_UART_BAUD == 250000UL || FW_UART_BAUD == 500000UL || FW_UART_BAUD == 1000000UL
+#define UART_UBRR ((uint16_t)(F_CPU / (8UL * FW_UART_BAUD) - 1UL))
+#else
+#error "FW_UART_BAUD must be 115200, 250000, 500000 or 1000000"
+#endif
 
 #endif

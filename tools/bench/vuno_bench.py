@@ -11,7 +11,9 @@
   as the baseline against normal operation (DRIVE at 50 Hz, telemetry at 20 ms, wheels turning);
 - cycles per ISR (count, mean, max) under load;
 - achieved telemetry rate for several configured periods, with STATUS.tx_dropped;
-- the emulator's speed relative to real time, idle and under load.
+- the emulator's speed relative to real time, idle and under load;
+- frame-end-to-PWM latency at each offered baud rate (`--baud-firmware BAUD=ELF`, the builds
+  of `make firmware-baud`), quiet line, against the default 115200 build in the same run.
 """
 
 from __future__ import annotations
@@ -60,8 +62,9 @@ def measure_latency(firmware: Path, frames: int, loaded: bool, seed: int) -> dic
     try:
         set_telemetry(link, 10 if loaded else 0)
         base = 0.8 if loaded else 0.0
-        link.send(Drive(q15(base), q15(-base), 60000))
-        link.step(500)                    # wheels up to speed (or still)
+        for _ in range(2):                # within the 500 ms TTL ceiling
+            link.send(Drive(q15(base), q15(-base), 300))
+            link.step(250)                # wheels up to speed (or still)
         uno.command("stats reset")
         wall0 = time.perf_counter()
         for k in range(frames):
@@ -158,7 +161,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "build" / "bench" / "firmware.json")
     ap.add_argument("--frames", type=int, default=1000, help="DRIVE frames per latency run")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--baud-firmware", action="append", default=[], metavar="BAUD=ELF",
+                    help="also measure the quiet latency of this build (UART at BAUD)")
+    ap.add_argument("--baud-frames", type=int, default=300, help="DRIVE frames per baud run")
     args = ap.parse_args(argv)
+    bauds = []
+    for spec in args.baud_firmware:
+        baud, _, elf = spec.partition("=")
+        if not baud.isdigit() or not elf:
+            ap.error(f"--baud-firmware {spec!r}: expected BAUD=ELF, e.g. 250000=build/x.elf")
+        if not Path(elf).is_file():
+            ap.error(f"--baud-firmware {spec!r}: {elf} not found (make firmware-baud)")
+        bauds.append((int(baud), Path(elf)))
     if args.frames < 10:
         ap.error(f"--frames must be at least 10, got {args.frames}")
     if not args.firmware.is_file():
@@ -168,7 +182,12 @@ def main(argv: list[str] | None = None) -> int:
     loaded = measure_latency(args.firmware, args.frames, loaded=True, seed=args.seed + 1)
     idle = measure_idle(args.firmware, args.seed)
     telemetry = measure_telemetry(args.firmware, args.seed, (100, 50, 20, 10))
-    worst = max(quiet["latency_cycles"]["max"], loaded["latency_cycles"]["max"])
+    per_baud = [{"baud": 115200, "firmware": str(args.firmware), **quiet["latency_cycles"]}]
+    for baud, elf in bauds:
+        run = measure_latency(elf, args.baud_frames, loaded=False, seed=args.seed + 2)
+        per_baud.append({"baud": baud, "firmware": str(elf), **run["latency_cycles"]})
+    worst = max([quiet["latency_cycles"]["max"], loaded["latency_cycles"]["max"]]
+                + [row["max"] for row in per_baud])
     result = {
         "firmware": str(args.firmware),
         "host": platform.node(),
@@ -179,6 +198,7 @@ def main(argv: list[str] | None = None) -> int:
         "latency_loaded": loaded,
         "main_loop": idle,
         "telemetry": telemetry,
+        "latency_by_baud": per_baud,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
@@ -192,6 +212,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {name:<22} n={run['frames']:<5} median {c['median']:7.0f}  p99 {c['p99']:7.0f}"
               f"  max {c['max']:7.0f}  ({run['latency_us_max']:.1f} us); first of the two "
               f"registers: median {f['first_median']:.0f}, max {f['first_max']:.0f}")
+    if len(per_baud) > 1:
+        print("frame end -> PWM by UART baud rate (quiet line, cycles):")
+        for row in per_baud:
+            print(f"  {row['baud']:>7} baud  median {row['median']:7.0f}  p99 {row['p99']:7.0f}"
+                  f"  max {row['max']:7.0f}")
     print(f"  worst {worst:.0f} cycles vs target {TARGET_CYCLES}: "
           f"{'met' if worst <= TARGET_CYCLES else 'NOT MET'}")
     print("main-loop idle fraction (wdr per pass):")

@@ -97,7 +97,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     },
     "firmware": {
         "port": (str, REQUIRED, _port),
-        "baudrate": (int, 115200, _baud),
+        # the firmware's builds (FW_UART_BAUD): the one flashed must match
+        "baudrate": (int, 115200, _choice(115200, 250000, 500000, 1000000)),
         "ttl_ms": (int, 300, _range(50, 2000)),
         "telemetry_period_ms": (int, 20, _range(10, 1000)),
         "calibration": (str, "", lambda v: ""),
