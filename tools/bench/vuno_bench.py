@@ -215,8 +215,9 @@ def main(argv: list[str] | None = None) -> int:
     if len(per_baud) > 1:
         print("frame end -> PWM by UART baud rate (quiet line, cycles):")
         for row in per_baud:
+            verdict = "met" if row["max"] <= TARGET_CYCLES else "NOT MET"
             print(f"  {row['baud']:>7} baud  median {row['median']:7.0f}  p99 {row['p99']:7.0f}"
-                  f"  max {row['max']:7.0f}")
+                  f"  max {row['max']:7.0f}  target {TARGET_CYCLES}: {verdict}")
     print(f"  worst {worst:.0f} cycles vs target {TARGET_CYCLES}: "
           f"{'met' if worst <= TARGET_CYCLES else 'NOT MET'}")
     print("main-loop idle fraction (wdr per pass):")
