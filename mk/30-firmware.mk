@@ -80,7 +80,7 @@ NATIVE_TESTS := $(patsubst tests/firmware/%,$(NATIVE_OUT)/%,$(NATIVE_SUITES))
 define native_suite
 $(NATIVE_OUT)/$(notdir $(1)): $(wildcard $(1)/*.c $(1)/*.h) $(NATIVE_OUT)/libfw.a $(FW_HDR) $(NATIVE_SUPPORT) \
     $(NATIVE_OUT)/vectors.h $(UNITY_OBJ)
-	gcc $(NATIVE_CFLAGS) -I$(1) -isystem $(UNITY_SRC) -o $$@ $(wildcard $(1)/*.c) $(NATIVE_OUT)/libfw.a $(UNITY_OBJ) -lm
+	gcc $(NATIVE_CFLAGS) -I$(1) -isystem $(UNITY_SRC) -o $$@ $(wildcard $(1)/*.c) $(NATIVE_OUT)/libfw.a $(UNITY_OBJ)
 endef
 $(foreach s,$(NATIVE_SUITES),$(eval $(call native_suite,$(s))))
 

@@ -123,7 +123,7 @@ static void send_status(void)
         .ttl_clamped = counters.ttl_clamped,
         .runaway_faults = counters.runaway_faults,
         .fault_refused = counters.fault_refused,
-        .bod_mv = board_bod_mv(),
+        .brown_out_mv = board_bod_mv(),
     };
     uint8_t p[CNP_STATUS_LEN];
     send(CNP_MSG_STATUS, p, cnp_status_pack(&m, p));

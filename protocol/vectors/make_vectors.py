@@ -91,12 +91,12 @@ MESSAGE_CASES: list[tuple[str, int, dict[str, int]]] = [
     ("STATUS", 7, {"crc_errors": 3, "framing_errors": 1, "rx_overruns": 0,
                    "stale_drives_dropped": 12, "invalid_commands": 2, "ttl_expiries": 1,
                    "tx_dropped": 0, "reset_cause": 0x01, "resets": 42, "ttl_clamped": 5, "runaway_faults": 1,
-                   "fault_refused": 9, "bod_mv": 4300}),
+                   "fault_refused": 9, "brown_out_mv": 4300}),
     ("STATUS", 65535, {"crc_errors": 65535, "framing_errors": 65535, "rx_overruns": 65535,
                        "stale_drives_dropped": 65535, "invalid_commands": 65535,
                        "ttl_expiries": 65535, "tx_dropped": 65535, "reset_cause": 0x0F,
                        "resets": 65535, "ttl_clamped": 65535, "runaway_faults": 65535,
-                       "fault_refused": 65535, "bod_mv": 65535}),
+                       "fault_refused": 65535, "brown_out_mv": 65535}),
 ]
 
 

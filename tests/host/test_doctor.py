@@ -285,7 +285,8 @@ def _state(reset_cause: int = 1, flags: int = 0, hupcl_was_on: bool | None = Fal
     from curlnav.protocol import Calibration, Config, HelloReply, Telemetry
 
     hello = (hello_cls or HelloReply)(1, 1, 0, 0, 0xEF5D1D47, 15, reset_cause)
-    config = (config_cls or Config)(20, 300, 0, 0, 0, 330, 1000, 256, 0, **config_extra)
+    config = (config_cls or Config)(20, 300, 0, 0, 0, 330, 1000, 256, 0,
+                                    **{"max_ttl_ms": 500, "encoder_polarity": 0, **config_extra})
     cal = [Calibration(b, 100 << 16, 800 << 16, 0, 0, 100) for b in range(4)]
     return FirmwareState(hello, config, None, Telemetry(0, 0, 0, 0, 0, 0, 0, 0, flags), cal,
                          hupcl_was_on, {})
@@ -322,15 +323,10 @@ def test_firmware_state_checks():
         FIELDS = HelloReply.FIELDS + (FieldSpec("brown_out_mv", "u16", 0, 65535),)
         brown_out_mv: int = 2700
 
-    @dataclass(frozen=True)
-    class ConfigWithMaxTtl(Config):
-        max_ttl_ms: int = 0
-
     shown = {x.name: x for x in firmware_checks(cfg, _state(hello_cls=HelloWithBrownOut))}
     assert shown["firmware.brownout"].status == PASSED
     assert "HELLO_REPLY.brown_out_mv 2700" in shown["firmware.brownout"].message
-    capped = {x.name: x for x in firmware_checks(cfg, _state(config_cls=ConfigWithMaxTtl,
-                                                              max_ttl_ms=250))}
+    capped = {x.name: x for x in firmware_checks(cfg, _state(max_ttl_ms=250))}
     assert capped["firmware.settings"].status == FAILED
     assert "firmware.ttl_ms 300 is above the board's max_ttl_ms 250" in capped["firmware.settings"].message
 

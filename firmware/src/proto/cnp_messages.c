@@ -599,7 +599,7 @@ uint8_t cnp_status_pack(const cnp_status_t *m, uint8_t *buf)
     put_u16(buf + 17, m->ttl_clamped);
     put_u16(buf + 19, m->runaway_faults);
     put_u16(buf + 21, m->fault_refused);
-    put_u16(buf + 23, m->bod_mv);
+    put_u16(buf + 23, m->brown_out_mv);
 #endif
     return CNP_STATUS_LEN;
 }
@@ -623,7 +623,7 @@ bool cnp_status_unpack(const uint8_t *p, uint8_t len, cnp_status_t *m)
     m->ttl_clamped = get_u16(p + 17);
     m->runaway_faults = get_u16(p + 19);
     m->fault_refused = get_u16(p + 21);
-    m->bod_mv = get_u16(p + 23);
+    m->brown_out_mv = get_u16(p + 23);
 #endif
     return true;
 }

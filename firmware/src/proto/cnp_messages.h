@@ -339,7 +339,7 @@ typedef struct {
     uint16_t ttl_clamped; /* DRIVE/RAW_PWM whose ttl_ms was above max_ttl_ms and was clamped to it */
     uint16_t runaway_faults; /* closed loop: output saturated while the wheel turned the other way for FW_RUNAWAY_MS; motors off until STOP or HELLO */
     uint16_t fault_refused; /* DRIVE/RAW_PWM dropped while a runaway fault held the motors off */
-    uint16_t bod_mv; /* mV, brown-out detector level from the extended fuse, read at boot: 0 off, 1800, 2700 (stock UNO), 4300; 65535 unknown */
+    uint16_t brown_out_mv; /* mV, brown-out detector level from the extended fuse, read at boot: 0 off, 1800, 2700 (stock UNO), 4300; 65535 unknown */
 } cnp_status_t;
 uint8_t cnp_status_pack(const cnp_status_t *m, uint8_t *buf);
 bool cnp_status_unpack(const uint8_t *p, uint8_t len, cnp_status_t *m);

@@ -496,7 +496,7 @@ class Status(Message):
         FieldSpec('ttl_clamped', 'u16', 0, 65535, doc='DRIVE/RAW_PWM whose ttl_ms was above max_ttl_ms and was clamped to it'),
         FieldSpec('runaway_faults', 'u16', 0, 65535, doc='closed loop: output saturated while the wheel turned the other way for FW_RUNAWAY_MS; motors off until STOP or HELLO'),
         FieldSpec('fault_refused', 'u16', 0, 65535, doc='DRIVE/RAW_PWM dropped while a runaway fault held the motors off'),
-        FieldSpec('bod_mv', 'u16', 0, 65535, units='mV', doc='brown-out detector level from the extended fuse, read at boot: 0 off, 1800, 2700 (stock UNO), 4300; 65535 unknown'),
+        FieldSpec('brown_out_mv', 'u16', 0, 65535, units='mV', doc='brown-out detector level from the extended fuse, read at boot: 0 off, 1800, 2700 (stock UNO), 4300; 65535 unknown'),
     )
 
     crc_errors: int
@@ -511,7 +511,7 @@ class Status(Message):
     ttl_clamped: int
     runaway_faults: int
     fault_refused: int
-    bod_mv: int
+    brown_out_mv: int
 
 
 MESSAGES: tuple[type[Message], ...] = (

@@ -51,7 +51,7 @@ static void test_status_and_hello_carry_them(void)
 {
     fake_bod_mv = 2700;
     cnp_status_t s = ah_status();
-    TEST_ASSERT_EQUAL_INT(2700, s.bod_mv);
+    TEST_ASSERT_EQUAL_INT(2700, s.brown_out_mv);
     fake_reset_cause = BOOT_RESET_UNKNOWN;
     ah_hello();
     ah_settle();

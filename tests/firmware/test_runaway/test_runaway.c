@@ -2,7 +2,12 @@
  * motor: the runaway failsafe stops it, the encoder polarity setting fixes it. */
 #include "app_harness.h"
 
-#include <math.h>
+/* no libm: the suites build under PlatformIO's native environment too */
+static int32_t floor_i32(double v)
+{
+    int32_t i = (int32_t)v;
+    return (double)i > v ? i - 1 : i;
+}
 
 void setUp(void) { ah_setup(); }
 void tearDown(void) {}
@@ -20,9 +25,9 @@ static void wheels_step_1ms(quad_wheels_t *p)
     for (int m = 0; m < 2; m++) {
         int16_t pwm = fake_motor[m].permille;
         double target = pwm, tau = pwm != 0 ? 0.200 : (fake_motor[m].brake ? 0.030 : 1.0);
-        p->w[m] = target + (p->w[m] - target) * exp(-0.001 / tau);
+        p->w[m] += (target - p->w[m]) * (0.001 / tau); /* first order, 1 ms Euler steps */
         p->pos[m] += p->w[m] * 0.001;
-        int32_t n = (int32_t)floor(p->pos[m]);
+        int32_t n = floor_i32(p->pos[m]);
         fake_encoder[m] = p->inverted[m] ? -n : n;
     }
 }

@@ -4,7 +4,8 @@
  * speed with the wrong sign. */
 #include "app_harness.h"
 
-#include <math.h>
+/* no libm: the suites build under PlatformIO's native environment too */
+static double absd(double v) { return v < 0.0 ? -v : v; }
 
 void setUp(void) { ah_setup(); }
 void tearDown(void) {}
@@ -32,8 +33,8 @@ static void wheel_step_1ms(wheel_t *p)
         } else {
             tau = fake_motor[m].brake ? 0.030 : 1.0;
         }
-        p->w[m] = target + (p->w[m] - target) * exp(-0.001 / tau);
-        p->frac[m] += fabs(p->w[m]) * 0.001; /* a hall sensor sees edges, not their direction */
+        p->w[m] += (target - p->w[m]) * (0.001 / tau); /* first order, 1 ms Euler steps */
+        p->frac[m] += absd(p->w[m]) * 0.001; /* a hall sensor sees edges, not their direction */
         while (p->frac[m] >= 1.0) {
             p->frac[m] -= 1.0;
             fake_encoder[m] += p->sign[m];
@@ -82,7 +83,7 @@ static run_t hold(wheel_t *p, int16_t ratio, int ms)
             if ((long)s * ratio < 0) {
                 r.opposed_ms++;
             }
-            if (p->w[m] * ratio < 0 && fabs(p->w[m]) > 0.05 * fabs(ratio * 1000.0 / 32767)) {
+            if (p->w[m] * ratio < 0 && absd(p->w[m]) > 0.05 * absd(ratio * 1000.0 / 32767)) {
                 r.backwards_ms++;
             }
         }
