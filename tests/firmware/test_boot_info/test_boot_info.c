@@ -1,5 +1,7 @@
 /* test_boot_info.c: what the reset cause and the brown-out level mean, by bootloader and fuse;
  * and that STATUS and HELLO_REPLY carry them. */
+#include <unity.h> /* first, as in every suite: PlatformIO finds the framework by it */
+
 #include "app_harness.h"
 
 #include "boot_info.h"

@@ -1,5 +1,7 @@
 /* test_runaway.c: quadrature closed loop with a wheel whose encoder phase disagrees with its
  * motor: the runaway failsafe stops it, the encoder polarity setting fixes it. */
+#include <unity.h> /* first, as in every suite: PlatformIO finds the framework by it */
+
 #include "app_harness.h"
 
 /* no libm: the suites build under PlatformIO's native environment too */

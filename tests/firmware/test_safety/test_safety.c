@@ -1,5 +1,7 @@
 /* test_safety.c: the firmware's safety rules through its byte stream: the time-to-live
  * ceiling, a sequence baseline that never moves backwards, the boot state. */
+#include <unity.h> /* first, as in every suite: PlatformIO finds the framework by it */
+
 #include "app_harness.h"
 
 #include "cmdslot.h"

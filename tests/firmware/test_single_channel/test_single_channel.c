@@ -2,6 +2,8 @@
  * inertia. The board counts every edge in the direction of the last non-zero PWM it applied, as
  * board_avr.c does, so a loop that drives against a wheel still turning the old way sees its
  * speed with the wrong sign. */
+#include <unity.h> /* first, as in every suite: PlatformIO finds the framework by it */
+
 #include "app_harness.h"
 
 /* no libm: the suites build under PlatformIO's native environment too */
