@@ -16,9 +16,13 @@ extern "C" {
 /* Pins, timers, UART, encoders and the watchdog; motors start stopped (coast). */
 void board_init(void);
 
-/* Reset cause as MCUSR reported it (bit0 power-on, bit1 external, bit2 brown-out,
- * bit3 watchdog), captured before anything else ran. */
+/* Reset cause (bit0 power-on, bit1 external, bit2 brown-out, bit3 watchdog, bit7 unknown:
+ * the bootloader cleared MCUSR and did not hand it over), see boot_info.h. */
 uint8_t board_reset_cause(void);
+#define BOARD_RESET_UNKNOWN 0x80u
+
+/* Brown-out detector level from the extended fuse, read at boot: mV, 0 off, 0xFFFF unknown. */
+uint16_t board_bod_mv(void);
 
 void board_watchdog_kick(void);
 
@@ -29,8 +33,9 @@ uint32_t board_millis(void);
  * (both inputs high, full enable) when brake is true, else coasting (both low, PWM 0). */
 void board_motor_set(uint8_t motor, int16_t permille, bool brake);
 
-/* encoder mode: 0 single channel (direction from the last applied sign), 1 quadrature. */
-void board_encoder_mode(uint8_t mode);
+/* Encoders: quadrature (A and B, x4), or single channel (A only, each edge counted in the
+ * direction of the last non-zero PWM applied). */
+void board_encoder_quadrature(bool quadrature);
 /* Ticks counted since reset, read atomically. */
 int32_t board_encoder_count(uint8_t motor);
 
@@ -50,6 +55,13 @@ uint8_t board_eeprom_read(uint16_t addr);
 void board_eeprom_write(uint16_t addr, uint8_t value);
 
 void board_led_set(bool on);
+
+/* Keeps the compiler from moving memory accesses across this point: a ring buffer's data
+ * must be written (or read) before the index an interrupt looks at is published. */
+static inline void board_barrier(void)
+{
+    __asm__ __volatile__("" ::: "memory");
+}
 
 #ifdef __cplusplus
 }

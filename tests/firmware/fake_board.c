@@ -11,8 +11,10 @@ fake_motor_t fake_motor[2];
 int32_t fake_encoder[2];
 uint8_t fake_encoder_mode;
 uint8_t fake_reset_cause;
+uint16_t fake_bod_mv;
 uint16_t fake_rx_overruns;
 bool fake_led;
+unsigned fake_watchdog_kicks;
 
 uint8_t fake_eeprom[FAKE_EEPROM_SIZE];
 unsigned fake_eeprom_writes;
@@ -31,8 +33,10 @@ void fake_board_reset(bool keep_eeprom)
     memset(fake_encoder, 0, sizeof fake_encoder);
     fake_encoder_mode = 0xFF;
     fake_reset_cause = 0x01;
+    fake_bod_mv = 2700; /* the stock UNO fuse */
     fake_rx_overruns = 0;
     fake_led = false;
+    fake_watchdog_kicks = 0;
     if (!keep_eeprom) {
         memset(fake_eeprom, 0xFF, sizeof fake_eeprom);
     }
@@ -71,7 +75,8 @@ size_t fake_tx_drain(uint8_t *out, size_t cap)
 
 void board_init(void) {}
 uint8_t board_reset_cause(void) { return fake_reset_cause; }
-void board_watchdog_kick(void) {}
+uint16_t board_bod_mv(void) { return fake_bod_mv; }
+void board_watchdog_kick(void) { fake_watchdog_kicks++; }
 uint32_t board_millis(void) { return fake_millis; }
 
 void board_motor_set(uint8_t motor, int16_t permille, bool brake)
@@ -81,7 +86,7 @@ void board_motor_set(uint8_t motor, int16_t permille, bool brake)
     fake_motor[motor].writes++;
 }
 
-void board_encoder_mode(uint8_t mode) { fake_encoder_mode = mode; }
+void board_encoder_quadrature(bool quadrature) { fake_encoder_mode = quadrature ? 1 : 0; }
 int32_t board_encoder_count(uint8_t motor) { return fake_encoder[motor]; }
 
 bool board_uart_getc(uint8_t *byte)

@@ -259,6 +259,8 @@ uint8_t cnp_set_config_pack(const cnp_set_config_t *m, uint8_t *buf)
     put_u16(buf + 9, m->max_speed_tps);
     put_u16(buf + 11, m->kp);
     put_u16(buf + 13, m->ki);
+    put_u16(buf + 15, m->max_ttl_ms);
+    put_u8(buf + 17, m->encoder_polarity);
 #endif
     return CNP_SET_CONFIG_LEN;
 }
@@ -279,6 +281,8 @@ bool cnp_set_config_unpack(const uint8_t *p, uint8_t len, cnp_set_config_t *m)
     m->max_speed_tps = get_u16(p + 9);
     m->kp = get_u16(p + 11);
     m->ki = get_u16(p + 13);
+    m->max_ttl_ms = get_u16(p + 15);
+    m->encoder_polarity = get_u8(p + 17);
 #endif
     return true;
 }
@@ -286,12 +290,14 @@ bool cnp_set_config_unpack(const uint8_t *p, uint8_t len, cnp_set_config_t *m)
 bool cnp_set_config_valid(const cnp_set_config_t *m)
 {
     return (m->telemetry_period_ms == 0 || (m->telemetry_period_ms >= 10 && m->telemetry_period_ms <= 60000))
-        && (m->default_ttl_ms >= 1 && m->default_ttl_ms <= 60000)
+        && (m->default_ttl_ms >= 1 && m->default_ttl_ms <= 2000)
         && (m->stop_mode == 0 || m->stop_mode == 1)
         && (m->encoder_mode == 0 || m->encoder_mode == 1)
         && (m->control_mode == 0 || m->control_mode == 1)
         && (m->ticks_per_rev >= 1)
-        && (m->max_speed_tps >= 1);
+        && (m->max_speed_tps >= 1)
+        && (m->max_ttl_ms >= 1 && m->max_ttl_ms <= 2000)
+        && (m->encoder_polarity <= 3);
 }
 
 uint8_t cnp_get_config_pack(const cnp_get_config_t *m, uint8_t *buf)
@@ -535,6 +541,8 @@ uint8_t cnp_config_pack(const cnp_config_t *m, uint8_t *buf)
     put_u16(buf + 9, m->max_speed_tps);
     put_u16(buf + 11, m->kp);
     put_u16(buf + 13, m->ki);
+    put_u16(buf + 15, m->max_ttl_ms);
+    put_u8(buf + 17, m->encoder_polarity);
 #endif
     return CNP_CONFIG_LEN;
 }
@@ -555,6 +563,8 @@ bool cnp_config_unpack(const uint8_t *p, uint8_t len, cnp_config_t *m)
     m->max_speed_tps = get_u16(p + 9);
     m->kp = get_u16(p + 11);
     m->ki = get_u16(p + 13);
+    m->max_ttl_ms = get_u16(p + 15);
+    m->encoder_polarity = get_u8(p + 17);
 #endif
     return true;
 }
@@ -562,12 +572,14 @@ bool cnp_config_unpack(const uint8_t *p, uint8_t len, cnp_config_t *m)
 bool cnp_config_valid(const cnp_config_t *m)
 {
     return (m->telemetry_period_ms == 0 || (m->telemetry_period_ms >= 10 && m->telemetry_period_ms <= 60000))
-        && (m->default_ttl_ms >= 1 && m->default_ttl_ms <= 60000)
+        && (m->default_ttl_ms >= 1 && m->default_ttl_ms <= 2000)
         && (m->stop_mode == 0 || m->stop_mode == 1)
         && (m->encoder_mode == 0 || m->encoder_mode == 1)
         && (m->control_mode == 0 || m->control_mode == 1)
         && (m->ticks_per_rev >= 1)
-        && (m->max_speed_tps >= 1);
+        && (m->max_speed_tps >= 1)
+        && (m->max_ttl_ms >= 1 && m->max_ttl_ms <= 2000)
+        && (m->encoder_polarity <= 3);
 }
 
 uint8_t cnp_status_pack(const cnp_status_t *m, uint8_t *buf)
@@ -584,6 +596,10 @@ uint8_t cnp_status_pack(const cnp_status_t *m, uint8_t *buf)
     put_u16(buf + 12, m->tx_dropped);
     put_u8(buf + 14, m->reset_cause);
     put_u16(buf + 15, m->resets);
+    put_u16(buf + 17, m->ttl_clamped);
+    put_u16(buf + 19, m->runaway_faults);
+    put_u16(buf + 21, m->fault_refused);
+    put_u16(buf + 23, m->brown_out_mv);
 #endif
     return CNP_STATUS_LEN;
 }
@@ -604,6 +620,10 @@ bool cnp_status_unpack(const uint8_t *p, uint8_t len, cnp_status_t *m)
     m->tx_dropped = get_u16(p + 12);
     m->reset_cause = get_u8(p + 14);
     m->resets = get_u16(p + 15);
+    m->ttl_clamped = get_u16(p + 17);
+    m->runaway_faults = get_u16(p + 19);
+    m->fault_refused = get_u16(p + 21);
+    m->brown_out_mv = get_u16(p + 23);
 #endif
     return true;
 }
