@@ -216,6 +216,7 @@ static void on_set_config(uint16_t seq, const uint8_t *p, uint8_t len)
     c->ki = m.ki;
     c->max_ttl_ms = m.max_ttl_ms;
     c->encoder_polarity = m.encoder_polarity;
+    c->ramp_pwm_per_ms = m.ramp_pwm_per_ms;
     settings.config_defaults = false;
     board_encoder_quadrature(c->encoder_mode == CNP_ENCODER_MODE_QUADRATURE);
     if (counts_changed) {
@@ -461,6 +462,8 @@ void app_poll(void)
     if (cmdslot_tick(&slot, now)) {
         counter_bump(&counters.ttl_expiries);
         control_apply(&control, &slot, &settings);
+    } else {
+        control_ramp_tick(&control, &settings);
     }
     board_led_set(cmdslot_active(&slot));
     service_rx();

@@ -9,7 +9,9 @@ void control_init(control_t *c)
     for (uint8_t m = 0; m < 2; m++) {
         encoder_speed_init(&c->speed[m], board_encoder_count(m));
         c->applied[m] = 0;
+        c->wanted[m] = 0;
     }
+    c->brakes = 0;
     control_forget(c);
     control_reset(c);
     control_clear_fault(c);
@@ -76,14 +78,60 @@ static uint8_t stop_brakes(const settings_t *s)
     return s->config.stop_mode == CNP_STOP_MODE_BRAKE ? 3u : 0u;
 }
 
-/* The registers first; what was applied is recorded after them. A zero brakes the motors
- * whose bit is set in brakes (bit 0 left, bit 1 right) and coasts the others. */
-static void write_motors(control_t *c, int16_t left, int16_t right, uint8_t brakes)
+/* ---- slew limit ------------------------------------------------------------------------
+ * A full reversal applied at once puts the supply in series with the back-EMF of a wheel that
+ * still turns: about twice stall current through a bridge without a current limit (the
+ * L298N), and the supply sags. So a rising PWM magnitude climbs at most ramp_pwm_per_ms each
+ * millisecond, and a change of sign goes through a braked zero first: the brake current of a
+ * turning wheel circulates in the bridge and is at most its stall current. A falling magnitude
+ * is never ramped: a STOP, a TTL expiry, a runaway fault (and the reset after a watchdog
+ * timeout) cut the motors at once, because stopping late is the greater danger. */
+
+/* one step from the PWM applied towards the PWM wanted; *through_zero when a reversal makes it
+ * a zero that must brake */
+static int16_t ramp_toward(int16_t now, int16_t want, int16_t step, bool *through_zero)
 {
-    board_motor_set(BOARD_MOTOR_LEFT, left, (brakes & 1u) != 0);
-    board_motor_set(BOARD_MOTOR_RIGHT, right, (brakes & 2u) != 0);
+    if (want == 0) {
+        return 0;
+    }
+    if ((now > 0 && want < 0) || (now < 0 && want > 0)) {
+        *through_zero = true;
+        return 0;
+    }
+    if (want > 0) {
+        return want - now > step ? (int16_t)(now + step) : want;
+    }
+    return now - want > step ? (int16_t)(now - step) : want;
+}
+
+/* The registers first; what was applied is recorded after them. */
+static void ramp_motors(control_t *c, int16_t step)
+{
+    bool zero_l = false, zero_r = false;
+    int16_t left = ramp_toward(c->applied[BOARD_MOTOR_LEFT], c->wanted[BOARD_MOTOR_LEFT], step, &zero_l);
+    int16_t right = ramp_toward(c->applied[BOARD_MOTOR_RIGHT], c->wanted[BOARD_MOTOR_RIGHT], step, &zero_r);
+    board_motor_set(BOARD_MOTOR_LEFT, left, zero_l || (c->brakes & 1u) != 0);
+    board_motor_set(BOARD_MOTOR_RIGHT, right, zero_r || (c->brakes & 2u) != 0);
     c->applied[BOARD_MOTOR_LEFT] = left;
     c->applied[BOARD_MOTOR_RIGHT] = right;
+}
+
+/* The PWM the logic wants, reached through the slew limit. A zero brakes the motors whose bit
+ * is set in brakes (bit 0 left, bit 1 right) and coasts the others. */
+static void write_motors(control_t *c, const settings_t *s, int16_t left, int16_t right,
+                         uint8_t brakes)
+{
+    c->wanted[BOARD_MOTOR_LEFT] = left;
+    c->wanted[BOARD_MOTOR_RIGHT] = right;
+    c->brakes = brakes;
+    ramp_motors(c, (int16_t)s->config.ramp_pwm_per_ms);
+}
+
+void control_ramp_tick(control_t *c, const settings_t *s)
+{
+    if (c->applied[0] != c->wanted[0] || c->applied[1] != c->wanted[1]) {
+        ramp_motors(c, (int16_t)s->config.ramp_pwm_per_ms);
+    }
 }
 
 /* ---- single-channel encoders ---------------------------------------------------------
@@ -138,7 +186,7 @@ void control_apply(control_t *c, const cmdslot_t *slot, const settings_t *s)
 {
     int16_t left = 0, right = 0;
     if (c->runaway) {
-        write_motors(c, 0, 0, stop_brakes(s)); /* held off until STOP or HELLO */
+        write_motors(c, s, 0, 0, stop_brakes(s)); /* held off until STOP or HELLO */
         control_reset(c);
         return;
     }
@@ -170,7 +218,7 @@ void control_apply(control_t *c, const cmdslot_t *slot, const settings_t *s)
             }
         }
     }
-    write_motors(c, left, right, brakes);
+    write_motors(c, s, left, right, brakes);
     /* after the PWM registers: bookkeeping that the output does not depend on */
     if (!pi_on) {
         control_reset(c);
@@ -250,10 +298,10 @@ bool control_speed_step(control_t *c, const cmdslot_t *slot, const settings_t *s
         }
     }
     if (c->runaway) {
-        write_motors(c, 0, 0, stop_brakes(s));
+        write_motors(c, s, 0, 0, stop_brakes(s));
         control_reset(c);
         return true;
     }
-    write_motors(c, pwm[0], pwm[1], brakes);
+    write_motors(c, s, pwm[0], pwm[1], brakes);
     return false;
 }

@@ -20,6 +20,10 @@ typedef struct {
     pi_t pi[2];
     int16_t correction[2]; /* closed loop: last PI output minus its feed-forward */
     int16_t applied[2];    /* signed PWM permille written to the board */
+    /* slew limit: the PWM the logic wants (applied follows it at ramp_pwm_per_ms) and which
+     * motors brake on a zero (bit 0 left, bit 1 right) */
+    int16_t wanted[2];
+    uint8_t brakes;
     /* the calibrated feed-forward of one pair of DRIVE ratios, worked out ahead */
     int16_t ahead_cmd[2];
     int16_t ahead_ff[2];
@@ -39,6 +43,9 @@ void control_init(control_t *c);
 /* Compute and write both motors' PWM for the command in force. Called when a command
  * arrives (so a DRIVE reaches the PWM registers at once) and when settings change. */
 void control_apply(control_t *c, const cmdslot_t *slot, const settings_t *s);
+
+/* Every millisecond: move the PWM applied one ramp step towards the PWM wanted. */
+void control_ramp_tick(control_t *c, const settings_t *s);
 
 /* Work out the calibration of a DRIVE's ratios before the command is in force (while the rest
  * of its frame arrives), so that control_apply only looks it up if they become the command.

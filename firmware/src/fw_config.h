@@ -46,6 +46,14 @@
  * wheel with a 200 ms time constant), short enough to stop a wheel before it gets far. */
 #define FW_RUNAWAY_MS 250u
 
+/* Default CONFIG.ramp_pwm_per_ms: 0 -> full PWM in 100 ms, two of the wheel's driven time
+ * constants (50 ms in the virtual UNO's plant). A full reversal applied at once drives the
+ * supply voltage against a back-EMF of about 0.9 of it: about 1.9x stall current through an
+ * L298N, which has no current limit. Braking at zero and rising at this rate keeps the peak at
+ * the brake current of a wheel at full speed (0.90x stall; 20 permille/ms would give 1.06x).
+ * `python tools/vuno/reversal_current.py` prints the peak for each rate. */
+#define FW_RAMP_DEFAULT_PWM_PER_MS 10u
+
 /* Commands below this magnitude (Q15, about 0.5 % of full speed) are treated as zero. */
 #define FW_ZERO_THRESHOLD_Q15 164
 

@@ -29,6 +29,7 @@ void settings_default_config(cnp_config_t *c)
     c->ki = 256; /* 1.0 permille per tick */
     c->max_ttl_ms = FW_TTL_DEFAULT_MAX_MS;
     c->encoder_polarity = 0;
+    c->ramp_pwm_per_ms = FW_RAMP_DEFAULT_PWM_PER_MS;
 }
 
 bool settings_config_valid(const cnp_config_t *c)

@@ -89,6 +89,19 @@ static inline void ah_setup(void)
     ah_collect();
 }
 
+/* The slew limit off (a PWM step in one millisecond), for suites that follow a frame to the
+ * PWM registers at once; test_ramp tests the limit itself. Clears the config-defaults flag. */
+static inline void ah_no_ramp(void)
+{
+    cnp_config_t c = app_settings()->config;
+    c.ramp_pwm_per_ms = 1000;
+    uint8_t p[CNP_CONFIG_LEN];
+    ah_send(CNP_MSG_SET_CONFIG, p, cnp_config_pack(&c, p));
+    ah_settle();
+    ah_collect();
+    ah_seq = 1;
+}
+
 static inline cnp_status_t ah_status(void)
 {
     ah_send(CNP_MSG_GET_STATUS, NULL, 0);

@@ -172,6 +172,14 @@ def test_silence_stops_within_ttl_plus_one_control_period(uno, link):
     assert link.status().ttl_expiries == 1
 
 
+def _no_slew_limit(link: FirmwareLink) -> None:
+    """The slew limit off (a PWM step in one millisecond): these tests follow each frame to the
+    PWM it asks for; tests/hil/test_safety.py tests the limit."""
+    cfg = link.config()
+    fields = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}
+    link.expect_ack(SetConfig(**{**fields, "ramp_pwm_per_ms": 1000}))
+
+
 def _drive_through_faults(link: FirmwareLink, n: int, rng: random.Random) -> dict[int, Drive]:
     sent: dict[int, Drive] = {}
     for _ in range(n):
@@ -194,6 +202,7 @@ def _assert_only_intact_commands_ran(link: FirmwareLink, sent: dict[int, Drive])
 
 
 def test_one_percent_corruption_never_executes_a_bad_frame(uno, link):
+    _no_slew_limit(link)
     rng = random.Random(11)
     uno.command("fault corrupt 0.01")
     sent = _drive_through_faults(link, 1500, rng)       # 15 s, 18 000 bytes, ~150 faults
@@ -257,6 +266,7 @@ def test_out_of_order_sequence_numbers_are_dropped_and_counted(uno, link):
         t = last_telemetry(link)
         assert t.command_seq == seq and t.left_pwm == expected_pwm(DEFAULT_LINE, q15(u))
 
+    _no_slew_limit(link)
     link.send(Drive(q15(0.5), 0, 2000), seq=100)
     applied(100, 0.5)
     link.send(Drive(q15(0.2), 0, 2000), seq=99)         # older

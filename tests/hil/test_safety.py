@@ -140,3 +140,40 @@ def test_dead_tick_starves_the_watchdog_which_resets_with_motors_off(firmware):
         reply = link.hello()
         assert reply.reset_cause & ResetCauseFlag.WATCHDOG
         assert link.telemetry[-1].flags & StatusFlag.WAITING_FIRST_COMMAND
+
+
+def _armature_current(params, wheels, side):
+    """Armature current as a fraction of stall current (supply / R) in the plant's model: the
+    voltage the bridge applies less the wheel's back-EMF (its speed over the branch's gain)."""
+    rps = float(wheels[f"{side}_rps"])
+    gain = float(params[f"{side}.gain_fwd" if rps >= 0 else f"{side}.gain_rev"])
+    return (float(wheels[f"{side}_volts"]) - rps / gain) / float(params["supply_v"])
+
+
+def test_open_loop_reversal_ramps_through_a_braked_zero(uno, link):
+    """Full forward to full reverse: a braked zero, then the reverse rises at the slew limit, so
+    the armature current stays at the brake current of the turning wheel (about 0.9 of stall),
+    where a reversal applied at once draws about twice stall; a STOP still cuts at once."""
+    assert link.config().ramp_pwm_per_ms == 10
+    params = uno.params()
+    for _ in range(3):
+        link.send(Drive(q15(1.0), q15(1.0), 400))
+        link.step(150)
+    assert uno.get("pwm")["left_dir"] == "fwd" and uno.wheels()["left_rps"] > 3.0
+    link.send(Drive(q15(-1.0), q15(-1.0), 400))
+    link.step(1)
+    peak, dirs = 0.0, []
+    for ms in range(200):
+        wheels = uno.get("wheels")
+        dirs.append(wheels["left_drive"])
+        peak = max(peak, *(abs(_armature_current(params, wheels, s)) for s in ("left", "right")))
+        link.step(1)
+    while dirs and dirs[0] == "fwd":                # the frame is still on the wire
+        dirs.pop(0)
+    assert dirs[0] == "brake", dirs[:5]
+    assert "fwd" not in dirs
+    assert peak < 1.0, f"peak armature current {peak:.2f} x stall"
+    assert dirs[-1] == "rev" and float(uno.get("wheels")["left_volts"]) < -11.9
+    link.send(Stop())
+    link.step(1)
+    assert uno.get("wheels")["left_drive"] in ("brake", "coast")

@@ -286,7 +286,7 @@ def _state(reset_cause: int = 1, flags: int = 0, hupcl_was_on: bool | None = Fal
 
     hello = (hello_cls or HelloReply)(1, 1, 0, 0, 0xEF5D1D47, 15, reset_cause)
     config = (config_cls or Config)(20, 300, 0, 0, 0, 330, 1000, 256, 0,
-                                    **{"max_ttl_ms": 500, "encoder_polarity": 0, **config_extra})
+                                    **{"max_ttl_ms": 500, "encoder_polarity": 0, "ramp_pwm_per_ms": 10, **config_extra})
     cal = [Calibration(b, 100 << 16, 800 << 16, 0, 0, 100) for b in range(4)]
     return FirmwareState(hello, config, None, Telemetry(0, 0, 0, 0, 0, 0, 0, 0, flags), cal,
                          hupcl_was_on, {})

@@ -57,7 +57,7 @@ def test_names_and_scaled_values():
     out = proto("encode", "SET_CONFIG", "--telemetry-period-ms", "50", "--default-ttl-ms", "250",
                 "--stop-mode", "brake", "--encoder-mode", "quadrature", "--control-mode", "closed_loop",
                 "--ticks-per-rev", "360", "--max-speed-tps", "0x4b0", "--kp", "1.5", "--ki", "0.25",
-                "--max-ttl-ms", "500", "--encoder-polarity", "0")
+                "--max-ttl-ms", "500", "--encoder-polarity", "0", "--ramp-pwm-per-ms", "10")
     assert out.returncode == 0, out.stderr
     dec = json.loads(proto("decode", out.stdout.strip()).stdout)
     assert dec["fields"]["kp"] == 384 and dec["fields"]["max_speed_tps"] == 1200

@@ -261,6 +261,7 @@ uint8_t cnp_set_config_pack(const cnp_set_config_t *m, uint8_t *buf)
     put_u16(buf + 13, m->ki);
     put_u16(buf + 15, m->max_ttl_ms);
     put_u8(buf + 17, m->encoder_polarity);
+    put_u16(buf + 18, m->ramp_pwm_per_ms);
 #endif
     return CNP_SET_CONFIG_LEN;
 }
@@ -283,6 +284,7 @@ bool cnp_set_config_unpack(const uint8_t *p, uint8_t len, cnp_set_config_t *m)
     m->ki = get_u16(p + 13);
     m->max_ttl_ms = get_u16(p + 15);
     m->encoder_polarity = get_u8(p + 17);
+    m->ramp_pwm_per_ms = get_u16(p + 18);
 #endif
     return true;
 }
@@ -297,7 +299,8 @@ bool cnp_set_config_valid(const cnp_set_config_t *m)
         && (m->ticks_per_rev >= 1)
         && (m->max_speed_tps >= 1)
         && (m->max_ttl_ms >= 1 && m->max_ttl_ms <= 2000)
-        && (m->encoder_polarity <= 3);
+        && (m->encoder_polarity <= 3)
+        && (m->ramp_pwm_per_ms >= 1 && m->ramp_pwm_per_ms <= 1000);
 }
 
 uint8_t cnp_get_config_pack(const cnp_get_config_t *m, uint8_t *buf)
@@ -543,6 +546,7 @@ uint8_t cnp_config_pack(const cnp_config_t *m, uint8_t *buf)
     put_u16(buf + 13, m->ki);
     put_u16(buf + 15, m->max_ttl_ms);
     put_u8(buf + 17, m->encoder_polarity);
+    put_u16(buf + 18, m->ramp_pwm_per_ms);
 #endif
     return CNP_CONFIG_LEN;
 }
@@ -565,6 +569,7 @@ bool cnp_config_unpack(const uint8_t *p, uint8_t len, cnp_config_t *m)
     m->ki = get_u16(p + 13);
     m->max_ttl_ms = get_u16(p + 15);
     m->encoder_polarity = get_u8(p + 17);
+    m->ramp_pwm_per_ms = get_u16(p + 18);
 #endif
     return true;
 }
@@ -579,7 +584,8 @@ bool cnp_config_valid(const cnp_config_t *m)
         && (m->ticks_per_rev >= 1)
         && (m->max_speed_tps >= 1)
         && (m->max_ttl_ms >= 1 && m->max_ttl_ms <= 2000)
-        && (m->encoder_polarity <= 3);
+        && (m->encoder_polarity <= 3)
+        && (m->ramp_pwm_per_ms >= 1 && m->ramp_pwm_per_ms <= 1000);
 }
 
 uint8_t cnp_status_pack(const cnp_status_t *m, uint8_t *buf)

@@ -89,7 +89,7 @@ extern "C" {
 #define CNP_SET_CALIBRATION_LEN 19
 #define CNP_GET_CALIBRATION_LEN 1
 #define CNP_SAVE_CALIBRATION_LEN 0
-#define CNP_SET_CONFIG_LEN 18
+#define CNP_SET_CONFIG_LEN 20
 #define CNP_GET_CONFIG_LEN 0
 #define CNP_GET_STATUS_LEN 0
 #define CNP_HELLO_REPLY_LEN 11
@@ -97,7 +97,7 @@ extern "C" {
 #define CNP_ACK_LEN 3
 #define CNP_NACK_LEN 4
 #define CNP_CALIBRATION_LEN 19
-#define CNP_CONFIG_LEN 18
+#define CNP_CONFIG_LEN 20
 #define CNP_STATUS_LEN 25
 
 /* HELLO (0x01, host to fw): Version handshake. Answered by HELLO_REPLY, or by NACK(unsupported_version). */
@@ -192,6 +192,8 @@ bool cnp_save_calibration_valid(const cnp_save_calibration_t *m);
 #define CNP_SET_CONFIG_MAX_TTL_MS_MAX (2000)
 #define CNP_SET_CONFIG_ENCODER_POLARITY_MIN (0)
 #define CNP_SET_CONFIG_ENCODER_POLARITY_MAX (3)
+#define CNP_SET_CONFIG_RAMP_PWM_PER_MS_MIN (1)
+#define CNP_SET_CONFIG_RAMP_PWM_PER_MS_MAX (1000)
 typedef struct {
     uint16_t telemetry_period_ms; /* ms, 0 = telemetry off */
     uint16_t default_ttl_ms; /* ms, the TTL of a DRIVE/RAW_PWM that gives 0; not above max_ttl_ms (SET_CONFIG refused with out_of_range) */
@@ -204,6 +206,7 @@ typedef struct {
     uint16_t ki; /* Q8.8, permille per tick */
     uint16_t max_ttl_ms; /* ms, ceiling of every command's time-to-live (the firmware's hard limit is 2000) */
     uint8_t encoder_polarity; /* flags encoder_polarity, quadrature only; curlnav calibrate finds it */
+    uint16_t ramp_pwm_per_ms; /* permille of full PWM per ms, slew limit on a rising PWM magnitude (a reversal brakes at zero first, then rises at this rate); a falling magnitude, a STOP, a TTL expiry or a fault cut at once; 1000 = no limit */
 } cnp_set_config_t;
 uint8_t cnp_set_config_pack(const cnp_set_config_t *m, uint8_t *buf);
 bool cnp_set_config_unpack(const uint8_t *p, uint8_t len, cnp_set_config_t *m);
@@ -308,6 +311,8 @@ bool cnp_calibration_valid(const cnp_calibration_t *m);
 #define CNP_CONFIG_MAX_TTL_MS_MAX (2000)
 #define CNP_CONFIG_ENCODER_POLARITY_MIN (0)
 #define CNP_CONFIG_ENCODER_POLARITY_MAX (3)
+#define CNP_CONFIG_RAMP_PWM_PER_MS_MIN (1)
+#define CNP_CONFIG_RAMP_PWM_PER_MS_MAX (1000)
 typedef struct {
     uint16_t telemetry_period_ms; /* ms, 0 = telemetry off */
     uint16_t default_ttl_ms; /* ms, the TTL of a DRIVE/RAW_PWM that gives 0; not above max_ttl_ms (SET_CONFIG refused with out_of_range) */
@@ -320,6 +325,7 @@ typedef struct {
     uint16_t ki; /* Q8.8, permille per tick */
     uint16_t max_ttl_ms; /* ms, ceiling of every command's time-to-live (the firmware's hard limit is 2000) */
     uint8_t encoder_polarity; /* flags encoder_polarity, quadrature only; curlnav calibrate finds it */
+    uint16_t ramp_pwm_per_ms; /* permille of full PWM per ms, slew limit on a rising PWM magnitude (a reversal brakes at zero first, then rises at this rate); a falling magnitude, a STOP, a TTL expiry or a fault cut at once; 1000 = no limit */
 } cnp_config_t;
 uint8_t cnp_config_pack(const cnp_config_t *m, uint8_t *buf);
 bool cnp_config_unpack(const uint8_t *p, uint8_t len, cnp_config_t *m);

@@ -261,8 +261,8 @@ class SetConfig(Message):
     MSG_ID: ClassVar[int] = 0x20
     NAME: ClassVar[str] = "SET_CONFIG"
     DIRECTION: ClassVar[str] = "host_to_fw"
-    FORMAT: ClassVar[str] = "<HHBBBHHHHHB"
-    LENGTH: ClassVar[int] = 18
+    FORMAT: ClassVar[str] = "<HHBBBHHHHHBH"
+    LENGTH: ClassVar[int] = 20
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec('telemetry_period_ms', 'u16', 10, 60000, also=0, units='ms', doc='0 = telemetry off'),
         FieldSpec('default_ttl_ms', 'u16', 1, 2000, units='ms', doc='the TTL of a DRIVE/RAW_PWM that gives 0; not above max_ttl_ms (SET_CONFIG refused with out_of_range)'),
@@ -275,6 +275,7 @@ class SetConfig(Message):
         FieldSpec('ki', 'u16', 0, 65535, scale='Q8.8', units='permille per tick'),
         FieldSpec('max_ttl_ms', 'u16', 1, 2000, units='ms', doc="ceiling of every command's time-to-live (the firmware's hard limit is 2000)"),
         FieldSpec('encoder_polarity', 'u8', 0, 3, flags='encoder_polarity', doc='quadrature only; curlnav calibrate finds it'),
+        FieldSpec('ramp_pwm_per_ms', 'u16', 1, 1000, units='permille of full PWM per ms', doc='slew limit on a rising PWM magnitude (a reversal brakes at zero first, then rises at this rate); a falling magnitude, a STOP, a TTL expiry or a fault cut at once; 1000 = no limit'),
     )
 
     telemetry_period_ms: int
@@ -288,6 +289,7 @@ class SetConfig(Message):
     ki: int
     max_ttl_ms: int
     encoder_polarity: int
+    ramp_pwm_per_ms: int
 
 
 @dataclass(frozen=True)
@@ -445,8 +447,8 @@ class Config(Message):
     MSG_ID: ClassVar[int] = 0xA1
     NAME: ClassVar[str] = "CONFIG"
     DIRECTION: ClassVar[str] = "fw_to_host"
-    FORMAT: ClassVar[str] = "<HHBBBHHHHHB"
-    LENGTH: ClassVar[int] = 18
+    FORMAT: ClassVar[str] = "<HHBBBHHHHHBH"
+    LENGTH: ClassVar[int] = 20
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec('telemetry_period_ms', 'u16', 10, 60000, also=0, units='ms', doc='0 = telemetry off'),
         FieldSpec('default_ttl_ms', 'u16', 1, 2000, units='ms', doc='the TTL of a DRIVE/RAW_PWM that gives 0; not above max_ttl_ms (SET_CONFIG refused with out_of_range)'),
@@ -459,6 +461,7 @@ class Config(Message):
         FieldSpec('ki', 'u16', 0, 65535, scale='Q8.8', units='permille per tick'),
         FieldSpec('max_ttl_ms', 'u16', 1, 2000, units='ms', doc="ceiling of every command's time-to-live (the firmware's hard limit is 2000)"),
         FieldSpec('encoder_polarity', 'u8', 0, 3, flags='encoder_polarity', doc='quadrature only; curlnav calibrate finds it'),
+        FieldSpec('ramp_pwm_per_ms', 'u16', 1, 1000, units='permille of full PWM per ms', doc='slew limit on a rising PWM magnitude (a reversal brakes at zero first, then rises at this rate); a falling magnitude, a STOP, a TTL expiry or a fault cut at once; 1000 = no limit'),
     )
 
     telemetry_period_ms: int
@@ -472,6 +475,7 @@ class Config(Message):
     ki: int
     max_ttl_ms: int
     encoder_polarity: int
+    ramp_pwm_per_ms: int
 
 
 @dataclass(frozen=True)

@@ -66,12 +66,21 @@ static const fw_reply_t *find(size_t n, uint8_t id)
     return r;
 }
 
+/* These tests follow frames to the PWM registers, so they turn the slew limit off (a step in
+ * one millisecond, 1000 permille); test_ramp tests the limit itself. */
 void setUp(void)
 {
     fake_board_reset(false);
     host_seq = 1;
     app_init();
+    cnp_config_t c;
+    settings_default_config(&c);
+    c.ramp_pwm_per_ms = 1000;
+    uint8_t p[CNP_CONFIG_LEN];
+    send_frame(CNP_MSG_SET_CONFIG, p, cnp_config_pack(&c, p));
+    settle();
     collect();
+    host_seq = 1;
 }
 
 void tearDown(void) {}
@@ -115,6 +124,8 @@ static void expect_ack(uint8_t msg_id, uint16_t seq)
 
 static void test_boot_motors_off_and_telemetry_says_waiting(void)
 {
+    fake_board_reset(false); /* as it boots: no SET_CONFIG yet */
+    app_init();
     run_ms(100);
     TEST_ASSERT_EQUAL_INT(0, fake_motor[0].permille);
     TEST_ASSERT_EQUAL_INT(0, fake_motor[1].permille);
@@ -257,7 +268,7 @@ static void test_telemetry_packing(void)
     TEST_ASSERT_EQUAL_INT(-500, t.left_pwm);
     TEST_ASSERT_EQUAL_INT(1000, t.right_pwm);
     TEST_ASSERT_EQUAL_INT(4242, t.command_seq);
-    TEST_ASSERT_EQUAL_INT(CNP_STATUS_CALIBRATION_DEFAULTS | CNP_STATUS_CONFIG_DEFAULTS, t.flags);
+    TEST_ASSERT_EQUAL_INT(CNP_STATUS_CALIBRATION_DEFAULTS, t.flags); /* setUp set the config */
     /* the speed estimate: the counts jumped once, within the 40 ms window */
     TEST_ASSERT_EQUAL_INT(-INT16_MAX, t.left_speed_tps);
     /* byte layout is the protocol's: time_ms little-endian first */
@@ -270,7 +281,7 @@ static void test_telemetry_period_and_off(void)
     cnp_set_config_t c = {.telemetry_period_ms = 0, .default_ttl_ms = 200, .stop_mode = 0,
                           .encoder_mode = 0, .control_mode = 0, .ticks_per_rev = 20,
                           .max_speed_tps = 1000, .kp = 128, .ki = 256,
-                          .max_ttl_ms = 500};
+                          .max_ttl_ms = 500, .ramp_pwm_per_ms = 1000};
     uint8_t p[CNP_SET_CONFIG_LEN];
     send_frame(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
     settle();
@@ -443,7 +454,7 @@ static void test_set_config_refuses_out_of_range_whole(void)
     cnp_set_config_t c = {.telemetry_period_ms = 5, /* below 10 */
                           .default_ttl_ms = 300, .stop_mode = 0, .encoder_mode = 1,
                           .control_mode = 0, .ticks_per_rev = 20, .max_speed_tps = 1000,
-                          .kp = 1, .ki = 1, .max_ttl_ms = 500};
+                          .kp = 1, .ki = 1, .max_ttl_ms = 500, .ramp_pwm_per_ms = 1000};
     uint8_t p[CNP_SET_CONFIG_LEN];
     uint16_t seq = host_seq;
     send_frame(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
@@ -620,7 +631,7 @@ static void test_closed_loop_reaches_target_speed(void)
 {
     cnp_set_config_t c = {.telemetry_period_ms = 0, .default_ttl_ms = 2000, .stop_mode = 1,
                           .encoder_mode = 0, .control_mode = 1, .ticks_per_rev = 20,
-                          .max_speed_tps = 1000, .kp = 64, .ki = 256, .max_ttl_ms = 2000};
+                          .max_speed_tps = 1000, .kp = 64, .ki = 256, .max_ttl_ms = 2000, .ramp_pwm_per_ms = 1000};
     uint8_t p[CNP_SET_CONFIG_LEN];
     send_frame(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
     settle();

@@ -116,6 +116,7 @@ static void test_hello_clears_and_raw_pwm_is_refused(void)
     TEST_ASSERT_FALSE(app_status_flags() & CNP_STATUS_RUNAWAY);
     ah_raw(500, 500, 200);
     ah_settle();
+    ah_run_ms(60); /* up the slew limit (10 permille per ms by default) */
     TEST_ASSERT_EQUAL_INT(500, fake_motor[0].permille);
 }
 

@@ -7,7 +7,11 @@
 #include "cmdslot.h"
 #include "settings.h"
 
-void setUp(void) { ah_setup(); }
+void setUp(void)
+{
+    ah_setup();
+    ah_no_ramp(); /* these rules are about when the motors run, not how fast they rise */
+}
 void tearDown(void) {}
 
 /* ---- time-to-live ceiling ------------------------------------------------------------ */

@@ -40,6 +40,7 @@ static void custom(settings_t *s)
     s->config.ki = 99;
     s->config.max_ttl_ms = 1500;
     s->config.encoder_polarity = CNP_ENCODER_POLARITY_RIGHT_INVERTED;
+    s->config.ramp_pwm_per_ms = 37;
     for (int i = 0; i < 4; i++) {
         s->calib[i].c[0] = -12345 * (i + 1);
         s->calib[i].c[1] = 65536000 + i;

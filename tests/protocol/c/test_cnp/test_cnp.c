@@ -295,7 +295,8 @@ static void test_valid_ranges(void)
 {
     cnp_set_config_t c = {.telemetry_period_ms = 0, .default_ttl_ms = 1, .stop_mode = 1,
                           .encoder_mode = 1, .control_mode = 1, .ticks_per_rev = 1,
-                          .max_speed_tps = 1, .kp = 0, .ki = 0, .max_ttl_ms = 1};
+                          .max_speed_tps = 1, .kp = 0, .ki = 0, .max_ttl_ms = 1,
+                          .ramp_pwm_per_ms = 1};
     TEST_ASSERT_TRUE(cnp_set_config_valid(&c));
     c.telemetry_period_ms = 9;
     TEST_ASSERT_FALSE(cnp_set_config_valid(&c));
