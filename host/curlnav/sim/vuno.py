@@ -543,7 +543,10 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=1, help="fault generator seed")
     p.add_argument("--quadrature", action="store_true", help="drive encoder channel B too")
     p.add_argument("--bridge", choices=("l298n", "tb6612"), default="l298n")
-    p.add_argument("--eeprom", type=Path, help="EEPROM image: loaded at start, saved at the end")
+    p.add_argument("--eeprom", type=Path, metavar="FILE",
+                   help="EEPROM image (1024 bytes, as this command saves it): loaded at start, "
+                   "saved at the end; a new name starts with an erased EEPROM; a file that is "
+                   "not an image is refused and left alone")
     p.set_defaults(func=_cli_main)
 
 
@@ -556,7 +559,16 @@ def _cli_main(args) -> int:
         raise CliError(f"vuno: --duration must be a positive number of seconds, got "
                        f"{args.duration}")
     firmware = args.firmware or firmware_path()
-    extra = ["--eeprom", str(args.eeprom)] if args.eeprom else []
+    extra = []
+    if args.eeprom:
+        from curlnav.sim.eeprom import EepromImageError, check_image_file
+
+        try:  # the harness writes the image back at exit: never over a file that is not one
+            check_image_file(args.eeprom)
+        except EepromImageError as exc:
+            raise CliError(f"vuno: --eeprom {args.eeprom}: {exc}; nothing was changed (give a "
+                           "new file name to start with an erased EEPROM)") from None
+        extra = ["--eeprom", str(args.eeprom)]
     try:
         uno = VirtualUno(firmware, seed=args.seed, quadrature=args.quadrature,
                          bridge=args.bridge, extra_args=extra)
