@@ -6,11 +6,11 @@
 ## bench-sensing    scan decoding, hits, driver throughput, EKF step -> build/bench/sensing.json
 .PHONY: lidar-replay camera-eval estimation-eval bench-sensing
 lidar-replay: setup
-	$(VENV)/bin/curlnav lidar-replay --out out/perception/lidar-replay.png
+	$(VENV)/bin/curlnav lidar-replay --force --out out/perception/lidar-replay.png
 camera-eval: setup
-	$(VENV)/bin/curlnav camera-eval --out out/perception/camera.png
+	$(VENV)/bin/curlnav camera-eval --force --out out/perception/camera.png
 estimation-eval: setup
-	$(VENV)/bin/curlnav estimation-eval --out out/estimation
+	$(VENV)/bin/curlnav estimation-eval --force --out out/estimation
 bench-sensing: setup
 	@mkdir -p $(BUILD)/bench
 	$(PY) tools/bench/sensing_bench.py --out $(BUILD)/bench/sensing.json

@@ -3,13 +3,13 @@
 ## demo        the whole robot's twin in the paper's Figure 4 scenario (out/demo/trajectory.png)
 .PHONY: demo
 demo: setup vuno firmware
-	$(VENV)/bin/curlnav twin paper-sparse --out out/demo
+	$(VENV)/bin/curlnav twin paper-sparse --force --out out/demo
 	@echo "demo picture: $(CURDIR)/out/demo/trajectory.png (numbers in out/demo/result.json, log out/demo/run.mcap)"
 
 ## demo-sim    the same scenario in the plain simulator (guidance fed the obstacles directly)
 .PHONY: demo-sim
 demo-sim: setup
-	$(VENV)/bin/curlnav sim paper-sparse --out out/demo-sim
+	$(VENV)/bin/curlnav sim paper-sparse --force --out out/demo-sim
 	@echo "picture: $(CURDIR)/out/demo-sim/trajectory.png"
 
 ## bench-sim   time the simulated LIDAR, collision check and steps -> build/bench/sim.json

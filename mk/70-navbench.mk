@@ -5,9 +5,9 @@ NAV_WORLDS ?= ../shared/worlds/barn
 bench-nav: setup
 	@mkdir -p $(BUILD)/bench
 	$(VENV)/bin/curlnav bench nav --worlds $(NAV_WORLDS) --planner paper --planner curlnav \
-		--planner apf --out $(BUILD)/bench/nav-{planner}.json --markdown $(BUILD)/bench/nav-summary.md
+		--planner apf --force --out $(BUILD)/bench/nav-{planner}.json --markdown $(BUILD)/bench/nav-summary.md
 	$(VENV)/bin/curlnav bench nav --generate all --count 48 --seed 1 --planner paper --planner curlnav \
-		--planner apf --out $(BUILD)/bench/nav-generated-{planner}.json \
+		--planner apf --force --out $(BUILD)/bench/nav-generated-{planner}.json \
 		--markdown $(BUILD)/bench/nav-generated.md
 	@echo "summary tables: $(BUILD)/bench/nav-summary.md (BARN), $(BUILD)/bench/nav-generated.md"
 
@@ -19,9 +19,9 @@ NAV_TUNING_PAPER := clearance=0.0,0.15,0.3 t0=0.05,0.3,1.0 cruise_speed=0.5,1.0,
 bench-nav-tuning: setup
 	@mkdir -p $(BUILD)/bench/tuning
 	@set -e; for sw in $(NAV_TUNING_CURLNAV); do \
-		$(VENV)/bin/curlnav bench nav --worlds $(NAV_WORLDS) --every 3 --planner curlnav --quiet \
+		$(VENV)/bin/curlnav bench nav --worlds $(NAV_WORLDS) --every 3 --planner curlnav --quiet --force \
 			--sweep $$sw --markdown $(BUILD)/bench/tuning/curlnav-$${sw%%=*}.md; done
 	@set -e; for sw in $(NAV_TUNING_PAPER); do \
-		$(VENV)/bin/curlnav bench nav --worlds $(NAV_WORLDS) --every 3 --planner paper --quiet \
+		$(VENV)/bin/curlnav bench nav --worlds $(NAV_WORLDS) --every 3 --planner paper --quiet --force \
 			--sweep $$sw --markdown $(BUILD)/bench/tuning/paper-$${sw%%=*}.md; done
 	@echo "tables: $(BUILD)/bench/tuning/"

@@ -2,4 +2,4 @@
 .PHONY: calibrate-vuno
 calibrate-vuno: setup vuno firmware
 	@mkdir -p out/calibration
-	set -o pipefail; $(PY) -m curlnav calibrate --vuno --quiet --out out/calibration | tee out/calibration/calibrate.txt
+	set -o pipefail; $(PY) -m curlnav calibrate --vuno --quiet --force --out out/calibration | tee out/calibration/calibrate.txt

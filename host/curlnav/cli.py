@@ -40,6 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
+    from curlnav.clikit import apply_conventions
+
+    apply_conventions(parser)  # `--target -1,2` is a value; a usage error is one line
     return parser
 
 

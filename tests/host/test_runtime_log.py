@@ -232,9 +232,11 @@ def test_replay_refuses_a_file_that_is_not_a_log(tmp_path, capsys):
     assert main(["replay", str(tmp_path / "absent.mcap")]) == 2
 
 
-def test_run_records_by_default_and_closes_the_log_when_a_port_is_missing(tmp_path, monkeypatch,
-                                                                          capsys):
+def test_run_that_never_starts_leaves_no_log_and_the_log_keeps_the_configuration(
+        tmp_path, monkeypatch, capsys):
     from curlnav.runtime.cli import default_log_path
+    from curlnav.runtime.live import make_sinks
+    from curlnav.runtime.loop import Runtime
 
     assert default_log_path().parent.name == "logs"
     assert default_log_path().name.startswith("run-") and default_log_path().suffix == ".mcap"
@@ -244,25 +246,29 @@ def test_run_records_by_default_and_closes_the_log_when_a_port_is_missing(tmp_pa
                                 ("lidar", "imu", "uwb", "firmware")) + "[guidance]\n")
     monkeypatch.chdir(tmp_path)
     run = ["run", "--config", str(config), "--target", "2,0", "--duration", "0.3"]
-    assert main(run) == 2  # no firmware port: refused, after the log was opened
+    assert main(run) == 2  # no firmware port: refused, and the log opened for it removed
     out, err = capsys.readouterr()
-    assert "no-firmware: cannot open" in err
-    logs = list((tmp_path / "logs").glob("run-*.mcap"))
-    assert len(logs) == 1 and f"log: recording to logs/{logs[0].name}" in out
-    meta, topics = read_log(logs[0])  # closed properly: readable, with the run's metadata
+    assert "the firmware on" in err and "no-firmware: cannot open" in err
+    assert not list(tmp_path.glob("logs/*.mcap"))
+    assert main(run + ["--log", "chosen/here.mcap"]) == 2
+    assert not (tmp_path / "chosen" / "here.mcap").exists()
+    # the log a run writes (make_sinks, as run calls it) holds its whole configuration
+    from curlnav.runtime.config import config_from_dict, load_config
+
+    loaded = load_config(config)
+    rt = Runtime(loaded, (2.0, 0.0))
+    sinks = make_sinks(tmp_path / "kept.mcap", (2.0, 0.0), rt.cycle.guidance_config, None,
+                       mount=rt.mount, config=loaded)
+    sinks.close()
+    meta, topics = read_log(tmp_path / "kept.mcap")
     # the constants the planner ran with: the curlnav planner's (its T0, and the paper's L
     # across the axle = the robot's width, W along it = the configured length)
     assert meta["target"] == [2.0, 0.0] and meta["guidance"]["robot_width"] == 0.31
     assert meta["guidance"]["t0"] == 0.3
-    from curlnav.runtime.config import config_from_dict, load_config
-
-    assert config_from_dict(meta["runtime"]) == load_config(config)  # the whole configuration
-    assert main(run + ["--log", "chosen/here.mcap"]) == 2
-    assert read_log(tmp_path / "chosen" / "here.mcap")[0]["target"] == [2.0, 0.0]
+    assert config_from_dict(meta["runtime"]) == loaded  # the whole configuration
     capsys.readouterr()
     assert main(run + ["--no-log"]) == 2
     assert "recording" not in capsys.readouterr().out
-    assert len(list((tmp_path / "logs").glob("*.mcap"))) == 1
     for bad in (["--no-log", "--log", "x.mcap"], ["--foxglove", "localhost:port"],
                 ["--foxglove", "70000"]):
         with pytest.raises(SystemExit):

@@ -16,6 +16,7 @@ from pathlib import Path
 from curlnav.bench.nav import BenchSetup, run_bench
 from curlnav.bench.worlds import GENERATED_KINDS, WorldsError, generate, load_barn_dir
 from curlnav.cli import CliError
+from curlnav.clikit import add_force_option, output_file, output_folder
 from curlnav.planners import PLANNERS, make_planner
 
 # BARN's published result for ROS move_base DWA (Gazebo, 50 worlds x 10 runs), from its README.
@@ -56,6 +57,7 @@ def register(subparsers) -> None:
     p.add_argument("--jobs", type=int, default=0, metavar="N",
                    help="worker processes (default 0: one per core)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_force_option(p)
     p.set_defaults(func=run)
 
 
@@ -80,6 +82,24 @@ def _setting(item: str, option: str) -> tuple[str, str]:
     if not sep or not key.strip() or not value.strip():
         raise CliError(f"{option} takes NAME=VALUE, got {item!r}")
     return key.strip(), value.strip()
+
+
+def check_outputs(args, labels: list[str]) -> None:
+    """Every file the run will write, checked before the first world runs."""
+    if args.plot_all and not args.plot:
+        raise CliError("bench nav: --plot-all draws into the --plot folder: give --plot DIR too")
+    if args.out:
+        for label in labels:
+            output_file(args.out.replace("{planner}", label.replace(" ", "-")),
+                        "bench nav: --out", force=args.force)
+    if args.markdown:
+        output_file(args.markdown, "bench nav: --markdown", force=args.force)
+    if args.plot:
+        plot = Path(args.plot)
+        if plot.is_dir() and any(plot.iterdir()) and not args.force:
+            raise CliError(f"bench nav: --plot {plot} is not empty (--force draws into it "
+                           "anyway, or give a new name)")
+        output_folder(plot, "bench nav: --plot", (), force=args.force)
 
 
 def run(args) -> int:
@@ -110,6 +130,7 @@ def run(args) -> int:
     if args.out and len(runs) > 1 and "{planner}" not in args.out:
         raise CliError("--out must contain {planner} when several planners or sweep values run "
                        f"(got {args.out!r})")
+    check_outputs(args, [label for _, label, _ in runs])
     worlds = load_worlds(args)
     reports = []
     for name, label, chosen in runs:

@@ -39,15 +39,19 @@ def register(subparsers) -> None:
                        help="start the virtual UNO with the firmware ELF and calibrate it")
     p.add_argument("--dry-run", action="store_true",
                    help="sweep, fit and report; write nothing to the board (files still go to --out)")
-    p.add_argument("--out", type=Path, default=Path("calibration"),
-                   help="directory for calibration.toml and the plots (default ./calibration)")
+    p.add_argument("--out", type=Path, default=Path("calibration"), metavar="DIR",
+                   help="folder for calibration.toml and the plots (default ./calibration; "
+                   "an earlier calibration there is kept unless --force)")
+    p.add_argument("--force", action="store_true",
+                   help="write over calibration.toml and the plots already in --out")
     p.add_argument("--min-r2", type=float, default=0.99,
                    help="refuse a branch whose fit has a lower R^2 (default 0.99)")
     p.add_argument("--load", type=Path, metavar="FILE",
                    help="load a calibration.toml into the board instead of sweeping")
     p.add_argument("--firmware", type=Path, help="with --vuno: firmware ELF "
                    "(default build/firmware/curlnav.elf)")
-    p.add_argument("--seed", type=int, default=1, help="with --vuno: the harness's seed")
+    p.add_argument("--seed", type=int, default=None, help="with --vuno: the harness's seed "
+                   "(default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
 
@@ -79,6 +83,19 @@ def main(args: argparse.Namespace) -> int:
 
     if not (math.isfinite(args.min_r2) and 0.0 < args.min_r2 <= 1.0):
         raise CliError(f"calibrate: --min-r2 must be in (0, 1], got {args.min_r2}")
+    if not args.vuno and (args.firmware is not None or args.seed is not None):
+        raise CliError("calibrate: --firmware and --seed are for --vuno (a board on --port "
+                       "runs its own firmware)")
+    args.seed = 1 if args.seed is None else args.seed
+    if args.load:
+        from curlnav.clikit import input_file
+
+        input_file(args.load, "calibrate: --load")
+    else:  # a 12 s sweep must not end in an output that cannot be written
+        from curlnav.clikit import output_folder
+
+        output_folder(args.out, "calibrate: --out", ("calibration.toml", "agreement.png"),
+                      force=args.force)
     uno = board = None
     try:
         if args.vuno:

@@ -18,12 +18,13 @@ from curlnav.cli import CliError
 
 
 def _numbers(text: str, n: int, what: str) -> tuple[float, ...]:
+    kind = "a number" if n == 1 else f"{n} comma-separated numbers"
     try:
         values = tuple(float(v) for v in text.split(","))
     except ValueError:
-        raise CliError(f"fake-device: {what} must be {n} comma-separated numbers, got {text!r}") from None
+        raise CliError(f"fake-device: {what} must be {kind}, got {text!r}") from None
     if len(values) != n or not all(math.isfinite(v) for v in values):
-        raise CliError(f"fake-device: {what} must be {n} comma-separated finite numbers, got {text!r}")
+        raise CliError(f"fake-device: {what} must be {kind}, finite, got {text!r}")
     return values
 
 
@@ -35,11 +36,30 @@ def register(subparsers) -> None:
     p.add_argument("--replay", type=Path, help="urg: replay this log (exp1.dat layout; default the Mines log)")
     p.add_argument("--scenario", help="urg: ray-cast scans in this simulator scenario's world instead")
     p.add_argument("--pose", default=None, help="urg with --scenario: robot pose X,Y,HEADING_RAD (default: the scenario start)")
-    p.add_argument("--heading", type=float, default=0.0, help="bno055: compass heading in degrees")
-    p.add_argument("--turn-rate", type=float, default=0.0, help="bno055: heading change in degrees per second")
-    p.add_argument("--position", default="1.0,2.0,0.1", help="dwm1001: tag position X,Y,Z in metres")
+    p.add_argument("--heading", help="bno055: compass heading in degrees (default 0)")
+    p.add_argument("--turn-rate", help="bno055: heading change in degrees per second (default 0)")
+    p.add_argument("--position", help="dwm1001: tag position X,Y,Z in metres (default 1.0,2.0,0.1)")
     p.add_argument("--seconds", type=float, default=None, help="stop after this many seconds")
+    p.epilog = "example: curlnav fake-device bno055 --heading 90 --turn-rate 10 --seconds 5"
     p.set_defaults(func=main)
+
+
+# The options each device takes; any other one given is refused, not silently ignored.
+DEVICE_OPTIONS = {"urg": ("replay", "scenario", "pose"), "bno055": ("heading", "turn_rate"),
+                  "dwm1001": ("position",)}
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    for device, options in DEVICE_OPTIONS.items():
+        given = [f"--{o.replace('_', '-')}" for o in options if getattr(args, o) is not None]
+        if device != args.device and given:
+            raise CliError(f"fake-device {args.device}: {', '.join(given)} is for the "
+                           f"{device}, not the {args.device}")
+    if args.pose is not None and args.scenario is None:
+        raise CliError("fake-device urg: --pose places the robot in a --scenario's world; "
+                       "give --scenario too")
+    if args.replay is not None and args.scenario is not None:
+        raise CliError("fake-device urg: --replay and --scenario both choose the scans; give one")
 
 
 def make_fake(args: argparse.Namespace):
@@ -66,16 +86,19 @@ def make_fake(args: argparse.Namespace):
     if args.device == "bno055":
         from curlnav.drivers.fakes.bno import FakeBno055
 
-        return FakeBno055(heading_fn=lambda t: args.heading + args.turn_rate * t)
+        heading = _numbers(args.heading or "0", 1, "--heading")[0]
+        rate = _numbers(args.turn_rate or "0", 1, "--turn-rate")[0]
+        return FakeBno055(heading_fn=lambda t: heading + rate * t)
     from curlnav.drivers.fakes.dwm import FakeDwm1001
 
-    xyz = _numbers(args.position, 3, "--position")
+    xyz = _numbers(args.position or "1.0,2.0,0.1", 3, "--position")
     return FakeDwm1001(position_fn=lambda t: xyz)
 
 
 def main(args: argparse.Namespace) -> int:
-    if args.seconds is not None and not args.seconds > 0:
-        raise CliError(f"fake-device: --seconds must be positive, got {args.seconds}")
+    if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise CliError(f"fake-device: --seconds must be a positive number, got {args.seconds}")
+    _check_options(args)
     fake = make_fake(args)
     with fake:
         print(fake.path, flush=True)

@@ -23,7 +23,9 @@ def register(subparsers) -> None:
         "gyroscope, accelerometer and magnetometer are all at 3, read its offsets and save "
         "them to FILE (for imu.calibration in the robot's configuration).")
     p.add_argument("--port", required=True, help="the BNO055's serial port")
-    p.add_argument("--save", type=Path, required=True, metavar="FILE", help="where to save the offsets")
+    p.add_argument("--save", type=Path, required=True, metavar="FILE",
+                   help="where to save the offsets (an existing file is kept unless --force)")
+    p.add_argument("--force", action="store_true", help="write over an existing --save FILE")
     p.add_argument("--timeout", type=float, default=300.0, metavar="S",
                    help="give up after S seconds (default 300)")
     p.set_defaults(func=main)
@@ -33,8 +35,14 @@ def main(args: argparse.Namespace) -> int:
     from curlnav.drivers.bno055 import Bno055
     from curlnav.drivers.errors import DriverError
 
-    if not args.timeout > 0:
+    import math
+
+    from curlnav.clikit import output_file
+
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
         raise CliError(f"imu-calibration: --timeout must be positive, got {args.timeout}")
+    # checked before the minutes of moving the sensor about, not after
+    output_file(args.save, "imu-calibration: --save", force=args.force)
     try:
         with Bno055(args.port) as imu:
             deadline = time.monotonic() + args.timeout
@@ -56,7 +64,9 @@ def main(args: argparse.Namespace) -> int:
             cal = imu.read_calibration()
     except DriverError as exc:
         raise CliError(f"imu-calibration: {exc}") from None
-    args.save.parent.mkdir(parents=True, exist_ok=True)
-    cal.save(args.save)
+    try:
+        cal.save(args.save)
+    except OSError as exc:
+        raise CliError(f"imu-calibration: --save {args.save}: {exc.strerror or exc}") from None
     print(f"saved {args.save}: {cal.fields()}")
     return 0

@@ -23,7 +23,10 @@ def register(subparsers) -> None:
         "EKF at the control rate and compare with ground truth and with the raw sensors.")
     p.add_argument("--runs", type=int, default=5, help="number of simulated runs (seeds 0..N-1), default 5")
     p.add_argument("--duration", type=float, default=60.0, help="seconds per run, default 60")
-    p.add_argument("--out", type=Path, default=Path("out/estimation"), help="output folder")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="output folder for metrics.json and run0.png (default out/estimation, "
+                   "replaced)")
+    p.add_argument("--force", action="store_true", help="write over the results in --out")
     p.set_defaults(func=main)
 
 
@@ -34,6 +37,12 @@ def main(args: argparse.Namespace) -> int:
         raise CliError(f"estimation-eval: --runs must be at least 1, got {args.runs}")
     if not (math.isfinite(args.duration) and args.duration >= 15):
         raise CliError(f"estimation-eval: --duration must be at least 15 s (8 s go to the alignment run), got {args.duration}")
+    from curlnav.clikit import output_folder
+
+    default = args.out is None
+    args.out = Path("out/estimation") if default else args.out
+    output_folder(args.out, "estimation-eval: --out", ("metrics.json", "run0.png"),
+                  force=args.force, replace=default)
     ev = evaluate(range(args.runs), args.duration)
     pooled = ev["pooled"]
     args.out.mkdir(parents=True, exist_ok=True)

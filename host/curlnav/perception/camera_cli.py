@@ -20,15 +20,24 @@ def register(subparsers) -> None:
     p.add_argument("--worlds", type=int, default=4, help="random worlds (default 4)")
     p.add_argument("--poses", type=int, default=10, help="camera poses per world (default 10)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, default=Path("out/perception/camera.png"), help="example image with its hits")
+    p.add_argument("--out", type=Path, metavar="FILE.png",
+                   help="example image with its hits, metrics next to it as .json (default "
+                   "out/perception/camera.png, replaced)")
+    p.add_argument("--force", action="store_true", help="write over an existing --out FILE")
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
     from curlnav.perception.cameraeval import KINDS, evaluate, plot_example
 
+    from curlnav.clikit import output_file
+
     if args.worlds < 1 or args.poses < 1:
         raise CliError("camera-eval: --worlds and --poses must be at least 1")
+    default = args.out is None
+    args.out = Path("out/perception/camera.png") if default else args.out
+    for path in (args.out, args.out.with_suffix(".json")):
+        output_file(path, "camera-eval: --out", force=args.force, replace=default)
     ev = evaluate(args.worlds, args.poses, args.seed)
     s = ev.summary()
     print(f"{s['images']} images 640x480, hits every 10 cm up to 4 m, homography from 8 clicked markers (1 px noise)")

@@ -23,7 +23,9 @@ def register(subparsers) -> None:
         "against the odometry, and plot one scan.")
     p.add_argument("--log", type=Path, help="the log (default ../shared/data/urg04lx-mines/exp1.dat)")
     p.add_argument("--scan", type=int, default=300, help="the scan to draw (default 300)")
-    p.add_argument("--out", type=Path, default=Path("out/perception/lidar-replay.png"), help="the PNG to write")
+    p.add_argument("--out", type=Path, metavar="FILE.png",
+                   help="the PNG to write (default out/perception/lidar-replay.png, replaced)")
+    p.add_argument("--force", action="store_true", help="write over an existing --out FILE")
     p.add_argument("--ticks-per-rev", type=float, default=2000.0,
                    help="encoder ticks per wheel revolution for the odometry (the log's README: 2000)")
     p.set_defaults(func=lidar_replay)
@@ -35,9 +37,15 @@ def register(subparsers) -> None:
 def lidar_replay(args: argparse.Namespace) -> int:
     from curlnav.perception.replay import DEFAULT_LOG, plot_replay, replay_log
 
+    from curlnav.clikit import input_file, output_file
+
     log = args.log or DEFAULT_LOG
     if not log.exists():
         raise CliError(f"lidar-replay: log {log} not found (give --log PATH)")
+    input_file(log, "lidar-replay: --log")
+    default = args.out is None
+    args.out = Path("out/perception/lidar-replay.png") if default else args.out
+    output_file(args.out, "lidar-replay: --out", force=args.force, replace=default)
     from dataclasses import replace
 
     from curlnav.estimation.odometry import MINES_ROBOT

@@ -46,6 +46,12 @@ def make_planner(name: str, robot: RobotSpec | None = None,
                 raise ValueError(f"setting {key!r} must be a number, got {value!r}") from None
             if not math.isfinite(number):
                 raise ValueError(f"setting {key!r} must be finite, got {value!r}")
+            # every setting is a gain, a distance, a time or a speed: none is negative, and a
+            # planner that may not move or turn (a zero speed or rate) would never arrive
+            positive = key.endswith(("_speed", "_rate", "cell", "max_failures"))
+            if number < 0 or (positive and number == 0):
+                raise ValueError(f"setting {key!r} must be {'positive' if positive else 'at least 0'}"
+                                 f", got {value!r}")
             if kind is int and number != int(number):
                 raise ValueError(f"setting {key!r} must be a whole number, got {value!r}")
             changes[key] = kind(number)

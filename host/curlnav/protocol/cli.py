@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 import sys
 
@@ -20,7 +21,14 @@ from curlnav.protocol.framing import (
     encode,
     range_errors,
 )
-from curlnav.protocol.messages import ENUMS, FLAGS, MESSAGES, MESSAGES_BY_NAME, FieldSpec
+from curlnav.protocol.messages import (
+    ENUMS,
+    FLAGS,
+    MESSAGES,
+    MESSAGES_BY_NAME,
+    PROTOCOL_VERSION,
+    FieldSpec,
+)
 
 # Fixed-point formats: wire integer = round(value * factor). Q15 is scaled by 32767 so that
 # +-1.0 are both representable (-32768 is not a valid ratio).
@@ -32,12 +40,24 @@ SCALES = {"Q15": 32767, "Q16.16": 65536, "Q8.8": 256}
 _OWN_OPTIONS = {"seq", "raw", "allow_invalid", "message", "help"}
 
 
+# Fields with a value that goes without saying: HELLO speaks this host's protocol version.
+DEFAULTS = {("HELLO", "protocol_version"): str(PROTOCOL_VERSION)}
+
+
 def _dest(name: str) -> str:
     return f"field_{name}" if name in _OWN_OPTIONS else name
 
 
 def _option(name: str) -> str:
     return "--" + _dest(name).replace("_", "-")
+
+
+# Every field of every message, by name (the first message's spec where names repeat): one
+# option each on `proto encode`.
+FIELD_OPTIONS: dict[str, FieldSpec] = {}
+for _cls in MESSAGES:
+    for _spec in _cls.FIELDS:
+        FIELD_OPTIONS.setdefault(_spec.name, _spec)
 
 
 def _to_wire(spec: FieldSpec, text: str, raw: bool, raw_ok: bool = False) -> int:
@@ -61,6 +81,8 @@ def _to_wire(spec: FieldSpec, text: str, raw: bool, raw_ok: bool = False) -> int
             number = float(text)
         except ValueError:
             raise CliError(f"{where}: expected a number ({spec.scale}, {spec.units})") from None
+        if not math.isfinite(number):
+            raise CliError(f"{where}: expected a finite number ({spec.scale}, {spec.units})")
         wire = round(number * SCALES[spec.scale])
         if not raw_ok and not spec.valid(wire):
             lo, hi = spec.lo / SCALES[spec.scale], spec.hi / SCALES[spec.scale]
@@ -121,9 +143,17 @@ def run_encode(args: argparse.Namespace) -> int:
     cls = MESSAGES_BY_NAME.get(args.message.upper())
     if cls is None:
         raise CliError(f"unknown message {args.message!r}")
+    own = {spec.name for spec in cls.FIELDS}
+    stray = [_option(name) for name in FIELD_OPTIONS
+             if name not in own and getattr(args, _dest(name)) is not None]
+    if stray:
+        fields = ", ".join(_option(spec.name) for spec in cls.FIELDS) or "none"
+        raise CliError(f"{cls.NAME} has no field {', '.join(stray)} (its fields: {fields})")
     values = {}
     for spec in cls.FIELDS:
         text = getattr(args, _dest(spec.name))
+        if text is None:
+            text = DEFAULTS.get((cls.NAME, spec.name))
         if text is None:
             raise CliError(f"{cls.NAME} needs {_option(spec.name)}")
         values[spec.name] = _to_wire(spec, text, args.raw, args.allow_invalid)
@@ -146,12 +176,14 @@ def run_decode(args: argparse.Namespace) -> int:
         raise CliError("give at least one hex frame (or - to read them from stdin)")
     decoder = StreamDecoder()
     failed = False
+    seen = 0
     for text in chunks:
         data = _parse_hex(text)
         # A frame given without its delimiter still gets one, so arguments never glue together.
         if not data.endswith(b"\x00"):
             data += b"\x00"
         for event in decoder.feed_events(data):
+            seen += 1
             if isinstance(event, Frame):
                 print(json.dumps(frame_to_json(event)))
                 continue
@@ -160,6 +192,10 @@ def run_decode(args: argparse.Namespace) -> int:
             if event.header is not None:
                 err.update(msg_id=event.header.msg_id, seq=event.header.seq, version=event.header.version)
             print(json.dumps(err))
+    if not seen:
+        shown = " ".join(repr(c) for c in chunks)
+        raise CliError(f"proto decode: no frame in {shown[:60]} (a frame is at least "
+                       "version, msg id, seq and CRC, COBS-encoded)")
     return 1 if failed else 0
 
 
@@ -184,22 +220,21 @@ def register(subparsers) -> None:
     enc.add_argument("--raw", action="store_true", help="values are wire integers, no scaling")
     enc.add_argument("--allow-invalid", action="store_true",
                      help="encode out-of-range values too (to test how a receiver refuses them)")
-    seen: dict[str, FieldSpec] = {}
-    for cls in MESSAGES:
-        for spec in cls.FIELDS:
-            seen.setdefault(spec.name, spec)
-    for name, spec in seen.items():
+    for name, spec in FIELD_OPTIONS.items():
         users = [cls.NAME for cls in MESSAGES if any(f.name == name for f in cls.FIELDS)]
         hint = spec.scale or spec.enum or spec.flags or spec.type
         enc.add_argument(_option(name), dest=_dest(name), metavar="V",
                          help=f"{hint}{', ' + spec.units if spec.units else ''} ({', '.join(users)})")
+    enc.epilog = "example: curlnav proto encode DRIVE --left 0.5 --right -0.25 --ttl-ms 200 --seq 7"
     enc.set_defaults(func=run_encode)
 
     dec = sub.add_parser(
         "decode", help="print hex frames as JSON, one object per frame",
         description="Decode hex (spaces, colons and 0x allowed; a missing trailing 00 is added "
         "per argument; - reads from stdin). Prints one JSON object per frame, or "
-        '{"error": REASON, ...} for a bad one; exit status 1 if any frame was bad.',
+        '{"error": REASON, ...} for a bad one; exit status 1 if any frame was bad. An argument '
+        "that is not hex, or input with no frame at all, is refused (exit status 2).",
+        epilog="example: curlnav proto decode 0401020701024003e0c803a7a100",
     )
     dec.add_argument("hex", nargs="*", metavar="HEX")
     dec.set_defaults(func=run_decode)

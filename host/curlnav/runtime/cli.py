@@ -41,6 +41,7 @@ def register(subparsers) -> None:
     logs.add_argument("--log", type=Path, metavar="FILE",
                       help="record the run as MCAP to FILE (default: logs/run-YYYYmmdd-HHMMSS.mcap)")
     logs.add_argument("--no-log", action="store_true", help="do not record the run")
+    p.add_argument("--force", action="store_true", help="write over an existing --log FILE")
     add_foxglove_option(p)
     p.set_defaults(func=main)
 
@@ -59,6 +60,16 @@ def _address(text: str) -> tuple[str, int]:
         return parse_address(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _which_device(config, message: str) -> str:
+    """A driver's message with the device whose port it names in front: 'the firmware on
+    /dev/ttyACM0: cannot open: ...', 'the LIDAR on ...', 'the IMU on ...', 'the UWB tag on ...'."""
+    for name, section in (("firmware", config.firmware), ("LIDAR", config.lidar),
+                          ("IMU", config.imu), ("UWB tag", config.uwb)):
+        if section.port and section.port in message:
+            return f"the {name} on {section.port}: " + message.removeprefix(section.port + ": ")
+    return message
 
 
 def default_log_path(folder: Path = Path("logs")) -> Path:
@@ -80,6 +91,10 @@ def main(args: argparse.Namespace) -> int:
 
     rt = Runtime(config, args.target)  # opens nothing yet: its drivers open in run()
     log_path = None if args.no_log else (args.log or default_log_path())
+    if log_path is not None:
+        from curlnav.clikit import output_file
+
+        output_file(log_path, "run: --log", force=args.force, replace=args.log is None)
     try:
         sinks = make_sinks(log_path, args.target, rt.cycle.guidance_config, args.foxglove,
                            mount=rt.mount, config=config)
@@ -89,7 +104,12 @@ def main(args: argparse.Namespace) -> int:
     try:
         outcome = rt.run(duration_s=args.duration)
     except (DriverError, FirmwareLinkLost, FirmwareSetupError) as exc:
-        raise CliError(f"run: {exc}") from None
+        if sinks is not None:
+            sinks.close()
+            sinks = None
+            if log_path is not None and rt.stats.cycles == 0:
+                log_path.unlink(missing_ok=True)  # a run that never started leaves no log
+        raise CliError(f"run: {_which_device(config, str(exc))}") from None
     finally:
         if sinks is not None:
             sinks.close()

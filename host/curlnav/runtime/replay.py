@@ -154,13 +154,18 @@ def register(subparsers) -> None:
         description="Read a curlnav run log (MCAP), run the guidance again on each recorded "
         "pose and set of hits, compare with the commands the robot sent, draw replay.png.")
     p.add_argument("log", type=Path, help="the .mcap file a run wrote")
-    p.add_argument("--out", type=Path, help="output folder (default: next to the log)")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="output folder for replay.png (default: next to the log, replaced)")
+    p.add_argument("--force", action="store_true", help="write over replay.png in --out")
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
-    if not args.log.is_file():
-        raise CliError(f"replay: {args.log} does not exist")
+    from curlnav.clikit import input_file, output_folder
+
+    input_file(args.log, "replay:")
+    output_folder(args.out or args.log.parent, "replay: --out", ("replay.png",),
+                  force=args.force, replace=args.out is None)
     try:
         times, recorded, replayed, poses, hits, modes, meta = replay(args.log)
     except (ValueError, KeyError) as exc:

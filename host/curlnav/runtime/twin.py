@@ -417,7 +417,11 @@ def register(subparsers) -> None:
         "with --realtime). Writes trajectory.png and "
         "result.json like `curlnav sim`.")
     p.add_argument("scenario", help="a packaged scenario name or a path to a .toml")
-    p.add_argument("--out", type=Path, help="output folder (default out/twin/SCENARIO)")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="output folder (default out/twin/SCENARIO, replaced by each run)")
+    from curlnav.clikit import add_force_option
+
+    add_force_option(p)
     p.add_argument("--max-time", type=float, metavar="S",
                    help="stop after S seconds (simulated; wall seconds with --realtime)")
     add_foxglove_option(p)
@@ -437,7 +441,9 @@ def main(args: argparse.Namespace) -> int:
     from curlnav.runtime.loop import FirmwareSetupError
     from curlnav.sim.vuno import VunoError
 
-    scenario, out = open_scenario("twin", args.scenario, args.max_time, args.out)
+    scenario, out = open_scenario("twin", args.scenario, args.max_time, args.out,
+                                  results=("result.json", "trajectory.png", "run.mcap"),
+                                  force=args.force)
     try:
         result, rt = run_twin(scenario, out, max_time=args.max_time, realtime=args.realtime,
                               foxglove=args.foxglove, announce=print, planner=args.planner)

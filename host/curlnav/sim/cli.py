@@ -15,6 +15,10 @@ import math
 from pathlib import Path
 
 from curlnav.cli import CliError
+from curlnav.clikit import add_force_option, output_folder
+
+# What a run writes into its output folder (checked before it starts: see open_scenario).
+SIM_RESULTS = ("result.json", "trajectory.png", "trajectory.gif")
 
 
 def register(subparsers) -> None:
@@ -24,7 +28,9 @@ def register(subparsers) -> None:
         "result.json (and trajectory.gif with --animate) to the output folder.")
     p.add_argument("scenario", nargs="?", help="a packaged scenario name or a path to a .toml")
     p.add_argument("--list", action="store_true", help="list the packaged scenarios")
-    p.add_argument("--out", type=Path, help="output folder (default out/sim/SCENARIO)")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="output folder (default out/sim/SCENARIO, replaced by each run)")
+    add_force_option(p)
     p.add_argument("--animate", action="store_true", help="also write trajectory.gif")
     p.add_argument("--plant", choices=("ideal", "motor"),
                    help="wheel model (default: the scenario's, usually ideal)")
@@ -50,13 +56,15 @@ def main(args: argparse.Namespace) -> int:
         return 0
     if not args.scenario:
         raise CliError("sim: give a SCENARIO (name or .toml path), or --list")
-    scenario, out = open_scenario("sim", args.scenario, args.max_time, args.out)
+    if args.firmware and args.plant:
+        raise CliError("sim: --firmware and --plant both choose the wheel model; give one")
+    results = SIM_RESULTS if args.animate else SIM_RESULTS[:2]
+    scenario, out = open_scenario("sim", args.scenario, args.max_time, args.out,
+                                  results=results, force=args.force)
 
     from curlnav.sim.plot import animate_trajectory, plot_trajectory
     from curlnav.sim.runner import run
 
-    if args.firmware and args.plant:
-        raise CliError("sim: --firmware and --plant both choose the wheel model; give one")
     plant, plant_errors = scenario.make_plant(args.plant), ()
     if args.firmware:
         from curlnav.sim.vuno import FirmwarePlant, VunoError
@@ -95,9 +103,13 @@ def report_expectation(result) -> int:
     return 0
 
 
-def open_scenario(command: str, name: str, max_time: float | None, out: Path | None):
+def open_scenario(command: str, name: str, max_time: float | None, out: Path | None, *,
+                  results: tuple[str, ...] = ("result.json", "trajectory.png"),
+                  force: bool = False):
     """The scenario and the output folder a run command writes to, or a CliError naming the
-    command and what is wrong (a bad --max-time, a bad scenario file, a folder it cannot make)."""
+    command and what is wrong (a bad --max-time, a bad scenario file, a folder it cannot make
+    or write in, `results` already in a folder the user named, unless `force`). The default
+    folder, out/COMMAND/SCENARIO, holds the latest run and is replaced."""
     from curlnav.sim.scenario import ScenarioError, load_scenario
 
     if max_time is not None and not (math.isfinite(max_time) and max_time > 0):
@@ -106,9 +118,7 @@ def open_scenario(command: str, name: str, max_time: float | None, out: Path | N
         scenario = load_scenario(name)
     except ScenarioError as exc:
         raise CliError(str(exc)) from None
-    out = out or Path("out") / command / scenario.name
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CliError(f"{command}: cannot create output folder {out}: {exc.strerror}") from None
+    default = out is None
+    out = Path("out") / command / scenario.name if default else Path(out)
+    output_folder(out, f"{command}: --out", results, force=force, replace=default)
     return scenario, out

@@ -1,0 +1,166 @@
+"""Shared pieces of the command line: value types, output checks, the conventions in one place.
+
+Every command follows docs/cli.md: numbers are finite, an output is checked before the work
+starts and an existing result is written over only with --force, an input that is missing,
+empty or a directory is named in one line, and negative numbers work as option values.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import re
+import tempfile
+from pathlib import Path
+
+try:
+    from curlnav.errors import CliError
+except ImportError:  # before the user error had a module of its own
+    from curlnav.cli import CliError
+
+# argparse takes "-1,2" or "-1e-3" for an option unless it looks like a number to it; this
+# pattern is what a negative number, a negative X,Y pair or a negative exponent looks like.
+NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d)[\d.,eE+\-]*$")
+
+
+def apply_conventions(parser: argparse.ArgumentParser) -> None:
+    """The conventions argparse leaves to us, on `parser` and every sub-parser under it:
+    `--target -1,2`, `--heading -90` and `--left -0.5` are values (no curlnav option is spelled
+    like a number), and a usage error is one line, `curlnav run: --target: expected one
+    argument (curlnav run --help)`, exit status 2."""
+    parser._negative_number_matcher = NEGATIVE_VALUE
+
+    def error(message: str):
+        parser.exit(2, f"{parser.prog}: {message} (see {parser.prog} --help)\n")
+
+    parser.error = error
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in dict.fromkeys(action.choices.values()):
+                apply_conventions(sub)
+
+
+# ---- numbers ---------------------------------------------------------------------------------
+
+def number(option: str, *, kind=float, minimum: float | None = None,
+           maximum: float | None = None, positive: bool = False, unit: str = ""):
+    """An argparse type: a finite number (int or float), optionally bounded. The error names
+    the option and the value: `--max-time must be a positive number of seconds, got 'nan'`."""
+    what = f"{'a positive' if positive else 'a'} {'whole ' if kind is int else ''}number"
+    if unit:
+        what += f" of {unit}"
+    if minimum is not None and maximum is not None:
+        what += f" in {minimum:g}..{maximum:g}"
+    elif minimum is not None:
+        what += f" of at least {minimum:g}"
+    elif maximum is not None:
+        what += f" of at most {maximum:g}"
+
+    def parse(text: str):
+        try:
+            value = int(text, 0) if kind is int else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} must be {what}, got {text!r}") from None
+        bad = (not math.isfinite(value) or (positive and value <= 0)
+               or (minimum is not None and value < minimum)
+               or (maximum is not None and value > maximum))
+        if bad:
+            raise argparse.ArgumentTypeError(f"{option} must be {what}, got {text!r}")
+        return value
+
+    parse.__name__ = option.lstrip("-")
+    return parse
+
+
+def finite_float(text: str, option: str) -> float:
+    """One finite number from text (a `NAME=VALUE` setting, a field of a list), or a CliError."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise CliError(f"{option}: expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise CliError(f"{option}: expected a finite number, got {text!r}")
+    return value
+
+
+# ---- inputs ----------------------------------------------------------------------------------
+
+def input_file(path: str | os.PathLike, what: str, *, allow_empty: bool = False) -> Path:
+    """A file to read: it exists, is a regular file (not a folder), is readable and not empty.
+    The CliError names `what` (e.g. "replay: LOG") and the path."""
+    p = Path(path)
+    if not p.exists():
+        raise CliError(f"{what} {p}: no such file")
+    if p.is_dir():
+        raise CliError(f"{what} {p}: is a folder, not a file")
+    if not os.access(p, os.R_OK):
+        raise CliError(f"{what} {p}: permission denied")
+    if not allow_empty and p.is_file() and p.stat().st_size == 0:
+        raise CliError(f"{what} {p}: the file is empty")
+    return p
+
+
+# ---- outputs ---------------------------------------------------------------------------------
+
+FORCE_HINT = "--force writes over it, or give a new name"
+
+
+def add_force_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--force", action="store_true",
+                        help="write over results that already exist (default: refuse)")
+
+
+def _writable_folder(folder: Path, what: str) -> None:
+    """Make `folder` (and its parents) and prove a file can be created in it."""
+    for parent in (folder, *folder.parents):
+        if parent.exists():
+            if not parent.is_dir():
+                raise CliError(f"{what} {folder}: {parent} is a file, not a folder")
+            break
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        # os.access says yes to root on a read-only file system: create a file to know.
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise CliError(f"{what} {folder}: cannot write there ({exc.strerror or exc})") from None
+
+
+def output_file(path: str | os.PathLike, what: str, *, force: bool = False,
+                replace: bool = False) -> Path:
+    """Check a file the command will write, before the work starts: not a folder, its folder
+    writable (made if missing), not an existing file unless `force` (or `replace`: a default
+    output that holds the latest run). Returns the path; writes nothing to it."""
+    p = Path(path)
+    if p.is_dir():
+        raise CliError(f"{what} {p}: is a folder; give a file name")
+    if p.exists() or p.is_symlink():
+        if not (force or replace):
+            raise CliError(f"{what} {p} already exists ({FORCE_HINT})")
+        if not os.access(p, os.W_OK):
+            raise CliError(f"{what} {p}: permission denied")
+    _writable_folder(p.parent if str(p.parent) else Path("."), what)
+    return p
+
+
+def output_folder(path: str | os.PathLike, what: str, results: list[str] | tuple[str, ...],
+                  *, force: bool = False, replace: bool = False) -> Path:
+    """Check (and make) a folder the command writes `results` (file names) into: not a file,
+    writable, none of the results there already unless `force` or `replace`."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise CliError(f"{what} {p}: is a file, not a folder")
+    if not (force or replace):
+        there = [name for name in results if (p / name).exists()]
+        if there:
+            raise CliError(f"{what} {p} already holds {', '.join(there)} ({FORCE_HINT})")
+    for name in results:
+        if (p / name).is_dir():
+            raise CliError(f"{what} {p / name}: is a folder, where a file is to be written")
+    _writable_folder(p, what)
+    return p
+
+
+__all__ = ["FORCE_HINT", "NEGATIVE_VALUE", "add_force_option", "apply_conventions",
+           "finite_float", "input_file", "number", "output_file", "output_folder"]
