@@ -24,12 +24,83 @@ except ImportError:  # before the user error had a module of its own
 NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d)[\d.,eE+\-]*$")
 
 
+# One name per idea (docs/cli.md): the old spellings still parse, --help shows the new one.
+RENAMED = {
+    ("curlnav run", "--duration"): "--max-time",
+    ("curlnav monitor", "--duration"): "--max-time",
+    ("curlnav vuno", "--duration"): "--max-time",
+    ("curlnav fake-device", "--seconds"): "--max-time",
+    ("curlnav imu-calibration", "--timeout"): "--max-time",
+    ("curlnav run", "--log"): "--out",
+    ("curlnav imu-calibration", "--save"): "--out",
+}
+
+# The example line at the end of each command's --help (tests/hil/test_docs_commands.py runs
+# every one of them).
+EXAMPLES = {
+    "curlnav sim": "curlnav sim paper-gap --out out/gap --animate",
+    "curlnav bench nav": "curlnav bench nav --generate gap --count 12 --seed 3 --planner curlnav",
+    "curlnav proto encode": "curlnav proto encode DRIVE --left 0.5 --right -0.25 --ttl-ms 200 --seq 7",
+    "curlnav proto decode": "curlnav proto decode 0401020701024003e0c803a7a100",
+    "curlnav lidar-replay": "curlnav lidar-replay --scan 300 --out out/perception/scan300.png",
+    "curlnav camera-eval": "curlnav camera-eval --worlds 1 --poses 2",
+    "curlnav estimation-eval": "curlnav estimation-eval --runs 1 --duration 20",
+    "curlnav fake-device": "curlnav fake-device bno055 --heading 90 --turn-rate 10 --max-time 5",
+    "curlnav imu-calibration": "curlnav imu-calibration --port /dev/ttyUSB0 --out imu-cal.json",
+    "curlnav vuno": "curlnav vuno --max-time 60 --eeprom uno.eeprom",
+    "curlnav calibrate": "curlnav calibrate --vuno --out out/calibration",
+    "curlnav twin": "curlnav twin paper-sparse --out out/twin-sparse",
+    "curlnav replay": "curlnav replay out/twin/paper-sparse/run.mcap",
+    "curlnav run": "curlnav run --config robot.toml --target -1.5,4 --max-time 120",
+    "curlnav monitor": "curlnav monitor --port /dev/ttyACM0 --count 20 --plain",
+    "curlnav log export": "curlnav log export out/twin/paper-sparse/run.mcap --ros2 out/bag",
+    "curlnav bag-replay": "curlnav bag-replay build/ros/urg04lx-mines.bag --scan /scan "
+                          "--odom /odom --target 5,0",
+}
+
+
+def _rename(parser: argparse.ArgumentParser) -> None:
+    for action in parser._actions:
+        for old in list(action.option_strings):
+            new = RENAMED.get((parser.prog, old))
+            if new and new not in parser._option_string_actions:
+                parser._option_string_actions[new] = action   # `old` keeps parsing too
+                action.option_strings = [new]
+
+
+def _show_defaults(parser: argparse.ArgumentParser) -> None:
+    for action in parser._actions:
+        default = action.default
+        if (not action.option_strings or action.help == argparse.SUPPRESS
+                or "default" in (action.help or "")
+                or default in (None, False, [], argparse.SUPPRESS)
+                or isinstance(action, (argparse._HelpAction, argparse._VersionAction))):
+            continue
+        action.help = f"{action.help} (default {default})" if action.help else f"default {default}"
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """argparse's own, but the example line is printed as written (a command to copy)."""
+
+    def _fill_text(self, text, width, indent):
+        if text.startswith("example: "):
+            return indent + text
+        return super()._fill_text(text, width, indent)
+
+
 def apply_conventions(parser: argparse.ArgumentParser) -> None:
     """The conventions argparse leaves to us, on `parser` and every sub-parser under it:
     `--target -1,2`, `--heading -90` and `--left -0.5` are values (no curlnav option is spelled
-    like a number), and a usage error is one line, `curlnav run: --target: expected one
-    argument (curlnav run --help)`, exit status 2."""
+    like a number); a usage error is one line, `curlnav run: --target: expected one argument
+    (see curlnav run --help)`, exit status 2; one name per idea (RENAMED); every --help shows
+    the defaults and ends with an example (EXAMPLES)."""
     parser._negative_number_matcher = NEGATIVE_VALUE
+    if parser.formatter_class is argparse.HelpFormatter:
+        parser.formatter_class = _HelpFormatter
+    _rename(parser)
+    _show_defaults(parser)
+    if parser.prog in EXAMPLES and not parser.epilog:
+        parser.epilog = "example: " + EXAMPLES[parser.prog]
 
     def error(message: str):
         parser.exit(2, f"{parser.prog}: {message} (see {parser.prog} --help)\n")
@@ -162,5 +233,5 @@ def output_folder(path: str | os.PathLike, what: str, results: list[str] | tuple
     return p
 
 
-__all__ = ["FORCE_HINT", "NEGATIVE_VALUE", "add_force_option", "apply_conventions",
+__all__ = ["EXAMPLES", "FORCE_HINT", "NEGATIVE_VALUE", "RENAMED", "add_force_option", "apply_conventions",
            "finite_float", "input_file", "number", "output_file", "output_folder"]

@@ -47,7 +47,7 @@ def test_vuno_command_serves_the_firmware_on_a_pty_in_real_time(firmware):
 
 
 def test_vuno_command_refuses_bad_options(tmp_path):
-    for args, words in ((["--speed", "0"], "--speed"), (["--duration", "-1"], "--duration"),
+    for args, words in ((["--speed", "0"], "--speed"), (["--duration", "-1"], "--max-time"),
                         (["--firmware", str(tmp_path / "none.elf")], "not found")):
         proc = subprocess.run([sys.executable, "-m", "curlnav", "vuno", *args],
                               capture_output=True, text=True, timeout=30)

@@ -146,9 +146,9 @@ def test_imu_calibration_checks_where_it_saves_before_waiting(tmp_path, capsys):
     earlier = tmp_path / "imu.json"
     earlier.write_text("{}")
     refused(capsys, "imu-calibration", "--port", "/dev/nonexistent", "--save", earlier,
-            words=("--save", "already exists"))
+            words=("--out", "already exists"))
     refused(capsys, "imu-calibration", "--port", "/dev/nonexistent", "--save", tmp_path,
-            words=("--save", "is a folder"))
+            words=("--out", "is a folder"))
 
 
 def test_evaluations_keep_named_results(tmp_path, capsys):
@@ -165,7 +165,7 @@ def test_run_keeps_an_existing_log_and_leaves_none_when_it_never_started(tmp_pat
     earlier = tmp_path / "earlier.mcap"
     earlier.write_bytes(b"yesterday's run")
     refused(capsys, "run", "--config", EXAMPLE_CONFIG, "--target", "1,2", "--log", earlier,
-            words=("--log", "already exists"))
+            words=("--out", "already exists"))
     assert earlier.read_bytes() == b"yesterday's run"
     # the example's ports do not exist here: the run fails at its first port, names the
     # device, and leaves no log
@@ -187,14 +187,14 @@ def test_run_keeps_an_existing_log_and_leaves_none_when_it_never_started(tmp_pat
       "--c2", "0", "--c3", "0", "--deadband-pwm", "3"], ("--c0", "finite")),
     (["fake-device", "bno055", "--heading", "nan"], ("--heading",)),
     (["fake-device", "bno055", "--turn-rate", "inf"], ("--turn-rate",)),
-    (["fake-device", "bno055", "--seconds", "inf"], ("--seconds",)),
+    (["fake-device", "bno055", "--seconds", "inf"], ("--max-time",)),
     (["bench", "nav", "--generate", "gap", "--count", "1", "--set", "t0=nan"], ("t0",)),
     (["bench", "nav", "--generate", "gap", "--count", "1", "--set", "cruise_speed=-2"],
      ("cruise_speed", "positive")),
     (["bench", "nav", "--generate", "gap", "--count", "1", "--sweep", "margin=0.1,-1"],
      ("margin",)),
     (["imu-calibration", "--port", "/dev/null", "--save", "x.json", "--timeout", "nan"],
-     ("--timeout",)),
+     ("--max-time",)),
     (["sim", "single-obstacle", "--max-time", "nan"], ("--max-time",)),
     (["twin", "single-obstacle", "--max-time", "inf"], ("--max-time",)),
     (["calibrate", "--vuno", "--min-r2", "nan"], ("--min-r2",)),
@@ -243,6 +243,50 @@ def test_proto_examples_work(capsys):
     assert code == 1 and "error" in json.loads(out)
 
 
+def test_one_name_per_idea_and_the_old_spellings_still_parse(capsys):
+    from curlnav.cli import build_parser
+
+    parser = build_parser()
+    sub = {a.dest: a for a in parser._actions if a.dest == "command"}["command"].choices
+    for command, new, old in (("run", "--max-time", "--duration"), ("run", "--out", "--log"),
+                              ("monitor", "--max-time", "--duration"),
+                              ("vuno", "--max-time", "--duration"),
+                              ("fake-device", "--max-time", "--seconds"),
+                              ("imu-calibration", "--max-time", "--timeout"),
+                              ("imu-calibration", "--out", "--save")):
+        help_text = sub[command].format_help()
+        assert new in help_text and old not in help_text, (command, old)
+        assert sub[command]._option_string_actions[old] is sub[command]._option_string_actions[new]
+    refused(capsys, "vuno", "--duration", "nan", words=("--max-time",))
+
+
+def _leaf_parsers(parser):
+    """Every parser that runs a command (`curlnav sim`, `curlnav bench nav`, ...)."""
+    import argparse
+
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs:
+        return [parser]
+    return [leaf for a in subs for sub in dict.fromkeys(a.choices.values())
+            for leaf in _leaf_parsers(sub)]
+
+
+def test_every_help_shows_an_example_and_the_defaults():
+    from curlnav.cli import build_parser
+    from curlnav.clikit import EXAMPLES
+
+    leaves = {p.prog: p for p in _leaf_parsers(build_parser())}
+    assert set(EXAMPLES) <= set(leaves)
+    for prog, parser in leaves.items():
+        text = parser.format_help()
+        assert f"example: {EXAMPLES[prog]}\n" in text, prog
+        for action in parser._actions:
+            if action.option_strings and action.default not in (None, False, [], "==SUPPRESS==") \
+                    and action.help != "==SUPPRESS==" and action.dest != "help":
+                assert "default" in action.help, (prog, action.option_strings)
+    assert "--seed SEED           fault generator seed (default 1)" in leaves["curlnav vuno"].format_help()
+
+
 def test_negative_numbers_are_values(capsys):
     code, out, _ = _run(capsys, "proto", "encode", "DRIVE", "--left", "-0.5", "--right", "-1",
                         "--ttl-ms", "100")
@@ -257,3 +301,19 @@ def test_a_real_process_prints_one_line_and_no_traceback(tmp_path):
                           text=True, timeout=60, env={**os.environ, "PYTHONWARNINGS": "ignore"})
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("curlnav: --left")
+
+
+def test_monitor_on_a_port_that_never_answers_does_not_report_success(tmp_path):
+    import pty
+
+    master, slave = pty.openpty()   # a serial line with nothing on the other end
+    try:
+        proc = subprocess.run([sys.executable, "-m", "curlnav", "monitor", "--port",
+                               os.ttyname(slave), "--count", "2", "--plain"],
+                              capture_output=True, text=True, timeout=60)
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert proc.returncode == 1, (proc.stdout, proc.stderr)
+    assert "handshakes 0" in proc.stdout and "never answered" in proc.stderr
+    assert "Traceback" not in proc.stderr

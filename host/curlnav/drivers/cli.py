@@ -39,8 +39,7 @@ def register(subparsers) -> None:
     p.add_argument("--heading", help="bno055: compass heading in degrees (default 0)")
     p.add_argument("--turn-rate", help="bno055: heading change in degrees per second (default 0)")
     p.add_argument("--position", help="dwm1001: tag position X,Y,Z in metres (default 1.0,2.0,0.1)")
-    p.add_argument("--seconds", type=float, default=None, help="stop after this many seconds")
-    p.epilog = "example: curlnav fake-device bno055 --heading 90 --turn-rate 10 --seconds 5"
+    p.add_argument("--seconds", type=float, default=None, metavar="S", help="stop after S seconds")
     p.set_defaults(func=main)
 
 
@@ -97,7 +96,7 @@ def make_fake(args: argparse.Namespace):
 
 def main(args: argparse.Namespace) -> int:
     if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
-        raise CliError(f"fake-device: --seconds must be a positive number, got {args.seconds}")
+        raise CliError(f"fake-device: --max-time must be a positive number, got {args.seconds}")
     _check_options(args)
     fake = make_fake(args)
     with fake:

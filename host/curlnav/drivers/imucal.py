@@ -25,7 +25,7 @@ def register(subparsers) -> None:
     p.add_argument("--port", required=True, help="the BNO055's serial port")
     p.add_argument("--save", type=Path, required=True, metavar="FILE",
                    help="where to save the offsets (an existing file is kept unless --force)")
-    p.add_argument("--force", action="store_true", help="write over an existing --save FILE")
+    p.add_argument("--force", action="store_true", help="write over an existing --out FILE")
     p.add_argument("--timeout", type=float, default=300.0, metavar="S",
                    help="give up after S seconds (default 300)")
     p.set_defaults(func=main)
@@ -40,9 +40,9 @@ def main(args: argparse.Namespace) -> int:
     from curlnav.clikit import output_file
 
     if not (math.isfinite(args.timeout) and args.timeout > 0):
-        raise CliError(f"imu-calibration: --timeout must be positive, got {args.timeout}")
+        raise CliError(f"imu-calibration: --max-time must be positive, got {args.timeout}")
     # checked before the minutes of moving the sensor about, not after
-    output_file(args.save, "imu-calibration: --save", force=args.force)
+    output_file(args.save, "imu-calibration: --out", force=args.force)
     try:
         with Bno055(args.port) as imu:
             deadline = time.monotonic() + args.timeout
@@ -67,6 +67,6 @@ def main(args: argparse.Namespace) -> int:
     try:
         cal.save(args.save)
     except OSError as exc:
-        raise CliError(f"imu-calibration: --save {args.save}: {exc.strerror or exc}") from None
+        raise CliError(f"imu-calibration: --out {args.save}: {exc.strerror or exc}") from None
     print(f"saved {args.save}: {cal.fields()}")
     return 0

@@ -41,7 +41,7 @@ def register(subparsers) -> None:
     logs.add_argument("--log", type=Path, metavar="FILE",
                       help="record the run as MCAP to FILE (default: logs/run-YYYYmmdd-HHMMSS.mcap)")
     logs.add_argument("--no-log", action="store_true", help="do not record the run")
-    p.add_argument("--force", action="store_true", help="write over an existing --log FILE")
+    p.add_argument("--force", action="store_true", help="write over an existing --out FILE")
     add_foxglove_option(p)
     p.set_defaults(func=main)
 
@@ -86,7 +86,7 @@ def main(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         raise CliError(f"run: {exc}") from None
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise CliError(f"run: --duration must be a positive number of seconds, got {args.duration}")
+        raise CliError(f"run: --max-time must be a positive number of seconds, got {args.duration}")
     from curlnav.runtime.live import LiveViewError, describe, make_sinks
 
     rt = Runtime(config, args.target)  # opens nothing yet: its drivers open in run()
@@ -94,7 +94,7 @@ def main(args: argparse.Namespace) -> int:
     if log_path is not None:
         from curlnav.clikit import output_file
 
-        output_file(log_path, "run: --log", force=args.force, replace=args.log is None)
+        output_file(log_path, "run: --out", force=args.force, replace=args.log is None)
     try:
         sinks = make_sinks(log_path, args.target, rt.cycle.guidance_config, args.foxglove,
                            mount=rt.mount, config=config)

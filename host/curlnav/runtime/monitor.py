@@ -465,7 +465,7 @@ def register(subparsers) -> None:
     stop = p.add_mutually_exclusive_group()
     stop.add_argument("--count", type=_positive(int, "--count"), metavar="N",
                       help="stop after N refreshes")
-    stop.add_argument("--duration", type=_positive(float, "--duration"), metavar="S",
+    stop.add_argument("--duration", type=_positive(float, "--max-time"), metavar="S",
                       help="stop after S seconds")
     p.add_argument("--plain", action="store_true",
                    help="one line per refresh, no redrawing (the default when not on a terminal)")
@@ -573,6 +573,10 @@ def main(args: argparse.Namespace, out=None) -> int:
         # the reader went away (`| head`): stop quietly, and keep the interpreter's final
         # flush of stdout from failing too
         os.dup2(os.open(os.devnull, os.O_WRONLY), out.fileno())
+    if session.port.handshakes == 0:  # nothing was monitored: not a success
+        print(f"curlnav: monitor: {args.port}: the firmware never answered HELLO "
+              f"({session.port.last_error or 'no reply'})", file=sys.stderr)
+        return 1
     return 0
 
 

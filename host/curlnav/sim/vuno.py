@@ -536,7 +536,7 @@ def register(subparsers) -> None:
         "vuno", help="run the firmware in the virtual UNO on a pty, paced to real time",
         description="Start the virtual UNO with the firmware ELF and run it paced to the clock, "
         "so that host software (or a terminal) can use its pty as it would use the board's "
-        "serial port. Stops on Ctrl-C or after --duration.")
+        "serial port. Stops on Ctrl-C or after --max-time.")
     p.add_argument("--firmware", type=Path, help="firmware ELF (default build/firmware/curlnav.elf)")
     p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S wall-clock seconds")
@@ -556,7 +556,7 @@ def _cli_main(args) -> int:
     if not (math.isfinite(args.speed) and 0 < args.speed <= 100):
         raise CliError(f"vuno: --speed must be in (0, 100], got {args.speed}")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise CliError(f"vuno: --duration must be a positive number of seconds, got "
+        raise CliError(f"vuno: --max-time must be a positive number of seconds, got "
                        f"{args.duration}")
     firmware = args.firmware or firmware_path()
     extra = []
