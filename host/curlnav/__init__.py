@@ -1,3 +1,8 @@
 """curlnav: map-free curl-field navigation for small differential-drive robots."""
 
-__version__ = "0.1.0"
+from importlib.metadata import PackageNotFoundError, version
+
+try:  # the one version number is pyproject.toml's, as installed
+    __version__ = version("curlnav")
+except PackageNotFoundError:  # run from a source tree that was never installed
+    __version__ = "0+unknown"

@@ -32,11 +32,12 @@ def register(subparsers) -> None:
                    help="output folder (default out/sim/SCENARIO, replaced by each run)")
     add_force_option(p)
     p.add_argument("--animate", action="store_true", help="also write trajectory.gif")
-    p.add_argument("--plant", choices=("ideal", "motor"),
-                   help="wheel model (default: the scenario's, usually ideal)")
-    p.add_argument("--firmware", action="store_true",
-                   help="wheel speeds from the real firmware in the virtual UNO "
-                   "(build/firmware/curlnav.elf in build/vuno/vuno)")
+    p.add_argument("--plant", choices=("ideal", "motor", "firmware"),
+                   help="wheel model (default: the scenario's, usually ideal); firmware: wheel "
+                   "speeds from the real firmware in the virtual UNO")
+    p.add_argument("--firmware", nargs="?", const="", metavar="ELF",
+                   help="the firmware ELF to run (as in vuno, calibrate and twin); implies "
+                   "--plant firmware (default build/firmware/curlnav.elf)")
     p.add_argument("--max-time", type=float, metavar="S",
                    help="stop after S simulated seconds (default: the scenario's)")
     p.set_defaults(func=main)
@@ -56,8 +57,14 @@ def main(args: argparse.Namespace) -> int:
         return 0
     if not args.scenario:
         raise CliError("sim: give a SCENARIO (name or .toml path), or --list")
-    if args.firmware and args.plant:
-        raise CliError("sim: --firmware and --plant both choose the wheel model; give one")
+    if args.firmware is not None and args.plant not in (None, "firmware"):
+        raise CliError(f"sim: --firmware runs the firmware plant, not --plant {args.plant}; "
+                       "give one")
+    if args.plant == "firmware" or args.firmware is not None:
+        args.plant, args.firmware = None, args.firmware or None
+        firmware = True
+    else:
+        firmware = False
     results = SIM_RESULTS if args.animate else SIM_RESULTS[:2]
     scenario, out = open_scenario("sim", args.scenario, args.max_time, args.out,
                                   results=results, force=args.force)
@@ -66,9 +73,10 @@ def main(args: argparse.Namespace) -> int:
     from curlnav.sim.runner import run
 
     plant, plant_errors = scenario.make_plant(args.plant), ()
-    if args.firmware:
+    if firmware:
         from curlnav.sim.vuno import FirmwarePlant, VunoError
-        plant, plant_errors = FirmwarePlant(scenario.cruise_speed), (VunoError,)
+        plant, plant_errors = (FirmwarePlant(scenario.cruise_speed, args.firmware),
+                               (VunoError,))
     try:
         result = run(scenario, plant, max_time=args.max_time,
                      record_hits=args.animate and scenario.sensing == "sensors")

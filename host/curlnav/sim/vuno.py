@@ -20,7 +20,6 @@ import atexit
 import math
 import os
 import queue
-import shutil
 import subprocess
 import threading
 import time
@@ -69,21 +68,19 @@ class VunoError(RuntimeError):
 
 
 def harness_path() -> Path:
-    """The vuno binary: $CURLNAV_VUNO, else build/vuno/vuno in the source tree, else on PATH."""
-    env = os.environ.get("CURLNAV_VUNO")
-    if env:
-        return Path(env)
-    built = REPO_ROOT / "build" / "vuno" / "vuno"
-    if built.exists():
-        return built
-    found = shutil.which("vuno")
-    return Path(found) if found else built
+    """The vuno binary: $CURLNAV_VUNO, else vuno/vuno in a build folder ($CURLNAV_BUILD, the
+    source tree's, ./build), else on PATH (curlnav.sim.builds)."""
+    from curlnav.sim import builds
+
+    return builds.harness()
 
 
 def firmware_path() -> Path:
-    """The firmware ELF: $CURLNAV_FIRMWARE, else build/firmware/curlnav.elf in the source tree."""
-    env = os.environ.get("CURLNAV_FIRMWARE")
-    return Path(env) if env else REPO_ROOT / "build" / "firmware" / "curlnav.elf"
+    """The firmware ELF: $CURLNAV_FIRMWARE, else firmware/curlnav.elf in a build folder
+    ($CURLNAV_BUILD, the source tree's, ./build: curlnav.sim.builds)."""
+    from curlnav.sim import builds
+
+    return builds.firmware()
 
 
 class RxDelimiters(NamedTuple):
@@ -118,9 +115,15 @@ class VirtualUno:
         self.harness = Path(harness) if harness else harness_path()
         self.timeout = timeout
         if not self.harness.exists():
-            raise VunoError(f"virtual UNO harness {self.harness} not found (build it: make vuno)")
+            from curlnav.sim.builds import HOW_TO_BUILD
+
+            raise VunoError(f"virtual UNO harness {self.harness} not found: {HOW_TO_BUILD} "
+                            "(or CURLNAV_VUNO=/path/to/vuno)")
         if not self.firmware.is_file():
-            raise VunoError(f"firmware {self.firmware} not found (build it: make firmware)")
+            from curlnav.sim.builds import HOW_TO_BUILD
+
+            raise VunoError(f"firmware {self.firmware} not found: {HOW_TO_BUILD} (or "
+                            "--firmware ELF, CURLNAV_FIRMWARE=ELF)")
         args = [str(self.harness), "--seed", str(int(seed)), "--bridge", bridge]
         if ppr is not None:
             args += ["--ppr", str(int(ppr))]
