@@ -167,11 +167,13 @@ def test_run_keeps_an_existing_log_and_leaves_none_when_it_never_started(tmp_pat
     refused(capsys, "run", "--config", EXAMPLE_CONFIG, "--target", "1,2", "--log", earlier,
             words=("--out", "already exists"))
     assert earlier.read_bytes() == b"yesterday's run"
-    # the example's ports do not exist here: the run fails at its first port, names the
-    # device, and leaves no log
+    # the example's ports do not exist here; with the pre-run checks skipped the run fails at
+    # its first port, names the device, and leaves no log
+    skips = [a for s in ("lidar", "imu", "uwb", "firmware") for c in ("port", "device")
+             for a in ("--skip-check", f"{s}.{c}")]
     log = tmp_path / "new.mcap"
     message = refused(capsys, "run", "--config", EXAMPLE_CONFIG, "--target", "-1,2",
-                      "--log", log)
+                      "--log", log, *skips)
     assert "the firmware on" in message
     assert not log.exists()
 
