@@ -61,6 +61,14 @@ def main(argv: list[str] | None = None) -> int:
     except CliError as exc:
         print(f"curlnav: {exc}", file=sys.stderr)
         return 2
+    except ModuleNotFoundError as exc:
+        from curlnav.clikit import missing_extra
+
+        message = missing_extra(exc)
+        if message is None:
+            raise
+        print(f"curlnav: {message}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         return 130
 

@@ -115,6 +115,22 @@ def apply_conventions(parser: argparse.ArgumentParser) -> None:
                 apply_conventions(sub)
 
 
+# The optional parts of the package (pyproject's extras), by the module a command imports.
+EXTRAS = {"matplotlib": ("plots", "matplotlib"), "cv2": ("camera", "OpenCV"),
+          "foxglove": ("live", "foxglove-sdk"), "rosbags": ("ros", "rosbags")}
+
+
+def missing_extra(exc: ModuleNotFoundError) -> str | None:
+    """The one-line message for an extra that is not installed, or None for any other module."""
+    top = (exc.name or "").split(".")[0]
+    if top not in EXTRAS:
+        return None
+    extra, package = EXTRAS[top]
+    hint = " (on a Jetson: JetPack's python3-opencv)" if extra == "camera" else ""
+    return (f"this command needs {package}, which is not installed: pip install "
+            f"'curlnav[{extra}]'{hint}")
+
+
 # ---- numbers ---------------------------------------------------------------------------------
 
 def number(option: str, *, kind=float, minimum: float | None = None,
@@ -236,5 +252,5 @@ def output_folder(path: str | os.PathLike, what: str, results: list[str] | tuple
     return p
 
 
-__all__ = ["EXAMPLES", "FORCE_HINT", "NEGATIVE_VALUE", "RENAMED", "add_force_option", "apply_conventions",
-           "finite_float", "input_file", "number", "output_file", "output_folder"]
+__all__ = ["EXAMPLES", "EXTRAS", "FORCE_HINT", "NEGATIVE_VALUE", "RENAMED", "add_force_option", "apply_conventions",
+           "finite_float", "input_file", "missing_extra", "number", "output_file", "output_folder"]

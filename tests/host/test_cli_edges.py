@@ -319,3 +319,15 @@ def test_monitor_on_a_port_that_never_answers_does_not_report_success(tmp_path):
     assert proc.returncode == 1, (proc.stdout, proc.stderr)
     assert "handshakes 0" in proc.stdout and "never answered" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_a_missing_extra_is_named_with_its_install_line(tmp_path):
+    # matplotlib blocked, as in `pip install .` without [plots]
+    code = ("import sys; sys.modules['matplotlib'] = None\n"
+            "from curlnav.cli import main\n"
+            f"raise SystemExit(main(['sim', 'single-obstacle', '--max-time', '0.5', '--out', {str(tmp_path)!r}]))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stderr.strip() == ("curlnav: this command needs matplotlib, which is not "
+                                   "installed: pip install 'curlnav[plots]'")
