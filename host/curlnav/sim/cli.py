@@ -58,7 +58,7 @@ def main(args: argparse.Namespace) -> int:
     if not args.scenario:
         raise CliError("sim: give a SCENARIO (name or .toml path), or --list")
     if args.firmware is not None and args.plant not in (None, "firmware"):
-        raise CliError(f"sim: --firmware runs the firmware plant, not --plant {args.plant}; "
+        raise CliError(f"sim: --firmware and --plant {args.plant} both choose the wheel model; "
                        "give one")
     if args.plant == "firmware" or args.firmware is not None:
         args.plant, args.firmware = None, args.firmware or None
