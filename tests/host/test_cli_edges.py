@@ -172,9 +172,9 @@ def test_run_keeps_an_existing_log_and_leaves_none_when_it_never_started(tmp_pat
     skips = [a for s in ("lidar", "imu", "uwb", "firmware") for c in ("port", "device")
              for a in ("--skip-check", f"{s}.{c}")]
     log = tmp_path / "new.mcap"
-    message = refused(capsys, "run", "--config", EXAMPLE_CONFIG, "--target", "-1,2",
-                      "--log", log, *skips)
-    assert "the firmware on" in message
+    code, _, err = _run(capsys, "run", "--config", EXAMPLE_CONFIG, "--target", "-1,2",
+                        "--log", log, *skips)
+    assert code == 1 and err.count("\n") == 1 and "the firmware on" in err   # a run-time failure
     assert not log.exists()
 
 

@@ -250,12 +250,19 @@ def test_run_that_never_starts_leaves_no_log_and_the_log_keeps_the_configuration
     skips = [a for s in ("lidar", "imu", "uwb", "firmware") for c in ("port", "device")
              for a in ("--skip-check", f"{s}.{c}")]
     run = ["run", "--config", str(config), "--target", "2,0", "--duration", "0.3"] + skips
-    assert main(run) == 2  # no firmware port: refused, and the log opened for it removed
+    # no firmware port: a failure at run time (exit 1, not the usage error's 2); the MCAP
+    # opened for it holds nothing and is removed, the runtime's text log and the run's result
+    # say what happened
+    assert main(run) == 1
     out, err = capsys.readouterr()
     assert "the firmware on" in err and "no-firmware: cannot open" in err
     assert not list(tmp_path.glob("logs/*.mcap"))
-    assert main(run + ["--log", "chosen/here.mcap"]) == 2
-    assert not (tmp_path / "chosen" / "here.mcap").exists()
+    texts = list((tmp_path / "logs").glob("run-*.log"))
+    assert len(texts) == 1
+    text = texts[0].read_text()
+    assert "no-firmware: cannot open" in text and "end: error" in text
+    result = json.loads(texts[0].with_suffix(".result.json").read_text())
+    assert result["outcome"] == "error" and "no-firmware: cannot open" in result["error"]
     # the log a run writes (make_sinks, as run calls it) holds its whole configuration
     from curlnav.runtime.config import config_from_dict, load_config
 
@@ -267,14 +274,17 @@ def test_run_that_never_starts_leaves_no_log_and_the_log_keeps_the_configuration
     meta, topics = read_log(tmp_path / "kept.mcap")
     # the constants the planner ran with: the curlnav planner's (its T0, and the paper's L
     # across the axle = the robot's width, W along it = the configured length)
-    assert meta["target"] == [2.0, 0.0] and meta["guidance"]["robot_width"] == 0.31
+    assert meta["target"] == [2.0, 0.0] and meta["guidance"]["wheelbase"] == 0.31
     assert meta["guidance"]["t0"] == 0.3
     assert config_from_dict(meta["runtime"]) == loaded  # the whole configuration
+    assert main(run + ["--log", "chosen/here.mcap", "--log-level", "warning"]) == 1
+    assert "end: error" not in (tmp_path / "chosen" / "here.log").read_text()  # info: not kept
+    assert not (tmp_path / "chosen" / "here.mcap").exists()
     capsys.readouterr()
-    assert main(run + ["--no-log"]) == 2
+    assert main(run + ["--no-log"]) == 1
     assert "recording" not in capsys.readouterr().out
     for bad in (["--no-log", "--log", "x.mcap"], ["--foxglove", "localhost:port"],
-                ["--foxglove", "70000"]):
+                ["--foxglove", "70000"], ["--log-level", "loud"]):
         with pytest.raises(SystemExit):
             main(run + bad)
 

@@ -17,6 +17,12 @@ cycle whenever the URG's stream sends a scan (every 100 ms). The runtime's clock
 simulated one, so a run gives the same result every time and takes as long as the machine
 needs, usually less than the robot would. `--realtime` instead runs the emulator paced to the
 wall clock with the runtime's own threads, exactly as on the robot.
+
+The twin is a robot where the runtime's bugs would otherwise hide: its clocks start at a seeded
+uptime (the URG's 24-bit stamp just before its wrap), a scenario's [twin] table mounts the LIDAR
+off-centre and turned, and `Pause` faults make a reader thread or the whole host late, or pull
+the LIDAR's cable, with the result saying what the run did about each. Ctrl-C ends a run as on
+the robot: STOP, the log closed, outcome "interrupted".
 """
 
 from __future__ import annotations
@@ -27,26 +33,30 @@ import json
 import math
 import threading
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from curlnav.cli import CliError
+from curlnav.runtime.cli import (EXIT_INTERRUPTED, add_foxglove_option, add_log_level_option,
+                                 configure_logging, runtime_failure)
 from curlnav.drivers.fakes.urg import DUE_TOLERANCE_S
+from curlnav.drivers.urg04lx import TIMESTAMP_WRAP_MS
 from curlnav.runtime.loop import FINAL_REASONS
 
 STEP_S = 0.01  # lockstep: simulated seconds per step (firmware, physics and the IMU's rate)
 UWB_PERIOD_S = 0.1  # the DWM1001's 10 Hz position rate
+SCAN_PERIOD_S = 0.1  # the URG-04LX's 10 scans a second
 UWB_SIGMA_M = 0.05  # scatter of the simulated DWM1001's fixes (its datasheet gives +-10 cm)
 POST_RADIUS_M = 0.05  # a point obstacle of the paper's worlds, as a post the LIDAR can see
 SETTLE_S = 1.0  # after the runtime stops at the target: time for the robot to come to rest
+LOCKSTEP_LIDAR_TIMEOUT_S = 10.0  # wall seconds a lockstep cycle waits for a scan that is due
 
 
 class Physics:
     """The simulated robot: wheel speeds from the virtual UNO's motors, pose by Euler steps."""
 
-    def __init__(self, scenario, uno, radius_m: float, period_s: float = 0.02):
+    def __init__(self, scenario, uno, radius_m: float, period_s: float = 0.02, epoch: float = 0.0):
         from curlnav.sim.kinematics import DiffDriveState
 
         self.scenario, self.uno, self.radius, self.period = scenario, uno, radius_m, period_s
@@ -61,8 +71,9 @@ class Physics:
         self.error: Exception | None = None
         self.t = 0.0
         self._rev: tuple[float, float] | None = None
-        self.now = lambda: self.t  # the clock the poses are stamped with (the sensors' clock)
-        self.times = [0.0]
+        # the clock the poses are stamped with (the sensors' clock): `epoch` + simulated time
+        self.now = lambda: epoch + self.t
+        self.times = [epoch]
 
     def pose(self, t: float = 0.0):
         with self.lock:
@@ -142,9 +153,10 @@ class LockstepClock:
     `t` is the runtime's clock; `world_t` is the time the simulated sensors see, moved on only
     once the robot has moved, so a scan is never cast from a pose of the step before."""
 
-    def __init__(self, uno, physics: Physics, step_s: float = STEP_S):
+    def __init__(self, uno, physics: Physics, step_s: float = STEP_S, start: float = 0.0):
         self.uno, self.physics, self.step_s = uno, physics, step_s
-        self.t = self.world_t = 0.0
+        self.start = start
+        self.t = self.world_t = start  # a robot's clock starts at its uptime, not at 0
         self.port = None  # the runtime's FirmwarePort, once it exists
         self.host_offset = uno.host_bytes  # bytes the set-up wrote to the pty before the runtime
         self.fw_offset = uno.fw_bytes  # and read from it
@@ -157,7 +169,8 @@ class LockstepClock:
     def advance(self) -> str:
         """One step of the world; returns the physics' outcome ("" while running)."""
         port = self.port
-        self.t = round(self.t + self.step_s, 9)
+        # counted from the start, not summed: at an uptime of weeks, sums of 0.01 drift
+        self.t = self.start + round((self.steps + 1) * self.step_s, 9)
         sent = self.host_offset + (port.tx_bytes if port is not None else 0)
         total = self.uno.step_for(self.step_s * 1000.0, sent)
         if port is not None and not port.wait_processed(total - self.fw_offset, 10.0):
@@ -201,6 +214,68 @@ def _measure_ticks_per_rev(link, uno) -> float:
     return (t1.left_ticks - t0.left_ticks) / rev
 
 
+def robot_clocks_at(seed: int) -> dict:
+    """Where a robot's clocks stand when a run starts, drawn from `seed`: the host's monotonic
+    clock at an uptime between an hour and three weeks (whole milliseconds), and the URG's 24-bit
+    millisecond time stamp 1 to 6 s before it wraps."""
+    rng = np.random.default_rng([seed, 14])
+    return {"uptime_s": round(float(rng.uniform(3600.0, 21 * 86400.0)), 3),
+            "urg_ms": int(TIMESTAMP_WRAP_MS - rng.integers(1000, 6000))}
+
+
+class OffsetClock:
+    """The wall clock as a host that booted a while ago has it: monotonic time + an offset."""
+
+    def __init__(self, offset: float):
+        self.offset = offset
+
+    def now(self) -> float:
+        return time.monotonic() + self.offset
+
+    @staticmethod
+    def wait(event: threading.Event, timeout: float) -> bool:
+        return event.wait(timeout)
+
+    @staticmethod
+    def sleep(seconds: float) -> None:
+        time.sleep(seconds)
+
+
+class _Process:
+    def __init__(self, proc):
+        self.proc = proc
+
+    def cancel(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait()
+
+
+def _realtime_pauses(rt, urg, pauses) -> list:
+    """Real-time faults: a reader made late by `Runtime.make_late`, the LIDAR unplugged and
+    plugged back by timers, the host process stopped (SIGSTOP) and continued (SIGCONT) by a
+    small process of its own, as a frozen host is. Returns what `cancel()` ends."""
+    import os
+    import subprocess
+
+    def timer(at, fn, *args):
+        t = threading.Timer(at, fn, args)
+        t.daemon = True
+        t.start()
+        return t
+
+    out = []
+    for p in pauses:
+        if p.what == "host":
+            cmd = f"sleep {p.at_s}; kill -STOP {os.getpid()}; sleep {p.for_s}; kill -CONT {os.getpid()}"
+            out.append(_Process(subprocess.Popen(["sh", "-c", cmd], start_new_session=True)))
+        elif p.what == "lidar":
+            out += [timer(p.at_s, urg.unplug), timer(p.at_s + p.for_s, urg.replug)]
+        else:
+            out.append(timer(p.at_s, rt.make_late, p.what, p.for_s))
+    return out
+
+
 def twin_scenario(scenario, max_time: float | None = None):
     """The scenario as the twin's sensors meet it: the paper's mathematical point obstacles
     become posts of `POST_RADIUS_M` (the LIDAR cannot see a point; collisions count against
@@ -238,24 +313,124 @@ def simulated_camera(scenario, truth):
     return soft_hits
 
 
-def _lockstep(rt, clock: LockstepClock, physics: Physics, urg) -> None:
-    """Drive the runtime step by step on simulated time until the physics has an outcome."""
-    rt.start(sensor_threads=False)
-    rt.poll_imu()
-    rt.poll_uwb()
-    next_uwb = clock.t + UWB_PERIOD_S
+@dataclass(frozen=True)
+class Pause:
+    """A fault: `what` ("imu" or "uwb": that reader thread; "host": the whole host process;
+    "lidar": the LIDAR's cable) stops for `for_s` seconds, `at_s` seconds into the run. A paused
+    reader has taken its reading and gives it to the estimator only when it goes on (a thread
+    descheduled mid-way); a paused host runs nothing (no cycle, no reading) while the world,
+    the sensors and the firmware go on; a pulled LIDAR cable is put back after `for_s`."""
+
+    what: str
+    at_s: float
+    for_s: float
+
+    WHATS = ("imu", "uwb", "host", "lidar")
+
+    def __post_init__(self) -> None:
+        if self.what not in self.WHATS:
+            raise ValueError(f"pause: {self.what!r} is not one of {', '.join(self.WHATS)}")
+        for name in ("at_s", "for_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"pause: {name} must be a number of seconds >= 0, got {v!r}")
+
+    @classmethod
+    def parse(cls, text: str) -> "Pause":
+        """WHAT@AT:FOR, e.g. imu@3:0.3 (the IMU thread, 3 s in, for 300 ms), host@5:1 or
+        lidar@4:1 (the LIDAR unplugged 4 s in, plugged back 1 s later)."""
+        try:
+            what, rest = text.split("@")
+            at, dur = rest.split(":")
+            return cls(what.strip(), float(at), float(dur))
+        except ValueError as exc:
+            raise ValueError(f"--pause must be WHAT@AT:FOR (WHAT one of imu, uwb, host, lidar; AT and "
+                             f"FOR in seconds), got {text!r}: {exc}") from None
+
+    def report(self, events, t0: float, physics=None) -> dict:
+        """What the run did about it, from the runtime's events (times since the run's start)
+        and, given the `physics` on the same clock, the wheels: when they stood still after
+        the fault began (a STOP, or the firmware's time-to-live), and turned again after it."""
+        start, end = t0 + self.at_s, t0 + self.at_s + self.for_s
+        wheels = {}
+        if physics is not None and physics.wheel_speeds:
+            t = np.asarray(physics.times[1:len(physics.wheel_speeds) + 1])
+            v = np.abs(np.asarray(physics.wheel_speeds)).max(axis=1)
+            still = np.flatnonzero((t >= start) & (v < 0.02))
+            wheels["wheels_still_after_s"] = (None if not len(still)
+                                              else round(float(t[still[0]] - start), 3))
+            if len(still):
+                moving = np.flatnonzero((t > max(end, t[still[0]])) & (v > 0.05))
+                wheels["wheels_turning_again_after_s"] = (
+                    None if not len(moving) else round(float(t[moving[0]] - end), 3))
+        # the runtime's STOP for it: during the fault or within a second after
+        stops = [e for e in events if e.kind == "stop" and start <= e.t < end + 1.0]
+        first_stop = stops[0] if stops else None
+        resumed = [e for e in events if e.kind == "resume" and first_stop is not None
+                   and e.t > first_stop.t]
+        return {"pause": self.what, "at_s": self.at_s, "for_s": self.for_s,
+                "stopped_after_s": None if first_stop is None else round(first_stop.t - start, 3),
+                "stop_reason": None if first_stop is None else first_stop.detail,
+                "drove_again_after_s": None if not resumed else round(resumed[0].t - end, 3),
+                "dropped": [e.detail for e in events if e.kind == "reading_dropped"
+                            and e.t >= start], **wheels}
+
+
+def _lockstep(rt, clock: LockstepClock, physics: Physics, urg, pauses=()) -> None:
+    """Drive the runtime step by step on simulated time until the physics has an outcome, with
+    the `Pause` faults injected. Ctrl-C ends the run as on the robot (`rt.finish()`: STOP)."""
+    pending = sorted(pauses, key=lambda p: p.at_s)
+    held: dict[str, tuple[float, tuple]] = {}  # reader -> (when it goes on, its reading)
+    replug_at = None  # when a pulled LIDAR cable goes back in
+    next_try = -math.inf  # with no scan coming: when the loop tries the LIDAR again
     try:
+        rt.start(sensor_threads=False)
+        rt.poll_imu()
+        rt.poll_uwb()
+        next_uwb = clock.t + UWB_PERIOD_S
         while True:
             due = urg.next_scan_at()  # read before the step: the fake sends once world_t passes it
             outcome = clock.advance()
             if outcome:
                 rt.outcome = f"simulation: {outcome}"
                 return
-            rt.poll_imu()
+            while pending and clock.t - clock.start >= pending[0].at_s - 1e-9:
+                p = pending.pop(0)
+                if p.what == "host":  # nothing of the host runs; the world goes on
+                    end = clock.t + p.for_s
+                    while clock.t < end - 1e-9:
+                        if clock.advance():
+                            rt.outcome = f"simulation: {physics.outcome}"
+                            return
+                    due = urg.next_scan_at()
+                elif p.what == "lidar":
+                    urg.unplug()
+                    replug_at = clock.t + p.for_s
+                else:
+                    try:
+                        held[p.what] = (clock.t + p.for_s, rt.take_reading(p.what))
+                    except Exception:  # noqa: BLE001 - a failed read is the poll's to report
+                        pass
+            if replug_at is not None and clock.t >= replug_at - 1e-9:
+                urg.replug()
+                replug_at = None
+            for name, (until, reading) in list(held.items()):
+                if clock.t >= until - 1e-9:
+                    del held[name]
+                    rt.give_late(name, reading)
+            if "imu" not in held:
+                rt.poll_imu()
             if clock.t >= next_uwb - 1e-9:
-                rt.poll_uwb()
+                if "uwb" not in held:
+                    rt.poll_uwb()
                 next_uwb += UWB_PERIOD_S
-            if due is not None and clock.world_t + DUE_TOLERANCE_S >= due:
+            # a cycle when a scan is due; with none coming (the LIDAR away, its stream not
+            # started again), every scan period, as the robot's loop keeps trying to read one
+            stalled = due is None or clock.world_t > due + SCAN_PERIOD_S + DUE_TOLERANCE_S
+            if stalled and clock.t < next_try - 1e-9:
+                continue
+            if stalled or clock.world_t + DUE_TOLERANCE_S >= due:
+                next_try = clock.t + SCAN_PERIOD_S
                 command = rt.cycle_once()
                 if command is not None and command.stop and command.reason in FINAL_REASONS:
                     rt.outcome = command.reason
@@ -265,20 +440,26 @@ def _lockstep(rt, clock: LockstepClock, physics: Physics, urg) -> None:
                     return
     except KeyboardInterrupt:
         rt.outcome = "interrupted"
-        raise
     finally:
         rt.finish()
 
 
 def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=None,
              realtime: bool = False, foxglove=None, seed: int = 1, planner: str = "curlnav",
-             before_close=None, announce=lambda line: None, mount_x: float | None = None):
+             before_close=None, announce=lambda line: None, mount_x: float | None = None,
+             robot_clocks: bool = True, pauses=()):
     """Run the twin of `scenario`; returns (RunResult, runtime). The run is logged to
     out/run.mcap, and served live to Foxglove at `foxglove` ("[HOST:]PORT") when given.
     `before_close(devices)` is called once the run is over and before anything is closed, with
     {"uno", "urg", "bno", "dwm", "physics", "clock", "runtime"} (for measurements that need
     the harness or the fakes still running). `mount_x`: the LIDAR's offset ahead of the robot's
-    centre (default 0.4 of the footprint's length)."""
+    centre (default: the scenario's [twin] lidar_mount_x_m, else 0.4 of the footprint's length).
+
+    `robot_clocks` (the default): the clocks start where a robot's do, drawn from `seed`: the
+    host's monotonic clock at an uptime of hours to weeks (`robot_clocks_at(seed)`), the URG's
+    24-bit time stamp seconds before its wrap. `pauses`: `Pause` faults (a reader thread or the
+    whole host stops for a while); the result's `faults` say what the run did about each.
+    Ctrl-C ends the run as on the robot: STOP, log closed, outcome "interrupted"."""
     from curlnav.drivers.fakes.bno import FakeBno055
     from curlnav.drivers.fakes.dwm import FakeDwm1001
     from curlnav.drivers.fakes.simlidar import sensor_pose, swept_urg_raycaster
@@ -299,7 +480,8 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
     out.mkdir(parents=True, exist_ok=True)
     uno = VirtualUno(firmware or firmware_path(), seed=seed)
     devices = []
-    recorder = None
+    recorder = rt = None
+    interrupted = False
     try:
         # the lab calibration of the real robot, as the file `curlnav calibrate` writes; the
         # runtime gives it to the board at start
@@ -313,11 +495,20 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
         uno.set("wheel_radius", f"{radius:.9g}")
         radius = float(uno.params()["wheel_radius"])
         ticks_per_rev = _measure_ticks_per_rev(link, uno)
-        physics = Physics(scenario, uno, radius)
-        clock = WallClock() if realtime else LockstepClock(uno, physics)
-        sensor_clock = time.monotonic if realtime else (lambda: clock.world_t)
-        if mount_x is None:  # the LIDAR near the front, on the centre line
-            mount_x = 0.4 * scenario.footprint.length
+        clocks = robot_clocks_at(seed) if robot_clocks else {"uptime_s": 0.0, "urg_ms": 0}
+        if realtime:
+            physics = Physics(scenario, uno, radius)
+            clock = OffsetClock(clocks["uptime_s"] - time.monotonic())
+            sensor_clock = time.monotonic
+        else:
+            physics = Physics(scenario, uno, radius, epoch=clocks["uptime_s"])
+            clock = LockstepClock(uno, physics, start=clocks["uptime_s"])
+            sensor_clock = lambda: clock.world_t  # noqa: E731
+        tw = scenario.twin
+        if mount_x is None:  # the LIDAR near the front, on the centre line, unless told
+            mount_x = tw.get("lidar_mount_x_m", 0.4 * scenario.footprint.length)
+        mount_y = tw.get("lidar_mount_y_m", 0.0)
+        mount_yaw_deg = tw.get("lidar_mount_yaw_deg", 0.0)
 
         def truth(t=0.0):
             return physics.pose()
@@ -329,9 +520,11 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
 
         def sweep_poses(t):  # the sensor's pose `before` seconds before the scan goes out
             sent = sensor_clock()
-            return lambda before: sensor_pose(physics.pose_at(sent - before), mount_x)
+            return lambda before: sensor_pose(physics.pose_at(sent - before), mount_x, mount_y,
+                                              math.radians(mount_yaw_deg))
 
-        urg = FakeUrg04lx(RaycastSource(raycast, sweep_poses), clock=sensor_clock).start()
+        urg = FakeUrg04lx(RaycastSource(raycast, sweep_poses), clock=sensor_clock,
+                          timestamp_start_ms=clocks["urg_ms"]).start()
         # the BNO055's heading is a clockwise compass angle
         bno = FakeBno055(lambda t: (-math.degrees(truth()[2])) % 360.0).start()
         uwb_rng = np.random.default_rng(seed)
@@ -348,7 +541,8 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
                       "ticks_per_rev": ticks_per_rev, "length_m": scenario.footprint.length,
                       "width_m": scenario.footprint.width,
                       "max_speed_mps": scenario.cruise_speed},
-            "lidar": {"port": urg.path, "mount_x_m": mount_x},
+            "lidar": {"port": urg.path, "mount_x_m": mount_x, "mount_y_m": mount_y,
+                      "mount_yaw_deg": mount_yaw_deg},
             "imu": {"port": bno.path}, "uwb": {"port": dwm.path},
             "firmware": {"port": uno.pty, "ttl_ms": 300, "calibration": str(calibration_file)},
             "guidance": {"planner": planner, "cruise": 1.0,
@@ -357,8 +551,12 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
                          "goal_tolerance_m": 0.5 * scenario.goal_tolerance,
                          "alignment_distance_m": 0.5, "alignment_speed": 0.3},
         })
+        # lockstep: a cycle reads its scan only once the fake has been due to send it, so the
+        # read waits for the fake's thread, however loaded the machine (a wall-clock 0.2 s
+        # there made a busy machine's runs lose the LIDAR, and differ from run to run)
         rt = Runtime(cfg, scenario.target, guidance=guidance, clock=clock,
-                     camera=simulated_camera(scenario, truth))
+                     camera=simulated_camera(scenario, truth),
+                     lidar_timeout_s=0.2 if realtime else LOCKSTEP_LIDAR_TIMEOUT_S)
         recorder = make_sinks(out / "run.mcap", scenario.target, rt.cycle.guidance_config, foxglove,
                               mount=rt.mount, config=cfg, announce=announce)
         rt.recorder = recorder
@@ -367,20 +565,39 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
             uno.command("run-realtime 1")
             ph = threading.Thread(target=physics.run, args=(mode,), daemon=True)
             ph.start()
-            rt.run(duration_s=scenario.max_time + 5.0, until=lambda: not ph.is_alive())
+            faults = _realtime_pauses(rt, urg, pauses)
+            try:
+                rt.run(duration_s=scenario.max_time + 5.0, until=lambda: not ph.is_alive())
+            finally:
+                for f in faults:
+                    f.cancel()
             physics.stop()
             ph.join(5)
             if physics.error is not None:
                 raise physics.error
             period = physics.period
+            t0 = rt.started_at
         else:
             clock.port, clock.mode = rt.firmware, mode
-            _lockstep(rt, clock, physics, urg)
+            _lockstep(rt, clock, physics, urg, pauses)
             period = clock.step_s
-        if not physics.outcome:
+            t0 = clock.start
+        if rt.outcome == "interrupted":
+            physics.outcome = "interrupted"
+        elif not physics.outcome:
             # the runtime stopped where it believed the target was, outside the judged circle
             physics.outcome = {"target reached": "stopped-short",
                                "no way through": "no-way-through"}.get(rt.outcome, "timeout")
+        rt.clocks = dict(clocks, lidar_timestamp_wraps=rt.lidar.stats.timestamp_wraps)
+        rt.faults = [p.report(rt.events, t0, None if realtime else physics) for p in pauses]
+    except KeyboardInterrupt:  # outside the runtime's loop (which ends itself): end it too
+        interrupted = True
+        if rt is not None:
+            rt.outcome = "interrupted"
+            rt.finish()
+            physics.outcome = "interrupted"
+            period = physics.period if realtime else STEP_S
+            rt.clocks, rt.faults = clocks, []
         if before_close is not None:
             before_close({"uno": uno, "urg": urg, "bno": bno, "dwm": dwm, "physics": physics,
                           "clock": clock, "runtime": rt})
@@ -391,6 +608,8 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
             dev.close()
         uno.close()
 
+    if interrupted and rt is None:
+        raise KeyboardInterrupt
     guide_ns = np.asarray(rt.stats.timing_s["guide"]) * 1e9
     result = RunResult(
         scenario=replace(scenario, dt=period),
@@ -407,8 +626,6 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
 
 
 def register(subparsers) -> None:
-    from curlnav.runtime.cli import add_foxglove_option
-
     p = subparsers.add_parser(
         "twin", help="the whole robot's digital twin: runtime, drivers, firmware, simulated world",
         description="Run the robot runtime with its real drivers against the fake URG-04LX, "
@@ -431,7 +648,24 @@ def register(subparsers) -> None:
     p.add_argument("--realtime", action="store_true",
                    help="run paced to the wall clock with the runtime's own threads, as on the "
                    "robot (default: lockstep on simulated time, deterministic)")
+    p.add_argument("--pause", type=_pause, action="append", default=[], metavar="WHAT@AT:FOR",
+                   help="a fault: the IMU or UWB reader thread (imu, uwb) or the whole host "
+                   "(host) stops for FOR seconds, AT seconds into the run (repeatable); "
+                   "result.json's faults say what the run did")
+    p.add_argument("--zero-clocks", action="store_true",
+                   help="start every clock at 0 (default: where a robot's are, an uptime of "
+                   "hours to weeks and the LIDAR's time stamp near its wrap)")
+    p.add_argument("--seed", type=int, default=1,
+                   help="seed of the clocks' start and the sensors' noise (default 1)")
+    add_log_level_option(p)
     p.set_defaults(func=main)
+
+
+def _pause(text: str) -> Pause:
+    try:
+        return Pause.parse(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def main(args: argparse.Namespace) -> int:
@@ -444,21 +678,21 @@ def main(args: argparse.Namespace) -> int:
     scenario, out = open_scenario("twin", args.scenario, args.max_time, args.out,
                                   results=("result.json", "trajectory.png", "run.mcap"),
                                   force=args.force)
+    out.mkdir(parents=True, exist_ok=True)
+    log_file = configure_logging(args.log_level, out / "run.log")
     try:
         result, rt = run_twin(scenario, out, max_time=args.max_time, realtime=args.realtime,
-                              foxglove=args.foxglove, announce=print, planner=args.planner)
+                              foxglove=args.foxglove, announce=print, planner=args.planner,
+                              seed=args.seed, robot_clocks=not args.zero_clocks,
+                              pauses=args.pause)
     except (VunoError, LiveViewError, FirmwareSetupError) as exc:
-        raise CliError(f"twin: {exc}") from None
+        return runtime_failure(f"twin: {exc}")
+    except KeyboardInterrupt:  # before the runtime existed: nothing moved, nothing to stop
+        (out / "result.json").write_text(json.dumps({"outcome": "interrupted"}) + "\n")
+        print(f"interrupted before the run began; numbers: {out / 'result.json'}")
+        return EXIT_INTERRUPTED
     summary = result.summary()
-    ekf = rt.estimator.ekf
-    summary["runtime"] = {"planner": args.planner, "cycles": rt.stats.cycles,
-                          "drives": rt.stats.drives, "stops": rt.stats.stops,
-                          "stale_scans_skipped": rt.lidar.stats.stale_skipped,
-                          "dropped_scans": rt.lidar.stats.dropped_scans,
-                          "firmware_bad_frames": rt.firmware.bad_frames,
-                          "uwb_rejected": ekf.rejected_uwb, "uwb_reseeded": ekf.reseeded_uwb,
-                          "timing_ms": rt.stats.summary(),
-                          "events": [[round(e.t, 3), e.kind, e.detail] for e in rt.events]}
+    summary["runtime"] = twin_runtime_summary(rt, args.planner)
     (out / "result.json").write_text(json.dumps(summary, indent=2) + "\n")
     png = plot_trajectory(result, out / "trajectory.png")
     t = summary["runtime"]["timing_ms"].get("total", {})
@@ -470,4 +704,23 @@ def main(args: argparse.Namespace) -> int:
     print(f"picture: {png}")
     print(f"numbers: {out / 'result.json'}")
     print(describe(rt.recorder))
+    print(f"log: {log_file}")
+    if summary["outcome"] == "interrupted":
+        return EXIT_INTERRUPTED
     return report_expectation(result)
+
+
+def twin_runtime_summary(rt, planner: str) -> dict:
+    """result.json's "runtime": counts, timings, events, clocks and what each fault did."""
+    ekf = rt.estimator.ekf
+    return {"planner": planner, "outcome": rt.outcome, "cycles": rt.stats.cycles,
+            "drives": rt.stats.drives, "stops": rt.stats.stops,
+            "stale_scans_skipped": rt.lidar.stats.stale_skipped,
+            "dropped_scans": rt.lidar.stats.dropped_scans,
+            "firmware_bad_frames": rt.firmware.bad_frames,
+            "telemetry_rejected": rt.firmware.telemetry_rejected,
+            "uwb_rejected": ekf.rejected_uwb, "uwb_reseeded": ekf.reseeded_uwb,
+            "readings_dropped": dict(rt.rejected_readings), "self_hits": rt.self_hits,
+            "clocks": getattr(rt, "clocks", {}), "faults": getattr(rt, "faults", []),
+            "timing_ms": rt.stats.summary(),
+            "events": [[round(e.t, 3), e.kind, e.detail] for e in rt.events]}
