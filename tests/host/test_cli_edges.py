@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -174,7 +175,8 @@ def test_run_keeps_an_existing_log_and_leaves_none_when_it_never_started(tmp_pat
     log = tmp_path / "new.mcap"
     code, _, err = _run(capsys, "run", "--config", EXAMPLE_CONFIG, "--target", "-1,2",
                         "--log", log, *skips)
-    assert code == 1 and err.count("\n") == 1 and "the firmware on" in err   # a run-time failure
+    assert code == 1 and "Traceback" not in err                    # a run-time failure
+    assert err.splitlines()[-1].startswith("curlnav: run: the firmware on")
     assert not log.exists()
 
 
@@ -257,7 +259,8 @@ def test_one_name_per_idea_and_the_old_spellings_still_parse(capsys):
                               ("imu-calibration", "--max-time", "--timeout"),
                               ("imu-calibration", "--out", "--save")):
         help_text = sub[command].format_help()
-        assert new in help_text and old not in help_text, (command, old)
+        assert new in help_text and not re.search(re.escape(old) + r"(?![\w-])", help_text), \
+            (command, old)
         assert sub[command]._option_string_actions[old] is sub[command]._option_string_actions[new]
     refused(capsys, "vuno", "--duration", "nan", words=("--max-time",))
 
