@@ -105,11 +105,16 @@ static void test_stop_is_never_stale(void)
     TEST_ASSERT_TRUE(cmdslot_offer(&s, CMD_DRIVE, 100, 1, 1, 0, 250, 0));
     cmdslot_stop(&s, 50); /* older sequence, still obeyed */
     TEST_ASSERT_EQUAL_INT(CMD_STOPPED, s.kind);
-    TEST_ASSERT_EQUAL_INT(50, s.seq);
+    TEST_ASSERT_EQUAL_INT(100, s.seq); /* ... but the baseline never moves backwards */
     TEST_ASSERT_FALSE(cmdslot_active(&s));
     TEST_ASSERT_FALSE(cmdslot_tick(&s, 1000000)); /* a stop does not expire */
-    TEST_ASSERT_FALSE(cmdslot_offer(&s, CMD_DRIVE, 50, 1, 1, 0, 250, 0));
-    TEST_ASSERT_TRUE(cmdslot_offer(&s, CMD_DRIVE, 51, 1, 1, 0, 250, 0));
+    TEST_ASSERT_FALSE(cmdslot_offer(&s, CMD_DRIVE, 51, 1, 1, 0, 250, 0)); /* older than #100 */
+    TEST_ASSERT_FALSE(cmdslot_offer(&s, CMD_DRIVE, 100, 1, 1, 0, 250, 0));
+    TEST_ASSERT_TRUE(cmdslot_offer(&s, CMD_DRIVE, 101, 1, 1, 0, 250, 0));
+    cmdslot_stop(&s, 102); /* a newer STOP moves it forward */
+    TEST_ASSERT_EQUAL_INT(102, s.seq);
+    TEST_ASSERT_FALSE(cmdslot_offer(&s, CMD_DRIVE, 102, 1, 1, 0, 250, 0));
+    TEST_ASSERT_TRUE(cmdslot_offer(&s, CMD_DRIVE, 103, 1, 1, 0, 250, 0));
 }
 
 static void test_resync_accepts_any_next(void)
