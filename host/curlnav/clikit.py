@@ -56,6 +56,8 @@ EXAMPLES = {
     "curlnav log export": "curlnav log export out/twin/paper-sparse/run.mcap --ros2 out/bag",
     "curlnav bag-replay": "curlnav bag-replay build/ros/urg04lx-mines.bag --scan /scan "
                           "--odom /odom --target 5,0",
+    "curlnav bench steptime": "curlnav bench steptime --worlds ../shared/worlds/barn --every 10 "
+                              "--baseline 595fa04",
     "curlnav doctor": "curlnav doctor --config docs/robot.example.toml",
     "curlnav udev-rules": "curlnav udev-rules --config docs/robot.example.toml",
     "curlnav service": "curlnav service --config robot.toml --target 5,0",

@@ -26,9 +26,10 @@ HARDWARE = {"run", "monitor", "imu-calibration", "service", "udev-rules", "docto
 OWN_FILES = ("my-world.toml", "robot.toml")
 # Short limits, appended (argparse takes the last value of an option).
 LIMITS = {"sim": ["--max-time", "1"], "twin": ["--max-time", "4"],
-          "bench": ["--every", "1000", "--jobs", "1", "--quiet"], "vuno": ["--max-time", "0.3"],
+          "bench nav": ["--every", "1000", "--jobs", "1", "--quiet"],
+          "bench steptime": ["--every", "1000"], "vuno": ["--max-time", "0.3"],
           "fake-device": ["--max-time", "0.3"], "bag-replay": ["--limit", "5"]}
-FORCE = {"sim", "twin", "bench", "log", "calibrate", "bag-replay"}
+FORCE = {"sim", "twin", "bench nav", "log", "calibrate", "bag-replay"}
 
 
 def documented_commands() -> list[tuple[str, int, str, str | None]]:
@@ -83,6 +84,8 @@ def test_documented_command_runs(workdir, doc, line, command, refusal):
 
     argv = shlex.split(command.replace("../shared", str(SHARED)))[1:]
     name = argv[0] if argv else ""
+    if name in ("bench", "log") and len(argv) > 1:
+        name = f"{name} {argv[1]}"
     if refusal is None:
         try:
             build_parser().parse_args(argv)
@@ -94,7 +97,7 @@ def test_documented_command_runs(workdir, doc, line, command, refusal):
         if path.startswith(("build/ros", str(SHARED))) and not (workdir / path).exists():
             pytest.skip(f"{path} is not there (built by make test-ros / the shared data)")
     extra = LIMITS.get(name, []) if refusal is None else []
-    if refusal is None and name in FORCE and "--out" in argv or name in ("log",):
+    if refusal is None and name in FORCE and "--out" in argv or name == "log export":
         extra = extra + ["--force"]
     proc = subprocess.run([sys.executable, "-m", "curlnav", *argv, *extra], cwd=workdir,
                           capture_output=True, text=True, timeout=600)

@@ -17,7 +17,7 @@ from curlnav.sim.eeprom import (
 
 
 def _sealed(payload_len: int, payload: bytes) -> bytes:
-    head = bytes([1, payload_len]) + payload
+    head = bytes([2, payload_len]) + payload
     crc = crc16(head)
     return head + bytes([crc & 0xFF, crc >> 8])
 
@@ -30,10 +30,21 @@ def _image(resets: int = 3) -> bytearray:
 
 
 def test_layout_matches_the_firmware():
-    # settings.h: resets at 0 (2 bytes), CONFIG (15) at 6, 4 x CALIBRATION (19) at 25
-    assert [(n, a, l) for n, a, l in RECORDS] == [("resets", 0, 2), ("config", 6, 15),
-                                                   ("calibration", 25, 76)]
-    assert IMAGE_END == 105
+    import re
+    from pathlib import Path
+
+    from curlnav.protocol.messages import Calibration, Config
+    from curlnav.sim.eeprom import SETTINGS_VERSION
+
+    header = (Path(__file__).resolve().parents[2] / "firmware/src/settings.h").read_text()
+    assert int(re.search(r"#define SETTINGS_VERSION (\d+)u", header).group(1)) == SETTINGS_VERSION
+    # settings.h: resets at 0 (2 bytes), then CONFIG, then 4 x CALIBRATION, 4 bytes around each
+    config_at = 6
+    calib_at = config_at + 4 + Config.LENGTH
+    assert [(n, a, l) for n, a, l in RECORDS] == [
+        ("resets", 0, 2), ("config", config_at, Config.LENGTH),
+        ("calibration", calib_at, 4 * Calibration.LENGTH)]
+    assert IMAGE_END == calib_at + 4 + 4 * Calibration.LENGTH
 
 
 def test_images_that_are_recognised():

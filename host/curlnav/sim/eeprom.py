@@ -18,7 +18,7 @@ from curlnav.protocol.framing import crc16
 from curlnav.protocol.messages import Calibration, Config
 
 EEPROM_SIZE = 1024            # ATmega328P
-SETTINGS_VERSION = 1          # firmware/src/settings.h
+SETTINGS_VERSION = 2          # firmware/src/settings.h (the records' layout below)
 CALIB_BRANCHES = 4
 # (name, offset, payload length), as settings.h lays them out
 RECORDS = (("resets", 0, 2),)
@@ -37,7 +37,8 @@ def valid_records(image: bytes) -> list[str]:
     good = []
     for name, at, length in RECORDS:
         rec = image[at:at + 4 + length]
-        if len(rec) < 4 + length or rec[0] != SETTINGS_VERSION or rec[1] != length:
+        # any settings version: an image an older firmware saved is an image all the same
+        if len(rec) < 4 + length or rec[0] in (0x00, 0xFF) or rec[1] != length:
             continue
         stored = rec[2 + length] | (rec[3 + length] << 8)
         if crc16(rec[:2 + length]) == stored:
