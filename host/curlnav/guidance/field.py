@@ -26,13 +26,11 @@ DENSE = "dense"
 
 _NO_HITS = np.empty((0, 2), dtype=np.float64)
 _NO_HITS.setflags(write=False)
-_MANY = 16384  # hits beyond which the work arrays no longer fit the caches
-_CHUNK = 8192  # hits worked out at a time beyond that: a chunk's arrays stay in the L2 cache
 # Up to this many hits the weighted sum is one BLAS dot product (zdotu), several times cheaper
 # than a ufunc product and sum. OpenBLAS (0.3.31 in the numpy 2.4 wheels) runs its level-1 dot
 # in the calling thread below 10 000 elements and splits it over threads above: on a busy
 # two-core robot computer that wake-up turns microseconds into milliseconds, so larger counts
-# keep the ufunc sum (the chunks beyond _MANY are at most _CHUNK long and use the dot too).
+# keep the ufunc sum.
 # Measured: process CPU time equals wall time for np.dot of two complex vectors up to 8192
 # elements, and is about twice the wall time from 16 384 on.
 _DOT_MAX = 8192
@@ -48,7 +46,7 @@ _INF = math.inf
 _PACK = struct.Struct("7d").pack_into  # the step's constants into the work operands
 
 # The functions of the hot path, looked up once.
-_subtract, _multiply, _negative, _positive = np.subtract, np.multiply, np.negative, np.positive
+_subtract, _multiply, _negative = np.subtract, np.multiply, np.negative
 _square, _exp, _greater, _copysign = np.square, np.exp, np.greater, np.copysign
 _add, _sum, _dot = np.add, np.add.reduce, np.dot
 _hypot, _cos, _sin, _atan2, _isfinite = math.hypot, math.cos, math.sin, math.atan2, math.isfinite
@@ -177,30 +175,26 @@ class CurlGuidance:
             # The hits as complex numbers z_i = x_i + i y_i (a view of the (N, 2) array):
             # d_i = z_i - z0, the hit seen from the robot.
             z = pts.view(_COMPLEX)
-            if work.chunks is None:
-                _subtract(z, z0, d_column)
-                _square(d_xy, squares_xy)
-                _add(square_x, square_y, fade)  # |r_i - r_0|^2
-                # A NaN or infinite coordinate makes its squared distance NaN or inf, and the
-                # search for the largest finds the first NaN or else an inf; nothing so far
-                # has warned.
-                if not fade.item(fade.argmax()) < _INF:
-                    _refuse_non_finite(hard, "hard_hits")
-                    _refuse_non_finite(soft, "soft_hits")
-                    _refuse_huge(hard, soft, (x0, y0, xt, yt))  # finite, but squares overflow
-                _multiply(fade, fall, fade)
-                _exp(fade, fade)  # exp(-|r_i - r_0|^2 / sigma^2)
-                # In front of the motion: v . (r_i - r_0) = Re(d conj(v)) > 0.
-                _multiply(d, m_conj, product)
-                _greater(dot, _ZERO, ahead)
-                # d conj(t) = along + i side: the hit along the robot-to-target line and across
-                # it (left positive); the sides are copied out contiguous for the searches.
-                _multiply(d, t_conj, squares)
-                side[:] = lateral  # (a slice copy: cheaper than a ufunc)
-                hit = d.item
-            else:
-                work.geometry_in_chunks(z, hard, soft, (x0, y0, xt, yt))
-                hit = work.hit
+            _subtract(z, z0, d_column)
+            _square(d_xy, squares_xy)
+            _add(square_x, square_y, fade)  # |r_i - r_0|^2
+            # A NaN or infinite coordinate makes its squared distance NaN or inf, and the
+            # search for the largest finds the first NaN or else an inf; nothing so far
+            # has warned.
+            if not fade.item(fade.argmax()) < _INF:
+                _refuse_non_finite(hard, "hard_hits")
+                _refuse_non_finite(soft, "soft_hits")
+                _refuse_huge(hard, soft, (x0, y0, xt, yt))  # finite, but squares overflow
+            _multiply(fade, fall, fade)
+            _exp(fade, fade)  # exp(-|r_i - r_0|^2 / sigma^2)
+            # In front of the motion: v . (r_i - r_0) = Re(d conj(v)) > 0.
+            _multiply(d, m_conj, product)
+            _greater(dot, _ZERO, ahead)
+            # d conj(t) = along + i side: the hit along the robot-to-target line and across
+            # it (left positive); the sides are copied out contiguous for the searches.
+            _multiply(d, t_conj, squares)
+            side[:] = lateral  # (a slice copy: cheaper than a ufunc)
+            hit = d.item
 
             # The mode switch (see _gap). The hits nearest the line on each side: the smallest
             # side >= +0 and the negative one closest to zero. Read as unsigned integers the
@@ -237,35 +231,31 @@ class CurlGuidance:
             # D: +1 left of the line, -1 right, 0 behind; the held sign when dense. A cast of
             # the booleans is much cheaper than arithmetic on them.
             sign = self.dense_sign
-            if weight is None:  # many hits: chunk by chunk, as below
-                d_all, total, k = work.factors_and_sum_in_chunks(z, mode == SPARSE, sign,
-                                                                 n, m, h0, s0)
-            else:
-                d_all = ahead.astype(_FLOAT)
-                if mode == SPARSE:
-                    _copysign(d_all, side, d_all)
-                elif sign == -1.0 and type(sign) is float:
-                    _negative(d_all, d_all)
-                elif not (sign == 1.0 and type(sign) is float):
-                    _multiply(d_all, sign, d_all)
+            d_all = ahead.astype(_FLOAT)
+            if mode == SPARSE:
+                _copysign(d_all, side, d_all)
+            elif sign == -1.0 and type(sign) is float:
+                _negative(d_all, d_all)
+            elif not (sign == 1.0 and type(sign) is float):
+                _multiply(d_all, sign, d_all)
 
-                # H + S = sum_i k_i D_i (y_i - y0, -(x_i - x0)) exp(-|r_i - r_0|^2 / sigma^2)
-                #       = -i sum_i k_i D_i d_i exp(-|r_i - r_0|^2 / sigma^2)
-                # The weights go into the real part of a complex array whose imaginary part
-                # stays zero: a complex times real product would convert the reals chunk by
-                # chunk first.
-                w = _multiply(d_all, fade, weight_re)
-                if m and n and h0 != s0:
-                    w[:n] *= h0
-                    w[n:] *= s0
-                    k = 1.0
-                else:
-                    k = h0 if m == 0 else s0
-                if n + m <= _DOT_MAX:  # a single-threaded BLAS dot (see _DOT_MAX)
-                    total = _dot(d, weight).item()
-                else:
-                    _sum(_multiply(d, weight, product), 0, None, total)
-                    total = total.item()
+            # H + S = sum_i k_i D_i (y_i - y0, -(x_i - x0)) exp(-|r_i - r_0|^2 / sigma^2)
+            #       = -i sum_i k_i D_i d_i exp(-|r_i - r_0|^2 / sigma^2)
+            # The weights go into the real part of a complex array whose imaginary part
+            # stays zero: a complex times real product would convert the reals chunk by
+            # chunk first.
+            w = _multiply(d_all, fade, weight_re)
+            if m and n and h0 != s0:
+                w[:n] *= h0
+                w[n:] *= s0
+                k = 1.0
+            else:
+                k = h0 if m == 0 else s0
+            if n + m <= _DOT_MAX:  # a single-threaded BLAS dot (see _DOT_MAX)
+                total = _dot(d, weight).item()
+            else:
+                _sum(_multiply(d, weight, product), 0, None, total)
+                total = total.item()
             gx += k * total.imag
             gy -= k * total.real
             if m:
@@ -296,7 +286,7 @@ class CurlGuidance:
         bound is returned.
         """
         side = work.side
-        d, along = work.full_geometry()
+        d, along = work.d, work.along
         # The references first, among the hits between robot and target: the others get the
         # side +inf, which neither search prefers to any candidate.
         offset = _subtract(along, half, work.key)
@@ -331,7 +321,7 @@ class CurlGuidance:
         Figure 7).
         """
         cfg = self._config
-        strength = np.abs(work.full_geometry()[0]) * work.fade
+        strength = np.abs(work.d) * work.fade
         strength *= work.ahead
         if strength.shape[0] > n:
             strength[:n] *= cfg.h0
@@ -344,41 +334,25 @@ class CurlGuidance:
 
 
 class _Work:
-    """Work arrays, and views and methods of them, for one hit count: made once and reused
-    from step to step, so a step allocates little and does not pay for making views.
-
-    Up to _MANY hits the arrays hold every hit. Beyond, the per-hit geometry is worked out in
-    chunks that stay in the caches, and only what the whole step needs (fade, side, ahead) is
-    kept for every hit: the cost per hit then stays what it is for a few thousand hits.
-    """
+    """Work arrays, and views of them, for one hit count: made once and reused from step to
+    step, so a step allocates little and does not pay for making views."""
 
     def __init__(self, count: int):
         self.count = count
         constants = np.zeros(7)
         operands = constants[:6].view(np.complex128)  # z0, conj(t), conj(v)
         self.constants = constants
-        size = count if count <= _MANY else _CHUNK
-        d = np.empty(size, dtype=np.complex128)
+        d = np.empty(count, dtype=np.complex128)
         # One complex array holds in turn the squares, d conj(v), d conj(t) and the weighted
         # hits: each is used up before the next is made, and the working set stays small.
-        squares = product = np.empty(size, dtype=np.complex128)
-        weight = np.zeros(size, dtype=np.complex128)  # the imaginary part stays zero
+        squares = product = np.empty(count, dtype=np.complex128)
+        weight = np.zeros(count, dtype=np.complex128)  # the imaginary part stays zero
         fade = np.empty(count)
         side = np.empty(count)
         ahead = np.empty(count, dtype=bool)
         self.fade, self.side, self.ahead = fade, side, ahead
         self.key = np.empty(count)
-        self.z = None
-        views = (
-            d,
-            d.reshape(size, 1),  # the shape of an (N, 2) array seen as complex
-            d.view(np.float64).reshape(size, 2),
-            squares,
-            squares.view(np.float64).reshape(size, 2),
-            squares.real,  # dx^2 while the squares are there
-            squares.imag,  # dy^2, later the sides
-            squares.imag,
-        )
+        self.d, self.along = d, squares.real  # the latter once d conj(t) is in place
         self.views = (
             _PACK,
             constants,
@@ -386,90 +360,25 @@ class _Work:
             operands[1:2].reshape(()),  # conj(t)
             operands[2:3].reshape(()),  # conj(v)
             constants[6:7].reshape(()),  # -1/sigma^2
-            *views,
+            d,
+            d.reshape(count, 1),  # the shape of an (N, 2) array seen as complex
+            d.view(np.float64).reshape(count, 2),
+            squares,
+            squares.view(np.float64).reshape(count, 2),
+            squares.real,  # dx^2 while the squares are there
+            squares.imag,  # dy^2, later the sides
+            squares.imag,
             fade,
             ahead,
             side,
             side.view(np.uint64).argmin,  # nearest on the left
             side.view(np.int64).argmin,  # nearest on the right
-            weight if count <= _MANY else None,
+            weight,
             weight.real,
             product,
             product.real,  # Re(d conj(v))
             np.zeros((), dtype=np.complex128),  # the sum
         )
-        if count <= _MANY:
-            self.chunks = None
-            self.d, self.along = d, squares.real  # the latter once d conj(t) is in place
-        else:
-            self.chunks = []
-            for start in range(0, count, _CHUNK):
-                stop = min(start + _CHUNK, count)
-                k = stop - start
-                self.chunks.append((start, stop, d[:k], d[:k].reshape(k, 1),
-                                    d[:k].view(np.float64).reshape(k, 2), squares[:k],
-                                    squares[:k].view(np.float64).reshape(k, 2), squares.real[:k],
-                                    squares.imag[:k], fade[start:stop], ahead[start:stop],
-                                    side[start:stop], weight[:k], weight.real[:k]))
-
-    def geometry_in_chunks(self, z, hard, soft, points) -> None:
-        """fade, ahead and side of every hit, chunk by chunk (as in `CurlGuidance.step`)."""
-        _, _, z0, t_conj, m_conj, fall = self.views[:6]
-        self.z = z
-        for (start, stop, d, d_column, d_xy, squares, squares_xy, square_x, lateral, fade, ahead,
-             side, _, _) in self.chunks:
-            _subtract(z[start:stop], z0, d_column)
-            _square(d_xy, squares_xy)
-            _add(square_x, lateral, fade)
-            if not fade.item(fade.argmax()) < _INF:
-                _refuse_non_finite(hard, "hard_hits")
-                _refuse_non_finite(soft, "soft_hits")
-                _refuse_huge(hard, soft, points)
-            _multiply(fade, fall, fade)
-            _exp(fade, fade)
-            _multiply(d, m_conj, squares)
-            _greater(square_x, _ZERO, ahead)
-            _multiply(d, t_conj, squares)
-            _positive(lateral, side)
-
-    def factors_and_sum_in_chunks(self, z, sparse, sign, n, m, h0, s0):
-        """D of every hit and sum_i k_i D_i d_i fade_i, chunk by chunk (as in the step)."""
-        z0 = self.views[2]
-        d_all = np.empty(self.count)
-        mixed = m and n and h0 != s0
-        plus = sign == 1.0 and type(sign) is float
-        minus = sign == -1.0 and type(sign) is float
-        total = 0j
-        for (start, stop, d, d_column, _, product, _, _, _, fade, ahead, side, weight,
-             weight_re) in self.chunks:
-            factors = d_all[start:stop]
-            np.copyto(factors, ahead)
-            if sparse:
-                _copysign(factors, side, factors)
-            elif minus:
-                _negative(factors, factors)
-            elif not plus:
-                _multiply(factors, sign, factors)
-            _multiply(factors, fade, weight_re)
-            if mixed:
-                split = min(max(n - start, 0), stop - start)
-                weight_re[:split] *= h0
-                weight_re[split:] *= s0
-            _subtract(z[start:stop], z0, d_column)
-            total += _dot(d, weight).item()  # a chunk is short enough for BLAS in one thread
-        return d_all, total, 1.0 if mixed else (h0 if m == 0 else s0)
-
-    def hit(self, i: int) -> complex:
-        """d_i = z_i - z0 of one hit."""
-        return self.z.item(i, 0) - self.views[2].item()
-
-    def full_geometry(self) -> tuple[np.ndarray, np.ndarray]:
-        """d and the distances along the line for every hit (made afresh beyond _MANY hits)."""
-        if self.chunks is None:
-            return self.d, self.along
-        _, _, z0, t_conj = self.views[:4]
-        d = self.z[:, 0] - z0
-        return d, (d * t_conj).real
 
 
 def field_at(points, target, hard_hits, soft_hits, d_hard, d_soft, config=None) -> np.ndarray:
