@@ -2,6 +2,18 @@
 
 Every subcommand module has a `register(subparsers)` function that adds its parser and sets
 `func` (called with the parsed arguments, returning the exit status).
+
+Adding a subcommand is one line in COMMAND_MODULES: its name, the module whose `register` adds
+it, and its line in `curlnav --help`:
+
+    ("doctor", "curlnav.doctor", "check this computer's set-up for the robot"),
+
+A module is imported only when its command runs (`curlnav doctor ...`, `curlnav doctor -h`), so
+`curlnav --help` stays fast however many commands there are: the help lines are read from this
+list. A command with sub-commands (`curlnav bench nav`, `curlnav log export`) is one line too;
+its module's `register` adds the sub-commands under it. A bare module name in the list (the
+older form, "curlnav.x.cli",) still works: it is imported for every command line and all the
+commands its `register` adds are listed.
 """
 
 from __future__ import annotations
@@ -11,40 +23,64 @@ import importlib
 import sys
 
 from curlnav import __version__
+from curlnav.errors import CliError
 
-# Modules that define subcommands, in the order `curlnav --help` lists them.
-COMMAND_MODULES: list[str] = [
-    "curlnav.sim.cli",
-    "curlnav.bench.cli",
-    "curlnav.protocol.cli",
-    "curlnav.perception.cli",
-    "curlnav.estimation.cli",
-    "curlnav.drivers.cli",
-    "curlnav.drivers.imucal",
-    "curlnav.sim.vuno",
-    "curlnav.calibration.cli",
-    "curlnav.runtime.twin", "curlnav.runtime.replay", "curlnav.runtime.cli",
-    "curlnav.runtime.monitor",
+# (command, module, help line), in the order `curlnav --help` lists them.
+COMMAND_MODULES: list[tuple[str, str, str] | str] = [
+    ("sim", "curlnav.sim.cli", "run a simulated scenario (the paper's figures and more)"),
+    ("bench", "curlnav.bench.cli", "run a benchmark (print and save its numbers)"),
+    ("proto", "curlnav.protocol.cli", "encode/decode protocol frames (hex) for debugging a serial line"),
+    ("lidar-replay", "curlnav.perception.cli", "replay a URG-04LX log through the fake URG, driver and perception"),
+    ("camera-eval", "curlnav.perception.camera_cli", "measure the camera soft-obstacle detector on synthetic images"),
+    ("estimation-eval", "curlnav.estimation.cli", "measure the pose estimator's accuracy in simulation"),
+    ("fake-device", "curlnav.drivers.cli", "serve a fake URG-04LX, BNO055 or DWM1001 on a pty"),
+    ("imu-calibration", "curlnav.drivers.imucal", "save the BNO055's calibration once it is fully calibrated"),
+    ("vuno", "curlnav.sim.vuno", "run the firmware in the virtual UNO on a pty, paced to real time"),
+    ("calibrate", "curlnav.calibration.cli", "calibrate the motors of a board (or the virtual UNO) in one go"),
+    ("twin", "curlnav.runtime.twin", "the whole robot's digital twin: runtime, drivers, firmware, simulated world"),
+    ("replay", "curlnav.runtime.replay", "run the guidance again over a run log (MCAP) and plot it"),
+    ("run", "curlnav.runtime.cli", "drive the real robot to a target (the runtime with its drivers)"),
+    ("monitor", "curlnav.runtime.monitor", "live view of the firmware's telemetry and status (read-only)"),
 ]
 
-
-class CliError(Exception):
-    """A user error on the command line: printed as `curlnav: <message>`, exit status 2."""
+__all__ = ["COMMAND_MODULES", "CliError", "build_parser", "main"]
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser with the real parser of `command` (every command when None; only the help
+    lines of the others)."""
     parser = argparse.ArgumentParser(
         prog="curlnav", description="Map-free curl-field navigation for differential-drive robots."
     )
     parser.add_argument("--version", action="version", version=f"curlnav {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+    entries = [e if isinstance(e, tuple) else (None, e, None) for e in COMMAND_MODULES]
+    wanted = {module for name, module, _ in entries
+              if name is None or command is None or name == command}
+    # The modules asked for register first, so the placeholders never take their names.
+    for module in dict.fromkeys(m for _, m, _ in entries if m in wanted):
+        importlib.import_module(module).register(sub)
+    placeholders = []
+    for name, _, help_line in entries:
+        if name is not None and name not in sub.choices:
+            placeholders.append(name)
+            sub.add_parser(name, help=help_line, add_help=False)
+    # --help lists the commands in the order of COMMAND_MODULES.
+    order = {name: i for i, (name, _, _) in enumerate(entries) if name is not None}
+    sub._choices_actions.sort(key=lambda a: order.get(a.dest, len(order)))
     return parser
 
 
+def _command_of(argv: list[str]) -> str | None:
+    """The subcommand named on the command line, read with the help lines only."""
+    probe = build_parser(command="")
+    args, _ = probe.parse_known_args(argv)  # exits for --help, --version and unknown commands
+    return args.command
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(_command_of(argv) or "")
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

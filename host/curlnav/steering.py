@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import math
 
+from curlnav.geometry import TWO_PI as _TWO_PI
+
 _QUARTER = math.pi / 4.0
 _HALF = math.pi / 2.0
-_TWO_PI = 2.0 * math.pi
-_remainder = math.remainder
+_remainder = math.remainder  # the wrap of curlnav.geometry.wrap_angle, inlined in the hot path
 
 
 def _fast(value) -> bool:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from curlnav.bench.nav import BenchSetup, run_bench
 from curlnav.bench.worlds import GENERATED_KINDS, WorldsError, generate, load_barn_dir
-from curlnav.cli import CliError
+from curlnav.errors import CliError
 from curlnav.planners import PLANNERS, make_planner
 
 # BARN's published result for ROS move_base DWA (Gazebo, 50 worlds x 10 runs), from its README.

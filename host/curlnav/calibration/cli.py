@@ -75,7 +75,7 @@ def _agreement_table(rows: list[tuple[str, Agreement]]) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from curlnav.cli import CliError
+    from curlnav.errors import CliError
 
     if not (math.isfinite(args.min_r2) and 0.0 < args.min_r2 <= 1.0):
         raise CliError(f"calibrate: --min-r2 must be in (0, 1], got {args.min_r2}")
@@ -123,7 +123,7 @@ def _load(link, args) -> int:
 
 
 def _calibrate(link, args, source: str) -> int:
-    from curlnav.cli import CliError
+    from curlnav.errors import CliError
 
     try:
         outcome = run_calibration(link, out=args.out, min_r2=args.min_r2, dry_run=args.dry_run,

@@ -14,7 +14,7 @@ import math
 import time
 from pathlib import Path
 
-from curlnav.cli import CliError
+from curlnav.errors import CliError
 
 
 def _numbers(text: str, n: int, what: str) -> tuple[float, ...]:

@@ -13,7 +13,7 @@ import argparse
 import time
 from pathlib import Path
 
-from curlnav.cli import CliError
+from curlnav.errors import CliError
 
 
 def register(subparsers) -> None:

@@ -1,28 +1,22 @@
-"""Start-up checks of the sensor frames: the IMU heading offset and the LIDAR's axes.
+"""The start-up check of the IMU's heading offset against the localisation frame.
 
-The paper's robot had both integration bugs: the IMU's initial heading did not match the
-localisation frame, and the LIDAR data was built with the wrong heading axes.
+The paper's robot had this integration bug: the IMU's initial heading did not match the
+localisation frame. (The LIDAR's axes are checked by `curlnav.perception.axes`.)
 
 IMU offset. While the robot drives straight at a steady speed, the UWB fixes follow
 p(t) = p0 + u t; the direction phi of u is the robot's world heading, while the IMU reads
 yaw_imu. The offset is b = phi - mean(yaw_imu) (so theta = yaw_imu + b), with
 sigma_phi ~ sigma_uwb sqrt(12 / N) / D for N fixes over D metres.
-
-LIDAR axes. Two scans taken a short drive apart must overlap once each is placed at its
-odometry pose. Each candidate convention (as mounted, mirrored, turned by 90/180/270 degrees) is
-scored by the median distance from each hit of one scan to the nearest hit of the other; the
-configured convention must score best, or the mount is wrong.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from curlnav.estimation.ekf import wrap
-from curlnav.perception.lidar import LidarFilter, LidarMount, scan_to_hits
 
 
 class AlignmentError(RuntimeError):
@@ -90,66 +84,3 @@ class HeadingAlignment:
         sigma = self.sigma_uwb_m * math.sqrt(12.0 / n) / distance
         end = (x0 + vx * t[-1], y0 + vy * t[-1])
         return HeadingOffset(float(wrap(phi - yaw_mean)), sigma, phi, distance, n, end)
-
-
-# -- LIDAR axes ----------------------------------------------------------------------------------------
-def candidate_mounts(mount: LidarMount) -> dict[str, LidarMount]:
-    out = {"as mounted": mount, "mirrored": replace(mount, upside_down=not mount.upside_down)}
-    for deg in (90, 180, 270):
-        out[f"turned {deg} deg"] = replace(mount, yaw=float(wrap(mount.yaw + math.radians(deg))))
-    return out
-
-
-def _median_nearest(a: np.ndarray, b: np.ndarray) -> float:
-    d2 = ((a[:, None, :] - b[None, :, :]) ** 2).sum(axis=-1)
-    return float(np.median(np.sqrt(d2.min(axis=1))))
-
-
-@dataclass(frozen=True)
-class AxesCheck:
-    residual_m: dict  # candidate -> median nearest-hit distance between paired scans
-    best: str
-    pairs: int
-
-    @property
-    def ok(self) -> bool:
-        return self.best == "as mounted"
-
-    @property
-    def margin(self) -> float:
-        """Second best / best residual: how clearly the winner wins."""
-        ranked = sorted(self.residual_m.values())
-        return ranked[1] / ranked[0] if ranked[0] > 0 else math.inf
-
-
-def check_lidar_axes(scans_mm, angles, poses, mount: LidarMount, filt: LidarFilter = LidarFilter(),
-                     gap: int = 5, min_motion_m: float = 0.05, min_turn_rad: float = math.radians(3),
-                     max_pairs: int = 30, min_hits: int = 30) -> AxesCheck:
-    """Score each axis convention over pairs of scans `gap` apart at their odometry poses."""
-    scans_mm = np.asarray(scans_mm)
-    poses = np.asarray(poses, dtype=float)
-    if len(scans_mm) != len(poses):
-        raise ValueError(f"{len(scans_mm)} scans but {len(poses)} poses")
-    pairs = []
-    for i in range(0, len(poses) - gap):
-        j = i + gap
-        moved = math.hypot(*(poses[j, :2] - poses[i, :2]))
-        turned = abs(float(wrap(poses[j, 2] - poses[i, 2])))
-        if moved >= min_motion_m or turned >= min_turn_rad:
-            pairs.append((i, j))
-    if not pairs:
-        raise AlignmentError("no pair of scans with enough motion between them to check the LIDAR axes")
-    pairs = pairs[:: max(1, len(pairs) // max_pairs)][:max_pairs]
-    residual = {}
-    for name, m in candidate_mounts(mount).items():
-        scores = []
-        for i, j in pairs:
-            a = scan_to_hits(scans_mm[i], angles, poses[i], m, filt).points
-            b = scan_to_hits(scans_mm[j], angles, poses[j], m, filt).points
-            if len(a) >= min_hits and len(b) >= min_hits:
-                scores.append(_median_nearest(a, b))
-        if not scores:
-            raise AlignmentError(f"fewer than {min_hits} hits in every scan pair: cannot check the LIDAR axes")
-        residual[name] = float(np.median(scores))
-    best = min(residual, key=residual.get)
-    return AxesCheck(residual, best, len(pairs))

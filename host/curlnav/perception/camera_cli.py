@@ -9,7 +9,7 @@ import argparse
 import json
 from pathlib import Path
 
-from curlnav.cli import CliError
+from curlnav.errors import CliError
 
 
 def register(subparsers) -> None:

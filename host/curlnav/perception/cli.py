@@ -1,5 +1,4 @@
-"""`curlnav lidar-replay`: the real URG log through the fake URG, the driver and perception
-(and `curlnav camera-eval`, registered from camera_cli).
+"""`curlnav lidar-replay`: the real URG log through the fake URG, the driver and perception.
 
     curlnav lidar-replay [--log exp1.dat] [--scan N] [--out scan.png]
 
@@ -12,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from curlnav.cli import CliError
+from curlnav.errors import CliError
 
 
 def register(subparsers) -> None:
@@ -27,9 +26,6 @@ def register(subparsers) -> None:
     p.add_argument("--ticks-per-rev", type=float, default=2000.0,
                    help="encoder ticks per wheel revolution for the odometry (the log's README: 2000)")
     p.set_defaults(func=lidar_replay)
-    from curlnav.perception import camera_cli
-
-    camera_cli.register(subparsers)
 
 
 def lidar_replay(args: argparse.Namespace) -> int:

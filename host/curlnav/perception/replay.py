@@ -14,7 +14,7 @@ import numpy as np
 
 from curlnav.drivers.fakes.urg import FakeUrg04lx, LogReplay
 from curlnav.drivers.urg04lx import Urg04lx, UrgStats
-from curlnav.estimation.alignment import AxesCheck, check_lidar_axes
+from curlnav.perception.axes import AxesCheck, check_lidar_axes
 from curlnav.estimation.odometry import MINES_ROBOT, WheelGeometry, integrate
 from curlnav.perception.lidar import Hits, LidarFilter, LidarMount, scan_to_hits
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from curlnav.geometry import wrap_angle
 from curlnav.planners.base import Command, Observation, RobotSpec, clip_command
 
 
@@ -59,7 +60,7 @@ class PotentialFieldPlanner:
     def step(self, obs: Observation) -> Command:
         f = self.force(obs)
         heading = obs.pose[2]
-        delta = math.remainder(math.atan2(f[1], f[0]) - heading, 2 * math.pi)
+        delta = wrap_angle(math.atan2(f[1], f[0]) - heading)
         v = self.s.cruise_speed * max(0.0, math.cos(delta))
         omega = self.s.k_turn * delta
         half = self.robot.track / 2

@@ -12,7 +12,7 @@ import json
 import re
 import sys
 
-from curlnav.cli import CliError
+from curlnav.errors import CliError
 from curlnav.protocol.framing import (
     Frame,
     ProtocolError,

@@ -473,7 +473,7 @@ def register(subparsers) -> None:
 
 
 def _check_port(port: str) -> None:
-    from curlnav.cli import CliError
+    from curlnav.errors import CliError
 
     if not os.path.exists(port):
         raise CliError(f"monitor: {port}: no such device (is the board plugged in? for the "
@@ -551,7 +551,7 @@ class _Session:
 
 
 def main(args: argparse.Namespace, out=None) -> int:
-    from curlnav.cli import CliError
+    from curlnav.errors import CliError
 
     out = out or sys.stdout
     if args.rate_hz > 50:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from curlnav.cli import CliError
+from curlnav.errors import CliError
 
 
 AGREE = 1e-6  # wheel ratio; the log keeps the hits and the estimate exactly, so replay repeats

@@ -5,7 +5,8 @@
     result = run(load_scenario("paper-sparse"))
 """
 
-from curlnav.sim.kinematics import DiffDriveState, euler_step, wrap_angle
+from curlnav.geometry import wrap_angle
+from curlnav.sim.kinematics import DiffDriveState, euler_step
 from curlnav.sim.plant import IdealPlant, MotorPlant, Plant
 from curlnav.sim.runner import RunResult, run
 from curlnav.sim.scenario import Scenario, ScenarioError, list_scenarios, load_scenario

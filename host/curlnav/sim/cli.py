@@ -14,7 +14,7 @@ import json
 import math
 from pathlib import Path
 
-from curlnav.cli import CliError
+from curlnav.errors import CliError
 
 
 def register(subparsers) -> None:

@@ -11,10 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-
-def wrap_angle(a: float) -> float:
-    """The angle folded into [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+from curlnav.geometry import wrap_angle
 
 
 @dataclass

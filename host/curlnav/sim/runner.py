@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from curlnav.guidance import CurlGuidance, GuidanceConfig, GuidanceResult
-from curlnav.sim.kinematics import DiffDriveState, euler_step, wrap_angle
+from curlnav.geometry import wrap_angle
+from curlnav.sim.kinematics import DiffDriveState, euler_step
 from curlnav.sim.plant import Plant
 from curlnav.sim.scenario import Scenario, make_guidance_config
 from curlnav.sim.world import points_in_polygon

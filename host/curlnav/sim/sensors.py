@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from curlnav.geometry import wrap_angle
 from curlnav.sim.world import World
 
 
@@ -107,7 +108,7 @@ def _cast_circles(origin: np.ndarray, heading: float, angles: np.ndarray, circle
     if np.any(d <= r):                                      # sensor inside a circle: blind
         return np.zeros(steps)
     rel = np.arctan2(oc[:, 1], oc[:, 0]) - heading
-    rel = (rel + np.pi) % (2 * np.pi) - np.pi
+    rel = wrap_angle(rel)
     half = np.arcsin(r / d)
     a0 = angles[0]
     res = (angles[-1] - a0) / (steps - 1)

@@ -548,7 +548,7 @@ def register(subparsers) -> None:
 
 
 def _cli_main(args) -> int:
-    from curlnav.cli import CliError
+    from curlnav.errors import CliError
 
     if not (math.isfinite(args.speed) and 0 < args.speed <= 100):
         raise CliError(f"vuno: --speed must be in (0, 100], got {args.speed}")
