@@ -181,6 +181,21 @@ def test_dense_sign_is_held_while_dense():
     assert later.d_hard.tolist() == [-1.0, -1.0]
 
 
+def test_a_planner_holds_its_own_rotation_through_the_interface_only_while_dense():
+    guide = CurlGuidance()
+    with pytest.raises(ValueError, match="not in dense mode"):
+        guide.hold_rotation(1.0)  # sparse: D follows the side
+    first = step([(5.0, 0.5), (3.0, -1.0)], guide=guide)
+    assert first.mode == DENSE and first.d_hard.tolist() == [-1.0, -1.0]
+    guide.hold_rotation(1.0)
+    later = step([(5.0, 0.5), (3.0, -1.0)], guide=guide)
+    assert later.mode == DENSE and later.d_hard.tolist() == [1.0, 1.0]
+    with pytest.raises(ValueError, match="must be \\+1 or -1"):
+        guide.hold_rotation(0.5)
+    step([], guide=guide)  # the line opens: sparse, and the held rotation is forgotten
+    assert guide.mode == SPARSE and guide.dense_sign == 0.0
+
+
 def test_mode_does_not_flip_inside_the_hysteresis_band():
     enter, leave = CFG.pass_width_effective, CFG.exit_width  # 4.08 m, 8.16 m
     guide = CurlGuidance()

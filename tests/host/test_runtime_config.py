@@ -114,7 +114,7 @@ def test_field_constants_reach_the_planner_the_file_names(tmp_path):
     assert planner.settings.h0 == 1.0  # left out: the planner's own default
     paper = GOOD.replace("cruise = 0.5", 'cruise = 0.5\nplanner = "paper"\nsigma2 = 6.0\nt0 = 0.01')
     cycle = control_cycle(load_config(write(tmp_path, paper)), (1.0, 0.0))
-    assert cycle.planner is None
+    assert cycle.planner.name == "paper"  # the paper's guidance and steering, as printed
     assert cycle.guidance.config.sigma2 == 6.0 and cycle.guidance.config.t0 == 0.01
 
 

@@ -1,10 +1,11 @@
 """The navigation benchmark: every world, one planner, the same robot and the same LIDAR.
 
 One run: the robot starts at BARN's start pose; every 0.1 s the LIDAR scans the world (ray
-casting, with noise), the planner turns the scan into wheel multipliers, and the plant (DC
-motors with a first-order response) and the kinematics move the robot in four sub-steps, each
-swept against the hard geometry with the real footprint. The run ends on success (within the
-goal radius), collision (any contact), "no way through" (the planner gave up) or timeout.
+casting, with noise), the planner turns the scan into wheel multipliers, and the world step
+(`curlnav.sim.step`: DC motors with a first-order response, the kinematics) moves the robot in
+four sub-steps, each swept against the hard geometry with the real footprint. The run ends on
+success (within the goal radius), collision (any contact), "no way through" (the planner gave
+up) or timeout.
 
 Scores follow BARN: success x t_opt / clip(t, 2 t_opt, 8 t_opt) with t_opt = reference / 2.
 Worlds run in parallel processes; every random draw is seeded from the seed and the world's
@@ -28,10 +29,10 @@ import numpy as np
 from curlnav.bench.worlds import NavWorld
 from curlnav.planners import make_planner
 from curlnav.planners.base import Observation, RobotSpec
-from curlnav.sim.kinematics import DiffDriveState, euler_step
+from curlnav.sim.kinematics import DiffDriveState
 from curlnav.sim.plant import MotorPlant
-from curlnav.sim.runner import swept_poses
 from curlnav.sim.sensors import Lidar
+from curlnav.sim.step import WorldStep
 from curlnav.sim.world import Footprint
 
 OUTCOMES = ("success", "collision", "timeout", "no-way-through")
@@ -88,9 +89,10 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup,
     goal = np.array(nav.goal, dtype=float)
     state = DiffDriveState(*nav.start)
     planner.reset(np.array(state.pose), goal)
+    world_step = WorldStep(nav.world, footprint, robot.track, nav.goal, nav.goal_radius_m, plant,
+                           substeps=setup.substeps)
 
     dt = setup.control_dt
-    sub_dt = dt / setup.substeps
     max_steps = round(nav.time_limit_s / dt)
     outcome, t_end, length = "timeout", nav.time_limit_s, 0.0
     compute = []
@@ -114,28 +116,18 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup,
             outcome, t_end = "no-way-through", k * dt
             break
         left, right = min(1.0, max(-1.0, cmd.left)), min(1.0, max(-1.0, cmd.right))
-        done = False
-        for j in range(setup.substeps):
-            v_left, v_right = plant.apply(left, right, sub_dt)
-            new = euler_step(state, v_left, v_right, robot.track, sub_dt)
-            p0, p1 = np.array(state.pose), np.array(new.pose)
-            sweep = swept_poses(p0, p1, footprint)
-            touching = nav.world.collides(footprint, sweep)
-            if touching.any():
-                contact = sweep[int(np.argmax(touching))]
-                contact_speed = 0.5 * (v_left + v_right)
-                length += math.hypot(*(contact[:2] - p0[:2]))
-                outcome, t_end, done = "collision", k * dt + (j + 1) * sub_dt, True
-                break
-            length += math.hypot(*(p1[:2] - p0[:2]))
-            state = new
-            if math.dist(state.pose[:2], nav.goal) <= nav.goal_radius_m:
-                outcome, t_end, done = "success", k * dt + (j + 1) * sub_dt, True
-                break
+        move = world_step(state, left, right, dt)
+        state = move.state
+        length += move.travelled
+        if move.collided:
+            contact, contact_speed = move.contact, move.contact_speed
+            outcome, t_end = "collision", k * dt + move.elapsed
+        elif move.reached:
+            outcome, t_end = "success", k * dt + move.elapsed
         if record_path:
             path.append(state.pose)
             path_modes.append(cmd.mode)
-        if done:
+        if move.collided or move.reached:
             break
 
     success = outcome == "success"

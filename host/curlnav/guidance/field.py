@@ -69,7 +69,8 @@ class CurlGuidance:
     """The guidance of one robot: the field plus the state held between steps.
 
     `mode` ("sparse" or "dense") and `dense_sign` (the held rotation, +1.0 or -1.0 while dense,
-    0.0 otherwise) are that state; a planner may set `dense_sign` to choose the way round.
+    0.0 otherwise) are that state, to be read; a planner that chooses the way round itself says
+    so with `hold_rotation`.
     """
 
     def __init__(self, config: GuidanceConfig | None = None):
@@ -98,6 +99,16 @@ class CurlGuidance:
         """Forget the mode and the dense rotation sign (a new run)."""
         self.mode = SPARSE
         self.dense_sign = 0.0
+
+    def hold_rotation(self, sign: float) -> None:
+        """Hold the rotation `sign` (+1 counter-clockwise, -1 clockwise) for the rest of this
+        dense spell, in place of the one the guidance chose on entering it; the next switch to
+        sparse forgets it as usual. Only while dense: in sparse mode D follows the side."""
+        if self.mode != DENSE:
+            raise ValueError("hold_rotation: the guidance is not in dense mode")
+        if sign not in (1.0, -1.0):
+            raise ValueError(f"hold_rotation: the sign must be +1 or -1, got {sign!r}")
+        self.dense_sign = float(sign)
 
     def step(self, position, heading, velocity, target, hard_hits, soft_hits=None) -> GuidanceResult:
         """One guidance cycle.

@@ -140,7 +140,7 @@ class CurlnavPlanner:
             rotation, mode = 0.0, "sparse"
         if rotation:
             if res.mode == DENSE:
-                self.guidance.dense_sign = rotation
+                self.guidance.hold_rotation(rotation)
             field = self._dense_field(obs, rotation)
         else:
             field = res.field

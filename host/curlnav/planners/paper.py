@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from curlnav.guidance import CurlGuidance, GuidanceConfig
+from curlnav.guidance import CurlGuidance, GuidanceConfig, GuidanceResult
 from curlnav.planners.base import Command, Observation, RobotSpec
 from curlnav.steering import misalignment, wheel_multipliers
 
@@ -45,6 +45,19 @@ class PaperPlanner:
         self.settings = settings or PaperSettings()
         self.guidance = CurlGuidance(guidance_config(robot, self.settings))
         self.ratio = min(1.0, self.settings.cruise_speed / robot.max_speed)
+        self.last_result: GuidanceResult | None = None
+
+    @classmethod
+    def with_config(cls, config: GuidanceConfig, ratio: float = 1.0,
+                    robot: RobotSpec | None = None) -> PaperPlanner:
+        """The paper's planner on given guidance constants (a scenario's, a runtime
+        configuration's), its multipliers scaled by `ratio` (of full speed, in (0, 1])."""
+        if not (0.0 < ratio <= 1.0):
+            raise ValueError(f"ratio must be in (0, 1] (a ratio of full speed), got {ratio}")
+        planner = cls(robot or RobotSpec())
+        planner.guidance = CurlGuidance(config)
+        planner.ratio = float(ratio)
+        return planner
 
     def reset(self, pose: np.ndarray, goal: np.ndarray) -> None:
         self.guidance.reset()

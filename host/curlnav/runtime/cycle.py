@@ -1,8 +1,9 @@
 """One control cycle of the robot: pose estimate and world-frame hits in, one wheel command out.
 
 The cycle is the only place where the stages meet: it refuses to steer on an estimate that is
-too old or still aligning (the robot stops and the reason is reported), runs the guidance and
-the steering, and turns the result into the frame that goes to the firmware: a DRIVE with a
+too old or still aligning (the robot stops and the reason is reported), runs the planner (the
+paper's guidance and steering, or a planner built on them), and turns the result into the
+frame that goes to the firmware: a DRIVE with a
 time-to-live, or a STOP. It keeps no queue: each call decides from the latest inputs only.
 """
 
@@ -15,8 +16,9 @@ import numpy as np
 
 from curlnav.estimation.ekf import Estimate
 from curlnav.guidance import CurlGuidance, GuidanceConfig
+from curlnav.planners.base import Observation, Planner
+from curlnav.planners.paper import PaperPlanner
 from curlnav.protocol import Drive, Stop, encode
-from curlnav.steering import misalignment, wheel_multipliers
 
 Q15 = 32767  # DRIVE carries ratios of full speed as Q15 (protocol/SPEC.md)
 
@@ -40,18 +42,18 @@ class WheelCommand:
 
 
 class ControlCycle:
-    """Estimate -> planner (guidance and steering) -> wheel command, for one target.
+    """Estimate -> planner -> wheel command, for one target.
 
     planner: a `curlnav.planners` planner (the runtime's default is `curlnav`: the paper's
-    guidance with its escape and safety layers), or None for the paper's guidance and steering
-    as printed, with `config`; cruise: the ratio of full speed the wheels get on a straight
-    line (the paper's planner); ttl_ms: the DRIVE time-to-live, after which the firmware stops
-    the motors unless a newer command came; goal_tolerance_m: the distance at which the target
-    counts as reached and the robot stops.
+    guidance with its escape and safety layers); None for the `paper` planner (the paper's
+    guidance and steering as printed) with the constants `config` and the cruise ratio `cruise`
+    (the ratio of full speed the wheels get on a straight line); ttl_ms: the DRIVE time-to-live,
+    after which the firmware stops the motors unless a newer command came; goal_tolerance_m: the
+    distance at which the target counts as reached and the robot stops.
     """
 
     def __init__(self, target, *, config: GuidanceConfig | None = None, cruise: float = 1.0,
-                 ttl_ms: int = 300, goal_tolerance_m: float = 0.3, planner=None):
+                 ttl_ms: int = 300, goal_tolerance_m: float = 0.3, planner: Planner | None = None):
         tx, ty = (float(v) for v in target)
         if not (math.isfinite(tx) and math.isfinite(ty)):
             raise ValueError(f"target must be finite, got ({tx}, {ty})")
@@ -62,8 +64,10 @@ class ControlCycle:
         if not (goal_tolerance_m > 0.0 and math.isfinite(goal_tolerance_m)):
             raise ValueError(f"goal_tolerance_m must be positive, got {goal_tolerance_m}")
         self.target = (tx, ty)
-        self.guidance = CurlGuidance(config)
-        self.planner = planner
+        self._paper = planner is None  # the cycle's own paper planner, at the cruise ratio
+        if planner is None:
+            planner = PaperPlanner.with_config(config or GuidanceConfig(), ratio=float(cruise))
+        self.planner: Planner = planner
         self._planner_started = False
         self.cruise = float(cruise)
         self.ttl_ms = int(ttl_ms)
@@ -71,10 +75,27 @@ class ControlCycle:
         self.last_result = None  # the GuidanceResult of the last step, None when it did not run
 
     @property
+    def cruise(self) -> float:
+        """The ratio of full speed of the cycle's own paper planner (the others have their own
+        cruise speed)."""
+        return self._cruise
+
+    @cruise.setter
+    def cruise(self, value: float) -> None:
+        if not (0.0 < value <= 1.0):
+            raise ValueError(f"cruise must be in (0, 1] (a ratio of full speed), got {value}")
+        self._cruise = float(value)
+        if self._paper:
+            self.planner.ratio = self._cruise  # type: ignore[attr-defined]
+
+    @property
+    def guidance(self) -> CurlGuidance:
+        """The planner's guidance (every planner the runtime drives has one)."""
+        return self.planner.guidance  # type: ignore[attr-defined]
+
+    @property
     def guidance_config(self) -> GuidanceConfig:
-        """The constants the field is computed with: the planner's own, else the paper's."""
-        if self.planner is not None:
-            return self.planner.guidance.config
+        """The constants the planner's field is computed with."""
         return self.guidance.config
 
     def step(self, estimate: Estimate, hard_hits, soft_hits=None, scan=None) -> WheelCommand:
@@ -86,29 +107,17 @@ class ControlCycle:
         x, y, theta = estimate.x, estimate.y, estimate.theta
         if math.hypot(self.target[0] - x, self.target[1] - y) <= self.goal_tolerance_m:
             return WheelCommand(0.0, 0.0, 0, True, "target reached", "")
-        velocity = (estimate.v * math.cos(theta), estimate.v * math.sin(theta))
-        if self.planner is not None:
-            return self._plan(estimate, velocity, hard_hits, soft_hits, scan)
-        result = self.guidance.step((x, y), theta, velocity, self.target, hard_hits, soft_hits)
-        self.last_result = result
-        left, right = wheel_multipliers(misalignment(result.theta_target, theta))
-        return WheelCommand(left * self.cruise, right * self.cruise, self.ttl_ms, False, "",
-                            result.mode)
-
-    def _plan(self, est: Estimate, velocity, hard_hits, soft_hits, scan) -> WheelCommand:
-        from curlnav.planners import Observation
-
-        pose = np.array([est.x, est.y, est.theta])
+        pose = np.array([x, y, theta])
         goal = np.array(self.target)
         if not self._planner_started:
             self.planner.reset(pose, goal)
             self._planner_started = True
-        angles, ranges = scan if scan is not None else (np.empty(0), np.empty(0))
-        empty = np.empty((0, 2))
-        obs = Observation(time=est.t, pose=pose, velocity=np.array(velocity), goal=goal,
+        angles, ranges = scan if scan is not None else (_NO_SCAN, _NO_SCAN)
+        velocity = np.array((estimate.v * math.cos(theta), estimate.v * math.sin(theta)))
+        obs = Observation(time=estimate.t, pose=pose, velocity=velocity, goal=goal,
                           angles=angles, ranges=ranges,
-                          hits=empty if hard_hits is None else np.asarray(hard_hits),
-                          soft=empty if soft_hits is None else np.asarray(soft_hits))
+                          hits=_NO_HITS if hard_hits is None else np.asarray(hard_hits),
+                          soft=_NO_HITS if soft_hits is None else np.asarray(soft_hits))
         cmd = self.planner.step(obs)
         self.last_result = getattr(self.planner, "last_result", None)
         if cmd.gave_up:
@@ -116,6 +125,10 @@ class ControlCycle:
         left = min(1.0, max(-1.0, cmd.left))
         right = min(1.0, max(-1.0, cmd.right))
         return WheelCommand(left, right, self.ttl_ms, False, "", cmd.mode)
+
+
+_NO_SCAN = np.empty(0)
+_NO_HITS = np.empty((0, 2))
 
 
 def control_cycle(config, target, guidance: GuidanceConfig | None = None) -> ControlCycle:

@@ -86,8 +86,7 @@ class Physics:
     def advance(self, dt: float, mode: str) -> str:
         """Move the robot by the wheels' turning since the last call (dt seconds); returns the
         outcome once there is one: "collision", "reached" or "timeout"."""
-        from curlnav.sim.kinematics import euler_step
-        from curlnav.sim.runner import swept_poses
+        from curlnav.sim.step import WorldStep
 
         s = self.scenario
         w = self.uno.wheels()
@@ -95,18 +94,19 @@ class Physics:
         rev, self._rev = self._rev or new_rev, new_rev
         vl, vr = ((a - b) * 2.0 * math.pi * self.radius / dt for a, b in zip(new_rev, rev))
         self.t += dt
+        # the wheel speeds come from the emulated motors: the world step without its plant
+        world_step = WorldStep(s.world, s.footprint, s.track, s.target, s.goal_tolerance)
         with self.lock:
-            p0 = np.array(self.state.pose)
-            self.state = euler_step(self.state, vl, vr, s.track, dt)
-            p1 = np.array(self.state.pose)
-            self.poses.append(p1)
+            move = world_step.move(self.state, vl, vr, dt)
+            self.state = move.state  # at the contact pose when it touched
+            self.poses.append(np.array(self.state.pose))
             self.times.append(self.now())
         self.wheel_speeds.append((vl, vr))
         self.modes.append(mode)
-        if s.world.collides(s.footprint, swept_poses(p0, p1, s.footprint)).any():
-            self.collision_pose = p1
+        if move.collided:
+            self.collision_pose = move.contact
             self.outcome = "collision"
-        elif math.dist(p1[:2], s.target) <= s.goal_tolerance:
+        elif move.reached:
             self.outcome = "reached"
         elif self.t > s.max_time:
             self.outcome = "timeout"

@@ -1,13 +1,13 @@
-"""The simulation loop: sense, guide, steer, drive the plant, move, check, repeat.
+"""The simulation loop: sense, plan, move, check, repeat.
 
 One step of `dt` seconds:
   1. the sensors (or, for the paper's point worlds, the obstacle list itself) give hard and soft
      hits in the world frame; a sensor slower than the loop keeps its latest reading;
-  2. the guidance turns them into a field and a target heading, the steering into wheel
-     multipliers (the only part timed as "compute");
-  3. the plant turns the multipliers into wheel speeds, the kinematics into the next pose;
-  4. the footprint is checked against the hard geometry along the whole move, then the goal,
-     then progress: a robot that has not come closer to the target for a while has found no
+  2. the `paper` planner (the paper's guidance and steering) turns them into wheel multipliers
+     (the only part timed as "compute");
+  3. the world step (`curlnav.sim.step`) drives the plant, moves the robot and sweeps its
+     footprint against the hard geometry along the whole move, then checks the goal;
+  4. then progress: a robot that has not come closer to the target for a while has found no
      way through.
 """
 
@@ -19,13 +19,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from curlnav.guidance import CurlGuidance, GuidanceConfig, GuidanceResult
-from curlnav.geometry import wrap_angle
-from curlnav.sim.kinematics import DiffDriveState, euler_step
+from curlnav.guidance import GuidanceConfig, GuidanceResult
+from curlnav.planners.base import Observation
+from curlnav.planners.paper import PaperPlanner
+from curlnav.sim.kinematics import DiffDriveState
 from curlnav.sim.plant import Plant
 from curlnav.sim.scenario import Scenario, make_guidance_config
+from curlnav.sim.step import WorldStep, swept_poses
 from curlnav.sim.world import points_in_polygon
-from curlnav.steering import misalignment, wheel_multipliers
+
+__all__ = ["RunResult", "Sensing", "check_expectation", "run", "swept_poses"]
 
 
 @dataclass
@@ -130,32 +133,23 @@ def _next_due(t: float, due: float, period: float) -> float:
     return due + period * (math.floor((t - due) / period + _EPS) + 1)
 
 
-def swept_poses(p0: np.ndarray, p1: np.ndarray, footprint) -> np.ndarray:
-    """Poses along one move, close enough that the footprint cannot jump over a thin obstacle:
-    no corner travels more than half the footprint's smaller side between two of them."""
-    half_diag = 0.5 * math.hypot(footprint.length, footprint.width)
-    dtheta = wrap_angle(p1[2] - p0[2])
-    travel = math.hypot(p1[0] - p0[0], p1[1] - p0[1]) + half_diag * abs(dtheta)
-    n = max(1, math.ceil(travel / (0.5 * min(footprint.length, footprint.width))))
-    f = np.linspace(0.0, 1.0, n + 1)[1:, None]
-    xy = p0[:2] + f * (p1[:2] - p0[:2])
-    return np.column_stack([xy, p0[2] + f[:, 0] * dtheta])
-
-
 def run(scenario: Scenario, plant: Plant | None = None, max_time: float | None = None,
         record_hits: bool = False) -> RunResult:
     """Run `scenario` to its end (goal, collision, no progress or time out)."""
     plant = plant or scenario.make_plant()
     plant.reset()
     cfg = make_guidance_config(scenario, GuidanceConfig)
-    guidance = CurlGuidance(cfg)
+    planner = PaperPlanner.with_config(cfg)  # the paper's guidance and steering, full speed
     sensing = Sensing(scenario)
-    world, fp, dt = scenario.world, scenario.footprint, scenario.dt
+    dt = scenario.dt
     target = np.array(scenario.target, dtype=float)
+    world_step = WorldStep(scenario.world, scenario.footprint, scenario.track, scenario.target,
+                           scenario.goal_tolerance, plant)
     max_steps = max(1, round((max_time or scenario.max_time) / dt))
     stall_steps = max(1, round(scenario.stall_time / dt))
 
     state = DiffDriveState(*scenario.start, scenario.heading)
+    planner.reset(np.array(state.pose), target)
     poses = [np.array(state.pose)]
     modes: list[str] = []
     compute_ns: list[int] = []
@@ -167,43 +161,38 @@ def run(scenario: Scenario, plant: Plant | None = None, max_time: float | None =
     outcome, collision_pose = "timeout", None
     best = math.dist(scenario.start, scenario.target)
     best_step = 0
+    no_scan = np.empty(0)
 
     for k in range(max_steps):
-        pose = state.pose
-        hard, soft = sensing.read(k * dt, pose)
-        position = np.array(pose[:2])
-        velocity = np.array(state.velocity)
+        pose = np.array(state.pose)
+        hard, soft = sensing.read(k * dt, state.pose)
+        obs = Observation(time=k * dt, pose=pose, velocity=np.array(state.velocity), goal=target,
+                          angles=no_scan, ranges=no_scan, hits=hard, soft=soft)
 
         t0 = time.perf_counter_ns()
-        res = guidance.step(position, pose[2], velocity, target, hard, soft)
-        delta = misalignment(res.theta_target, pose[2])
-        left, right = wheel_multipliers(delta)
+        cmd = planner.step(obs)
         compute_ns.append(time.perf_counter_ns() - t0)
+        res = planner.last_result
 
         if first is None:
             first, first_hard, first_soft = res, np.array(hard), np.array(soft)
         if record_hits:
             hits_log.append(np.array(hard))
-        modes.append(res.mode)
-        switches += bool(res.mode_switched)
+        modes.append(cmd.mode)
+        switches += bool(res is not None and res.mode_switched)
 
-        v_left, v_right = plant.apply(float(left), float(right), dt)
-        wheels.append((v_left, v_right))
-        new_state = euler_step(state, v_left, v_right, scenario.track, dt)
-        p0, p1 = np.array(state.pose), np.array(new_state.pose)
-        state = new_state
-        poses.append(p1)
-
-        sweep = swept_poses(p0, p1, fp)
-        touching = world.collides(fp, sweep)
-        if touching.any():
-            collision_pose = sweep[int(np.argmax(touching))]
+        move = world_step(state, float(cmd.left), float(cmd.right), dt)
+        wheels.append(move.wheels)
+        state = move.state
+        poses.append(np.array(state.pose))
+        if move.collided:
+            collision_pose = move.contact
             outcome = "collision"
             break
-        dist = math.dist(p1[:2], scenario.target)
-        if dist <= scenario.goal_tolerance:
+        if move.reached:
             outcome = "reached"
             break
+        dist = math.dist(state.pose[:2], scenario.target)
         if dist < best - scenario.stall_progress:
             best, best_step = dist, k + 1
         elif k + 1 - best_step >= stall_steps:
