@@ -136,8 +136,8 @@ def test_cli_refuses_bad_arguments():
 def test_serial_board_loads_and_drives_a_board_running_in_real_time(firmware, tmp_path):
     # the --port path: pyserial on the harness's pty while it runs paced to the clock, as a
     # board on /dev/ttyACM0 would be
-    from curlnav.calibration.sweep import Meter, SerialBoard, drive, upload
     from curlnav.calibration.fit import encode_branch
+    from curlnav.calibration.sweep import Meter, SerialBoard, drive, upload
 
     messages = [encode_branch(b, (100.0 + b, 800.0 + 10 * b, 1.5, -0.5), 100 + b)
                 for b in range(4)]

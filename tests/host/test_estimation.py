@@ -9,10 +9,10 @@ import pytest
 
 from curlnav.estimation import EkfConfig, PoseEkf, StaleEstimate, require_usable
 from curlnav.estimation.alignment import AlignmentError, HeadingAlignment
-from curlnav.perception.axes import check_lidar_axes
 from curlnav.estimation.history import ClockSync, PoseHistory
 from curlnav.estimation.odometry import Odometry, WheelGeometry, integrate, unwrap_counts
 from curlnav.estimation.simeval import run
+from curlnav.perception.axes import check_lidar_axes
 from curlnav.perception.lidar import LidarMount
 
 pytestmark = pytest.mark.timeout(60)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import subprocess
 import sys
 from pathlib import Path
@@ -15,7 +14,12 @@ import pytest
 
 from curlnav.bench.nav import BenchSetup, barn_score, run_bench, run_world, summarize
 from curlnav.bench.worlds import (
-    BARN_GOAL, BARN_START, NavWorld, WorldsError, generate, load_barn_dir,
+    BARN_GOAL,
+    BARN_START,
+    NavWorld,
+    WorldsError,
+    generate,
+    load_barn_dir,
     reference_path_length,
 )
 from curlnav.cli import main
@@ -156,8 +160,9 @@ def test_same_seed_same_results_whatever_the_process_count():
     worlds = generate("corridor", 2, seed=2)
     a = run_bench(worlds, "curlnav", SETUP, jobs=2, progress=False)
     b = run_bench(worlds, "curlnav", SETUP, jobs=1, progress=False)
-    strip = lambda rep: [{k: v for k, v in r.items() if not k.startswith("compute")}
-                         for r in rep["worlds"]]
+    def strip(rep):
+        return [{k: v for k, v in r.items() if not k.startswith("compute")} for r in rep["worlds"]]
+
     assert strip(a) == strip(b)
     assert [r["world"] for r in a["worlds"]] == [w.name for w in worlds]
 

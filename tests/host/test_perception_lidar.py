@@ -168,13 +168,15 @@ def test_a_swept_scan_of_a_turning_robot_lands_on_the_obstacles_where_perception
     land on the surfaces; a scan cast from one pose (at sending) would put them 62 ms of turn
     away."""
     from curlnav.drivers.fakes.simlidar import sensor_pose, swept_urg_raycaster, urg_raycaster
-    from curlnav.perception.lidar import SCAN_PERIOD_S, scan_hits, scan_time
     from curlnav.drivers.urg04lx import Scan
+    from curlnav.perception.lidar import SCAN_PERIOD_S, scan_hits, scan_time
     from curlnav.sim.world import World
 
     world = World(circles=[[3.0, 0.0, 0.3], [0.0, 3.0, 0.3], [-2.5, 1.5, 0.3], [2.0, -2.0, 0.3]])
     omega, sent = 2.0, 1.0
-    pose_at = lambda t: (0.0, 0.0, omega * t)  # turning on the spot
+    def pose_at(t):  # turning on the spot
+        return (0.0, 0.0, omega * t)
+
     mount = LidarMount()
     ranges = swept_urg_raycaster(world)(lambda before: sensor_pose(pose_at(sent - before), mount.x))
     one_pose = urg_raycaster(world)(sensor_pose(pose_at(sent), mount.x))

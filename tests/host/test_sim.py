@@ -14,8 +14,20 @@ import pytest
 
 from curlnav.cli import main
 from curlnav.sim import (
-    Camera, DiffDriveState, Footprint, IdealPlant, Lidar, MotorPlant, Plant, ScenarioError,
-    World, euler_step, list_scenarios, load_barn_csv, load_scenario, run,
+    Camera,
+    DiffDriveState,
+    Footprint,
+    IdealPlant,
+    Lidar,
+    MotorPlant,
+    Plant,
+    ScenarioError,
+    World,
+    euler_step,
+    list_scenarios,
+    load_barn_csv,
+    load_scenario,
+    run,
 )
 from curlnav.sim.runner import swept_poses
 from curlnav.sim.world import points_in_polygon

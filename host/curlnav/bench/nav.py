@@ -15,6 +15,7 @@ name, so the same seed gives the same outcomes, times and paths whatever the pro
 from __future__ import annotations
 
 import math
+import multiprocessing
 import os
 import statistics
 import sys
@@ -22,7 +23,6 @@ import time
 import zlib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
-import multiprocessing
 
 import numpy as np
 
@@ -256,7 +256,9 @@ def summarize(results: list[dict]) -> dict:
     n = len(results)
     passable = [r for r in results if r["passable"]]
     blocked = [r for r in results if not r["passable"]]
-    rate = lambda rs, o: round(sum(r["outcome"] == o for r in rs) / len(rs), 4) if rs else None
+    def rate(rs: list[dict], o: str) -> float | None:
+        return round(sum(r["outcome"] == o for r in rs) / len(rs), 4) if rs else None
+
     successes = [r for r in passable if r["outcome"] == "success"]
     medians = [r["compute_us_median"] for r in results if r["compute_us_median"] is not None]
     out = {

@@ -171,7 +171,9 @@ def _rows(reports):
 def text_table(reports) -> str:
     head, rows = _rows(reports)
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
-    line = lambda cells: "  ".join(c.rjust(w) for c, w in zip(cells, widths))
+    def line(cells) -> str:
+        return "  ".join(c.rjust(w) for c, w in zip(cells, widths))
+
     out = [line(head)] + [line(r) for r in rows]
     walls = ", ".join(f"{r.get('label', r['planner'])} {r['wall_time_s']:.0f} s" for r in reports)
     out.append(f"wall time on {reports[0]['jobs']} processes: {walls}")

@@ -8,8 +8,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from curlnav.calibration.fit import BRANCH_NAMES, CalibrationError
 from curlnav.calibration.files import load_file, plot_agreement, plot_branches, write_file
+from curlnav.calibration.fit import BRANCH_NAMES, CalibrationError
 from curlnav.calibration.sweep import (
     Agreement,
     Progress,
@@ -70,7 +70,7 @@ def _agreement_table(rows: list[tuple[str, Agreement]]) -> None:
     print("equal DRIVE ratios on both wheels: (left - right) speed, % of full speed")
     print(f"{'ratio':<8}" + "".join(f"{u:+7.2f}" for u in ratios) + "   worst")
     for label, a in rows:
-        diff = [100 * (l - r) / a.full_speed for l, r in zip(a.left, a.right)]
+        diff = [100 * (left - right) / a.full_speed for left, right in zip(a.left, a.right)]
         print(f"{label:<8}" + "".join(f"{d:+7.2f}" for d in diff) + f"  {100 * a.worst:6.2f}%")
 
 

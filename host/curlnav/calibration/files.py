@@ -144,7 +144,7 @@ def plot_agreement(path: Path, before: Agreement, after: Agreement | None) -> Pa
     for label, a in (("before", before), ("after", after)):
         if a is None:
             continue
-        diff = [100 * (l - r) / a.full_speed for l, r in zip(a.left, a.right)]
+        diff = [100 * (left - right) / a.full_speed for left, right in zip(a.left, a.right)]
         order = sorted(range(len(a.ratios)), key=lambda i: a.ratios[i])
         ax.plot([a.ratios[i] for i in order], [diff[i] for i in order], "o-", label=label)
     ax.axhspan(-2, 2, color="green", alpha=0.1, label="+-2%")

@@ -28,6 +28,7 @@ from curlnav.calibration.fit import (
     fixed_point,
 )
 from curlnav.protocol import (
+    PROTOCOL_VERSION,
     Ack,
     Calibration,
     Drive,
@@ -37,7 +38,6 @@ from curlnav.protocol import (
     HelloReply,
     Message,
     Nack,
-    PROTOCOL_VERSION,
     RawPwm,
     SaveCalibration,
     SetCalibration,

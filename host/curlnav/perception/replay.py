@@ -14,8 +14,8 @@ import numpy as np
 
 from curlnav.drivers.fakes.urg import FakeUrg04lx, LogReplay
 from curlnav.drivers.urg04lx import Urg04lx, UrgStats
-from curlnav.perception.axes import AxesCheck, check_lidar_axes
 from curlnav.estimation.odometry import MINES_ROBOT, WheelGeometry, integrate
+from curlnav.perception.axes import AxesCheck, check_lidar_axes
 from curlnav.perception.lidar import Hits, LidarFilter, LidarMount, scan_to_hits
 
 DEFAULT_LOG = Path(__file__).resolve().parents[4] / "shared" / "data" / "urg04lx-mines" / "exp1.dat"

@@ -11,8 +11,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from curlnav.planners.base import Command, Observation, Planner, RobotSpec
 from curlnav.planners.apf import PotentialFieldPlanner
+from curlnav.planners.base import Command, Observation, Planner, RobotSpec
 from curlnav.planners.curlnav import CurlnavPlanner
 from curlnav.planners.paper import PaperPlanner
 

@@ -10,7 +10,8 @@ from __future__ import annotations
 import binascii
 import struct
 from collections import Counter
-from dataclasses import dataclass, fields as dataclass_fields
+from dataclasses import dataclass
+from dataclasses import fields as dataclass_fields
 from typing import Iterable, Union
 
 from cobs import cobs

@@ -24,6 +24,7 @@ from collections import Counter, deque
 from dataclasses import dataclass, field
 
 from curlnav.protocol import (
+    PROTOCOL_VERSION,
     REASONS,
     Config,
     FrameError,
@@ -33,7 +34,6 @@ from curlnav.protocol import (
     HelloReply,
     Message,
     Nack,
-    PROTOCOL_VERSION,
     Status,
     StreamDecoder,
     Telemetry,

@@ -22,7 +22,6 @@ import numpy as np
 
 from curlnav.errors import CliError
 
-
 AGREE = 1e-6  # wheel ratio; the log keeps the hits and the estimate exactly, so replay repeats
 
 

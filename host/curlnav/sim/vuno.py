@@ -33,6 +33,7 @@ import serial
 
 from curlnav.calibration.fit import encode_branch
 from curlnav.protocol import (
+    PROTOCOL_VERSION,
     Ack,
     Config,
     Drive,
@@ -43,7 +44,6 @@ from curlnav.protocol import (
     HelloReply,
     Message,
     Nack,
-    PROTOCOL_VERSION,
     SetCalibration,
     Status,
     StreamDecoder,

@@ -17,7 +17,6 @@ from collections.abc import Callable
 import numpy as np
 
 from curlnav.drivers.fakes.pty import PtyDevice
-from curlnav.drivers.urglog import N_STEPS, UrgLog
 from curlnav.drivers.urg04lx import (
     FIRST_STEP,
     LAST_STEP,
@@ -30,6 +29,7 @@ from curlnav.drivers.urg04lx import (
     encode_ranges,
     status_line,
 )
+from curlnav.drivers.urglog import N_STEPS, UrgLog
 
 ScanSource = Callable[[int, float], np.ndarray]  # (scan index, seconds since start) -> 682 ranges in mm
 
