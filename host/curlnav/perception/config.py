@@ -7,11 +7,12 @@ The packaged default is `curlnav/data/perception.toml`.
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
-try:
+if sys.version_info >= (3, 11):
     import tomllib
-except ModuleNotFoundError:  # Python 3.10
+else:  # Python 3.10
     import tomli as tomllib
 
 from curlnav.perception.camera import SoftClass

@@ -116,10 +116,10 @@ class Sensing:
         if self.s.sensing == "direct":
             return self.world.points, self.world.soft_points
         lidar, camera = self.s.lidar, self.s.camera
-        if t >= self.next_lidar - _EPS:
+        if lidar is not None and t >= self.next_lidar - _EPS:
             self.hard = lidar.hits(lidar.scan(self.world, pose), pose)
             self.next_lidar = _next_due(t, self.next_lidar, lidar.period_s)
-        if t >= self.next_camera - _EPS:
+        if camera is not None and t >= self.next_camera - _EPS:
             self.soft = camera.observe(self.world, pose)
             self.next_camera = _next_due(t, self.next_camera, camera.period_s)
         return self.hard, self.soft

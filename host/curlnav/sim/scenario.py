@@ -15,7 +15,7 @@ import sys
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn, overload
 
 import numpy as np
 
@@ -49,7 +49,11 @@ class ScenarioError(ValueError):
     """A scenario file that cannot be used; the message names the file, key and problem."""
 
 
-_REQUIRED = object()
+class _Required:
+    """The default of a key that must be given."""
+
+
+_REQUIRED = _Required()
 
 
 class _Table:
@@ -62,7 +66,7 @@ class _Table:
         self.data = dict(data)
         self.used: set[str] = set()
 
-    def fail(self, key: str | None, problem: str):
+    def fail(self, key: str | None, problem: str) -> NoReturn:
         name = f"{self.where}.{key}" if key and self.where else (key or self.where or "top level")
         raise ScenarioError(f"{self.path}: {name}: {problem}")
 
@@ -77,8 +81,15 @@ class _Table:
             return default
         return self.data[key]
 
+    @overload
+    def number(self, key: str, default: None, *, lo: float | None = None, hi: float | None = None,
+               positive: bool = False) -> float | None: ...
+    @overload
+    def number(self, key: str, default: float | _Required = _REQUIRED, *, lo: float | None = None,
+               hi: float | None = None, positive: bool = False) -> float: ...
+
     def number(self, key: str, default=_REQUIRED, *, lo: float | None = None,
-               hi: float | None = None, positive: bool = False) -> float:
+               hi: float | None = None, positive: bool = False) -> float | None:
         value = self.raw(key, default)
         if value is None:
             return None
@@ -103,7 +114,13 @@ class _Table:
             self.fail(key, f"must be >= {lo}, got {value}")
         return value
 
-    def string(self, key: str, default=_REQUIRED, choices: tuple[str, ...] | None = None) -> str:
+    @overload
+    def string(self, key: str, default: None, choices: tuple[str, ...] | None = None) -> str | None: ...
+    @overload
+    def string(self, key: str, default: str | _Required = _REQUIRED,
+               choices: tuple[str, ...] | None = None) -> str: ...
+
+    def string(self, key: str, default=_REQUIRED, choices: tuple[str, ...] | None = None) -> str | None:
         value = self.raw(key, default)
         if value is None:
             return None
@@ -119,7 +136,13 @@ class _Table:
             self.fail(key, f"must be true or false, got {value!r}")
         return value
 
-    def numbers(self, key: str, default=_REQUIRED, *, length: int | None = None) -> list[float]:
+    @overload
+    def numbers(self, key: str, default: None, *, length: int | None = None) -> list[float] | None: ...
+    @overload
+    def numbers(self, key: str, default: list[float] | _Required = _REQUIRED, *,
+                length: int | None = None) -> list[float]: ...
+
+    def numbers(self, key: str, default=_REQUIRED, *, length: int | None = None) -> list[float] | None:
         value = self.raw(key, default)
         if value is None:
             return None
