@@ -244,7 +244,7 @@ def run_bench(worlds: list[NavWorld], planner_name: str, setup: BenchSetup, jobs
         "planner_settings": asdict(planner.settings),
         "jobs": jobs,
         "wall_time_s": round(wall, 2),
-        "summary": summarize(results),
+        "summary": summarize([r for r in results if r is not None]),
         "worlds": results,
     }
 

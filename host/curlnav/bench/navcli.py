@@ -93,7 +93,7 @@ def run(args) -> int:
         raise CliError(f"--jobs must be 0 (one per core) or more, got {args.jobs}")
     overrides = [_setting(item, "--set") for item in args.set]
     # Each --sweep value is one more run of every planner, labelled by the value.
-    variants = [[]]
+    variants: list[list[tuple[str, str]]] = [[]]
     if args.sweep:
         key, values = _setting(args.sweep, "--sweep")
         variants = [[(key, v)] for v in values.split(",") if v.strip()]
@@ -112,8 +112,8 @@ def run(args) -> int:
                        f"(got {args.out!r})")
     worlds = load_worlds(args)
     reports = []
-    for name, label, chosen in runs:
-        setup = replace(BenchSetup(), seed=args.seed, planner_settings=tuple(chosen))
+    for name, label, settings in runs:
+        setup = replace(BenchSetup(), seed=args.seed, planner_settings=tuple(settings))
         plot = None
         if args.plot:
             plot = (str(Path(args.plot) / label.replace(" ", "-")) if len(runs) > 1

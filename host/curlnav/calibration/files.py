@@ -8,16 +8,17 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
+import sys
 from pathlib import Path
 
 from curlnav.calibration.fit import BRANCH_NAMES, I32_MAX, I32_MIN, CalibrationError, set_calibration
 from curlnav.calibration.sweep import Agreement, Result
 from curlnav.protocol import SetCalibration
 
-try:
+if sys.version_info >= (3, 11):
     import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
+else:  # Python 3.10
+    import tomli as tomllib
 
 FILE_FORMAT = 1
 

@@ -69,8 +69,8 @@ def make_fake(args: argparse.Namespace):
         return FakeBno055(heading_fn=lambda t: args.heading + args.turn_rate * t)
     from curlnav.drivers.fakes.dwm import FakeDwm1001
 
-    xyz = _numbers(args.position, 3, "--position")
-    return FakeDwm1001(position_fn=lambda t: xyz)
+    x, y, z = _numbers(args.position, 3, "--position")
+    return FakeDwm1001(position_fn=lambda t: (x, y, z))
 
 
 def main(args: argparse.Namespace) -> int:

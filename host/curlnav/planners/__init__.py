@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 
 from curlnav.planners.apf import PotentialFieldPlanner
 from curlnav.planners.base import Command, Observation, Planner, RobotSpec
@@ -24,7 +25,7 @@ PLANNERS = {
 
 
 def make_planner(name: str, robot: RobotSpec | None = None,
-                 overrides: dict[str, float] | None = None) -> Planner:
+                 overrides: Mapping[str, float | str] | None = None) -> Planner:
     """A fresh planner by name (see PLANNERS) for `robot` (BARN's Jackal by default), its
     default settings changed by `overrides` ({setting: value}; unknown names are refused)."""
     try:

@@ -73,17 +73,18 @@ class McapRecorder(TopicSink):
         self.path = Path(path)
         self._file = open(self.path, "wb")
         # chunks of 256 KiB: a run cut short loses at most its last few seconds
-        self._writer = Writer(self._file, chunk_size=256 * 1024)
-        self._writer.start(profile="", library="curlnav")
+        writer = Writer(self._file, chunk_size=256 * 1024)
+        self._writer: Writer | None = writer
+        writer.start(profile="", library="curlnav")
         self._lock = threading.Lock()
         self._channels = {}
         schema_ids = {}
         for topic, schema in SCHEMAS.items():
             name = schema["title"]
             if name not in schema_ids:
-                schema_ids[name] = self._writer.register_schema(
+                schema_ids[name] = writer.register_schema(
                     name=name, encoding="jsonschema", data=json.dumps(schema).encode())
-            self._channels[topic] = self._writer.register_channel(
+            self._channels[topic] = writer.register_channel(
                 topic=topic, message_encoding="json", schema_id=schema_ids[name])
         meta = {"target": json.dumps(list(self.topics.target))}
         if guidance_config is not None:
@@ -91,7 +92,7 @@ class McapRecorder(TopicSink):
                                            for f in dataclasses.fields(guidance_config) if f.init})
         if runtime_config is not None:
             meta["runtime"] = json.dumps(dataclasses.asdict(runtime_config))
-        self._writer.add_metadata("curlnav.run", meta)
+        writer.add_metadata("curlnav.run", meta)
 
     def write(self, topic: str, log_ns: int, data: bytes) -> None:
         with self._lock:

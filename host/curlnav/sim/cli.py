@@ -57,7 +57,8 @@ def main(args: argparse.Namespace) -> int:
 
     if args.firmware and args.plant:
         raise CliError("sim: --firmware and --plant both choose the wheel model; give one")
-    plant, plant_errors = scenario.make_plant(args.plant), ()
+    plant = scenario.make_plant(args.plant)
+    plant_errors: tuple[type[Exception], ...] = ()
     if args.firmware:
         from curlnav.sim.vuno import FirmwarePlant, VunoError
         plant, plant_errors = FirmwarePlant(scenario.cruise_speed), (VunoError,)

@@ -183,13 +183,13 @@ class Camera:
 
     def observe(self, world: World, pose) -> np.ndarray:
         """Soft-obstacle points (K, 2), world frame, visible from `pose`."""
-        if self._world is not world:  # sample each world's regions once
+        if self._world is not world or self._samples is None:  # sample each world's regions once
             self._samples = world.soft_samples(self.grid_m)
             self._world = world
         pts = self._samples
         x, y, heading = (float(v) for v in pose)
         dx, dy = pts[:, 0] - x, pts[:, 1] - y
-        bearing = np.angle(np.exp(1j * (np.arctan2(dy, dx) - heading)))
+        bearing = wrap_angle(np.arctan2(dy, dx) - heading)
         half_fov = np.radians(self.fov_deg) / 2
         seen = (np.hypot(dx, dy) <= self.range_m) & (np.abs(bearing) <= half_fov)
         return pts[seen]

@@ -100,9 +100,9 @@ class FakeUrg04lx(PtyDevice):
     def on_receive(self, data: bytes) -> None:
         self._rx += data
         while b"\n" in self._rx:
-            line, _, rest = self._rx.partition(b"\n")
+            raw, _, rest = self._rx.partition(b"\n")
             self._rx = bytearray(rest)
-            line = bytes(line).rstrip(b"\r")
+            line = bytes(raw).rstrip(b"\r")
             if line:
                 self.commands.append(line)
                 self._command(line)
