@@ -41,6 +41,11 @@ COMMAND_MODULES: list[tuple[str, str, str] | str] = [
     ("replay", "curlnav.runtime.replay", "run the guidance again over a run log (MCAP) and plot it"),
     ("run", "curlnav.runtime.cli", "drive the real robot to a target (the runtime with its drivers)"),
     ("monitor", "curlnav.runtime.monitor", "live view of the firmware's telemetry and status (read-only)"),
+    ("log", "curlnav.ros.cli", "run logs: export one for other tools (a ROS 2 bag)"),
+    ("bag-replay", "curlnav.ros.cli", "perception and the planner open-loop over a ROS 1 or ROS 2 bag"),
+    ("doctor", "curlnav.doctor.cli", "check everything a run depends on (ports, devices, firmware, config)"),
+    ("udev-rules", "curlnav.doctor.udev", "udev rules giving each device a fixed name under /dev/curlnav/"),
+    ("service", "curlnav.doctor.service", "a systemd unit that runs `curlnav run` at boot"),
 ]
 
 __all__ = ["COMMAND_MODULES", "CliError", "build_parser", "main"]
