@@ -366,7 +366,9 @@ def summarize(records: list[dict]) -> dict:
         }
     twins = [r["twin"] for r in records if r["twin"]["outcome"] != "error"]
     if twins:
-        med = lambda xs: round(statistics.median(xs), 3) if xs else None
+        def med(xs):
+            return round(statistics.median(xs), 3) if xs else None
+
         est = [t["estimation"] for t in twins if t["estimation"].get("cycles_estimated")]
         out["twin_runtime"] = {
             "runs": len(twins),
@@ -435,7 +437,9 @@ def _twin_detail(t: dict) -> str:
 
 
 def _hits_sentence(tr: dict) -> str:
-    cm = lambda v: _fmt(v and v * 100, "{:.1f}")
+    def cm(v):
+        return _fmt(v and v * 100, "{:.1f}")
+
     if tr.get("hits_off_straight_median_m") is None:
         return ""
     return ("LIDAR hits as the runtime placed them, distance to the nearest obstacle's surface "
@@ -491,7 +495,9 @@ def markdown(report: dict) -> str:
                   "|---|---|---|---|---|"]
         for r in bad:
             t = r["twin"]
-            cell = lambda o, tt: f"{o} {tt:.1f} s" if tt is not None else o
+            def cell(o, tt):
+                return f"{o} {tt:.1f} s" if tt is not None else o
+
             lines.append(
                 f"| {r['world']} | {cell(r['sim']['outcome'], r['sim']['time_s'])} | "
                 f"{cell(r['sim_matched']['outcome'], r['sim_matched']['time_s'])} | "
@@ -559,7 +565,9 @@ def main(argv: list[str] | None = None) -> int:
                 raise BenchError(f"{path} is missing: build it with `{how}`")
         template = template_path()
         template_text = template.read_text(encoding="utf-8")
-        csv_of = lambda nav: args.worlds_dir / f"world_{int(nav.name.split('-')[1]):03d}.csv"
+        def csv_of(nav):
+            return args.worlds_dir / f"world_{int(nav.name.split('-')[1]):03d}.csv"
+
         with tempfile.TemporaryDirectory() as tmp:  # refuse a broken template before forking
             try:
                 first = world_scenario(template_text, csv_of(worlds[0]), worlds[0].name,
