@@ -120,7 +120,7 @@ def fit_branch(branch: int, pwm: Sequence[float], speed: Sequence[float], w_comm
     residuals = p - fitted
     total = float(np.sum((p - p.mean()) ** 2))
     r2 = 1.0 - float(np.sum(residuals ** 2)) / total if total > 0 else 0.0
-    return BranchFit(branch=branch, coeffs=tuple(float(c) for c in coeffs),
+    return BranchFit(branch=branch, coeffs=(float(coeffs[0]), float(coeffs[1]), float(coeffs[2]), float(coeffs[3])),
                      deadband_pwm=int(math.ceil(deadband_pwm - 1e-9)), r2=r2,
                      residuals=tuple(float(r) for r in residuals),
                      u=tuple(float(x) for x in u), pwm=tuple(float(x) for x in p),
@@ -163,7 +163,9 @@ def firmware_pwm(q: Sequence[int], u_q15: int) -> int:
 def fixed_point(fit: BranchFit, limit: float = 0.01) -> FixedPoint:
     """Round a fit to Q16.16 and measure, over every Q15 u, what the firmware's arithmetic
     loses: |PWM_fw(u) - PWM(u)| in permille, and that as a speed error du = dPWM / PWM'(u)."""
-    q = tuple(to_q16(c, f"{fit.name} c{i}") for i, c in enumerate(fit.coeffs))
+    c = fit.coeffs
+    q = (to_q16(c[0], f"{fit.name} c0"), to_q16(c[1], f"{fit.name} c1"), to_q16(c[2], f"{fit.name} c2"),
+         to_q16(c[3], f"{fit.name} c3"))
     u_q15 = np.arange(0, Q15_ONE + 1, 16, dtype=np.int64)
     u_q15[-1] = Q15_ONE
     fw = np.array([firmware_pwm(q, int(x)) for x in u_q15], dtype=float)

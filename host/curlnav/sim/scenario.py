@@ -292,13 +292,15 @@ def _parse(data: dict, path: Path) -> Scenario:
     if fp is not None and min(fp) <= 0:
         robot.fail("footprint_m", f"both sides must be positive, got {fp}")
     footprint = Footprint(*(fp or (wheelbase, track)))
-    start = tuple(robot.numbers("start", length=2))
+    sx, sy = robot.numbers("start", length=2)
+    start = (sx, sy)
     heading = math.radians(robot.number("heading_deg", 0.0))
     cruise = robot.number("cruise_speed_mps", positive=True)
     robot.done()
 
     run = top.table("run", required=True)
-    target = tuple(run.numbers("target", length=2))
+    tx, ty = run.numbers("target", length=2)
+    target = (tx, ty)
     dt = run.number("dt_s", 0.1, positive=True)
     max_time = run.number("max_time_s", 120.0, positive=True)
     if max_time < dt:
@@ -318,7 +320,7 @@ def _parse(data: dict, path: Path) -> Scenario:
     if sensing == "sensors" and len(world.points) and world.point_radius == 0:
         top.fail("world.point_radius_m", "is 0, so the LIDAR cannot see the point obstacles; "
                  "give them a radius or use run.sensing = 'direct'")
-    if world.collides(footprint, [(*start, heading)])[0]:
+    if world.collides(footprint, np.array([(*start, heading)]))[0]:
         top.fail("robot.start", f"the robot at {start} already touches an obstacle")
 
     guidance = top.table("guidance", required=True)
