@@ -24,12 +24,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "host"))
 
+from rosbags.typesys.store import Typestore  # noqa: E402
+
 from curlnav.drivers.urg04lx import FIRST_STEP, step_angle  # noqa: E402
 from curlnav.drivers.urglog import UrgLog  # noqa: E402
 from curlnav.estimation.odometry import MINES_ROBOT, integrate  # noqa: E402
 from curlnav.perception.lidar import SCAN_PERIOD_S, STEPS_PER_TURN, LidarFilter, LidarMount  # noqa: E402
 from curlnav.ros import msgs as M  # noqa: E402
-from rosbags.typesys.store import Typestore  # noqa: E402
 
 DEFAULT_LOG = ROOT.parent / "shared" / "data" / "urg04lx-mines" / "exp1.dat"
 NAME = "urg04lx-mines"

@@ -9,7 +9,6 @@ stops the robot; Ctrl-C sends STOP and closes every port.
 
 from __future__ import annotations
 
-import math
 import os
 import threading
 import time

@@ -267,8 +267,8 @@ def _read_imu_calibration(path: Path) -> str:
 
 
 def _read_motor_calibration(path: Path) -> str:
-    from curlnav.calibration.fit import CalibrationError
     from curlnav.calibration.files import load_file
+    from curlnav.calibration.fit import CalibrationError
 
     try:
         load_file(path)

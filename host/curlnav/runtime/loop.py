@@ -44,7 +44,7 @@ from curlnav.perception.lidar import LidarMount, scan_hits
 from curlnav.protocol import PROTOCOL_VERSION, Hello, HelloReply, StreamDecoder, Telemetry, encode, next_seq
 from curlnav.runtime.clock import WallClock
 from curlnav.runtime.config import RuntimeConfig
-from curlnav.runtime.cycle import ControlCycle, WheelCommand, control_cycle
+from curlnav.runtime.cycle import WheelCommand, control_cycle
 
 log = logging.getLogger("curlnav.runtime")
 

@@ -279,11 +279,11 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
     {"uno", "urg", "bno", "dwm", "physics", "clock", "runtime"} (for measurements that need
     the harness or the fakes still running). `mount_x`: the LIDAR's offset ahead of the robot's
     centre (default 0.4 of the footprint's length)."""
+    from curlnav.calibration.files import write_messages
     from curlnav.drivers.fakes.bno import FakeBno055
     from curlnav.drivers.fakes.dwm import FakeDwm1001
     from curlnav.drivers.fakes.simlidar import sensor_pose, swept_urg_raycaster
     from curlnav.drivers.fakes.urg import FakeUrg04lx, RaycastSource
-    from curlnav.calibration.files import write_messages
     from curlnav.guidance import GuidanceConfig
     from curlnav.runtime.clock import WallClock
     from curlnav.runtime.config import config_from_dict
@@ -362,7 +362,9 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
         recorder = make_sinks(out / "run.mcap", scenario.target, rt.cycle.guidance_config, foxglove,
                               mount=rt.mount, config=cfg, announce=announce)
         rt.recorder = recorder
-        mode = lambda: (rt.last_command.mode or "stop") if rt.last_command else "stop"
+        def mode():
+            return (rt.last_command.mode or "stop") if rt.last_command else "stop"
+
         if realtime:
             uno.command("run-realtime 1")
             ph = threading.Thread(target=physics.run, args=(mode,), daemon=True)
@@ -431,10 +433,10 @@ def register(subparsers) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from curlnav.sim.cli import open_scenario, report_expectation
-    from curlnav.sim.plot import plot_trajectory
     from curlnav.runtime.live import LiveViewError, describe
     from curlnav.runtime.loop import FirmwareSetupError
+    from curlnav.sim.cli import open_scenario, report_expectation
+    from curlnav.sim.plot import plot_trajectory
     from curlnav.sim.vuno import VunoError
 
     scenario, out = open_scenario("twin", args.scenario, args.max_time, args.out)
