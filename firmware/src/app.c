@@ -12,6 +12,8 @@
     (CNP_CAPABILITY_RAW_PWM | CNP_CAPABILITY_QUADRATURE | CNP_CAPABILITY_CLOSED_LOOP |         \
      CNP_CAPABILITY_EEPROM | (CURLNAV_DRIVER == CURLNAV_DRIVER_TB6612 ? CNP_CAPABILITY_TB6612 : 0))
 
+_Static_assert(BOARD_RESET_UNKNOWN == CNP_RESET_CAUSE_UNKNOWN, "board and protocol agree");
+
 static cnp_decoder_t decoder;
 static cmdslot_t slot;
 static settings_t settings;
@@ -20,6 +22,7 @@ static app_counters_t counters;
 
 static uint16_t tx_seq;
 static uint32_t last_ms;
+static uint16_t passes_since_tick; /* main-loop passes since the millisecond clock moved */
 static uint32_t next_speed_ms;
 static uint32_t next_telemetry_ms;
 static uint16_t save_seq; /* sequence of the SAVE_CALIBRATION awaiting its ACK */
@@ -79,6 +82,9 @@ uint16_t app_status_flags(void)
     if (settings.config.control_mode == CNP_CONTROL_MODE_CLOSED_LOOP) {
         f |= CNP_STATUS_CLOSED_LOOP;
     }
+    if (control.runaway) {
+        f |= CNP_STATUS_RUNAWAY;
+    }
     return f;
 }
 
@@ -86,8 +92,8 @@ static void send_telemetry(uint32_t now)
 {
     cnp_telemetry_t t = {
         .time_ms = now,
-        .left_ticks = board_encoder_count(BOARD_MOTOR_LEFT),
-        .right_ticks = board_encoder_count(BOARD_MOTOR_RIGHT),
+        .left_ticks = control_count(&settings, BOARD_MOTOR_LEFT),
+        .right_ticks = control_count(&settings, BOARD_MOTOR_RIGHT),
         .left_speed_tps = control.speed[BOARD_MOTOR_LEFT].tps,
         .right_speed_tps = control.speed[BOARD_MOTOR_RIGHT].tps,
         .left_pwm = control.applied[BOARD_MOTOR_LEFT],
@@ -114,6 +120,10 @@ static void send_status(void)
         .tx_dropped = txq_dropped(),
         .reset_cause = board_reset_cause(),
         .resets = settings.resets,
+        .ttl_clamped = counters.ttl_clamped,
+        .runaway_faults = counters.runaway_faults,
+        .fault_refused = counters.fault_refused,
+        .brown_out_mv = board_bod_mv(),
     };
     uint8_t p[CNP_STATUS_LEN];
     send(CNP_MSG_STATUS, p, cnp_status_pack(&m, p));
@@ -158,12 +168,24 @@ static void on_motion(uint8_t id, uint16_t seq, const uint8_t *p, uint8_t len)
         right = m.right;
         ttl = m.ttl_ms;
     }
+    if (control.runaway) {
+        counter_bump(&counters.fault_refused); /* motors stay off until STOP or HELLO */
+        return;
+    }
+    /* the ceiling: one frame from a host that then dies must not run the motors for long */
+    bool clamped = ttl > settings.config.max_ttl_ms;
+    if (clamped) {
+        ttl = settings.config.max_ttl_ms;
+    }
     if (!cmdslot_offer(&slot, kind, seq, left, right, ttl, settings.config.default_ttl_ms,
                        board_millis())) {
         counter_bump(&counters.stale_drives_dropped);
         return;
     }
     control_apply(&control, &slot, &settings);
+    if (clamped) {
+        counter_bump(&counters.ttl_clamped);
+    }
 }
 
 static void on_set_config(uint16_t seq, const uint8_t *p, uint8_t len)
@@ -173,12 +195,13 @@ static void on_set_config(uint16_t seq, const uint8_t *p, uint8_t len)
         refuse(CNP_MSG_SET_CONFIG, seq, CNP_NACK_ERROR_BAD_LENGTH);
         return;
     }
-    if (!cnp_set_config_valid(&m)) {
+    if (!cnp_set_config_valid(&m) || m.default_ttl_ms > m.max_ttl_ms) {
         refuse(CNP_MSG_SET_CONFIG, seq, CNP_NACK_ERROR_OUT_OF_RANGE);
         return;
     }
     cnp_config_t *c = &settings.config;
     bool period_changed = m.telemetry_period_ms != c->telemetry_period_ms;
+    bool counts_changed = m.encoder_mode != c->encoder_mode || m.encoder_polarity != c->encoder_polarity;
     if (m.control_mode != c->control_mode) {
         control_reset(&control);
     }
@@ -191,8 +214,13 @@ static void on_set_config(uint16_t seq, const uint8_t *p, uint8_t len)
     c->max_speed_tps = m.max_speed_tps;
     c->kp = m.kp;
     c->ki = m.ki;
+    c->max_ttl_ms = m.max_ttl_ms;
+    c->encoder_polarity = m.encoder_polarity;
     settings.config_defaults = false;
-    board_encoder_mode(c->encoder_mode);
+    board_encoder_quadrature(c->encoder_mode == CNP_ENCODER_MODE_QUADRATURE);
+    if (counts_changed) {
+        control_reseed(&control, &settings); /* no speed spike from the old sign */
+    }
     if (period_changed) {
         telemetry_due = false;
         next_telemetry_ms = last_ms + c->telemetry_period_ms;
@@ -241,6 +269,7 @@ static __attribute__((noinline)) void on_frame(uint8_t id, uint16_t seq, const u
             return;
         }
         cmdslot_stop(&slot, seq);
+        control_clear_fault(&control);
         control_apply(&control, &slot, &settings);
         return;
     case CNP_MSG_HELLO: {
@@ -254,6 +283,7 @@ static __attribute__((noinline)) void on_frame(uint8_t id, uint16_t seq, const u
             return;
         }
         cmdslot_resync(&slot); /* a new session may start its sequence anywhere */
+        control_clear_fault(&control);
         cnp_hello_reply_t r = {
             .protocol_version = CNP_PROTOCOL_VERSION,
             .fw_major = FW_VERSION_MAJOR,
@@ -369,12 +399,14 @@ void app_init(void)
     txq_init();
     cnp_decoder_init(&decoder);
     settings_load(&settings);
-    board_encoder_mode(settings.config.encoder_mode);
+    board_encoder_quadrature(settings.config.encoder_mode == CNP_ENCODER_MODE_QUADRATURE);
     cmdslot_init(&slot);
     control_init(&control);
+    control_reseed(&control, &settings); /* the counts with the stored polarity */
     control_apply(&control, &slot, &settings); /* motors off until the first command */
     counters = (app_counters_t){0};
     tx_seq = 0;
+    passes_since_tick = 0;
     last_ms = board_millis();
     next_speed_ms = last_ms + FW_SPEED_STEP_MS;
     next_telemetry_ms = last_ms + settings.config.telemetry_period_ms;
@@ -411,7 +443,11 @@ static inline void service_telemetry(uint32_t now)
 
 void app_poll(void)
 {
-    board_watchdog_kick();
+    /* fed once a pass (the virtual UNO counts passes by it), but only while the tick runs */
+    if (passes_since_tick < FW_TICK_STALL_PASSES) {
+        passes_since_tick++;
+        board_watchdog_kick();
+    }
     service_rx();
 
     uint32_t now = board_millis();
@@ -420,6 +456,7 @@ void app_poll(void)
         return;
     }
     last_ms = now;
+    passes_since_tick = 0;
 
     if (cmdslot_tick(&slot, now)) {
         counter_bump(&counters.ttl_expiries);
@@ -433,7 +470,9 @@ void app_poll(void)
         if (due(now, next_speed_ms)) {
             next_speed_ms = now + FW_SPEED_STEP_MS; /* fell behind: no burst of catch-up steps */
         }
-        control_speed_step(&control, &slot, &settings);
+        if (control_speed_step(&control, &slot, &settings)) {
+            counter_bump(&counters.runaway_faults);
+        }
         service_rx();
     }
 

@@ -2,29 +2,37 @@
  * 1 kHz tick, UART ISRs, watchdog, EEPROM. ISRs only move a byte or bump a count. */
 #include "board.h"
 
+#include <avr/boot.h>
 #include <avr/eeprom.h>
 #include <avr/interrupt.h>
 #include <avr/io.h>
+#include <avr/pgmspace.h>
 #include <avr/wdt.h>
 
 #include "board_map.h"
+#include "boot_info.h"
+
+_Static_assert(BOOT_RESET_UNKNOWN == BOARD_RESET_UNKNOWN, "boot_info.h and board.h agree");
 #include "encoder.h"
 #include "txq.h"
 
-/* ---- reset cause ------------------------------------------------------------------------
- * Read and cleared before the C runtime starts (.init3): a watchdog reset leaves the
- * watchdog running with its shortest timeout, which would reset again during start-up.
- * .noinit so the clearing of .bss that follows does not erase it. Bootloaders that clear
- * MCUSR themselves (optiboot) hand the value over in r2. */
-static uint8_t reset_cause __attribute__((section(".noinit")));
+/* ---- reset cause, brown-out level -------------------------------------------------------
+ * MCUSR and r2 are read and MCUSR cleared before the C runtime starts (.init3): a watchdog
+ * reset leaves the watchdog running with its shortest timeout, which would reset again during
+ * start-up. .noinit so the clearing of .bss that follows does not erase them. What they mean
+ * depends on the bootloader (boot_info.h), decoded in board_init. */
+static uint8_t early_mcusr __attribute__((section(".noinit")));
+static uint8_t early_r2 __attribute__((section(".noinit")));
+static uint8_t reset_cause;
+static uint16_t bod_mv;
 
 void board_early_reset_capture(void) __attribute__((naked, used, section(".init3")));
 void board_early_reset_capture(void)
 {
     uint8_t from_loader;
     __asm__ __volatile__("mov %0, r2" : "=r"(from_loader));
-    uint8_t mcusr = MCUSR;
-    reset_cause = (uint8_t)((mcusr != 0 ? mcusr : from_loader) & 0x0Fu);
+    early_r2 = from_loader;
+    early_mcusr = MCUSR;
     MCUSR = 0;
     wdt_disable();
 }
@@ -32,6 +40,18 @@ void board_early_reset_capture(void)
 uint8_t board_reset_cause(void)
 {
     return reset_cause;
+}
+
+uint16_t board_bod_mv(void)
+{
+    return bod_mv;
+}
+
+static void boot_info_init(void)
+{
+    uint16_t loader = pgm_read_word(BOOT_OPTIBOOT_VERSION_ADDR);
+    reset_cause = boot_reset_cause(early_mcusr, early_r2, loader);
+    bod_mv = boot_bod_mv(boot_lock_fuse_bits_get(GET_EXTENDED_FUSE_BITS));
 }
 
 /* ---- interrupts ------------------------------------------------------------------------ */
@@ -69,13 +89,17 @@ uint32_t board_millis(void)
 
 static volatile int8_t drive_sign[2] = {1, 1}; /* single-channel encoder direction */
 
-/* permille -> Timer1 counts: p * 799 / 1000 as p * 52363 >> 16 (exact for 0 and 1000) */
+/* permille -> Timer1 counts: p * PWM_TOP / 1000 as p * (PWM_TOP * 2^16 / 1000) >> 16, no
+ * division at run time (1000 is exact: full on) */
+#define PWM_PER_PERMILLE_Q16 (((uint32_t)PWM_TOP << 16) / 1000u)
+_Static_assert((999u * PWM_PER_PERMILLE_Q16 >> 16) < PWM_TOP, "999 permille must stay below full on");
+_Static_assert((500u * PWM_PER_PERMILLE_Q16 >> 16) == PWM_TOP / 2u, "half duty is half of PWM_TOP");
 static uint16_t pwm_counts(uint16_t permille)
 {
     if (permille >= 1000u) {
         return PWM_TOP;
     }
-    return (uint16_t)(((uint32_t)permille * 52363u) >> 16);
+    return (uint16_t)(((uint32_t)permille * PWM_PER_PERMILLE_Q16) >> 16);
 }
 
 void board_motor_set(uint8_t motor, int16_t permille, bool brake)
@@ -96,14 +120,19 @@ void board_motor_set(uint8_t motor, int16_t permille, bool brake)
         counts = pwm_counts((uint16_t)(-permille));
         drive_sign[motor] = -1;
     }
+    /* Fast PWM with OCR = 0 still drives the pin high for one timer count per period: on an
+     * L298N that is enable pulses with IN1 = IN2, a weak brake, not a coast. A zero duty
+     * disconnects the compare output instead, and the pin falls to its PORT bit (low). */
     if (motor == BOARD_MOTOR_LEFT) {
         if (in1) { LEFT_IN1_PORT |= _BV(LEFT_IN1_BIT); } else { LEFT_IN1_PORT &= (uint8_t)~_BV(LEFT_IN1_BIT); }
         if (in2) { LEFT_IN2_PORT |= _BV(LEFT_IN2_BIT); } else { LEFT_IN2_PORT &= (uint8_t)~_BV(LEFT_IN2_BIT); }
         PWM_LEFT_OCR = counts;
+        if (counts != 0) { TCCR1A |= _BV(COM1A1); } else { TCCR1A &= (uint8_t)~_BV(COM1A1); }
     } else {
         if (in1) { RIGHT_IN1_PORT |= _BV(RIGHT_IN1_BIT); } else { RIGHT_IN1_PORT &= (uint8_t)~_BV(RIGHT_IN1_BIT); }
         if (in2) { RIGHT_IN2_PORT |= _BV(RIGHT_IN2_BIT); } else { RIGHT_IN2_PORT &= (uint8_t)~_BV(RIGHT_IN2_BIT); }
         PWM_RIGHT_OCR = counts;
+        if (counts != 0) { TCCR1A |= _BV(COM1B1); } else { TCCR1A &= (uint8_t)~_BV(COM1B1); }
     }
 }
 
@@ -182,10 +211,10 @@ ISR(PCINT2_vect)
     enc_quad_update(BOARD_MOTOR_RIGHT);
 }
 
-void board_encoder_mode(uint8_t mode)
+void board_encoder_quadrature(bool quadrature)
 {
     uint8_t s = board_irq_save();
-    enc_quadrature = (mode == CNP_ENCODER_MODE_QUADRATURE);
+    enc_quadrature = quadrature;
     enc_state[BOARD_MOTOR_LEFT] = enc_read(BOARD_MOTOR_LEFT);
     enc_state[BOARD_MOTOR_RIGHT] = enc_read(BOARD_MOTOR_RIGHT);
     if (enc_quadrature) {
@@ -237,6 +266,7 @@ ISR(USART_RX_vect)
         lost = true;
     } else {
         rx_ring[head] = b;
+        board_barrier(); /* the byte is in the ring before the main loop can see it */
         rx_head = next;
     }
     if (lost) {
@@ -255,6 +285,7 @@ bool board_uart_getc(uint8_t *byte)
         return false;
     }
     *byte = rx_ring[tail];
+    board_barrier(); /* read before the ISR may overwrite the slot */
     rx_tail = (uint8_t)((tail + 1u) & (RX_RING_SIZE - 1u));
     return true;
 }
@@ -283,6 +314,9 @@ void board_uart_kick(void)
     UCSR0B |= _BV(UDRIE0);
     board_irq_restore(s);
 }
+
+_Static_assert(FW_UART_BAUD == 115200UL || F_CPU % (8UL * FW_UART_BAUD) == 0,
+               "the offered baud rates other than 115200 are exact at F_CPU");
 
 static void uart_init(void)
 {
@@ -329,6 +363,7 @@ void board_led_set(bool on)
 void board_init(void)
 {
     cli();
+    boot_info_init();
     motors_init();
     encoders_init();
     LED_DDR |= _BV(LED_BIT);

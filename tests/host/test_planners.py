@@ -130,30 +130,48 @@ def test_a_tight_spot_never_drives_into_what_it_saw():
     assert abs(cmd.left - cmd.right) < 1e-9  # no turn on the spot either: it would touch
 
 
-def test_circling_without_progress_flips_the_rotation_then_gives_up():
-    planner = make_planner("curlnav")
-    s = planner.settings
-    goal = np.array([0.0, 0.0])  # the robot circles its goal 1.5 m out: never closer
+def _circle_the_goal(planner, fence=()):
+    """Drive the robot round its goal 1.5 m out (never closer) for up to 120 s; the rotations
+    the planner escaped with, the time it gave up (None) and the last command."""
+    goal = np.array([0.0, 0.0])
     r, w = 1.5, 1.0 / 1.5
     planner.reset(np.array([r, 0.0, math.pi / 2]), goal)
-    signs, gave_up_at = [], None
+    signs, gave_up_at, modes = [], None, []
     for k in range(int(120 / 0.1)):
         t = 0.1 * k
         th = w * t
         pose = (r * math.cos(th), r * math.sin(th), th + math.pi / 2)
-        cmd = planner.step(observe(pose, goal, time=t, speed=1.0))
+        cmd = planner.step(observe(pose, goal, fence, time=t, speed=1.0))
+        modes.append(cmd.mode)
         if planner.escape_sign and (not signs or signs[-1] != planner.escape_sign):
             signs.append(planner.escape_sign)
         if cmd.gave_up:
             gave_up_at = t
             break
+    return signs, gave_up_at, cmd, modes
+
+
+def test_circling_round_a_fenced_goal_flips_the_rotation_then_gives_up():
+    planner = make_planner("curlnav")
+    s = planner.settings
+    # The goal stands inside a closed fence 0.6 m round it: the local map has no way in.
+    fence = [(0.6 * math.cos(a), 0.6 * math.sin(a)) for a in np.arange(0, 2 * math.pi, 0.02)]
+    signs, gave_up_at, cmd, _ = _circle_the_goal(planner, fence)
     assert gave_up_at is not None, "never reported no way through"
     assert cmd.mode == "no-way-through"
     assert len(signs) >= 2 and all(a == -b for a, b in zip(signs, signs[1:]))
     # Each failure waits at least for a lap (loop) or the stall time, whichever comes first.
-    lap = 2 * math.pi / w
+    lap = 2 * math.pi / (1.0 / 1.5)
     assert gave_up_at >= s.max_failures * min(lap, s.stall_time) - 1.0
     assert gave_up_at <= (s.max_failures + 1) * s.stall_time
+
+
+def test_circling_in_the_open_follows_a_route_instead_of_giving_up():
+    planner = make_planner("curlnav")
+    signs, gave_up_at, cmd, modes = _circle_the_goal(planner)
+    assert gave_up_at is None, "gave up although nothing stands between robot and goal"
+    assert len(signs) >= 2 and "route" in modes
+    assert planner.routing and planner.waypoint is not None
 
 
 def test_progress_resets_the_escape():
@@ -251,3 +269,72 @@ def test_a_soft_obstacle_on_the_way_is_gone_round_but_never_blocks():
         v, w = (vl + vr) / 2, (vr - vl) / r.track
         p = p + np.array([v * math.cos(p[2]) * 0.1, v * math.sin(p[2]) * 0.1, w * 0.1])
     assert p[1] > 4.0
+
+
+def _free_distance_plain(planner, local, phis, reach=4.0):
+    """The corridor test written out on every (point, heading) pair: what the pair search of
+    CurlnavPlanner._free_distance must give."""
+    c, s = np.cos(phis)[:, None], np.sin(phis)[:, None]
+    along = c * local[:, 0] + s * local[:, 1]
+    lateral = c * local[:, 1] - s * local[:, 0]
+    in_path = (np.abs(lateral) < planner.half_w) & (along > -planner.robot.length / 2)
+    d = np.where(in_path, along - planner.front, reach).min(axis=1)
+    return np.clip(d, 0.0, reach)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_free_distance_by_pairs_equals_the_plain_test_on_every_heading(seed):
+    planner = make_planner("curlnav")
+    rng = np.random.default_rng(seed)
+    n = len(planner.candidates)
+    for trial in range(40):
+        # Points right beside and behind the body, in reach and just out of it (r ~ 4.3 m).
+        scale = rng.choice([0.4, 1.0, 2.5, 4.6])
+        local = rng.uniform(-1, 1, (int(rng.integers(1, 300)), 2)) * scale
+        phi0 = -math.pi if trial % 2 else float(rng.uniform(-4, 4))
+        got = planner._free_distance(local, phi0)
+        want = _free_distance_plain(planner, local, phi0 + np.arange(n) * (2 * math.pi / n))
+        np.testing.assert_allclose(got, want, atol=1e-9)
+    assert np.array_equal(planner._free_distance(np.empty((0, 2))), np.full(n, 4.0))
+
+
+# -- the local map and its route ----------------------------------------------------------------
+
+def _wall_with_gap(gap, y=2.0, x0=-3.0, x1=3.0, step=0.01):
+    """Hits along a wall across y, with one opening of `gap` m centred at x = 0.1 (off the
+    cells' grid on purpose)."""
+    xs = np.arange(x0, x1, step)
+    xs = xs[np.abs(xs - 0.1) > gap / 2]
+    return np.column_stack([xs, np.full(len(xs), y)])
+
+
+@pytest.mark.parametrize("gap, passes", [(0.30, False), (0.38, False), (0.60, True),
+                                         (0.80, True)])
+def test_local_map_routes_through_a_gap_only_when_the_robot_fits(gap, passes):
+    from curlnav.planners.localmap import LocalMap
+
+    m = LocalMap(radius=ROBOT.width / 2 + 0.03)
+    pose = np.array([0.0, 0.0, math.pi / 2])
+    # A closed box round the robot (so the route cannot go round the wall) with the wall.
+    box = np.vstack([_wall_with_gap(gap), [(x, -1.5) for x in np.arange(-3, 3, 0.01)],
+                     [(-3.0, y) for y in np.arange(-1.5, 2, 0.01)],
+                     [(3.0, y) for y in np.arange(-1.5, 2, 0.01)]])
+    m.update(0.0, pose, box)
+    wp = m.route(0.1, pose, (0.1, 4.0))
+    assert (wp is not None) == passes
+    if passes:  # the way leads to the opening, not elsewhere
+        assert wp[1] > 0.5 and abs(wp[0] - 0.1) < 0.6
+
+
+def test_local_map_forgets_and_explores_beyond_what_it_knows():
+    from curlnav.planners.localmap import LocalMap
+
+    m = LocalMap(memory_s=5.0)
+    pose = np.array([0.0, 0.0, 0.0])
+    m.update(0.0, pose, _wall_with_gap(0.0, y=1.0, x0=-1.0, x1=1.0))
+    # A short wall in the open: the way goes round it, through cells never seen.
+    wp = m.route(0.1, pose, (0.0, 3.0))
+    assert wp is not None and abs(wp[0]) > 0.3
+    # Seen 10 s ago with a memory of 5 s: forgotten, the way is straight.
+    wp = m.route(10.0, pose, (0.0, 3.0))
+    assert abs(wp[0]) < 0.15 and wp[1] > 1.0

@@ -29,8 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from curlnav.guidance import DENSE, CurlGuidance, GuidanceConfig, field_at
+from curlnav.guidance import DENSE, CurlGuidance, GuidanceConfig
 from curlnav.planners.base import Command, Observation, RobotSpec, clip_command
+from curlnav.planners.localmap import LocalMap
 
 TWO_PI = 2.0 * math.pi
 
@@ -72,8 +73,15 @@ class CurlnavSettings:
     cell: float = 0.5  # m: grid of the visit memory
     loop_age: float = 8.0  # s: a cell left this long ago and entered again is a loop
     stall_time: float = 12.0  # s without getting `progress` closer to the goal is a stall
-    max_failures: int = 4  # loops or stalls (each way in turn) before "no way through"
+    max_failures: int = 4  # loops or stalls (each way in turn) before the route is searched
     progress: float = 1.0  # m closer to the goal that counts as progress (and ends an escape)
+    # Route: when both rotations have failed, the way out is searched on a local map of the
+    # hits of the last `map_memory` seconds (12.8 m round the robot); "no way through" only
+    # when that map has no way left, or after `max_routes` routes have failed too.
+    map_memory: float = 30.0  # s
+    route_margin: float = 0.03  # m added to the half width: the route's clearance from hits
+    route_every: float = 1.0  # s between searches while following a route
+    max_routes: int = 6
 
 
 class CurlnavPlanner:
@@ -93,6 +101,9 @@ class CurlnavPlanner:
         self.candidates = np.radians(np.arange(-180.0, 180.0, 3.0))
         self.half_w = robot.width / 2 + s.margin
         self.front = robot.length / 2 + s.margin
+        self._times: dict[float, np.ndarray] = {}  # roll-out sample times by horizon
+        self.map = LocalMap(memory_s=s.map_memory, radius=robot.width / 2 + s.route_margin)
+        self.local_r = np.empty(0)
 
     # -- state -------------------------------------------------------------------------------
 
@@ -114,6 +125,11 @@ class CurlnavPlanner:
         self.turn_dir = 0.0  # direction of the turn on the spot in progress, 0 when driving
         self.trail: deque = deque(maxlen=int(10 / 0.1))  # own recent poses, newest last
         self.events: list[tuple[float, str]] = []
+        self.map.reset()
+        self.routing = False  # following a route on the local map
+        self.routes = 0  # routes that failed since the last progress
+        self.route_time = -math.inf
+        self.waypoint = None
 
     # -- one cycle ---------------------------------------------------------------------------
 
@@ -127,19 +143,37 @@ class CurlnavPlanner:
         self.trail.append(tuple(float(v) for v in pose))
         self.v_now = float(obs.velocity @ (math.cos(heading), math.sin(heading)))  # signed
         local = self._to_robot(self.mem_pts, pose)  # recent hits in the robot frame
+        self.local_r = np.hypot(local[:, 0], local[:, 1])  # and their ranges
         dist_goal = math.dist((x, y), goal)
+        self.map.update(t, pose, obs.hits)
 
         if self._watch_progress(t, (x, y), dist_goal):
-            return Command(0.0, 0.0, mode="no-way-through", gave_up=True)
+            # Both rotations failed: look for the way on the map, give up only without one.
+            self.failed.clear()
+            if self.routing:
+                self.routes += 1
+            if self.routes >= s.max_routes or not self._route(t, pose, goal):
+                self.events.append((t, "no way through"))
+                return Command(0.0, 0.0, mode="no-way-through", gave_up=True)
+            self.routing = True
+            self.escape_sign = 0.0
+            self.best_time = t  # the route has its own time to make progress
+            self.events.append((t, "route"))
+        elif self.routing and t - self.route_time >= s.route_every:
+            if not self._route(t, pose, goal):
+                self.events.append((t, "no way through"))
+                return Command(0.0, 0.0, mode="no-way-through", gave_up=True)
 
         # 1. The field: the paper's guidance, with our rotation when it is dense.
         res = self.guidance.step(pose[:2], heading, obs.velocity, goal, obs.hits, obs.soft)
         phi_goal = wrap(math.atan2(goal[1] - y, goal[0] - x) - heading)
-        if self.escape_sign:
+        if self.routing:
+            rotation, mode = 0.0, "route"
+        elif self.escape_sign:
             rotation, mode = self.escape_sign, "escape"
         elif res.mode == DENSE:
             if not self.sign:  # chosen once, held until the robot makes progress
-                self.sign = self._shorter_way(local, phi_goal, dist_goal)
+                self.sign = self._shorter_way(local, phi_goal, dist_goal, self.local_r)
             rotation, mode = self.sign, "dense"
         else:
             rotation, mode = 0.0, "sparse"
@@ -150,6 +184,8 @@ class CurlnavPlanner:
             # what the logs show: the field this cycle steered by, and the D factors it was
             # made with (so that the logged T + H + S adds up to the logged G)
             res.field, res.d_hard, res.d_soft = field, d_hard, d_soft
+        elif self.routing:
+            field = self.waypoint - pose[:2]
         else:
             field = res.field
         phi_field = wrap(math.atan2(field[1], field[0]) - heading) if np.any(field) else phi_goal
@@ -158,10 +194,10 @@ class CurlnavPlanner:
         self.last_result = res
 
         # 2. Safety: the nearest open heading, a speed the free distance allows, a checked move.
-        free = self._free_distance(local, self.candidates)
+        free = self._free_distance(local, dist=self.local_r)
         soft_cost = None
         if len(obs.soft):
-            soft_free = self._free_distance(self._to_robot(obs.soft, pose), self.candidates)
+            soft_free = self._free_distance(self._to_robot(obs.soft, pose))
             soft_cost = s.soft_cost * (soft_free < s.soft_lookahead)
         phi = self._open_heading(free, phi_field, phi_goal, rotation, soft_cost)
         v, omega = self._speed(local, free, phi)
@@ -195,8 +231,24 @@ class CurlnavPlanner:
             return np.where(far_side, -rotation, rotation) * ahead
 
         d_hard, d_soft = factors(obs.hits), factors(obs.soft)
-        field = field_at(pose[None, :2], obs.goal, obs.hits, obs.soft, d_hard, d_soft,
-                         self.config)[0]
+        # G = T0 (r_T - r_0)/|r_T - r_0| + sum_i k_i D_i (y_i - y0, -(x_i - x0)) exp(-r_i^2/sigma^2)
+        # (k = H0 for hard hits, S0 for soft ones), as guidance.field_at computes it, without
+        # its input checks (these are a scan's hits). A hit adds k r exp(-r^2 / sigma^2): from
+        # 6 sigma on (a factor below 1e-15) it is lost in rounding, and is not summed.
+        cfg = self.config
+        to_goal = np.asarray(obs.goal, dtype=float) - pose[:2]
+        norm = math.hypot(to_goal[0], to_goal[1])
+        field = cfg.t0 * to_goal / norm if norm > 0 else np.zeros(2)
+        for pts, d, k in ((obs.hits, d_hard, cfg.h0), (obs.soft, d_soft, cfg.s0)):
+            pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+            if len(pts) == 0:
+                continue
+            rel = pts - pose[:2]
+            r2 = np.einsum("ij,ij->i", rel, rel)
+            near = r2 < 36.0 * cfg.sigma2_effective
+            rel = rel[near]
+            w = k * d[near] * np.exp(r2[near] * (-1.0 / cfg.sigma2_effective))
+            field = field + np.array([w @ rel[:, 1], -(w @ rel[:, 0])])
         return field, d_hard, d_soft
 
     # -- loop and stall escape ---------------------------------------------------------------
@@ -212,6 +264,10 @@ class CurlnavPlanner:
             self.escape_sign = 0.0
             self.sign = 0.0
             self.visits.clear()
+            if self.routing:
+                self.events.append((t, "route done"))
+            self.routing = False
+            self.routes = 0
         cell = (math.floor(xy[0] / s.cell), math.floor(xy[1] / s.cell))
         looped = False
         if cell != self.cell:
@@ -233,16 +289,28 @@ class CurlnavPlanner:
             self.visits = {cell: t}
         return False
 
-    def _shorter_way(self, local: np.ndarray, phi_goal: float, dist_goal: float) -> float:
+    def _route(self, t: float, pose, goal) -> bool:
+        """Search the local map for the way to the goal and aim at a point along it; False
+        when the map has none."""
+        self.route_time = t
+        self.waypoint = self.map.route(t, pose, goal)
+        return self.waypoint is not None
+
+    def _shorter_way(self, local: np.ndarray, phi_goal: float, dist_goal: float,
+                     dist: np.ndarray | None = None) -> float:
         """The rotation that goes round the blocking group the shorter way, as the scan shows
         it: from the goal's bearing, sweep left and right to the first open heading, and
         compare robot -> edge of the group -> goal on both sides. +1 passes on the right of
         the group (counter-clockwise round it), -1 on the left."""
-        phis = phi_goal + np.radians(np.arange(0.0, 181.0, 3.0))
+        # The headings phi_goal +- k * 3 degrees (k = 0 .. 60), from one grid starting at the
+        # goal's bearing: k to the left, -k (mod the grid) to the right.
+        n = len(self.candidates)
+        grid = self._free_distance(local, phi_goal, dist)
+        steps = np.arange(0, n // 2 + 1)
         cost = []
         for side in (1.0, -1.0):
-            ang = wrap(phi_goal + side * (phis - phi_goal))
-            free = self._free_distance(local, ang)
+            ang = wrap(phi_goal + side * steps * (TWO_PI / n))
+            free = grid[(side * steps).astype(np.int64) % n]
             need = min(self.s.lookahead * 2, dist_goal)
             open_ = np.flatnonzero(free >= need)
             if len(open_) == 0:
@@ -263,14 +331,13 @@ class CurlnavPlanner:
         """Keep the hits of the last `memory_time` seconds near the robot, thinned to one per
         4 cm cell: the rear the LIDAR cannot see was in view a moment ago."""
         s = self.s
-        pts = np.vstack([self.mem_pts, obs.hits])
-        ts = np.concatenate([self.mem_t, np.full(len(obs.hits), obs.time)])
+        # The new hits first: np.unique keeps the first point of each cell (its sort is
+        # stable), so a cell seen now takes the new point; the memory has one point per cell.
+        pts = np.concatenate([obs.hits, self.mem_pts])
+        ts = np.concatenate([np.full(len(obs.hits), obs.time), self.mem_t])
         near = np.hypot(pts[:, 0] - obs.pose[0], pts[:, 1] - obs.pose[1]) < 3.0
         keep = near & (ts > obs.time - s.memory_time)
         pts, ts = pts[keep], ts[keep]
-        # Newest first, so that np.unique keeps the latest point of each cell.
-        order = np.argsort(-ts, kind="stable")
-        pts, ts = pts[order], ts[order]
         keys = np.floor(pts / 0.04).astype(np.int64)
         _, first = np.unique(keys[:, 0] * 1_000_003 + keys[:, 1], return_index=True)
         self.mem_pts, self.mem_t = pts[first], ts[first]
@@ -281,19 +348,53 @@ class CurlnavPlanner:
         dx, dy = pts[:, 0] - pose[0], pts[:, 1] - pose[1]
         return np.column_stack([c * dx + s * dy, -s * dx + c * dy])
 
-    def _free_distance(self, local: np.ndarray, phis: np.ndarray) -> np.ndarray:
-        """For each heading (robot frame), how far the robot's front can drive along it before
-        its corridor (width + margins) meets a hit; 0 if something already sits beside it."""
+    def _free_distance(self, local: np.ndarray, phi0: float = -math.pi,
+                       dist: np.ndarray | None = None) -> np.ndarray:
+        """For each heading of the regular grid phi0 + k 2 pi / C (k = 0 .. C-1, robot frame;
+        the default phi0 gives `self.candidates`), how far the robot's front can drive along it
+        before its corridor (width + margins) meets a hit; 0 if something already sits beside it.
+
+        A point at range r and bearing theta lies in the corridor of heading phi when
+        |r sin(theta - phi)| < half width, that is |theta - phi| < asin(half width / r): a
+        contiguous run of grid headings, found by two roundings. So only the (point, heading)
+        pairs that matter are computed (a few per point), not points x headings. The points
+        so close that they can lie in the corridor of a heading they are behind take the plain
+        test on every heading."""
+        n = len(self.candidates)
+        step = TWO_PI / n
         reach = 4.0
+        free = np.full(n, reach)
         if len(local) == 0:
-            return np.full(len(phis), reach)
-        # One product gives every point's along- and across-track coordinate for every heading.
-        basis = np.vstack([np.cos(phis), np.sin(phis), -np.sin(phis), np.cos(phis)])  # (4, C)
-        proj = local @ basis.reshape(2, -1, order="F").reshape(2, 2 * len(phis))
-        along, lateral = proj[:, 0::2].T, proj[:, 1::2].T  # (C, K)
-        in_path = (np.abs(lateral) < self.half_w) & (along > -self.robot.length / 2)
-        d = np.where(in_path, along - self.front, reach)
-        return np.clip(d.min(axis=1), 0.0, reach)
+            return free
+        x, y = local[:, 0], local[:, 1]
+        r = np.hypot(x, y) if dist is None else dist
+        hw = self.half_w
+        # Beyond hypot(half width, half length) a point is in no corridor it is behind.
+        close = r < math.hypot(hw, self.robot.length / 2)
+        # In a corridor, along > sqrt(r^2 - half width^2): beyond that no point is in reach.
+        far = ~close & (r < math.hypot(reach + self.front, hw))
+        if close.any():
+            phis = phi0 + step * np.arange(n)
+            cx, cy = x[close], y[close]
+            c, s_ = np.cos(phis)[:, None], np.sin(phis)[:, None]
+            along = c * cx + s_ * cy
+            lateral = c * cy - s_ * cx
+            in_path = (np.abs(lateral) < hw) & (along > -self.robot.length / 2)
+            free = np.minimum(free, np.where(in_path, along - self.front, reach).min(axis=1))
+        if far.any():
+            rf = r[far]
+            rel = np.arctan2(y[far], x[far]) - phi0
+            half = np.arcsin(hw / rf)
+            lo = np.ceil((rel - half) / step).astype(np.int64)
+            count = np.floor((rel + half) / step).astype(np.int64) - lo + 1
+            count = np.minimum(np.maximum(count, 0), n)
+            total = int(count.sum())
+            if total:
+                start = np.cumsum(count) - count
+                k = np.repeat(lo - start, count) + np.arange(total)
+                d = np.repeat(rf, count) * np.cos(np.repeat(rel, count) - step * k) - self.front
+                np.minimum.at(free, k % n, d)
+        return np.maximum(free, 0.0, out=free)
 
     def _open_heading(self, free: np.ndarray, phi_field: float, phi_goal: float,
                       rotation: float, soft_cost: np.ndarray | None = None) -> float:
@@ -312,7 +413,7 @@ class CurlnavPlanner:
                 cost = err + 0.1 * np.abs(wrap(self.candidates - self.last_phi)) / math.pi
                 # The goal's bearing pulls too: a way towards the goal that opens is taken.
                 # Not while escaping: then the robot follows the obstacles, as a bug does.
-                if not self.escape_sign:
+                if not (self.escape_sign or self.routing):
                     cost = cost + s.goal_weight * np.abs(wrap(self.candidates - phi_goal))
                 if soft_cost is not None:
                     cost = cost + soft_cost
@@ -322,12 +423,17 @@ class CurlnavPlanner:
     def _speed(self, local: np.ndarray, free: np.ndarray, phi: float) -> tuple[float, float]:
         """Forward speed and turn rate to follow heading `phi` (robot frame)."""
         s = self.s
-        omega = float(np.clip(s.turn_gain * phi, -s.max_turn_rate, s.max_turn_rate))
+        omega = min(max(s.turn_gain * phi, -s.max_turn_rate), s.max_turn_rate)
         if abs(phi) > s.turn_in_place:
             return 0.0, omega
         ahead = float(free[np.argmin(np.abs(self.candidates))])
         v = min(s.cruise_speed, ahead / s.brake_time)
         # Squeezing between obstacles: slow down with the clearance around the body.
+        # Only points that can bring the limit below the cruise speed matter: the clearance
+        # is at least the range minus the footprint's half diagonal.
+        bound = (math.hypot(self.robot.length, self.robot.width) / 2 + s.margin / 2
+                 + max(0.0, (s.cruise_speed - 0.25) / s.side_gain) + 1e-6)
+        local = local[self.local_r < bound]
         if len(local):
             du = np.maximum(np.abs(local[:, 0]) - self.robot.length / 2, 0.0)
             dv = np.maximum(np.abs(local[:, 1]) - self.robot.width / 2, 0.0)
@@ -344,10 +450,12 @@ class CurlnavPlanner:
         if len(local) == 0:
             return False
         v0 = self.v_now
-        near = local[np.hypot(local[:, 0], local[:, 1]) < 1.0 + max(abs(v), abs(v0)) * horizon]
+        near = local[self.local_r < 1.0 + max(abs(v), abs(v0)) * horizon]
         if len(near) == 0:
             return False
-        ts = np.linspace(0.0, horizon, 7)[1:]
+        ts = self._times.get(horizon)
+        if ts is None:
+            ts = self._times[horizon] = np.linspace(0.0, horizon, 7)[1:]
         tau = s.motor_lag
         dist = v * ts + (v0 - v) * tau * (1.0 - np.exp(-ts / tau))
         th = omega * ts
