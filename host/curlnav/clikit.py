@@ -14,10 +14,7 @@ import re
 import tempfile
 from pathlib import Path
 
-try:
-    from curlnav.errors import CliError
-except ImportError:  # before the user error had a module of its own
-    from curlnav.cli import CliError
+from curlnav.errors import CliError
 
 # argparse takes "-1,2" or "-1e-3" for an option unless it looks like a number to it; this
 # pattern is what a negative number, a negative X,Y pair or a negative exponent looks like.

@@ -15,7 +15,6 @@ same bounds are asserted on the lockstep twin's clock (tests/hil/test_twin_robot
 from __future__ import annotations
 
 import json
-import math
 import os
 import signal
 import subprocess

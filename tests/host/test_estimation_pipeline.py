@@ -6,7 +6,6 @@ machine cannot fail the timings and a slow one cannot hide a late stop."""
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest

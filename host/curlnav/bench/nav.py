@@ -1,10 +1,11 @@
 """The navigation benchmark: every world, one planner, the same robot and the same LIDAR.
 
 One run: the robot starts at BARN's start pose; every 0.1 s the LIDAR scans the world (ray
-casting, with noise), the planner turns the scan into wheel multipliers, and the plant (DC
-motors with a first-order response) and the kinematics move the robot in four sub-steps, each
-swept against the hard geometry with the real footprint. The run ends on success (within the
-goal radius), collision (any contact), "no way through" (the planner gave up) or timeout.
+casting, with noise), the planner turns the scan into wheel multipliers, and the world step
+(`curlnav.sim.step`: DC motors with a first-order response, the kinematics) moves the robot in
+four sub-steps, each swept against the hard geometry with the real footprint. The run ends on
+success (within the goal radius), collision (any contact), "no way through" (the planner gave
+up) or timeout.
 
 Scores follow BARN: success x t_opt / clip(t, 2 t_opt, 8 t_opt) with t_opt = reference / 2.
 Worlds run in parallel processes; every random draw is seeded from the seed and the world's
@@ -14,6 +15,7 @@ name, so the same seed gives the same outcomes, times and paths whatever the pro
 from __future__ import annotations
 
 import math
+import multiprocessing
 import os
 import statistics
 import sys
@@ -21,17 +23,16 @@ import time
 import zlib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
-import multiprocessing
 
 import numpy as np
 
 from curlnav.bench.worlds import NavWorld
 from curlnav.planners import make_planner
 from curlnav.planners.base import Observation, RobotSpec
-from curlnav.sim.kinematics import DiffDriveState, euler_step
+from curlnav.sim.kinematics import DiffDriveState
 from curlnav.sim.plant import MotorPlant
-from curlnav.sim.runner import swept_poses
 from curlnav.sim.sensors import Lidar
+from curlnav.sim.step import WorldStep
 from curlnav.sim.world import Footprint
 
 OUTCOMES = ("success", "collision", "timeout", "no-way-through")
@@ -90,9 +91,10 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup,
     goal = np.array(nav.goal, dtype=float)
     state = DiffDriveState(*nav.start)
     planner.reset(np.array(state.pose), goal)
+    world_step = WorldStep(nav.world, footprint, robot.track, nav.goal, nav.goal_radius_m, plant,
+                           substeps=setup.substeps)
 
     dt = setup.control_dt
-    sub_dt = dt / setup.substeps
     max_steps = round(nav.time_limit_s / dt)
     outcome, t_end, length = "timeout", nav.time_limit_s, 0.0
     compute = []
@@ -116,28 +118,18 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup,
             outcome, t_end = "no-way-through", k * dt
             break
         left, right = min(1.0, max(-1.0, cmd.left)), min(1.0, max(-1.0, cmd.right))
-        done = False
-        for j in range(setup.substeps):
-            v_left, v_right = plant.apply(left, right, sub_dt)
-            new = euler_step(state, v_left, v_right, robot.track, sub_dt)
-            p0, p1 = np.array(state.pose), np.array(new.pose)
-            sweep = swept_poses(p0, p1, footprint)
-            touching = nav.world.collides(footprint, sweep)
-            if touching.any():
-                contact = sweep[int(np.argmax(touching))]
-                contact_speed = 0.5 * (v_left + v_right)
-                length += math.hypot(*(contact[:2] - p0[:2]))
-                outcome, t_end, done = "collision", k * dt + (j + 1) * sub_dt, True
-                break
-            length += math.hypot(*(p1[:2] - p0[:2]))
-            state = new
-            if math.dist(state.pose[:2], nav.goal) <= nav.goal_radius_m:
-                outcome, t_end, done = "success", k * dt + (j + 1) * sub_dt, True
-                break
+        move = world_step(state, left, right, dt)
+        state = move.state
+        length += move.travelled
+        if move.collided:
+            contact, contact_speed = move.contact, move.contact_speed
+            outcome, t_end = "collision", k * dt + move.elapsed
+        elif move.reached:
+            outcome, t_end = "success", k * dt + move.elapsed
         if record_path:
             path.append(state.pose)
             path_modes.append(cmd.mode)
-        if done:
+        if move.collided or move.reached:
             break
 
     success = outcome == "success"
@@ -257,7 +249,7 @@ def run_bench(worlds: list[NavWorld], planner_name: str, setup: BenchSetup, jobs
         "planner_settings": asdict(planner.settings),
         "jobs": jobs,
         "wall_time_s": round(wall, 2),
-        "summary": summarize(results),
+        "summary": summarize([r for r in results if r is not None]),
         "worlds": results,
     }
 
@@ -269,7 +261,9 @@ def summarize(results: list[dict]) -> dict:
     n = len(results)
     passable = [r for r in results if r["passable"]]
     blocked = [r for r in results if not r["passable"]]
-    rate = lambda rs, o: round(sum(r["outcome"] == o for r in rs) / len(rs), 4) if rs else None
+    def rate(rs: list[dict], o: str) -> float | None:
+        return round(sum(r["outcome"] == o for r in rs) / len(rs), 4) if rs else None
+
     successes = [r for r in passable if r["outcome"] == "success"]
     steps_us = np.array([v for r in results for v in r.get("compute_us", ())], dtype=float)
     out = {

@@ -15,8 +15,8 @@ from pathlib import Path
 
 from curlnav.bench.nav import BenchSetup, run_bench
 from curlnav.bench.worlds import GENERATED_KINDS, WorldsError, generate, load_barn_dir
-from curlnav.cli import CliError
 from curlnav.clikit import add_force_option, output_file, output_folder
+from curlnav.errors import CliError
 from curlnav.planners import PLANNERS, make_planner
 
 # BARN's published result for ROS move_base DWA (Gazebo, 50 worlds x 10 runs), from its README.
@@ -113,7 +113,7 @@ def run(args) -> int:
         raise CliError(f"--jobs must be 0 (one per core) or more, got {args.jobs}")
     overrides = [_setting(item, "--set") for item in args.set]
     # Each --sweep value is one more run of every planner, labelled by the value.
-    variants = [[]]
+    variants: list[list[tuple[str, str]]] = [[]]
     if args.sweep:
         key, values = _setting(args.sweep, "--sweep")
         variants = [[(key, v)] for v in values.split(",") if v.strip()]
@@ -133,8 +133,8 @@ def run(args) -> int:
     check_outputs(args, [label for _, label, _ in runs])
     worlds = load_worlds(args)
     reports = []
-    for name, label, chosen in runs:
-        setup = replace(BenchSetup(), seed=args.seed, planner_settings=tuple(chosen))
+    for name, label, settings in runs:
+        setup = replace(BenchSetup(), seed=args.seed, planner_settings=tuple(settings))
         plot = None
         if args.plot:
             plot = (str(Path(args.plot) / label.replace(" ", "-")) if len(runs) > 1
@@ -196,7 +196,9 @@ def _rows(reports):
 def text_table(reports) -> str:
     head, rows = _rows(reports)
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
-    line = lambda cells: "  ".join(c.rjust(w) for c, w in zip(cells, widths))
+    def line(cells) -> str:
+        return "  ".join(c.rjust(w) for c, w in zip(cells, widths))
+
     out = [line(head)] + [line(r) for r in rows]
     walls = ", ".join(f"{r.get('label', r['planner'])} {r['wall_time_s']:.0f} s" for r in reports)
     out.append(f"wall time on {reports[0]['jobs']} processes: {walls}")

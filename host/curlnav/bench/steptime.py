@@ -26,7 +26,7 @@ import numpy as np
 
 from curlnav.bench import nav
 from curlnav.bench.worlds import WorldsError, load_barn_dir
-from curlnav.cli import CliError
+from curlnav.errors import CliError
 from curlnav.planners import make_planner
 from curlnav.planners.base import Observation
 

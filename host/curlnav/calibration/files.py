@@ -8,16 +8,17 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
+import sys
 from pathlib import Path
 
 from curlnav.calibration.fit import BRANCH_NAMES, I32_MAX, I32_MIN, CalibrationError, set_calibration
 from curlnav.calibration.sweep import Agreement, Result
 from curlnav.protocol import SetCalibration
 
-try:
+if sys.version_info >= (3, 11):
     import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
+else:  # Python 3.10
+    import tomli as tomllib
 
 FILE_FORMAT = 1
 
@@ -144,7 +145,7 @@ def plot_agreement(path: Path, before: Agreement, after: Agreement | None) -> Pa
     for label, a in (("before", before), ("after", after)):
         if a is None:
             continue
-        diff = [100 * (l - r) / a.full_speed for l, r in zip(a.left, a.right)]
+        diff = [100 * (left - right) / a.full_speed for left, right in zip(a.left, a.right)]
         order = sorted(range(len(a.ratios)), key=lambda i: a.ratios[i])
         ax.plot([a.ratios[i] for i in order], [diff[i] for i in order], "o-", label=label)
     ax.axhspan(-2, 2, color="green", alpha=0.1, label="+-2%")

@@ -19,7 +19,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from curlnav.cli import CliError
+from curlnav.errors import CliError
 
 UNIT_FILE = Path("/etc/systemd/system/curlnav.service")
 RESTART_SEC = 5

@@ -22,7 +22,7 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
-from curlnav.cli import CliError
+from curlnav.errors import CliError
 
 RULES_FILE = Path("/etc/udev/rules.d/99-curlnav.rules")
 LINK_NAMES = {"firmware": "uno", "lidar": "lidar", "uwb": "uwb", "imu": "imu"}

@@ -14,7 +14,7 @@ import math
 import time
 from pathlib import Path
 
-from curlnav.cli import CliError
+from curlnav.errors import CliError
 
 
 def _numbers(text: str, n: int, what: str) -> tuple[float, ...]:
@@ -90,8 +90,8 @@ def make_fake(args: argparse.Namespace):
         return FakeBno055(heading_fn=lambda t: heading + rate * t)
     from curlnav.drivers.fakes.dwm import FakeDwm1001
 
-    xyz = _numbers(args.position or "1.0,2.0,0.1", 3, "--position")
-    return FakeDwm1001(position_fn=lambda t: xyz)
+    x, y, z = _numbers(args.position or "1.0,2.0,0.1", 3, "--position")
+    return FakeDwm1001(position_fn=lambda t: (x, y, z))
 
 
 def main(args: argparse.Namespace) -> int:

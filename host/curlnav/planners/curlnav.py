@@ -179,7 +179,7 @@ class CurlnavPlanner:
             rotation, mode = 0.0, "sparse"
         if rotation:
             if res.mode == DENSE:
-                self.guidance.dense_sign = rotation
+                self.guidance.hold_rotation(rotation)
             field, d_hard, d_soft = self._dense_field(obs, rotation)
             # what the logs show: the field this cycle steered by, and the D factors it was
             # made with (so that the logged T + H + S adds up to the logged G)

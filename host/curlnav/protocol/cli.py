@@ -13,7 +13,7 @@ import math
 import re
 import sys
 
-from curlnav.cli import CliError
+from curlnav.errors import CliError
 from curlnav.protocol.framing import (
     Frame,
     ProtocolError,

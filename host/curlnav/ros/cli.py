@@ -14,7 +14,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from curlnav.cli import CliError
+from curlnav.errors import CliError
 
 
 def register(subparsers: Any) -> None:

@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from curlnav.cli import CliError
+from curlnav.errors import CliError
 
 if TYPE_CHECKING:
     from curlnav.runtime.config import RuntimeConfig

@@ -24,6 +24,7 @@ from collections import Counter, deque
 from dataclasses import dataclass, field
 
 from curlnav.protocol import (
+    PROTOCOL_VERSION,
     REASONS,
     Config,
     FrameError,
@@ -33,7 +34,6 @@ from curlnav.protocol import (
     HelloReply,
     Message,
     Nack,
-    PROTOCOL_VERSION,
     Status,
     StreamDecoder,
     Telemetry,
@@ -474,7 +474,7 @@ def register(subparsers) -> None:
 
 
 def _check_port(port: str) -> None:
-    from curlnav.cli import CliError
+    from curlnav.errors import CliError
 
     if not os.path.exists(port):
         raise CliError(f"monitor: {port}: no such device (is the board plugged in? for the "
@@ -552,7 +552,7 @@ class _Session:
 
 
 def main(args: argparse.Namespace, out=None) -> int:
-    from curlnav.cli import CliError
+    from curlnav.errors import CliError
 
     out = out or sys.stdout
     if args.rate_hz > 50:

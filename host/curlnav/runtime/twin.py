@@ -38,10 +38,15 @@ from pathlib import Path
 
 import numpy as np
 
-from curlnav.runtime.cli import (EXIT_INTERRUPTED, add_foxglove_option, add_log_level_option,
-                                 configure_logging, runtime_failure)
 from curlnav.drivers.fakes.urg import DUE_TOLERANCE_S
 from curlnav.drivers.urg04lx import TIMESTAMP_WRAP_MS
+from curlnav.runtime.cli import (
+    EXIT_INTERRUPTED,
+    add_foxglove_option,
+    add_log_level_option,
+    configure_logging,
+    runtime_failure,
+)
 from curlnav.runtime.loop import FINAL_REASONS
 
 STEP_S = 0.01  # lockstep: simulated seconds per step (firmware, physics and the IMU's rate)
@@ -97,8 +102,7 @@ class Physics:
     def advance(self, dt: float, mode: str) -> str:
         """Move the robot by the wheels' turning since the last call (dt seconds); returns the
         outcome once there is one: "collision", "reached" or "timeout"."""
-        from curlnav.sim.kinematics import euler_step
-        from curlnav.sim.runner import swept_poses
+        from curlnav.sim.step import WorldStep
 
         s = self.scenario
         w = self.uno.wheels()
@@ -106,18 +110,19 @@ class Physics:
         rev, self._rev = self._rev or new_rev, new_rev
         vl, vr = ((a - b) * 2.0 * math.pi * self.radius / dt for a, b in zip(new_rev, rev))
         self.t += dt
+        # the wheel speeds come from the emulated motors: the world step without its plant
+        world_step = WorldStep(s.world, s.footprint, s.track, s.target, s.goal_tolerance)
         with self.lock:
-            p0 = np.array(self.state.pose)
-            self.state = euler_step(self.state, vl, vr, s.track, dt)
-            p1 = np.array(self.state.pose)
-            self.poses.append(p1)
+            move = world_step.move(self.state, vl, vr, dt)
+            self.state = move.state  # at the contact pose when it touched
+            self.poses.append(np.array(self.state.pose))
             self.times.append(self.now())
         self.wheel_speeds.append((vl, vr))
         self.modes.append(mode)
-        if s.world.collides(s.footprint, swept_poses(p0, p1, s.footprint)).any():
-            self.collision_pose = p1
+        if move.collided:
+            self.collision_pose = move.contact
             self.outcome = "collision"
-        elif math.dist(p1[:2], s.target) <= s.goal_tolerance:
+        elif move.reached:
             self.outcome = "reached"
         elif self.t > s.max_time:
             self.outcome = "timeout"
@@ -460,13 +465,12 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
     24-bit time stamp seconds before its wrap. `pauses`: `Pause` faults (a reader thread or the
     whole host stops for a while); the result's `faults` say what the run did about each.
     Ctrl-C ends the run as on the robot: STOP, log closed, outcome "interrupted"."""
+    from curlnav.calibration.files import write_messages
     from curlnav.drivers.fakes.bno import FakeBno055
     from curlnav.drivers.fakes.dwm import FakeDwm1001
     from curlnav.drivers.fakes.simlidar import sensor_pose, swept_urg_raycaster
     from curlnav.drivers.fakes.urg import FakeUrg04lx, RaycastSource
-    from curlnav.calibration.files import write_messages
     from curlnav.guidance import GuidanceConfig
-    from curlnav.runtime.clock import WallClock
     from curlnav.runtime.config import config_from_dict
     from curlnav.runtime.live import make_sinks
     from curlnav.runtime.loop import Runtime
@@ -560,7 +564,9 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
         recorder = make_sinks(out / "run.mcap", scenario.target, rt.cycle.guidance_config, foxglove,
                               mount=rt.mount, config=cfg, announce=announce)
         rt.recorder = recorder
-        mode = lambda: (rt.last_command.mode or "stop") if rt.last_command else "stop"
+        def mode():
+            return (rt.last_command.mode or "stop") if rt.last_command else "stop"
+
         if realtime:
             uno.command("run-realtime 1")
             ph = threading.Thread(target=physics.run, args=(mode,), daemon=True)
@@ -669,10 +675,10 @@ def _pause(text: str) -> Pause:
 
 
 def main(args: argparse.Namespace) -> int:
-    from curlnav.sim.cli import open_scenario, report_expectation
-    from curlnav.sim.plot import plot_trajectory
     from curlnav.runtime.live import LiveViewError, describe
     from curlnav.runtime.loop import FirmwareSetupError
+    from curlnav.sim.cli import open_scenario, report_expectation
+    from curlnav.sim.plot import plot_trajectory
     from curlnav.sim.vuno import VunoError
 
     scenario, out = open_scenario("twin", args.scenario, args.max_time, args.out,

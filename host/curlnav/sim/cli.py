@@ -14,8 +14,8 @@ import json
 import math
 from pathlib import Path
 
-from curlnav.cli import CliError
 from curlnav.clikit import add_force_option, output_folder
+from curlnav.errors import CliError
 
 # What a run writes into its output folder (checked before it starts: see open_scenario).
 SIM_RESULTS = ("result.json", "trajectory.png", "trajectory.gif")
@@ -72,7 +72,8 @@ def main(args: argparse.Namespace) -> int:
     from curlnav.sim.plot import animate_trajectory, plot_trajectory
     from curlnav.sim.runner import run
 
-    plant, plant_errors = scenario.make_plant(args.plant), ()
+    plant = scenario.make_plant(args.plant)
+    plant_errors: tuple[type[Exception], ...] = ()
     if firmware:
         from curlnav.sim.vuno import FirmwarePlant, VunoError
         plant, plant_errors = (FirmwarePlant(scenario.cruise_speed, args.firmware),

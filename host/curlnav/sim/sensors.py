@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from curlnav.geometry import wrap_angle
 from curlnav.sim.world import World
 
 
@@ -107,7 +108,7 @@ def _cast_circles(origin: np.ndarray, heading: float, angles: np.ndarray, circle
     if np.any(d <= r):                                      # sensor inside a circle: blind
         return np.zeros(steps)
     rel = np.arctan2(oc[:, 1], oc[:, 0]) - heading
-    rel = (rel + np.pi) % (2 * np.pi) - np.pi
+    rel = wrap_angle(rel)
     half = np.arcsin(r / d)
     a0 = angles[0]
     res = (angles[-1] - a0) / (steps - 1)
@@ -182,13 +183,13 @@ class Camera:
 
     def observe(self, world: World, pose) -> np.ndarray:
         """Soft-obstacle points (K, 2), world frame, visible from `pose`."""
-        if self._world is not world:  # sample each world's regions once
+        if self._world is not world or self._samples is None:  # sample each world's regions once
             self._samples = world.soft_samples(self.grid_m)
             self._world = world
         pts = self._samples
         x, y, heading = (float(v) for v in pose)
         dx, dy = pts[:, 0] - x, pts[:, 1] - y
-        bearing = np.angle(np.exp(1j * (np.arctan2(dy, dx) - heading)))
+        bearing = wrap_angle(np.arctan2(dy, dx) - heading)
         half_fov = np.radians(self.fov_deg) / 2
         seen = (np.hypot(dx, dy) <= self.range_m) & (np.abs(bearing) <= half_fov)
         return pts[seen]

@@ -32,6 +32,7 @@ import serial
 
 from curlnav.calibration.fit import encode_branch
 from curlnav.protocol import (
+    PROTOCOL_VERSION,
     Ack,
     Config,
     Drive,
@@ -42,7 +43,6 @@ from curlnav.protocol import (
     HelloReply,
     Message,
     Nack,
-    PROTOCOL_VERSION,
     SetCalibration,
     Status,
     StreamDecoder,
@@ -557,7 +557,7 @@ def register(subparsers) -> None:
 
 
 def _cli_main(args) -> int:
-    from curlnav.cli import CliError
+    from curlnav.errors import CliError
 
     if not (math.isfinite(args.speed) and 0 < args.speed <= 100):
         raise CliError(f"vuno: --speed must be in (0, 100], got {args.speed}")

@@ -17,7 +17,6 @@ from collections.abc import Callable
 import numpy as np
 
 from curlnav.drivers.fakes.pty import PtyDevice
-from curlnav.drivers.urglog import N_STEPS, UrgLog
 from curlnav.drivers.urg04lx import (
     FIRST_STEP,
     LAST_STEP,
@@ -30,6 +29,7 @@ from curlnav.drivers.urg04lx import (
     encode_ranges,
     status_line,
 )
+from curlnav.drivers.urglog import N_STEPS, UrgLog
 
 ScanSource = Callable[[int, float], np.ndarray]  # (scan index, seconds since start) -> 682 ranges in mm
 
@@ -100,9 +100,9 @@ class FakeUrg04lx(PtyDevice):
     def on_receive(self, data: bytes) -> None:
         self._rx += data
         while b"\n" in self._rx:
-            line, _, rest = self._rx.partition(b"\n")
+            raw, _, rest = self._rx.partition(b"\n")
             self._rx = bytearray(rest)
-            line = bytes(line).rstrip(b"\r")
+            line = bytes(raw).rstrip(b"\r")
             if line:
                 self.commands.append(line)
                 self._command(line)
