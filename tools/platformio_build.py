@@ -37,8 +37,10 @@ if env.subst("$PIOPLATFORM") == "native":  # noqa: F821
     ):
         done = subprocess.run(cmd, cwd=project, capture_output=True, text=True)
         if done.returncode != 0:
-            sys.stderr.write(f"platformio_build.py: {' '.join(cmd[1:])} failed (it needs Python 3.11+, or"
-                             f" the tomli package, in {sys.executable}):\n{done.stderr}")
+            sys.stderr.write(
+                f"platformio_build.py: {' '.join(cmd[1:])} failed (it needs Python 3.11+, or"
+                f" the tomli package, in {sys.executable}):\n{done.stderr}"
+            )
             env.Exit(1)  # noqa: F821
     env.Append(CPPPATH=[str(generated)])  # noqa: F821
 

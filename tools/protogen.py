@@ -138,9 +138,16 @@ def load_schema(path: Path = TOML_PATH) -> Schema:
                 raise SchemaError(f"{msg.name}.{f['name']}: unknown type {f['type']!r}")
             t = TYPES[f["type"]]
             fld = Field(
-                name=f["name"], type=f["type"], lo=f.get("min", t[3]), hi=f.get("max", t[4]),
-                also=f.get("also"), scale=f.get("scale", ""), units=f.get("units", ""),
-                enum=f.get("enum", ""), flags=f.get("flags", ""), doc=f.get("doc", ""),
+                name=f["name"],
+                type=f["type"],
+                lo=f.get("min", t[3]),
+                hi=f.get("max", t[4]),
+                also=f.get("also"),
+                scale=f.get("scale", ""),
+                units=f.get("units", ""),
+                enum=f.get("enum", ""),
+                flags=f.get("flags", ""),
+                doc=f.get("doc", ""),
             )
             if not t[3] <= fld.lo <= fld.hi <= t[4]:
                 raise SchemaError(f"{msg.name}.{fld.name}: range {fld.lo}..{fld.hi} does not fit {fld.type}")
@@ -152,11 +159,11 @@ def load_schema(path: Path = TOML_PATH) -> Schema:
         if msg.length > proto["max_payload"]:
             raise SchemaError(f"message {msg.name}: payload {msg.length} > max {proto['max_payload']}")
         messages.append(msg)
-    return Schema(proto["version"], proto["max_payload"], proto["header_len"], proto["crc_len"],
-                  enums, flags, messages)
+    return Schema(proto["version"], proto["max_payload"], proto["header_len"], proto["crc_len"], enums, flags, messages)
 
 
 # ---- C -----------------------------------------------------------------------------------
+
 
 def c_valid_expr(f: Field, schema: Schema) -> str | None:
     """The C condition under which m->field is valid, or None when every value is."""
@@ -228,8 +235,9 @@ def gen_c_header(schema: Schema) -> str:
         if not m.fields:
             out.append("    uint8_t none; /* no fields: C needs a member */")
         for f in m.fields:
-            notes = ", ".join(x for x in (f.scale, f.units, f.enum and f"enum {f.enum}",
-                                           f.flags and f"flags {f.flags}", f.doc) if x)
+            notes = ", ".join(
+                x for x in (f.scale, f.units, f.enum and f"enum {f.enum}", f.flags and f"flags {f.flags}", f.doc) if x
+            )
             out.append(f"    {f.ctype} {f.name};" + (f" /* {notes} */" if notes else ""))
         out.append(f"}} cnp_{m.lower}_t;")
         out.append(f"uint8_t cnp_{m.lower}_pack(const cnp_{m.lower}_t *m, uint8_t *buf);")
@@ -272,7 +280,9 @@ def gen_c_source(schema: Schema) -> str:
     ]
     for m in schema.messages:
         if m.fields:
-            out.append(f"typedef char cnp_{m.lower}_is_wire_layout[sizeof(cnp_{m.lower}_t) == CNP_{m.name}_LEN ? 1 : -1];")
+            out.append(
+                f"typedef char cnp_{m.lower}_is_wire_layout[sizeof(cnp_{m.lower}_t) == CNP_{m.name}_LEN ? 1 : -1];"
+            )
     out += [
         "#else",
         "/* Little-endian on the wire regardless of the host, hence byte by byte. */",
@@ -361,6 +371,7 @@ def gen_c_source(schema: Schema) -> str:
 
 
 # ---- Python ------------------------------------------------------------------------------
+
 
 def py_const(name: str) -> str:
     return "".join(p.capitalize() for p in name.split("_"))
@@ -487,6 +498,7 @@ def gen_python(schema: Schema) -> str:
 
 # ---- vectors -----------------------------------------------------------------------------
 
+
 def load_vectors() -> tuple[list[dict], list[dict]]:
     messages = json.loads((VECTORS / "messages.json").read_text())["vectors"]
     streams = json.loads((VECTORS / "streams.json").read_text())["vectors"]
@@ -562,7 +574,7 @@ def replace_block(text: str, begin: str, end: str, block: str) -> str:
     start, stop = text.find(begin), text.find(end)
     if start < 0 or stop < 0:
         raise SchemaError(f"{SPEC} lacks the markers {begin!r} ... {end!r}")
-    return text[:start] + block + text[stop + len(end):]
+    return text[:start] + block + text[stop + len(end) :]
 
 
 def update_spec(text: str, schema: Schema) -> str:
@@ -622,8 +634,10 @@ def gen_c_vectors(schema: Schema) -> str:
         m = by_name[v["message"]]
         plen = len(bytes.fromhex(v["payload_hex"]))
         flen = len(bytes.fromhex(v["frame_hex"]))
-        out.append(f'    {{"{v["name"]}", 0x{m.id:02X}, {v["seq"]}, mv{i}_payload, {plen}, mv{i}_frame, {flen}, '
-                   f'{str(v["valid"]).lower()}, mv{i}_pack, mv{i}_unpack_matches, mv{i}_valid}},')
+        out.append(
+            f'    {{"{v["name"]}", 0x{m.id:02X}, {v["seq"]}, mv{i}_payload, {plen}, mv{i}_frame, {flen}, '
+            f"{str(v['valid']).lower()}, mv{i}_pack, mv{i}_unpack_matches, mv{i}_valid}},"
+        )
     out.append("};")
     out.append(f"#define MSG_VECTOR_COUNT {len(msg_vectors)}")
     out.append("")
@@ -651,8 +665,10 @@ def gen_c_vectors(schema: Schema) -> str:
     out.append("{")
     out.append("    switch (msg_id) {")
     for m in schema.messages:
-        out.append(f"    case CNP_MSG_{m.name}: {{ cnp_{m.lower}_t m; if (!cnp_{m.lower}_unpack(p, len, &m)) return false;"
-                   f" *valid = cnp_{m.lower}_valid(&m); return true; }}")
+        out.append(
+            f"    case CNP_MSG_{m.name}: {{ cnp_{m.lower}_t m; if (!cnp_{m.lower}_unpack(p, len, &m)) return false;"
+            f" *valid = cnp_{m.lower}_valid(&m); return true; }}"
+        )
     out.append("    default: return false;")
     out.append("    }")
     out.append("}")
@@ -664,6 +680,7 @@ def gen_c_vectors(schema: Schema) -> str:
 
 
 # ---- main --------------------------------------------------------------------------------
+
 
 def outputs(schema: Schema) -> dict[Path, str]:
     files = {
@@ -700,8 +717,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"protogen: {exc}", file=sys.stderr)
         return 1
     if args.check and stale:
-        print("protogen: stale generated files (run `make proto-gen`): "
-              + ", ".join(map(str, stale)), file=sys.stderr)
+        print("protogen: stale generated files (run `make proto-gen`): " + ", ".join(map(str, stale)), file=sys.stderr)
         return 1
     for path in stale:
         print(f"protogen: wrote {path}")

@@ -43,8 +43,7 @@ def _messages(ts: Typestore, log: UrgLog) -> list[tuple[str, int, object]]:
     filt = LidarFilter()
     increment = 2.0 * math.pi / STEPS_PER_TURN
     out: list[tuple[str, int, object]] = []
-    tf = M.transform(ts, int(times[0]), "base_link", "laser", mount.x, mount.y,
-                     M.yaw_quaternion(ts, mount.yaw))
+    tf = M.transform(ts, int(times[0]), "base_link", "laser", mount.x, mount.y, M.yaw_quaternion(ts, mount.yaw))
     out.append(("/tf_static", int(times[0]), M.tf_message(ts, [tf])))
     dt = np.diff(log.time_s)
     for i, (t, pose, ranges) in enumerate(zip(times, poses, log.ranges_mm)):
@@ -54,13 +53,25 @@ def _messages(ts: Typestore, log: UrgLog) -> list[tuple[str, int, object]]:
         d = poses[j1] - poses[j0]
         v = (d[0] * math.cos(pose[2]) + d[1] * math.sin(pose[2])) / span
         omega = d[2] / span
-        out.append(("/scan", int(t), M.laser_scan(
-            ts, int(t), "laser", angle_min=float(step_angle(FIRST_STEP)), angle_increment=increment,
-            ranges=np.asarray(ranges, dtype=float) / 1000.0, range_min=filt.min_range_m,
-            range_max=filt.max_range_m, time_increment=0.0,
-            scan_time=float(np.median(dt)) if len(dt) else SCAN_PERIOD_S)))
-        out.append(("/odom", int(t), M.odometry(ts, int(t), "odom", "base_link", pose[0], pose[1],
-                                                 pose[2], v, omega)))
+        out.append(
+            (
+                "/scan",
+                int(t),
+                M.laser_scan(
+                    ts,
+                    int(t),
+                    "laser",
+                    angle_min=float(step_angle(FIRST_STEP)),
+                    angle_increment=increment,
+                    ranges=np.asarray(ranges, dtype=float) / 1000.0,
+                    range_min=filt.min_range_m,
+                    range_max=filt.max_range_m,
+                    time_increment=0.0,
+                    scan_time=float(np.median(dt)) if len(dt) else SCAN_PERIOD_S,
+                ),
+            )
+        )
+        out.append(("/odom", int(t), M.odometry(ts, int(t), "odom", "base_link", pose[0], pose[1], pose[2], v, omega)))
     return out
 
 
@@ -74,8 +85,12 @@ def write_ros1(log: UrgLog, path: Path) -> Path:
         conns: dict[str, object] = {}
         for topic, t, msg in _messages(ts, log):
             if topic not in conns:
-                conns[topic] = w.add_connection(topic, msg.__msgtype__, typestore=ts,  # type: ignore[attr-defined]
-                                                latching=1 if topic == "/tf_static" else None)
+                conns[topic] = w.add_connection(
+                    topic,
+                    msg.__msgtype__,
+                    typestore=ts,  # type: ignore[attr-defined]
+                    latching=1 if topic == "/tf_static" else None,
+                )
             w.write(conns[topic], t, M.serialize(ts, 1, msg))  # type: ignore[arg-type]
     return path
 
@@ -100,8 +115,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--log", type=Path, default=DEFAULT_LOG, help="the URG log (exp1.dat layout)")
     p.add_argument("--out", type=Path, default=ROOT / "build" / "ros", help="output folder")
-    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
-                   help="the ROS 2 bag's storage (default mcap)")
+    p.add_argument(
+        "--storage", choices=("mcap", "sqlite3"), default="mcap", help="the ROS 2 bag's storage (default mcap)"
+    )
     args = p.parse_args(argv)
     try:
         log = UrgLog(args.log)

@@ -60,8 +60,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"curlnav {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     entries = [e if isinstance(e, tuple) else (None, e, None) for e in COMMAND_MODULES]
-    wanted = {module for name, module, _ in entries
-              if name is None or command is None or name == command}
+    wanted = {module for name, module, _ in entries if name is None or command is None or name == command}
     # The modules asked for register first, so the placeholders never take their names.
     for module in dict.fromkeys(m for _, m, _ in entries if m in wanted):
         importlib.import_module(module).register(sub)

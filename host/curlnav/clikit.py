@@ -51,10 +51,8 @@ EXAMPLES = {
     "curlnav run": "curlnav run --config robot.toml --target -1.5,4 --max-time 120",
     "curlnav monitor": "curlnav monitor --port /dev/ttyACM0 --count 20 --plain",
     "curlnav log export": "curlnav log export out/twin/paper-sparse/run.mcap --ros2 out/bag",
-    "curlnav bag-replay": "curlnav bag-replay build/ros/urg04lx-mines.bag --scan /scan "
-                          "--odom /odom --target 5,0",
-    "curlnav bench steptime": "curlnav bench steptime --worlds ../shared/worlds/barn --every 10 "
-                              "--baseline 595fa04",
+    "curlnav bag-replay": "curlnav bag-replay build/ros/urg04lx-mines.bag --scan /scan --odom /odom --target 5,0",
+    "curlnav bench steptime": "curlnav bench steptime --worlds ../shared/worlds/barn --every 10 --baseline 595fa04",
     "curlnav doctor": "curlnav doctor --config docs/robot.example.toml",
     "curlnav udev-rules": "curlnav udev-rules --config docs/robot.example.toml",
     "curlnav service": "curlnav service --config robot.toml --target 5,0",
@@ -66,17 +64,20 @@ def _rename(parser: argparse.ArgumentParser) -> None:
         for old in list(action.option_strings):
             new = RENAMED.get((parser.prog, old))
             if new and new not in parser._option_string_actions:
-                parser._option_string_actions[new] = action   # `old` keeps parsing too
+                parser._option_string_actions[new] = action  # `old` keeps parsing too
                 action.option_strings = [new]
 
 
 def _show_defaults(parser: argparse.ArgumentParser) -> None:
     for action in parser._actions:
         default = action.default
-        if (not action.option_strings or action.help == argparse.SUPPRESS
-                or "default" in (action.help or "")
-                or default in (None, False, [], argparse.SUPPRESS)
-                or isinstance(action, (argparse._HelpAction, argparse._VersionAction))):
+        if (
+            not action.option_strings
+            or action.help == argparse.SUPPRESS
+            or "default" in (action.help or "")
+            or default in (None, False, [], argparse.SUPPRESS)
+            or isinstance(action, (argparse._HelpAction, argparse._VersionAction))
+        ):
             continue
         action.help = f"{action.help} (default {default})" if action.help else f"default {default}"
 
@@ -115,8 +116,12 @@ def apply_conventions(parser: argparse.ArgumentParser) -> None:
 
 
 # The optional parts of the package (pyproject's extras), by the module a command imports.
-EXTRAS = {"matplotlib": ("plots", "matplotlib"), "cv2": ("camera", "OpenCV"),
-          "foxglove": ("live", "foxglove-sdk"), "rosbags": ("ros", "rosbags")}
+EXTRAS = {
+    "matplotlib": ("plots", "matplotlib"),
+    "cv2": ("camera", "OpenCV"),
+    "foxglove": ("live", "foxglove-sdk"),
+    "rosbags": ("ros", "rosbags"),
+}
 
 
 def missing_extra(exc: ModuleNotFoundError) -> str | None:
@@ -126,14 +131,21 @@ def missing_extra(exc: ModuleNotFoundError) -> str | None:
         return None
     extra, package = EXTRAS[top]
     hint = " (on a Jetson: JetPack's python3-opencv)" if extra == "camera" else ""
-    return (f"this command needs {package}, which is not installed: pip install "
-            f"'curlnav[{extra}]'{hint}")
+    return f"this command needs {package}, which is not installed: pip install 'curlnav[{extra}]'{hint}"
 
 
 # ---- numbers ---------------------------------------------------------------------------------
 
-def number(option: str, *, kind=float, minimum: float | None = None,
-           maximum: float | None = None, positive: bool = False, unit: str = ""):
+
+def number(
+    option: str,
+    *,
+    kind=float,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    positive: bool = False,
+    unit: str = "",
+):
     """An argparse type: a finite number (int or float), optionally bounded. The error names
     the option and the value: `--max-time must be a positive number of seconds, got 'nan'`."""
     what = f"{'a positive' if positive else 'a'} {'whole ' if kind is int else ''}number"
@@ -151,9 +163,12 @@ def number(option: str, *, kind=float, minimum: float | None = None,
             value = int(text, 0) if kind is int else float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{option} must be {what}, got {text!r}") from None
-        bad = (not math.isfinite(value) or (positive and value <= 0)
-               or (minimum is not None and value < minimum)
-               or (maximum is not None and value > maximum))
+        bad = (
+            not math.isfinite(value)
+            or (positive and value <= 0)
+            or (minimum is not None and value < minimum)
+            or (maximum is not None and value > maximum)
+        )
         if bad:
             raise argparse.ArgumentTypeError(f"{option} must be {what}, got {text!r}")
         return value
@@ -174,6 +189,7 @@ def finite_float(text: str, option: str) -> float:
 
 
 # ---- inputs ----------------------------------------------------------------------------------
+
 
 def input_file(path: str | os.PathLike, what: str, *, allow_empty: bool = False) -> Path:
     """A file to read: it exists, is a regular file (not a folder), is readable and not empty.
@@ -196,8 +212,7 @@ FORCE_HINT = "--force writes over it, or give a new name"
 
 
 def add_force_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--force", action="store_true",
-                        help="write over results that already exist (default: refuse)")
+    parser.add_argument("--force", action="store_true", help="write over results that already exist (default: refuse)")
 
 
 def _writable_folder(folder: Path, what: str) -> None:
@@ -216,8 +231,7 @@ def _writable_folder(folder: Path, what: str) -> None:
         raise CliError(f"{what} {folder}: cannot write there ({exc.strerror or exc})") from None
 
 
-def output_file(path: str | os.PathLike, what: str, *, force: bool = False,
-                replace: bool = False) -> Path:
+def output_file(path: str | os.PathLike, what: str, *, force: bool = False, replace: bool = False) -> Path:
     """Check a file the command will write, before the work starts: not a folder, its folder
     writable (made if missing), not an existing file unless `force` (or `replace`: a default
     output that holds the latest run). Returns the path; writes nothing to it."""
@@ -233,8 +247,14 @@ def output_file(path: str | os.PathLike, what: str, *, force: bool = False,
     return p
 
 
-def output_folder(path: str | os.PathLike, what: str, results: list[str] | tuple[str, ...],
-                  *, force: bool = False, replace: bool = False) -> Path:
+def output_folder(
+    path: str | os.PathLike,
+    what: str,
+    results: list[str] | tuple[str, ...],
+    *,
+    force: bool = False,
+    replace: bool = False,
+) -> Path:
     """Check (and make) a folder the command writes `results` (file names) into: not a file,
     writable, none of the results there already unless `force` or `replace`."""
     p = Path(path)
@@ -251,5 +271,18 @@ def output_folder(path: str | os.PathLike, what: str, results: list[str] | tuple
     return p
 
 
-__all__ = ["EXAMPLES", "EXTRAS", "FORCE_HINT", "NEGATIVE_VALUE", "RENAMED", "add_force_option", "apply_conventions",
-           "finite_float", "input_file", "missing_extra", "number", "output_file", "output_folder"]
+__all__ = [
+    "EXAMPLES",
+    "EXTRAS",
+    "FORCE_HINT",
+    "NEGATIVE_VALUE",
+    "RENAMED",
+    "add_force_option",
+    "apply_conventions",
+    "finite_float",
+    "input_file",
+    "missing_extra",
+    "number",
+    "output_file",
+    "output_folder",
+]

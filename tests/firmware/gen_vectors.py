@@ -58,8 +58,8 @@ def main() -> int:
         n = len(bytes.fromhex(m["frame_hex"]))
         lines.append(
             f'  {{"{m["name"]}", "{m["message"]}", vec_msg_{i}, {n}, {int(m["valid"])},'
-            f' {f.get("left", 0)}, {f.get("right", 0)}, {f.get("ttl_ms", 0)},'
-            f' {f.get("protocol_version", 1)}, {m["seq"]}}},'
+            f" {f.get('left', 0)}, {f.get('right', 0)}, {f.get('ttl_ms', 0)},"
+            f" {f.get('protocol_version', 1)}, {m['seq']}}},"
         )
     lines.append("};")
     out.write_text("\n".join(lines) + "\n")
@@ -67,8 +67,16 @@ def main() -> int:
 
 
 HOST_TO_FW = {
-    "HELLO", "DRIVE", "STOP", "RAW_PWM", "SET_CALIBRATION", "GET_CALIBRATION",
-    "SAVE_CALIBRATION", "SET_CONFIG", "GET_CONFIG", "GET_STATUS",
+    "HELLO",
+    "DRIVE",
+    "STOP",
+    "RAW_PWM",
+    "SET_CALIBRATION",
+    "GET_CALIBRATION",
+    "SAVE_CALIBRATION",
+    "SET_CONFIG",
+    "GET_CONFIG",
+    "GET_STATUS",
 }
 
 if __name__ == "__main__":

@@ -49,8 +49,8 @@ def _vuno_children() -> list[int]:
             text = stat.read_text()
         except OSError:
             continue
-        comm = text[text.index("(") + 1:text.rindex(")")]
-        fields = text[text.rindex(")") + 2:].split()
+        comm = text[text.index("(") + 1 : text.rindex(")")]
+        fields = text[text.rindex(")") + 2 :].split()
         # a reaped child has gone; a zombie ("Z") would mean a missing wait()
         if comm == "vuno" and int(fields[1]) == me:
             found.append(int(stat.parent.name))
@@ -60,7 +60,7 @@ def _vuno_children() -> list[int]:
 @pytest.fixture(autouse=True)
 def no_process_left_behind():
     before = live_harnesses()
-    started = []   # the Popen objects, not the VirtualUnos: tracking must not keep them alive
+    started = []  # the Popen objects, not the VirtualUnos: tracking must not keep them alive
     original_init = VirtualUno.__init__
 
     def tracking_init(self, *args, **kwargs):

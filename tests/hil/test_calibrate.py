@@ -15,7 +15,7 @@ from curlnav.calibration.sweep import agreement, hello, read_calibration
 from curlnav.protocol.messages import StatusFlag
 from curlnav.sim.vuno import REPO_ROOT, FirmwareLink, VirtualUno
 
-DEFAULT = (0, 1000 << 16, 0, 0, 0)          # the firmware's compiled-in calibration
+DEFAULT = (0, 1000 << 16, 0, 0, 0)  # the firmware's compiled-in calibration
 # ratios the calibration's own check does not use
 UNSEEN = (0.15, 0.3, 0.45, 0.6, 0.75, 0.9)
 
@@ -66,9 +66,11 @@ def test_equal_commands_differ_before_and_agree_after_calibration(calibrated, ca
             assert abs(wl / a.full_speed - u) <= 0.02, (u, wl)
             assert abs(wr / a.full_speed - u) <= 0.02, (u, wr)
     with capsys.disabled():
-        print(f"\ncalibrate: worst |left - right| before {100 * before.worst:.2f}%, after "
-              f"{100 * after.worst:.2f}%, at unseen ratios {100 * unseen.worst:.2f}% of full "
-              f"speed ({outcome.result.w_common:.0f} ticks/s)")
+        print(
+            f"\ncalibrate: worst |left - right| before {100 * before.worst:.2f}%, after "
+            f"{100 * after.worst:.2f}%, at unseen ratios {100 * unseen.worst:.2f}% of full "
+            f"speed ({outcome.result.w_common:.0f} ticks/s)"
+        )
 
     _, _, readback, after_reset, flags, out = calibrated
     result = outcome.result
@@ -96,14 +98,28 @@ def test_dry_run_writes_nothing_to_the_board_and_the_file_loads_into_another(fir
         outcome = run_calibration(link, out=tmp_path, dry_run=True, quiet=True)
         assert outcome.after is None
         assert [_fields(c) for c in read_calibration(link)] == [DEFAULT] * 4
-        link.step(500)   # a SAVE would be writing by now
+        link.step(500)  # a SAVE would be writing by now
         assert uno.get("eeprom")["_line"] == eeprom_before
     messages = outcome.result.messages()
     assert load_file(tmp_path / "calibration.toml") == messages
     # `curlnav calibrate --load` puts the file into another board
-    run = subprocess.run([sys.executable, "-m", "curlnav", "calibrate", "--vuno", "--seed", "3",
-                          "--load", str(tmp_path / "calibration.toml")],
-                         capture_output=True, text=True, timeout=60, cwd=REPO_ROOT)
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "curlnav",
+            "calibrate",
+            "--vuno",
+            "--seed",
+            "3",
+            "--load",
+            str(tmp_path / "calibration.toml"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=REPO_ROOT,
+    )
     assert run.returncode == 0, run.stderr
     assert "set, read back and saved to EEPROM" in run.stdout
     assert f"q16 = {messages[2].c0} {messages[2].c1}" in run.stdout
@@ -122,13 +138,17 @@ def test_a_fit_below_the_threshold_is_refused_and_nothing_is_saved(firmware, tmp
         assert "below the threshold 0.9999999" in reasons[0]
         assert [_fields(c) for c in read_calibration(link)] == [DEFAULT] * 4
     assert not (tmp_path / "calibration.toml").exists()
-    assert (tmp_path / "branch0-left-forward.png").is_file()   # the plots say what went wrong
+    assert (tmp_path / "branch0-left-forward.png").is_file()  # the plots say what went wrong
 
 
 def test_cli_refuses_bad_arguments():
-    run = subprocess.run([sys.executable, "-m", "curlnav", "calibrate", "--vuno",
-                          "--min-r2", "1.5"], capture_output=True, text=True, timeout=30,
-                         cwd=REPO_ROOT)
+    run = subprocess.run(
+        [sys.executable, "-m", "curlnav", "calibrate", "--vuno", "--min-r2", "1.5"],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        cwd=REPO_ROOT,
+    )
     assert run.returncode == 2
     assert "--min-r2 must be in (0, 1], got 1.5" in run.stderr
 
@@ -139,8 +159,7 @@ def test_serial_board_loads_and_drives_a_board_running_in_real_time(firmware, tm
     from curlnav.calibration.fit import encode_branch
     from curlnav.calibration.sweep import Meter, SerialBoard, drive, upload
 
-    messages = [encode_branch(b, (100.0 + b, 800.0 + 10 * b, 1.5, -0.5), 100 + b)
-                for b in range(4)]
+    messages = [encode_branch(b, (100.0 + b, 800.0 + 10 * b, 1.5, -0.5), 100 + b) for b in range(4)]
     with VirtualUno(firmware, seed=2) as uno:
         uno.command("run-realtime 1")
         board = SerialBoard(uno.pty, boot_s=0.1)
@@ -149,7 +168,7 @@ def test_serial_board_loads_and_drives_a_board_running_in_real_time(firmware, tm
             back = upload(board, messages)
             assert [_fields(c) for c in back] == [_fields(m) for m in messages]
             left, right = Meter(board).steady(drive(0.5), measure_ms=200.0)
-            assert left > 500 and right > 500          # ticks/s: both wheels turn forward
+            assert left > 500 and right > 500  # ticks/s: both wheels turn forward
         finally:
             board.close()
             uno.command("pause")
@@ -162,7 +181,7 @@ def test_calibrate_finds_and_sets_an_inverted_quadrature_encoder(firmware):
     uno, link = _board(firmware, seed=6)
     try:
         uno.set("quadrature", 1)
-        uno.set("left.invert", 1)                   # left A/B swapped against its motor
+        uno.set("left.invert", 1)  # left A/B swapped against its motor
         cfg = request(link, GetConfig(), Config)
         fields = {f.name: getattr(cfg, f.name) for f in SetConfig.FIELDS}
         link.expect_ack(SetConfig(**{**fields, "encoder_mode": EncoderMode.QUADRATURE}))
@@ -170,7 +189,7 @@ def test_calibrate_finds_and_sets_an_inverted_quadrature_encoder(firmware):
         assert found.before == 0 and found.after == EncoderPolarityFlag.LEFT_INVERTED
         assert found.ticks[0] < 0 < found.ticks[1]
         assert request(link, GetConfig(), Config).encoder_polarity == EncoderPolarityFlag.LEFT_INVERTED
-        again = find_polarity(link)                 # now both count up going forward
+        again = find_polarity(link)  # now both count up going forward
         assert again.before == again.after == EncoderPolarityFlag.LEFT_INVERTED
         assert again.ticks[0] > 0 and again.ticks[1] > 0
     finally:

@@ -25,10 +25,15 @@ COMMAND = re.compile(r"^\s*(\$ )?(?:\.venv/bin/)?(curlnav( .*)?)$")
 HARDWARE = {"run", "monitor", "imu-calibration", "service", "udev-rules", "doctor"}
 OWN_FILES = ("my-world.toml", "robot.toml")
 # Short limits, appended (argparse takes the last value of an option).
-LIMITS = {"sim": ["--max-time", "1"], "twin": ["--max-time", "4"],
-          "bench nav": ["--every", "1000", "--jobs", "1", "--quiet"],
-          "bench steptime": ["--every", "1000"], "vuno": ["--max-time", "0.3"],
-          "fake-device": ["--max-time", "0.3"], "bag-replay": ["--limit", "5"]}
+LIMITS = {
+    "sim": ["--max-time", "1"],
+    "twin": ["--max-time", "4"],
+    "bench nav": ["--every", "1000", "--jobs", "1", "--quiet"],
+    "bench steptime": ["--every", "1000"],
+    "vuno": ["--max-time", "0.3"],
+    "fake-device": ["--max-time", "0.3"],
+    "bag-replay": ["--limit", "5"],
+}
 FORCE = {"sim", "twin", "bench nav", "log", "calibrate", "bag-replay"}
 
 
@@ -77,8 +82,7 @@ def workdir(tmp_path_factory, firmware):
     return work
 
 
-@pytest.mark.parametrize("doc, line, command, refusal", COMMANDS,
-                         ids=[f"{d}:{n}" for d, n, _, _ in COMMANDS])
+@pytest.mark.parametrize("doc, line, command, refusal", COMMANDS, ids=[f"{d}:{n}" for d, n, _, _ in COMMANDS])
 def test_documented_command_runs(workdir, doc, line, command, refusal):
     from curlnav.cli import build_parser
 
@@ -99,8 +103,9 @@ def test_documented_command_runs(workdir, doc, line, command, refusal):
     extra = LIMITS.get(name, []) if refusal is None else []
     if refusal is None and name in FORCE and "--out" in argv or name == "log export":
         extra = extra + ["--force"]
-    proc = subprocess.run([sys.executable, "-m", "curlnav", *argv, *extra], cwd=workdir,
-                          capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "-m", "curlnav", *argv, *extra], cwd=workdir, capture_output=True, text=True, timeout=600
+    )
     assert "Traceback" not in proc.stderr, f"{doc}:{line}: {command}\n{proc.stderr}"
     if refusal is not None:
         assert proc.returncode == 2 and proc.stderr.strip() == refusal, (command, proc.stderr)

@@ -56,8 +56,9 @@ def _start_uno(firmware, calibrate: bool, tmp_path: Path) -> tuple[VirtualUno, P
             fields.update(default_ttl_ms=TTL_MS, telemetry_period_ms=TELEMETRY_MS)
             request(link, SetConfig(**fields), Ack)
             upload(link, calibration, save=True)
-            cal_file = write_messages(tmp_path / "motor-calibration.toml", calibration,
-                                      "the virtual UNO's motor model (exact)")
+            cal_file = write_messages(
+                tmp_path / "motor-calibration.toml", calibration, "the virtual UNO's motor model (exact)"
+            )
         uno.command("run-realtime 1")
     except BaseException:
         uno.close()
@@ -74,8 +75,7 @@ class Robot:
         self.bno = FakeBno055(lambda t: 90.0).start()
         self.dwm = FakeDwm1001(lambda t: (1.0, 2.0, 0.1)).start()
         self.uno, self.cal_file = _start_uno(firmware, calibrate, tmp_path)
-        self.ports = {"lidar": self.urg.path, "imu": self.bno.path, "uwb": self.dwm.path,
-                      "firmware": self.uno.pty}
+        self.ports = {"lidar": self.urg.path, "imu": self.bno.path, "uwb": self.dwm.path, "firmware": self.uno.pty}
 
     def config(self, name: str = "robot.toml", calibration: bool = True, **ports: str) -> Path:
         p = dict(self.ports, **ports)
@@ -86,13 +86,13 @@ wheel_radius_m = 0.035
 track_m = 0.16
 ticks_per_rev = 330
 [lidar]
-port = "{p['lidar']}"
+port = "{p["lidar"]}"
 [imu]
-port = "{p['imu']}"
+port = "{p["imu"]}"
 [uwb]
-port = "{p['uwb']}"
+port = "{p["uwb"]}"
 [firmware]
-port = "{p['firmware']}"
+port = "{p["firmware"]}"
 ttl_ms = {TTL_MS}
 telemetry_period_ms = {TELEMETRY_MS}
 {cal}[guidance]
@@ -128,15 +128,30 @@ def test_every_check_passes_on_the_calibrated_robot(robot, capsys):
     cfg = robot.config()
     assert main(["doctor", "--config", str(cfg)]) == 0
     out = capsys.readouterr().out
-    lines = {line.split()[1]: line for line in out.splitlines()
-             if line.split()[:1] in ([PASSED], [WARNING], [FAILED], [SKIPPED])}
-    for name in ("config", "lidar.port", "imu.port", "uwb.port", "firmware.port", "lidar.device",
-                 "imu.device", "uwb.device", "firmware.device", "firmware.calibration",
-                 "firmware.eeprom", "firmware.settings", "firmware.reset", "imu.calibration",
-                 "logs"):
+    lines = {
+        line.split()[1]: line
+        for line in out.splitlines()
+        if line.split()[:1] in ([PASSED], [WARNING], [FAILED], [SKIPPED])
+    }
+    for name in (
+        "config",
+        "lidar.port",
+        "imu.port",
+        "uwb.port",
+        "firmware.port",
+        "lidar.device",
+        "imu.device",
+        "uwb.device",
+        "firmware.device",
+        "firmware.calibration",
+        "firmware.eeprom",
+        "firmware.settings",
+        "firmware.reset",
+        "imu.calibration",
+        "logs",
+    ):
         assert lines[name].startswith("passed"), out
-    assert lines["firmware.brownout"].startswith("skipped") or \
-        lines["firmware.brownout"].startswith("passed"), out
+    assert lines["firmware.brownout"].startswith("skipped") or lines["firmware.brownout"].startswith("passed"), out
     assert "URG-04LX" in lines["lidar.device"] and "serial H0000001" in lines["lidar.device"]
     assert "chip id 0xa0" in lines["imu.device"]
     assert "tag 591A" in lines["uwb.device"] and "quality 87" in lines["uwb.device"]
@@ -187,8 +202,10 @@ def test_a_port_this_user_may_not_open(robot):
     assert r["imu.device"].status == SKIPPED and r["imu.device"].message == "imu.port failed"
     # the same user in dialout may open it; the real check (this process) passes too
     member = User(uid=4321, gids=(4321, dialout), name="robot")
-    assert by_name(prerun_checks(load_config(robot.config()), user=member,
-                                 skip=("firmware.device",)))["imu.port"].status == PASSED
+    assert (
+        by_name(prerun_checks(load_config(robot.config()), user=member, skip=("firmware.device",)))["imu.port"].status
+        == PASSED
+    )
 
 
 def test_a_protocol_version_the_firmware_does_not_speak(robot, monkeypatch):
@@ -208,14 +225,14 @@ def test_a_protocol_version_the_firmware_does_not_speak(robot, monkeypatch):
 
 
 def test_a_board_on_the_factory_default_calibration(firmware, tmp_path):
-    fresh = Robot(firmware, tmp_path, calibrate=False)   # a new board: nothing in EEPROM
+    fresh = Robot(firmware, tmp_path, calibrate=False)  # a new board: nothing in EEPROM
     try:
         r = by_name(run_checks(fresh.config(calibration=False)))
         cal = r["firmware.calibration"]
         assert cal.status == FAILED
         assert "factory default calibration" in cal.message
         assert f"curlnav calibrate --port {fresh.uno.pty}" in cal.fix
-        assert r["firmware.eeprom"].status == WARNING   # no configuration record either
+        assert r["firmware.eeprom"].status == WARNING  # no configuration record either
         assert r["firmware.settings"].status == WARNING  # the defaults (200 ms), not 300 ms
         assert "200 ms" in r["firmware.settings"].message
         assert r["firmware.device"].status == PASSED
@@ -245,22 +262,24 @@ def test_a_configuration_that_cannot_be_read(robot, capsys):
 def test_scan_finds_every_fake(robot, tmp_path, capsys):
     dev = tmp_path / "dev"
     dev.mkdir()
-    links = {"ttyACM0": robot.uno.pty, "ttyACM1": robot.urg.path, "ttyACM2": robot.dwm.path,
-             "ttyUSB0": robot.bno.path}
+    links = {"ttyACM0": robot.uno.pty, "ttyACM1": robot.urg.path, "ttyACM2": robot.dwm.path, "ttyUSB0": robot.bno.path}
     for name, target in links.items():
         os.symlink(target, dev / name)
-    assert main(["doctor", "--scan", "--scan-glob", str(dev / "ttyACM*"),
-                 "--scan-glob", str(dev / "ttyUSB*")]) == 0
+    assert main(["doctor", "--scan", "--scan-glob", str(dev / "ttyACM*"), "--scan-glob", str(dev / "ttyUSB*")]) == 0
     out = capsys.readouterr().out
-    paste = out[out.index("[lidar]"):]
+    paste = out[out.index("[lidar]") :]
     assert f'[lidar]\nport = "{dev / "ttyACM1"}"   # URG-04LX, H0000001' in paste
     assert f'[imu]\nport = "{dev / "ttyUSB0"}"   # BNO055' in paste
     assert f'[uwb]\nport = "{dev / "ttyACM2"}"   # DWM1001, 591A' in paste
     assert f'[firmware]\nport = "{dev / "ttyACM0"}"   # UNO' in paste
     assert main(["doctor", "--scan", "--json", "--scan-glob", str(dev / "tty*")]) == 0
     ports = {p["port"]: p["role"] for p in json.loads(capsys.readouterr().out)["ports"]}
-    assert ports == {str(dev / "ttyACM0"): "firmware", str(dev / "ttyACM1"): "lidar",
-                     str(dev / "ttyACM2"): "uwb", str(dev / "ttyUSB0"): "imu"}
+    assert ports == {
+        str(dev / "ttyACM0"): "firmware",
+        str(dev / "ttyACM1"): "lidar",
+        str(dev / "ttyACM2"): "uwb",
+        str(dev / "ttyUSB0"): "imu",
+    }
 
 
 def test_run_refuses_to_start_and_never_drives(robot, capsys):
@@ -294,8 +313,24 @@ def test_skip_check_starts_the_run_and_is_logged(robot, capsys):
     log = robot.tmp / "run.mcap"
     # the IMU port check is skipped on request: the run starts, drives its alignment for
     # 1 s, stops, and its log says what was skipped
-    assert main(["run", "--config", str(cfg), "--target", "3,0", "--duration", "1",
-                 "--log", str(log), "--skip-check", "imu.port"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--config",
+                str(cfg),
+                "--target",
+                "3,0",
+                "--duration",
+                "1",
+                "--log",
+                str(log),
+                "--skip-check",
+                "imu.port",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "skipped on request (--skip-check): imu.port" in out
     with open(log, "rb") as f:

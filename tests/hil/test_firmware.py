@@ -29,7 +29,7 @@ from curlnav.protocol import (
 from curlnav.sim.vuno import FirmwareLink, plant_calibration, q15
 
 Q16 = 1 << 16
-DEFAULT_LINE = (0, 1000 * Q16, 0, 0, 0)   # c0..c3, dead band: the compiled-in calibration
+DEFAULT_LINE = (0, 1000 * Q16, 0, 0, 0)  # c0..c3, dead band: the compiled-in calibration
 
 
 def _add_sat(a: int, b: int) -> int:
@@ -79,12 +79,14 @@ def test_drive_gives_the_calibrated_pwm_and_wheel_speed(uno, link):
         link.expect_ack(msg)
     branch = {m.branch: (m.c0, m.c1, m.c2, m.c3, m.deadband_pwm) for m in calibration}
     for left, right in ((0.5, -0.3), (-0.8, 0.9), (0.05, 0.05)):
-        link.send(Drive(q15(left), q15(right), 2000))   # clamped to max_ttl_ms (500): sent
-        link.step(300)                                  # again before it runs out
+        link.send(Drive(q15(left), q15(right), 2000))  # clamped to max_ttl_ms (500): sent
+        link.step(300)  # again before it runs out
         link.send(Drive(q15(left), q15(right), 2000))
         t = last_telemetry(link, 300)
-        want = (expected_pwm(branch[0 if left >= 0 else 1], q15(left)),
-                expected_pwm(branch[2 if right >= 0 else 3], q15(right)))
+        want = (
+            expected_pwm(branch[0 if left >= 0 else 1], q15(left)),
+            expected_pwm(branch[2 if right >= 0 else 3], q15(right)),
+        )
         assert (t.left_pwm, t.right_pwm) == want
         pwm = uno.get("pwm")
         assert (int(pwm["ocr1a"]), int(pwm["ocr1b"])) == tuple(ocr_counts(p) for p in want)
@@ -94,7 +96,7 @@ def test_drive_gives_the_calibrated_pwm_and_wheel_speed(uno, link):
         p = uno.params()
         for side, u, permille in (("left", left, want[0]), ("right", right, want[1])):
             d = "fwd" if u > 0 else "rev"
-            duty = (ocr_counts(permille) + 1) / 800      # fast PWM: OCR + 1 of 800 counts high
+            duty = (ocr_counts(permille) + 1) / 800  # fast PWM: OCR + 1 of 800 counts high
             steady = float(p[f"{side}.gain_{d}"]) * (12 * duty - float(p[f"{side}.deadband_{d}"]))
             assert abs(w[f"{side}_rps"]) == pytest.approx(steady, rel=1e-3)
             # and the calibration makes every branch turn u x w_common, to a PWM step or two
@@ -105,15 +107,16 @@ def test_dead_band_lifts_small_commands_and_zero_threshold_stops(uno, link):
     line = (0, 1000 * Q16, 0, 0, 200)
     for b in range(4):
         link.expect_ack(SetCalibration(b, *line))
-    link.send(Drive(q15(0.1), q15(-0.1), 2000))        # 100 permille asked, 200 is the edge
+    link.send(Drive(q15(0.1), q15(-0.1), 2000))  # 100 permille asked, 200 is the edge
     t = last_telemetry(link, 400)
     assert (t.left_pwm, t.right_pwm) == (200, -200)
     w = uno.wheels()
     p = uno.params()
-    duty = (ocr_counts(200) + 1) / 800                  # fast PWM: OCR + 1 counts of 800 high
+    duty = (ocr_counts(200) + 1) / 800  # fast PWM: OCR + 1 counts of 800 high
     assert w["left_rps"] == pytest.approx(
-        float(p["left.gain_fwd"]) * (12 * duty - float(p["left.deadband_fwd"])), rel=1e-3)
-    link.send(Drive(150, -150, 2000))                   # under the zero threshold (164)
+        float(p["left.gain_fwd"]) * (12 * duty - float(p["left.deadband_fwd"])), rel=1e-3
+    )
+    link.send(Drive(150, -150, 2000))  # under the zero threshold (164)
     t = last_telemetry(link, 25)
     assert (t.left_pwm, t.right_pwm) == (0, 0)
 
@@ -149,7 +152,7 @@ def test_silence_stops_within_ttl_plus_one_control_period(uno, link):
     ttl = 100
     link.send(Drive(q15(0.6), q15(0.6), ttl))
     applied_at = None
-    for _ in range(40):                                 # find when the DRIVE took effect
+    for _ in range(40):  # find when the DRIVE took effect
         uno.step(0.1)
         if uno.get("pwm")["left_dir"] == "fwd":
             applied_at = float(uno.get("status")["t_ms"])
@@ -158,7 +161,7 @@ def test_silence_stops_within_ttl_plus_one_control_period(uno, link):
     uno.command("fault silence 1000")
     stopped_at = None
     for _ in range(ttl + 10):
-        link.send(Drive(q15(0.6), q15(0.6), ttl))      # the host keeps talking; the line is dead
+        link.send(Drive(q15(0.6), q15(0.6), ttl))  # the host keeps talking; the line is dead
         link.step(1)
         if uno.get("pwm")["left_dir"] != "fwd":
             stopped_at = float(uno.get("status")["t_ms"])
@@ -187,8 +190,10 @@ def _assert_only_intact_commands_ran(link: FirmwareLink, sent: dict[int, Drive])
         if t.flags & StatusFlag.WAITING_FIRST_COMMAND or t.command_seq not in sent:
             continue
         msg = sent[t.command_seq]
-        assert (t.left_pwm, t.right_pwm) == (expected_pwm(DEFAULT_LINE, msg.left),
-                                             expected_pwm(DEFAULT_LINE, msg.right)), t
+        assert (t.left_pwm, t.right_pwm) == (
+            expected_pwm(DEFAULT_LINE, msg.left),
+            expected_pwm(DEFAULT_LINE, msg.right),
+        ), t
         ran.add(t.command_seq)
     return ran
 
@@ -196,7 +201,7 @@ def _assert_only_intact_commands_ran(link: FirmwareLink, sent: dict[int, Drive])
 def test_one_percent_corruption_never_executes_a_bad_frame(uno, link):
     rng = random.Random(11)
     uno.command("fault corrupt 0.01")
-    sent = _drive_through_faults(link, 1500, rng)       # 15 s, 18 000 bytes, ~150 faults
+    sent = _drive_through_faults(link, 1500, rng)  # 15 s, 18 000 bytes, ~150 faults
     uno.command("fault clear")
     faults = uno.get("faults")
     status = link.status()
@@ -207,7 +212,7 @@ def test_one_percent_corruption_never_executes_a_bad_frame(uno, link):
     assert status.crc_errors + status.framing_errors == damaged
     assert status.invalid_commands == 0 and status.stale_drives_dropped == 0
     assert status.rx_overruns == 0
-    assert len(ran) > 0.4 * len(sent)                   # telemetry samples every other DRIVE
+    assert len(ran) > 0.4 * len(sent)  # telemetry samples every other DRIVE
 
     # bit errors anywhere, delimiters too: frames merge and split, still nothing bad runs
     link.telemetry.clear()
@@ -216,7 +221,7 @@ def test_one_percent_corruption_never_executes_a_bad_frame(uno, link):
     uno.command("fault corrupt 0.01 any")
     sent = _drive_through_faults(link, 400, rng)
     uno.command("fault clear")
-    link.uno.write(b"\x00")                              # resynchronise the decoder
+    link.uno.write(b"\x00")  # resynchronise the decoder
     status = link.status()
     corrupted = int(uno.get("faults")["corrupted"]) - int(faults["corrupted"])
     _assert_only_intact_commands_ran(link, sent)
@@ -241,7 +246,7 @@ def test_one_percent_corruption_never_executes_a_bad_frame(uno, link):
 def test_corrupted_replies_are_counted_by_the_host_decoder(uno, link):
     """Faults on the firmware->host direction reach the host's StreamDecoder, frame by frame."""
     uno.command("fault corrupt-tx 0.01")
-    link.step(3000)                                      # 150 telemetry frames of 32 bytes
+    link.step(3000)  # 150 telemetry frames of 32 bytes
     uno.command("fault clear")
     link.step(1)
     faults = uno.get("faults")
@@ -259,19 +264,19 @@ def test_out_of_order_sequence_numbers_are_dropped_and_counted(uno, link):
 
     link.send(Drive(q15(0.5), 0, 2000), seq=100)
     applied(100, 0.5)
-    link.send(Drive(q15(0.2), 0, 2000), seq=99)         # older
-    link.send(Drive(q15(0.2), 0, 2000), seq=100)        # repeated
+    link.send(Drive(q15(0.2), 0, 2000), seq=99)  # older
+    link.send(Drive(q15(0.2), 0, 2000), seq=100)  # repeated
     applied(100, 0.5)
     link.send(Drive(q15(0.3), 0, 2000), seq=101)
     applied(101, 0.3)
-    link.send(Drive(q15(0.4), 0, 2000), seq=101 + 0x8000)   # half the ring away: not newer
+    link.send(Drive(q15(0.4), 0, 2000), seq=101 + 0x8000)  # half the ring away: not newer
     applied(101, 0.3)
     assert link.status().stale_drives_dropped == 3
     # up to and across the wrap 65535 -> 0, each hop less than half the ring ahead
     for seq, u in ((30000, 0.1), (60000, 0.2), (65535, 0.25), (0, 0.7)):
         link.send(Drive(q15(u), 0, 2000), seq=seq)
         applied(seq, u)
-    link.send(Drive(q15(0.9), 0, 2000), seq=65535)     # just before the wrap: older than 0
+    link.send(Drive(q15(0.9), 0, 2000), seq=65535)  # just before the wrap: older than 0
     applied(0, 0.7)
     link.send(Drive(q15(0.9), 0, 2000), seq=60000)
     applied(0, 0.7)
@@ -279,8 +284,7 @@ def test_out_of_order_sequence_numbers_are_dropped_and_counted(uno, link):
 
 
 def test_calibration_persists_across_reset_and_corrupt_eeprom_gives_defaults(uno, link):
-    mine = SetCalibration(2, c0=12 * Q16, c1=700 * Q16, c2=-40 * Q16, c3=25 * Q16,
-                          deadband_pwm=90)
+    mine = SetCalibration(2, c0=12 * Q16, c1=700 * Q16, c2=-40 * Q16, c3=25 * Q16, deadband_pwm=90)
     link.expect_ack(mine)
     assert isinstance(link.request(SaveCalibration(), (Ack,), within_ms=500), Ack)
     uno.reset("external")
@@ -288,8 +292,7 @@ def test_calibration_persists_across_reset_and_corrupt_eeprom_gives_defaults(uno
     link = FirmwareLink(uno)
     assert link.hello().reset_cause & ResetCauseFlag.EXTERNAL
     got = link.request(GetCalibration(2), Calibration)
-    assert (got.c0, got.c1, got.c2, got.c3, got.deadband_pwm) == (
-        mine.c0, mine.c1, mine.c2, mine.c3, mine.deadband_pwm)
+    assert (got.c0, got.c1, got.c2, got.c3, got.deadband_pwm) == (mine.c0, mine.c1, mine.c2, mine.c3, mine.deadband_pwm)
     assert not last_telemetry(link).flags & StatusFlag.CALIBRATION_DEFAULTS
 
     uno.command("eeprom corrupt 0 128")
@@ -314,8 +317,8 @@ def _settle(uno, link):
 
 
 def test_encoder_counts_match_the_wheels_exactly_up_to_top_speed(uno, link):
-    link.send(RawPwm(1000, 1000, 5000))                  # full supply: the motors' top speed
-    link.step(480)                                       # within max_ttl_ms (500)
+    link.send(RawPwm(1000, 1000, 5000))  # full supply: the motors' top speed
+    link.step(480)  # within max_ttl_ms (500)
     top = uno.wheels()
     assert top["left_rps"] > 3.0 and top["right_rps"] > 2.8
     w, t = _settle(uno, link)
@@ -329,7 +332,7 @@ def test_encoder_counts_match_the_wheels_exactly_up_to_top_speed(uno, link):
     w0, t0 = _settle(uno, link)
     link.send(RawPwm(-1000, 1000, 5000))
     link.step(500)
-    link.send(RawPwm(1000, -1000, 5000))                 # reverse through zero at speed
+    link.send(RawPwm(1000, -1000, 5000))  # reverse through zero at speed
     link.step(300)
     w, t = _settle(uno, link)
     assert t.left_ticks - t0.left_ticks == w["left_count_x4"] - w0["left_count_x4"]
@@ -345,7 +348,7 @@ def test_tb6612_build_leaves_standby_and_drives(harness):
     with VirtualUno(elf, bridge="tb6612") as uno:
         uno.step(20)
         link = FirmwareLink(uno)
-        assert link.hello().capabilities & 0x10          # CapabilityFlag.TB6612
+        assert link.hello().capabilities & 0x10  # CapabilityFlag.TB6612
         link.send(Drive(q15(0.5), q15(-0.5), 2000))
         link.step(300)
         pwm = uno.get("pwm")
@@ -375,16 +378,16 @@ def test_closed_loop_holds_both_wheels_at_the_commanded_speed(uno, link):
     cfg = link.config()
     fields = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}
     link.expect_ack(SetConfig(**{**fields, "control_mode": 1, "max_speed_tps": 1800}))
-    for _ in range(10):                                  # 3 s, each DRIVE within max_ttl_ms
+    for _ in range(10):  # 3 s, each DRIVE within max_ttl_ms
         link.send(Drive(q15(0.5), q15(-0.5), 5000))
         link.step(300)
     t = link.telemetry[-1]
     assert t.flags & StatusFlag.CLOSED_LOOP
-    counts_per_rev = 2 * int(uno.params()["ppr"])     # both edges of channel A
+    counts_per_rev = 2 * int(uno.params()["ppr"])  # both edges of channel A
     w = uno.wheels()
     assert w["left_rps"] * counts_per_rev == pytest.approx(900, rel=0.03)
     assert w["right_rps"] * counts_per_rev == pytest.approx(-900, rel=0.03)
-    assert abs(t.left_pwm) != abs(t.right_pwm)           # the PI found each motor its own PWM
+    assert abs(t.left_pwm) != abs(t.right_pwm)  # the PI found each motor its own PWM
 
 
 def test_ten_seconds_of_random_bytes_then_hello_still_answers(uno):
@@ -394,10 +397,10 @@ def test_ten_seconds_of_random_bytes_then_hello_still_answers(uno):
         uno.step(1000)
     assert int(uno.get("faults")["queued"]) < 200
     uno.step(30)
-    uno.write(b"\x00")                                    # end whatever frame is pending
+    uno.write(b"\x00")  # end whatever frame is pending
     link = FirmwareLink(uno)
     reply = link.hello()
-    assert reply.reset_cause & ResetCauseFlag.POWER_ON    # no reset happened meanwhile
+    assert reply.reset_cause & ResetCauseFlag.POWER_ON  # no reset happened meanwhile
     status = link.status()
     assert status.crc_errors + status.framing_errors > 100
     assert uno.get("status")["wdt_resets"] == "0"

@@ -23,7 +23,7 @@ def talk(uno: VirtualUno, text: bytes, ms: float = 20) -> bytes:
 def test_boot_reports_power_on_and_echoes(testfw):
     with VirtualUno(testfw) as uno:
         uno.step(10)
-        assert uno.read() == b"boot 1\n"          # MCUSR = PORF
+        assert uno.read() == b"boot 1\n"  # MCUSR = PORF
         assert talk(uno, b"hello\n") == b"hello\n"
 
 
@@ -63,7 +63,7 @@ def steady(uno: VirtualUno, motor: str, direction: str, duty: float) -> float:
 def test_pwm_registers_and_direction_pins_drive_the_motors(testfw):
     with VirtualUno(testfw) as uno:
         uno.step(5)
-        talk(uno, b"!p 399 599 5\n", ms=500)   # left and right forward
+        talk(uno, b"!p 399 599 5\n", ms=500)  # left and right forward
         pwm = uno.get("pwm")
         assert (pwm["icr1"], pwm["ocr1a"], pwm["ocr1b"]) == ("799", "399", "599")
         assert float(pwm["left_duty_permille"]) == pytest.approx(500.0)
@@ -79,7 +79,7 @@ def test_pwm_registers_and_direction_pins_drive_the_motors(testfw):
         assert w["right_rps"] == pytest.approx(-steady(uno, "right", "rev", 0.75), rel=1e-3)
         assert abs(w["left_rps"]) != pytest.approx(abs(w["right_rps"]), rel=1e-2)
 
-        talk(uno, b"!p 60 60 5\n", ms=500)     # 7.6 % duty = 0.9 V: inside the dead band
+        talk(uno, b"!p 60 60 5\n", ms=500)  # 7.6 % duty = 0.9 V: inside the dead band
         w = uno.wheels()
         assert abs(w["left_rps"]) < 1e-3 and abs(w["right_rps"]) < 1e-3
 
@@ -92,10 +92,10 @@ def test_pwm_registers_and_direction_pins_drive_the_motors(testfw):
 def test_encoder_edges_match_wheel_rotation(testfw):
     with VirtualUno(testfw, ppr=500) as uno:
         uno.step(5)
-        talk(uno, b"!p 799 500 5\n", ms=700)   # full speed left
+        talk(uno, b"!p 799 500 5\n", ms=700)  # full speed left
         talk(uno, b"!p 0 0 0\n", ms=10)
         uno.set("gamma_coast", 80)
-        uno.step(300)                           # coast to a standstill
+        uno.step(300)  # coast to a standstill
         w = uno.wheels()
         assert abs(w["left_rps"]) < 1e-6
         reply = talk(uno, b"!e\n").decode()
@@ -124,10 +124,10 @@ def test_resets_report_their_cause(testfw):
         uno.read()
         uno.reset("external")
         uno.step(10)
-        assert uno.read() == b"boot 2\n"        # EXTRF
+        assert uno.read() == b"boot 2\n"  # EXTRF
         uno.reset("brownout")
         uno.step(10)
-        assert uno.read() == b"boot 4\n"        # BORF
+        assert uno.read() == b"boot 4\n"  # BORF
         assert uno.get("status")["wdt_resets"] == "0"
 
 
@@ -136,17 +136,22 @@ def test_watchdog_fires_when_the_firmware_hangs(testfw):
         uno.step(10)
         uno.read()
         out = talk(uno, b"!h\n", ms=400)
-        assert out == b"!h\nH\nboot 8\n"         # WDRF after the 250 ms timeout
+        assert out == b"!h\nH\nboot 8\n"  # WDRF after the 250 ms timeout
         assert uno.get("status")["wdt_resets"] == "1"
         assert "watchdog reset" in uno.output()
 
 
 def test_bad_commands_are_refused_with_the_input_named(testfw):
     with VirtualUno(testfw) as uno:
-        for line, words in [("step -3", "-3"), ("set left.gain_fwd abc", "abc"),
-                            ("set nosuch 1", "nosuch"), ("fault corrupt 2", "2"),
-                            ("get eeprom 1000 100", "1000"), ("frobnicate", "frobnicate"),
-                            ("set left.gamma 0", "left.gamma")]:
+        for line, words in [
+            ("step -3", "-3"),
+            ("set left.gain_fwd abc", "abc"),
+            ("set nosuch 1", "nosuch"),
+            ("fault corrupt 2", "2"),
+            ("get eeprom 1000 100", "1000"),
+            ("frobnicate", "frobnicate"),
+            ("set left.gamma 0", "left.gamma"),
+        ]:
             with pytest.raises(VunoError, match=words):
                 uno.command(line)
         assert uno.alive and uno.step(1)
@@ -222,7 +227,7 @@ def test_eeprom_file_persists_between_harness_runs(testfw, tmp_path):
 def test_a_stopped_mcu_is_reported_and_a_reset_revives_it(testfw):
     with VirtualUno(testfw) as uno:
         uno.step(5)
-        uno.write(b"!z\n")                       # sleep with interrupts off: never wakes
+        uno.write(b"!z\n")  # sleep with interrupts off: never wakes
         with pytest.raises(VunoError, match="mcu done at pc="):
             uno.step(20)
         assert uno.get("status")["state"] == "done"
@@ -248,10 +253,10 @@ def test_a_hung_harness_times_out_and_is_stopped(testfw):
     uno = VirtualUno(testfw, timeout=1.0)
     try:
         uno.step(1)
-        os.kill(uno.proc.pid, signal.SIGSTOP)         # alive but silent
+        os.kill(uno.proc.pid, signal.SIGSTOP)  # alive but silent
         with pytest.raises(VunoError, match=r"no answer .* within 1\.\d* s"):
             uno.step(1)
-        assert uno.proc.poll() is not None             # killed, not left stopped
+        assert uno.proc.poll() is not None  # killed, not left stopped
     finally:
         uno.close()
 
@@ -260,11 +265,10 @@ def test_delimiter_times_follow_each_frame_onto_the_wire(testfw):
     """`get rx-delims`: one entry per 0x00 that went into the UART, after its write, in order."""
     import time
 
-    frames = [bytes([0x05, 0x11, 0x22, 0x33, 0x44, 0x00]), bytes([0x03, 0x7F, 0x7F, 0x00]),
-              bytes([0x02, 0x41, 0x00])]
+    frames = [bytes([0x05, 0x11, 0x22, 0x33, 0x44, 0x00]), bytes([0x03, 0x7F, 0x7F, 0x00]), bytes([0x02, 0x41, 0x00])]
     with VirtualUno(testfw) as uno:
-        uno.step(5)                          # boot: the UART receives from here on
-        uno.write(frames[0] + frames[1])     # lockstep: they arrive in the step, cycles count
+        uno.step(5)  # boot: the UART receives from here on
+        uno.write(frames[0] + frames[1])  # lockstep: they arrive in the step, cycles count
         uno.step(5)
         lock = uno.rx_delimiter_times()
         assert (lock.total, lock.first, len(lock.wall_s)) == (2, 0, 2)

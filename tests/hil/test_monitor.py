@@ -46,8 +46,13 @@ def _ctrl_c_enabled():
 
 
 def monitor(link, *args, **popen):
-    return subprocess.Popen([sys.executable, "-m", "curlnav", "monitor", "--port", link, *args],
-                            stderr=subprocess.PIPE, text=True, preexec_fn=_ctrl_c_enabled, **popen)
+    return subprocess.Popen(
+        [sys.executable, "-m", "curlnav", "monitor", "--port", link, *args],
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_ctrl_c_enabled,
+        **popen,
+    )
 
 
 class Lines:
@@ -87,26 +92,33 @@ def test_monitor_sees_the_wheels_turn_a_reset_and_a_killed_harness(firmware, tmp
     proc = monitor(link, "--rate-hz", "10", "--duration", "20", stdout=subprocess.PIPE)
     out = Lines(proc.stdout)
     try:
-        out.wait(lambda s: s.startswith("handshake 1 ") and "firmware " in s and "protocol 1" in s
-                 and "reset cause power_on" in s, 5, "the first handshake")
+        out.wait(
+            lambda s: (
+                s.startswith("handshake 1 ") and "firmware " in s and "protocol 1" in s and "reset cause power_on" in s
+            ),
+            5,
+            "the first handshake",
+        )
         out.wait(lambda s: s.startswith("config: telemetry every "), 2, "the configuration")
         out.wait(lambda s: "link=up" in s and "waiting_first_command" in s, 2, "an idle firmware")
         # the monitor only watches: something else drives (a DRIVE with a 1.5 s time-to-live).
         # The harness's own end of the pty writes it; the monitor is the only reader, and a
         # frame this small goes through the tty layer in one piece, never mixed with another.
         unos[0].write(encode(Drive(q15(0.6), q15(-0.5), 1500), DRIVE_SEQ))
-        i, first = out.wait(lambda s: "link=up" in s and "L=" in s and wheel(s, "L")[0] > 0, 2,
-                            "left ticks")
+        i, first = out.wait(lambda s: "link=up" in s and "L=" in s and wheel(s, "L")[0] > 0, 2, "left ticks")
         assert fields(first)["seq"] == str(DRIVE_SEQ)
         left, right = wheel(first, "L"), wheel(first, "R")
         assert left[2] > 0 and left[3] == "fwd" and right[2] < 0 and right[3] == "rev"
         assert "failsafe_stopped" not in fields(first)["flags"]
-        _, later = out.wait(lambda s: "L=" in s and wheel(s, "L")[0] > left[0] + 20
-                            and wheel(s, "R")[0] < right[0] - 20, 2, "ticks growing", i + 1)
+        _, later = out.wait(
+            lambda s: "L=" in s and wheel(s, "L")[0] > left[0] + 20 and wheel(s, "R")[0] < right[0] - 20,
+            2,
+            "ticks growing",
+            i + 1,
+        )
         assert wheel(later, "L")[1] > 0 and wheel(later, "R")[1] < 0  # speeds, with their signs
         # the DRIVE's time-to-live runs out: the firmware stops and says why
-        _, stopped = out.wait(lambda s: "failsafe_stopped" in s and "ttl_expiries=1" in s, 4,
-                              "the TTL expiry")
+        _, stopped = out.wait(lambda s: "failsafe_stopped" in s and "ttl_expiries=1" in s, 4, "the TTL expiry")
         assert wheel(stopped, "L")[2] == 0 and wheel(stopped, "R")[2] == 0
         hz = float(fields(stopped)["telem"][:-2])
         # 50 Hz by the firmware's clock; a loaded machine makes the paced harness lag, then
@@ -123,8 +135,9 @@ def test_monitor_sees_the_wheels_turn_a_reset_and_a_killed_harness(firmware, tmp
 
         unos[0].command("reset brownout")
         out.wait(lambda s: s.startswith("firmware restarted (its clock went from "), 3, "the reset")
-        out.wait(lambda s: s.startswith("handshake 2 ") and "reset cause brown_out" in s, 4,
-                 "the handshake after the reset")
+        out.wait(
+            lambda s: s.startswith("handshake 2 ") and "reset cause brown_out" in s, 4, "the handshake after the reset"
+        )
         # on the port as it was open: reopening a real UNO would reset it again (DTR)
         assert not [s for s in out.lines if s.startswith("link lost")]
 
@@ -185,17 +198,40 @@ def test_monitor_redraws_a_fixed_layout_on_a_terminal(firmware, tmp_path):
 
 
 def test_views_keep_their_layout_before_anything_is_known():
-    empty = View(port="/dev/ttyACM0", baudrate=115200, elapsed_s=0.0, link_up=False,
-                 link_error="/dev/ttyACM0: no HELLO_REPLY within 2.5 s", handshakes=0, up_s=None,
-                 last_rx_age_s=None, hello=None, config=None, telemetry=None, telemetry_hz=None,
-                 status=None, status_age_s=None)
-    full = View(port="/dev/ttyACM0", baudrate=115200, elapsed_s=3.0, link_up=True, link_error="",
-                handshakes=1, up_s=2.9, last_rx_age_s=0.01,
-                hello=HelloReply(1, 1, 0, 0, 0xEF5D1D47, 0x0F, 0x08),
-                config=Config(20, 200, 1, 0, 0, 20, 1200, 256, 64, 500, 0),
-                telemetry=Telemetry(2940, 512, -498, 410, -390, 620, -555, 7, 0xA1),
-                telemetry_hz=49.8, status=Status(3, 1, 0, 2, 0, 1, 0, 0x04, 42, 0, 0, 0, 4300), status_age_s=0.4,
-                frames={"TELEMETRY": 147, "STATUS": 3}, bad={"crc": 3, "cobs": 1})
+    empty = View(
+        port="/dev/ttyACM0",
+        baudrate=115200,
+        elapsed_s=0.0,
+        link_up=False,
+        link_error="/dev/ttyACM0: no HELLO_REPLY within 2.5 s",
+        handshakes=0,
+        up_s=None,
+        last_rx_age_s=None,
+        hello=None,
+        config=None,
+        telemetry=None,
+        telemetry_hz=None,
+        status=None,
+        status_age_s=None,
+    )
+    full = View(
+        port="/dev/ttyACM0",
+        baudrate=115200,
+        elapsed_s=3.0,
+        link_up=True,
+        link_error="",
+        handshakes=1,
+        up_s=2.9,
+        last_rx_age_s=0.01,
+        hello=HelloReply(1, 1, 0, 0, 0xEF5D1D47, 0x0F, 0x08),
+        config=Config(20, 200, 1, 0, 0, 20, 1200, 256, 64, 500, 0),
+        telemetry=Telemetry(2940, 512, -498, 410, -390, 620, -555, 7, 0xA1),
+        telemetry_hz=49.8,
+        status=Status(3, 1, 0, 2, 0, 1, 0, 0x04, 42, 0, 0, 0, 4300),
+        status_age_s=0.4,
+        frames={"TELEMETRY": 147, "STATUS": 3},
+        bad={"crc": 3, "cobs": 1},
+    )
     assert len(screen_lines(empty)) == len(screen_lines(full))
     assert screen_lines(empty)[2].startswith("link      LOST, retrying, handshakes 0")
     assert screen_lines(empty)[3] == "          /dev/ttyACM0: no HELLO_REPLY within 2.5 s"

@@ -20,10 +20,14 @@ from curlnav.runtime.log import read_log
 from curlnav.runtime.topics import unpack_points
 
 EXPECTED_TYPES = {
-    "/scan": "sensor_msgs/msg/LaserScan", "/hits": "sensor_msgs/msg/PointCloud2",
-    "/hits/soft": "sensor_msgs/msg/PointCloud2", "/estimate": "nav_msgs/msg/Odometry",
-    "/pose": "geometry_msgs/msg/PoseStamped", "/tf": "tf2_msgs/msg/TFMessage",
-    "/tf_static": "tf2_msgs/msg/TFMessage", "/cmd_vel": "geometry_msgs/msg/TwistStamped",
+    "/scan": "sensor_msgs/msg/LaserScan",
+    "/hits": "sensor_msgs/msg/PointCloud2",
+    "/hits/soft": "sensor_msgs/msg/PointCloud2",
+    "/estimate": "nav_msgs/msg/Odometry",
+    "/pose": "geometry_msgs/msg/PoseStamped",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/tf_static": "tf2_msgs/msg/TFMessage",
+    "/cmd_vel": "geometry_msgs/msg/TwistStamped",
     "/wheel_ratios": "std_msgs/msg/Float64MultiArray",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
     "/guidance/field": "std_msgs/msg/Float64MultiArray",
@@ -48,8 +52,7 @@ def _yaw(q: Any) -> float:
     return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
 
 
-def read_bag(bag: Path) -> tuple[dict[str, str | None], dict[str, list[tuple[int, Any]]],
-                                 tuple[int, int]]:
+def read_bag(bag: Path) -> tuple[dict[str, str | None], dict[str, list[tuple[int, Any]]], tuple[int, int]]:
     from rosbags.highlevel import AnyReader
     from rosbags.interfaces import ConnectionExtRosbag2
 
@@ -107,8 +110,7 @@ def check_round_trip(log: Path, bag: Path) -> dict[str, int]:
     for (_, m), (_, e) in zip(msgs["/estimate"], posed):
         assert (m.header.frame_id, m.child_frame_id) == ("map", "base_link")
         assert (m.pose.pose.position.x, m.pose.pose.position.y) == (e["x"], e["y"])
-        assert _yaw(m.pose.pose.orientation) == pytest.approx(math.remainder(e["theta"], math.tau),
-                                                               abs=1e-9)
+        assert _yaw(m.pose.pose.orientation) == pytest.approx(math.remainder(e["theta"], math.tau), abs=1e-9)
         assert m.twist.twist.linear.x == e["v"] and m.twist.twist.angular.z == e["omega"]
     assert bag_times("/pose") == times("/pose")
     # transforms: map -> base_link on /tf, one per log message; the mount once on /tf_static
@@ -120,7 +122,7 @@ def check_round_trip(log: Path, bag: Path) -> dict[str, int]:
         assert (tf.header.frame_id, tf.child_frame_id) == ("map", "base_link")
         assert tf.transform.translation.x == f["translation"]["x"]
         assert tf.transform.rotation.z == f["rotation"]["z"]
-    (_, static), = msgs["/tf_static"]
+    ((_, static),) = msgs["/tf_static"]
     (tf,) = static.transforms
     assert (tf.header.frame_id, tf.child_frame_id) == ("base_link", "laser")
     assert all(tf.transform.translation.x == f["translation"]["x"] for f in mount)
@@ -128,8 +130,9 @@ def check_round_trip(log: Path, bag: Path) -> dict[str, int]:
     robot = meta["runtime"]["robot"]
     for topic in ("/cmd_vel", "/wheel_ratios", "/diagnostics"):
         assert bag_times(topic) == times("/command"), topic
-    for (_, ratio), (_, vel), (_, diag), (_, c) in zip(msgs["/wheel_ratios"], msgs["/cmd_vel"],
-                                                      msgs["/diagnostics"], topics["/command"]):
+    for (_, ratio), (_, vel), (_, diag), (_, c) in zip(
+        msgs["/wheel_ratios"], msgs["/cmd_vel"], msgs["/diagnostics"], topics["/command"]
+    ):
         assert list(ratio.data) == [c["left"], c["right"]]
         assert ratio.layout.dim[0].label == "left,right"
         v = 0.5 * (c["left"] + c["right"]) * robot["max_speed_mps"]
@@ -144,12 +147,10 @@ def check_round_trip(log: Path, bag: Path) -> dict[str, int]:
     for (_, m), (_, f) in zip(msgs["/guidance/field"], topics["/field"]):
         labels = m.layout.dim[0].label.split(",")
         got = dict(zip(labels, m.data))
-        assert (got["Gx"], got["Gy"], got["theta_target"]) == (f["G"]["x"], f["G"]["y"],
-                                                               f["theta_target"])
+        assert (got["Gx"], got["Gy"], got["theta_target"]) == (f["G"]["x"], f["G"]["y"], f["theta_target"])
         assert got["dense"] == (f["mode"] == "dense")
     assert bag_times("/guidance/markers") == times("/scene")
-    arrows = sum(mk.type == 0 and mk.action == 0 for _, m in msgs["/guidance/markers"]
-                 for mk in m.markers)
+    arrows = sum(mk.type == 0 and mk.action == 0 for _, m in msgs["/guidance/markers"] for mk in m.markers)
     assert arrows == sum(len(e["arrows"]) for _, s in topics["/scene"] for e in s["entities"])
     assert bag_times("/joint_states") == times("/telemetry")
     turn = 2 * math.pi / robot["ticks_per_rev"]
@@ -167,8 +168,9 @@ def twin_run(tmp_path_factory: pytest.TempPathFactory, firmware: Path) -> Path:
     return out / "run.mcap"
 
 
-def test_a_twin_run_exported_round_trips_through_rosbags(twin_run: Path, tmp_path: Path,
-                                                         capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_twin_run_exported_round_trips_through_rosbags(
+    twin_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     bag = tmp_path / "bag"
     assert main(["log", "export", str(twin_run), "--ros2", str(bag)]) == 0
     printed = capsys.readouterr().out
@@ -178,8 +180,9 @@ def test_a_twin_run_exported_round_trips_through_rosbags(twin_run: Path, tmp_pat
     assert re.search(rf"^  /scan +{counts['/scan']}  sensor_msgs/msg/LaserScan$", printed, re.M)
 
 
-def test_export_refuses_to_overwrite_and_bad_logs(twin_run: Path, tmp_path: Path,
-                                                  capsys: pytest.CaptureFixture[str]) -> None:
+def test_export_refuses_to_overwrite_and_bad_logs(
+    twin_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     bag = tmp_path / "bag"
     bag.mkdir()
     assert main(["log", "export", str(twin_run), "--ros2", str(bag)]) == 2

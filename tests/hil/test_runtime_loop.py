@@ -65,12 +65,16 @@ def rig(tmp_path, firmware):
     dwm = FakeDwm1001(lambda t: (1.0 * t, 0.0, 0.1)).start()
     link = str(tmp_path / "uno")
     unos = [start_uno(firmware, link)]
-    cfg = config_from_dict({
-        "robot": {"wheel_radius_m": 0.035, "track_m": 0.16, "ticks_per_rev": 330},
-        "lidar": {"port": urg.path}, "imu": {"port": bno.path}, "uwb": {"port": dwm.path},
-        "firmware": {"port": link, "ttl_ms": 300},
-        "guidance": {"cruise": 0.5, "stale_after_s": 0.3},
-    })
+    cfg = config_from_dict(
+        {
+            "robot": {"wheel_radius_m": 0.035, "track_m": 0.16, "ticks_per_rev": 330},
+            "lidar": {"port": urg.path},
+            "imu": {"port": bno.path},
+            "uwb": {"port": dwm.path},
+            "firmware": {"port": link, "ttl_ms": 300},
+            "guidance": {"cruise": 0.5, "stale_after_s": 0.3},
+        }
+    )
     yield cfg, urg, bno, dwm, unos, link
     for dev in (urg, bno, dwm):
         dev.close()
@@ -109,8 +113,7 @@ def lidar_unplug_and_firmware_restart(rig, firmware, wall_clock_bounds: bool):
         assert rt.last_command.stop
         drives = rt.stats.drives
         urg.replug()
-        wait_for(lambda: events(rt, "lidar_back") and rt.stats.drives > drives + 3, 5,
-                 "driving again after replug")
+        wait_for(lambda: events(rt, "lidar_back") and rt.stats.drives > drives + 3, 5, "driving again after replug")
 
         handshakes = rt.firmware.handshakes
         unos[0].close()
@@ -143,8 +146,9 @@ def test_lidar_unplug_stops_within_300ms_and_firmware_restart_reconnects(rig, fi
 
 def stale_heading_and_ctrl_c(rig, wall_clock_bounds: bool):
     cfg, urg, bno, dwm, unos, link = rig
-    geometry_est = Estimator(Runtime(cfg, (0, 0)).geometry, EkfConfig(max_heading_age_s=0.3),
-                             alignment=HeadingAlignment(min_distance_m=0.3))
+    geometry_est = Estimator(
+        Runtime(cfg, (0, 0)).geometry, EkfConfig(max_heading_age_s=0.3), alignment=HeadingAlignment(min_distance_m=0.3)
+    )
     rt = Runtime(cfg, target=(50.0, 0.0), estimator=geometry_est)
     interrupt = threading.Event()
 
@@ -155,10 +159,8 @@ def stale_heading_and_ctrl_c(rig, wall_clock_bounds: bool):
 
     th = run_in_thread(rt, duration_s=20, until=until)
     try:
-        wait_for(lambda: rt.last_estimate is not None and rt.last_estimate.usable, 5,
-                 "the estimator to align")
-        wait_for(lambda: rt.last_command and rt.last_command.mode in ("sparse", "dense"), 2,
-                 "the guidance to steer")
+        wait_for(lambda: rt.last_estimate is not None and rt.last_estimate.usable, 5, "the estimator to align")
+        wait_for(lambda: rt.last_command and rt.last_command.mode in ("sparse", "dense"), 2, "the guidance to steer")
         assert not rt.last_command.stop
         t_silent = time.monotonic()
         bno.silent = True
@@ -217,12 +219,26 @@ def test_ctrl_c_in_curlnav_run_ends_like_everywhere_else(rig, tmp_path):
 
     cfg, urg, bno, dwm, unos, link = rig
     log = tmp_path / "run.mcap"
-    proc = subprocess.Popen([sys.executable, "-m", "curlnav", "run", "--config",
-                             str(robot_toml(tmp_path, urg, bno, dwm, link)), "--target", "50,0",
-                             "--log", str(log), "--skip-check", "firmware.calibration"],
-                            stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True,
-                            env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "curlnav",
+            "run",
+            "--config",
+            str(robot_toml(tmp_path, urg, bno, dwm, link)),
+            "--target",
+            "50,0",
+            "--log",
+            str(log),
+            "--skip-check",
+            "firmware.calibration",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=dict(os.environ, PYTHONUNBUFFERED="1"),
+    )
     try:
         wait_for(lambda: urg.scans_sent > 15, 20, "the runtime to read scans")
         proc.send_signal(signal.SIGINT)
@@ -252,8 +268,24 @@ def test_curlnav_run_drives_the_stand_in_robot_and_logs(rig, tmp_path, capsys):
     toml = robot_toml(tmp_path, urg, bno, dwm, link)
     log = tmp_path / "run.mcap"
     # the stand-in board is uncalibrated: the pre-run check that refuses that is skipped
-    assert main(["run", "--config", str(toml), "--target", "50,0", "--duration", "1.5",
-                 "--log", str(log), "--skip-check", "firmware.calibration"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--config",
+                str(toml),
+                "--target",
+                "50,0",
+                "--duration",
+                "1.5",
+                "--log",
+                str(log),
+                "--skip-check",
+                "firmware.calibration",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "skipped on request (--skip-check): firmware.calibration" in out
     assert "duration:" in out and "end: duration" in out
@@ -275,8 +307,7 @@ def test_start_gives_the_board_its_settings_and_calibration_file(rig, tmp_path):
     cfg, urg, bno, dwm, unos, link = rig
     _, messages = plant_calibration(unos[0].params())
     path = write_messages(tmp_path / "motors.toml", messages, "test")
-    cfg = replace(cfg, firmware=replace(cfg.firmware, calibration=str(path),
-                                        telemetry_period_ms=40))
+    cfg = replace(cfg, firmware=replace(cfg.firmware, calibration=str(path), telemetry_period_ms=40))
     rt = Runtime(cfg, target=(50.0, 0.0))
     rt.firmware.connect()
     try:
@@ -285,8 +316,9 @@ def test_start_gives_the_board_its_settings_and_calibration_file(rig, tmp_path):
         assert configured and "motor calibration" in configured[0].detail
         assert "telemetry every 40 ms" in configured[0].detail
         held = read_calibration(RequestLink(rt.firmware))
-        assert [(c.branch, c.c0, c.c1, c.deadband_pwm) for c in held] == \
-            [(m.branch, m.c0, m.c1, m.deadband_pwm) for m in load_file(path)]
+        assert [(c.branch, c.c0, c.c1, c.deadband_pwm) for c in held] == [
+            (m.branch, m.c0, m.c1, m.deadband_pwm) for m in load_file(path)
+        ]
         # a second start finds the board as configured and changes nothing
         rt._setup_firmware()
         assert len(events(rt, "firmware_configured")) == 1

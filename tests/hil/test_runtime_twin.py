@@ -79,8 +79,7 @@ def test_lockstep_twin_repeats_itself_exactly(tmp_path, firmware):
 @pytest.mark.twin
 def test_realtime_twin_reaches_the_target(tmp_path, firmware, capsys):
     # paced to the wall clock: `make test-twin`, not `make test` (a loaded machine slows it)
-    status = main(["twin", "single-obstacle", "--realtime", "--out", str(tmp_path),
-                   "--max-time", "90"])
+    status = main(["twin", "single-obstacle", "--realtime", "--out", str(tmp_path), "--max-time", "90"])
     printed = capsys.readouterr().out
     assert status == 0, printed
     result = _result(tmp_path)

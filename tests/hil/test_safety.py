@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from curlnav.protocol import Drive, EncoderPolarityFlag, SetConfig, Stop, StatusFlag
+from curlnav.protocol import Drive, EncoderPolarityFlag, SetConfig, StatusFlag, Stop
 from curlnav.sim.vuno import q15
 
 MAX_TPS = 1800
@@ -35,8 +35,7 @@ def _hold(uno, link, ratio, ms, step_ms=5):
         pwm = uno.get("pwm")
         wheels = uno.get("wheels")
         for side in ("left", "right"):
-            samples.append((side, pwm[f"{side}_dir"], wheels[f"{side}_drive"],
-                            float(wheels[f"{side}_rps"])))
+            samples.append((side, pwm[f"{side}_dir"], wheels[f"{side}_drive"], float(wheels[f"{side}_rps"])))
     return samples
 
 
@@ -64,7 +63,7 @@ def test_single_channel_reversal_brakes_first_and_never_drives_against_the_wheel
 
 def test_one_long_ttl_frame_stops_at_the_ceiling(uno, link):
     _heavy_wheels(uno)
-    link.send(Drive(q15(0.5), q15(0.5), 60000))   # a minute asked for, then the host dies
+    link.send(Drive(q15(0.5), q15(0.5), 60000))  # a minute asked for, then the host dies
     link.step(490)
     assert uno.get("pwm")["left_dir"] == "fwd"
     link.step(20)
@@ -80,14 +79,14 @@ def test_boot_coasts_until_the_first_command(uno, link):
     assert (pwm["left_in1"], pwm["left_in2"], pwm["right_in1"], pwm["right_in2"]) == ("0",) * 4
     assert uno.get("wheels")["left_drive"] == "coast" == uno.get("wheels")["right_drive"]
     link.send(Drive(q15(0.3), q15(0.3), 100))
-    link.step(150)                                  # the TTL ran out: now stop_mode applies
+    link.step(150)  # the TTL ran out: now stop_mode applies
     assert uno.get("wheels")["left_drive"] == "brake"
 
 
 def test_inverted_quadrature_encoder_runs_away_is_stopped_then_fixed_by_polarity(uno, link):
     _heavy_wheels(uno)
     uno.set("quadrature", 1)
-    uno.set("right.invert", 1)                      # right A/B swapped against its motor
+    uno.set("right.invert", 1)  # right A/B swapped against its motor
     _configure(link, control_mode=1, encoder_mode=1, max_speed_tps=4 * 900)
     link.send(Drive(q15(0.3), q15(0.3), 300))
     tripped_ms = None
@@ -101,7 +100,7 @@ def test_inverted_quadrature_encoder_runs_away_is_stopped_then_fixed_by_polarity
     assert tripped_ms is not None and tripped_ms < 600, tripped_ms
     link.step(30)
     assert link.telemetry[-1].flags & StatusFlag.RUNAWAY
-    link.send(Drive(q15(0.3), q15(0.3), 300))       # refused while the fault holds
+    link.send(Drive(q15(0.3), q15(0.3), 300))  # refused while the fault holds
     link.step(50)
     assert uno.get("pwm")["left_dir"] != "fwd" and uno.get("pwm")["right_dir"] != "fwd"
     status = link.status()
@@ -135,7 +134,7 @@ def test_dead_tick_starves_the_watchdog_which_resets_with_motors_off(firmware):
         link.step(150)
         assert uno.get("status")["wdt_resets"] == "1"
         pwm = uno.get("pwm")
-        assert pwm["left_dir"] == pwm["right_dir"] == "coast"   # boot state: motors off
+        assert pwm["left_dir"] == pwm["right_dir"] == "coast"  # boot state: motors off
         link.step(100)
         reply = link.hello()
         assert reply.reset_cause & ResetCauseFlag.WATCHDOG

@@ -35,8 +35,12 @@ def test_firmware_plant_turns_ratios_into_the_cruise_speed(firmware):
 
 def test_paper_sparse_reaches_the_target_with_the_firmware(firmware, tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "-m", "curlnav", "sim", "paper-sparse", "--firmware",
-                           "--out", str(out)], capture_output=True, text=True, timeout=240)
+    proc = subprocess.run(
+        [sys.executable, "-m", "curlnav", "sim", "paper-sparse", "--firmware", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     result = json.loads((out / "result.json").read_text())
     assert result["plant"] == "firmware"
@@ -45,7 +49,21 @@ def test_paper_sparse_reaches_the_target_with_the_firmware(firmware, tmp_path):
 
 
 def test_firmware_and_plant_options_conflict(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "curlnav", "sim", "paper-sparse", "--firmware",
-                           "--plant", "motor", "--out", str(tmp_path)],
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "curlnav",
+            "sim",
+            "paper-sparse",
+            "--firmware",
+            "--plant",
+            "motor",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 2 and "--firmware and --plant" in proc.stderr

@@ -25,15 +25,17 @@ def _program():
     return importlib.import_module("twin_barn")
 
 
-@pytest.mark.parametrize("spec, problem", [
-    ("11", "BARN world 11 is not in the worlds directory"),
-    ("40-30", "ends before it starts"),
-    ("1001-1003", "no world of the directory lies in"),
-    ("4,x", "'x' is not a world number"),
-])
+@pytest.mark.parametrize(
+    "spec, problem",
+    [
+        ("11", "BARN world 11 is not in the worlds directory"),
+        ("40-30", "ends before it starts"),
+        ("1001-1003", "no world of the directory lies in"),
+        ("4,x", "'x' is not a world number"),
+    ],
+)
 def test_a_bad_world_list_is_refused_by_name(spec, problem, capsys, tmp_path):
-    assert _program().main(["--worlds-dir", str(WORLDS), "--worlds", spec,
-                            "--out", str(tmp_path)]) == 2
+    assert _program().main(["--worlds-dir", str(WORLDS), "--worlds", spec, "--out", str(tmp_path)]) == 2
     assert problem in capsys.readouterr().err
     assert not (tmp_path / "twin-barn.json").exists()
 
@@ -43,15 +45,13 @@ def test_ranges_every_and_limit_pick_the_worlds_in_order():
     numbers = list(range(0, 300, 2))
     assert prog.parse_world_numbers("10,0-4", numbers) == [0, 2, 4, 10]
     args = type("Args", (), {"worlds_dir": WORLDS, "worlds": "0-40", "every": 3, "limit": 4})
-    assert [w.name for w in prog.select_worlds(args)] == ["barn-000", "barn-006", "barn-012",
-                                                          "barn-018"]
+    assert [w.name for w in prog.select_worlds(args)] == ["barn-000", "barn-006", "barn-012", "barn-018"]
 
 
 @pytest.mark.twin
 def test_two_worlds_twin_against_the_simulator(tmp_path, firmware, capsys):
     prog = _program()
-    assert prog.main(["--worlds-dir", str(WORLDS), "--worlds", "4,6", "--jobs", "2",
-                      "--out", str(tmp_path)]) == 0
+    assert prog.main(["--worlds-dir", str(WORLDS), "--worlds", "4,6", "--jobs", "2", "--out", str(tmp_path)]) == 0
     printed = capsys.readouterr().out
     assert printed.count("[  ") == 2 and "| twin (runtime" in printed
     report = json.loads((tmp_path / "twin-barn.json").read_text())

@@ -97,8 +97,7 @@ def test_late_threads_a_frozen_host_and_a_pulled_lidar_cable(tmp_path, firmware)
     """Bug 2 (a reading older than the filter killed its reader), and the STOP within 300 ms of
     the LIDAR's cable being pulled, on the lockstep clock (no machine load can fail it, no slow
     machine can hide a late STOP)."""
-    pauses = [Pause("imu", 5.0, 1.0), Pause("uwb", 7.0, 0.3), Pause("host", 8.0, 1.0),
-              Pause("lidar", 10.0, 1.0)]
+    pauses = [Pause("imu", 5.0, 1.0), Pause("uwb", 7.0, 0.3), Pause("host", 8.0, 1.0), Pause("lidar", 10.0, 1.0)]
     result, rt = run_twin(load_scenario("twin-robot"), tmp_path, max_time=13.0, pauses=pauses)
     assert result.collision_pose is None
     imu, uwb, host, lidar = rt.faults
@@ -165,9 +164,14 @@ def test_ctrl_c_in_a_lockstep_twin_ends_like_a_robot(tmp_path, firmware):
     """Ctrl-C: STOP sent, the log closed and readable, result.json says "interrupted", exit
     status 130."""
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "curlnav", "twin", "twin-robot", "--out",
-                             str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, cwd=REPO, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "curlnav", "twin", "twin-robot", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO,
+        env=dict(os.environ, PYTHONUNBUFFERED="1"),
+    )
     try:
         for line in proc.stdout:
             if "log: recording" in line:
@@ -201,10 +205,15 @@ def test_ctrl_c_in_a_realtime_twin_ends_like_a_robot(tmp_path, firmware):
     exit status 1 and a result that called it a timeout, once with "harness is not running"
     (the terminal's SIGINT killed the virtual UNO), once with a device-unplugged warning."""
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "curlnav", "twin", "twin-robot", "--realtime",
-                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, cwd=REPO, env=dict(os.environ, PYTHONUNBUFFERED="1"),
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "curlnav", "twin", "twin-robot", "--realtime", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO,
+        env=dict(os.environ, PYTHONUNBUFFERED="1"),
+        start_new_session=True,
+    )
     try:
         for line in proc.stdout:
             if "log: recording" in line:

@@ -13,9 +13,12 @@ from curlnav.protocol import Hello, HelloReply, StreamDecoder, Telemetry, encode
 
 
 def test_vuno_command_serves_the_firmware_on_a_pty_in_real_time(firmware):
-    proc = subprocess.Popen([sys.executable, "-m", "curlnav", "vuno", "--firmware", str(firmware),
-                             "--duration", "1.5"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "curlnav", "vuno", "--firmware", str(firmware), "--duration", "1.5"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         first = proc.stdout.readline()
         assert "virtual UNO:" in first and " on /dev/pts/" in first, first + proc.stderr.read()
@@ -26,17 +29,15 @@ def test_vuno_command_serves_the_firmware_on_a_pty_in_real_time(firmware):
             deadline = time.monotonic() + 1.2
             seq = 0
             # as a host does with a board that may still be booting: ask again until it answers
-            while time.monotonic() < deadline and not any(
-                    isinstance(f.message, HelloReply) for f in frames):
+            while time.monotonic() < deadline and not any(isinstance(f.message, HelloReply) for f in frames):
                 port.write(b"\x00" + encode(Hello(1), seq))
                 seq += 1
                 for _ in range(4):
                     frames += decoder.feed(port.read(256))
-            while time.monotonic() < deadline + 0.5 and not any(
-                    isinstance(f.message, Telemetry) for f in frames):
+            while time.monotonic() < deadline + 0.5 and not any(isinstance(f.message, Telemetry) for f in frames):
                 frames += decoder.feed(port.read(256))
         assert any(isinstance(f.message, HelloReply) for f in frames)
-        assert any(isinstance(f.message, Telemetry) for f in frames)   # it runs on its own
+        assert any(isinstance(f.message, Telemetry) for f in frames)  # it runs on its own
         out, err = proc.communicate(timeout=20)
     finally:
         if proc.poll() is None:
@@ -47,8 +48,12 @@ def test_vuno_command_serves_the_firmware_on_a_pty_in_real_time(firmware):
 
 
 def test_vuno_command_refuses_bad_options(tmp_path):
-    for args, words in ((["--speed", "0"], "--speed"), (["--duration", "-1"], "--max-time"),
-                        (["--firmware", str(tmp_path / "none.elf")], "not found")):
-        proc = subprocess.run([sys.executable, "-m", "curlnav", "vuno", *args],
-                              capture_output=True, text=True, timeout=30)
+    for args, words in (
+        (["--speed", "0"], "--speed"),
+        (["--duration", "-1"], "--max-time"),
+        (["--firmware", str(tmp_path / "none.elf")], "not found"),
+    ):
+        proc = subprocess.run(
+            [sys.executable, "-m", "curlnav", "vuno", *args], capture_output=True, text=True, timeout=30
+        )
         assert proc.returncode == 2 and words in proc.stderr, proc.stderr

@@ -13,9 +13,12 @@ from curlnav.sim.eeprom import EEPROM_SIZE, RECORDS, check_image
 
 
 def _vuno(firmware, *args, timeout=60):
-    return subprocess.run([sys.executable, "-m", "curlnav", "vuno", "--firmware", str(firmware),
-                           "--duration", "0.3", *map(str, args)],
-                          capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "curlnav", "vuno", "--firmware", str(firmware), "--duration", "0.3", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def _refused(proc, *words):
@@ -34,8 +37,7 @@ def test_a_file_that_is_not_an_image_is_refused_and_left_alone(firmware, tmp_pat
     noise.write_bytes(os.urandom(EEPROM_SIZE))
     short = tmp_path / "short.bin"
     short.write_bytes(b"\xff" * 512)
-    for path, words in ((config, ("robot.json", "bytes")), (noise, ("noise.bin", "erased")),
-                        (short, ("512 bytes",))):
+    for path, words in ((config, ("robot.json", "bytes")), (noise, ("noise.bin", "erased")), (short, ("512 bytes",))):
         before = path.read_bytes(), path.stat().st_mtime_ns
         _refused(_vuno(firmware, "--eeprom", path), "--eeprom", *words)
         assert (path.read_bytes(), path.stat().st_mtime_ns) == before
@@ -53,10 +55,10 @@ def test_a_new_name_starts_erased_and_the_saved_image_is_taken_back(firmware, tm
     assert first.returncode == 0, first.stderr
     data = image.read_bytes()
     assert len(data) == EEPROM_SIZE
-    assert "resets" in check_image(data)   # the boot counter the firmware wrote
+    assert "resets" in check_image(data)  # the boot counter the firmware wrote
     resets = int.from_bytes(data[2:4], "little")
     second = _vuno(firmware, "--eeprom", image)
     assert second.returncode == 0, second.stderr
     again = image.read_bytes()
-    assert int.from_bytes(again[2:4], "little") == resets + 1   # loaded, counted, saved
+    assert int.from_bytes(again[2:4], "little") == resets + 1  # loaded, counted, saved
     assert RECORDS[0][0] == "resets"

@@ -23,7 +23,7 @@ from curlnav.sim.vuno import plant_calibration
 
 
 def cubic(u, c):
-    return c[0] + c[1] * u + c[2] * u * u + c[3] * u ** 3
+    return c[0] + c[1] * u + c[2] * u * u + c[3] * u**3
 
 
 def test_fit_recovers_an_exact_cubic():
@@ -54,7 +54,7 @@ def test_r2_and_residuals_by_hand():
 def test_fit_uses_only_samples_at_or_above_the_dead_band():
     # below the edge the wheel stands still whatever the PWM: those samples are not the curve
     pwm = [40, 80, 120, 200, 400, 600, 800, 1000]
-    speed = [0, 0, 10, 90, 290, 490, 690, 890]      # w = PWM - 110 above the edge
+    speed = [0, 0, 10, 90, 290, 490, 690, 890]  # w = PWM - 110 above the edge
     fit = fit_branch(1, pwm, speed, 890.0, 120.0)
     assert fit.pwm == (120, 200, 400, 600, 800, 1000)
     assert fit.coeffs == pytest.approx((110.0, 890.0, 0.0, 0.0), abs=1e-6)
@@ -92,8 +92,8 @@ def test_firmware_pwm_by_hand():
     # u = 32767: 52428800 * 32767 >> 15 = 52427200; + 6553600 = 58980800 = 899.98 * 2^16 -> 900
     assert firmware_pwm(q, 32767) == 900
     assert firmware_pwm(q, 0) == 100
-    assert firmware_pwm((-(5 << 16), 0, 0, 0), 1000) == 0            # below 0 -> 0
-    assert firmware_pwm((0, 2000 << 16, 0, 0), 32767) == 1000        # above 1000 -> 1000
+    assert firmware_pwm((-(5 << 16), 0, 0, 0), 1000) == 0  # below 0 -> 0
+    assert firmware_pwm((0, 2000 << 16, 0, 0), 32767) == 1000  # above 1000 -> 1000
     # the shift floors: -1 * 1 >> 15 is -1, not 0
     assert firmware_pwm((1 << 16, -1, 0, 0), 1) == 1
 
@@ -107,8 +107,16 @@ def test_q16_rounding():
 
 
 def _line(c0, c1, branch=0):
-    return BranchFit(branch=branch, coeffs=(c0, c1, 0.0, 0.0), deadband_pwm=math.ceil(c0),
-                     r2=1.0, residuals=(0.0,), u=(1.0,), pwm=(c0 + c1,), top_speed=1.0)
+    return BranchFit(
+        branch=branch,
+        coeffs=(c0, c1, 0.0, 0.0),
+        deadband_pwm=math.ceil(c0),
+        r2=1.0,
+        residuals=(0.0,),
+        u=(1.0,),
+        pwm=(c0 + c1,),
+        top_speed=1.0,
+    )
 
 
 def test_fixed_point_error_within_one_percent():
@@ -132,9 +140,17 @@ def test_fixed_point_refuses_a_too_coarse_branch():
 
 
 def test_encode_branch_is_what_the_virtual_uno_loads():
-    params = {"supply_v": "12", "left.gain_fwd": "0.3", "left.gain_rev": "0.28",
-              "left.deadband_fwd": "1.2", "left.deadband_rev": "1.4", "right.gain_fwd": "0.27",
-              "right.gain_rev": "0.29", "right.deadband_fwd": "1.5", "right.deadband_rev": "1.3"}
+    params = {
+        "supply_v": "12",
+        "left.gain_fwd": "0.3",
+        "left.gain_rev": "0.28",
+        "left.deadband_fwd": "1.2",
+        "left.deadband_rev": "1.4",
+        "right.gain_fwd": "0.27",
+        "right.gain_rev": "0.29",
+        "right.deadband_fwd": "1.5",
+        "right.deadband_rev": "1.3",
+    }
     w_c, msgs = plant_calibration(params)
     # w_c = 0.98 * min(gain (12 - V_db)) = 0.98 * 0.27 * 10.5; left forward c0 = 1000 * 1.2 / 12
     assert w_c == pytest.approx(0.98 * 0.27 * 10.5)
@@ -155,7 +171,7 @@ def _sweep(direction, lines):
 def test_fit_sweeps_normalises_to_the_slowest_and_refuses_a_bad_branch():
     good = fit_sweeps([_sweep(0, [(100, 2.0), (120, 1.9)]), _sweep(1, [(110, 2.1), (105, 2.0)])])
     assert good.ok and good.refusals == []
-    assert good.w_common == pytest.approx(1.9 * 881)       # right forward at 1000
+    assert good.w_common == pytest.approx(1.9 * 881)  # right forward at 1000
     assert [f.branch for f in good.fits] == [0, 1, 2, 3]
     assert all(f.r2 > 0.999999 for f in good.fits)
     bad = _sweep(1, [(110, 2.1), (105, 2.0)])
@@ -174,8 +190,7 @@ def test_calibration_file_is_checked(tmp_path):
     path.write_text("format = 1\n[[branch]]\nindex = 0\nq16 = [1, 2, 3]\ndeadband_pwm = 5\n")
     with pytest.raises(CalibrationError, match="index 0, 1, 2 and 3"):
         load_file(path)
-    rows = "".join(f"[[branch]]\nindex = {i}\nq16 = [1, 2, 3, 4]\ndeadband_pwm = 5\n"
-                   for i in range(4))
+    rows = "".join(f"[[branch]]\nindex = {i}\nq16 = [1, 2, 3, 4]\ndeadband_pwm = 5\n" for i in range(4))
     path.write_text("format = 1\n" + rows.replace("deadband_pwm = 5", "deadband_pwm = 1001", 1))
     with pytest.raises(CalibrationError, match="branch 0 .*deadband_pwm must be an integer"):
         load_file(path)
@@ -195,7 +210,7 @@ def test_progress_bar_counts_to_its_total():
 
     out = io.StringIO()
     bar = Progress(4, stream=out, width=8)
-    for k in range(5):                      # one too many: stays at 4/4
+    for k in range(5):  # one too many: stays at 4/4
         bar.advance(f"step {k}")
     lines = out.getvalue().splitlines()
     assert lines[0] == "calibrate [##......]   1/4 step 0"

@@ -16,9 +16,7 @@ def test_version_flag(capsys):
 
 
 def test_unknown_command_is_refused():
-    proc = subprocess.run(
-        [sys.executable, "-m", "curlnav", "no-such-command"], capture_output=True, text=True
-    )
+    proc = subprocess.run([sys.executable, "-m", "curlnav", "no-such-command"], capture_output=True, text=True)
     assert proc.returncode == 2
     assert "no-such-command" in proc.stderr
 
@@ -35,21 +33,16 @@ def _modules_after(code: str) -> set[str]:
 
 
 def test_help_imports_no_subcommand_module():
-    loaded = _modules_after(
-        "from curlnav.cli import main\n"
-        "try:\n    main(['--help'])\nexcept SystemExit:\n    pass"
-    )
+    loaded = _modules_after("from curlnav.cli import main\ntry:\n    main(['--help'])\nexcept SystemExit:\n    pass")
     assert loaded == {"curlnav", "curlnav.cli", "curlnav.errors"}
 
 
 def test_a_command_imports_its_own_module_only():
     loaded = _modules_after(
-        "from curlnav.cli import main\n"
-        "try:\n    main(['proto', 'decode', '--help'])\nexcept SystemExit:\n    pass"
+        "from curlnav.cli import main\ntry:\n    main(['proto', 'decode', '--help'])\nexcept SystemExit:\n    pass"
     )
     assert "curlnav.protocol.cli" in loaded
-    assert not any(m.startswith(("curlnav.sim", "curlnav.runtime", "curlnav.planners"))
-                   for m in loaded)
+    assert not any(m.startswith(("curlnav.sim", "curlnav.runtime", "curlnav.planners")) for m in loaded)
 
 
 def test_every_listed_command_registers_its_name_and_help_line():

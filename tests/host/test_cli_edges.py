@@ -47,18 +47,17 @@ def _unchanged(*paths):
 
 # ---- outputs: checked first, kept unless --force ---------------------------------------------
 
+
 def test_sim_keeps_an_earlier_result_unless_forced(tmp_path, capsys):
     out = tmp_path / "run"
     out.mkdir()
     earlier = out / "result.json"
     earlier.write_text('{"mine": true}\n')
     before = _unchanged(earlier)
-    refused(capsys, "sim", "single-obstacle", "--out", out, words=("--out", "result.json",
-                                                                      "--force"))
+    refused(capsys, "sim", "single-obstacle", "--out", out, words=("--out", "result.json", "--force"))
     assert _unchanged(earlier) == before and not (out / "trajectory.png").exists()
-    code, stdout, _ = _run(capsys, "sim", "single-obstacle", "--out", out, "--max-time", "1",
-                           "--force")
-    assert code == 1 and "timeout" in stdout   # ran (and stopped early, as asked)
+    code, stdout, _ = _run(capsys, "sim", "single-obstacle", "--out", out, "--max-time", "1", "--force")
+    assert code == 1 and "timeout" in stdout  # ran (and stopped early, as asked)
     assert json.loads(earlier.read_text())["outcome"] == "timeout"
 
 
@@ -71,15 +70,15 @@ def test_sim_default_folder_holds_the_latest_run(tmp_path, capsys, monkeypatch):
 
 
 @pytest.mark.parametrize("command", ["sim", "twin"])
-def test_an_output_folder_that_cannot_be_written_is_refused_before_the_run(tmp_path, capsys,
-                                                                          command):
+def test_an_output_folder_that_cannot_be_written_is_refused_before_the_run(tmp_path, capsys, command):
     a_file = tmp_path / "file"
     a_file.write_text("x")
     refused(capsys, command, "single-obstacle", "--out", a_file, words=("is a file",))
     refused(capsys, command, "single-obstacle", "--out", a_file / "sub", words=("is a file",))
     (tmp_path / "o" / "trajectory.png").mkdir(parents=True)
-    refused(capsys, command, "single-obstacle", "--out", tmp_path / "o", "--force",
-            words=("trajectory.png", "is a folder"))
+    refused(
+        capsys, command, "single-obstacle", "--out", tmp_path / "o", "--force", words=("trajectory.png", "is a folder")
+    )
 
 
 def test_twin_keeps_an_earlier_run(tmp_path, capsys):
@@ -107,8 +106,9 @@ def test_bench_nav_checks_every_output_before_the_first_world(tmp_path, capsys):
     assert _unchanged(report) == before
     # with two planners, each one's report is checked
     (tmp_path / "nav-apf.json").write_text("{}")
-    refused(capsys, *quick, "--planner", "curlnav,apf", "--out", tmp_path / "nav-{planner}.json",
-            words=("nav-apf.json",))
+    refused(
+        capsys, *quick, "--planner", "curlnav,apf", "--out", tmp_path / "nav-{planner}.json", words=("nav-apf.json",)
+    )
 
 
 def test_replay_checks_its_log_and_keeps_an_earlier_picture(tmp_path, capsys):
@@ -117,7 +117,7 @@ def test_replay_checks_its_log_and_keeps_an_earlier_picture(tmp_path, capsys):
     refused(capsys, "replay", empty, words=("empty.mcap", "empty"))
     refused(capsys, "replay", tmp_path, words=("folder",))
     tiny = tmp_path / "tiny.mcap"
-    tiny.write_bytes(b"\x89MCAP0\r\n")                   # the magic and nothing else
+    tiny.write_bytes(b"\x89MCAP0\r\n")  # the magic and nothing else
     refused(capsys, "replay", tiny, words=("tiny.mcap", "not a readable MCAP log"))
     picture = tmp_path / "out" / "replay.png"
     picture.parent.mkdir()
@@ -133,23 +133,29 @@ def test_calibrate_checks_its_outputs_before_the_sweep(tmp_path, capsys):
     earlier.write_text("# the robot's calibration from last week\n")
     before = _unchanged(earlier)
     # refused before any harness starts (--firmware names nothing: it is never reached)
-    refused(capsys, "calibrate", "--vuno", "--firmware", tmp_path / "none.elf",
-            "--out", tmp_path, words=("calibration.toml", "--force"))
+    refused(
+        capsys,
+        "calibrate",
+        "--vuno",
+        "--firmware",
+        tmp_path / "none.elf",
+        "--out",
+        tmp_path,
+        words=("calibration.toml", "--force"),
+    )
     assert _unchanged(earlier) == before
-    refused(capsys, "calibrate", "--vuno", "--firmware", tmp_path / "none.elf",
-            "--out", earlier, words=("is a file",))
+    refused(capsys, "calibrate", "--vuno", "--firmware", tmp_path / "none.elf", "--out", earlier, words=("is a file",))
     refused(capsys, "calibrate", "--vuno", "--load", tmp_path, words=("--load", "folder"))
-    refused(capsys, "calibrate", "--port", "/dev/nonexistent", "--seed", "2",
-            words=("--seed", "--vuno"))
+    refused(capsys, "calibrate", "--port", "/dev/nonexistent", "--seed", "2", words=("--seed", "--vuno"))
 
 
 def test_imu_calibration_checks_where_it_saves_before_waiting(tmp_path, capsys):
     earlier = tmp_path / "imu.json"
     earlier.write_text("{}")
-    refused(capsys, "imu-calibration", "--port", "/dev/nonexistent", "--save", earlier,
-            words=("--out", "already exists"))
-    refused(capsys, "imu-calibration", "--port", "/dev/nonexistent", "--save", tmp_path,
-            words=("--out", "is a folder"))
+    refused(
+        capsys, "imu-calibration", "--port", "/dev/nonexistent", "--save", earlier, words=("--out", "already exists")
+    )
+    refused(capsys, "imu-calibration", "--port", "/dev/nonexistent", "--save", tmp_path, words=("--out", "is a folder"))
 
 
 def test_evaluations_keep_named_results(tmp_path, capsys):
@@ -165,44 +171,73 @@ def test_evaluations_keep_named_results(tmp_path, capsys):
 def test_run_keeps_an_existing_log_and_leaves_none_when_it_never_started(tmp_path, capsys):
     earlier = tmp_path / "earlier.mcap"
     earlier.write_bytes(b"yesterday's run")
-    refused(capsys, "run", "--config", EXAMPLE_CONFIG, "--target", "1,2", "--log", earlier,
-            words=("--out", "already exists"))
+    refused(
+        capsys,
+        "run",
+        "--config",
+        EXAMPLE_CONFIG,
+        "--target",
+        "1,2",
+        "--log",
+        earlier,
+        words=("--out", "already exists"),
+    )
     assert earlier.read_bytes() == b"yesterday's run"
     # the example's ports do not exist here; with the pre-run checks skipped the run fails at
     # its first port, names the device, and leaves no log
-    skips = [a for s in ("lidar", "imu", "uwb", "firmware") for c in ("port", "device")
-             for a in ("--skip-check", f"{s}.{c}")]
+    skips = [
+        a for s in ("lidar", "imu", "uwb", "firmware") for c in ("port", "device") for a in ("--skip-check", f"{s}.{c}")
+    ]
     log = tmp_path / "new.mcap"
-    code, _, err = _run(capsys, "run", "--config", EXAMPLE_CONFIG, "--target", "-1,2",
-                        "--log", log, *skips)
-    assert code == 1 and "Traceback" not in err                    # a run-time failure
+    code, _, err = _run(capsys, "run", "--config", EXAMPLE_CONFIG, "--target", "-1,2", "--log", log, *skips)
+    assert code == 1 and "Traceback" not in err  # a run-time failure
     assert err.splitlines()[-1].startswith("curlnav: run: the firmware on")
     assert not log.exists()
 
 
 # ---- bad values and bad files: one line, exit 2 ----------------------------------------------
 
-@pytest.mark.parametrize("argv, words", [
-    (["proto", "encode", "DRIVE", "--left", "nan", "--right", "0", "--ttl-ms", "100"],
-     ("--left", "finite")),
-    (["proto", "encode", "DRIVE", "--left", "inf", "--right", "0", "--ttl-ms", "100"],
-     ("--left",)),
-    (["proto", "encode", "SET_CALIBRATION", "--branch", "0", "--c0", "nan", "--c1", "1",
-      "--c2", "0", "--c3", "0", "--deadband-pwm", "3"], ("--c0", "finite")),
-    (["fake-device", "bno055", "--heading", "nan"], ("--heading",)),
-    (["fake-device", "bno055", "--turn-rate", "inf"], ("--turn-rate",)),
-    (["fake-device", "bno055", "--seconds", "inf"], ("--max-time",)),
-    (["bench", "nav", "--generate", "gap", "--count", "1", "--set", "t0=nan"], ("t0",)),
-    (["bench", "nav", "--generate", "gap", "--count", "1", "--set", "cruise_speed=-2"],
-     ("cruise_speed", "positive")),
-    (["bench", "nav", "--generate", "gap", "--count", "1", "--sweep", "margin=0.1,-1"],
-     ("margin",)),
-    (["imu-calibration", "--port", "/dev/null", "--save", "x.json", "--timeout", "nan"],
-     ("--max-time",)),
-    (["sim", "single-obstacle", "--max-time", "nan"], ("--max-time",)),
-    (["twin", "single-obstacle", "--max-time", "inf"], ("--max-time",)),
-    (["calibrate", "--vuno", "--min-r2", "nan"], ("--min-r2",)),
-])
+
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["proto", "encode", "DRIVE", "--left", "nan", "--right", "0", "--ttl-ms", "100"], ("--left", "finite")),
+        (["proto", "encode", "DRIVE", "--left", "inf", "--right", "0", "--ttl-ms", "100"], ("--left",)),
+        (
+            [
+                "proto",
+                "encode",
+                "SET_CALIBRATION",
+                "--branch",
+                "0",
+                "--c0",
+                "nan",
+                "--c1",
+                "1",
+                "--c2",
+                "0",
+                "--c3",
+                "0",
+                "--deadband-pwm",
+                "3",
+            ],
+            ("--c0", "finite"),
+        ),
+        (["fake-device", "bno055", "--heading", "nan"], ("--heading",)),
+        (["fake-device", "bno055", "--turn-rate", "inf"], ("--turn-rate",)),
+        (["fake-device", "bno055", "--seconds", "inf"], ("--max-time",)),
+        (["bench", "nav", "--generate", "gap", "--count", "1", "--set", "t0=nan"], ("t0",)),
+        (
+            ["bench", "nav", "--generate", "gap", "--count", "1", "--set", "cruise_speed=-2"],
+            ("cruise_speed", "positive"),
+        ),
+        (["bench", "nav", "--generate", "gap", "--count", "1", "--sweep", "margin=0.1,-1"], ("margin",)),
+        (["imu-calibration", "--port", "/dev/null", "--save", "x.json", "--timeout", "nan"], ("--max-time",)),
+        (["sim", "single-obstacle", "--max-time", "nan"], ("--max-time",)),
+        (["twin", "single-obstacle", "--max-time", "inf"], ("--max-time",)),
+        (["calibrate", "--vuno", "--min-r2", "nan"], ("--min-r2",)),
+    ],
+)
 def test_non_finite_and_nonsense_values_are_refused(capsys, argv, words):
     refused(capsys, *argv, words=words)
 
@@ -222,28 +257,32 @@ def test_empty_files_and_folders_where_a_file_is_expected(tmp_path, capsys):
 
 # ---- options that do not apply, commands that did nothing ------------------------------------
 
-@pytest.mark.parametrize("argv, words", [
-    (["proto", "encode", "STOP", "--left", "0.5"], ("STOP", "--left")),
-    (["proto", "encode", "HELLO", "--ttl-ms", "5"], ("HELLO", "--ttl-ms")),
-    (["fake-device", "bno055", "--position", "1,2,3"], ("--position", "dwm1001")),
-    (["fake-device", "dwm1001", "--heading", "90"], ("--heading", "bno055")),
-    (["fake-device", "urg", "--pose", "0,0,0"], ("--pose", "--scenario")),
-    (["bench", "nav", "--generate", "gap", "--count", "1", "--plot-all"], ("--plot-all",)),
-    (["sim", "single-obstacle", "extra"], ("extra",)),
-    (["proto", "decode", ""], ("no frame",)),
-    (["proto", "decode", "00", "00"], ("no frame",)),
-    (["proto", "decode", "zz"], ("not hex",)),
-])
+
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["proto", "encode", "STOP", "--left", "0.5"], ("STOP", "--left")),
+        (["proto", "encode", "HELLO", "--ttl-ms", "5"], ("HELLO", "--ttl-ms")),
+        (["fake-device", "bno055", "--position", "1,2,3"], ("--position", "dwm1001")),
+        (["fake-device", "dwm1001", "--heading", "90"], ("--heading", "bno055")),
+        (["fake-device", "urg", "--pose", "0,0,0"], ("--pose", "--scenario")),
+        (["bench", "nav", "--generate", "gap", "--count", "1", "--plot-all"], ("--plot-all",)),
+        (["sim", "single-obstacle", "extra"], ("extra",)),
+        (["proto", "decode", ""], ("no frame",)),
+        (["proto", "decode", "00", "00"], ("no frame",)),
+        (["proto", "decode", "zz"], ("not hex",)),
+    ],
+)
 def test_what_does_not_apply_or_did_nothing_is_refused(capsys, argv, words):
     refused(capsys, *argv, words=words)
 
 
 def test_proto_examples_work(capsys):
-    code, out, _ = _run(capsys, "proto", "encode", "HELLO")   # README: the frame to send
+    code, out, _ = _run(capsys, "proto", "encode", "HELLO")  # README: the frame to send
     assert code == 0 and out.strip().endswith("00")
     code, out, _ = _run(capsys, "proto", "decode", out.strip())
     assert code == 0 and json.loads(out)["message"] == "HELLO"
-    code, out, _ = _run(capsys, "proto", "decode", "0102")   # a bad frame: JSON error, status 1
+    code, out, _ = _run(capsys, "proto", "decode", "0102")  # a bad frame: JSON error, status 1
     assert code == 1 and "error" in json.loads(out)
 
 
@@ -252,15 +291,17 @@ def test_one_name_per_idea_and_the_old_spellings_still_parse(capsys):
 
     parser = build_parser()
     sub = {a.dest: a for a in parser._actions if a.dest == "command"}["command"].choices
-    for command, new, old in (("run", "--max-time", "--duration"), ("run", "--out", "--log"),
-                              ("monitor", "--max-time", "--duration"),
-                              ("vuno", "--max-time", "--duration"),
-                              ("fake-device", "--max-time", "--seconds"),
-                              ("imu-calibration", "--max-time", "--timeout"),
-                              ("imu-calibration", "--out", "--save")):
+    for command, new, old in (
+        ("run", "--max-time", "--duration"),
+        ("run", "--out", "--log"),
+        ("monitor", "--max-time", "--duration"),
+        ("vuno", "--max-time", "--duration"),
+        ("fake-device", "--max-time", "--seconds"),
+        ("imu-calibration", "--max-time", "--timeout"),
+        ("imu-calibration", "--out", "--save"),
+    ):
         help_text = sub[command].format_help()
-        assert new in help_text and not re.search(re.escape(old) + r"(?![\w-])", help_text), \
-            (command, old)
+        assert new in help_text and not re.search(re.escape(old) + r"(?![\w-])", help_text), (command, old)
         assert sub[command]._option_string_actions[old] is sub[command]._option_string_actions[new]
     refused(capsys, "vuno", "--duration", "nan", words=("--max-time",))
 
@@ -272,8 +313,7 @@ def _leaf_parsers(parser):
     subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
     if not subs:
         return [parser]
-    return [leaf for a in subs for sub in dict.fromkeys(a.choices.values())
-            for leaf in _leaf_parsers(sub)]
+    return [leaf for a in subs for sub in dict.fromkeys(a.choices.values()) for leaf in _leaf_parsers(sub)]
 
 
 def test_every_help_shows_an_example_and_the_defaults():
@@ -286,24 +326,31 @@ def test_every_help_shows_an_example_and_the_defaults():
         text = parser.format_help()
         assert f"example: {EXAMPLES[prog]}\n" in text, prog
         for action in parser._actions:
-            if action.option_strings and action.default not in (None, False, [], "==SUPPRESS==") \
-                    and action.help != "==SUPPRESS==" and action.dest != "help":
+            if (
+                action.option_strings
+                and action.default not in (None, False, [], "==SUPPRESS==")
+                and action.help != "==SUPPRESS=="
+                and action.dest != "help"
+            ):
                 assert "default" in action.help, (prog, action.option_strings)
     assert "--seed SEED           fault generator seed (default 1)" in leaves["curlnav vuno"].format_help()
 
 
 def test_negative_numbers_are_values(capsys):
-    code, out, _ = _run(capsys, "proto", "encode", "DRIVE", "--left", "-0.5", "--right", "-1",
-                        "--ttl-ms", "100")
+    code, out, _ = _run(capsys, "proto", "encode", "DRIVE", "--left", "-0.5", "--right", "-1", "--ttl-ms", "100")
     assert code == 0
     code, out, _ = _run(capsys, "proto", "decode", out.strip())
     assert json.loads(out)["readable"] == {"left": -0.500015, "right": -1.0}
 
 
 def test_a_real_process_prints_one_line_and_no_traceback(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "curlnav", "proto", "encode", "DRIVE", "--left",
-                           "nan", "--right", "0", "--ttl-ms", "1"], capture_output=True,
-                          text=True, timeout=60, env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    proc = subprocess.run(
+        [sys.executable, "-m", "curlnav", "proto", "encode", "DRIVE", "--left", "nan", "--right", "0", "--ttl-ms", "1"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "PYTHONWARNINGS": "ignore"},
+    )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("curlnav: --left")
 
@@ -311,11 +358,14 @@ def test_a_real_process_prints_one_line_and_no_traceback(tmp_path):
 def test_monitor_on_a_port_that_never_answers_does_not_report_success(tmp_path):
     import pty
 
-    master, slave = pty.openpty()   # a serial line with nothing on the other end
+    master, slave = pty.openpty()  # a serial line with nothing on the other end
     try:
-        proc = subprocess.run([sys.executable, "-m", "curlnav", "monitor", "--port",
-                               os.ttyname(slave), "--count", "2", "--plain"],
-                              capture_output=True, text=True, timeout=60)
+        proc = subprocess.run(
+            [sys.executable, "-m", "curlnav", "monitor", "--port", os.ttyname(slave), "--count", "2", "--plain"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
     finally:
         os.close(master)
         os.close(slave)
@@ -326,11 +376,13 @@ def test_monitor_on_a_port_that_never_answers_does_not_report_success(tmp_path):
 
 def test_a_missing_extra_is_named_with_its_install_line(tmp_path):
     # matplotlib blocked, as in `pip install .` without [plots]
-    code = ("import sys; sys.modules['matplotlib'] = None\n"
-            "from curlnav.cli import main\n"
-            f"raise SystemExit(main(['sim', 'single-obstacle', '--max-time', '0.5', '--out', {str(tmp_path)!r}]))")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120)
+    code = (
+        "import sys; sys.modules['matplotlib'] = None\n"
+        "from curlnav.cli import main\n"
+        f"raise SystemExit(main(['sim', 'single-obstacle', '--max-time', '0.5', '--out', {str(tmp_path)!r}]))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
-    assert proc.stderr.strip() == ("curlnav: this command needs matplotlib, which is not "
-                                   "installed: pip install 'curlnav[plots]'")
+    assert proc.stderr.strip() == (
+        "curlnav: this command needs matplotlib, which is not installed: pip install 'curlnav[plots]'"
+    )

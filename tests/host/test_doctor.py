@@ -75,10 +75,12 @@ def test_udev_rules_without_devices_name_each_device_by_its_usual_ids(tmp_path):
 
 
 def test_udev_rules_use_the_devices_own_serial_numbers(tmp_path):
-    found = {"firmware": UsbIds("2341", "0043", "75833353035351A0E1E1", "Arduino Uno"),
-             "lidar": UsbIds("15d1", "0000", "", "Hokuyo", "1-2.1"),
-             "uwb": UsbIds("1366", "0105", "000760012345", "SEGGER J-Link"),
-             "imu": UsbIds("15d1", "0000", "", "same ids, no serial", "1-2.4")}
+    found = {
+        "firmware": UsbIds("2341", "0043", "75833353035351A0E1E1", "Arduino Uno"),
+        "lidar": UsbIds("15d1", "0000", "", "Hokuyo", "1-2.1"),
+        "uwb": UsbIds("1366", "0105", "000760012345", "SEGGER J-Link"),
+        "imu": UsbIds("15d1", "0000", "", "same ids, no serial", "1-2.4"),
+    }
     rules = check_rules(make_rules(found), tmp_path)
     assert len(rules) == 4
     by_link = {next(v for k, _, _, v in r if k == "SYMLINK"): r for r in rules}
@@ -89,17 +91,20 @@ def test_udev_rules_use_the_devices_own_serial_numbers(tmp_path):
     assert ("KERNELS", "", "==", "1-2.4") in by_link["curlnav/imu"]
 
 
-@pytest.mark.parametrize("line, problem", [
-    ('SUBSYSTEM=="tty", SYMLINK+="x"', None),
-    ('SUBSYSTEM="tty", SYMLINK+="x"', "match key"),
-    ('SUBSYSTEM=="tty", GROUP=="dialout"', "is an assignment"),
-    ('SUBSYSTEM=="tty" SYMLINK+="x"', "expected a comma"),
-    ('SUBSYSTEM=="tty", ATTRS=="2341"', "needs an {attribute}"),
-    ('SUBSYSTEM=="tty", MODE="rw"', "not an octal mode"),
-    ('SUBSYSTEMZ=="tty", SYMLINK+="x"', "unknown key"),
-    ('SUBSYSTEM=="tty", SYMLINK+="x', "cannot read"),
-    ('SYMLINK+="x", GROUP="dialout"', "without a match key"),
-])
+@pytest.mark.parametrize(
+    "line, problem",
+    [
+        ('SUBSYSTEM=="tty", SYMLINK+="x"', None),
+        ('SUBSYSTEM="tty", SYMLINK+="x"', "match key"),
+        ('SUBSYSTEM=="tty", GROUP=="dialout"', "is an assignment"),
+        ('SUBSYSTEM=="tty" SYMLINK+="x"', "expected a comma"),
+        ('SUBSYSTEM=="tty", ATTRS=="2341"', "needs an {attribute}"),
+        ('SUBSYSTEM=="tty", MODE="rw"', "not an octal mode"),
+        ('SUBSYSTEMZ=="tty", SYMLINK+="x"', "unknown key"),
+        ('SUBSYSTEM=="tty", SYMLINK+="x', "cannot read"),
+        ('SYMLINK+="x", GROUP="dialout"', "without a match key"),
+    ],
+)
 def test_the_rule_parser_refuses_what_udev_refuses(line, problem):
     if problem is None:
         assert parse_rules(line)
@@ -113,8 +118,13 @@ def test_usb_ids_come_from_sysfs(tmp_path):
     usb = sysfs / "devices" / "pci0" / "usb1" / "1-2"
     iface = usb / "1-2:1.0" / "tty" / "ttyACM0"
     iface.mkdir(parents=True)
-    for name, value in (("idVendor", "2341\n"), ("idProduct", "0043\n"), ("serial", "8573\n"),
-                        ("manufacturer", "Arduino (www.arduino.cc)\n"), ("product", "Uno\n")):
+    for name, value in (
+        ("idVendor", "2341\n"),
+        ("idProduct", "0043\n"),
+        ("serial", "8573\n"),
+        ("manufacturer", "Arduino (www.arduino.cc)\n"),
+        ("product", "Uno\n"),
+    ):
         (usb / name).write_text(value)
     (sysfs / "class" / "tty" / "ttyACM0").mkdir(parents=True)
     os.symlink(usb / "1-2:1.0", sysfs / "class" / "tty" / "ttyACM0" / "device")
@@ -128,8 +138,7 @@ def test_udev_rules_command_prints_and_installs(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert parse_rules(printed)
     target = tmp_path / "rules.d" / "99-curlnav.rules"
-    assert main(["udev-rules", "--install", "--rules-file", str(target), "--config",
-                 str(EXAMPLE)]) == 0
+    assert main(["udev-rules", "--install", "--rules-file", str(target), "--config", str(EXAMPLE)]) == 0
     assert target.read_text() == printed  # the example's /dev/curlnav/* are not plugged in here
     assert main(["udev-rules", "--config", str(tmp_path / "missing.toml")]) == 2
 
@@ -138,8 +147,23 @@ def test_the_service_unit_passes_systemd_analyze_verify(tmp_path, capsys):
     cfg = tmp_path / "robot.toml"
     cfg.write_text(EXAMPLE.read_text())
     unit = tmp_path / "curlnav.service"
-    assert main(["service", "--config", str(cfg), "--target", "4,-1.5", "--install",
-                 "--unit-file", str(unit), "--workdir", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "service",
+                "--config",
+                str(cfg),
+                "--target",
+                "4,-1.5",
+                "--install",
+                "--unit-file",
+                str(unit),
+                "--workdir",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     text = unit.read_text()
     assert "--target 4,-1.5" in text and f"--config {cfg}" in text
     assert "KillSignal=SIGINT" in text and "Restart=on-failure" in text
@@ -160,16 +184,16 @@ def test_the_service_unit_passes_systemd_analyze_verify(tmp_path, capsys):
 
 def test_device_units_are_escaped_as_systemd_does():
     assert device_unit("/dev/curlnav/uno") == "dev-curlnav-uno.device"
-    assert device_unit("/dev/serial/by-id/usb-Arduino_Uno-if00") == \
-        "dev-serial-by\\x2did-usb\\x2dArduino_Uno\\x2dif00.device"
+    assert (
+        device_unit("/dev/serial/by-id/usb-Arduino_Uno-if00")
+        == "dev-serial-by\\x2did-usb\\x2dArduino_Uno\\x2dif00.device"
+    )
     escape = shutil.which("systemd-escape")
     if escape:
         for path in ("/dev/curlnav/uno", "/dev/serial/by-id/usb-Arduino_Uno-if00"):
-            done = subprocess.run([escape, "--path", "--suffix=device", path],
-                                  capture_output=True, text=True)
+            done = subprocess.run([escape, "--path", "--suffix=device", path], capture_output=True, text=True)
             assert done.stdout.strip() == device_unit(path)
-    unit = make_unit(EXAMPLE, (1.0, 2.0), user="root", workdir=EXAMPLE.parent,
-                     ports=["/tmp/fake/urg"])
+    unit = make_unit(EXAMPLE, (1.0, 2.0), user="root", workdir=EXAMPLE.parent, ports=["/tmp/fake/urg"])
     assert "Wants=" not in unit  # no device unit for a path outside /dev
 
 
@@ -228,9 +252,9 @@ def test_hupcl_is_cleared_on_a_terminal():
         attrs[2] |= termios.HUPCL  # as a USB serial port starts: DTR dropped on close
         termios.tcsetattr(slave, termios.TCSANOW, attrs)
         assert hupcl_is_on(path) is True
-        assert hupcl_off(path) is True     # it was on: this open would have reset an UNO
+        assert hupcl_off(path) is True  # it was on: this open would have reset an UNO
         assert hupcl_is_on(path) is False
-        assert hupcl_off(path) is False    # already off
+        assert hupcl_off(path) is False  # already off
     finally:
         os.close(master)
         os.close(slave)
@@ -268,28 +292,35 @@ def test_doctor_on_the_example_config_fails_on_the_missing_ports(tmp_path, capsy
 def test_run_refuses_missing_ports_before_opening_anything(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     config = tmp_path / "robot.toml"
-    config.write_text("[robot]\nwheel_radius_m = 0.03\ntrack_m = 0.15\nticks_per_rev = 360\n"
-                      + "".join(f'[{s}]\nport = "{tmp_path}/no-{s}"\n' for s in
-                                ("lidar", "imu", "uwb", "firmware")) + "[guidance]\n")
+    config.write_text(
+        "[robot]\nwheel_radius_m = 0.03\ntrack_m = 0.15\nticks_per_rev = 360\n"
+        + "".join(f'[{s}]\nport = "{tmp_path}/no-{s}"\n' for s in ("lidar", "imu", "uwb", "firmware"))
+        + "[guidance]\n"
+    )
     assert main(["run", "--config", str(config), "--target", "2,0", "--duration", "0.3"]) == 2
     err = capsys.readouterr().err
-    assert ("run: refused to start, pre-run checks failed: lidar.port, imu.port, uwb.port, "
-            "firmware.port") in err
+    assert ("run: refused to start, pre-run checks failed: lidar.port, imu.port, uwb.port, firmware.port") in err
     assert f"{tmp_path}/no-firmware does not exist" in err
     assert not (tmp_path / "logs").exists()
 
 
-def _state(reset_cause: int = 1, flags: int = 0, hupcl_was_on: bool | None = False,
-           hello_cls: type = None, config_cls: type = None, **config_extra: int):
+def _state(
+    reset_cause: int = 1,
+    flags: int = 0,
+    hupcl_was_on: bool | None = False,
+    hello_cls: type = None,
+    config_cls: type = None,
+    **config_extra: int,
+):
     from curlnav.doctor.devices import FirmwareState
     from curlnav.protocol import Calibration, Config, HelloReply, Telemetry
 
     hello = (hello_cls or HelloReply)(1, 1, 0, 0, 0xEF5D1D47, 15, reset_cause)
-    config = (config_cls or Config)(20, 300, 0, 0, 0, 330, 1000, 256, 0,
-                                    **{"max_ttl_ms": 500, "encoder_polarity": 0, **config_extra})
+    config = (config_cls or Config)(
+        20, 300, 0, 0, 0, 330, 1000, 256, 0, **{"max_ttl_ms": 500, "encoder_polarity": 0, **config_extra}
+    )
     cal = [Calibration(b, 100 << 16, 800 << 16, 0, 0, 100) for b in range(4)]
-    return FirmwareState(hello, config, None, Telemetry(0, 0, 0, 0, 0, 0, 0, 0, flags), cal,
-                         hupcl_was_on, {})
+    return FirmwareState(hello, config, None, Telemetry(0, 0, 0, 0, 0, 0, 0, 0, flags), cal, hupcl_was_on, {})
 
 
 def _example():
@@ -302,7 +333,7 @@ def test_firmware_state_checks():
     from dataclasses import dataclass
 
     from curlnav.doctor.checks import firmware_checks
-    from curlnav.protocol import Config, HelloReply, ResetCauseFlag
+    from curlnav.protocol import HelloReply, ResetCauseFlag
     from curlnav.protocol.messages import FieldSpec
 
     cfg = _example()
@@ -313,8 +344,7 @@ def test_firmware_state_checks():
     brown = {x.name: x for x in firmware_checks(cfg, _state(int(ResetCauseFlag.BROWN_OUT)))}
     assert brown["firmware.reset"].status == WARNING and "brown-out" in brown["firmware.reset"].message
     # the doctor's own open reset the board: the cause it reports is that reset's
-    ours = {x.name: x for x in firmware_checks(cfg, _state(int(ResetCauseFlag.WATCHDOG),
-                                                            hupcl_was_on=True))}
+    ours = {x.name: x for x in firmware_checks(cfg, _state(int(ResetCauseFlag.WATCHDOG), hupcl_was_on=True))}
     assert ours["firmware.reset"].status == PASSED
     assert "opening the port reset the board" in ours["firmware.reset"].message
 

@@ -70,12 +70,15 @@ def test_offsets_cannot_be_written_outside_config_mode(imu):
     assert err.value.code == b.REGMAP_WRITE_DISABLED
 
 
-@pytest.mark.parametrize("content,problem", [
-    ("not json", "cannot read"),
-    ('{"device": "MPU6050", "offsets_hex": ""}', "not a BNO055 calibration"),
-    ('{"device": "BNO055", "offsets_hex": "00ff"}', "holds 2 bytes"),
-    ('{"device": "BNO055", "offsets_hex": "' + "00" * 22 + '"}', "never completed"),
-])
+@pytest.mark.parametrize(
+    "content,problem",
+    [
+        ("not json", "cannot read"),
+        ('{"device": "MPU6050", "offsets_hex": ""}', "not a BNO055 calibration"),
+        ('{"device": "BNO055", "offsets_hex": "00ff"}', "holds 2 bytes"),
+        ('{"device": "BNO055", "offsets_hex": "' + "00" * 22 + '"}', "never completed"),
+    ],
+)
 def test_bad_calibration_files_are_refused_with_the_reason(tmp_path, content, problem):
     path = tmp_path / "cal.json"
     path.write_text(content)
@@ -97,12 +100,15 @@ def test_transient_read_faults_are_retried(imu, fake, fault):
     assert imu.retried == 1
 
 
-@pytest.mark.parametrize("fault,error,text", [
-    ("bus_over_run", DeviceStatusError, "BUS_OVER_RUN_ERROR"),
-    ("read_fail", DeviceStatusError, "READ_FAIL"),
-    ("truncated", DeviceTimeout, "got 3 of 6 bytes"),
-    ("bad_header", ProtocolError, "starts with 0x5a"),
-])
+@pytest.mark.parametrize(
+    "fault,error,text",
+    [
+        ("bus_over_run", DeviceStatusError, "BUS_OVER_RUN_ERROR"),
+        ("read_fail", DeviceStatusError, "READ_FAIL"),
+        ("truncated", DeviceTimeout, "got 3 of 6 bytes"),
+        ("bad_header", ProtocolError, "starts with 0x5a"),
+    ],
+)
 def test_persistent_faults_give_a_clear_error(imu, fake, fault, error, text):
     fake.inject(fault, count=10)
     with pytest.raises(error, match=text) as err:

@@ -89,22 +89,28 @@ def test_pos_get_in_shell_mode_is_refused(uwb):
         uwb.pos_get()
 
 
-@pytest.mark.parametrize("line,expected", [
-    ("POS,1.00,2.00,0.50,50", (1.0, 2.0, 0.5, 50)),
-    ("DIST,1,AN0,1151,0.00,0.00,1.50,2.10,POS,1.00,2.00,0.50,50", (1.0, 2.0, 0.5, 50)),
-    ("DIST,1,AN0,1151,0.00,0.00,1.50,2.10", None),
-])
+@pytest.mark.parametrize(
+    "line,expected",
+    [
+        ("POS,1.00,2.00,0.50,50", (1.0, 2.0, 0.5, 50)),
+        ("DIST,1,AN0,1151,0.00,0.00,1.50,2.10,POS,1.00,2.00,0.50,50", (1.0, 2.0, 0.5, 50)),
+        ("DIST,1,AN0,1151,0.00,0.00,1.50,2.10", None),
+    ],
+)
 def test_parse_position_lines(line, expected):
     assert parse_position_line(line) == expected
 
 
-@pytest.mark.parametrize("line,problem", [
-    ("POS,1.00,2.00,50", "expected POS"),
-    ("POS,1.00,x,0.50,50", "non-numeric"),
-    ("POS,1.00,2.00,0.50,150", "out of range"),
-    ("DIST,2,AN0,1151,0.00,0.00,1.50,2.10", "announces 2 anchors"),
-    ("DIST,1,A#0,1151,0.00,0.00,1.50,2.10", "named"),
-])
+@pytest.mark.parametrize(
+    "line,problem",
+    [
+        ("POS,1.00,2.00,50", "expected POS"),
+        ("POS,1.00,x,0.50,50", "non-numeric"),
+        ("POS,1.00,2.00,0.50,150", "out of range"),
+        ("DIST,2,AN0,1151,0.00,0.00,1.50,2.10", "announces 2 anchors"),
+        ("DIST,1,A#0,1151,0.00,0.00,1.50,2.10", "named"),
+    ],
+)
 def test_malformed_lines_are_refused(line, problem):
     with pytest.raises(ValueError, match=problem):
         parse_position_line(line)
@@ -142,8 +148,10 @@ def test_unplug_is_an_error_then_a_reconnect_resumes_the_stream(uwb, fake):
 
 def test_latest_position_wins_over_a_backlog():
     positions = iter(range(1, 10_000))
-    with FakeDwm1001(position_fn=lambda t: (next(positions) / 100, 0.0, 0.0), rate_hz=200) as fake, \
-            Dwm1001(fake.path, timeout=0.3) as uwb:
+    with (
+        FakeDwm1001(position_fn=lambda t: (next(positions) / 100, 0.0, 0.0), rate_hz=200) as fake,
+        Dwm1001(fake.path, timeout=0.3) as uwb,
+    ):
         uwb.start_stream("lep")
         uwb.read_position()
         time.sleep(0.1)  # about 20 lines pile up

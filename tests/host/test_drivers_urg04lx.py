@@ -40,11 +40,19 @@ def urg(fake):
 
 
 # -- encoding, against the examples of the SCIP 2.0 specification ------------------------------------
-@pytest.mark.parametrize("line,expected", [
-    (b"00", "P"), (b"99", "b"), (b"0E", "e"),
-    (b"DMIN:20", "4"), (b"DMAX:5600", "_"), (b"AMIN:44", "7"),
-    (b"AMAX:725", "o"), (b"SCAN:600", "e"),
-])
+@pytest.mark.parametrize(
+    "line,expected",
+    [
+        (b"00", "P"),
+        (b"99", "b"),
+        (b"0E", "e"),
+        (b"DMIN:20", "4"),
+        (b"DMAX:5600", "_"),
+        (b"AMIN:44", "7"),
+        (b"AMAX:725", "o"),
+        (b"SCAN:600", "e"),
+    ],
+)
 def test_checksum_matches_the_specification_examples(line, expected):
     assert chr(scip.checksum(line)) == expected
 
@@ -144,8 +152,10 @@ def test_raycast_source_serves_any_pose_to_ranges_callable(tmp_path):
 
 
 def test_timestamp_is_unwrapped_across_the_24_bit_wrap(log):
-    with FakeUrg04lx(log, scan_period=0.01, timestamp_start_ms=(1 << 24) - 400) as fake, \
-            Urg04lx(fake.path, timeout=0.5) as urg:
+    with (
+        FakeUrg04lx(log, scan_period=0.01, timestamp_start_ms=(1 << 24) - 400) as fake,
+        Urg04lx(fake.path, timeout=0.5) as urg,
+    ):
         urg.start()
         scans = [urg.read_scan()]
         while urg.stats.timestamp_wraps == 0 and len(scans) < 200:
@@ -167,9 +177,14 @@ def test_bad_arguments_are_refused_before_opening():
 
 
 # -- faults -------------------------------------------------------------------------------------
-@pytest.mark.parametrize("fault,counter", [
-    ("bad_checksum", "checksum_errors"), ("truncated", "dropped_scans"), ("garbage", "garbage_lines"),
-])
+@pytest.mark.parametrize(
+    "fault,counter",
+    [
+        ("bad_checksum", "checksum_errors"),
+        ("truncated", "dropped_scans"),
+        ("garbage", "garbage_lines"),
+    ],
+)
 def test_corrupt_scans_are_dropped_counted_and_never_half_returned(urg, fake, log, fault, counter):
     urg.start()
     first = urg.read_scan()
@@ -287,8 +302,10 @@ def test_status_line_checksum_error_is_detected(urg, fake):
 
 def test_a_data_block_that_starts_like_an_echo_is_still_data():
     # 1876 encodes as "0MD": the second 64-byte block of the scan then begins with "MD".
-    with FakeUrg04lx(lambda i, t: np.full(N_STEPS, 1876), scan_period=0.01) as fake, \
-            Urg04lx(fake.path, timeout=0.5) as urg:
+    with (
+        FakeUrg04lx(lambda i, t: np.full(N_STEPS, 1876), scan_period=0.01) as fake,
+        Urg04lx(fake.path, timeout=0.5) as urg,
+    ):
         urg.start()
         scans = [urg.read_scan() for _ in range(3)]
     assert scip.data_lines(scip.encode_ranges([1876] * N_STEPS, 3)).split(b"\n")[1].startswith(b"MD")
@@ -296,13 +313,15 @@ def test_a_data_block_that_starts_like_an_echo_is_still_data():
     assert urg.stats.dropped_scans == 0
 
 
-
 def test_fake_device_command_serves_a_fake_urg_to_another_process(tmp_path):
     import subprocess
     import sys
 
-    proc = subprocess.Popen([sys.executable, "-m", "curlnav", "fake-device", "urg", "--scenario", "corridor", "--seconds", "10"],
-                            stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "curlnav", "fake-device", "urg", "--scenario", "corridor", "--seconds", "10"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         path = proc.stdout.readline().strip()
         with Urg04lx(path, timeout=1.0) as urg:
@@ -334,12 +353,18 @@ def test_reset_stops_the_stream_and_the_laser(urg, fake):
         urg.get_scan()
 
 
-
 def scan_message(ranges, timestamp_ms: int) -> bytes:
     """One MD scan message as the sensor sends it."""
     ts = scip.encode(timestamp_ms, 4)
-    return (b"MD0044072501000\n" + scip.status_line(b"99") + ts + bytes([scip.checksum(ts)]) + b"\n"
-            + scip.data_lines(scip.encode_ranges(ranges, 3)) + b"\n")
+    return (
+        b"MD0044072501000\n"
+        + scip.status_line(b"99")
+        + ts
+        + bytes([scip.checksum(ts)])
+        + b"\n"
+        + scip.data_lines(scip.encode_ranges(ranges, 3))
+        + b"\n"
+    )
 
 
 def test_latest_scan_wins_over_a_backlog():

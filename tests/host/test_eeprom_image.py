@@ -25,7 +25,7 @@ def _sealed(payload_len: int, payload: bytes) -> bytes:
 def _image(resets: int = 3) -> bytearray:
     image = bytearray(b"\xff" * EEPROM_SIZE)
     name, at, length = RECORDS[0]
-    image[at:at + 4 + length] = _sealed(length, resets.to_bytes(2, "little"))
+    image[at : at + 4 + length] = _sealed(length, resets.to_bytes(2, "little"))
     return image
 
 
@@ -41,23 +41,28 @@ def test_layout_matches_the_firmware():
     # settings.h: resets at 0 (2 bytes), then CONFIG, then 4 x CALIBRATION, 4 bytes around each
     config_at = 6
     calib_at = config_at + 4 + Config.LENGTH
-    assert [(n, a, l) for n, a, l in RECORDS] == [
-        ("resets", 0, 2), ("config", config_at, Config.LENGTH),
-        ("calibration", calib_at, 4 * Calibration.LENGTH)]
+    assert [(n, a, size) for n, a, size in RECORDS] == [
+        ("resets", 0, 2),
+        ("config", config_at, Config.LENGTH),
+        ("calibration", calib_at, 4 * Calibration.LENGTH),
+    ]
     assert IMAGE_END == calib_at + 4 + 4 * Calibration.LENGTH
 
 
 def test_images_that_are_recognised():
     assert check_image(bytes(_image())) == ["resets"]
-    assert check_image(b"\xff" * EEPROM_SIZE) == []          # erased: nothing to lose
+    assert check_image(b"\xff" * EEPROM_SIZE) == []  # erased: nothing to lose
 
 
-@pytest.mark.parametrize("change, why", [
-    (lambda im: im.__setitem__(4, im[4] ^ 1), "CRC"),          # one flipped bit in the CRC
-    (lambda im: im.__setitem__(500, 0), "erased"),              # written where firmware never does
-    (lambda im: im.extend(b"\xff"), "bytes"),                   # a different size
-    (lambda im: im.__delitem__(slice(0, 24)), "bytes"),
-])
+@pytest.mark.parametrize(
+    "change, why",
+    [
+        (lambda im: im.__setitem__(4, im[4] ^ 1), "CRC"),  # one flipped bit in the CRC
+        (lambda im: im.__setitem__(500, 0), "erased"),  # written where firmware never does
+        (lambda im: im.extend(b"\xff"), "bytes"),  # a different size
+        (lambda im: im.__delitem__(slice(0, 24)), "bytes"),
+    ],
+)
 def test_images_that_are_not(change, why):
     image = _image()
     change(image)
@@ -71,7 +76,10 @@ def test_files(tmp_path):
     good.write_bytes(bytes(_image()))
     assert check_image_file(good) == "records resets"
     (tmp_path / "empty").write_bytes(b"")
-    for path, why in ((tmp_path, "folder"), (tmp_path / "empty", "0 bytes"),
-                      (tmp_path / "no" / "x.bin", "does not exist")):
+    for path, why in (
+        (tmp_path, "folder"),
+        (tmp_path / "empty", "0 bytes"),
+        (tmp_path / "no" / "x.bin", "does not exist"),
+    ):
         with pytest.raises(EepromImageError, match=why):
             check_image_file(path)

@@ -114,7 +114,11 @@ def straight_run(heading, offset, n=40, speed=0.3, rate=10.0, sigma=0.1, seed=0,
     align = HeadingAlignment(min_distance_m=1.0, sigma_uwb_m=sigma)
     for k in range(n):
         t = k / rate
-        align.add_uwb(t, speed * t * math.cos(heading) + rng.normal(0, sigma), speed * t * math.sin(heading) + rng.normal(0, sigma))
+        align.add_uwb(
+            t,
+            speed * t * math.cos(heading) + rng.normal(0, sigma),
+            speed * t * math.sin(heading) + rng.normal(0, sigma),
+        )
         align.add_imu(heading - offset + turn * k / n + rng.normal(0, 0.01))
     return align
 

@@ -48,8 +48,11 @@ def test_fakes_drivers_estimator_and_hits_on_a_simulated_clock():
     mount = LidarMount(x=0.145)
     dwm = FakeDwm1001(position_fn=lambda t: (*truth()[:2], 0.0)).start()
     bno = FakeBno055(heading_fn=lambda t: -math.degrees(HEADING - IMU_OFFSET)).start()
-    urg_fake = FakeUrg04lx(RaycastSource(urg_raycaster(World(circles=circles)), lambda t: sensor_pose(truth(), mount.x)),
-                           clock=clock, timestamp_start_ms=(1 << 24) - 800).start()
+    urg_fake = FakeUrg04lx(
+        RaycastSource(urg_raycaster(World(circles=circles)), lambda t: sensor_pose(truth(), mount.x)),
+        clock=clock,
+        timestamp_start_ms=(1 << 24) - 800,
+    ).start()
     try:
         uwb = Dwm1001(dwm.path, timeout=1.0, clock=clock).open()
         imu = Bno055(bno.path, timeout=0.3, clock=clock).open()
@@ -93,7 +96,10 @@ def test_fakes_drivers_estimator_and_hits_on_a_simulated_clock():
         # LIDAR hits at the scan's own time land on the simulated obstacles.
         t_scan, hits = scan_hits(scan, history.at, sync, mount)
         assert len(hits) > 20
-        d = np.hypot(hits.points[:, None, 0] - circles[None, :, 0], hits.points[:, None, 1] - circles[None, :, 1]) - circles[:, 2]
+        d = (
+            np.hypot(hits.points[:, None, 0] - circles[None, :, 0], hits.points[:, None, 1] - circles[None, :, 1])
+            - circles[:, 2]
+        )
         assert np.median(np.abs(d).min(axis=1)) < 0.1
         # The UWB tag goes away: its driver says so, and the estimate soon refuses to be steered on.
         dwm.unplug()

@@ -22,20 +22,20 @@ SIGMA2 = 6.0
 FORWARD = (1.0, 0.0)
 
 
-def step(hits, *, position=(0.0, 0.0), heading=0.0, velocity=FORWARD, target=(10.0, 0.0),
-         soft=None, guide=None):
+def step(hits, *, position=(0.0, 0.0), heading=0.0, velocity=FORWARD, target=(10.0, 0.0), soft=None, guide=None):
     guide = guide or CurlGuidance()
     return guide.step(position, heading, velocity, target, hits, soft)
 
 
 # --- configuration -------------------------------------------------------------------------
 
+
 def test_default_config_is_the_papers():
     assert CFG.sigma2_effective == pytest.approx(6.0, rel=1e-12)
     assert (CFG.t0, CFG.h0, CFG.s0, CFG.track, CFG.wheelbase) == (0.01, 1.0, 1.0, 0.2, 0.1)
     # sigma^2 = (max(L, W)/2 + clearance)^2 / ln 2: half intensity at half size + clearance
     radius = max(CFG.track, CFG.wheelbase) / 2 + CFG.clearance
-    assert math.exp(-radius**2 / CFG.sigma2_effective) == pytest.approx(0.5)
+    assert math.exp(-(radius**2) / CFG.sigma2_effective) == pytest.approx(0.5)
     assert CFG.pass_width_effective == pytest.approx(2 * radius)
     assert CFG.exit_width == pytest.approx(2.0 * CFG.pass_width_effective)
 
@@ -47,17 +47,30 @@ def test_config_overrides():
     assert cfg.sigma2_effective == pytest.approx(0.5**2 / math.log(2))
 
 
-@pytest.mark.parametrize("field, value", [
-    ("t0", math.nan), ("h0", -1.0), ("s0", math.inf), ("track", 0.0),
-    ("wheelbase", -0.1), ("clearance", -0.5), ("sigma2", 0.0), ("pass_width", -1.0),
-    ("hysteresis", 0.5), ("standstill_speed", 0.0), ("t0", "0.01"), ("h0", True),
-])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("t0", math.nan),
+        ("h0", -1.0),
+        ("s0", math.inf),
+        ("track", 0.0),
+        ("wheelbase", -0.1),
+        ("clearance", -0.5),
+        ("sigma2", 0.0),
+        ("pass_width", -1.0),
+        ("hysteresis", 0.5),
+        ("standstill_speed", 0.0),
+        ("t0", "0.01"),
+        ("h0", True),
+    ],
+)
 def test_bad_config_is_refused_naming_the_field(field, value):
     with pytest.raises(ValueError, match=rf"GuidanceConfig\.{field}\b"):
         GuidanceConfig(**{field: value})
 
 
 # --- the formulas --------------------------------------------------------------------------
+
 
 def test_target_field_has_constant_norm():
     r = step([], position=(1.0, 1.0), target=(4.0, 5.0))
@@ -115,6 +128,7 @@ def test_hit_scaled_by_sigma():
 
 # --- D factors: behind, standstill ----------------------------------------------------------
 
+
 def test_obstacle_behind_contributes_nothing():
     hits = [(-2.0, 1.0), (-0.5, -3.0), (0.0, 2.0)]  # behind or exactly abeam of v = (1, 0)
     r = step(hits)
@@ -139,6 +153,7 @@ def test_standing_still_uses_the_heading():
 
 
 # --- the mode switch -------------------------------------------------------------------------
+
 
 def pair(gap, x=5.0):
     return [(x, gap / 2), (x, -gap / 2)]
@@ -200,10 +215,20 @@ def test_mode_does_not_flip_inside_the_hysteresis_band():
     enter, leave = CFG.pass_width_effective, CFG.exit_width  # 4.08 m, 8.16 m
     guide = CurlGuidance()
     modes = []
-    gaps = [enter + 0.5, enter + 0.01, enter - 0.01,  # sparse, sparse, -> dense
-            enter + 0.01, 0.5 * (enter + leave), leave - 0.01, enter + 1.0, leave - 0.5,  # held
-            leave + 0.01,  # -> sparse
-            leave - 0.01, enter + 0.01, 0.5 * (enter + leave)]  # held sparse
+    gaps = [
+        enter + 0.5,
+        enter + 0.01,
+        enter - 0.01,  # sparse, sparse, -> dense
+        enter + 0.01,
+        0.5 * (enter + leave),
+        leave - 0.01,
+        enter + 1.0,
+        leave - 0.5,  # held
+        leave + 0.01,  # -> sparse
+        leave - 0.01,
+        enter + 0.01,
+        0.5 * (enter + leave),
+    ]  # held sparse
     for gap in gaps:
         r = step(pair(gap), guide=guide)
         modes.append(r.mode)
@@ -212,8 +237,9 @@ def test_mode_does_not_flip_inside_the_hysteresis_band():
     # hysteresis keeps the mode; a gap that oscillates inside the band never switches it
     guide = CurlGuidance()
     step(pair(1.0), guide=guide)
-    switches = [step(pair(g), guide=guide).mode_switched
-                for g in np.linspace(enter + 0.1, leave - 0.1, 40).tolist() * 2]
+    switches = [
+        step(pair(g), guide=guide).mode_switched for g in np.linspace(enter + 0.1, leave - 0.1, 40).tolist() * 2
+    ]
     assert not any(switches)
 
 
@@ -267,6 +293,7 @@ def test_no_obstacles_leaves_dense():
 
 # --- degenerate inputs ----------------------------------------------------------------------
 
+
 def test_robot_on_top_of_a_hit_is_finite_and_that_hit_adds_nothing():
     r = step([(0.0, 0.0)])
     assert r.field.tolist() == [0.01, 0.0]
@@ -292,11 +319,17 @@ point = st.tuples(coordinate, coordinate)
 
 
 @settings(max_examples=150, deadline=None)
-@given(position=point, heading=st.floats(-1e3, 1e3), velocity=st.tuples(st.floats(-5, 5), st.floats(-5, 5)),
-       target=point, hard=st.lists(point, max_size=12), soft=st.lists(point, max_size=5),
-       on_robot=st.booleans(), at_target=st.booleans())
-def test_field_is_finite_for_every_input(position, heading, velocity, target, hard, soft,
-                                         on_robot, at_target):
+@given(
+    position=point,
+    heading=st.floats(-1e3, 1e3),
+    velocity=st.tuples(st.floats(-5, 5), st.floats(-5, 5)),
+    target=point,
+    hard=st.lists(point, max_size=12),
+    soft=st.lists(point, max_size=5),
+    on_robot=st.booleans(),
+    at_target=st.booleans(),
+)
+def test_field_is_finite_for_every_input(position, heading, velocity, target, hard, soft, on_robot, at_target):
     if on_robot:
         hard = hard + [position]
     if at_target:
@@ -318,27 +351,36 @@ def test_huge_but_finite_coordinates_still_give_a_finite_field():
 
 # --- bad input -------------------------------------------------------------------------------
 
-GOOD = dict(position=(0.0, 0.0), heading=0.0, velocity=(1.0, 0.0), target=(5.0, 0.0),
-            hard_hits=[(1.0, 1.0), (2.0, -1.0)], soft_hits=[(3.0, 0.5)])
+GOOD = dict(
+    position=(0.0, 0.0),
+    heading=0.0,
+    velocity=(1.0, 0.0),
+    target=(5.0, 0.0),
+    hard_hits=[(1.0, 1.0), (2.0, -1.0)],
+    soft_hits=[(3.0, 0.5)],
+)
 
 
-@pytest.mark.parametrize("name, value, message", [
-    ("position", (math.nan, 0.0), r"position must be finite"),
-    ("position", (0.0, math.inf), r"position must be finite"),
-    ("heading", math.nan, r"heading must be finite"),
-    ("heading", -math.inf, r"heading must be finite"),
-    ("velocity", (math.inf, 0.0), r"velocity must be finite"),
-    ("target", (0.0, math.nan), r"target must be finite"),
-    ("hard_hits", [(1.0, 1.0), (math.nan, 2.0)], r"hard_hits\[1\] = \(nan, 2\.0\) is not finite"),
-    ("hard_hits", np.array([(1.0, -math.inf)]), r"hard_hits\[0\] .* is not finite"),
-    ("soft_hits", [(3.0, 0.5), (0.0, 0.0), (math.inf, math.inf)], r"soft_hits\[2\] .* is not finite"),
-    ("position", (1.0, 2.0, 3.0), r"position must be a 2-vector"),
-    ("position", "ab", r"position must be a 2-vector"),
-    ("heading", "north", r"heading must be a number"),
-    ("hard_hits", [(1.0, 2.0, 3.0)], r"hard_hits must have shape \(N, 2\), got shape \(1, 3\)"),
-    ("hard_hits", [1.0, 2.0], r"hard_hits must have shape \(N, 2\)"),
-    ("soft_hits", [("a", "b")], r"soft_hits must be an \(N, 2\) array of numbers"),
-])
+@pytest.mark.parametrize(
+    "name, value, message",
+    [
+        ("position", (math.nan, 0.0), r"position must be finite"),
+        ("position", (0.0, math.inf), r"position must be finite"),
+        ("heading", math.nan, r"heading must be finite"),
+        ("heading", -math.inf, r"heading must be finite"),
+        ("velocity", (math.inf, 0.0), r"velocity must be finite"),
+        ("target", (0.0, math.nan), r"target must be finite"),
+        ("hard_hits", [(1.0, 1.0), (math.nan, 2.0)], r"hard_hits\[1\] = \(nan, 2\.0\) is not finite"),
+        ("hard_hits", np.array([(1.0, -math.inf)]), r"hard_hits\[0\] .* is not finite"),
+        ("soft_hits", [(3.0, 0.5), (0.0, 0.0), (math.inf, math.inf)], r"soft_hits\[2\] .* is not finite"),
+        ("position", (1.0, 2.0, 3.0), r"position must be a 2-vector"),
+        ("position", "ab", r"position must be a 2-vector"),
+        ("heading", "north", r"heading must be a number"),
+        ("hard_hits", [(1.0, 2.0, 3.0)], r"hard_hits must have shape \(N, 2\), got shape \(1, 3\)"),
+        ("hard_hits", [1.0, 2.0], r"hard_hits must have shape \(N, 2\)"),
+        ("soft_hits", [("a", "b")], r"soft_hits must be an \(N, 2\) array of numbers"),
+    ],
+)
 def test_bad_input_is_refused_with_a_clear_error(name, value, message):
     args = dict(GOOD, **{name: value})
     guide = CurlGuidance()
@@ -365,6 +407,7 @@ def test_empty_inputs_are_accepted_in_any_empty_shape():
 
 # --- the field at many points -------------------------------------------------------------
 
+
 def test_field_at_matches_the_step_at_the_robot():
     rng = np.random.default_rng(7)
     hard, soft = rng.uniform(-5, 5, (40, 2)), rng.uniform(-5, 5, (6, 2))
@@ -390,6 +433,7 @@ def test_field_at_hand_values_and_bad_factors():
 
 
 # --- agreement with the per-hit loop ------------------------------------------------------
+
 
 def assert_same(fast, slow):
     assert fast.mode == slow["mode"]
@@ -431,17 +475,28 @@ def near_tie(position, heading, velocity, target, hits, loop_gap) -> bool:
     for x, y in hits:
         dx, dy = x - x0, y - y0
         along, side = tx * dx + ty * dy, tx * dy - ty * dx
-        if min(abs(side), abs(mx * dx + my * dy), abs(along), abs(along - dist),
-               abs(abs(side) - CFG.pass_width_effective), abs(abs(side) - CFG.exit_width)) < eps:
+        if (
+            min(
+                abs(side),
+                abs(mx * dx + my * dy),
+                abs(along),
+                abs(along - dist),
+                abs(abs(side) - CFG.pass_width_effective),
+                abs(abs(side) - CFG.exit_width),
+            )
+            < eps
+        ):
             return True
     return min(abs(loop_gap - CFG.pass_width_effective), abs(loop_gap - CFG.exit_width)) < eps
 
 
 @settings(max_examples=100, deadline=None)
-@given(hard=st.lists(st.tuples(st.floats(-8, 8), st.floats(-8, 8)), max_size=30),
-       soft=st.lists(st.tuples(st.floats(-8, 8), st.floats(-8, 8)), max_size=6),
-       velocity=st.tuples(st.floats(-2, 2), st.floats(-2, 2)),
-       target=st.tuples(st.floats(-15, 15), st.floats(-15, 15)))
+@given(
+    hard=st.lists(st.tuples(st.floats(-8, 8), st.floats(-8, 8)), max_size=30),
+    soft=st.lists(st.tuples(st.floats(-8, 8), st.floats(-8, 8)), max_size=6),
+    velocity=st.tuples(st.floats(-2, 2), st.floats(-2, 2)),
+    target=st.tuples(st.floats(-15, 15), st.floats(-15, 15)),
+)
 def test_vectorized_step_equals_the_loop_on_random_scenes(hard, soft, velocity, target):
     fast, slow = CurlGuidance(), LoopGuidance()
     for k in range(2):  # the second step starts from the mode the first one chose

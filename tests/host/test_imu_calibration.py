@@ -15,12 +15,13 @@ def test_saves_the_offsets_once_all_four_levels_reach_3(tmp_path, capsys):
     with FakeBno055(calib_stat=0b01_11_01_00) as bno:  # sys 1, gyr 3, acc 1, mag 0
         # 9 offsets, then the accelerometer and magnetometer radii
         offsets = struct.pack("<11h", 12, -7, 25, -140, 88, 301, -2, 1, 0, 1000, 512)
-        bno.regs[0x55:0x55 + 22] = offsets
+        bno.regs[0x55 : 0x55 + 22] = offsets
         timer = threading.Timer(0.6, lambda: setattr(bno, "calib_stat", 0xFF))
         timer.start()
         try:
-            status = main(["imu-calibration", "--port", bno.path, "--save", str(tmp_path / "imu.json"),
-                           "--timeout", "10"])
+            status = main(
+                ["imu-calibration", "--port", bno.path, "--save", str(tmp_path / "imu.json"), "--timeout", "10"]
+            )
         finally:
             timer.cancel()
     out = capsys.readouterr().out
@@ -32,8 +33,7 @@ def test_saves_the_offsets_once_all_four_levels_reach_3(tmp_path, capsys):
 
 def test_gives_up_and_saves_nothing_when_never_calibrated(tmp_path, capsys):
     with FakeBno055(calib_stat=0) as bno:
-        status = main(["imu-calibration", "--port", bno.path, "--save", str(tmp_path / "imu.json"),
-                       "--timeout", "0.5"])
+        status = main(["imu-calibration", "--port", bno.path, "--save", str(tmp_path / "imu.json"), "--timeout", "0.5"])
     assert status == 2
     assert "not fully calibrated after 0.5 s" in capsys.readouterr().err
     assert not (tmp_path / "imu.json").exists()

@@ -31,6 +31,7 @@ SETUP = BenchSetup()
 
 # -- scoring -----------------------------------------------------------------------------------
 
+
 def test_score_matches_hand_computed_values():
     # reference 12 m: t_opt = 6 s; the score is t_opt / clip(t, 12 s, 48 s).
     assert barn_score(True, 5.0, 12.0) == pytest.approx(0.5)  # faster than 2 t_opt: capped
@@ -47,6 +48,7 @@ def test_score_refuses_a_bad_reference():
 
 
 # -- worlds ------------------------------------------------------------------------------------
+
 
 def test_generated_worlds_repeat_for_a_seed_and_change_with_it():
     a = generate("all", 4, seed=5)
@@ -71,8 +73,9 @@ def test_reference_path_goes_round_a_wall():
     ref = reference_path_length(World(circles=wall), BARN_START[:2], BARN_GOAL)
     assert ref > 10.0 + 0.2
     assert ref < 10.0 + 2.0
-    assert reference_path_length(World(circles=np.array([[-2.0, 20.0, 0.1]])),
-                                 BARN_START[:2], BARN_GOAL) == pytest.approx(10.0, abs=0.01)
+    assert reference_path_length(
+        World(circles=np.array([[-2.0, 20.0, 0.1]])), BARN_START[:2], BARN_GOAL
+    ) == pytest.approx(10.0, abs=0.01)
 
 
 def test_bad_worlds_directory_is_refused_clearly(tmp_path):
@@ -104,6 +107,7 @@ def test_a_barn_format_directory_loads(tmp_path):
 
 # -- runs --------------------------------------------------------------------------------------
 
+
 def test_narrow_gap_ends_as_no_way_through_never_a_collision():
     # The 0.38 m gap: narrower than the robot (0.43 m) by less than its margins.
     w = generate("gap", 2, seed=1)[1]
@@ -119,8 +123,7 @@ def test_a_wide_gap_is_found_and_scored():
     assert res["outcome"] == "success", res
     assert res["final_distance_m"] <= 1.0
     t_opt = w.reference_path_m / 2
-    assert res["score"] == pytest.approx(t_opt / min(max(res["time_s"], 2 * t_opt), 8 * t_opt),
-                                         rel=1e-4)
+    assert res["score"] == pytest.approx(t_opt / min(max(res["time_s"], 2 * t_opt), 8 * t_opt), rel=1e-4)
     assert res["path_ratio"] >= 0.9  # cannot beat the shortest path by much (goal radius 1 m)
 
 
@@ -160,6 +163,7 @@ def test_same_seed_same_results_whatever_the_process_count():
     worlds = generate("corridor", 2, seed=2)
     a = run_bench(worlds, "curlnav", SETUP, jobs=2, progress=False)
     b = run_bench(worlds, "curlnav", SETUP, jobs=1, progress=False)
+
     def strip(rep):
         return [{k: v for k, v in r.items() if not k.startswith("compute")} for r in rep["worlds"]]
 
@@ -168,15 +172,28 @@ def test_same_seed_same_results_whatever_the_process_count():
 
 
 def test_summary_rates():
-    rows = [dict(passable=True, outcome=o, score=s, path_ratio=p, time_s=t, compute_us_median=9)
-            for o, s, p, t in (("success", 0.4, 1.1, 10.0), ("success", 0.2, 1.3, 20.0),
-                               ("collision", 0.0, None, 3.0), ("timeout", 0.0, None, 100.0))]
-    rows.append(dict(passable=False, outcome="no-way-through", score=0.0, path_ratio=None,
-                     time_s=30.0, compute_us_median=9))
+    rows = [
+        dict(passable=True, outcome=o, score=s, path_ratio=p, time_s=t, compute_us_median=9)
+        for o, s, p, t in (
+            ("success", 0.4, 1.1, 10.0),
+            ("success", 0.2, 1.3, 20.0),
+            ("collision", 0.0, None, 3.0),
+            ("timeout", 0.0, None, 100.0),
+        )
+    ]
+    rows.append(
+        dict(passable=False, outcome="no-way-through", score=0.0, path_ratio=None, time_s=30.0, compute_us_median=9)
+    )
     rows[-1]["kind"] = "gap"
     s = summarize(rows)
-    assert s["by_kind"]["gap"] == {"worlds": 1, "passable": 0, "success": 0, "collision": 0,
-                                   "timeout": 0, "no-way-through": 1}
+    assert s["by_kind"]["gap"] == {
+        "worlds": 1,
+        "passable": 0,
+        "success": 0,
+        "collision": 0,
+        "timeout": 0,
+        "no-way-through": 1,
+    }
     assert s["by_kind"][""]["success"] == 2
     assert s["success_rate"] == 0.5 and s["collision_rate"] == 0.25
     assert s["collisions"] == 1 and s["collisions_backing_up"] == 0
@@ -186,34 +203,46 @@ def test_summary_rates():
 
 
 def test_summary_pools_every_step_for_the_compute_percentiles():
-    rows = [dict(passable=True, outcome="success", score=0.5, path_ratio=1.0, time_s=5.0,
-                 compute_us=list(range(1, 100))),  # 1 .. 99 us
-            dict(passable=True, outcome="success", score=0.5, path_ratio=1.0, time_s=5.0,
-                 compute_us=[5000])]  # one slow step in another world
+    rows = [
+        dict(
+            passable=True, outcome="success", score=0.5, path_ratio=1.0, time_s=5.0, compute_us=list(range(1, 100))
+        ),  # 1 .. 99 us
+        dict(passable=True, outcome="success", score=0.5, path_ratio=1.0, time_s=5.0, compute_us=[5000]),
+    ]  # one slow step in another world
     s = summarize(rows)
     assert s["compute_us_median"] == 50.5
     assert s["compute_us_max"] == 5000
-    assert s["compute_us_p99"] == pytest.approx(np.percentile(list(range(1, 100)) + [5000], 99),
-                                                abs=0.05)
+    assert s["compute_us_p99"] == pytest.approx(np.percentile(list(range(1, 100)) + [5000], 99), abs=0.05)
 
 
 def test_target_lines_judge_each_target_with_its_number():
     from curlnav.bench.navcli import target_lines
 
     def report(label, **summary):
-        base = dict(success_rate=0.993, collisions=0, mean_score=0.46, compute_us_median=400.0,
-                    compute_us_p99=1900.0, by_kind={"barn": {"passable": 150, "success": 149}})
+        base = dict(
+            success_rate=0.993,
+            collisions=0,
+            mean_score=0.46,
+            compute_us_median=400.0,
+            compute_us_p99=1900.0,
+            by_kind={"barn": {"passable": 150, "success": 149}},
+        )
         return {"planner": label, "label": label, "summary": {**base, **summary}}
 
-    good, bad = target_lines([report("a"), report("b", success_rate=0.98, collisions=2,
-                                                     mean_score=0.3, compute_us_p99=2500.0)])
-    assert good == ("targets a: success >= 0.99 0.993 met; collisions == 0 0 met; mean score "
-                    ">= 0.45 0.460 met; us/step median <= 500 400 met; p99 <= 2000 1900 met")
+    good, bad = target_lines(
+        [report("a"), report("b", success_rate=0.98, collisions=2, mean_score=0.3, compute_us_p99=2500.0)]
+    )
+    assert good == (
+        "targets a: success >= 0.99 0.993 met; collisions == 0 0 met; mean score "
+        ">= 0.45 0.460 met; us/step median <= 500 400 met; p99 <= 2000 1900 met"
+    )
     assert "success >= 0.99 0.980 NOT met" in bad and "collisions == 0 2 NOT met" in bad
     assert "mean score >= 0.45 0.300 NOT met" in bad and "p99 <= 2000 2500 NOT met" in bad
-    gen = {"by_kind": {"forest": {"passable": 12, "success": 11},
-                       "gap": {"passable": 8, "success": 8}},
-           "blocked_worlds": 4, "blocked_no_way_through_rate": 0.75}
+    gen = {
+        "by_kind": {"forest": {"passable": 12, "success": 11}, "gap": {"passable": 8, "success": 8}},
+        "blocked_worlds": 4,
+        "blocked_no_way_through_rate": 0.75,
+    }
     (line,) = target_lines([report("c", **gen)])
     assert "forest success >= 0.98 0.917 NOT met" in line and "gap success >= 0.98 1.000 met" in line
     assert "blocked: no way through == 1 0.750 NOT met" in line and "mean score" not in line
@@ -221,12 +250,34 @@ def test_target_lines_judge_each_target_with_its_number():
 
 # -- command line ------------------------------------------------------------------------------
 
+
 def test_cli_writes_reports_and_a_markdown_table(tmp_path, capsys):
     out = tmp_path / "nav-{planner}.json"
     md = tmp_path / "summary.md"
-    rc = main(["bench", "nav", "--generate", "utrap", "--count", "1", "--seed", "3",
-               "--planner", "curlnav,paper", "--out", str(out), "--markdown", str(md),
-               "--jobs", "1", "--quiet", "--plot", str(tmp_path / "plots"), "--plot-all"])
+    rc = main(
+        [
+            "bench",
+            "nav",
+            "--generate",
+            "utrap",
+            "--count",
+            "1",
+            "--seed",
+            "3",
+            "--planner",
+            "curlnav,paper",
+            "--out",
+            str(out),
+            "--markdown",
+            str(md),
+            "--jobs",
+            "1",
+            "--quiet",
+            "--plot",
+            str(tmp_path / "plots"),
+            "--plot-all",
+        ]
+    )
     assert rc == 0
     printed = capsys.readouterr().out
     assert "curlnav" in printed and "paper" in printed
@@ -242,26 +293,30 @@ def test_cli_writes_reports_and_a_markdown_table(tmp_path, capsys):
     assert table.startswith("| planner |") and "| curlnav |" in table
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--worlds", "/no/such/dir"], "not a directory"),
-    ([], "no worlds"),
-    (["--generate", "gap", "--planner", "nope"], "unknown planner 'nope'"),
-    (["--generate", "gap", "--count", "0"], "--count must be at least 1"),
-    (["--generate", "gap", "--planner", "paper,apf", "--out", "x.json"], "must contain {planner}"),
-    (["--generate", "gap", "--sweep", "t0=0.1,0.2", "--out", "x.json"], "must contain {planner}"),
-    (["--generate", "gap", "--sweep", "t0="], "NAME=VALUE"),
-    (["--generate", "gap", "--set", "t0"], "NAME=VALUE"),
-    (["--generate", "gap", "--set", "sigma=2"], "has no setting 'sigma'"),
-    (["--generate", "gap", "--set", "t0=fast"], "must be a number"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--worlds", "/no/such/dir"], "not a directory"),
+        ([], "no worlds"),
+        (["--generate", "gap", "--planner", "nope"], "unknown planner 'nope'"),
+        (["--generate", "gap", "--count", "0"], "--count must be at least 1"),
+        (["--generate", "gap", "--planner", "paper,apf", "--out", "x.json"], "must contain {planner}"),
+        (["--generate", "gap", "--sweep", "t0=0.1,0.2", "--out", "x.json"], "must contain {planner}"),
+        (["--generate", "gap", "--sweep", "t0="], "NAME=VALUE"),
+        (["--generate", "gap", "--set", "t0"], "NAME=VALUE"),
+        (["--generate", "gap", "--set", "sigma=2"], "has no setting 'sigma'"),
+        (["--generate", "gap", "--set", "t0=fast"], "must be a number"),
+    ],
+)
 def test_cli_refuses_bad_input(argv, message, capsys):
     assert main(["bench", "nav", *argv]) == 2
     assert message in capsys.readouterr().err
 
 
 def test_cli_error_exit_status_from_the_installed_command():
-    proc = subprocess.run([sys.executable, "-m", "curlnav", "bench", "nav", "--worlds", "/no/dir"],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "curlnav", "bench", "nav", "--worlds", "/no/dir"], capture_output=True, text=True
+    )
     assert proc.returncode == 2
     assert "curlnav: /no/dir: not a directory" in proc.stderr
 
@@ -281,8 +336,10 @@ def test_steptime_times_the_planner_against_a_git_revision(tmp_path, capsys):
     if not barn.is_dir():
         pytest.skip("no ../shared/worlds/barn")
     out = tmp_path / "steptime.json"
-    assert main(["bench", "steptime", "--worlds", str(barn), "--every", "150",
-                 "--baseline", "HEAD", "--out", str(out)]) == 0
+    assert (
+        main(["bench", "steptime", "--worlds", str(barn), "--every", "150", "--baseline", "HEAD", "--out", str(out)])
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "curlnav step, current: median" in printed and "baseline HEAD" in printed
     rep = json.loads(out.read_text())

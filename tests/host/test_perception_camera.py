@@ -53,8 +53,11 @@ def patch(bgr, noise, rng, size=60):
 def test_colour_and_texture_classes():
     rng = np.random.default_rng(0)
     tiles = {
-        "grass": patch((40, 135, 55), 28, rng), "flat green paint": patch((40, 135, 55), 1, rng),
-        "sand": patch((120, 185, 215), 6, rng), "tape": patch((35, 35, 205), 3, rng), "floor": patch((120, 124, 128), 5, rng),
+        "grass": patch((40, 135, 55), 28, rng),
+        "flat green paint": patch((40, 135, 55), 1, rng),
+        "sand": patch((120, 185, 215), 6, rng),
+        "tape": patch((35, 35, 205), 3, rng),
+        "floor": patch((120, 124, 128), 5, rng),
     }
     found = {}
     for name, tile in tiles.items():
@@ -112,15 +115,18 @@ def test_packaged_perception_config_matches_the_defaults():
     assert mount == LidarMount() and filt == LidarFilter() and classes == DEFAULT_CLASSES
 
 
-@pytest.mark.parametrize("text,problem", [
-    ("[lidar]\nx = 'front'\n", "lidar.x: expected a number"),
-    ("[lidar]\nheight = 0.3\n", "unknown keys \\['height'\\]"),
-    ("[lidar]\nmin_range_m = 6.0\n", "min < max"),
-    ("[[camera.class]]\nname = 'grass'\nhue = [35]\n", "hue: expected two numbers"),
-    ("[[camera.class]]\nname = 'grass'\nhue = [35, 300]\n", "hue range 35..300 outside"),
-    ("[lidar]\n", "no \\[\\[camera.class\\]\\] tables"),
-    ("[lidar\n", "not valid TOML"),
-])
+@pytest.mark.parametrize(
+    "text,problem",
+    [
+        ("[lidar]\nx = 'front'\n", "lidar.x: expected a number"),
+        ("[lidar]\nheight = 0.3\n", "unknown keys \\['height'\\]"),
+        ("[lidar]\nmin_range_m = 6.0\n", "min < max"),
+        ("[[camera.class]]\nname = 'grass'\nhue = [35]\n", "hue: expected two numbers"),
+        ("[[camera.class]]\nname = 'grass'\nhue = [35, 300]\n", "hue range 35..300 outside"),
+        ("[lidar]\n", "no \\[\\[camera.class\\]\\] tables"),
+        ("[lidar\n", "not valid TOML"),
+    ],
+)
 def test_bad_perception_config_is_refused_with_the_key(tmp_path, text, problem):
     from curlnav.perception.config import ConfigError, load_perception_config
 

@@ -46,18 +46,25 @@ def test_error_codes_out_of_range_and_self_hits_are_dropped_and_counted():
 def test_decimation_and_spacing():
     angles = np.linspace(-0.5, 0.5, 101)
     dense = scan_to_hits(np.full(101, 2000), angles, (0, 0, 0), LidarMount(x=0), NO_BODY)
-    every4 = scan_to_hits(np.full(101, 2000), angles, (0, 0, 0), LidarMount(x=0), LidarFilter(body=NO_BODY.body, decimate=4))
-    spaced = scan_to_hits(np.full(101, 2000), angles, (0, 0, 0), LidarMount(x=0), LidarFilter(body=NO_BODY.body, min_spacing_m=0.1))
+    every4 = scan_to_hits(
+        np.full(101, 2000), angles, (0, 0, 0), LidarMount(x=0), LidarFilter(body=NO_BODY.body, decimate=4)
+    )
+    spaced = scan_to_hits(
+        np.full(101, 2000), angles, (0, 0, 0), LidarMount(x=0), LidarFilter(body=NO_BODY.body, min_spacing_m=0.1)
+    )
     assert len(dense) == 101 and len(every4) == 26 and every4.decimated == 75
     cells = np.floor(spaced.points / 0.1).astype(int)
     assert 15 <= len(spaced) <= 30 and len(np.unique(cells, axis=0)) == len(spaced)  # a 2 m arc, one hit per cell
 
 
-@pytest.mark.parametrize("kwargs,problem", [
-    ({"min_range_m": 1.0, "max_range_m": 0.5}, "min < max"),
-    ({"body": (0.2, -0.2, -0.2, 0.2)}, "body box"),
-    ({"decimate": 0}, "decimate"),
-])
+@pytest.mark.parametrize(
+    "kwargs,problem",
+    [
+        ({"min_range_m": 1.0, "max_range_m": 0.5}, "min < max"),
+        ({"body": (0.2, -0.2, -0.2, 0.2)}, "body box"),
+        ({"decimate": 0}, "decimate"),
+    ],
+)
 def test_bad_filter_settings_are_refused(kwargs, problem):
     with pytest.raises(ValueError, match=problem):
         LidarFilter(**kwargs)
@@ -126,7 +133,10 @@ def test_hits_of_a_simulated_world_lie_on_its_obstacles():
     np.testing.assert_allclose(scan.angles, step_angle(np.arange(44, 726)))
     hits = scan_to_hits(scan.ranges_mm, scan.angles, robot, mount)
     assert len(hits) > 40
-    d = np.hypot(hits.points[:, None, 0] - circles[None, :, 0], hits.points[:, None, 1] - circles[None, :, 1]) - circles[:, 2]
+    d = (
+        np.hypot(hits.points[:, None, 0] - circles[None, :, 0], hits.points[:, None, 1] - circles[None, :, 1])
+        - circles[:, 2]
+    )
     assert np.abs(d).min(axis=1).max() < 0.002  # on a surface, to the millimetre of the encoding
 
 
@@ -174,6 +184,7 @@ def test_a_swept_scan_of_a_turning_robot_lands_on_the_obstacles_where_perception
 
     world = World(circles=[[3.0, 0.0, 0.3], [0.0, 3.0, 0.3], [-2.5, 1.5, 0.3], [2.0, -2.0, 0.3]])
     omega, sent = 2.0, 1.0
+
     def pose_at(t):  # turning on the spot
         return (0.0, 0.0, omega * t)
 

@@ -30,8 +30,9 @@ def observe(pose, goal, obstacles=(), time=0.0, speed=0.0):
             i = int(np.argmin(np.abs(ANGLES - bearing)))
             ranges[i] = min(np.nan_to_num(ranges[i], nan=np.inf), math.hypot(*d))
     v = speed * np.array([math.cos(pose[2]), math.sin(pose[2])])
-    return Observation(time=time, pose=pose, velocity=v, goal=np.asarray(goal, dtype=float),
-                       angles=ANGLES, ranges=ranges, hits=hits)
+    return Observation(
+        time=time, pose=pose, velocity=v, goal=np.asarray(goal, dtype=float), angles=ANGLES, ranges=ranges, hits=hits
+    )
 
 
 def wall(x0, x1, y, step=0.02):
@@ -43,6 +44,7 @@ def forward_speed(cmd):
 
 
 # -- paper -------------------------------------------------------------------------------------
+
 
 def test_paper_planner_is_the_guidance_and_steering_unchanged():
     planner = make_planner("paper")
@@ -61,10 +63,14 @@ def test_paper_planner_is_the_guidance_and_steering_unchanged():
 
 # -- curlnav -----------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("x0, x1, expected", [
-    (-3.0, 0.6, +1.0),  # the wall reaches far to the left: go round its right end
-    (-0.6, 3.0, -1.0),  # mirrored: round the left end
-])
+
+@pytest.mark.parametrize(
+    "x0, x1, expected",
+    [
+        (-3.0, 0.6, +1.0),  # the wall reaches far to the left: go round its right end
+        (-0.6, 3.0, -1.0),  # mirrored: round the left end
+    ],
+)
 def test_dense_rotation_takes_the_shorter_way_round(x0, x1, expected):
     planner = make_planner("curlnav")
     pose, goal = np.array([0.0, 0.0, math.pi / 2]), np.array([0.0, 6.0])
@@ -123,8 +129,7 @@ def test_a_tight_spot_never_drives_into_what_it_saw():
     pose, goal = np.array([0.0, 0.0, math.pi / 2]), np.array([0.0, 10.0])
     planner.reset(pose, goal)
     a, b = ROBOT.length / 2 + 0.04, ROBOT.width / 2 + 0.04
-    box = wall(-b, b, a) + [(-b, y) for y in np.arange(-0.2, a, 0.02)] + \
-        [(b, y) for y in np.arange(-0.2, a, 0.02)]
+    box = wall(-b, b, a) + [(-b, y) for y in np.arange(-0.2, a, 0.02)] + [(b, y) for y in np.arange(-0.2, a, 0.02)]
     cmd = planner.step(observe(pose, goal, box))
     assert forward_speed(cmd) <= 0.0
     assert abs(cmd.left - cmd.right) < 1e-9  # no turn on the spot either: it would touch
@@ -185,6 +190,7 @@ def test_progress_resets_the_escape():
 
 # -- potential field ---------------------------------------------------------------------------
 
+
 def test_potential_field_pulls_to_the_goal_and_pushes_off_obstacles():
     planner = make_planner("apf")
     goal = np.array([0.0, 10.0])
@@ -197,6 +203,7 @@ def test_potential_field_pulls_to_the_goal_and_pushes_off_obstacles():
 
 
 # -- registry ----------------------------------------------------------------------------------
+
 
 def test_every_planner_gives_bounded_commands():
     for name in PLANNERS:
@@ -300,6 +307,7 @@ def test_free_distance_by_pairs_equals_the_plain_test_on_every_heading(seed):
 
 # -- the local map and its route ----------------------------------------------------------------
 
+
 def _wall_with_gap(gap, y=2.0, x0=-3.0, x1=3.0, step=0.01):
     """Hits along a wall across y, with one opening of `gap` m centred at x = 0.1 (off the
     cells' grid on purpose)."""
@@ -308,17 +316,21 @@ def _wall_with_gap(gap, y=2.0, x0=-3.0, x1=3.0, step=0.01):
     return np.column_stack([xs, np.full(len(xs), y)])
 
 
-@pytest.mark.parametrize("gap, passes", [(0.30, False), (0.38, False), (0.60, True),
-                                         (0.80, True)])
+@pytest.mark.parametrize("gap, passes", [(0.30, False), (0.38, False), (0.60, True), (0.80, True)])
 def test_local_map_routes_through_a_gap_only_when_the_robot_fits(gap, passes):
     from curlnav.planners.localmap import LocalMap
 
     m = LocalMap(radius=ROBOT.width / 2 + 0.03)
     pose = np.array([0.0, 0.0, math.pi / 2])
     # A closed box round the robot (so the route cannot go round the wall) with the wall.
-    box = np.vstack([_wall_with_gap(gap), [(x, -1.5) for x in np.arange(-3, 3, 0.01)],
-                     [(-3.0, y) for y in np.arange(-1.5, 2, 0.01)],
-                     [(3.0, y) for y in np.arange(-1.5, 2, 0.01)]])
+    box = np.vstack(
+        [
+            _wall_with_gap(gap),
+            [(x, -1.5) for x in np.arange(-3, 3, 0.01)],
+            [(-3.0, y) for y in np.arange(-1.5, 2, 0.01)],
+            [(3.0, y) for y in np.arange(-1.5, 2, 0.01)],
+        ]
+    )
     m.update(0.0, pose, box)
     wp = m.route(0.1, pose, (0.1, 4.0))
     assert (wp is not None) == passes

@@ -13,8 +13,9 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_refuses_without_the_vendor_folder(tmp_path):
     missing = tmp_path / "no-vendor"
     env = dict(os.environ, CURLNAV_VENDOR=str(missing))
-    done = subprocess.run(["bash", str(ROOT / "tools" / "platformio-setup.sh")], env=env,
-                          capture_output=True, text=True, timeout=60)
+    done = subprocess.run(
+        ["bash", str(ROOT / "tools" / "platformio-setup.sh")], env=env, capture_output=True, text=True, timeout=60
+    )
     assert done.returncode == 1
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1, done.stderr

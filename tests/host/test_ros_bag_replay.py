@@ -31,10 +31,17 @@ def bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         pytest.skip(f"real URG log not found at {DEFAULT_LOG}")
     out = tmp_path_factory.mktemp("ros")
     for storage in ("mcap", "sqlite3"):
-        subprocess.run([sys.executable, str(TOOL), "--log", str(DEFAULT_LOG), "--out", str(out),
-                        "--storage", storage], check=True, capture_output=True, text=True)
-    return {"ros1": out / "urg04lx-mines.bag", "mcap": out / "urg04lx-mines-ros2",
-            "sqlite": out / "urg04lx-mines-ros2-sqlite"}
+        subprocess.run(
+            [sys.executable, str(TOOL), "--log", str(DEFAULT_LOG), "--out", str(out), "--storage", storage],
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+    return {
+        "ros1": out / "urg04lx-mines.bag",
+        "mcap": out / "urg04lx-mines-ros2",
+        "sqlite": out / "urg04lx-mines-ros2-sqlite",
+    }
 
 
 @pytest.fixture(scope="module")
@@ -79,11 +86,25 @@ def test_ros2_mcap_bag_hits_are_lidar_replays(bags: dict[str, Path], lidar: Repl
 
 
 def test_cli_on_the_sqlite_bag_writes_commands_picture_summary(
-        bags: dict[str, Path], lidar: Replay, tmp_path: Path,
-        capsys: pytest.CaptureFixture[str]) -> None:
+    bags: dict[str, Path], lidar: Replay, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "out"
-    status = main(["bag-replay", str(bags["sqlite"]), "--scan", "/scan", "--odom", "/odom",
-                   "--target", "5,0", "--limit", "200", "--out", str(out)])
+    status = main(
+        [
+            "bag-replay",
+            str(bags["sqlite"]),
+            "--scan",
+            "/scan",
+            "--odom",
+            "/odom",
+            "--target",
+            "5,0",
+            "--limit",
+            "200",
+            "--out",
+            str(out),
+        ]
+    )
     printed = capsys.readouterr().out
     assert status == 0, printed
     assert "ROS 2 bag" in printed and "200 cycles" in printed
@@ -105,28 +126,26 @@ def _fails(capsys: pytest.CaptureFixture[str], *args: str) -> str:
     return err
 
 
-def test_a_missing_topic_is_named(bags: dict[str, Path], capsys: pytest.CaptureFixture[str],
-                                  tmp_path: Path) -> None:
-    err = _fails(capsys, str(bags["ros1"]), "--scan", "/base_scan", "--odom", "/odom",
-                 "--out", str(tmp_path))
+def test_a_missing_topic_is_named(bags: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    err = _fails(capsys, str(bags["ros1"]), "--scan", "/base_scan", "--odom", "/odom", "--out", str(tmp_path))
     assert "no topic /base_scan" in err and "sensor_msgs/msg/LaserScan" in err and "/scan (" in err
-    err = _fails(capsys, str(bags["mcap"]), "--scan", "/scan", "--odom", "/odom", "--imu", "/imu",
-                 "--out", str(tmp_path))
+    err = _fails(
+        capsys, str(bags["mcap"]), "--scan", "/scan", "--odom", "/odom", "--imu", "/imu", "--out", str(tmp_path)
+    )
     assert "no topic /imu" in err and "sensor_msgs/msg/Imu" in err
 
 
-def test_a_topic_of_the_wrong_type_is_named(bags: dict[str, Path],
-                                            capsys: pytest.CaptureFixture[str],
-                                            tmp_path: Path) -> None:
-    err = _fails(capsys, str(bags["mcap"]), "--scan", "/odom", "--odom", "/odom",
-                 "--out", str(tmp_path))
+def test_a_topic_of_the_wrong_type_is_named(
+    bags: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    err = _fails(capsys, str(bags["mcap"]), "--scan", "/odom", "--odom", "/odom", "--out", str(tmp_path))
     assert "topic /odom is nav_msgs/msg/Odometry, not sensor_msgs/msg/LaserScan" in err
 
 
 @pytest.mark.parametrize("which", ["ros1", "mcap", "sqlite"])
-def test_a_truncated_bag_is_refused_in_one_line(bags: dict[str, Path],
-                                                capsys: pytest.CaptureFixture[str], tmp_path: Path,
-                                                which: str) -> None:
+def test_a_truncated_bag_is_refused_in_one_line(
+    bags: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path, which: str
+) -> None:
     src = bags[which]
     if src.is_dir():
         cut = tmp_path / src.name
@@ -155,9 +174,16 @@ def test_paths_that_are_not_bags(tmp_path: Path, capsys: pytest.CaptureFixture[s
 # ---- geometry from the messages -----------------------------------------------------------------
 
 
-def _synthetic_bag(path: Path, *, time_increment: float, tf: bool = True,
-                   angle_min: float = 0.0, ranges: list[float] | None = None,
-                   imu_yaw_rate: float | None = None, imu_orientation: bool = True) -> Path:
+def _synthetic_bag(
+    path: Path,
+    *,
+    time_increment: float,
+    tf: bool = True,
+    angle_min: float = 0.0,
+    ranges: list[float] | None = None,
+    imu_yaw_rate: float | None = None,
+    imu_orientation: bool = True,
+) -> Path:
     """A ROS 2 bag: a robot driving along x at 1 m/s (odometry every 10 ms for 1 s, heading 0)
     and one scan at t = 0.5 s whose beams all look the same way (angle increments of 1e-6 rad),
     2 m unless `ranges` says otherwise; with `imu_yaw_rate`, an IMU on /imu turning from 0.3 rad
@@ -170,13 +196,19 @@ def _synthetic_bag(path: Path, *, time_increment: float, tf: bool = True,
         scan = w.add_connection("/scan", M.LASER_SCAN, typestore=ts)
         if tf:
             static = w.add_connection("/tf_static", M.TF_MESSAGE, typestore=ts)
-            w.write(static, 1, M.serialize(ts, 2, M.tf_message(ts, [M.transform(
-                ts, 1, "base_link", "lidar", 0.1, 0.0, M.yaw_quaternion(ts, 0.0))])))
+            w.write(
+                static,
+                1,
+                M.serialize(
+                    ts,
+                    2,
+                    M.tf_message(ts, [M.transform(ts, 1, "base_link", "lidar", 0.1, 0.0, M.yaw_quaternion(ts, 0.0))]),
+                ),
+            )
         base = 10**9
         for k in range(101):
             t = base + k * 10_000_000
-            w.write(odom, t, M.serialize(ts, 2, M.odometry(ts, t, "odom", "base_link", k * 0.01,
-                                                           0.0, 0.0, 1.0, 0.0)))
+            w.write(odom, t, M.serialize(ts, 2, M.odometry(ts, t, "odom", "base_link", k * 0.01, 0.0, 0.0, 1.0, 0.0)))
         if imu_yaw_rate is not None:
             imu = w.add_connection("/imu", M.IMU, typestore=ts)
             for k in range(101):
@@ -186,9 +218,17 @@ def _synthetic_bag(path: Path, *, time_increment: float, tf: bool = True,
                     m.orientation_covariance[0] = -1.0
                 w.write(imu, t, M.serialize(ts, 2, m))
         t = base + 500_000_000
-        msg = M.laser_scan(ts, t, "lidar", angle_min=angle_min, angle_increment=1e-6,
-                           ranges=np.array(ranges or [2.0] * 5), range_min=0.1, range_max=4.0,
-                           time_increment=time_increment)
+        msg = M.laser_scan(
+            ts,
+            t,
+            "lidar",
+            angle_min=angle_min,
+            angle_increment=1e-6,
+            ranges=np.array(ranges or [2.0] * 5),
+            range_min=0.1,
+            range_max=4.0,
+            time_increment=time_increment,
+        )
         w.write(scan, t, M.serialize(ts, 2, msg))
     return path
 
@@ -211,8 +251,9 @@ def test_each_beam_is_placed_from_the_pose_of_its_own_time(tmp_path: Path) -> No
 
 def test_angles_and_range_limits_come_from_the_message(tmp_path: Path) -> None:
     # range_min 0.1 and range_max 4 m, the message's: not the URG-04LX's 0.02 and 5.6 m
-    bag = _synthetic_bag(tmp_path / "b", time_increment=0.0, angle_min=math.pi / 2,
-                         ranges=[2.0, 0.05, 2.0, 4.5, 2.0, math.inf])
+    bag = _synthetic_bag(
+        tmp_path / "b", time_increment=0.0, angle_min=math.pi / 2, ranges=[2.0, 0.05, 2.0, 4.5, 2.0, math.inf]
+    )
     rep = replay_bag(bag, "/scan", "/odom", (10.0, 0.0))
     hits = rep.cycles[0].hits
     assert hits is not None and (hits.error_codes, hits.out_of_range) == (1, 2)
@@ -221,29 +262,38 @@ def test_angles_and_range_limits_come_from_the_message(tmp_path: Path) -> None:
     assert _points(rep)[:, 0] == pytest.approx(np.full(3, 0.6), abs=1e-5)
 
 
-def test_the_heading_comes_from_the_imu_when_asked(tmp_path: Path,
-                                                   capsys: pytest.CaptureFixture[str]) -> None:
+def test_the_heading_comes_from_the_imu_when_asked(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bag = _synthetic_bag(tmp_path / "b", time_increment=0.0, imu_yaw_rate=0.5)
     rep = replay_bag(bag, "/scan", "/odom", (10.0, 0.0), imu_topic="/imu")
     # the IMU turned 0.25 rad by the scan, from the odometry's heading at its first reading
     yaw = 0.25
     assert rep.cycles[0].pose == pytest.approx((0.5, 0.0, yaw))
-    assert _points(rep)[0] == pytest.approx((0.5 + 2.1 * math.cos(yaw), 2.1 * math.sin(yaw)),
-                                            abs=1e-5)
-    bad = _synthetic_bag(tmp_path / "c", time_increment=0.0, imu_yaw_rate=0.5,
-                         imu_orientation=False)
-    err = _fails(capsys, str(bad), "--scan", "/scan", "--odom", "/odom", "--imu", "/imu",
-                 "--out", str(tmp_path))
+    assert _points(rep)[0] == pytest.approx((0.5 + 2.1 * math.cos(yaw), 2.1 * math.sin(yaw)), abs=1e-5)
+    bad = _synthetic_bag(tmp_path / "c", time_increment=0.0, imu_yaw_rate=0.5, imu_orientation=False)
+    err = _fails(capsys, str(bad), "--scan", "/scan", "--odom", "/odom", "--imu", "/imu", "--out", str(tmp_path))
     assert "/imu has no orientation" in err
 
 
-def test_a_bag_without_the_mount_transform_asks_for_one(tmp_path: Path,
-                                                        capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_bag_without_the_mount_transform_asks_for_one(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bag = _synthetic_bag(tmp_path / "b", time_increment=0.0, tf=False)
     err = _fails(capsys, str(bag), "--scan", "/scan", "--odom", "/odom", "--out", str(tmp_path))
     assert "no transform base_link -> lidar" in err and "--mount" in err
-    status = main(["bag-replay", str(bag), "--scan", "/scan", "--odom", "/odom", "--target",
-                   "1,0", "--mount", "0.3,0,0", "--out", str(tmp_path / "o")])
+    status = main(
+        [
+            "bag-replay",
+            str(bag),
+            "--scan",
+            "/scan",
+            "--odom",
+            "/odom",
+            "--target",
+            "1,0",
+            "--mount",
+            "0.3,0,0",
+            "--out",
+            str(tmp_path / "o"),
+        ]
+    )
     assert status == 0
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert summary["mount"]["x"] == 0.3 and summary["mount"]["from"] == "given"

@@ -37,15 +37,15 @@ def _log(path: Path, cycles: int = 6) -> Path:
         est = Estimate(t, 0.1 * k, 0.0, 0.0, 0.3, 0.0, 0.0, np.eye(6), {}, frozenset(), True, "")
         cmd = cycle.step(est, wall, None)
         rec.command(t, cmd)
-        rec.cycle(t, Scan(ranges, 44, 1, 0, t - 0.01, t - 0.01, k), est, wall, cmd,
-                  cycle.last_result)
+        rec.cycle(t, Scan(ranges, 44, 1, 0, t - 0.01, t - 0.01, k), est, wall, cmd, cycle.last_result)
         rec.telemetry(t + 0.005, Telemetry(k, 10 * k, 11 * k, 5, 6, 100, -100, k, 0))
     rec.close()
     return path
 
 
 def test_a_log_without_the_robot_exports_what_it_can_and_says_what_not(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     log = _log(tmp_path / "run.mcap")
     bag = tmp_path / "bag"
     assert main(["log", "export", str(log), "--ros2", str(bag)]) == 0
@@ -58,17 +58,15 @@ def test_a_log_without_the_robot_exports_what_it_can_and_says_what_not(
         assert topics["/scan"] == ("sensor_msgs/msg/LaserScan", 6)
         assert reader.start_time == 1000 * 10**9 - 10**7  # the first scan's time, to the ns
         (conn,) = [c for c in reader.connections if c.topic == "/tf_static"]
-        (_, _, raw), = list(reader.messages(connections=[conn]))
+        ((_, _, raw),) = list(reader.messages(connections=[conn]))
         (tf,) = reader.deserialize(raw, conn.msgtype).transforms  # type: ignore[attr-defined]
-    mount = _mount_from_tf({tf.child_frame_id: (tf.header.frame_id, tf.transform)}, "base_link",
-                           "laser")
+    mount = _mount_from_tf({tf.child_frame_id: (tf.header.frame_id, tf.transform)}, "base_link", "laser")
     assert mount.upside_down and mount.x == pytest.approx(MOUNT.x)
     assert mount.y == pytest.approx(MOUNT.y) and mount.yaw == pytest.approx(MOUNT.yaw)
     assert math.isfinite(mount.yaw)
 
 
-def test_export_refuses_what_is_not_a_run_log(tmp_path: Path,
-                                             capsys: pytest.CaptureFixture[str]) -> None:
+def test_export_refuses_what_is_not_a_run_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["log", "export", str(tmp_path / "none.mcap"), "--ros2", str(tmp_path / "b")]) == 2
     assert "does not exist" in capsys.readouterr().err
     junk = tmp_path / "junk.mcap"

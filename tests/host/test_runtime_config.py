@@ -46,26 +46,31 @@ def test_good_config_loads_with_defaults(tmp_path):
     assert cfg.guidance.stale_after_s == 0.3 and cfg.imu.calibration == ""
 
 
-@pytest.mark.parametrize("old,new,key,words", [
-    ("track_m = 0.16\n", "", "robot.track_m", "is required"),
-    ("track_m = 0.16", "track_m = -0.16", "robot.track_m", "positive"),
-    ("track_m = 0.16", 'track_m = "wide"', "robot.track_m", "must be float"),
-    ("ttl_ms = 300", "ttl_ms = 300.5", "firmware.ttl_ms", "must be int"),
-    ("ttl_ms = 300", "ttl_ms = 5000", "firmware.ttl_ms", "50..2000"),
-    ("cruise = 0.5", "cruise = 1.5", "guidance.cruise", "0.01..1.0"),
-    ("cruise = 0.5", "crusie = 0.5", "guidance.crusie", "unknown key"),
-    ('[uwb]\nport = "/dev/ttyACM1"\n', "", "uwb", "section is missing"),
-    ('port = "/dev/ttyUSB0"', 'port = "/dev/ttyUSB0"\ncalibration = "nope.bin"',
-     "imu.calibration", "does not exist"),
-    ('port = "/dev/ttyACM0"', 'port = "/dev/ttyACM0"\nbaudrate = 12345', "lidar.baudrate",
-     "baud rate"),
-    ("[guidance]", "[gudiance]", "gudiance", "unknown section"),
-    ("cruise = 0.5", 'cruise = 0.5\nplanner = "astar"', "guidance.planner", "'curlnav', 'paper'"),
-    ("ttl_ms = 300", "ttl_ms = 300\ntelemetry_period_ms = 5", "firmware.telemetry_period_ms",
-     "10..1000"),
-    ("cruise = 0.5", "cruise = 0.5\nsigma2 = 6.0", "guidance.sigma2", "only the paper's planner"),
-    ("cruise = 0.5", "cruise = 0.5\nt0 = -1.0", "guidance.t0", "0.0..100.0"),
-])
+@pytest.mark.parametrize(
+    "old,new,key,words",
+    [
+        ("track_m = 0.16\n", "", "robot.track_m", "is required"),
+        ("track_m = 0.16", "track_m = -0.16", "robot.track_m", "positive"),
+        ("track_m = 0.16", 'track_m = "wide"', "robot.track_m", "must be float"),
+        ("ttl_ms = 300", "ttl_ms = 300.5", "firmware.ttl_ms", "must be int"),
+        ("ttl_ms = 300", "ttl_ms = 5000", "firmware.ttl_ms", "50..2000"),
+        ("cruise = 0.5", "cruise = 1.5", "guidance.cruise", "0.01..1.0"),
+        ("cruise = 0.5", "crusie = 0.5", "guidance.crusie", "unknown key"),
+        ('[uwb]\nport = "/dev/ttyACM1"\n', "", "uwb", "section is missing"),
+        (
+            'port = "/dev/ttyUSB0"',
+            'port = "/dev/ttyUSB0"\ncalibration = "nope.bin"',
+            "imu.calibration",
+            "does not exist",
+        ),
+        ('port = "/dev/ttyACM0"', 'port = "/dev/ttyACM0"\nbaudrate = 12345', "lidar.baudrate", "baud rate"),
+        ("[guidance]", "[gudiance]", "gudiance", "unknown section"),
+        ("cruise = 0.5", 'cruise = 0.5\nplanner = "astar"', "guidance.planner", "'curlnav', 'paper'"),
+        ("ttl_ms = 300", "ttl_ms = 300\ntelemetry_period_ms = 5", "firmware.telemetry_period_ms", "10..1000"),
+        ("cruise = 0.5", "cruise = 0.5\nsigma2 = 6.0", "guidance.sigma2", "only the paper's planner"),
+        ("cruise = 0.5", "cruise = 0.5\nt0 = -1.0", "guidance.t0", "0.0..100.0"),
+    ],
+)
 def test_bad_config_is_refused_naming_the_key(tmp_path, old, new, key, words):
     assert old in GOOD
     with pytest.raises(ConfigError) as err:
@@ -91,12 +96,15 @@ def test_curlnav_run_refuses_a_broken_config_before_opening_anything(tmp_path, c
     assert "firmware.ttl_ms: must be in 50..2000, got -1" in err and "/dev/" not in err
 
 
-@pytest.mark.parametrize("section,text,words", [
-    ("firmware", "format = 1\n[[branch]]\nindex = 0\n", "needs [[branch]] tables"),
-    ("firmware", "not toml [", "not TOML"),
-    ("imu", '{"device": "BNO055", "offsets_hex": "zz"}', "not hexadecimal"),
-    ("imu", '{"device": "MPU6050"}', "not a BNO055 calibration file"),
-])
+@pytest.mark.parametrize(
+    "section,text,words",
+    [
+        ("firmware", "format = 1\n[[branch]]\nindex = 0\n", "needs [[branch]] tables"),
+        ("firmware", "not toml [", "not TOML"),
+        ("imu", '{"device": "BNO055", "offsets_hex": "zz"}', "not hexadecimal"),
+        ("imu", '{"device": "MPU6050"}', "not a BNO055 calibration file"),
+    ],
+)
 def test_a_calibration_file_that_does_not_read_is_refused_at_load(tmp_path, section, text, words):
     (tmp_path / "cal.file").write_text(text)
     port = {"firmware": 'port = "/dev/ttyACM2"', "imu": 'port = "/dev/ttyUSB0"'}[section]

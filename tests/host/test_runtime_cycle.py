@@ -75,10 +75,15 @@ def test_target_reached_stops():
     assert cmd.stop and cmd.reason == "target reached"
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"cruise": 0.0}, "cruise"), ({"cruise": 1.5}, "cruise"), ({"ttl_ms": 0}, "ttl_ms"),
-    ({"goal_tolerance_m": -1.0}, "goal_tolerance_m"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"cruise": 0.0}, "cruise"),
+        ({"cruise": 1.5}, "cruise"),
+        ({"ttl_ms": 0}, "ttl_ms"),
+        ({"goal_tolerance_m": -1.0}, "goal_tolerance_m"),
+    ],
+)
 def test_bad_settings_are_refused_before_anything_moves(kwargs, message):
     with pytest.raises(ValueError, match=message):
         ControlCycle((1.0, 0.0), **kwargs)

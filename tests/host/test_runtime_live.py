@@ -77,8 +77,14 @@ def test_a_client_gets_the_channels_subscribes_and_decodes_a_cycle(tmp_path):
                 assert json.loads(channel["schema"]) == SCHEMAS[topic]
             assert advertised["/scan"]["schemaName"] == "foxglove.LaserScan"
             subs = {1: "/field", 2: "/scan", 3: "/telemetry"}
-            ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                {"id": i, "channelId": advertised[t]["id"]} for i, t in subs.items()]}))
+            ws.send(
+                json.dumps(
+                    {
+                        "op": "subscribe",
+                        "subscriptions": [{"id": i, "channelId": advertised[t]["id"]} for i, t in subs.items()],
+                    }
+                )
+            )
             # the subscription is taken in by the server's own thread: publish until it counts
             cycle = ControlCycle(TARGET, config=cfg, cruise=0.5)
             scan = Scan(np.full(682, 2500, dtype=np.int32), 44, 1, 0, 20.0, 20.0, 1)
@@ -153,9 +159,21 @@ def test_sinks_fan_out_and_make_sinks_builds_only_what_was_asked(tmp_path):
     sinks.close()
     sinks.close()  # twice is harmless (Ctrl-C paths)
     _, topics = read_log(tmp_path / "sub" / "a.mcap")
-    assert topics["/telemetry"] == [(1.0, {"time_ms": 1, "left_ticks": 2, "right_ticks": 3,
-                                           "left_speed_tps": 4, "right_speed_tps": 5,
-                                           "left_pwm": 6, "right_pwm": 7, "command_seq": 8,
-                                           "flags": 9})]
+    assert topics["/telemetry"] == [
+        (
+            1.0,
+            {
+                "time_ms": 1,
+                "left_ticks": 2,
+                "right_ticks": 3,
+                "left_speed_tps": 4,
+                "right_speed_tps": 5,
+                "left_pwm": 6,
+                "right_pwm": 7,
+                "command_seq": 8,
+                "flags": 9,
+            },
+        )
+    ]
     with pytest.raises(IsADirectoryError):
         McapRecorder(tmp_path, TARGET)

@@ -25,9 +25,14 @@ from curlnav.runtime.log import McapRecorder, read_log
 from curlnav.runtime.topics import SCHEMAS, unpack_points
 
 TARGET = (5.0, 0.0)
-FOXGLOVE = {"/scan": "foxglove.LaserScan", "/hits": "foxglove.PointCloud",
-            "/hits/soft": "foxglove.PointCloud", "/pose": "foxglove.PoseInFrame",
-            "/tf": "foxglove.FrameTransform", "/scene": "foxglove.SceneUpdate"}
+FOXGLOVE = {
+    "/scan": "foxglove.LaserScan",
+    "/hits": "foxglove.PointCloud",
+    "/hits/soft": "foxglove.PointCloud",
+    "/pose": "foxglove.PoseInFrame",
+    "/tf": "foxglove.FrameTransform",
+    "/scene": "foxglove.SceneUpdate",
+}
 
 
 def _estimate(t, x, y, theta, usable=True, reason=""):
@@ -114,12 +119,23 @@ def test_the_schemas_are_strict_enough_to_catch_a_wrong_field(run_log):
 def _sdk_types():
     import foxglove.messages as fm
 
-    return fm, {"timestamp": fm.Timestamp, "lifetime": fm.Duration, "pose": fm.Pose,
-                "position": fm.Vector3, "orientation": fm.Quaternion, "translation": fm.Vector3,
-                "rotation": fm.Quaternion, "size": fm.Vector3, "color": fm.Color,
-                "fields": fm.PackedElementField, "entities": fm.SceneEntity,
-                "deletions": fm.SceneEntityDeletion, "arrows": fm.ArrowPrimitive,
-                "spheres": fm.SpherePrimitive, "metadata": fm.KeyValuePair}
+    return fm, {
+        "timestamp": fm.Timestamp,
+        "lifetime": fm.Duration,
+        "pose": fm.Pose,
+        "position": fm.Vector3,
+        "orientation": fm.Quaternion,
+        "translation": fm.Vector3,
+        "rotation": fm.Quaternion,
+        "size": fm.Vector3,
+        "color": fm.Color,
+        "fields": fm.PackedElementField,
+        "entities": fm.SceneEntity,
+        "deletions": fm.SceneEntityDeletion,
+        "arrows": fm.ArrowPrimitive,
+        "spheres": fm.SpherePrimitive,
+        "metadata": fm.KeyValuePair,
+    }
 
 
 def _to_sdk(cls, msg, fm, types):
@@ -128,8 +144,7 @@ def _to_sdk(cls, msg, fm, types):
         if key == "data":
             value = base64.b64decode(value)
         elif key == "type" and cls is fm.PackedElementField:
-            value = {7: fm.PackedElementFieldNumericType.Float32,
-                     8: fm.PackedElementFieldNumericType.Float64}[value]
+            value = {7: fm.PackedElementFieldNumericType.Float32, 8: fm.PackedElementFieldNumericType.Float64}[value]
         elif key == "type" and cls is fm.SceneEntityDeletion:
             value = [fm.SceneEntityDeletionType.MatchingId, fm.SceneEntityDeletionType.All][value]
         elif isinstance(value, dict):
@@ -209,9 +224,20 @@ def test_hits_scan_pose_and_transforms_are_what_the_cycle_had(run_log):
     stop = [m for _, m in topics["/scene"] if m["deletions"]]
     assert len(stop) == 1 and stop[0]["deletions"][0]["id"] == "field"
     est5 = [m for _, m in topics["/estimate"] if not m["usable"]]
-    assert est5 == [{"t": 10.5, "scan_time": 10.49, "x": None, "y": None, "theta": None,
-                     "v": 0.2, "omega": 0.01, "usable": False, "reason": "no UWB fix yet",
-                     "stale": []}]
+    assert est5 == [
+        {
+            "t": 10.5,
+            "scan_time": 10.49,
+            "x": None,
+            "y": None,
+            "theta": None,
+            "v": 0.2,
+            "omega": 0.01,
+            "usable": False,
+            "reason": "no UWB fix yet",
+            "stale": [],
+        }
+    ]
 
 
 def test_replay_repeats_the_commands(run_log, tmp_path, capsys):
@@ -232,8 +258,7 @@ def test_replay_refuses_a_file_that_is_not_a_log(tmp_path, capsys):
     assert main(["replay", str(tmp_path / "absent.mcap")]) == 2
 
 
-def test_run_that_never_starts_leaves_no_log_and_the_log_keeps_the_configuration(
-        tmp_path, monkeypatch, capsys):
+def test_run_that_never_starts_leaves_no_log_and_the_log_keeps_the_configuration(tmp_path, monkeypatch, capsys):
     from curlnav.runtime.cli import default_log_path
     from curlnav.runtime.live import make_sinks
     from curlnav.runtime.loop import Runtime
@@ -241,14 +266,17 @@ def test_run_that_never_starts_leaves_no_log_and_the_log_keeps_the_configuration
     assert default_log_path().parent.name == "logs"
     assert default_log_path().name.startswith("run-") and default_log_path().suffix == ".mcap"
     config = tmp_path / "robot.toml"
-    config.write_text("[robot]\nwheel_radius_m = 0.03\ntrack_m = 0.15\nticks_per_rev = 360\nlength_m = 0.31\n"
-                      + "".join(f'[{s}]\nport = "{tmp_path}/no-{s}"\n' for s in
-                                ("lidar", "imu", "uwb", "firmware")) + "[guidance]\n")
+    config.write_text(
+        "[robot]\nwheel_radius_m = 0.03\ntrack_m = 0.15\nticks_per_rev = 360\nlength_m = 0.31\n"
+        + "".join(f'[{s}]\nport = "{tmp_path}/no-{s}"\n' for s in ("lidar", "imu", "uwb", "firmware"))
+        + "[guidance]\n"
+    )
     monkeypatch.chdir(tmp_path)
     # the pre-run checks refuse missing ports before a log is opened; skipped, the ports are
     # found missing at start, as when a device goes between the checks and the run
-    skips = [a for s in ("lidar", "imu", "uwb", "firmware") for c in ("port", "device")
-             for a in ("--skip-check", f"{s}.{c}")]
+    skips = [
+        a for s in ("lidar", "imu", "uwb", "firmware") for c in ("port", "device") for a in ("--skip-check", f"{s}.{c}")
+    ]
     run = ["run", "--config", str(config), "--target", "2,0", "--duration", "0.3"] + skips
     # no firmware port: a failure at run time (exit 1, not the usage error's 2); the MCAP
     # opened for it holds nothing and is removed, the runtime's text log and the run's result
@@ -268,8 +296,9 @@ def test_run_that_never_starts_leaves_no_log_and_the_log_keeps_the_configuration
 
     loaded = load_config(config)
     rt = Runtime(loaded, (2.0, 0.0))
-    sinks = make_sinks(tmp_path / "kept.mcap", (2.0, 0.0), rt.cycle.guidance_config, None,
-                       mount=rt.mount, config=loaded)
+    sinks = make_sinks(
+        tmp_path / "kept.mcap", (2.0, 0.0), rt.cycle.guidance_config, None, mount=rt.mount, config=loaded
+    )
     sinks.close()
     meta, topics = read_log(tmp_path / "kept.mcap")
     # the constants the planner ran with: the curlnav planner's (its T0, and the paper's L
@@ -283,8 +312,12 @@ def test_run_that_never_starts_leaves_no_log_and_the_log_keeps_the_configuration
     capsys.readouterr()
     assert main(run + ["--no-log"]) == 1
     assert "recording" not in capsys.readouterr().out
-    for bad in (["--no-log", "--log", "x.mcap"], ["--foxglove", "localhost:port"],
-                ["--foxglove", "70000"], ["--log-level", "loud"]):
+    for bad in (
+        ["--no-log", "--log", "x.mcap"],
+        ["--foxglove", "localhost:port"],
+        ["--foxglove", "70000"],
+        ["--log-level", "loud"],
+    ):
         with pytest.raises(SystemExit):
             main(run + bad)
 
@@ -330,14 +363,19 @@ def test_replay_rebuilds_the_runs_own_planner_from_its_configuration(tmp_path, c
     from curlnav.runtime.cycle import control_cycle
 
     ports = {"port": str(tmp_path / "none")}
-    config = config_from_dict({
-        "robot": {"wheel_radius_m": 0.03, "track_m": 0.15, "ticks_per_rev": 360},
-        "lidar": {**ports, "mount_yaw_deg": 5.0}, "imu": ports, "uwb": ports, "firmware": ports,
-        "guidance": {"planner": "curlnav", "cruise": 0.6}})
+    config = config_from_dict(
+        {
+            "robot": {"wheel_radius_m": 0.03, "track_m": 0.15, "ticks_per_rev": 360},
+            "lidar": {**ports, "mount_yaw_deg": 5.0},
+            "imu": ports,
+            "uwb": ports,
+            "firmware": ports,
+            "guidance": {"planner": "curlnav", "cruise": 0.6},
+        }
+    )
     cycle = control_cycle(config, TARGET)
     mount = LidarMount(config.lidar.mount_x_m, config.lidar.mount_y_m, math.radians(5.0))
-    rec = McapRecorder(tmp_path / "run.mcap", TARGET, cycle.guidance.config, mount=mount,
-                       runtime_config=config)
+    rec = McapRecorder(tmp_path / "run.mcap", TARGET, cycle.guidance.config, mount=mount, runtime_config=config)
     for k in range(25):  # the way the runtime calls its cycle (loop.Runtime.step)
         t = 5.0 + 0.1 * k
         ranges = np.full(682, 4000, dtype=np.int32)

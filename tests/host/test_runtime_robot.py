@@ -21,23 +21,33 @@ UPTIME_S = 5000.0  # a robot that booted an hour and a half ago
 
 
 def make_config(robot=None, lidar=None, guidance=None):
-    return config_from_dict({
-        "robot": {"wheel_radius_m": 0.05, "track_m": 0.2, "ticks_per_rev": 1000, **(robot or {})},
-        "lidar": {"port": "/dev/null-lidar", **(lidar or {})},
-        "imu": {"port": "/dev/null-imu"}, "uwb": {"port": "/dev/null-uwb"},
-        "firmware": {"port": "/dev/null-firmware"},
-        "guidance": guidance or {},
-    })
+    return config_from_dict(
+        {
+            "robot": {"wheel_radius_m": 0.05, "track_m": 0.2, "ticks_per_rev": 1000, **(robot or {})},
+            "lidar": {"port": "/dev/null-lidar", **(lidar or {})},
+            "imu": {"port": "/dev/null-imu"},
+            "uwb": {"port": "/dev/null-uwb"},
+            "firmware": {"port": "/dev/null-firmware"},
+            "guidance": guidance or {},
+        }
+    )
 
 
 def observation(t, pose, goal, hits=np.empty((0, 2)), soft=np.empty((0, 2)), v=(0.0, 0.0)):
-    return Observation(time=t, pose=np.asarray(pose, float), velocity=np.asarray(v, float),
-                       goal=np.asarray(goal, float), angles=np.empty(0), ranges=np.empty(0),
-                       hits=np.asarray(hits, float).reshape(-1, 2),
-                       soft=np.asarray(soft, float).reshape(-1, 2))
+    return Observation(
+        time=t,
+        pose=np.asarray(pose, float),
+        velocity=np.asarray(v, float),
+        goal=np.asarray(goal, float),
+        angles=np.empty(0),
+        ranges=np.empty(0),
+        hits=np.asarray(hits, float).reshape(-1, 2),
+        soft=np.asarray(soft, float).reshape(-1, 2),
+    )
 
 
 # ---- bug 1: the planner's progress clock started at 0 s, not at the first observation -------
+
 
 def test_planner_started_at_uptime_does_not_stall_on_its_first_cycle():
     planner = make_planner("curlnav", RobotSpec())
@@ -63,6 +73,7 @@ def test_planner_still_declares_a_real_stall_at_uptime():
 
 
 # ---- bug 2: an estimate moved the filter forward; a late reading then killed its thread -----
+
 
 def test_an_estimate_leaves_the_filter_where_it_was():
     ekf = PoseEkf(EkfConfig())
@@ -93,13 +104,14 @@ def test_a_reading_the_filter_refuses_does_not_end_its_reader(caplog):
 
 # ---- bug 3: the self-hit box came from the defaults, not the robot's size and mount ---------
 
+
 def small_robot_scan(range_mm, angle_deg, n=11):
     """A scan with `n` beams around `angle_deg` (sensor frame) at `range_mm`, the rest empty."""
     steps = np.arange(44, 726)
     angles = step_angle(steps.astype(float))
     ranges = np.zeros(len(steps), dtype=np.int64)  # 0: the URG's "no return" code
     k = int(np.argmin(np.abs(angles - math.radians(angle_deg))))
-    ranges[k - n // 2:k + n // 2 + 1] = range_mm
+    ranges[k - n // 2 : k + n // 2 + 1] = range_mm
     return Scan(ranges, 44, 1, 0, UPTIME_S, UPTIME_S, 1)
 
 
@@ -141,8 +153,7 @@ def aligned_runtime(config, seconds=6.0):
 
 def test_an_obstacle_next_to_a_small_robot_is_not_a_self_hit():
     # a 0.2 m x 0.12 m robot, its LIDAR 0.05 m ahead of the centre
-    rt, t = aligned_runtime(make_config(robot={"length_m": 0.2, "width_m": 0.12},
-                                        lidar={"mount_x_m": 0.05}))
+    rt, t = aligned_runtime(make_config(robot={"length_m": 0.2, "width_m": 0.12}, lidar={"mount_x_m": 0.05}))
     scan = small_robot_scan(120, 0.0)  # a wall 0.12 m ahead of the sensor: 0.17 m from the centre
     scan = Scan(scan.ranges_mm, 44, 1, 0, t, t, 1)
     rt.step(scan)
@@ -157,17 +168,19 @@ def test_an_obstacle_next_to_a_small_robot_is_not_a_self_hit():
 
 
 def test_the_self_hit_box_is_the_configured_robot():
-    rt = Runtime(make_config(robot={"length_m": 0.6, "width_m": 0.5},
-                             lidar={"mount_x_m": 0.35}), (5.0, 0.0))
+    rt = Runtime(make_config(robot={"length_m": 0.6, "width_m": 0.5}, lidar={"mount_x_m": 0.35}), (5.0, 0.0))
     assert rt.lidar_filter.body == pytest.approx((-0.3, 0.35, -0.25, 0.25))
 
 
 # ---- bug 4: the start-up "way ahead is blocked" check ignored the mount's yaw ----------------
 
+
 @pytest.mark.parametrize("yaw_deg", [40.0, -40.0])
 def test_the_alignment_check_turns_the_beams_by_the_mount(yaw_deg):
-    rt = Runtime(make_config(robot={"length_m": 0.3, "width_m": 0.2},
-                             lidar={"mount_x_m": 0.0, "mount_yaw_deg": yaw_deg}), (5.0, 0.0))
+    rt = Runtime(
+        make_config(robot={"length_m": 0.3, "width_m": 0.2}, lidar={"mount_x_m": 0.0, "mount_yaw_deg": yaw_deg}),
+        (5.0, 0.0),
+    )
     # an obstacle 0.35 m dead ahead of the robot is at -yaw in the sensor's frame
     ahead = rt._alignment_command(small_robot_scan(350, -yaw_deg))
     assert ahead.stop and "blocked" in ahead.reason
@@ -177,6 +190,7 @@ def test_the_alignment_check_turns_the_beams_by_the_mount(yaw_deg):
 
 
 # ---- bug 5: soft hits vanished in dense and escape mode; logged D factors did not match G ----
+
 
 def test_soft_hits_shape_the_escape_field_and_the_log_adds_up():
     planner = make_planner("curlnav", RobotSpec())
@@ -199,11 +213,11 @@ def test_soft_hits_shape_the_escape_field_and_the_log_adds_up():
 
 # ---- bug 6: GuidanceConfig's L is the track, and every caller gives it the same way ----------
 
+
 def test_guidance_sizes_are_named_for_what_they_are_and_agree():
     assert {"track", "wheelbase"} <= set(GuidanceConfig.__dataclass_fields__)
     assert "robot_length" not in GuidanceConfig.__dataclass_fields__
-    cfg = make_config(robot={"length_m": 0.5, "width_m": 0.3},
-                      guidance={"planner": "paper"})
+    cfg = make_config(robot={"length_m": 0.5, "width_m": 0.3}, guidance={"planner": "paper"})
     from curlnav.runtime.cycle import control_cycle
 
     paper = control_cycle(cfg, (5.0, 0.0)).guidance_config

@@ -38,6 +38,7 @@ PAPER_SPARSE = Path(list_scenarios()[0]).parent / "paper-sparse.toml"
 
 # -- kinematics -------------------------------------------------------------------------------
 
+
 def test_straight_line_and_turn_in_place():
     s = euler_step(DiffDriveState(1.0, 2.0, math.pi / 2), 3.0, 3.0, 0.2, 0.1)
     assert (s.x, s.y, s.v, s.omega) == pytest.approx((1.0, 2.3, 3.0, 0.0))
@@ -50,6 +51,7 @@ def test_straight_line_and_turn_in_place():
 
 
 # -- plants -----------------------------------------------------------------------------------
+
 
 def test_ideal_plant_is_ratio_times_cruise_and_refuses_bad_commands():
     p = IdealPlant(3.0)
@@ -77,8 +79,15 @@ def test_motor_plant_first_order_response():
 
 
 def test_motor_plant_dead_band_and_asymmetry():
-    p = MotorPlant(1.0, gamma=1e9, dead_band=0.1, gain_left_forward=1.0, gain_left_reverse=0.8,
-                   gain_right_forward=0.9, gain_right_reverse=0.7)
+    p = MotorPlant(
+        1.0,
+        gamma=1e9,
+        dead_band=0.1,
+        gain_left_forward=1.0,
+        gain_left_reverse=0.8,
+        gain_right_forward=0.9,
+        gain_right_reverse=0.7,
+    )
     assert p.apply(0.09, -0.09, 1.0) == pytest.approx((0.0, 0.0), abs=1e-6)
     assert p.apply(0.55, 0.55, 1.0) == pytest.approx((0.5, 0.45), abs=1e-6)
     assert p.apply(-1.0, -1.0, 1.0) == pytest.approx((-0.8, -0.7), abs=1e-6)
@@ -118,8 +127,7 @@ def test_footprint_against_segments_and_polygons():
     # A robot wholly inside a polygon touches none of its edges but still collides.
     square = [[-2, -2], [2, -2], [2, 2], [-2, 2]]
     assert World(polygons=[square]).collides(FP, [(0, 0, 0), (3, 0, 0)]).tolist() == [True, False]
-    assert points_in_polygon(np.array([[0, 0], [3, 0]]), np.array(square, float)).tolist() == [
-        True, False]
+    assert points_in_polygon(np.array([[0, 0], [3, 0]]), np.array(square, float)).tolist() == [True, False]
 
 
 def test_swept_check_catches_a_thin_wall_jumped_over_in_one_step():
@@ -151,6 +159,7 @@ def test_barn_csv_loader(tmp_path):
 
 
 # -- sensors ----------------------------------------------------------------------------------
+
 
 def _brute_force_scan(world: World, pose, lidar: Lidar) -> np.ndarray:
     x, y, h = pose
@@ -187,10 +196,8 @@ def test_lidar_ranges_match_a_per_beam_computation():
     rng = np.random.default_rng(3)
     circles = np.column_stack([rng.uniform(-4, 4, (40, 2)), rng.uniform(0.05, 0.3, 40)])
     circles = circles[np.hypot(circles[:, 0], circles[:, 1]) > circles[:, 2] + 0.1]
-    world = World(circles=circles, segments=[[-5, 3, 5, 3.5]],
-                  polygons=[[[2, -3], [3, -3], [3, -2]]])
-    for lidar, pose in ((Lidar(steps=181), (0.0, 0.0, 0.3)),
-                        (Lidar(fov_deg=360, steps=240), (0.0, 0.0, 3.1))):
+    world = World(circles=circles, segments=[[-5, 3, 5, 3.5]], polygons=[[[2, -3], [3, -3], [3, -2]]])
+    for lidar, pose in ((Lidar(steps=181), (0.0, 0.0, 0.3)), (Lidar(fov_deg=360, steps=240), (0.0, 0.0, 3.1))):
         got = lidar.scan(world, pose)
         want = _brute_force_scan(world, pose, lidar)
         assert np.array_equal(np.isnan(got), np.isnan(want))
@@ -232,8 +239,7 @@ def test_lidar_noise_and_dropouts_are_seeded():
 
 def test_lidar_sees_no_zero_radius_points_and_refuses_bad_settings():
     assert np.isnan(Lidar().scan(World(points=[[1.0, 0.0]]), (0, 0, 0))).all()
-    assert np.isfinite(Lidar().scan(World(points=[[1.0, 0.0]], point_radius=0.1),
-                                    (0, 0, 0))).any()
+    assert np.isfinite(Lidar().scan(World(points=[[1.0, 0.0]], point_radius=0.1), (0, 0, 0))).any()
     with pytest.raises(ValueError, match="dropout"):
         Lidar(dropout=1.5)
     with pytest.raises(ValueError, match="ranges"):
@@ -241,8 +247,7 @@ def test_lidar_sees_no_zero_radius_points_and_refuses_bad_settings():
 
 
 def test_camera_reports_soft_points_in_view_only():
-    world = World(soft_polygons=[[[2, -0.5], [3, -0.5], [3, 0.5], [2, 0.5]]],
-                  soft_circles=[[-3.0, 0.0, 0.5]])
+    world = World(soft_polygons=[[[2, -0.5], [3, -0.5], [3, 0.5], [2, 0.5]]], soft_circles=[[-3.0, 0.0, 0.5]])
     cam = Camera(fov_deg=60, range_m=4.0, grid_m=0.25)
     seen = cam.observe(world, (0.0, 0.0, 0.0))
     assert len(seen) > 10
@@ -255,27 +260,31 @@ def test_camera_reports_soft_points_in_view_only():
 
 # -- scenario files ---------------------------------------------------------------------------
 
-@pytest.mark.parametrize("old,new,message", [
-    ("cruise_speed_mps = 3.0", "cruise_speed_mps = -3.0",
-     r"robot.cruise_speed_mps: must be positive"),
-    ("cruise_speed_mps = 3.0", "cruise_speed_mps = 'fast'",
-     r"robot.cruise_speed_mps: must be a number"),
-    ("dt_s = 0.1", "dt_s = 0.1\nwarp = 9", r"run.warp: unknown key"),
-    ('pairing = "in-order-drop-unpaired"\n', "", r"world.hard_x: has 12 values but hard_y has 11"),
-    ("target = [40.0, 17.5]", "target = [40.0]", r"run.target: must have 2 numbers"),
-    ("target = [40.0, 17.5]", "", r"run.target: missing"),
-    ('sensing = "direct"', 'sensing = "psychic"', r"run.sensing: must be one of direct, sensors"),
-    ("t0 = 0.01", "t0 = -1.0", r"guidance: GuidanceConfig.t0"),
-    ("t0 = 0.01", "tee0 = 0.01", r"guidance.tee0: unknown key"),
-    ('outcome = "reached"', 'outcome = "glory"', r"expect.outcome: must be one"),
-    ("point_radius_m = 0.0", "point_radius_m = 0.0\ncircles = [[1, 2]]",
-     r"world.circles: row 1 must be 3 numbers"),
-    ("point_radius_m = 0.0", "point_radius_m = 0.0\ncircles = [[10, 2, 1]]",
-     r"run.sensing: 'direct' feeds point obstacles"),
-    ("start = [0.0, 0.0]", "start = [20.0, 10.0]", r"robot.start: .* already touches"),
-    ('sensing = "direct"', 'sensing = "sensors"', r"world.point_radius_m: is 0, so the LIDAR"),
-    ("[run]", "[run\n", r"invalid TOML"),
-])
+
+@pytest.mark.parametrize(
+    "old,new,message",
+    [
+        ("cruise_speed_mps = 3.0", "cruise_speed_mps = -3.0", r"robot.cruise_speed_mps: must be positive"),
+        ("cruise_speed_mps = 3.0", "cruise_speed_mps = 'fast'", r"robot.cruise_speed_mps: must be a number"),
+        ("dt_s = 0.1", "dt_s = 0.1\nwarp = 9", r"run.warp: unknown key"),
+        ('pairing = "in-order-drop-unpaired"\n', "", r"world.hard_x: has 12 values but hard_y has 11"),
+        ("target = [40.0, 17.5]", "target = [40.0]", r"run.target: must have 2 numbers"),
+        ("target = [40.0, 17.5]", "", r"run.target: missing"),
+        ('sensing = "direct"', 'sensing = "psychic"', r"run.sensing: must be one of direct, sensors"),
+        ("t0 = 0.01", "t0 = -1.0", r"guidance: GuidanceConfig.t0"),
+        ("t0 = 0.01", "tee0 = 0.01", r"guidance.tee0: unknown key"),
+        ('outcome = "reached"', 'outcome = "glory"', r"expect.outcome: must be one"),
+        ("point_radius_m = 0.0", "point_radius_m = 0.0\ncircles = [[1, 2]]", r"world.circles: row 1 must be 3 numbers"),
+        (
+            "point_radius_m = 0.0",
+            "point_radius_m = 0.0\ncircles = [[10, 2, 1]]",
+            r"run.sensing: 'direct' feeds point obstacles",
+        ),
+        ("start = [0.0, 0.0]", "start = [20.0, 10.0]", r"robot.start: .* already touches"),
+        ('sensing = "direct"', 'sensing = "sensors"', r"world.point_radius_m: is 0, so the LIDAR"),
+        ("[run]", "[run\n", r"invalid TOML"),
+    ],
+)
 def test_bad_scenario_files_are_refused_naming_file_and_key(tmp_path, old, new, message):
     path = tmp_path / "bad.toml"
     text = PAPER_SPARSE.read_text()
@@ -302,9 +311,10 @@ def test_paper_sparse_lists_are_as_printed():
 
 # -- runs -------------------------------------------------------------------------------------
 
+
 def test_single_obstacle_on_the_line_is_circled_and_the_target_reached():
     s = load_scenario("single-obstacle")
-    (ox, oy), = s.world.points
+    ((ox, oy),) = s.world.points
     assert oy == s.start[1] == s.target[1]  # on the line
     r = run(s)
     assert r.outcome == "reached" and not r.collided
@@ -346,8 +356,7 @@ def test_a_slower_sensor_keeps_its_latest_reading(monkeypatch):
     s.lidar = Lidar(rate_hz=4.0)  # every 0.25 s, while the loop runs every 0.1 s
     scans = []
     real_scan = Lidar.scan
-    monkeypatch.setattr(Lidar, "scan", lambda self, world, pose: scans.append(pose[0])
-                        or real_scan(self, world, pose))
+    monkeypatch.setattr(Lidar, "scan", lambda self, world, pose: scans.append(pose[0]) or real_scan(self, world, pose))
     r = run(s, max_time=2.0)
     assert r.steps == 20
     # Readings at 0, 0.25, 0.5, ... fall in the loop steps at 0, 0.3, 0.5, 0.8, 1.0, ...
@@ -369,8 +378,11 @@ def test_a_collision_ends_the_run(tmp_path):
     path = tmp_path / "wall.toml"
     text = PAPER_SPARSE.read_text()
     text = text.replace('sensing = "direct"', 'sensing = "sensors"')
-    text = text[: text.index("[world]")] + "[world]\nsegments = [[0.35, -5, 0.35, 5]]\n" \
-        + text[text.index("[expect]"):].replace('"reached"', '"collision"')
+    text = (
+        text[: text.index("[world]")]
+        + "[world]\nsegments = [[0.35, -5, 0.35, 5]]\n"
+        + text[text.index("[expect]") :].replace('"reached"', '"collision"')
+    )
     path.write_text(text)
     r = run(load_scenario(path))
     assert r.outcome == "collision" and r.collided and r.steps <= 3
@@ -379,10 +391,10 @@ def test_a_collision_ends_the_run(tmp_path):
 
 # -- the command line -------------------------------------------------------------------------
 
+
 def _curlnav(*args):
     """The installed entry point, as a user runs it (a real process)."""
-    return subprocess.run([sys.executable, "-m", "curlnav", *args], capture_output=True,
-                          text=True)
+    return subprocess.run([sys.executable, "-m", "curlnav", *args], capture_output=True, text=True)
 
 
 def _main(capsys, *args) -> tuple[int, str, str]:
@@ -405,9 +417,19 @@ def test_cli_run_writes_picture_and_numbers(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "reached" in proc.stdout and str(out / "trajectory.png") in proc.stdout
     result = json.loads((out / "result.json").read_text())
-    for key in ("reached", "collided", "outcome", "steps", "simulated_time_s", "path_length_m",
-                "straight_line_m", "mode_switches", "compute_us_median", "compute_us_max",
-                "plant"):
+    for key in (
+        "reached",
+        "collided",
+        "outcome",
+        "steps",
+        "simulated_time_s",
+        "path_length_m",
+        "straight_line_m",
+        "mode_switches",
+        "compute_us_median",
+        "compute_us_max",
+        "plant",
+    ):
         assert key in result
     assert result["reached"] and not result["collided"] and result["plant"] == "motor"
     assert result["path_length_m"] > result["straight_line_m"] == 20.0

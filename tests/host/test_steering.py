@@ -15,14 +15,17 @@ from curlnav.steering import misalignment, wheel_multipliers
 PI = math.pi
 
 
-@pytest.mark.parametrize("theta_target, heading, expected", [
-    (0.5, 0.2, 0.3),
-    (PI - 0.1, -PI + 0.1, -0.2),  # the short way across the +-pi seam
-    (-PI + 0.1, PI - 0.1, 0.2),
-    (0.0, 2 * PI, 0.0),
-    (7.0, 0.0, 7.0 - 2 * PI),
-    (-3 * PI / 2, 0.0, PI / 2),
-])
+@pytest.mark.parametrize(
+    "theta_target, heading, expected",
+    [
+        (0.5, 0.2, 0.3),
+        (PI - 0.1, -PI + 0.1, -0.2),  # the short way across the +-pi seam
+        (-PI + 0.1, PI - 0.1, 0.2),
+        (0.0, 2 * PI, 0.0),
+        (7.0, 0.0, 7.0 - 2 * PI),
+        (-3 * PI / 2, 0.0, PI / 2),
+    ],
+)
 def test_misalignment_is_wrapped(theta_target, heading, expected):
     assert misalignment(theta_target, heading) == pytest.approx(expected, abs=1e-12)
 
@@ -35,19 +38,22 @@ def test_misalignment_is_in_range_and_equivalent(theta_target, heading):
     assert math.sin(d) == pytest.approx(math.sin(theta_target - heading), abs=1e-8)
 
 
-@pytest.mark.parametrize("delta, left, right", [
-    (0.0, 1.0, 1.0),  # aligned: straight on
-    (PI / 4, 0.0, 1.0),  # target to the left: the left wheel slows to a stop
-    (-PI / 4, 1.0, 0.0),
-    (PI / 8, 0.5, 1.0),
-    (-PI / 8, 1.0, 0.5),
-    (PI / 2, -1.0, 1.0),  # spin in place
-    (-PI / 2, 1.0, -1.0),
-    (3 * PI / 4, -1.0, 0.0),  # 2 - (3pi/4 - pi/4)/(pi/4) = 0
-    (-3 * PI / 4, 0.0, -1.0),  # 2 + (-3pi/4 + pi/4)/(pi/4) = 0
-    (PI, -1.0, -1.0),  # target straight behind: both wheels back
-    (-PI, -1.0, -1.0),
-])
+@pytest.mark.parametrize(
+    "delta, left, right",
+    [
+        (0.0, 1.0, 1.0),  # aligned: straight on
+        (PI / 4, 0.0, 1.0),  # target to the left: the left wheel slows to a stop
+        (-PI / 4, 1.0, 0.0),
+        (PI / 8, 0.5, 1.0),
+        (-PI / 8, 1.0, 0.5),
+        (PI / 2, -1.0, 1.0),  # spin in place
+        (-PI / 2, 1.0, -1.0),
+        (3 * PI / 4, -1.0, 0.0),  # 2 - (3pi/4 - pi/4)/(pi/4) = 0
+        (-3 * PI / 4, 0.0, -1.0),  # 2 + (-3pi/4 + pi/4)/(pi/4) = 0
+        (PI, -1.0, -1.0),  # target straight behind: both wheels back
+        (-PI, -1.0, -1.0),
+    ],
+)
 def test_hand_values_of_the_four_pieces(delta, left, right):
     assert wheel_multipliers(delta) == pytest.approx((left, right), abs=1e-12)
 

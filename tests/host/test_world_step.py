@@ -68,8 +68,16 @@ def test_the_twin_records_the_contact_pose_not_the_end_of_the_step():
 
     revs = {"left_rev": 0.0, "right_rev": 0.0}
     uno = SimpleNamespace(wheels=lambda: dict(revs))
-    scenario = SimpleNamespace(start=(0.0, 0.0), heading=0.0, world=WALL, footprint=FOOT,
-                               track=0.4, target=(10.0, 0.0), goal_tolerance=0.5, max_time=60.0)
+    scenario = SimpleNamespace(
+        start=(0.0, 0.0),
+        heading=0.0,
+        world=WALL,
+        footprint=FOOT,
+        track=0.4,
+        target=(10.0, 0.0),
+        goal_tolerance=0.5,
+        max_time=60.0,
+    )
     radius = 0.05
     physics = Physics(scenario, uno, radius)
     physics.start_wheels()

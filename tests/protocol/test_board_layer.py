@@ -38,8 +38,11 @@ def test_spec_lists_busy_only_where_the_firmware_sends_it():
 def test_ring_indices_are_published_after_a_compiler_barrier():
     """The data of a ring shared with an ISR is written (read) before its index is published:
     without a barrier the compiler may move the plain access past the volatile store."""
-    for name, publish in (("txq.c", "ring_head = head;"), ("board_avr.c", "rx_head = next;"),
-                          ("board_avr.c", "rx_tail = (uint8_t)")):
+    for name, publish in (
+        ("txq.c", "ring_head = head;"),
+        ("board_avr.c", "rx_head = next;"),
+        ("board_avr.c", "rx_tail = (uint8_t)"),
+    ):
         text = (SRC / name).read_text()
         at = text.index(publish)
         before = text[:at].rstrip().splitlines()[-1]

@@ -28,8 +28,21 @@ def libcnp(tmp_path_factory):
     cc = shutil.which("gcc") or shutil.which("cc")
     assert cc, "a C compiler is needed (Debian package gcc)"
     lib = tmp_path_factory.mktemp("cnp") / "libcnp.so"
-    subprocess.run([cc, "-std=c99", "-O1", "-shared", "-fPIC", f"-I{PROTO}", "-o", str(lib),
-                    str(PROTO / "cnp_frame.c"), str(PROTO / "cnp_messages.c")], check=True)
+    subprocess.run(
+        [
+            cc,
+            "-std=c99",
+            "-O1",
+            "-shared",
+            "-fPIC",
+            f"-I{PROTO}",
+            "-o",
+            str(lib),
+            str(PROTO / "cnp_frame.c"),
+            str(PROTO / "cnp_messages.c"),
+        ],
+        check=True,
+    )
     return ctypes.CDLL(str(lib))
 
 
@@ -111,15 +124,18 @@ def pieces(draw):
         return b"\x00" * draw(st.integers(1, 3))
     cls = draw(st.sampled_from(MESSAGES))
     length = cls.LENGTH if kind != "custom" else draw(st.integers(0, 48))
-    frame = encode_raw(draw(st.sampled_from([cls.MSG_ID, 0x3E, 0xC0])) if kind == "custom" else cls.MSG_ID,
-                       draw(st.integers(0, 0xFFFF)), draw(st.binary(min_size=length, max_size=length)),
-                       version=draw(st.sampled_from([1, 1, 2])) if kind == "custom" else 1)
+    frame = encode_raw(
+        draw(st.sampled_from([cls.MSG_ID, 0x3E, 0xC0])) if kind == "custom" else cls.MSG_ID,
+        draw(st.integers(0, 0xFFFF)),
+        draw(st.binary(min_size=length, max_size=length)),
+        version=draw(st.sampled_from([1, 1, 2])) if kind == "custom" else 1,
+    )
     if kind == "damaged":
         frame = bytearray(frame)
         i = draw(st.integers(0, len(frame) - 1))
         frame[i] = draw(st.integers(0, 255))
         if draw(st.booleans()):
-            del frame[draw(st.integers(0, len(frame) - 1)):]
+            del frame[draw(st.integers(0, len(frame) - 1)) :]
         frame = bytes(frame)
     return frame
 

@@ -19,14 +19,14 @@ import protogen  # noqa: E402
 
 
 def test_generated_code_is_fresh():
-    proc = subprocess.run([sys.executable, "tools/protogen.py", "--check"], cwd=ROOT,
-                          capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "tools/protogen.py", "--check"], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
 
 
 def test_vectors_are_fresh():
-    proc = subprocess.run([sys.executable, "protocol/vectors/make_vectors.py", "--check"], cwd=ROOT,
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "protocol/vectors/make_vectors.py", "--check"], cwd=ROOT, capture_output=True, text=True
+    )
     assert proc.returncode == 0, proc.stderr
 
 
@@ -62,6 +62,5 @@ def test_spec_has_an_example_for_every_message():
 
 @pytest.mark.parametrize("name,seq,fields,frame", spec_examples(), ids=lambda x: str(x)[:20])
 def test_spec_example_is_what_the_encoder_writes(name, seq, fields, frame):
-    values = {} if fields == "no fields" else {
-        k: int(v) for k, v in (pair.split("=") for pair in fields.split(", "))}
+    values = {} if fields == "no fields" else {k: int(v) for k, v in (pair.split("=") for pair in fields.split(", "))}
     assert encode(MESSAGES_BY_NAME[name](**values), int(seq)).hex() == frame

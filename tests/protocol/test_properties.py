@@ -17,8 +17,12 @@ from curlnav.protocol import (
 )
 
 TYPE_RANGES = {
-    "u8": (0, 0xFF), "i8": (-0x80, 0x7F), "u16": (0, 0xFFFF), "i16": (-0x8000, 0x7FFF),
-    "u32": (0, 0xFFFFFFFF), "i32": (-0x80000000, 0x7FFFFFFF),
+    "u8": (0, 0xFF),
+    "i8": (-0x80, 0x7F),
+    "u16": (0, 0xFFFF),
+    "i16": (-0x8000, 0x7FFF),
+    "u32": (0, 0xFFFFFFFF),
+    "i32": (-0x80000000, 0x7FFFFFFF),
 }
 SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -48,8 +52,7 @@ def test_every_message_round_trips(msg, seq):
 
 
 @SETTINGS
-@given(st.lists(st.tuples(st.binary(max_size=80), valid_message, seqs), min_size=1, max_size=8),
-       st.integers(1, 64))
+@given(st.lists(st.tuples(st.binary(max_size=80), valid_message, seqs), min_size=1, max_size=8), st.integers(1, 64))
 def test_frames_between_garbage_are_all_recovered(items, chunk):
     # Garbage may contain anything, 0x00 included; the 0x00 after it ends it before each frame.
     stream = b"".join(garbage + b"\x00" + encode(msg, seq) for garbage, msg, seq in items)
@@ -85,5 +88,6 @@ def test_a_flipped_bit_is_rejected(msg, seq, data):
     events = dec.feed_events(bytes(frame) + b"\x00")
     assert events, "a damaged frame must be reported, not swallowed"
     assert not any(isinstance(ev, Frame) for ev in events)
-    assert not any(isinstance(ev, FrameError) and ev.reason in ("version", "unknown_id", "bad_length")
-                   for ev in events), "a flipped bit got past the CRC"
+    assert not any(
+        isinstance(ev, FrameError) and ev.reason in ("version", "unknown_id", "bad_length") for ev in events
+    ), "a flipped bit got past the CRC"

@@ -13,8 +13,9 @@ from curlnav.protocol import ENUMS, MESSAGES, decode_frame
 
 
 def proto(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "curlnav", "proto", *args], input=stdin,
-                          capture_output=True, text=True, timeout=60)
+    return subprocess.run(
+        [sys.executable, "-m", "curlnav", "proto", *args], input=stdin, capture_output=True, text=True, timeout=60
+    )
 
 
 def option(cls, name: str) -> str:
@@ -54,10 +55,32 @@ def test_every_message_round_trips_through_encode_and_decode(capsys):
 
 
 def test_names_and_scaled_values():
-    out = proto("encode", "SET_CONFIG", "--telemetry-period-ms", "50", "--default-ttl-ms", "250",
-                "--stop-mode", "brake", "--encoder-mode", "quadrature", "--control-mode", "closed_loop",
-                "--ticks-per-rev", "360", "--max-speed-tps", "0x4b0", "--kp", "1.5", "--ki", "0.25",
-                "--max-ttl-ms", "500", "--encoder-polarity", "0")
+    out = proto(
+        "encode",
+        "SET_CONFIG",
+        "--telemetry-period-ms",
+        "50",
+        "--default-ttl-ms",
+        "250",
+        "--stop-mode",
+        "brake",
+        "--encoder-mode",
+        "quadrature",
+        "--control-mode",
+        "closed_loop",
+        "--ticks-per-rev",
+        "360",
+        "--max-speed-tps",
+        "0x4b0",
+        "--kp",
+        "1.5",
+        "--ki",
+        "0.25",
+        "--max-ttl-ms",
+        "500",
+        "--encoder-polarity",
+        "0",
+    )
     assert out.returncode == 0, out.stderr
     dec = json.loads(proto("decode", out.stdout.strip()).stdout)
     assert dec["fields"]["kp"] == 384 and dec["fields"]["max_speed_tps"] == 1200
@@ -80,17 +103,42 @@ def test_decode_reads_stdin():
     assert out.returncode == 0 and len(out.stdout.splitlines()) == 2
 
 
-@pytest.mark.parametrize("args,needle", [
-    (["encode", "DRIVE", "--left", "1.5", "--right", "0", "--ttl-ms", "1"], "--left '1.5': outside -1..1"),
-    (["encode", "DRIVE", "--left", "0.1", "--ttl-ms", "1"], "DRIVE needs --right"),
-    (["encode", "FLY", "--seq", "1"], "unknown message 'FLY'"),
-    (["encode", "RAW_PWM", "--left", "2000", "--right", "0", "--ttl-ms", "0"], "RAW_PWM.left = 2000"),
-    (["encode", "SET_CONFIG", "--telemetry-period-ms", "50", "--default-ttl-ms", "1", "--stop-mode",
-      "park", "--encoder-mode", "0", "--control-mode", "0", "--ticks-per-rev", "1",
-      "--max-speed-tps", "1", "--kp", "0", "--ki", "0"], "--stop-mode 'park': expected an integer or one of coast, brake"),
-    (["encode", "STOP", "--seq", "70000"], "--seq 70000"),
-    (["decode", "zz"], "not hex: 'zz'"),
-])
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["encode", "DRIVE", "--left", "1.5", "--right", "0", "--ttl-ms", "1"], "--left '1.5': outside -1..1"),
+        (["encode", "DRIVE", "--left", "0.1", "--ttl-ms", "1"], "DRIVE needs --right"),
+        (["encode", "FLY", "--seq", "1"], "unknown message 'FLY'"),
+        (["encode", "RAW_PWM", "--left", "2000", "--right", "0", "--ttl-ms", "0"], "RAW_PWM.left = 2000"),
+        (
+            [
+                "encode",
+                "SET_CONFIG",
+                "--telemetry-period-ms",
+                "50",
+                "--default-ttl-ms",
+                "1",
+                "--stop-mode",
+                "park",
+                "--encoder-mode",
+                "0",
+                "--control-mode",
+                "0",
+                "--ticks-per-rev",
+                "1",
+                "--max-speed-tps",
+                "1",
+                "--kp",
+                "0",
+                "--ki",
+                "0",
+            ],
+            "--stop-mode 'park': expected an integer or one of coast, brake",
+        ),
+        (["encode", "STOP", "--seq", "70000"], "--seq 70000"),
+        (["decode", "zz"], "not hex: 'zz'"),
+    ],
+)
 def test_user_errors_name_the_input(args, needle, capsys):
     assert main(["proto", *args]) == 2
     err = capsys.readouterr().err

@@ -15,8 +15,9 @@ ROOT = Path(__file__).resolve().parents[2]
 
 @pytest.mark.skipif(shutil.which("avr-gcc") is None, reason="avr-gcc (Debian gcc-avr) not installed")
 def test_proto_size_is_in_target_and_in_the_spec():
-    out = subprocess.run(["make", "-s", "--no-print-directory", "proto-size"], cwd=ROOT,
-                         capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        ["make", "-s", "--no-print-directory", "proto-size"], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
     assert out.returncode == 0, out.stdout + out.stderr
     whole = re.search(r"every message both ways: flash (\d+) B .*static RAM (\d+) B", out.stdout)
     used = re.search(r"firmware use, linked: flash (\d+) B, static RAM (\d+) B", out.stdout)

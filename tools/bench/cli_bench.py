@@ -56,31 +56,53 @@ def main() -> int:
             cpus[name].append(cpu)
     load = os.getloadavg()[0]
     rows = {}
-    print(f"command start-up, {os.cpu_count()} cores, load average {load:.1f}, python "
-          f"{platform.python_version()}, {args.rounds} runs each, alternating")
+    print(
+        f"command start-up, {os.cpu_count()} cores, load average {load:.1f}, python "
+        f"{platform.python_version()}, {args.rounds} runs each, alternating"
+    )
     print("cpu: the process's user + system time (other processes excluded); wall: elapsed time")
     print(f"{'command':<16} {'cpu med ms':>10} {'cpu p90':>8} {'wall med ms':>11} {'wall p90':>9} {'wall min':>9}")
     for name in commands:
         w, c = sorted(walls[name]), sorted(cpus[name])
         p90 = int(0.9 * (len(w) - 1))
-        row = {"cpu_median_s": statistics.median(c), "cpu_p90_s": c[p90],
-               "wall_median_s": statistics.median(w), "wall_p90_s": w[p90], "wall_min_s": w[0]}
+        row = {
+            "cpu_median_s": statistics.median(c),
+            "cpu_p90_s": c[p90],
+            "wall_median_s": statistics.median(w),
+            "wall_p90_s": w[p90],
+            "wall_min_s": w[0],
+        }
         rows[name] = row
-        print(f"{name:<16} {1e3 * row['cpu_median_s']:10.1f} {1e3 * row['cpu_p90_s']:8.1f} "
-              f"{1e3 * row['wall_median_s']:11.1f} {1e3 * row['wall_p90_s']:9.1f} {1e3 * row['wall_min_s']:9.1f}")
+        print(
+            f"{name:<16} {1e3 * row['cpu_median_s']:10.1f} {1e3 * row['cpu_p90_s']:8.1f} "
+            f"{1e3 * row['wall_median_s']:11.1f} {1e3 * row['wall_p90_s']:9.1f} {1e3 * row['wall_min_s']:9.1f}"
+        )
     help_row, bare = rows["curlnav --help"], rows["python -c pass"]
     extra = help_row["cpu_median_s"] - bare["cpu_median_s"]
     print(f"curlnav's own start-up over the interpreter's (cpu medians): {1e3 * extra:.1f} ms")
     # The target is on the CPU time, which other processes on a shared machine do not inflate
     # as much as the wall time; the wall time's minimum is what an idle machine gives.
     met = help_row["cpu_median_s"] < TARGET_S
-    print(f"  cpu_median_s_curlnav_help {help_row['cpu_median_s']:.3f} target {TARGET_S}    "
-          f"{'met' if met else 'NOT met'}")
+    print(
+        f"  cpu_median_s_curlnav_help {help_row['cpu_median_s']:.3f} target {TARGET_S}    {'met' if met else 'NOT met'}"
+    )
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"rounds": args.rounds, "python": platform.python_version(),
-                               "load_average": load, "commands": rows, "curlnav_extra_cpu_s": extra,
-                               "target_s": TARGET_S, "met": met}, indent=2) + "\n")
+    out.write_text(
+        json.dumps(
+            {
+                "rounds": args.rounds,
+                "python": platform.python_version(),
+                "load_average": load,
+                "commands": rows,
+                "curlnav_extra_cpu_s": extra,
+                "target_s": TARGET_S,
+                "met": met,
+            },
+            indent=2,
+        )
+        + "\n"
+    )
     print(f"wrote {out}")
     return 0
 

@@ -146,12 +146,16 @@ def main(argv: list[str] | None = None) -> int:
     load = os.getloadavg()[0]
     if load > (os.cpu_count() or 1) - 0.5:
         print(f"note: load average {load:.1f} on {os.cpu_count()} cores; other processes compete")
-    print(f"guidance + steering step, {os.cpu_count()} cores, python {platform.python_version()}, "
-          f"numpy {np.__version__}; room scan, pillar on the line, {POSES} poses")
+    print(
+        f"guidance + steering step, {os.cpu_count()} cores, python {platform.python_version()}, "
+        f"numpy {np.__version__}; room scan, pillar on the line, {POSES} poses"
+    )
     print("times are thread CPU time per step (other processes excluded); wall: elapsed time;")
     print("loop: the per-hit loop on the same arrays; lists: speed-up over the loop fed Python lists")
-    print(f"{'N':>7} {'median us':>10} {'p90 us':>9} {'loop median us':>15} {'speed-up':>9} "
-          f"{'ns/hit':>7} {'wall med':>9} {'wall p90':>9} {'lists':>7}  mode   same")
+    print(
+        f"{'N':>7} {'median us':>10} {'p90 us':>9} {'loop median us':>15} {'speed-up':>9} "
+        f"{'ns/hit':>7} {'wall med':>9} {'wall p90':>9} {'lists':>7}  mode   same"
+    )
     for n in SIZES:
         sequence = [(pose, scan(pose[0], pose[1], pose[2], n)) for pose in poses()]
         problem = check_same(sequence)
@@ -192,12 +196,15 @@ def main(argv: list[str] | None = None) -> int:
             "same_result": problem is None,
         }
         rows.append(row)
-        print(f"{n:>7} {row['median_us']:>10.1f} {row['p90_us']:>9.1f} {row['loop_median_us']:>15.1f} "
-              f"{row['speedup']:>8.1f}x {row['ns_per_hit']:>7.2f} {row['wall_median_us']:>9.1f} "
-              f"{row['wall_p90_us']:>9.1f} {row['speedup_vs_loop_on_lists']:>6.1f}x  {mode:<6} "
-              f"{'yes' if problem is None else 'NO: ' + problem}")
+        print(
+            f"{n:>7} {row['median_us']:>10.1f} {row['p90_us']:>9.1f} {row['loop_median_us']:>15.1f} "
+            f"{row['speedup']:>8.1f}x {row['ns_per_hit']:>7.2f} {row['wall_median_us']:>9.1f} "
+            f"{row['wall_p90_us']:>9.1f} {row['speedup_vs_loop_on_lists']:>6.1f}x  {mode:<6} "
+            f"{'yes' if problem is None else 'NO: ' + problem}"
+        )
 
     by_n = {r["n"]: r for r in rows}
+
     # Linearity: the cost added per hit between 10 000 and 100 000 hits against the one between
     # 1081 and 10 000 (a constant per-hit cost gives 1.0).
     def marginal(a: int, b: int) -> float:
@@ -210,26 +217,38 @@ def main(argv: list[str] | None = None) -> int:
         "speedup_at_682": (by_n[682]["speedup"], by_n[682]["speedup"] >= TARGETS["speedup_at_682"]),
         "linear_ratio": (round(linear_ratio, 2), 0.5 <= linear_ratio <= 2.0),
     }
-    print(f"marginal cost per hit: {marginal(1081, 10_000):.2f} ns (1081..10000), "
-          f"{marginal(10_000, 100_000):.2f} ns (10000..100000), ratio {linear_ratio:.2f}")
+    print(
+        f"marginal cost per hit: {marginal(1081, 10_000):.2f} ns (1081..10000), "
+        f"{marginal(10_000, 100_000):.2f} ns (10000..100000), ratio {linear_ratio:.2f}"
+    )
     for name, (value, ok) in checks.items():
         limit = TARGETS.get(name, "0.5..2.0")
         print(f"  {name:<20} {value:>10} target {limit!s:<9} {'met' if ok else 'MISSED'}")
 
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({
-        "benchmark": "guidance+steering step",
-        "machine": {"cores": os.cpu_count(), "load_average_at_start": round(load, 2),
+    out.write_text(
+        json.dumps(
+            {
+                "benchmark": "guidance+steering step",
+                "machine": {
+                    "cores": os.cpu_count(),
+                    "load_average_at_start": round(load, 2),
                     "python": platform.python_version(),
-                    "numpy": np.__version__, "platform": platform.platform()},
-        "timing": "thread CPU time per step (minus the clock's own cost), wall time alongside",
-        "clock_cost_us": round(CLOCK_COST_US, 3),
-        "scene": {"room": ROOM, "pillar": PILLAR, "target": TARGET, "poses": POSES},
-        "rows": rows,
-        "targets": TARGETS,
-        "checks": {k: {"value": v, "met": ok} for k, (v, ok) in checks.items()},
-    }, indent=2) + "\n")
+                    "numpy": np.__version__,
+                    "platform": platform.platform(),
+                },
+                "timing": "thread CPU time per step (minus the clock's own cost), wall time alongside",
+                "clock_cost_us": round(CLOCK_COST_US, 3),
+                "scene": {"room": ROOM, "pillar": PILLAR, "target": TARGET, "poses": POSES},
+                "rows": rows,
+                "targets": TARGETS,
+                "checks": {k: {"value": v, "met": ok} for k, (v, ok) in checks.items()},
+            },
+            indent=2,
+        )
+        + "\n"
+    )
     print(f"wrote {out}")
     return 0 if all(r["same_result"] for r in rows) else 1
 

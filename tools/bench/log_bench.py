@@ -68,8 +68,9 @@ class _Client(threading.Thread):
             msg = json.loads(self.ws.recv(timeout=5))
             if msg["op"] == "advertise":
                 channels.update({c["id"]: c["topic"] for c in msg["channels"]})
-        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-            {"id": cid, "channelId": cid} for cid in channels]}))
+        self.ws.send(
+            json.dumps({"op": "subscribe", "subscriptions": [{"id": cid, "channelId": cid} for cid in channels]})
+        )
         self.received = 0
         self.bytes = 0
         self.start()
@@ -126,13 +127,20 @@ def measure(n_hits: int, cycles: int, folder: Path) -> dict:
     def us(v):
         return round(statistics.median(v) * 1e6, 1)
 
-    row = {"hits": n_hits, "cycles": cycles, "guidance_us": us(guidance),
-           "messages_us": us(messages), "log_us": us(log), "log_live_us": us(both_t),
-           "log_p99_us": round(float(np.percentile(log, 99)) * 1e6, 1),
-           "log_live_p99_us": round(float(np.percentile(both_t, 99)) * 1e6, 1),
-           "log_bytes_per_cycle": round(size / cycles),
-           "live_messages_sent": sent, "live_messages_received": client.received,
-           "live_bytes_per_cycle": round(client.bytes / cycles)}
+    row = {
+        "hits": n_hits,
+        "cycles": cycles,
+        "guidance_us": us(guidance),
+        "messages_us": us(messages),
+        "log_us": us(log),
+        "log_live_us": us(both_t),
+        "log_p99_us": round(float(np.percentile(log, 99)) * 1e6, 1),
+        "log_live_p99_us": round(float(np.percentile(both_t, 99)) * 1e6, 1),
+        "log_bytes_per_cycle": round(size / cycles),
+        "live_messages_sent": sent,
+        "live_messages_received": client.received,
+        "live_bytes_per_cycle": round(client.bytes / cycles),
+    }
     row["log_over_guidance"] = round(row["log_us"] / row["guidance_us"], 2)
     return row
 
@@ -146,19 +154,26 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for n in HITS:
             rows.append(measure(n, args.cycles, Path(tmp)))
-    print(f"Recording cost per control cycle (682-beam scan + N hits; medians of {args.cycles} "
-          f"cycles, microseconds; {os.cpu_count()} cores, Python {platform.python_version()})")
-    print("| hits | guidance (baseline) | messages | MCAP log | log / guidance | log + live view "
-          "| log p99 | log + live p99 | log bytes/cycle | live received/sent |")
+    print(
+        f"Recording cost per control cycle (682-beam scan + N hits; medians of {args.cycles} "
+        f"cycles, microseconds; {os.cpu_count()} cores, Python {platform.python_version()})"
+    )
+    print(
+        "| hits | guidance (baseline) | messages | MCAP log | log / guidance | log + live view "
+        "| log p99 | log + live p99 | log bytes/cycle | live received/sent |"
+    )
     print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
-        print(f"| {r['hits']} | {r['guidance_us']:.0f} | {r['messages_us']:.0f} | "
-              f"{r['log_us']:.0f} | {r['log_over_guidance']:.1f}x | {r['log_live_us']:.0f} | "
-              f"{r['log_p99_us']:.0f} | {r['log_live_p99_us']:.0f} | {r['log_bytes_per_cycle']} | "
-              f"{r['live_messages_received']}/{r['live_messages_sent']} |")
+        print(
+            f"| {r['hits']} | {r['guidance_us']:.0f} | {r['messages_us']:.0f} | "
+            f"{r['log_us']:.0f} | {r['log_over_guidance']:.1f}x | {r['log_live_us']:.0f} | "
+            f"{r['log_p99_us']:.0f} | {r['log_live_p99_us']:.0f} | {r['log_bytes_per_cycle']} | "
+            f"{r['live_messages_received']}/{r['live_messages_sent']} |"
+        )
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"rows": rows, "cycles": args.cycles,
-                                    "python": platform.python_version()}, indent=2) + "\n")
+    args.out.write_text(
+        json.dumps({"rows": rows, "cycles": args.cycles, "python": platform.python_version()}, indent=2) + "\n"
+    )
     print(f"numbers: {args.out}")
     lost = [r for r in rows if r["live_messages_received"] != r["live_messages_sent"]]
     return 1 if lost else 0

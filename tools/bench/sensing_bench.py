@@ -1,14 +1,14 @@
 """Sensing benchmark: the host-side cost of the sensor path, each against a baseline in the same run.
 
-  - SCIP 2.0 scan decoding (682 ranges, 3-character encoding): the vectorised decoder against a
-    per-value Python loop, checked to give the same ranges;
-  - scan -> world-frame hits: the vectorised transform against a per-beam loop, same hits;
-  - driver throughput over a real pty (fake URG streaming the Mines log as fast as it can): the
-    driver's buffered line reader against pyserial's own `read_until` (one byte per system call);
-  - one EKF control step (predict + odometry + IMU updates, a UWB update every fifth step)
-    against the 20 ms period of the 50 Hz control loop.
+- SCIP 2.0 scan decoding (682 ranges, 3-character encoding): the vectorised decoder against a
+  per-value Python loop, checked to give the same ranges;
+- scan -> world-frame hits: the vectorised transform against a per-beam loop, same hits;
+- driver throughput over a real pty (fake URG streaming the Mines log as fast as it can): the
+  driver's buffered line reader against pyserial's own `read_until` (one byte per system call);
+- one EKF control step (predict + odometry + IMU updates, a UWB update every fifth step)
+  against the 20 ms period of the 50 Hz control loop.
 
-    .venv/bin/python tools/bench/sensing_bench.py [--out build/bench/sensing.json] [--repeat N]
+  .venv/bin/python tools/bench/sensing_bench.py [--out build/bench/sensing.json] [--repeat N]
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ def median_us(fn, repeat: int) -> float:
 
 def decode_loop(payload: bytes, width: int) -> list[int]:
     """Baseline: one value at a time."""
-    return [scip.decode(payload[i:i + width]) for i in range(0, len(payload), width)]
+    return [scip.decode(payload[i : i + width]) for i in range(0, len(payload), width)]
 
 
 def hits_loop(ranges_mm, angles, pose, mount: LidarMount, filt: LidarFilter) -> np.ndarray:
@@ -123,22 +123,36 @@ def main() -> int:
     np.testing.assert_allclose(hits_loop(ranges, log.angles, pose, mount, filt), vec, atol=1e-9)
 
     results = {
-        "decode_scan_us": {"vectorised": median_us(lambda: scip.decode_ranges(payload, 3), args.repeat),
-                           "per_value_loop": median_us(lambda: decode_loop(payload, 3), max(20, args.repeat // 10))},
-        "scan_to_hits_us": {"vectorised": median_us(lambda: scan_to_hits(ranges, log.angles, pose, mount, filt), args.repeat),
-                            "per_beam_loop": median_us(lambda: hits_loop(ranges, log.angles, pose, mount, filt), max(20, args.repeat // 10))},
-        "driver_scans_per_s": {"buffered_link": driver_throughput(log, SerialLink, 300),
-                               "pyserial_read_until": driver_throughput(log, ReadUntilLink, 100)},
+        "decode_scan_us": {
+            "vectorised": median_us(lambda: scip.decode_ranges(payload, 3), args.repeat),
+            "per_value_loop": median_us(lambda: decode_loop(payload, 3), max(20, args.repeat // 10)),
+        },
+        "scan_to_hits_us": {
+            "vectorised": median_us(lambda: scan_to_hits(ranges, log.angles, pose, mount, filt), args.repeat),
+            "per_beam_loop": median_us(
+                lambda: hits_loop(ranges, log.angles, pose, mount, filt), max(20, args.repeat // 10)
+            ),
+        },
+        "driver_scans_per_s": {
+            "buffered_link": driver_throughput(log, SerialLink, 300),
+            "pyserial_read_until": driver_throughput(log, ReadUntilLink, 100),
+        },
         "ekf_step_us": {"median": ekf_step_us(args.repeat * 5), "budget_50hz": 20000.0},
     }
     print(f"sensing benchmark ({platform.machine()}, Python {platform.python_version()}), medians")
     d, h, r, e = (results[k] for k in ("decode_scan_us", "scan_to_hits_us", "driver_scans_per_s", "ekf_step_us"))
-    print(f"  decode one MD scan (682 ranges)   {d['vectorised']:8.1f} us   per-value loop {d['per_value_loop']:8.1f} us   "
-          f"x{d['per_value_loop'] / d['vectorised']:.0f}")
-    print(f"  scan -> world hits                {h['vectorised']:8.1f} us   per-beam loop  {h['per_beam_loop']:8.1f} us   "
-          f"x{h['per_beam_loop'] / h['vectorised']:.0f}")
-    print(f"  driver over a pty                 {r['buffered_link']:8.0f} scans/s   read_until {r['pyserial_read_until']:6.0f} scans/s   "
-          f"x{r['buffered_link'] / r['pyserial_read_until']:.1f} (the sensor makes 10)")
+    print(
+        f"  decode one MD scan (682 ranges)   {d['vectorised']:8.1f} us   per-value loop {d['per_value_loop']:8.1f} us   "
+        f"x{d['per_value_loop'] / d['vectorised']:.0f}"
+    )
+    print(
+        f"  scan -> world hits                {h['vectorised']:8.1f} us   per-beam loop  {h['per_beam_loop']:8.1f} us   "
+        f"x{h['per_beam_loop'] / h['vectorised']:.0f}"
+    )
+    print(
+        f"  driver over a pty                 {r['buffered_link']:8.0f} scans/s   read_until {r['pyserial_read_until']:6.0f} scans/s   "
+        f"x{r['buffered_link'] / r['pyserial_read_until']:.1f} (the sensor makes 10)"
+    )
     print(f"  EKF control step                  {e['median']:8.1f} us   budget at 50 Hz {e['budget_50hz']:.0f} us")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2) + "\n")

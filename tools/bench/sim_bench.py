@@ -69,25 +69,29 @@ def main() -> int:
     lidar = Lidar()
     pose = (0.0, 0.0, 0.3)
     rows = []
-    print(f"LIDAR scan, {lidar.steps} beams over {lidar.fov_deg:g} deg, cylinders r = 0.075 m "
-          f"(median of {args.repeat}, microseconds)")
-    print(f"{'circles':>8} {'returns':>8} {'per-beam pairs':>15} {'beams x circles':>16} "
-          f"{'speed-up':>9}")
+    print(
+        f"LIDAR scan, {lidar.steps} beams over {lidar.fov_deg:g} deg, cylinders r = 0.075 m "
+        f"(median of {args.repeat}, microseconds)"
+    )
+    print(f"{'circles':>8} {'returns':>8} {'per-beam pairs':>15} {'beams x circles':>16} {'speed-up':>9}")
     for n in CIRCLE_COUNTS:
         world = layout(n)
         fast = lidar.scan(world, pose)
         slow = matrix_circle_ranges(lidar, world, pose)
-        if not (np.array_equal(np.isnan(fast), np.isnan(slow))
-                and np.nanmax(np.abs(fast - slow)) < 1e-9):
+        if not (np.array_equal(np.isnan(fast), np.isnan(slow)) and np.nanmax(np.abs(fast - slow)) < 1e-9):
             raise SystemExit(f"the two scans disagree for {n} circles")
         t_fast = statistics.median(timed(lambda: lidar.scan(world, pose), args.repeat))
-        t_slow = statistics.median(timed(lambda: matrix_circle_ranges(lidar, world, pose),
-                                         args.repeat))
-        rows.append({"circles": n, "returns": int(np.isfinite(fast).sum()),
-                     "scan_us_median": round(t_fast, 1), "matrix_us_median": round(t_slow, 1),
-                     "speedup": round(t_slow / t_fast, 1)})
-        print(f"{n:>8} {rows[-1]['returns']:>8} {t_fast:>15.1f} {t_slow:>16.1f} "
-              f"{t_slow / t_fast:>8.1f}x")
+        t_slow = statistics.median(timed(lambda: matrix_circle_ranges(lidar, world, pose), args.repeat))
+        rows.append(
+            {
+                "circles": n,
+                "returns": int(np.isfinite(fast).sum()),
+                "scan_us_median": round(t_fast, 1),
+                "matrix_us_median": round(t_slow, 1),
+                "speedup": round(t_slow / t_fast, 1),
+            }
+        )
+        print(f"{n:>8} {rows[-1]['returns']:>8} {t_fast:>15.1f} {t_slow:>16.1f} {t_slow / t_fast:>8.1f}x")
 
     # Swept collision check of one 0.3 m step of the BARN-sized footprint against 300 circles.
     world = layout(300)
@@ -104,25 +108,44 @@ def main() -> int:
         t0 = time.perf_counter()
         result = run(scenario)
         wall = time.perf_counter() - t0
-        steps[name] = {"steps": result.steps, "outcome": result.outcome,
-                       "step_us_mean": round(wall / result.steps * 1e6, 1),
-                       "guidance_us_median": result.summary()["compute_us_median"]}
-        print(f"{name}: {result.steps} steps ({result.outcome}), {wall / result.steps * 1e6:.0f} "
-              f"us per simulated step, of which guidance + steering "
-              f"{steps[name]['guidance_us_median']} us median")
+        steps[name] = {
+            "steps": result.steps,
+            "outcome": result.outcome,
+            "step_us_mean": round(wall / result.steps * 1e6, 1),
+            "guidance_us_median": result.summary()["compute_us_median"],
+        }
+        print(
+            f"{name}: {result.steps} steps ({result.outcome}), {wall / result.steps * 1e6:.0f} "
+            f"us per simulated step, of which guidance + steering "
+            f"{steps[name]['guidance_us_median']} us median"
+        )
 
     at_300 = next(r for r in rows if r["circles"] == 300)
     verdict = "meets" if at_300["scan_us_median"] < TARGET_MS_300 * 1e3 / 10 else "MISSES"
-    print(f"\n682 beams x 300 circles: {at_300['scan_us_median'] / 1e3:.2f} ms median "
-          f"({verdict} 'well under {TARGET_MS_300:g} ms', read as < {TARGET_MS_300 / 10:g} ms)")
+    print(
+        f"\n682 beams x 300 circles: {at_300['scan_us_median'] / 1e3:.2f} ms median "
+        f"({verdict} 'well under {TARGET_MS_300:g} ms', read as < {TARGET_MS_300 / 10:g} ms)"
+    )
 
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({
-        "machine": {"python": platform.python_version(), "numpy": np.__version__,
-                    "processor": platform.processor() or platform.machine()},
-        "repeat": args.repeat, "lidar_scan": rows, "collision_check_us_median": round(t_coll, 1),
-        "collision_poses": len(sweep), "runs": steps,
-    }, indent=2) + "\n")
+    args.out.write_text(
+        json.dumps(
+            {
+                "machine": {
+                    "python": platform.python_version(),
+                    "numpy": np.__version__,
+                    "processor": platform.processor() or platform.machine(),
+                },
+                "repeat": args.repeat,
+                "lidar_scan": rows,
+                "collision_check_us_median": round(t_coll, 1),
+                "collision_poses": len(sweep),
+                "runs": steps,
+            },
+            indent=2,
+        )
+        + "\n"
+    )
     print(f"saved {args.out}")
     return 0 if verdict == "meets" else 1
 

@@ -79,6 +79,7 @@ class Warnings(logging.Handler):
 
 # ---- which worlds ---------------------------------------------------------------------------
 
+
 def parse_world_numbers(spec: str, available: list[int]) -> list[int]:
     """BARN world numbers from "10", "0-98", "10,12,40-60" (ranges inclusive; a range takes the
     worlds of the directory inside it, a single number must be one of them)."""
@@ -88,14 +89,15 @@ def parse_world_numbers(spec: str, available: list[int]) -> list[int]:
         part = part.strip()
         m = re.fullmatch(r"(\d+)(?:\s*-\s*(\d+))?", part)
         if not m:
-            raise BenchError(f"--worlds: {part!r} is not a world number or a range A-B "
-                             f"(in {spec!r})")
+            raise BenchError(f"--worlds: {part!r} is not a world number or a range A-B (in {spec!r})")
         lo = int(m.group(1))
         hi = int(m.group(2)) if m.group(2) is not None else None
         if hi is None:
             if lo not in have:
-                raise BenchError(f"--worlds: BARN world {lo} is not in the worlds directory "
-                                 f"(it has {len(have)} worlds, {min(have)} to {max(have)})")
+                raise BenchError(
+                    f"--worlds: BARN world {lo} is not in the worlds directory "
+                    f"(it has {len(have)} worlds, {min(have)} to {max(have)})"
+                )
             chosen.add(lo)
         else:
             if hi < lo:
@@ -120,15 +122,16 @@ def select_worlds(args) -> list:
         worlds = [w for w, n in zip(worlds, numbers) if n in keep]
     if args.every < 1:
         raise BenchError(f"--every must be at least 1, got {args.every}")
-    worlds = worlds[::args.every]
+    worlds = worlds[:: args.every]
     if args.limit is not None:
         if args.limit < 1:
             raise BenchError(f"--limit must be at least 1, got {args.limit}")
-        worlds = worlds[:args.limit]
+        worlds = worlds[: args.limit]
     return worlds
 
 
 # ---- one world's scenario -------------------------------------------------------------------
+
 
 def template_path() -> Path:
     from curlnav.sim.scenario import find_scenario
@@ -142,14 +145,17 @@ def world_scenario(template_text: str, csv_path: Path, name: str, folder: Path):
     from curlnav.sim.scenario import load_scenario
 
     number = int(name.split("-")[1])
-    edits = ((r'^barn\s*=\s*"[^"]*"', f"barn = {json.dumps(str(csv_path))}"),
-             (r'^title\s*=\s*"[^"]*"', f"title = \"BARN world {number} through the LIDAR\""))
+    edits = (
+        (r'^barn\s*=\s*"[^"]*"', f"barn = {json.dumps(str(csv_path))}"),
+        (r'^title\s*=\s*"[^"]*"', f'title = "BARN world {number} through the LIDAR"'),
+    )
     text = template_text
     for pattern, line in edits:
         text, n = re.subn(pattern, line, text, count=2, flags=re.MULTILINE)
         if n != 1:
-            raise BenchError(f"{TEMPLATE}.toml: expected one line matching {pattern!r}, "
-                             f"found {n}: the template has changed")
+            raise BenchError(
+                f"{TEMPLATE}.toml: expected one line matching {pattern!r}, found {n}: the template has changed"
+            )
     path = folder / f"{name}.toml"
     path.write_text(text, encoding="utf-8")
     return load_scenario(path)
@@ -161,29 +167,46 @@ def matched_setup(scenario):
     from curlnav.planners import RobotSpec
 
     lidar = scenario.lidar
-    robot = RobotSpec(length=scenario.footprint.length, width=scenario.footprint.width,
-                      track=scenario.track, max_speed=scenario.cruise_speed)
-    return replace(BenchSetup(), robot=robot, lidar_fov_deg=lidar.fov_deg,
-                   lidar_beams=lidar.steps, lidar_min_m=lidar.min_range_m,
-                   lidar_max_m=lidar.max_range_m, lidar_noise_m=lidar.range_noise_m,
-                   lidar_dropout=lidar.dropout,
-                   planner_settings=(("clearance", RUNTIME_CLEARANCE_M),
-                                     ("cruise_speed", RUNTIME_CRUISE * scenario.cruise_speed)))
+    robot = RobotSpec(
+        length=scenario.footprint.length,
+        width=scenario.footprint.width,
+        track=scenario.track,
+        max_speed=scenario.cruise_speed,
+    )
+    return replace(
+        BenchSetup(),
+        robot=robot,
+        lidar_fov_deg=lidar.fov_deg,
+        lidar_beams=lidar.steps,
+        lidar_min_m=lidar.min_range_m,
+        lidar_max_m=lidar.max_range_m,
+        lidar_noise_m=lidar.range_noise_m,
+        lidar_dropout=lidar.dropout,
+        planner_settings=(("clearance", RUNTIME_CLEARANCE_M), ("cruise_speed", RUNTIME_CRUISE * scenario.cruise_speed)),
+    )
 
 
 # ---- one world, in a worker process ---------------------------------------------------------
 
+
 def _sim_record(res: dict) -> dict:
-    keep = ("outcome", "time_s", "path_length_m", "final_distance_m", "steps", "contact_pose",
-            "contact_speed_mps", "score")
+    keep = (
+        "outcome",
+        "time_s",
+        "path_length_m",
+        "final_distance_m",
+        "steps",
+        "contact_pose",
+        "contact_speed_mps",
+        "score",
+    )
     return {k: res[k] for k in keep}
 
 
 TURN_BANDS = ((0.0, 0.2, "straight"), (1.0, math.inf, "turning"))  # |omega| rad/s
 
 
-def log_checks(log_path: Path, poses: np.ndarray, step_s: float, circles: np.ndarray,
-               t0: float = 0.0) -> dict:
+def log_checks(log_path: Path, poses: np.ndarray, step_s: float, circles: np.ndarray, t0: float = 0.0) -> dict:
     """From the run log: the runtime's estimate in each cycle (/estimate) against the true pose
     at the same simulated time (median, max and last position error, heading error), and how
     far the cycle's LIDAR hits (/hits, in the world frame as the runtime placed them) lie from
@@ -207,14 +230,16 @@ def log_checks(log_path: Path, poses: np.ndarray, step_s: float, circles: np.nda
     if not pos:
         return {"estimation": {"cycles_estimated": 0}, "hits_off": {}}
     worst = int(np.argmax(pos))
-    estimation = {"cycles_estimated": len(pos),
-                  "position_median_m": round(float(np.median(pos)), 4),
-                  "position_max_m": round(float(pos[worst]), 4),
-                  "position_max_at_s": round(at[worst], 2),
-                  "position_last_m": round(float(pos[-1]), 4),
-                  "heading_median_deg": round(float(np.median(head)), 3),
-                  "heading_max_deg": round(float(np.max(head)), 3),
-                  "heading_last_deg": round(float(head[-1]), 3)}
+    estimation = {
+        "cycles_estimated": len(pos),
+        "position_median_m": round(float(np.median(pos)), 4),
+        "position_max_m": round(float(pos[worst]), 4),
+        "position_max_at_s": round(at[worst], 2),
+        "position_last_m": round(float(pos[-1]), 4),
+        "heading_median_deg": round(float(np.median(head)), 3),
+        "heading_max_deg": round(float(np.max(head)), 3),
+        "heading_last_deg": round(float(head[-1]), 3),
+    }
     per_cycle = []  # (|omega|, median and 90th percentile of |hit to surface|)
     for ts, m in topics.get("/hits", []):
         w = omega.get(round(ts, 6))
@@ -228,9 +253,11 @@ def log_checks(log_path: Path, poses: np.ndarray, step_s: float, circles: np.nda
     for lo, hi, band in TURN_BANDS:
         rows = [c for c in per_cycle if lo <= c[0] < hi]
         if rows:
-            hits_off[band] = {"cycles": len(rows),
-                              "median_m": round(float(np.median([c[1] for c in rows])), 4),
-                              "p90_m": round(float(np.median([c[2] for c in rows])), 4)}
+            hits_off[band] = {
+                "cycles": len(rows),
+                "median_m": round(float(np.median([c[1] for c in rows])), 4),
+                "p90_m": round(float(np.median([c[2] for c in rows])), 4),
+            }
     return {"estimation": estimation, "hits_off": hits_off}
 
 
@@ -239,19 +266,21 @@ def run_twin_world(scenario, out: Path, keep_log: bool, pauses=(), robot_clocks=
     from curlnav.sim.plot import plot_trajectory
 
     t0 = time.monotonic()
-    result, rt = run_twin(scenario, out, robot_clocks=robot_clocks,
-                          pauses=[Pause.parse(p) for p in pauses])
+    result, rt = run_twin(scenario, out, robot_clocks=robot_clocks, pauses=[Pause.parse(p) for p in pauses])
     wall = time.monotonic() - t0
     summary = result.summary()
     timing = rt.stats.summary()
     total = timing.get("total", {})
     ekf = rt.estimator.ekf
     stops = collections.Counter(e.detail for e in rt.events if e.kind == "stop")
-    summary["runtime"] = {"cycles": rt.stats.cycles, "drives": rt.stats.drives,
-                          "stops": rt.stats.stops,
-                          "stale_scans_skipped": rt.lidar.stats.stale_skipped,
-                          "timing_ms": timing,
-                          "events": [[round(e.t, 3), e.kind, e.detail] for e in rt.events]}
+    summary["runtime"] = {
+        "cycles": rt.stats.cycles,
+        "drives": rt.stats.drives,
+        "stops": rt.stats.stops,
+        "stale_scans_skipped": rt.lidar.stats.stale_skipped,
+        "timing_ms": timing,
+        "events": [[round(e.t, 3), e.kind, e.detail] for e in rt.events],
+    }
     (out / "result.json").write_text(json.dumps(summary, indent=2) + "\n")
     plot_trajectory(result, out / "trajectory.png")
     log = out / "run.mcap"
@@ -279,9 +308,11 @@ def run_twin_world(scenario, out: Path, keep_log: bool, pauses=(), robot_clocks=
         "self_hits": rt.self_hits,
         "clocks": rt.clocks,
         "faults": rt.faults,
-        **(log_checks(log, result.poses, STEP_S, scenario.world.hard_circles(),
-                      rt.clocks["uptime_s"]) if log.is_file()
-           else {"estimation": {}, "hits_off": {}}),
+        **(
+            log_checks(log, result.poses, STEP_S, scenario.world.hard_circles(), rt.clocks["uptime_s"])
+            if log.is_file()
+            else {"estimation": {}, "hits_off": {}}
+        ),
         "folder": str(out),
     }
     if log.is_file() and not keep_log and result.outcome == "reached":
@@ -312,15 +343,21 @@ def run_one(job: dict) -> dict:
         signal.alarm(job["wall_limit"])
         t0 = time.monotonic()
         try:
-            record["twin"] = run_twin_world(scenario, out, job["keep_logs"], job["pauses"],
-                                            job["robot_clocks"])
+            record["twin"] = run_twin_world(scenario, out, job["keep_logs"], job["pauses"], job["robot_clocks"])
         except WallLimit:
-            record["twin"] = {"outcome": "error", "wall_s": round(time.monotonic() - t0, 2),
-                              "error": f"no outcome within the wall-time limit of "
-                                       f"{job['wall_limit']} s", "folder": str(out)}
+            record["twin"] = {
+                "outcome": "error",
+                "wall_s": round(time.monotonic() - t0, 2),
+                "error": f"no outcome within the wall-time limit of {job['wall_limit']} s",
+                "folder": str(out),
+            }
         except Exception as exc:  # a run that broke is a result too: counted and shown
-            record["twin"] = {"outcome": "error", "wall_s": round(time.monotonic() - t0, 2),
-                              "error": f"{type(exc).__name__}: {exc}", "folder": str(out)}
+            record["twin"] = {
+                "outcome": "error",
+                "wall_s": round(time.monotonic() - t0, 2),
+                "error": f"{type(exc).__name__}: {exc}",
+                "folder": str(out),
+            }
         finally:
             signal.alarm(0)
             logging.getLogger().removeHandler(warnings)
@@ -331,13 +368,16 @@ def run_one(job: dict) -> dict:
 
 # ---- the report -----------------------------------------------------------------------------
 
+
 def succeeded(outcome: str) -> bool:
     return outcome in ("success", "reached")
 
 
-RUNS = (("sim", "sim, bench nav setup (2 m/s, 270 deg 10 m LIDAR)"),
-        ("sim_matched", "sim, the twin's robot and LIDAR (1 m/s, URG-04LX)"),
-        ("twin", "twin (runtime, drivers, EKF, firmware in the virtual UNO)"))
+RUNS = (
+    ("sim", "sim, bench nav setup (2 m/s, 270 deg 10 m LIDAR)"),
+    ("sim_matched", "sim, the twin's robot and LIDAR (1 m/s, URG-04LX)"),
+    ("twin", "twin (runtime, drivers, EKF, firmware in the virtual UNO)"),
+)
 
 
 def gave_up(r: dict, key: str) -> bool:
@@ -346,8 +386,7 @@ def gave_up(r: dict, key: str) -> bool:
     run = r[key]
     if succeeded(run["outcome"]):
         return False
-    return run["outcome"] == "no-way-through" or (
-        key == "twin" and "no way through" in run.get("stop_reasons", {}))
+    return run["outcome"] == "no-way-through" or (key == "twin" and "no way through" in run.get("stop_reasons", {}))
 
 
 def _time(r: dict, key: str) -> float:
@@ -366,15 +405,15 @@ def summarize(records: list[dict]) -> dict:
             "outcomes": dict(sorted(outcomes.items())),
             "collisions": outcomes.get("collision", 0),
             "gave_up": sum(gave_up(r, key) for r in records),
-            "timeouts": sum(r[key]["outcome"] == "timeout" and not gave_up(r, key)
-                            for r in records),
-            "mean_time_s": round(statistics.fmean(_time(r, key) for r in wins), 2)
-            if wins else None,
+            "timeouts": sum(r[key]["outcome"] == "timeout" and not gave_up(r, key) for r in records),
+            "mean_time_s": round(statistics.fmean(_time(r, key) for r in wins), 2) if wins else None,
             "mean_time_all_reach_s": round(statistics.fmean(_time(r, key) for r in all_reach), 2)
-            if all_reach else None,
+            if all_reach
+            else None,
         }
     twins = [r["twin"] for r in records if r["twin"]["outcome"] != "error"]
     if twins:
+
         def med(xs):
             return round(statistics.median(xs), 3) if xs else None
 
@@ -385,14 +424,14 @@ def summarize(records: list[dict]) -> dict:
             "wall_s_total": round(sum(r["twin"]["wall_s"] for r in records), 1),
             "cycles_median": med([t["cycles"] for t in twins]),
             "stops_total": sum(t["stops"] for t in twins),
-            "stops_where_it_never_gave_up": sum(
-                t["stops"] for t in twins if "no way through" not in t["stop_reasons"]),
+            "stops_where_it_never_gave_up": sum(t["stops"] for t in twins if "no way through" not in t["stop_reasons"]),
             "worlds_with_stops_beyond_the_last": sum(t["stops"] > 1 for t in twins),
             "uwb_rejected_total": sum(t["uwb_rejected"] for t in twins),
             "uwb_reseeded_total": sum(t["uwb_reseeded"] for t in twins),
             "worlds_with_rejected_uwb": sum(t["uwb_rejected"] > 0 for t in twins),
-            "scan_to_drive_median_ms": med([t["scan_to_drive_median_ms"] for t in twins
-                                            if t["scan_to_drive_median_ms"] is not None]),
+            "scan_to_drive_median_ms": med(
+                [t["scan_to_drive_median_ms"] for t in twins if t["scan_to_drive_median_ms"] is not None]
+            ),
             "lidar_dropped_scans_total": sum(t["lidar_dropped_scans"] for t in twins),
             "firmware_bad_frames_total": sum(t["firmware_bad_frames"] for t in twins),
             "warnings_total": sum(t["warnings"] for t in twins),
@@ -400,9 +439,13 @@ def summarize(records: list[dict]) -> dict:
             "estimate_position_median_m": med([e["position_median_m"] for e in est]),
             "estimate_position_max_m": max((e["position_max_m"] for e in est), default=None),
             "estimate_heading_max_deg": max((e["heading_max_deg"] for e in est), default=None),
-            **{f"hits_off_{band}_{q}_m": med([t["hits_off"][band][f"{q}_m"] for t in twins
-                                              if band in t.get("hits_off", {})])
-               for _, _, band in TURN_BANDS for q in ("median", "p90")},
+            **{
+                f"hits_off_{band}_{q}_m": med(
+                    [t["hits_off"][band][f"{q}_m"] for t in twins if band in t.get("hits_off", {})]
+                )
+                for _, _, band in TURN_BANDS
+                for q in ("median", "p90")
+            },
         }
     out["all_three_reach"] = len(all_reach)
     out["disagree_with_sim"] = [r["world"] for r in records if disagrees(r, "sim")]
@@ -426,18 +469,23 @@ def _twin_detail(t: dict) -> str:
         x, y, th = t["collision_pose"]
         bits.append(f"contact at ({x:.2f}, {y:.2f}) heading {math.degrees(th):.0f} deg")
     # the STOP that ends every run ("simulation: ...", "target reached") says nothing
-    reasons = {k: v for k, v in t.get("stop_reasons", {}).items()
-               if k != "target reached" and not k.startswith("simulation:")}
+    reasons = {
+        k: v for k, v in t.get("stop_reasons", {}).items() if k != "target reached" and not k.startswith("simulation:")
+    }
     if reasons:
         bits.append("stopped: " + "; ".join(f"{k} (x{v})" for k, v in reasons.items()))
     e = t.get("estimation", {})
     if e.get("cycles_estimated"):
-        bits.append(f"estimate off by {e['position_last_m'] * 100:.0f} cm / "
-                    f"{e['heading_last_deg']:.1f} deg at the end (max {e['position_max_m'] * 100:.0f} cm)")
+        bits.append(
+            f"estimate off by {e['position_last_m'] * 100:.0f} cm / "
+            f"{e['heading_last_deg']:.1f} deg at the end (max {e['position_max_m'] * 100:.0f} cm)"
+        )
     turning = t.get("hits_off", {}).get("turning")
     if turning:
-        bits.append(f"hits off the obstacles when turning: median {turning['median_m'] * 100:.0f}"
-                    f" cm, p90 {turning['p90_m'] * 100:.0f} cm")
+        bits.append(
+            f"hits off the obstacles when turning: median {turning['median_m'] * 100:.0f}"
+            f" cm, p90 {turning['p90_m'] * 100:.0f} cm"
+        )
     if t.get("uwb_rejected"):
         bits.append(f"UWB rejected {t['uwb_rejected']}, reseeded {t['uwb_reseeded']}")
     if t.get("warnings"):
@@ -451,27 +499,32 @@ def _hits_sentence(tr: dict) -> str:
 
     if tr.get("hits_off_straight_median_m") is None:
         return ""
-    return ("LIDAR hits as the runtime placed them, distance to the nearest obstacle's surface "
-            "(median over runs of each run's per-cycle median / 90th percentile): driving "
-            f"straight (|omega| < 0.2 rad/s) {cm(tr['hits_off_straight_median_m'])} / "
-            f"{cm(tr['hits_off_straight_p90_m'])} cm, turning (|omega| >= 1 rad/s) "
-            f"{cm(tr['hits_off_turning_median_m'])} / {cm(tr['hits_off_turning_p90_m'])} cm. ")
+    return (
+        "LIDAR hits as the runtime placed them, distance to the nearest obstacle's surface "
+        "(median over runs of each run's per-cycle median / 90th percentile): driving "
+        f"straight (|omega| < 0.2 rad/s) {cm(tr['hits_off_straight_median_m'])} / "
+        f"{cm(tr['hits_off_straight_p90_m'])} cm, turning (|omega| >= 1 rad/s) "
+        f"{cm(tr['hits_off_turning_median_m'])} / {cm(tr['hits_off_turning_p90_m'])} cm. "
+    )
 
 
 def markdown(report: dict) -> str:
     s, records = report["summary"], report["worlds"]
-    lines = ["| run | worlds | success | collisions | gave up (no way through) | "
-             "timeouts (still trying) | other failures | mean time s (its successes) | "
-             "mean time s (worlds all three reach) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| run | worlds | success | collisions | gave up (no way through) | "
+        "timeouts (still trying) | other failures | mean time s (its successes) | "
+        "mean time s (worlds all three reach) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for key, label in RUNS:
         r = s[key]
-        other = (s["worlds"] - round(r["success_rate"] * s["worlds"]) - r["collisions"]
-                 - r["gave_up"] - r["timeouts"])
-        lines.append(f"| {label} | {s['worlds']} | {_fmt(r['success_rate'], '{:.3f}')} | "
-                     f"{r['collisions']} | {r['gave_up']} | {r['timeouts']} | {other} | "
-                     f"{_fmt(r['mean_time_s'], '{:.1f}')} | "
-                     f"{_fmt(r['mean_time_all_reach_s'], '{:.1f}')} |")
+        other = s["worlds"] - round(r["success_rate"] * s["worlds"]) - r["collisions"] - r["gave_up"] - r["timeouts"]
+        lines.append(
+            f"| {label} | {s['worlds']} | {_fmt(r['success_rate'], '{:.3f}')} | "
+            f"{r['collisions']} | {r['gave_up']} | {r['timeouts']} | {other} | "
+            f"{_fmt(r['mean_time_s'], '{:.1f}')} | "
+            f"{_fmt(r['mean_time_all_reach_s'], '{:.1f}')} |"
+        )
     lines.append("")
     tr = s.get("twin_runtime")
     if tr:
@@ -488,89 +541,119 @@ def markdown(report: dict) -> str:
             f"{_fmt(tr['estimate_position_median_m'] and tr['estimate_position_median_m'] * 100, '{:.1f}')}"
             f" cm, max {_fmt(tr['estimate_position_max_m'] and tr['estimate_position_max_m'] * 100, '{:.0f}')}"
             f" cm, heading max {_fmt(tr['estimate_heading_max_deg'], '{:.1f}')} deg. "
-            + _hits_sentence(tr) + "Wall time "
+            + _hits_sentence(tr)
+            + "Wall time "
             f"per twin run {tr['wall_s_median']:.1f} s (median), {report['jobs']} processes, "
-            f"{report['wall_time_s']:.0f} s in all.")
+            f"{report['wall_time_s']:.0f} s in all."
+        )
         lines.append("")
-    outcomes = ", ".join(f"{k}: " + ", ".join(f"{o} {n}" for o, n in s[k]["outcomes"].items())
-                         for k, _ in RUNS)
+    outcomes = ", ".join(f"{k}: " + ", ".join(f"{o} {n}" for o, n in s[k]["outcomes"].items()) for k, _ in RUNS)
     lines.append(f"Outcomes: {outcomes}.")
     lines.append("")
     bad = [r for r in records if disagrees(r, "sim") or disagrees(r, "sim_matched")]
     lines.append(f"Worlds where the twin and a simulator run disagree (reached or not): {len(bad)}")
     lines.append("")
     if bad:
-        lines += ["| world | sim | sim, twin's robot | twin | what the twin saw |",
-                  "|---|---|---|---|---|"]
+        lines += ["| world | sim | sim, twin's robot | twin | what the twin saw |", "|---|---|---|---|---|"]
         for r in bad:
             t = r["twin"]
+
             def cell(o, tt):
                 return f"{o} {tt:.1f} s" if tt is not None else o
 
             lines.append(
                 f"| {r['world']} | {cell(r['sim']['outcome'], r['sim']['time_s'])} | "
                 f"{cell(r['sim_matched']['outcome'], r['sim_matched']['time_s'])} | "
-                f"{cell(t['outcome'], t.get('simulated_time_s'))} | {_twin_detail(t)} |")
+                f"{cell(t['outcome'], t.get('simulated_time_s'))} | {_twin_detail(t)} |"
+            )
         lines.append("")
     opts = report.get("twin_options")
     if opts:
         dropped = sum(sum(r["twin"].get("readings_dropped", {}).values()) for r in records)
         self_hits = sum(r["twin"].get("self_hits", 0) for r in records)
-        clocks = ("at a seeded uptime (hours to weeks), the URG stamp near its wrap"
-                  if opts["robot_clocks"] else "from 0")
-        lines.append(f"The twin as a robot: clocks {clocks}; faults "
-                     f"{', '.join(opts['pauses']) or 'none'} in every run; late readings "
-                     f"refused and counted {dropped}, LIDAR returns dropped as self-hits "
-                     f"{self_hits}.")
+        clocks = (
+            "at a seeded uptime (hours to weeks), the URG stamp near its wrap" if opts["robot_clocks"] else "from 0"
+        )
+        lines.append(
+            f"The twin as a robot: clocks {clocks}; faults "
+            f"{', '.join(opts['pauses']) or 'none'} in every run; late readings "
+            f"refused and counted {dropped}, LIDAR returns dropped as self-hits "
+            f"{self_hits}."
+        )
         lines.append("")
-    lines.append(f"Command: `{report['command']}`; planner {PLANNER}; scenario template "
-                 f"{TEMPLATE}; worlds from {report['worlds_dir']}.")
+    lines.append(
+        f"Command: `{report['command']}`; planner {PLANNER}; scenario template "
+        f"{TEMPLATE}; worlds from {report['worlds_dir']}."
+    )
     return "\n".join(lines) + "\n"
 
 
 def progress_line(i: int, n: int, r: dict, elapsed: float) -> str:
     t = r["twin"]
-    twin = (f"{t['outcome']} {t['simulated_time_s']:.1f} s" if t["outcome"] != "error"
-            else f"error ({t['error'][:60]})")
+    twin = f"{t['outcome']} {t['simulated_time_s']:.1f} s" if t["outcome"] != "error" else f"error ({t['error'][:60]})"
     if t.get("warnings"):
         twin += f", {t['warnings']} warnings"
     flag = "  DISAGREE" if disagrees(r, "sim") or disagrees(r, "sim_matched") else ""
-    return (f"[{i:3d}/{n}] {r['world']}  twin {twin}, wall {t['wall_s']:.1f} s  |  "
-            f"sim {r['sim']['outcome']} {r['sim']['time_s']:.1f} s  "
-            f"sim(twin's robot) {r['sim_matched']['outcome']} {r['sim_matched']['time_s']:.1f} s"
-            f"  [{elapsed / 60:.1f} min]{flag}")
+    return (
+        f"[{i:3d}/{n}] {r['world']}  twin {twin}, wall {t['wall_s']:.1f} s  |  "
+        f"sim {r['sim']['outcome']} {r['sim']['time_s']:.1f} s  "
+        f"sim(twin's robot) {r['sim_matched']['outcome']} {r['sim_matched']['time_s']:.1f} s"
+        f"  [{elapsed / 60:.1f} min]{flag}"
+    )
 
 
 # ---- main -----------------------------------------------------------------------------------
 
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         description="The digital twin (lockstep) on BARN worlds against the plain simulator's "
-                    "navigation benchmark on the same worlds; writes OUT/twin-barn.md and .json.")
-    p.add_argument("--worlds-dir", type=Path, default=DEFAULT_WORLDS,
-                   help=f"a BARN-format directory (default {DEFAULT_WORLDS})")
-    p.add_argument("--worlds", metavar="SPEC",
-                   help="BARN world numbers, as in world_NNN.csv: '10', '0-98', '10,40-60' "
-                        "(default: every world of the directory)")
+        "navigation benchmark on the same worlds; writes OUT/twin-barn.md and .json."
+    )
+    p.add_argument(
+        "--worlds-dir", type=Path, default=DEFAULT_WORLDS, help=f"a BARN-format directory (default {DEFAULT_WORLDS})"
+    )
+    p.add_argument(
+        "--worlds",
+        metavar="SPEC",
+        help="BARN world numbers, as in world_NNN.csv: '10', '0-98', '10,40-60' "
+        "(default: every world of the directory)",
+    )
     p.add_argument("--every", type=int, default=1, metavar="K", help="every K-th selected world")
     p.add_argument("--limit", type=int, metavar="N", help="at most N worlds")
-    p.add_argument("--jobs", type=int, default=2, metavar="N",
-                   help="worker processes, a fresh one per world (default 2)")
-    p.add_argument("--out", type=Path, default=REPO / "build" / "bench",
-                   help="output folder (default build/bench)")
-    p.add_argument("--keep-logs", action="store_true",
-                   help="keep every world's run.mcap (default: only those that did not reach)")
-    p.add_argument("--wall-limit", type=int, default=600, metavar="S",
-                   help="a twin run without an outcome after S wall seconds is an error "
-                        "(default 600)")
-    p.add_argument("--pause", action="append", default=[], metavar="WHAT@AT:FOR",
-                   help="a fault in every twin run, as `curlnav twin --pause` (repeatable), "
-                        "e.g. imu@4:0.3 host@6:0.3")
-    p.add_argument("--zero-clocks", action="store_true",
-                   help="start the twin's clocks at 0 (default: a robot's, at a seeded uptime)")
-    p.add_argument("--from-json", type=Path, metavar="FILE",
-                   help="run nothing: summarise the per-world results of an earlier run's "
-                        "twin-barn.json again (rewrites it and the .md next to it)")
+    p.add_argument(
+        "--jobs", type=int, default=2, metavar="N", help="worker processes, a fresh one per world (default 2)"
+    )
+    p.add_argument("--out", type=Path, default=REPO / "build" / "bench", help="output folder (default build/bench)")
+    p.add_argument(
+        "--keep-logs", action="store_true", help="keep every world's run.mcap (default: only those that did not reach)"
+    )
+    p.add_argument(
+        "--wall-limit",
+        type=int,
+        default=600,
+        metavar="S",
+        help="a twin run without an outcome after S wall seconds is an error (default 600)",
+    )
+    p.add_argument(
+        "--pause",
+        action="append",
+        default=[],
+        metavar="WHAT@AT:FOR",
+        help="a fault in every twin run, as `curlnav twin --pause` (repeatable), e.g. imu@4:0.3 host@6:0.3",
+    )
+    p.add_argument(
+        "--zero-clocks",
+        action="store_true",
+        help="start the twin's clocks at 0 (default: a robot's, at a seeded uptime)",
+    )
+    p.add_argument(
+        "--from-json",
+        type=Path,
+        metavar="FILE",
+        help="run nothing: summarise the per-world results of an earlier run's "
+        "twin-barn.json again (rewrites it and the .md next to it)",
+    )
     args = p.parse_args(argv)
     if args.from_json:
         return rewrite(args.from_json)
@@ -597,13 +680,13 @@ def main(argv: list[str] | None = None) -> int:
                 raise BenchError(f"{path} is missing: build it with `{how}`")
         template = template_path()
         template_text = template.read_text(encoding="utf-8")
+
         def csv_of(nav):
             return args.worlds_dir / f"world_{int(nav.name.split('-')[1]):03d}.csv"
 
         with tempfile.TemporaryDirectory() as tmp:  # refuse a broken template before forking
             try:
-                first = world_scenario(template_text, csv_of(worlds[0]), worlds[0].name,
-                                       Path(tmp))
+                first = world_scenario(template_text, csv_of(worlds[0]), worlds[0].name, Path(tmp))
             except ScenarioError as exc:
                 raise BenchError(str(exc)) from None
         setups = {"sim": asdict(BenchSetup()), "sim_matched": asdict(matched_setup(first))}
@@ -613,13 +696,25 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     folder = args.out / "twin-barn"
-    jobs = [{"nav": nav, "csv": str(csv_of(nav)),
-             "out": str(folder / nav.name), "template_text": template_text,
-             "keep_logs": args.keep_logs, "wall_limit": args.wall_limit,
-             "pauses": args.pause, "robot_clocks": not args.zero_clocks} for nav in worlds]
+    jobs = [
+        {
+            "nav": nav,
+            "csv": str(csv_of(nav)),
+            "out": str(folder / nav.name),
+            "template_text": template_text,
+            "keep_logs": args.keep_logs,
+            "wall_limit": args.wall_limit,
+            "pauses": args.pause,
+            "robot_clocks": not args.zero_clocks,
+        }
+        for nav in worlds
+    ]
     command = " ".join(shlex.quote(a) for a in [Path(sys.argv[0]).name] + (argv or sys.argv[1:]))
-    print(f"twin_barn: {len(jobs)} BARN worlds, twin (lockstep) + 2 simulator baselines each, "
-          f"{args.jobs} processes; {time.strftime('%H:%M:%S')}", flush=True)
+    print(
+        f"twin_barn: {len(jobs)} BARN worlds, twin (lockstep) + 2 simulator baselines each, "
+        f"{args.jobs} processes; {time.strftime('%H:%M:%S')}",
+        flush=True,
+    )
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     records: dict[str, dict] = {}
@@ -649,8 +744,7 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / "twin-barn.md").write_text(md)
     print()
     print(md, end="")
-    print(f"wrote {args.out / 'twin-barn.md'} and {args.out / 'twin-barn.json'}; per world: "
-          f"{folder}/<world>/")
+    print(f"wrote {args.out / 'twin-barn.md'} and {args.out / 'twin-barn.json'}; per world: {folder}/<world>/")
     return 0
 
 

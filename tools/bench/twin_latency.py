@@ -73,6 +73,7 @@ class BenchError(RuntimeError):
 
 # ---- the probes ----------------------------------------------------------------------------
 
+
 def probe_firmware_writes() -> None:
     """Time every frame the firmware port writes, as the write starts and as it returns (in
     this process only: the port's own code is unchanged, the wrapper adds two clock reads)."""
@@ -141,8 +142,10 @@ def wait_delivered(uno, host_bytes: int, timeout: float = 5.0) -> dict[str, str]
                 raise BenchError(f"the harness lost host bytes: {lost}")
             return faults
         if time.monotonic() > deadline:
-            raise BenchError(f"the harness took {faults['host_bytes']} of {host_bytes} host bytes "
-                             f"({faults['queued']} still queued) within {timeout:g} s")
+            raise BenchError(
+                f"the harness took {faults['host_bytes']} of {host_bytes} host bytes "
+                f"({faults['queued']} still queued) within {timeout:g} s"
+            )
         time.sleep(0.01)
 
 
@@ -154,6 +157,7 @@ def delimiters(uno, since: int):
 
 
 # ---- the twin run --------------------------------------------------------------------------
+
 
 def runtime_samples(devices) -> tuple[dict[str, list[float]], dict]:
     uno, urg, rt = devices["uno"], devices["urg"], devices["runtime"]
@@ -176,8 +180,10 @@ def runtime_samples(devices) -> tuple[dict[str, list[float]], dict]:
     # after the frame is through; its start cannot be
     for k, ((began, _, _, _), arrived) in enumerate(zip(writes, wire)):
         if arrived <= began:
-            raise BenchError(f"frame {k}: its delimiter ({arrived:.6f}) precedes its write "
-                             f"({began:.6f}): frames and delimiters are misaligned")
+            raise BenchError(
+                f"frame {k}: its delimiter ({arrived:.6f}) precedes its write "
+                f"({began:.6f}): frames and delimiters are misaligned"
+            )
     starts = np.array([w[0] for w in writes])
     returns = np.array([w[1] for w in writes])
     sizes = set()
@@ -208,12 +214,18 @@ def runtime_samples(devices) -> tuple[dict[str, list[float]], dict]:
         out["total"].append(wire[k] - last_byte)
         out["write_call"].append(returns[k] - starts[k])
         sizes.add(writes[k][3])
-    info = {"cycles": len(scans), "frames": len(writes), "setup_frames": offset,
-            "unmatched_cycles": unmatched, "cycle_frame_bytes": sorted(sizes)}
+    info = {
+        "cycles": len(scans),
+        "frames": len(writes),
+        "setup_frames": offset,
+        "unmatched_cycles": unmatched,
+        "cycle_frame_bytes": sorted(sizes),
+    }
     return out, info
 
 
 # ---- the floor -----------------------------------------------------------------------------
+
 
 def floor_samples(devices, scans: int) -> tuple[dict[str, list[float]], dict]:
     """A bare reader on the fake URG's stream writes a DRIVE-sized frame per scan to the UNO."""
@@ -221,8 +233,7 @@ def floor_samples(devices, scans: int) -> tuple[dict[str, list[float]], dict]:
     start = uno.rx_delimiter_times(0).total
     md = b"MD%04d%04d%02d000" % (FIRST_STEP, LAST_STEP, 1)
     taken = []  # (sensor timestamp ms, reader has it, write started, write returned)
-    with serial.Serial(urg.path, 115200, timeout=0.5) as lidar, \
-            serial.Serial(uno.pty, 115200, timeout=0) as fw:
+    with serial.Serial(urg.path, 115200, timeout=0.5) as lidar, serial.Serial(uno.pty, 115200, timeout=0) as fw:
         lidar.reset_input_buffer()
         lidar.write(md + b"\n")
         buf = bytearray()
@@ -234,7 +245,7 @@ def floor_samples(devices, scans: int) -> tuple[dict[str, list[float]], dict]:
             buf += data
             while (end := buf.find(b"\n\n")) >= 0:
                 have = time.monotonic()
-                block, buf = bytes(buf[:end]), buf[end + 2:]
+                block, buf = bytes(buf[:end]), buf[end + 2 :]
                 lines = block.split(b"\n")
                 if len(lines) < 3 or lines[1][:2] != b"99":
                     continue  # the MD command's own reply
@@ -249,8 +260,7 @@ def floor_samples(devices, scans: int) -> tuple[dict[str, list[float]], dict]:
             raise BenchError(f"{got.total - start} delimiters for the floor's {len(taken)} frames")
         time.sleep(0.01)
     sent = getattr(urg, "bench_sent", {})
-    out: dict[str, list[float]] = {"reader": [], "write": [], "wire": [], "total": [],
-                                   "write_call": []}
+    out: dict[str, list[float]] = {"reader": [], "write": [], "wire": [], "total": [], "write_call": []}
     for (ts, have, began, returned), arrived in zip(taken, got.wall_s):
         if arrived <= began:
             raise BenchError("a floor frame's delimiter precedes its write: misaligned")
@@ -266,12 +276,18 @@ def floor_samples(devices, scans: int) -> tuple[dict[str, list[float]], dict]:
 
 # ---- numbers -------------------------------------------------------------------------------
 
+
 def summary(values: list[float]) -> dict[str, float]:
     if not values:
         return {"n": 0}
     a = np.asarray(values) * 1000.0
-    return {"n": int(a.size), "median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99)),
-            "min_ms": float(a.min()), "max_ms": float(a.max())}
+    return {
+        "n": int(a.size),
+        "median_ms": float(np.median(a)),
+        "p99_ms": float(np.percentile(a, 99)),
+        "min_ms": float(a.min()),
+        "max_ms": float(a.max()),
+    }
 
 
 def fmt(s: dict, key: str) -> str:
@@ -279,31 +295,39 @@ def fmt(s: dict, key: str) -> str:
 
 
 def table(run: dict, floor: dict) -> list[str]:
-    lines = ["| stage | n | median ms | p99 ms | floor n | floor median ms | floor p99 ms |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| stage | n | median ms | p99 ms | floor n | floor median ms | floor p99 ms |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
     for key, label in STAGES + (WRITE_CALL,):
         r, f = run[key], floor.get(FLOOR_OF.get(key, key))
         if key == WRITE_CALL[0]:
             label = f"({label})"
-        floor_cells = (f"{f['n']} | {fmt(f, 'median_ms')} | {fmt(f, 'p99_ms')}" if f
-                       else "- | - | -")
-        lines.append(f"| {label} | {r['n']} | {fmt(r, 'median_ms')} | {fmt(r, 'p99_ms')} | "
-                     f"{floor_cells} |")
+        floor_cells = f"{f['n']} | {fmt(f, 'median_ms')} | {fmt(f, 'p99_ms')}" if f else "- | - | -"
+        lines.append(f"| {label} | {r['n']} | {fmt(r, 'median_ms')} | {fmt(r, 'p99_ms')} | {floor_cells} |")
     return lines
 
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", default="single-obstacle", help="packaged scenario or .toml")
-    p.add_argument("--max-time", type=float, metavar="S",
-                   help="stop each twin run after S wall seconds (default: the scenario's)")
-    p.add_argument("--runs", type=int, default=3, metavar="N",
-                   help="twin runs whose cycles are pooled (default 3)")
-    p.add_argument("--floor-scans", type=int, default=40, metavar="N",
-                   help="scans timed for the transport floor after each run (default 40, 4 s)")
-    p.add_argument("--out", type=Path, default=REPO / "build" / "bench",
-                   help="folder for latency.txt, latency.json and the runs' output "
-                   "(twin-latency/runN: MCAP log)")
+    p.add_argument(
+        "--max-time", type=float, metavar="S", help="stop each twin run after S wall seconds (default: the scenario's)"
+    )
+    p.add_argument("--runs", type=int, default=3, metavar="N", help="twin runs whose cycles are pooled (default 3)")
+    p.add_argument(
+        "--floor-scans",
+        type=int,
+        default=40,
+        metavar="N",
+        help="scans timed for the transport floor after each run (default 40, 4 s)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=REPO / "build" / "bench",
+        help="folder for latency.txt, latency.json and the runs' output (twin-latency/runN: MCAP log)",
+    )
     args = p.parse_args()
     if args.max_time is not None and not (math.isfinite(args.max_time) and args.max_time > 0):
         p.error(f"--max-time must be a positive number of seconds, got {args.max_time}")
@@ -324,8 +348,10 @@ def main() -> int:
         out_lines.append(line)
 
     load0 = os.getloadavg()
-    say(f"twin latency: scenario {scenario.name}, {args.runs} run(s) paced to the wall clock; "
-        f"{os.cpu_count()} CPUs, load average at start {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
+    say(
+        f"twin latency: scenario {scenario.name}, {args.runs} run(s) paced to the wall clock; "
+        f"{os.cpu_count()} CPUs, load average at start {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}"
+    )
     probe_scan_writes()
     probe_firmware_writes()
     probe_cycles()
@@ -341,25 +367,34 @@ def main() -> int:
             measured["floor"], measured["floor_info"] = floor_samples(devices, args.floor_scans)
             measured["late"] = lateness(devices["urg"])
 
-        result, rt = run_twin(scenario, run_dir / f"run{n + 1}", max_time=args.max_time,
-                              realtime=True, before_close=before_close)
+        result, rt = run_twin(
+            scenario, run_dir / f"run{n + 1}", max_time=args.max_time, realtime=True, before_close=before_close
+        )
         if "floor" not in measured:
             raise BenchError("the twin ended before its measurements were taken")
         info = measured["run_info"]
         other = info["frames"] - rt.stats.drives - rt.stats.stops
-        say(f"run {n + 1}: {result.outcome} after {result.summary()['simulated_time_s']:.1f} s, "
+        say(
+            f"run {n + 1}: {result.outcome} after {result.summary()['simulated_time_s']:.1f} s, "
             f"{info['cycles']} cycles, {info['frames']} frames from the runtime ({rt.stats.drives} "
             f"DRIVE, {rt.stats.stops} STOP, {other} handshake and set-up), "
             f"{sum(info['unmatched_cycles'].values())} cycles unmatched, cycle frames of "
             f"{'/'.join(map(str, info['cycle_frame_bytes']))} bytes; floor "
-            f"{measured['floor_info']['scans']} scans, {len(DRIVE_FRAME)}-byte frames")
+            f"{measured['floor_info']['scans']} scans, {len(DRIVE_FRAME)}-byte frames"
+        )
         for key, values in measured["run"].items():
             pooled.setdefault(key, []).extend(values)
         pooled.setdefault("sent_log_late", []).extend(measured["late"])
         for key, values in measured["floor"].items():
             pooled_floor.setdefault(key, []).extend(values)
-        runs.append({"outcome": result.outcome, **info, "floor_scans": measured["floor_info"]["scans"],
-                     "events": [[e.kind, e.detail] for e in rt.events]})
+        runs.append(
+            {
+                "outcome": result.outcome,
+                **info,
+                "floor_scans": measured["floor_info"]["scans"],
+                "events": [[e.kind, e.detail] for e in rt.events],
+            }
+        )
     wall_s = time.monotonic() - t_start
     load1 = os.getloadavg()
 
@@ -374,32 +409,44 @@ def main() -> int:
     for line in table(run, floor):
         say(line)
     say()
-    say("floor: a bare reader on the same fake URG writes a DRIVE-sized frame to the same virtual UNO"
+    say(
+        "floor: a bare reader on the same fake URG writes a DRIVE-sized frame to the same virtual UNO"
         " as soon as a scan's end is in; its rows: the scan's end read, reader -> write starts, the"
-        " write -> its last byte into the UART, and the total")
+        " write -> its last byte into the UART, and the total"
+    )
     late = summary(pooled["sent_log_late"])
     say()
-    say(f"scan times: stamped as the fake URG's write of the scan starts; its own sent_log stamp "
+    say(
+        f"scan times: stamped as the fake URG's write of the scan starts; its own sent_log stamp "
         f"(after the write returns) is later by median {late['median_ms']:.3f} ms, p99 "
-        f"{late['p99_ms']:.3f} ms, max {late['max_ms']:.3f} ms (n {late['n']})")
+        f"{late['p99_ms']:.3f} ms, max {late['max_ms']:.3f} ms (n {late['n']})"
+    )
     say()
     rt_total, fl_total = run["total"], floor["total"]
     if rt_total["n"] and fl_total["n"]:
-        say(f"runtime total median {rt_total['median_ms']:.3f} ms against a transport floor of "
+        say(
+            f"runtime total median {rt_total['median_ms']:.3f} ms against a transport floor of "
             f"{fl_total['median_ms']:.3f} ms: the runtime adds {rt_total['median_ms'] - fl_total['median_ms']:.3f} ms "
-            f"(p99 {rt_total['p99_ms']:.3f} ms against {fl_total['p99_ms']:.3f} ms)")
+            f"(p99 {rt_total['p99_ms']:.3f} ms against {fl_total['p99_ms']:.3f} ms)"
+        )
 
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "latency.txt").write_text("\n".join(out_lines) + "\n")
     doc = {
-        "scenario": scenario.name, "runs": runs, "wall_s": wall_s, "cpus": os.cpu_count(),
-        "load_average_start": load0, "load_average_end": load1,
+        "scenario": scenario.name,
+        "runs": runs,
+        "wall_s": wall_s,
+        "cpus": os.cpu_count(),
+        "load_average_start": load0,
+        "load_average_end": load1,
         "python": platform.python_version(),
         "stages": {key: {"label": label, **run[key]} for key, label in STAGES + (WRITE_CALL,)},
-        "floor": floor, "sent_log_late": late,
-        "samples_ms": {"run": {k: [round(v * 1000.0, 4) for v in vals] for k, vals in pooled.items()},
-                       "floor": {k: [round(v * 1000.0, 4) for v in vals]
-                                 for k, vals in pooled_floor.items()}},
+        "floor": floor,
+        "sent_log_late": late,
+        "samples_ms": {
+            "run": {k: [round(v * 1000.0, 4) for v in vals] for k, vals in pooled.items()},
+            "floor": {k: [round(v * 1000.0, 4) for v in vals] for k, vals in pooled_floor.items()},
+        },
     }
     (args.out / "latency.json").write_text(json.dumps(doc, indent=1) + "\n")
     print(f"numbers: {args.out / 'latency.txt'}, {args.out / 'latency.json'}")

@@ -62,9 +62,9 @@ def measure_latency(firmware: Path, frames: int, loaded: bool, seed: int) -> dic
     try:
         set_telemetry(link, 10 if loaded else 0)
         base = 0.8 if loaded else 0.0
-        for _ in range(2):                # within the 500 ms TTL ceiling
+        for _ in range(2):  # within the 500 ms TTL ceiling
             link.send(Drive(q15(base), q15(-base), 300))
-            link.step(250)                # wheels up to speed (or still)
+            link.step(250)  # wheels up to speed (or still)
         uno.command("stats reset")
         wall0 = time.perf_counter()
         for k in range(frames):
@@ -85,8 +85,7 @@ def measure_latency(firmware: Path, frames: int, loaded: bool, seed: int) -> dic
     finally:
         uno.close()
     if int(lat["n"]) != frames:
-        raise SystemExit(f"latency: {lat['n']} of {frames} DRIVE frames changed the PWM registers "
-                         f"({lat['_line']})")
+        raise SystemExit(f"latency: {lat['n']} of {frames} DRIVE frames changed the PWM registers ({lat['_line']})")
     return {
         "frames": frames,
         "telemetry_period_ms": 10 if loaded else 0,
@@ -120,18 +119,20 @@ def measure_idle(firmware: Path, seed: int) -> dict:
         link.step(100)
         uno.command("stats reset")
         link.step(2000)
-        out["idle"] = {**numbers(uno.get("load"), "idle_fraction", "isr_fraction", "min_pass",
-                                "mean_pass"),
-                       "emulator_speed_x_realtime": float(uno.command("cycles")["speed"])}
+        out["idle"] = {
+            **numbers(uno.get("load"), "idle_fraction", "isr_fraction", "min_pass", "mean_pass"),
+            "emulator_speed_x_realtime": float(uno.command("cycles")["speed"]),
+        }
         rng = random.Random(seed)
         uno.command("stats reset")
-        for _ in range(100):                        # DRIVE at 50 Hz, default telemetry (20 ms)
+        for _ in range(100):  # DRIVE at 50 Hz, default telemetry (20 ms)
             link.send(Drive(q15(rng.uniform(0.3, 1)), q15(rng.uniform(-1, -0.3)), 500))
             link.step(20)
-        out["driving"] = {**numbers(uno.get("load"), "idle_fraction", "isr_fraction", "min_pass",
-                                   "mean_pass"),
-                          "emulator_speed_x_realtime": float(uno.command("cycles")["speed"]),
-                          "isr": parse_isr(uno.get("isr"))}
+        out["driving"] = {
+            **numbers(uno.get("load"), "idle_fraction", "isr_fraction", "min_pass", "mean_pass"),
+            "emulator_speed_x_realtime": float(uno.command("cycles")["speed"]),
+            "isr": parse_isr(uno.get("isr")),
+        }
     finally:
         uno.close()
     return out
@@ -150,8 +151,14 @@ def measure_telemetry(firmware: Path, seed: int, periods: tuple[int, ...]) -> li
             status = link.status()
         finally:
             uno.close()
-        rows.append({"period_ms": period, "configured_hz": 1000.0 / period,
-                     "achieved_hz": got / 2.0, "tx_dropped": status.tx_dropped})
+        rows.append(
+            {
+                "period_ms": period,
+                "configured_hz": 1000.0 / period,
+                "achieved_hz": got / 2.0,
+                "tx_dropped": status.tx_dropped,
+            }
+        )
     return rows
 
 
@@ -161,8 +168,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "build" / "bench" / "firmware.json")
     ap.add_argument("--frames", type=int, default=1000, help="DRIVE frames per latency run")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--baud-firmware", action="append", default=[], metavar="BAUD=ELF",
-                    help="also measure the quiet latency of this build (UART at BAUD)")
+    ap.add_argument(
+        "--baud-firmware",
+        action="append",
+        default=[],
+        metavar="BAUD=ELF",
+        help="also measure the quiet latency of this build (UART at BAUD)",
+    )
     ap.add_argument("--baud-frames", type=int, default=300, help="DRIVE frames per baud run")
     args = ap.parse_args(argv)
     bauds = []
@@ -186,8 +198,7 @@ def main(argv: list[str] | None = None) -> int:
     for baud, elf in bauds:
         run = measure_latency(elf, args.baud_frames, loaded=False, seed=args.seed + 2)
         per_baud.append({"baud": baud, "firmware": str(elf), **run["latency_cycles"]})
-    worst = max([quiet["latency_cycles"]["max"], loaded["latency_cycles"]["max"]]
-                + [row["max"] for row in per_baud])
+    worst = max([quiet["latency_cycles"]["max"], loaded["latency_cycles"]["max"]] + [row["max"] for row in per_baud])
     result = {
         "firmware": str(args.firmware),
         "host": platform.node(),
@@ -209,32 +220,41 @@ def main(argv: list[str] | None = None) -> int:
     for name, run in (("quiet line (baseline)", quiet), ("loaded", loaded)):
         c = run["latency_cycles"]
         f = run["first_register_cycles"]
-        print(f"  {name:<22} n={run['frames']:<5} median {c['median']:7.0f}  p99 {c['p99']:7.0f}"
-              f"  max {c['max']:7.0f}  ({run['latency_us_max']:.1f} us); first of the two "
-              f"registers: median {f['first_median']:.0f}, max {f['first_max']:.0f}")
+        print(
+            f"  {name:<22} n={run['frames']:<5} median {c['median']:7.0f}  p99 {c['p99']:7.0f}"
+            f"  max {c['max']:7.0f}  ({run['latency_us_max']:.1f} us); first of the two "
+            f"registers: median {f['first_median']:.0f}, max {f['first_max']:.0f}"
+        )
     if len(per_baud) > 1:
         print("frame end -> PWM by UART baud rate (quiet line, cycles):")
         for row in per_baud:
             verdict = "met" if row["max"] <= TARGET_CYCLES else "NOT MET"
-            print(f"  {row['baud']:>7} baud  median {row['median']:7.0f}  p99 {row['p99']:7.0f}"
-                  f"  max {row['max']:7.0f}  target {TARGET_CYCLES}: {verdict}")
-    print(f"  worst {worst:.0f} cycles vs target {TARGET_CYCLES}: "
-          f"{'met' if worst <= TARGET_CYCLES else 'NOT MET'}")
+            print(
+                f"  {row['baud']:>7} baud  median {row['median']:7.0f}  p99 {row['p99']:7.0f}"
+                f"  max {row['max']:7.0f}  target {TARGET_CYCLES}: {verdict}"
+            )
+    print(f"  worst {worst:.0f} cycles vs target {TARGET_CYCLES}: {'met' if worst <= TARGET_CYCLES else 'NOT MET'}")
     print("main-loop idle fraction (wdr per pass):")
     for name in ("idle", "driving"):
         m = idle[name]
-        print(f"  {name:<22} idle {m['idle_fraction']:.3f}  in ISRs {m['isr_fraction']:.4f}  "
-              f"pass {m['min_pass']:.0f}..{m['mean_pass']:.0f} cycles  "
-              f"emulator {m['emulator_speed_x_realtime']:.2f}x real time")
+        print(
+            f"  {name:<22} idle {m['idle_fraction']:.3f}  in ISRs {m['isr_fraction']:.4f}  "
+            f"pass {m['min_pass']:.0f}..{m['mean_pass']:.0f} cycles  "
+            f"emulator {m['emulator_speed_x_realtime']:.2f}x real time"
+        )
     print("ISR cycles under load (count, mean, max):")
     for name, v in sorted(loaded["isr"].items()):
         print(f"  {name:<14} {v['count']:7d} {v['mean_cycles']:8.1f} {v['max_cycles']:6d}")
     print("telemetry rate (2 s simulated):")
     for row in telemetry:
-        print(f"  period {row['period_ms']:3d} ms: configured {row['configured_hz']:6.1f} Hz, "
-              f"achieved {row['achieved_hz']:6.1f} Hz, tx_dropped {row['tx_dropped']}")
-    print(f"emulator speed: {quiet['emulator_speed_x_realtime']:.2f}x real time quiet, "
-          f"{loaded['emulator_speed_x_realtime']:.2f}x loaded")
+        print(
+            f"  period {row['period_ms']:3d} ms: configured {row['configured_hz']:6.1f} Hz, "
+            f"achieved {row['achieved_hz']:6.1f} Hz, tx_dropped {row['tx_dropped']}"
+        )
+    print(
+        f"emulator speed: {quiet['emulator_speed_x_realtime']:.2f}x real time quiet, "
+        f"{loaded['emulator_speed_x_realtime']:.2f}x loaded"
+    )
     print(f"saved {args.out}")
     return 0
 

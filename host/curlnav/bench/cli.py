@@ -17,8 +17,10 @@ BENCH_MODULES: list[str] = [
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
-        "bench", help="run a benchmark (print and save its numbers)",
-        description="Benchmarks: each prints its numbers and can write them to a file.")
+        "bench",
+        help="run a benchmark (print and save its numbers)",
+        description="Benchmarks: each prints its numbers and can write them to a file.",
+    )
     sub = parser.add_subparsers(dest="bench", metavar="BENCHMARK")
     for name in BENCH_MODULES:
         importlib.import_module(name).register(sub)

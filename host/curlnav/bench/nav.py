@@ -63,8 +63,9 @@ def barn_score(success: bool, time_s: float, reference_path_m: float) -> float:
     if not success:
         return 0.0
     if not (reference_path_m > 0 and math.isfinite(time_s) and time_s >= 0):
-        raise ValueError(f"score needs a positive reference path and a finite time, got "
-                         f"{reference_path_m!r} m and {time_s!r} s")
+        raise ValueError(
+            f"score needs a positive reference path and a finite time, got {reference_path_m!r} m and {time_s!r} s"
+        )
     t_opt = reference_path_m / 2.0
     return t_opt / min(max(time_s, 2.0 * t_opt), 8.0 * t_opt)
 
@@ -74,25 +75,31 @@ def world_seed(seed: int, name: str) -> int:
     return zlib.crc32(f"{seed}:{name}".encode())
 
 
-def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup,
-              record_path: bool = False, step_hook=None) -> dict:
+def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: bool = False, step_hook=None) -> dict:
     """One run of `planner_name` in `nav`; returns the per-world result (a JSON-ready dict).
     `step_hook(obs, planner)`, if given, is called instead of `planner.step(obs)` (and must
     return its command): `curlnav bench steptime` times a baseline on the same observations."""
     robot = setup.robot
     planner = make_planner(planner_name, robot, dict(setup.planner_settings))
-    lidar = Lidar(fov_deg=setup.lidar_fov_deg, steps=setup.lidar_beams,
-                  min_range_m=setup.lidar_min_m, max_range_m=setup.lidar_max_m,
-                  rate_hz=1.0 / setup.control_dt, range_noise_m=setup.lidar_noise_m,
-                  dropout=setup.lidar_dropout, seed=world_seed(setup.seed, nav.name))
+    lidar = Lidar(
+        fov_deg=setup.lidar_fov_deg,
+        steps=setup.lidar_beams,
+        min_range_m=setup.lidar_min_m,
+        max_range_m=setup.lidar_max_m,
+        rate_hz=1.0 / setup.control_dt,
+        range_noise_m=setup.lidar_noise_m,
+        dropout=setup.lidar_dropout,
+        seed=world_seed(setup.seed, nav.name),
+    )
     plant = MotorPlant(cruise_speed=robot.max_speed, gamma=setup.motor_gamma)
     plant.reset()
     footprint = Footprint(robot.length, robot.width)
     goal = np.array(nav.goal, dtype=float)
     state = DiffDriveState(*nav.start)
     planner.reset(np.array(state.pose), goal)
-    world_step = WorldStep(nav.world, footprint, robot.track, nav.goal, nav.goal_radius_m, plant,
-                           substeps=setup.substeps)
+    world_step = WorldStep(
+        nav.world, footprint, robot.track, nav.goal, nav.goal_radius_m, plant, substeps=setup.substeps
+    )
 
     dt = setup.control_dt
     max_steps = round(nav.time_limit_s / dt)
@@ -107,8 +114,15 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup,
     for k in range(max_steps):
         pose = np.array(state.pose)
         ranges = lidar.scan(nav.world, pose)
-        obs = Observation(time=k * dt, pose=pose, velocity=np.array(state.velocity), goal=goal,
-                          angles=lidar.angles, ranges=ranges, hits=lidar.hits(ranges, pose))
+        obs = Observation(
+            time=k * dt,
+            pose=pose,
+            velocity=np.array(state.velocity),
+            goal=goal,
+            angles=lidar.angles,
+            ranges=ranges,
+            hits=lidar.hits(ranges, pose),
+        )
         t0 = time.perf_counter_ns()
         cmd = planner.step(obs) if step_hook is None else step_hook(obs, planner)
         compute.append(time.perf_counter_ns() - t0)
@@ -175,8 +189,9 @@ def _run_job(job):
         from curlnav.bench.plot import plot_run  # matplotlib only when pictures are wanted
 
         name = f"{res['world']}-{planner_name}.png"
-        res["plot"] = str(plot_run(nav, res, Footprint(setup.robot.length, setup.robot.width),
-                                   os.path.join(directory, name)))
+        res["plot"] = str(
+            plot_run(nav, res, Footprint(setup.robot.length, setup.robot.width), os.path.join(directory, name))
+        )
     del res["path"], res["path_modes"]
     return index, res
 
@@ -199,8 +214,10 @@ class Progress:
         width = 30
         fill = round(width * self.done / self.total)
         counts = " ".join(f"{o[0]}{n}" for o, n in self.counts.items())
-        line = (f"{self.label} [{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} "
-                f"{counts} {time.monotonic() - self.t0:5.0f} s")
+        line = (
+            f"{self.label} [{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} "
+            f"{counts} {time.monotonic() - self.t0:5.0f} s"
+        )
         tenth = 10 * self.done // self.total
         if self.tty:
             self.stream.write("\r" + line + ("\n" if self.done == self.total else ""))
@@ -210,9 +227,15 @@ class Progress:
         self.stream.flush()
 
 
-def run_bench(worlds: list[NavWorld], planner_name: str, setup: BenchSetup, jobs: int = 0,
-              progress: bool = True, label: str | None = None,
-              plot: tuple[str, bool] | None = None) -> dict:
+def run_bench(
+    worlds: list[NavWorld],
+    planner_name: str,
+    setup: BenchSetup,
+    jobs: int = 0,
+    progress: bool = True,
+    label: str | None = None,
+    plot: tuple[str, bool] | None = None,
+) -> dict:
     """Every world with `planner_name`, in `jobs` processes (0: one per core); the report.
     With `plot` = (directory, everything), draw each run that failed (or every run) there."""
     # Refuse an unknown planner or setting before forking; record the settings used.
@@ -261,6 +284,7 @@ def summarize(results: list[dict]) -> dict:
     n = len(results)
     passable = [r for r in results if r["passable"]]
     blocked = [r for r in results if not r["passable"]]
+
     def rate(rs: list[dict], o: str) -> float | None:
         return round(sum(r["outcome"] == o for r in rs) / len(rs), 4) if rs else None
 
@@ -273,15 +297,13 @@ def summarize(results: list[dict]) -> dict:
         "collision_rate": rate(passable, "collision"),
         "timeout_rate": rate(passable, "timeout"),
         "no_way_through_rate": rate(passable, "no-way-through"),
-        "mean_score": round(statistics.fmean(r["score"] for r in passable), 4)
-        if passable else None,
-        "mean_path_ratio": round(statistics.fmean(r["path_ratio"] for r in successes), 4)
-        if successes else None,
-        "mean_time_s": round(statistics.fmean(r["time_s"] for r in successes), 2)
-        if successes else None,
+        "mean_score": round(statistics.fmean(r["score"] for r in passable), 4) if passable else None,
+        "mean_path_ratio": round(statistics.fmean(r["path_ratio"] for r in successes), 4) if successes else None,
+        "mean_time_s": round(statistics.fmean(r["time_s"] for r in successes), 2) if successes else None,
         "collisions": sum(r["outcome"] == "collision" for r in results),
-        "collisions_backing_up": sum(r["outcome"] == "collision"
-                                     and (r.get("contact_speed_mps") or 0.0) < 0 for r in results),
+        "collisions_backing_up": sum(
+            r["outcome"] == "collision" and (r.get("contact_speed_mps") or 0.0) < 0 for r in results
+        ),
         # The planner's compute per step, over every step of every world.
         "compute_us_median": round(float(np.median(steps_us)), 1) if len(steps_us) else None,
         "compute_us_p99": round(float(np.percentile(steps_us, 99)), 1) if len(steps_us) else None,
@@ -290,9 +312,14 @@ def summarize(results: list[dict]) -> dict:
     kinds = sorted({r.get("kind", "") for r in results})
     if len(kinds) > 1:
         out["by_kind"] = {
-            k: {"worlds": len(rs), "passable": sum(r["passable"] for r in rs),
-                **{o: sum(r["outcome"] == o for r in rs) for o in OUTCOMES}}
-            for k in kinds for rs in [[r for r in results if r.get("kind", "") == k]]}
+            k: {
+                "worlds": len(rs),
+                "passable": sum(r["passable"] for r in rs),
+                **{o: sum(r["outcome"] == o for r in rs) for o in OUTCOMES},
+            }
+            for k in kinds
+            for rs in [[r for r in results if r.get("kind", "") == k]]
+        }
     if blocked:
         out["blocked_worlds"] = len(blocked)
         out["blocked_no_way_through_rate"] = rate(blocked, "no-way-through")

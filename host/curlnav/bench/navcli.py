@@ -20,42 +20,70 @@ from curlnav.errors import CliError
 from curlnav.planners import PLANNERS, make_planner
 
 # BARN's published result for ROS move_base DWA (Gazebo, 50 worlds x 10 runs), from its README.
-BARN_DWA = {"success_rate": 0.88, "collision_rate": 0.048, "timeout_rate": 0.072,
-            "mean_score": 0.169}
+BARN_DWA = {"success_rate": 0.88, "collision_rate": 0.048, "timeout_rate": 0.072, "mean_score": 0.169}
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "nav", help="navigation benchmark: planners on BARN-format and generated worlds",
+        "nav",
+        help="navigation benchmark: planners on BARN-format and generated worlds",
         description="Run planners on every world of a BARN-format directory and/or on generated "
-                    "worlds; print the summary, write per-world JSON.")
-    p.add_argument("--worlds", metavar="DIR", action="append", default=[],
-                   help="a BARN-format directory (index.csv + world_NNN.csv); repeatable")
-    p.add_argument("--generate", metavar="KIND", choices=GENERATED_KINDS + ("all",),
-                   help=f"add generated worlds: {', '.join(GENERATED_KINDS)} or all")
-    p.add_argument("--count", type=int, default=12, metavar="N",
-                   help="how many worlds to generate (default 12)")
-    p.add_argument("--seed", type=int, default=0, metavar="S",
-                   help="seed of the generated worlds and of the sensor noise (default 0)")
-    p.add_argument("--planner", metavar="NAME", action="append",
-                   help=f"planner to run: {', '.join(PLANNERS)} (repeatable; default curlnav)")
-    p.add_argument("--out", metavar="FILE.json",
-                   help="write the report here; with several planners the name must contain "
-                        "{planner}")
+        "worlds; print the summary, write per-world JSON.",
+    )
+    p.add_argument(
+        "--worlds",
+        metavar="DIR",
+        action="append",
+        default=[],
+        help="a BARN-format directory (index.csv + world_NNN.csv); repeatable",
+    )
+    p.add_argument(
+        "--generate",
+        metavar="KIND",
+        choices=GENERATED_KINDS + ("all",),
+        help=f"add generated worlds: {', '.join(GENERATED_KINDS)} or all",
+    )
+    p.add_argument("--count", type=int, default=12, metavar="N", help="how many worlds to generate (default 12)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        metavar="S",
+        help="seed of the generated worlds and of the sensor noise (default 0)",
+    )
+    p.add_argument(
+        "--planner",
+        metavar="NAME",
+        action="append",
+        help=f"planner to run: {', '.join(PLANNERS)} (repeatable; default curlnav)",
+    )
+    p.add_argument(
+        "--out",
+        metavar="FILE.json",
+        help="write the report here; with several planners the name must contain {planner}",
+    )
     p.add_argument("--markdown", metavar="FILE.md", help="write the summary table as markdown")
-    p.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
-                   help="change one of the planner's default settings (repeatable; see "
-                        "docs/tuning.md)")
-    p.add_argument("--sweep", metavar="NAME=V1,V2,...",
-                   help="run each planner once per value of one setting (a tuning table)")
-    p.add_argument("--plot", metavar="DIR",
-                   help="draw every run that did not succeed to DIR/<world>-<planner>.png "
-                        "(DIR/<planner>/... when several planners or sweep values run)")
+    p.add_argument(
+        "--set",
+        metavar="NAME=VALUE",
+        action="append",
+        default=[],
+        help="change one of the planner's default settings (repeatable; see docs/tuning.md)",
+    )
+    p.add_argument(
+        "--sweep", metavar="NAME=V1,V2,...", help="run each planner once per value of one setting (a tuning table)"
+    )
+    p.add_argument(
+        "--plot",
+        metavar="DIR",
+        help="draw every run that did not succeed to DIR/<world>-<planner>.png "
+        "(DIR/<planner>/... when several planners or sweep values run)",
+    )
     p.add_argument("--plot-all", action="store_true", help="with --plot, draw every run")
-    p.add_argument("--every", type=int, default=1, metavar="K",
-                   help="run only every K-th world (a quick look; default 1: all)")
-    p.add_argument("--jobs", type=int, default=0, metavar="N",
-                   help="worker processes (default 0: one per core)")
+    p.add_argument(
+        "--every", type=int, default=1, metavar="K", help="run only every K-th world (a quick look; default 1: all)"
+    )
+    p.add_argument("--jobs", type=int, default=0, metavar="N", help="worker processes (default 0: one per core)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_force_option(p)
     p.set_defaults(func=run)
@@ -74,7 +102,7 @@ def load_worlds(args) -> list:
         raise CliError("bench nav: no worlds: give --worlds DIR and/or --generate KIND")
     if args.every < 1:
         raise CliError(f"--every must be at least 1, got {args.every}")
-    return worlds[::args.every]
+    return worlds[:: args.every]
 
 
 def _setting(item: str, option: str) -> tuple[str, str]:
@@ -90,15 +118,13 @@ def check_outputs(args, labels: list[str]) -> None:
         raise CliError("bench nav: --plot-all draws into the --plot folder: give --plot DIR too")
     if args.out:
         for label in labels:
-            output_file(args.out.replace("{planner}", label.replace(" ", "-")),
-                        "bench nav: --out", force=args.force)
+            output_file(args.out.replace("{planner}", label.replace(" ", "-")), "bench nav: --out", force=args.force)
     if args.markdown:
         output_file(args.markdown, "bench nav: --markdown", force=args.force)
     if args.plot:
         plot = Path(args.plot)
         if plot.is_dir() and any(plot.iterdir()) and not args.force:
-            raise CliError(f"bench nav: --plot {plot} is not empty (--force draws into it "
-                           "anyway, or give a new name)")
+            raise CliError(f"bench nav: --plot {plot} is not empty (--force draws into it anyway, or give a new name)")
         output_folder(plot, "bench nav: --plot", (), force=args.force)
 
 
@@ -128,8 +154,7 @@ def run(args) -> int:
             label = " ".join([name] + [f"{k}={v}" for k, v in extra])
             runs.append((name, label, [(k, float(v)) for k, v in chosen]))
     if args.out and len(runs) > 1 and "{planner}" not in args.out:
-        raise CliError("--out must contain {planner} when several planners or sweep values run "
-                       f"(got {args.out!r})")
+        raise CliError(f"--out must contain {{planner}} when several planners or sweep values run (got {args.out!r})")
     check_outputs(args, [label for _, label, _ in runs])
     worlds = load_worlds(args)
     reports = []
@@ -137,13 +162,14 @@ def run(args) -> int:
         setup = replace(BenchSetup(), seed=args.seed, planner_settings=tuple(settings))
         plot = None
         if args.plot:
-            plot = (str(Path(args.plot) / label.replace(" ", "-")) if len(runs) > 1
-                    else args.plot, args.plot_all)
-        report = run_bench(worlds, name, setup, jobs=args.jobs, progress=not args.quiet,
-                           label=label, plot=plot)
-        report["worlds_source"] = {"dirs": args.worlds, "generate": args.generate,
-                                   "count": args.count if args.generate else 0,
-                                   "every": args.every}
+            plot = (str(Path(args.plot) / label.replace(" ", "-")) if len(runs) > 1 else args.plot, args.plot_all)
+        report = run_bench(worlds, name, setup, jobs=args.jobs, progress=not args.quiet, label=label, plot=plot)
+        report["worlds_source"] = {
+            "dirs": args.worlds,
+            "generate": args.generate,
+            "count": args.count if args.generate else 0,
+            "every": args.every,
+        }
         reports.append(report)
         if args.out:
             out = Path(args.out.replace("{planner}", label.replace(" ", "-")))
@@ -188,14 +214,14 @@ def _rows(reports):
     rows = []
     for r in reports:
         values = dict(r["summary"], planner=r.get("label", r["planner"]))
-        rows.append([("-" if values.get(key) is None else fmt.format(values[key]))
-                     for _, key, fmt in cols])
+        rows.append([("-" if values.get(key) is None else fmt.format(values[key])) for _, key, fmt in cols])
     return [c[0] for c in cols], rows
 
 
 def text_table(reports) -> str:
     head, rows = _rows(reports)
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
+
     def line(cells) -> str:
         return "  ".join(c.rjust(w) for c, w in zip(cells, widths))
 
@@ -206,8 +232,14 @@ def text_table(reports) -> str:
 
 
 # The targets the navigation benchmark is held to (one set of planner defaults for all).
-TARGETS = {"success_rate": 0.99, "kind_success_rate": 0.98, "mean_score": 0.45,
-           "collisions": 0, "compute_us_median": 500.0, "compute_us_p99": 2000.0}
+TARGETS = {
+    "success_rate": 0.99,
+    "kind_success_rate": 0.98,
+    "mean_score": 0.45,
+    "collisions": 0,
+    "compute_us_median": 500.0,
+    "compute_us_p99": 2000.0,
+}
 
 
 def target_lines(reports) -> list[str]:
@@ -222,8 +254,7 @@ def target_lines(reports) -> list[str]:
         items = []
 
         def judge(name, value, ok, fmt="{:.3f}"):
-            items.append(f"{name} {'-' if value is None else fmt.format(value)} "
-                         f"{'met' if ok else 'NOT met'}")
+            items.append(f"{name} {'-' if value is None else fmt.format(value)} {'met' if ok else 'NOT met'}")
 
         by_kind = s.get("by_kind") or {}
         kinds = [k for k in by_kind if by_kind[k]["passable"]]
@@ -235,8 +266,7 @@ def target_lines(reports) -> list[str]:
                 continue
             c = by_kind[k]
             rate = c["success"] / c["passable"]
-            judge(f"{k} success >= {t['kind_success_rate']}", rate,
-                  rate >= t["kind_success_rate"])
+            judge(f"{k} success >= {t['kind_success_rate']}", rate, rate >= t["kind_success_rate"])
         judge("collisions == 0", s["collisions"], s["collisions"] == 0, "{}")
         if "barn" in kinds or not kinds:
             ms = s["mean_score"]
@@ -245,10 +275,13 @@ def target_lines(reports) -> list[str]:
             nwt = s["blocked_no_way_through_rate"]
             judge("blocked: no way through == 1", nwt, nwt == 1.0)
         med, p99 = s.get("compute_us_median"), s.get("compute_us_p99")
-        judge(f"us/step median <= {t['compute_us_median']:.0f}", med,
-              med is not None and med <= t["compute_us_median"], "{:.0f}")
-        judge(f"p99 <= {t['compute_us_p99']:.0f}", p99,
-              p99 is not None and p99 <= t["compute_us_p99"], "{:.0f}")
+        judge(
+            f"us/step median <= {t['compute_us_median']:.0f}",
+            med,
+            med is not None and med <= t["compute_us_median"],
+            "{:.0f}",
+        )
+        judge(f"p99 <= {t['compute_us_p99']:.0f}", p99, p99 is not None and p99 <= t["compute_us_p99"], "{:.0f}")
         out.append(f"targets {label}: " + "; ".join(items))
     return out
 

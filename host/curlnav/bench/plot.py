@@ -32,24 +32,31 @@ def plot_run(nav: NavWorld, result: dict, footprint: Footprint, path: str | Path
     modes = result["path_modes"]
     fig, ax = plt.subplots(figsize=(4.5, 8.0))
     c = nav.world.circles
-    ax.add_collection(PatchCollection([Circle((x, y), r) for x, y, r in c],
-                                      facecolor="black", edgecolor="black", zorder=3))
+    ax.add_collection(
+        PatchCollection([Circle((x, y), r) for x, y, r in c], facecolor="black", edgecolor="black", zorder=3)
+    )
     ax.add_patch(Circle(nav.goal, nav.goal_radius_m, fill=False, edgecolor="green", lw=1.5))
     ax.plot(*nav.goal, "*", color="green", ms=12, zorder=4)
     ax.plot(*nav.start[:2], "o", color="green", ms=6, zorder=4)
     if len(poses) > 1:
         segs = np.stack([poses[:-1, :2], poses[1:, :2]], axis=1)
-        colours = [MODE_COLOURS.get(m, OTHER) for m in modes[:len(segs)]]
+        colours = [MODE_COLOURS.get(m, OTHER) for m in modes[: len(segs)]]
         ax.add_collection(LineCollection(segs, colors=colours, linewidths=1.8, zorder=5))
     end = result["contact_pose"] or poses[-1]
     touched = result["contact_pose"] is not None
-    ax.add_patch(Polygon(footprint.corners(*end), closed=True, zorder=6, fill=False,
-                         edgecolor="red" if touched else "blue", lw=1.5))
+    ax.add_patch(
+        Polygon(
+            footprint.corners(*end), closed=True, zorder=6, fill=False, edgecolor="red" if touched else "blue", lw=1.5
+        )
+    )
     ax.set_aspect("equal")
     ax.set_xlim(-5.0, 0.5)
     ax.set_ylim(min(0.0, poses[:, 1].min() - 0.5), max(14.0, nav.goal[1] + 1.0))
-    ax.set_title(f"{result['world']} {result.get('planner', '')}\n{result['outcome']}, "
-                 f"{result['time_s']:.1f} s, score {result['score']:.3f}", fontsize=9)
+    ax.set_title(
+        f"{result['world']} {result.get('planner', '')}\n{result['outcome']}, "
+        f"{result['time_s']:.1f} s, score {result['score']:.3f}",
+        fontsize=9,
+    )
     handles = [Line2D([], [], color=v, lw=2, label=k) for k, v in MODE_COLOURS.items()]
     ax.legend(handles=handles, loc="lower right", fontsize=7)
     path = Path(path)

@@ -27,7 +27,6 @@ import numpy as np
 from curlnav.bench import nav
 from curlnav.bench.worlds import WorldsError, load_barn_dir
 from curlnav.errors import CliError
-from curlnav.planners import make_planner
 from curlnav.planners.base import Observation
 
 PLANNER_FILE = "host/curlnav/planners/curlnav.py"
@@ -35,13 +34,16 @@ PLANNER_FILE = "host/curlnav/planners/curlnav.py"
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "steptime", help="the curlnav planner's step time against an earlier git revision",
+        "steptime",
+        help="the curlnav planner's step time against an earlier git revision",
         description="Time the curlnav planner's step against its version at a git revision, "
-                    "same process, same observations; print median, p99 and max.")
+        "same process, same observations; print median, p99 and max.",
+    )
     p.add_argument("--worlds", metavar="DIR", required=True, help="a BARN-format directory")
     p.add_argument("--every", type=int, default=10, metavar="K", help="every K-th world (10)")
-    p.add_argument("--baseline", metavar="REV", required=True,
-                   help=f"git revision whose {PLANNER_FILE} is the baseline")
+    p.add_argument(
+        "--baseline", metavar="REV", required=True, help=f"git revision whose {PLANNER_FILE} is the baseline"
+    )
     p.add_argument("--out", metavar="FILE.json", help="write the numbers here")
     p.set_defaults(func=run)
 
@@ -50,12 +52,15 @@ def load_baseline(rev: str):
     """The planner class of PLANNER_FILE at git revision `rev` (a module of its own)."""
     root = Path(__file__).resolve().parents[3]
     try:
-        src = subprocess.run(["git", "-C", str(root), "show", f"{rev}:{PLANNER_FILE}"],
-                             capture_output=True, text=True, check=True).stdout
+        src = subprocess.run(
+            ["git", "-C", str(root), "show", f"{rev}:{PLANNER_FILE}"], capture_output=True, text=True, check=True
+        ).stdout
     except (OSError, subprocess.CalledProcessError) as exc:
         detail = getattr(exc, "stderr", "") or str(exc)
-        raise CliError(f"--baseline {rev}: cannot read {PLANNER_FILE} there: "
-                       f"{detail.strip().splitlines()[-1] if detail.strip() else exc}") from None
+        raise CliError(
+            f"--baseline {rev}: cannot read {PLANNER_FILE} there: "
+            f"{detail.strip().splitlines()[-1] if detail.strip() else exc}"
+        ) from None
     tmp = Path(tempfile.mkdtemp()) / "curlnav_baseline.py"
     tmp.write_text(src)
     spec = importlib.util.spec_from_file_location("curlnav_baseline", tmp)
@@ -67,15 +72,19 @@ def load_baseline(rev: str):
 
 def stats(us: list[float]) -> dict:
     a = np.asarray(us, dtype=float)
-    return {"steps": len(a), "median_us": round(float(np.median(a)), 1),
-            "p99_us": round(float(np.percentile(a, 99)), 1), "max_us": round(float(a.max()), 1)}
+    return {
+        "steps": len(a),
+        "median_us": round(float(np.median(a)), 1),
+        "p99_us": round(float(np.percentile(a, 99)), 1),
+        "max_us": round(float(a.max()), 1),
+    }
 
 
 def run(args) -> int:
     if args.every < 1:
         raise CliError(f"--every must be at least 1, got {args.every}")
     try:
-        worlds = load_barn_dir(args.worlds)[::args.every]
+        worlds = load_barn_dir(args.worlds)[:: args.every]
     except WorldsError as exc:
         raise CliError(str(exc)) from None
     Baseline = load_baseline(args.baseline)
@@ -105,16 +114,27 @@ def run(args) -> int:
             return cmd
 
         nav.run_world(w, "curlnav", setup, step_hook=timed_step)
-    result = {"baseline": args.baseline, "worlds": len(worlds), "beams": setup.lidar_beams,
-              "current": stats(times["current"]), "baseline_step": stats(times["baseline"]),
-              "current_cpu": stats(cpu["current"]), "baseline_cpu": stats(cpu["baseline"])}
-    for name, key in (("current", "current"), (f"baseline {args.baseline}", "baseline_step"),
-                      ("current, CPU", "current_cpu"),
-                      (f"baseline {args.baseline}, CPU", "baseline_cpu")):
+    result = {
+        "baseline": args.baseline,
+        "worlds": len(worlds),
+        "beams": setup.lidar_beams,
+        "current": stats(times["current"]),
+        "baseline_step": stats(times["baseline"]),
+        "current_cpu": stats(cpu["current"]),
+        "baseline_cpu": stats(cpu["baseline"]),
+    }
+    for name, key in (
+        ("current", "current"),
+        (f"baseline {args.baseline}", "baseline_step"),
+        ("current, CPU", "current_cpu"),
+        (f"baseline {args.baseline}, CPU", "baseline_cpu"),
+    ):
         r = result[key]
-        print(f"curlnav step, {name}: median {r['median_us']:.0f} us, p99 {r['p99_us']:.0f} us, "
-              f"max {r['max_us']:.0f} us over {r['steps']} steps ({len(worlds)} worlds, "
-              f"{setup.lidar_beams} beams)")
+        print(
+            f"curlnav step, {name}: median {r['median_us']:.0f} us, p99 {r['p99_us']:.0f} us, "
+            f"max {r['max_us']:.0f} us over {r['steps']} steps ({len(worlds)} worlds, "
+            f"{setup.lidar_beams} beams)"
+        )
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(result, indent=1) + "\n")

@@ -68,7 +68,8 @@ def load_barn_dir(directory: str | Path) -> list[NavWorld]:
     if not index.is_file():
         raise WorldsError(
             f"{directory}: no index.csv (a BARN-format directory lists its worlds in index.csv "
-            "with the header 'world,cylinders,reference_path_m')")
+            "with the header 'world,cylinders,reference_path_m')"
+        )
     with index.open(newline="") as fh:
         rows = list(csv.reader(fh))
     if not rows or [c.strip() for c in rows[0]] != ["world", "cylinders", "reference_path_m"]:
@@ -80,8 +81,7 @@ def load_barn_dir(directory: str | Path) -> list[NavWorld]:
         try:
             number, count, ref = int(row[0]), int(row[1]), float(row[2])
         except (ValueError, IndexError):
-            raise WorldsError(f"{index}:{lineno}: expected 'world,cylinders,reference_path_m', "
-                              f"got {row!r}") from None
+            raise WorldsError(f"{index}:{lineno}: expected 'world,cylinders,reference_path_m', got {row!r}") from None
         if not (math.isfinite(ref) and ref > 0):
             raise WorldsError(f"{index}:{lineno}: reference_path_m must be positive, got {ref}")
         path = directory / f"world_{number:03d}.csv"
@@ -94,8 +94,9 @@ def load_barn_dir(directory: str | Path) -> list[NavWorld]:
         if len(centres) != count:
             raise WorldsError(f"{path}: has {len(centres)} cylinders, {index} says {count}")
         circles = np.column_stack([centres, np.full(len(centres), BARN_CYLINDER_RADIUS_M)])
-        worlds.append(NavWorld(name=f"barn-{number:03d}", kind="barn",
-                               world=World(circles=circles), reference_path_m=ref))
+        worlds.append(
+            NavWorld(name=f"barn-{number:03d}", kind="barn", world=World(circles=circles), reference_path_m=ref)
+        )
     if not worlds:
         raise WorldsError(f"{index}: lists no worlds")
     return worlds
@@ -157,8 +158,13 @@ def _utrap(rng: np.random.Generator, i: int) -> tuple[str, np.ndarray]:
     depth = float(rng.uniform(1.0, 1.6))
     y_back = float(rng.uniform(6.8, 7.8))
     xl, xr = cx - width / 2, cx + width / 2
-    cup = np.vstack([_row(xl, y_back, xr, y_back), _row(xl, y_back - depth, xl, y_back)[:-1],
-                     _row(xr, y_back - depth, xr, y_back)[:-1]])
+    cup = np.vstack(
+        [
+            _row(xl, y_back, xr, y_back),
+            _row(xl, y_back - depth, xl, y_back)[:-1],
+            _row(xr, y_back - depth, xr, y_back)[:-1],
+        ]
+    )
     return f"w{width:.2f}-d{depth:.2f}", _cylinders(np.vstack([barn_box(), cup]))
 
 
@@ -181,8 +187,7 @@ def generate(kind: str, count: int, seed: int) -> list[NavWorld]:
     same (kind, count, seed) always gives the same worlds; world i does not depend on count."""
     kinds = GENERATED_KINDS if kind == "all" else (kind,)
     if any(k not in _GENERATORS for k in kinds):
-        raise WorldsError(f"unknown world kind {kind!r}: choose from "
-                          f"{', '.join(GENERATED_KINDS + ('all',))}")
+        raise WorldsError(f"unknown world kind {kind!r}: choose from {', '.join(GENERATED_KINDS + ('all',))}")
     if count < 1:
         raise WorldsError(f"--count must be at least 1, got {count}")
     worlds = []
@@ -193,11 +198,17 @@ def generate(kind: str, count: int, seed: int) -> list[NavWorld]:
         label, circles = _GENERATORS[k](rng, j)
         world = World(circles=circles)
         ref = reference_path_length(world, BARN_START[:2], BARN_GOAL)
-        worlds.append(NavWorld(
-            name=f"{k}-{j:03d}-{label}", kind=k, world=world,
-            reference_path_m=ref if ref is not None else math.hypot(
-                BARN_GOAL[0] - BARN_START[0], BARN_GOAL[1] - BARN_START[1]),
-            passable=ref is not None))
+        worlds.append(
+            NavWorld(
+                name=f"{k}-{j:03d}-{label}",
+                kind=k,
+                world=world,
+                reference_path_m=ref
+                if ref is not None
+                else math.hypot(BARN_GOAL[0] - BARN_START[0], BARN_GOAL[1] - BARN_START[1]),
+                passable=ref is not None,
+            )
+        )
     return worlds
 
 
@@ -209,14 +220,15 @@ REFERENCE_HALF_WIDTH_M = 0.430 / 2
 REFERENCE_GRID_M = 0.05
 
 
-def reference_path_length(world: World, start, goal, half_width: float = REFERENCE_HALF_WIDTH_M,
-                          cell: float = REFERENCE_GRID_M) -> float | None:
+def reference_path_length(
+    world: World, start, goal, half_width: float = REFERENCE_HALF_WIDTH_M, cell: float = REFERENCE_GRID_M
+) -> float | None:
     """Length of the shortest 8-connected grid path from start to the goal circle's centre that
     keeps the robot's centre `half_width` away from every circle; None if there is none."""
     circles = world.hard_circles()
     lo = np.minimum(circles[:, :2].min(axis=0), np.minimum(start, goal)) - 1.0
     hi = np.maximum(circles[:, :2].max(axis=0), np.maximum(start, goal)) + 1.0
-    nx, ny = (np.ceil((hi - lo) / cell).astype(int) + 1)
+    nx, ny = np.ceil((hi - lo) / cell).astype(int) + 1
     gx = lo[0] + cell * np.arange(nx)
     gy = lo[1] + cell * np.arange(ny)
     blocked = np.zeros((nx, ny), dtype=bool)
@@ -231,9 +243,16 @@ def reference_path_length(world: World, start, goal, half_width: float = REFEREN
     g = tuple(np.round((np.asarray(goal) - lo) / cell).astype(int))
     if blocked[s] or blocked[g]:
         return None
-    steps = [(1, 0, 1.0), (-1, 0, 1.0), (0, 1, 1.0), (0, -1, 1.0),
-             (1, 1, math.sqrt(2)), (1, -1, math.sqrt(2)), (-1, 1, math.sqrt(2)),
-             (-1, -1, math.sqrt(2))]
+    steps = [
+        (1, 0, 1.0),
+        (-1, 0, 1.0),
+        (0, 1, 1.0),
+        (0, -1, 1.0),
+        (1, 1, math.sqrt(2)),
+        (1, -1, math.sqrt(2)),
+        (-1, 1, math.sqrt(2)),
+        (-1, -1, math.sqrt(2)),
+    ]
 
     def h(c):  # octile distance: exact on an empty grid, so A* stays optimal
         ax, ay = abs(c[0] - g[0]), abs(c[1] - g[1])

@@ -22,7 +22,15 @@ from curlnav.calibration.fit import (
 )
 
 __all__ = [
-    "BRANCH_NAMES", "BranchFit", "CalibrationError", "FixedPoint", "common_top_speed",
-    "deadband_edge", "encode_branch", "firmware_pwm", "fit_branch", "fixed_point",
+    "BRANCH_NAMES",
+    "BranchFit",
+    "CalibrationError",
+    "FixedPoint",
+    "common_top_speed",
+    "deadband_edge",
+    "encode_branch",
+    "firmware_pwm",
+    "fit_branch",
+    "fixed_point",
     "set_calibration",
 ]

@@ -18,8 +18,8 @@ from curlnav.calibration.sweep import (
     SerialBoard,
     agreement,
     agreement_steps,
-    fit_sweeps,
     find_polarity,
+    fit_sweeps,
     hello,
     run_sweeps,
     sweep_steps,
@@ -29,46 +29,62 @@ from curlnav.calibration.sweep import (
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "calibrate", help="calibrate the motors of a board (or the virtual UNO) in one go",
+        "calibrate",
+        help="calibrate the motors of a board (or the virtual UNO) in one go",
         description="Sweep RAW_PWM per motor and direction (wheels off the ground), find each "
         "dead band, fit PWM(u) as a cubic per branch on speeds normalised to the slowest "
         "branch's top speed, check R^2 and the Q16.16 rounding, then SET_CALIBRATION, read "
         "back, SAVE_CALIBRATION, and check that equal DRIVE ratios give equal wheel speeds. "
-        "Writes calibration.toml and one PNG per branch to --out.")
+        "Writes calibration.toml and one PNG per branch to --out.",
+    )
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--port", help="the board's serial port (115200 baud), e.g. /dev/ttyACM0")
-    where.add_argument("--vuno", action="store_true",
-                       help="start the virtual UNO with the firmware ELF and calibrate it")
-    p.add_argument("--dry-run", action="store_true",
-                   help="sweep, fit and report; write nothing to the board (files still go to --out)")
-    p.add_argument("--out", type=Path, default=Path("calibration"), metavar="DIR",
-                   help="folder for calibration.toml and the plots (default ./calibration; "
-                   "an earlier calibration there is kept unless --force)")
-    p.add_argument("--force", action="store_true",
-                   help="write over calibration.toml and the plots already in --out")
-    p.add_argument("--min-r2", type=float, default=0.99,
-                   help="refuse a branch whose fit has a lower R^2 (default 0.99)")
-    p.add_argument("--load", type=Path, metavar="FILE",
-                   help="load a calibration.toml into the board instead of sweeping")
-    p.add_argument("--firmware", type=Path, help="with --vuno: firmware ELF "
-                   "(default build/firmware/curlnav.elf)")
-    p.add_argument("--seed", type=int, default=None, help="with --vuno: the harness's seed "
-                   "(default 1)")
+    where.add_argument(
+        "--vuno", action="store_true", help="start the virtual UNO with the firmware ELF and calibrate it"
+    )
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="sweep, fit and report; write nothing to the board (files still go to --out)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("calibration"),
+        metavar="DIR",
+        help="folder for calibration.toml and the plots (default ./calibration; "
+        "an earlier calibration there is kept unless --force)",
+    )
+    p.add_argument("--force", action="store_true", help="write over calibration.toml and the plots already in --out")
+    p.add_argument(
+        "--min-r2", type=float, default=0.99, help="refuse a branch whose fit has a lower R^2 (default 0.99)"
+    )
+    p.add_argument(
+        "--load", type=Path, metavar="FILE", help="load a calibration.toml into the board instead of sweeping"
+    )
+    p.add_argument("--firmware", type=Path, help="with --vuno: firmware ELF (default build/firmware/curlnav.elf)")
+    p.add_argument("--seed", type=int, default=None, help="with --vuno: the harness's seed (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
 
 
 def _report(result: Result) -> None:
     print(f"common top speed {result.w_common:.0f} ticks/s (the slowest branch at PWM 1000)")
-    print(f"{'branch':<14} {'dead band':>9} {'c0':>8} {'c1':>8} {'c2':>8} {'c3':>8} "
-          f"{'R^2':>9} {'max res':>8} {'rms res':>8} {'rounding':>9}")
+    print(
+        f"{'branch':<14} {'dead band':>9} {'c0':>8} {'c1':>8} {'c2':>8} {'c3':>8} "
+        f"{'R^2':>9} {'max res':>8} {'rms res':>8} {'rounding':>9}"
+    )
     for fit, fx in zip(result.fits, result.fixed):
         c = fit.coeffs
-        print(f"{fit.name:<14} {fit.deadband_pwm:>9d} {c[0]:8.2f} {c[1]:8.2f} {c[2]:8.2f} "
-              f"{c[3]:8.2f} {fit.r2:9.6f} {fit.max_residual:8.2f} {fit.rms_residual:8.2f} "
-              f"{100 * fx.max_error_speed:8.3f}%")
-    print("(dead band, coefficients and residuals in PWM permille; rounding = worst speed "
-          "error of the Q16.16 coefficients, % of full speed)")
+        print(
+            f"{fit.name:<14} {fit.deadband_pwm:>9d} {c[0]:8.2f} {c[1]:8.2f} {c[2]:8.2f} "
+            f"{c[3]:8.2f} {fit.r2:9.6f} {fit.max_residual:8.2f} {fit.rms_residual:8.2f} "
+            f"{100 * fx.max_error_speed:8.3f}%"
+        )
+    print(
+        "(dead band, coefficients and residuals in PWM permille; rounding = worst speed "
+        "error of the Q16.16 coefficients, % of full speed)"
+    )
 
 
 def _agreement_table(rows: list[tuple[str, Agreement]]) -> None:
@@ -86,8 +102,7 @@ def main(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.min_r2) and 0.0 < args.min_r2 <= 1.0):
         raise CliError(f"calibrate: --min-r2 must be in (0, 1], got {args.min_r2}")
     if not args.vuno and (args.firmware is not None or args.seed is not None):
-        raise CliError("calibrate: --firmware and --seed are for --vuno (a board on --port "
-                       "runs its own firmware)")
+        raise CliError("calibrate: --firmware and --seed are for --vuno (a board on --port runs its own firmware)")
     args.seed = 1 if args.seed is None else args.seed
     if args.load:
         from curlnav.clikit import input_file
@@ -96,8 +111,7 @@ def main(args: argparse.Namespace) -> int:
     else:  # a 12 s sweep must not end in an output that cannot be written
         from curlnav.clikit import output_folder
 
-        output_folder(args.out, "calibrate: --out", ("calibration.toml", "agreement.png"),
-                      force=args.force)
+        output_folder(args.out, "calibrate: --out", ("calibration.toml", "agreement.png"), force=args.force)
     uno = board = None
     try:
         if args.vuno:
@@ -114,8 +128,10 @@ def main(args: argparse.Namespace) -> int:
             link = board = SerialBoard(args.port)
             source = f"serial port {args.port}"
         reply = hello(link)
-        print(f"board: firmware {reply.fw_major}.{reply.fw_minor}.{reply.fw_patch} "
-              f"build {reply.build_id:#010x} on {source}")
+        print(
+            f"board: firmware {reply.fw_major}.{reply.fw_minor}.{reply.fw_patch} "
+            f"build {reply.build_id:#010x} on {source}"
+        )
         if args.load:
             return _load(link, args)
         return _calibrate(link, args, source)
@@ -131,8 +147,7 @@ def main(args: argparse.Namespace) -> int:
 def _load(link, args) -> int:
     messages = load_file(args.load)
     for m in messages:
-        print(f"{BRANCH_NAMES[m.branch]:<14} q16 = {m.c0} {m.c1} {m.c2} {m.c3}, "
-              f"dead band {m.deadband_pwm}")
+        print(f"{BRANCH_NAMES[m.branch]:<14} q16 = {m.c0} {m.c1} {m.c2} {m.c3}, dead band {m.deadband_pwm}")
     if args.dry_run:
         print(f"dry run: {args.load} checked, nothing written to the board")
         return 0
@@ -145,13 +160,15 @@ def _calibrate(link, args, source: str) -> int:
     from curlnav.errors import CliError
 
     try:
-        outcome = run_calibration(link, out=args.out, min_r2=args.min_r2, dry_run=args.dry_run,
-                                  quiet=args.quiet, source=source)
+        outcome = run_calibration(
+            link, out=args.out, min_r2=args.min_r2, dry_run=args.dry_run, quiet=args.quiet, source=source
+        )
     except CalibrationRefused as exc:
         for reason in exc.result.refusals:
             print(f"refused: {reason}", file=sys.stderr)
-        raise CliError(f"calibrate: fit refused, nothing saved ({len(exc.result.refusals)} "
-                       f"problem(s) above); plots in {args.out}") from None
+        raise CliError(
+            f"calibrate: fit refused, nothing saved ({len(exc.result.refusals)} problem(s) above); plots in {args.out}"
+        ) from None
     print(f"wrote {', '.join(str(p) for p in outcome.files)}")
     return 0
 
@@ -173,17 +190,19 @@ class Outcome:
     polarity: Polarity | None = None
 
 
-def run_calibration(link, *, out: Path, min_r2: float = 0.99, dry_run: bool = False,
-                    quiet: bool = False, source: str = "") -> Outcome:
+def run_calibration(
+    link, *, out: Path, min_r2: float = 0.99, dry_run: bool = False, quiet: bool = False, source: str = ""
+) -> Outcome:
     """The whole of `curlnav calibrate` on an open link (after HELLO): check equal commands,
     sweep, fit, report, write the files, then (unless dry_run) upload, save and check again."""
     steps = sweep_steps() + agreement_steps() * (1 if dry_run else 2)
     progress = Progress(steps, enabled=not quiet)
     polarity = find_polarity(link, apply=not dry_run)
     if polarity is not None and polarity.after != polarity.before:
-        print(f"encoder polarity: {polarity.before} -> {polarity.after} (forward ticks left "
-              f"{polarity.ticks[0]}, right {polarity.ticks[1]})"
-              + (" (dry run: not set)" if dry_run else ""))
+        print(
+            f"encoder polarity: {polarity.before} -> {polarity.after} (forward ticks left "
+            f"{polarity.ticks[0]}, right {polarity.ticks[1]})" + (" (dry run: not set)" if dry_run else "")
+        )
     before = agreement(link, 1.0, progress=progress)
     result = fit_sweeps(run_sweeps(link, progress), min_r2=min_r2)
     before.full_speed = result.w_common

@@ -34,18 +34,24 @@ def _header(source: str, common_top_speed_tps: float) -> list[str]:
         f"format = {FILE_FORMAT}",
         f'created = "{_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}"',
         f'source = "{source}"',
-    ] + ([f"common_top_speed_tps = {_num(common_top_speed_tps)}"]
-         if math.isfinite(common_top_speed_tps) else [])
+    ] + ([f"common_top_speed_tps = {_num(common_top_speed_tps)}"] if math.isfinite(common_top_speed_tps) else [])
 
 
-def write_messages(path: Path, messages: list[SetCalibration], source: str,
-                   common_top_speed_tps: float = math.nan) -> Path:
+def write_messages(
+    path: Path, messages: list[SetCalibration], source: str, common_top_speed_tps: float = math.nan
+) -> Path:
     """A calibration file holding only what the board is given (no fit behind it: e.g. the
     exact calibration of a simulated motor); `load_file` reads it like any other."""
     lines = _header(source, common_top_speed_tps)
     for m in messages:
-        lines += ["", "[[branch]]", f"index = {m.branch}", f'name = "{BRANCH_NAMES[m.branch]}"',
-                  f"q16 = [{m.c0}, {m.c1}, {m.c2}, {m.c3}]", f"deadband_pwm = {m.deadband_pwm}"]
+        lines += [
+            "",
+            "[[branch]]",
+            f"index = {m.branch}",
+            f'name = "{BRANCH_NAMES[m.branch]}"',
+            f"q16 = [{m.c0}, {m.c1}, {m.c2}, {m.c3}]",
+            f"deadband_pwm = {m.deadband_pwm}",
+        ]
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -83,20 +89,24 @@ def load_file(path: Path) -> list[SetCalibration]:
     except tomllib.TOMLDecodeError as exc:
         raise CalibrationError(f"calibration file {path}: not TOML: {exc}") from None
     if doc.get("format") != FILE_FORMAT:
-        raise CalibrationError(f"calibration file {path}: format {doc.get('format')!r}, "
-                               f"expected {FILE_FORMAT}")
+        raise CalibrationError(f"calibration file {path}: format {doc.get('format')!r}, expected {FILE_FORMAT}")
     branches = doc.get("branch")
-    if not isinstance(branches, list) or sorted(
-            b.get("index", -1) for b in branches if isinstance(b, dict)) != [0, 1, 2, 3]:
-        raise CalibrationError(f"calibration file {path}: needs [[branch]] tables with index "
-                               "0, 1, 2 and 3, once each")
+    if not isinstance(branches, list) or sorted(b.get("index", -1) for b in branches if isinstance(b, dict)) != [
+        0,
+        1,
+        2,
+        3,
+    ]:
+        raise CalibrationError(f"calibration file {path}: needs [[branch]] tables with index 0, 1, 2 and 3, once each")
     out = []
     for b in sorted(branches, key=lambda b: b["index"]):
         where = f"calibration file {path}: branch {b['index']} ({BRANCH_NAMES[b['index']]})"
         q = b.get("q16")
-        if not (isinstance(q, list) and len(q) == 4 and all(
-                isinstance(x, int) and not isinstance(x, bool) and I32_MIN <= x <= I32_MAX
-                for x in q)):
+        if not (
+            isinstance(q, list)
+            and len(q) == 4
+            and all(isinstance(x, int) and not isinstance(x, bool) and I32_MIN <= x <= I32_MAX for x in q)
+        ):
             raise CalibrationError(f"{where}: q16 must be 4 integers in the i32 range, got {q!r}")
         db = b.get("deadband_pwm")
         if not (isinstance(db, int) and not isinstance(db, bool) and 0 <= db <= 1000):

@@ -52,9 +52,9 @@ from curlnav.protocol import (
     next_seq,
 )
 
-COARSE_LOW = (40, 80, 120, 160, 200)                 # where dead bands usually end
-COARSE_HIGH = tuple(range(280, 1001, 90))            # 280 .. 1000
-BISECT_STEPS = 4                                     # 40 permille / 2^4 = 2.5 permille
+COARSE_LOW = (40, 80, 120, 160, 200)  # where dead bands usually end
+COARSE_HIGH = tuple(range(280, 1001, 90))  # 280 .. 1000
+BISECT_STEPS = 4  # 40 permille / 2^4 = 2.5 permille
 CHECK_RATIOS = (0.1, 0.25, 0.4, 0.55, 0.7, 0.85, 1.0)
 
 
@@ -74,7 +74,7 @@ class SerialBoard:
         self.port = port
         self.seq = 0
         self.decoder = StreamDecoder()
-        time.sleep(boot_s)   # opening the port resets an UNO; its bootloader waits first
+        time.sleep(boot_s)  # opening the port resets an UNO; its bootloader waits first
         self.serial.reset_input_buffer()
 
     def send(self, msg: Message) -> int:
@@ -104,8 +104,9 @@ class SerialBoard:
         self.serial.close()
 
 
-def request(link: Link, msg: Message, want: type | tuple[type, ...], within_ms: float = 500.0,
-            poll_ms: float = 5.0) -> Message:
+def request(
+    link: Link, msg: Message, want: type | tuple[type, ...], within_ms: float = 500.0, poll_ms: float = 5.0
+) -> Message:
     """Send msg; step until a reply of the wanted type(s) or a NACK naming it arrives."""
     types = want if isinstance(want, tuple) else (want,)
     seq = link.send(msg)
@@ -120,8 +121,7 @@ def request(link: Link, msg: Message, want: type | tuple[type, ...], within_ms: 
                     continue
                 return m
         waited += poll_ms
-    raise CalibrationError(f"no {'/'.join(t.__name__ for t in types)} reply to {msg.NAME} "
-                           f"within {within_ms:g} ms")
+    raise CalibrationError(f"no {'/'.join(t.__name__ for t in types)} reply to {msg.NAME} within {within_ms:g} ms")
 
 
 def hello(link: Link) -> HelloReply:
@@ -144,8 +144,7 @@ class Progress:
         if not self.enabled:
             return
         filled = self.width * self.done // self.total
-        line = (f"calibrate [{'#' * filled}{'.' * (self.width - filled)}] "
-                f"{self.done:3d}/{self.total} {label}")
+        line = f"calibrate [{'#' * filled}{'.' * (self.width - filled)}] {self.done:3d}/{self.total} {label}"
         self.stream.write(("\r" + line.ljust(78)) if self.tty else line + "\n")
         if self.tty and self.done == self.total:
             self.stream.write("\n")
@@ -153,6 +152,7 @@ class Progress:
 
 
 # ---- steady speeds ----------------------------------------------------------------------------
+
 
 @dataclass
 class Meter:
@@ -174,18 +174,25 @@ class Meter:
             raise CalibrationError("no TELEMETRY from the board (is telemetry_period_ms 0?)")
         return self.last
 
-    def steady(self, command: Callable[[], Message], *, window_ms: float = 100.0,
-               measure_ms: float = 300.0, max_settle_ms: float = 3000.0,
-               tol_rel: float = 0.01, tol_tps: float = 25.0) -> tuple[float, float]:
+    def steady(
+        self,
+        command: Callable[[], Message],
+        *,
+        window_ms: float = 100.0,
+        measure_ms: float = 300.0,
+        max_settle_ms: float = 3000.0,
+        tol_rel: float = 0.01,
+        tol_tps: float = 25.0,
+    ) -> tuple[float, float]:
         """Hold the command until both wheel speeds stop changing, then measure them (ticks/s)."""
+
         def window(ms: float) -> tuple[float, float]:
             start = self.run(command, 0.0) if self.last is not None else self.run(command, 20.0)
             end = self.run(command, ms)
             dt = (end.time_ms - start.time_ms) / 1000.0
             if dt <= 0:
                 raise CalibrationError("TELEMETRY time did not advance over a window")
-            return ((end.left_ticks - start.left_ticks) / dt,
-                    (end.right_ticks - start.right_ticks) / dt)
+            return ((end.left_ticks - start.left_ticks) / dt, (end.right_ticks - start.right_ticks) / dt)
 
         before = window(window_ms)
         settled = window_ms
@@ -215,15 +222,17 @@ def find_polarity(link: Link, pwm: int = 400, ms: float = 300.0, apply: bool = T
     cfg = request(link, GetConfig(), Config)
     if cfg.encoder_mode != EncoderMode.QUADRATURE:
         return None
-    link.send(Stop())                      # clears a runaway fault that would refuse RAW_PWM
+    link.send(Stop())  # clears a runaway fault that would refuse RAW_PWM
     meter = Meter(link)
     start = meter.run(raw(0, 0), 100.0)
     end = meter.run(raw(pwm, pwm), ms)
     meter.run(raw(0, 0), 300.0)
     ticks = (end.left_ticks - start.left_ticks, end.right_ticks - start.right_ticks)
     if min(abs(t) for t in ticks) < 4:
-        raise CalibrationError(f"encoder polarity: a wheel hardly turned under RAW_PWM {pwm} for "
-                               f"{ms:g} ms (ticks left {ticks[0]}, right {ticks[1]})")
+        raise CalibrationError(
+            f"encoder polarity: a wheel hardly turned under RAW_PWM {pwm} for "
+            f"{ms:g} ms (ticks left {ticks[0]}, right {ticks[1]})"
+        )
     after = cfg.encoder_polarity
     for bit, t in zip((1, 2), ticks):
         if t < 0:
@@ -245,6 +254,7 @@ def drive(ratio: float, ttl_ms: int = 500) -> Callable[[], Message]:
 
 # ---- the sweep --------------------------------------------------------------------------------
 
+
 @dataclass
 class Sweep:
     """The steady speeds of one direction: per motor, (PWM, ticks/s) pairs, and the edges."""
@@ -254,8 +264,7 @@ class Sweep:
     edges: list[float] = field(default_factory=lambda: [0.0, 0.0])
 
 
-def sweep_direction(meter: Meter, direction: int, progress: Progress | None = None,
-                    moving_tps: float = 10.0) -> Sweep:
+def sweep_direction(meter: Meter, direction: int, progress: Progress | None = None, moving_tps: float = 10.0) -> Sweep:
     """RAW_PWM up through the dead band, bisect its edge per motor, then up to full PWM."""
     sign = 1 if direction == 0 else -1
     out = Sweep(direction)
@@ -310,7 +319,7 @@ class Result:
     """What a calibration found: the fits, their fixed point, and whether they may be saved."""
 
     sweeps: list[Sweep]
-    w_common: float                        # ticks/s
+    w_common: float  # ticks/s
     fits: list[BranchFit]
     fixed: list[FixedPoint]
     min_r2: float
@@ -335,19 +344,22 @@ def fit_sweeps(sweeps: Sequence[Sweep], min_r2: float = 0.99, max_error: float =
         raise CalibrationError(f"need all four branches, got {[b[0] for b in branches]}")
     tops = [max(s, key=lambda pw: pw[0])[1] for _, s, _ in branches]
     w_c = common_top_speed(tops)
-    fits = [fit_branch(i, [p for p, _ in s], [w for _, w in s], w_c, edge)
-            for i, s, edge in branches]
+    fits = [fit_branch(i, [p for p, _ in s], [w for _, w in s], w_c, edge) for i, s, edge in branches]
     fixed = [fixed_point(f, max_error) for f in fits]
     refusals = []
     for f, q in zip(fits, fixed):
         if not f.r2 >= min_r2:
-            refusals.append(f"{f.name}: R^2 = {_r2(f.r2)} is below the threshold {min_r2!r} "
-                            f"(largest residual {f.max_residual:.1f} permille): the wheel's "
-                            "speed does not follow a cubic in PWM; check the wheel turns freely "
-                            "and the encoder counts cleanly")
+            refusals.append(
+                f"{f.name}: R^2 = {_r2(f.r2)} is below the threshold {min_r2!r} "
+                f"(largest residual {f.max_residual:.1f} permille): the wheel's "
+                "speed does not follow a cubic in PWM; check the wheel turns freely "
+                "and the encoder counts cleanly"
+            )
         if not q.ok:
-            refusals.append(f"{f.name}: Q16.16 rounding costs {100 * q.max_error_speed:.2f}% "
-                            f"of full speed (limit {100 * q.limit:g}%)")
+            refusals.append(
+                f"{f.name}: Q16.16 rounding costs {100 * q.max_error_speed:.2f}% "
+                f"of full speed (limit {100 * q.limit:g}%)"
+            )
     return Result(list(sweeps), w_c, fits, fixed, min_r2, refusals)
 
 
@@ -369,6 +381,7 @@ def run_sweeps(link: Link, progress: Progress | None = None) -> list[Sweep]:
 
 # ---- writing to the board ---------------------------------------------------------------------
 
+
 def upload(link: Link, messages: Iterable[SetCalibration], save: bool = True) -> list[Calibration]:
     """SET_CALIBRATION each branch, read it back with GET_CALIBRATION, then SAVE_CALIBRATION."""
     back = []
@@ -379,8 +392,9 @@ def upload(link: Link, messages: Iterable[SetCalibration], save: bool = True) ->
         sent = (msg.branch, msg.c0, msg.c1, msg.c2, msg.c3, msg.deadband_pwm)
         read = (got.branch, got.c0, got.c1, got.c2, got.c3, got.deadband_pwm)
         if sent != read:
-            raise CalibrationError(f"{BRANCH_NAMES[msg.branch]}: the board read back {read}, "
-                                   f"not the {sent} it was sent")
+            raise CalibrationError(
+                f"{BRANCH_NAMES[msg.branch]}: the board read back {read}, not the {sent} it was sent"
+            )
         back.append(got)
     if save:
         request(link, SaveCalibration(), Ack, within_ms=3000.0)
@@ -398,6 +412,7 @@ def read_calibration(link: Link) -> list[Calibration]:
 
 # ---- do equal commands give equal speeds? -----------------------------------------------------
 
+
 @dataclass
 class Agreement:
     """Steady wheel speeds (ticks/s) for equal DRIVE ratios on both wheels."""
@@ -405,7 +420,7 @@ class Agreement:
     ratios: list[float]
     left: list[float]
     right: list[float]
-    full_speed: float                      # ticks/s that a ratio of 1 should give
+    full_speed: float  # ticks/s that a ratio of 1 should give
 
     def spread(self) -> list[float]:
         """|left - right| per ratio, as a fraction of full speed."""
@@ -413,16 +428,16 @@ class Agreement:
 
     def relative(self) -> list[float]:
         """|left - right| per ratio, as a fraction of the mean of the two."""
-        return [abs(a - b) / max((abs(a) + abs(b)) / 2, 1e-9)
-                for a, b in zip(self.left, self.right)]
+        return [abs(a - b) / max((abs(a) + abs(b)) / 2, 1e-9) for a, b in zip(self.left, self.right)]
 
     @property
     def worst(self) -> float:
         return max(self.spread())
 
 
-def agreement(link: Link, full_speed: float, ratios: Sequence[float] = CHECK_RATIOS,
-              progress: Progress | None = None) -> Agreement:
+def agreement(
+    link: Link, full_speed: float, ratios: Sequence[float] = CHECK_RATIOS, progress: Progress | None = None
+) -> Agreement:
     """DRIVE u, u for each ratio, forward then reverse; the steady speeds."""
     meter = Meter(link)
     used = [u for u in ratios] + [-u for u in ratios]

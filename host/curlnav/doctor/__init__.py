@@ -24,5 +24,15 @@ from curlnav.doctor.checks import (
     run_checks,
 )
 
-__all__ = ["FAILED", "PASSED", "SKIPPED", "WARNING", "CheckResult", "User", "check_names",
-           "format_result", "prerun_checks", "run_checks"]
+__all__ = [
+    "FAILED",
+    "PASSED",
+    "SKIPPED",
+    "WARNING",
+    "CheckResult",
+    "User",
+    "check_names",
+    "format_result",
+    "prerun_checks",
+    "run_checks",
+]

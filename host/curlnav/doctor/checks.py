@@ -35,8 +35,8 @@ from curlnav.doctor.devices import (
 from curlnav.runtime.config import ConfigError, RuntimeConfig, load_config
 
 PASSED, WARNING, FAILED, SKIPPED = "passed", "warning", "failed", "skipped"
-MIN_FREE_BYTES = 100 * 1024 * 1024     # below: the log folder check fails
-LOW_FREE_BYTES = 1024 * 1024 * 1024    # below: a warning
+MIN_FREE_BYTES = 100 * 1024 * 1024  # below: the log folder check fails
+LOW_FREE_BYTES = 1024 * 1024 * 1024  # below: a warning
 PORT_ROLES = ("lidar", "imu", "uwb", "firmware")
 
 
@@ -49,8 +49,13 @@ class CheckResult:
     details: dict[str, object] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, object]:
-        return {"name": self.name, "status": self.status, "message": self.message,
-                "fix": self.fix, "details": self.details}
+        return {
+            "name": self.name,
+            "status": self.status,
+            "message": self.message,
+            "fix": self.fix,
+            "details": self.details,
+        }
 
 
 def check_names() -> list[str]:
@@ -58,8 +63,15 @@ def check_names() -> list[str]:
     names = ["config"]
     names += [f"{role}.port" for role in PORT_ROLES]
     names += [f"{role}.device" for role in PORT_ROLES]
-    names += ["firmware.calibration", "firmware.eeprom", "firmware.settings", "firmware.reset",
-              "firmware.brownout", "imu.calibration", "logs"]
+    names += [
+        "firmware.calibration",
+        "firmware.eeprom",
+        "firmware.settings",
+        "firmware.reset",
+        "firmware.brownout",
+        "imu.calibration",
+        "logs",
+    ]
     return names
 
 
@@ -71,6 +83,7 @@ def format_result(r: CheckResult) -> str:
 
 
 # ---- who may open a port -----------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class User:
@@ -121,43 +134,61 @@ def check_port(role: str, path: str, user: User) -> CheckResult:
     name = f"{role}.port"
     device = DESCRIPTION.get(role, "the device")
     setting = f"correct {role}.port" if role in DESCRIPTION else "check the path"
-    scan = ("`curlnav doctor --scan` shows what answers on each serial port; "
-            "`curlnav udev-rules --install` gives each device a fixed name")
+    scan = (
+        "`curlnav doctor --scan` shows what answers on each serial port; "
+        "`curlnav udev-rules --install` gives each device a fixed name"
+    )
     if not os.path.exists(path):
         if os.path.islink(path):
-            return CheckResult(name, FAILED, f"{path} links to {os.readlink(path)}, which does "
-                               "not exist (unplugged?)", f"plug in {device}; {scan}")
-        return CheckResult(name, FAILED, f"{path} does not exist",
-                           f"plug in {device} or {setting}; {scan}")
+            return CheckResult(
+                name,
+                FAILED,
+                f"{path} links to {os.readlink(path)}, which does not exist (unplugged?)",
+                f"plug in {device}; {scan}",
+            )
+        return CheckResult(name, FAILED, f"{path} does not exist", f"plug in {device} or {setting}; {scan}")
     st = os.stat(path)
     real = os.path.realpath(path)
     shown = path if real == path else f"{path} -> {real}"
     if not stat.S_ISCHR(st.st_mode):
-        kind = "a directory" if stat.S_ISDIR(st.st_mode) else \
-            "a regular file" if stat.S_ISREG(st.st_mode) else "not a device"
-        return CheckResult(name, FAILED, f"{shown} is {kind}, not a serial device "
-                           "(character device)", f"{setting}: the device's /dev path; {scan}")
+        kind = (
+            "a directory"
+            if stat.S_ISDIR(st.st_mode)
+            else "a regular file"
+            if stat.S_ISREG(st.st_mode)
+            else "not a device"
+        )
+        return CheckResult(
+            name,
+            FAILED,
+            f"{shown} is {kind}, not a serial device (character device)",
+            f"{setting}: the device's /dev path; {scan}",
+        )
     owner, group = _owner(st)
     mode = stat.filemode(st.st_mode)
-    details: dict[str, object] = {"path": path, "device": real, "owner": owner, "group": group,
-                                  "mode": mode}
+    details: dict[str, object] = {"path": path, "device": real, "owner": owner, "group": group, "mode": mode}
     ok = may_open(st, user)
     if ok and user.is_current and user.uid != 0:
         ok = os.access(path, os.R_OK | os.W_OK)  # the kernel's word, ACLs included
     if not ok:
         if st.st_gid in user.gids or st.st_uid == user.uid:
-            fix = f"the device's mode {mode} lets nobody but its owner open it: install the udev " \
-                  "rules (`curlnav udev-rules --install`), which set MODE=0660"
+            fix = (
+                f"the device's mode {mode} lets nobody but its owner open it: install the udev "
+                "rules (`curlnav udev-rules --install`), which set MODE=0660"
+            )
         else:
-            fix = (f"add {user.name} to the '{group}' group (sudo usermod -aG {group} "
-                   f"{user.name}), then log out and in again")
-        return CheckResult(name, FAILED, f"{shown}: {user.name} may not open it ({owner}:{group} "
-                           f"{mode})", fix, details)
-    return CheckResult(name, PASSED, f"{shown}: character device, {owner}:{group} {mode}, "
-                       f"{user.name} may open it", details=details)
+            fix = (
+                f"add {user.name} to the '{group}' group (sudo usermod -aG {group} "
+                f"{user.name}), then log out and in again"
+            )
+        return CheckResult(name, FAILED, f"{shown}: {user.name} may not open it ({owner}:{group} {mode})", fix, details)
+    return CheckResult(
+        name, PASSED, f"{shown}: character device, {owner}:{group} {mode}, {user.name} may open it", details=details
+    )
 
 
 # ---- the devices -------------------------------------------------------------------------------
+
 
 def check_device(role: str, port: str, probes: dict[str, Probe] = PROBES) -> tuple[CheckResult, Identity | None]:
     """The device on the port answers as the one its role needs; if not, who does answer."""
@@ -170,28 +201,43 @@ def check_device(role: str, port: str, probes: dict[str, Probe] = PROBES) -> tup
         return diagnose(role, port, exc, probes), None
     status = WARNING if ident.warning else PASSED
     message = ident.summary + (f"; {ident.warning}" if ident.warning else "")
-    return CheckResult(f"{role}.device", status, message,
-                       "see the DWM1001's set-up in docs/sensors.md" if ident.warning else "",
-                       dict(ident.details)), ident
+    return CheckResult(
+        f"{role}.device",
+        status,
+        message,
+        "see the DWM1001's set-up in docs/sensors.md" if ident.warning else "",
+        dict(ident.details),
+    ), ident
 
 
 def diagnose(role: str, port: str, exc: NotThisDevice, probes: dict[str, Probe] = PROBES) -> CheckResult:
     """A failed identification: another device's answer on the port, or what went wrong."""
     name = f"{role}.device"
     if isinstance(exc, WrongProtocol):
-        return CheckResult(name, FAILED, f"{port}: {exc}", "flash the firmware of this "
-                           "release (README, Flashing); `curlnav proto` shows the frames")
+        return CheckResult(
+            name,
+            FAILED,
+            f"{port}: {exc}",
+            "flash the firmware of this release (README, Flashing); `curlnav proto` shows the frames",
+        )
     others = tuple(r for r in PROBE_ORDER if r != role)
     found, _ = identify_any(port, others, probes)
     if found is not None:
-        return CheckResult(name, FAILED, f"{port} is {DESCRIPTION[found.role]} "
-                           f"({found.summary}), not {DESCRIPTION[role]}",
-                           f"swap the ports: this one belongs in {found.role}.port "
-                           "(`curlnav doctor --scan` prints the lines for every device)",
-                           {"found": found.role, "expected": role})
-    return CheckResult(name, FAILED, f"{port}: {exc}",
-                       f"is {DESCRIPTION[role]} on this port, powered, at its baud rate? "
-                       "`curlnav doctor --scan` shows what answers where")
+        return CheckResult(
+            name,
+            FAILED,
+            f"{port} is {DESCRIPTION[found.role]} ({found.summary}), not {DESCRIPTION[role]}",
+            f"swap the ports: this one belongs in {found.role}.port "
+            "(`curlnav doctor --scan` prints the lines for every device)",
+            {"found": found.role, "expected": role},
+        )
+    return CheckResult(
+        name,
+        FAILED,
+        f"{port}: {exc}",
+        f"is {DESCRIPTION[role]} on this port, powered, at its baud rate? "
+        "`curlnav doctor --scan` shows what answers where",
+    )
 
 
 def firmware_checks(config: RuntimeConfig, state: FirmwareState) -> list[CheckResult]:
@@ -211,75 +257,117 @@ def firmware_checks(config: RuntimeConfig, state: FirmwareState) -> list[CheckRe
     if fw.calibration:
         from curlnav.calibration.files import load_file
 
-        file_cal = [(m.branch, m.c0, m.c1, m.c2, m.c3, m.deadband_pwm)
-                    for m in load_file(Path(fw.calibration))]
+        file_cal = [(m.branch, m.c0, m.c1, m.c2, m.c3, m.deadband_pwm) for m in load_file(Path(fw.calibration))]
     name = "firmware.calibration"
     if flags is None:
-        out.append(CheckResult(name, WARNING, "no TELEMETRY arrived to say whether the "
-                               "calibration is the factory default",
-                               "set firmware.telemetry_period_ms (the run needs telemetry)"))
+        out.append(
+            CheckResult(
+                name,
+                WARNING,
+                "no TELEMETRY arrived to say whether the calibration is the factory default",
+                "set firmware.telemetry_period_ms (the run needs telemetry)",
+            )
+        )
     elif flags & StatusFlag.CALIBRATION_DEFAULTS:
         if file_cal is not None:
-            out.append(CheckResult(name, WARNING, "the board holds no saved calibration (factory "
-                                   f"defaults); the run gives it {fw.calibration} at start, in "
-                                   "RAM only", f"save it on the board: curlnav calibrate --port "
-                                   f"{port} --load {fw.calibration}"))
+            out.append(
+                CheckResult(
+                    name,
+                    WARNING,
+                    "the board holds no saved calibration (factory "
+                    f"defaults); the run gives it {fw.calibration} at start, in "
+                    "RAM only",
+                    f"save it on the board: curlnav calibrate --port {port} --load {fw.calibration}",
+                )
+            )
         else:
-            out.append(CheckResult(name, FAILED, "the board drives on the factory default "
-                                   "calibration (none saved in EEPROM), and firmware.calibration "
-                                   "names no file", f"calibrate the motors: curlnav calibrate "
-                                   f"--port {port} (README, Motor calibration)",
-                                   {"deadband_pwm": deadbands}))
+            out.append(
+                CheckResult(
+                    name,
+                    FAILED,
+                    "the board drives on the factory default "
+                    "calibration (none saved in EEPROM), and firmware.calibration "
+                    "names no file",
+                    f"calibrate the motors: curlnav calibrate --port {port} (README, Motor calibration)",
+                    {"deadband_pwm": deadbands},
+                )
+            )
     elif file_cal is not None and file_cal != held:
-        out.append(CheckResult(name, WARNING, f"the board's saved calibration differs from "
-                               f"{fw.calibration}: the run replaces it (in RAM) at start",
-                               f"if the file is the right one: curlnav calibrate --port {port} "
-                               f"--load {fw.calibration}"))
+        out.append(
+            CheckResult(
+                name,
+                WARNING,
+                f"the board's saved calibration differs from {fw.calibration}: the run replaces it (in RAM) at start",
+                f"if the file is the right one: curlnav calibrate --port {port} --load {fw.calibration}",
+            )
+        )
     else:
-        out.append(CheckResult(name, PASSED, "saved in EEPROM, not the factory default "
-                               f"(dead bands {deadbands} permille)"
-                               + (f", the same as {fw.calibration}" if file_cal else ""),
-                               details={"deadband_pwm": deadbands}))
+        out.append(
+            CheckResult(
+                name,
+                PASSED,
+                "saved in EEPROM, not the factory default "
+                f"(dead bands {deadbands} permille)" + (f", the same as {fw.calibration}" if file_cal else ""),
+                details={"deadband_pwm": deadbands},
+            )
+        )
     # EEPROM records
     name = "firmware.eeprom"
     if flags is None:
         out.append(CheckResult(name, SKIPPED, "no TELEMETRY to read the record flags from"))
     elif flags & StatusFlag.CONFIG_DEFAULTS:
-        out.append(CheckResult(name, WARNING, "the configuration record in EEPROM is missing or "
-                               "corrupt: the board runs on its defaults (the run sets the "
-                               "time-to-live and telemetry period at start)",
-                               "nothing needed for a run; a corrupt record after a power "
-                               "failure is restored to defaults by the firmware"))
+        out.append(
+            CheckResult(
+                name,
+                WARNING,
+                "the configuration record in EEPROM is missing or "
+                "corrupt: the board runs on its defaults (the run sets the "
+                "time-to-live and telemetry period at start)",
+                "nothing needed for a run; a corrupt record after a power "
+                "failure is restored to defaults by the firmware",
+            )
+        )
     else:
-        bad = "calibration record missing or corrupt" if flags & StatusFlag.CALIBRATION_DEFAULTS \
-            else ""
-        out.append(CheckResult(name, PASSED, "configuration record valid" +
-                               (f"; {bad} (see firmware.calibration)" if bad else
-                                ", calibration record valid")))
+        bad = "calibration record missing or corrupt" if flags & StatusFlag.CALIBRATION_DEFAULTS else ""
+        out.append(
+            CheckResult(
+                name,
+                PASSED,
+                "configuration record valid"
+                + (f"; {bad} (see firmware.calibration)" if bad else ", calibration record valid"),
+            )
+        )
     # settings as configured
     name = "firmware.settings"
     c = state.config
     if c is None:
-        out.append(CheckResult(name, FAILED, "the board did not answer GET_CONFIG",
-                               "check the firmware version (firmware.device)"))
+        out.append(
+            CheckResult(
+                name, FAILED, "the board did not answer GET_CONFIG", "check the firmware version (firmware.device)"
+            )
+        )
     else:
         problems = []
         max_ttl = getattr(c, "max_ttl_ms", None)
         if isinstance(max_ttl, int) and max_ttl and fw.ttl_ms > max_ttl:
-            problems.append(f"firmware.ttl_ms {fw.ttl_ms} is above the board's max_ttl_ms "
-                            f"{max_ttl}")
+            problems.append(f"firmware.ttl_ms {fw.ttl_ms} is above the board's max_ttl_ms {max_ttl}")
         have = f"time-to-live {c.default_ttl_ms} ms, telemetry every {c.telemetry_period_ms} ms"
         if max_ttl is not None:
             have += f", max time-to-live {max_ttl} ms"
         if problems:
-            out.append(CheckResult(name, FAILED, "; ".join(problems),
-                                   "lower firmware.ttl_ms in the configuration"))
+            out.append(CheckResult(name, FAILED, "; ".join(problems), "lower firmware.ttl_ms in the configuration"))
         elif (c.default_ttl_ms, c.telemetry_period_ms) != (fw.ttl_ms, fw.telemetry_period_ms):
-            out.append(CheckResult(name, WARNING, f"the board has {have}; the configuration "
-                                   f"wants {fw.ttl_ms} ms and {fw.telemetry_period_ms} ms: the "
-                                   "run sets them at start", "none needed",
-                                   {"board_ttl_ms": c.default_ttl_ms,
-                                    "board_telemetry_period_ms": c.telemetry_period_ms}))
+            out.append(
+                CheckResult(
+                    name,
+                    WARNING,
+                    f"the board has {have}; the configuration "
+                    f"wants {fw.ttl_ms} ms and {fw.telemetry_period_ms} ms: the "
+                    "run sets them at start",
+                    "none needed",
+                    {"board_ttl_ms": c.default_ttl_ms, "board_telemetry_period_ms": c.telemetry_period_ms},
+                )
+            )
         else:
             out.append(CheckResult(name, PASSED, f"{have}, as configured"))
     # reset cause (and the counters since)
@@ -289,60 +377,94 @@ def firmware_checks(config: RuntimeConfig, state: FirmwareState) -> list[CheckRe
     s = state.status
     counters = ""
     if s is not None:
-        counters = (f"; resets counted in EEPROM: {s.resets}; since reset: {s.crc_errors} CRC "
-                    f"errors, {s.framing_errors} framing errors, {s.rx_overruns} overruns"
-                    + (f", {getattr(s, 'ttl_clamped')} time-to-lives clamped to max_ttl_ms"
-                       if hasattr(s, "ttl_clamped") else ""))
+        counters = (
+            f"; resets counted in EEPROM: {s.resets}; since reset: {s.crc_errors} CRC "
+            f"errors, {s.framing_errors} framing errors, {s.rx_overruns} overruns"
+            + (
+                f", {getattr(s, 'ttl_clamped')} time-to-lives clamped to max_ttl_ms"
+                if hasattr(s, "ttl_clamped")
+                else ""
+            )
+        )
     worrying = h.reset_cause & (ResetCauseFlag.BROWN_OUT | ResetCauseFlag.WATCHDOG)
     if state.hupcl_was_on:
         # this open pulsed DTR: the board restarted through its boot loader just now, and
         # what it reports is that restart, not what happened before
-        out.append(CheckResult(name, PASSED, f"opening the port reset the board (DTR; HUPCL is "
-                               f"now off, so later opens will not): it reports {cause}"
-                               f"{counters}", details={"reset_cause": h.reset_cause,
-                                                       "reset_by_open": True}))
+        out.append(
+            CheckResult(
+                name,
+                PASSED,
+                f"opening the port reset the board (DTR; HUPCL is "
+                f"now off, so later opens will not): it reports {cause}"
+                f"{counters}",
+                details={"reset_cause": h.reset_cause, "reset_by_open": True},
+            )
+        )
     elif worrying:
-        what = "a brown-out (the supply dipped)" if worrying & ResetCauseFlag.BROWN_OUT \
+        what = (
+            "a brown-out (the supply dipped)"
+            if worrying & ResetCauseFlag.BROWN_OUT
             else "the watchdog (the firmware hung)"
-        out.append(CheckResult(name, WARNING, f"last reset: {cause}: {what}{counters}",
-                               "check the UNO's supply (a motor start can pull a shared battery "
-                               "down)" if worrying & ResetCauseFlag.BROWN_OUT else
-                               "report it with `curlnav monitor` output"))
+        )
+        out.append(
+            CheckResult(
+                name,
+                WARNING,
+                f"last reset: {cause}: {what}{counters}",
+                "check the UNO's supply (a motor start can pull a shared battery down)"
+                if worrying & ResetCauseFlag.BROWN_OUT
+                else "report it with `curlnav monitor` output",
+            )
+        )
     else:
-        note = "" if state.hupcl_was_on is not None else \
-            " (HUPCL could not be cleared: every open resets the board)"
-        out.append(CheckResult(name, PASSED, f"last reset: {cause}{counters}{note}",
-                               details={"reset_cause": h.reset_cause}))
+        note = "" if state.hupcl_was_on is not None else " (HUPCL could not be cleared: every open resets the board)"
+        out.append(
+            CheckResult(name, PASSED, f"last reset: {cause}{counters}{note}", details={"reset_cause": h.reset_cause})
+        )
     # the brown-out level, where the firmware reports one
     name = "firmware.brownout"
-    reported = {f"{m.NAME}.{f.name}": getattr(m, f.name)
-                for m in (h, c, s) if m is not None for f in m.FIELDS if "brown" in f.name}
+    reported = {
+        f"{m.NAME}.{f.name}": getattr(m, f.name)
+        for m in (h, c, s)
+        if m is not None
+        for f in m.FIELDS
+        if "brown" in f.name
+    }
     if reported:
-        out.append(CheckResult(name, PASSED, ", ".join(f"{k} {v}" for k, v in reported.items()),
-                               details=dict(reported)))
+        out.append(
+            CheckResult(name, PASSED, ", ".join(f"{k} {v}" for k, v in reported.items()), details=dict(reported))
+        )
     else:
-        out.append(CheckResult(name, SKIPPED, "this firmware does not report its brown-out "
-                               "level"))
+        out.append(CheckResult(name, SKIPPED, "this firmware does not report its brown-out level"))
     return out
 
 
 # ---- files and folders ---------------------------------------------------------------------------
 
+
 def check_imu_calibration(config: RuntimeConfig) -> CheckResult:
     path = config.imu.calibration
     if not path:
-        return CheckResult("imu.calibration", PASSED, "none configured: the BNO055 starts "
-                           "uncalibrated and calibrates itself as it moves")
+        return CheckResult(
+            "imu.calibration",
+            PASSED,
+            "none configured: the BNO055 starts uncalibrated and calibrates itself as it moves",
+        )
     from curlnav.drivers.bno055 import Calibration
 
     try:
         cal = Calibration.load(path)
     except ValueError as exc:
-        return CheckResult("imu.calibration", FAILED, str(exc), "save it again: curlnav "
-                           "imu-calibration --port PORT --save FILE")
+        return CheckResult(
+            "imu.calibration", FAILED, str(exc), "save it again: curlnav imu-calibration --port PORT --save FILE"
+        )
     f = cal.fields()
-    return CheckResult("imu.calibration", PASSED, f"{path}: offsets valid (accelerometer radius "
-                       f"{f['acc_radius']}, magnetometer radius {f['mag_radius']})", details=f)
+    return CheckResult(
+        "imu.calibration",
+        PASSED,
+        f"{path}: offsets valid (accelerometer radius {f['acc_radius']}, magnetometer radius {f['mag_radius']})",
+        details=f,
+    )
 
 
 def check_logs(folder: Path | None) -> CheckResult:
@@ -353,39 +475,63 @@ def check_logs(folder: Path | None) -> CheckResult:
     while not existing.exists() and existing != existing.parent:
         existing = existing.parent
     if not existing.is_dir():
-        return CheckResult("logs", FAILED, f"{existing} is not a folder: cannot hold {folder}",
-                           "point --log (or the working directory) at a folder")
+        return CheckResult(
+            "logs",
+            FAILED,
+            f"{existing} is not a folder: cannot hold {folder}",
+            "point --log (or the working directory) at a folder",
+        )
     try:
         with tempfile.NamedTemporaryFile(dir=existing, prefix=".curlnav-doctor-") as f:
             f.write(b"x")
             f.flush()
     except OSError as exc:
-        return CheckResult("logs", FAILED, f"cannot write in {existing}: {exc.strerror}",
-                           f"make {existing} writable for this user, or log elsewhere (--log)")
+        return CheckResult(
+            "logs",
+            FAILED,
+            f"cannot write in {existing}: {exc.strerror}",
+            f"make {existing} writable for this user, or log elsewhere (--log)",
+        )
     free = shutil.disk_usage(existing).free
     where = f"{folder}" + ("" if existing == folder else f" (created by the run, in {existing})")
     if free < MIN_FREE_BYTES:
-        return CheckResult("logs", FAILED, f"{where}: only {free / 2**20:.0f} MiB free",
-                           "free some space (old runs' logs) or log elsewhere (--log)",
-                           {"free_bytes": free})
+        return CheckResult(
+            "logs",
+            FAILED,
+            f"{where}: only {free / 2**20:.0f} MiB free",
+            "free some space (old runs' logs) or log elsewhere (--log)",
+            {"free_bytes": free},
+        )
     if free < LOW_FREE_BYTES:
-        return CheckResult("logs", WARNING, f"{where}: writable, {free / 2**20:.0f} MiB free",
-                           "free some space for long runs", {"free_bytes": free})
-    return CheckResult("logs", PASSED, f"{where}: writable, {free / 2**30:.1f} GiB free",
-                       details={"free_bytes": free})
+        return CheckResult(
+            "logs",
+            WARNING,
+            f"{where}: writable, {free / 2**20:.0f} MiB free",
+            "free some space for long runs",
+            {"free_bytes": free},
+        )
+    return CheckResult("logs", PASSED, f"{where}: writable, {free / 2**30:.1f} GiB free", details={"free_bytes": free})
 
 
 # ---- all of them -----------------------------------------------------------------------------------
 
-def prerun_checks(config: RuntimeConfig, *, source: str = "", user: User | None = None,
-                  log_dir: Path | None = Path("logs"), skip: tuple[str, ...] = (),
-                  probes: dict[str, Probe] | None = None) -> list[CheckResult]:
+
+def prerun_checks(
+    config: RuntimeConfig,
+    *,
+    source: str = "",
+    user: User | None = None,
+    log_dir: Path | None = Path("logs"),
+    skip: tuple[str, ...] = (),
+    probes: dict[str, Probe] | None = None,
+) -> list[CheckResult]:
     """Every check after the configuration's own, for a configuration that loaded. `skip`:
     checks not run (reported as skipped, by request)."""
     user = user or User.current()
     probes = probes or PROBES
-    out: list[CheckResult] = [CheckResult("config", PASSED, f"{source or 'the configuration'}: "
-                                          f"valid (planner {config.guidance.planner})")]
+    out: list[CheckResult] = [
+        CheckResult("config", PASSED, f"{source or 'the configuration'}: valid (planner {config.guidance.planner})")
+    ]
     ports = {role: getattr(config, role).port for role in PORT_ROLES}
 
     def skipped(name: str) -> CheckResult:
@@ -418,37 +564,43 @@ def prerun_checks(config: RuntimeConfig, *, source: str = "", user: User | None 
             continue
         r, _ = check_device(role, ports[role], probes)
         out.append(r)
-    fw_names = ("firmware.calibration", "firmware.eeprom", "firmware.settings", "firmware.reset",
-                "firmware.brownout")
+    fw_names = ("firmware.calibration", "firmware.eeprom", "firmware.settings", "firmware.reset", "firmware.brownout")
     if state is not None:
         for r in firmware_checks(config, state):
             out.append(skipped(r.name) if r.name in skip else r)
     else:
         for name in fw_names:
-            out.append(skipped(name) if name in skip else
-                       CheckResult(name, SKIPPED, "needs firmware.device, which did not pass"))
-    out.append(skipped("imu.calibration") if "imu.calibration" in skip
-               else check_imu_calibration(config))
+            out.append(
+                skipped(name)
+                if name in skip
+                else CheckResult(name, SKIPPED, "needs firmware.device, which did not pass")
+            )
+    out.append(skipped("imu.calibration") if "imu.calibration" in skip else check_imu_calibration(config))
     out.append(skipped("logs") if "logs" in skip else check_logs(log_dir))
     return out
 
 
 def _config_fix(exc: ConfigError) -> str:
-    return ("fix the key it names (docs/robot.example.toml explains every key)"
-            if exc.key != "file" else "check the path and that the file is TOML")
+    return (
+        "fix the key it names (docs/robot.example.toml explains every key)"
+        if exc.key != "file"
+        else "check the path and that the file is TOML"
+    )
 
 
-def run_checks(config_path: Path, *, user: User | None = None,
-               log_dir: Path | None = Path("logs"), skip: tuple[str, ...] = (),
-               probes: dict[str, Probe] | None = None) -> list[CheckResult]:
+def run_checks(
+    config_path: Path,
+    *,
+    user: User | None = None,
+    log_dir: Path | None = Path("logs"),
+    skip: tuple[str, ...] = (),
+    probes: dict[str, Probe] | None = None,
+) -> list[CheckResult]:
     """Load the configuration as `curlnav run` does, then every check it allows."""
     try:
         config = load_config(config_path)
     except ConfigError as exc:
         out = [CheckResult("config", FAILED, str(exc), _config_fix(exc))]
-        out += [CheckResult(n, SKIPPED, "the configuration did not load")
-                for n in check_names()[1:]]
+        out += [CheckResult(n, SKIPPED, "the configuration did not load") for n in check_names()[1:]]
         return out
-    return prerun_checks(config, source=str(config_path), user=user, log_dir=log_dir,
-                         skip=skip, probes=probes)
-
+    return prerun_checks(config, source=str(config_path), user=user, log_dir=log_dir, skip=skip, probes=probes)

@@ -32,8 +32,10 @@ from curlnav.protocol import Calibration, Config, HelloReply, Status, Telemetry
 # the roles a robot configuration gives its ports, with the device expected on each
 ROLES: dict[str, str] = {"lidar": "URG-04LX", "imu": "BNO055", "uwb": "DWM1001", "firmware": "UNO"}
 DESCRIPTION: dict[str, str] = {
-    "lidar": "the Hokuyo URG-04LX LIDAR", "imu": "the BNO055 IMU",
-    "uwb": "the DWM1001 UWB tag", "firmware": "the Arduino UNO with the curlnav firmware",
+    "lidar": "the Hokuyo URG-04LX LIDAR",
+    "imu": "the BNO055 IMU",
+    "uwb": "the DWM1001 UWB tag",
+    "firmware": "the Arduino UNO with the curlnav firmware",
 }
 UNO_HANDSHAKE_S = 2.5  # the UNO's boot loader runs after the reset an open gives it
 # a probe's failures are its answer ("not this device"), not warnings to print
@@ -54,12 +56,12 @@ class WrongProtocol(NotThisDevice):
 class Identity:
     """A device that answered its identification."""
 
-    role: str                 # "lidar", "imu", "uwb", "firmware"
-    device: str               # "URG-04LX", "BNO055", "DWM1001", "UNO"
-    summary: str              # one line: model, serial number or id, versions
-    serial: str = ""          # the device's own serial number or id, when it has one
+    role: str  # "lidar", "imu", "uwb", "firmware"
+    device: str  # "URG-04LX", "BNO055", "DWM1001", "UNO"
+    summary: str  # one line: model, serial number or id, versions
+    serial: str = ""  # the device's own serial number or id, when it has one
     details: dict[str, object] = field(default_factory=dict)
-    warning: str = ""         # answered, but something is off (e.g. a tag with no position)
+    warning: str = ""  # answered, but something is off (e.g. a tag with no position)
 
 
 def hupcl_off(path: str) -> bool | None:
@@ -137,6 +139,7 @@ def _unasked(port: str, baudrate: int, within_s: float = 0.4) -> str:
 
 # ---- the sensors ----------------------------------------------------------------------------
 
+
 def identify_lidar(port: str, baudrate: int = 115200, timeout: float = 1.0) -> Identity:
     """The URG-04LX by its SCIP 2.0 start-up (the driver checks PP against the URG-04LX's
     geometry) and its VV reply. A lone LF first ends whatever partial line another probe left."""
@@ -158,11 +161,21 @@ def identify_lidar(port: str, baudrate: int = 115200, timeout: float = 1.0) -> I
     if "URG-04LX" not in model and "URG-04LX" not in v.get("PROD", ""):
         raise NotThisDevice(f"a SCIP 2.0 sensor that is not a URG-04LX: {v.get('PROD', '?')} ({model})")
     serial = v.get("SERI", "")
-    return Identity("lidar", "URG-04LX",
-                    f"URG-04LX ({v.get('PROD', model)}), serial {serial or '?'}, firmware "
-                    f"{v.get('FIRM', '?')}, {v.get('PROT', 'SCIP 2.0')}", serial,
-                    {"vendor": v.get("VEND", ""), "product": v.get("PROD", ""), "model": model,
-                     "serial": serial, "firmware": v.get("FIRM", ""), "protocol": v.get("PROT", "")})
+    return Identity(
+        "lidar",
+        "URG-04LX",
+        f"URG-04LX ({v.get('PROD', model)}), serial {serial or '?'}, firmware "
+        f"{v.get('FIRM', '?')}, {v.get('PROT', 'SCIP 2.0')}",
+        serial,
+        {
+            "vendor": v.get("VEND", ""),
+            "product": v.get("PROD", ""),
+            "model": model,
+            "serial": serial,
+            "firmware": v.get("FIRM", ""),
+            "protocol": v.get("PROT", ""),
+        },
+    )
 
 
 def identify_imu(port: str, baudrate: int = 115200, timeout: float = 0.3) -> Identity:
@@ -183,16 +196,25 @@ def identify_imu(port: str, baudrate: int = 115200, timeout: float = 0.3) -> Ide
     if ids[0] != CHIP_ID_VALUE:
         raise NotThisDevice(f"chip id {ids[0]:#04x}, a BNO055 answers {CHIP_ID_VALUE:#04x}")
     software = f"{ids[5]:x}.{ids[4]:02x}"
-    return Identity("imu", "BNO055",
-                    f"BNO055 (chip id {ids[0]:#04x}; accelerometer {ids[1]:#04x}, magnetometer "
-                    f"{ids[2]:#04x}, gyroscope {ids[3]:#04x}), software {software}, boot loader "
-                    f"{ids[6]:#04x}", "",
-                    {"chip_id": ids[0], "acc_id": ids[1], "mag_id": ids[2], "gyr_id": ids[3],
-                     "software": software, "bootloader": ids[6]})
+    return Identity(
+        "imu",
+        "BNO055",
+        f"BNO055 (chip id {ids[0]:#04x}; accelerometer {ids[1]:#04x}, magnetometer "
+        f"{ids[2]:#04x}, gyroscope {ids[3]:#04x}), software {software}, boot loader "
+        f"{ids[6]:#04x}",
+        "",
+        {
+            "chip_id": ids[0],
+            "acc_id": ids[1],
+            "mag_id": ids[2],
+            "gyr_id": ids[3],
+            "software": software,
+            "bootloader": ids[6],
+        },
+    )
 
 
-def identify_uwb(port: str, baudrate: int = 115200, timeout: float = 0.5,
-                 update_wait_s: float = 0.25) -> Identity:
+def identify_uwb(port: str, baudrate: int = 115200, timeout: float = 0.5, update_wait_s: float = 0.25) -> Identity:
     """The DWM1001 by dwm_node_id_get, then two dwm_pos_get a little apart: the tag id and
     whether it has position updates (quality above 0)."""
     dwm = Dwm1001(port, baudrate, timeout=timeout, logger=_QUIET)
@@ -215,15 +237,20 @@ def identify_uwb(port: str, baudrate: int = 115200, timeout: float = 0.5,
     node_text = "?" if node is None else f"{node:016X}"
     warning = ""
     if second.quality == 0:
-        warning = ("the tag reports no position (quality 0): are the anchors powered and "
-                   "in range, and the tag in the anchors' network?")
+        warning = (
+            "the tag reports no position (quality 0): are the anchors powered and "
+            "in range, and the tag in the anchors' network?"
+        )
     elif node is None:
         warning = "the module refused dwm_node_id_get (its firmware lacks it): tag id unknown"
-    return Identity("uwb", "DWM1001",
-                    f"DWM1001 tag {tag or '?'} (node id {node_text}), position {_pos(second)}, "
-                    f"quality {second.quality}", tag,
-                    {"node_id": node_text, "tag_id": tag,
-                     "positions": [_pos_dict(first), _pos_dict(second)]}, warning)
+    return Identity(
+        "uwb",
+        "DWM1001",
+        f"DWM1001 tag {tag or '?'} (node id {node_text}), position {_pos(second)}, quality {second.quality}",
+        tag,
+        {"node_id": node_text, "tag_id": tag, "positions": [_pos_dict(first), _pos_dict(second)]},
+        warning,
+    )
 
 
 def _pos(p: UwbPosition) -> str:
@@ -236,6 +263,7 @@ def _pos_dict(p: UwbPosition) -> dict[str, float]:
 
 # ---- the firmware ---------------------------------------------------------------------------
 
+
 @dataclass
 class FirmwareState:
     """What the board said about itself, read-only."""
@@ -245,12 +273,11 @@ class FirmwareState:
     status: Status | None
     telemetry: Telemetry | None
     calibration: list[Calibration]
-    hupcl_was_on: bool | None   # True: opening the port reset an UNO (see hupcl_off)
+    hupcl_was_on: bool | None  # True: opening the port reset an UNO (see hupcl_off)
     bad_frames: dict[str, int]
 
 
-def inspect_firmware(port: str, baudrate: int = 115200,
-                     handshake_s: float = UNO_HANDSHAKE_S) -> FirmwareState:
+def inspect_firmware(port: str, baudrate: int = 115200, handshake_s: float = UNO_HANDSHAKE_S) -> FirmwareState:
     """HELLO, then GET_CONFIG, GET_STATUS, GET_CALIBRATION x 4 and one TELEMETRY, through the
     monitor's read-only port (the runtime's firmware link, which never sends a command)."""
     from curlnav.calibration.fit import CalibrationError
@@ -284,11 +311,9 @@ def inspect_firmware(port: str, baudrate: int = 115200,
         # the counters were asked for at the handshake; a TELEMETRY carries the record flags
         period_s = (fw.config.telemetry_period_ms if fw.config else 0) / 1000.0
         deadline = time.monotonic() + 0.5 + 3.0 * period_s
-        while (fw.status is None or (period_s and fw.telemetry is None)) \
-                and time.monotonic() < deadline:
+        while (fw.status is None or (period_s and fw.telemetry is None)) and time.monotonic() < deadline:
             time.sleep(0.01)
-        return FirmwareState(hello, fw.config, fw.status, fw.telemetry, calibration, was_on,
-                             dict(fw.bad))
+        return FirmwareState(hello, fw.config, fw.status, fw.telemetry, calibration, was_on, dict(fw.bad))
     finally:
         fw.close()
 
@@ -299,8 +324,7 @@ def _host_version() -> int:
     return int(getattr(loop, "PROTOCOL_VERSION"))  # the version the runtime's HELLO asks for
 
 
-def identify_firmware(port: str, baudrate: int = 115200,
-                      handshake_s: float = UNO_HANDSHAKE_S) -> Identity:
+def identify_firmware(port: str, baudrate: int = 115200, handshake_s: float = UNO_HANDSHAKE_S) -> Identity:
     state = inspect_firmware(port, baudrate, handshake_s)
     return firmware_identity(state)
 
@@ -311,13 +335,19 @@ def firmware_identity(state: FirmwareState) -> Identity:
 
     h = state.hello
     caps = ",".join(flag_names(h.capabilities, CapabilityFlag)) or "none"
-    return Identity("firmware", "UNO",
-                    f"curlnav firmware {h.fw_major}.{h.fw_minor}.{h.fw_patch}, build "
-                    f"{h.build_id:#010x}, protocol {h.protocol_version}, capabilities {caps}",
-                    f"{h.build_id:08x}",
-                    {"firmware": f"{h.fw_major}.{h.fw_minor}.{h.fw_patch}",
-                     "build_id": f"{h.build_id:#010x}", "protocol_version": h.protocol_version,
-                     "capabilities": caps})
+    return Identity(
+        "firmware",
+        "UNO",
+        f"curlnav firmware {h.fw_major}.{h.fw_minor}.{h.fw_patch}, build "
+        f"{h.build_id:#010x}, protocol {h.protocol_version}, capabilities {caps}",
+        f"{h.build_id:08x}",
+        {
+            "firmware": f"{h.fw_major}.{h.fw_minor}.{h.fw_patch}",
+            "build_id": f"{h.build_id:#010x}",
+            "protocol_version": h.protocol_version,
+            "capabilities": caps,
+        },
+    )
 
 
 # ---- any of them ----------------------------------------------------------------------------
@@ -328,12 +358,17 @@ Probe = Callable[[str], Identity]
 #: request and is the one left confused by another probe's bytes), the UNO last (its
 #: handshake waits out the boot loader)
 PROBE_ORDER = ("uwb", "imu", "lidar", "firmware")
-PROBES: dict[str, Probe] = {"lidar": identify_lidar, "imu": identify_imu, "uwb": identify_uwb,
-                            "firmware": identify_firmware}
+PROBES: dict[str, Probe] = {
+    "lidar": identify_lidar,
+    "imu": identify_imu,
+    "uwb": identify_uwb,
+    "firmware": identify_firmware,
+}
 
 
-def identify_any(port: str, order: tuple[str, ...] = PROBE_ORDER,
-                 probes: dict[str, Probe] | None = None) -> tuple[Identity | None, dict[str, str]]:
+def identify_any(
+    port: str, order: tuple[str, ...] = PROBE_ORDER, probes: dict[str, Probe] | None = None
+) -> tuple[Identity | None, dict[str, str]]:
     """Try each device's identification on the port; (the first that answered or None, why
     each one tried before it did not)."""
     probes = probes or PROBES
@@ -349,15 +384,18 @@ def identify_any(port: str, order: tuple[str, ...] = PROBE_ORDER,
     return None, why
 
 
-def identify_in_parallel(ports: list[str], order: tuple[str, ...] = PROBE_ORDER
-                         ) -> dict[str, tuple[Identity | None, dict[str, str]]]:
+def identify_in_parallel(
+    ports: list[str], order: tuple[str, ...] = PROBE_ORDER
+) -> dict[str, tuple[Identity | None, dict[str, str]]]:
     """`identify_any` on every port at once (each port its own thread: the UNO's handshake
     and the sensors' timeouts overlap instead of adding up)."""
     out: dict[str, tuple[Identity | None, dict[str, str]]] = {}
     threads = []
     for port in ports:
+
         def work(p: str = port) -> None:
             out[p] = identify_any(p, order)
+
         th = threading.Thread(target=work, name=f"identify:{port}", daemon=True)
         th.start()
         threads.append(th)
@@ -368,4 +406,4 @@ def identify_in_parallel(ports: list[str], order: tuple[str, ...] = PROBE_ORDER
 
 def _strip(exc: BaseException, port: str) -> str:
     text = str(exc)
-    return text[len(port) + 2:] if text.startswith(port + ": ") else text
+    return text[len(port) + 2 :] if text.startswith(port + ": ") else text

@@ -20,10 +20,10 @@ SECTIONS = ("lidar", "imu", "uwb", "firmware")
 
 @dataclass
 class ScanResult:
-    port: str                      # as the pattern found it
+    port: str  # as the pattern found it
     identity: Identity | None
-    stable_name: str = ""          # a link that points at the same device, if any
-    tried: dict[str, str] = field(default_factory=dict)   # why each probe did not answer
+    stable_name: str = ""  # a link that points at the same device, if any
+    tried: dict[str, str] = field(default_factory=dict)  # why each probe did not answer
 
     @property
     def name(self) -> str:
@@ -51,9 +51,11 @@ def find_ports(patterns: tuple[str, ...] = DEFAULT_PATTERNS) -> list[str]:
     return ports
 
 
-def scan(patterns: tuple[str, ...] = DEFAULT_PATTERNS,
-         stable_patterns: tuple[str, ...] = STABLE_PATTERNS,
-         order: tuple[str, ...] = PROBE_ORDER) -> list[ScanResult]:
+def scan(
+    patterns: tuple[str, ...] = DEFAULT_PATTERNS,
+    stable_patterns: tuple[str, ...] = STABLE_PATTERNS,
+    order: tuple[str, ...] = PROBE_ORDER,
+) -> list[ScanResult]:
     from curlnav.doctor.checks import PASSED, User, check_port
 
     ports = find_ports(patterns)
@@ -79,8 +81,9 @@ def report(results: list[ScanResult]) -> list[str]:
         return ["no serial ports found"]
     for r in results:
         if r.identity is None:
-            lines.append(f"{r.port}: nothing identified ("
-                         + "; ".join(f"{role}: {why}" for role, why in r.tried.items()) + ")")
+            lines.append(
+                f"{r.port}: nothing identified (" + "; ".join(f"{role}: {why}" for role, why in r.tried.items()) + ")"
+            )
         else:
             alias = f" ({r.stable_name})" if r.stable_name else ""
             lines.append(f"{r.port}{alias}: {r.identity.summary}")
@@ -95,15 +98,23 @@ def report(results: list[ScanResult]) -> list[str]:
         if hit is None or hit.identity is None:
             lines.append("# port = ...   not found: is it plugged in?")
         else:
-            lines.append(f'port = "{hit.name}"   # {hit.identity.device}'
-                         + (f", {hit.identity.serial}" if hit.identity.serial else ""))
+            lines.append(
+                f'port = "{hit.name}"   # {hit.identity.device}'
+                + (f", {hit.identity.serial}" if hit.identity.serial else "")
+            )
     return lines
 
 
 def as_json(results: list[ScanResult]) -> list[dict[str, object]]:
-    return [{"port": r.port, "stable_name": r.stable_name,
-             "role": r.identity.role if r.identity else None,
-             "device": r.identity.device if r.identity else None,
-             "summary": r.identity.summary if r.identity else None,
-             "details": r.identity.details if r.identity else {},
-             "tried": r.tried} for r in results]
+    return [
+        {
+            "port": r.port,
+            "stable_name": r.stable_name,
+            "role": r.identity.role if r.identity else None,
+            "device": r.identity.device if r.identity else None,
+            "summary": r.identity.summary if r.identity else None,
+            "details": r.identity.details if r.identity else {},
+            "tried": r.tried,
+        }
+        for r in results
+    ]

@@ -51,10 +51,21 @@ def curlnav_command() -> list[str]:
     return [sys.executable, "-m", "curlnav"]
 
 
-def make_unit(config: Path, target: tuple[float, float], *, user: str, workdir: Path,
-              ports: list[str], group: str = "dialout", extra: list[str] | None = None) -> str:
-    cmd = curlnav_command() + ["run", "--config", str(config.resolve()),
-                               "--target", f"{target[0]:g},{target[1]:g}"] + (extra or [])
+def make_unit(
+    config: Path,
+    target: tuple[float, float],
+    *,
+    user: str,
+    workdir: Path,
+    ports: list[str],
+    group: str = "dialout",
+    extra: list[str] | None = None,
+) -> str:
+    cmd = (
+        curlnav_command()
+        + ["run", "--config", str(config.resolve()), "--target", f"{target[0]:g},{target[1]:g}"]
+        + (extra or [])
+    )
     devices = [device_unit(p) for p in ports if p.startswith("/dev/")]
     lines = [
         "# curlnav: the robot's runtime at boot (written by `curlnav service`)",
@@ -101,20 +112,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     from curlnav.runtime.cli import _target
 
     p = subparsers.add_parser(
-        "service", help="a systemd unit that runs `curlnav run` at boot",
+        "service",
+        help="a systemd unit that runs `curlnav run` at boot",
         description="Print (or --install) a systemd unit that runs `curlnav run` with the "
         "configuration at boot, stops the robot on `systemctl stop`, starts it again after a "
-        "failure, and logs to the journal and to WORKDIR/logs/ (MCAP).")
+        "failure, and logs to the journal and to WORKDIR/logs/ (MCAP).",
+    )
     p.add_argument("--config", type=Path, required=True, help="the robot's TOML configuration")
-    p.add_argument("--target", type=_target, required=True, metavar="X,Y",
-                   help="target in the UWB frame, metres")
-    p.add_argument("--user", help="run as this user (default: the one who runs this command, "
-                   "or $SUDO_USER under sudo)")
-    p.add_argument("--workdir", type=Path,
-                   help="working directory; the MCAP logs go to its logs/ (default: the "
-                   "configuration's folder)")
-    p.add_argument("--install", action="store_true",
-                   help=f"write the unit to {UNIT_FILE} (or --unit-file) and reload systemd")
+    p.add_argument("--target", type=_target, required=True, metavar="X,Y", help="target in the UWB frame, metres")
+    p.add_argument("--user", help="run as this user (default: the one who runs this command, or $SUDO_USER under sudo)")
+    p.add_argument(
+        "--workdir",
+        type=Path,
+        help="working directory; the MCAP logs go to its logs/ (default: the configuration's folder)",
+    )
+    p.add_argument(
+        "--install", action="store_true", help=f"write the unit to {UNIT_FILE} (or --unit-file) and reload systemd"
+    )
     p.add_argument("--unit-file", type=Path, default=UNIT_FILE, help=argparse.SUPPRESS)
     p.set_defaults(func=main)
 
@@ -151,6 +165,8 @@ def main(args: argparse.Namespace) -> int:
         done = subprocess.run([systemctl, "daemon-reload"], capture_output=True, text=True)
         if done.returncode:
             print(f"systemctl daemon-reload: {done.stderr.strip() or 'failed'}")
-    print(f"start it now and at every boot: sudo systemctl enable --now {path.stem}; "
-          f"follow it: journalctl -u {path.stem} -f")
+    print(
+        f"start it now and at every boot: sudo systemctl enable --now {path.stem}; "
+        f"follow it: journalctl -u {path.stem} -f"
+    )
     return 0

@@ -28,12 +28,17 @@ RULES_FILE = Path("/etc/udev/rules.d/99-curlnav.rules")
 LINK_NAMES = {"firmware": "uno", "lidar": "lidar", "uwb": "uwb", "imu": "imu"}
 # (vendor, product, what it is): the usual USB ids of each device, the first one preferred
 KNOWN_IDS: dict[str, list[tuple[str, str, str]]] = {
-    "firmware": [("2341", "0043", "Arduino UNO R3"), ("2341", "0001", "Arduino UNO"),
-                 ("2a03", "0043", "Arduino UNO R3 (arduino.org)")],
+    "firmware": [
+        ("2341", "0043", "Arduino UNO R3"),
+        ("2341", "0001", "Arduino UNO"),
+        ("2a03", "0043", "Arduino UNO R3 (arduino.org)"),
+    ],
     "lidar": [("15d1", "0000", "Hokuyo URG-04LX")],
     "uwb": [("1366", "0105", "DWM1001-DEV (SEGGER J-Link OB)")],
-    "imu": [("0403", "6001", "FTDI FT232R USB-serial adapter"),
-            ("10c4", "ea60", "Silicon Labs CP210x USB-serial adapter")],
+    "imu": [
+        ("0403", "6001", "FTDI FT232R USB-serial adapter"),
+        ("10c4", "ea60", "Silicon Labs CP210x USB-serial adapter"),
+    ],
 }
 
 
@@ -55,28 +60,33 @@ def usb_ids(port: str, sys_root: Path = Path("/sys")) -> UsbIds | None:
     d = Path(os.path.realpath(node))
     while d != d.parent and str(d).startswith(str(sys_root)):
         if (d / "idVendor").is_file() and (d / "idProduct").is_file():
+
             def read(name: str) -> str:
                 try:
                     return (d / name).read_text().strip()
                 except OSError:
                     return ""
+
             what = " ".join(v for v in (read("manufacturer"), read("product")) if v)
-            return UsbIds(read("idVendor").lower(), read("idProduct").lower(), read("serial"),
-                          what, d.name)
+            return UsbIds(read("idVendor").lower(), read("idProduct").lower(), read("serial"), what, d.name)
         d = d.parent
     return None
 
 
 def rule_line(role: str, ids: UsbIds, group: str = "dialout", by_socket: bool = False) -> str:
     link = LINK_NAMES[role]
-    keys = ['SUBSYSTEM=="tty"', f'ATTRS{{idVendor}}=="{ids.vendor}"',
-            f'ATTRS{{idProduct}}=="{ids.product}"']
+    keys = ['SUBSYSTEM=="tty"', f'ATTRS{{idVendor}}=="{ids.vendor}"', f'ATTRS{{idProduct}}=="{ids.product}"']
     if ids.serial:
         keys.append(f'ATTRS{{serial}}=="{_escape(ids.serial)}"')
     elif by_socket and ids.usb_path:
         keys.append(f'KERNELS=="{ids.usb_path}"')
-    keys += [f'SYMLINK+="curlnav/{link}"', f'GROUP="{group}"', 'MODE="0660"',
-             'TAG+="systemd"', 'ENV{ID_MM_DEVICE_IGNORE}="1"']
+    keys += [
+        f'SYMLINK+="curlnav/{link}"',
+        f'GROUP="{group}"',
+        'MODE="0660"',
+        'TAG+="systemd"',
+        'ENV{ID_MM_DEVICE_IGNORE}="1"',
+    ]
     if role == "firmware":
         keys.append('RUN+="/bin/stty -F /dev/%k -hupcl"')
     return ", ".join(keys)
@@ -88,25 +98,33 @@ def _escape(text: str) -> str:
 
 def make_rules(found: dict[str, UsbIds | None], group: str = "dialout") -> str:
     """The rules file: one rule per role, from the ids found (None: the usual ids, each)."""
-    lines = ["# curlnav: fixed names for the robot's serial devices (written by `curlnav "
-             "udev-rules`)",
-             "# /dev/curlnav/uno, lidar, uwb, imu; group %s, mode 0660. Install to %s, then"
-             % (group, RULES_FILE),
-             "# sudo udevadm control --reload-rules && sudo udevadm trigger --subsystem-match=tty",
-             ""]
+    lines = [
+        "# curlnav: fixed names for the robot's serial devices (written by `curlnav udev-rules`)",
+        "# /dev/curlnav/uno, lidar, uwb, imu; group %s, mode 0660. Install to %s, then" % (group, RULES_FILE),
+        "# sudo udevadm control --reload-rules && sudo udevadm trigger --subsystem-match=tty",
+        "",
+    ]
     pairs = [(f.vendor, f.product) for f in found.values() if f is not None and not f.serial]
     for role in ("firmware", "lidar", "uwb", "imu"):
         ids = found.get(role)
         if ids is not None:
             shared = pairs.count((ids.vendor, ids.product)) > 1
-            note = f"serial {ids.serial}" if ids.serial else (
-                f"no USB serial number: matched by its USB socket {ids.usb_path}, keep it there"
-                if shared and ids.usb_path else "no USB serial number: matches any such device")
+            note = (
+                f"serial {ids.serial}"
+                if ids.serial
+                else (
+                    f"no USB serial number: matched by its USB socket {ids.usb_path}, keep it there"
+                    if shared and ids.usb_path
+                    else "no USB serial number: matches any such device"
+                )
+            )
             lines.append(f"# {role}: {ids.what or ids.vendor + ':' + ids.product}, {note}")
             lines.append(rule_line(role, ids, group, by_socket=shared))
         else:
-            lines.append(f"# {role}: not plugged in or not configured: the usual ids, any serial "
-                         "number (run again with the device plugged in for its own)")
+            lines.append(
+                f"# {role}: not plugged in or not configured: the usual ids, any serial "
+                "number (run again with the device plugged in for its own)"
+            )
             for vendor, product, what in KNOWN_IDS[role]:
                 lines.append(f"# {what}")
                 lines.append(rule_line(role, UsbIds(vendor, product, "", what), group))
@@ -116,8 +134,22 @@ def make_rules(found: dict[str, UsbIds | None], group: str = "dialout") -> str:
 
 # ---- checking a rules file without udevadm verify (systemd < 253) -------------------------------
 
-MATCH_ONLY = {"ACTION", "DEVPATH", "KERNEL", "KERNELS", "SUBSYSTEM", "SUBSYSTEMS", "DRIVER",
-              "DRIVERS", "ATTRS", "TAGS", "TEST", "PROGRAM", "RESULT", "CONST"}
+MATCH_ONLY = {
+    "ACTION",
+    "DEVPATH",
+    "KERNEL",
+    "KERNELS",
+    "SUBSYSTEM",
+    "SUBSYSTEMS",
+    "DRIVER",
+    "DRIVERS",
+    "ATTRS",
+    "TAGS",
+    "TEST",
+    "PROGRAM",
+    "RESULT",
+    "CONST",
+}
 ASSIGN_ONLY = {"OWNER", "GROUP", "MODE", "RUN", "LABEL", "GOTO", "IMPORT", "OPTIONS", "SECLABEL"}
 EITHER = {"NAME", "SYMLINK", "ENV", "TAG", "ATTR", "SYSCTL"}
 NEEDS_ATTR = {"ATTR", "ATTRS", "ENV", "IMPORT", "SYSCTL", "CONST", "SECLABEL"}
@@ -141,8 +173,9 @@ def parse_rules(text: str) -> list[list[tuple[str, str, str, str]]]:
         while pos < len(line):
             m = _TOKEN.match(line, pos)
             if not m:
-                raise RuleError(f"line {number}: cannot read a KEY==\"value\" at column "
-                                f"{pos + 1}: {line[pos:pos + 30]!r}")
+                raise RuleError(
+                    f'line {number}: cannot read a KEY=="value" at column {pos + 1}: {line[pos : pos + 30]!r}'
+                )
             key, attr, op, value = m.group(1), m.group(2) or "", m.group(3), m.group(4)
             if key not in MATCH_ONLY | ASSIGN_ONLY | EITHER:
                 raise RuleError(f"line {number}: unknown key {key}")
@@ -169,16 +202,20 @@ def parse_rules(text: str) -> list[list[tuple[str, str, str, str]]]:
 
 # ---- the command -------------------------------------------------------------------------------
 
+
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = subparsers.add_parser(
-        "udev-rules", help="udev rules giving each device a fixed name under /dev/curlnav/",
+        "udev-rules",
+        help="udev rules giving each device a fixed name under /dev/curlnav/",
         description="Print (or --install) udev rules that name the UNO, LIDAR, UWB tag and IMU "
         "adapter /dev/curlnav/uno, lidar, uwb and imu by their USB ids and serial numbers, "
-        "group dialout, and keep the UNO from resetting each time its port is opened.")
+        "group dialout, and keep the UNO from resetting each time its port is opened.",
+    )
     p.add_argument("--config", type=Path, help="read each configured port's real USB ids")
     p.add_argument("--group", default="dialout", help="the devices' group (default dialout)")
-    p.add_argument("--install", action="store_true",
-                   help=f"write the rules to {RULES_FILE} (or --rules-file) and reload udev")
+    p.add_argument(
+        "--install", action="store_true", help=f"write the rules to {RULES_FILE} (or --rules-file) and reload udev"
+    )
     p.add_argument("--rules-file", type=Path, default=RULES_FILE, help=argparse.SUPPRESS)
     p.set_defaults(func=main)
 
@@ -208,8 +245,7 @@ def main(args: argparse.Namespace) -> int:
     print(f"wrote {path}")
     udevadm = shutil.which("udevadm")
     if udevadm and path.parent == RULES_FILE.parent:
-        for cmd in ([udevadm, "control", "--reload-rules"],
-                    [udevadm, "trigger", "--subsystem-match=tty"]):
+        for cmd in ([udevadm, "control", "--reload-rules"], [udevadm, "trigger", "--subsystem-match=tty"]):
             done = subprocess.run(cmd, capture_output=True, text=True)
             if done.returncode:
                 print(f"{' '.join(cmd)}: {done.stderr.strip() or 'failed'}")

@@ -96,8 +96,8 @@ class SerialLink:
         while True:
             end = self._buf.find(b"\n", start)
             if end >= 0 and end < max_len:
-                line = bytes(self._buf[:end + 1])
-                del self._buf[:end + 1]
+                line = bytes(self._buf[: end + 1])
+                del self._buf[: end + 1]
                 return line
             if len(self._buf) >= max_len:
                 line = bytes(self._buf[:max_len])

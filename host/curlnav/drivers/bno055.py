@@ -38,10 +38,15 @@ MAX_LENGTH_ERROR = 0x08
 MIN_LENGTH_ERROR = 0x09
 RECEIVE_CHARACTER_TIMEOUT = 0x0A
 STATUS_NAMES = {
-    WRITE_SUCCESS: "WRITE_SUCCESS", READ_FAIL: "READ_FAIL", WRITE_FAIL: "WRITE_FAIL",
-    REGMAP_INVALID_ADDRESS: "REGMAP_INVALID_ADDRESS", REGMAP_WRITE_DISABLED: "REGMAP_WRITE_DISABLED",
-    WRONG_START_BYTE: "WRONG_START_BYTE", BUS_OVER_RUN_ERROR: "BUS_OVER_RUN_ERROR",
-    MAX_LENGTH_ERROR: "MAX_LENGTH_ERROR", MIN_LENGTH_ERROR: "MIN_LENGTH_ERROR",
+    WRITE_SUCCESS: "WRITE_SUCCESS",
+    READ_FAIL: "READ_FAIL",
+    WRITE_FAIL: "WRITE_FAIL",
+    REGMAP_INVALID_ADDRESS: "REGMAP_INVALID_ADDRESS",
+    REGMAP_WRITE_DISABLED: "REGMAP_WRITE_DISABLED",
+    WRONG_START_BYTE: "WRONG_START_BYTE",
+    BUS_OVER_RUN_ERROR: "BUS_OVER_RUN_ERROR",
+    MAX_LENGTH_ERROR: "MAX_LENGTH_ERROR",
+    MIN_LENGTH_ERROR: "MIN_LENGTH_ERROR",
     RECEIVE_CHARACTER_TIMEOUT: "RECEIVE_CHARACTER_TIMEOUT",
 }
 # Transient conditions worth another attempt; the others are wrong requests.
@@ -110,11 +115,17 @@ class Calibration:
             raise ValueError(f"BNO055 calibration must be {OFFSETS_LENGTH} bytes, got {len(self.data)}")
 
     def _words(self) -> list[int]:
-        return [int.from_bytes(self.data[i:i + 2], "little", signed=True) for i in range(0, OFFSETS_LENGTH, 2)]
+        return [int.from_bytes(self.data[i : i + 2], "little", signed=True) for i in range(0, OFFSETS_LENGTH, 2)]
 
     def fields(self) -> dict:
         w = self._words()
-        return {"acc_offset": w[0:3], "mag_offset": w[3:6], "gyr_offset": w[6:9], "acc_radius": w[9], "mag_radius": w[10]}
+        return {
+            "acc_offset": w[0:3],
+            "mag_offset": w[3:6],
+            "gyr_offset": w[6:9],
+            "acc_radius": w[9],
+            "mag_radius": w[10],
+        }
 
     def save(self, path: str | Path) -> None:
         doc = {"device": "BNO055", "offsets_hex": self.data.hex(), **self.fields()}
@@ -139,8 +150,10 @@ class Calibration:
         f = cal.fields()
         # The data sheet gives the accelerometer radius as +/-1000 LSB and the magnetometer's +/-960.
         if not (0 < f["acc_radius"] <= 1000 and 0 < f["mag_radius"] <= 960):
-            raise ValueError(f"{path}: radii out of range (acc_radius {f['acc_radius']}, mag_radius {f['mag_radius']}): "
-                             "a calibration that was never completed?")
+            raise ValueError(
+                f"{path}: radii out of range (acc_radius {f['acc_radius']}, mag_radius {f['mag_radius']}): "
+                "a calibration that was never completed?"
+            )
         return cal
 
 
@@ -151,9 +164,16 @@ def quaternion_heading_deg(w: float, x: float, y: float, z: float) -> float:
 
 
 class Bno055(Device):
-    def __init__(self, port: str, baudrate: int = 115200, timeout: float = 0.1,
-                 logger: logging.Logger | None = None, retries: int = 3, mode: int = MODE_NDOF,
-                 clock: Callable[[], float] = time.monotonic):
+    def __init__(
+        self,
+        port: str,
+        baudrate: int = 115200,
+        timeout: float = 0.1,
+        logger: logging.Logger | None = None,
+        retries: int = 3,
+        mode: int = MODE_NDOF,
+        clock: Callable[[], float] = time.monotonic,
+    ):
         if retries < 0:
             raise ValueError(f"retries must be >= 0, got {retries}")
         self.log = logger or logging.getLogger("curlnav.drivers.bno055")
@@ -205,8 +225,11 @@ class Bno055(Device):
                 last = exc
             self.log.warning("%s: %s (attempt %d of %d)", what, last, attempt + 1, self.retries + 1)
             self.link.drain(quiet=0.005)  # a late or partial reply must not answer the next request
-        raise type(last)(self.port, f"{what} failed after {self.retries + 1} attempts: {_strip_port(last)}",
-                         *((last.code,) if isinstance(last, DeviceStatusError) else ()))
+        raise type(last)(
+            self.port,
+            f"{what} failed after {self.retries + 1} attempts: {_strip_port(last)}",
+            *((last.code,) if isinstance(last, DeviceStatusError) else ()),
+        )
 
     def read(self, register: int, length: int) -> bytes:
         self._check_length(length)
@@ -217,7 +240,9 @@ class Bno055(Device):
             head = self.link.read_exact(1, f"reply to the {what}")[0]
             if head == STATUS:
                 code = self.link.read_exact(1, f"status of the {what}")[0]
-                raise DeviceStatusError(self.port, f"{what}: {STATUS_NAMES.get(code, 'unknown status')} ({code:#04x})", code)
+                raise DeviceStatusError(
+                    self.port, f"{what}: {STATUS_NAMES.get(code, 'unknown status')} ({code:#04x})", code
+                )
             if head != READ_OK:
                 raise ProtocolError(self.port, f"{what}: reply starts with {head:#04x}, expected 0xbb or 0xee")
             n = self.link.read_exact(1, f"length of the {what}")[0]
@@ -246,7 +271,9 @@ class Bno055(Device):
             if head != STATUS:
                 raise ProtocolError(self.port, f"{what}: acknowledge starts with {head:#04x}, expected 0xee")
             if code != WRITE_SUCCESS:
-                raise DeviceStatusError(self.port, f"{what}: {STATUS_NAMES.get(code, 'unknown status')} ({code:#04x})", code)
+                raise DeviceStatusError(
+                    self.port, f"{what}: {STATUS_NAMES.get(code, 'unknown status')} ({code:#04x})", code
+                )
 
         self._attempts(what, transfer)
 
@@ -260,7 +287,7 @@ class Bno055(Device):
 
     def orientation(self) -> Orientation:
         raw = self.read(EUL_DATA, 6)
-        h, r, p = (int.from_bytes(raw[i:i + 2], "little", signed=True) / EUL_LSB_PER_DEG for i in (0, 2, 4))
+        h, r, p = (int.from_bytes(raw[i : i + 2], "little", signed=True) / EUL_LSB_PER_DEG for i in (0, 2, 4))
         return Orientation(h % 360.0, r, p, self.clock())
 
     def heading_deg(self) -> float:
@@ -268,7 +295,7 @@ class Bno055(Device):
 
     def quaternion(self) -> tuple[float, float, float, float]:
         raw = self.read(QUA_DATA, 8)
-        w, x, y, z = (int.from_bytes(raw[i:i + 2], "little", signed=True) / QUA_LSB for i in (0, 2, 4, 6))
+        w, x, y, z = (int.from_bytes(raw[i : i + 2], "little", signed=True) / QUA_LSB for i in (0, 2, 4, 6))
         norm = math.sqrt(w * w + x * x + y * y + z * z)
         if not 0.9 < norm < 1.1:
             raise ProtocolError(self.port, f"quaternion ({w:.3f}, {x:.3f}, {y:.3f}, {z:.3f}) is not a unit quaternion")
@@ -302,4 +329,4 @@ class Bno055(Device):
 def _strip_port(exc: Exception) -> str:
     text = str(exc)
     port = getattr(exc, "port", None)
-    return text[len(port) + 2:] if port and text.startswith(port + ": ") else text
+    return text[len(port) + 2 :] if port and text.startswith(port + ": ") else text

@@ -30,12 +30,16 @@ def _numbers(text: str, n: int, what: str) -> tuple[float, ...]:
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "fake-device", help="serve a fake URG-04LX, BNO055 or DWM1001 on a pty",
-        description="Serve a fake sensor on a pty that speaks the device's real protocol; print its path.")
+        "fake-device",
+        help="serve a fake URG-04LX, BNO055 or DWM1001 on a pty",
+        description="Serve a fake sensor on a pty that speaks the device's real protocol; print its path.",
+    )
     p.add_argument("device", choices=("urg", "bno055", "dwm1001"))
     p.add_argument("--replay", type=Path, help="urg: replay this log (exp1.dat layout; default the Mines log)")
     p.add_argument("--scenario", help="urg: ray-cast scans in this simulator scenario's world instead")
-    p.add_argument("--pose", default=None, help="urg with --scenario: robot pose X,Y,HEADING_RAD (default: the scenario start)")
+    p.add_argument(
+        "--pose", default=None, help="urg with --scenario: robot pose X,Y,HEADING_RAD (default: the scenario start)"
+    )
     p.add_argument("--heading", help="bno055: compass heading in degrees (default 0)")
     p.add_argument("--turn-rate", help="bno055: heading change in degrees per second (default 0)")
     p.add_argument("--position", help="dwm1001: tag position X,Y,Z in metres (default 1.0,2.0,0.1)")
@@ -44,19 +48,16 @@ def register(subparsers) -> None:
 
 
 # The options each device takes; any other one given is refused, not silently ignored.
-DEVICE_OPTIONS = {"urg": ("replay", "scenario", "pose"), "bno055": ("heading", "turn_rate"),
-                  "dwm1001": ("position",)}
+DEVICE_OPTIONS = {"urg": ("replay", "scenario", "pose"), "bno055": ("heading", "turn_rate"), "dwm1001": ("position",)}
 
 
 def _check_options(args: argparse.Namespace) -> None:
     for device, options in DEVICE_OPTIONS.items():
         given = [f"--{o.replace('_', '-')}" for o in options if getattr(args, o) is not None]
         if device != args.device and given:
-            raise CliError(f"fake-device {args.device}: {', '.join(given)} is for the "
-                           f"{device}, not the {args.device}")
+            raise CliError(f"fake-device {args.device}: {', '.join(given)} is for the {device}, not the {args.device}")
     if args.pose is not None and args.scenario is None:
-        raise CliError("fake-device urg: --pose places the robot in a --scenario's world; "
-                       "give --scenario too")
+        raise CliError("fake-device urg: --pose places the robot in a --scenario's world; give --scenario too")
     if args.replay is not None and args.scenario is not None:
         raise CliError("fake-device urg: --replay and --scenario both choose the scans; give one")
 

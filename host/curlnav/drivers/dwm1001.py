@@ -59,8 +59,14 @@ class DwmStats:
 
 
 class Dwm1001(Device):
-    def __init__(self, port: str, baudrate: int = 115200, timeout: float = 0.5, logger: logging.Logger | None = None,
-                 clock: Callable[[], float] = time.monotonic):
+    def __init__(
+        self,
+        port: str,
+        baudrate: int = 115200,
+        timeout: float = 0.5,
+        logger: logging.Logger | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ):
         self.log = logger or logging.getLogger("curlnav.drivers.dwm1001")
         self.clock = clock  # stamps positions; a simulation passes its own time
         self.link = SerialLink(port, baudrate, timeout, self.log)
@@ -107,7 +113,9 @@ class Dwm1001(Device):
             self.link.drain(quiet=0.01)
             raise ProtocolError(self.port, f"dwm_pos_get: expected return value TLV 0x40 0x01, got {t:#04x} {n:#04x}")
         if err:
-            raise DeviceStatusError(self.port, f"dwm_pos_get failed: error {err} ({ERRORS.get(err, 'unknown error')})", err)
+            raise DeviceStatusError(
+                self.port, f"dwm_pos_get failed: error {err} ({ERRORS.get(err, 'unknown error')})", err
+            )
         t, n = self.link.read_exact(2, "dwm_pos_get position header")
         if t != TLV_POS or n != POS_LENGTH:
             self.link.drain(quiet=0.01)
@@ -127,9 +135,13 @@ class Dwm1001(Device):
         t, n, err = self.link.read_exact(3, "dwm_node_id_get return value")
         if t != TLV_RET_VAL or n != 1:
             self.link.drain(quiet=0.01)
-            raise ProtocolError(self.port, f"dwm_node_id_get: expected return value TLV 0x40 0x01, got {t:#04x} {n:#04x}")
+            raise ProtocolError(
+                self.port, f"dwm_node_id_get: expected return value TLV 0x40 0x01, got {t:#04x} {n:#04x}"
+            )
         if err:
-            raise DeviceStatusError(self.port, f"dwm_node_id_get failed: error {err} ({ERRORS.get(err, 'unknown error')})", err)
+            raise DeviceStatusError(
+                self.port, f"dwm_node_id_get failed: error {err} ({ERRORS.get(err, 'unknown error')})", err
+            )
         t, n = self.link.read_exact(2, "dwm_node_id_get node id header")
         if t != TLV_NODE_ID or n != NODE_ID_LENGTH:
             self.link.drain(quiet=0.01)
@@ -188,8 +200,11 @@ class Dwm1001(Device):
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                raise DeviceTimeout(self.port, f"no position line within {self.timeout} s "
-                                    f"({self.stats.bad_lines} bad, {self.stats.lines_without_position} without position)")
+                raise DeviceTimeout(
+                    self.port,
+                    f"no position line within {self.timeout} s "
+                    f"({self.stats.bad_lines} bad, {self.stats.lines_without_position} without position)",
+                )
             try:
                 line = self.link.read_line(f"{self.streaming} line", timeout=remaining, max_len=1024)
             except DeviceTimeout:
@@ -232,7 +247,7 @@ def parse_position_line(text: str) -> tuple[float, float, float, int] | None:
         if len(fields) < 2 + 6 * n:
             raise ValueError(f"DIST line announces {n} anchors but is {len(fields)} fields long: {text!r}")
         for i in range(n):
-            name, ident, *numbers = fields[2 + 6 * i: 8 + 6 * i]
+            name, ident, *numbers = fields[2 + 6 * i : 8 + 6 * i]
             try:
                 int(ident, 16)
                 [float(v) for v in numbers]
@@ -240,7 +255,7 @@ def parse_position_line(text: str) -> tuple[float, float, float, int] | None:
                 raise ValueError(f"malformed anchor {i} in {text!r}") from None
             if name != f"AN{i}":
                 raise ValueError(f"anchor {i} is named {name!r} in {text!r}")
-        rest = fields[2 + 6 * n:]
+        rest = fields[2 + 6 * n :]
         if not rest:
             return None
         fields = rest

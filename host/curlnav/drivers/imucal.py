@@ -18,26 +18,31 @@ from curlnav.errors import CliError
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "imu-calibration", help="save the BNO055's calibration once it is fully calibrated",
+        "imu-calibration",
+        help="save the BNO055's calibration once it is fully calibrated",
         description="Show the BNO055's calibration levels while you move it; when system, "
         "gyroscope, accelerometer and magnetometer are all at 3, read its offsets and save "
-        "them to FILE (for imu.calibration in the robot's configuration).")
+        "them to FILE (for imu.calibration in the robot's configuration).",
+    )
     p.add_argument("--port", required=True, help="the BNO055's serial port")
-    p.add_argument("--save", type=Path, required=True, metavar="FILE",
-                   help="where to save the offsets (an existing file is kept unless --force)")
+    p.add_argument(
+        "--save",
+        type=Path,
+        required=True,
+        metavar="FILE",
+        help="where to save the offsets (an existing file is kept unless --force)",
+    )
     p.add_argument("--force", action="store_true", help="write over an existing --out FILE")
-    p.add_argument("--timeout", type=float, default=300.0, metavar="S",
-                   help="give up after S seconds (default 300)")
+    p.add_argument("--timeout", type=float, default=300.0, metavar="S", help="give up after S seconds (default 300)")
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
-    from curlnav.drivers.bno055 import Bno055
-    from curlnav.drivers.errors import DriverError
-
     import math
 
     from curlnav.clikit import output_file
+    from curlnav.drivers.bno055 import Bno055
+    from curlnav.drivers.errors import DriverError
 
     if not (math.isfinite(args.timeout) and args.timeout > 0):
         raise CliError(f"imu-calibration: --max-time must be positive, got {args.timeout}")
@@ -51,15 +56,19 @@ def main(args: argparse.Namespace) -> int:
                 status = imu.calibration_status()
                 levels = (status.sys, status.gyr, status.acc, status.mag)
                 if levels != shown:
-                    print(f"calibration: system {status.sys}, gyroscope {status.gyr}, "
-                          f"accelerometer {status.acc}, magnetometer {status.mag} (3 is full)",
-                          flush=True)
+                    print(
+                        f"calibration: system {status.sys}, gyroscope {status.gyr}, "
+                        f"accelerometer {status.acc}, magnetometer {status.mag} (3 is full)",
+                        flush=True,
+                    )
                     shown = levels
                 if status.fully_calibrated:
                     break
                 if time.monotonic() > deadline:
-                    raise CliError(f"imu-calibration: not fully calibrated after {args.timeout:g} s "
-                                   f"(levels {levels}); nothing saved")
+                    raise CliError(
+                        f"imu-calibration: not fully calibrated after {args.timeout:g} s "
+                        f"(levels {levels}); nothing saved"
+                    )
                 time.sleep(0.2)
             cal = imu.read_calibration()
     except DriverError as exc:

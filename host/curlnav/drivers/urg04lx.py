@@ -263,7 +263,9 @@ class Urg04lx(Device):
         status = self.link.read_line("SCIP2.0 status").rstrip(b"\n")
         self._read_blank("SCIP2.0 reply")
         if status[:1] != b"0":
-            raise DeviceStatusError(self.port, f"SCIP2.0 switch refused with status {status!r}", status.decode("ascii", "replace"))
+            raise DeviceStatusError(
+                self.port, f"SCIP2.0 switch refused with status {status!r}", status.decode("ascii", "replace")
+            )
         self.version = self._info_command(b"VV")
         self.params = self._info_command(b"PP")
         self._check_params()
@@ -277,8 +279,14 @@ class Urg04lx(Device):
             except (KeyError, ValueError) as exc:
                 raise ProtocolError(self.port, f"PP reply lacks a numeric {key}: {self.params}") from exc
 
-        expected = {"DMIN": RANGE_MIN_MM, "DMAX": RANGE_MAX_MM, "ARES": STEPS_PER_TURN,
-                    "AMIN": FIRST_STEP, "AMAX": LAST_STEP, "AFRT": FRONT_STEP}
+        expected = {
+            "DMIN": RANGE_MIN_MM,
+            "DMAX": RANGE_MAX_MM,
+            "ARES": STEPS_PER_TURN,
+            "AMIN": FIRST_STEP,
+            "AMAX": LAST_STEP,
+            "AFRT": FRONT_STEP,
+        }
         for key, value in expected.items():
             got = number(key)
             if got != value:
@@ -317,7 +325,9 @@ class Urg04lx(Device):
         self._read_echo(command)
         status = self._read_status(command.decode())
         if status != "00":
-            raise DeviceStatusError(self.port, f"{command.decode()} refused: status {status} ({status_meaning(status)})", status)
+            raise DeviceStatusError(
+                self.port, f"{command.decode()} refused: status {status} ({status_meaning(status)})", status
+            )
         info: dict[str, str] = {}
         while True:
             line = self.link.read_line(f"{command.decode()} reply").rstrip(b"\n")
@@ -378,7 +388,9 @@ class Urg04lx(Device):
         status = self._read_status(req.command.decode())
         self._read_blank(f"{req.command.decode()} reply")
         if status != "00":
-            raise DeviceStatusError(self.port, f"{req.command.decode()} refused: status {status} ({status_meaning(status)})", status)
+            raise DeviceStatusError(
+                self.port, f"{req.command.decode()} refused: status {status} ({status_meaning(status)})", status
+            )
         self._stream = req
         self.streaming = self._want_stream = True
         self._pending = None
@@ -396,8 +408,11 @@ class Urg04lx(Device):
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                raise DeviceTimeout(self.port, f"no complete scan within {self.timeout} s "
-                                    f"(dropped {self.stats.dropped_scans}, last: {self.stats.last_drop_reason or 'none'})")
+                raise DeviceTimeout(
+                    self.port,
+                    f"no complete scan within {self.timeout} s "
+                    f"(dropped {self.stats.dropped_scans}, last: {self.stats.last_drop_reason or 'none'})",
+                )
             try:
                 line = self._pending or self.link.read_line("scan echo", timeout=remaining, max_len=256)
             except DeviceTimeout:
@@ -452,7 +467,9 @@ class Urg04lx(Device):
                 raise ProtocolError(self.port, "status 98: sensor resumed, scan skipped")
             self._read_blank(f"{what} error reply")
             self.streaming = False
-            raise DeviceStatusError(self.port, f"{what} scan failed: status {status} ({status_meaning(status)})", status)
+            raise DeviceStatusError(
+                self.port, f"{what} scan failed: status {status} ({status_meaning(status)})", status
+            )
         ts_line = self.link.read_line(f"{what} timestamp").rstrip(b"\n")
         if len(ts_line) != 5:
             raise ProtocolError(self.port, f"{what}: timestamp line {ts_line!r} is not 4 characters + checksum")
@@ -491,14 +508,17 @@ class Urg04lx(Device):
             raise ProtocolError(self.port, f"{what}: {exc}") from exc
         self.stats.scans += 1
         self._seq += 1
-        return Scan(ranges, req.first, req.cluster, raw_ts, self._unwrap(raw_ts), self.clock(), self._seq,
-                    time.monotonic())
+        return Scan(
+            ranges, req.first, req.cluster, raw_ts, self._unwrap(raw_ts), self.clock(), self._seq, time.monotonic()
+        )
 
     def _skip_to_blank(self, deadline: float) -> None:
         """After a bad line, drop the rest of that scan (up to its empty line or the next echo)."""
         while time.monotonic() < deadline:
             try:
-                line = self.link.read_line("rest of a corrupt scan", timeout=max(deadline - time.monotonic(), 0.001), max_len=256)
+                line = self.link.read_line(
+                    "rest of a corrupt scan", timeout=max(deadline - time.monotonic(), 0.001), max_len=256
+                )
             except DeviceTimeout:
                 return
             if line == b"\n":

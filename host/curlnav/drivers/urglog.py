@@ -31,13 +31,15 @@ class UrgLog:
                 if not tokens:
                     continue
                 if len(tokens) < FIRST_RANGE_TOKEN + N_STEPS:
-                    raise ValueError(f"{self.path}:{lineno}: {len(tokens)} tokens, a scan line needs "
-                                     f"at least {FIRST_RANGE_TOKEN + N_STEPS}")
+                    raise ValueError(
+                        f"{self.path}:{lineno}: {len(tokens)} tokens, a scan line needs "
+                        f"at least {FIRST_RANGE_TOKEN + N_STEPS}"
+                    )
                 try:
                     times.append(int(tokens[0]))
                     left.append(int(tokens[2]))
                     right.append(int(tokens[3]))
-                    scans.append([int(float(v)) for v in tokens[FIRST_RANGE_TOKEN:FIRST_RANGE_TOKEN + N_STEPS]])
+                    scans.append([int(float(v)) for v in tokens[FIRST_RANGE_TOKEN : FIRST_RANGE_TOKEN + N_STEPS]])
                 except ValueError as exc:
                     raise ValueError(f"{self.path}:{lineno}: {exc}") from exc
         if not scans:

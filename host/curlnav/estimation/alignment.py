@@ -36,8 +36,13 @@ class HeadingOffset:
 class HeadingAlignment:
     """Collect UWB fixes and IMU yaw during a straight start-up run; `result()` once far enough."""
 
-    def __init__(self, min_distance_m: float = 1.0, max_turn_rad: float = math.radians(6.0),
-                 sigma_uwb_m: float = 0.10, min_fixes: int = 8):
+    def __init__(
+        self,
+        min_distance_m: float = 1.0,
+        max_turn_rad: float = math.radians(6.0),
+        sigma_uwb_m: float = 0.10,
+        min_fixes: int = 8,
+    ):
         if min_distance_m <= 0 or min_fixes < 2:
             raise ValueError("alignment needs a positive distance and at least 2 fixes")
         self.min_distance_m = min_distance_m
@@ -77,8 +82,10 @@ class HeadingAlignment:
         yaw_mean = math.atan2(np.sin(yaw).mean(), np.cos(yaw).mean())
         turn = float(np.abs(wrap(yaw - yaw_mean)).max())
         if turn > self.max_turn_rad:
-            raise AlignmentError(f"the robot turned by {math.degrees(turn):.1f} deg during the straight alignment run "
-                                 f"(limit {math.degrees(self.max_turn_rad):.1f} deg)")
+            raise AlignmentError(
+                f"the robot turned by {math.degrees(turn):.1f} deg during the straight alignment run "
+                f"(limit {math.degrees(self.max_turn_rad):.1f} deg)"
+            )
         phi = math.atan2(vy, vx)
         n = int(keep.sum())
         sigma = self.sigma_uwb_m * math.sqrt(12.0 / n) / distance

@@ -113,8 +113,17 @@ class PoseEkf:
     def initialised(self) -> bool:
         return self.X is not None
 
-    def initialise(self, t: float, x: float, y: float, theta: float, imu_offset: float,
-                   sigma_xy: float = 0.15, sigma_theta: float = math.radians(3), sigma_offset: float = math.radians(3)) -> None:
+    def initialise(
+        self,
+        t: float,
+        x: float,
+        y: float,
+        theta: float,
+        imu_offset: float,
+        sigma_xy: float = 0.15,
+        sigma_theta: float = math.radians(3),
+        sigma_offset: float = math.radians(3),
+    ) -> None:
         """Start from a known pose (e.g. the heading alignment at start-up)."""
         self.X = np.array([x, y, theta, 0.0, 0.0, imu_offset], dtype=float)
         self.P = np.diag([sigma_xy**2, sigma_xy**2, sigma_theta**2, 0.05**2, 0.05**2, sigma_offset**2])
@@ -133,8 +142,10 @@ class PoseEkf:
             # older than the filter is applied at the filter's time. Much older is refused (the
             # caller counts it and goes on).
             if dt < -self.cfg.max_lag_s:
-                raise ValueError(f"EKF time went backwards: {t} is {-dt:.3f} s before {self.t} "
-                                 f"(more than max_lag_s = {self.cfg.max_lag_s} s)")
+                raise ValueError(
+                    f"EKF time went backwards: {t} is {-dt:.3f} s before {self.t} "
+                    f"(more than max_lag_s = {self.cfg.max_lag_s} s)"
+                )
             return
         if dt == 0:
             return
@@ -214,7 +225,9 @@ class PoseEkf:
         self.predict(t)
         H = np.zeros((1, 6))
         H[0, 2], H[0, 5] = 1.0, -1.0
-        self._update([imu_yaw], np.array([self.X[2] - self.X[5]]), H, np.array([[self.cfg.sigma_imu_rad**2]]), angle_rows=(0,))
+        self._update(
+            [imu_yaw], np.array([self.X[2] - self.X[5]]), H, np.array([[self.cfg.sigma_imu_rad**2]]), angle_rows=(0,)
+        )
         self.last["imu"] = max(t, self.last["imu"])
 
     def update_odometry(self, t: float, v: float, omega: float) -> None:
@@ -241,5 +254,17 @@ class PoseEkf:
         if ages["imu"] > self.cfg.max_heading_age_s:
             reasons.append(f"no IMU heading for {ages['imu']:.2f} s (limit {self.cfg.max_heading_age_s} s)")
         x, y, th, v, w, b = X
-        return Estimate(now, float(x), float(y), float(th), float(v), float(w), float(b), P.copy(),
-                        ages, stale, not reasons, "; ".join(reasons))
+        return Estimate(
+            now,
+            float(x),
+            float(y),
+            float(th),
+            float(v),
+            float(w),
+            float(b),
+            P.copy(),
+            ages,
+            stale,
+            not reasons,
+            "; ".join(reasons),
+        )

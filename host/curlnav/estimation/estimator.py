@@ -26,8 +26,13 @@ def imu_yaw_from_heading_deg(heading_deg: float) -> float:
 
 
 class Estimator:
-    def __init__(self, geometry: WheelGeometry, config: EkfConfig = EkfConfig(),
-                 alignment: HeadingAlignment | None = None, counter_bits: int | None = 32):
+    def __init__(
+        self,
+        geometry: WheelGeometry,
+        config: EkfConfig = EkfConfig(),
+        alignment: HeadingAlignment | None = None,
+        counter_bits: int | None = 32,
+    ):
         self.ekf = PoseEkf(config)
         self.alignment = alignment or HeadingAlignment(min_distance_m=2.0, sigma_uwb_m=config.sigma_uwb_m)
         self.odometry = Odometry(geometry, counter_bits)
@@ -47,8 +52,15 @@ class Estimator:
         res = self.alignment.result()
         if res is not None and self.last_yaw is not None:
             self.aligned, self.aligned_at = res, t
-            self.ekf.initialise(t, x, y, float(wrap(self.last_yaw + res.offset_rad)), res.offset_rad,
-                                sigma_xy=self.ekf.cfg.sigma_uwb_m, sigma_offset=max(res.sigma_rad, math.radians(1)))
+            self.ekf.initialise(
+                t,
+                x,
+                y,
+                float(wrap(self.last_yaw + res.offset_rad)),
+                res.offset_rad,
+                sigma_xy=self.ekf.cfg.sigma_uwb_m,
+                sigma_offset=max(res.sigma_rad, math.radians(1)),
+            )
             # The fix and the heading that started the filter count as its latest readings.
             self.ekf.last["uwb"] = t
             self.ekf.last["imu"] = self.last_yaw_t
@@ -85,5 +97,17 @@ class Estimator:
         if self.ekf.initialised:
             return self.ekf.estimate(t)
         ages = {name: math.inf for name in SENSORS}
-        return Estimate(t, math.nan, math.nan, math.nan, 0.0, 0.0, math.nan, np.full((6, 6), np.nan), ages,
-                        frozenset(SENSORS), False, "aligning: drive straight for the start-up heading alignment")
+        return Estimate(
+            t,
+            math.nan,
+            math.nan,
+            math.nan,
+            0.0,
+            0.0,
+            math.nan,
+            np.full((6, 6), np.nan),
+            ages,
+            frozenset(SENSORS),
+            False,
+            "aligning: drive straight for the start-up heading alignment",
+        )

@@ -55,8 +55,9 @@ def wheel_increments(left_ticks, right_ticks, geom: WheelGeometry, counter_bits:
     return (dr + dl) / 2.0, (dr - dl) / geom.track_m
 
 
-def integrate(left_ticks, right_ticks, geom: WheelGeometry, start=(0.0, 0.0, 0.0),
-              counter_bits: int | None = None) -> np.ndarray:
+def integrate(
+    left_ticks, right_ticks, geom: WheelGeometry, start=(0.0, 0.0, 0.0), counter_bits: int | None = None
+) -> np.ndarray:
     """Poses (K, 3) = (x, y, theta), one per count sample, starting at `start`."""
     d, dtheta = wheel_increments(left_ticks, right_ticks, geom, counter_bits)
     theta = start[2] + np.concatenate([[0.0], np.cumsum(dtheta)])

@@ -70,8 +70,10 @@ class EvalResult:
         for which in ("ekf", "raw"):
             pos, head = self.errors(which)
             out[which] = {
-                "position_median_m": float(np.median(pos)), "position_p95_m": float(np.percentile(pos, 95)),
-                "heading_median_deg": float(np.degrees(np.median(head))), "heading_p95_deg": float(np.degrees(np.percentile(head, 95))),
+                "position_median_m": float(np.median(pos)),
+                "position_p95_m": float(np.percentile(pos, 95)),
+                "heading_median_deg": float(np.degrees(np.median(head))),
+                "heading_p95_deg": float(np.degrees(np.percentile(head, 95))),
             }
         out["imu_offset_error_deg"] = {
             "after_alignment": float(np.degrees(abs(wrap(self.offset_aligned - self.offset_true)))),
@@ -110,9 +112,14 @@ def ground_truth(duration: float, dt: float, straight_s: float, rng: np.random.G
     return t, np.column_stack([x, y, theta, v, omega])
 
 
-def run(seed: int = 0, duration: float = 60.0, noise: SensorNoise = SensorNoise(),
-        uwb_outage: tuple[float, float] | None = None, config: EkfConfig = EkfConfig(),
-        geometry: WheelGeometry = ROBOT) -> EvalResult:
+def run(
+    seed: int = 0,
+    duration: float = 60.0,
+    noise: SensorNoise = SensorNoise(),
+    uwb_outage: tuple[float, float] | None = None,
+    config: EkfConfig = EkfConfig(),
+    geometry: WheelGeometry = ROBOT,
+) -> EvalResult:
     rng = np.random.default_rng(seed)
     dt = 0.002  # ground truth at 500 Hz
     straight_s = 8.0  # the start-up run: about 2.4 m straight ahead
@@ -132,8 +139,12 @@ def run(seed: int = 0, duration: float = 60.0, noise: SensorNoise = SensorNoise(
     def every(rate):
         return max(1, int(round(1.0 / (rate * dt))))
 
-    uwb_k, imu_k, enc_k, ctl_k = (every(noise.uwb_rate_hz), every(noise.imu_rate_hz),
-                                  every(noise.enc_rate_hz), every(noise.control_rate_hz))
+    uwb_k, imu_k, enc_k, ctl_k = (
+        every(noise.uwb_rate_hz),
+        every(noise.imu_rate_hz),
+        every(noise.enc_rate_hz),
+        every(noise.control_rate_hz),
+    )
     est = Estimator(geometry, config, HeadingAlignment(min_distance_m=2.0, sigma_uwb_m=noise.uwb_sigma_m))
     out_t, out_truth, out_ekf, out_raw, stale = [], [], [], [], []
     for k in range(len(t)):
@@ -159,8 +170,18 @@ def run(seed: int = 0, duration: float = 60.0, noise: SensorNoise = SensorNoise(
             stale.append((now, e.stale, e.usable))
     if not est.aligned:
         raise RuntimeError("the heading alignment never completed: the straight run was too short")
-    return EvalResult(np.array(out_t), np.array(out_truth), np.array(out_ekf), np.array(out_raw), offset_true,
-                      est.aligned.offset_rad, float(est.ekf.X[5]), stale, est.ekf.rejected_uwb, est.aligned_at)
+    return EvalResult(
+        np.array(out_t),
+        np.array(out_truth),
+        np.array(out_ekf),
+        np.array(out_raw),
+        offset_true,
+        est.aligned.offset_rad,
+        float(est.ekf.X[5]),
+        stale,
+        est.ekf.rejected_uwb,
+        est.aligned_at,
+    )
 
 
 def evaluate(seeds=range(5), duration: float = 60.0, noise: SensorNoise = SensorNoise()) -> dict:
@@ -171,8 +192,10 @@ def evaluate(seeds=range(5), duration: float = 60.0, noise: SensorNoise = Sensor
         pos = np.concatenate([r.errors(which)[0] for r in results])
         head = np.concatenate([r.errors(which)[1] for r in results])
         pooled[which] = {
-            "position_median_m": float(np.median(pos)), "position_p95_m": float(np.percentile(pos, 95)),
-            "heading_median_deg": float(np.degrees(np.median(head))), "heading_p95_deg": float(np.degrees(np.percentile(head, 95))),
+            "position_median_m": float(np.median(pos)),
+            "position_p95_m": float(np.percentile(pos, 95)),
+            "heading_median_deg": float(np.degrees(np.median(head))),
+            "heading_p95_deg": float(np.degrees(np.percentile(head, 95))),
         }
     pooled["imu_offset_error_deg"] = {
         "after_alignment_max": max(r.metrics()["imu_offset_error_deg"]["after_alignment"] for r in results),

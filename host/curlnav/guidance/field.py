@@ -91,9 +91,15 @@ class CurlGuidance:
         # The constants a step needs, read once: at a few hundred hits a step lasts some ten
         # microseconds, and each property lookup is a visible part of that.
         self._config = config
-        self._constants = (config.t0, config.h0, config.s0, config.standstill_speed,
-                           config.pass_width_effective, config.exit_width,
-                           -1.0 / config.sigma2_effective)
+        self._constants = (
+            config.t0,
+            config.h0,
+            config.s0,
+            config.standstill_speed,
+            config.pass_width_effective,
+            config.exit_width,
+            -1.0 / config.sigma2_effective,
+        )
 
     def reset(self) -> None:
         """Forget the mode and the dense rotation sign (a new run)."""
@@ -123,8 +129,15 @@ class CurlGuidance:
             xt, yt = target
             x0, y0, theta0 = float(x0), float(y0), float(heading)
             vx, vy, xt, yt = float(vx), float(vy), float(xt), float(yt)
-            usual = (_isfinite(x0) and _isfinite(y0) and _isfinite(theta0) and _isfinite(vx)
-                     and _isfinite(vy) and _isfinite(xt) and _isfinite(yt))
+            usual = (
+                _isfinite(x0)
+                and _isfinite(y0)
+                and _isfinite(theta0)
+                and _isfinite(vx)
+                and _isfinite(vy)
+                and _isfinite(xt)
+                and _isfinite(yt)
+            )
         except (TypeError, ValueError):
             usual = False
         if not usual:
@@ -135,8 +148,9 @@ class CurlGuidance:
         # NaN and inf in the hits are looked for below, from the squared distances a step needs
         # anyway, before any arithmetic that such a hit would make numpy warn about.
         hard = hard_hits
-        if not (type(hard) is _NDARRAY and hard.dtype is _FLOAT and hard.strides == _ROW_STRIDES
-                and hard.shape[1] == 2):  # anything but the usual contiguous (N, 2) floats
+        if not (
+            type(hard) is _NDARRAY and hard.dtype is _FLOAT and hard.strides == _ROW_STRIDES and hard.shape[1] == 2
+        ):  # anything but the usual contiguous (N, 2) floats
             hard = _hits(hard_hits, "hard_hits", check=False)
         if soft_hits is None:
             soft = _NO_HITS
@@ -177,9 +191,32 @@ class CurlGuidance:
             work = self._work
             if work.count != n + m:
                 work = self._work = _Work(n + m)
-            (pack, constants, z0, t_conj, m_conj, fall, d, d_column, d_xy, squares, squares_xy,
-             square_x, square_y, lateral, fade, ahead, side, nearest_left, nearest_right,
-             weight, weight_re, product, dot, total) = work.views
+            (
+                pack,
+                constants,
+                z0,
+                t_conj,
+                m_conj,
+                fall,
+                d,
+                d_column,
+                d_xy,
+                squares,
+                squares_xy,
+                square_x,
+                square_y,
+                lateral,
+                fade,
+                ahead,
+                side,
+                nearest_left,
+                nearest_right,
+                weight,
+                weight_re,
+                product,
+                dot,
+                total,
+            ) = work.views
             # The step's constants go into the 0-d operands in one write: a ready-made operand
             # is cheaper for a ufunc than a Python number.
             pack(constants, 0, x0, y0, tx, -ty, mx, -my, k_fall)
@@ -216,14 +253,15 @@ class CurlGuidance:
             width = pass_width if mode == SPARSE else exit_width
             i_left, i_right = nearest_left(), nearest_right()
             left, right = side.item(i_left), side.item(i_right)
-            if not (_copysign1(1.0, left) > 0.0 and left <= width
-                    and _copysign1(1.0, right) < 0.0 and right >= -width):
+            if not (_copysign1(1.0, left) > 0.0 and left <= width and _copysign1(1.0, right) < 0.0 and right >= -width):
                 gap = _INF  # no hit at all on one side within the width: the line is open
             else:
                 half = distance / 2.0
                 ref_left, ref_right = hit(i_left), hit(i_right)
-                if not (abs(tx * ref_left.real + ty * ref_left.imag - half) <= half
-                        and abs(tx * ref_right.real + ty * ref_right.imag - half) <= half):
+                if not (
+                    abs(tx * ref_left.real + ty * ref_left.imag - half) <= half
+                    and abs(tx * ref_right.real + ty * ref_right.imag - half) <= half
+                ):
                     gap = self._gap(work, half, width)  # a nearest hit is beyond an end
                 else:
                     gap = abs(ref_left - ref_right)  # above the gap
@@ -282,8 +320,7 @@ class CurlGuidance:
             theta_target = _atan2(sin0, cos0)  # no preference: keep going as it points
         else:
             theta_target = _atan2(gy, gx)
-        return GuidanceResult(np.array((gx, gy)), theta_target, mode, d_hard, d_soft,
-                              mode != previous)
+        return GuidanceResult(np.array((gx, gy)), theta_target, mode, d_hard, d_soft, mode != previous)
 
     def _gap(self, work: _Work, half: float, width: float) -> float:
         """Width of the passage the robot-to-target line crosses, m; inf when nothing straddles it.
@@ -305,8 +342,7 @@ class CurlGuidance:
         key = np.where(offset <= half, side, _INF)
         i_left, i_right = key.view(np.uint64).argmin(), key.view(np.int64).argmin()
         left, right = key.item(i_left), key.item(i_right)
-        if not (_copysign1(1.0, left) > 0.0 and left <= width
-                and _copysign1(1.0, right) < 0.0 and right >= -width):
+        if not (_copysign1(1.0, left) > 0.0 and left <= width and _copysign1(1.0, right) < 0.0 and right >= -width):
             return math.inf  # no candidate on one side: the line is open
         ref_left, ref_right = d.item(i_left), d.item(i_right)
         upper = abs(ref_left - ref_right)

@@ -51,9 +51,18 @@ class AxesCheck:
         return ranked[1] / ranked[0] if ranked[0] > 0 else math.inf
 
 
-def check_lidar_axes(scans_mm, angles, poses, mount: LidarMount, filt: LidarFilter | None = None,
-                     gap: int = 5, min_motion_m: float = 0.05, min_turn_rad: float = math.radians(3),
-                     max_pairs: int = 30, min_hits: int = 30) -> AxesCheck:
+def check_lidar_axes(
+    scans_mm,
+    angles,
+    poses,
+    mount: LidarMount,
+    filt: LidarFilter | None = None,
+    gap: int = 5,
+    min_motion_m: float = 0.05,
+    min_turn_rad: float = math.radians(3),
+    max_pairs: int = 30,
+    min_hits: int = 30,
+) -> AxesCheck:
     """Score each axis convention over pairs of scans `gap` apart at their odometry poses."""
     filt = LidarFilter() if filt is None else filt
     scans_mm = np.asarray(scans_mm)

@@ -40,7 +40,11 @@ class SoftClass:
     open_px: int = 5  # opening kernel: removes speckle thinner than this (keep it below a tape's width)
 
     def __post_init__(self) -> None:
-        for label, (lo, hi), top in (("hue", self.hue, 179), ("saturation", self.saturation, 255), ("value", self.value, 255)):
+        for label, (lo, hi), top in (
+            ("hue", self.hue, 179),
+            ("saturation", self.saturation, 255),
+            ("value", self.value, 255),
+        ):
             if not (0 <= lo <= top and 0 <= hi <= top):
                 raise ValueError(f"soft class {self.name!r}: {label} range {lo}..{hi} outside 0..{top}")
             if label != "hue" and lo > hi:
@@ -76,8 +80,14 @@ class GroundHomography:
         return (self.H[2, 0] * u + self.H[2, 1] * v + self.H[2, 2]) * self.ground_sign > 0
 
     @classmethod
-    def from_camera(cls, image_size=(640, 480), hfov_deg: float = 70.0, height_m: float = 0.30,
-                    pitch_deg: float = 12.0, x_m: float = 0.1) -> "GroundHomography":
+    def from_camera(
+        cls,
+        image_size=(640, 480),
+        hfov_deg: float = 70.0,
+        height_m: float = 0.30,
+        pitch_deg: float = 12.0,
+        x_m: float = 0.1,
+    ) -> "GroundHomography":
         """A pinhole camera `height_m` above the ground at `x_m` ahead of the robot centre,
         looking forward and tilted down by `pitch_deg`."""
         w, h = image_size
@@ -100,7 +110,9 @@ class GroundHomography:
         pixels = np.asarray(pixels, dtype=np.float64)
         ground = np.asarray(ground, dtype=np.float64)
         if pixels.shape != ground.shape or pixels.ndim != 2 or pixels.shape[1] != 2 or len(pixels) < 4:
-            raise ValueError(f"calibration needs at least 4 matching (u, v) and (x, y) points, got {pixels.shape} and {ground.shape}")
+            raise ValueError(
+                f"calibration needs at least 4 matching (u, v) and (x, y) points, got {pixels.shape} and {ground.shape}"
+            )
         H, _ = cv2.findHomography(pixels, ground, 0)
         if H is None:
             raise ValueError("calibration points are degenerate (collinear?): no homography fits them")
@@ -119,7 +131,9 @@ class GroundHomography:
         return p[:, :2] / p[:, 2:3]
 
     def save(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps({"H_ground_from_pixel": self.H.tolist(), "image_size": list(self.image_size)}, indent=2) + "\n")
+        Path(path).write_text(
+            json.dumps({"H_ground_from_pixel": self.H.tolist(), "image_size": list(self.image_size)}, indent=2) + "\n"
+        )
 
     @classmethod
     def load(cls, path: str | Path) -> "GroundHomography":
@@ -172,12 +186,21 @@ def classify(image_bgr: np.ndarray, classes=DEFAULT_CLASSES, texture_window: int
     return masks
 
 
-def soft_hits(image_bgr: np.ndarray, homography: GroundHomography, robot_pose, classes=DEFAULT_CLASSES,
-              spacing_m: float = 0.1, max_range_m: float = 4.0, half_width_m: float = 3.0) -> SoftHits:
+def soft_hits(
+    image_bgr: np.ndarray,
+    homography: GroundHomography,
+    robot_pose,
+    classes=DEFAULT_CLASSES,
+    spacing_m: float = 0.1,
+    max_range_m: float = 4.0,
+    half_width_m: float = 3.0,
+) -> SoftHits:
     """Soft-obstacle hits (world frame) seen in one image taken at `robot_pose` = (x, y, theta)."""
     h, w = image_bgr.shape[:2]
     if (w, h) != homography.image_size:
-        raise ValueError(f"image is {w}x{h} but the homography was calibrated for {homography.image_size[0]}x{homography.image_size[1]}")
+        raise ValueError(
+            f"image is {w}x{h} but the homography was calibrated for {homography.image_size[0]}x{homography.image_size[1]}"
+        )
     if spacing_m <= 0 or max_range_m <= 0:
         raise ValueError("spacing_m and max_range_m must be positive")
     masks = classify(image_bgr, classes)

@@ -61,7 +61,11 @@ def random_world(rng: np.random.Generator, size_m: float = 8.0):
     for kind in ("paint", "paint", "shadow", "shadow", "shadow"):
         cx, cy = rng.uniform(-size_m / 2, size_m / 2, 2)
         w, h, a = rng.uniform(0.3, 1.2), rng.uniform(0.3, 1.2), rng.uniform(0, np.pi)
-        corners = np.array([[-w, -h], [w, -h], [w, h], [-w, h]]) / 2 @ np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])
+        corners = (
+            np.array([[-w, -h], [w, -h], [w, h], [-w, h]])
+            / 2
+            @ np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])
+        )
         regions.append(SoftRegion(kind, corners + (cx, cy)))
     return world, regions
 
@@ -79,8 +83,15 @@ def in_view(points_w: np.ndarray, pose, hom: GroundHomography, max_range_m: floa
     p_r = (points_w - (x, y)) @ rotation(th)
     uv = hom.to_image(p_r)
     w, h = hom.image_size
-    return ((p_r[:, 0] > 0) & (np.hypot(*p_r.T) <= max_range_m) & (uv[:, 0] >= 0) & (uv[:, 0] < w)
-            & (uv[:, 1] >= 0) & (uv[:, 1] < h) & hom.sees_ground(uv[:, 0], uv[:, 1]))
+    return (
+        (p_r[:, 0] > 0)
+        & (np.hypot(*p_r.T) <= max_range_m)
+        & (uv[:, 0] >= 0)
+        & (uv[:, 0] < w)
+        & (uv[:, 1] >= 0)
+        & (uv[:, 1] < h)
+        & hom.sees_ground(uv[:, 0], uv[:, 1])
+    )
 
 
 def distance_to_regions(points: np.ndarray, regions: list[SoftRegion]) -> np.ndarray:
@@ -120,23 +131,39 @@ class CameraEval:
             }
         allv, alld = sum(self.visible.values()), sum(self.detected.values())
         e = np.concatenate([np.asarray(v, dtype=float) for v in self.errors.values()])
-        out["all"] = {"regions_in_view": allv, "detection_rate": alld / allv if allv else float("nan"), "hits": int(len(e)),
-                      "error_median_m": float(np.median(e)), "error_p95_m": float(np.percentile(e, 95)),
-                      "false_hit_rate": float((e > 0.10).mean())}
+        out["all"] = {
+            "regions_in_view": allv,
+            "detection_rate": alld / allv if allv else float("nan"),
+            "hits": int(len(e)),
+            "error_median_m": float(np.median(e)),
+            "error_p95_m": float(np.percentile(e, 95)),
+            "false_hit_rate": float((e > 0.10).mean()),
+        }
         out["images"] = self.images
         return out
 
 
-def calibrate_with_clicks(true_hom: GroundHomography, rng: np.random.Generator, click_sigma_px: float) -> GroundHomography:
+def calibrate_with_clicks(
+    true_hom: GroundHomography, rng: np.random.Generator, click_sigma_px: float
+) -> GroundHomography:
     """The calibration a person makes: 8 floor markers at measured spots, clicked with pixel noise."""
-    markers = np.array([[0.6, -0.4], [0.6, 0.4], [1.0, -0.8], [1.0, 0.8], [2.0, -1.2], [2.0, 1.2], [3.0, -1.5], [3.0, 1.5]])
+    markers = np.array(
+        [[0.6, -0.4], [0.6, 0.4], [1.0, -0.8], [1.0, 0.8], [2.0, -1.2], [2.0, 1.2], [3.0, -1.5], [3.0, 1.5]]
+    )
     clicks = true_hom.to_image(markers) + rng.normal(0, click_sigma_px, markers.shape)
     return GroundHomography.from_correspondences(clicks, markers, true_hom.image_size, max_error_m=0.2)
 
 
-def evaluate(worlds: int = 3, poses_per_world: int = 8, seed: int = 0, max_range_m: float = 4.0,
-             camera: GroundHomography | None = None, click_sigma_px: float = 1.0, classes=DEFAULT_CLASSES,
-             raster_res_m: float = 0.01) -> CameraEval:
+def evaluate(
+    worlds: int = 3,
+    poses_per_world: int = 8,
+    seed: int = 0,
+    max_range_m: float = 4.0,
+    camera: GroundHomography | None = None,
+    click_sigma_px: float = 1.0,
+    classes=DEFAULT_CLASSES,
+    raster_res_m: float = 0.01,
+) -> CameraEval:
     """`camera` renders the images; the detector uses a homography calibrated from noisy clicks on it."""
     camera = camera or GroundHomography.from_camera()
     ev = CameraEval()

@@ -16,24 +16,33 @@ from curlnav.errors import CliError
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "lidar-replay", help="replay a URG-04LX log through the fake URG, driver and perception",
+        "lidar-replay",
+        help="replay a URG-04LX log through the fake URG, driver and perception",
         description="Replay a recorded URG-04LX log (exp1.dat layout) through the fake URG on a pty and the "
         "real driver, turn every scan into world-frame hits at its wheel-odometry pose, check the LIDAR axes "
-        "against the odometry, and plot one scan.")
+        "against the odometry, and plot one scan.",
+    )
     p.add_argument("--log", type=Path, help="the log (default ../shared/data/urg04lx-mines/exp1.dat)")
     p.add_argument("--scan", type=int, default=300, help="the scan to draw (default 300)")
-    p.add_argument("--out", type=Path, metavar="FILE.png",
-                   help="the PNG to write (default out/perception/lidar-replay.png, replaced)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        metavar="FILE.png",
+        help="the PNG to write (default out/perception/lidar-replay.png, replaced)",
+    )
     p.add_argument("--force", action="store_true", help="write over an existing --out FILE")
-    p.add_argument("--ticks-per-rev", type=float, default=2000.0,
-                   help="encoder ticks per wheel revolution for the odometry (the log's README: 2000)")
+    p.add_argument(
+        "--ticks-per-rev",
+        type=float,
+        default=2000.0,
+        help="encoder ticks per wheel revolution for the odometry (the log's README: 2000)",
+    )
     p.set_defaults(func=lidar_replay)
 
 
 def lidar_replay(args: argparse.Namespace) -> int:
-    from curlnav.perception.replay import DEFAULT_LOG, plot_replay, replay_log
-
     from curlnav.clikit import input_file, output_file
+    from curlnav.perception.replay import DEFAULT_LOG, plot_replay, replay_log
 
     log = args.log or DEFAULT_LOG
     if not log.exists():
@@ -56,12 +65,16 @@ def lidar_replay(args: argparse.Namespace) -> int:
     t, s = rep.totals, rep.driver_stats
     print(f"log:      {log}")
     print(f"driver:   {s.scans} scans over the pty, {s.dropped_scans} dropped, {s.checksum_errors} checksum errors")
-    print(f"readings: {t['beams']} in all: {t['error_codes']} error codes (<20 mm) and {t['out_of_range']} out of range "
-          f"dropped, {t['self_hits']} self hits dropped, {t['hits']} world-frame hits")
+    print(
+        f"readings: {t['beams']} in all: {t['error_codes']} error codes (<20 mm) and {t['out_of_range']} out of range "
+        f"dropped, {t['self_hits']} self hits dropped, {t['hits']} world-frame hits"
+    )
     ranked = sorted(rep.axes.residual_m.items(), key=lambda kv: kv[1])
-    print(f"axes:     best '{rep.axes.best}' ({ranked[0][1] * 100:.1f} cm median scan-to-scan residual, "
-          f"next '{ranked[1][0]}' {ranked[1][1] * 100:.1f} cm) over {rep.axes.pairs} scan pairs: "
-          f"{'OK' if rep.axes.ok else 'WRONG MOUNT'}")
+    print(
+        f"axes:     best '{rep.axes.best}' ({ranked[0][1] * 100:.1f} cm median scan-to-scan residual, "
+        f"next '{ranked[1][0]}' {ranked[1][1] * 100:.1f} cm) over {rep.axes.pairs} scan pairs: "
+        f"{'OK' if rep.axes.ok else 'WRONG MOUNT'}"
+    )
     x, y, th = rep.poses[-1]
     print(f"odometry: {t['path_length_m']:.1f} m driven, final pose ({x:.2f} m, {y:.2f} m, {th * 57.29578:.1f} deg)")
     print(f"plot:     {out}")

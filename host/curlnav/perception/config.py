@@ -34,7 +34,11 @@ def _number(table: dict, key: str, where: str, default=None) -> float:
 
 def _pair(table: dict, key: str, where: str, default=None) -> tuple[float, float]:
     value = table.get(key, default)
-    if not (isinstance(value, list) and len(value) == 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
+    if not (
+        isinstance(value, list)
+        and len(value) == 2
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    ):
         raise ConfigError(f"{where}.{key}: expected two numbers [lo, hi], got {value!r}")
     return float(value[0]), float(value[1])
 
@@ -56,17 +60,25 @@ def load_perception_config(path: str | Path = DEFAULT_CONFIG) -> tuple[LidarMoun
         upside = lidar.get("upside_down", False)
         if not isinstance(upside, bool):
             raise ConfigError(f"lidar.upside_down: expected true or false, got {upside!r}")
-        mount = LidarMount(_number(lidar, "x", "lidar", 0.145), _number(lidar, "y", "lidar", 0.0),
-                           math.radians(_number(lidar, "yaw_deg", "lidar", 0.0)), upside)
+        mount = LidarMount(
+            _number(lidar, "x", "lidar", 0.145),
+            _number(lidar, "y", "lidar", 0.0),
+            math.radians(_number(lidar, "yaw_deg", "lidar", 0.0)),
+            upside,
+        )
         body = lidar.get("body", list(LidarFilter().body))
         if not (isinstance(body, list) and len(body) == 4):
             raise ConfigError(f"lidar.body: expected [x_min, x_max, y_min, y_max], got {body!r}")
         decimate = lidar.get("decimate", 1)
         if isinstance(decimate, bool) or not isinstance(decimate, int):
             raise ConfigError(f"lidar.decimate: expected a whole number, got {decimate!r}")
-        filt = LidarFilter(_number(lidar, "min_range_m", "lidar", 0.02), _number(lidar, "max_range_m", "lidar", 5.6),
-                           tuple(_number({"v": v}, "v", "lidar.body") for v in body), decimate,
-                           _number(lidar, "min_spacing_m", "lidar", 0.0))
+        filt = LidarFilter(
+            _number(lidar, "min_range_m", "lidar", 0.02),
+            _number(lidar, "max_range_m", "lidar", 5.6),
+            tuple(_number({"v": v}, "v", "lidar.body") for v in body),
+            decimate,
+            _number(lidar, "min_spacing_m", "lidar", 0.0),
+        )
         classes = []
         for i, c in enumerate(doc.get("camera", {}).get("class", [])):
             where = f"camera.class[{i}]"
@@ -75,9 +87,17 @@ def load_perception_config(path: str | Path = DEFAULT_CONFIG) -> tuple[LidarMoun
                 raise ConfigError(f"{where}.name: expected a name, got {name!r}")
             where = f"camera.class {name!r}"
             ints = {k: tuple(int(v) for v in _pair(c, k, where, [0, 255])) for k in ("saturation", "value")}
-            classes.append(SoftClass(name, tuple(int(v) for v in _pair(c, "hue", where)), ints["saturation"], ints["value"],
-                                     _pair(c, "texture", where, [0.0, 255.0]), int(_number(c, "min_area_px", where, 60)),
-                                     int(_number(c, "open_px", where, 5))))
+            classes.append(
+                SoftClass(
+                    name,
+                    tuple(int(v) for v in _pair(c, "hue", where)),
+                    ints["saturation"],
+                    ints["value"],
+                    _pair(c, "texture", where, [0.0, 255.0]),
+                    int(_number(c, "min_area_px", where, 60)),
+                    int(_number(c, "open_px", where, 5)),
+                )
+            )
         if not classes:
             raise ConfigError("camera: no [[camera.class]] tables: the camera would see nothing")
         names = [c.name for c in classes]

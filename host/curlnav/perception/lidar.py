@@ -44,7 +44,9 @@ class LidarFilter:
 
     def __post_init__(self) -> None:
         if not 0 <= self.min_range_m < self.max_range_m:
-            raise ValueError(f"LIDAR range limits must satisfy 0 <= min < max, got {self.min_range_m}, {self.max_range_m}")
+            raise ValueError(
+                f"LIDAR range limits must satisfy 0 <= min < max, got {self.min_range_m}, {self.max_range_m}"
+            )
         x0, x1, y0, y1 = self.body
         if not (x0 < x1 and y0 < y1):
             raise ValueError(f"robot body box must be (x_min, x_max, y_min, y_max) with min < max, got {self.body}")
@@ -81,8 +83,9 @@ def scan_to_robot_frame(ranges_m: np.ndarray, angles: np.ndarray, mount: LidarMo
     return p_s @ rotation(mount.yaw).T + (mount.x, mount.y)
 
 
-def scan_to_hits(ranges_mm, angles, robot_pose, mount: LidarMount = LidarMount(),
-                 filt: LidarFilter = LidarFilter()) -> Hits:
+def scan_to_hits(
+    ranges_mm, angles, robot_pose, mount: LidarMount = LidarMount(), filt: LidarFilter = LidarFilter()
+) -> Hits:
     """Raw ranges in millimetres (error codes included) -> world-frame hits at `robot_pose` =
     (x, y, theta), or at one pose per beam ((N, 3): where the robot was as each was measured)."""
     raw = np.asarray(ranges_mm, dtype=float)
@@ -91,8 +94,7 @@ def scan_to_hits(ranges_mm, angles, robot_pose, mount: LidarMount = LidarMount()
         raise ValueError(f"ranges {raw.shape} and angles {angles.shape} must be matching 1-D arrays")
     poses = np.asarray(robot_pose, dtype=float)
     if poses.shape not in ((3,), (len(raw), 3)):
-        raise ValueError(f"robot_pose must be (x, y, theta) or one per beam ({len(raw)}, 3), "
-                         f"got shape {poses.shape}")
+        raise ValueError(f"robot_pose must be (x, y, theta) or one per beam ({len(raw)}, 3), got shape {poses.shape}")
     r = raw / 1000.0
     finite = np.isfinite(r)
     error = finite & (r < filt.min_range_m)
@@ -112,16 +114,21 @@ def scan_to_hits(ranges_mm, angles, robot_pose, mount: LidarMount = LidarMount()
     else:
         P = poses[beam]
         c, s = np.cos(P[:, 2]), np.sin(P[:, 2])
-        p_w = np.column_stack([c * p_r[:, 0] - s * p_r[:, 1] + P[:, 0],
-                               s * p_r[:, 0] + c * p_r[:, 1] + P[:, 1]])
+        p_w = np.column_stack([c * p_r[:, 0] - s * p_r[:, 1] + P[:, 0], s * p_r[:, 0] + c * p_r[:, 1] + P[:, 1]])
     if filt.min_spacing_m > 0 and len(p_w):
         cells = np.floor(p_w / filt.min_spacing_m).astype(np.int64)
         _, first = np.unique(cells, axis=0, return_index=True)
         first.sort()
         p_w, kept_r = p_w[first], kept_r[first]
     hits = Hits(p_w, kept_r, int(error.sum()), int(out.sum()), int(on_robot.sum()), n_valid - len(p_w))
-    hits.counts = {"beams": len(raw), "hits": len(p_w), "error_codes": hits.error_codes,
-                   "out_of_range": hits.out_of_range, "self_hits": hits.self_hits, "decimated": hits.decimated}
+    hits.counts = {
+        "beams": len(raw),
+        "hits": len(p_w),
+        "error_codes": hits.error_codes,
+        "out_of_range": hits.out_of_range,
+        "self_hits": hits.self_hits,
+        "decimated": hits.decimated,
+    }
     return hits
 
 
@@ -152,8 +159,9 @@ def scan_time(scan, clock=None) -> float:
     return clock.to_host(scan.sensor_time, scan.host_time) + sweep
 
 
-def scan_hits(scan, pose_at, clock=None, mount: LidarMount = LidarMount(), filt: LidarFilter = LidarFilter(),
-              deskew: bool = True):
+def scan_hits(
+    scan, pose_at, clock=None, mount: LidarMount = LidarMount(), filt: LidarFilter = LidarFilter(), deskew: bool = True
+):
     """(time of the middle beam, Hits) of a driver `Scan`. With `deskew` each beam is placed from
     the robot pose `pose_at(t)` of its own moment in the 100 ms sweep (a robot turning at 2 rad/s
     turns 0.07 rad between the middle and the ends); otherwise all from the middle beam's."""

@@ -32,8 +32,13 @@ class Replay:
     totals: dict = field(default_factory=dict)
 
 
-def replay_log(path: str | Path = DEFAULT_LOG, mount: LidarMount = LidarMount(), filt: LidarFilter = LidarFilter(),
-               geometry: WheelGeometry = MINES_ROBOT, limit: int | None = None) -> Replay:
+def replay_log(
+    path: str | Path = DEFAULT_LOG,
+    mount: LidarMount = LidarMount(),
+    filt: LidarFilter = LidarFilter(),
+    geometry: WheelGeometry = MINES_ROBOT,
+    limit: int | None = None,
+) -> Replay:
     log = LogReplay(path)
     n = len(log) if limit is None else min(limit, len(log))
     with FakeUrg04lx(log, scan_period=0.0) as fake, Urg04lx(fake.path, timeout=2.0) as urg:
@@ -52,8 +57,9 @@ def replay_log(path: str | Path = DEFAULT_LOG, mount: LidarMount = LidarMount(),
     return Replay(log, scans_mm, poses, hits, stats, axes, totals)
 
 
-def plot_replay(rep: Replay, scan: int, path: str | Path, mount: LidarMount = LidarMount(),
-                filt: LidarFilter = LidarFilter()) -> Path:
+def plot_replay(
+    rep: Replay, scan: int, path: str | Path, mount: LidarMount = LidarMount(), filt: LidarFilter = LidarFilter()
+) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -71,8 +77,14 @@ def plot_replay(rep: Replay, scan: int, path: str | Path, mount: LidarMount = Li
     raw = rep.scans_mm[scan]
     angles = rep.log.angles
     bad = raw < filt.min_range_m * 1000
-    ax1.plot(mount.x + 0.3 * np.cos(angles[bad]), mount.y + 0.3 * np.sin(angles[bad]), ".", ms=2,
-             color="tab:red", label=f"error codes ({int(bad.sum())} beams, drawn at 0.3 m)")
+    ax1.plot(
+        mount.x + 0.3 * np.cos(angles[bad]),
+        mount.y + 0.3 * np.sin(angles[bad]),
+        ".",
+        ms=2,
+        color="tab:red",
+        label=f"error codes ({int(bad.sum())} beams, drawn at 0.3 m)",
+    )
     ax1.plot(local[:, 0], local[:, 1], ".", ms=3, color="tab:blue", label=f"hits ({len(h)})")
     x0, x1, y0, y1 = filt.body
     ax1.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, color="k", label="robot body (self hits dropped)"))

@@ -48,7 +48,9 @@ def circle_polygon(cx: float, cy: float, r: float, n: int = 48) -> np.ndarray:
 
 def regions_from_world(world, kinds=("grass", "sand", "tape")) -> list[SoftRegion]:
     """The world's soft circles and polygons, given surface kinds in turn."""
-    shapes = [circle_polygon(*c) for c in world.soft_circles] + [np.asarray(p, dtype=float) for p in world.soft_polygons]
+    shapes = [circle_polygon(*c) for c in world.soft_circles] + [
+        np.asarray(p, dtype=float) for p in world.soft_polygons
+    ]
     return [SoftRegion(kinds[i % len(kinds)], s) for i, s in enumerate(shapes)]
 
 
@@ -88,8 +90,15 @@ class GroundRaster:
         return np.clip(out, 0, 255).astype(np.uint8)
 
 
-def render(raster: GroundRaster, homography: GroundHomography, robot_pose, seed: int = 0,
-           brightness: float = 1.0, noise_sigma: float = 3.0, far_m: float = 6.0) -> np.ndarray:
+def render(
+    raster: GroundRaster,
+    homography: GroundHomography,
+    robot_pose,
+    seed: int = 0,
+    brightness: float = 1.0,
+    noise_sigma: float = 3.0,
+    far_m: float = 6.0,
+) -> np.ndarray:
     """The camera image (BGR uint8) seen from `robot_pose` = (x, y, theta)."""
     rng = np.random.default_rng(seed)
     w, h = homography.image_size

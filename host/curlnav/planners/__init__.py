@@ -24,8 +24,9 @@ PLANNERS = {
 }
 
 
-def make_planner(name: str, robot: RobotSpec | None = None,
-                 overrides: Mapping[str, float | str] | None = None) -> Planner:
+def make_planner(
+    name: str, robot: RobotSpec | None = None, overrides: Mapping[str, float | str] | None = None
+) -> Planner:
     """A fresh planner by name (see PLANNERS) for `robot` (BARN's Jackal by default), its
     default settings changed by `overrides` ({setting: value}; unknown names are refused)."""
     try:
@@ -38,8 +39,7 @@ def make_planner(name: str, robot: RobotSpec | None = None,
         changes = {}
         for key, value in overrides.items():
             if key not in fields:
-                raise ValueError(f"planner {name!r} has no setting {key!r}: its settings are "
-                                 f"{', '.join(fields)}")
+                raise ValueError(f"planner {name!r} has no setting {key!r}: its settings are {', '.join(fields)}")
             kind = type(getattr(settings, key))
             try:
                 number = float(value)
@@ -51,8 +51,7 @@ def make_planner(name: str, robot: RobotSpec | None = None,
             # planner that may not move or turn (a zero speed or rate) would never arrive
             positive = key.endswith(("_speed", "_rate", "cell", "max_failures"))
             if number < 0 or (positive and number == 0):
-                raise ValueError(f"setting {key!r} must be {'positive' if positive else 'at least 0'}"
-                                 f", got {value!r}")
+                raise ValueError(f"setting {key!r} must be {'positive' if positive else 'at least 0'}, got {value!r}")
             if kind is int and number != int(number):
                 raise ValueError(f"setting {key!r} must be a whole number, got {value!r}")
             changes[key] = kind(number)

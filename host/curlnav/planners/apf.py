@@ -64,6 +64,5 @@ class PotentialFieldPlanner:
         v = self.s.cruise_speed * max(0.0, math.cos(delta))
         omega = self.s.k_turn * delta
         half = self.robot.track / 2
-        left, right = clip_command((v - omega * half) / self.robot.max_speed,
-                                   (v + omega * half) / self.robot.max_speed)
+        left, right = clip_command((v - omega * half) / self.robot.max_speed, (v + omega * half) / self.robot.max_speed)
         return Command(left, right, mode="apf")

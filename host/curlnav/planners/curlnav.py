@@ -94,9 +94,15 @@ class CurlnavPlanner:
         # A gap counts as passable when the robot's width and the safety margins fit: the
         # safety layer, not the field, keeps the distance (see docs/tuning.md).
         # The field's size is the body's: its width across (L), its length along (W).
-        self.config = GuidanceConfig(t0=s.t0, h0=s.h0, s0=s.s0, track=robot.width,
-                                     wheelbase=robot.length, clearance=s.clearance,
-                                     pass_width=robot.width + 2 * s.pass_margin)
+        self.config = GuidanceConfig(
+            t0=s.t0,
+            h0=s.h0,
+            s0=s.s0,
+            track=robot.width,
+            wheelbase=robot.length,
+            clearance=s.clearance,
+            pass_width=robot.width + 2 * s.pass_margin,
+        )
         self.guidance = CurlGuidance(self.config)
         self.candidates = np.radians(np.arange(-180.0, 180.0, 3.0))
         self.half_w = robot.width / 2 + s.margin
@@ -204,8 +210,7 @@ class CurlnavPlanner:
         v, omega = self._checked(local, v, omega, phi)
         self.last_phi = phi
         half = self.robot.track / 2
-        left, right = clip_command((v - omega * half) / self.robot.max_speed,
-                                   (v + omega * half) / self.robot.max_speed)
+        left, right = clip_command((v - omega * half) / self.robot.max_speed, (v + omega * half) / self.robot.max_speed)
         return Command(left, right, mode=mode)
 
     def _dense_field(self, obs: Observation, rotation: float):
@@ -296,8 +301,9 @@ class CurlnavPlanner:
         self.waypoint = self.map.route(t, pose, goal)
         return self.waypoint is not None
 
-    def _shorter_way(self, local: np.ndarray, phi_goal: float, dist_goal: float,
-                     dist: np.ndarray | None = None) -> float:
+    def _shorter_way(
+        self, local: np.ndarray, phi_goal: float, dist_goal: float, dist: np.ndarray | None = None
+    ) -> float:
         """The rotation that goes round the blocking group the shorter way, as the scan shows
         it: from the goal's bearing, sweep left and right to the first open heading, and
         compare robot -> edge of the group -> goal on both sides. +1 passes on the right of
@@ -348,8 +354,7 @@ class CurlnavPlanner:
         dx, dy = pts[:, 0] - pose[0], pts[:, 1] - pose[1]
         return np.column_stack([c * dx + s * dy, -s * dx + c * dy])
 
-    def _free_distance(self, local: np.ndarray, phi0: float = -math.pi,
-                       dist: np.ndarray | None = None) -> np.ndarray:
+    def _free_distance(self, local: np.ndarray, phi0: float = -math.pi, dist: np.ndarray | None = None) -> np.ndarray:
         """For each heading of the regular grid phi0 + k 2 pi / C (k = 0 .. C-1, robot frame;
         the default phi0 gives `self.candidates`), how far the robot's front can drive along it
         before its corridor (width + margins) meets a hit; 0 if something already sits beside it.
@@ -396,8 +401,9 @@ class CurlnavPlanner:
                 np.minimum.at(free, k % n, d)
         return np.maximum(free, 0.0, out=free)
 
-    def _open_heading(self, free: np.ndarray, phi_field: float, phi_goal: float,
-                      rotation: float, soft_cost: np.ndarray | None = None) -> float:
+    def _open_heading(
+        self, free: np.ndarray, phi_field: float, phi_goal: float, rotation: float, soft_cost: np.ndarray | None = None
+    ) -> float:
         """The candidate heading nearest the field's that is open; with a rotation in force,
         ties and near-ties go its way (+1: to the right of the blocked heading)."""
         s = self.s
@@ -431,8 +437,12 @@ class CurlnavPlanner:
         # Squeezing between obstacles: slow down with the clearance around the body.
         # Only points that can bring the limit below the cruise speed matter: the clearance
         # is at least the range minus the footprint's half diagonal.
-        bound = (math.hypot(self.robot.length, self.robot.width) / 2 + s.margin / 2
-                 + max(0.0, (s.cruise_speed - 0.25) / s.side_gain) + 1e-6)
+        bound = (
+            math.hypot(self.robot.length, self.robot.width) / 2
+            + s.margin / 2
+            + max(0.0, (s.cruise_speed - 0.25) / s.side_gain)
+            + 1e-6
+        )
         local = local[self.local_r < bound]
         if len(local):
             du = np.maximum(np.abs(local[:, 0]) - self.robot.length / 2, 0.0)
@@ -481,9 +491,14 @@ class CurlnavPlanner:
             omega = -omega
         options = [(v * k, omega, s.rollout_time) for k in (1.0, 0.6, 0.3) if v > 0]
         creep = s.backup_speed
-        options += [(0.0, omega, turn), (creep, omega, s.rollout_time),
-                    (creep, 0.5 * omega, s.rollout_time), (creep, 0.0, s.rollout_time),
-                    (-s.backup_speed, 0.0, s.rollout_time), (0.0, -omega, turn)]
+        options += [
+            (0.0, omega, turn),
+            (creep, omega, s.rollout_time),
+            (creep, 0.5 * omega, s.rollout_time),
+            (creep, 0.0, s.rollout_time),
+            (-s.backup_speed, 0.0, s.rollout_time),
+            (0.0, -omega, turn),
+        ]
         for v_try, w_try, horizon in options:
             if v_try < 0 and not self._retraces(v_try * horizon):
                 continue

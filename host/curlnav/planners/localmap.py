@@ -26,11 +26,12 @@ FINE = 4  # hits are kept on a grid this many times finer than the route's
 
 
 class LocalMap:
-    def __init__(self, cell: float = 0.1, size: int = 128, memory_s: float = 30.0,
-                 radius: float = 0.245):
+    def __init__(self, cell: float = 0.1, size: int = 128, memory_s: float = 30.0, radius: float = 0.245):
         if not (cell > 0 and size >= 8 and memory_s > 0 and radius > 0):
-            raise ValueError(f"local map: cell, size, memory and radius must be positive, got "
-                             f"{cell!r}, {size!r}, {memory_s!r}, {radius!r}")
+            raise ValueError(
+                f"local map: cell, size, memory and radius must be positive, got "
+                f"{cell!r}, {size!r}, {memory_s!r}, {radius!r}"
+            )
         self.cell, self.size, self.memory_s, self.radius = float(cell), int(size), memory_s, radius
         # The cells a hit can close, relative to its own: a point in cell (0, 0) is at least
         # (|di| - 1/2) cells from the centre of cell di.
@@ -87,7 +88,7 @@ class LocalMap:
         cj = fj[:, None] // FINE + self._offsets[None, :, 1]
         cx = (ci + self.origin[0] + 0.5) * self.cell
         cy = (cj + self.origin[1] + 0.5) * self.cell
-        near = (cx - px[:, None]) ** 2 + (cy - py[:, None]) ** 2 < self.radius ** 2
+        near = (cx - px[:, None]) ** 2 + (cy - py[:, None]) ** 2 < self.radius**2
         near &= (ci >= 0) & (ci < n) & (cj >= 0) & (cj < n)
         out[ci[near], cj[near]] = True
         return out
@@ -113,12 +114,23 @@ class LocalMap:
         # The robot's own cell may be closed (it stands close to something): start from it
         # all the same, it is where the robot is.
         closed[start] = False
-        h = lambda i, j: math.hypot(ox + i * c - gx, oy + j * c - gy)
+
+        def h(i: int, j: int) -> float:  # A*'s heuristic: the straight line to the goal
+            return math.hypot(ox + i * c - gx, oy + j * c - gy)
+
         best = {start: 0.0}
         came = {start: -1}
         frontier = [(h(si, sj), 0.0, start)]
-        steps = [(1, 0, c), (-1, 0, c), (0, 1, c), (0, -1, c), (1, 1, c * SQRT2),
-                 (1, -1, c * SQRT2), (-1, 1, c * SQRT2), (-1, -1, c * SQRT2)]
+        steps = [
+            (1, 0, c),
+            (-1, 0, c),
+            (0, 1, c),
+            (0, -1, c),
+            (1, 1, c * SQRT2),
+            (1, -1, c * SQRT2),
+            (-1, 1, c * SQRT2),
+            (-1, -1, c * SQRT2),
+        ]
         end = None
         EXIT = -2  # the goal beyond the window, one straight step from any edge cell
         while frontier:

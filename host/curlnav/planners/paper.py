@@ -32,8 +32,7 @@ class PaperSettings:
 def guidance_config(robot: RobotSpec, s) -> GuidanceConfig:
     """The guidance configuration for `robot`: the paper's L is the width across the wheels,
     its W the length along the heading."""
-    return GuidanceConfig(t0=s.t0, h0=s.h0, s0=s.h0, track=robot.width,
-                          wheelbase=robot.length, clearance=s.clearance)
+    return GuidanceConfig(t0=s.t0, h0=s.h0, s0=s.h0, track=robot.width, wheelbase=robot.length, clearance=s.clearance)
 
 
 class PaperPlanner:
@@ -48,8 +47,7 @@ class PaperPlanner:
         self.last_result: GuidanceResult | None = None
 
     @classmethod
-    def with_config(cls, config: GuidanceConfig, ratio: float = 1.0,
-                    robot: RobotSpec | None = None) -> PaperPlanner:
+    def with_config(cls, config: GuidanceConfig, ratio: float = 1.0, robot: RobotSpec | None = None) -> PaperPlanner:
         """The paper's planner on given guidance constants (a scenario's, a runtime
         configuration's), its multipliers scaled by `ratio` (of full speed, in (0, 1])."""
         if not (0.0 < ratio <= 1.0):
@@ -64,8 +62,7 @@ class PaperPlanner:
         self.last_result = None
 
     def step(self, obs: Observation) -> Command:
-        res = self.guidance.step(obs.pose[:2], obs.pose[2], obs.velocity, obs.goal, obs.hits,
-                                 obs.soft)
+        res = self.guidance.step(obs.pose[:2], obs.pose[2], obs.velocity, obs.goal, obs.hits, obs.soft)
         self.last_result = res
         left, right = wheel_multipliers(misalignment(res.theta_target, obs.pose[2]))
         return Command(left * self.ratio, right * self.ratio, mode=res.mode)

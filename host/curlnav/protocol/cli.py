@@ -144,8 +144,7 @@ def run_encode(args: argparse.Namespace) -> int:
     if cls is None:
         raise CliError(f"unknown message {args.message!r}")
     own = {spec.name for spec in cls.FIELDS}
-    stray = [_option(name) for name in FIELD_OPTIONS
-             if name not in own and getattr(args, _dest(name)) is not None]
+    stray = [_option(name) for name in FIELD_OPTIONS if name not in own and getattr(args, _dest(name)) is not None]
     if stray:
         fields = ", ".join(_option(spec.name) for spec in cls.FIELDS) or "none"
         raise CliError(f"{cls.NAME} has no field {', '.join(stray)} (its fields: {fields})")
@@ -194,42 +193,52 @@ def run_decode(args: argparse.Namespace) -> int:
             print(json.dumps(err))
     if not seen:
         shown = " ".join(repr(c) for c in chunks)
-        raise CliError(f"proto decode: no frame in {shown[:60]} (a frame is at least "
-                       "version, msg id, seq and CRC, COBS-encoded)")
+        raise CliError(
+            f"proto decode: no frame in {shown[:60]} (a frame is at least version, msg id, seq and CRC, COBS-encoded)"
+        )
     return 1 if failed else 0
 
 
 def register(subparsers) -> None:
     proto = subparsers.add_parser(
-        "proto", help="encode/decode protocol frames (hex) for debugging a serial line",
+        "proto",
+        help="encode/decode protocol frames (hex) for debugging a serial line",
         description="Encode one message as a frame in hex, or decode hex frames to JSON.",
     )
     sub = proto.add_subparsers(dest="proto_command", metavar="ACTION", required=True)
 
     enc = sub.add_parser(
-        "encode", help="print the frame of one message as hex",
+        "encode",
+        help="print the frame of one message as hex",
         description="Print MESSAGE as a frame (COBS + 0x00) in hex. Values are in the user's "
         "units: Q15 ratios as floats (-1..1), Q16.16 and Q8.8 as decimal numbers, enums by name "
         "(or number), flags as names joined by + (or a number); integers may be hex (0x..). "
         "With --raw every value is the integer on the wire. ACK/NACK's own seq field is "
-        "--field-seq (--seq is the frame's). Messages: "
-        + ", ".join(cls.NAME for cls in MESSAGES) + ".",
+        "--field-seq (--seq is the frame's). Messages: " + ", ".join(cls.NAME for cls in MESSAGES) + ".",
     )
     enc.add_argument("message", metavar="MESSAGE", help="message name, e.g. DRIVE")
     enc.add_argument("--seq", type=lambda s: int(s, 0), default=0, help="sequence number (default 0)")
     enc.add_argument("--raw", action="store_true", help="values are wire integers, no scaling")
-    enc.add_argument("--allow-invalid", action="store_true",
-                     help="encode out-of-range values too (to test how a receiver refuses them)")
+    enc.add_argument(
+        "--allow-invalid",
+        action="store_true",
+        help="encode out-of-range values too (to test how a receiver refuses them)",
+    )
     for name, spec in FIELD_OPTIONS.items():
         users = [cls.NAME for cls in MESSAGES if any(f.name == name for f in cls.FIELDS)]
         hint = spec.scale or spec.enum or spec.flags or spec.type
-        enc.add_argument(_option(name), dest=_dest(name), metavar="V",
-                         help=f"{hint}{', ' + spec.units if spec.units else ''} ({', '.join(users)})")
+        enc.add_argument(
+            _option(name),
+            dest=_dest(name),
+            metavar="V",
+            help=f"{hint}{', ' + spec.units if spec.units else ''} ({', '.join(users)})",
+        )
     enc.epilog = "example: curlnav proto encode DRIVE --left 0.5 --right -0.25 --ttl-ms 200 --seq 7"
     enc.set_defaults(func=run_encode)
 
     dec = sub.add_parser(
-        "decode", help="print hex frames as JSON, one object per frame",
+        "decode",
+        help="print hex frames as JSON, one object per frame",
         description="Decode hex (spaces, colons and 0x allowed; a missing trailing 00 is added "
         "per argument; - reads from stdin). Prints one JSON object per frame, or "
         '{"error": REASON, ...} for a bad one; exit status 1 if any frame was bad. An argument '

@@ -99,6 +99,7 @@ def next_seq(seq: int) -> int:
 
 # ---- messages <-> payloads ----------------------------------------------------------------
 
+
 def range_errors(msg: Message) -> list[str]:
     """Fields of msg whose values the receiver refuses (outside min..max or not in the enum)."""
     bad = []
@@ -133,13 +134,12 @@ def unpack_payload(msg_id: int, payload: bytes, header: Header | None = None) ->
     if cls is None:
         raise ProtocolError("unknown_id", f"message id 0x{msg_id:02X} is not defined", header)
     if len(payload) != cls.LENGTH:
-        raise ProtocolError(
-            "bad_length", f"{cls.NAME} payload is {len(payload)} bytes, expected {cls.LENGTH}", header
-        )
+        raise ProtocolError("bad_length", f"{cls.NAME} payload is {len(payload)} bytes, expected {cls.LENGTH}", header)
     return cls(*struct.unpack(cls.FORMAT, payload))
 
 
 # ---- frames -------------------------------------------------------------------------------
+
 
 def encode_raw(msg_id: int, seq: int, payload: bytes, version: int = PROTOCOL_VERSION) -> bytes:
     """A frame (with delimiter) from raw parts; no check that the payload suits the id."""
@@ -228,8 +228,7 @@ class StreamDecoder:
             if part and not self._discarding:
                 if len(self._pending) + len(part) > MAX_ENCODED:
                     # Reported when the overflowing byte arrives, as the firmware does.
-                    self._record(events, FrameError("oversize", f"more than {MAX_ENCODED} bytes "
-                                                    "without a delimiter"))
+                    self._record(events, FrameError("oversize", f"more than {MAX_ENCODED} bytes without a delimiter"))
                     self._discarding = True
                     self._pending.clear()
                 else:

@@ -34,18 +34,31 @@ from curlnav.ros.msgs import IMU, LASER_SCAN, ODOMETRY, TF_MESSAGE, quaternion_y
 # The robot bag-replay plans for unless given a configuration: the Mines robot of the URG-04LX
 # log in ../shared/data (wheels and track from its README), the body box the perception drops
 # self hits in (0.45 x 0.40 m), at a walking 0.5 m/s. The ports are never opened.
-DEFAULT_ROBOT = {"wheel_radius_m": 0.077, "track_m": 0.330, "ticks_per_rev": 2000.0,
-                 "length_m": 0.45, "width_m": 0.40, "max_speed_mps": 0.5}
+DEFAULT_ROBOT = {
+    "wheel_radius_m": 0.077,
+    "track_m": 0.330,
+    "ticks_per_rev": 2000.0,
+    "length_m": 0.45,
+    "width_m": 0.40,
+    "max_speed_mps": 0.5,
+}
 _NOT_OPENED = "(not opened: bag-replay)"
 
 
 def default_config() -> Any:
     from curlnav.runtime.config import config_from_dict
 
-    return config_from_dict({"robot": dict(DEFAULT_ROBOT), "lidar": {"port": _NOT_OPENED},
-                             "imu": {"port": _NOT_OPENED}, "uwb": {"port": _NOT_OPENED},
-                             "firmware": {"port": _NOT_OPENED}, "guidance": {}},
-                            "bag-replay's default robot")
+    return config_from_dict(
+        {
+            "robot": dict(DEFAULT_ROBOT),
+            "lidar": {"port": _NOT_OPENED},
+            "imu": {"port": _NOT_OPENED},
+            "uwb": {"port": _NOT_OPENED},
+            "firmware": {"port": _NOT_OPENED},
+            "guidance": {},
+        },
+        "bag-replay's default robot",
+    )
 
 
 @dataclass
@@ -72,8 +85,9 @@ class Track:
 
     def at(self, t: np.ndarray) -> np.ndarray:
         """(len(t), 3) poses at times t (clamped to the track's ends)."""
-        return np.column_stack([np.interp(t, self.t, self.x), np.interp(t, self.t, self.y),
-                                np.interp(t, self.t, self.yaw)])
+        return np.column_stack(
+            [np.interp(t, self.t, self.x), np.interp(t, self.t, self.y), np.interp(t, self.t, self.yaw)]
+        )
 
     def gap(self, t: float) -> float:
         """Seconds from t to the nearest odometry sample (inf outside the track)."""
@@ -133,10 +147,11 @@ def _mount_from_tf(transforms: dict[str, tuple[str, Any]], robot: str, sensor: s
         frame, hops = parent, hops + 1
     r = m[:3, :3]
     if abs(abs(r[2, 2]) - 1.0) > 1e-3:
-        raise ValueError(f"the {sensor} frame is tilted in {robot} (z axis {r[:, 2].round(3)}): "
-                         "a planar scan needs a level or upside-down sensor")
-    return LidarMount(float(m[0, 3]), float(m[1, 3]), math.atan2(r[1, 0], r[0, 0]),
-                      upside_down=bool(r[2, 2] < 0))
+        raise ValueError(
+            f"the {sensor} frame is tilted in {robot} (z axis {r[:, 2].round(3)}): "
+            "a planar scan needs a level or upside-down sensor"
+        )
+    return LidarMount(float(m[0, 3]), float(m[1, 3]), math.atan2(r[1, 0], r[0, 0]), upside_down=bool(r[2, 2] < 0))
 
 
 def _beams(scan: Scan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -153,10 +168,19 @@ def _beams(scan: Scan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return mm, error, out
 
 
-def replay_bag(path: str | Path, scan_topic: str, odom_topic: str, target: tuple[float, float], *,
-               imu_topic: str | None = None, config: Any = None, mount: LidarMount | None = None,
-               fallback_mount: LidarMount | None = None, deskew: bool = True,
-               limit: int | None = None) -> BagReplay:
+def replay_bag(
+    path: str | Path,
+    scan_topic: str,
+    odom_topic: str,
+    target: tuple[float, float],
+    *,
+    imu_topic: str | None = None,
+    config: Any = None,
+    mount: LidarMount | None = None,
+    fallback_mount: LidarMount | None = None,
+    deskew: bool = True,
+    limit: int | None = None,
+) -> BagReplay:
     """Run the cycle over the bag; BagError for a bag that cannot be used. `config`: the
     robot's `RuntimeConfig` (default `default_config()`); `mount`: the LIDAR's mount, instead
     of the bag's transforms; `fallback_mount`: used where the bag has no such transform;
@@ -175,8 +199,11 @@ def replay_bag(path: str | Path, scan_topic: str, odom_topic: str, target: tuple
     transforms: dict[str, tuple[str, Any]] = {}
     frames: set[tuple[str, str]] = set()
     with open_bag(path, wanted) as reader:
-        tf_topics = [t for t, info in reader.topics.items()
-                     if t in ("/tf_static", "/tf", "tf_static", "tf") and info.msgtype == TF_MESSAGE]
+        tf_topics = [
+            t
+            for t, info in reader.topics.items()
+            if t in ("/tf_static", "/tf", "tf_static", "tf") and info.msgtype == TF_MESSAGE
+        ]
         tf_topics.sort(key=lambda t: "static" not in t)  # static transforms take precedence
         for topic, _, msg in read_messages(reader, path, [w[0] for w in wanted] + tf_topics):
             if topic == scan_topic:
@@ -184,20 +211,36 @@ def replay_bag(path: str | Path, scan_topic: str, odom_topic: str, target: tuple
                 inc = float(msg.angle_increment)
                 if n and not (math.isfinite(inc) and inc != 0.0):
                     raise BagError(f"{path}: {scan_topic}: angle_increment {inc} is not a step")
-                scans.append(Scan(stamp_ns(msg.header.stamp) / 1e9, msg.header.frame_id,
-                                  float(msg.angle_min) + inc * np.arange(n),
-                                  np.asarray(msg.ranges, dtype=np.float32), float(msg.range_min),
-                                  float(msg.range_max), float(msg.time_increment)))
+                scans.append(
+                    Scan(
+                        stamp_ns(msg.header.stamp) / 1e9,
+                        msg.header.frame_id,
+                        float(msg.angle_min) + inc * np.arange(n),
+                        np.asarray(msg.ranges, dtype=np.float32),
+                        float(msg.range_min),
+                        float(msg.range_max),
+                        float(msg.time_increment),
+                    )
+                )
             elif topic == odom_topic:
                 p, tw = msg.pose.pose, msg.twist.twist
                 frames.add((msg.header.frame_id, msg.child_frame_id))
-                odom.append((stamp_ns(msg.header.stamp) / 1e9, float(p.position.x),
-                             float(p.position.y), quaternion_yaw(p.orientation),
-                             float(tw.linear.x), float(tw.angular.z)))
+                odom.append(
+                    (
+                        stamp_ns(msg.header.stamp) / 1e9,
+                        float(p.position.x),
+                        float(p.position.y),
+                        quaternion_yaw(p.orientation),
+                        float(tw.linear.x),
+                        float(tw.angular.z),
+                    )
+                )
             elif topic == imu_topic:
                 if float(msg.orientation_covariance[0]) == -1.0:
-                    raise BagError(f"{path}: {imu_topic} has no orientation "
-                                   "(orientation_covariance[0] = -1): its heading cannot be used")
+                    raise BagError(
+                        f"{path}: {imu_topic} has no orientation "
+                        "(orientation_covariance[0] = -1): its heading cannot be used"
+                    )
                 imu.append((stamp_ns(msg.header.stamp) / 1e9, quaternion_yaw(msg.orientation)))
             else:
                 for tf in msg.transforms:
@@ -233,8 +276,10 @@ def replay_bag(path: str | Path, scan_topic: str, odom_topic: str, target: tuple
             if fallback_mount is not None:
                 mount, source = fallback_mount, "the configuration"
             else:
-                raise BagError(f"{path}: no transform {robot_frame} -> {sensor} in /tf_static or "
-                               "/tf (the LIDAR's mount): give --mount X,Y,YAW_DEG") from None
+                raise BagError(
+                    f"{path}: no transform {robot_frame} -> {sensor} in /tf_static or "
+                    "/tf (the LIDAR's mount): give --mount X,Y,YAW_DEG"
+                ) from None
         except ValueError as exc:
             raise BagError(f"{path}: {exc}") from None
 
@@ -245,13 +290,25 @@ def replay_bag(path: str | Path, scan_topic: str, odom_topic: str, target: tuple
     for scan in scans:
         gap = track.gap(scan.t)
         if gap > stale:
-            why = ("no odometry at the scan's time" if math.isinf(gap)
-                   else f"odometry {gap * 1000:.0f} ms from the scan")
-            est = Estimate(scan.t, math.nan, math.nan, math.nan, math.nan, math.nan, 0.0,
-                           np.zeros((5, 5)), {"odometry": gap}, frozenset({"odometry"}), False, why)
+            why = "no odometry at the scan's time" if math.isinf(gap) else f"odometry {gap * 1000:.0f} ms from the scan"
+            est = Estimate(
+                scan.t,
+                math.nan,
+                math.nan,
+                math.nan,
+                math.nan,
+                math.nan,
+                0.0,
+                np.zeros((5, 5)),
+                {"odometry": gap},
+                frozenset({"odometry"}),
+                False,
+                why,
+            )
             cmd = cycle.step(est, None)
-            cycles.append(Cycle(scan.t, None, None, cmd.left, cmd.right, cmd.stop, cmd.reason,
-                                cmd.mode, "", None, None))
+            cycles.append(
+                Cycle(scan.t, None, None, cmd.left, cmd.right, cmd.stop, cmd.reason, cmd.mode, "", None, None)
+            )
             continue
         x, y, theta = (float(v) for v in track.at(np.array([scan.t]))[0])
         v = float(np.interp(scan.t, track.t, track.v))
@@ -268,17 +325,28 @@ def replay_bag(path: str | Path, scan_topic: str, odom_topic: str, target: tuple
         ranges = scan.ranges.astype(float)
         ranges[error | out] = np.nan
         order = np.argsort(bearings)
-        est = Estimate(scan.t, x, y, theta, v, omega, 0.0, np.zeros((5, 5)), {"odometry": gap},
-                       frozenset(), True, "")
+        est = Estimate(scan.t, x, y, theta, v, omega, 0.0, np.zeros((5, 5)), {"odometry": gap}, frozenset(), True, "")
         cmd = cycle.step(est, hits.points, None, (bearings[order], ranges[order]))
         res = cycle.last_result
         phi = getattr(cycle.planner, "last_phi", None) if cycle.planner is not None else None
-        cycles.append(Cycle(scan.t, (x, y, theta), hits, cmd.left, cmd.right, cmd.stop,
-                            cmd.reason, cmd.mode, "" if res is None else str(res.mode),
-                            None if res is None else float(res.theta_target),
-                            None if (phi is None or res is None or cmd.stop) else theta + float(phi)))
-    rep = BagReplay(path, _ros_kind(path), cycles, track, mount, source, target,
-                    config.guidance.planner, odom_frame, robot_frame)
+        cycles.append(
+            Cycle(
+                scan.t,
+                (x, y, theta),
+                hits,
+                cmd.left,
+                cmd.right,
+                cmd.stop,
+                cmd.reason,
+                cmd.mode,
+                "" if res is None else str(res.mode),
+                None if res is None else float(res.theta_target),
+                None if (phi is None or res is None or cmd.stop) else theta + float(phi),
+            )
+        )
+    rep = BagReplay(
+        path, _ros_kind(path), cycles, track, mount, source, target, config.guidance.planner, odom_frame, robot_frame
+    )
     rep.summary = summarise(rep)
     return rep
 
@@ -293,15 +361,27 @@ def summarise(rep: BagReplay) -> dict[str, Any]:
     path_m = float(np.hypot(np.diff(rep.track.x), np.diff(rep.track.y)).sum())
     hits = sum(len(c.hits) for c in cs if c.hits is not None)
     return {
-        "bag": str(rep.bag), "kind": rep.kind, "planner": rep.planner, "target": list(rep.target),
+        "bag": str(rep.bag),
+        "kind": rep.kind,
+        "planner": rep.planner,
+        "target": list(rep.target),
         "frames": {"odometry": rep.odom_frame, "robot": rep.robot_frame},
-        "mount": {"x": rep.mount.x, "y": rep.mount.y, "yaw_deg": math.degrees(rep.mount.yaw),
-                  "upside_down": rep.mount.upside_down, "from": rep.mount_source},
-        "cycles": len(cs), "drives": sum(not c.stop for c in cs),
-        "stops": sum(c.stop for c in cs), "stop_reasons": dict(stops.most_common()),
-        "mode_switches": switches, "dense_cycles": modes.count("dense"),
+        "mount": {
+            "x": rep.mount.x,
+            "y": rep.mount.y,
+            "yaw_deg": math.degrees(rep.mount.yaw),
+            "upside_down": rep.mount.upside_down,
+            "from": rep.mount_source,
+        },
+        "cycles": len(cs),
+        "drives": sum(not c.stop for c in cs),
+        "stops": sum(c.stop for c in cs),
+        "stop_reasons": dict(stops.most_common()),
+        "mode_switches": switches,
+        "dense_cycles": modes.count("dense"),
         "planner_modes": dict(planner_modes.most_common()),
-        "posed_cycles": len(poses), "hits": hits,
+        "posed_cycles": len(poses),
+        "hits": hits,
         "time_s": [cs[0].t, cs[-1].t] if cs else [],
         "odometry_path_m": path_m,
         "final_distance_m": (math.dist(poses[-1][:2], rep.target) if poses else None),
@@ -310,18 +390,45 @@ def summarise(rep: BagReplay) -> dict[str, Any]:
 
 def write_outputs(rep: BagReplay, out: Path) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
-    files = {"commands": out / "commands.csv", "summary": out / "summary.json",
-             "picture": out / "bag-replay.png"}
+    files = {"commands": out / "commands.csv", "summary": out / "summary.json", "picture": out / "bag-replay.png"}
     with open(files["commands"], "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["t_s", "left", "right", "stop", "reason", "mode", "field_mode", "x", "y",
-                    "theta", "hits", "theta_target", "chosen_heading"])
+        w.writerow(
+            [
+                "t_s",
+                "left",
+                "right",
+                "stop",
+                "reason",
+                "mode",
+                "field_mode",
+                "x",
+                "y",
+                "theta",
+                "hits",
+                "theta_target",
+                "chosen_heading",
+            ]
+        )
         for c in rep.cycles:
             x, y, th = c.pose if c.pose is not None else ("", "", "")
-            w.writerow([f"{c.t:.6f}", f"{c.left:.6f}", f"{c.right:.6f}", int(c.stop), c.reason,
-                        c.mode, c.guidance_mode, x, y, th, len(c.hits) if c.hits is not None else 0,
-                        "" if c.theta_target is None else f"{c.theta_target:.6f}",
-                        "" if c.chosen is None else f"{c.chosen:.6f}"])
+            w.writerow(
+                [
+                    f"{c.t:.6f}",
+                    f"{c.left:.6f}",
+                    f"{c.right:.6f}",
+                    int(c.stop),
+                    c.reason,
+                    c.mode,
+                    c.guidance_mode,
+                    x,
+                    y,
+                    th,
+                    len(c.hits) if c.hits is not None else 0,
+                    "" if c.theta_target is None else f"{c.theta_target:.6f}",
+                    "" if c.chosen is None else f"{c.chosen:.6f}",
+                ]
+            )
     files["summary"].write_text(json.dumps(rep.summary, indent=2) + "\n")
     plot(rep, files["picture"])
     return files
@@ -347,11 +454,16 @@ def plot(rep: BagReplay, path: Path) -> Path:
         x, y, _ = c.pose
         if c.theta_target is not None:
             col = "tab:orange" if c.guidance_mode == "dense" else "tab:blue"
-            ax.annotate("", xy=(x + 0.5 * math.cos(c.theta_target), y + 0.5 * math.sin(c.theta_target)),
-                        xytext=(x, y), arrowprops={"arrowstyle": "->", "color": col, "lw": 1})
+            ax.annotate(
+                "",
+                xy=(x + 0.5 * math.cos(c.theta_target), y + 0.5 * math.sin(c.theta_target)),
+                xytext=(x, y),
+                arrowprops={"arrowstyle": "->", "color": col, "lw": 1},
+            )
         if c.chosen is not None:
-            ax.plot([x, x + 0.35 * math.cos(c.chosen)], [y, y + 0.35 * math.sin(c.chosen)], "-",
-                    color="tab:purple", lw=1.5)
+            ax.plot(
+                [x, x + 0.35 * math.cos(c.chosen)], [y, y + 0.35 * math.sin(c.chosen)], "-", color="tab:purple", lw=1.5
+            )
         if c.stop:
             ax.plot(x, y, "x", color="tab:red", ms=6)
     ax.plot([], [], "-", color="tab:blue", label="field G (sparse)")
@@ -386,9 +498,11 @@ def describe(rep: BagReplay) -> str:
     s = rep.summary
     stops = ", ".join(f"{n} {r}" for r, n in s["stop_reasons"].items()) or "none"
     modes = ", ".join(f"{m} {n}" for m, n in s["planner_modes"].items()) or "none"
-    return (f"{s['kind']} bag {rep.bag}: {s['cycles']} cycles ({s['posed_cycles']} with a pose), "
-            f"{s['drives']} DRIVE, {s['stops']} STOP ({stops}); field: {s['mode_switches']} mode "
-            f"switches, {s['dense_cycles']} dense; planner {s['planner']} ({modes}); "
-            f"{s['hits']} hits; "
-            f"LIDAR mount ({rep.mount.x:.3f}, {rep.mount.y:.3f}) m, "
-            f"{math.degrees(rep.mount.yaw):.1f} deg from {rep.mount_source}")
+    return (
+        f"{s['kind']} bag {rep.bag}: {s['cycles']} cycles ({s['posed_cycles']} with a pose), "
+        f"{s['drives']} DRIVE, {s['stops']} STOP ({stops}); field: {s['mode_switches']} mode "
+        f"switches, {s['dense_cycles']} dense; planner {s['planner']} ({modes}); "
+        f"{s['hits']} hits; "
+        f"LIDAR mount ({rep.mount.x:.3f}, {rep.mount.y:.3f}) m, "
+        f"{math.degrees(rep.mount.yaw):.1f} deg from {rep.mount_source}"
+    )

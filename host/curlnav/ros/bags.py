@@ -27,15 +27,14 @@ def _one_line(exc: BaseException) -> str:
 
 
 def bag_kind(path: Path) -> str:
-    """"ROS 1" or "ROS 2" for a path that looks like a bag, BagError otherwise."""
+    """ "ROS 1" or "ROS 2" for a path that looks like a bag, BagError otherwise."""
     if path.is_dir():
         if not (path / "metadata.yaml").is_file():
             raise BagError(f"{path}: a folder without metadata.yaml is not a ROS 2 bag")
         return "ROS 2"
     if path.is_file():
         if path.suffix != ".bag":
-            hint = " (give its folder, the one with metadata.yaml)" if path.suffix in (
-                ".mcap", ".db3") else ""
+            hint = " (give its folder, the one with metadata.yaml)" if path.suffix in (".mcap", ".db3") else ""
             raise BagError(f"{path}: not a ROS 1 .bag file{hint}")
         return "ROS 1"
     raise BagError(f"{path}: no such bag")
@@ -56,8 +55,7 @@ def open_bag(path: str | Path, wanted: list[tuple[str, str, str]]) -> Iterator[A
         reader = AnyReader([path], default_typestore=typestore(2) if kind == "ROS 2" else None)
         reader.open()
     except Exception as exc:  # noqa: BLE001 - rosbags' and the storage's errors alike
-        raise BagError(f"{path}: not a readable {kind} bag, cut short or damaged "
-                       f"({_one_line(exc)})") from None
+        raise BagError(f"{path}: not a readable {kind} bag, cut short or damaged ({_one_line(exc)})") from None
     try:
         topics = reader.topics
         for topic, msgtype, what in wanted:

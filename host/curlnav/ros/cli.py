@@ -19,19 +19,27 @@ from curlnav.errors import CliError
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
-        "log", help="run logs: export one for other tools (a ROS 2 bag)",
-        description="Work with a curlnav run log (the MCAP file `curlnav run` and `curlnav twin` "
-        "write).")
+        "log",
+        help="run logs: export one for other tools (a ROS 2 bag)",
+        description="Work with a curlnav run log (the MCAP file `curlnav run` and `curlnav twin` write).",
+    )
     sub = p.add_subparsers(dest="log_command", metavar="SUBCOMMAND")
     e = sub.add_parser(
-        "export", help="write a run log as a rosbag2 (MCAP storage, CDR, standard messages)",
+        "export",
+        help="write a run log as a rosbag2 (MCAP storage, CDR, standard messages)",
         description="Write a curlnav run log as a ROS 2 bag folder (MCAP storage, CDR): "
         "sensor_msgs/LaserScan, PointCloud2, nav_msgs/Odometry, tf2_msgs/TFMessage, "
         "geometry_msgs/TwistStamped, visualization_msgs/MarkerArray and more, frames and stamps "
-        "as REP 103/105. No ROS installation needed.")
+        "as REP 103/105. No ROS installation needed.",
+    )
     e.add_argument("log", type=Path, help="the .mcap file a run wrote")
-    e.add_argument("--ros2", type=Path, required=True, metavar="DIR",
-                   help="the bag folder to write (must not exist, unless --force)")
+    e.add_argument(
+        "--ros2",
+        type=Path,
+        required=True,
+        metavar="DIR",
+        help="the bag folder to write (must not exist, unless --force)",
+    )
     e.add_argument("--force", action="store_true", help="replace DIR if it exists")
     e.set_defaults(func=export_main)
 
@@ -42,25 +50,31 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=log_help)
 
     b = subparsers.add_parser(
-        "bag-replay", help="perception and the planner open-loop over a ROS 1 or ROS 2 bag",
+        "bag-replay",
+        help="perception and the planner open-loop over a ROS 1 or ROS 2 bag",
         description="Read a ROS 1 .bag or a ROS 2 bag folder (MCAP or SQLite), turn every "
         "LaserScan into world-frame hits at the odometry's pose (scan geometry from the "
         "messages), run the planner on each, and write the commands it would have sent "
-        "(commands.csv), a picture (bag-replay.png) and a summary (summary.json).")
+        "(commands.csv), a picture (bag-replay.png) and a summary (summary.json).",
+    )
     b.add_argument("bag", type=Path, help="a .bag file (ROS 1) or a bag folder (ROS 2)")
     b.add_argument("--scan", required=True, metavar="TOPIC", help="sensor_msgs/LaserScan topic")
     b.add_argument("--odom", required=True, metavar="TOPIC", help="nav_msgs/Odometry topic")
-    b.add_argument("--imu", metavar="TOPIC",
-                   help="sensor_msgs/Imu topic: the heading from its orientation")
-    b.add_argument("--target", required=True, metavar="X,Y",
-                   help="the target in the odometry's frame, metres")
-    b.add_argument("--config", type=Path, metavar="ROBOT.TOML",
-                   help="the robot's configuration (planner, size, speed; its LIDAR mount where "
-                   "the bag has no transform); default: the Mines robot of the URG-04LX log")
-    b.add_argument("--mount", metavar="X,Y,YAW_DEG",
-                   help="the LIDAR's mount on the robot, instead of the bag's transforms")
-    b.add_argument("--no-deskew", action="store_true",
-                   help="place every beam from the scan's stamp, even with a time_increment")
+    b.add_argument("--imu", metavar="TOPIC", help="sensor_msgs/Imu topic: the heading from its orientation")
+    b.add_argument("--target", required=True, metavar="X,Y", help="the target in the odometry's frame, metres")
+    b.add_argument(
+        "--config",
+        type=Path,
+        metavar="ROBOT.TOML",
+        help="the robot's configuration (planner, size, speed; its LIDAR mount where "
+        "the bag has no transform); default: the Mines robot of the URG-04LX log",
+    )
+    b.add_argument(
+        "--mount", metavar="X,Y,YAW_DEG", help="the LIDAR's mount on the robot, instead of the bag's transforms"
+    )
+    b.add_argument(
+        "--no-deskew", action="store_true", help="place every beam from the scan's stamp, even with a time_increment"
+    )
     b.add_argument("--limit", type=int, metavar="N", help="replay only the first N scans")
     b.add_argument("--out", type=Path, help="output folder (default out/bag-replay/BAG-NAME)")
     b.set_defaults(func=bag_replay_main)
@@ -113,12 +127,20 @@ def bag_replay_main(args: argparse.Namespace) -> int:
         except ConfigError as exc:
             raise CliError(f"bag-replay: {exc}") from None
         lidar = config.lidar
-        fallback = LidarMount(lidar.mount_x_m, lidar.mount_y_m, math.radians(lidar.mount_yaw_deg),
-                              lidar.upside_down)
+        fallback = LidarMount(lidar.mount_x_m, lidar.mount_y_m, math.radians(lidar.mount_yaw_deg), lidar.upside_down)
     try:
-        rep = replay_bag(args.bag, args.scan, args.odom, (tx, ty), imu_topic=args.imu,
-                         config=config, mount=mount, fallback_mount=fallback,
-                         deskew=not args.no_deskew, limit=args.limit)
+        rep = replay_bag(
+            args.bag,
+            args.scan,
+            args.odom,
+            (tx, ty),
+            imu_topic=args.imu,
+            config=config,
+            mount=mount,
+            fallback_mount=fallback,
+            deskew=not args.no_deskew,
+            limit=args.limit,
+        )
     except BagError as exc:
         raise CliError(f"bag-replay: {exc}") from None
     out = args.out or Path("out") / "bag-replay" / args.bag.name

@@ -46,8 +46,7 @@ from curlnav.ros import msgs as M
 
 MAP, BASE, LASER = "map", "base_link", "laser"
 WORLD = "world"  # the log's name for the map frame
-FIELD_LABELS = ["Gx", "Gy", "theta_target", "Tx", "Ty", "Hx", "Hy", "Sx", "Sy", "dense",
-                "mode_switched"]
+FIELD_LABELS = ["Gx", "Gy", "theta_target", "Tx", "Ty", "Hx", "Hy", "Sx", "Sy", "dense", "mode_switched"]
 ROS = 2
 
 
@@ -105,8 +104,7 @@ class _Bag:
         name = msg.__msgtype__
         if topic not in self.conns:
             qos = [_latched_qos()] if latched else []
-            self.conns[topic] = self.writer.add_connection(topic, name, typestore=self.ts,
-                                                           offered_qos_profiles=qos)
+            self.conns[topic] = self.writer.add_connection(topic, name, typestore=self.ts, offered_qos_profiles=qos)
         self.writer.write(self.conns[topic], t_ns, M.serialize(self.ts, ROS, msg))
         self.counts[topic] = (name, self.counts.get(topic, (name, 0))[1] + 1)
 
@@ -119,8 +117,17 @@ def _latched_qos() -> Any:
     from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
     never = QosTime(0, 0)
-    return Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
-               never, never, QosLiveliness.AUTOMATIC, never, False)
+    return Qos(
+        QosHistory.KEEP_LAST,
+        1,
+        QosReliability.RELIABLE,
+        QosDurability.TRANSIENT_LOCAL,
+        never,
+        never,
+        QosLiveliness.AUTOMATIC,
+        never,
+        False,
+    )
 
 
 def export_ros2(log: str | Path, out: str | Path, *, overwrite: bool = False) -> ExportReport:
@@ -156,8 +163,10 @@ class _Converter:
             self.speed = float(robot["max_speed_mps"])
             self.ticks = float(robot["ticks_per_rev"])
         else:
-            report.notes.append("/cmd_vel and /joint_states left out: the log holds no robot "
-                                "configuration (track, top speed, ticks per turn)")
+            report.notes.append(
+                "/cmd_vel and /joint_states left out: the log holds no robot "
+                "configuration (track, top speed, ticks per turn)"
+            )
         filt = LidarFilter()  # the limits the runtime's perception applies to the raw ranges
         self.range_min, self.range_max = filt.min_range_m, filt.max_range_m
         self.static_sent = False
@@ -165,10 +174,18 @@ class _Converter:
         self.segment = 0
 
     def run(self, messages: list[tuple[str, int, dict[str, Any]]]) -> None:
-        handlers = {"/scan": self.scan, "/hits": self.hits, "/hits/soft": self.hits,
-                    "/estimate": self.estimate, "/pose": self.pose, "/tf": self.tf,
-                    "/command": self.command, "/field": self.field, "/scene": self.scene,
-                    "/telemetry": self.telemetry}
+        handlers = {
+            "/scan": self.scan,
+            "/hits": self.hits,
+            "/hits/soft": self.hits,
+            "/estimate": self.estimate,
+            "/pose": self.pose,
+            "/tf": self.tf,
+            "/command": self.command,
+            "/field": self.field,
+            "/scene": self.scene,
+            "/telemetry": self.telemetry,
+        }
         unknown: dict[str, int] = {}
         for topic, t, msg in messages:
             handler = handlers.get(topic)
@@ -187,35 +204,60 @@ class _Converter:
         ranges = np.asarray(msg["ranges"], dtype=float)
         n = len(ranges)
         inc = (msg["end_angle"] - msg["start_angle"]) / (n - 1) if n > 1 else 0.0
-        self.bag.write("/scan", t, M.laser_scan(
-            self.ts, self._stamp(msg), msg["frame_id"], angle_min=msg["start_angle"],
-            angle_increment=inc, ranges=ranges, range_min=self.range_min,
-            range_max=self.range_max, time_increment=0.0, scan_time=SCAN_PERIOD_S))
+        self.bag.write(
+            "/scan",
+            t,
+            M.laser_scan(
+                self.ts,
+                self._stamp(msg),
+                msg["frame_id"],
+                angle_min=msg["start_angle"],
+                angle_increment=inc,
+                ranges=ranges,
+                range_min=self.range_min,
+                range_max=self.range_max,
+                time_increment=0.0,
+                scan_time=SCAN_PERIOD_S,
+            ),
+        )
 
     def hits(self, topic: str, t: int, msg: dict[str, Any]) -> None:
         from curlnav.runtime.topics import unpack_points
 
         points, d = unpack_points(msg)
-        self.bag.write(topic, t, M.point_cloud(self.ts, self._stamp(msg), _frame(msg["frame_id"]),
-                                               points, d))
+        self.bag.write(topic, t, M.point_cloud(self.ts, self._stamp(msg), _frame(msg["frame_id"]), points, d))
 
     def estimate(self, topic: str, t: int, msg: dict[str, Any]) -> None:
         if any(msg[k] is None for k in ("x", "y", "theta")):
             return  # no pose yet (aligning, or lost): nothing to place in the map
-        self.bag.write("/estimate", t, M.odometry(
-            self.ts, t, MAP, BASE, msg["x"], msg["y"], msg["theta"], msg["v"] or 0.0,
-            msg["omega"] or 0.0))
+        self.bag.write(
+            "/estimate",
+            t,
+            M.odometry(self.ts, t, MAP, BASE, msg["x"], msg["y"], msg["theta"], msg["v"] or 0.0, msg["omega"] or 0.0),
+        )
 
     def pose(self, topic: str, t: int, msg: dict[str, Any]) -> None:
         p = msg["pose"]
         yaw = M.quaternion_yaw(M.quaternion(self.ts, **p["orientation"]))
-        self.bag.write("/pose", t, M.pose_stamped(self.ts, self._stamp(msg), _frame(msg["frame_id"]),
-                                                  p["position"]["x"], p["position"]["y"], yaw))
+        self.bag.write(
+            "/pose",
+            t,
+            M.pose_stamped(
+                self.ts, self._stamp(msg), _frame(msg["frame_id"]), p["position"]["x"], p["position"]["y"], yaw
+            ),
+        )
 
     def tf(self, topic: str, t: int, msg: dict[str, Any]) -> None:
         tr, q = msg["translation"], msg["rotation"]
-        tf = M.transform(self.ts, self._stamp(msg), _frame(msg["parent_frame_id"]),
-                         msg["child_frame_id"], tr["x"], tr["y"], M.quaternion(self.ts, **q))
+        tf = M.transform(
+            self.ts,
+            self._stamp(msg),
+            _frame(msg["parent_frame_id"]),
+            msg["child_frame_id"],
+            tr["x"],
+            tr["y"],
+            M.quaternion(self.ts, **q),
+        )
         if msg["parent_frame_id"] == BASE and msg["child_frame_id"] == LASER:
             if not self.static_sent:  # the mount does not move: once, on /tf_static
                 self.bag.write("/tf_static", t, M.tf_message(self.ts, [tf]), latched=True)
@@ -229,20 +271,33 @@ class _Converter:
             v = 0.5 * (left + right) * self.speed
             omega = (right - left) * self.speed / self.track
             self.bag.write("/cmd_vel", t, M.twist_stamped(self.ts, t, BASE, v, omega))
-        self.bag.write("/wheel_ratios", t, M.float64_array(self.ts, ["left", "right"],
-                                                           [left, right]))
+        self.bag.write("/wheel_ratios", t, M.float64_array(self.ts, ["left", "right"], [left, right]))
         level = 1 if msg["stop"] else 0  # DiagnosticStatus WARN while stopped, OK while driving
-        values = {"left": repr(left), "right": repr(right), "ttl_ms": str(int(msg["ttl_ms"])),
-                  "stop": str(bool(msg["stop"])).lower(), "reason": msg["reason"],
-                  "mode": msg["mode"]}
+        values = {
+            "left": repr(left),
+            "right": repr(right),
+            "ttl_ms": str(int(msg["ttl_ms"])),
+            "stop": str(bool(msg["stop"])).lower(),
+            "reason": msg["reason"],
+            "mode": msg["mode"],
+        }
         text = f"STOP: {msg['reason']}" if msg["stop"] else f"DRIVE ({msg['mode'] or 'no mode'})"
-        self.bag.write("/diagnostics", t, M.diagnostics(self.ts, t, "curlnav: command", level,
-                                                        text, values))
+        self.bag.write("/diagnostics", t, M.diagnostics(self.ts, t, "curlnav: command", level, text, values))
 
     def field(self, topic: str, t: int, msg: dict[str, Any]) -> None:
-        values = [msg["G"]["x"], msg["G"]["y"], msg["theta_target"], msg["T"]["x"], msg["T"]["y"],
-                  msg["H"]["x"], msg["H"]["y"], msg["S"]["x"], msg["S"]["y"],
-                  1.0 if msg["mode"] == "dense" else 0.0, 1.0 if msg["mode_switched"] else 0.0]
+        values = [
+            msg["G"]["x"],
+            msg["G"]["y"],
+            msg["theta_target"],
+            msg["T"]["x"],
+            msg["T"]["y"],
+            msg["H"]["x"],
+            msg["H"]["y"],
+            msg["S"]["x"],
+            msg["S"]["y"],
+            1.0 if msg["mode"] == "dense" else 0.0,
+            1.0 if msg["mode_switched"] else 0.0,
+        ]
         self.bag.write("/guidance/field", t, M.float64_array(self.ts, FIELD_LABELS, values))
 
     def scene(self, topic: str, t: int, msg: dict[str, Any]) -> None:
@@ -252,8 +307,7 @@ class _Converter:
         kinds: Any = ts.types["visualization_msgs/msg/Marker"]  # its constants: ARROW, ADD, ...
         markers = []
         for deletion in msg["deletions"]:
-            markers.append(M.marker(ts, self._stamp(deletion), MAP, deletion["id"], 0, 0,
-                                    kinds.DELETE))
+            markers.append(M.marker(ts, self._stamp(deletion), MAP, deletion["id"], 0, 0, kinds.DELETE))
         for entity in msg["entities"]:
             stamp = self._stamp(entity)
             for arrow in entity["arrows"]:
@@ -261,40 +315,78 @@ class _Converter:
                 yaw = M.quaternion_yaw(M.quaternion(ts, **p["orientation"]))
                 c = arrow["color"]
                 length = arrow["shaft_length"] + arrow["head_length"]
-                markers.append(M.marker(
-                    ts, stamp, _frame(entity["frame_id"]), entity["id"], 0, kinds.ARROW,
-                    kinds.ADD, pose_xyyaw=(p["position"]["x"], p["position"]["y"], yaw),
-                    scale=(length, arrow["shaft_diameter"], arrow["shaft_diameter"]),
-                    rgba=(c["r"], c["g"], c["b"], c["a"])))
+                markers.append(
+                    M.marker(
+                        ts,
+                        stamp,
+                        _frame(entity["frame_id"]),
+                        entity["id"],
+                        0,
+                        kinds.ARROW,
+                        kinds.ADD,
+                        pose_xyyaw=(p["position"]["x"], p["position"]["y"], yaw),
+                        scale=(length, arrow["shaft_diameter"], arrow["shaft_diameter"]),
+                        rgba=(c["r"], c["g"], c["b"], c["a"]),
+                    )
+                )
                 xy = (p["position"]["x"], p["position"]["y"])
                 if self.last_xy is not None and xy != self.last_xy:
                     self.segment += 1
-                    markers.append(M.marker(
-                        ts, stamp, MAP, "path", self.segment, kinds.LINE_STRIP, kinds.ADD,
-                        scale=(0.02, 0.0, 0.0), rgba=(0.85, 0.1, 0.1, 1.0),
-                        points=[self.last_xy, xy]))
+                    markers.append(
+                        M.marker(
+                            ts,
+                            stamp,
+                            MAP,
+                            "path",
+                            self.segment,
+                            kinds.LINE_STRIP,
+                            kinds.ADD,
+                            scale=(0.02, 0.0, 0.0),
+                            rgba=(0.85, 0.1, 0.1, 1.0),
+                            points=[self.last_xy, xy],
+                        )
+                    )
                 self.last_xy = xy
             for sphere in entity["spheres"]:
                 p, s, c = sphere["pose"], sphere["size"], sphere["color"]
-                markers.append(M.marker(
-                    ts, stamp, _frame(entity["frame_id"]), entity["id"], 0, kinds.SPHERE,
-                    kinds.ADD, pose_xyyaw=(p["position"]["x"], p["position"]["y"], 0.0),
-                    scale=(s["x"], s["y"], s["z"]), rgba=(c["r"], c["g"], c["b"], c["a"])))
+                markers.append(
+                    M.marker(
+                        ts,
+                        stamp,
+                        _frame(entity["frame_id"]),
+                        entity["id"],
+                        0,
+                        kinds.SPHERE,
+                        kinds.ADD,
+                        pose_xyyaw=(p["position"]["x"], p["position"]["y"], 0.0),
+                        scale=(s["x"], s["y"], s["z"]),
+                        rgba=(c["r"], c["g"], c["b"], c["a"]),
+                    )
+                )
         self.bag.write("/guidance/markers", t, M.marker_array(ts, markers))
 
     def telemetry(self, topic: str, t: int, msg: dict[str, Any]) -> None:
         if self.ticks is None:
             return
         turn = 2.0 * math.pi / self.ticks
-        self.bag.write("/joint_states", t, M.joint_state(
-            self.ts, t, ["left_wheel_joint", "right_wheel_joint"],
-            [msg["left_ticks"] * turn, msg["right_ticks"] * turn],
-            [msg["left_speed_tps"] * turn, msg["right_speed_tps"] * turn]))
+        self.bag.write(
+            "/joint_states",
+            t,
+            M.joint_state(
+                self.ts,
+                t,
+                ["left_wheel_joint", "right_wheel_joint"],
+                [msg["left_ticks"] * turn, msg["right_ticks"] * turn],
+                [msg["left_speed_tps"] * turn, msg["right_speed_tps"] * turn],
+            ),
+        )
 
 
 def describe(report: ExportReport) -> str:
-    lines = [f"rosbag2 (MCAP, CDR) {report.bag}: {sum(n for _, n in report.topics.values())} "
-             f"messages from the log's {report.log_messages}"]
+    lines = [
+        f"rosbag2 (MCAP, CDR) {report.bag}: {sum(n for _, n in report.topics.values())} "
+        f"messages from the log's {report.log_messages}"
+    ]
     width = max((len(t) for t in report.topics), default=0)
     for topic, (kind, n) in report.topics.items():
         lines.append(f"  {topic:<{width}}  {n:6d}  {kind}")

@@ -50,8 +50,7 @@ def _cls(ts: Typestore, name: str) -> Any:
 def stamp(ts: Typestore, t_ns: int) -> Any:
     """builtin_interfaces/Time of a time in nanoseconds (never negative)."""
     t_ns = max(0, int(t_ns))
-    return _cls(ts, "builtin_interfaces/msg/Time")(sec=t_ns // 1_000_000_000,
-                                                   nanosec=t_ns % 1_000_000_000)
+    return _cls(ts, "builtin_interfaces/msg/Time")(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
 
 
 def stamp_ns(time: Any) -> int:
@@ -66,8 +65,7 @@ def header(ts: Typestore, t_ns: int, frame_id: str) -> Any:
     return cls(stamp=stamp(ts, t_ns), frame_id=frame_id)
 
 
-def quaternion(ts: Typestore, x: float = 0.0, y: float = 0.0, z: float = 0.0,
-               w: float = 1.0) -> Any:
+def quaternion(ts: Typestore, x: float = 0.0, y: float = 0.0, z: float = 0.0, w: float = 1.0) -> Any:
     return _cls(ts, "geometry_msgs/msg/Quaternion")(x=float(x), y=float(y), z=float(z), w=float(w))
 
 
@@ -82,9 +80,13 @@ def rotation_matrix(q: Any) -> np.ndarray:
     if not n > 0.0:
         raise ValueError("a zero quaternion is not a rotation")
     x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def quaternion_yaw(q: Any) -> float:
@@ -102,33 +104,55 @@ def point(ts: Typestore, x: float = 0.0, y: float = 0.0, z: float = 0.0) -> Any:
 
 
 def pose(ts: Typestore, x: float, y: float, yaw: float) -> Any:
-    return _cls(ts, "geometry_msgs/msg/Pose")(position=point(ts, x, y),
-                                              orientation=yaw_quaternion(ts, yaw))
+    return _cls(ts, "geometry_msgs/msg/Pose")(position=point(ts, x, y), orientation=yaw_quaternion(ts, yaw))
 
 
-def laser_scan(ts: Typestore, t_ns: int, frame_id: str, *, angle_min: float,
-               angle_increment: float, ranges: np.ndarray, range_min: float, range_max: float,
-               time_increment: float = 0.0, scan_time: float = 0.0) -> Any:
+def laser_scan(
+    ts: Typestore,
+    t_ns: int,
+    frame_id: str,
+    *,
+    angle_min: float,
+    angle_increment: float,
+    ranges: np.ndarray,
+    range_min: float,
+    range_max: float,
+    time_increment: float = 0.0,
+    scan_time: float = 0.0,
+) -> Any:
     """A LaserScan of `ranges` (metres; a value below range_min or above range_max is no
     distance, as the message's own definition says), beam i at angle_min + i angle_increment."""
     r = np.asarray(ranges, dtype=np.float32)
     return _cls(ts, LASER_SCAN)(
-        header=header(ts, t_ns, frame_id), angle_min=float(angle_min),
+        header=header(ts, t_ns, frame_id),
+        angle_min=float(angle_min),
         angle_max=float(angle_min + angle_increment * max(0, len(r) - 1)),
-        angle_increment=float(angle_increment), time_increment=float(time_increment),
-        scan_time=float(scan_time), range_min=float(range_min), range_max=float(range_max),
-        ranges=r, intensities=np.empty(0, dtype=np.float32))
+        angle_increment=float(angle_increment),
+        time_increment=float(time_increment),
+        scan_time=float(scan_time),
+        range_min=float(range_min),
+        range_max=float(range_max),
+        ranges=r,
+        intensities=np.empty(0, dtype=np.float32),
+    )
 
 
-def odometry(ts: Typestore, t_ns: int, frame_id: str, child_frame_id: str, x: float, y: float,
-             yaw: float, v: float = 0.0, omega: float = 0.0) -> Any:
+def odometry(
+    ts: Typestore,
+    t_ns: int,
+    frame_id: str,
+    child_frame_id: str,
+    x: float,
+    y: float,
+    yaw: float,
+    v: float = 0.0,
+    omega: float = 0.0,
+) -> Any:
     """nav_msgs/Odometry: the pose in `frame_id`, the twist in the child (robot) frame."""
-    pwc = _cls(ts, "geometry_msgs/msg/PoseWithCovariance")(pose=pose(ts, x, y, yaw),
-                                                           covariance=np.zeros(36))
+    pwc = _cls(ts, "geometry_msgs/msg/PoseWithCovariance")(pose=pose(ts, x, y, yaw), covariance=np.zeros(36))
     twist = _cls(ts, "geometry_msgs/msg/Twist")(linear=vector3(ts, v), angular=vector3(ts, 0, 0, omega))
     twc = _cls(ts, "geometry_msgs/msg/TwistWithCovariance")(twist=twist, covariance=np.zeros(36))
-    return _cls(ts, ODOMETRY)(header=header(ts, t_ns, frame_id), child_frame_id=child_frame_id,
-                              pose=pwc, twist=twc)
+    return _cls(ts, ODOMETRY)(header=header(ts, t_ns, frame_id), child_frame_id=child_frame_id, pose=pwc, twist=twc)
 
 
 def imu(ts: Typestore, t_ns: int, frame_id: str, yaw: float, yaw_rate: float) -> Any:
@@ -137,25 +161,29 @@ def imu(ts: Typestore, t_ns: int, frame_id: str, yaw: float, yaw_rate: float) ->
     cov = np.zeros(9)
     no_acc = np.zeros(9)
     no_acc[0] = -1.0
-    return _cls(ts, IMU)(header=header(ts, t_ns, frame_id), orientation=yaw_quaternion(ts, yaw),
-                         orientation_covariance=cov, angular_velocity=vector3(ts, 0, 0, yaw_rate),
-                         angular_velocity_covariance=cov.copy(),
-                         linear_acceleration=vector3(ts), linear_acceleration_covariance=no_acc)
+    return _cls(ts, IMU)(
+        header=header(ts, t_ns, frame_id),
+        orientation=yaw_quaternion(ts, yaw),
+        orientation_covariance=cov,
+        angular_velocity=vector3(ts, 0, 0, yaw_rate),
+        angular_velocity_covariance=cov.copy(),
+        linear_acceleration=vector3(ts),
+        linear_acceleration_covariance=no_acc,
+    )
 
 
-def transform(ts: Typestore, t_ns: int, parent: str, child: str, x: float, y: float,
-              rotation: Any) -> Any:
+def transform(ts: Typestore, t_ns: int, parent: str, child: str, x: float, y: float, rotation: Any) -> Any:
     tf = _cls(ts, "geometry_msgs/msg/Transform")(translation=vector3(ts, x, y), rotation=rotation)
-    return _cls(ts, "geometry_msgs/msg/TransformStamped")(header=header(ts, t_ns, parent),
-                                                          child_frame_id=child, transform=tf)
+    return _cls(ts, "geometry_msgs/msg/TransformStamped")(
+        header=header(ts, t_ns, parent), child_frame_id=child, transform=tf
+    )
 
 
 def tf_message(ts: Typestore, transforms: list[Any]) -> Any:
     return _cls(ts, TF_MESSAGE)(transforms=list(transforms))
 
 
-def point_cloud(ts: Typestore, t_ns: int, frame_id: str, points: np.ndarray,
-                d: np.ndarray | None = None) -> Any:
+def point_cloud(ts: Typestore, t_ns: int, frame_id: str, points: np.ndarray, d: np.ndarray | None = None) -> Any:
     """An unordered PointCloud2 of planar points: x, y, z (0) and d (the guidance's D factor),
     all float32, little-endian."""
     p = np.asarray(points, dtype=float).reshape(-1, 2)
@@ -164,12 +192,18 @@ def point_cloud(ts: Typestore, t_ns: int, frame_id: str, points: np.ndarray,
     if d is not None and len(d) == len(p):
         rows[:, 3] = d
     field = _cls(ts, "sensor_msgs/msg/PointField")
-    fields = [field(name=n, offset=4 * i, datatype=FLOAT32, count=1)
-              for i, n in enumerate(("x", "y", "z", "d"))]
+    fields = [field(name=n, offset=4 * i, datatype=FLOAT32, count=1) for i, n in enumerate(("x", "y", "z", "d"))]
     return _cls(ts, POINT_CLOUD2)(
-        header=header(ts, t_ns, frame_id), height=1, width=len(p), fields=fields,
-        is_bigendian=False, point_step=16, row_step=16 * len(p),
-        data=np.frombuffer(rows.tobytes(), dtype=np.uint8), is_dense=True)
+        header=header(ts, t_ns, frame_id),
+        height=1,
+        width=len(p),
+        fields=fields,
+        is_bigendian=False,
+        point_step=16,
+        row_step=16 * len(p),
+        data=np.frombuffer(rows.tobytes(), dtype=np.uint8),
+        is_dense=True,
+    )
 
 
 def cloud_points(msg: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -193,26 +227,31 @@ def twist_stamped(ts: Typestore, t_ns: int, frame_id: str, v: float, omega: floa
 
 def float64_array(ts: Typestore, labels: list[str], values: list[float]) -> Any:
     """A Float64MultiArray with one dimension whose label names the values, comma-separated."""
-    dim = _cls(ts, "std_msgs/msg/MultiArrayDimension")(label=",".join(labels), size=len(values),
-                                                       stride=len(values))
+    dim = _cls(ts, "std_msgs/msg/MultiArrayDimension")(label=",".join(labels), size=len(values), stride=len(values))
     layout = _cls(ts, "std_msgs/msg/MultiArrayLayout")(dim=[dim], data_offset=0)
     return _cls(ts, FLOAT64_ARRAY)(layout=layout, data=np.asarray(values, dtype=np.float64))
 
 
-def joint_state(ts: Typestore, t_ns: int, names: list[str], position: list[float],
-                velocity: list[float]) -> Any:
-    return _cls(ts, JOINT_STATE)(header=header(ts, t_ns, ""), name=list(names),
-                                 position=np.asarray(position, dtype=np.float64),
-                                 velocity=np.asarray(velocity, dtype=np.float64),
-                                 effort=np.empty(0, dtype=np.float64))
+def joint_state(ts: Typestore, t_ns: int, names: list[str], position: list[float], velocity: list[float]) -> Any:
+    return _cls(ts, JOINT_STATE)(
+        header=header(ts, t_ns, ""),
+        name=list(names),
+        position=np.asarray(position, dtype=np.float64),
+        velocity=np.asarray(velocity, dtype=np.float64),
+        effort=np.empty(0, dtype=np.float64),
+    )
 
 
-def diagnostics(ts: Typestore, t_ns: int, name: str, level: int, message: str,
-                values: dict[str, str]) -> Any:
+def diagnostics(ts: Typestore, t_ns: int, name: str, level: int, message: str, values: dict[str, str]) -> Any:
     kv = _cls(ts, "diagnostic_msgs/msg/KeyValue")
     status_cls = _cls(ts, "diagnostic_msgs/msg/DiagnosticStatus")
-    status = status_cls(level=int(level), name=name, message=message, hardware_id="curlnav",
-                        values=[kv(key=k, value=v) for k, v in values.items()])
+    status = status_cls(
+        level=int(level),
+        name=name,
+        message=message,
+        hardware_id="curlnav",
+        values=[kv(key=k, value=v) for k, v in values.items()],
+    )
     return _cls(ts, DIAGNOSTICS)(header=header(ts, t_ns, ""), status=[status])
 
 
@@ -220,28 +259,51 @@ def color(ts: Typestore, r: float, g: float, b: float, a: float = 1.0) -> Any:
     return _cls(ts, "std_msgs/msg/ColorRGBA")(r=float(r), g=float(g), b=float(b), a=float(a))
 
 
-def marker(ts: Typestore, t_ns: int, frame_id: str, ns: str, mid: int, kind: int, action: int,
-           *, pose_xyyaw: tuple[float, float, float] = (0.0, 0.0, 0.0),
-           scale: tuple[float, float, float] = (1.0, 1.0, 1.0),
-           rgba: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0),
-           points: list[tuple[float, float]] | None = None) -> Any:
+def marker(
+    ts: Typestore,
+    t_ns: int,
+    frame_id: str,
+    ns: str,
+    mid: int,
+    kind: int,
+    action: int,
+    *,
+    pose_xyyaw: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0),
+    rgba: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0),
+    points: list[tuple[float, float]] | None = None,
+) -> Any:
     """A visualization_msgs/Marker (lifetime 0: until replaced or deleted)."""
     cls = _cls(ts, "visualization_msgs/msg/Marker")
     duration = _cls(ts, "builtin_interfaces/msg/Duration")(sec=0, nanosec=0)
     extra: dict[str, Any] = {}
     if "texture" in cls.__dataclass_fields__:  # ROS 2: a texture and a mesh file, here empty
-        extra = dict(texture_resource="", uv_coordinates=[],
-                     texture=_cls(ts, "sensor_msgs/msg/CompressedImage")(
-                         header=header(ts, 0, ""), format="", data=np.empty(0, dtype=np.uint8)),
-                     mesh_file=_cls(ts, "visualization_msgs/msg/MeshFile")(
-                         filename="", data=np.empty(0, dtype=np.uint8)))
+        extra = dict(
+            texture_resource="",
+            uv_coordinates=[],
+            texture=_cls(ts, "sensor_msgs/msg/CompressedImage")(
+                header=header(ts, 0, ""), format="", data=np.empty(0, dtype=np.uint8)
+            ),
+            mesh_file=_cls(ts, "visualization_msgs/msg/MeshFile")(filename="", data=np.empty(0, dtype=np.uint8)),
+        )
     return cls(
         **extra,
-        header=header(ts, t_ns, frame_id), ns=ns, id=int(mid), type=int(kind), action=int(action),
-        pose=pose(ts, *pose_xyyaw), scale=vector3(ts, *scale), color=color(ts, *rgba),
-        lifetime=duration, frame_locked=False,
-        points=[point(ts, x, y) for x, y in (points or [])], colors=[], text="",
-        mesh_resource="", mesh_use_embedded_materials=False)
+        header=header(ts, t_ns, frame_id),
+        ns=ns,
+        id=int(mid),
+        type=int(kind),
+        action=int(action),
+        pose=pose(ts, *pose_xyyaw),
+        scale=vector3(ts, *scale),
+        color=color(ts, *rgba),
+        lifetime=duration,
+        frame_locked=False,
+        points=[point(ts, x, y) for x, y in (points or [])],
+        colors=[],
+        text="",
+        mesh_resource="",
+        mesh_use_embedded_materials=False,
+    )
 
 
 def marker_array(ts: Typestore, markers: list[Any]) -> Any:

@@ -49,31 +49,45 @@ def _target(text: str) -> tuple[float, float]:
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "run", help="drive the real robot to a target (the runtime with its drivers)",
+        "run",
+        help="drive the real robot to a target (the runtime with its drivers)",
         description="Load and check the robot's TOML configuration, open the LIDAR, IMU, UWB "
-        "tag and the firmware, and drive to the target.")
+        "tag and the firmware, and drive to the target.",
+    )
     p.add_argument("--config", type=Path, required=True, help="the robot's TOML configuration")
-    p.add_argument("--target", type=_target, required=True, metavar="X,Y",
-                   help="target in the UWB frame, metres")
+    p.add_argument("--target", type=_target, required=True, metavar="X,Y", help="target in the UWB frame, metres")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     logs = p.add_mutually_exclusive_group()
-    logs.add_argument("--log", type=Path, metavar="FILE",
-                      help="record the run as MCAP to FILE (default: logs/run-YYYYmmdd-HHMMSS.mcap)")
+    logs.add_argument(
+        "--log",
+        type=Path,
+        metavar="FILE",
+        help="record the run as MCAP to FILE (default: logs/run-YYYYmmdd-HHMMSS.mcap)",
+    )
     logs.add_argument("--no-log", action="store_true", help="do not record the run")
     p.add_argument("--force", action="store_true", help="write over an existing --out FILE")
     add_foxglove_option(p)
     add_log_level_option(p)
-    p.add_argument("--skip-check", action="append", default=[], metavar="NAME",
-                   help="start even though this pre-run check fails (repeatable; "
-                   "recorded in the run's log); `curlnav doctor` lists the checks")
+    p.add_argument(
+        "--skip-check",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="start even though this pre-run check fails (repeatable; "
+        "recorded in the run's log); `curlnav doctor` lists the checks",
+    )
     p.set_defaults(func=main)
 
 
 def add_log_level_option(p) -> None:
     """`--log-level`, for every command that runs the runtime (run, twin)."""
-    p.add_argument("--log-level", choices=LOG_LEVELS, default="info",
-                   help="what of the runtime's own log is kept, to stderr (warnings and worse) "
-                   "and the log file (this level and worse; default info)")
+    p.add_argument(
+        "--log-level",
+        choices=LOG_LEVELS,
+        default="info",
+        help="what of the runtime's own log is kept, to stderr (warnings and worse) "
+        "and the log file (this level and worse; default info)",
+    )
 
 
 def configure_logging(level: str, file: Path | None) -> Path | None:
@@ -108,9 +122,13 @@ def runtime_failure(message: str) -> int:
 
 def add_foxglove_option(p) -> None:
     """`--foxglove [HOST:]PORT`, for every command that runs the runtime (run, twin)."""
-    p.add_argument("--foxglove", type=_address, metavar="[HOST:]PORT",
-                   help="serve the run live to Foxglove over WebSocket on PORT (0: any free "
-                   "port), bound to 127.0.0.1 unless HOST is given")
+    p.add_argument(
+        "--foxglove",
+        type=_address,
+        metavar="[HOST:]PORT",
+        help="serve the run live to Foxglove over WebSocket on PORT (0: any free "
+        "port), bound to 127.0.0.1 unless HOST is given",
+    )
 
 
 def _address(text: str) -> tuple[str, int]:
@@ -125,8 +143,12 @@ def _address(text: str) -> tuple[str, int]:
 def _which_device(config, message: str) -> str:
     """A driver's message with the device whose port it names in front: 'the firmware on
     /dev/ttyACM0: cannot open: ...', 'the LIDAR on ...', 'the IMU on ...', 'the UWB tag on ...'."""
-    for name, section in (("firmware", config.firmware), ("LIDAR", config.lidar),
-                          ("IMU", config.imu), ("UWB tag", config.uwb)):
+    for name, section in (
+        ("firmware", config.firmware),
+        ("LIDAR", config.lidar),
+        ("IMU", config.imu),
+        ("UWB tag", config.uwb),
+    ):
         if section.port and section.port in message:
             return f"the {name} on {section.port}: " + message.removeprefix(section.port + ": ")
     return message
@@ -136,8 +158,7 @@ def default_log_path(folder: Path = Path("logs")) -> Path:
     return folder / time.strftime("run-%Y%m%d-%H%M%S.mcap")
 
 
-def _prerun_checks(args: argparse.Namespace, config: RuntimeConfig,
-                   log_path: Path | None) -> dict[str, str]:
+def _prerun_checks(args: argparse.Namespace, config: RuntimeConfig, log_path: Path | None) -> dict[str, str]:
     """`curlnav doctor`'s checks; a failure that is not skipped refuses the start before the
     motors' port is opened for driving. Returns what the run's log keeps of them."""
     import json
@@ -147,26 +168,30 @@ def _prerun_checks(args: argparse.Namespace, config: RuntimeConfig,
     from curlnav.doctor.cli import validate_skips
 
     skip = validate_skips(args.skip_check, "run")
-    results = prerun_checks(config, source=str(args.config), skip=skip,
-                            log_dir=None if log_path is None else log_path.parent)
+    results = prerun_checks(
+        config, source=str(args.config), skip=skip, log_dir=None if log_path is None else log_path.parent
+    )
     failed = [r for r in results if r.status == FAILED]
     if failed:
         for r in failed:
             print(format_result(r), file=sys.stderr)
-        raise CliError(f"run: refused to start, pre-run checks failed: "
-                       f"{', '.join(r.name for r in failed)}; the motors' port was not opened "
-                       "for driving (`curlnav doctor --config ...` shows every check; "
-                       "--skip-check NAME overrides one)")
+        raise CliError(
+            f"run: refused to start, pre-run checks failed: "
+            f"{', '.join(r.name for r in failed)}; the motors' port was not opened "
+            "for driving (`curlnav doctor --config ...` shows every check; "
+            "--skip-check NAME overrides one)"
+        )
     skipped = list(skip)
     counts = {s: sum(r.status == s for r in results) for s in ("passed", "warning", SKIPPED)}
     for r in results:
         if r.status == "warning":
             print(format_result(r), flush=True)
-    print(f"pre-run checks: {counts['passed']} passed, {counts['warning']} warnings"
-          + (f"; skipped on request (--skip-check): {', '.join(skipped)}" if skipped else ""),
-          flush=True)
-    return {"skipped": json.dumps(skipped),
-            "results": json.dumps([r.as_dict() for r in results], default=str)}
+    print(
+        f"pre-run checks: {counts['passed']} passed, {counts['warning']} warnings"
+        + (f"; skipped on request (--skip-check): {', '.join(skipped)}" if skipped else ""),
+        flush=True,
+    )
+    return {"skipped": json.dumps(skipped), "results": json.dumps([r.as_dict() for r in results], default=str)}
 
 
 def main(args: argparse.Namespace) -> int:
@@ -198,8 +223,9 @@ def main(args: argparse.Namespace) -> int:
         result_path = log_path.with_suffix(".result.json")
     try:
         configure_logging(args.log_level, text_log)
-        sinks = make_sinks(log_path, args.target, rt.cycle.guidance_config, args.foxglove,
-                           mount=rt.mount, config=config)
+        sinks = make_sinks(
+            log_path, args.target, rt.cycle.guidance_config, args.foxglove, mount=rt.mount, config=config
+        )
     except (LiveViewError, OSError) as exc:
         return runtime_failure(f"run: {exc}")
     rt.recorder = sinks
@@ -223,9 +249,11 @@ def main(args: argparse.Namespace) -> int:
     for e in rt.events:
         print(f"{e.kind}: {e.detail}")
     t = rt.stats.summary().get("total", {})
-    print(f"{outcome}: {rt.stats.cycles} cycles, {rt.stats.drives} DRIVE, {rt.stats.stops} STOP, "
-          f"scan->DRIVE written median {t.get('median_ms', float('nan')):.2f} ms "
-          f"p99 {t.get('p99_ms', float('nan')):.2f} ms")
+    print(
+        f"{outcome}: {rt.stats.cycles} cycles, {rt.stats.drives} DRIVE, {rt.stats.stops} STOP, "
+        f"scan->DRIVE written median {t.get('median_ms', float('nan')):.2f} ms "
+        f"p99 {t.get('p99_ms', float('nan')):.2f} ms"
+    )
     if failure is not None:
         return runtime_failure(failure)
     if outcome == "interrupted":
@@ -237,11 +265,17 @@ def write_run_result(path: Path, rt, outcome: str, failure: str | None) -> None:
     """The run's result.json: its outcome (as the loop ended it), counts, dropped readings,
     timings and events."""
     ekf = rt.estimator.ekf
-    result = {"outcome": outcome, "error": failure, "cycles": rt.stats.cycles,
-              "drives": rt.stats.drives, "stops": rt.stats.stops,
-              "firmware_bad_frames": rt.firmware.bad_frames,
-              "telemetry_rejected": rt.firmware.telemetry_rejected,
-              "uwb_rejected": ekf.rejected_uwb, "readings_dropped": dict(rt.rejected_readings),
-              "timing_ms": rt.stats.summary(),
-              "events": [[round(e.t, 3), e.kind, e.detail] for e in rt.events]}
+    result = {
+        "outcome": outcome,
+        "error": failure,
+        "cycles": rt.stats.cycles,
+        "drives": rt.stats.drives,
+        "stops": rt.stats.stops,
+        "firmware_bad_frames": rt.firmware.bad_frames,
+        "telemetry_rejected": rt.firmware.telemetry_rejected,
+        "uwb_rejected": ekf.rejected_uwb,
+        "readings_dropped": dict(rt.rejected_readings),
+        "timing_ms": rt.stats.summary(),
+        "events": [[round(e.t, 3), e.kind, e.detail] for e in rt.events],
+    }
     path.write_text(json.dumps(result, indent=2) + "\n")

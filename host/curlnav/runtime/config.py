@@ -49,6 +49,7 @@ def _positive(v):
 def _range(lo, hi):
     def check(v):
         return "" if lo <= v <= hi else f"must be in {lo}..{hi}"
+
     return check
 
 
@@ -63,12 +64,16 @@ def _port(v):
 def _choice(*options):
     def check(v):
         return "" if v in options else f"must be one of {', '.join(repr(o) for o in options)}"
+
     return check
 
 
 def _baud(v):
-    return "" if v in (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 1000000) \
+    return (
+        ""
+        if v in (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 1000000)
         else "must be a standard baud rate (e.g. 115200)"
+    )
 
 
 SCHEMA: dict[str, dict[str, tuple]] = {
@@ -175,8 +180,11 @@ class GuidanceSettings:
 
     def constants(self) -> dict[str, float]:
         """The field constants the file sets (the planner's defaults stand for the others)."""
-        return {k: v for k, v in (("t0", self.t0), ("h0", self.h0), ("s0", self.s0),
-                                  ("sigma2", self.sigma2)) if v is not None}
+        return {
+            k: v
+            for k, v in (("t0", self.t0), ("h0", self.h0), ("s0", self.s0), ("sigma2", self.sigma2))
+            if v is not None
+        }
 
 
 @dataclass(frozen=True)
@@ -189,8 +197,14 @@ class RuntimeConfig:
     guidance: GuidanceSettings
 
 
-_CLASSES = {"robot": RobotConfig, "lidar": LidarConfig, "imu": ImuConfig, "uwb": UwbConfig,
-            "firmware": FirmwareConfig, "guidance": GuidanceSettings}
+_CLASSES = {
+    "robot": RobotConfig,
+    "lidar": LidarConfig,
+    "imu": ImuConfig,
+    "uwb": UwbConfig,
+    "firmware": FirmwareConfig,
+    "guidance": GuidanceSettings,
+}
 
 
 def _value(key: str, kind: type, raw, source: str):
@@ -222,8 +236,7 @@ def config_from_dict(data: dict, source: str = "", base_dir: Path | None = None)
             raise ConfigError(section, "must be a table ([" + section + "])", source)
         for key in table:
             if key not in keys:
-                raise ConfigError(f"{section}.{key}", f"unknown key (known: {', '.join(keys)})",
-                                  source)
+                raise ConfigError(f"{section}.{key}", f"unknown key (known: {', '.join(keys)})", source)
         values = {}
         for key, (kind, default, check) in keys.items():
             name = f"{section}.{key}"
@@ -241,8 +254,11 @@ def config_from_dict(data: dict, source: str = "", base_dir: Path | None = None)
         sections[section] = values
     g = sections["guidance"]
     if g["sigma2"] is not None and g["planner"] != "paper":
-        raise ConfigError("guidance.sigma2", "only the paper's planner takes it (planner = "
-                          f"'paper'); {g['planner']!r} sizes its field from clearance_m", source)
+        raise ConfigError(
+            "guidance.sigma2",
+            f"only the paper's planner takes it (planner = 'paper'); {g['planner']!r} sizes its field from clearance_m",
+            source,
+        )
     for section, read in (("imu", _read_imu_calibration), ("firmware", _read_motor_calibration)):
         cal = sections[section]["calibration"]
         if not cal:
@@ -285,8 +301,7 @@ def load_config(path: str | Path) -> RuntimeConfig:
     except OSError as exc:
         raise ConfigError("file", f"cannot read {path}: {exc.strerror}", str(path)) from None
     except UnicodeDecodeError as exc:
-        raise ConfigError("file", f"not UTF-8 text (byte {exc.start}): a TOML file is UTF-8",
-                          str(path)) from None
+        raise ConfigError("file", f"not UTF-8 text (byte {exc.start}): a TOML file is UTF-8", str(path)) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -52,8 +52,16 @@ class ControlCycle:
     distance at which the target counts as reached and the robot stops.
     """
 
-    def __init__(self, target, *, config: GuidanceConfig | None = None, cruise: float = 1.0,
-                 ttl_ms: int = 300, goal_tolerance_m: float = 0.3, planner: Planner | None = None):
+    def __init__(
+        self,
+        target,
+        *,
+        config: GuidanceConfig | None = None,
+        cruise: float = 1.0,
+        ttl_ms: int = 300,
+        goal_tolerance_m: float = 0.3,
+        planner: Planner | None = None,
+    ):
         tx, ty = (float(v) for v in target)
         if not (math.isfinite(tx) and math.isfinite(ty)):
             raise ValueError(f"target must be finite, got ({tx}, {ty})")
@@ -114,10 +122,16 @@ class ControlCycle:
             self._planner_started = True
         angles, ranges = scan if scan is not None else (_NO_SCAN, _NO_SCAN)
         velocity = np.array((estimate.v * math.cos(theta), estimate.v * math.sin(theta)))
-        obs = Observation(time=estimate.t, pose=pose, velocity=velocity, goal=goal,
-                          angles=angles, ranges=ranges,
-                          hits=_NO_HITS if hard_hits is None else np.asarray(hard_hits),
-                          soft=_NO_HITS if soft_hits is None else np.asarray(soft_hits))
+        obs = Observation(
+            time=estimate.t,
+            pose=pose,
+            velocity=velocity,
+            goal=goal,
+            angles=angles,
+            ranges=ranges,
+            hits=_NO_HITS if hard_hits is None else np.asarray(hard_hits),
+            soft=_NO_HITS if soft_hits is None else np.asarray(soft_hits),
+        )
         cmd = self.planner.step(obs)
         self.last_result = getattr(self.planner, "last_result", None)
         if cmd.gave_up:
@@ -140,13 +154,19 @@ def control_cycle(config, target, guidance: GuidanceConfig | None = None) -> Con
     if g.planner != "paper":
         from curlnav.planners import RobotSpec, make_planner
 
-        robot = RobotSpec(length=r.length_m, width=r.width_m, track=r.track_m,
-                          max_speed=r.max_speed_mps)
-        planner = make_planner(g.planner, robot, {"clearance": g.clearance_m,
-                                                  "cruise_speed": g.cruise * r.max_speed_mps,
-                                                  **g.constants()})
+        robot = RobotSpec(length=r.length_m, width=r.width_m, track=r.track_m, max_speed=r.max_speed_mps)
+        planner = make_planner(
+            g.planner, robot, {"clearance": g.clearance_m, "cruise_speed": g.cruise * r.max_speed_mps, **g.constants()}
+        )
     # the field's L is across the robot (its width), W along it (its length), as the planners'
-    guidance = guidance or GuidanceConfig(track=r.width_m, wheelbase=r.length_m,
-                                          clearance=g.clearance_m, **g.constants())
-    return ControlCycle(target, config=guidance, cruise=g.cruise, ttl_ms=config.firmware.ttl_ms,
-                        goal_tolerance_m=g.goal_tolerance_m, planner=planner)
+    guidance = guidance or GuidanceConfig(
+        track=r.width_m, wheelbase=r.length_m, clearance=g.clearance_m, **g.constants()
+    )
+    return ControlCycle(
+        target,
+        config=guidance,
+        cruise=g.cruise,
+        ttl_ms=config.firmware.ttl_ms,
+        goal_tolerance_m=g.goal_tolerance_m,
+        planner=planner,
+    )

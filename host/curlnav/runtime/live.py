@@ -47,18 +47,26 @@ def parse_address(text: str | int) -> tuple[str, int]:
 class LiveView(TopicSink):
     """A Foxglove WebSocket server publishing the run's topics (`close()` stops it)."""
 
-    def __init__(self, target, guidance_config=None, *, mount=None, host: str = DEFAULT_HOST,
-                 port: int = DEFAULT_PORT, name: str = "curlnav"):
+    def __init__(
+        self,
+        target,
+        guidance_config=None,
+        *,
+        mount=None,
+        host: str = DEFAULT_HOST,
+        port: int = DEFAULT_PORT,
+        name: str = "curlnav",
+    ):
         import foxglove
 
         super().__init__(target, guidance_config, mount)
         self.host = host
         self._context = foxglove.Context()  # its own channels: several views can run at once
-        self._channels = {topic: foxglove.Channel(topic, schema=schema, context=self._context)
-                          for topic, schema in SCHEMAS.items()}
+        self._channels = {
+            topic: foxglove.Channel(topic, schema=schema, context=self._context) for topic, schema in SCHEMAS.items()
+        }
         try:
-            self._server = foxglove.start_server(name=name, host=host, port=port,
-                                                 context=self._context)
+            self._server = foxglove.start_server(name=name, host=host, port=port, context=self._context)
         except Exception as exc:  # foxglove's own error type for a bind that failed
             for channel in self._channels.values():
                 channel.close()
@@ -74,8 +82,7 @@ class LiveView(TopicSink):
 
     @property
     def hint(self) -> str:
-        return (f"live view: {self.url} (in Foxglove: Open connection, Foxglove WebSocket, "
-                f"this URL)")
+        return f"live view: {self.url} (in Foxglove: Open connection, Foxglove WebSocket, this URL)"
 
     def write(self, topic: str, log_ns: int, data: bytes) -> None:
         if not self._closed:
@@ -126,8 +133,9 @@ class Sinks(TopicSink):
             sink.close()
 
 
-def make_sinks(log_path: str | Path | None, target, guidance=None, foxglove=None, *,
-               mount=None, config=None, announce=print) -> Sinks | None:
+def make_sinks(
+    log_path: str | Path | None, target, guidance=None, foxglove=None, *, mount=None, config=None, announce=print
+) -> Sinks | None:
     """The sinks a run asked for: an MCAP log at `log_path` (None: no log), a live view at
     `foxglove` (None: none; else "[HOST:]PORT", a port number or (host, port)); None when
     neither. guidance: the run's GuidanceConfig; mount: its LidarMount; config: its
@@ -144,8 +152,7 @@ def make_sinks(log_path: str | Path | None, target, guidance=None, foxglove=None
         log_path = Path(log_path)
         try:
             log_path.parent.mkdir(parents=True, exist_ok=True)
-            sinks.append(McapRecorder(log_path, target, guidance, mount=mount,
-                                      runtime_config=config))
+            sinks.append(McapRecorder(log_path, target, guidance, mount=mount, runtime_config=config))
         except OSError:
             for s in sinks:
                 s.close()
@@ -172,5 +179,13 @@ def describe(sinks: Sinks | None) -> str:
     return "; ".join(parts)
 
 
-__all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "LiveView", "LiveViewError", "Sinks", "describe",
-           "make_sinks", "parse_address"]
+__all__ = [
+    "DEFAULT_HOST",
+    "DEFAULT_PORT",
+    "LiveView",
+    "LiveViewError",
+    "Sinks",
+    "describe",
+    "make_sinks",
+    "parse_address",
+]

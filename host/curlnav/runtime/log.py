@@ -67,8 +67,7 @@ class McapRecorder(TopicSink):
     runtime_config: the run's `RuntimeConfig`, kept whole in the metadata (its planner, robot
     and settings: what a replay needs to rebuild the run's control cycle)."""
 
-    def __init__(self, path: str | Path, target, guidance_config=None, *, mount=None,
-                 runtime_config=None):
+    def __init__(self, path: str | Path, target, guidance_config=None, *, mount=None, runtime_config=None):
         super().__init__(target, guidance_config, mount)
         self.path = Path(path)
         self._file = open(self.path, "wb")
@@ -83,13 +82,16 @@ class McapRecorder(TopicSink):
             name = schema["title"]
             if name not in schema_ids:
                 schema_ids[name] = writer.register_schema(
-                    name=name, encoding="jsonschema", data=json.dumps(schema).encode())
+                    name=name, encoding="jsonschema", data=json.dumps(schema).encode()
+                )
             self._channels[topic] = writer.register_channel(
-                topic=topic, message_encoding="json", schema_id=schema_ids[name])
+                topic=topic, message_encoding="json", schema_id=schema_ids[name]
+            )
         meta = {"target": json.dumps(list(self.topics.target))}
         if guidance_config is not None:
-            meta["guidance"] = json.dumps({f.name: getattr(guidance_config, f.name)
-                                           for f in dataclasses.fields(guidance_config) if f.init})
+            meta["guidance"] = json.dumps(
+                {f.name: getattr(guidance_config, f.name) for f in dataclasses.fields(guidance_config) if f.init}
+            )
         if runtime_config is not None:
             meta["runtime"] = json.dumps(dataclasses.asdict(runtime_config))
         writer.add_metadata("curlnav.run", meta)
@@ -133,8 +135,7 @@ def read_log(path: str | Path) -> tuple[dict, dict[str, list[tuple[float, dict]]
                 if record.name == "curlnav.run":
                     meta = {k: json.loads(v) for k, v in record.metadata.items()}
             for _schema, channel, message in reader.iter_messages():
-                topics.setdefault(channel.topic, []).append((message.log_time / 1e9,
-                                                             json.loads(message.data)))
+                topics.setdefault(channel.topic, []).append((message.log_time / 1e9, json.loads(message.data)))
             return meta, topics
         except McapError:
             f.seek(0)
@@ -157,7 +158,8 @@ def _read_cut_short(path, known) -> tuple[dict, dict[str, list[tuple[float, dict
                     channels[record.id] = record.topic
                 elif isinstance(record, Message) and record.channel_id in channels:
                     topics.setdefault(channels[record.channel_id], []).append(
-                        (record.log_time / 1e9, json.loads(record.data)))
+                        (record.log_time / 1e9, json.loads(record.data))
+                    )
                 elif isinstance(record, Metadata) and record.name == "curlnav.run":
                     meta = {k: json.loads(v) for k, v in record.metadata.items()}
         except Exception:  # noqa: BLE001 - the cut: mcap fails in whatever way the bytes stop

@@ -75,8 +75,15 @@ class FirmwarePort:
     A reader thread decodes everything the firmware sends; telemetry goes to `on_telemetry(t,
     msg)`. Any serial error marks the link lost (`connected` False) until `connect()` works."""
 
-    def __init__(self, port: str, baudrate: int = 115200, on_telemetry=None,
-                 handshake_timeout_s: float = 1.0, silence_s: float = 0.5, clock=None):
+    def __init__(
+        self,
+        port: str,
+        baudrate: int = 115200,
+        on_telemetry=None,
+        handshake_timeout_s: float = 1.0,
+        silence_s: float = 0.5,
+        clock=None,
+    ):
         self.port, self.baudrate = port, baudrate
         self.on_telemetry = on_telemetry or (lambda t, m: None)
         self.handshake_timeout_s = handshake_timeout_s
@@ -253,8 +260,7 @@ class FirmwareSetupError(RuntimeError):
     """The firmware refused the configured settings or calibration."""
 
 
-def configure_firmware(link: RequestLink, ttl_ms: int, telemetry_period_ms: int,
-                       calibration=None) -> list[str]:
+def configure_firmware(link: RequestLink, ttl_ms: int, telemetry_period_ms: int, calibration=None) -> list[str]:
     """Give the board the configuration's settings (SET_CONFIG, keeping what the file does not
     set) and, when given, the motor calibration (SET_CALIBRATION per branch, read back), each
     only if the board does not hold it already. Returns what was changed, for the events."""
@@ -269,11 +275,9 @@ def configure_firmware(link: RequestLink, ttl_ms: int, telemetry_period_ms: int,
         want = dict(fields, telemetry_period_ms=telemetry_period_ms, default_ttl_ms=ttl_ms)
         if want != fields:
             request(link, SetConfig(**want), Ack)
-            changed.append(f"settings (telemetry every {telemetry_period_ms} ms, "
-                           f"TTL {ttl_ms} ms)")
+            changed.append(f"settings (telemetry every {telemetry_period_ms} ms, TTL {ttl_ms} ms)")
         if calibration:
-            held = [(c.branch, c.c0, c.c1, c.c2, c.c3, c.deadband_pwm)
-                    for c in read_calibration(link)]
+            held = [(c.branch, c.c0, c.c1, c.c2, c.c3, c.deadband_pwm) for c in read_calibration(link)]
             given = [(m.branch, m.c0, m.c1, m.c2, m.c3, m.deadband_pwm) for m in calibration]
             if held != given:
                 upload(link, calibration, save=False)
@@ -303,17 +307,25 @@ class RuntimeStats:
         for stage, values in self.timing_s.items():
             if values:
                 a = np.asarray(values) * 1000.0
-                out[stage] = {"n": len(a), "median_ms": float(np.median(a)),
-                              "p99_ms": float(np.percentile(a, 99))}
+                out[stage] = {"n": len(a), "median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99))}
         return out
 
 
 class Runtime:
     """The loop, its drivers, the estimator and the control cycle, built from one configuration."""
 
-    def __init__(self, config: RuntimeConfig, target, *, lidar_timeout_s: float = 0.2,
-                 estimator: Estimator | None = None, guidance: GuidanceConfig | None = None,
-                 recorder=None, clock=None, camera=None):
+    def __init__(
+        self,
+        config: RuntimeConfig,
+        target,
+        *,
+        lidar_timeout_s: float = 0.2,
+        estimator: Estimator | None = None,
+        guidance: GuidanceConfig | None = None,
+        recorder=None,
+        clock=None,
+        camera=None,
+    ):
         self.config = config
         self.clock = clock or WallClock()
         # camera(t, estimate) -> (M, 2) world-frame soft obstacles, or None: the soft hits of a
@@ -323,20 +335,24 @@ class Runtime:
         self.geometry = WheelGeometry(r.wheel_radius_m, r.track_m, r.ticks_per_rev)
         ekf = EkfConfig(max_heading_age_s=g.stale_after_s)
         self.estimator = estimator or Estimator(
-            self.geometry, ekf, HeadingAlignment(min_distance_m=g.alignment_distance_m,
-                                                 sigma_uwb_m=ekf.sigma_uwb_m))
+            self.geometry, ekf, HeadingAlignment(min_distance_m=g.alignment_distance_m, sigma_uwb_m=ekf.sigma_uwb_m)
+        )
         self.history = PoseHistory()
-        self.mount = LidarMount(config.lidar.mount_x_m, config.lidar.mount_y_m,
-                                math.radians(config.lidar.mount_yaw_deg), config.lidar.upside_down)
+        self.mount = LidarMount(
+            config.lidar.mount_x_m,
+            config.lidar.mount_y_m,
+            math.radians(config.lidar.mount_yaw_deg),
+            config.lidar.upside_down,
+        )
         self.lidar_filter = LidarFilter(body=robot_body(r.length_m, r.width_m, self.mount))
         self.cycle = control_cycle(config, target, guidance)
         now = self.clock.now
-        self.lidar = Urg04lx(config.lidar.port, config.lidar.baudrate, timeout=lidar_timeout_s,
-                             clock=now)
+        self.lidar = Urg04lx(config.lidar.port, config.lidar.baudrate, timeout=lidar_timeout_s, clock=now)
         self.imu = Bno055(config.imu.port, clock=now)
         self.uwb = Dwm1001(config.uwb.port, clock=now)
-        self.firmware = FirmwarePort(config.firmware.port, config.firmware.baudrate,
-                                     on_telemetry=self._on_telemetry, clock=self.clock)
+        self.firmware = FirmwarePort(
+            config.firmware.port, config.firmware.baudrate, on_telemetry=self._on_telemetry, clock=self.clock
+        )
         # both calibration files are read now, so a bad one is refused before any port opens
         self.imu_calibration = self.motor_calibration = None
         if config.imu.calibration:
@@ -461,10 +477,13 @@ class Runtime:
         self.uwb.open()
         if not sensor_threads:
             return
-        for name, driver, read, period in (("imu", self.imu, self._read_imu, 0.01),
-                                           ("uwb", self.uwb, self._read_uwb, 0.1)):
-            th = threading.Thread(target=self._poll, args=(name, driver, read, period),
-                                  name=f"curlnav-{name}", daemon=True)
+        for name, driver, read, period in (
+            ("imu", self.imu, self._read_imu, 0.01),
+            ("uwb", self.uwb, self._read_uwb, 0.1),
+        ):
+            th = threading.Thread(
+                target=self._poll, args=(name, driver, read, period), name=f"curlnav-{name}", daemon=True
+            )
             th.start()
             self._threads.append(th)
 
@@ -519,8 +538,11 @@ class Runtime:
         except FirmwareLinkLost:
             self._stop.wait(0.1)
             return False
-        self._event("firmware_back", f"handshake again: firmware {reply.fw_major}."
-                    f"{reply.fw_minor}.{reply.fw_patch}, reset cause {reply.reset_cause:#x}")
+        self._event(
+            "firmware_back",
+            f"handshake again: firmware {reply.fw_major}."
+            f"{reply.fw_minor}.{reply.fw_patch}, reset cause {reply.reset_cause:#x}",
+        )
         try:
             self._setup_firmware()  # a board that reset has its defaults back
         except (FirmwareSetupError, FirmwareLinkLost) as exc:
@@ -531,8 +553,9 @@ class Runtime:
 
     def _setup_firmware(self) -> None:
         fw = self.config.firmware
-        changed = configure_firmware(RequestLink(self.firmware), fw.ttl_ms,
-                                     fw.telemetry_period_ms, self.motor_calibration)
+        changed = configure_firmware(
+            RequestLink(self.firmware), fw.ttl_ms, fw.telemetry_period_ms, self.motor_calibration
+        )
         if changed:
             self._event("firmware_configured", ", ".join(changed))
 
@@ -598,8 +621,13 @@ class Runtime:
         t3 = time.monotonic()
         self._send(command, now)
         t4 = time.monotonic()
-        for stage, dt in (("estimate", t1 - t0), ("perceive", t2 - t1), ("guide", t3 - t2),
-                          ("send", t4 - t3), ("total", t4 - arrived)):
+        for stage, dt in (
+            ("estimate", t1 - t0),
+            ("perceive", t2 - t1),
+            ("guide", t3 - t2),
+            ("send", t4 - t3),
+            ("total", t4 - arrived),
+        ):
             timing[stage].append(dt)
         self.stats.cycles += 1
         if self.recorder:

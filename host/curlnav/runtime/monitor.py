@@ -51,10 +51,10 @@ from curlnav.protocol.messages import (
 )
 from curlnav.runtime.loop import FirmwareLinkLost, FirmwarePort
 
-STATUS_PERIOD_S = 1.0      # GET_STATUS this often
-RATE_WINDOW_S = 2.0        # telemetry rate over the last this many seconds
+STATUS_PERIOD_S = 1.0  # GET_STATUS this often
+RATE_WINDOW_S = 2.0  # telemetry rate over the last this many seconds
 HANDSHAKE_TIMEOUT_S = 2.5  # opening an UNO's port resets it (DTR): leave room for its boot loader
-MIN_SILENCE_S = 0.5        # no byte for this long: the link is lost (longer for slow telemetry)
+MIN_SILENCE_S = 0.5  # no byte for this long: the link is lost (longer for slow telemetry)
 
 
 def flag_names(value: int, flags: type) -> list[str]:
@@ -120,20 +120,19 @@ class MonitorPort(FirmwarePort):
     """The runtime's firmware port, plus what a monitor wants to see of everything it reads."""
 
     def __init__(self, port: str, baudrate: int = 115200):
-        super().__init__(port, baudrate, handshake_timeout_s=HANDSHAKE_TIMEOUT_S,
-                         silence_s=MIN_SILENCE_S)
+        super().__init__(port, baudrate, handshake_timeout_s=HANDSHAKE_TIMEOUT_S, silence_s=MIN_SILENCE_S)
         self._view_lock = threading.Lock()
         self._decoder = StreamDecoder()
-        self.frames: Counter[str] = Counter()    # good frames by message, over every connection
-        self.bad: Counter[str] = Counter()       # bad frames by reason, over every connection
+        self.frames: Counter[str] = Counter()  # good frames by message, over every connection
+        self.bad: Counter[str] = Counter()  # bad frames by reason, over every connection
         self.last_hello: HelloReply | None = None
         self.telemetry: Telemetry | None = None
         self.status: Status | None = None
         self.status_at = 0.0
         self.config: Config | None = None
-        self.restarts = 0                        # firmware resets seen as its clock going back
-        self.joined_mid_frame = 0                # partial frames a connection began inside
-        self.restart_pending = ""                # why a new handshake is due on the open port
+        self.restarts = 0  # firmware resets seen as its clock going back
+        self.joined_mid_frame = 0  # partial frames a connection began inside
+        self.restart_pending = ""  # why a new handshake is due on the open port
         self._synced = False
         self.last_nack = ""
         self.connected_at = 0.0
@@ -234,8 +233,9 @@ class MonitorPort(FirmwarePort):
                     self._config_seen.set()
                 elif isinstance(msg, Nack):
                     about = MESSAGES_BY_ID.get(msg.msg_id)
-                    self.last_nack = (f"{about.NAME if about else hex(msg.msg_id)} seq {msg.seq}: "
-                                      f"{_enum_name(NackError, msg.error)}")
+                    self.last_nack = (
+                        f"{about.NAME if about else hex(msg.msg_id)} seq {msg.seq}: {_enum_name(NackError, msg.error)}"
+                    )
 
     def _on_telemetry_frame(self, now: float, msg: Telemetry) -> None:
         old = self.telemetry
@@ -248,7 +248,7 @@ class MonitorPort(FirmwarePort):
         if old is not None and 0 < old.time_ms - msg.time_ms < 2**31:
             self.restarts += 1
             self.status = self.config = None
-            self.restart_pending = (f"its clock went from {old.time_ms} ms to {msg.time_ms} ms")
+            self.restart_pending = f"its clock went from {old.time_ms} ms to {msg.time_ms} ms"
 
     @staticmethod
     def _silence_for(config: Config) -> float:
@@ -267,31 +267,47 @@ class MonitorPort(FirmwarePort):
                 recent = sum(1 for t in self._arrivals if t >= now - window)
                 hz = recent / window if window > 0.2 else None
             return View(
-                port=self.port, baudrate=self.baudrate, elapsed_s=now - started, link_up=up,
+                port=self.port,
+                baudrate=self.baudrate,
+                elapsed_s=now - started,
+                link_up=up,
                 link_error="" if up else (self.last_error or "not connected"),
-                handshakes=self.handshakes, up_s=now - self.connected_at if up else None,
+                handshakes=self.handshakes,
+                up_s=now - self.connected_at if up else None,
                 last_rx_age_s=now - self.last_rx if self.last_rx else None,
-                hello=self.last_hello, config=self.config, telemetry=self.telemetry,
-                telemetry_hz=hz, status=self.status,
+                hello=self.last_hello,
+                config=self.config,
+                telemetry=self.telemetry,
+                telemetry_hz=hz,
+                status=self.status,
                 status_age_s=now - self.status_at if self.status else None,
-                frames=dict(self.frames), bad=dict(self.bad), restarts=self.restarts,
-                joined_mid_frame=self.joined_mid_frame, last_nack=self.last_nack)
+                frames=dict(self.frames),
+                bad=dict(self.bad),
+                restarts=self.restarts,
+                joined_mid_frame=self.joined_mid_frame,
+                last_nack=self.last_nack,
+            )
 
 
 # ---- rendering -----------------------------------------------------------------------------
 
+
 def describe_hello(h: HelloReply) -> str:
     caps = " ".join(flag_names(h.capabilities, CapabilityFlag)) or "none"
     cause = " ".join(flag_names(h.reset_cause, ResetCauseFlag)) or "none"
-    return (f"firmware {h.fw_major}.{h.fw_minor}.{h.fw_patch} (build {h.build_id:08x}), "
-            f"protocol {h.protocol_version}, reset cause {cause}, capabilities {caps}")
+    return (
+        f"firmware {h.fw_major}.{h.fw_minor}.{h.fw_patch} (build {h.build_id:08x}), "
+        f"protocol {h.protocol_version}, reset cause {cause}, capabilities {caps}"
+    )
 
 
 def describe_config(c: Config) -> str:
     telem = f"every {c.telemetry_period_ms} ms" if c.telemetry_period_ms else "off"
-    return (f"telemetry {telem}, default TTL {c.default_ttl_ms} ms, stop {_enum_name(StopMode, c.stop_mode)}, "
-            f"encoders {_enum_name(EncoderMode, c.encoder_mode)}, "
-            f"{_enum_name(ControlMode, c.control_mode)}, {c.ticks_per_rev} ticks/rev")
+    return (
+        f"telemetry {telem}, default TTL {c.default_ttl_ms} ms, stop {_enum_name(StopMode, c.stop_mode)}, "
+        f"encoders {_enum_name(EncoderMode, c.encoder_mode)}, "
+        f"{_enum_name(ControlMode, c.control_mode)}, {c.ticks_per_rev} ticks/rev"
+    )
 
 
 def _direction(pwm: int) -> str:
@@ -311,26 +327,31 @@ def plain_line(view: View) -> str:
     """One refresh as one line of key=value words."""
     head = f"t={view.elapsed_s:.2f}"
     if not view.link_up:
-        return (f"{head} link=lost reason={view.link_error!r} handshakes={view.handshakes} "
-                f"last_rx={_ms(view.last_rx_age_s)} bad={_bad(view)}")
+        return (
+            f"{head} link=lost reason={view.link_error!r} handshakes={view.handshakes} "
+            f"last_rx={_ms(view.last_rx_age_s)} bad={_bad(view)}"
+        )
     words = [head, "link=up"]
     t = view.telemetry
     if t is None:
         words.append("telemetry=none")
     else:
-        for side, ticks, tps, pwm in (("L", t.left_ticks, t.left_speed_tps, t.left_pwm),
-                                      ("R", t.right_ticks, t.right_speed_tps, t.right_pwm)):
+        for side, ticks, tps, pwm in (
+            ("L", t.left_ticks, t.left_speed_tps, t.left_pwm),
+            ("R", t.right_ticks, t.right_speed_tps, t.right_pwm),
+        ):
             words.append(f"{side}={ticks}t,{tps:+d}tps,{pwm:+d}pwm,{_direction(pwm)}")
         words.append(f"seq={t.command_seq}")
         words.append(f"flags={','.join(flag_names(t.flags, StatusFlag)) or 'none'}")
     words.append("telem=" + ("-" if view.telemetry_hz is None else f"{view.telemetry_hz:.1f}Hz"))
     s = view.status
     if s is not None:
-        words.append(f"crc={s.crc_errors} framing={s.framing_errors} overruns={s.rx_overruns} "
-                     f"stale={s.stale_drives_dropped} invalid={s.invalid_commands} "
-                     f"ttl_expiries={s.ttl_expiries} tx_dropped={s.tx_dropped} resets={s.resets}")
-    words.append(f"frames={sum(view.frames.values())} bad={_bad(view)} "
-                 f"last_rx={_ms(view.last_rx_age_s)}")
+        words.append(
+            f"crc={s.crc_errors} framing={s.framing_errors} overruns={s.rx_overruns} "
+            f"stale={s.stale_drives_dropped} invalid={s.invalid_commands} "
+            f"ttl_expiries={s.ttl_expiries} tx_dropped={s.tx_dropped} resets={s.resets}"
+        )
+    words.append(f"frames={sum(view.frames.values())} bad={_bad(view)} last_rx={_ms(view.last_rx_age_s)}")
     return " ".join(words)
 
 
@@ -343,33 +364,42 @@ def screen_lines(view: View) -> list[str]:
         "read-only: sends HELLO, GET_CONFIG and GET_STATUS, never a drive.  Ctrl-C quits",
         f"link      {'UP' if view.link_up else 'LOST, retrying'}, handshakes {view.handshakes}, "
         f"{up}, last byte {_ms(view.last_rx_age_s)} ago",
-        "          " + (f"firmware restarts seen {view.restarts}, last NACK {view.last_nack or '-'}"
-                        if view.link_up else view.link_error),
+        "          "
+        + (
+            f"firmware restarts seen {view.restarts}, last NACK {view.last_nack or '-'}"
+            if view.link_up
+            else view.link_error
+        ),
     ]
     if h is None:
         lines += ["firmware  -", "          capabilities -"]
     else:
         cause = " ".join(flag_names(h.reset_cause, ResetCauseFlag)) or "none"
         caps = " ".join(flag_names(h.capabilities, CapabilityFlag)) or "none"
-        lines += [f"firmware  {h.fw_major}.{h.fw_minor}.{h.fw_patch} build {h.build_id:08x}, "
-                  f"protocol {h.protocol_version}, reset cause {cause}",
-                  f"          capabilities {caps}"]
+        lines += [
+            f"firmware  {h.fw_major}.{h.fw_minor}.{h.fw_patch} build {h.build_id:08x}, "
+            f"protocol {h.protocol_version}, reset cause {cause}",
+            f"          capabilities {caps}",
+        ]
     if c is None:
         lines += ["config    -", "          -"]
     else:
         telem = f"every {c.telemetry_period_ms} ms" if c.telemetry_period_ms else "off"
-        lines += [f"config    telemetry {telem}, default TTL {c.default_ttl_ms} ms, "
-                  f"stop {_enum_name(StopMode, c.stop_mode)}",
-                  f"          encoders {_enum_name(EncoderMode, c.encoder_mode)}, "
-                  f"{_enum_name(ControlMode, c.control_mode)}, {c.ticks_per_rev} ticks/rev"]
+        lines += [
+            f"config    telemetry {telem}, default TTL {c.default_ttl_ms} ms, stop {_enum_name(StopMode, c.stop_mode)}",
+            f"          encoders {_enum_name(EncoderMode, c.encoder_mode)}, "
+            f"{_enum_name(ControlMode, c.control_mode)}, {c.ticks_per_rev} ticks/rev",
+        ]
     lines += ["", f"{'':10}{'ticks':>12}{'speed t/s':>12}{'PWM permille':>14}  direction"]
     for side in ("left", "right"):
         if t is None:
             lines.append(f"{side:10}{'-':>12}{'-':>12}{'-':>14}  -")
         else:
             pwm = getattr(t, f"{side}_pwm")
-            lines.append(f"{side:10}{getattr(t, f'{side}_ticks'):>12}"
-                         f"{getattr(t, f'{side}_speed_tps'):>12}{pwm:>+14d}  {_direction(pwm)}")
+            lines.append(
+                f"{side:10}{getattr(t, f'{side}_ticks'):>12}"
+                f"{getattr(t, f'{side}_speed_tps'):>12}{pwm:>+14d}  {_direction(pwm)}"
+            )
     if t is None:
         lines += ["command   -", "flags     -", "          -", "          -"]
     else:
@@ -380,24 +410,27 @@ def screen_lines(view: View) -> list[str]:
         lines.append("flags     " + "  ".join(marks[:half]))
         lines.append("          " + "  ".join(marks[half:]))
         lines.append("          " + ("  ".join(f"+{b}" for b in unnamed) or "-"))
-    configured = (f" (configured {1000.0 / c.telemetry_period_ms:.1f} Hz)"
-                  if c and c.telemetry_period_ms else "")
+    configured = f" (configured {1000.0 / c.telemetry_period_ms:.1f} Hz)" if c and c.telemetry_period_ms else ""
     rate = "-" if view.telemetry_hz is None else f"{view.telemetry_hz:.1f} Hz"
     lines.append(f"telemetry {rate}{configured}")
     if s is None:
         lines += ["status    -", "          -"]
     else:
         cause = " ".join(flag_names(s.reset_cause, ResetCauseFlag)) or "none"
-        lines += [f"status    crc {s.crc_errors}, framing {s.framing_errors}, overruns "
-                  f"{s.rx_overruns}, stale drives {s.stale_drives_dropped}, invalid "
-                  f"{s.invalid_commands} ({_ms(view.status_age_s)} ago)",
-                  f"          TTL expiries {s.ttl_expiries}, tx dropped {s.tx_dropped}, resets "
-                  f"{s.resets}, last reset cause {cause}"]
+        lines += [
+            f"status    crc {s.crc_errors}, framing {s.framing_errors}, overruns "
+            f"{s.rx_overruns}, stale drives {s.stale_drives_dropped}, invalid "
+            f"{s.invalid_commands} ({_ms(view.status_age_s)} ago)",
+            f"          TTL expiries {s.ttl_expiries}, tx dropped {s.tx_dropped}, resets "
+            f"{s.resets}, last reset cause {cause}",
+        ]
     frames = ", ".join(f"{name.lower()} {n}" for name, n in sorted(view.frames.items())) or "none"
     counts = [f"{r} {view.bad.get(r, 0)}" for r in REASONS]
-    lines += [f"frames    {frames}",
-              f"bad       {view.bad_total}: " + ", ".join(counts[:5]),
-              "          " + ", ".join(counts[5:]) + f"; partial at connect {view.joined_mid_frame}"]
+    lines += [
+        f"frames    {frames}",
+        f"bad       {view.bad_total}: " + ", ".join(counts[:5]),
+        "          " + ", ".join(counts[5:]) + f"; partial at connect {view.joined_mid_frame}",
+    ]
     return lines
 
 
@@ -423,8 +456,7 @@ class Display:
             # a line wider than the terminal would wrap and push the layout down: cut it
             width = max(20, shutil.get_terminal_size().columns - 1)
             prefix = "\x1b[H" if self._drawn else "\x1b[?25l\x1b[2J\x1b[H"
-            self.out.write(prefix + "".join(f"{line[:width]}\x1b[K\n" for line in screen_lines(view))
-                           + "\x1b[J")
+            self.out.write(prefix + "".join(f"{line[:width]}\x1b[K\n" for line in screen_lines(view)) + "\x1b[J")
             self._drawn = True
         self.out.flush()
 
@@ -436,6 +468,7 @@ class Display:
 
 # ---- the command -----------------------------------------------------------------------------
 
+
 def _positive(kind, what: str):
     def parse(text: str):
         try:
@@ -445,31 +478,37 @@ def _positive(kind, what: str):
         if not (math.isfinite(value) and value > 0):
             raise argparse.ArgumentTypeError(f"{what} must be positive, got {text!r}")
         return value
+
     return parse
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "monitor", help="live view of the firmware's telemetry and status (read-only)",
+        "monitor",
+        help="live view of the firmware's telemetry and status (read-only)",
         description="Handshake with the firmware on PORT and show its telemetry (ticks, speed, "
         "PWM and direction per wheel, command sequence number, flags), its STATUS counters "
         "(polled every second) and the link's health, refreshed a few times a second. "
         "Read-only: it sends only HELLO, GET_CONFIG and GET_STATUS and never drives the motors. "
         "A lost link is shown and retried. On a terminal the view is redrawn in place; with "
-        "--plain or when the output is not a terminal, one line per refresh.")
-    p.add_argument("--port", required=True, help="the board's serial port (e.g. /dev/ttyACM0, "
-                   "or the pty `curlnav vuno` prints)")
-    p.add_argument("--baud", type=_positive(int, "--baud"), default=115200,
-                   help="baud rate (default 115200)")
-    p.add_argument("--rate-hz", type=_positive(float, "--rate-hz"), default=4.0,
-                   help="refreshes per second (default 4, at most 50)")
+        "--plain or when the output is not a terminal, one line per refresh.",
+    )
+    p.add_argument(
+        "--port", required=True, help="the board's serial port (e.g. /dev/ttyACM0, or the pty `curlnav vuno` prints)"
+    )
+    p.add_argument("--baud", type=_positive(int, "--baud"), default=115200, help="baud rate (default 115200)")
+    p.add_argument(
+        "--rate-hz",
+        type=_positive(float, "--rate-hz"),
+        default=4.0,
+        help="refreshes per second (default 4, at most 50)",
+    )
     stop = p.add_mutually_exclusive_group()
-    stop.add_argument("--count", type=_positive(int, "--count"), metavar="N",
-                      help="stop after N refreshes")
-    stop.add_argument("--duration", type=_positive(float, "--max-time"), metavar="S",
-                      help="stop after S seconds")
-    p.add_argument("--plain", action="store_true",
-                   help="one line per refresh, no redrawing (the default when not on a terminal)")
+    stop.add_argument("--count", type=_positive(int, "--count"), metavar="N", help="stop after N refreshes")
+    stop.add_argument("--duration", type=_positive(float, "--max-time"), metavar="S", help="stop after S seconds")
+    p.add_argument(
+        "--plain", action="store_true", help="one line per refresh, no redrawing (the default when not on a terminal)"
+    )
     p.set_defaults(func=main)
 
 
@@ -477,8 +516,10 @@ def _check_port(port: str) -> None:
     from curlnav.errors import CliError
 
     if not os.path.exists(port):
-        raise CliError(f"monitor: {port}: no such device (is the board plugged in? for the "
-                       "virtual UNO, use the pty `curlnav vuno` prints)")
+        raise CliError(
+            f"monitor: {port}: no such device (is the board plugged in? for the "
+            "virtual UNO, use the pty `curlnav vuno` prints)"
+        )
     if not os.access(port, os.R_OK | os.W_OK):
         raise CliError(f"monitor: {port}: permission denied (on Linux, join the dialout group)")
 
@@ -516,8 +557,7 @@ class _Session:
             reply = self.port.rehandshake()
         except FirmwareLinkLost:
             return  # not connected now: the next step reopens the port
-        self.display.event(f"handshake {self.port.handshakes} on {self.port.port}: "
-                           f"{describe_hello(reply)}")
+        self.display.event(f"handshake {self.port.handshakes} on {self.port.port}: {describe_hello(reply)}")
 
     def run(self) -> None:
         period = 1.0 / self.args.rate_hz
@@ -539,16 +579,19 @@ class _Session:
             self.display.refresh(view)
             self.refreshes += 1
             now = time.monotonic()
-            if ((self.args.count is not None and self.refreshes >= self.args.count)
-                    or (self.end is not None and now >= self.end)):
+            if (self.args.count is not None and self.refreshes >= self.args.count) or (
+                self.end is not None and now >= self.end
+            ):
                 return
             time.sleep(max(0.0, min(tick + period, self.end or math.inf) - now))
 
     def summary(self) -> str:
         view = self.port.snapshot(self.started)
-        return (f"monitor: {self.refreshes} refreshes in {view.elapsed_s:.1f} s; handshakes "
-                f"{self.port.handshakes}, telemetry frames {view.frames.get('TELEMETRY', 0)}, "
-                f"bad frames {view.bad_total}")
+        return (
+            f"monitor: {self.refreshes} refreshes in {view.elapsed_s:.1f} s; handshakes "
+            f"{self.port.handshakes}, telemetry frames {view.frames.get('TELEMETRY', 0)}, "
+            f"bad frames {view.bad_total}"
+        )
 
 
 def main(args: argparse.Namespace, out=None) -> int:
@@ -575,11 +618,13 @@ def main(args: argparse.Namespace, out=None) -> int:
         # flush of stdout from failing too
         os.dup2(os.open(os.devnull, os.O_WRONLY), out.fileno())
     if session.port.handshakes == 0:  # nothing was monitored: not a success
-        print(f"curlnav: monitor: {args.port}: the firmware never answered HELLO "
-              f"({session.port.last_error or 'no reply'})", file=sys.stderr)
+        print(
+            f"curlnav: monitor: {args.port}: the firmware never answered HELLO "
+            f"({session.port.last_error or 'no reply'})",
+            file=sys.stderr,
+        )
         return 1
     return 0
 
 
-__all__ = ["Display", "MonitorPort", "View", "describe_hello", "flag_names", "plain_line",
-           "register", "screen_lines"]
+__all__ = ["Display", "MonitorPort", "View", "describe_hello", "flag_names", "plain_line", "register", "screen_lines"]

@@ -119,9 +119,15 @@ def replay(path: str | Path):
         poses.append((p["x"], p["y"], p["theta"]))
         modes.append(cmd.mode)
     all_hits = np.vstack(list(hits.values())) if hits else np.empty((0, 2))
-    return (np.asarray(times), np.asarray(recorded).reshape(-1, 2),
-            np.asarray(replayed).reshape(-1, 2), np.asarray(poses).reshape(-1, 3), all_hits,
-            modes, meta)
+    return (
+        np.asarray(times),
+        np.asarray(recorded).reshape(-1, 2),
+        np.asarray(replayed).reshape(-1, 2),
+        np.asarray(poses).reshape(-1, 3),
+        all_hits,
+        modes,
+        meta,
+    )
 
 
 def plot_replay(times, recorded, replayed, poses, hits, meta, out: Path) -> Path:
@@ -154,12 +160,15 @@ def plot_replay(times, recorded, replayed, poses, hits, meta, out: Path) -> Path
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "replay", help="run the guidance again over a run log (MCAP) and plot it",
+        "replay",
+        help="run the guidance again over a run log (MCAP) and plot it",
         description="Read a curlnav run log (MCAP), run the guidance again on each recorded "
-        "pose and set of hits, compare with the commands the robot sent, draw replay.png.")
+        "pose and set of hits, compare with the commands the robot sent, draw replay.png.",
+    )
     p.add_argument("log", type=Path, help="the .mcap file a run wrote")
-    p.add_argument("--out", type=Path, metavar="DIR",
-                   help="output folder for replay.png (default: next to the log, replaced)")
+    p.add_argument(
+        "--out", type=Path, metavar="DIR", help="output folder for replay.png (default: next to the log, replaced)"
+    )
     p.add_argument("--force", action="store_true", help="write over replay.png in --out")
     p.set_defaults(func=main)
 
@@ -168,8 +177,9 @@ def main(args: argparse.Namespace) -> int:
     from curlnav.clikit import input_file, output_folder
 
     input_file(args.log, "replay:")
-    output_folder(args.out or args.log.parent, "replay: --out", ("replay.png",),
-                  force=args.force, replace=args.out is None)
+    output_folder(
+        args.out or args.log.parent, "replay: --out", ("replay.png",), force=args.force, replace=args.out is None
+    )
     try:
         times, recorded, replayed, poses, hits, modes, meta = replay(args.log)
     except (ValueError, KeyError) as exc:
@@ -183,15 +193,19 @@ def main(args: argparse.Namespace) -> int:
     diff = np.abs(recorded - replayed).max(axis=1)
     agree = int(np.sum(diff < AGREE))
     png = plot_replay(times, recorded, replayed, poses, hits, meta, out / "replay.png")
-    print(f"replayed {len(times)} guided cycles: {agree} agree with the commands sent within "
-          f"{AGREE:g} of full speed, "
-          f"largest wheel ratio difference {float(diff.max()):.3g}, "
-          f"{sum(m == 'dense' for m in modes)} dense")
+    print(
+        f"replayed {len(times)} guided cycles: {agree} agree with the commands sent within "
+        f"{AGREE:g} of full speed, "
+        f"largest wheel ratio difference {float(diff.max()):.3g}, "
+        f"{sum(m == 'dense' for m in modes)} dense"
+    )
     print(f"control cycle: {meta['cycle']}")
     if meta.get("truncated"):
         print("the log was cut short (never closed): read up to its last whole chunk")
     if meta["soft_hits_not_logged"]:
-        print(f"{meta['soft_hits_not_logged']} of those cycles were guided with soft hits that "
-              f"the log does not hold (no /hits/soft): they cannot agree")
+        print(
+            f"{meta['soft_hits_not_logged']} of those cycles were guided with soft hits that "
+            f"the log does not hold (no /hits/soft): they cannot agree"
+        )
     print(f"picture: {png}")
     return 0

@@ -37,9 +37,12 @@ WORLD, BASE, LASER = "world", "base_link", "laser"
 
 
 def _object(properties: dict, title: str | None = None, optional=()) -> dict:
-    schema = {"type": "object", "properties": properties,
-              "required": [k for k in properties if k not in optional],
-              "additionalProperties": False}
+    schema = {
+        "type": "object",
+        "properties": properties,
+        "required": [k for k in properties if k not in optional],
+        "additionalProperties": False,
+    }
     if title:
         schema = {"title": title, **schema}
     return schema
@@ -59,53 +62,134 @@ _POSE = _object({"position": _VECTOR3, "orientation": _QUATERNION}, "foxglove.Po
 _COLOR = _object({"r": _NUMBER, "g": _NUMBER, "b": _NUMBER, "a": _NUMBER}, "foxglove.Color")
 _NUMERIC_TYPE = {"type": "integer", "minimum": 0, "maximum": 8}  # foxglove.NumericType, FLOAT64 = 8
 _FIELD = _object({"name": _STRING, "offset": _UINT, "type": _NUMERIC_TYPE}, "foxglove.PackedElementField")
-_ARROW = _object({"pose": _POSE, "shaft_length": _NUMBER, "shaft_diameter": _NUMBER,
-                  "head_length": _NUMBER, "head_diameter": _NUMBER, "color": _COLOR},
-                 "foxglove.ArrowPrimitive")
+_ARROW = _object(
+    {
+        "pose": _POSE,
+        "shaft_length": _NUMBER,
+        "shaft_diameter": _NUMBER,
+        "head_length": _NUMBER,
+        "head_diameter": _NUMBER,
+        "color": _COLOR,
+    },
+    "foxglove.ArrowPrimitive",
+)
 _SPHERE = _object({"pose": _POSE, "size": _VECTOR3, "color": _COLOR}, "foxglove.SpherePrimitive")
 _KEY_VALUE = _object({"key": _STRING, "value": _STRING}, "foxglove.KeyValuePair")
 _PRIMITIVES = ("cubes", "cylinders", "lines", "triangles", "texts", "models")  # none drawn here
-_ENTITY = _object({"timestamp": _TIME, "frame_id": _STRING, "id": _STRING, "lifetime": _DURATION,
-                   "frame_locked": _BOOL, "metadata": {"type": "array", "items": _KEY_VALUE},
-                   "arrows": {"type": "array", "items": _ARROW},
-                   "spheres": {"type": "array", "items": _SPHERE},
-                   **{k: {"type": "array", "maxItems": 0} for k in _PRIMITIVES}},
-                  "foxglove.SceneEntity")
-_DELETION = _object({"timestamp": _TIME, "type": {"enum": [0, 1]}, "id": _STRING},
-                    "foxglove.SceneEntityDeletion")
+_ENTITY = _object(
+    {
+        "timestamp": _TIME,
+        "frame_id": _STRING,
+        "id": _STRING,
+        "lifetime": _DURATION,
+        "frame_locked": _BOOL,
+        "metadata": {"type": "array", "items": _KEY_VALUE},
+        "arrows": {"type": "array", "items": _ARROW},
+        "spheres": {"type": "array", "items": _SPHERE},
+        **{k: {"type": "array", "maxItems": 0} for k in _PRIMITIVES},
+    },
+    "foxglove.SceneEntity",
+)
+_DELETION = _object({"timestamp": _TIME, "type": {"enum": [0, 1]}, "id": _STRING}, "foxglove.SceneEntityDeletion")
 _XY = _object({"x": _NUMBER, "y": _NUMBER})
 _D_COUNTS = _object({"plus": _UINT, "minus": _UINT, "zero": _UINT})
 
 SCHEMAS: dict[str, dict] = {
-    "/scan": _object({"timestamp": _TIME, "frame_id": _STRING, "pose": _POSE,
-                      "start_angle": _NUMBER, "end_angle": _NUMBER,
-                      "ranges": {"type": "array", "items": _NUMBER},
-                      "intensities": {"type": "array", "items": _NUMBER}}, "foxglove.LaserScan"),
-    "/hits": _object({"timestamp": _TIME, "frame_id": _STRING, "pose": _POSE,
-                      "point_stride": _UINT, "fields": {"type": "array", "items": _FIELD},
-                      "data": {"type": "string", "contentEncoding": "base64"}},
-                     "foxglove.PointCloud"),
-    "/pose": _object({"timestamp": _TIME, "frame_id": _STRING, "pose": _POSE},
-                     "foxglove.PoseInFrame"),
-    "/tf": _object({"timestamp": _TIME, "parent_frame_id": _STRING, "child_frame_id": _STRING,
-                    "translation": _VECTOR3, "rotation": _QUATERNION}, "foxglove.FrameTransform"),
-    "/scene": _object({"deletions": {"type": "array", "items": _DELETION},
-                       "entities": {"type": "array", "items": _ENTITY}}, "foxglove.SceneUpdate"),
-    "/field": _object({"timestamp": _TIME, "frame_id": _STRING, "position": _XY, "G": _XY,
-                       "norm": _NUMBER, "theta_target": _NUMBER, "heading": _NUMBER,
-                       "mode": {"enum": ["sparse", "dense"]}, "mode_switched": _BOOL,
-                       "T": _XY, "H": _XY, "S": _XY, "hard_hits": _UINT, "soft_hits": _UINT,
-                       "d_hard": _D_COUNTS, "d_soft": _D_COUNTS}, "curlnav.Field"),
-    "/estimate": _object({"t": _NUMBER, "scan_time": _NUMBER, "x": _NULLABLE, "y": _NULLABLE,
-                          "theta": _NULLABLE, "v": _NULLABLE, "omega": _NULLABLE,
-                          "usable": _BOOL, "reason": _STRING,
-                          "stale": {"type": "array", "items": _STRING}}, "curlnav.Estimate"),
-    "/command": _object({"left": _NUMBER, "right": _NUMBER, "ttl_ms": _UINT, "stop": _BOOL,
-                         "reason": _STRING, "mode": _STRING}, "curlnav.Command"),
-    "/telemetry": _object({k: _INT for k in ("time_ms", "left_ticks", "right_ticks",
-                                             "left_speed_tps", "right_speed_tps", "left_pwm",
-                                             "right_pwm", "command_seq", "flags")},
-                          "curlnav.Telemetry"),
+    "/scan": _object(
+        {
+            "timestamp": _TIME,
+            "frame_id": _STRING,
+            "pose": _POSE,
+            "start_angle": _NUMBER,
+            "end_angle": _NUMBER,
+            "ranges": {"type": "array", "items": _NUMBER},
+            "intensities": {"type": "array", "items": _NUMBER},
+        },
+        "foxglove.LaserScan",
+    ),
+    "/hits": _object(
+        {
+            "timestamp": _TIME,
+            "frame_id": _STRING,
+            "pose": _POSE,
+            "point_stride": _UINT,
+            "fields": {"type": "array", "items": _FIELD},
+            "data": {"type": "string", "contentEncoding": "base64"},
+        },
+        "foxglove.PointCloud",
+    ),
+    "/pose": _object({"timestamp": _TIME, "frame_id": _STRING, "pose": _POSE}, "foxglove.PoseInFrame"),
+    "/tf": _object(
+        {
+            "timestamp": _TIME,
+            "parent_frame_id": _STRING,
+            "child_frame_id": _STRING,
+            "translation": _VECTOR3,
+            "rotation": _QUATERNION,
+        },
+        "foxglove.FrameTransform",
+    ),
+    "/scene": _object(
+        {"deletions": {"type": "array", "items": _DELETION}, "entities": {"type": "array", "items": _ENTITY}},
+        "foxglove.SceneUpdate",
+    ),
+    "/field": _object(
+        {
+            "timestamp": _TIME,
+            "frame_id": _STRING,
+            "position": _XY,
+            "G": _XY,
+            "norm": _NUMBER,
+            "theta_target": _NUMBER,
+            "heading": _NUMBER,
+            "mode": {"enum": ["sparse", "dense"]},
+            "mode_switched": _BOOL,
+            "T": _XY,
+            "H": _XY,
+            "S": _XY,
+            "hard_hits": _UINT,
+            "soft_hits": _UINT,
+            "d_hard": _D_COUNTS,
+            "d_soft": _D_COUNTS,
+        },
+        "curlnav.Field",
+    ),
+    "/estimate": _object(
+        {
+            "t": _NUMBER,
+            "scan_time": _NUMBER,
+            "x": _NULLABLE,
+            "y": _NULLABLE,
+            "theta": _NULLABLE,
+            "v": _NULLABLE,
+            "omega": _NULLABLE,
+            "usable": _BOOL,
+            "reason": _STRING,
+            "stale": {"type": "array", "items": _STRING},
+        },
+        "curlnav.Estimate",
+    ),
+    "/command": _object(
+        {"left": _NUMBER, "right": _NUMBER, "ttl_ms": _UINT, "stop": _BOOL, "reason": _STRING, "mode": _STRING},
+        "curlnav.Command",
+    ),
+    "/telemetry": _object(
+        {
+            k: _INT
+            for k in (
+                "time_ms",
+                "left_ticks",
+                "right_ticks",
+                "left_speed_tps",
+                "right_speed_tps",
+                "left_pwm",
+                "right_pwm",
+                "command_seq",
+                "flags",
+            )
+        },
+        "curlnav.Telemetry",
+    ),
 }
 SCHEMAS["/hits/soft"] = SCHEMAS["/hits"]
 TELEMETRY_FIELDS = tuple(SCHEMAS["/telemetry"]["properties"])
@@ -113,8 +197,11 @@ TELEMETRY_FIELDS = tuple(SCHEMAS["/telemetry"]["properties"])
 # The hits' packed layout: x, y as float64 (replay gets the exact values back), the D factor as
 # float32 (Foxglove can colour the points by it).
 HIT_DTYPE = np.dtype([("x", "<f8"), ("y", "<f8"), ("d", "<f4")])
-_HIT_FIELDS = [{"name": "x", "offset": 0, "type": 8}, {"name": "y", "offset": 8, "type": 8},
-               {"name": "d", "offset": 16, "type": 7}]
+_HIT_FIELDS = [
+    {"name": "x", "offset": 0, "type": 8},
+    {"name": "y", "offset": 8, "type": 8},
+    {"name": "d", "offset": 16, "type": 7},
+]
 
 # ---- what the messages look like ---------------------------------------------------------------
 
@@ -159,10 +246,12 @@ def pack_points(points, d=None) -> tuple[int, list, str]:
 def unpack_points(msg: dict) -> tuple[np.ndarray, np.ndarray]:
     """((N, 2) points, (N,) D factors) of a /hits message."""
     names = {f["name"]: f for f in msg["fields"]}
-    if msg["point_stride"] != HIT_DTYPE.itemsize or [names.get(k, {}).get("offset") for k in
-                                                     ("x", "y", "d")] != [0, 8, 16]:
-        raise ValueError(f"hits: unexpected point layout {msg['fields']} "
-                         f"(stride {msg['point_stride']})")
+    if msg["point_stride"] != HIT_DTYPE.itemsize or [names.get(k, {}).get("offset") for k in ("x", "y", "d")] != [
+        0,
+        8,
+        16,
+    ]:
+        raise ValueError(f"hits: unexpected point layout {msg['fields']} (stride {msg['point_stride']})")
     rows = np.frombuffer(base64.b64decode(msg["data"]), dtype=HIT_DTYPE)
     return np.column_stack((rows["x"], rows["y"])), rows["d"].astype(float)
 
@@ -183,8 +272,7 @@ class RunTopics:
     with (for the T/H/S split of /field); mount: the LIDAR's pose on the robot (/tf).
     """
 
-    def __init__(self, target, guidance_config: GuidanceConfig | None = None,
-                 mount: LidarMount | None = None):
+    def __init__(self, target, guidance_config: GuidanceConfig | None = None, mount: LidarMount | None = None):
         self.target = (float(target[0]), float(target[1]))
         self.config = guidance_config or GuidanceConfig()
         self.mount = mount or LidarMount()
@@ -199,29 +287,72 @@ class RunTopics:
         return [("/telemetry", t, {k: int(getattr(msg, k)) for k in TELEMETRY_FIELDS})]
 
     def command(self, t: float, cmd) -> list[tuple[str, float, dict]]:
-        return [("/command", t, {"left": float(cmd.left), "right": float(cmd.right),
-                                 "ttl_ms": int(cmd.ttl_ms), "stop": bool(cmd.stop),
-                                 "reason": cmd.reason, "mode": cmd.mode})]
+        return [
+            (
+                "/command",
+                t,
+                {
+                    "left": float(cmd.left),
+                    "right": float(cmd.right),
+                    "ttl_ms": int(cmd.ttl_ms),
+                    "stop": bool(cmd.stop),
+                    "reason": cmd.reason,
+                    "mode": cmd.mode,
+                },
+            )
+        ]
 
     def cycle(self, t: float, scan, est, hits, cmd, result=None, soft=None):
         """The messages of one cycle: its scan, estimate, hits, field and scene."""
         ts = stamp(t)
         out = [("/scan", scan.host_time, self.scan(scan))]
-        out.append(("/estimate", t, {
-            "t": float(est.t), "scan_time": float(scan.host_time), "x": _finite(est.x),
-            "y": _finite(est.y), "theta": _finite(est.theta), "v": _finite(est.v),
-            "omega": _finite(est.omega), "usable": bool(est.usable), "reason": est.reason,
-            "stale": sorted(est.stale)}))
+        out.append(
+            (
+                "/estimate",
+                t,
+                {
+                    "t": float(est.t),
+                    "scan_time": float(scan.host_time),
+                    "x": _finite(est.x),
+                    "y": _finite(est.y),
+                    "theta": _finite(est.theta),
+                    "v": _finite(est.v),
+                    "omega": _finite(est.omega),
+                    "usable": bool(est.usable),
+                    "reason": est.reason,
+                    "stale": sorted(est.stale),
+                },
+            )
+        )
         posed = all(math.isfinite(v) for v in (est.x, est.y, est.theta))
         if posed:
-            out.append(("/pose", t, {"timestamp": ts, "frame_id": WORLD,
-                                     "pose": _pose(est.x, est.y, est.theta)}))
-            out.append(("/tf", t, {"timestamp": ts, "parent_frame_id": WORLD,
-                                   "child_frame_id": BASE, "translation": _vec3(est.x, est.y),
-                                   "rotation": yaw_quaternion(est.theta)}))
-        out.append(("/tf", t, {"timestamp": ts, "parent_frame_id": BASE, "child_frame_id": LASER,
-                               "translation": _vec3(self.mount.x, self.mount.y),
-                               "rotation": self._laser_rotation}))
+            out.append(("/pose", t, {"timestamp": ts, "frame_id": WORLD, "pose": _pose(est.x, est.y, est.theta)}))
+            out.append(
+                (
+                    "/tf",
+                    t,
+                    {
+                        "timestamp": ts,
+                        "parent_frame_id": WORLD,
+                        "child_frame_id": BASE,
+                        "translation": _vec3(est.x, est.y),
+                        "rotation": yaw_quaternion(est.theta),
+                    },
+                )
+            )
+        out.append(
+            (
+                "/tf",
+                t,
+                {
+                    "timestamp": ts,
+                    "parent_frame_id": BASE,
+                    "child_frame_id": LASER,
+                    "translation": _vec3(self.mount.x, self.mount.y),
+                    "rotation": self._laser_rotation,
+                },
+            )
+        )
         if hits is not None:
             d = None if result is None else result.d_hard
             out.append(("/hits", t, self._cloud(ts, hits, d)))
@@ -239,17 +370,27 @@ class RunTopics:
     def scan(scan) -> dict:
         angles = scan.angles
         # Raw values in metres: an error code (below 20 mm) stays readable as code / 1000.
-        return {"timestamp": stamp(scan.host_time), "frame_id": LASER, "pose": _IDENTITY,
-                "start_angle": float(angles[0]) if len(angles) else 0.0,
-                "end_angle": float(angles[-1]) if len(angles) else 0.0,
-                "ranges": (np.asarray(scan.ranges_mm, dtype=float) / 1000.0).tolist(),
-                "intensities": []}
+        return {
+            "timestamp": stamp(scan.host_time),
+            "frame_id": LASER,
+            "pose": _IDENTITY,
+            "start_angle": float(angles[0]) if len(angles) else 0.0,
+            "end_angle": float(angles[-1]) if len(angles) else 0.0,
+            "ranges": (np.asarray(scan.ranges_mm, dtype=float) / 1000.0).tolist(),
+            "intensities": [],
+        }
 
     @staticmethod
     def _cloud(ts: dict, points, d) -> dict:
         stride, fields, data = pack_points(points, d)
-        return {"timestamp": ts, "frame_id": WORLD, "pose": _IDENTITY, "point_stride": stride,
-                "fields": fields, "data": data}
+        return {
+            "timestamp": ts,
+            "frame_id": WORLD,
+            "pose": _IDENTITY,
+            "point_stride": stride,
+            "fields": fields,
+            "data": data,
+        }
 
     def field(self, ts: dict, est, hits, soft, result) -> dict:
         """G = T + H + S at the robot: G and its heading from the step, the split recomputed
@@ -275,34 +416,68 @@ class RunTopics:
             S = np.array([gx, gy]) - T - H
         else:
             S = np.zeros(2)
-        return {"timestamp": ts, "frame_id": WORLD, "position": _xy((est.x, est.y)),
-                "G": {"x": gx, "y": gy}, "norm": math.hypot(gx, gy),
-                "theta_target": float(result.theta_target), "heading": float(est.theta),
-                "mode": result.mode, "mode_switched": bool(result.mode_switched),
-                "T": _xy(T), "H": _xy(H), "S": _xy(S),
-                "hard_hits": len(result.d_hard), "soft_hits": len(result.d_soft),
-                "d_hard": _d_counts(result.d_hard), "d_soft": _d_counts(result.d_soft)}
+        return {
+            "timestamp": ts,
+            "frame_id": WORLD,
+            "position": _xy((est.x, est.y)),
+            "G": {"x": gx, "y": gy},
+            "norm": math.hypot(gx, gy),
+            "theta_target": float(result.theta_target),
+            "heading": float(est.theta),
+            "mode": result.mode,
+            "mode_switched": bool(result.mode_switched),
+            "T": _xy(T),
+            "H": _xy(H),
+            "S": _xy(S),
+            "hard_hits": len(result.d_hard),
+            "soft_hits": len(result.d_soft),
+            "d_hard": _d_counts(result.d_hard),
+            "d_soft": _d_counts(result.d_soft),
+        }
 
     def _entity(self, ts: dict, eid: str, arrows=(), spheres=()) -> dict:
-        return {"timestamp": ts, "frame_id": WORLD, "id": eid, "lifetime": {"sec": 0, "nsec": 0},
-                "frame_locked": False, "metadata": [], "arrows": list(arrows),
-                "spheres": list(spheres), **{k: [] for k in _PRIMITIVES}}
+        return {
+            "timestamp": ts,
+            "frame_id": WORLD,
+            "id": eid,
+            "lifetime": {"sec": 0, "nsec": 0},
+            "frame_locked": False,
+            "metadata": [],
+            "arrows": list(arrows),
+            "spheres": list(spheres),
+            **{k: [] for k in _PRIMITIVES},
+        }
 
     def scene(self, ts: dict, est, result) -> dict:
         """The target as a green ball; an arrow from the robot along G, its length |G| / T0 x
         0.5 m (the attraction alone draws 0.5 m), or the arrow deleted when the guidance did
         not run."""
         tx, ty = self.target
-        target = self._entity(ts, "target", spheres=[{
-            "pose": _pose(tx, ty, 0.0), "size": _vec3(0.2, 0.2, 0.2),
-            "color": {"r": 0.1, "g": 0.8, "b": 0.2, "a": 0.9}}])
+        target = self._entity(
+            ts,
+            "target",
+            spheres=[
+                {
+                    "pose": _pose(tx, ty, 0.0),
+                    "size": _vec3(0.2, 0.2, 0.2),
+                    "color": {"r": 0.1, "g": 0.8, "b": 0.2, "a": 0.9},
+                }
+            ],
+        )
         if result is None:
             return {"deletions": [{"timestamp": ts, "type": 0, "id": "field"}], "entities": [target]}
         norm = math.hypot(float(result.field[0]), float(result.field[1]))
         length = min(2.0, 0.5 * norm / self.config.t0) if self.config.t0 > 0 else 0.5
-        arrow = {"pose": _pose(est.x, est.y, float(result.theta_target)),
-                 "shaft_length": max(0.02, length), "shaft_diameter": 0.03, "head_length": 0.08,
-                 "head_diameter": 0.07,
-                 "color": ({"r": 0.9, "g": 0.3, "b": 0.1, "a": 1.0} if result.mode == "dense"
-                           else {"r": 0.1, "g": 0.5, "b": 0.95, "a": 1.0})}
+        arrow = {
+            "pose": _pose(est.x, est.y, float(result.theta_target)),
+            "shaft_length": max(0.02, length),
+            "shaft_diameter": 0.03,
+            "head_length": 0.08,
+            "head_diameter": 0.07,
+            "color": (
+                {"r": 0.9, "g": 0.3, "b": 0.1, "a": 1.0}
+                if result.mode == "dense"
+                else {"r": 0.1, "g": 0.5, "b": 0.95, "a": 1.0}
+            ),
+        }
         return {"deletions": [], "entities": [self._entity(ts, "field", arrows=[arrow]), target]}

@@ -179,8 +179,9 @@ class LockstepClock:
         sent = self.host_offset + (port.tx_bytes if port is not None else 0)
         total = self.uno.step_for(self.step_s * 1000.0, sent)
         if port is not None and not port.wait_processed(total - self.fw_offset, 10.0):
-            raise RuntimeError(f"twin: the runtime read {port.rx_bytes} of the "
-                               f"{total - self.fw_offset} bytes the firmware sent")
+            raise RuntimeError(
+                f"twin: the runtime read {port.rx_bytes} of the {total - self.fw_offset} bytes the firmware sent"
+            )
         outcome = self.physics.advance(self.step_s, self.mode())
         self.world_t = self.t
         self.steps += 1
@@ -224,8 +225,10 @@ def robot_clocks_at(seed: int) -> dict:
     clock at an uptime between an hour and three weeks (whole milliseconds), and the URG's 24-bit
     millisecond time stamp 1 to 6 s before it wraps."""
     rng = np.random.default_rng([seed, 14])
-    return {"uptime_s": round(float(rng.uniform(3600.0, 21 * 86400.0)), 3),
-            "urg_ms": int(TIMESTAMP_WRAP_MS - rng.integers(1000, 6000))}
+    return {
+        "uptime_s": round(float(rng.uniform(3600.0, 21 * 86400.0)), 3),
+        "urg_ms": int(TIMESTAMP_WRAP_MS - rng.integers(1000, 6000)),
+    }
 
 
 class OffsetClock:
@@ -349,8 +352,10 @@ class Pause:
             at, dur = rest.split(":")
             return cls(what.strip(), float(at), float(dur))
         except ValueError as exc:
-            raise ValueError(f"--pause must be WHAT@AT:FOR (WHAT one of imu, uwb, host, lidar; AT and "
-                             f"FOR in seconds), got {text!r}: {exc}") from None
+            raise ValueError(
+                f"--pause must be WHAT@AT:FOR (WHAT one of imu, uwb, host, lidar; AT and "
+                f"FOR in seconds), got {text!r}: {exc}"
+            ) from None
 
     def report(self, events, t0: float, physics=None) -> dict:
         """What the run did about it, from the runtime's events (times since the run's start)
@@ -359,26 +364,29 @@ class Pause:
         start, end = t0 + self.at_s, t0 + self.at_s + self.for_s
         wheels = {}
         if physics is not None and physics.wheel_speeds:
-            t = np.asarray(physics.times[1:len(physics.wheel_speeds) + 1])
+            t = np.asarray(physics.times[1 : len(physics.wheel_speeds) + 1])
             v = np.abs(np.asarray(physics.wheel_speeds)).max(axis=1)
             still = np.flatnonzero((t >= start) & (v < 0.02))
-            wheels["wheels_still_after_s"] = (None if not len(still)
-                                              else round(float(t[still[0]] - start), 3))
+            wheels["wheels_still_after_s"] = None if not len(still) else round(float(t[still[0]] - start), 3)
             if len(still):
                 moving = np.flatnonzero((t > max(end, t[still[0]])) & (v > 0.05))
                 wheels["wheels_turning_again_after_s"] = (
-                    None if not len(moving) else round(float(t[moving[0]] - end), 3))
+                    None if not len(moving) else round(float(t[moving[0]] - end), 3)
+                )
         # the runtime's STOP for it: during the fault or within a second after
         stops = [e for e in events if e.kind == "stop" and start <= e.t < end + 1.0]
         first_stop = stops[0] if stops else None
-        resumed = [e for e in events if e.kind == "resume" and first_stop is not None
-                   and e.t > first_stop.t]
-        return {"pause": self.what, "at_s": self.at_s, "for_s": self.for_s,
-                "stopped_after_s": None if first_stop is None else round(first_stop.t - start, 3),
-                "stop_reason": None if first_stop is None else first_stop.detail,
-                "drove_again_after_s": None if not resumed else round(resumed[0].t - end, 3),
-                "dropped": [e.detail for e in events if e.kind == "reading_dropped"
-                            and e.t >= start], **wheels}
+        resumed = [e for e in events if e.kind == "resume" and first_stop is not None and e.t > first_stop.t]
+        return {
+            "pause": self.what,
+            "at_s": self.at_s,
+            "for_s": self.for_s,
+            "stopped_after_s": None if first_stop is None else round(first_stop.t - start, 3),
+            "stop_reason": None if first_stop is None else first_stop.detail,
+            "drove_again_after_s": None if not resumed else round(resumed[0].t - end, 3),
+            "dropped": [e.detail for e in events if e.kind == "reading_dropped" and e.t >= start],
+            **wheels,
+        }
 
 
 def _lockstep(rt, clock: LockstepClock, physics: Physics, urg, pauses=()) -> None:
@@ -449,10 +457,22 @@ def _lockstep(rt, clock: LockstepClock, physics: Physics, urg, pauses=()) -> Non
         rt.finish()
 
 
-def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=None,
-             realtime: bool = False, foxglove=None, seed: int = 1, planner: str = "curlnav",
-             before_close=None, announce=lambda line: None, mount_x: float | None = None,
-             robot_clocks: bool = True, pauses=()):
+def run_twin(
+    scenario,
+    out: Path,
+    *,
+    max_time: float | None = None,
+    firmware=None,
+    realtime: bool = False,
+    foxglove=None,
+    seed: int = 1,
+    planner: str = "curlnav",
+    before_close=None,
+    announce=lambda line: None,
+    mount_x: float | None = None,
+    robot_clocks: bool = True,
+    pauses=(),
+):
     """Run the twin of `scenario`; returns (RunResult, runtime). The run is logged to
     out/run.mcap, and served live to Foxglove at `foxglove` ("[HOST:]PORT") when given.
     `before_close(devices)` is called once the run is over and before anything is closed, with
@@ -493,8 +513,9 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
         link.step(20)
         link.hello()
         w_common, calibration = plant_calibration(uno.params())
-        calibration_file = write_messages(out / "motor-calibration.toml", calibration,
-                                          "the virtual UNO's motor model (exact)")
+        calibration_file = write_messages(
+            out / "motor-calibration.toml", calibration, "the virtual UNO's motor model (exact)"
+        )
         radius = scenario.cruise_speed / (2.0 * math.pi * w_common)  # ratio 1 = cruise speed
         uno.set("wheel_radius", f"{radius:.9g}")
         radius = float(uno.params()["wheel_radius"])
@@ -519,16 +540,21 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
 
         lidar = scenario.lidar
         raycast = swept_urg_raycaster(
-            scenario.world, range_noise_m=lidar.range_noise_m if lidar else 0.0,
-            dropout=lidar.dropout if lidar else 0.0, seed=lidar.seed if lidar else seed)
+            scenario.world,
+            range_noise_m=lidar.range_noise_m if lidar else 0.0,
+            dropout=lidar.dropout if lidar else 0.0,
+            seed=lidar.seed if lidar else seed,
+        )
 
         def sweep_poses(t):  # the sensor's pose `before` seconds before the scan goes out
             sent = sensor_clock()
-            return lambda before: sensor_pose(physics.pose_at(sent - before), mount_x, mount_y,
-                                              math.radians(mount_yaw_deg))
+            return lambda before: sensor_pose(
+                physics.pose_at(sent - before), mount_x, mount_y, math.radians(mount_yaw_deg)
+            )
 
-        urg = FakeUrg04lx(RaycastSource(raycast, sweep_poses), clock=sensor_clock,
-                          timestamp_start_ms=clocks["urg_ms"]).start()
+        urg = FakeUrg04lx(
+            RaycastSource(raycast, sweep_poses), clock=sensor_clock, timestamp_start_ms=clocks["urg_ms"]
+        ).start()
         # the BNO055's heading is a clockwise compass angle
         bno = FakeBno055(lambda t: (-math.degrees(truth()[2])) % 360.0).start()
         uwb_rng = np.random.default_rng(seed)
@@ -540,30 +566,53 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
 
         dwm = FakeDwm1001(uwb_fix).start()
         devices = [urg, bno, dwm]
-        cfg = config_from_dict({
-            "robot": {"wheel_radius_m": radius, "track_m": scenario.track,
-                      "ticks_per_rev": ticks_per_rev, "length_m": scenario.footprint.length,
-                      "width_m": scenario.footprint.width,
-                      "max_speed_mps": scenario.cruise_speed},
-            "lidar": {"port": urg.path, "mount_x_m": mount_x, "mount_y_m": mount_y,
-                      "mount_yaw_deg": mount_yaw_deg},
-            "imu": {"port": bno.path}, "uwb": {"port": dwm.path},
-            "firmware": {"port": uno.pty, "ttl_ms": 300, "calibration": str(calibration_file)},
-            "guidance": {"planner": planner, "cruise": 1.0,
-                         # the robot aims inside the judged circle: its estimate is off by
-                         # centimetres, and the judge goes by the true pose
-                         "goal_tolerance_m": 0.5 * scenario.goal_tolerance,
-                         "alignment_distance_m": 0.5, "alignment_speed": 0.3},
-        })
+        cfg = config_from_dict(
+            {
+                "robot": {
+                    "wheel_radius_m": radius,
+                    "track_m": scenario.track,
+                    "ticks_per_rev": ticks_per_rev,
+                    "length_m": scenario.footprint.length,
+                    "width_m": scenario.footprint.width,
+                    "max_speed_mps": scenario.cruise_speed,
+                },
+                "lidar": {"port": urg.path, "mount_x_m": mount_x, "mount_y_m": mount_y, "mount_yaw_deg": mount_yaw_deg},
+                "imu": {"port": bno.path},
+                "uwb": {"port": dwm.path},
+                "firmware": {"port": uno.pty, "ttl_ms": 300, "calibration": str(calibration_file)},
+                "guidance": {
+                    "planner": planner,
+                    "cruise": 1.0,
+                    # the robot aims inside the judged circle: its estimate is off by
+                    # centimetres, and the judge goes by the true pose
+                    "goal_tolerance_m": 0.5 * scenario.goal_tolerance,
+                    "alignment_distance_m": 0.5,
+                    "alignment_speed": 0.3,
+                },
+            }
+        )
         # lockstep: a cycle reads its scan only once the fake has been due to send it, so the
         # read waits for the fake's thread, however loaded the machine (a wall-clock 0.2 s
         # there made a busy machine's runs lose the LIDAR, and differ from run to run)
-        rt = Runtime(cfg, scenario.target, guidance=guidance, clock=clock,
-                     camera=simulated_camera(scenario, truth),
-                     lidar_timeout_s=0.2 if realtime else LOCKSTEP_LIDAR_TIMEOUT_S)
-        recorder = make_sinks(out / "run.mcap", scenario.target, rt.cycle.guidance_config, foxglove,
-                              mount=rt.mount, config=cfg, announce=announce)
+        rt = Runtime(
+            cfg,
+            scenario.target,
+            guidance=guidance,
+            clock=clock,
+            camera=simulated_camera(scenario, truth),
+            lidar_timeout_s=0.2 if realtime else LOCKSTEP_LIDAR_TIMEOUT_S,
+        )
+        recorder = make_sinks(
+            out / "run.mcap",
+            scenario.target,
+            rt.cycle.guidance_config,
+            foxglove,
+            mount=rt.mount,
+            config=cfg,
+            announce=announce,
+        )
         rt.recorder = recorder
+
         def mode():
             return (rt.last_command.mode or "stop") if rt.last_command else "stop"
 
@@ -592,8 +641,9 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
             physics.outcome = "interrupted"
         elif not physics.outcome:
             # the runtime stopped where it believed the target was, outside the judged circle
-            physics.outcome = {"target reached": "stopped-short",
-                               "no way through": "no-way-through"}.get(rt.outcome, "timeout")
+            physics.outcome = {"target reached": "stopped-short", "no way through": "no-way-through"}.get(
+                rt.outcome, "timeout"
+            )
         rt.clocks = dict(clocks, lidar_timestamp_wraps=rt.lidar.stats.timestamp_wraps)
         rt.faults = [p.report(rt.events, t0, None if realtime else physics) for p in pauses]
     except KeyboardInterrupt:  # outside the runtime's loop (which ends itself): end it too
@@ -605,8 +655,9 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
             period = physics.period if realtime else STEP_S
             rt.clocks, rt.faults = clocks, []
         if before_close is not None:
-            before_close({"uno": uno, "urg": urg, "bno": bno, "dwm": dwm, "physics": physics,
-                          "clock": clock, "runtime": rt})
+            before_close(
+                {"uno": uno, "urg": urg, "bno": bno, "dwm": dwm, "physics": physics, "clock": clock, "runtime": rt}
+            )
     finally:
         if recorder is not None:
             recorder.close()
@@ -620,49 +671,72 @@ def run_twin(scenario, out: Path, *, max_time: float | None = None, firmware=Non
     result = RunResult(
         scenario=replace(scenario, dt=period),
         plant=f"firmware (virtual UNO, {'real time' if realtime else 'lockstep'})",
-        outcome=physics.outcome, poses=np.array(physics.poses), modes=physics.modes,
-        mode_switches=sum(a != b for a, b in zip(physics.modes, physics.modes[1:])
-                          if {a, b} == {"sparse", "dense"}),
-        compute_ns=guide_ns, wheel_speeds=np.array(physics.wheel_speeds).reshape(-1, 2),
-        first=None, first_hard=np.empty((0, 2)), first_soft=np.empty((0, 2)),
+        outcome=physics.outcome,
+        poses=np.array(physics.poses),
+        modes=physics.modes,
+        mode_switches=sum(a != b for a, b in zip(physics.modes, physics.modes[1:]) if {a, b} == {"sparse", "dense"}),
+        compute_ns=guide_ns,
+        wheel_speeds=np.array(physics.wheel_speeds).reshape(-1, 2),
+        first=None,
+        first_hard=np.empty((0, 2)),
+        first_soft=np.empty((0, 2)),
         config=rt.cycle.guidance_config,
-        collision_pose=physics.collision_pose)
+        collision_pose=physics.collision_pose,
+    )
     result.expectation_problems = check_expectation(result)
     return result, rt
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "twin", help="the whole robot's digital twin: runtime, drivers, firmware, simulated world",
+        "twin",
+        help="the whole robot's digital twin: runtime, drivers, firmware, simulated world",
         description="Run the robot runtime with its real drivers against the fake URG-04LX, "
         "BNO055 and DWM1001 and the firmware in the virtual UNO, the scenario's world and "
         "kinematics closing the loop, in lockstep on simulated time (or paced to real time "
         "with --realtime). Writes trajectory.png and "
-        "result.json like `curlnav sim`.")
+        "result.json like `curlnav sim`.",
+    )
     p.add_argument("scenario", help="a packaged scenario name or a path to a .toml")
-    p.add_argument("--out", type=Path, metavar="DIR",
-                   help="output folder (default out/twin/SCENARIO, replaced by each run)")
+    p.add_argument(
+        "--out", type=Path, metavar="DIR", help="output folder (default out/twin/SCENARIO, replaced by each run)"
+    )
     from curlnav.clikit import add_force_option
 
     add_force_option(p)
-    p.add_argument("--max-time", type=float, metavar="S",
-                   help="stop after S seconds (simulated; wall seconds with --realtime)")
+    p.add_argument(
+        "--max-time", type=float, metavar="S", help="stop after S seconds (simulated; wall seconds with --realtime)"
+    )
     add_foxglove_option(p)
-    p.add_argument("--planner", choices=("curlnav", "paper"), default="curlnav",
-                   help="the runtime's planner (default curlnav; paper: the paper's guidance "
-                   "and steering as printed)")
-    p.add_argument("--realtime", action="store_true",
-                   help="run paced to the wall clock with the runtime's own threads, as on the "
-                   "robot (default: lockstep on simulated time, deterministic)")
-    p.add_argument("--pause", type=_pause, action="append", default=[], metavar="WHAT@AT:FOR",
-                   help="a fault: the IMU or UWB reader thread (imu, uwb) or the whole host "
-                   "(host) stops for FOR seconds, AT seconds into the run (repeatable); "
-                   "result.json's faults say what the run did")
-    p.add_argument("--zero-clocks", action="store_true",
-                   help="start every clock at 0 (default: where a robot's are, an uptime of "
-                   "hours to weeks and the LIDAR's time stamp near its wrap)")
-    p.add_argument("--seed", type=int, default=1,
-                   help="seed of the clocks' start and the sensors' noise (default 1)")
+    p.add_argument(
+        "--planner",
+        choices=("curlnav", "paper"),
+        default="curlnav",
+        help="the runtime's planner (default curlnav; paper: the paper's guidance and steering as printed)",
+    )
+    p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="run paced to the wall clock with the runtime's own threads, as on the "
+        "robot (default: lockstep on simulated time, deterministic)",
+    )
+    p.add_argument(
+        "--pause",
+        type=_pause,
+        action="append",
+        default=[],
+        metavar="WHAT@AT:FOR",
+        help="a fault: the IMU or UWB reader thread (imu, uwb) or the whole host "
+        "(host) stops for FOR seconds, AT seconds into the run (repeatable); "
+        "result.json's faults say what the run did",
+    )
+    p.add_argument(
+        "--zero-clocks",
+        action="store_true",
+        help="start every clock at 0 (default: where a robot's are, an uptime of "
+        "hours to weeks and the LIDAR's time stamp near its wrap)",
+    )
+    p.add_argument("--seed", type=int, default=1, help="seed of the clocks' start and the sensors' noise (default 1)")
     add_log_level_option(p)
     p.set_defaults(func=main)
 
@@ -681,16 +755,29 @@ def main(args: argparse.Namespace) -> int:
     from curlnav.sim.plot import plot_trajectory
     from curlnav.sim.vuno import VunoError
 
-    scenario, out = open_scenario("twin", args.scenario, args.max_time, args.out,
-                                  results=("result.json", "trajectory.png", "run.mcap"),
-                                  force=args.force)
+    scenario, out = open_scenario(
+        "twin",
+        args.scenario,
+        args.max_time,
+        args.out,
+        results=("result.json", "trajectory.png", "run.mcap"),
+        force=args.force,
+    )
     out.mkdir(parents=True, exist_ok=True)
     log_file = configure_logging(args.log_level, out / "run.log")
     try:
-        result, rt = run_twin(scenario, out, max_time=args.max_time, realtime=args.realtime,
-                              foxglove=args.foxglove, announce=print, planner=args.planner,
-                              seed=args.seed, robot_clocks=not args.zero_clocks,
-                              pauses=args.pause)
+        result, rt = run_twin(
+            scenario,
+            out,
+            max_time=args.max_time,
+            realtime=args.realtime,
+            foxglove=args.foxglove,
+            announce=print,
+            planner=args.planner,
+            seed=args.seed,
+            robot_clocks=not args.zero_clocks,
+            pauses=args.pause,
+        )
     except (VunoError, LiveViewError, FirmwareSetupError) as exc:
         return runtime_failure(f"twin: {exc}")
     except KeyboardInterrupt:  # before the runtime existed: nothing moved, nothing to stop
@@ -702,11 +789,13 @@ def main(args: argparse.Namespace) -> int:
     (out / "result.json").write_text(json.dumps(summary, indent=2) + "\n")
     png = plot_trajectory(result, out / "trajectory.png")
     t = summary["runtime"]["timing_ms"].get("total", {})
-    print(f"{scenario.name} (twin): {summary['outcome']} in {summary['simulated_time_s']:g} s, "
-          f"path {summary['path_length_m']:.2f} m, straight line {summary['straight_line_m']:.2f} m,"
-          f" {rt.stats.cycles} cycles, {rt.stats.drives} DRIVE, {rt.stats.stops} STOP, "
-          f"scan->DRIVE written median {t.get('median_ms', float('nan')):.2f} ms "
-          f"p99 {t.get('p99_ms', float('nan')):.2f} ms")
+    print(
+        f"{scenario.name} (twin): {summary['outcome']} in {summary['simulated_time_s']:g} s, "
+        f"path {summary['path_length_m']:.2f} m, straight line {summary['straight_line_m']:.2f} m,"
+        f" {rt.stats.cycles} cycles, {rt.stats.drives} DRIVE, {rt.stats.stops} STOP, "
+        f"scan->DRIVE written median {t.get('median_ms', float('nan')):.2f} ms "
+        f"p99 {t.get('p99_ms', float('nan')):.2f} ms"
+    )
     print(f"picture: {png}")
     print(f"numbers: {out / 'result.json'}")
     print(describe(rt.recorder))
@@ -719,14 +808,22 @@ def main(args: argparse.Namespace) -> int:
 def twin_runtime_summary(rt, planner: str) -> dict:
     """result.json's "runtime": counts, timings, events, clocks and what each fault did."""
     ekf = rt.estimator.ekf
-    return {"planner": planner, "outcome": rt.outcome, "cycles": rt.stats.cycles,
-            "drives": rt.stats.drives, "stops": rt.stats.stops,
-            "stale_scans_skipped": rt.lidar.stats.stale_skipped,
-            "dropped_scans": rt.lidar.stats.dropped_scans,
-            "firmware_bad_frames": rt.firmware.bad_frames,
-            "telemetry_rejected": rt.firmware.telemetry_rejected,
-            "uwb_rejected": ekf.rejected_uwb, "uwb_reseeded": ekf.reseeded_uwb,
-            "readings_dropped": dict(rt.rejected_readings), "self_hits": rt.self_hits,
-            "clocks": getattr(rt, "clocks", {}), "faults": getattr(rt, "faults", []),
-            "timing_ms": rt.stats.summary(),
-            "events": [[round(e.t, 3), e.kind, e.detail] for e in rt.events]}
+    return {
+        "planner": planner,
+        "outcome": rt.outcome,
+        "cycles": rt.stats.cycles,
+        "drives": rt.stats.drives,
+        "stops": rt.stats.stops,
+        "stale_scans_skipped": rt.lidar.stats.stale_skipped,
+        "dropped_scans": rt.lidar.stats.dropped_scans,
+        "firmware_bad_frames": rt.firmware.bad_frames,
+        "telemetry_rejected": rt.firmware.telemetry_rejected,
+        "uwb_rejected": ekf.rejected_uwb,
+        "uwb_reseeded": ekf.reseeded_uwb,
+        "readings_dropped": dict(rt.rejected_readings),
+        "self_hits": rt.self_hits,
+        "clocks": getattr(rt, "clocks", {}),
+        "faults": getattr(rt, "faults", []),
+        "timing_ms": rt.stats.summary(),
+        "events": [[round(e.t, 3), e.kind, e.detail] for e in rt.events],
+    }

@@ -14,7 +14,21 @@ from curlnav.sim.sensors import Camera, Lidar
 from curlnav.sim.world import Footprint, World, load_barn_csv
 
 __all__ = [
-    "Camera", "DiffDriveState", "Footprint", "IdealPlant", "Lidar", "MotorPlant", "Plant",
-    "RunResult", "Scenario", "ScenarioError", "World", "euler_step", "list_scenarios",
-    "load_barn_csv", "load_scenario", "run", "wrap_angle",
+    "Camera",
+    "DiffDriveState",
+    "Footprint",
+    "IdealPlant",
+    "Lidar",
+    "MotorPlant",
+    "Plant",
+    "RunResult",
+    "Scenario",
+    "ScenarioError",
+    "World",
+    "euler_step",
+    "list_scenarios",
+    "load_barn_csv",
+    "load_scenario",
+    "run",
+    "wrap_angle",
 ]

@@ -21,8 +21,10 @@ SOURCE_TREE = _SOURCE if (_SOURCE / "host" / "curlnav").is_dir() else None
 HARNESS = Path("vuno") / "vuno"
 FIRMWARE = Path("firmware") / "curlnav.elf"
 
-HOW_TO_BUILD = ("build it in a curlnav checkout with `make vuno firmware`, then run there or "
-                "set CURLNAV_BUILD=/path/to/curlnav/build")
+HOW_TO_BUILD = (
+    "build it in a curlnav checkout with `make vuno firmware`, then run there or "
+    "set CURLNAV_BUILD=/path/to/curlnav/build"
+)
 
 
 def build_folders() -> list[Path]:

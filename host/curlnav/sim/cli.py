@@ -23,23 +23,35 @@ SIM_RESULTS = ("result.json", "trajectory.png", "trajectory.gif")
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "sim", help="run a simulated scenario (the paper's figures and more)",
+        "sim",
+        help="run a simulated scenario (the paper's figures and more)",
         description="Run a scenario in the kinematic simulator; write trajectory.png and "
-        "result.json (and trajectory.gif with --animate) to the output folder.")
+        "result.json (and trajectory.gif with --animate) to the output folder.",
+    )
     p.add_argument("scenario", nargs="?", help="a packaged scenario name or a path to a .toml")
     p.add_argument("--list", action="store_true", help="list the packaged scenarios")
-    p.add_argument("--out", type=Path, metavar="DIR",
-                   help="output folder (default out/sim/SCENARIO, replaced by each run)")
+    p.add_argument(
+        "--out", type=Path, metavar="DIR", help="output folder (default out/sim/SCENARIO, replaced by each run)"
+    )
     add_force_option(p)
     p.add_argument("--animate", action="store_true", help="also write trajectory.gif")
-    p.add_argument("--plant", choices=("ideal", "motor", "firmware"),
-                   help="wheel model (default: the scenario's, usually ideal); firmware: wheel "
-                   "speeds from the real firmware in the virtual UNO")
-    p.add_argument("--firmware", nargs="?", const="", metavar="ELF",
-                   help="the firmware ELF to run (as in vuno, calibrate and twin); implies "
-                   "--plant firmware (default build/firmware/curlnav.elf)")
-    p.add_argument("--max-time", type=float, metavar="S",
-                   help="stop after S simulated seconds (default: the scenario's)")
+    p.add_argument(
+        "--plant",
+        choices=("ideal", "motor", "firmware"),
+        help="wheel model (default: the scenario's, usually ideal); firmware: wheel "
+        "speeds from the real firmware in the virtual UNO",
+    )
+    p.add_argument(
+        "--firmware",
+        nargs="?",
+        const="",
+        metavar="ELF",
+        help="the firmware ELF to run (as in vuno, calibrate and twin); implies "
+        "--plant firmware (default build/firmware/curlnav.elf)",
+    )
+    p.add_argument(
+        "--max-time", type=float, metavar="S", help="stop after S simulated seconds (default: the scenario's)"
+    )
     p.set_defaults(func=main)
 
 
@@ -58,16 +70,14 @@ def main(args: argparse.Namespace) -> int:
     if not args.scenario:
         raise CliError("sim: give a SCENARIO (name or .toml path), or --list")
     if args.firmware is not None and args.plant not in (None, "firmware"):
-        raise CliError(f"sim: --firmware and --plant {args.plant} both choose the wheel model; "
-                       "give one")
+        raise CliError(f"sim: --firmware and --plant {args.plant} both choose the wheel model; give one")
     if args.plant == "firmware" or args.firmware is not None:
         args.plant, args.firmware = None, args.firmware or None
         firmware = True
     else:
         firmware = False
     results = SIM_RESULTS if args.animate else SIM_RESULTS[:2]
-    scenario, out = open_scenario("sim", args.scenario, args.max_time, args.out,
-                                  results=results, force=args.force)
+    scenario, out = open_scenario("sim", args.scenario, args.max_time, args.out, results=results, force=args.force)
 
     from curlnav.sim.plot import animate_trajectory, plot_trajectory
     from curlnav.sim.runner import run
@@ -76,11 +86,12 @@ def main(args: argparse.Namespace) -> int:
     plant_errors: tuple[type[Exception], ...] = ()
     if firmware:
         from curlnav.sim.vuno import FirmwarePlant, VunoError
-        plant, plant_errors = (FirmwarePlant(scenario.cruise_speed, args.firmware),
-                               (VunoError,))
+
+        plant, plant_errors = (FirmwarePlant(scenario.cruise_speed, args.firmware), (VunoError,))
     try:
-        result = run(scenario, plant, max_time=args.max_time,
-                     record_hits=args.animate and scenario.sensing == "sensors")
+        result = run(
+            scenario, plant, max_time=args.max_time, record_hits=args.animate and scenario.sensing == "sensors"
+        )
     except ScenarioError as exc:
         raise CliError(str(exc)) from None
     except plant_errors as exc:
@@ -90,11 +101,13 @@ def main(args: argparse.Namespace) -> int:
     summary = result.summary()
     (out / "result.json").write_text(json.dumps(summary, indent=2) + "\n")
     png = plot_trajectory(result, out / "trajectory.png")
-    print(f"{scenario.name}: {summary['outcome']} in {summary['simulated_time_s']:g} s "
-          f"({summary['steps']} steps), path {summary['path_length_m']:.2f} m, straight line "
-          f"{summary['straight_line_m']:.2f} m, {summary['mode_switches']} mode switches, "
-          f"compute median {summary['compute_us_median']} us max {summary['compute_us_max']} us,"
-          f" plant {summary['plant']}")
+    print(
+        f"{scenario.name}: {summary['outcome']} in {summary['simulated_time_s']:g} s "
+        f"({summary['steps']} steps), path {summary['path_length_m']:.2f} m, straight line "
+        f"{summary['straight_line_m']:.2f} m, {summary['mode_switches']} mode switches, "
+        f"compute median {summary['compute_us_median']} us max {summary['compute_us_max']} us,"
+        f" plant {summary['plant']}"
+    )
     print(f"picture: {png}")
     print(f"numbers: {out / 'result.json'}")
     if args.animate:
@@ -112,9 +125,15 @@ def report_expectation(result) -> int:
     return 0
 
 
-def open_scenario(command: str, name: str, max_time: float | None, out: Path | None, *,
-                  results: tuple[str, ...] = ("result.json", "trajectory.png"),
-                  force: bool = False):
+def open_scenario(
+    command: str,
+    name: str,
+    max_time: float | None,
+    out: Path | None,
+    *,
+    results: tuple[str, ...] = ("result.json", "trajectory.png"),
+    force: bool = False,
+):
     """The scenario and the output folder a run command writes to, or a CliError naming the
     command and what is wrong (a bad --max-time, a bad scenario file, a folder it cannot make
     or write in, `results` already in a folder the user named, unless `force`). The default

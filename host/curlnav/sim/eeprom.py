@@ -17,14 +17,13 @@ from pathlib import Path
 from curlnav.protocol.framing import crc16
 from curlnav.protocol.messages import Calibration, Config
 
-EEPROM_SIZE = 1024            # ATmega328P
-SETTINGS_VERSION = 2          # firmware/src/settings.h (the records' layout below)
+EEPROM_SIZE = 1024  # ATmega328P
+SETTINGS_VERSION = 2  # firmware/src/settings.h (the records' layout below)
 CALIB_BRANCHES = 4
 # (name, offset, payload length), as settings.h lays them out
 RECORDS = (("resets", 0, 2),)
 RECORDS += (("config", RECORDS[-1][1] + 4 + RECORDS[-1][2], Config.LENGTH),)
-RECORDS += (("calibration", RECORDS[-1][1] + 4 + RECORDS[-1][2],
-             CALIB_BRANCHES * Calibration.LENGTH),)
+RECORDS += (("calibration", RECORDS[-1][1] + 4 + RECORDS[-1][2], CALIB_BRANCHES * Calibration.LENGTH),)
 IMAGE_END = RECORDS[-1][1] + 4 + RECORDS[-1][2]
 
 
@@ -36,12 +35,12 @@ def valid_records(image: bytes) -> list[str]:
     """The names of the records whose version, length and CRC hold."""
     good = []
     for name, at, length in RECORDS:
-        rec = image[at:at + 4 + length]
+        rec = image[at : at + 4 + length]
         # any settings version: an image an older firmware saved is an image all the same
         if len(rec) < 4 + length or rec[0] in (0x00, 0xFF) or rec[1] != length:
             continue
         stored = rec[2 + length] | (rec[3 + length] << 8)
-        if crc16(rec[:2 + length]) == stored:
+        if crc16(rec[: 2 + length]) == stored:
             good.append(name)
     return good
 
@@ -51,8 +50,7 @@ def check_image(image: bytes) -> list[str]:
     if len(image) != EEPROM_SIZE:
         raise EepromImageError(f"{len(image)} bytes, not the {EEPROM_SIZE} of an EEPROM image")
     if any(b != 0xFF for b in image[IMAGE_END:]):
-        raise EepromImageError(f"bytes beyond {IMAGE_END} are not erased (0xFF): not written "
-                               "by the firmware")
+        raise EepromImageError(f"bytes beyond {IMAGE_END} are not erased (0xFF): not written by the firmware")
     good = valid_records(image)
     if not good and any(b != 0xFF for b in image[:IMAGE_END]):
         raise EepromImageError("no settings record with a valid CRC")
@@ -90,5 +88,12 @@ def check_image_file(path: str | os.PathLike) -> str:
     return f"records {', '.join(good)}" if good else "erased"
 
 
-__all__ = ["EEPROM_SIZE", "EepromImageError", "IMAGE_END", "RECORDS", "check_image",
-           "check_image_file", "valid_records"]
+__all__ = [
+    "EEPROM_SIZE",
+    "EepromImageError",
+    "IMAGE_END",
+    "RECORDS",
+    "check_image",
+    "check_image_file",
+    "valid_records",
+]

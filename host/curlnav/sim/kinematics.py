@@ -19,8 +19,8 @@ class DiffDriveState:
     x: float
     y: float
     heading: float
-    v: float = 0.0       # forward speed, m/s
-    omega: float = 0.0   # yaw rate, rad/s
+    v: float = 0.0  # forward speed, m/s
+    omega: float = 0.0  # yaw rate, rad/s
 
     @property
     def velocity(self) -> tuple[float, float]:
@@ -32,8 +32,7 @@ class DiffDriveState:
         return self.x, self.y, self.heading
 
 
-def euler_step(state: DiffDriveState, v_left: float, v_right: float, track: float,
-               dt: float) -> DiffDriveState:
+def euler_step(state: DiffDriveState, v_left: float, v_right: float, track: float, dt: float) -> DiffDriveState:
     """The state after `dt` seconds with the given wheel speeds (one explicit Euler step)."""
     v = 0.5 * (v_left + v_right)
     omega = (v_right - v_left) / track

@@ -78,8 +78,7 @@ class MotorPlant:
             raise ValueError(f"motor gamma must be a positive number (1/s), got {self.gamma}")
         if not (0.0 <= self.dead_band < 1.0):
             raise ValueError(f"motor dead_band must be in [0, 1), got {self.dead_band}")
-        for key in ("gain_left_forward", "gain_left_reverse", "gain_right_forward",
-                    "gain_right_reverse"):
+        for key in ("gain_left_forward", "gain_left_reverse", "gain_right_forward", "gain_right_reverse"):
             g = getattr(self, key)
             if not (math.isfinite(g) and g >= 0):
                 raise ValueError(f"motor {key} must be a number >= 0, got {g}")
@@ -100,9 +99,10 @@ class MotorPlant:
         # Mean of the exponential approach over the step: what the wheel covers, divided by dt.
         mean_weight = (1.0 - decay) / (self.gamma * dt)
         out = []
-        for attr, u, gf, gr in (("v_left", left, self.gain_left_forward, self.gain_left_reverse),
-                                ("v_right", right, self.gain_right_forward,
-                                 self.gain_right_reverse)):
+        for attr, u, gf, gr in (
+            ("v_left", left, self.gain_left_forward, self.gain_left_reverse),
+            ("v_right", right, self.gain_right_forward, self.gain_right_reverse),
+        ):
             v0 = getattr(self, attr)
             v_st = self.steady_speed(u, gf, gr)
             out.append(v_st + (v0 - v_st) * mean_weight)

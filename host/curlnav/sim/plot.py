@@ -57,15 +57,13 @@ def _draw_world(ax, result: RunResult) -> None:
     if patches:
         ax.add_collection(PatchCollection(patches, facecolor=HARD, edgecolor=HARD, zorder=3))
     if len(w.segments):
-        ax.add_collection(LineCollection(w.segments.reshape(-1, 2, 2), colors=HARD,
-                                         linewidths=2.0, zorder=3))
+        ax.add_collection(LineCollection(w.segments.reshape(-1, 2, 2), colors=HARD, linewidths=2.0, zorder=3))
     if len(w.points) and w.point_radius == 0:
         ax.plot(w.points[:, 0], w.points[:, 1], "o", color=HARD, ms=6, zorder=3)
     soft = [Circle((x, y), r) for x, y, r in w.soft_circles]
     soft += [Polygon(p, closed=True) for p in w.soft_polygons]
     if soft:
-        ax.add_collection(PatchCollection(soft, facecolor=SOFT, edgecolor=SOFT, alpha=0.35,
-                                          zorder=2))
+        ax.add_collection(PatchCollection(soft, facecolor=SOFT, edgecolor=SOFT, alpha=0.35, zorder=2))
     if len(w.soft_points):
         # Larger and underneath: a hard obstacle on the same spot shows as a ringed dot.
         ax.plot(w.soft_points[:, 0], w.soft_points[:, 1], "o", color=SOFT, ms=9, zorder=2.5)
@@ -74,8 +72,7 @@ def _draw_world(ax, result: RunResult) -> None:
 def _draw_expectation(ax, result: RunResult) -> None:
     exp = result.scenario.expect
     for poly in exp.never_enter:
-        ax.add_patch(Polygon(poly, closed=True, fill=False, hatch="//", edgecolor="0.6",
-                             linestyle="--", zorder=1))
+        ax.add_patch(Polygon(poly, closed=True, fill=False, hatch="//", edgecolor="0.6", linestyle="--", zorder=1))
     for x, y, r in exp.visits:
         ax.add_patch(Circle((x, y), r, fill=False, edgecolor="0.5", linestyle=":", zorder=1))
 
@@ -86,19 +83,36 @@ def _draw_field(ax, result: RunResult, lo: np.ndarray, hi: np.ndarray, n: int = 
     if result.first is None:
         return
     step = max(hi - lo) / n
-    gx, gy = np.meshgrid(np.arange(lo[0] + step / 2, hi[0], step),
-                         np.arange(lo[1] + step / 2, hi[1], step))
+    gx, gy = np.meshgrid(np.arange(lo[0] + step / 2, hi[0], step), np.arange(lo[1] + step / 2, hi[1], step))
     pts = np.column_stack([gx.ravel(), gy.ravel()])
     s = result.scenario
-    g = field_at(pts, np.array(s.target, float), result.first_hard, result.first_soft,
-                 result.first.d_hard, result.first.d_soft, result.config)
+    g = field_at(
+        pts,
+        np.array(s.target, float),
+        result.first_hard,
+        result.first_soft,
+        result.first.d_hard,
+        result.first.d_soft,
+        result.config,
+    )
     norm = np.hypot(g[:, 0], g[:, 1])
     ok = norm > 0
     safe = np.where(ok, norm, 1.0)
     u = np.where(ok, g[:, 0] / safe, 0.0)
     v = np.where(ok, g[:, 1] / safe, 0.0)
-    ax.quiver(pts[:, 0], pts[:, 1], u, v, color=FIELD, alpha=0.5, angles="xy",
-              scale_units="xy", scale=1.0 / (0.75 * step), width=0.0022, zorder=1)
+    ax.quiver(
+        pts[:, 0],
+        pts[:, 1],
+        u,
+        v,
+        color=FIELD,
+        alpha=0.5,
+        angles="xy",
+        scale_units="xy",
+        scale=1.0 / (0.75 * step),
+        width=0.0022,
+        zorder=1,
+    )
 
 
 def _footprint_patch(result: RunResult, pose, **kw) -> Polygon:
@@ -120,23 +134,21 @@ def _legend(ax, result: RunResult) -> None:
         Line2D([], [], color=MODE_COLOURS["dense"], lw=2, label="path, dense mode"),
         Line2D([], [], marker="o", ls="", color="0.3", ms=5, label="start"),
         Line2D([], [], marker="*", ls="", color=TARGET, ms=14, label="target"),
-        Line2D([], [], marker=r"$\rightarrow$", ls="", color=FIELD, ms=12,
-               label="field at first step"),
+        Line2D([], [], marker=r"$\rightarrow$", ls="", color=FIELD, ms=12, label="field at first step"),
     ]
     if len(w.soft_points) or len(w.soft_circles) or w.soft_polygons:
         handles.insert(1, Patch(color=SOFT, label="soft obstacle"))
     if result.scenario.sensing == "sensors":
         handles.append(Line2D([], [], marker=".", ls="", color=HITS, label="LIDAR hits"))
     if result.collided:
-        handles.append(Line2D([], [], marker="X", ls="", color="crimson", ms=10,
-                              label="collision"))
+        handles.append(Line2D([], [], marker="X", ls="", color="crimson", ms=10, label="collision"))
     if result.scenario.expect.never_enter:
         handles.append(Patch(fill=False, hatch="//", edgecolor="0.6", label="must not enter"))
     if len(result.scenario.expect.visits):
-        handles.append(Line2D([], [], marker="o", ls="", mfc="none", mec="0.5", ms=12,
-                              label="must pass through"))
-    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8,
-              frameon=False, borderaxespad=0.0)
+        handles.append(Line2D([], [], marker="o", ls="", mfc="none", mec="0.5", ms=12, label="must pass through"))
+    ax.legend(
+        handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False, borderaxespad=0.0
+    )
 
 
 def _setup_axes(result: RunResult, size: float = 7.0):
@@ -165,10 +177,12 @@ def _setup_axes(result: RunResult, size: float = 7.0):
 
 def _title(result: RunResult) -> str:
     d = result.summary()
-    return (f"{result.scenario.name}: {result.scenario.title}\n"
-            f"{d['outcome']} after {d['simulated_time_s']:g} s, path {d['path_length_m']:.1f} m "
-            f"(straight line {d['straight_line_m']:.1f} m), {d['mode_switches']} mode switches,"
-            f" plant {result.plant}")
+    return (
+        f"{result.scenario.name}: {result.scenario.title}\n"
+        f"{d['outcome']} after {d['simulated_time_s']:g} s, path {d['path_length_m']:.1f} m "
+        f"(straight line {d['straight_line_m']:.1f} m), {d['mode_switches']} mode switches,"
+        f" plant {result.plant}"
+    )
 
 
 def plot_trajectory(result: RunResult, path: str | Path) -> Path:
@@ -178,11 +192,9 @@ def plot_trajectory(result: RunResult, path: str | Path) -> Path:
     if len(result.first_hard) and result.scenario.sensing == "sensors":
         h = result.first_hard
         ax.plot(h[:, 0], h[:, 1], ".", color=HITS, ms=2, zorder=2, label="first scan")
-    ax.add_patch(_footprint_patch(result, result.poses[-1], facecolor="red", edgecolor="k",
-                                  lw=0.8, zorder=6))
+    ax.add_patch(_footprint_patch(result, result.poses[-1], facecolor="red", edgecolor="k", lw=0.8, zorder=6))
     if result.collision_pose is not None:
-        ax.plot(*result.collision_pose[:2], marker="X", color="crimson", ms=14, mec="white",
-                zorder=8)
+        ax.plot(*result.collision_pose[:2], marker="X", color="crimson", ms=14, mec="white", zorder=8)
     _legend(ax, result)
     ax.set_title(_title(result), fontsize=9)
     fig.tight_layout()
@@ -192,8 +204,7 @@ def plot_trajectory(result: RunResult, path: str | Path) -> Path:
     return path
 
 
-def animate_trajectory(result: RunResult, path: str | Path, max_frames: int = 100,
-                       fps: int = 10) -> Path:
+def animate_trajectory(result: RunResult, path: str | Path, max_frames: int = 100, fps: int = 10) -> Path:
     """Write an animated GIF of the run: the robot moving, its path growing, its LIDAR hits
     (when the run recorded them). The static picture is drawn once and each frame only
     redraws the moving parts on top of it (blitting), then pillow writes the GIF."""
@@ -210,8 +221,7 @@ def animate_trajectory(result: RunResult, path: str | Path, max_frames: int = 10
     segs, colours = full.get_segments(), full.get_colors()
     path_line = LineCollection([], linewidths=2.0, zorder=4, animated=True)
     ax.add_collection(path_line)
-    robot = _footprint_patch(result, result.poses[0], facecolor="red", edgecolor="k",
-                             zorder=6, animated=True)
+    robot = _footprint_patch(result, result.poses[0], facecolor="red", edgecolor="k", zorder=6, animated=True)
     ax.add_patch(robot)
     (hits,) = ax.plot([], [], ".", color=HITS, ms=2, zorder=2, animated=True)
     (marker,) = ax.plot([], [], "o", color="red", ms=5, mec="k", zorder=6, animated=True)
@@ -250,6 +260,5 @@ def animate_trajectory(result: RunResult, path: str | Path, max_frames: int = 10
         images.append(frame.quantize(palette=palette, dither=Image.Dither.NONE))
     plt.close(fig)
     path = Path(path)
-    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps),
-                   loop=0, optimize=False)
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0, optimize=False)
     return path

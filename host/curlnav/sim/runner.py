@@ -36,13 +36,13 @@ class RunResult:
     scenario: Scenario
     plant: str
     outcome: str
-    poses: np.ndarray                  # (K + 1, 3) x, y, heading after each step, start first
-    modes: list[str]                   # (K,) guidance mode used for each step
+    poses: np.ndarray  # (K + 1, 3) x, y, heading after each step, start first
+    modes: list[str]  # (K,) guidance mode used for each step
     mode_switches: int
-    compute_ns: np.ndarray             # (K,) guidance + steering time per step
-    wheel_speeds: np.ndarray           # (K, 2) achieved v_left, v_right
-    first: GuidanceResult | None       # the first step's guidance (for the quiver)
-    first_hard: np.ndarray             # the first step's hits
+    compute_ns: np.ndarray  # (K,) guidance + steering time per step
+    wheel_speeds: np.ndarray  # (K, 2) achieved v_left, v_right
+    first: GuidanceResult | None  # the first step's guidance (for the quiver)
+    first_hard: np.ndarray  # the first step's hits
     first_soft: np.ndarray
     config: GuidanceConfig
     collision_pose: np.ndarray | None = None
@@ -94,7 +94,8 @@ class RunResult:
             "expected_outcome": list(s.expect.outcomes),
             "expectation_met": self.expectation_met,
             "expectation_problems": self.expectation_problems,
-            "collision_pose": None if self.collision_pose is None
+            "collision_pose": None
+            if self.collision_pose is None
             else [round(float(v), 4) for v in self.collision_pose],
         }
 
@@ -133,8 +134,9 @@ def _next_due(t: float, due: float, period: float) -> float:
     return due + period * (math.floor((t - due) / period + _EPS) + 1)
 
 
-def run(scenario: Scenario, plant: Plant | None = None, max_time: float | None = None,
-        record_hits: bool = False) -> RunResult:
+def run(
+    scenario: Scenario, plant: Plant | None = None, max_time: float | None = None, record_hits: bool = False
+) -> RunResult:
     """Run `scenario` to its end (goal, collision, no progress or time out)."""
     plant = plant or scenario.make_plant()
     plant.reset()
@@ -143,8 +145,9 @@ def run(scenario: Scenario, plant: Plant | None = None, max_time: float | None =
     sensing = Sensing(scenario)
     dt = scenario.dt
     target = np.array(scenario.target, dtype=float)
-    world_step = WorldStep(scenario.world, scenario.footprint, scenario.track, scenario.target,
-                           scenario.goal_tolerance, plant)
+    world_step = WorldStep(
+        scenario.world, scenario.footprint, scenario.track, scenario.target, scenario.goal_tolerance, plant
+    )
     max_steps = max(1, round((max_time or scenario.max_time) / dt))
     stall_steps = max(1, round(scenario.stall_time / dt))
 
@@ -166,8 +169,16 @@ def run(scenario: Scenario, plant: Plant | None = None, max_time: float | None =
     for k in range(max_steps):
         pose = np.array(state.pose)
         hard, soft = sensing.read(k * dt, state.pose)
-        obs = Observation(time=k * dt, pose=pose, velocity=np.array(state.velocity), goal=target,
-                          angles=no_scan, ranges=no_scan, hits=hard, soft=soft)
+        obs = Observation(
+            time=k * dt,
+            pose=pose,
+            velocity=np.array(state.velocity),
+            goal=target,
+            angles=no_scan,
+            ranges=no_scan,
+            hits=hard,
+            soft=soft,
+        )
 
         t0 = time.perf_counter_ns()
         cmd = planner.step(obs)
@@ -200,11 +211,20 @@ def run(scenario: Scenario, plant: Plant | None = None, max_time: float | None =
             break
 
     result = RunResult(
-        scenario=scenario, plant=getattr(plant, "name", type(plant).__name__), outcome=outcome,
-        poses=np.array(poses), modes=modes, mode_switches=switches,
-        compute_ns=np.array(compute_ns, dtype=float), wheel_speeds=np.array(wheels),
-        first=first, first_hard=first_hard, first_soft=first_soft, config=cfg,
-        collision_pose=collision_pose, hits_log=hits_log,
+        scenario=scenario,
+        plant=getattr(plant, "name", type(plant).__name__),
+        outcome=outcome,
+        poses=np.array(poses),
+        modes=modes,
+        mode_switches=switches,
+        compute_ns=np.array(compute_ns, dtype=float),
+        wheel_speeds=np.array(wheels),
+        first=first,
+        first_hard=first_hard,
+        first_soft=first_soft,
+        config=cfg,
+        collision_pose=collision_pose,
+        hits_log=hits_log,
     )
     result.expectation_problems = check_expectation(result)
     return result

@@ -82,14 +82,23 @@ class _Table:
         return self.data[key]
 
     @overload
-    def number(self, key: str, default: None, *, lo: float | None = None, hi: float | None = None,
-               positive: bool = False) -> float | None: ...
+    def number(
+        self, key: str, default: None, *, lo: float | None = None, hi: float | None = None, positive: bool = False
+    ) -> float | None: ...
     @overload
-    def number(self, key: str, default: float | _Required = _REQUIRED, *, lo: float | None = None,
-               hi: float | None = None, positive: bool = False) -> float: ...
+    def number(
+        self,
+        key: str,
+        default: float | _Required = _REQUIRED,
+        *,
+        lo: float | None = None,
+        hi: float | None = None,
+        positive: bool = False,
+    ) -> float: ...
 
-    def number(self, key: str, default=_REQUIRED, *, lo: float | None = None,
-               hi: float | None = None, positive: bool = False) -> float | None:
+    def number(
+        self, key: str, default=_REQUIRED, *, lo: float | None = None, hi: float | None = None, positive: bool = False
+    ) -> float | None:
         value = self.raw(key, default)
         if value is None:
             return None
@@ -117,8 +126,7 @@ class _Table:
     @overload
     def string(self, key: str, default: None, choices: tuple[str, ...] | None = None) -> str | None: ...
     @overload
-    def string(self, key: str, default: str | _Required = _REQUIRED,
-               choices: tuple[str, ...] | None = None) -> str: ...
+    def string(self, key: str, default: str | _Required = _REQUIRED, choices: tuple[str, ...] | None = None) -> str: ...
 
     def string(self, key: str, default=_REQUIRED, choices: tuple[str, ...] | None = None) -> str | None:
         value = self.raw(key, default)
@@ -139,8 +147,9 @@ class _Table:
     @overload
     def numbers(self, key: str, default: None, *, length: int | None = None) -> list[float] | None: ...
     @overload
-    def numbers(self, key: str, default: list[float] | _Required = _REQUIRED, *,
-                length: int | None = None) -> list[float]: ...
+    def numbers(
+        self, key: str, default: list[float] | _Required = _REQUIRED, *, length: int | None = None
+    ) -> list[float]: ...
 
     def numbers(self, key: str, default=_REQUIRED, *, length: int | None = None) -> list[float] | None:
         value = self.raw(key, default)
@@ -164,8 +173,11 @@ class _Table:
         if not isinstance(value, list):
             self.fail(key, f"must be a list of [{cols} numbers] rows, got {value!r}")
         for i, row in enumerate(value):
-            if not (isinstance(row, list) and len(row) == cols and all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in row)):
+            if not (
+                isinstance(row, list)
+                and len(row) == cols
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in row)
+            ):
                 self.fail(key, f"row {i + 1} must be {cols} numbers, got {row!r}")
             if not all(math.isfinite(v) for v in row):
                 self.fail(key, f"row {i + 1} contains a NaN or infinite value")
@@ -192,8 +204,7 @@ class _Table:
     def done(self) -> None:
         extra = sorted(set(self.data) - self.used)
         if extra:
-            self.fail(extra[0], "unknown key" + (f" (also: {', '.join(extra[1:])})"
-                                                 if len(extra) > 1 else ""))
+            self.fail(extra[0], "unknown key" + (f" (also: {', '.join(extra[1:])})" if len(extra) > 1 else ""))
 
 
 @dataclass
@@ -318,11 +329,16 @@ def _parse(data: dict, path: Path) -> Scenario:
 
     world = _parse_world(top.table("world", required=True), path)
     if sensing == "direct" and not world.is_point_world:
-        top.fail("run.sensing", "'direct' feeds point obstacles straight to the guidance; this "
-                 "world has circles, segments, polygons or soft regions: use 'sensors'")
+        top.fail(
+            "run.sensing",
+            "'direct' feeds point obstacles straight to the guidance; this "
+            "world has circles, segments, polygons or soft regions: use 'sensors'",
+        )
     if sensing == "sensors" and len(world.points) and world.point_radius == 0:
-        top.fail("world.point_radius_m", "is 0, so the LIDAR cannot see the point obstacles; "
-                 "give them a radius or use run.sensing = 'direct'")
+        top.fail(
+            "world.point_radius_m",
+            "is 0, so the LIDAR cannot see the point obstacles; give them a radius or use run.sensing = 'direct'",
+        )
     if world.collides(footprint, np.array([(*start, heading)]))[0]:
         top.fail("robot.start", f"the robot at {start} already touches an obstacle")
 
@@ -333,12 +349,24 @@ def _parse(data: dict, path: Path) -> Scenario:
     lidar = camera = None
     lt, ct = top.table("lidar"), top.table("camera")
     if sensing == "sensors":
-        lidar = _build(Lidar, lt, {"fov_deg": "fov_deg", "steps": "steps",
-                                   "min_range_m": "min_range_m", "max_range_m": "max_range_m",
-                                   "rate_hz": "rate_hz", "range_noise_m": "range_noise_m",
-                                   "dropout": "dropout", "seed": "seed"}, ints=("steps", "seed"))
-        camera = _build(Camera, ct, {"fov_deg": "fov_deg", "range_m": "range_m",
-                                     "grid_m": "grid_m", "rate_hz": "rate_hz"})
+        lidar = _build(
+            Lidar,
+            lt,
+            {
+                "fov_deg": "fov_deg",
+                "steps": "steps",
+                "min_range_m": "min_range_m",
+                "max_range_m": "max_range_m",
+                "rate_hz": "rate_hz",
+                "range_noise_m": "range_noise_m",
+                "dropout": "dropout",
+                "seed": "seed",
+            },
+            ints=("steps", "seed"),
+        )
+        camera = _build(
+            Camera, ct, {"fov_deg": "fov_deg", "range_m": "range_m", "grid_m": "grid_m", "rate_hz": "rate_hz"}
+        )
     else:
         for t in (lt, ct):
             if t.data:
@@ -348,8 +376,14 @@ def _parse(data: dict, path: Path) -> Scenario:
     plant_kind = plant.string("kind", "ideal", choices=PLANTS)
     motor_t = plant.table("motor")
     motor = dict(DEFAULT_MOTOR)
-    for key in ("gamma", "dead_band", "gain_left_forward", "gain_left_reverse",
-                "gain_right_forward", "gain_right_reverse"):
+    for key in (
+        "gamma",
+        "dead_band",
+        "gain_left_forward",
+        "gain_left_reverse",
+        "gain_right_forward",
+        "gain_right_reverse",
+    ):
         if motor_t.has(key):
             motor[key] = motor_t.number(key)
     motor_t.done()
@@ -365,26 +399,43 @@ def _parse(data: dict, path: Path) -> Scenario:
         outcomes = [outcomes]
     if not (isinstance(outcomes, list) and outcomes and all(o in OUTCOMES for o in outcomes)):
         exp.fail("outcome", f"must be one or a list of {', '.join(OUTCOMES)}; got {outcomes!r}")
-    expect = Expectation(tuple(outcomes), exp.polygons("never_enter"),
-                         exp.rows("visits", 3, None))
+    expect = Expectation(tuple(outcomes), exp.polygons("never_enter"), exp.rows("visits", 3, None))
     if np.any(expect.visits[:, 2] <= 0):
         exp.fail("visits", "radii must be positive")
     exp.done()
     tw = top.table("twin")
-    twin = {key: tw.number(key) for key in ("lidar_mount_x_m", "lidar_mount_y_m")
-            if tw.has(key)}
+    twin = {key: tw.number(key) for key in ("lidar_mount_x_m", "lidar_mount_y_m") if tw.has(key)}
     if tw.has("lidar_mount_yaw_deg"):
         twin["lidar_mount_yaw_deg"] = tw.number("lidar_mount_yaw_deg", lo=-180.0, hi=180.0)
     tw.done()
     top.done()
 
     scenario = Scenario(
-        name=path.stem, title=title, description=description.strip(), path=path, world=world,
-        footprint=footprint, track=track, wheelbase=wheelbase, start=start, heading=heading,
-        cruise_speed=cruise, target=target, dt=dt, max_time=max_time, goal_tolerance=goal_tol,
-        stall_time=stall_time, stall_progress=stall_progress, sensing=sensing,
-        guidance=guidance_kw, lidar=lidar, camera=camera, plant_kind=plant_kind, motor=motor,
-        expect=expect, twin=twin,
+        name=path.stem,
+        title=title,
+        description=description.strip(),
+        path=path,
+        world=world,
+        footprint=footprint,
+        track=track,
+        wheelbase=wheelbase,
+        start=start,
+        heading=heading,
+        cruise_speed=cruise,
+        target=target,
+        dt=dt,
+        max_time=max_time,
+        goal_tolerance=goal_tol,
+        stall_time=stall_time,
+        stall_progress=stall_progress,
+        sensing=sensing,
+        guidance=guidance_kw,
+        lidar=lidar,
+        camera=camera,
+        plant_kind=plant_kind,
+        motor=motor,
+        expect=expect,
+        twin=twin,
     )
     make_guidance_config(scenario, GuidanceConfig)  # refuse bad constants now, not mid-run
     return scenario
@@ -407,9 +458,12 @@ def _paired(table: _Table, xkey: str, ykey: str, pairing: str | None) -> np.ndar
     xs, ys = table.numbers(xkey, []), table.numbers(ykey, [])
     if len(xs) != len(ys):
         if pairing != "in-order-drop-unpaired":
-            table.fail(xkey, f"has {len(xs)} values but {ykey} has {len(ys)}; set "
-                       "pairing = 'in-order-drop-unpaired' to pair them in order and drop the "
-                       "values left over")
+            table.fail(
+                xkey,
+                f"has {len(xs)} values but {ykey} has {len(ys)}; set "
+                "pairing = 'in-order-drop-unpaired' to pair them in order and drop the "
+                "values left over",
+            )
     n = min(len(xs), len(ys))
     return np.column_stack([xs[:n], ys[:n]]) if n else np.empty((0, 2))
 
@@ -429,10 +483,8 @@ def _point_rows(t: _Table, key: str) -> np.ndarray:
 
 def _parse_world(t: _Table, path: Path) -> World:
     pairing = t.string("pairing", None, choices=("in-order-drop-unpaired",))
-    points = [t.rows("hard_points", 2, None), _paired(t, "hard_x", "hard_y", pairing),
-              _point_rows(t, "hard_rows")]
-    soft = [t.rows("soft_points", 2, None), _paired(t, "soft_x", "soft_y", pairing),
-            _point_rows(t, "soft_rows")]
+    points = [t.rows("hard_points", 2, None), _paired(t, "hard_x", "hard_y", pairing), _point_rows(t, "hard_rows")]
+    soft = [t.rows("soft_points", 2, None), _paired(t, "soft_x", "soft_y", pairing), _point_rows(t, "soft_rows")]
     circles = [t.rows("circles", 3, None)]
     if t.has("barn"):
         barn = t.string("barn")
@@ -472,16 +524,16 @@ def make_guidance_config(scenario: Scenario, config_cls):
     known -= {"track", "wheelbase"}
     for key, value in scenario.guidance.items():
         if key in ("track", "wheelbase", "robot_length", "robot_width"):
-            raise ScenarioError(f"{scenario.path}: guidance.{key}: set by robot.track_m and "
-                                "robot.wheelbase_m, not here")
+            raise ScenarioError(
+                f"{scenario.path}: guidance.{key}: set by robot.track_m and robot.wheelbase_m, not here"
+            )
         if key not in known:
-            raise ScenarioError(f"{scenario.path}: guidance.{key}: unknown key; the guidance "
-                                f"takes {', '.join(sorted(known))}")
+            raise ScenarioError(
+                f"{scenario.path}: guidance.{key}: unknown key; the guidance takes {', '.join(sorted(known))}"
+            )
         if isinstance(value, bool) or not isinstance(value, (int, float, str)):
-            raise ScenarioError(f"{scenario.path}: guidance.{key}: must be a number or a "
-                                f"string, got {value!r}")
+            raise ScenarioError(f"{scenario.path}: guidance.{key}: must be a number or a string, got {value!r}")
     try:
-        return config_cls(track=scenario.track, wheelbase=scenario.wheelbase,
-                          **scenario.guidance)
+        return config_cls(track=scenario.track, wheelbase=scenario.wheelbase, **scenario.guidance)
     except (TypeError, ValueError) as exc:
         raise ScenarioError(f"{scenario.path}: guidance: {exc}") from exc

@@ -41,9 +41,7 @@ class Lidar:
         if self.steps < 2:
             raise ValueError(f"lidar steps must be >= 2, got {self.steps}")
         if not (0 <= self.min_range_m < self.max_range_m):
-            raise ValueError(
-                f"lidar ranges must satisfy 0 <= min < max, got {self.min_range_m}, "
-                f"{self.max_range_m}")
+            raise ValueError(f"lidar ranges must satisfy 0 <= min < max, got {self.min_range_m}, {self.max_range_m}")
         if self.rate_hz <= 0:
             raise ValueError(f"lidar rate_hz must be positive, got {self.rate_hz}")
         if self.range_noise_m < 0 or not (0 <= self.dropout <= 1):
@@ -70,8 +68,7 @@ class Lidar:
         dirs = self._dirs @ np.array([[c, s], [-s, c]])  # beams rotated into the world frame
         origin = np.array([x, y])
         t = np.full(self.steps, np.inf)
-        t = np.minimum(t, _cast_circles(origin, heading, self.angles, world.hard_circles(),
-                                        self.max_range_m))
+        t = np.minimum(t, _cast_circles(origin, heading, self.angles, world.hard_circles(), self.max_range_m))
         t = np.minimum(t, _cast_segments(origin, dirs, world.all_segments))
         if self.range_noise_m > 0:
             t = t + self.rng.normal(0.0, self.range_noise_m, self.steps)
@@ -89,8 +86,9 @@ class Lidar:
         return np.column_stack([x + r * np.cos(a), y + r * np.sin(a)])
 
 
-def _cast_circles(origin: np.ndarray, heading: float, angles: np.ndarray, circles: np.ndarray,
-                  reach: float) -> np.ndarray:
+def _cast_circles(
+    origin: np.ndarray, heading: float, angles: np.ndarray, circles: np.ndarray, reach: float
+) -> np.ndarray:
     """Distance along each beam to the first circle it meets, inf if none.
 
     A circle of radius r at distance d covers the beams within asin(r/d) of its bearing, and
@@ -100,12 +98,12 @@ def _cast_circles(origin: np.ndarray, heading: float, angles: np.ndarray, circle
     t_min = np.full(steps, np.inf)
     if len(circles) == 0:
         return t_min
-    oc = circles[:, :2] - origin                            # (C, 2) centre from sensor
+    oc = circles[:, :2] - origin  # (C, 2) centre from sensor
     d = np.hypot(oc[:, 0], oc[:, 1])
     r = circles[:, 2]
-    keep = d - r < reach                                    # beyond reach: never seen
+    keep = d - r < reach  # beyond reach: never seen
     oc, d, r = oc[keep], d[keep], r[keep]
-    if np.any(d <= r):                                      # sensor inside a circle: blind
+    if np.any(d <= r):  # sensor inside a circle: blind
         return np.zeros(steps)
     rel = np.arctan2(oc[:, 1], oc[:, 0]) - heading
     rel = wrap_angle(rel)
@@ -144,12 +142,12 @@ def _cast_segments(origin: np.ndarray, dirs: np.ndarray, segs: np.ndarray) -> np
     """Distance along each unit ray (R, 2) to the first segment (S, 4) it crosses, inf if none."""
     if len(segs) == 0:
         return np.full(len(dirs), np.inf)
-    p = segs[:, :2] - origin                                # (S, 2) segment start from sensor
-    e = segs[:, 2:] - segs[:, :2]                           # (S, 2) segment direction
-    dx, dy = dirs[:, 0:1], dirs[:, 1:2]                     # (R, 1)
-    denom = dx * e[None, :, 1] - dy * e[None, :, 0]         # cross(d, e)
-    cross_pe = p[:, 0] * e[:, 1] - p[:, 1] * e[:, 0]        # cross(p, e)
-    cross_pd = p[None, :, 0] * dy - p[None, :, 1] * dx      # cross(p, d)
+    p = segs[:, :2] - origin  # (S, 2) segment start from sensor
+    e = segs[:, 2:] - segs[:, :2]  # (S, 2) segment direction
+    dx, dy = dirs[:, 0:1], dirs[:, 1:2]  # (R, 1)
+    denom = dx * e[None, :, 1] - dy * e[None, :, 0]  # cross(d, e)
+    cross_pe = p[:, 0] * e[:, 1] - p[:, 1] * e[:, 0]  # cross(p, e)
+    cross_pd = p[None, :, 0] * dy - p[None, :, 1] * dx  # cross(p, d)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = cross_pe[None, :] / denom
         u = cross_pd / denom

@@ -59,8 +59,16 @@ class WorldStep:
     speeds come from elsewhere, such as the virtual UNO's emulated motors: it calls `move`).
     """
 
-    def __init__(self, world: World, footprint: Footprint, track: float, goal, goal_radius: float,
-                 plant: Plant | None = None, substeps: int = 1):
+    def __init__(
+        self,
+        world: World,
+        footprint: Footprint,
+        track: float,
+        goal,
+        goal_radius: float,
+        plant: Plant | None = None,
+        substeps: int = 1,
+    ):
         if substeps < 1:
             raise ValueError(f"substeps must be at least 1, got {substeps}")
         self.world, self.footprint, self.track = world, footprint, float(track)
@@ -93,9 +101,14 @@ class WorldStep:
         touching = self.world.collides(self.footprint, sweep)
         if touching.any():
             contact = sweep[int(np.argmax(touching))]
-            at = DiffDriveState(float(contact[0]), float(contact[1]), float(contact[2]), new.v,
-                                new.omega)
-            return Move(at, (v_left, v_right), dt, math.hypot(*(contact[:2] - p0[:2])),
-                        contact=contact, contact_speed=0.5 * (v_left + v_right))
+            at = DiffDriveState(float(contact[0]), float(contact[1]), float(contact[2]), new.v, new.omega)
+            return Move(
+                at,
+                (v_left, v_right),
+                dt,
+                math.hypot(*(contact[:2] - p0[:2])),
+                contact=contact,
+                contact_speed=0.5 * (v_left + v_right),
+            )
         reached = math.dist(new.pose[:2], self.goal) <= self.goal_radius
         return Move(new, (v_left, v_right), dt, math.hypot(*(p1[:2] - p0[:2])), reached=reached)

@@ -108,22 +108,33 @@ class VirtualUno:
     read every byte written to the pty so far, and afterwards reads every byte the firmware sent
     during the step, so a run is deterministic for a given seed."""
 
-    def __init__(self, firmware: str | os.PathLike, *, harness: str | os.PathLike | None = None,
-                 seed: int = 1, ppr: int | None = None, quadrature: bool = False,
-                 bridge: str = "l298n", timeout: float = 20.0, extra_args: Iterable[str] = ()):
+    def __init__(
+        self,
+        firmware: str | os.PathLike,
+        *,
+        harness: str | os.PathLike | None = None,
+        seed: int = 1,
+        ppr: int | None = None,
+        quadrature: bool = False,
+        bridge: str = "l298n",
+        timeout: float = 20.0,
+        extra_args: Iterable[str] = (),
+    ):
         self.firmware = Path(firmware)
         self.harness = Path(harness) if harness else harness_path()
         self.timeout = timeout
         if not self.harness.exists():
             from curlnav.sim.builds import HOW_TO_BUILD
 
-            raise VunoError(f"virtual UNO harness {self.harness} not found: {HOW_TO_BUILD} "
-                            "(or CURLNAV_VUNO=/path/to/vuno)")
+            raise VunoError(
+                f"virtual UNO harness {self.harness} not found: {HOW_TO_BUILD} (or CURLNAV_VUNO=/path/to/vuno)"
+            )
         if not self.firmware.is_file():
             from curlnav.sim.builds import HOW_TO_BUILD
 
-            raise VunoError(f"firmware {self.firmware} not found: {HOW_TO_BUILD} (or "
-                            "--firmware ELF, CURLNAV_FIRMWARE=ELF)")
+            raise VunoError(
+                f"firmware {self.firmware} not found: {HOW_TO_BUILD} (or --firmware ELF, CURLNAV_FIRMWARE=ELF)"
+            )
         args = [str(self.harness), "--seed", str(int(seed)), "--bridge", bridge]
         if ppr is not None:
             args += ["--ppr", str(int(ppr))]
@@ -135,23 +146,27 @@ class VirtualUno:
         self._serial: serial.Serial | None = None
         # a session of its own: Ctrl-C at the terminal is the controller's to handle (it stops
         # the robot through this harness, then closes it), not a signal that kills the board
-        self.proc = subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True, bufsize=1,
-                                     start_new_session=True)
+        self.proc = subprocess.Popen(
+            args,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            bufsize=1,
+            start_new_session=True,
+        )
         _live.add(self)
         self._finalizer = weakref.finalize(self, _kill, self.proc)
         # the reader threads hold the streams, not self, so a forgotten VirtualUno is collected
         # and its finaliser kills the process
         self._readers = [
-            threading.Thread(target=_pump_lines, args=(self.proc.stdout, self._lines.put, True),
-                             daemon=True),
-            threading.Thread(target=_pump_lines, args=(self.proc.stderr, self._stderr.append,
-                                                       False), daemon=True),
+            threading.Thread(target=_pump_lines, args=(self.proc.stdout, self._lines.put, True), daemon=True),
+            threading.Thread(target=_pump_lines, args=(self.proc.stderr, self._stderr.append, False), daemon=True),
         ]
         for t in self._readers:
             t.start()
-        self.host_bytes = 0          # bytes written to the pty, in all
-        self.fw_bytes = 0            # bytes read from the pty, in all
+        self.host_bytes = 0  # bytes written to the pty, in all
+        self.fw_bytes = 0  # bytes read from the pty, in all
         self._rx = bytearray()
         try:
             ready = self._read_line(self.timeout, "start-up")
@@ -175,10 +190,11 @@ class VirtualUno:
         try:
             line = self._lines.get(timeout=timeout)
         except queue.Empty:
-            _kill(self.proc)   # it stopped answering: asking it to quit would only wait longer
+            _kill(self.proc)  # it stopped answering: asking it to quit would only wait longer
             self.close()
-            raise VunoError(f"harness gave no answer to {what!r} within {timeout:g} s "
-                            "(stopped it)", self.output()) from None
+            raise VunoError(
+                f"harness gave no answer to {what!r} within {timeout:g} s (stopped it)", self.output()
+            ) from None
         if line is None:
             status = self.proc.wait(timeout=5)
             raise VunoError(f"harness exited with status {status} during {what!r}", self.output())
@@ -191,15 +207,15 @@ class VirtualUno:
     def command(self, line: str, timeout: float | None = None) -> dict[str, str]:
         """Send one control line; return the reply's key=value fields, or raise VunoError."""
         if not self.alive:
-            raise VunoError(f"harness is not running (exit status {self.proc.returncode}); "
-                            f"cannot send {line!r}", self.output())
+            raise VunoError(
+                f"harness is not running (exit status {self.proc.returncode}); cannot send {line!r}", self.output()
+            )
         assert self.proc.stdin is not None
         try:
             self.proc.stdin.write(line + "\n")
             self.proc.stdin.flush()
         except (BrokenPipeError, OSError):
-            raise VunoError(f"harness closed its input while sending {line!r}",
-                            self.output()) from None
+            raise VunoError(f"harness closed its input while sending {line!r}", self.output()) from None
         reply = self._read_line(self.timeout if timeout is None else timeout, line)
         if reply.startswith("error"):
             raise VunoError(f"harness refused {line!r}: {reply[6:]}", self.output())
@@ -258,8 +274,7 @@ class VirtualUno:
                 self._rx += chunk
                 self.fw_bytes += len(chunk)
             elif time.monotonic() > deadline:
-                raise VunoError(f"pty delivered {self.fw_bytes} of the {total} bytes the "
-                                "firmware sent", self.output())
+                raise VunoError(f"pty delivered {self.fw_bytes} of the {total} bytes the firmware sent", self.output())
             else:
                 time.sleep(0.0005)
 
@@ -287,8 +302,7 @@ class VirtualUno:
 
     def step(self, ms: float) -> dict[str, str]:
         """Advance ms of simulated time in lockstep; afterwards read() has what the firmware sent."""
-        reply = self.command(f"step {ms:.6f} {self.host_bytes}",
-                             timeout=self.timeout + ms / 1000.0)
+        reply = self.command(f"step {ms:.6f} {self.host_bytes}", timeout=self.timeout + ms / 1000.0)
         self._collect(int(reply["tx"]), self.timeout)
         return reply
 
@@ -296,8 +310,7 @@ class VirtualUno:
         """Advance ms in lockstep for another program that owns the pty's traffic (the runtime's
         own serial port): first wait until `host_bytes` bytes in all have reached the harness,
         and read nothing back. Returns the firmware's bytes sent in all, for the reader to wait on."""
-        reply = self.command(f"step {ms:.6f} {int(host_bytes)}",
-                             timeout=self.timeout + ms / 1000.0)
+        reply = self.command(f"step {ms:.6f} {int(host_bytes)}", timeout=self.timeout + ms / 1000.0)
         return int(reply["tx"])
 
     def step_cycles(self, cycles: int) -> dict[str, str]:
@@ -329,8 +342,9 @@ class VirtualUno:
         wall = [float(v) for v in reply["wall_s"].split(",") if v]
         cycles = [int(v) for v in reply["cycles"].split(",") if v]
         if not len(wall) == len(cycles) == int(reply["count"]):
-            raise VunoError(f"rx-delims reply lists {len(wall)} times and {len(cycles)} cycles "
-                            f"for count={reply['count']}")
+            raise VunoError(
+                f"rx-delims reply lists {len(wall)} times and {len(cycles)} cycles for count={reply['count']}"
+            )
         return RxDelimiters(int(reply["total"]), int(reply["first"]), wall, cycles)
 
     def set(self, name: str, value: float | int | str) -> None:
@@ -369,6 +383,7 @@ def live_harnesses() -> int:
 
 # ---- the protocol over the virtual UNO -------------------------------------------------------
 
+
 def q15(ratio: float) -> int:
     """A ratio in [-1, 1] as the DRIVE's Q15 (-32767..32767)."""
     return max(-32767, min(32767, round(ratio * 32767)))
@@ -381,7 +396,7 @@ class FirmwareLink:
         self.uno = uno
         self.seq = 0
         self.decoder = StreamDecoder()
-        self.frames: list[Frame] = []          # every good frame received, in order
+        self.frames: list[Frame] = []  # every good frame received, in order
         self.telemetry: list[Telemetry] = []
 
     def send(self, msg: Message, *, seq: int | None = None, check_ranges: bool = True) -> int:
@@ -400,8 +415,9 @@ class FirmwareLink:
         self.telemetry += [f.message for f in frames if isinstance(f.message, Telemetry)]
         return frames
 
-    def request(self, msg: Message, reply: type | tuple[type, ...], *, within_ms: float = 200.0,
-                poll_ms: float = 2.0) -> Message:
+    def request(
+        self, msg: Message, reply: type | tuple[type, ...], *, within_ms: float = 200.0, poll_ms: float = 2.0
+    ) -> Message:
         """Send msg and step until a frame of the reply type(s) or a NACK arrives."""
         self.send(msg)
         want = reply if isinstance(reply, tuple) else (reply,)
@@ -411,8 +427,11 @@ class FirmwareLink:
                 if isinstance(frame.message, want + (Nack,)):
                     return frame.message
             waited += poll_ms
-        raise VunoError(f"no {', '.join(t.__name__ for t in want)} to {type(msg).__name__} "
-                        f"within {within_ms:g} ms of simulated time", self.uno.output())
+        raise VunoError(
+            f"no {', '.join(t.__name__ for t in want)} to {type(msg).__name__} "
+            f"within {within_ms:g} ms of simulated time",
+            self.uno.output(),
+        )
 
     def hello(self, version: int = PROTOCOL_VERSION) -> HelloReply:
         got = self.request(Hello(version), HelloReply)
@@ -444,8 +463,7 @@ class FirmwareLink:
 BRANCHES = (("left", "fwd"), ("left", "rev"), ("right", "fwd"), ("right", "rev"))
 
 
-def plant_calibration(params: dict[str, str], margin: float = 0.98
-                      ) -> tuple[float, list[SetCalibration]]:
+def plant_calibration(params: dict[str, str], margin: float = 0.98) -> tuple[float, list[SetCalibration]]:
     """The exact lab calibration of the harness's motor model.
 
     The plant's steady speed is w = gain (V - V_db) above the dead band, V = supply x duty. The
@@ -474,8 +492,9 @@ class FirmwarePlant:
 
     name = "firmware"
 
-    def __init__(self, cruise_speed: float, firmware: str | os.PathLike | None = None, *,
-                 seed: int = 1, ttl_ms: int = 500):
+    def __init__(
+        self, cruise_speed: float, firmware: str | os.PathLike | None = None, *, seed: int = 1, ttl_ms: int = 500
+    ):
         if not (math.isfinite(cruise_speed) and cruise_speed > 0):
             raise ValueError(f"cruise speed must be a positive number (m/s), got {cruise_speed}")
         self.cruise_speed = cruise_speed
@@ -505,8 +524,7 @@ class FirmwarePlant:
     def apply(self, left: float, right: float, dt: float) -> tuple[float, float]:
         for side, u in (("left", left), ("right", right)):
             if not (math.isfinite(u) and -1.0 <= u <= 1.0):
-                raise ValueError(f"{side} wheel multiplier must be a finite number in [-1, 1], "
-                                 f"got {u}")
+                raise ValueError(f"{side} wheel multiplier must be a finite number in [-1, 1], got {u}")
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be positive, got {dt}")
         if self.link is None or self.uno is None:
@@ -537,22 +555,29 @@ class FirmwarePlant:
 
 # ---- `curlnav vuno`: the virtual UNO as a stand-in board ------------------------------------
 
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "vuno", help="run the firmware in the virtual UNO on a pty, paced to real time",
+        "vuno",
+        help="run the firmware in the virtual UNO on a pty, paced to real time",
         description="Start the virtual UNO with the firmware ELF and run it paced to the clock, "
         "so that host software (or a terminal) can use its pty as it would use the board's "
-        "serial port. Stops on Ctrl-C or after --max-time.")
+        "serial port. Stops on Ctrl-C or after --max-time.",
+    )
     p.add_argument("--firmware", type=Path, help="firmware ELF (default build/firmware/curlnav.elf)")
     p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S wall-clock seconds")
     p.add_argument("--seed", type=int, default=1, help="fault generator seed")
     p.add_argument("--quadrature", action="store_true", help="drive encoder channel B too")
     p.add_argument("--bridge", choices=("l298n", "tb6612"), default="l298n")
-    p.add_argument("--eeprom", type=Path, metavar="FILE",
-                   help="EEPROM image (1024 bytes, as this command saves it): loaded at start, "
-                   "saved at the end; a new name starts with an erased EEPROM; a file that is "
-                   "not an image is refused and left alone")
+    p.add_argument(
+        "--eeprom",
+        type=Path,
+        metavar="FILE",
+        help="EEPROM image (1024 bytes, as this command saves it): loaded at start, "
+        "saved at the end; a new name starts with an erased EEPROM; a file that is "
+        "not an image is refused and left alone",
+    )
     p.set_defaults(func=_cli_main)
 
 
@@ -562,8 +587,7 @@ def _cli_main(args) -> int:
     if not (math.isfinite(args.speed) and 0 < args.speed <= 100):
         raise CliError(f"vuno: --speed must be in (0, 100], got {args.speed}")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise CliError(f"vuno: --max-time must be a positive number of seconds, got "
-                       f"{args.duration}")
+        raise CliError(f"vuno: --max-time must be a positive number of seconds, got {args.duration}")
     firmware = args.firmware or firmware_path()
     extra = []
     if args.eeprom:
@@ -572,40 +596,52 @@ def _cli_main(args) -> int:
         try:  # the harness writes the image back at exit: never over a file that is not one
             check_image_file(args.eeprom)
         except EepromImageError as exc:
-            raise CliError(f"vuno: --eeprom {args.eeprom}: {exc}; nothing was changed (give a "
-                           "new file name to start with an erased EEPROM)") from None
+            raise CliError(
+                f"vuno: --eeprom {args.eeprom}: {exc}; nothing was changed (give a "
+                "new file name to start with an erased EEPROM)"
+            ) from None
         extra = ["--eeprom", str(args.eeprom)]
     try:
-        uno = VirtualUno(firmware, seed=args.seed, quadrature=args.quadrature,
-                         bridge=args.bridge, extra_args=extra)
+        uno = VirtualUno(firmware, seed=args.seed, quadrature=args.quadrature, bridge=args.bridge, extra_args=extra)
     except VunoError as exc:
         raise CliError(f"vuno: {exc}") from None
     with uno:
         try:
             uno.command(f"run-realtime {args.speed:g}")
-            print(f"virtual UNO: {firmware} on {uno.pty} at {args.speed:g}x real time "
-                  f"(115200 baud; Ctrl-C to stop)", flush=True)
+            print(
+                f"virtual UNO: {firmware} on {uno.pty} at {args.speed:g}x real time (115200 baud; Ctrl-C to stop)",
+                flush=True,
+            )
             deadline = None if args.duration is None else time.monotonic() + args.duration
             try:
                 while deadline is None or time.monotonic() < deadline:
                     time.sleep(0.1)
                     if not uno.alive:
-                        raise VunoError(f"harness exited with status {uno.proc.returncode}",
-                                        uno.output())
+                        raise VunoError(f"harness exited with status {uno.proc.returncode}", uno.output())
             except KeyboardInterrupt:
                 pass
             paused = uno.command("pause")
             status = uno.get("status")
         except VunoError as exc:
             raise CliError(f"vuno: {exc}") from None
-    print(f"stopped after {float(paused['t_ms']) / 1000:.3f} s simulated: firmware sent "
-          f"{status['tx_bytes']} bytes in {status['tx_frames']} frames, "
-          f"watchdog resets {status['wdt_resets']}, MCU {status['state']}")
+    print(
+        f"stopped after {float(paused['t_ms']) / 1000:.3f} s simulated: firmware sent "
+        f"{status['tx_bytes']} bytes in {status['tx_frames']} frames, "
+        f"watchdog resets {status['wdt_resets']}, MCU {status['state']}"
+    )
     return 0
 
 
 __all__ = [
-    "F_CPU_HZ", "FirmwareLink", "FirmwarePlant", "RxDelimiters", "VirtualUno", "VunoError",
+    "F_CPU_HZ",
+    "FirmwareLink",
+    "FirmwarePlant",
+    "RxDelimiters",
+    "VirtualUno",
+    "VunoError",
     "firmware_path",
-    "harness_path", "live_harnesses", "plant_calibration", "q15",
+    "harness_path",
+    "live_harnesses",
+    "plant_calibration",
+    "q15",
 ]

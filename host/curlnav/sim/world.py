@@ -116,10 +116,7 @@ class World:
     def is_point_world(self) -> bool:
         """Only point obstacles (hard and soft): the paper's setting, fed to the guidance
         directly without sensors."""
-        return not (
-            len(self.circles) or len(self.all_segments) or len(self.soft_circles)
-            or self.soft_polygons
-        )
+        return not (len(self.circles) or len(self.all_segments) or len(self.soft_circles) or self.soft_polygons)
 
     def soft_samples(self, spacing: float) -> np.ndarray:
         """Soft obstacles as points (K, 2): the soft points plus every soft region sampled on a
@@ -133,9 +130,7 @@ class World:
             out.append(pts[inside] if inside.any() else np.array([[cx, cy]]))
         for poly in self.soft_polygons:
             lo, hi = poly.min(axis=0), poly.max(axis=0)
-            gx, gy = np.meshgrid(
-                np.arange(lo[0], hi[0] + 1e-9, spacing), np.arange(lo[1], hi[1] + 1e-9, spacing)
-            )
+            gx, gy = np.meshgrid(np.arange(lo[0], hi[0] + 1e-9, spacing), np.arange(lo[1], hi[1] + 1e-9, spacing))
             pts = np.column_stack([gx.ravel(), gy.ravel()])
             inside = points_in_polygon(pts, poly)
             out.append(pts[inside] if inside.any() else poly)
@@ -163,8 +158,9 @@ class World:
             dx, dy = px[None, :] - poses[:, 0:1], py[None, :] - poses[:, 1:2]
             return c * dx + s * dy, -s * dx + c * dy
 
-        circles = np.vstack([self.circles, np.column_stack(
-            [self.points, np.full(len(self.points), self.point_radius)])])
+        circles = np.vstack(
+            [self.circles, np.column_stack([self.points, np.full(len(self.points), self.point_radius)])]
+        )
         if len(circles):
             u, v = to_robot(circles[:, 0], circles[:, 1])
             # Distance from each centre to the nearest point of the rectangle.
@@ -188,8 +184,7 @@ class World:
         xy = np.atleast_2d(np.asarray(poses, dtype=float))[:, :2]
         inside = np.zeros(len(xy), dtype=bool)
         if len(self.soft_circles):
-            d = np.hypot(xy[:, None, 0] - self.soft_circles[None, :, 0],
-                         xy[:, None, 1] - self.soft_circles[None, :, 1])
+            d = np.hypot(xy[:, None, 0] - self.soft_circles[None, :, 0], xy[:, None, 1] - self.soft_circles[None, :, 1])
             inside |= np.any(d <= self.soft_circles[None, :, 2], axis=1)
         for poly in self.soft_polygons:
             inside |= points_in_polygon(xy, poly)

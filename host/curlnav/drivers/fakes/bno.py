@@ -54,15 +54,17 @@ class FakeBno055(PtyDevice):
         self.regs[b.CALIB_STAT] = self.calib_stat if fusing else 0
         self.regs[b.SYS_STATUS] = 5 if fusing else 0  # 5: sensor fusion algorithm running
         if not fusing:
-            self.regs[b.EUL_DATA:b.EUL_DATA + 6] = bytes(6)
-            self.regs[b.QUA_DATA:b.QUA_DATA + 8] = bytes(8)
+            self.regs[b.EUL_DATA : b.EUL_DATA + 6] = bytes(6)
+            self.regs[b.QUA_DATA : b.QUA_DATA + 8] = bytes(8)
             return
         heading = self.heading_fn(time.monotonic() - self._t0) % 360.0
         eul = [round(heading * 16) % 5760, 0, 0]
-        self.regs[b.EUL_DATA:b.EUL_DATA + 6] = b"".join(v.to_bytes(2, "little", signed=True) for v in eul)
+        self.regs[b.EUL_DATA : b.EUL_DATA + 6] = b"".join(v.to_bytes(2, "little", signed=True) for v in eul)
         yaw = -math.radians(heading)  # counter-clockwise rotation about z
         q = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
-        self.regs[b.QUA_DATA:b.QUA_DATA + 8] = b"".join(round(v * (1 << 14)).to_bytes(2, "little", signed=True) for v in q)
+        self.regs[b.QUA_DATA : b.QUA_DATA + 8] = b"".join(
+            round(v * (1 << 14)).to_bytes(2, "little", signed=True) for v in q
+        )
 
     def on_receive(self, data: bytes) -> None:
         if not self._rx:
@@ -108,7 +110,7 @@ class FakeBno055(PtyDevice):
             if self.take_fault("read_fail"):
                 return self._status(b.READ_FAIL)
             self._refresh()
-            out = bytearray(self.regs[reg:reg + n])
+            out = bytearray(self.regs[reg : reg + n])
             if reg == b.CHIP_ID and self.take_fault("wrong_chip_id"):
                 out[0] = 0x55
             reply = bytes([b.READ_OK, n]) + bytes(out)
@@ -124,7 +126,7 @@ class FakeBno055(PtyDevice):
             return self._status(b.REGMAP_WRITE_DISABLED)
         if span & set(range(b.OFFSETS, b.OFFSETS + b.OFFSETS_LENGTH)) and self.mode != b.MODE_CONFIG:
             return self._status(b.REGMAP_WRITE_DISABLED)
-        self.regs[reg:reg + n] = data
+        self.regs[reg : reg + n] = data
         if reg <= b.OPR_MODE < reg + n:
             self.regs[b.OPR_MODE] = 0x10 | (self.regs[b.OPR_MODE] & 0x0F)
         self._status(b.WRITE_SUCCESS)

@@ -26,9 +26,14 @@ BANNER = b"\r\nDWM1001 TWR Real Time Location System (fake)\r\n\r\nHelp      :  
 class FakeDwm1001(PtyDevice):
     FAULTS = frozenset({"error_status", "busy", "truncated", "corrupt_line", "no_position"})
 
-    def __init__(self, position_fn: Callable[[float], tuple[float, float, float]] = lambda t: (1.0, 2.0, 0.1),
-                 quality: int = 87, rate_hz: float = 10.0, name: str = "dwm",
-                 node_id: int = NODE_ID):
+    def __init__(
+        self,
+        position_fn: Callable[[float], tuple[float, float, float]] = lambda t: (1.0, 2.0, 0.1),
+        quality: int = 87,
+        rate_hz: float = 10.0,
+        name: str = "dwm",
+        node_id: int = NODE_ID,
+    ):
         super().__init__(name)
         self.position_fn = position_fn
         self.node_id = node_id
@@ -75,8 +80,8 @@ class FakeDwm1001(PtyDevice):
             if len(self._rx) < 2 or len(self._rx) < 2 + self._rx[1]:
                 return
             n = self._rx[1]
-            frame = bytes(self._rx[:2 + n])
-            del self._rx[:2 + n]
+            frame = bytes(self._rx[: 2 + n])
+            del self._rx[: 2 + n]
             self.tlv_requests.append(frame)
             self._tlv(frame)
 
@@ -95,7 +100,8 @@ class FakeDwm1001(PtyDevice):
             return
         x, y, z = self._position()
         reply = bytes([0x40, 0x01, 0x00, 0x41, 0x0D]) + struct.pack(
-            "<iiiB", round(x * 1000), round(y * 1000), round(z * 1000), self.quality)
+            "<iiiB", round(x * 1000), round(y * 1000), round(z * 1000), self.quality
+        )
         if self.take_fault("truncated"):
             reply = reply[:11]
         self.send(reply)
@@ -152,5 +158,5 @@ class FakeDwm1001(PtyDevice):
         else:
             line = self._lec(x, y, z, with_pos=not self.take_fault("no_position"))
         if self.take_fault("corrupt_line"):
-            line = line[: len(line) // 2] + "#" + line[len(line) // 2 + 1:]
+            line = line[: len(line) // 2] + "#" + line[len(line) // 2 + 1 :]
         self.send(line.encode() + b"\r\n")

@@ -65,8 +65,9 @@ class PtyDevice:
         self.on_plug()
         # A fresh stop flag per plug: a serving thread of an earlier plug can never resume.
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._serve, args=(master, self._stop),
-                                        name=f"fake:{self.path}", daemon=True)
+        self._thread = threading.Thread(
+            target=self._serve, args=(master, self._stop), name=f"fake:{self.path}", daemon=True
+        )
         self._thread.start()
 
     def unplug(self) -> None:

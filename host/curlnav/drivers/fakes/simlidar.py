@@ -23,8 +23,13 @@ def urg_raycaster(world, range_noise_m: float = 0.0, dropout: float = 0.0, seed:
     """`ranges_fn(sensor_pose) -> 682 ranges in metres (NaN: no return)` for `RaycastSource`."""
     from curlnav.sim.sensors import Lidar
 
-    lidar = Lidar(fov_deg=math.degrees((LAST_STEP - FIRST_STEP) * STEP_RAD), steps=LAST_STEP - FIRST_STEP + 1,
-                  range_noise_m=range_noise_m, dropout=dropout, seed=seed)
+    lidar = Lidar(
+        fov_deg=math.degrees((LAST_STEP - FIRST_STEP) * STEP_RAD),
+        steps=LAST_STEP - FIRST_STEP + 1,
+        range_noise_m=range_noise_m,
+        dropout=dropout,
+        seed=seed,
+    )
 
     def ranges(sensor_pose) -> np.ndarray:
         x, y, heading = (float(v) for v in sensor_pose)
@@ -36,8 +41,9 @@ def urg_raycaster(world, range_noise_m: float = 0.0, dropout: float = 0.0, seed:
 SCAN_PERIOD_S = 0.1  # 600 rpm: one turn of 1024 steps
 
 
-def swept_urg_raycaster(world, range_noise_m: float = 0.0, dropout: float = 0.0, seed: int = 0,
-                        sectors: int = 16) -> Callable:
+def swept_urg_raycaster(
+    world, range_noise_m: float = 0.0, dropout: float = 0.0, seed: int = 0, sectors: int = 16
+) -> Callable:
     """`ranges_fn(sensor_pose_before) -> 682 ranges in metres` for `RaycastSource`, with the
     sweep as the sensor really takes it: step k is measured (1024 - k) / 1024 of a turn before
     the scan is sent, so a robot that moves or turns during the 100 ms sees each part of the
@@ -51,8 +57,13 @@ def swept_urg_raycaster(world, range_noise_m: float = 0.0, dropout: float = 0.0,
     pieces = []
     for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
         n = int(b - a)
-        lidar = Lidar(fov_deg=math.degrees((n - 1) * STEP_RAD), steps=n, range_noise_m=range_noise_m,
-                      dropout=dropout, seed=seed + k)
+        lidar = Lidar(
+            fov_deg=math.degrees((n - 1) * STEP_RAD),
+            steps=n,
+            range_noise_m=range_noise_m,
+            dropout=dropout,
+            seed=seed + k,
+        )
         centre = ((a + b - 1) / 2 - FRONT_STEP) * STEP_RAD
         before = (STEPS_PER_TURN - (a + b - 1) / 2) / STEPS_PER_TURN * SCAN_PERIOD_S
         pieces.append((lidar, centre, before))

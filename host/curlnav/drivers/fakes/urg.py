@@ -68,9 +68,15 @@ DUE_TOLERANCE_S = 1e-6
 class FakeUrg04lx(PtyDevice):
     FAULTS = frozenset({"bad_checksum", "truncated", "error_status", "garbage", "unplug_mid_scan", "laser_malfunction"})
 
-    def __init__(self, source: ScanSource, scan_period: float = 0.1, timestamp_start_ms: int = 0,
-                 scip2_at_power_on: bool = False, name: str = "urg",
-                 clock: Callable[[], float] = time.monotonic):
+    def __init__(
+        self,
+        source: ScanSource,
+        scan_period: float = 0.1,
+        timestamp_start_ms: int = 0,
+        scip2_at_power_on: bool = False,
+        name: str = "urg",
+        clock: Callable[[], float] = time.monotonic,
+    ):
         super().__init__(name)
         self.clock = clock  # the sensor's time; a simulation passes its own
         # (sensor timestamp ms, time.monotonic() when the scan's last byte was written): what a
@@ -122,18 +128,52 @@ class FakeUrg04lx(PtyDevice):
             return  # SCIP 1.1 commands are out of scope: stay quiet as to an unknown 1.1 command
         head = line[:2]
         if head == b"VV":
-            self._reply(line, b"00", self._info([
-                "VEND:Hokuyo Automatic Co.,Ltd.", "PROD:SOKUIKI Sensor URG-04LX", "FIRM:3.4.03(fake)",
-                "PROT:SCIP 2.0", "SERI:H0000001"]))
+            self._reply(
+                line,
+                b"00",
+                self._info(
+                    [
+                        "VEND:Hokuyo Automatic Co.,Ltd.",
+                        "PROD:SOKUIKI Sensor URG-04LX",
+                        "FIRM:3.4.03(fake)",
+                        "PROT:SCIP 2.0",
+                        "SERI:H0000001",
+                    ]
+                ),
+            )
         elif head == b"PP":
-            self._reply(line, b"00", self._info([
-                "MODL:URG-04LX(Hokuyo Automatic Co.,Ltd.)", "DMIN:20", "DMAX:5600", "ARES:1024",
-                "AMIN:44", "AMAX:725", "AFRT:384", "SCAN:600"]))
+            self._reply(
+                line,
+                b"00",
+                self._info(
+                    [
+                        "MODL:URG-04LX(Hokuyo Automatic Co.,Ltd.)",
+                        "DMIN:20",
+                        "DMAX:5600",
+                        "ARES:1024",
+                        "AMIN:44",
+                        "AMAX:725",
+                        "AFRT:384",
+                        "SCAN:600",
+                    ]
+                ),
+            )
         elif head == b"II":
-            self._reply(line, b"00", self._info([
-                "MODL:URG-04LX(Hokuyo Automatic Co.,Ltd.)", f"LASR:{'ON' if self.laser else 'OFF'}",
-                "SCSP:Initial(600[rpm])", f"MESM:{'Measuring' if self._stream else 'Idle'}",
-                "SBPS:USB only", f"TIME:{self.timestamp_ms():06X}", "STAT:Sensor works well."]))
+            self._reply(
+                line,
+                b"00",
+                self._info(
+                    [
+                        "MODL:URG-04LX(Hokuyo Automatic Co.,Ltd.)",
+                        f"LASR:{'ON' if self.laser else 'OFF'}",
+                        "SCSP:Initial(600[rpm])",
+                        f"MESM:{'Measuring' if self._stream else 'Idle'}",
+                        "SBPS:USB only",
+                        f"TIME:{self.timestamp_ms():06X}",
+                        "STAT:Sensor works well.",
+                    ]
+                ),
+            )
         elif head == b"BM":
             if self.take_fault("laser_malfunction"):
                 self._reply(line, b"01")
@@ -213,8 +253,8 @@ class FakeUrg04lx(PtyDevice):
     # -- scans -------------------------------------------------------------------------------------
     def _values(self, first: int, last: int, cluster: int, width: int) -> np.ndarray:
         full = np.zeros(MAX_STEP + 1, dtype=np.int64)  # dead zone outside AMIN..AMAX: no reading
-        full[FIRST_STEP:LAST_STEP + 1] = self.source(self.scans_sent, self.clock() - self._t0)
-        v = full[first:last + 1]
+        full[FIRST_STEP : LAST_STEP + 1] = self.source(self.scans_sent, self.clock() - self._t0)
+        v = full[first : last + 1]
         n = math.ceil(len(v) / cluster)
         padded = np.concatenate([v, np.full(n * cluster - len(v), v[-1])]).reshape(n, cluster)
         # A cluster reports its smallest valid distance, or an error code if it has none.
