@@ -19,12 +19,17 @@ def plant_numbers() -> dict[str, float]:
     src = PLANT_C.read_text()
     out: dict[str, float] = {}
     for branch in ("fwd", "rev"):
-        m = re.search(r"p->m\[0\]\.%s = \(struct plant_branch\)\{\.gain_rps_per_v = ([0-9.]+), "
-                      r"\.deadband_v = ([0-9.]+)\}" % branch, src)
+        m = re.search(
+            r"p->m\[0\]\.%s = \(struct plant_branch\)\{\.gain_rps_per_v = ([0-9.]+), "
+            r"\.deadband_v = ([0-9.]+)\}" % branch,
+            src,
+        )
         out[f"gain_{branch}"], out[f"deadband_{branch}"] = float(m.group(1)), float(m.group(2))
-    for key, pat in (("gamma", r"p->m\[0\]\.gamma = ([0-9.]+);"),
-                     ("gamma_brake", r"p->gamma_brake = ([0-9.]+);"),
-                     ("supply_v", r"p->supply_v = ([0-9.]+);")):
+    for key, pat in (
+        ("gamma", r"p->m\[0\]\.gamma = ([0-9.]+);"),
+        ("gamma_brake", r"p->gamma_brake = ([0-9.]+);"),
+        ("supply_v", r"p->supply_v = ([0-9.]+);"),
+    ):
         out[key] = float(re.search(pat, src).group(1))
     return out
 
@@ -54,9 +59,11 @@ def peak_current(p: dict[str, float], ramp_per_ms: int, dt: float = 1e-4) -> flo
 
 def main() -> None:
     p = plant_numbers()
-    print(f"plant (left motor): supply {p['supply_v']} V, driven time constant "
-          f"{1000 / p['gamma']:.0f} ms, full-speed back-EMF "
-          f"{(p['supply_v'] - p['deadband_fwd']) / p['supply_v']:.2f} of the supply")
+    print(
+        f"plant (left motor): supply {p['supply_v']} V, driven time constant "
+        f"{1000 / p['gamma']:.0f} ms, full-speed back-EMF "
+        f"{(p['supply_v'] - p['deadband_fwd']) / p['supply_v']:.2f} of the supply"
+    )
     print("ramp_pwm_per_ms  0->full_ms  peak_current_x_stall")
     for r in (1000, 100, 50, 20, 10, 5, 2):
         print(f"{r:15d}  {1000 / r:10.0f}  {peak_current(p, r):20.2f}")

@@ -8,16 +8,17 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
+import sys
 from pathlib import Path
 
 from curlnav.calibration.fit import BRANCH_NAMES, I32_MAX, I32_MIN, CalibrationError, set_calibration
 from curlnav.calibration.sweep import Agreement, Result
 from curlnav.protocol import SetCalibration
 
-try:
+if sys.version_info >= (3, 11):
     import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
+else:  # Python 3.10
+    import tomli as tomllib
 
 FILE_FORMAT = 1
 
@@ -33,18 +34,24 @@ def _header(source: str, common_top_speed_tps: float) -> list[str]:
         f"format = {FILE_FORMAT}",
         f'created = "{_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}"',
         f'source = "{source}"',
-    ] + ([f"common_top_speed_tps = {_num(common_top_speed_tps)}"]
-         if math.isfinite(common_top_speed_tps) else [])
+    ] + ([f"common_top_speed_tps = {_num(common_top_speed_tps)}"] if math.isfinite(common_top_speed_tps) else [])
 
 
-def write_messages(path: Path, messages: list[SetCalibration], source: str,
-                   common_top_speed_tps: float = math.nan) -> Path:
+def write_messages(
+    path: Path, messages: list[SetCalibration], source: str, common_top_speed_tps: float = math.nan
+) -> Path:
     """A calibration file holding only what the board is given (no fit behind it: e.g. the
     exact calibration of a simulated motor); `load_file` reads it like any other."""
     lines = _header(source, common_top_speed_tps)
     for m in messages:
-        lines += ["", "[[branch]]", f"index = {m.branch}", f'name = "{BRANCH_NAMES[m.branch]}"',
-                  f"q16 = [{m.c0}, {m.c1}, {m.c2}, {m.c3}]", f"deadband_pwm = {m.deadband_pwm}"]
+        lines += [
+            "",
+            "[[branch]]",
+            f"index = {m.branch}",
+            f'name = "{BRANCH_NAMES[m.branch]}"',
+            f"q16 = [{m.c0}, {m.c1}, {m.c2}, {m.c3}]",
+            f"deadband_pwm = {m.deadband_pwm}",
+        ]
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -82,20 +89,24 @@ def load_file(path: Path) -> list[SetCalibration]:
     except tomllib.TOMLDecodeError as exc:
         raise CalibrationError(f"calibration file {path}: not TOML: {exc}") from None
     if doc.get("format") != FILE_FORMAT:
-        raise CalibrationError(f"calibration file {path}: format {doc.get('format')!r}, "
-                               f"expected {FILE_FORMAT}")
+        raise CalibrationError(f"calibration file {path}: format {doc.get('format')!r}, expected {FILE_FORMAT}")
     branches = doc.get("branch")
-    if not isinstance(branches, list) or sorted(
-            b.get("index", -1) for b in branches if isinstance(b, dict)) != [0, 1, 2, 3]:
-        raise CalibrationError(f"calibration file {path}: needs [[branch]] tables with index "
-                               "0, 1, 2 and 3, once each")
+    if not isinstance(branches, list) or sorted(b.get("index", -1) for b in branches if isinstance(b, dict)) != [
+        0,
+        1,
+        2,
+        3,
+    ]:
+        raise CalibrationError(f"calibration file {path}: needs [[branch]] tables with index 0, 1, 2 and 3, once each")
     out = []
     for b in sorted(branches, key=lambda b: b["index"]):
         where = f"calibration file {path}: branch {b['index']} ({BRANCH_NAMES[b['index']]})"
         q = b.get("q16")
-        if not (isinstance(q, list) and len(q) == 4 and all(
-                isinstance(x, int) and not isinstance(x, bool) and I32_MIN <= x <= I32_MAX
-                for x in q)):
+        if not (
+            isinstance(q, list)
+            and len(q) == 4
+            and all(isinstance(x, int) and not isinstance(x, bool) and I32_MIN <= x <= I32_MAX for x in q)
+        ):
             raise CalibrationError(f"{where}: q16 must be 4 integers in the i32 range, got {q!r}")
         db = b.get("deadband_pwm")
         if not (isinstance(db, int) and not isinstance(db, bool) and 0 <= db <= 1000):
@@ -144,7 +155,7 @@ def plot_agreement(path: Path, before: Agreement, after: Agreement | None) -> Pa
     for label, a in (("before", before), ("after", after)):
         if a is None:
             continue
-        diff = [100 * (l - r) / a.full_speed for l, r in zip(a.left, a.right)]
+        diff = [100 * (left - right) / a.full_speed for left, right in zip(a.left, a.right)]
         order = sorted(range(len(a.ratios)), key=lambda i: a.ratios[i])
         ax.plot([a.ratios[i] for i in order], [diff[i] for i in order], "o-", label=label)
     ax.axhspan(-2, 2, color="green", alpha=0.1, label="+-2%")

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 
-from curlnav.planners.base import Command, Observation, Planner, RobotSpec
 from curlnav.planners.apf import PotentialFieldPlanner
+from curlnav.planners.base import Command, Observation, Planner, RobotSpec
 from curlnav.planners.curlnav import CurlnavPlanner
 from curlnav.planners.paper import PaperPlanner
 
@@ -23,8 +24,9 @@ PLANNERS = {
 }
 
 
-def make_planner(name: str, robot: RobotSpec | None = None,
-                 overrides: dict[str, float] | None = None) -> Planner:
+def make_planner(
+    name: str, robot: RobotSpec | None = None, overrides: Mapping[str, float | str] | None = None
+) -> Planner:
     """A fresh planner by name (see PLANNERS) for `robot` (BARN's Jackal by default), its
     default settings changed by `overrides` ({setting: value}; unknown names are refused)."""
     try:
@@ -37,8 +39,7 @@ def make_planner(name: str, robot: RobotSpec | None = None,
         changes = {}
         for key, value in overrides.items():
             if key not in fields:
-                raise ValueError(f"planner {name!r} has no setting {key!r}: its settings are "
-                                 f"{', '.join(fields)}")
+                raise ValueError(f"planner {name!r} has no setting {key!r}: its settings are {', '.join(fields)}")
             kind = type(getattr(settings, key))
             try:
                 number = float(value)
@@ -46,6 +47,11 @@ def make_planner(name: str, robot: RobotSpec | None = None,
                 raise ValueError(f"setting {key!r} must be a number, got {value!r}") from None
             if not math.isfinite(number):
                 raise ValueError(f"setting {key!r} must be finite, got {value!r}")
+            # every setting is a gain, a distance, a time or a speed: none is negative, and a
+            # planner that may not move or turn (a zero speed or rate) would never arrive
+            positive = key.endswith(("_speed", "_rate", "cell", "max_failures"))
+            if number < 0 or (positive and number == 0):
+                raise ValueError(f"setting {key!r} must be {'positive' if positive else 'at least 0'}, got {value!r}")
             if kind is int and number != int(number):
                 raise ValueError(f"setting {key!r} must be a whole number, got {value!r}")
             changes[key] = kind(number)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from curlnav.guidance import CurlGuidance, GuidanceConfig
+from curlnav.guidance import CurlGuidance, GuidanceConfig, GuidanceResult
 from curlnav.planners.base import Command, Observation, RobotSpec
 from curlnav.steering import misalignment, wheel_multipliers
 
@@ -32,8 +32,7 @@ class PaperSettings:
 def guidance_config(robot: RobotSpec, s) -> GuidanceConfig:
     """The guidance configuration for `robot`: the paper's L is the width across the wheels,
     its W the length along the heading."""
-    return GuidanceConfig(t0=s.t0, h0=s.h0, s0=s.h0, track=robot.width,
-                          wheelbase=robot.length, clearance=s.clearance)
+    return GuidanceConfig(t0=s.t0, h0=s.h0, s0=s.h0, track=robot.width, wheelbase=robot.length, clearance=s.clearance)
 
 
 class PaperPlanner:
@@ -45,14 +44,25 @@ class PaperPlanner:
         self.settings = settings or PaperSettings()
         self.guidance = CurlGuidance(guidance_config(robot, self.settings))
         self.ratio = min(1.0, self.settings.cruise_speed / robot.max_speed)
+        self.last_result: GuidanceResult | None = None
+
+    @classmethod
+    def with_config(cls, config: GuidanceConfig, ratio: float = 1.0, robot: RobotSpec | None = None) -> PaperPlanner:
+        """The paper's planner on given guidance constants (a scenario's, a runtime
+        configuration's), its multipliers scaled by `ratio` (of full speed, in (0, 1])."""
+        if not (0.0 < ratio <= 1.0):
+            raise ValueError(f"ratio must be in (0, 1] (a ratio of full speed), got {ratio}")
+        planner = cls(robot or RobotSpec())
+        planner.guidance = CurlGuidance(config)
+        planner.ratio = float(ratio)
+        return planner
 
     def reset(self, pose: np.ndarray, goal: np.ndarray) -> None:
         self.guidance.reset()
         self.last_result = None
 
     def step(self, obs: Observation) -> Command:
-        res = self.guidance.step(obs.pose[:2], obs.pose[2], obs.velocity, obs.goal, obs.hits,
-                                 obs.soft)
+        res = self.guidance.step(obs.pose[:2], obs.pose[2], obs.velocity, obs.goal, obs.hits, obs.soft)
         self.last_result = res
         left, right = wheel_multipliers(misalignment(res.theta_target, obs.pose[2]))
         return Command(left * self.ratio, right * self.ratio, mode=res.mode)

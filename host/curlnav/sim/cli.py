@@ -14,25 +14,44 @@ import json
 import math
 from pathlib import Path
 
-from curlnav.cli import CliError
+from curlnav.clikit import add_force_option, output_folder
+from curlnav.errors import CliError
+
+# What a run writes into its output folder (checked before it starts: see open_scenario).
+SIM_RESULTS = ("result.json", "trajectory.png", "trajectory.gif")
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "sim", help="run a simulated scenario (the paper's figures and more)",
+        "sim",
+        help="run a simulated scenario (the paper's figures and more)",
         description="Run a scenario in the kinematic simulator; write trajectory.png and "
-        "result.json (and trajectory.gif with --animate) to the output folder.")
+        "result.json (and trajectory.gif with --animate) to the output folder.",
+    )
     p.add_argument("scenario", nargs="?", help="a packaged scenario name or a path to a .toml")
     p.add_argument("--list", action="store_true", help="list the packaged scenarios")
-    p.add_argument("--out", type=Path, help="output folder (default out/sim/SCENARIO)")
+    p.add_argument(
+        "--out", type=Path, metavar="DIR", help="output folder (default out/sim/SCENARIO, replaced by each run)"
+    )
+    add_force_option(p)
     p.add_argument("--animate", action="store_true", help="also write trajectory.gif")
-    p.add_argument("--plant", choices=("ideal", "motor"),
-                   help="wheel model (default: the scenario's, usually ideal)")
-    p.add_argument("--firmware", action="store_true",
-                   help="wheel speeds from the real firmware in the virtual UNO "
-                   "(build/firmware/curlnav.elf in build/vuno/vuno)")
-    p.add_argument("--max-time", type=float, metavar="S",
-                   help="stop after S simulated seconds (default: the scenario's)")
+    p.add_argument(
+        "--plant",
+        choices=("ideal", "motor", "firmware"),
+        help="wheel model (default: the scenario's, usually ideal); firmware: wheel "
+        "speeds from the real firmware in the virtual UNO",
+    )
+    p.add_argument(
+        "--firmware",
+        nargs="?",
+        const="",
+        metavar="ELF",
+        help="the firmware ELF to run (as in vuno, calibrate and twin); implies "
+        "--plant firmware (default build/firmware/curlnav.elf)",
+    )
+    p.add_argument(
+        "--max-time", type=float, metavar="S", help="stop after S simulated seconds (default: the scenario's)"
+    )
     p.set_defaults(func=main)
 
 
@@ -50,20 +69,29 @@ def main(args: argparse.Namespace) -> int:
         return 0
     if not args.scenario:
         raise CliError("sim: give a SCENARIO (name or .toml path), or --list")
-    scenario, out = open_scenario("sim", args.scenario, args.max_time, args.out)
+    if args.firmware is not None and args.plant not in (None, "firmware"):
+        raise CliError(f"sim: --firmware and --plant {args.plant} both choose the wheel model; give one")
+    if args.plant == "firmware" or args.firmware is not None:
+        args.plant, args.firmware = None, args.firmware or None
+        firmware = True
+    else:
+        firmware = False
+    results = SIM_RESULTS if args.animate else SIM_RESULTS[:2]
+    scenario, out = open_scenario("sim", args.scenario, args.max_time, args.out, results=results, force=args.force)
 
     from curlnav.sim.plot import animate_trajectory, plot_trajectory
     from curlnav.sim.runner import run
 
-    if args.firmware and args.plant:
-        raise CliError("sim: --firmware and --plant both choose the wheel model; give one")
-    plant, plant_errors = scenario.make_plant(args.plant), ()
-    if args.firmware:
+    plant = scenario.make_plant(args.plant)
+    plant_errors: tuple[type[Exception], ...] = ()
+    if firmware:
         from curlnav.sim.vuno import FirmwarePlant, VunoError
-        plant, plant_errors = FirmwarePlant(scenario.cruise_speed), (VunoError,)
+
+        plant, plant_errors = (FirmwarePlant(scenario.cruise_speed, args.firmware), (VunoError,))
     try:
-        result = run(scenario, plant, max_time=args.max_time,
-                     record_hits=args.animate and scenario.sensing == "sensors")
+        result = run(
+            scenario, plant, max_time=args.max_time, record_hits=args.animate and scenario.sensing == "sensors"
+        )
     except ScenarioError as exc:
         raise CliError(str(exc)) from None
     except plant_errors as exc:
@@ -73,11 +101,13 @@ def main(args: argparse.Namespace) -> int:
     summary = result.summary()
     (out / "result.json").write_text(json.dumps(summary, indent=2) + "\n")
     png = plot_trajectory(result, out / "trajectory.png")
-    print(f"{scenario.name}: {summary['outcome']} in {summary['simulated_time_s']:g} s "
-          f"({summary['steps']} steps), path {summary['path_length_m']:.2f} m, straight line "
-          f"{summary['straight_line_m']:.2f} m, {summary['mode_switches']} mode switches, "
-          f"compute median {summary['compute_us_median']} us max {summary['compute_us_max']} us,"
-          f" plant {summary['plant']}")
+    print(
+        f"{scenario.name}: {summary['outcome']} in {summary['simulated_time_s']:g} s "
+        f"({summary['steps']} steps), path {summary['path_length_m']:.2f} m, straight line "
+        f"{summary['straight_line_m']:.2f} m, {summary['mode_switches']} mode switches, "
+        f"compute median {summary['compute_us_median']} us max {summary['compute_us_max']} us,"
+        f" plant {summary['plant']}"
+    )
     print(f"picture: {png}")
     print(f"numbers: {out / 'result.json'}")
     if args.animate:
@@ -95,9 +125,19 @@ def report_expectation(result) -> int:
     return 0
 
 
-def open_scenario(command: str, name: str, max_time: float | None, out: Path | None):
+def open_scenario(
+    command: str,
+    name: str,
+    max_time: float | None,
+    out: Path | None,
+    *,
+    results: tuple[str, ...] = ("result.json", "trajectory.png"),
+    force: bool = False,
+):
     """The scenario and the output folder a run command writes to, or a CliError naming the
-    command and what is wrong (a bad --max-time, a bad scenario file, a folder it cannot make)."""
+    command and what is wrong (a bad --max-time, a bad scenario file, a folder it cannot make
+    or write in, `results` already in a folder the user named, unless `force`). The default
+    folder, out/COMMAND/SCENARIO, holds the latest run and is replaced."""
     from curlnav.sim.scenario import ScenarioError, load_scenario
 
     if max_time is not None and not (math.isfinite(max_time) and max_time > 0):
@@ -106,9 +146,7 @@ def open_scenario(command: str, name: str, max_time: float | None, out: Path | N
         scenario = load_scenario(name)
     except ScenarioError as exc:
         raise CliError(str(exc)) from None
-    out = out or Path("out") / command / scenario.name
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CliError(f"{command}: cannot create output folder {out}: {exc.strerror}") from None
+    default = out is None
+    out = Path("out") / command / scenario.name if default else Path(out)
+    output_folder(out, f"{command}: --out", results, force=force, replace=default)
     return scenario, out

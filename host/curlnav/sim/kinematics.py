@@ -11,10 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-
-def wrap_angle(a: float) -> float:
-    """The angle folded into [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+from curlnav.geometry import wrap_angle
 
 
 @dataclass
@@ -22,8 +19,8 @@ class DiffDriveState:
     x: float
     y: float
     heading: float
-    v: float = 0.0       # forward speed, m/s
-    omega: float = 0.0   # yaw rate, rad/s
+    v: float = 0.0  # forward speed, m/s
+    omega: float = 0.0  # yaw rate, rad/s
 
     @property
     def velocity(self) -> tuple[float, float]:
@@ -35,8 +32,7 @@ class DiffDriveState:
         return self.x, self.y, self.heading
 
 
-def euler_step(state: DiffDriveState, v_left: float, v_right: float, track: float,
-               dt: float) -> DiffDriveState:
+def euler_step(state: DiffDriveState, v_left: float, v_right: float, track: float, dt: float) -> DiffDriveState:
     """The state after `dt` seconds with the given wheel speeds (one explicit Euler step)."""
     v = 0.5 * (v_left + v_right)
     omega = (v_right - v_left) / track
