@@ -224,7 +224,7 @@ def test_views_keep_their_layout_before_anything_is_known():
         up_s=2.9,
         last_rx_age_s=0.01,
         hello=HelloReply(1, 1, 0, 0, 0xEF5D1D47, 0x0F, 0x08),
-        config=Config(20, 200, 1, 0, 0, 20, 1200, 256, 64, 500, 0),
+        config=Config(20, 200, 1, 0, 0, 20, 1200, 256, 64, 500, 0, 10),
         telemetry=Telemetry(2940, 512, -498, 410, -390, 620, -555, 7, 0xA1),
         telemetry_hz=49.8,
         status=Status(3, 1, 0, 2, 0, 1, 0, 0x04, 42, 0, 0, 0, 4300),

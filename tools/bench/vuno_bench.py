@@ -45,9 +45,11 @@ def boot(firmware: Path, seed: int) -> tuple[VirtualUno, FirmwareLink]:
     return uno, link
 
 
-def set_telemetry(link: FirmwareLink, period_ms: int) -> None:
+def set_telemetry(link: FirmwareLink, period_ms: int, ramp_pwm_per_ms: int | None = None) -> None:
     cfg = link.config()
     fields = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}
+    if ramp_pwm_per_ms is not None:
+        fields["ramp_pwm_per_ms"] = ramp_pwm_per_ms
     link.expect_ack(SetConfig(**{**fields, "telemetry_period_ms": period_ms}))
 
 
@@ -60,7 +62,10 @@ def measure_latency(firmware: Path, frames: int, loaded: bool, seed: int) -> dic
     rng = random.Random(seed)
     uno, link = boot(firmware, seed)
     try:
-        set_telemetry(link, 10 if loaded else 0)
+        # the slew limit at 1000 permille/ms: every frame's new duty reaches the registers in
+        # the frame's own step (at the default 10, a frame that asks for the duty the ramp has
+        # just reached changes nothing); the path the frame takes is the same code at any rate
+        set_telemetry(link, 10 if loaded else 0, ramp_pwm_per_ms=1000)
         base = 0.8 if loaded else 0.0
         for _ in range(2):  # within the 500 ms TTL ceiling
             link.send(Drive(q15(base), q15(-base), 300))
