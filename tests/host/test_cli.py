@@ -34,7 +34,8 @@ def _modules_after(code: str) -> set[str]:
 
 def test_help_imports_no_subcommand_module():
     loaded = _modules_after("from curlnav.cli import main\ntry:\n    main(['--help'])\nexcept SystemExit:\n    pass")
-    assert loaded == {"curlnav", "curlnav.cli", "curlnav.errors"}
+    # the parser, its conventions (curlnav.clikit: standard library only) and the user error
+    assert loaded == {"curlnav", "curlnav.cli", "curlnav.clikit", "curlnav.errors"}
 
 
 def test_a_command_imports_its_own_module_only():

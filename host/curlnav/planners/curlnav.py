@@ -299,6 +299,9 @@ class CurlnavPlanner:
         when the map has none."""
         self.route_time = t
         self.waypoint = self.map.route(t, pose, goal)
+        if self.waypoint is None:
+            self.routing = False  # nothing to follow: a caller that goes on stepping (an open-loop
+            # replay after "no way through") gets the field again, not a route to nowhere
         return self.waypoint is not None
 
     def _shorter_way(

@@ -211,8 +211,13 @@ def main(args: argparse.Namespace) -> int:
     if log_path is not None:
         from curlnav.clikit import output_file
 
-        output_file(log_path, "run: --out", force=args.force, replace=args.log is None)
+        if log_path.exists() or log_path.is_symlink():  # refused before the checks probe anything
+            output_file(log_path, "run: --out", force=args.force, replace=args.log is None)
+    # A run the checks refuse leaves nothing behind, not even a log folder: the folder is made
+    # (and proved writable) only after them.
     checks = _prerun_checks(args, config, log_path)
+    if log_path is not None:
+        output_file(log_path, "run: --out", force=args.force, replace=args.log is None)
     try:
         rt = Runtime(config, args.target)  # opens nothing yet: its drivers open in run()
     except (ValueError, OSError) as exc:  # a calibration file that does not load
