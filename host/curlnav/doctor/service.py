@@ -15,10 +15,10 @@ import argparse
 import os
 import pwd
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 
+from curlnav.doctor.install import install_file
 from curlnav.errors import CliError
 
 UNIT_FILE = Path("/etc/systemd/system/curlnav.service")
@@ -154,17 +154,7 @@ def main(args: argparse.Namespace) -> int:
         print(text, end="")
         return 0
     path: Path = args.unit_file
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text)
-    except OSError as exc:
-        raise CliError(f"service: cannot write {path}: {exc.strerror} (run with sudo)") from None
-    print(f"wrote {path}")
-    systemctl = shutil.which("systemctl")
-    if systemctl and path.parent == UNIT_FILE.parent:
-        done = subprocess.run([systemctl, "daemon-reload"], capture_output=True, text=True)
-        if done.returncode:
-            print(f"systemctl daemon-reload: {done.stderr.strip() or 'failed'}")
+    install_file(path, text, "service", UNIT_FILE.parent, [["systemctl", "daemon-reload"]])
     print(
         f"start it now and at every boot: sudo systemctl enable --now {path.stem}; "
         f"follow it: journalctl -u {path.stem} -f"

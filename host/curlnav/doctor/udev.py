@@ -17,11 +17,10 @@ from __future__ import annotations
 import argparse
 import os
 import re
-import shutil
-import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
+from curlnav.doctor.install import install_file
 from curlnav.errors import CliError
 
 RULES_FILE = Path("/etc/udev/rules.d/99-curlnav.rules")
@@ -237,17 +236,7 @@ def main(args: argparse.Namespace) -> int:
         print(text, end="")
         return 0
     path: Path = args.rules_file
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text)
-    except OSError as exc:
-        raise CliError(f"udev-rules: cannot write {path}: {exc.strerror} (run with sudo)") from None
-    print(f"wrote {path}")
-    udevadm = shutil.which("udevadm")
-    if udevadm and path.parent == RULES_FILE.parent:
-        for cmd in ([udevadm, "control", "--reload-rules"], [udevadm, "trigger", "--subsystem-match=tty"]):
-            done = subprocess.run(cmd, capture_output=True, text=True)
-            if done.returncode:
-                print(f"{' '.join(cmd)}: {done.stderr.strip() or 'failed'}")
+    reload = [["udevadm", "control", "--reload-rules"], ["udevadm", "trigger", "--subsystem-match=tty"]]
+    if install_file(path, text, "udev-rules", RULES_FILE.parent, reload):
         print("reloaded udev: re-plug the devices if /dev/curlnav/ does not show them")
     return 0
