@@ -241,6 +241,8 @@ def test_ctrl_c_in_curlnav_run_ends_like_everywhere_else(rig, tmp_path):
     )
     try:
         wait_for(lambda: urg.scans_sent > 15, 20, "the runtime to read scans")
+        # in the loop: driving (every device opened and set up)
+        wait_for(lambda: float(unos[0].wheels()["left_rps"]) > 0.1, 20, "the wheels to turn")
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=30)
     finally:

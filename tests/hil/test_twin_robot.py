@@ -176,10 +176,9 @@ def test_ctrl_c_in_a_lockstep_twin_ends_like_a_robot(tmp_path, firmware):
         for line in proc.stdout:
             if "log: recording" in line:
                 break
-        # a few seconds of simulated driving: wait for the log to hold commands
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and (out / "run.mcap").stat().st_size < 20_000:
-            time.sleep(0.2)
+        # a few seconds into the run (it takes 15 s simulated, about 6 s of wall time here);
+        # not the log's size: the MCAP writer holds a 256 KB chunk, about the whole run
+        time.sleep(2.0)
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=60)
     finally:
