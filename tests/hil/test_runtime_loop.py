@@ -238,6 +238,9 @@ def test_ctrl_c_in_curlnav_run_ends_like_everywhere_else(rig, tmp_path):
         stderr=subprocess.PIPE,
         text=True,
         env=dict(os.environ, PYTHONUNBUFFERED="1"),
+        # a test run started in the background hands its children SIGINT ignored (Python then
+        # never raises KeyboardInterrupt): give `curlnav run` Ctrl-C as a terminal does
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         wait_for(lambda: urg.scans_sent > 15, 20, "the runtime to read scans")

@@ -26,6 +26,13 @@ from curlnav.sim.scenario import load_scenario
 REPO = Path(__file__).resolve().parents[2]
 
 
+def _ctrl_c_enabled() -> None:
+    # A test run started in the background (`make test &`, a CI runner) hands its children
+    # SIGINT ignored, and Python then never raises KeyboardInterrupt: give the child Ctrl-C as
+    # a terminal does.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.fixture(scope="module")
 def robot_run(tmp_path_factory, firmware):
     out = tmp_path_factory.mktemp("twin-robot")
@@ -171,6 +178,7 @@ def test_ctrl_c_in_a_lockstep_twin_ends_like_a_robot(tmp_path, firmware):
         text=True,
         cwd=REPO,
         env=dict(os.environ, PYTHONUNBUFFERED="1"),
+        preexec_fn=_ctrl_c_enabled,
     )
     try:
         for line in proc.stdout:
@@ -212,6 +220,7 @@ def test_ctrl_c_in_a_realtime_twin_ends_like_a_robot(tmp_path, firmware):
         cwd=REPO,
         env=dict(os.environ, PYTHONUNBUFFERED="1"),
         start_new_session=True,
+        preexec_fn=_ctrl_c_enabled,
     )
     try:
         for line in proc.stdout:
