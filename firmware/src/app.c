@@ -124,6 +124,8 @@ static void send_status(void)
         .runaway_faults = counters.runaway_faults,
         .fault_refused = counters.fault_refused,
         .brown_out_mv = board_bod_mv(),
+        .left_edge_glitches = board_encoder_glitches(BOARD_MOTOR_LEFT),
+        .right_edge_glitches = board_encoder_glitches(BOARD_MOTOR_RIGHT),
     };
     uint8_t p[CNP_STATUS_LEN];
     send(CNP_MSG_STATUS, p, cnp_status_pack(&m, p));
@@ -217,8 +219,10 @@ static void on_set_config(uint16_t seq, const uint8_t *p, uint8_t len)
     c->max_ttl_ms = m.max_ttl_ms;
     c->encoder_polarity = m.encoder_polarity;
     c->ramp_pwm_per_ms = m.ramp_pwm_per_ms;
+    c->min_edge_us = m.min_edge_us;
     settings.config_defaults = false;
     board_encoder_quadrature(c->encoder_mode == CNP_ENCODER_MODE_QUADRATURE);
+    board_encoder_filter(c->min_edge_us);
     if (counts_changed) {
         control_reseed(&control, &settings); /* no speed spike from the old sign */
     }
@@ -401,6 +405,7 @@ void app_init(void)
     cnp_decoder_init(&decoder);
     settings_load(&settings);
     board_encoder_quadrature(settings.config.encoder_mode == CNP_ENCODER_MODE_QUADRATURE);
+    board_encoder_filter(settings.config.min_edge_us);
     cmdslot_init(&slot);
     control_init(&control);
     control_reseed(&control, &settings); /* the counts with the stored polarity */

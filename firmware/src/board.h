@@ -38,6 +38,11 @@ void board_motor_set(uint8_t motor, int16_t permille, bool brake);
 void board_encoder_quadrature(bool quadrature);
 /* Ticks counted since reset, read atomically. */
 int32_t board_encoder_count(uint8_t motor);
+/* Hall glitch filter on channel A (INT0/INT1): an edge closer than min_edge_us to the last
+ * accepted edge of that wheel is not counted (0: every edge counts); and the edges so
+ * rejected since reset, per wheel, saturating. */
+void board_encoder_filter(uint16_t min_edge_us);
+uint16_t board_encoder_glitches(uint8_t motor);
 
 /* UART: one received byte if there is one; bytes lost because the RX ring was full. */
 bool board_uart_getc(uint8_t *byte);

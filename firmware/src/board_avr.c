@@ -163,6 +163,9 @@ static void motors_init(void)
 static volatile int32_t enc_count[2];
 static volatile bool enc_quadrature;
 static uint8_t enc_state[2]; /* (A << 1) | B, quadrature only */
+static encoder_edge_t enc_last_edge[2]; /* the glitch filter's last accepted edge of A */
+static volatile uint16_t enc_min_subs;  /* CONFIG.min_edge_us in Timer2 counts */
+static volatile uint16_t enc_glitches[2];
 
 static inline __attribute__((always_inline)) uint8_t enc_read(uint8_t motor)
 {
@@ -190,8 +193,37 @@ static inline __attribute__((always_inline)) void enc_quad_update(uint8_t motor)
     enc_count[motor] += enc_quad_delta(motor);
 }
 
+/* The glitch filter's stamp of an edge: the millisecond clock and Timer2's count. Inside an
+ * ISR the tick's own interrupt cannot run: a compare match that has already cleared the count
+ * but not yet bumped the clock (its flag still set, the count small) is one millisecond on. A
+ * rejected edge is counted and leaves the quadrature state alone: the next accepted edge reads
+ * the pins as they then are. */
+static inline __attribute__((always_inline)) bool enc_edge_ok(uint8_t motor)
+{
+    uint16_t min_subs = enc_min_subs;
+    if (min_subs == 0) {
+        return true;
+    }
+    uint8_t sub = TCNT2;
+    uint32_t ms = millis;
+    if ((TIFR2 & _BV(OCF2A)) != 0 && sub < TICK_OCR / 2u) {
+        ms++;
+    }
+    if (encoder_edge_accept(&enc_last_edge[motor], ms, sub, min_subs)) {
+        return true;
+    }
+    uint16_t n = enc_glitches[motor]; /* saturating, as counter_bump (see enc_quad_delta) */
+    if (n != UINT16_MAX) {
+        enc_glitches[motor] = (uint16_t)(n + 1u);
+    }
+    return false;
+}
+
 ISR(INT0_vect)
 {
+    if (!enc_edge_ok(BOARD_MOTOR_LEFT)) {
+        return;
+    }
     int8_t d = enc_quadrature ? enc_quad_delta(BOARD_MOTOR_LEFT)
                               : encoder_single_step(drive_sign[BOARD_MOTOR_LEFT]);
     enc_count[BOARD_MOTOR_LEFT] += d;
@@ -199,6 +231,9 @@ ISR(INT0_vect)
 
 ISR(INT1_vect)
 {
+    if (!enc_edge_ok(BOARD_MOTOR_RIGHT)) {
+        return;
+    }
     int8_t d = enc_quadrature ? enc_quad_delta(BOARD_MOTOR_RIGHT)
                               : encoder_single_step(drive_sign[BOARD_MOTOR_RIGHT]);
     enc_count[BOARD_MOTOR_RIGHT] += d;
@@ -226,6 +261,21 @@ void board_encoder_quadrature(bool quadrature)
         ENC_PCMSK &= (uint8_t)~(_BV(PCINT20) | _BV(PCINT21));
     }
     board_irq_restore(s);
+}
+
+void board_encoder_filter(uint16_t min_edge_us)
+{
+    uint8_t s = board_irq_save();
+    enc_min_subs = encoder_edge_min_subs(min_edge_us);
+    board_irq_restore(s);
+}
+
+uint16_t board_encoder_glitches(uint8_t motor)
+{
+    uint8_t s = board_irq_save();
+    uint16_t n = enc_glitches[motor];
+    board_irq_restore(s);
+    return n;
 }
 
 int32_t board_encoder_count(uint8_t motor)

@@ -54,6 +54,24 @@
  * `python tools/vuno/reversal_current.py` prints the peak for each rate. */
 #define FW_RAMP_DEFAULT_PWM_PER_MS 10u
 
+/* Default CONFIG.max_speed_tps: the ticks/s a ratio of 1.0 means in closed loop (50 rev/s of
+ * a 20-tick hall encoder on the motor shaft, the default ticks_per_rev). */
+#define FW_DEFAULT_TICKS_PER_REV 20u
+#define FW_DEFAULT_MAX_SPEED_TPS 1000u
+
+/* Hall glitch filter, CONFIG.min_edge_us: a channel A edge closer than this to the previous
+ * accepted edge of the same wheel is no tick. At max_speed_tps the edges of A come
+ * 1 / max_speed_tps apart on average (1000 us by default); a hall sensor's duty cycle may be
+ * as uneven as 25/75, which halves the shorter gap, and a wheel driven open loop may turn up to
+ * twice as fast as max_speed_tps: a quarter of the mean gap (250 us) still passes every real
+ * edge, while ringing and noise bursts, which come microseconds apart, are rejected. Timed by
+ * the millisecond clock and the Timer2 count, so in steps of FW_EDGE_SUB_US. */
+#define FW_EDGE_MIN_DEFAULT_US (1000000ul / (4ul * FW_DEFAULT_MAX_SPEED_TPS))
+#define FW_EDGE_MIN_MAX_US 20000u
+/* Timer2 counts per millisecond (16 MHz / 128) and microseconds per count */
+#define FW_EDGE_SUBS_PER_MS 125u
+#define FW_EDGE_SUB_US 8u
+
 /* Commands below this magnitude (Q15, about 0.5 % of full speed) are treated as zero. */
 #define FW_ZERO_THRESHOLD_Q15 164
 

@@ -23,13 +23,14 @@ void settings_default_config(cnp_config_t *c)
     c->stop_mode = CNP_STOP_MODE_BRAKE;
     c->encoder_mode = CNP_ENCODER_MODE_SINGLE_CHANNEL;
     c->control_mode = CNP_CONTROL_MODE_OPEN_LOOP;
-    c->ticks_per_rev = 20;
-    c->max_speed_tps = 1000;
+    c->ticks_per_rev = FW_DEFAULT_TICKS_PER_REV;
+    c->max_speed_tps = FW_DEFAULT_MAX_SPEED_TPS;
     c->kp = 128; /* 0.5 permille per tick/s */
     c->ki = 256; /* 1.0 permille per tick */
     c->max_ttl_ms = FW_TTL_DEFAULT_MAX_MS;
     c->encoder_polarity = 0;
     c->ramp_pwm_per_ms = FW_RAMP_DEFAULT_PWM_PER_MS;
+    c->min_edge_us = (uint16_t)FW_EDGE_MIN_DEFAULT_US;
 }
 
 bool settings_config_valid(const cnp_config_t *c)

@@ -14,7 +14,7 @@
 extern "C" {
 #endif
 
-#define SETTINGS_VERSION 2u
+#define SETTINGS_VERSION 3u
 
 /* EEPROM layout: three records back to back, each version, length, payload, CRC-16 LE
  * (CRC over version, length and payload). */

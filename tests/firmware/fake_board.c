@@ -4,6 +4,7 @@
 #include <assert.h>
 #include <string.h>
 
+#include "encoder.h"
 #include "txq.h"
 
 uint32_t fake_millis;
@@ -15,6 +16,9 @@ uint16_t fake_bod_mv;
 uint16_t fake_rx_overruns;
 bool fake_led;
 unsigned fake_watchdog_kicks;
+uint16_t fake_min_edge_us;
+uint16_t fake_glitches[2];
+static encoder_edge_t edge_last[2]; /* the glitch filter's state, as the ISRs keep it */
 
 uint8_t fake_eeprom[FAKE_EEPROM_SIZE];
 unsigned fake_eeprom_writes;
@@ -37,6 +41,9 @@ void fake_board_reset(bool keep_eeprom)
     fake_rx_overruns = 0;
     fake_led = false;
     fake_watchdog_kicks = 0;
+    fake_min_edge_us = 0xFFFFu; /* never set */
+    memset(fake_glitches, 0, sizeof fake_glitches);
+    memset(edge_last, 0, sizeof edge_last);
     if (!keep_eeprom) {
         memset(fake_eeprom, 0xFF, sizeof fake_eeprom);
     }
@@ -88,6 +95,24 @@ void board_motor_set(uint8_t motor, int16_t permille, bool brake)
 
 void board_encoder_quadrature(bool quadrature) { fake_encoder_mode = quadrature ? 1 : 0; }
 int32_t board_encoder_count(uint8_t motor) { return fake_encoder[motor]; }
+
+
+void board_encoder_filter(uint16_t min_edge_us) { fake_min_edge_us = min_edge_us; }
+uint16_t board_encoder_glitches(uint8_t motor) { return fake_glitches[motor]; }
+
+bool fake_edge_at_us(uint8_t motor, uint64_t us)
+{
+    uint32_t ms = (uint32_t)(us / 1000u);
+    uint8_t sub = (uint8_t)((us % 1000u) / FW_EDGE_SUB_US);
+    if (!encoder_edge_accept(&edge_last[motor], ms, sub, encoder_edge_min_subs(fake_min_edge_us))) {
+        if (fake_glitches[motor] != UINT16_MAX) {
+            fake_glitches[motor]++;
+        }
+        return false;
+    }
+    fake_encoder[motor] += 1;
+    return true;
+}
 
 bool board_uart_getc(uint8_t *byte)
 {

@@ -27,11 +27,18 @@ extern uint16_t fake_bod_mv;
 extern uint16_t fake_rx_overruns;
 extern bool fake_led;
 extern unsigned fake_watchdog_kicks;
+extern uint16_t fake_min_edge_us;  /* the glitch filter's setting, as board_encoder_filter got it */
+extern uint16_t fake_glitches[2];  /* edges the filter rejected (fake_edge_at_us) */
 
 extern uint8_t fake_eeprom[FAKE_EEPROM_SIZE];
 extern unsigned fake_eeprom_writes;     /* byte writes issued */
 extern unsigned fake_eeprom_busy_polls; /* polls a write keeps the EEPROM busy */
 extern int fake_eeprom_stuck_addr;      /* writes to this address are lost (-1: none) */
+
+/* One channel A edge at an absolute time in microseconds, through the firmware's glitch
+ * filter (encoder_edge_accept, stamped in milliseconds and 8-us Timer2 counts as the ISR does):
+ * counted as a forward tick if accepted, else counted in fake_glitches. */
+bool fake_edge_at_us(uint8_t motor, uint64_t us);
 
 /* Everything back to power-on, the EEPROM erased (0xFF) unless keep_eeprom. */
 void fake_board_reset(bool keep_eeprom);

@@ -262,6 +262,7 @@ uint8_t cnp_set_config_pack(const cnp_set_config_t *m, uint8_t *buf)
     put_u16(buf + 15, m->max_ttl_ms);
     put_u8(buf + 17, m->encoder_polarity);
     put_u16(buf + 18, m->ramp_pwm_per_ms);
+    put_u16(buf + 20, m->min_edge_us);
 #endif
     return CNP_SET_CONFIG_LEN;
 }
@@ -285,6 +286,7 @@ bool cnp_set_config_unpack(const uint8_t *p, uint8_t len, cnp_set_config_t *m)
     m->max_ttl_ms = get_u16(p + 15);
     m->encoder_polarity = get_u8(p + 17);
     m->ramp_pwm_per_ms = get_u16(p + 18);
+    m->min_edge_us = get_u16(p + 20);
 #endif
     return true;
 }
@@ -300,7 +302,8 @@ bool cnp_set_config_valid(const cnp_set_config_t *m)
         && (m->max_speed_tps >= 1)
         && (m->max_ttl_ms >= 1 && m->max_ttl_ms <= 2000)
         && (m->encoder_polarity <= 3)
-        && (m->ramp_pwm_per_ms >= 1 && m->ramp_pwm_per_ms <= 1000);
+        && (m->ramp_pwm_per_ms >= 1 && m->ramp_pwm_per_ms <= 1000)
+        && (m->min_edge_us <= 20000);
 }
 
 uint8_t cnp_get_config_pack(const cnp_get_config_t *m, uint8_t *buf)
@@ -547,6 +550,7 @@ uint8_t cnp_config_pack(const cnp_config_t *m, uint8_t *buf)
     put_u16(buf + 15, m->max_ttl_ms);
     put_u8(buf + 17, m->encoder_polarity);
     put_u16(buf + 18, m->ramp_pwm_per_ms);
+    put_u16(buf + 20, m->min_edge_us);
 #endif
     return CNP_CONFIG_LEN;
 }
@@ -570,6 +574,7 @@ bool cnp_config_unpack(const uint8_t *p, uint8_t len, cnp_config_t *m)
     m->max_ttl_ms = get_u16(p + 15);
     m->encoder_polarity = get_u8(p + 17);
     m->ramp_pwm_per_ms = get_u16(p + 18);
+    m->min_edge_us = get_u16(p + 20);
 #endif
     return true;
 }
@@ -585,7 +590,8 @@ bool cnp_config_valid(const cnp_config_t *m)
         && (m->max_speed_tps >= 1)
         && (m->max_ttl_ms >= 1 && m->max_ttl_ms <= 2000)
         && (m->encoder_polarity <= 3)
-        && (m->ramp_pwm_per_ms >= 1 && m->ramp_pwm_per_ms <= 1000);
+        && (m->ramp_pwm_per_ms >= 1 && m->ramp_pwm_per_ms <= 1000)
+        && (m->min_edge_us <= 20000);
 }
 
 uint8_t cnp_status_pack(const cnp_status_t *m, uint8_t *buf)
@@ -606,6 +612,8 @@ uint8_t cnp_status_pack(const cnp_status_t *m, uint8_t *buf)
     put_u16(buf + 19, m->runaway_faults);
     put_u16(buf + 21, m->fault_refused);
     put_u16(buf + 23, m->brown_out_mv);
+    put_u16(buf + 25, m->left_edge_glitches);
+    put_u16(buf + 27, m->right_edge_glitches);
 #endif
     return CNP_STATUS_LEN;
 }
@@ -630,6 +638,8 @@ bool cnp_status_unpack(const uint8_t *p, uint8_t len, cnp_status_t *m)
     m->runaway_faults = get_u16(p + 19);
     m->fault_refused = get_u16(p + 21);
     m->brown_out_mv = get_u16(p + 23);
+    m->left_edge_glitches = get_u16(p + 25);
+    m->right_edge_glitches = get_u16(p + 27);
 #endif
     return true;
 }

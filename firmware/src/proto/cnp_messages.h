@@ -89,7 +89,7 @@ extern "C" {
 #define CNP_SET_CALIBRATION_LEN 19
 #define CNP_GET_CALIBRATION_LEN 1
 #define CNP_SAVE_CALIBRATION_LEN 0
-#define CNP_SET_CONFIG_LEN 20
+#define CNP_SET_CONFIG_LEN 22
 #define CNP_GET_CONFIG_LEN 0
 #define CNP_GET_STATUS_LEN 0
 #define CNP_HELLO_REPLY_LEN 11
@@ -97,8 +97,8 @@ extern "C" {
 #define CNP_ACK_LEN 3
 #define CNP_NACK_LEN 4
 #define CNP_CALIBRATION_LEN 19
-#define CNP_CONFIG_LEN 20
-#define CNP_STATUS_LEN 25
+#define CNP_CONFIG_LEN 22
+#define CNP_STATUS_LEN 29
 
 /* HELLO (0x01, host to fw): Version handshake. Answered by HELLO_REPLY, or by NACK(unsupported_version). */
 typedef struct {
@@ -194,6 +194,8 @@ bool cnp_save_calibration_valid(const cnp_save_calibration_t *m);
 #define CNP_SET_CONFIG_ENCODER_POLARITY_MAX (3)
 #define CNP_SET_CONFIG_RAMP_PWM_PER_MS_MIN (1)
 #define CNP_SET_CONFIG_RAMP_PWM_PER_MS_MAX (1000)
+#define CNP_SET_CONFIG_MIN_EDGE_US_MIN (0)
+#define CNP_SET_CONFIG_MIN_EDGE_US_MAX (20000)
 typedef struct {
     uint16_t telemetry_period_ms; /* ms, 0 = telemetry off */
     uint16_t default_ttl_ms; /* ms, the TTL of a DRIVE/RAW_PWM that gives 0; not above max_ttl_ms (SET_CONFIG refused with out_of_range) */
@@ -207,6 +209,7 @@ typedef struct {
     uint16_t max_ttl_ms; /* ms, ceiling of every command's time-to-live (the firmware's hard limit is 2000) */
     uint8_t encoder_polarity; /* flags encoder_polarity, quadrature only; curlnav calibrate finds it */
     uint16_t ramp_pwm_per_ms; /* permille of full PWM per ms, slew limit on a rising PWM magnitude (a reversal brakes at zero first, then rises at this rate); a falling magnitude, a STOP, a TTL expiry or a fault cut at once; 1000 = no limit */
+    uint16_t min_edge_us; /* us, hall glitch filter: an encoder channel A edge closer than this to the last accepted edge of that wheel is not a tick (counted in STATUS.left_edge_glitches/right_edge_glitches); 8 us resolution; 0 = off */
 } cnp_set_config_t;
 uint8_t cnp_set_config_pack(const cnp_set_config_t *m, uint8_t *buf);
 bool cnp_set_config_unpack(const uint8_t *p, uint8_t len, cnp_set_config_t *m);
@@ -313,6 +316,8 @@ bool cnp_calibration_valid(const cnp_calibration_t *m);
 #define CNP_CONFIG_ENCODER_POLARITY_MAX (3)
 #define CNP_CONFIG_RAMP_PWM_PER_MS_MIN (1)
 #define CNP_CONFIG_RAMP_PWM_PER_MS_MAX (1000)
+#define CNP_CONFIG_MIN_EDGE_US_MIN (0)
+#define CNP_CONFIG_MIN_EDGE_US_MAX (20000)
 typedef struct {
     uint16_t telemetry_period_ms; /* ms, 0 = telemetry off */
     uint16_t default_ttl_ms; /* ms, the TTL of a DRIVE/RAW_PWM that gives 0; not above max_ttl_ms (SET_CONFIG refused with out_of_range) */
@@ -326,6 +331,7 @@ typedef struct {
     uint16_t max_ttl_ms; /* ms, ceiling of every command's time-to-live (the firmware's hard limit is 2000) */
     uint8_t encoder_polarity; /* flags encoder_polarity, quadrature only; curlnav calibrate finds it */
     uint16_t ramp_pwm_per_ms; /* permille of full PWM per ms, slew limit on a rising PWM magnitude (a reversal brakes at zero first, then rises at this rate); a falling magnitude, a STOP, a TTL expiry or a fault cut at once; 1000 = no limit */
+    uint16_t min_edge_us; /* us, hall glitch filter: an encoder channel A edge closer than this to the last accepted edge of that wheel is not a tick (counted in STATUS.left_edge_glitches/right_edge_glitches); 8 us resolution; 0 = off */
 } cnp_config_t;
 uint8_t cnp_config_pack(const cnp_config_t *m, uint8_t *buf);
 bool cnp_config_unpack(const uint8_t *p, uint8_t len, cnp_config_t *m);
@@ -346,6 +352,8 @@ typedef struct {
     uint16_t runaway_faults; /* closed loop: output saturated while the wheel turned the other way for FW_RUNAWAY_MS; motors off until STOP or HELLO */
     uint16_t fault_refused; /* DRIVE/RAW_PWM dropped while a runaway fault held the motors off */
     uint16_t brown_out_mv; /* mV, brown-out detector level from the extended fuse, read at boot: 0 off, 1800, 2700 (stock UNO), 4300; 65535 unknown */
+    uint16_t left_edge_glitches; /* left encoder channel A edges rejected by the glitch filter (closer than min_edge_us to the last accepted one) */
+    uint16_t right_edge_glitches; /* the same for the right encoder */
 } cnp_status_t;
 uint8_t cnp_status_pack(const cnp_status_t *m, uint8_t *buf);
 bool cnp_status_unpack(const uint8_t *p, uint8_t len, cnp_status_t *m);

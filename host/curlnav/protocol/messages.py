@@ -261,8 +261,8 @@ class SetConfig(Message):
     MSG_ID: ClassVar[int] = 0x20
     NAME: ClassVar[str] = "SET_CONFIG"
     DIRECTION: ClassVar[str] = "host_to_fw"
-    FORMAT: ClassVar[str] = "<HHBBBHHHHHBH"
-    LENGTH: ClassVar[int] = 20
+    FORMAT: ClassVar[str] = "<HHBBBHHHHHBHH"
+    LENGTH: ClassVar[int] = 22
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec('telemetry_period_ms', 'u16', 10, 60000, also=0, units='ms', doc='0 = telemetry off'),
         FieldSpec('default_ttl_ms', 'u16', 1, 2000, units='ms', doc='the TTL of a DRIVE/RAW_PWM that gives 0; not above max_ttl_ms (SET_CONFIG refused with out_of_range)'),
@@ -276,6 +276,7 @@ class SetConfig(Message):
         FieldSpec('max_ttl_ms', 'u16', 1, 2000, units='ms', doc="ceiling of every command's time-to-live (the firmware's hard limit is 2000)"),
         FieldSpec('encoder_polarity', 'u8', 0, 3, flags='encoder_polarity', doc='quadrature only; curlnav calibrate finds it'),
         FieldSpec('ramp_pwm_per_ms', 'u16', 1, 1000, units='permille of full PWM per ms', doc='slew limit on a rising PWM magnitude (a reversal brakes at zero first, then rises at this rate); a falling magnitude, a STOP, a TTL expiry or a fault cut at once; 1000 = no limit'),
+        FieldSpec('min_edge_us', 'u16', 0, 20000, units='us', doc='hall glitch filter: an encoder channel A edge closer than this to the last accepted edge of that wheel is not a tick (counted in STATUS.left_edge_glitches/right_edge_glitches); 8 us resolution; 0 = off'),
     )
 
     telemetry_period_ms: int
@@ -290,6 +291,7 @@ class SetConfig(Message):
     max_ttl_ms: int
     encoder_polarity: int
     ramp_pwm_per_ms: int
+    min_edge_us: int
 
 
 @dataclass(frozen=True)
@@ -447,8 +449,8 @@ class Config(Message):
     MSG_ID: ClassVar[int] = 0xA1
     NAME: ClassVar[str] = "CONFIG"
     DIRECTION: ClassVar[str] = "fw_to_host"
-    FORMAT: ClassVar[str] = "<HHBBBHHHHHBH"
-    LENGTH: ClassVar[int] = 20
+    FORMAT: ClassVar[str] = "<HHBBBHHHHHBHH"
+    LENGTH: ClassVar[int] = 22
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec('telemetry_period_ms', 'u16', 10, 60000, also=0, units='ms', doc='0 = telemetry off'),
         FieldSpec('default_ttl_ms', 'u16', 1, 2000, units='ms', doc='the TTL of a DRIVE/RAW_PWM that gives 0; not above max_ttl_ms (SET_CONFIG refused with out_of_range)'),
@@ -462,6 +464,7 @@ class Config(Message):
         FieldSpec('max_ttl_ms', 'u16', 1, 2000, units='ms', doc="ceiling of every command's time-to-live (the firmware's hard limit is 2000)"),
         FieldSpec('encoder_polarity', 'u8', 0, 3, flags='encoder_polarity', doc='quadrature only; curlnav calibrate finds it'),
         FieldSpec('ramp_pwm_per_ms', 'u16', 1, 1000, units='permille of full PWM per ms', doc='slew limit on a rising PWM magnitude (a reversal brakes at zero first, then rises at this rate); a falling magnitude, a STOP, a TTL expiry or a fault cut at once; 1000 = no limit'),
+        FieldSpec('min_edge_us', 'u16', 0, 20000, units='us', doc='hall glitch filter: an encoder channel A edge closer than this to the last accepted edge of that wheel is not a tick (counted in STATUS.left_edge_glitches/right_edge_glitches); 8 us resolution; 0 = off'),
     )
 
     telemetry_period_ms: int
@@ -476,6 +479,7 @@ class Config(Message):
     max_ttl_ms: int
     encoder_polarity: int
     ramp_pwm_per_ms: int
+    min_edge_us: int
 
 
 @dataclass(frozen=True)
@@ -485,8 +489,8 @@ class Status(Message):
     MSG_ID: ClassVar[int] = 0xB0
     NAME: ClassVar[str] = "STATUS"
     DIRECTION: ClassVar[str] = "fw_to_host"
-    FORMAT: ClassVar[str] = "<HHHHHHHBHHHHH"
-    LENGTH: ClassVar[int] = 25
+    FORMAT: ClassVar[str] = "<HHHHHHHBHHHHHHH"
+    LENGTH: ClassVar[int] = 29
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec('crc_errors', 'u16', 0, 65535),
         FieldSpec('framing_errors', 'u16', 0, 65535, doc='bad COBS, oversize or truncated frames'),
@@ -501,6 +505,8 @@ class Status(Message):
         FieldSpec('runaway_faults', 'u16', 0, 65535, doc='closed loop: output saturated while the wheel turned the other way for FW_RUNAWAY_MS; motors off until STOP or HELLO'),
         FieldSpec('fault_refused', 'u16', 0, 65535, doc='DRIVE/RAW_PWM dropped while a runaway fault held the motors off'),
         FieldSpec('brown_out_mv', 'u16', 0, 65535, units='mV', doc='brown-out detector level from the extended fuse, read at boot: 0 off, 1800, 2700 (stock UNO), 4300; 65535 unknown'),
+        FieldSpec('left_edge_glitches', 'u16', 0, 65535, doc='left encoder channel A edges rejected by the glitch filter (closer than min_edge_us to the last accepted one)'),
+        FieldSpec('right_edge_glitches', 'u16', 0, 65535, doc='the same for the right encoder'),
     )
 
     crc_errors: int
@@ -516,6 +522,8 @@ class Status(Message):
     runaway_faults: int
     fault_refused: int
     brown_out_mv: int
+    left_edge_glitches: int
+    right_edge_glitches: int
 
 
 MESSAGES: tuple[type[Message], ...] = (
