@@ -71,10 +71,22 @@ void board_irq_restore(uint8_t state)
 /* ---- 1 kHz tick (Timer2 CTC) ----------------------------------------------------------- */
 
 static volatile uint32_t millis;
+/* the glitch filter's last accepted edge of each wheel's A, aged by the tick (ISRs only) */
+static encoder_edge_t enc_last_edge[2] = {{ENCODER_EDGE_NEVER, 0}, {ENCODER_EDGE_NEVER, 0}};
+
+/* INT0/INT1 masked after a glitch, until the next tick (see enc_edge_ok) */
+static volatile uint8_t enc_masked;
 
 ISR(TIMER2_COMPA_vect)
 {
     millis++;
+    encoder_edge_tick(&enc_last_edge[BOARD_MOTOR_LEFT]);
+    encoder_edge_tick(&enc_last_edge[BOARD_MOTOR_RIGHT]);
+    uint8_t m = enc_masked;
+    if (m != 0) {
+        enc_masked = 0;
+        EIMSK |= m; /* an edge meanwhile left its flag set: it is served now */
+    }
 }
 
 uint32_t board_millis(void)
@@ -163,7 +175,6 @@ static void motors_init(void)
 static volatile int32_t enc_count[2];
 static volatile bool enc_quadrature;
 static uint8_t enc_state[2]; /* (A << 1) | B, quadrature only */
-static encoder_edge_t enc_last_edge[2]; /* the glitch filter's last accepted edge of A */
 static volatile uint16_t enc_min_subs;  /* CONFIG.min_edge_us in Timer2 counts */
 static volatile uint16_t enc_glitches[2];
 
@@ -193,25 +204,23 @@ static inline __attribute__((always_inline)) void enc_quad_update(uint8_t motor)
     enc_count[motor] += enc_quad_delta(motor);
 }
 
-/* The glitch filter's stamp of an edge: the millisecond clock and Timer2's count. Inside an
- * ISR the tick's own interrupt cannot run: a compare match that has already cleared the count
- * but not yet bumped the clock (its flag still set, the count small) is one millisecond on. A
- * rejected edge is counted and leaves the quadrature state alone: the next accepted edge reads
- * the pins as they then are. */
+/* The glitch filter (encoder.h): whether this edge of A is a tick. Inside an ISR the 1 kHz
+ * tick cannot run, which encoder_edge_sub accounts for. A rejected edge is counted and leaves
+ * the quadrature state alone: the next accepted edge reads the pins as they then are.
+ * A glitch also masks that wheel's interrupt until the next tick: a storm of edges (PWM noise
+ * on a hall line comes at tens of kHz on both wheels) would otherwise keep the CPU in these
+ * handlers, starve the tick (its interrupt comes after INT0/INT1) and end in a watchdog reset.
+ * So a wheel costs at most a few handler runs a millisecond, however fast the storm; an edge
+ * while masked leaves its flag set and is served, late but counted, at the tick. */
 static inline __attribute__((always_inline)) bool enc_edge_ok(uint8_t motor)
 {
-    uint16_t min_subs = enc_min_subs;
-    if (min_subs == 0) {
+    uint8_t sub = encoder_edge_sub(TCNT2, (TIFR2 & _BV(OCF2A)) != 0);
+    if (encoder_edge_accept(&enc_last_edge[motor], sub, enc_min_subs)) {
         return true;
     }
-    uint8_t sub = TCNT2;
-    uint32_t ms = millis;
-    if ((TIFR2 & _BV(OCF2A)) != 0 && sub < TICK_OCR / 2u) {
-        ms++;
-    }
-    if (encoder_edge_accept(&enc_last_edge[motor], ms, sub, min_subs)) {
-        return true;
-    }
+    uint8_t bit = motor == BOARD_MOTOR_LEFT ? _BV(INT0) : _BV(INT1);
+    EIMSK &= (uint8_t)~bit;
+    enc_masked |= bit;
     uint16_t n = enc_glitches[motor]; /* saturating, as counter_bump (see enc_quad_delta) */
     if (n != UINT16_MAX) {
         enc_glitches[motor] = (uint16_t)(n + 1u);

@@ -28,14 +28,18 @@ static inline int8_t encoder_single_step(int16_t last_pwm_sign)
     return last_pwm_sign < 0 ? -1 : 1;
 }
 
-/* Hall glitch filter. An edge is stamped with the millisecond clock and the Timer2 count within
- * that millisecond (FW_EDGE_SUBS_PER_MS counts of FW_EDGE_SUB_US); it is a tick only if it comes
- * at least min_subs counts after the previous accepted edge of that wheel. Integer only and
- * short: it runs in the INT0/INT1 handlers. */
+/* Hall glitch filter. An edge is a tick only if it comes at least min_subs Timer2 counts
+ * (FW_EDGE_SUB_US each, FW_EDGE_SUBS_PER_MS to the millisecond) after the previous accepted edge
+ * of that wheel. The time since that edge is kept as whole milliseconds, ticked by the 1 kHz
+ * interrupt (saturating, so a long pause is never mistaken for a short one, and the millisecond
+ * clock's wrap does not matter), plus the Timer2 count within the millisecond. 8-bit state and a
+ * 16-bit difference: it runs in the INT0/INT1 handlers, which must stay short. */
 typedef struct {
-    uint32_t ms; /* stamp of the last accepted edge */
-    uint8_t sub;
+    uint8_t age; /* milliseconds ticked since the last accepted edge; 255: long ago (or never) */
+    uint8_t sub; /* that edge's Timer2 count, counted from the start of the millisecond age counts from */
 } encoder_edge_t;
+
+#define ENCODER_EDGE_NEVER 255u
 
 /* CONFIG.min_edge_us in Timer2 counts (0: the filter is off). */
 static inline uint16_t encoder_edge_min_subs(uint16_t min_edge_us)
@@ -43,25 +47,40 @@ static inline uint16_t encoder_edge_min_subs(uint16_t min_edge_us)
     return (uint16_t)(min_edge_us / FW_EDGE_SUB_US);
 }
 
-/* Beyond this many milliseconds any edge passes, whatever min_subs: the interval is then
- * computed in 16 bits only when it is short, and a long pause (the 32-bit clock's difference
- * is right across its wrap) is never mistaken for a short one. */
-#define ENCODER_EDGE_LONG_MS (FW_EDGE_MIN_MAX_US / 1000u + 1u)
-_Static_assert((ENCODER_EDGE_LONG_MS + 1u) * FW_EDGE_SUBS_PER_MS < 32767u, "the short interval fits int16");
-
-/* true: the edge at (ms, sub) is a tick, and becomes the last accepted edge; false: a glitch. */
-static inline bool encoder_edge_accept(encoder_edge_t *last, uint32_t ms, uint8_t sub, uint16_t min_subs)
+/* The 1 kHz tick, for each wheel. */
+static inline void encoder_edge_tick(encoder_edge_t *e)
 {
-    uint32_t dms = ms - last->ms;
-    if (min_subs != 0 && dms <= ENCODER_EDGE_LONG_MS) {
-        int16_t d = (int16_t)((int16_t)((uint8_t)dms * (uint8_t)FW_EDGE_SUBS_PER_MS) + (int16_t)sub -
-                              (int16_t)last->sub);
+    if (e->age != ENCODER_EDGE_NEVER) {
+        e->age++;
+    }
+}
+
+/* An edge's count within the millisecond from Timer2's count: when the compare match has
+ * cleared the counter but its interrupt has not run yet (an edge's ISR holds it off), the
+ * count belongs to the next millisecond, which the tick has not counted yet. */
+static inline uint8_t encoder_edge_sub(uint8_t tcnt, bool tick_pending)
+{
+    return (tick_pending && tcnt < FW_EDGE_SUBS_PER_MS / 2u) ? (uint8_t)(tcnt + FW_EDGE_SUBS_PER_MS) : tcnt;
+}
+
+/* Beyond this many milliseconds any edge passes, whatever min_subs. */
+#define ENCODER_EDGE_LONG_MS (FW_EDGE_MIN_MAX_US / 1000u + 1u)
+_Static_assert(ENCODER_EDGE_LONG_MS < ENCODER_EDGE_NEVER, "a pause that long is still seen as one");
+_Static_assert((ENCODER_EDGE_LONG_MS + 2u) * FW_EDGE_SUBS_PER_MS < 32767u, "the interval fits int16");
+
+/* true: an edge at count sub (encoder_edge_sub) is a tick, and becomes the last accepted edge;
+ * false: a glitch. */
+static inline bool encoder_edge_accept(encoder_edge_t *e, uint8_t sub, uint16_t min_subs)
+{
+    uint8_t age = e->age;
+    if (age <= ENCODER_EDGE_LONG_MS) {
+        int16_t d = (int16_t)((int16_t)(age * FW_EDGE_SUBS_PER_MS) + (int16_t)sub - (int16_t)e->sub);
         if (d < (int16_t)min_subs) {
             return false;
         }
     }
-    last->ms = ms;
-    last->sub = sub;
+    e->age = 0;
+    e->sub = sub;
     return true;
 }
 

@@ -19,6 +19,7 @@ unsigned fake_watchdog_kicks;
 uint16_t fake_min_edge_us;
 uint16_t fake_glitches[2];
 static encoder_edge_t edge_last[2]; /* the glitch filter's state, as the ISRs keep it */
+static uint64_t edge_clock_ms;      /* the millisecond the filter has been ticked up to */
 
 uint8_t fake_eeprom[FAKE_EEPROM_SIZE];
 unsigned fake_eeprom_writes;
@@ -43,7 +44,8 @@ void fake_board_reset(bool keep_eeprom)
     fake_watchdog_kicks = 0;
     fake_min_edge_us = 0xFFFFu; /* never set */
     memset(fake_glitches, 0, sizeof fake_glitches);
-    memset(edge_last, 0, sizeof edge_last);
+    edge_last[0] = edge_last[1] = (encoder_edge_t){ENCODER_EDGE_NEVER, 0};
+    edge_clock_ms = 0;
     if (!keep_eeprom) {
         memset(fake_eeprom, 0xFF, sizeof fake_eeprom);
     }
@@ -102,9 +104,18 @@ uint16_t board_encoder_glitches(uint8_t motor) { return fake_glitches[motor]; }
 
 bool fake_edge_at_us(uint8_t motor, uint64_t us)
 {
-    uint32_t ms = (uint32_t)(us / 1000u);
-    uint8_t sub = (uint8_t)((us % 1000u) / FW_EDGE_SUB_US);
-    if (!encoder_edge_accept(&edge_last[motor], ms, sub, encoder_edge_min_subs(fake_min_edge_us))) {
+    /* the 1 kHz tick up to this edge's millisecond (beyond 255 ticks the filter saturates) */
+    uint64_t ms = us / 1000u;
+    assert(ms >= edge_clock_ms);
+    if (ms - edge_clock_ms > 300u) {
+        edge_clock_ms = ms - 300u;
+    }
+    for (; edge_clock_ms < ms; edge_clock_ms++) {
+        encoder_edge_tick(&edge_last[0]);
+        encoder_edge_tick(&edge_last[1]);
+    }
+    uint8_t sub = encoder_edge_sub((uint8_t)((us % 1000u) / FW_EDGE_SUB_US), false);
+    if (!encoder_edge_accept(&edge_last[motor], sub, encoder_edge_min_subs(fake_min_edge_us))) {
         if (fake_glitches[motor] != UINT16_MAX) {
             fake_glitches[motor]++;
         }

@@ -35,9 +35,10 @@ extern unsigned fake_eeprom_writes;     /* byte writes issued */
 extern unsigned fake_eeprom_busy_polls; /* polls a write keeps the EEPROM busy */
 extern int fake_eeprom_stuck_addr;      /* writes to this address are lost (-1: none) */
 
-/* One channel A edge at an absolute time in microseconds, through the firmware's glitch
- * filter (encoder_edge_accept, stamped in milliseconds and 8-us Timer2 counts as the ISR does):
- * counted as a forward tick if accepted, else counted in fake_glitches. */
+/* One channel A edge at an absolute time in microseconds (never earlier than the last one
+ * given, on either wheel), through the firmware's glitch filter as the ISRs run it: the 1 kHz
+ * tick ages it up to that millisecond, the edge's Timer2 count is its 8-us step within it.
+ * Counted as a forward tick if accepted, else in fake_glitches. */
 bool fake_edge_at_us(uint8_t motor, uint64_t us);
 
 /* Everything back to power-on, the EEPROM erased (0xFF) unless keep_eeprom. */

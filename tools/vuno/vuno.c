@@ -15,6 +15,9 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <gelf.h>
+#include <libelf.h>
+
 #include <sim_avr.h>
 #include <sim_elf.h>
 #include <sim_io.h>
@@ -123,6 +126,19 @@ static struct {
 	avr_cycle_count_t silence_until;
 	uint64_t rng;
 	uint64_t rx_silenced;
+
+	/* edge storm on a hall channel A: the pin shows the plant's level XOR phase, toggled every
+	 * period cycles (hz edges per second) until end */
+	struct {
+		int active, phase;
+		double hz;
+		avr_cycle_count_t start, end;
+		uint64_t edges, scheduled;
+	} storm[2];
+
+	/* the firmware's millisecond counter set at every boot (--time-ms), before main runs */
+	int time_ms_set;
+	uint32_t time_ms, time_ms_addr, main_pc;
 
 	/* MCU events */
 	uint64_t wdt_resets, ext_resets, simavr_errors;
@@ -285,7 +301,7 @@ static uint8_t enc_levels(void)
 	for (int i = 0; i < 2; i++) {
 		int a, b;
 		plant_encoder_levels(&V.plant, i, &a, &b);
-		if (a)
+		if (a ^ V.storm[i].phase)
 			v |= 1 << (i ? ENC_A_RIGHT_PD : ENC_A_LEFT_PD);
 		if (b && V.plant.quadrature)
 			v |= 1 << (i ? ENC_B_RIGHT_PD : ENC_B_LEFT_PD);
@@ -382,7 +398,7 @@ static avr_cycle_count_t plant_tick(avr_t *avr, avr_cycle_count_t when, void *pa
 		enc_publish_external();
 		for (int i = 0; i < 2; i++) {
 			if (ch[i] & 1)
-				enc_set_pin(i ? ENC_A_RIGHT_PD : ENC_A_LEFT_PD, a[i]);
+				enc_set_pin(i ? ENC_A_RIGHT_PD : ENC_A_LEFT_PD, a[i] ^ V.storm[i].phase);
 			if (ch[i] & 2)
 				enc_set_pin(i ? ENC_B_RIGHT_PD : ENC_B_LEFT_PD, b[i]);
 		}
@@ -390,6 +406,60 @@ static avr_cycle_count_t plant_tick(avr_t *avr, avr_cycle_count_t when, void *pa
 	if (V.lat_open && avr->cycle > V.lat_frame_end + LATENCY_WINDOW_CYCLES)
 		lat_close();
 	return when + PLANT_TICK_CYCLES;
+}
+
+/* One edge of an edge storm on a wheel's channel A: noise on the hall line, on top of the
+ * plant's own edges. The edges come at the exact times start + k / hz; the storm ends with the
+ * pin back at the plant's level (one last edge if it is left toggled). */
+static avr_cycle_count_t storm_tick(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)avr;
+	int i = (int)(intptr_t)param;
+	if (!V.storm[i].active)
+		return 0;
+	int ending = when >= V.storm[i].end;
+	if (ending && !V.storm[i].phase) {
+		V.storm[i].active = 0;
+		return 0;
+	}
+	V.storm[i].phase ^= 1;
+	V.storm[i].edges++;
+	int a, b;
+	plant_encoder_levels(&V.plant, i, &a, &b);
+	enc_publish_external();
+	enc_set_pin(i ? ENC_A_RIGHT_PD : ENC_A_LEFT_PD, a ^ V.storm[i].phase);
+	if (ending) {
+		V.storm[i].active = 0;
+		return 0;
+	}
+	V.storm[i].scheduled++;
+	avr_cycle_count_t next = V.storm[i].start +
+			(avr_cycle_count_t)llround(V.storm[i].scheduled * (double)F_CPU_HZ / V.storm[i].hz);
+	return next > when ? next : when + 1;
+}
+
+static void storm_start(int i, double hz, double ms)
+{
+	V.storm[i].active = 1;
+	V.storm[i].hz = hz;
+	V.storm[i].start = V.avr->cycle;
+	V.storm[i].end = V.avr->cycle + (avr_cycle_count_t)llround(ms * (F_CPU_HZ / 1000.0));
+	V.storm[i].scheduled = 1;
+	avr_cycle_timer_cancel(V.avr, storm_tick, (void *)(intptr_t)i);
+	avr_cycle_timer_register(V.avr, (avr_cycle_count_t)llround(F_CPU_HZ / hz), storm_tick, (void *)(intptr_t)i);
+}
+
+static void storm_stop(void)
+{
+	for (int i = 0; i < 2; i++) {
+		if (V.storm[i].active) {
+			V.storm[i].end = V.avr->cycle;  /* the next edge puts the pin back and ends it */
+			if (!V.storm[i].phase) {
+				V.storm[i].active = 0;
+				avr_cycle_timer_cancel(V.avr, storm_tick, (void *)(intptr_t)i);
+			}
+		}
+	}
 }
 
 /* simavr's own rule: 11 bit times per byte (it counts a parity bit even when off). */
@@ -620,6 +690,23 @@ static void hook_interrupts(void)
 
 /* ---- resets ---- */
 
+static int mcu_dead(void) { return V.avr->state == cpu_Done || V.avr->state == cpu_Crashed; }
+
+/* --time-ms: run the C start-up (which clears .bss, the counter with it) up to main, then
+ * set the counter, so the firmware's first look at its clock already sees the value. */
+static void boot_set_time_ms(void)
+{
+	avr_cycle_count_t limit = V.avr->cycle + F_CPU_HZ / 10;
+	while (V.avr->pc != V.main_pc && V.avr->cycle < limit && !mcu_dead())
+		V.avr->run(V.avr);
+	if (V.avr->pc != V.main_pc) {
+		logmsg("--time-ms: the firmware did not reach main within 100 ms; its clock is not set");
+		return;
+	}
+	for (int k = 0; k < 4; k++)
+		V.avr->data[V.time_ms_addr + k] = (uint8_t)(V.time_ms >> (8 * k));
+}
+
 static void after_reset(uint8_t cause)
 {
 	V.avr->data[R_MCUSR] |= cause;
@@ -631,6 +718,18 @@ static void after_reset(uint8_t cause)
 	avr_extint_set_strict_lvl_trig(V.avr, 1, 0);
 	enc_restore_pins();
 	arm_timers();
+	for (int i = 0; i < 2; i++) {
+		/* a reset clears simavr's cycle timers: a storm goes on through it */
+		if (V.storm[i].active) {
+			avr_cycle_timer_cancel(V.avr, storm_tick, (void *)(intptr_t)i);
+			avr_cycle_count_t next = V.storm[i].start +
+					(avr_cycle_count_t)llround(V.storm[i].scheduled * (double)F_CPU_HZ / V.storm[i].hz);
+			avr_cycle_timer_register(V.avr, next > V.avr->cycle ? next - V.avr->cycle : 1, storm_tick,
+					(void *)(intptr_t)i);
+		}
+	}
+	if (V.time_ms_set)
+		boot_set_time_ms();
 	load_reset();
 }
 
@@ -656,7 +755,6 @@ static const char *state_name(int s)
 	}
 }
 
-static int mcu_dead(void) { return V.avr->state == cpu_Done || V.avr->state == cpu_Crashed; }
 
 /* Run n cycles of the MCU. Returns 0, or -1 if the firmware stopped or crashed. */
 static int run_cycles(avr_cycle_count_t n)
@@ -1037,13 +1135,14 @@ static void cmd_get_faults(void)
 			" fed=%" PRIu64 " corrupted=%" PRIu64 " dropped=%" PRIu64 " silenced=%" PRIu64
 			" lost_rx_disabled=%" PRIu64 " frames=%" PRIu64 " frames_damaged=%" PRIu64
 			" queued=%zu tx_corrupt_rate=%g tx_corrupt_any=%d tx_drop_rate=%g tx_corrupted=%" PRIu64
-			" tx_dropped=%" PRIu64 " tx_frames=%" PRIu64 " tx_frames_damaged=%" PRIu64,
+			" tx_dropped=%" PRIu64 " tx_frames=%" PRIu64 " tx_frames_damaged=%" PRIu64
+			" storm_left=%d storm_left_edges=%" PRIu64 " storm_right=%d storm_right_edges=%" PRIu64,
 			r->corrupt_rate, r->corrupt_any, r->drop_rate,
 			V.silence_until > V.avr->cycle ? (V.silence_until - V.avr->cycle) * 1000.0 / F_CPU_HZ : 0.0,
 			V.host_bytes_in, V.rx_fed, r->corrupted, r->dropped, V.rx_silenced,
 			V.rx_lost_disabled, r->frames, r->frames_damaged, q_len(&V.rxq),
 			t->corrupt_rate, t->corrupt_any, t->drop_rate, t->corrupted, t->dropped, t->frames,
-			t->frames_damaged);
+			t->frames_damaged, V.storm[0].active, V.storm[0].edges, V.storm[1].active, V.storm[1].edges);
 }
 
 static void cmd_get_status(void)
@@ -1119,7 +1218,8 @@ static void cmd_help(void)
 	reply("ok commands: step <ms> [host_bytes] | step-cycles <n> [host_bytes] | sync <host_bytes> |"
 			" run-realtime [speed] | pause | cycles | get wheels|pwm|eeprom [off len]|faults|status|"
 			"latency|isr|load|params | get rx-delims [since] | set <param> <value> | fault corrupt <rate> [any] |"
-			" fault drop <rate> | fault corrupt-tx|drop-tx <rate> | fault silence <ms> | fault timer2-stop | fault clear | reset [external|power|brownout] |"
+			" fault drop <rate> | fault corrupt-tx|drop-tx <rate> | fault silence <ms> | fault timer2-stop |"
+			" fault edge-storm <left|right> <hz> <ms> | fault clear | reset [external|power|brownout] |"
 			" eeprom corrupt [offset [count]] | eeprom erase | stats reset | quit");
 }
 
@@ -1264,14 +1364,34 @@ static int handle(char *line)
 			avr_core_watch_write(V.avr, R_TIMSK2, 0);
 			reply("ok timer2=stopped tccr2b=0x%02x timsk2=0x%02x", V.avr->data[R_TCCR2B],
 					V.avr->data[R_TIMSK2]);
+		} else if (!strcmp(f, "edge-storm")) {
+			/* noise on a hall line: channel A toggled at hz edges per second for ms */
+			char *end = NULL;
+			int w = argc > 2 ? (!strcmp(argv[2], "left") ? 0 : !strcmp(argv[2], "right") ? 1 : -1) : -1;
+			double hz = argc > 3 ? strtod(argv[3], &end) : -1;
+			int hz_ok = argc > 3 && !*end && hz >= 1 && hz <= 100000;
+			double ms = argc > 4 ? strtod(argv[4], &end) : -1;
+			int ms_ok = argc > 4 && !*end && ms > 0 && ms <= 3.6e6;
+			if (w < 0)
+				reply("error fault edge-storm: wheel '%s' is not left or right", argc > 2 ? argv[2] : "");
+			else if (!hz_ok)
+				reply("error fault edge-storm: rate '%s' is not in 1..100000 edges/s (simavr's external"
+						" interrupts are exact up to about 100 kHz)", argc > 3 ? argv[3] : "");
+			else if (!ms_ok)
+				reply("error fault edge-storm: '%s' is not a duration in ms", argc > 4 ? argv[4] : "");
+			else {
+				storm_start(w, hz, ms);
+				reply("ok edge_storm=%s hz=%g ms=%g", w ? "right" : "left", hz, ms);
+			}
 		} else if (!strcmp(f, "clear")) {
 			V.rxf.corrupt_rate = V.rxf.drop_rate = V.txf.corrupt_rate = V.txf.drop_rate = 0.0;
 			V.rxf.corrupt_any = V.txf.corrupt_any = 0;
 			V.silence_until = 0;
+			storm_stop();
 			reply("ok faults cleared");
 		} else
 			reply("error fault: unknown fault '%s' (corrupt, drop, corrupt-tx, drop-tx, silence,"
-					" timer2-stop, clear)", f);
+					" timer2-stop, edge-storm, clear)", f);
 	} else if (!strcmp(c, "reset")) {
 		const char *kind = argc > 1 ? argv[1] : "external";
 		uint8_t cause = !strcmp(kind, "external") ? MCUSR_EXTRF
@@ -1316,11 +1436,46 @@ static int handle(char *line)
 	return 0;
 }
 
+/* The value of the ELF symbol `name`, or of its link-time-optimised copy `name.lto_priv.N`
+ * (a static variable keeps its name with a suffix). 0 if found, -1 if not. */
+static int elf_symbol(const char *path, const char *name, uint32_t *value)
+{
+	int rc = -1;
+	size_t len = strlen(name);
+	if (elf_version(EV_CURRENT) == EV_NONE)
+		return -1;
+	int fd = open(path, O_RDONLY);
+	if (fd < 0)
+		return -1;
+	Elf *e = elf_begin(fd, ELF_C_READ, NULL);
+	for (Elf_Scn *scn = NULL; e && rc < 0 && (scn = elf_nextscn(e, scn));) {
+		GElf_Shdr sh;
+		if (!gelf_getshdr(scn, &sh) || sh.sh_type != SHT_SYMTAB || !sh.sh_entsize)
+			continue;
+		Elf_Data *data = elf_getdata(scn, NULL);
+		for (size_t k = 0; data && k < sh.sh_size / sh.sh_entsize; k++) {
+			GElf_Sym sym;
+			const char *n;
+			if (!gelf_getsym(data, (int)k, &sym) || !(n = elf_strptr(e, sh.sh_link, sym.st_name)))
+				continue;
+			if (!strncmp(n, name, len) && (n[len] == 0 || n[len] == '.')) {
+				*value = (uint32_t)sym.st_value;
+				rc = 0;
+				break;
+			}
+		}
+	}
+	if (e)
+		elf_end(e);
+	close(fd);
+	return rc;
+}
+
 static void usage(void)
 {
 	fprintf(stderr,
 			"usage: vuno [--seed N] [--ppr N] [--quadrature] [--bridge l298n|tb6612]\n"
-			"            [--eeprom FILE] FIRMWARE.elf\n"
+			"            [--eeprom FILE] [--time-ms N] FIRMWARE.elf\n"
 			"Runs FIRMWARE.elf as an ATmega328P at 16 MHz; prints 'ready pty=PATH ...' and then\n"
 			"reads commands on stdin (see tools/vuno/README.md).\n");
 }
@@ -1353,6 +1508,12 @@ int main(int argc, char **argv)
 				return fprintf(stderr, "vuno: --bridge '%s' is not l298n or tb6612\n", b), 2;
 		} else if (!strcmp(a, "--eeprom") && i + 1 < argc) {
 			eeprom_file = argv[++i];
+		} else if (!strcmp(a, "--time-ms") && i + 1 < argc) {
+			uint64_t t;
+			if (parse_u64(argv[++i], &t) < 0 || t > UINT32_MAX)
+				return fprintf(stderr, "vuno: --time-ms '%s' is not in 0..4294967295\n", argv[i]), 2;
+			V.time_ms_set = 1;
+			V.time_ms = (uint32_t)t;
 		} else if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
 			usage();
 			return 0;
@@ -1387,6 +1548,15 @@ int main(int argc, char **argv)
 	memset(&fw, 0, sizeof fw);
 	if (elf_read_firmware(elf, &fw) != 0)
 		return fprintf(stderr, "vuno: '%s' is not a loadable AVR ELF\n", elf), 1;
+	if (V.time_ms_set) {
+		/* the firmware's millisecond counter (board_avr.c) and where the C start-up ends */
+		uint32_t addr;
+		if (elf_symbol(elf, "millis", &addr) < 0 || addr < 0x800100 || addr > 0x8008FC)
+			return fprintf(stderr, "vuno: --time-ms: '%s' has no millisecond counter 'millis' in RAM\n", elf), 2;
+		if (elf_symbol(elf, "main", &V.main_pc) < 0)
+			return fprintf(stderr, "vuno: --time-ms: '%s' has no symbol 'main'\n", elf), 2;
+		V.time_ms_addr = addr - 0x800000;
+	}
 	V.avr = avr_make_mcu_by_name("atmega328p");
 	if (!V.avr)
 		return fprintf(stderr, "vuno: libsimavr has no atmega328p\n"), 1;

@@ -116,12 +116,12 @@ static void test_threshold_and_reference_edge(void)
     TEST_ASSERT_EQUAL_UINT(1 + 7, fake_glitches[BOARD_MOTOR_LEFT]);
 }
 
-/* a wheel that stood still: an edge a whole number of 256 ms or 65.536 s after the last one,
- * give or take less than min_edge_us, is a tick (no 8- or 16-bit clock that wraps under the
- * filter; only a pause of exactly 2^32 ms, 49.7 days, aliases) */
+/* a wheel that stood still: an edge a whole number of 256 ms, 65.536 s or 2^32 ms after the
+ * last one, give or take less than min_edge_us, is a tick (no clock that wraps under the
+ * filter: its age saturates) */
 static void test_edges_after_long_pauses_count(void)
 {
-    static const uint64_t pause_us[] = {256000u, 65536000u, 21000u, 1000000u * 3600u};
+    static const uint64_t pause_us[] = {256000u, 65536000u, 21000u, 4294967296000ull, 1000u * 3600u};
     uint64_t t = UPTIME_US;
     TEST_ASSERT_TRUE(fake_edge_at_us(BOARD_MOTOR_LEFT, t));
     for (unsigned k = 0; k < sizeof pause_us / sizeof pause_us[0]; k++) {
@@ -161,6 +161,23 @@ static void test_largest_setting(void)
     TEST_ASSERT_TRUE(fake_edge_at_us(BOARD_MOTOR_LEFT, t + 20000u + 21500u));
 }
 
+/* an edge whose ISR holds off the tick just after the compare match: its count belongs to the
+ * next millisecond, so a glitch 80 us after it is still rejected once the tick has run, and a
+ * real edge a whole gap later still passes */
+static void test_tick_pending_inside_the_isr(void)
+{
+    encoder_edge_t e = {ENCODER_EDGE_NEVER, 0};
+    uint16_t min = encoder_edge_min_subs(250);
+    TEST_ASSERT_EQUAL_UINT(127, encoder_edge_sub(2, true));
+    TEST_ASSERT_EQUAL_UINT(124, encoder_edge_sub(124, true)); /* matched, not yet cleared */
+    TEST_ASSERT_EQUAL_UINT(2, encoder_edge_sub(2, false));
+    TEST_ASSERT_TRUE(encoder_edge_accept(&e, encoder_edge_sub(2, true), min));
+    encoder_edge_tick(&e); /* the held-off tick runs after the edge's ISR */
+    TEST_ASSERT_FALSE(encoder_edge_accept(&e, encoder_edge_sub(12, false), min)); /* 80 us on */
+    TEST_ASSERT_FALSE(encoder_edge_accept(&e, encoder_edge_sub(32, false), min)); /* 240 us on */
+    TEST_ASSERT_TRUE(encoder_edge_accept(&e, encoder_edge_sub(34, false), min));  /* 256 us on */
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -172,5 +189,6 @@ int main(void)
     RUN_TEST(test_edges_after_long_pauses_count);
     RUN_TEST(test_zero_turns_the_filter_off);
     RUN_TEST(test_largest_setting);
+    RUN_TEST(test_tick_pending_inside_the_isr);
     return UNITY_END();
 }
