@@ -189,7 +189,8 @@ class Meter:
         def window(ms: float) -> tuple[float, float]:
             start = self.run(command, 0.0) if self.last is not None else self.run(command, 20.0)
             end = self.run(command, ms)
-            dt = (end.time_ms - start.time_ms) / 1000.0
+            # time_ms is 32 bits of milliseconds since the board's reset: it wraps (49.7 days)
+            dt = ((end.time_ms - start.time_ms) % (1 << 32)) / 1000.0
             if dt <= 0:
                 raise CalibrationError("TELEMETRY time did not advance over a window")
             return ((end.left_ticks - start.left_ticks) / dt, (end.right_ticks - start.right_ticks) / dt)

@@ -220,14 +220,20 @@ def _measure_ticks_per_rev(link, uno) -> float:
     return (t1.left_ticks - t0.left_ticks) / rev
 
 
+FIRMWARE_WRAP_MS = 1 << 32  # the firmware's time_ms: 32 bits of milliseconds, 49.7 days
+
+
 def robot_clocks_at(seed: int) -> dict:
     """Where a robot's clocks stand when a run starts, drawn from `seed`: the host's monotonic
-    clock at an uptime between an hour and three weeks (whole milliseconds), and the URG's 24-bit
-    millisecond time stamp 1 to 6 s before it wraps."""
+    clock at an uptime between an hour and three weeks (whole milliseconds), the URG's 24-bit
+    millisecond time stamp 1 to 6 s before it wraps, and the firmware's 32-bit time_ms at its
+    boot 4 to 8 s before it wraps (the twin's set-up takes about 1.5 s of it, so the run crosses
+    the wrap a few seconds in)."""
     rng = np.random.default_rng([seed, 14])
     return {
         "uptime_s": round(float(rng.uniform(3600.0, 21 * 86400.0)), 3),
         "urg_ms": int(TIMESTAMP_WRAP_MS - rng.integers(1000, 6000)),
+        "fw_boot_ms": int(FIRMWARE_WRAP_MS - rng.integers(4000, 8000)),
     }
 
 
@@ -482,7 +488,7 @@ def run_twin(
 
     `robot_clocks` (the default): the clocks start where a robot's do, drawn from `seed`: the
     host's monotonic clock at an uptime of hours to weeks (`robot_clocks_at(seed)`), the URG's
-    24-bit time stamp seconds before its wrap. `pauses`: `Pause` faults (a reader thread or the
+    24-bit time stamp and the firmware's 32-bit time_ms seconds before their wraps. `pauses`: `Pause` faults (a reader thread or the
     whole host stops for a while); the result's `faults` say what the run did about each.
     Ctrl-C ends the run as on the robot: STOP, log closed, outcome "interrupted"."""
     from curlnav.calibration.files import write_messages
@@ -502,7 +508,10 @@ def run_twin(
     guidance = make_guidance_config(scenario, GuidanceConfig)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    uno = VirtualUno(firmware or firmware_path(), seed=seed)
+    clocks = robot_clocks_at(seed) if robot_clocks else {"uptime_s": 0.0, "urg_ms": 0, "fw_boot_ms": 0}
+    # the firmware's millisecond clock starts where the robot's clocks say (the harness sets it
+    # at boot)
+    uno = VirtualUno(firmware or firmware_path(), seed=seed, extra_args=["--time-ms", str(clocks["fw_boot_ms"])])
     devices = []
     recorder = rt = None
     interrupted = False
@@ -520,7 +529,6 @@ def run_twin(
         uno.set("wheel_radius", f"{radius:.9g}")
         radius = float(uno.params()["wheel_radius"])
         ticks_per_rev = _measure_ticks_per_rev(link, uno)
-        clocks = robot_clocks_at(seed) if robot_clocks else {"uptime_s": 0.0, "urg_ms": 0}
         if realtime:
             physics = Physics(scenario, uno, radius)
             clock = OffsetClock(clocks["uptime_s"] - time.monotonic())
@@ -734,7 +742,7 @@ def register(subparsers) -> None:
         "--zero-clocks",
         action="store_true",
         help="start every clock at 0 (default: where a robot's are, an uptime of "
-        "hours to weeks and the LIDAR's time stamp near its wrap)",
+        "hours to weeks, the LIDAR's time stamp and the firmware's time_ms near their wraps)",
     )
     p.add_argument("--seed", type=int, default=1, help="seed of the clocks' start and the sensors' noise (default 1)")
     add_log_level_option(p)
