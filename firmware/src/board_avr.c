@@ -74,14 +74,17 @@ static volatile uint32_t millis;
 /* the glitch filter's last accepted edge of each wheel's A, aged by the tick (ISRs only) */
 static encoder_edge_t enc_last_edge[2] = {{ENCODER_EDGE_NEVER, 0}, {ENCODER_EDGE_NEVER, 0}};
 
-/* INT0/INT1 masked after a glitch, until the next tick (see enc_edge_ok) */
+/* INT0/INT1 masked after a burst of glitches, until the next tick (see enc_edge_ok) */
 static volatile uint8_t enc_masked;
+static uint8_t enc_burst[2]; /* glitches of each wheel in this millisecond */
 
 ISR(TIMER2_COMPA_vect)
 {
     millis++;
     encoder_edge_tick(&enc_last_edge[BOARD_MOTOR_LEFT]);
     encoder_edge_tick(&enc_last_edge[BOARD_MOTOR_RIGHT]);
+    enc_burst[BOARD_MOTOR_LEFT] = 0;
+    enc_burst[BOARD_MOTOR_RIGHT] = 0;
     uint8_t m = enc_masked;
     if (m != 0) {
         enc_masked = 0;
@@ -207,20 +210,23 @@ static inline __attribute__((always_inline)) void enc_quad_update(uint8_t motor)
 /* The glitch filter (encoder.h): whether this edge of A is a tick. Inside an ISR the 1 kHz
  * tick cannot run, which encoder_edge_sub accounts for. A rejected edge is counted and leaves
  * the quadrature state alone: the next accepted edge reads the pins as they then are.
- * A glitch also masks that wheel's interrupt until the next tick: a storm of edges (PWM noise
- * on a hall line comes at tens of kHz on both wheels) would otherwise keep the CPU in these
- * handlers, starve the tick (its interrupt comes after INT0/INT1) and end in a watchdog reset.
- * So a wheel costs at most a few handler runs a millisecond, however fast the storm; an edge
- * while masked leaves its flag set and is served, late but counted, at the tick. */
+ * FW_EDGE_BURST glitches within one millisecond (more than an edge's ringing) mask that wheel's
+ * interrupt until the next tick: a storm of edges (PWM noise on a hall line comes at tens of
+ * kHz on both wheels) would otherwise keep the CPU in these handlers, starve the tick (its
+ * interrupt comes after INT0/INT1) and end in a watchdog reset. So a wheel costs at most about
+ * FW_EDGE_BURST handler runs a millisecond, however fast the storm; an edge while masked leaves
+ * its flag set and is served, late but counted, at the tick (a second one is lost). */
 static inline __attribute__((always_inline)) bool enc_edge_ok(uint8_t motor)
 {
     uint8_t sub = encoder_edge_sub(TCNT2, (TIFR2 & _BV(OCF2A)) != 0);
     if (encoder_edge_accept(&enc_last_edge[motor], sub, enc_min_subs)) {
         return true;
     }
-    uint8_t bit = motor == BOARD_MOTOR_LEFT ? _BV(INT0) : _BV(INT1);
-    EIMSK &= (uint8_t)~bit;
-    enc_masked |= bit;
+    if (++enc_burst[motor] >= FW_EDGE_BURST) {
+        uint8_t bit = motor == BOARD_MOTOR_LEFT ? _BV(INT0) : _BV(INT1);
+        EIMSK &= (uint8_t)~bit;
+        enc_masked |= bit;
+    }
     uint16_t n = enc_glitches[motor]; /* saturating, as counter_bump (see enc_quad_delta) */
     if (n != UINT16_MAX) {
         enc_glitches[motor] = (uint16_t)(n + 1u);

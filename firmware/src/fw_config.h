@@ -68,6 +68,9 @@
  * the millisecond clock and the Timer2 count, so in steps of FW_EDGE_SUB_US. */
 #define FW_EDGE_MIN_DEFAULT_US (1000000ul / (4ul * FW_DEFAULT_MAX_SPEED_TPS))
 #define FW_EDGE_MIN_MAX_US 20000u
+/* This many glitches on a wheel within one millisecond is a storm, not an edge's ringing: the
+ * wheel's interrupt waits for the next tick (board_avr.c), so a storm cannot starve the CPU. */
+#define FW_EDGE_BURST 8u
 /* Timer2 counts per millisecond (16 MHz / 128) and microseconds per count */
 #define FW_EDGE_SUBS_PER_MS 125u
 #define FW_EDGE_SUB_US 8u
