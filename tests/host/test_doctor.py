@@ -326,7 +326,7 @@ def _state(
         1000,
         256,
         0,
-        **{"max_ttl_ms": 500, "encoder_polarity": 0, "ramp_pwm_per_ms": 10, **config_extra},
+        **{"max_ttl_ms": 500, "encoder_polarity": 0, "ramp_pwm_per_ms": 10, "min_edge_us": 250, **config_extra},
     )
     cal = [Calibration(b, 100 << 16, 800 << 16, 0, 0, 100) for b in range(4)]
     return FirmwareState(hello, config, None, Telemetry(0, 0, 0, 0, 0, 0, 0, 0, flags), cal, hupcl_was_on, {})

@@ -11,7 +11,7 @@ from curlnav.runtime.loop import RequestLink
 
 
 def config_frame(period_ms: int):
-    msg = Config(period_ms, 200, 0, 0, 0, 20, 1000, 0, 0, 500, 0, 10)
+    msg = Config(period_ms, 200, 0, 0, 0, 20, 1000, 0, 0, 500, 0, 10, 250)
     (frame,) = StreamDecoder().feed(encode(msg, 1))
     return frame
 

@@ -82,6 +82,8 @@ def test_names_and_scaled_values():
         "0",
         "--ramp-pwm-per-ms",
         "10",
+        "--min-edge-us",
+        "250",
     )
     assert out.returncode == 0, out.stderr
     dec = json.loads(proto("decode", out.stdout.strip()).stdout)

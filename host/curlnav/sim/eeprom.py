@@ -18,7 +18,7 @@ from curlnav.protocol.framing import crc16
 from curlnav.protocol.messages import Calibration, Config
 
 EEPROM_SIZE = 1024  # ATmega328P
-SETTINGS_VERSION = 2  # firmware/src/settings.h (the records' layout below)
+SETTINGS_VERSION = 3  # firmware/src/settings.h (the records' layout below)
 CALIB_BRANCHES = 4
 # (name, offset, payload length), as settings.h lays them out
 RECORDS = (("resets", 0, 2),)
