@@ -1,106 +1,27 @@
 /* test_app.c: the whole firmware logic through its byte stream: frames in over the fake UART,
  * PWM out on the fake motors, replies and telemetry decoded from the transmit queue. Also
  * runs the shared protocol vectors through the firmware's receive path. */
-#include <unity.h>
+#include <unity.h> /* first, as in every suite: PlatformIO finds the framework by it */
 
-#include "fwtest.h"
+#include "app_harness.h"
 
-#include "app.h"
-#include "fake_board.h"
-#include "fw_config.h"
-#include "txq.h"
+#include "settings.h"
 #include "vectors.h"
-
-static uint16_t host_seq;
-
-static void send_frame(uint8_t id, const uint8_t *payload, uint8_t len)
-{
-    static const uint8_t none[1] = {0}; /* cnp_frame_encode wants a pointer even for len 0 */
-    uint8_t f[CNP_MAX_FRAME];
-    size_t n = cnp_frame_encode(id, host_seq++, payload ? payload : none, len, f, sizeof f);
-    TEST_ASSERT_TRUE(n > 0);
-    fake_rx_push(f, n);
-}
-
-static void drive(int16_t left, int16_t right, uint16_t ttl)
-{
-    cnp_drive_t m = {.left = left, .right = right, .ttl_ms = ttl};
-    uint8_t p[CNP_DRIVE_LEN];
-    send_frame(CNP_MSG_DRIVE, p, cnp_drive_pack(&m, p));
-}
-
-/* run the main loop until the RX queue is empty (without the clock moving) */
-static void settle(void)
-{
-    for (int i = 0; i < 4 || fake_rx_pending() > 0; i++) {
-        app_poll();
-    }
-}
-
-/* advance the clock one millisecond at a time */
-static void run_ms(unsigned ms)
-{
-    for (unsigned i = 0; i < ms; i++) {
-        fake_millis++;
-        app_poll();
-    }
-}
-
-static fw_reply_t replies[64];
-static size_t collect(void)
-{
-    uint8_t bytes[4096];
-    size_t n = fake_tx_drain(bytes, sizeof bytes);
-    return fw_parse_replies(bytes, n, replies, 64);
-}
-
-/* the last reply with this id, or NULL */
-static const fw_reply_t *find(size_t n, uint8_t id)
-{
-    const fw_reply_t *r = NULL;
-    for (size_t i = 0; i < n; i++) {
-        if (replies[i].msg_id == id) {
-            r = &replies[i];
-        }
-    }
-    return r;
-}
 
 /* These tests follow frames to the PWM registers, so they turn the slew limit off (a step in
  * one millisecond, 1000 permille); test_ramp tests the limit itself. */
 void setUp(void)
 {
-    fake_board_reset(false);
-    host_seq = 1;
-    app_init();
-    cnp_config_t c;
-    settings_default_config(&c);
-    c.ramp_pwm_per_ms = 1000;
-    uint8_t p[CNP_CONFIG_LEN];
-    send_frame(CNP_MSG_SET_CONFIG, p, cnp_config_pack(&c, p));
-    settle();
-    collect();
-    host_seq = 1;
+    ah_setup();
+    ah_no_ramp();
 }
 
 void tearDown(void) {}
 
-static cnp_status_t get_status(void)
-{
-    send_frame(CNP_MSG_GET_STATUS, NULL, 0);
-    settle();
-    size_t n = collect();
-    const fw_reply_t *r = find(n, CNP_MSG_STATUS);
-    TEST_ASSERT_NOT_NULL(r);
-    cnp_status_t s;
-    TEST_ASSERT_TRUE(cnp_status_unpack(r->payload, r->len, &s));
-    return s;
-}
-
 static void expect_nack(uint8_t msg_id, uint16_t seq, uint8_t error)
 {
-    size_t n = collect();
-    const fw_reply_t *r = find(n, CNP_MSG_NACK);
+    size_t n = ah_collect();
+    const fw_reply_t *r = ah_find(n, CNP_MSG_NACK);
     TEST_ASSERT_NOT_NULL(r);
     cnp_nack_t m;
     TEST_ASSERT_TRUE(cnp_nack_unpack(r->payload, r->len, &m));
@@ -111,8 +32,8 @@ static void expect_nack(uint8_t msg_id, uint16_t seq, uint8_t error)
 
 static void expect_ack(uint8_t msg_id, uint16_t seq)
 {
-    size_t n = collect();
-    const fw_reply_t *r = find(n, CNP_MSG_ACK);
+    size_t n = ah_collect();
+    const fw_reply_t *r = ah_find(n, CNP_MSG_ACK);
     TEST_ASSERT_NOT_NULL(r);
     cnp_ack_t m;
     TEST_ASSERT_TRUE(cnp_ack_unpack(r->payload, r->len, &m));
@@ -126,13 +47,13 @@ static void test_boot_motors_off_and_telemetry_says_waiting(void)
 {
     fake_board_reset(false); /* as it boots: no SET_CONFIG yet */
     app_init();
-    run_ms(100);
+    ah_run_ms(100);
     TEST_ASSERT_EQUAL_INT(0, fake_motor[0].permille);
     TEST_ASSERT_EQUAL_INT(0, fake_motor[1].permille);
-    size_t n = collect();
+    size_t n = ah_collect();
     /* default period 20 ms: 5 telemetry frames in 100 ms, or the newest of them */
     TEST_ASSERT_TRUE(n >= 1);
-    const fw_reply_t *r = find(n, CNP_MSG_TELEMETRY);
+    const fw_reply_t *r = ah_find(n, CNP_MSG_TELEMETRY);
     TEST_ASSERT_NOT_NULL(r);
     cnp_telemetry_t t;
     TEST_ASSERT_TRUE(cnp_telemetry_unpack(r->payload, r->len, &t));
@@ -143,8 +64,8 @@ static void test_boot_motors_off_and_telemetry_says_waiting(void)
 
 static void test_drive_applied_before_any_tick(void)
 {
-    drive(16384, -8192, 0);
-    settle(); /* the clock has not moved */
+    ah_drive(16384, -8192, 0);
+    ah_settle(); /* the clock has not moved */
     TEST_ASSERT_EQUAL_INT(500, fake_motor[0].permille);
     TEST_ASSERT_EQUAL_INT(-250, fake_motor[1].permille);
     TEST_ASSERT_EQUAL_INT(CMD_DRIVE, app_slot()->kind);
@@ -152,36 +73,36 @@ static void test_drive_applied_before_any_tick(void)
 
 static void test_stale_and_invalid_drives_dropped_and_counted(void)
 {
-    host_seq = 100;
-    drive(16384, 16384, 0);
-    settle();
-    host_seq = 99; /* older */
-    drive(-32767, -32767, 0);
-    host_seq = 100; /* equal */
-    drive(-32767, -32767, 0);
-    host_seq = 101;
-    drive(-32768, 0, 0); /* -32768 is not a ratio */
-    settle();
+    ah_seq = 100;
+    ah_drive(16384, 16384, 0);
+    ah_settle();
+    ah_seq = 99; /* older */
+    ah_drive(-32767, -32767, 0);
+    ah_seq = 100; /* equal */
+    ah_drive(-32767, -32767, 0);
+    ah_seq = 101;
+    ah_drive(-32768, 0, 0); /* -32768 is not a ratio */
+    ah_settle();
     TEST_ASSERT_EQUAL_INT(500, fake_motor[0].permille);
     const app_counters_t *c = app_counters();
     TEST_ASSERT_EQUAL_INT(2, c->stale_drives_dropped);
     TEST_ASSERT_EQUAL_INT(1, c->invalid_commands);
     /* an invalid frame does not consume the sequence: 101 is still newer */
-    host_seq = 101;
-    drive(0, 32767, 0);
-    settle();
+    ah_seq = 101;
+    ah_drive(0, 32767, 0);
+    ah_settle();
     TEST_ASSERT_EQUAL_INT(1000, fake_motor[1].permille);
-    cnp_status_t s = get_status();
+    cnp_status_t s = ah_status();
     TEST_ASSERT_EQUAL_INT(2, s.stale_drives_dropped);
     TEST_ASSERT_EQUAL_INT(1, s.invalid_commands);
 }
 
 static void test_sequence_wrap_through_the_link(void)
 {
-    host_seq = 65535;
-    drive(3277, 3277, 0);
-    drive(6554, 6554, 0); /* seq 0 */
-    settle();
+    ah_seq = 65535;
+    ah_drive(3277, 3277, 0);
+    ah_drive(6554, 6554, 0); /* seq 0 */
+    ah_settle();
     TEST_ASSERT_EQUAL_INT(0, app_slot()->seq);
     TEST_ASSERT_EQUAL_INT(200, fake_motor[0].permille);
     TEST_ASSERT_EQUAL_INT(0, app_counters()->stale_drives_dropped);
@@ -189,34 +110,34 @@ static void test_sequence_wrap_through_the_link(void)
 
 static void test_ttl_failsafe_stops_and_reports(void)
 {
-    drive(16384, 16384, 100);
-    settle();
-    run_ms(99);
+    ah_drive(16384, 16384, 100);
+    ah_settle();
+    ah_run_ms(99);
     TEST_ASSERT_EQUAL_INT(500, fake_motor[0].permille);
-    run_ms(1);
+    ah_run_ms(1);
     TEST_ASSERT_EQUAL_INT(0, fake_motor[0].permille);
     TEST_ASSERT_TRUE(fake_motor[0].brake); /* default stop mode: brake */
     TEST_ASSERT_EQUAL_INT(CMD_EXPIRED, app_slot()->kind);
     TEST_ASSERT_EQUAL_INT(1, app_counters()->ttl_expiries);
-    run_ms(20);
-    size_t n = collect();
-    const fw_reply_t *r = find(n, CNP_MSG_TELEMETRY);
+    ah_run_ms(20);
+    size_t n = ah_collect();
+    const fw_reply_t *r = ah_find(n, CNP_MSG_TELEMETRY);
     TEST_ASSERT_NOT_NULL(r);
     cnp_telemetry_t t;
     cnp_telemetry_unpack(r->payload, r->len, &t);
     TEST_ASSERT_TRUE(t.flags & CNP_STATUS_FAILSAFE_STOPPED);
     TEST_ASSERT_FALSE(t.flags & CNP_STATUS_WAITING_FIRST_COMMAND);
     TEST_ASSERT_EQUAL_INT(0, t.left_pwm);
-    TEST_ASSERT_EQUAL_INT(1, get_status().ttl_expiries);
+    TEST_ASSERT_EQUAL_INT(1, ah_status().ttl_expiries);
 }
 
 static void test_default_ttl_applies_for_zero(void)
 {
-    drive(16384, 16384, 0);
-    settle();
-    run_ms(199);
+    ah_drive(16384, 16384, 0);
+    ah_settle();
+    ah_run_ms(199);
     TEST_ASSERT_EQUAL_INT(500, fake_motor[0].permille);
-    run_ms(1);
+    ah_run_ms(1);
     TEST_ASSERT_EQUAL_INT(0, fake_motor[0].permille);
 }
 
@@ -224,24 +145,24 @@ static void test_raw_pwm_and_stop(void)
 {
     cnp_raw_pwm_t m = {.left = 733, .right = -1000, .ttl_ms = 0};
     uint8_t p[CNP_RAW_PWM_LEN];
-    send_frame(CNP_MSG_RAW_PWM, p, cnp_raw_pwm_pack(&m, p));
-    settle();
+    ah_send(CNP_MSG_RAW_PWM, p, cnp_raw_pwm_pack(&m, p));
+    ah_settle();
     TEST_ASSERT_EQUAL_INT(733, fake_motor[0].permille);
     TEST_ASSERT_EQUAL_INT(-1000, fake_motor[1].permille);
     TEST_ASSERT_TRUE(app_status_flags() & CNP_STATUS_RAW_PWM);
     m.left = 1001; /* out of range */
-    send_frame(CNP_MSG_RAW_PWM, p, cnp_raw_pwm_pack(&m, p));
-    settle();
+    ah_send(CNP_MSG_RAW_PWM, p, cnp_raw_pwm_pack(&m, p));
+    ah_settle();
     TEST_ASSERT_EQUAL_INT(733, fake_motor[0].permille);
     TEST_ASSERT_EQUAL_INT(1, app_counters()->invalid_commands);
-    host_seq = 3; /* an older sequence: STOP still obeyed */
-    send_frame(CNP_MSG_STOP, NULL, 0);
-    settle();
+    ah_seq = 3; /* an older sequence: STOP still obeyed */
+    ah_send(CNP_MSG_STOP, NULL, 0);
+    ah_settle();
     TEST_ASSERT_EQUAL_INT(0, fake_motor[0].permille);
     TEST_ASSERT_EQUAL_INT(0, fake_motor[1].permille);
     TEST_ASSERT_EQUAL_INT(CMD_STOPPED, app_slot()->kind);
     TEST_ASSERT_EQUAL_INT(3, app_slot()->seq);
-    run_ms(1000); /* a stop is not a failsafe and does not expire */
+    ah_run_ms(1000); /* a stop is not a failsafe and does not expire */
     TEST_ASSERT_FALSE(app_status_flags() & CNP_STATUS_FAILSAFE_STOPPED);
     TEST_ASSERT_EQUAL_INT(0, app_counters()->ttl_expiries);
 }
@@ -250,14 +171,14 @@ static void test_raw_pwm_and_stop(void)
 
 static void test_telemetry_packing(void)
 {
-    host_seq = 4242;
-    drive(-16384, 32767, 1000);
-    settle();
+    ah_seq = 4242;
+    ah_drive(-16384, 32767, 1000);
+    ah_settle();
     fake_encoder[0] = -123456;
     fake_encoder[1] = 2000000000;
-    run_ms(20);
-    size_t n = collect();
-    const fw_reply_t *r = find(n, CNP_MSG_TELEMETRY);
+    ah_run_ms(20);
+    size_t n = ah_collect();
+    const fw_reply_t *r = ah_find(n, CNP_MSG_TELEMETRY);
     TEST_ASSERT_NOT_NULL(r);
     TEST_ASSERT_EQUAL_INT(CNP_TELEMETRY_LEN, r->len);
     cnp_telemetry_t t;
@@ -283,22 +204,22 @@ static void test_telemetry_period_and_off(void)
                           .max_speed_tps = 1000, .kp = 128, .ki = 256,
                           .max_ttl_ms = 500, .ramp_pwm_per_ms = 1000};
     uint8_t p[CNP_SET_CONFIG_LEN];
-    send_frame(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
-    settle();
-    collect();
-    run_ms(500);
-    TEST_ASSERT_EQUAL_INT(0, collect());
+    ah_send(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
+    ah_settle();
+    ah_collect();
+    ah_run_ms(500);
+    TEST_ASSERT_EQUAL_INT(0, ah_collect());
     c.telemetry_period_ms = 50;
-    send_frame(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
-    settle();
-    collect();
+    ah_send(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
+    ah_settle();
+    ah_collect();
     /* drained every ms, like a UART that keeps up: one telemetry frame per 50 ms */
     unsigned frames = 0;
     for (int i = 0; i < 500; i++) {
-        run_ms(1);
-        size_t n = collect();
+        ah_run_ms(1);
+        size_t n = ah_collect();
         for (size_t k = 0; k < n; k++) {
-            frames += replies[k].msg_id == CNP_MSG_TELEMETRY;
+            frames += ah_replies[k].msg_id == CNP_MSG_TELEMETRY;
         }
     }
     TEST_ASSERT_EQUAL_INT(10, frames);
@@ -308,28 +229,28 @@ static void test_telemetry_period_and_off(void)
  * never longer than FW_TELEMETRY_DEFER_MS */
 static void test_telemetry_defers_to_an_arriving_frame(void)
 {
-    run_ms(19);
-    collect();
+    ah_run_ms(19);
+    ah_collect();
     uint8_t f[CNP_MAX_FRAME];
     cnp_drive_t m = {.left = 16384, .right = 16384, .ttl_ms = 0};
     uint8_t p[CNP_DRIVE_LEN];
-    size_t n = cnp_frame_encode(CNP_MSG_DRIVE, host_seq++, p, cnp_drive_pack(&m, p), f, sizeof f);
+    size_t n = cnp_frame_encode(CNP_MSG_DRIVE, ah_seq++, p, cnp_drive_pack(&m, p), f, sizeof f);
     fake_rx_push(f, 5); /* the first bytes of a DRIVE, then telemetry falls due */
-    run_ms(1);
-    TEST_ASSERT_NULL(find(collect(), CNP_MSG_TELEMETRY));
+    ah_run_ms(1);
+    TEST_ASSERT_NULL(ah_find(ah_collect(), CNP_MSG_TELEMETRY));
     fake_rx_push(f + 5, n - 5); /* the rest: DRIVE first, telemetry right after */
-    settle();
+    ah_settle();
     TEST_ASSERT_EQUAL_INT(500, fake_motor[0].permille);
-    TEST_ASSERT_NOT_NULL(find(collect(), CNP_MSG_TELEMETRY));
+    TEST_ASSERT_NOT_NULL(ah_find(ah_collect(), CNP_MSG_TELEMETRY));
 
     /* a frame that never ends (a stuck line) holds telemetry back by at most the limit */
-    run_ms(19);
-    collect();
+    ah_run_ms(19);
+    ah_collect();
     fake_rx_push(f, 5);
-    run_ms(FW_TELEMETRY_DEFER_MS);
-    TEST_ASSERT_NULL(find(collect(), CNP_MSG_TELEMETRY));
-    run_ms(1);
-    TEST_ASSERT_NOT_NULL(find(collect(), CNP_MSG_TELEMETRY));
+    ah_run_ms(FW_TELEMETRY_DEFER_MS);
+    TEST_ASSERT_NULL(ah_find(ah_collect(), CNP_MSG_TELEMETRY));
+    ah_run_ms(1);
+    TEST_ASSERT_NOT_NULL(ah_find(ah_collect(), CNP_MSG_TELEMETRY));
 }
 
 /* ---- HELLO, errors, NACKs ------------------------------------------------------------ */
@@ -338,10 +259,10 @@ static void test_hello_reply_and_bad_version(void)
 {
     fake_reset_cause = CNP_RESET_CAUSE_WATCHDOG;
     uint8_t v = 1;
-    send_frame(CNP_MSG_HELLO, &v, 1);
-    settle();
-    size_t n = collect();
-    const fw_reply_t *r = find(n, CNP_MSG_HELLO_REPLY);
+    ah_send(CNP_MSG_HELLO, &v, 1);
+    ah_settle();
+    size_t n = ah_collect();
+    const fw_reply_t *r = ah_find(n, CNP_MSG_HELLO_REPLY);
     TEST_ASSERT_NOT_NULL(r);
     cnp_hello_reply_t h;
     TEST_ASSERT_TRUE(cnp_hello_reply_unpack(r->payload, r->len, &h));
@@ -352,43 +273,43 @@ static void test_hello_reply_and_bad_version(void)
     TEST_ASSERT_TRUE(h.capabilities & CNP_CAPABILITY_EEPROM);
 
     v = 2;
-    uint16_t seq = host_seq;
-    send_frame(CNP_MSG_HELLO, &v, 1);
-    settle();
+    uint16_t seq = ah_seq;
+    ah_send(CNP_MSG_HELLO, &v, 1);
+    ah_settle();
     expect_nack(CNP_MSG_HELLO, seq, CNP_NACK_ERROR_UNSUPPORTED_VERSION);
 }
 
 static void test_hello_restarts_the_sequence(void)
 {
-    host_seq = 30000;
-    drive(3277, 3277, 0);
-    settle();
-    host_seq = 5; /* the host restarted: a fresh HELLO lets its low numbers through */
+    ah_seq = 30000;
+    ah_drive(3277, 3277, 0);
+    ah_settle();
+    ah_seq = 5; /* the host restarted: a fresh HELLO lets its low numbers through */
     uint8_t v = 1;
-    send_frame(CNP_MSG_HELLO, &v, 1);
-    drive(6554, 6554, 0);
-    settle();
+    ah_send(CNP_MSG_HELLO, &v, 1);
+    ah_drive(6554, 6554, 0);
+    ah_settle();
     TEST_ASSERT_EQUAL_INT(200, fake_motor[0].permille);
 }
 
 static void test_unknown_and_bad_length_nacked(void)
 {
-    uint16_t seq = host_seq;
-    send_frame(0x3E, NULL, 0);
-    settle();
+    uint16_t seq = ah_seq;
+    ah_send(0x3E, NULL, 0);
+    ah_settle();
     expect_nack(0x3E, seq, CNP_NACK_ERROR_UNKNOWN_MESSAGE);
-    seq = host_seq;
-    send_frame(CNP_MSG_TELEMETRY, NULL, 0); /* a firmware->host id sent to the firmware */
-    settle();
+    seq = ah_seq;
+    ah_send(CNP_MSG_TELEMETRY, NULL, 0); /* a firmware->host id sent to the firmware */
+    ah_settle();
     expect_nack(CNP_MSG_TELEMETRY, seq, CNP_NACK_ERROR_UNKNOWN_MESSAGE);
     uint8_t junk[3] = {1, 2, 3};
-    seq = host_seq;
-    send_frame(CNP_MSG_SET_CONFIG, junk, 3);
-    settle();
+    seq = ah_seq;
+    ah_send(CNP_MSG_SET_CONFIG, junk, 3);
+    ah_settle();
     expect_nack(CNP_MSG_SET_CONFIG, seq, CNP_NACK_ERROR_BAD_LENGTH);
-    seq = host_seq;
-    send_frame(CNP_MSG_GET_STATUS, junk, 1);
-    settle();
+    seq = ah_seq;
+    ah_send(CNP_MSG_GET_STATUS, junk, 1);
+    ah_settle();
     expect_nack(CNP_MSG_GET_STATUS, seq, CNP_NACK_ERROR_BAD_LENGTH);
     TEST_ASSERT_EQUAL_INT(4, app_counters()->invalid_commands);
 }
@@ -408,14 +329,14 @@ static void test_corrupt_frames_counted(void)
     fake_rx_push(&zero, 1);
     uint8_t truncated[] = {0x02, 0x01, 0x00}; /* one byte of body */
     fake_rx_push(truncated, sizeof truncated);
-    settle();
+    ah_settle();
     TEST_ASSERT_EQUAL_INT(0, fake_motor[0].permille);
-    cnp_status_t s = get_status();
+    cnp_status_t s = ah_status();
     TEST_ASSERT_EQUAL_INT(1, s.crc_errors);
     TEST_ASSERT_EQUAL_INT(2, s.framing_errors);
     /* the stream resynchronises: the next good frame works */
-    drive(16384, 16384, 0);
-    settle();
+    ah_drive(16384, 16384, 0);
+    ah_settle();
     TEST_ASSERT_EQUAL_INT(500, fake_motor[0].permille);
 }
 
@@ -431,9 +352,9 @@ static void test_random_bytes_never_move_the_motors(void)
             noise[i] = (x >> 24) < 24 ? 0 : (uint8_t)(x >> 16);
         }
         fake_rx_push(noise, sizeof noise);
-        settle();
-        run_ms(1);
-        collect();
+        ah_settle();
+        ah_run_ms(1);
+        ah_collect();
         TEST_ASSERT_EQUAL_INT(0, fake_motor[0].permille);
         TEST_ASSERT_EQUAL_INT(0, fake_motor[1].permille);
     }
@@ -442,8 +363,8 @@ static void test_random_bytes_never_move_the_motors(void)
     TEST_ASSERT_TRUE(c->crc_errors + c->framing_errors > 1000);
     uint8_t zero = 0;
     fake_rx_push(&zero, 1); /* end whatever partial frame the noise left */
-    drive(16384, 16384, 0);
-    settle();
+    ah_drive(16384, 16384, 0);
+    ah_settle();
     TEST_ASSERT_EQUAL_INT(500, fake_motor[0].permille);
 }
 
@@ -456,26 +377,26 @@ static void test_set_config_refuses_out_of_range_whole(void)
                           .control_mode = 0, .ticks_per_rev = 20, .max_speed_tps = 1000,
                           .kp = 1, .ki = 1, .max_ttl_ms = 500, .ramp_pwm_per_ms = 1000};
     uint8_t p[CNP_SET_CONFIG_LEN];
-    uint16_t seq = host_seq;
-    send_frame(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
-    settle();
+    uint16_t seq = ah_seq;
+    ah_send(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
+    ah_settle();
     expect_nack(CNP_MSG_SET_CONFIG, seq, CNP_NACK_ERROR_OUT_OF_RANGE);
     TEST_ASSERT_EQUAL_INT(200, app_settings()->config.default_ttl_ms); /* nothing changed */
     TEST_ASSERT_EQUAL_INT(0, app_settings()->config.encoder_mode);
 
     c.telemetry_period_ms = 100;
-    seq = host_seq;
-    send_frame(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
-    settle();
+    seq = ah_seq;
+    ah_send(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
+    ah_settle();
     expect_ack(CNP_MSG_SET_CONFIG, seq);
     TEST_ASSERT_EQUAL_INT(300, app_settings()->config.default_ttl_ms);
     TEST_ASSERT_EQUAL_INT(1, fake_encoder_mode);
     TEST_ASSERT_FALSE(app_status_flags() & CNP_STATUS_CONFIG_DEFAULTS);
 
-    send_frame(CNP_MSG_GET_CONFIG, NULL, 0);
-    settle();
-    size_t n = collect();
-    const fw_reply_t *r = find(n, CNP_MSG_CONFIG);
+    ah_send(CNP_MSG_GET_CONFIG, NULL, 0);
+    ah_settle();
+    size_t n = ah_collect();
+    const fw_reply_t *r = ah_find(n, CNP_MSG_CONFIG);
     TEST_ASSERT_NOT_NULL(r);
     cnp_config_t got;
     TEST_ASSERT_TRUE(cnp_config_unpack(r->payload, r->len, &got));
@@ -488,7 +409,7 @@ static void set_branch(uint8_t branch, int32_t c0, int32_t c1, uint16_t deadband
     cnp_set_calibration_t m = {.branch = branch, .c0 = c0, .c1 = c1, .c2 = 0, .c3 = 0,
                                .deadband_pwm = deadband};
     uint8_t p[CNP_SET_CALIBRATION_LEN];
-    send_frame(CNP_MSG_SET_CALIBRATION, p, cnp_set_calibration_pack(&m, p));
+    ah_send(CNP_MSG_SET_CALIBRATION, p, cnp_set_calibration_pack(&m, p));
 }
 
 /* The calibration of a DRIVE is worked out while the end of its frame arrives: a frame that
@@ -496,68 +417,68 @@ static void set_branch(uint8_t branch, int32_t c0, int32_t c1, uint16_t deadband
  * at once even for the ratios worked out under the old one. */
 static void test_look_ahead_changes_nothing_it_should_not(void)
 {
-    drive(8192, 8192, 0);
-    settle();
+    ah_drive(8192, 8192, 0);
+    ah_settle();
     TEST_ASSERT_EQUAL_INT(250, fake_motor[0].permille);
 
     uint8_t f[CNP_MAX_FRAME];
     cnp_drive_t m = {.left = 32767, .right = 32767, .ttl_ms = 0};
     uint8_t p[CNP_DRIVE_LEN];
-    size_t n = cnp_frame_encode(CNP_MSG_DRIVE, host_seq++, p, cnp_drive_pack(&m, p), f, sizeof f);
+    size_t n = cnp_frame_encode(CNP_MSG_DRIVE, ah_seq++, p, cnp_drive_pack(&m, p), f, sizeof f);
     f[n - 2] ^= 0x01; /* the CRC's high byte: the ratios decode, the check fails */
     fake_rx_push(f, n);
-    n = cnp_frame_encode(CNP_MSG_DRIVE, host_seq++, p, cnp_drive_pack(&m, p), f, sizeof f);
+    n = cnp_frame_encode(CNP_MSG_DRIVE, ah_seq++, p, cnp_drive_pack(&m, p), f, sizeof f);
     f[n - 3] = 0; /* ends before its CRC is complete */
     fake_rx_push(f, n - 2);
     uint8_t zero = 0;
     fake_rx_push(&zero, 1);
-    settle();
+    ah_settle();
     TEST_ASSERT_EQUAL_INT(250, fake_motor[0].permille);
     TEST_ASSERT_EQUAL_INT(250, fake_motor[1].permille);
     TEST_ASSERT_EQUAL_INT(8192, app_slot()->left);
-    cnp_status_t st = get_status();
+    cnp_status_t st = ah_status();
     TEST_ASSERT_EQUAL_INT(2, st.crc_errors + st.framing_errors);
 
-    drive(8192, 8192, 0); /* the same ratios as in force, worked out ahead again */
-    settle();
+    ah_drive(8192, 8192, 0); /* the same ratios as in force, worked out ahead again */
+    ah_settle();
     set_branch(0, 100 << 16, 800 << 16, 0); /* left forward: 100 + 800 u */
-    settle();
+    ah_settle();
     TEST_ASSERT_EQUAL_INT(300, fake_motor[0].permille); /* the new calibration, at once */
     TEST_ASSERT_EQUAL_INT(250, fake_motor[1].permille);
-    drive(8192, 8192, 0);
-    settle();
+    ah_drive(8192, 8192, 0);
+    ah_settle();
     TEST_ASSERT_EQUAL_INT(300, fake_motor[0].permille);
 }
 
 static void test_calibration_set_get_save_reboot(void)
 {
-    uint16_t seq = host_seq;
+    uint16_t seq = ah_seq;
     set_branch(2, 100 << 16, 800 << 16, 120); /* right forward */
-    settle();
+    ah_settle();
     expect_ack(CNP_MSG_SET_CALIBRATION, seq);
-    seq = host_seq;
+    seq = ah_seq;
     set_branch(4, 0, 0, 0); /* no such branch */
-    settle();
+    ah_settle();
     expect_nack(CNP_MSG_SET_CALIBRATION, seq, CNP_NACK_ERROR_OUT_OF_RANGE);
-    seq = host_seq;
+    seq = ah_seq;
     set_branch(1, 0, 0, 1001); /* dead band beyond full PWM */
-    settle();
+    ah_settle();
     expect_nack(CNP_MSG_SET_CALIBRATION, seq, CNP_NACK_ERROR_OUT_OF_RANGE);
 
     /* in use at once: right forward at u = 0.5 is 100 + 400 = 500, small u gets the edge */
-    drive(16384, 16384, 0);
-    settle();
+    ah_drive(16384, 16384, 0);
+    ah_settle();
     TEST_ASSERT_EQUAL_INT(500, fake_motor[1].permille);
-    drive(200, 200, 0);
-    settle();
+    ah_drive(200, 200, 0);
+    ah_settle();
     TEST_ASSERT_EQUAL_INT(120, fake_motor[1].permille);
     TEST_ASSERT_EQUAL_INT(6, fake_motor[0].permille); /* left: defaults, no dead band */
 
     uint8_t b = 2;
-    send_frame(CNP_MSG_GET_CALIBRATION, &b, 1);
-    settle();
-    size_t n = collect();
-    const fw_reply_t *r = find(n, CNP_MSG_CALIBRATION);
+    ah_send(CNP_MSG_GET_CALIBRATION, &b, 1);
+    ah_settle();
+    size_t n = ah_collect();
+    const fw_reply_t *r = ah_find(n, CNP_MSG_CALIBRATION);
     TEST_ASSERT_NOT_NULL(r);
     cnp_calibration_t cal;
     TEST_ASSERT_TRUE(cnp_calibration_unpack(r->payload, r->len, &cal));
@@ -567,19 +488,19 @@ static void test_calibration_set_get_save_reboot(void)
 
     /* SAVE: acknowledged only once the EEPROM holds it */
     fake_eeprom_busy_polls = 3;
-    seq = host_seq;
-    send_frame(CNP_MSG_SAVE_CALIBRATION, NULL, 0);
-    settle();
-    TEST_ASSERT_NULL(find(collect(), CNP_MSG_ACK));
-    uint16_t busy_seq = host_seq;
-    send_frame(CNP_MSG_SAVE_CALIBRATION, NULL, 0);
-    settle();
+    seq = ah_seq;
+    ah_send(CNP_MSG_SAVE_CALIBRATION, NULL, 0);
+    ah_settle();
+    TEST_ASSERT_NULL(ah_find(ah_collect(), CNP_MSG_ACK));
+    uint16_t busy_seq = ah_seq;
+    ah_send(CNP_MSG_SAVE_CALIBRATION, NULL, 0);
+    ah_settle();
     expect_nack(CNP_MSG_SAVE_CALIBRATION, busy_seq, CNP_NACK_ERROR_BUSY);
     bool acked = false;
     for (int i = 0; i < 2000 && !acked; i++) {
-        run_ms(1);
-        n = collect();
-        const fw_reply_t *a = find(n, CNP_MSG_ACK);
+        ah_run_ms(1);
+        n = ah_collect();
+        const fw_reply_t *a = ah_find(n, CNP_MSG_ACK);
         if (a) {
             cnp_ack_t m;
             cnp_ack_unpack(a->payload, a->len, &m);
@@ -598,22 +519,22 @@ static void test_calibration_set_get_save_reboot(void)
     TEST_ASSERT_FALSE(app_status_flags() & CNP_STATUS_CONFIG_DEFAULTS);
     TEST_ASSERT_EQUAL_INT(120, app_settings()->calib[2].deadband_pwm);
     TEST_ASSERT_EQUAL_INT(2, app_settings()->resets);
-    TEST_ASSERT_EQUAL_INT(2, get_status().resets);
+    TEST_ASSERT_EQUAL_INT(2, ah_status().resets);
 }
 
 static void test_save_failure_nacked(void)
 {
-    run_ms(50); /* let the boot counter write finish */
-    collect();
+    ah_run_ms(50); /* let the boot counter write finish */
+    ah_collect();
     fake_eeprom_stuck_addr = 30;
-    uint16_t seq = host_seq;
-    send_frame(CNP_MSG_SAVE_CALIBRATION, NULL, 0);
-    settle();
+    uint16_t seq = ah_seq;
+    ah_send(CNP_MSG_SAVE_CALIBRATION, NULL, 0);
+    ah_settle();
     bool nacked = false;
     for (int i = 0; i < 2000 && !nacked; i++) {
-        run_ms(1);
-        size_t n = collect();
-        const fw_reply_t *r = find(n, CNP_MSG_NACK);
+        ah_run_ms(1);
+        size_t n = ah_collect();
+        const fw_reply_t *r = ah_find(n, CNP_MSG_NACK);
         if (r) {
             cnp_nack_t m;
             cnp_nack_unpack(r->payload, r->len, &m);
@@ -633,10 +554,10 @@ static void test_closed_loop_reaches_target_speed(void)
                           .encoder_mode = 0, .control_mode = 1, .ticks_per_rev = 20,
                           .max_speed_tps = 1000, .kp = 64, .ki = 256, .max_ttl_ms = 2000, .ramp_pwm_per_ms = 1000};
     uint8_t p[CNP_SET_CONFIG_LEN];
-    send_frame(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
-    settle();
-    drive(16384, 16384, 0); /* target 500 ticks/s; identity calibration gives 500 permille */
-    settle();
+    ah_send(CNP_MSG_SET_CONFIG, p, cnp_set_config_pack(&c, p));
+    ah_settle();
+    ah_drive(16384, 16384, 0); /* target 500 ticks/s; identity calibration gives 500 permille */
+    ah_settle();
     int64_t acc[2] = {0, 0};
     for (int ms = 0; ms < 3000; ms++) {
         for (int m = 0; m < 2; m++) {
@@ -645,9 +566,9 @@ static void test_closed_loop_reaches_target_speed(void)
             fake_encoder[m] = (int32_t)(acc[m] / 1000);
         }
         if (ms % 1000 == 999) {
-            drive(16384, 16384, 0); /* keep the command alive */
+            ah_drive(16384, 16384, 0); /* keep the command alive */
         }
-        run_ms(1);
+        ah_run_ms(1);
     }
     const control_t *ctl = app_control();
     TEST_ASSERT_INT_WITHIN(25, 500, ctl->speed[0].tps);
@@ -665,9 +586,9 @@ static void test_stream_vectors(void)
         const vec_stream_t *v = &vec_streams[i];
         fake_board_reset(false);
         app_init();
-        collect();
+        ah_collect();
         fake_rx_push(v->bytes, v->len);
-        settle();
+        ah_settle();
         const app_counters_t *c = app_counters();
         /* the firmware counts every verdict of the frame layer and the message layer */
         if (c->crc_errors != v->count[VEC_CRC]) {
@@ -693,9 +614,9 @@ static void test_message_vectors(void)
         const vec_message_t *v = &vec_messages[i];
         fake_board_reset(false);
         app_init();
-        collect();
+        ah_collect();
         fake_rx_push(v->frame, v->len);
-        settle();
+        ah_settle();
         const app_counters_t *c = app_counters();
         TEST_ASSERT_EQUAL_INT(0, c->crc_errors + c->framing_errors);
         bool refused = c->invalid_commands > 0;
