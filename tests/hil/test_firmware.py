@@ -193,16 +193,32 @@ def _drive_through_faults(link: FirmwareLink, n: int, rng: random.Random) -> dic
 
 
 def _assert_only_intact_commands_ran(link: FirmwareLink, sent: dict[int, Drive]) -> set[int]:
+    """Every telemetry sample shows the PWM of an intact DRIVE. A wheel reversed by it shows the
+    slew limit's braked zero in the millisecond it arrived (even with the limit off): allowed
+    only when the command in force before it (the previous sample's, or one sent since) turned
+    that wheel the other way."""
     ran = set()
+    prev = None
     for t in link.telemetry:
         if t.flags & StatusFlag.WAITING_FIRST_COMMAND or t.command_seq not in sent:
+            prev = t
             continue
         msg = sent[t.command_seq]
-        assert (t.left_pwm, t.right_pwm) == (
-            expected_pwm(DEFAULT_LINE, msg.left),
-            expected_pwm(DEFAULT_LINE, msg.right),
-        ), t
+        want = (expected_pwm(DEFAULT_LINE, msg.left), expected_pwm(DEFAULT_LINE, msg.right))
+        got = (t.left_pwm, t.right_pwm)
+        for wheel in (0, 1):
+            if got[wheel] == 0 and want[wheel] != 0 and prev is not None:
+                before = [(prev.left_pwm, prev.right_pwm)[wheel]]
+                before += [
+                    expected_pwm(DEFAULT_LINE, (m.left, m.right)[wheel])
+                    for seq, m in sent.items()
+                    if 0 < (t.command_seq - seq) % 65536 <= (t.command_seq - prev.command_seq) % 65536
+                ]
+                if any(b * want[wheel] < 0 for b in before):
+                    want = tuple(0 if i == wheel else w for i, w in enumerate(want))
+        assert got == want, t
         ran.add(t.command_seq)
+        prev = t
     return ran
 
 
