@@ -56,19 +56,14 @@ static void record_seal(uint8_t *rec, uint8_t payload_len)
 }
 
 /* The payload if version, length and CRC hold, else NULL. */
-static const uint8_t *record_open_version(const uint8_t *rec, uint8_t version, uint8_t payload_len)
+static const uint8_t *record_open(const uint8_t *rec, uint8_t payload_len)
 {
-    if (rec[0] != version || rec[1] != payload_len) {
+    if (rec[0] != SETTINGS_VERSION || rec[1] != payload_len) {
         return NULL;
     }
     uint16_t crc = cnp_crc16(rec, 2u + payload_len);
     uint16_t stored = (uint16_t)(rec[2u + payload_len] | ((uint16_t)rec[3u + payload_len] << 8));
     return crc == stored ? rec + 2 : NULL;
-}
-
-static const uint8_t *record_open(const uint8_t *rec, uint8_t payload_len)
-{
-    return record_open_version(rec, SETTINGS_VERSION, payload_len);
 }
 
 static void serialise_resets(uint16_t resets, uint8_t *img)
@@ -120,41 +115,6 @@ static bool parse_calib(calib_branch_t calib[CALIB_BRANCHES], const uint8_t *pay
     return true;
 }
 
-/* Layout 2 (the firmware before CONFIG.min_edge_us): the same records, a CONFIG two bytes
- * shorter, so the calibration sat two bytes earlier. Read once after flashing this firmware, so
- * an update keeps the robot's calibration and settings (the glitch filter at its default); the
- * next SAVE_CALIBRATION writes layout 3. */
-#define SETTINGS_V2_CONFIG_PAYLOAD (SETTINGS_CONFIG_PAYLOAD - 2u)
-#define SETTINGS_V2_CALIB_ADDR (SETTINGS_CONFIG_ADDR + 4u + SETTINGS_V2_CONFIG_PAYLOAD)
-_Static_assert(SETTINGS_VERSION == 3u, "the migration reads layout 2 into layout 3");
-
-static bool parse_v2(settings_t *s, const uint8_t *img)
-{
-    const uint8_t *p = record_open_version(img + SETTINGS_CONFIG_ADDR, 2u, SETTINGS_V2_CONFIG_PAYLOAD);
-    const uint8_t *q = record_open_version(img + SETTINGS_V2_CALIB_ADDR, 2u, SETTINGS_CALIB_PAYLOAD);
-    if (p == NULL || q == NULL) {
-        return false;
-    }
-    uint8_t payload[SETTINGS_CONFIG_PAYLOAD];
-    cnp_config_t c;
-    settings_default_config(&c);
-    cnp_config_pack(&c, payload); /* the new field's default at the end */
-    for (uint8_t i = 0; i < SETTINGS_V2_CONFIG_PAYLOAD; i++) {
-        payload[i] = p[i];
-    }
-    if (!cnp_config_unpack(payload, SETTINGS_CONFIG_PAYLOAD, &c) || !settings_config_valid(&c) ||
-        !parse_calib(s->calib, q)) {
-        return false;
-    }
-    s->config = c;
-    s->config_defaults = s->calib_defaults = false;
-    p = record_open_version(img + SETTINGS_RESETS_ADDR, 2u, SETTINGS_RESETS_PAYLOAD);
-    if (p != NULL) {
-        s->resets = (uint16_t)(p[0] | ((uint16_t)p[1] << 8));
-    }
-    return true;
-}
-
 void settings_parse(settings_t *s, const uint8_t *img)
 {
     const uint8_t *p = record_open(img + SETTINGS_RESETS_ADDR, SETTINGS_RESETS_PAYLOAD);
@@ -174,9 +134,6 @@ void settings_parse(settings_t *s, const uint8_t *img)
     s->calib_defaults = !(p && parse_calib(s->calib, p));
     if (s->calib_defaults) {
         settings_default_calib(s->calib);
-    }
-    if (s->config_defaults && s->calib_defaults) {
-        (void)parse_v2(s, img); /* changes nothing unless both of its records hold */
     }
 }
 

@@ -5,7 +5,6 @@
 #include "fwtest.h"
 
 #include "fake_board.h"
-#include "fw_config.h"
 #include "settings.h"
 
 void setUp(void)
@@ -132,78 +131,6 @@ static void test_other_version_gives_defaults(void)
     TEST_ASSERT_FALSE(r.calib_defaults);
 }
 
-/* layout 2 as the firmware before min_edge_us wrote it: version 2, CONFIG 2 bytes shorter, the
- * calibration 2 bytes earlier */
-static void v2_record(uint8_t *rec, const uint8_t *payload, uint8_t len)
-{
-    rec[0] = 2;
-    rec[1] = len;
-    memcpy(rec + 2, payload, len);
-    uint16_t crc = cnp_crc16(rec, 2u + len);
-    rec[2u + len] = (uint8_t)crc;
-    rec[3u + len] = (uint8_t)(crc >> 8);
-}
-
-static void assert_calib_equal(const calib_branch_t *want, const calib_branch_t *got)
-{
-    for (unsigned i = 0; i < CALIB_BRANCHES; i++) {
-        TEST_ASSERT_EQUAL_INT32_ARRAY(want[i].c, got[i].c, 4);
-        TEST_ASSERT_EQUAL_UINT(want[i].deadband_pwm, got[i].deadband_pwm);
-    }
-}
-
-static void v2_image(const settings_t *s, uint8_t *img)
-{
-    uint8_t v3[SETTINGS_IMAGE_SIZE];
-    settings_serialise(s, v3);
-    memset(img, 0xFF, SETTINGS_IMAGE_SIZE);
-    v2_record(img + SETTINGS_RESETS_ADDR, v3 + SETTINGS_RESETS_ADDR + 2, SETTINGS_RESETS_PAYLOAD);
-    v2_record(img + SETTINGS_CONFIG_ADDR, v3 + SETTINGS_CONFIG_ADDR + 2, SETTINGS_CONFIG_PAYLOAD - 2);
-    v2_record(img + SETTINGS_CONFIG_ADDR + 4 + SETTINGS_CONFIG_PAYLOAD - 2, v3 + SETTINGS_CALIB_ADDR + 2,
-              SETTINGS_CALIB_PAYLOAD);
-}
-
-/* a firmware update keeps the robot's calibration and settings: layout 2 is read, the glitch
- * filter gets its default; a damaged layout-2 record gives the defaults, whole */
-static void test_layout_2_is_migrated(void)
-{
-    settings_t s;
-    settings_load(&s);
-    custom(&s);
-    s.config.min_edge_us = 999; /* not in layout 2 */
-    s.resets = 41;
-    uint8_t img[SETTINGS_IMAGE_SIZE];
-    v2_image(&s, img);
-    settings_t r;
-    settings_parse(&r, img);
-    TEST_ASSERT_FALSE(r.config_defaults);
-    TEST_ASSERT_FALSE(r.calib_defaults);
-    TEST_ASSERT_EQUAL_UINT(41, r.resets);
-    TEST_ASSERT_EQUAL_UINT(FW_EDGE_MIN_DEFAULT_US, r.config.min_edge_us);
-    s.config.min_edge_us = (uint16_t)FW_EDGE_MIN_DEFAULT_US;
-    uint8_t want[CNP_CONFIG_LEN], got[CNP_CONFIG_LEN];
-    cnp_config_pack(&s.config, want);
-    cnp_config_pack(&r.config, got);
-    TEST_ASSERT_EQUAL_MEMORY(want, got, CNP_CONFIG_LEN);
-    assert_calib_equal(s.calib, r.calib);
-
-    /* written back as layout 3 by the next save: then read as such */
-    settings_serialise(&r, img);
-    settings_t back;
-    settings_parse(&back, img);
-    TEST_ASSERT_FALSE(back.config_defaults);
-    assert_calib_equal(r.calib, back.calib);
-
-    v2_image(&s, img);
-    img[SETTINGS_CONFIG_ADDR + 4 + SETTINGS_CONFIG_PAYLOAD - 2 + 9] ^= 0x01; /* calibration */
-    settings_parse(&r, img);
-    TEST_ASSERT_TRUE(r.config_defaults);
-    TEST_ASSERT_TRUE(r.calib_defaults);
-    calib_branch_t def[CALIB_BRANCHES];
-    settings_default_calib(def);
-    assert_calib_equal(def, r.calib);
-}
-
 static void test_valid_crc_but_out_of_range_value_refused(void)
 {
     settings_t s;
@@ -262,7 +189,6 @@ int main(void)
     RUN_TEST(test_round_trip_and_reset_counter);
     RUN_TEST(test_one_flipped_bit_restores_that_record_only);
     RUN_TEST(test_other_version_gives_defaults);
-    RUN_TEST(test_layout_2_is_migrated);
     RUN_TEST(test_valid_crc_but_out_of_range_value_refused);
     RUN_TEST(test_writer_waits_for_ready_and_skips_equal_bytes);
     RUN_TEST(test_failed_write_is_reported);
