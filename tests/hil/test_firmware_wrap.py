@@ -41,7 +41,9 @@ def test_harness_sets_the_clock_at_boot_and_again_after_a_reset(firmware):
 
 def test_harness_refuses_a_bad_time_ms_or_a_firmware_without_the_counter(harness, firmware, testfw):
     for value in ("-1", "4294967296", "soon"):
-        p = subprocess.run([str(harness), "--time-ms", value, str(firmware)], capture_output=True, text=True, timeout=20)
+        p = subprocess.run(
+            [str(harness), "--time-ms", value, str(firmware)], capture_output=True, text=True, timeout=20
+        )
         assert p.returncode == 2 and "--time-ms" in p.stderr and value in p.stderr, p.stderr
     # the harness's own test program has no `millis`: named, refused, nothing runs
     p = subprocess.run([str(harness), "--time-ms", "5", str(testfw)], capture_output=True, text=True, timeout=20)
