@@ -90,7 +90,7 @@ def test_bad_worlds_directory_is_refused_clearly(tmp_path):
     with pytest.raises(WorldsError, match="has 1 cylinders"):
         load_barn_dir(tmp_path)
     (tmp_path / "world_000.csv").write_text("x_m,y_m\n-2.0,8.0\n-2.0,nope\n")
-    with pytest.raises(WorldsError, match="expected two numbers"):
+    with pytest.raises(WorldsError, match=r"world_000.csv:3: y_m 'nope' is not a number"):
         load_barn_dir(tmp_path)
     (tmp_path / "index.csv").write_text("world,cyl\n")
     with pytest.raises(WorldsError, match="header"):

@@ -356,7 +356,9 @@ def test_a_slower_sensor_keeps_its_latest_reading(monkeypatch):
     s.lidar = Lidar(rate_hz=4.0)  # every 0.25 s, while the loop runs every 0.1 s
     scans = []
     real_scan = Lidar.scan
-    monkeypatch.setattr(Lidar, "scan", lambda self, world, pose: scans.append(pose[0]) or real_scan(self, world, pose))
+    monkeypatch.setattr(
+        Lidar, "scan", lambda self, world, pose, t=0.0: scans.append(pose[0]) or real_scan(self, world, pose, t)
+    )
     r = run(s, max_time=2.0)
     assert r.steps == 20
     # Readings at 0, 0.25, 0.5, ... fall in the loop steps at 0, 0.3, 0.5, 0.8, 1.0, ...

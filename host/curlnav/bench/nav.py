@@ -5,7 +5,8 @@ casting, with noise), the planner turns the scan into wheel multipliers, and the
 (`curlnav.sim.step`: DC motors with a first-order response, the kinematics) moves the robot in
 four sub-steps, each swept against the hard geometry with the real footprint. The run ends on
 success (within the goal radius), collision (any contact), "no way through" (the planner gave
-up) or timeout.
+up) or timeout. A collision is attributed (`curlnav.sim.step`): against the robot when it drove
+into the obstacle, apart when a mover ran into a robot that stood still or moved away.
 
 Scores follow BARN: success x t_opt / clip(t, 2 t_opt, 8 t_opt) with t_opt = reference / 2.
 Worlds run in parallel processes; every random draw is seeded from the seed and the world's
@@ -110,10 +111,11 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: 
     path_modes: list[str] = []
     contact = None
     contact_speed = None
+    contact_move = None
     steps = 0
     for k in range(max_steps):
         pose = np.array(state.pose)
-        ranges = lidar.scan(nav.world, pose)
+        ranges = lidar.scan(nav.world, pose, k * dt)
         obs = Observation(
             time=k * dt,
             pose=pose,
@@ -132,11 +134,11 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: 
             outcome, t_end = "no-way-through", k * dt
             break
         left, right = min(1.0, max(-1.0, cmd.left)), min(1.0, max(-1.0, cmd.right))
-        move = world_step(state, left, right, dt)
+        move = world_step(state, left, right, dt, k * dt)
         state = move.state
         length += move.travelled
         if move.collided:
-            contact, contact_speed = move.contact, move.contact_speed
+            contact, contact_speed, contact_move = move.contact, move.contact_speed, move
             outcome, t_end = "collision", k * dt + move.elapsed
         elif move.reached:
             outcome, t_end = "success", k * dt + move.elapsed
@@ -170,6 +172,13 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: 
         "contact_pose": None if contact is None else [round(float(v), 4) for v in contact],
         # Signed forward speed at the contact, m/s (< 0: backing into something).
         "contact_speed_mps": None if contact_speed is None else round(contact_speed, 4),
+        # What it touched ("fixed" or "mover N") and whether the robot drove into it
+        # (`curlnav.sim.step`'s rule: its touching point moving towards the obstacle).
+        "contact_with": None if contact_move is None else contact_move.contact_with,
+        "contact_against_robot": None if contact_move is None else contact_move.against_robot,
+        "contact_approach_mps": None
+        if contact_move is None or contact_move.approach_speed is None
+        else round(contact_move.approach_speed, 4),
         # What the planner noticed on the way (loops, stalls, escapes), if it keeps a log.
         "events": [[round(t, 2), e] for t, e in getattr(planner, "events", [])],
     }
@@ -301,6 +310,14 @@ def summarize(results: list[dict]) -> dict:
         "mean_path_ratio": round(statistics.fmean(r["path_ratio"] for r in successes), 4) if successes else None,
         "mean_time_s": round(statistics.fmean(r["time_s"] for r in successes), 2) if successes else None,
         "collisions": sum(r["outcome"] == "collision" for r in results),
+        # A contact counts against the robot when it drove into the obstacle; the others are a
+        # mover running into a robot that stood still, backed away or crossed its path.
+        "collisions_against_robot": sum(
+            r["outcome"] == "collision" and r.get("contact_against_robot", True) is not False for r in results
+        ),
+        "contacts_robot_stopped": sum(
+            r["outcome"] == "collision" and r.get("contact_against_robot") is False for r in results
+        ),
         "collisions_backing_up": sum(
             r["outcome"] == "collision" and (r.get("contact_speed_mps") or 0.0) < 0 for r in results
         ),

@@ -14,7 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from curlnav.bench.nav import BenchSetup, run_bench
-from curlnav.bench.worlds import GENERATED_KINDS, WorldsError, generate, load_barn_dir
+from curlnav.bench.worlds import ALL_KINDS, MOVING_KINDS, WorldsError, generate, load_barn_dir
 from curlnav.clikit import add_force_option, output_file, output_folder
 from curlnav.errors import CliError
 from curlnav.planners import PLANNERS, make_planner
@@ -40,8 +40,8 @@ def register(subparsers) -> None:
     p.add_argument(
         "--generate",
         metavar="KIND",
-        choices=GENERATED_KINDS + ("all",),
-        help=f"add generated worlds: {', '.join(GENERATED_KINDS)} or all",
+        choices=ALL_KINDS + ("all",),
+        help=f"add generated worlds: {', '.join(ALL_KINDS)}, or all (the fixed kinds)",
     )
     p.add_argument("--count", type=int, default=12, metavar="N", help="how many worlds to generate (default 12)")
     p.add_argument(
@@ -200,6 +200,11 @@ COLUMNS = [
     ("max us", "compute_us_max", "{:.0f}"),
     ("collisions backing up", "collisions_backing_up", "{}"),
 ]
+# Shown when moving-obstacle worlds ran: contacts split by who drove into whom.
+MOVING = [
+    ("collisions against robot", "collisions_against_robot", "{}"),
+    ("contacts, robot stopped", "contacts_robot_stopped", "{}"),
+]
 BLOCKED = [
     ("blocked worlds", "blocked_worlds", "{}"),
     ("blocked: no way through", "blocked_no_way_through_rate", "{:.3f}"),
@@ -210,7 +215,8 @@ BLOCKED = [
 
 def _rows(reports):
     blocked = any("blocked_worlds" in r["summary"] for r in reports)
-    cols = COLUMNS + (BLOCKED if blocked else [])
+    moving = any(w and w.get("kind") in MOVING_KINDS for r in reports for w in r.get("worlds", []))
+    cols = COLUMNS + (MOVING if moving else []) + (BLOCKED if blocked else [])
     rows = []
     for r in reports:
         values = dict(r["summary"], planner=r.get("label", r["planner"]))
@@ -239,7 +245,25 @@ TARGETS = {
     "collisions": 0,
     "compute_us_median": 500.0,
     "compute_us_p99": 2000.0,
+    "moving_success_rate": 0.90,
 }
+
+
+def moving_target_line(label: str, worlds: list[dict]) -> str:
+    """The moving-obstacle target over the dynamic worlds of one report: success >= 0.90 and no
+    collision against the robot (a mover running into a stopped robot is counted, not judged)."""
+    passable = [w for w in worlds if w["passable"]]
+    rate = sum(w["outcome"] == "success" for w in passable) / len(passable) if passable else 0.0
+    collided = [w for w in worlds if w["outcome"] == "collision"]
+    against = sum(w.get("contact_against_robot") is not False for w in collided)
+    stopped = len(collided) - against
+    goal = TARGETS["moving_success_rate"]
+    met = rate >= goal and against == 0
+    return (
+        f"targets {label}: moving-obstacle worlds: success >= {goal:.2f}, no collision against the robot: "
+        f"{'met' if met else 'NOT met'} (success {rate:.3f} over {len(passable)} worlds, {against} collisions "
+        f"against the robot, {stopped} contacts with the robot stopped)"
+    )
 
 
 def target_lines(reports) -> list[str]:
@@ -257,8 +281,11 @@ def target_lines(reports) -> list[str]:
             items.append(f"{name} {'-' if value is None else fmt.format(value)} {'met' if ok else 'NOT met'}")
 
         by_kind = s.get("by_kind") or {}
-        kinds = [k for k in by_kind if by_kind[k]["passable"]]
-        if "barn" in kinds or not kinds:
+        # Moving-obstacle worlds are judged on their own line below.
+        moving = [w for w in r.get("worlds", []) if w and w.get("kind") in MOVING_KINDS]
+        fixed = len(moving) < s.get("worlds", len(moving) + 1)
+        kinds = [k for k in by_kind if by_kind[k]["passable"] and k not in MOVING_KINDS]
+        if fixed and ("barn" in kinds or not kinds):
             sr = s["success_rate"]
             judge(f"success >= {t['success_rate']}", sr, sr is not None and sr >= t["success_rate"])
         for k in kinds:
@@ -267,8 +294,10 @@ def target_lines(reports) -> list[str]:
             c = by_kind[k]
             rate = c["success"] / c["passable"]
             judge(f"{k} success >= {t['kind_success_rate']}", rate, rate >= t["kind_success_rate"])
-        judge("collisions == 0", s["collisions"], s["collisions"] == 0, "{}")
-        if "barn" in kinds or not kinds:
+        if fixed:
+            n = s["collisions"] - sum(w["outcome"] == "collision" for w in moving)
+            judge("collisions == 0", n, n == 0, "{}")
+        if fixed and ("barn" in kinds or not kinds):
             ms = s["mean_score"]
             judge(f"mean score >= {t['mean_score']}", ms, ms is not None and ms >= t["mean_score"])
         if "blocked_worlds" in s:
@@ -283,6 +312,8 @@ def target_lines(reports) -> list[str]:
         )
         judge(f"p99 <= {t['compute_us_p99']:.0f}", p99, p99 is not None and p99 <= t["compute_us_p99"], "{:.0f}")
         out.append(f"targets {label}: " + "; ".join(items))
+        if moving:
+            out.append(moving_target_line(label, moving))
     return out
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from curlnav.sim.world import BARN_CYLINDER_RADIUS_M, World, load_barn_csv
+from curlnav.sim.world import BARN_CYLINDER_RADIUS_M, World, read_world_csv
 
 BARN_START = (-2.0, 3.0, math.pi / 2)
 BARN_GOAL = (-2.0, 13.0)
@@ -29,6 +29,8 @@ BOX_Y = (0.075, 9.525)
 CYLINDER_PITCH_M = 0.15
 
 GENERATED_KINDS = ("forest", "corridor", "utrap", "gap")
+# Worlds with movers; not part of "all", which stays the fixed kinds.
+MOVING_KINDS = ("dynamic",)
 FOREST_DENSITIES = (0.5, 1.0, 1.5)  # circles per square metre of the clutter area
 GAP_WIDTHS_M = (0.30, 0.38, 0.60, 0.80, 1.00, 1.30)  # free width between cylinder surfaces
 
@@ -88,15 +90,12 @@ def load_barn_dir(directory: str | Path) -> list[NavWorld]:
         if not path.is_file():
             raise WorldsError(f"{index}:{lineno}: lists world {number} but {path} is missing")
         try:
-            centres = load_barn_csv(path)
+            content = read_world_csv(path)  # BARN's fixed cylinders, and movers if it has any
         except ValueError as exc:
             raise WorldsError(str(exc)) from None
-        if len(centres) != count:
-            raise WorldsError(f"{path}: has {len(centres)} cylinders, {index} says {count}")
-        circles = np.column_stack([centres, np.full(len(centres), BARN_CYLINDER_RADIUS_M)])
-        worlds.append(
-            NavWorld(name=f"barn-{number:03d}", kind="barn", world=World(circles=circles), reference_path_m=ref)
-        )
+        if len(content) != count:
+            raise WorldsError(f"{path}: has {len(content)} cylinders, {index} says {count}")
+        worlds.append(NavWorld(name=f"barn-{number:03d}", kind="barn", world=content.world(), reference_path_m=ref))
     if not worlds:
         raise WorldsError(f"{index}: lists no worlds")
     return worlds
@@ -179,24 +178,95 @@ def _gap(rng: np.random.Generator, i: int) -> tuple[str, np.ndarray]:
     return f"g{gap:.2f}", _cylinders(np.vstack([barn_box(), left, right]))
 
 
-_GENERATORS = {"forest": _forest, "corridor": _corridor, "utrap": _utrap, "gap": _gap}
+# Movers of the dynamic worlds: DynaBARN's range of speeds, radii from a post to a person.
+MOVER_SPEEDS_MPS = (0.2, 1.5)
+MOVER_RADII_M = (0.1, 0.25)
+MOVER_LANES_Y = (4.8, 11.5)  # their paths cross the robot's way between start and goal
+MOVER_LANE_SPACING_M = 1.2
+INNER_X = (BOX_X[0] + BARN_CYLINDER_RADIUS_M, BOX_X[1] - BARN_CYLINDER_RADIUS_M)  # the box's free width
+CLUTTER_DENSITY = 0.4  # fixed circles per square metre in a cluttered dynamic world
+
+
+def _mover_lanes(rng: np.random.Generator, count: int) -> np.ndarray:
+    """`count` movers (M, 6) crossing the start-goal line: lanes at least MOVER_LANE_SPACING_M
+    apart in y, tilted up to 30 degrees, each through a point near the straight way; inside the
+    box a lane stays clear of its walls, above it a lane may run wider."""
+    ys: list[float] = []
+    while len(ys) < count:
+        y = float(rng.uniform(*MOVER_LANES_Y))
+        if all(abs(y - other) >= MOVER_LANE_SPACING_M for other in ys):
+            ys.append(y)
+    movers = []
+    for y in ys:
+        r = float(rng.uniform(*MOVER_RADII_M))
+        speed = float(rng.uniform(*MOVER_SPEEDS_MPS))
+        tilt = float(rng.uniform(-math.pi / 6, math.pi / 6))
+        cx = float(rng.uniform(-2.8, -1.2))
+        half = float(rng.uniform(1.2, 2.2))
+        ux, uy = math.cos(tilt), math.sin(tilt)
+        a = np.array([cx - half * ux, y - half * uy])
+        b = np.array([cx + half * ux, y + half * uy])
+        # Inside the box (or near its top), shorten the lane to keep it off the side walls.
+        if min(a[1], b[1]) - r < BOX_Y[1] + BARN_CYLINDER_RADIUS_M + 0.05:
+            lo, hi = INNER_X[0] + r + 0.02, INNER_X[1] - r - 0.02
+            a, b = (
+                np.array([min(max(p[0], lo), hi), p[1] + (min(max(p[0], lo), hi) - p[0]) * uy / ux]) for p in (a, b)
+            )
+        if rng.random() < 0.5:
+            a, b = b, a
+        movers.append((*a, *b, speed, r))
+    return np.array(movers)
+
+
+def _lane_distance(points: np.ndarray, movers: np.ndarray) -> np.ndarray:
+    """Distance (K, M) from each point to each mover's lane (the segment it runs along)."""
+    a, b = movers[:, 0:2], movers[:, 2:4]
+    ab = b - a
+    ap = points[:, None, :] - a[None]
+    den = np.maximum(np.einsum("mi,mi->m", ab, ab), 1e-12)
+    t = np.clip(np.einsum("kmi,mi->km", ap, ab) / den, 0.0, 1.0)
+    return np.linalg.norm(ap - t[..., None] * ab[None], axis=2)
+
+
+def _dynamic(rng: np.random.Generator, i: int) -> tuple[str, np.ndarray, np.ndarray]:
+    """Movers crossing the robot's way at 0.2 to 1.5 m/s: even worlds in the open box, odd ones
+    in BARN-like clutter (a forest of 0.4 circles per square metre kept off the movers' lanes,
+    so no mover runs through a fixed obstacle)."""
+    clutter = i % 2 == 1
+    movers = _mover_lanes(rng, int(rng.integers(2, 4) if clutter else rng.integers(2, 5)))
+    circles = _cylinders(barn_box())
+    if clutter:
+        lo, hi = np.array([-4.15, 4.8]), np.array([-0.35, 9.3])
+        count = int(round(CLUTTER_DENSITY * np.prod(hi - lo)))
+        xy = lo + rng.random((count, 2)) * (hi - lo)
+        r = rng.uniform(0.075, 0.2, count)
+        clear = np.all(_lane_distance(xy, movers) > r[:, None] + movers[None, :, 5] + 0.1, axis=1)
+        circles = np.vstack([circles, np.column_stack([xy, r])[clear]])
+    label = f"{'clutter' if clutter else 'open'}-m{len(movers)}-v{movers[:, 4].max():.1f}"
+    return label, circles, movers
+
+
+_GENERATORS = {"forest": _forest, "corridor": _corridor, "utrap": _utrap, "gap": _gap, "dynamic": _dynamic}
+ALL_KINDS = GENERATED_KINDS + MOVING_KINDS
 
 
 def generate(kind: str, count: int, seed: int) -> list[NavWorld]:
-    """`count` worlds of `kind` (one of GENERATED_KINDS, or "all" to cycle through them). The
-    same (kind, count, seed) always gives the same worlds; world i does not depend on count."""
+    """`count` worlds of `kind` (one of GENERATED_KINDS or MOVING_KINDS, or "all" to cycle
+    through the fixed kinds). The same (kind, count, seed) always gives the same worlds; world i
+    does not depend on count. A dynamic world's reference path and passability are those of its
+    fixed geometry (the movers leave every way open at some moment)."""
     kinds = GENERATED_KINDS if kind == "all" else (kind,)
     if any(k not in _GENERATORS for k in kinds):
-        raise WorldsError(f"unknown world kind {kind!r}: choose from {', '.join(GENERATED_KINDS + ('all',))}")
+        raise WorldsError(f"unknown world kind {kind!r}: choose from {', '.join(ALL_KINDS + ('all',))}")
     if count < 1:
         raise WorldsError(f"--count must be at least 1, got {count}")
     worlds = []
     for i in range(count):
         k = kinds[i % len(kinds)]
         j = i // len(kinds)
-        rng = np.random.default_rng([seed, GENERATED_KINDS.index(k), j])
-        label, circles = _GENERATORS[k](rng, j)
-        world = World(circles=circles)
+        rng = np.random.default_rng([seed, ALL_KINDS.index(k), j])
+        label, circles, *movers = _GENERATORS[k](rng, j)
+        world = World(circles=circles, movers=movers[0] if movers else None)
         ref = reference_path_length(world, BARN_START[:2], BARN_GOAL)
         worlds.append(
             NavWorld(

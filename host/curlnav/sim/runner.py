@@ -118,7 +118,7 @@ class Sensing:
             return self.world.points, self.world.soft_points
         lidar, camera = self.s.lidar, self.s.camera
         if lidar is not None and t >= self.next_lidar - _EPS:
-            self.hard = lidar.hits(lidar.scan(self.world, pose), pose)
+            self.hard = lidar.hits(lidar.scan(self.world, pose, t), pose)
             self.next_lidar = _next_due(t, self.next_lidar, lidar.period_s)
         if camera is not None and t >= self.next_camera - _EPS:
             self.soft = camera.observe(self.world, pose)
@@ -192,7 +192,7 @@ def run(
         modes.append(cmd.mode)
         switches += bool(res is not None and res.mode_switched)
 
-        move = world_step(state, float(cmd.left), float(cmd.right), dt)
+        move = world_step(state, float(cmd.left), float(cmd.right), dt, k * dt)
         wheels.append(move.wheels)
         state = move.state
         poses.append(np.array(state.pose))

@@ -22,7 +22,7 @@ import numpy as np
 from curlnav.guidance import GuidanceConfig
 from curlnav.sim.plant import IdealPlant, MotorPlant, Plant
 from curlnav.sim.sensors import Camera, Lidar
-from curlnav.sim.world import BARN_CYLINDER_RADIUS_M, Footprint, World, load_barn_csv
+from curlnav.sim.world import Footprint, World, read_world_csv
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -486,6 +486,7 @@ def _parse_world(t: _Table, path: Path) -> World:
     points = [t.rows("hard_points", 2, None), _paired(t, "hard_x", "hard_y", pairing), _point_rows(t, "hard_rows")]
     soft = [t.rows("soft_points", 2, None), _paired(t, "soft_x", "soft_y", pairing), _point_rows(t, "soft_rows")]
     circles = [t.rows("circles", 3, None)]
+    movers = [t.rows("movers", 6, None)]
     if t.has("barn"):
         barn = t.string("barn")
         barn_path = (path.parent / barn) if not Path(barn).is_absolute() else Path(barn)
@@ -496,10 +497,11 @@ def _parse_world(t: _Table, path: Path) -> World:
             else:
                 t.fail("barn", f"no BARN world file {barn!r} next to the scenario or packaged")
         try:
-            centres = load_barn_csv(barn_path)
+            content = read_world_csv(barn_path)  # fixed cylinders and movers
         except ValueError as exc:
             t.fail("barn", str(exc))
-        circles.append(np.column_stack([centres, np.full(len(centres), BARN_CYLINDER_RADIUS_M)]))
+        circles.append(content.circles)
+        movers.append(content.movers)
     try:
         world = World(
             points=np.vstack(points),
@@ -510,6 +512,7 @@ def _parse_world(t: _Table, path: Path) -> World:
             soft_points=np.vstack(soft),
             soft_circles=t.rows("soft_circles", 3, None),
             soft_polygons=t.polygons("soft_polygons"),
+            movers=np.vstack(movers),
         )
     except ValueError as exc:
         t.fail(None, str(exc))

@@ -21,6 +21,12 @@ class Lidar:
     """A planar scanning range finder. Defaults are the URG-04LX's: 240 degrees in 682 steps,
     0.02 to 5.6 m, 10 scans per second. Steps with no return read NaN.
 
+    Its mirror turns once per scan period, counter-clockwise, so beam i is measured
+    `beam_offsets_s[i]` after the scan's first beam: (angle_i - angle_0) / (2 pi rate_hz), the
+    URG's (and BARN's UST-10LX's) timing. Fixed geometry looks the same at every beam; a mover
+    is seen where it is at its beam's moment. The robot's own motion during a scan is not
+    modelled: every beam is cast from the scan's pose.
+
     `range_noise_m` is the standard deviation of Gaussian noise added to each return;
     `dropout` the probability that a step returns nothing. Both draw from a generator seeded
     with `seed`, so a run is repeatable."""
@@ -52,6 +58,8 @@ class Lidar:
         #: circle does not repeat its first beam at the end.
         self.angles = np.linspace(-half, half, self.steps, endpoint=self.fov_deg < 360)
         self._dirs = np.column_stack([np.cos(self.angles), np.sin(self.angles)])
+        #: Time of each beam after the scan's first, s.
+        self.beam_offsets_s = (self.angles - self.angles[0]) / (2.0 * np.pi * self.rate_hz)
 
     def reset(self) -> None:
         self.rng = np.random.default_rng(self.seed)
@@ -60,22 +68,40 @@ class Lidar:
     def period_s(self) -> float:
         return 1.0 / self.rate_hz
 
-    def scan(self, world: World, pose) -> np.ndarray:
-        """Ranges (steps,) in metres from the sensor at `pose` = (x, y, heading); NaN where a
-        beam returns nothing (out of range, below the minimum range, or dropped)."""
+    def scan(self, world: World, pose, t: float = 0.0) -> np.ndarray:
+        """Ranges (steps,) in metres from the sensor at `pose` = (x, y, heading), the scan's
+        first beam at time `t` (s, the world's clock: where its movers are); NaN where a beam
+        returns nothing (out of range, below the minimum range, or dropped)."""
         x, y, heading = (float(v) for v in pose)
         c, s = np.cos(heading), np.sin(heading)
         dirs = self._dirs @ np.array([[c, s], [-s, c]])  # beams rotated into the world frame
         origin = np.array([x, y])
-        t = np.full(self.steps, np.inf)
-        t = np.minimum(t, _cast_circles(origin, heading, self.angles, world.hard_circles(), self.max_range_m))
-        t = np.minimum(t, _cast_segments(origin, dirs, world.all_segments))
+        r = np.full(self.steps, np.inf)
+        r = np.minimum(r, _cast_circles(origin, heading, self.angles, world.hard_circles(), self.max_range_m))
+        r = np.minimum(r, _cast_segments(origin, dirs, world.all_segments))
+        if world.has_movers:
+            r = np.minimum(r, self._cast_movers(world, origin, dirs, t))
         if self.range_noise_m > 0:
-            t = t + self.rng.normal(0.0, self.range_noise_m, self.steps)
+            r = r + self.rng.normal(0.0, self.range_noise_m, self.steps)
         if self.dropout > 0:
-            t[self.rng.random(self.steps) < self.dropout] = np.inf
-        t[(t < self.min_range_m) | (t > self.max_range_m)] = np.nan
-        return t
+            r[self.rng.random(self.steps) < self.dropout] = np.inf
+        r[(r < self.min_range_m) | (r > self.max_range_m)] = np.nan
+        return r
+
+    def _cast_movers(self, world: World, origin: np.ndarray, dirs: np.ndarray, t: float) -> np.ndarray:
+        """Distance along each beam to the first mover it meets where the mover is at the beam's
+        own time, inf if none. Movers are few: every (mover, beam) pair is tested."""
+        centres = world.mover_positions(t + self.beam_offsets_s)  # (steps, M, 2)
+        oc = centres - origin
+        r = world.movers[:, 5]
+        b = dirs[:, 0:1] * oc[..., 0] + dirs[:, 1:2] * oc[..., 1]  # (steps, M)
+        cc = oc[..., 0] ** 2 + oc[..., 1] ** 2
+        disc = b * b - cc + r * r
+        ok = (disc >= 0) & (b > 0)
+        with np.errstate(invalid="ignore"):
+            dist = np.where(ok, b - np.sqrt(np.where(ok, disc, 0.0)), np.inf)
+        dist = np.where(cc <= r * r, 0.0, dist)  # the sensor inside a mover: blind on that beam
+        return dist.min(axis=1)
 
     def hits(self, ranges: np.ndarray, pose) -> np.ndarray:
         """The returns of a scan taken at `pose` as world-frame points (K, 2); NaNs dropped."""

@@ -1,0 +1,333 @@
+"""Moving obstacles: the world CSV's moving rows, the movers' motion, the LIDAR seeing a mover at
+each beam's time, the world step's contacts at the step's time and their attribution, the
+dynamic worlds and their benchmark target."""
+
+import math
+
+import numpy as np
+import pytest
+
+from curlnav.bench.nav import BenchSetup, run_bench, run_world, summarize
+from curlnav.bench.navcli import moving_target_line, target_lines
+from curlnav.bench.worlds import (
+    BARN_START,
+    MOVER_RADII_M,
+    MOVER_SPEEDS_MPS,
+    NavWorld,
+    _lane_distance,
+    generate,
+    load_barn_dir,
+)
+from curlnav.sim.kinematics import DiffDriveState
+from curlnav.sim.plant import IdealPlant
+from curlnav.sim.sensors import Lidar
+from curlnav.sim.step import FAULT_SPEED_MPS, WorldStep
+from curlnav.sim.world import Footprint, World, load_barn_csv, read_world_csv
+
+FOOT = Footprint(0.5, 0.4)
+
+# -- the world format ---------------------------------------------------------------------------
+
+
+def _csv(tmp_path, text: str):
+    path = tmp_path / "w.csv"
+    path.write_text(text)
+    return path
+
+
+def test_a_barn_file_reads_unchanged(tmp_path):
+    path = _csv(tmp_path, "x_m,y_m\n-1.5,2.25\n0,1\n")
+    content = read_world_csv(path)
+    assert content.circles.tolist() == [[-1.5, 2.25, 0.075], [0.0, 1.0, 0.075]]
+    assert content.movers.shape == (0, 6)
+    assert load_barn_csv(path).tolist() == [[-1.5, 2.25], [0.0, 1.0]]
+
+
+def test_moving_rows_with_and_without_their_own_radius(tmp_path):
+    path = _csv(
+        tmp_path,
+        "x_m,y_m,x2_m,y2_m,speed_mps,radius_m\n"
+        "1,2\n"  # fixed
+        "3,4,,,,\n"  # fixed, empty trailing cells
+        "0,5,4,5,0.5\n"  # moving, BARN's radius
+        "0,6,0,8,1.25,0.2\n",  # moving, its own radius
+    )
+    content = read_world_csv(path)
+    assert content.circles.tolist() == [[1.0, 2.0, 0.075], [3.0, 4.0, 0.075]]
+    assert content.movers.tolist() == [[0, 5, 4, 5, 0.5, 0.075], [0, 6, 0, 8, 1.25, 0.2]]
+    world = content.world()
+    assert world.has_movers and len(content) == 4
+
+
+@pytest.mark.parametrize(
+    "row, message",
+    [
+        ("1,2,3", r"w.csv:3: 3 fields; a row is x,y \(fixed\) or x,y,x2,y2,speed\[,radius\]"),
+        ("1,2,3,4", r"w.csv:3: 4 fields"),
+        ("1,2,3,4,1,0.2,9", r"w.csv:3: 7 fields but the header has 6 columns"),
+        ("1,nan,3,4,1", r"w.csv:3: y_m is nan, not a finite number"),
+        ("1,2,inf,4,1", r"w.csv:3: x2_m is inf, not a finite number"),
+        ("1,2,3,4,-0.5", r"w.csv:3: speed_mps must be >= 0, got -0.5"),
+        ("1,2,3,4,1,0", r"w.csv:3: radius_m must be positive, got 0"),
+        ("1,2,3,4,1,-0.1", r"w.csv:3: radius_m must be positive, got -0.1"),
+        ("1,2,3,four,1", r"w.csv:3: y2_m 'four' is not a number"),
+    ],
+)
+def test_bad_rows_are_refused_with_the_file_and_line(tmp_path, row, message):
+    path = _csv(tmp_path, f"x_m,y_m,x2_m,y2_m,speed_mps,radius_m\n0,0\n{row}\n")
+    with pytest.raises(ValueError, match=message):
+        read_world_csv(path)
+
+
+def test_a_moving_row_in_a_barn_header_file_is_refused(tmp_path):
+    path = _csv(tmp_path, "x_m,y_m\n0,0\n\n1,2,3,4,1\n")
+    with pytest.raises(ValueError, match=r"w.csv:4: 5 fields but the header has 2 columns"):
+        read_world_csv(path)
+
+
+@pytest.mark.parametrize("header", ["x,y", "x_m,y_m,x2_m", "x_m,y_m,x2_m,y2_m", "x_m,y_m,speed_mps,x2_m,y2_m"])
+def test_a_bad_header_is_refused(tmp_path, header):
+    with pytest.raises(ValueError, match="not a world CSV"):
+        read_world_csv(_csv(tmp_path, f"{header}\n1,2\n"))
+
+
+def test_a_barn_directory_may_hold_moving_worlds(tmp_path):
+    (tmp_path / "index.csv").write_text("world,cylinders,reference_path_m\n0,2,10.0\n")
+    (tmp_path / "world_000.csv").write_text("x_m,y_m,x2_m,y2_m,speed_mps\n-3,6\n-4,8,0,8,1.0\n")
+    [nav] = load_barn_dir(tmp_path)
+    assert len(nav.world.circles) == 1 and nav.world.movers.tolist() == [[-4, 8, 0, 8, 1.0, 0.075]]
+
+
+# -- the movers' motion -------------------------------------------------------------------------
+
+
+def test_a_mover_goes_back_and_forth_at_its_speed_from_its_first_point():
+    world = World(movers=[[0.0, 0.0, 3.0, 4.0, 2.5, 0.1], [1.0, 1.0, 2.0, 1.0, 0.0, 0.1]])
+    # 5 m at 2.5 m/s: at the far end at 2 s, back at the start at 4 s.
+    at = {t: world.mover_positions(t)[0] for t in (0.0, 1.0, 2.0, 3.0, 4.0, 4.4)}
+    assert at[0.0] == pytest.approx([0, 0]) and at[2.0] == pytest.approx([3, 4]) and at[4.0] == pytest.approx([0, 0])
+    assert at[1.0] == pytest.approx([1.5, 2.0]) and at[3.0] == pytest.approx([1.5, 2.0])
+    assert at[4.4] == pytest.approx([0.6, 0.8])
+    assert world.mover_velocities(1.0)[0] == pytest.approx([1.5, 2.0])
+    assert world.mover_velocities(3.0)[0] == pytest.approx([-1.5, -2.0])
+    # speed 0: stays at its first point
+    assert world.mover_positions(7.3)[1] == pytest.approx([1, 1]) and world.mover_velocities(7.3)[1] == pytest.approx(
+        [0, 0]
+    )
+    # vectorized over times: (T, M, 2)
+    assert world.mover_positions(np.array([0.0, 2.0])).shape == (2, 2, 2)
+
+
+def test_collisions_see_the_mover_where_it_is_at_each_time():
+    world = World(movers=[[-5.0, 0.0, 5.0, 0.0, 1.0, 0.2]])  # through the origin at t = 5 s
+    pose = [(0.0, 0.0, 0.0)]
+    assert not world.collides(FOOT, pose, 0.0)[0]
+    assert world.collides(FOOT, pose, 5.0)[0]
+    assert world.collides(FOOT, pose * 3, [0.0, 5.0, 15.0]).tolist() == [False, True, True]
+    assert not world.collides_static(FOOT, pose)[0]
+
+
+# -- the LIDAR ----------------------------------------------------------------------------------
+
+
+def test_a_mover_crossing_the_scan_is_seen_where_it_is_at_each_beams_time():
+    # A slow mirror (1 scan per second over 270 degrees: 0.75 s from the first beam to the last)
+    # and a fast mover crossing the scan in the direction of the mirror's sweep.
+    lidar = Lidar(fov_deg=270.0, steps=1081, max_range_m=10.0, rate_hz=1.0)
+    world = World(movers=[[3.0, -4.0, 3.0, 4.0, 4.0, 0.25]])
+    t0 = 10.0  # the mover passes y = 0 going up at t = 1 s, 3 s, ...: at 10 s it is at (3, -4)
+    pose = (0.0, 0.0, 0.0)
+    ranges = lidar.scan(world, pose, t0)
+    seen = np.isfinite(ranges)
+    assert seen.sum() >= 5
+    hits = lidar.hits(ranges, pose)
+    beam_times = t0 + lidar.beam_offsets_s[seen]
+    at_beam = world.mover_positions(beam_times)[:, 0]
+    at_start = world.mover_positions(t0)[0]
+    # every return lies on the mover's circle where it was at that beam's moment ...
+    assert np.abs(np.hypot(*(hits - at_beam).T) - 0.25) == pytest.approx(0.0, abs=1e-6)
+    # ... and far from where it was when the scan began
+    assert np.all(np.hypot(*(hits - at_start).T) > 1.0)
+    assert lidar.beam_offsets_s[0] == 0.0 and lidar.beam_offsets_s[-1] == pytest.approx(0.75)
+
+
+def test_at_barn_rate_the_beam_time_still_moves_a_fast_mover_by_centimetres():
+    lidar = Lidar(fov_deg=270.0, steps=720, max_range_m=10.0, rate_hz=10.0)
+    world = World(movers=[[2.0, -3.0, 2.0, 3.0, 1.5, 0.1]])
+    t0 = 3.0 - 0.0375  # half-way through the scan the mover crosses y = 1.5
+    ranges = lidar.scan(world, (0.0, 0.0, 0.0), t0)
+    hits = lidar.hits(ranges, (0.0, 0.0, 0.0))
+    seen = np.isfinite(ranges)
+    at_beam = world.mover_positions(t0 + lidar.beam_offsets_s[seen])[:, 0]
+    assert len(hits) and np.abs(np.hypot(*(hits - at_beam).T) - 0.1).max() < 1e-6
+    assert np.hypot(*(hits - world.mover_positions(t0)[0]).T).max() > 0.11
+
+
+def test_fixed_geometry_and_movers_occlude_each_other():
+    lidar = Lidar(fov_deg=360.0, steps=360, max_range_m=10.0)
+    wall = np.array([[2.0, -5.0, 2.0, 5.0]])
+    behind = World(segments=wall, movers=[[4.0, 0.0, 4.0, 0.0, 0.0, 0.3]])
+    before = World(segments=wall, movers=[[1.0, 0.0, 1.0, 0.0, 0.0, 0.3]])
+    r_wall = lidar.scan(World(segments=wall), (0, 0, 0))
+    assert np.array_equal(lidar.scan(behind, (0, 0, 0)), r_wall, equal_nan=True)
+    front = lidar.scan(before, (0, 0, 0))
+    i0 = int(np.argmin(np.abs(lidar.angles)))
+    assert front[i0] == pytest.approx(0.7) and r_wall[i0] == pytest.approx(2.0)
+
+
+def test_a_mover_out_of_sight_changes_nothing_noise_included():
+    """The moving code draws nothing from the LIDAR's generator: a world with a mover that no
+    beam meets scans exactly as the same world without it."""
+    posts = np.array([[3.0, 1.0, 0.2], [-2.0, 2.0, 0.3]])
+    a, b = (Lidar(range_noise_m=0.01, dropout=0.05, seed=4) for _ in range(2))
+    still = World(circles=posts)
+    moving = World(circles=posts, movers=[[50.0, 50.0, 60.0, 50.0, 1.0, 0.2]])
+    for k in range(3):
+        assert np.array_equal(a.scan(still, (0, 0, 0.3), 0.1 * k), b.scan(moving, (0, 0, 0.3), 0.1 * k), equal_nan=True)
+
+
+# -- the world step and the attribution ---------------------------------------------------------
+
+
+def _step(world, speed=1.0):
+    return WorldStep(world, FOOT, 0.4, (100.0, 0.0), 0.5, IdealPlant(speed), substeps=4)
+
+
+def _run(step, state, left, right, t=0.0, dt=0.1, steps=200):
+    for k in range(steps):
+        move = step(state, left, right, dt, t + k * dt)
+        state = move.state
+        if move.collided:
+            return move
+    raise AssertionError("no contact")
+
+
+def test_the_step_checks_movers_at_its_own_time():
+    # A mover crossing x = 1 m at t = 2 s; the robot parks with its front at x = 0.95.
+    world = World(movers=[[1.1, -3.0, 1.1, 3.0, 1.5, 0.2]])
+    step = _step(world)
+    parked = DiffDriveState(0.7, 0.0, 0.0)
+    assert not step(parked, 0.0, 0.0, 0.1, 0.0).collided
+    move = step(parked, 0.0, 0.0, 0.1, 1.8)
+    assert move.collided and 1.8 < move.contact_time <= 1.9 and move.contact_with == "mover 0"
+
+
+def test_a_mover_running_into_a_stopped_robot_is_not_the_robots_fault():
+    world = World(movers=[[1.0, -3.0, 1.0, 3.0, 1.0, 0.2]])
+    move = _run(_step(world), DiffDriveState(0.9, 0.0, 0.0), 0.0, 0.0)
+    assert move.contact_with == "mover 0" and move.against_robot is False
+    assert move.approach_speed == pytest.approx(0.0) and move.closing_speed > 0.5
+
+
+def test_a_robot_backing_away_from_a_faster_mover_is_not_at_fault():
+    world = World(movers=[[3.0, 0.0, -10.0, 0.0, 1.5, 0.2]])  # coming at the robot from ahead
+    move = _run(_step(world, speed=0.5), DiffDriveState(0.0, 0.0, 0.0), -1.0, -1.0)
+    assert move.against_robot is False and move.approach_speed == pytest.approx(-0.5)
+
+
+def test_a_robot_driving_across_a_movers_path_is_not_at_fault_when_hit_from_the_side():
+    world = World(movers=[[0.0, -3.0, 0.0, 3.0, 1.2, 0.2]])  # comes up at the robot's flank
+    move = _run(_step(world, speed=0.3), DiffDriveState(-0.5, 0.0, 0.0), 1.0, 1.0)
+    assert move.against_robot is False and abs(move.approach_speed) <= FAULT_SPEED_MPS
+
+
+def test_a_robot_driving_into_a_mover_is_at_fault():
+    # The mover walks slowly across; the robot drives straight at it.
+    world = World(movers=[[2.0, -0.3, 2.0, 3.0, 0.2, 0.2]])
+    move = _run(_step(world), DiffDriveState(0.0, 0.0, 0.0), 1.0, 1.0)
+    assert move.contact_with == "mover 0" and move.against_robot is True
+    assert move.approach_speed > 0.5
+
+
+def test_a_robot_driving_into_an_oncoming_mover_is_at_fault():
+    world = World(movers=[[3.0, 0.0, -10.0, 0.0, 1.0, 0.2]])
+    move = _run(_step(world, speed=0.5), DiffDriveState(0.0, 0.0, 0.0), 1.0, 1.0)
+    assert move.against_robot is True
+    assert move.approach_speed == pytest.approx(0.5) and move.closing_speed == pytest.approx(1.5)
+
+
+def test_a_corner_swung_into_a_mover_by_a_turn_is_at_fault():
+    world = World(movers=[[0.29, 0.0, 0.29, 0.0, 0.0, 0.02]])  # a standing post just off the robot's side
+    move = _run(_step(world, speed=0.3), DiffDriveState(0.0, 0.0, math.pi / 2), -1.0, 1.0)
+    assert move.travelled == 0.0 and move.against_robot is True and move.approach_speed > FAULT_SPEED_MPS
+
+
+def test_fixed_geometry_always_counts_against_the_robot():
+    world = World(segments=[[1.0, -5.0, 1.0, 5.0]], movers=[[5.0, -1.0, 5.0, 1.0, 1.0, 0.2]])
+    move = _run(_step(world), DiffDriveState(0.0, 0.0, 0.0), 1.0, 1.0)
+    assert move.contact_with == "fixed" and move.against_robot is True
+
+
+# -- dynamic worlds and the benchmark -----------------------------------------------------------
+
+
+def test_dynamic_worlds_repeat_by_seed_and_hold_open_and_cluttered_ones():
+    a, b, c = generate("dynamic", 8, seed=3), generate("dynamic", 8, seed=3), generate("dynamic", 8, seed=4)
+    assert [w.name for w in a] == [w.name for w in b]
+    assert all(np.array_equal(x.world.movers, y.world.movers) for x, y in zip(a, b))
+    assert any(not np.array_equal(x.world.movers, y.world.movers) for x, y in zip(a, c))
+    assert {w.name.split("-")[2] for w in a} == {"open", "clutter"}
+    box = generate("dynamic", 1, seed=3)[0].world.circles
+    for nav in a:
+        w = nav.world
+        assert nav.kind == "dynamic" and nav.passable and 2 <= len(w.movers) <= 4
+        speeds, radii = w.movers[:, 4], w.movers[:, 5]
+        assert np.all((speeds >= MOVER_SPEEDS_MPS[0]) & (speeds <= MOVER_SPEEDS_MPS[1]))
+        assert np.all((radii >= MOVER_RADII_M[0]) & (radii <= MOVER_RADII_M[1]))
+        # every mover crosses the start-goal line x = -2 somewhere along its lane
+        assert np.all(np.minimum(w.movers[:, 0], w.movers[:, 2]) < -2) and np.all(
+            np.maximum(w.movers[:, 0], w.movers[:, 2]) > -2
+        )
+        # no mover ever runs through a fixed circle (box walls included)
+        gap = _lane_distance(w.circles[:, :2], w.movers) - w.circles[:, 2:3] - radii[None, :]
+        assert gap.min() > 0
+        # nothing touches the robot at its start
+        assert not w.collides(FOOT, [BARN_START] * 301, np.linspace(0, 30, 301)).any()
+        if "clutter" in nav.name:
+            assert len(w.circles) > len(box)
+
+
+def test_the_bench_reports_who_drove_into_whom():
+    # A robot that never moves (the planner stands still): a mover runs into it.
+    mover = World(
+        circles=generate("dynamic", 1, seed=0)[0].world.circles,
+        movers=[[-3.5, 3.0, -0.6, 3.0, 1.0, 0.2]],
+    )
+    nav = NavWorld(name="dyn-test", kind="dynamic", world=mover, reference_path_m=10.0)
+    still = run_world(nav, "curlnav", BenchSetup(), step_hook=lambda obs, planner: _stand(planner.step(obs)))
+    assert still["outcome"] == "collision" and still["contact_with"] == "mover 0"
+    assert still["contact_against_robot"] is False
+    summary = summarize([still])
+    assert summary["collisions"] == 1 and summary["contacts_robot_stopped"] == 1
+    assert summary["collisions_against_robot"] == 0
+    line = moving_target_line("x", [still])
+    assert "NOT met" in line and "0 collisions against the robot, 1 contacts with the robot stopped" in line
+
+
+def _stand(cmd):
+    cmd.left = cmd.right = 0.0
+    cmd.gave_up = False
+    return cmd
+
+
+def test_the_moving_target_line_is_met_or_not_on_its_numbers():
+    def w(outcome, against=None):
+        return {"passable": True, "outcome": outcome, "contact_against_robot": against, "kind": "dynamic"}
+
+    ok = [w("success")] * 9 + [w("collision", False)]
+    assert moving_target_line("curlnav", ok).endswith(
+        "met (success 0.900 over 10 worlds, 0 collisions against the robot, 1 contacts with the robot stopped)"
+    )
+    assert ": NOT met" in moving_target_line("curlnav", [w("success")] * 9 + [w("collision", True)])
+    assert ": NOT met" in moving_target_line("curlnav", [w("success")] * 8 + [w("timeout")] * 2)
+
+
+def test_dynamic_worlds_run_in_the_bench_with_their_own_target_line():
+    worlds = generate("dynamic", 2, seed=1)
+    report = run_bench(worlds, "curlnav", BenchSetup(seed=1), jobs=1, progress=False)
+    for res in report["worlds"]:
+        assert res["kind"] == "dynamic" and res["outcome"] in ("success", "collision", "timeout", "no-way-through")
+    lines = target_lines([report])
+    assert len(lines) == 2 and "moving-obstacle worlds: success >= 0.90, no collision against the robot" in lines[1]
+    assert "collisions == 0" not in lines[0] and "mean score" not in lines[0]
+    assert math.isfinite(report["summary"]["compute_us_median"])
