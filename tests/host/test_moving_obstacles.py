@@ -331,3 +331,93 @@ def test_dynamic_worlds_run_in_the_bench_with_their_own_target_line():
     assert len(lines) == 2 and "moving-obstacle worlds: success >= 0.90, no collision against the robot" in lines[1]
     assert "collisions == 0" not in lines[0] and "mean score" not in lines[0]
     assert math.isfinite(report["summary"]["compute_us_median"])
+
+
+# -- scenarios ----------------------------------------------------------------------------------
+
+
+def test_a_scenario_takes_movers_inline_and_from_a_world_csv(tmp_path):
+    from curlnav.sim.scenario import ScenarioError, load_scenario
+
+    s = load_scenario("crossing")
+    assert s.world.has_movers and len(s.world.movers) == 3 and len(s.world.circles) == 5
+    text = (
+        'title = "t"\n[robot]\ntrack_m = 0.4\nwheelbase_m = 0.3\nstart = [0.0, 0.0]\ncruise_speed_mps = 1.0\n'
+        '[guidance]\n[run]\ntarget = [5.0, 0.0]\nsensing = "sensors"\n[world]\nmovers = MOVERS\n'
+        '[expect]\noutcome = "reached"\n'
+    )
+    path = tmp_path / "m.toml"
+    path.write_text(text.replace("MOVERS", "[[2.0, -2.0, 2.0, 2.0, 0.5, 0.2]]"))
+    assert load_scenario(path).world.movers.tolist() == [[2.0, -2.0, 2.0, 2.0, 0.5, 0.2]]
+    path.write_text(text.replace("MOVERS", "[[2.0, -2.0, 2.0, 2.0, -0.5, 0.2]]"))
+    with pytest.raises(ScenarioError, match="mover speeds must be >= 0"):
+        load_scenario(path)
+    path.write_text(text.replace("MOVERS", "[[2.0, -2.0, 2.0, 2.0, 0.5]]"))
+    with pytest.raises(ScenarioError, match="row 1 must be 6 numbers"):
+        load_scenario(path)
+    # a mover on the robot at t = 0 is refused like any obstacle there
+    path.write_text(text.replace("MOVERS", "[[0.1, 0.0, 2.0, 2.0, 0.5, 0.2]]"))
+    with pytest.raises(ScenarioError, match="already touches an obstacle"):
+        load_scenario(path)
+
+
+def test_the_packaged_crossing_scenario_meets_its_movers(capsys):
+    from curlnav.sim import load_scenario, run
+
+    s = load_scenario("crossing")
+    r = run(s)
+    assert r.reached and r.expectation_met
+    # the movers did cross the way while the robot passed: each within 2.5 m of it at some moment
+    t = np.arange(len(r.poses)) * s.dt
+    centres = s.world.mover_positions(t)  # (K, M, 2)
+    gaps = np.hypot(*(centres - r.poses[:, None, :2]).transpose(2, 0, 1))
+    assert np.all(gaps.min(axis=0) < 2.5) and gaps.min() < 1.5
+
+
+def test_the_twin_refuses_a_world_whose_movers_it_cannot_move(capsys):
+    from curlnav.cli import main
+
+    assert main(["twin", "crossing"]) == 2
+    err = capsys.readouterr().err
+    assert "twin: scenario 'crossing' has moving obstacles" in err and "curlnav sim crossing" in err
+
+
+# -- the planner's tracking ---------------------------------------------------------------------
+
+
+def test_the_tracker_tells_a_mover_from_fixed_posts_and_measures_its_velocity():
+    from curlnav.planners.tracking import MoverTracker
+
+    lidar = Lidar(fov_deg=270.0, steps=720, max_range_m=10.0)
+    world = World(circles=[[2.0, 1.0, 0.1], [2.5, 2.0, 0.2]], movers=[[4.0, -3.0, 4.0, 3.0, 1.0, 0.2]])
+    tracker = MoverTracker(horizon=1.0)
+    pose = np.array([0.0, 0.0, 0.0])
+    for k in range(12):
+        t = 0.1 * k
+        pose = np.array([0.1 * t, 0.0, 0.0])  # the robot creeps forward too
+        ranges = lidar.scan(world, pose, t)
+        tracked = tracker.update(t, pose, lidar.angles, ranges, lidar.hits(ranges, pose))
+    mover_now = world.mover_positions(t)[0]
+    # the mover's hits are all within its radius (plus noise) of where it is; no post's is
+    assert len(tracked.moving) and np.all(np.hypot(*(tracked.moving - mover_now).T) < 0.25)
+    assert np.all(np.hypot(*(tracked.fixed - mover_now).T) > 0.25)
+    assert len(tracked.fixed) > 10
+    # velocity (0, +1) m/s, predicted ahead of it along +y
+    [v] = tracked.velocities
+    assert v == pytest.approx([0.0, 1.0], abs=0.25)
+    assert tracked.predicted[:, 1].max() > mover_now[1] + 0.7
+
+
+def test_on_fixed_worlds_the_tracker_sees_no_mover():
+    from curlnav.planners.tracking import MoverTracker
+
+    nav = generate("forest", 2, seed=2)[1]
+    lidar = Lidar(fov_deg=270.0, steps=720, max_range_m=10.0, range_noise_m=0.01, dropout=0.01, seed=1)
+    tracker = MoverTracker()
+    moving = 0
+    for k in range(30):  # the robot drives up the box, turning a little
+        t = 0.1 * k
+        pose = np.array([-2.0 + 0.2 * math.sin(t), 3.0 + 0.8 * t, math.pi / 2 + 0.3 * math.sin(2 * t)])
+        ranges = lidar.scan(nav.world, pose, t)
+        moving += len(tracker.update(t, pose, lidar.angles, ranges, lidar.hits(ranges, pose)).moving)
+    assert moving == 0

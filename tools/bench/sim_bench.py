@@ -101,6 +101,25 @@ def main() -> int:
     t_coll = statistics.median(timed(lambda: world.collides(fp, sweep), args.repeat))
     print(f"\nswept collision check, {len(sweep)} poses x 300 circles: {t_coll:.1f} us median")
 
+    # Movers: the same 300 circles plus 4 movers, each seen at its beam's time, against the
+    # fixed world alone (the static path's cost) in the same run.
+    movers = np.array([[-3.0, y, 3.0, y, 1.0, 0.2] for y in (-2.0, -0.8, 0.8, 2.0)])
+    moving = World(circles=world.circles, movers=movers)
+    times = np.linspace(0.0, 0.1, len(sweep) + 1)[1:]
+    t_static = statistics.median(timed(lambda: lidar.scan(world, pose, 1.0), args.repeat))
+    t_moving = statistics.median(timed(lambda: lidar.scan(moving, pose, 1.0), args.repeat))
+    t_coll_moving = statistics.median(timed(lambda: moving.collides(fp, sweep, times), args.repeat))
+    movers_row = {
+        "movers": len(movers),
+        "scan_us_median_fixed_only": round(t_static, 1),
+        "scan_us_median_with_movers": round(t_moving, 1),
+        "collision_check_us_median_with_movers": round(t_coll_moving, 1),
+    }
+    print(
+        f"300 circles + {len(movers)} movers at their beam times: scan {t_moving:.1f} us median "
+        f"(fixed only {t_static:.1f} us); swept collision check {t_coll_moving:.1f} us"
+    )
+
     # Whole simulated steps (sensing, guidance, steering, plant, kinematics, checks).
     steps = {}
     for name in ("paper-sparse", "barn-10"):
@@ -140,6 +159,7 @@ def main() -> int:
                 "lidar_scan": rows,
                 "collision_check_us_median": round(t_coll, 1),
                 "collision_poses": len(sweep),
+                "movers": movers_row,
                 "runs": steps,
             },
             indent=2,

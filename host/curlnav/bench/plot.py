@@ -24,6 +24,7 @@ from curlnav.sim.world import Footprint  # noqa: E402
 
 MODE_COLOURS = {"sparse": "red", "dense": "darkorange", "escape": "tab:purple"}
 OTHER = "tab:gray"
+MOVER = "tab:cyan"  # moving obstacles
 
 
 def plot_run(nav: NavWorld, result: dict, footprint: Footprint, path: str | Path) -> Path:
@@ -35,6 +36,14 @@ def plot_run(nav: NavWorld, result: dict, footprint: Footprint, path: str | Path
     ax.add_collection(
         PatchCollection([Circle((x, y), r) for x, y, r in c], facecolor="black", edgecolor="black", zorder=3)
     )
+    w = nav.world
+    if w.has_movers:  # each mover's lane, and the movers where they are at the run's end
+        ax.add_collection(
+            LineCollection(w.movers[:, :4].reshape(-1, 2, 2), colors=MOVER, linewidths=1.0, linestyles="dashed")
+        )
+        ax.add_collection(
+            PatchCollection([Circle((x, y), r) for x, y, r in w.movers_at(result["time_s"])], facecolor=MOVER, zorder=4)
+        )
     ax.add_patch(Circle(nav.goal, nav.goal_radius_m, fill=False, edgecolor="green", lw=1.5))
     ax.plot(*nav.goal, "*", color="green", ms=12, zorder=4)
     ax.plot(*nav.start[:2], "o", color="green", ms=6, zorder=4)
@@ -50,7 +59,7 @@ def plot_run(nav: NavWorld, result: dict, footprint: Footprint, path: str | Path
         )
     )
     ax.set_aspect("equal")
-    ax.set_xlim(-5.0, 0.5)
+    ax.set_xlim(min(-5.0, *(w.movers[:, [0, 2]].ravel() - 0.3)), max(0.5, *(w.movers[:, [0, 2]].ravel() + 0.3)))
     ax.set_ylim(min(0.0, poses[:, 1].min() - 0.5), max(14.0, nav.goal[1] + 1.0))
     ax.set_title(
         f"{result['world']} {result.get('planner', '')}\n{result['outcome']}, "

@@ -25,13 +25,14 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from curlnav.guidance import DENSE, CurlGuidance, GuidanceConfig
 from curlnav.planners.base import Command, Observation, RobotSpec, clip_command
 from curlnav.planners.localmap import LocalMap
+from curlnav.planners.tracking import MoverTracker, around_robot
 
 TWO_PI = 2.0 * math.pi
 
@@ -82,6 +83,9 @@ class CurlnavSettings:
     route_margin: float = 0.03  # m added to the half width: the route's clearance from hits
     route_every: float = 1.0  # s between searches while following a route
     max_routes: int = 6
+    # Moving returns (planners/tracking.py): hits on something that moves are not remembered,
+    # and where they are going over the next `mover_horizon` s is steered round (0: off).
+    mover_horizon: float = 1.5
 
 
 class CurlnavPlanner:
@@ -110,6 +114,7 @@ class CurlnavPlanner:
         self._times: dict[float, np.ndarray] = {}  # roll-out sample times by horizon
         self.map = LocalMap(memory_s=s.map_memory, radius=robot.width / 2 + s.route_margin)
         self.local_r = np.empty(0)
+        self.tracker = MoverTracker(horizon=s.mover_horizon) if s.mover_horizon > 0 else None
 
     # -- state -------------------------------------------------------------------------------
 
@@ -132,6 +137,8 @@ class CurlnavPlanner:
         self.trail: deque = deque(maxlen=int(10 / 0.1))  # own recent poses, newest last
         self.events: list[tuple[float, str]] = []
         self.map.reset()
+        if self.tracker is not None:
+            self.tracker.reset()
         self.routing = False  # following a route on the local map
         self.routes = 0  # routes that failed since the last progress
         self.route_time = -math.inf
@@ -145,13 +152,20 @@ class CurlnavPlanner:
         if self.best_time is None:
             self.best_time = t
         x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
+        movers = np.empty((0, 2))
+        if self.tracker is not None:  # remember what does not move; see movers and their way
+            tracked = self.tracker.update(t, pose, obs.angles, obs.ranges, obs.hits)
+            movers = around_robot(tracked, pose, self.robot.length / 2, self.robot.width / 2)
+            obs = replace(obs, hits=tracked.fixed)
         self._remember(obs)
         self.trail.append(tuple(float(v) for v in pose))
         self.v_now = float(obs.velocity @ (math.cos(heading), math.sin(heading)))  # signed
-        local = self._to_robot(self.mem_pts, pose)  # recent hits in the robot frame
+        local = self._to_robot(np.vstack([self.mem_pts, movers]), pose)  # recent hits in the robot frame
         self.local_r = np.hypot(local[:, 0], local[:, 1])  # and their ranges
         dist_goal = math.dist((x, y), goal)
         self.map.update(t, pose, obs.hits)
+        if len(movers):
+            obs = replace(obs, hits=np.vstack([obs.hits, movers]))
 
         if self._watch_progress(t, (x, y), dist_goal):
             # Both rotations failed: look for the way on the map, give up only without one.

@@ -146,6 +146,13 @@ def open_scenario(
         scenario = load_scenario(name)
     except ScenarioError as exc:
         raise CliError(str(exc)) from None
+    if command == "twin" and scenario.world.has_movers:
+        # The twin's fake LIDAR and its world step run on the runtime's clocks, which do not
+        # reach the world's movers: they would stand still at their first points.
+        raise CliError(
+            f"twin: scenario {scenario.name!r} has moving obstacles, which the twin does not move; "
+            f"run it with 'curlnav sim {name}'"
+        )
     default = out is None
     out = Path("out") / command / scenario.name if default else Path(out)
     output_folder(out, f"{command}: --out", results, force=force, replace=default)

@@ -27,6 +27,7 @@ SOFT = "magenta"
 TARGET = "green"
 FIELD = "tab:blue"
 HITS = "tab:cyan"
+MOVER = "tab:purple"  # moving obstacles: their lanes dashed, the movers filled
 MODE_COLOURS = {"sparse": "red", "dense": "darkorange"}
 
 
@@ -60,6 +61,11 @@ def _draw_world(ax, result: RunResult) -> None:
         ax.add_collection(LineCollection(w.segments.reshape(-1, 2, 2), colors=HARD, linewidths=2.0, zorder=3))
     if len(w.points) and w.point_radius == 0:
         ax.plot(w.points[:, 0], w.points[:, 1], "o", color=HARD, ms=6, zorder=3)
+    if w.has_movers:  # each mover's lane, and the mover where it starts (outlined)
+        lanes = w.movers[:, :4].reshape(-1, 2, 2)
+        ax.add_collection(LineCollection(lanes, colors=MOVER, linewidths=1.0, linestyles="dashed", zorder=2))
+        starts = [Circle((x, y), r) for x, y, r in w.movers_at(0.0)]
+        ax.add_collection(PatchCollection(starts, facecolor="none", edgecolor=MOVER, lw=1.0, zorder=3))
     soft = [Circle((x, y), r) for x, y, r in w.soft_circles]
     soft += [Polygon(p, closed=True) for p in w.soft_polygons]
     if soft:
@@ -138,6 +144,10 @@ def _legend(ax, result: RunResult) -> None:
     ]
     if len(w.soft_points) or len(w.soft_circles) or w.soft_polygons:
         handles.insert(1, Patch(color=SOFT, label="soft obstacle"))
+    if w.has_movers:
+        handles.insert(
+            1, Line2D([], [], marker="o", ls="--", color=MOVER, label="mover (start: ring, end: disc), lane")
+        )
     if result.scenario.sensing == "sensors":
         handles.append(Line2D([], [], marker=".", ls="", color=HITS, label="LIDAR hits"))
     if result.collided:
@@ -193,6 +203,10 @@ def plot_trajectory(result: RunResult, path: str | Path) -> Path:
         h = result.first_hard
         ax.plot(h[:, 0], h[:, 1], ".", color=HITS, ms=2, zorder=2, label="first scan")
     ax.add_patch(_footprint_patch(result, result.poses[-1], facecolor="red", edgecolor="k", lw=0.8, zorder=6))
+    w = result.scenario.world
+    if w.has_movers:  # where the movers are at the run's end
+        end = [Circle((x, y), r) for x, y, r in w.movers_at(result.steps * result.scenario.dt)]
+        ax.add_collection(PatchCollection(end, facecolor=MOVER, edgecolor=MOVER, zorder=5))
     if result.collision_pose is not None:
         ax.plot(*result.collision_pose[:2], marker="X", color="crimson", ms=14, mec="white", zorder=8)
     _legend(ax, result)
@@ -225,6 +239,10 @@ def animate_trajectory(result: RunResult, path: str | Path, max_frames: int = 10
     ax.add_patch(robot)
     (hits,) = ax.plot([], [], ".", color=HITS, ms=2, zorder=2, animated=True)
     (marker,) = ax.plot([], [], "o", color="red", ms=5, mec="k", zorder=6, animated=True)
+    world = result.scenario.world
+    movers = [Circle((x, y), r, color=MOVER, zorder=5, animated=True) for x, y, r in world.movers_at(0.0)]
+    for c in movers:
+        ax.add_patch(c)
 
     canvas = fig.canvas
     canvas.draw()
@@ -240,7 +258,9 @@ def animate_trajectory(result: RunResult, path: str | Path, max_frames: int = 10
         if result.hits_log:
             h = result.hits_log[min(k, len(result.hits_log) - 1)]
             hits.set_data(h[:, 0], h[:, 1])
-        for artist in (hits, path_line, robot, marker):
+        for c, (x, y, _) in zip(movers, world.movers_at(k * result.scenario.dt)):
+            c.center = (x, y)
+        for artist in (hits, path_line, robot, marker, *movers):
             ax.draw_artist(artist)
         canvas.blit(fig.bbox)
         rgba = np.asarray(canvas.buffer_rgba())

@@ -46,6 +46,10 @@ class RunResult:
     first_soft: np.ndarray
     config: GuidanceConfig
     collision_pose: np.ndarray | None = None
+    # What the robot touched ("fixed" or "mover N") and whether it drove into it (the world
+    # step's attribution); None without a collision.
+    collision_with: str | None = None
+    collision_against_robot: bool | None = None
     hits_log: list[np.ndarray] = field(default_factory=list)  # per step, if recorded
     expectation_problems: list[str] = field(default_factory=list)
 
@@ -94,6 +98,8 @@ class RunResult:
             "expected_outcome": list(s.expect.outcomes),
             "expectation_met": self.expectation_met,
             "expectation_problems": self.expectation_problems,
+            "collision_with": self.collision_with,
+            "collision_against_robot": self.collision_against_robot,
             "collision_pose": None
             if self.collision_pose is None
             else [round(float(v), 4) for v in self.collision_pose],
@@ -162,6 +168,7 @@ def run(
     first = None
     first_hard = first_soft = np.empty((0, 2))
     outcome, collision_pose = "timeout", None
+    collision_with = collision_against_robot = None
     best = math.dist(scenario.start, scenario.target)
     best_step = 0
     no_scan = np.empty(0)
@@ -198,6 +205,7 @@ def run(
         poses.append(np.array(state.pose))
         if move.collided:
             collision_pose = move.contact
+            collision_with, collision_against_robot = move.contact_with, move.against_robot
             outcome = "collision"
             break
         if move.reached:
@@ -224,6 +232,8 @@ def run(
         first_soft=first_soft,
         config=cfg,
         collision_pose=collision_pose,
+        collision_with=collision_with,
+        collision_against_robot=collision_against_robot,
         hits_log=hits_log,
     )
     result.expectation_problems = check_expectation(result)

@@ -1,0 +1,149 @@
+"""Moving returns between scans: which hits lie on something that moves, how fast it moves, and
+where it will be.
+
+A hit is on a mover when an older scan (about `lookback` seconds ago, from wherever the robot
+was then) saw through the place where it now is: the beams towards it, from the old pose,
+returned from well beyond it, so the place was free then and is not now. Fixed obstacles never
+do this: a surface newly in view was behind something or outside the field of view before,
+and the old beams stop at or before it. Hits are grouped into segments along the scan (gaps
+under `gap` m); a segment short enough to be a body, with enough of its hits on free space, is
+a mover. Each mover segment is matched to the nearest one of the previous cycle; the velocity
+of its centre, smoothed, is the mover's.
+
+What the planner does with it: the movers' hits are kept out of its memory (a mover's trail is
+not an obstacle) and their predicted positions over the next `horizon` seconds are added to
+what it steers round, so it keeps out of the way a mover is going.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Tracked:
+    """One cycle's hits, split: `fixed` (remembered as before), `moving` (seen now, never
+    remembered), `predicted` (where the movers will be over the horizon)."""
+
+    fixed: np.ndarray
+    moving: np.ndarray
+    predicted: np.ndarray
+    velocities: np.ndarray  # (K, 2) of the mover segments, m/s
+
+    @property
+    def seen(self) -> np.ndarray:
+        return np.vstack([self.fixed, self.moving, self.predicted])
+
+
+class MoverTracker:
+    def __init__(
+        self,
+        horizon: float = 1.0,
+        lookback: float = 0.4,
+        free_margin: float = 0.12,
+        gap: float = 0.25,
+        max_size: float = 0.8,
+        min_speed: float = 0.15,
+    ):
+        self.horizon, self.lookback, self.free_margin = horizon, lookback, free_margin
+        self.gap, self.max_size, self.min_speed = gap, max_size, min_speed
+        self.reset()
+
+    def reset(self) -> None:
+        self.scans: deque = deque(maxlen=32)  # (time, pose, angles, ranges), oldest first
+        # last cycle's movers: centre, velocity, cycles tracked
+        self.prev: list[tuple[np.ndarray, np.ndarray, int]] = []
+        self.prev_t: float | None = None
+
+    def update(self, t: float, pose, angles: np.ndarray, ranges: np.ndarray, hits: np.ndarray) -> Tracked:
+        hits = np.asarray(hits, dtype=float).reshape(-1, 2)
+        old = self._scan_before(t - self.lookback)
+        if len(angles) >= 2:
+            self.scans.append((t, np.asarray(pose, dtype=float), np.asarray(angles), np.asarray(ranges)))
+        empty = np.empty((0, 2))
+        if old is None or len(hits) == 0:
+            self.prev, self.prev_t = [], t
+            return Tracked(hits, empty, empty, empty)
+        on_free = self._on_free_space(hits, *old[1:])
+        # Segments along the scan: consecutive hits closer than `gap`.
+        step = np.hypot(*np.diff(hits, axis=0).T)
+        starts = np.concatenate([[0], np.flatnonzero(step > self.gap) + 1, [len(hits)]])
+        moving = np.zeros(len(hits), dtype=bool)
+        dt = t - self.prev_t if self.prev_t is not None else 0.0
+        gate = 0.4 + 2.5 * dt  # how far a mover's centre may go between two cycles, m
+        tracks, predicted, velocities = [], [empty], []
+        for a, b in zip(starts[:-1], starts[1:]):
+            seg = hits[a:b]
+            if math.hypot(*(seg.max(axis=0) - seg.min(axis=0))) > self.max_size:
+                continue  # a wall, or a group: not one body
+            c = seg.mean(axis=0)
+            match = None
+            if self.prev and dt > 0:
+                dists = [math.dist(c, track[0]) for track in self.prev]
+                i = int(np.argmin(dists))
+                match = self.prev[i] if dists[i] < gate else None
+            # A mover: enough of it on free space now, or the continuation of one.
+            if int(on_free[a:b].sum()) < 2 and match is None:
+                continue
+            moving[a:b] = True
+            v, age = np.zeros(2), 0
+            if match is not None:
+                pc, pv, page = match
+                measured = (c - pc) / dt
+                v = measured if page == 0 else 0.5 * pv + 0.5 * measured
+                speed = math.hypot(*v)
+                if speed > 2.5:
+                    v *= 2.5 / speed
+                age = page + 1
+            tracks.append((c, v, age))
+            velocities.append(v)
+            if math.hypot(*v) >= self.min_speed:
+                # Copies of the mover's hits where they will be at a few moments of the horizon.
+                taus = np.linspace(0.0, self.horizon, 5)[1:]
+                predicted.append((seg[None, :, :] + taus[:, None, None] * v).reshape(-1, 2))
+        self.prev, self.prev_t = tracks, t
+        return Tracked(hits[~moving], hits[moving], np.vstack(predicted), np.array(velocities).reshape(-1, 2))
+
+    def _scan_before(self, when: float):
+        """The newest kept scan taken at or before `when`."""
+        found = None
+        for scan in self.scans:
+            if scan[0] <= when + 1e-9:
+                found = scan
+            else:
+                break
+        return found
+
+    def _on_free_space(self, hits: np.ndarray, pose, angles: np.ndarray, ranges: np.ndarray) -> np.ndarray:
+        """Was each hit's place seen free by the scan taken at `pose` (its beams towards it, and
+        their neighbours, returned from beyond it, or returned nothing)?"""
+        rel = hits - pose[:2]
+        r = np.hypot(rel[:, 0], rel[:, 1])
+        bearing = (np.arctan2(rel[:, 1], rel[:, 0]) - pose[2] - angles[0]) % (2 * math.pi)
+        res = (angles[-1] - angles[0]) / (len(angles) - 1)
+        idx = np.round(bearing / res).astype(np.int64)
+        far = np.where(np.isfinite(ranges), ranges, np.inf)
+        free = np.ones(len(hits), dtype=bool)
+        for k in (-1, 0, 1):
+            j = idx + k
+            inside = (j >= 0) & (j < len(angles))
+            beyond = np.where(inside, far[np.clip(j, 0, len(angles) - 1)], -np.inf) > r + self.free_margin
+            free &= beyond
+        return free
+
+
+def around_robot(tracked: Tracked, pose, half_length: float, half_width: float, keep_off: float = 0.3) -> np.ndarray:
+    """The movers' hits now and their predictions, less the predictions within `keep_off` of
+    the footprint at `pose`: a prediction over the robot would only pin it where the mover is
+    going; it is the field round the rest that moves it out of the way."""
+    pred = tracked.predicted
+    if len(pred):
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        dx, dy = pred[:, 0] - pose[0], pred[:, 1] - pose[1]
+        u, w = c * dx + s * dy, -s * dx + c * dy
+        pred = pred[(np.abs(u) > half_length + keep_off) | (np.abs(w) > half_width + keep_off)]
+    return np.vstack([tracked.moving, pred])
