@@ -3,10 +3,12 @@ each beam's time, the world step's contacts at the step's time and their attribu
 dynamic worlds and their benchmark target."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import curlnav
 from curlnav.bench.nav import BenchSetup, run_bench, run_world, summarize
 from curlnav.bench.navcli import moving_target_line, target_lines
 from curlnav.bench.worlds import (
@@ -420,4 +422,25 @@ def test_on_fixed_worlds_the_tracker_sees_no_mover():
         pose = np.array([-2.0 + 0.2 * math.sin(t), 3.0 + 0.8 * t, math.pi / 2 + 0.3 * math.sin(2 * t)])
         ranges = lidar.scan(nav.world, pose, t)
         moving += len(tracker.update(t, pose, lidar.angles, ranges, lidar.hits(ranges, pose)).moving)
+    assert moving == 0
+
+
+def test_on_a_barn_world_driven_through_the_tracker_sees_no_mover():
+    """Beams from an older pose grazing a row of posts along its length pass beside points of
+    the posts: those points are not on free space (a first version took thousands of BARN hits
+    for movers)."""
+    from curlnav.planners.tracking import MoverTracker
+    from curlnav.sim.world import read_world_csv
+
+    circles = read_world_csv(Path(curlnav.__file__).parent / "data" / "worlds" / "barn" / "world_010.csv").circles
+    nav = NavWorld(name="barn-010", kind="barn", world=World(circles=circles), reference_path_m=10.0)
+    res = run_world(nav, "curlnav", BenchSetup(planner_settings=(("mover_horizon", 0.0),)), record_path=True)
+    assert res["outcome"] == "success"
+    lidar = Lidar(fov_deg=270.0, steps=720, max_range_m=10.0, range_noise_m=0.01, dropout=0.01, seed=1)
+    tracker = MoverTracker()
+    moving = 0
+    for k, p in enumerate(res["path"]):
+        pose = np.array(p)
+        ranges = lidar.scan(nav.world, pose, 0.1 * k)
+        moving += len(tracker.update(0.1 * k, pose, lidar.angles, ranges, lidar.hits(ranges, pose)).moving)
     assert moving == 0

@@ -85,7 +85,7 @@ class CurlnavSettings:
     max_routes: int = 6
     # Moving returns (planners/tracking.py): hits on something that moves are not remembered,
     # and where they are going over the next `mover_horizon` s is steered round (0: off).
-    mover_horizon: float = 2.0
+    mover_horizon: float = 1.5
 
 
 class CurlnavPlanner:

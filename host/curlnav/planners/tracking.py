@@ -3,7 +3,8 @@ where it will be.
 
 A hit is on a mover when an older scan (about `lookback` seconds ago, from wherever the robot
 was then) saw through the place where it now is: the beams towards it, from the old pose,
-returned from well beyond it, so the place was free then and is not now. Fixed obstacles never
+returned from well beyond it, so the place was free then and is not now; and that scan had no
+hit near it (a beam from the old pose grazing a post's edge can pass beside a point of it). Fixed obstacles never
 do this: a surface newly in view was behind something or outside the field of view before,
 and the old beams stop at or before it. Hits are grouped into segments along the scan (gaps
 under `gap` m); a segment short enough to be a body, with enough of its hits on free space, is
@@ -39,22 +40,27 @@ class Tracked:
         return np.vstack([self.fixed, self.moving, self.predicted])
 
 
+MAX_SIDE = 12  # beams checked either side of a hit in the older scan
+
+
 class MoverTracker:
     def __init__(
         self,
         horizon: float = 1.0,
-        lookback: float = 0.4,
+        lookback: float = 0.8,
         free_margin: float = 0.12,
+        near_old: float = 0.12,
         gap: float = 0.25,
         max_size: float = 0.8,
         min_speed: float = 0.15,
     ):
         self.horizon, self.lookback, self.free_margin = horizon, lookback, free_margin
+        self.near_old = near_old
         self.gap, self.max_size, self.min_speed = gap, max_size, min_speed
         self.reset()
 
     def reset(self) -> None:
-        self.scans: deque = deque(maxlen=32)  # (time, pose, angles, ranges), oldest first
+        self.scans: deque = deque(maxlen=64)  # (time, pose, angles, ranges, hits), oldest first
         # last cycle's movers: centre, velocity, cycles tracked
         self.prev: list[tuple[np.ndarray, np.ndarray, int]] = []
         self.prev_t: float | None = None
@@ -63,12 +69,14 @@ class MoverTracker:
         hits = np.asarray(hits, dtype=float).reshape(-1, 2)
         old = self._scan_before(t - self.lookback)
         if len(angles) >= 2:
-            self.scans.append((t, np.asarray(pose, dtype=float), np.asarray(angles), np.asarray(ranges)))
+            self.scans.append((t, np.asarray(pose, dtype=float), np.asarray(angles), np.asarray(ranges), hits))
         empty = np.empty((0, 2))
         if old is None or len(hits) == 0:
             self.prev, self.prev_t = [], t
             return Tracked(hits, empty, empty, empty)
-        on_free = self._on_free_space(hits, *old[1:])
+        on_free = self._on_free_space(hits, *old[1:4])
+        if on_free.any():  # few: the near test only for those
+            on_free[on_free] = ~self._near(hits[on_free], old[4])
         # Segments along the scan: consecutive hits closer than `gap`.
         step = np.hypot(*np.diff(hits, axis=0).T)
         starts = np.concatenate([[0], np.flatnonzero(step > self.gap) + 1, [len(hits)]])
@@ -76,19 +84,23 @@ class MoverTracker:
         dt = t - self.prev_t if self.prev_t is not None else 0.0
         gate = 0.4 + 2.5 * dt  # how far a mover's centre may go between two cycles, m
         tracks, predicted, velocities = [], [empty], []
-        for a, b in zip(starts[:-1], starts[1:]):
-            seg = hits[a:b]
-            if math.hypot(*(seg.max(axis=0) - seg.min(axis=0))) > self.max_size:
-                continue  # a wall, or a group: not one body
-            c = seg.mean(axis=0)
-            match = None
-            if self.prev and dt > 0:
-                dists = [math.dist(c, track[0]) for track in self.prev]
-                i = int(np.argmin(dists))
-                match = self.prev[i] if dists[i] < gate else None
-            # A mover: enough of it on free space now, or the continuation of one.
-            if int(on_free[a:b].sum()) < 2 and match is None:
-                continue
+        # Per segment, all at once: its size, its centre, how many of its hits are on free space.
+        first = starts[:-1]
+        counts = np.diff(starts)
+        size = np.hypot(*(np.maximum.reduceat(hits, first) - np.minimum.reduceat(hits, first)).T)
+        centre = np.add.reduceat(hits, first) / counts[:, None]
+        n_free = np.add.reduceat(on_free.astype(np.int64), first)
+        near_track = np.zeros(len(first), dtype=bool)
+        if self.prev and dt > 0:
+            old_centres = np.array([track[0] for track in self.prev])
+            gaps = np.hypot(*(centre[:, None, :] - old_centres[None]).transpose(2, 0, 1))
+            near_track = gaps.min(axis=1) < gate
+        # A mover: short enough to be one body, and enough of it on free space now, or the
+        # continuation of one. Only those segments are looked at one by one.
+        for k in np.flatnonzero((size <= self.max_size) & ((n_free >= 2) | near_track)):
+            a, b = int(starts[k]), int(starts[k + 1])
+            seg, c = hits[a:b], centre[k]
+            match = self.prev[int(np.argmin(gaps[k]))] if near_track[k] else None
             moving[a:b] = True
             v, age = np.zeros(2), 0
             if match is not None:
@@ -118,21 +130,47 @@ class MoverTracker:
                 break
         return found
 
+    def _near(self, hits: np.ndarray, old_hits: np.ndarray) -> np.ndarray:
+        """Is each hit within about `near_old` of a hit of the old scan? (A beam grazing a post's
+        edge from the old pose can pass beside a point of it; the post's old hits are near.)"""
+        if len(old_hits) == 0:
+            return np.zeros(len(hits), dtype=bool)
+        cell = self.near_old
+
+        def keys(cells):
+            return cells[:, 0] * 1_000_003 + cells[:, 1]
+
+        old = np.unique(keys(np.floor(old_hits / cell).astype(np.int64)))
+        mine = np.floor(hits / cell).astype(np.int64)
+        around = np.array([(dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1)])
+        cells = (mine[:, None, :] + around[None]).reshape(-1, 2)  # the 9 cells round each hit
+        return np.isin(keys(cells), old).reshape(len(hits), 9).any(axis=1)
+
     def _on_free_space(self, hits: np.ndarray, pose, angles: np.ndarray, ranges: np.ndarray) -> np.ndarray:
-        """Was each hit's place seen free by the scan taken at `pose` (its beams towards it, and
-        their neighbours, returned from beyond it, or returned nothing)?"""
+        """Was each hit's place seen free by the scan taken at `pose`: every beam passing within
+        `free_margin` of it, sideways, returned from beyond it (or returned nothing)? A beam
+        that only grazes a row of posts along its length passes beside their points; the
+        beams just beside it do not."""
         rel = hits - pose[:2]
         r = np.hypot(rel[:, 0], rel[:, 1])
         bearing = (np.arctan2(rel[:, 1], rel[:, 0]) - pose[2] - angles[0]) % (2 * math.pi)
         res = (angles[-1] - angles[0]) / (len(angles) - 1)
         idx = np.round(bearing / res).astype(np.int64)
+        # Beams either side within free_margin of the point, at least one, at most MAX_SIDE.
+        side = np.clip(np.ceil(np.arctan2(self.free_margin, r) / res), 1, MAX_SIDE).astype(np.int64)
         far = np.where(np.isfinite(ranges), ranges, np.inf)
-        free = np.ones(len(hits), dtype=bool)
-        for k in (-1, 0, 1):
-            j = idx + k
-            inside = (j >= 0) & (j < len(angles))
-            beyond = np.where(inside, far[np.clip(j, 0, len(angles) - 1)], -np.inf) > r + self.free_margin
-            free &= beyond
+        n = len(angles)
+        # The beam at the hit's bearing first: for almost every hit of a fixed world it stops
+        # at or before the hit, and the rest need not be looked at.
+        free = (idx >= 0) & (idx < n)
+        free[free] = far[idx[free]] > r[free] + self.free_margin
+        cand = np.flatnonzero(free)
+        if len(cand):
+            k = np.arange(-MAX_SIDE, MAX_SIDE + 1)
+            j = idx[cand, None] + k[None, :]  # (candidates, 2 MAX_SIDE + 1) beams round each
+            seen = np.where((j >= 0) & (j < n), far[np.clip(j, 0, n - 1)], -np.inf)  # outside the scan: not free
+            beyond = (seen > (r[cand] + self.free_margin)[:, None]) | (np.abs(k)[None, :] > side[cand, None])
+            free[cand] = beyond.all(axis=1)
         return free
 
 
