@@ -1,7 +1,8 @@
 """`curlnav log export LOG --ros2 DIR` on a lockstep twin run (the runtime, its drivers and the
 firmware in the virtual UNO): the bag, read back by rosbags' own reader with the message
 definitions the bag carries, has every topic with its standard type, as many messages as the
-log, at the log's times to the nanosecond, and every message decodes to what the log holds."""
+log, at the log's times to the nanosecond, and every message decodes to what the log holds:
+the IMU readings as sensor_msgs/Imu and the twin's true pose as nav_msgs/Odometry too."""
 
 from __future__ import annotations
 
@@ -33,6 +34,8 @@ EXPECTED_TYPES = {
     "/guidance/field": "std_msgs/msg/Float64MultiArray",
     "/guidance/markers": "visualization_msgs/msg/MarkerArray",
     "/joint_states": "sensor_msgs/msg/JointState",
+    "/imu": "sensor_msgs/msg/Imu",
+    "/ground_truth/odom": "nav_msgs/msg/Odometry",
 }
 
 
@@ -122,10 +125,13 @@ def check_round_trip(log: Path, bag: Path) -> dict[str, int]:
         assert (tf.header.frame_id, tf.child_frame_id) == ("map", "base_link")
         assert tf.transform.translation.x == f["translation"]["x"]
         assert tf.transform.rotation.z == f["rotation"]["z"]
-    ((_, static),) = msgs["/tf_static"]
-    (tf,) = static.transforms
+    ((t_static, static),) = msgs["/tf_static"]
+    assert t_static == all_log[0]  # latched, from the start
+    tf, imu_tf = static.transforms
     assert (tf.header.frame_id, tf.child_frame_id) == ("base_link", "laser")
     assert all(tf.transform.translation.x == f["translation"]["x"] for f in mount)
+    assert (imu_tf.header.frame_id, imu_tf.child_frame_id) == ("base_link", "imu")
+    assert imu_tf.transform.rotation.w == 1.0 and imu_tf.transform.translation.x == 0.0
     # commands: the ratios exactly, the motion from the robot's track and top speed
     robot = meta["runtime"]["robot"]
     for topic in ("/cmd_vel", "/wheel_ratios", "/diagnostics"):
@@ -156,6 +162,38 @@ def check_round_trip(log: Path, bag: Path) -> dict[str, int]:
     turn = 2 * math.pi / robot["ticks_per_rev"]
     for (_, m), (_, tl) in zip(msgs["/joint_states"], topics["/telemetry"]):
         assert m.position[0] == pytest.approx(tl["left_ticks"] * turn)
+    # the IMU readings: REP 103 (x, y, z, w; rad/s; m/s^2 with gravity) in the imu frame; the
+    # BNO055 gives no covariances (all zeros: unknown), element 0 -1 where a reading had no value
+    assert bag_times("/imu") == times("/imu")
+    for (_, m), (_, r) in zip(msgs["/imu"], topics["/imu"]):
+        assert _stamp(m) == _log_stamp(r) and m.header.frame_id == "imu"
+        q = r["orientation"]
+        assert q is not None  # the fake fuses from the first reading
+        assert (m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w) == (q["x"], q["y"], q["z"], q["w"])
+        assert m.angular_velocity.z == r["angular_velocity"]["z"]
+        assert m.linear_acceleration.z == r["linear_acceleration"]["z"] == pytest.approx(9.81)
+        # the quaternion and the compass heading the estimator was given are one orientation
+        assert _yaw(m.orientation) == pytest.approx(math.remainder(-math.radians(r["heading_deg"]), math.tau), abs=2e-3)
+        for cov in (m.orientation_covariance, m.angular_velocity_covariance, m.linear_acceleration_covariance):
+            assert list(cov) == [0.0] * 9
+    turning = [r["angular_velocity"]["z"] for _, r in topics["/imu"]]
+    assert max(map(abs, turning)) > 0.05  # the robot turned, and the gyroscope saw it
+    # the twin's true pose as nav_msgs/Odometry, map -> base_link, each step
+    assert bag_times("/ground_truth/odom") == times("/truth")
+    for (_, m), (_, g) in zip(msgs["/ground_truth/odom"], topics["/truth"]):
+        assert _stamp(m) == _log_stamp(g)
+        assert (m.header.frame_id, m.child_frame_id) == ("map", "base_link")
+        assert (m.pose.pose.position.x, m.pose.pose.position.y) == (
+            g["pose"]["position"]["x"],
+            g["pose"]["position"]["y"],
+        )
+        assert m.pose.pose.orientation.z == g["pose"]["orientation"]["z"]
+        assert m.twist.twist.linear.x == g["v"] and m.twist.twist.angular.z == g["omega"]
+    # the truth and the estimate agree to the estimator's accuracy (the truth is the twin's)
+    truth_t = np.array([t for t, _ in topics["/truth"]])
+    for t, e in posed:
+        g = topics["/truth"][min(int(np.searchsorted(truth_t, t)), len(truth_t) - 1)][1]
+        assert math.hypot(g["pose"]["position"]["x"] - e["x"], g["pose"]["position"]["y"] - e["y"]) < 0.3
     return {t: len(v) for t, v in msgs.items()}
 
 
@@ -176,6 +214,7 @@ def test_a_twin_run_exported_round_trips_through_rosbags(
     printed = capsys.readouterr().out
     counts = check_round_trip(twin_run, bag)
     assert counts["/scan"] >= 30 and counts["/hits/soft"] > 0 and counts["/joint_states"] > 100
+    assert counts["/imu"] > 350 and counts["/ground_truth/odom"] > 350  # 100 Hz for 4 s
     assert printed.startswith(f"rosbag2 (MCAP, CDR) {bag}: ")
     assert re.search(rf"^  /scan +{counts['/scan']}  sensor_msgs/msg/LaserScan$", printed, re.M)
 

@@ -87,6 +87,26 @@ def test_bad_calibration_files_are_refused_with_the_reason(tmp_path, content, pr
     assert str(path) in str(err.value)
 
 
+def test_motion_reads_rates_acceleration_and_orientation_in_one_transfer(imu, fake):
+    fake.motion_fn = lambda t: ((0.01, -0.02, 0.5), (0.37, -1.25, 9.80665))
+    before = len(fake.requests)
+    m = imu.motion()
+    assert fake.requests[before:] == [bytes([0xAA, 0x01, b.ACC_DATA, 32])]  # 0x08 .. 0x27 at once
+    assert m.heading_deg == pytest.approx(123.4375)
+    assert m.accel_mps2 == pytest.approx((0.37, -1.25, 9.81))  # 1/100 m/s^2
+    assert m.gyro_dps == pytest.approx((0.5625, -1.125, 28.625))  # 1/16 degree/s of 0.01, -0.02, 0.5 rad/s
+    w, x, y, z = m.quaternion
+    assert b.quaternion_heading_deg(w, x, y, z) == pytest.approx(123.4375, abs=0.01)
+    fake.inject("truncated")  # a short reply is retried like any other read
+    assert imu.motion().accel_mps2 == m.accel_mps2 and imu.retried == 1
+
+
+def test_motion_outside_fusion_has_no_orientation(imu, fake):
+    imu.set_mode(b.MODE_CONFIG)
+    m = imu.motion()
+    assert m.quaternion is None and m.gyro_dps == (0.0, 0.0, 0.0)
+
+
 def test_transfer_lengths_are_limited_to_128(imu, fake):
     with pytest.raises(ValueError, match="1..128"):
         imu.read(0x00, 129)

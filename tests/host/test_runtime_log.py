@@ -15,6 +15,7 @@ import pytest
 from mcap.reader import make_reader
 
 from curlnav.cli import main
+from curlnav.drivers.bno055 import MotionReading
 from curlnav.drivers.urg04lx import Scan
 from curlnav.estimation.ekf import Estimate
 from curlnav.guidance import GuidanceConfig
@@ -62,6 +63,9 @@ def record_run(path, cycles=12):
         rec.command(t, cmd)
         rec.cycle(t, scan, est, hits, cmd, cycle.last_result, soft=soft)
         rec.telemetry(t + 0.005, Telemetry(k, 10 * k, 11 * k, 5, 6, 100, -100, k, 0))
+        q = None if k == 0 else (1.0, 0.0, 0.0, 0.0)  # before the chip's fusion has a solution: none
+        rec.imu(t + 0.002, MotionReading(0.0, 0.0, 0.0, q, (0.0, 0.0, 2.0 * k), (0.1, 0.0, 9.81), t))
+        rec.truth(t + 0.003, 0.05 * k + 0.01, 0.01 * k, 0.02 * k, 0.5, 0.2)
         results.append((t, est, hits, soft, cmd, cycle.last_result))
     rec.close()
     return cfg, results
@@ -101,6 +105,7 @@ def test_every_message_matches_the_schema_its_channel_carries(run_log):
     assert seen["/scan"][1] == seen["/estimate"][1] == seen["/command"][1] == 12
     assert seen["/field"][1] == seen["/pose"][1] == seen["/hits"][1] == 11  # not the STOP cycle
     assert seen["/tf"][1] == 11 + 12  # world->base_link when posed, base_link->laser always
+    assert seen["/imu"] == ["curlnav.Imu", 12] and seen["/truth"] == ["curlnav.Truth", 12]
 
 
 def test_the_schemas_are_strict_enough_to_catch_a_wrong_field(run_log):

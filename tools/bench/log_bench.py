@@ -9,6 +9,8 @@ line so that every cycle is new. Timed per cycle, medians over the cycles:
   log        McapRecorder.cycle (messages, JSON, MCAP write)
   log+live   Sinks(McapRecorder, LiveView).cycle, with a WebSocket client subscribed to every
              topic and reading all it is sent
+and, between cycles, what the IMU thread's recording costs: one BNO055 reading (100 a second)
+through McapRecorder.imu, against the same baseline per 100 ms scan period.
 Prints a table and writes build/bench/logs.json.
 """
 
@@ -145,6 +147,30 @@ def measure(n_hits: int, cycles: int, folder: Path) -> dict:
     return row
 
 
+def measure_imu(readings: int, folder: Path) -> dict:
+    """McapRecorder.imu per reading, medians; 10 readings fall in each 100 ms cycle."""
+    from curlnav.drivers.bno055 import MotionReading
+
+    rng = np.random.default_rng(7)
+    inputs = []
+    for k in range(readings):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        gyr = tuple(rng.normal(0.0, 20.0, 3))
+        acc = tuple(rng.normal(0.0, 1.0, 3) + (0.0, 0.0, 9.81))
+        t = 100.0 + 0.01 * k
+        inputs.append((t, MotionReading(rng.uniform(0, 360), 0.0, 0.0, tuple(q), gyr, acc, t)))
+    rec = McapRecorder(folder / "imu.mcap", TARGET, GuidanceConfig())
+    per = _time(rec.imu, inputs)
+    rec.close()
+    return {
+        "readings": readings,
+        "imu_us": round(statistics.median(per) * 1e6, 1),
+        "imu_p99_us": round(float(np.percentile(per, 99)) * 1e6, 1),
+        "imu_bytes_per_reading": round((folder / "imu.mcap").stat().st_size / readings),
+    }
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=Path("build/bench/logs.json"))
@@ -154,6 +180,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for n in HITS:
             rows.append(measure(n, args.cycles, Path(tmp)))
+        imu = measure_imu(10 * args.cycles, Path(tmp))
     print(
         f"Recording cost per control cycle (682-beam scan + N hits; medians of {args.cycles} "
         f"cycles, microseconds; {os.cpu_count()} cores, Python {platform.python_version()})"
@@ -170,9 +197,19 @@ def main() -> int:
             f"{r['log_p99_us']:.0f} | {r['log_live_p99_us']:.0f} | {r['log_bytes_per_cycle']} | "
             f"{r['live_messages_received']}/{r['live_messages_sent']} |"
         )
+    per_cycle = 10 * imu["imu_us"]  # the IMU's 100 Hz: ten readings per 100 ms scan period
+    imu["imu_per_cycle_us"] = round(per_cycle, 1)
+    imu["imu_per_cycle_over_guidance"] = round(per_cycle / rows[0]["guidance_us"], 2)
+    print(
+        f"IMU readings (recorded from the IMU thread, 100 a second): {imu['imu_us']:.0f} us each "
+        f"(p99 {imu['imu_p99_us']:.0f}), {per_cycle:.0f} us per 100 ms cycle = "
+        f"{imu['imu_per_cycle_over_guidance']:.2f}x the guidance step with {rows[0]['hits']} hits; "
+        f"{imu['imu_bytes_per_reading']} log bytes each"
+    )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(
-        json.dumps({"rows": rows, "cycles": args.cycles, "python": platform.python_version()}, indent=2) + "\n"
+        json.dumps({"rows": rows, "imu": imu, "cycles": args.cycles, "python": platform.python_version()}, indent=2)
+        + "\n"
     )
     print(f"numbers: {args.out}")
     lost = [r for r in rows if r["live_messages_received"] != r["live_messages_sent"]]

@@ -56,6 +56,8 @@ RETRYABLE = {READ_FAIL, WRITE_FAIL, WRONG_START_BYTE, BUS_OVER_RUN_ERROR, RECEIV
 CHIP_ID = 0x00
 CHIP_ID_VALUE = 0xA0
 PAGE_ID = 0x07
+ACC_DATA = 0x08  # x, y, z: int16 LE, 1/100 m/s^2 (gravity included)
+GYR_DATA = 0x14  # x, y, z: int16 LE, 1/16 degree per second
 EUL_DATA = 0x1A  # heading, roll, pitch: int16 LE, 1/16 degree
 QUA_DATA = 0x20  # w, x, y, z: int16 LE, 1/2^14
 CALIB_STAT = 0x35
@@ -71,6 +73,11 @@ MODE_IMU = 0x08
 MODE_NDOF = 0x0C
 EUL_LSB_PER_DEG = 16.0
 QUA_LSB = float(1 << 14)
+ACC_LSB_PER_MPS2 = 100.0
+GYR_LSB_PER_DPS = 16.0
+# One read of ACC_DATA up to the end of QUA_DATA: acceleration, magnetic field, rates, Euler
+# angles and quaternion: the fusion output of one moment, in one transfer.
+MOTION_LENGTH = QUA_DATA + 8 - ACC_DATA
 # Mode switching times (data sheet table 3-6): to CONFIG 19 ms, from CONFIG 7 ms.
 TO_CONFIG_S = 0.019
 FROM_CONFIG_S = 0.007
@@ -101,6 +108,23 @@ class Orientation:
     heading_deg: float
     roll_deg: float
     pitch_deg: float
+    host_time: float
+
+
+@dataclass(frozen=True)
+class MotionReading:
+    """One fusion output read in one transfer, in the chip's own frame and units (the power-on
+    unit selection: m/s^2, degrees per second, degrees): the chip's x, y, z axes as printed on
+    it, right-handed (default axis map P1). heading_deg is the compass heading (clockwise);
+    quaternion (w, x, y, z) is the same orientation as a rotation about z counter-clockwise,
+    as REP 103 turns; acceleration includes gravity (+9.8 on z when level)."""
+
+    heading_deg: float
+    roll_deg: float
+    pitch_deg: float
+    quaternion: tuple[float, float, float, float] | None  # None: no fusion solution (not unit)
+    gyro_dps: tuple[float, float, float]
+    accel_mps2: tuple[float, float, float]
     host_time: float
 
 
@@ -292,6 +316,18 @@ class Bno055(Device):
 
     def heading_deg(self) -> float:
         return self.orientation().heading_deg
+
+    def motion(self) -> MotionReading:
+        """Acceleration, turn rates, Euler angles and quaternion, one transfer (32 bytes)."""
+        raw = self.read(ACC_DATA, MOTION_LENGTH)
+        words = [int.from_bytes(raw[i : i + 2], "little", signed=True) for i in range(0, MOTION_LENGTH, 2)]
+        acc = tuple(v / ACC_LSB_PER_MPS2 for v in words[0:3])
+        gyr = tuple(v / GYR_LSB_PER_DPS for v in words[6:9])
+        h, r, p = (v / EUL_LSB_PER_DEG for v in words[9:12])
+        q = tuple(v / QUA_LSB for v in words[12:16])
+        norm = math.sqrt(sum(v * v for v in q))
+        quaternion = q if 0.9 < norm < 1.1 else None  # all zeros until the fusion has a solution
+        return MotionReading(h % 360.0, r, p, quaternion, gyr, acc, self.clock())  # type: ignore[arg-type]
 
     def quaternion(self) -> tuple[float, float, float, float]:
         raw = self.read(QUA_DATA, 8)

@@ -22,12 +22,18 @@ time alike) with the log's own time, the host's monotonic clock, to the nanoseco
                                                                   deletion), the target, the
                                                                   path's newest segment
     /telemetry   /joint_states    sensor_msgs/JointState          wheel angles (rad), speeds (rad/s)
+    /imu         /imu             sensor_msgs/Imu                 imu (base_link -> imu on /tf_static)
+    /truth       /ground_truth/odom nav_msgs/Odometry             map -> base_link (the twin's true
+                                                                  pose, speed and turn rate)
 
 The log's "world" frame is REP 105's "map" (the estimate is fused with the UWB fixes, so it
 does not drift); the scan's stamp is when the host had the whole scan, as logged, and its
 `time_increment` is 0 (the log keeps no beam timing). /cmd_vel and /joint_states need the
 robot (track, top speed, encoder ticks per turn) from the log's runtime configuration; without
-it they are left out and the export says so.
+it they are left out and the export says so. /tf_static is one message at the log's first time
+with every fixed transform: base_link -> laser (the LIDAR's mount) and, when the log has IMU
+readings, base_link -> imu (identity: the runtime takes the chip as mounted level, axes along
+the robot's; its heading offset to the map is the estimator's to find).
 """
 
 from __future__ import annotations
@@ -44,7 +50,7 @@ import numpy as np
 from curlnav.perception.lidar import SCAN_PERIOD_S, LidarFilter
 from curlnav.ros import msgs as M
 
-MAP, BASE, LASER = "map", "base_link", "laser"
+MAP, BASE, LASER, IMU = "map", "base_link", "laser", "imu"
 WORLD = "world"  # the log's name for the map frame
 FIELD_LABELS = ["Gx", "Gy", "theta_target", "Tx", "Ty", "Hx", "Hy", "Sx", "Sy", "dense", "mode_switched"]
 ROS = 2
@@ -169,7 +175,6 @@ class _Converter:
             )
         filt = LidarFilter()  # the limits the runtime's perception applies to the raw ranges
         self.range_min, self.range_max = filt.min_range_m, filt.max_range_m
-        self.static_sent = False
         self.last_xy: tuple[float, float] | None = None
         self.segment = 0
 
@@ -185,7 +190,10 @@ class _Converter:
             "/field": self.field,
             "/scene": self.scene,
             "/telemetry": self.telemetry,
+            "/imu": self.imu,
+            "/truth": self.truth,
         }
+        self.static(messages)
         unknown: dict[str, int] = {}
         for topic, t, msg in messages:
             handler = handlers.get(topic)
@@ -247,9 +255,9 @@ class _Converter:
             ),
         )
 
-    def tf(self, topic: str, t: int, msg: dict[str, Any]) -> None:
+    def _transform(self, msg: dict[str, Any]) -> Any:
         tr, q = msg["translation"], msg["rotation"]
-        tf = M.transform(
+        return M.transform(
             self.ts,
             self._stamp(msg),
             _frame(msg["parent_frame_id"]),
@@ -258,12 +266,27 @@ class _Converter:
             tr["y"],
             M.quaternion(self.ts, **q),
         )
-        if msg["parent_frame_id"] == BASE and msg["child_frame_id"] == LASER:
-            if not self.static_sent:  # the mount does not move: once, on /tf_static
-                self.bag.write("/tf_static", t, M.tf_message(self.ts, [tf]), latched=True)
-                self.static_sent = True
+
+    def static(self, messages: list[tuple[str, int, dict[str, Any]]]) -> None:
+        """The fixed transforms, once on /tf_static at the log's first time (tf2's static
+        broadcaster latches one message holding them all): the LIDAR's mount as logged, and
+        base_link -> imu when the log has IMU readings."""
+        if not messages:
             return
-        self.bag.write("/tf", t, M.tf_message(self.ts, [tf]))
+        first = messages[0][1]
+        transforms = []
+        mount = next((m for topic, _, m in messages if topic == "/tf" and _is_mount(m)), None)
+        if mount is not None:
+            transforms.append(self._transform(mount))
+        if any(topic == "/imu" for topic, _, _ in messages):
+            transforms.append(M.transform(self.ts, first, BASE, IMU, 0.0, 0.0, M.quaternion(self.ts)))
+        if transforms:
+            self.bag.write("/tf_static", first, M.tf_message(self.ts, transforms), latched=True)
+
+    def tf(self, topic: str, t: int, msg: dict[str, Any]) -> None:
+        if _is_mount(msg):
+            return  # the mount does not move: on /tf_static
+        self.bag.write("/tf", t, M.tf_message(self.ts, [self._transform(msg)]))
 
     def command(self, topic: str, t: int, msg: dict[str, Any]) -> None:
         left, right = float(msg["left"]), float(msg["right"])
@@ -380,6 +403,41 @@ class _Converter:
                 [msg["left_speed_tps"] * turn, msg["right_speed_tps"] * turn],
             ),
         )
+
+    def imu(self, topic: str, t: int, msg: dict[str, Any]) -> None:
+        q, w, a = msg["orientation"], msg["angular_velocity"], msg["linear_acceleration"]
+        self.bag.write(
+            "/imu",
+            t,
+            M.imu(
+                self.ts,
+                self._stamp(msg),
+                msg["frame_id"],
+                orientation=None if q is None else (q["x"], q["y"], q["z"], q["w"]),
+                angular_velocity=(w["x"], w["y"], w["z"]),
+                linear_acceleration=(a["x"], a["y"], a["z"]),
+            ),
+        )
+
+    def truth(self, topic: str, t: int, msg: dict[str, Any]) -> None:
+        p = msg["pose"]
+        odom = M.odometry(
+            self.ts,
+            self._stamp(msg),
+            _frame(msg["frame_id"]),
+            BASE,
+            p["position"]["x"],
+            p["position"]["y"],
+            0.0,
+            msg["v"],
+            msg["omega"],
+        )
+        odom.pose.pose.orientation = M.quaternion(self.ts, **p["orientation"])  # as logged, bit for bit
+        self.bag.write("/ground_truth/odom", t, odom)
+
+
+def _is_mount(msg: dict[str, Any]) -> bool:
+    return msg["parent_frame_id"] == BASE and msg["child_frame_id"] == LASER
 
 
 def describe(report: ExportReport) -> str:

@@ -155,20 +155,43 @@ def odometry(
     return _cls(ts, ODOMETRY)(header=header(ts, t_ns, frame_id), child_frame_id=child_frame_id, pose=pwc, twist=twc)
 
 
-def imu(ts: Typestore, t_ns: int, frame_id: str, yaw: float, yaw_rate: float) -> Any:
-    """sensor_msgs/Imu with an orientation (heading only) and a yaw rate; no acceleration
-    (its covariance's first element -1, "not given", as the message's definition says)."""
-    cov = np.zeros(9)
-    no_acc = np.zeros(9)
-    no_acc[0] = -1.0
+def imu(
+    ts: Typestore,
+    t_ns: int,
+    frame_id: str,
+    yaw: float | None = None,
+    yaw_rate: float = 0.0,
+    *,
+    orientation: tuple[float, float, float, float] | None = None,
+    angular_velocity: tuple[float, float, float] | None = None,
+    linear_acceleration: tuple[float, float, float] | None = None,
+) -> Any:
+    """sensor_msgs/Imu. The orientation is `orientation` (x, y, z, w) or the heading `yaw`;
+    the rates are `angular_velocity` or `yaw_rate` about z. What is not given gets element 0 of
+    its covariance -1, as the message's definition asks; the covariance of what is given stays
+    all zeros, the definition's "unknown" (the BNO055 reports none)."""
+
+    def covariance(given: bool) -> np.ndarray:
+        c = np.zeros(9)
+        if not given:
+            c[0] = -1.0
+        return c
+
+    if orientation is not None:
+        q = quaternion(ts, *orientation)
+    elif yaw is not None:
+        q = yaw_quaternion(ts, yaw)
+    else:
+        q = quaternion(ts, 0.0, 0.0, 0.0, 0.0)
+    rates = angular_velocity if angular_velocity is not None else (0.0, 0.0, yaw_rate)
     return _cls(ts, IMU)(
         header=header(ts, t_ns, frame_id),
-        orientation=yaw_quaternion(ts, yaw),
-        orientation_covariance=cov,
-        angular_velocity=vector3(ts, 0, 0, yaw_rate),
-        angular_velocity_covariance=cov.copy(),
-        linear_acceleration=vector3(ts),
-        linear_acceleration_covariance=no_acc,
+        orientation=q,
+        orientation_covariance=covariance(orientation is not None or yaw is not None),
+        angular_velocity=vector3(ts, *rates),
+        angular_velocity_covariance=covariance(True),
+        linear_acceleration=vector3(ts, *(linear_acceleration or (0.0, 0.0, 0.0))),
+        linear_acceleration_covariance=covariance(linear_acceleration is not None),
     )
 
 

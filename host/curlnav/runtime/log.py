@@ -30,7 +30,8 @@ class TopicSink:
     """What every sink shares: the runtime's calls become topic messages, JSON-encoded once.
 
     The interface the runtime calls: `telemetry(t, msg)`, `command(t, cmd)`, `cycle(t, scan,
-    est, hits, cmd, result=None, soft=None)`, `close()`. A subclass writes with `write(topic,
+    est, hits, cmd, result=None, soft=None)`, `imu(t, reading)`, `close()`; the twin adds
+    `truth(t, x, y, theta, v, omega)`. A subclass writes with `write(topic,
     log_ns, data)`."""
 
     def __init__(self, target, guidance_config=None, mount=None):
@@ -55,6 +56,12 @@ class TopicSink:
 
     def cycle(self, t: float, scan, est, hits, cmd, result=None, soft=None) -> None:
         self._emit(self.topics.cycle(t, scan, est, hits, cmd, result, soft))
+
+    def imu(self, t: float, reading) -> None:
+        self._emit(self.topics.imu(t, reading))
+
+    def truth(self, t: float, x: float, y: float, theta: float, v: float, omega: float) -> None:
+        self._emit(self.topics.truth(t, x, y, theta, v, omega))
 
     def close(self) -> None:
         pass

@@ -417,8 +417,11 @@ class Runtime:
     def take_reading(self, name: str) -> tuple:
         """One reading of a sensor ("imu" or "uwb"), stamped, not yet given to the estimator."""
         if name == "imu":
-            heading = self.imu.heading_deg()
-            return (self.clock.now(), heading)
+            motion = self.imu.motion()  # one transfer: heading for the estimator, the rest logged
+            t = self.clock.now()
+            if self.recorder:
+                self.recorder.imu(t, motion)
+            return (t, motion.heading_deg)
         pos = self.uwb.pos_get()
         return (pos.host_time, pos.x_m, pos.y_m)
 

@@ -17,6 +17,10 @@ The rest are curlnav's own, with a JSON schema each (Foxglove's raw-message and 
                                           (replay runs on them)
     /command     curlnav.Command          DRIVE ratios and TTL, or STOP and its reason
     /telemetry   curlnav.Telemetry        the firmware's TELEMETRY fields
+    /imu         curlnav.Imu              each BNO055 reading, REP 103 axes and units (rad/s,
+                                          m/s^2, x y z w), in the "imu" frame; heading_deg as
+                                          the chip gave it (what the estimator was given)
+    /truth       curlnav.Truth            the digital twin's true pose and motion, each step
 
 Times are the host's monotonic clock: a message's log time and its `timestamp` {sec, nsec}.
 """
@@ -31,7 +35,7 @@ import numpy as np
 from curlnav.guidance import GuidanceConfig, field_at
 from curlnav.perception.lidar import LidarMount
 
-WORLD, BASE, LASER = "world", "base_link", "laser"
+WORLD, BASE, LASER, IMU = "world", "base_link", "laser", "imu"
 
 # ---- schemas: JSON Schema (draft 2020-12); a message that does not match is a bug ---------------
 
@@ -191,6 +195,21 @@ SCHEMAS: dict[str, dict] = {
         "curlnav.Telemetry",
     ),
 }
+SCHEMAS["/imu"] = _object(
+    {
+        "timestamp": _TIME,
+        "frame_id": _STRING,
+        # null: the chip had no fusion solution (its quaternion registers not a unit quaternion)
+        "orientation": {"anyOf": [_QUATERNION, {"type": "null"}]},
+        "angular_velocity": _VECTOR3,
+        "linear_acceleration": _VECTOR3,
+        "heading_deg": _NUMBER,
+    },
+    "curlnav.Imu",
+)
+SCHEMAS["/truth"] = _object(
+    {"timestamp": _TIME, "frame_id": _STRING, "pose": _POSE, "v": _NUMBER, "omega": _NUMBER}, "curlnav.Truth"
+)
 SCHEMAS["/hits/soft"] = SCHEMAS["/hits"]
 TELEMETRY_FIELDS = tuple(SCHEMAS["/telemetry"]["properties"])
 
@@ -285,6 +304,46 @@ class RunTopics:
 
     def telemetry(self, t: float, msg) -> list[tuple[str, float, dict]]:
         return [("/telemetry", t, {k: int(getattr(msg, k)) for k in TELEMETRY_FIELDS})]
+
+    @staticmethod
+    def imu(t: float, reading) -> list[tuple[str, float, dict]]:
+        """A BNO055 `MotionReading` in REP 103's terms: the chip's axes are right-handed already;
+        the quaternion goes from the chip's (w, x, y, z) to x, y, z, w, rates from degrees to
+        radians per second; acceleration stays m/s^2, gravity included."""
+        q = reading.quaternion
+        orientation = None if q is None else {"x": float(q[1]), "y": float(q[2]), "z": float(q[3]), "w": float(q[0])}
+        gx, gy, gz = (math.radians(v) for v in reading.gyro_dps)
+        return [
+            (
+                "/imu",
+                t,
+                {
+                    "timestamp": stamp(t),
+                    "frame_id": IMU,
+                    "orientation": orientation,
+                    "angular_velocity": _vec3(gx, gy, gz),
+                    "linear_acceleration": _vec3(*reading.accel_mps2),
+                    "heading_deg": float(reading.heading_deg),
+                },
+            )
+        ]
+
+    @staticmethod
+    def truth(t: float, x: float, y: float, theta: float, v: float, omega: float) -> list[tuple[str, float, dict]]:
+        """The simulated robot's true pose (world frame) and its speed and turn rate."""
+        return [
+            (
+                "/truth",
+                t,
+                {
+                    "timestamp": stamp(t),
+                    "frame_id": WORLD,
+                    "pose": _pose(x, y, theta),
+                    "v": float(v),
+                    "omega": float(omega),
+                },
+            )
+        ]
 
     def command(self, t: float, cmd) -> list[tuple[str, float, dict]]:
         return [

@@ -76,6 +76,10 @@ class Physics:
         self.error: Exception | None = None
         self.t = 0.0
         self._rev: tuple[float, float] | None = None
+        # the robot's speed, turn rate and forward acceleration over the last step (the fake
+        # IMU's rates and acceleration), and `on_pose(x, y, theta, v, omega)` after each step
+        self.motion = (0.0, 0.0, 0.0)
+        self.on_pose = None
         # the clock the poses are stamped with (the sensors' clock): `epoch` + simulated time
         self.now = lambda: epoch + self.t
         self.times = [epoch]
@@ -119,6 +123,10 @@ class Physics:
             self.times.append(self.now())
         self.wheel_speeds.append((vl, vr))
         self.modes.append(mode)
+        v, omega = 0.5 * (vl + vr), (vr - vl) / s.track
+        self.motion = (v, omega, (v - self.motion[0]) / dt if dt > 0 else 0.0)
+        if self.on_pose is not None:
+            self.on_pose(*self.state.pose, v, omega)
         if move.collided:
             self.collision_pose = move.contact
             self.outcome = "collision"
@@ -486,7 +494,7 @@ def run_twin(
     whole host stops for a while); the result's `faults` say what the run did about each.
     Ctrl-C ends the run as on the robot: STOP, log closed, outcome "interrupted"."""
     from curlnav.calibration.files import write_messages
-    from curlnav.drivers.fakes.bno import FakeBno055
+    from curlnav.drivers.fakes.bno import GRAVITY, FakeBno055
     from curlnav.drivers.fakes.dwm import FakeDwm1001
     from curlnav.drivers.fakes.simlidar import sensor_pose, swept_urg_raycaster
     from curlnav.drivers.fakes.urg import FakeUrg04lx, RaycastSource
@@ -555,8 +563,13 @@ def run_twin(
         urg = FakeUrg04lx(
             RaycastSource(raycast, sweep_poses), clock=sensor_clock, timestamp_start_ms=clocks["urg_ms"]
         ).start()
+
         # the BNO055's heading is a clockwise compass angle
-        bno = FakeBno055(lambda t: (-math.degrees(truth()[2])) % 360.0).start()
+        def imu_motion(t):  # the chip level, its x forward: turn rate on z; along, across, gravity
+            v, omega, along = physics.motion
+            return (0.0, 0.0, omega), (along, v * omega, GRAVITY)
+
+        bno = FakeBno055(lambda t: (-math.degrees(truth()[2])) % 360.0, motion_fn=imu_motion).start()
         uwb_rng = np.random.default_rng(seed)
 
         def uwb_fix(t):  # the tag's fix: the true position with the DWM1001's scatter
@@ -612,6 +625,12 @@ def run_twin(
             announce=announce,
         )
         rt.recorder = recorder
+        if recorder is not None:  # the true pose, each step, on the runtime's clock
+
+            def record_truth(x, y, theta, v, omega):
+                recorder.truth(rt.clock.now(), x, y, theta, v, omega)
+
+            physics.on_pose = record_truth
 
         def mode():
             return (rt.last_command.mode or "stop") if rt.last_command else "stop"

@@ -1,7 +1,9 @@
 """A fake Bosch BNO055 on a pty: its UART register protocol over a register map with fusion output.
 
 Heading comes from `heading_fn(t) -> degrees` (compass convention, clockwise), filled into the
-Euler and quaternion registers whenever the chip is in a fusion mode. The calibration offsets
+Euler and quaternion registers whenever the chip is in a fusion mode; `motion_fn(t) -> (turn
+rates rad/s, acceleration m/s^2)`, each (x, y, z) in the chip's frame, fills the gyroscope and
+accelerometer registers (default: at rest, level: no rates, gravity on z). The calibration offsets
 (0x55..0x6A) are writable only in CONFIG mode, as on the chip.
 Faults: bus_over_run, read_fail, write_fail, truncated, bad_header, wrong_chip_id; `silent`,
 `unplug()`, `replug()` from the pty base.
@@ -18,15 +20,23 @@ from curlnav.drivers.fakes.pty import PtyDevice
 
 FUSION_MODES = range(0x08, 0x0D)  # IMU, COMPASS, M4G, NDOF_FMC_OFF, NDOF
 READ_ONLY = set(range(0x00, 0x07)) | set(range(0x08, 0x38)) | {0x39, 0x3A}
+GRAVITY = 9.80665  # m/s^2
 CHAR_TIMEOUT_S = 0.05  # a command left incomplete this long is answered RECEIVE_CHARACTER_TIMEOUT
 
 
 class FakeBno055(PtyDevice):
     FAULTS = frozenset({"bus_over_run", "read_fail", "write_fail", "truncated", "bad_header", "wrong_chip_id"})
 
-    def __init__(self, heading_fn: Callable[[float], float] = lambda t: 0.0, calib_stat: int = 0xFF, name: str = "bno"):
+    def __init__(
+        self,
+        heading_fn: Callable[[float], float] = lambda t: 0.0,
+        calib_stat: int = 0xFF,
+        name: str = "bno",
+        motion_fn: Callable[[float], tuple] | None = None,
+    ):
         super().__init__(name)
         self.heading_fn = heading_fn
+        self.motion_fn = motion_fn or (lambda t: ((0.0, 0.0, 0.0), (0.0, 0.0, GRAVITY)))
         self.calib_stat = calib_stat
         self.requests: list[bytes] = []
         self.reset()
@@ -54,10 +64,13 @@ class FakeBno055(PtyDevice):
         self.regs[b.CALIB_STAT] = self.calib_stat if fusing else 0
         self.regs[b.SYS_STATUS] = 5 if fusing else 0  # 5: sensor fusion algorithm running
         if not fusing:
-            self.regs[b.EUL_DATA : b.EUL_DATA + 6] = bytes(6)
-            self.regs[b.QUA_DATA : b.QUA_DATA + 8] = bytes(8)
+            self.regs[b.ACC_DATA : b.QUA_DATA + 8] = bytes(b.MOTION_LENGTH)
             return
-        heading = self.heading_fn(time.monotonic() - self._t0) % 360.0
+        t = time.monotonic() - self._t0
+        rates, acc = self.motion_fn(t)
+        self.regs[b.ACC_DATA : b.ACC_DATA + 6] = _words(v * b.ACC_LSB_PER_MPS2 for v in acc)
+        self.regs[b.GYR_DATA : b.GYR_DATA + 6] = _words(math.degrees(v) * b.GYR_LSB_PER_DPS for v in rates)
+        heading = self.heading_fn(t) % 360.0
         eul = [round(heading * 16) % 5760, 0, 0]
         self.regs[b.EUL_DATA : b.EUL_DATA + 6] = b"".join(v.to_bytes(2, "little", signed=True) for v in eul)
         yaw = -math.radians(heading)  # counter-clockwise rotation about z
@@ -130,3 +143,8 @@ class FakeBno055(PtyDevice):
         if reg <= b.OPR_MODE < reg + n:
             self.regs[b.OPR_MODE] = 0x10 | (self.regs[b.OPR_MODE] & 0x0F)
         self._status(b.WRITE_SUCCESS)
+
+
+def _words(values) -> bytes:
+    """int16 little-endian registers, saturated as the chip's are."""
+    return b"".join(max(-32768, min(32767, round(v))).to_bytes(2, "little", signed=True) for v in values)
