@@ -206,6 +206,52 @@ def input_file(path: str | os.PathLike, what: str, *, allow_empty: bool = False)
     return p
 
 
+# ---- the planner -------------------------------------------------------------------------------
+
+DEFAULT_PLANNER = "curlnav"
+
+
+def planner_names() -> tuple[str, ...]:
+    """Every planner a command or a configuration may name: curlnav.planners' registry, read
+    when asked (a planner added there is a choice everywhere)."""
+    from curlnav.planners import PLANNERS
+
+    return tuple(PLANNERS)
+
+
+def add_planner_option(
+    parser: argparse.ArgumentParser, what: str, *, repeatable: bool = False, default: str = DEFAULT_PLANNER
+) -> None:
+    """`--planner NAME`, its choices the registry's (the help lists them and the default).
+    `what` says what it picks ("the runtime's planner"). `repeatable`: each --planner adds one
+    or a comma-separated few (the parsed value is a list, None when none was given: the
+    default stands)."""
+    names = planner_names()
+    listed = ", ".join(names)
+    if not repeatable:
+        parser.add_argument(
+            "--planner", choices=names, default=default, help=f"{what}, one of {listed} (default {default})"
+        )
+        return
+
+    def planners(text: str) -> list[str]:
+        chosen = [p.strip() for p in text.split(",") if p.strip()]
+        unknown = [p for p in chosen if p not in names]
+        if unknown or not chosen:
+            raise argparse.ArgumentTypeError(f"unknown planner {text!r}: choose from {listed}")
+        return chosen
+
+    planners.__name__ = "planner"
+    parser.add_argument(
+        "--planner",
+        type=planners,
+        action="extend",
+        default=None,
+        metavar="NAME[,NAME...]",
+        help=f"{what}, of {listed} (repeatable, or several comma-separated; default {default})",
+    )
+
+
 # ---- outputs ---------------------------------------------------------------------------------
 
 FORCE_HINT = "--force writes over it, or give a new name"
@@ -272,12 +318,14 @@ def output_folder(
 
 
 __all__ = [
+    "DEFAULT_PLANNER",
     "EXAMPLES",
     "EXTRAS",
     "FORCE_HINT",
     "NEGATIVE_VALUE",
     "RENAMED",
     "add_force_option",
+    "add_planner_option",
     "apply_conventions",
     "finite_float",
     "input_file",
@@ -285,4 +333,5 @@ __all__ = [
     "number",
     "output_file",
     "output_folder",
+    "planner_names",
 ]

@@ -309,7 +309,11 @@ def test_cli_writes_reports_and_a_markdown_table(tmp_path, capsys):
     ],
 )
 def test_cli_refuses_bad_input(argv, message, capsys):
-    assert main(["bench", "nav", *argv]) == 2
+    try:
+        status = main(["bench", "nav", *argv])
+    except SystemExit as exc:  # refused by the parser (an unknown --planner), as a usage error
+        status = exc.code
+    assert status == 2
     assert message in capsys.readouterr().err
 
 

@@ -65,7 +65,7 @@ def test_good_config_loads_with_defaults(tmp_path):
         ),
         ('port = "/dev/ttyACM0"', 'port = "/dev/ttyACM0"\nbaudrate = 12345', "lidar.baudrate", "baud rate"),
         ("[guidance]", "[gudiance]", "gudiance", "unknown section"),
-        ("cruise = 0.5", 'cruise = 0.5\nplanner = "astar"', "guidance.planner", "'curlnav', 'paper'"),
+        ("cruise = 0.5", 'cruise = 0.5\nplanner = "astar"', "guidance.planner", "'paper', 'curlnav', 'apf'"),
         ("ttl_ms = 300", "ttl_ms = 300\ntelemetry_period_ms = 5", "firmware.telemetry_period_ms", "10..1000"),
         ("cruise = 0.5", "cruise = 0.5\nsigma2 = 6.0", "guidance.sigma2", "only the paper's planner"),
         ("cruise = 0.5", "cruise = 0.5\nt0 = -1.0", "guidance.t0", "0.0..100.0"),

@@ -15,9 +15,9 @@ from pathlib import Path
 
 from curlnav.bench.nav import BenchSetup, run_bench
 from curlnav.bench.worlds import GENERATED_KINDS, WorldsError, generate, load_barn_dir
-from curlnav.clikit import add_force_option, output_file, output_folder
+from curlnav.clikit import DEFAULT_PLANNER, add_force_option, add_planner_option, output_file, output_folder
 from curlnav.errors import CliError
-from curlnav.planners import PLANNERS, make_planner
+from curlnav.planners import make_planner
 
 # BARN's published result for ROS move_base DWA (Gazebo, 50 worlds x 10 runs), from its README.
 BARN_DWA = {"success_rate": 0.88, "collision_rate": 0.048, "timeout_rate": 0.072, "mean_score": 0.169}
@@ -51,12 +51,7 @@ def register(subparsers) -> None:
         metavar="S",
         help="seed of the generated worlds and of the sensor noise (default 0)",
     )
-    p.add_argument(
-        "--planner",
-        metavar="NAME",
-        action="append",
-        help=f"planner to run: {', '.join(PLANNERS)} (repeatable; default curlnav)",
-    )
+    add_planner_option(p, "planner to run", repeatable=True)
     p.add_argument(
         "--out",
         metavar="FILE.json",
@@ -129,12 +124,7 @@ def check_outputs(args, labels: list[str]) -> None:
 
 
 def run(args) -> int:
-    planners = []
-    for item in args.planner or ["curlnav"]:
-        planners += [p for p in item.split(",") if p]
-    for name in planners:
-        if name not in PLANNERS:
-            raise CliError(f"unknown planner {name!r}: choose from {', '.join(PLANNERS)}")
+    planners = args.planner or [DEFAULT_PLANNER]  # the parser has checked each name
     if args.jobs < 0:
         raise CliError(f"--jobs must be 0 (one per core) or more, got {args.jobs}")
     overrides = [_setting(item, "--set") for item in args.set]

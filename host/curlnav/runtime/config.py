@@ -7,7 +7,7 @@
     [firmware]  port, baudrate, ttl_ms, telemetry_period_ms, calibration (optional motor
                 calibration file from `curlnav calibrate`: the board is given it at start
                 unless it holds it already)
-    [guidance]  planner ("curlnav" or "paper"), cruise, goal_tolerance_m, clearance_m,
+    [guidance]  planner (one of curlnav.planners': "curlnav", "paper", "apf", ...), cruise, goal_tolerance_m, clearance_m,
                 stale_after_s, alignment_speed, alignment_distance_m (the start-up straight
                 run for the heading), and the field constants t0, h0, s0 (each planner's own
                 default when left out) and sigma2 (the paper's planner only)
@@ -68,6 +68,13 @@ def _choice(*options):
     return check
 
 
+def _planner(v):
+    from curlnav.clikit import planner_names
+
+    names = planner_names()  # curlnav.planners' registry: a planner added there is a choice here
+    return "" if v in names else f"must be one of {', '.join(repr(o) for o in names)}"
+
+
 def _baud(v):
     return (
         ""
@@ -109,7 +116,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "calibration": (str, "", lambda v: ""),
     },
     "guidance": {
-        "planner": (str, "curlnav", _choice("curlnav", "paper")),
+        "planner": (str, "curlnav", _planner),
         "cruise": (float, 0.5, _range(0.01, 1.0)),
         "goal_tolerance_m": (float, 0.3, _positive),
         "clearance_m": (float, 0.15, _range(0.0, 5.0)),
@@ -259,6 +266,17 @@ def config_from_dict(data: dict, source: str = "", base_dir: Path | None = None)
             f"only the paper's planner takes it (planner = 'paper'); {g['planner']!r} sizes its field from clearance_m",
             source,
         )
+    if g["planner"] != "paper":
+        from curlnav.runtime.cycle import planner_settings
+
+        takes = planner_settings(g["planner"])
+        for key in ("t0", "h0", "s0"):
+            if g[key] is not None and key not in takes:
+                raise ConfigError(
+                    f"guidance.{key}",
+                    f"the {g['planner']!r} planner has no such constant (its settings: {', '.join(takes)})",
+                    source,
+                )
     for section, read in (("imu", _read_imu_calibration), ("firmware", _read_motor_calibration)):
         cal = sections[section]["calibration"]
         if not cal:

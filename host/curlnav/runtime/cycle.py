@@ -72,6 +72,7 @@ class ControlCycle:
         if not (goal_tolerance_m > 0.0 and math.isfinite(goal_tolerance_m)):
             raise ValueError(f"goal_tolerance_m must be positive, got {goal_tolerance_m}")
         self.target = (tx, ty)
+        self._config = config or GuidanceConfig()  # for a planner with no curl field of its own
         self._paper = planner is None  # the cycle's own paper planner, at the cruise ratio
         if planner is None:
             planner = PaperPlanner.with_config(config or GuidanceConfig(), ratio=float(cruise))
@@ -103,8 +104,10 @@ class ControlCycle:
 
     @property
     def guidance_config(self) -> GuidanceConfig:
-        """The constants the planner's field is computed with."""
-        return self.guidance.config
+        """The constants the planner's field is computed with; for a planner without a curl
+        field (apf, dwa) the robot's own, which the logs' T/H/S split is drawn with."""
+        guidance = getattr(self.planner, "guidance", None)
+        return self._config if guidance is None else guidance.config
 
     def step(self, estimate: Estimate, hard_hits, soft_hits=None, scan=None) -> WheelCommand:
         """`scan`: (beam angles from the heading, ranges in m with NaN for no return), for a
@@ -145,6 +148,15 @@ _NO_SCAN = np.empty(0)
 _NO_HITS = np.empty((0, 2))
 
 
+def planner_settings(name: str) -> tuple[str, ...]:
+    """The setting names of a `curlnav.planners` planner."""
+    import dataclasses
+
+    from curlnav.planners import PLANNERS
+
+    return tuple(f.name for f in dataclasses.fields(PLANNERS[name].Settings))
+
+
 def control_cycle(config, target, guidance: GuidanceConfig | None = None) -> ControlCycle:
     """The control cycle a runtime configuration asks for (`curlnav.runtime.config`): its
     planner for its robot, or the paper's guidance with `guidance` (default: the robot's size
@@ -155,9 +167,9 @@ def control_cycle(config, target, guidance: GuidanceConfig | None = None) -> Con
         from curlnav.planners import RobotSpec, make_planner
 
         robot = RobotSpec(length=r.length_m, width=r.width_m, track=r.track_m, max_speed=r.max_speed_mps)
-        planner = make_planner(
-            g.planner, robot, {"clearance": g.clearance_m, "cruise_speed": g.cruise * r.max_speed_mps, **g.constants()}
-        )
+        overrides = {"clearance": g.clearance_m, "cruise_speed": g.cruise * r.max_speed_mps, **g.constants()}
+        takes = planner_settings(g.planner)  # clearance_m is every planner's; apf sizes by rho_0
+        planner = make_planner(g.planner, robot, {k: v for k, v in overrides.items() if k in takes})
     # the field's L is across the robot (its width), W along it (its length), as the planners'
     guidance = guidance or GuidanceConfig(
         track=r.width_m, wheelbase=r.length_m, clearance=g.clearance_m, **g.constants()

@@ -720,19 +720,14 @@ def register(subparsers) -> None:
     p.add_argument(
         "--out", type=Path, metavar="DIR", help="output folder (default out/twin/SCENARIO, replaced by each run)"
     )
-    from curlnav.clikit import add_force_option
+    from curlnav.clikit import add_force_option, add_planner_option
 
     add_force_option(p)
     p.add_argument(
         "--max-time", type=float, metavar="S", help="stop after S seconds (simulated; wall seconds with --realtime)"
     )
     add_foxglove_option(p)
-    p.add_argument(
-        "--planner",
-        choices=("curlnav", "paper"),
-        default="curlnav",
-        help="the runtime's planner (default curlnav; paper: the paper's guidance and steering as printed)",
-    )
+    add_planner_option(p, "the runtime's planner (paper: the paper's guidance and steering as printed)")
     p.add_argument(
         "--realtime",
         action="store_true",
