@@ -115,3 +115,29 @@ def _scan():
     from curlnav.drivers.urg04lx import Scan
 
     return Scan(np.full(682, 2000, dtype=np.int32), 44, 1, 0, 99.99, 99.99, 0)
+
+
+def test_a_value_the_planner_refuses_is_named_by_the_configuration_key(monkeypatch: pytest.MonkeyPatch) -> None:
+    """control_cycle hands guidance.cruise x robot.max_speed_mps to the planner as its
+    cruise_speed, and guidance.clearance_m as clearance: a planner that refuses one is
+    reported under the key the file has, before anything opens."""
+    import dataclasses
+
+    from curlnav.errors import SettingError
+
+    @dataclasses.dataclass(frozen=True)
+    class SlowSettings:
+        cruise_speed: float = 0.1
+        clearance: float = 0.1
+
+        def __post_init__(self) -> None:
+            if self.cruise_speed > 0.2:
+                raise SettingError("SlowSettings", "cruise_speed", f"must be at most 0.2 m/s, got {self.cruise_speed}")
+
+    class Slow(PotentialFieldPlanner):
+        Settings = SlowSettings  # type: ignore[assignment]
+
+    monkeypatch.setitem(PLANNERS, "slow", Slow)
+    with pytest.raises(ConfigError, match=r"^robot.toml: guidance.cruise: must be at most 0.2 m/s, got 0.5$"):
+        _config(planner="slow", cruise=0.5)  # 0.5 x the default max_speed_mps 1.0
+    assert _config(planner="slow", cruise=0.1).guidance.cruise == 0.1

@@ -304,8 +304,11 @@ def test_cli_writes_reports_and_a_markdown_table(tmp_path, capsys):
         (["--generate", "gap", "--sweep", "t0=0.1,0.2", "--out", "x.json"], "must contain {planner}"),
         (["--generate", "gap", "--sweep", "t0="], "NAME=VALUE"),
         (["--generate", "gap", "--set", "t0"], "NAME=VALUE"),
-        (["--generate", "gap", "--set", "sigma=2"], "has no setting 'sigma'"),
-        (["--generate", "gap", "--set", "t0=fast"], "must be a number"),
+        (["--generate", "gap", "--set", "sigma=2"], "--set sigma=2: is not a setting of the curlnav planner"),
+        (["--generate", "gap", "--set", "t0=fast"], "curlnav: --set t0=fast: must be a number, got 'fast'\n"),
+        (["--generate", "gap", "--set", "cruise_speed=-2"], "curlnav: --set cruise_speed=-2: must be positive"),
+        (["--generate", "gap", "--sweep", "t0=0.1,nan"], "curlnav: --sweep t0=nan: must be finite, got 'nan'\n"),
+        (["--generate", "gap", "--planner", "apf", "--set", "t0=1"], "--set t0=1: is not a setting of the apf planner"),
     ],
 )
 def test_cli_refuses_bad_input(argv, message, capsys):

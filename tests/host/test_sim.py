@@ -242,7 +242,7 @@ def test_lidar_sees_no_zero_radius_points_and_refuses_bad_settings():
     assert np.isfinite(Lidar().scan(World(points=[[1.0, 0.0]], point_radius=0.1), (0, 0, 0))).any()
     with pytest.raises(ValueError, match="dropout"):
         Lidar(dropout=1.5)
-    with pytest.raises(ValueError, match="ranges"):
+    with pytest.raises(ValueError, match="max_range_m must be more than min_range_m"):
         Lidar(min_range_m=6.0)
 
 
@@ -271,7 +271,9 @@ def test_camera_reports_soft_points_in_view_only():
         ("target = [40.0, 17.5]", "target = [40.0]", r"run.target: must have 2 numbers"),
         ("target = [40.0, 17.5]", "", r"run.target: missing"),
         ('sensing = "direct"', 'sensing = "psychic"', r"run.sensing: must be one of direct, sensors"),
-        ("t0 = 0.01", "t0 = -1.0", r"guidance: GuidanceConfig.t0"),
+        ("t0 = 0.01", "t0 = -1.0", r"guidance.t0: must be at least 0, got -1.0$"),
+        ("t0 = 0.01", "t0 = 0.01\nhysteresis = 0.5", r"guidance.hysteresis: must be at least 1, got 0.5$"),
+        ("t0 = 0.01", "t0 = 0.01\npass_width = 'wide'", r"guidance.pass_width: must be a number, got 'wide'$"),
         ("t0 = 0.01", "tee0 = 0.01", r"guidance.tee0: unknown key"),
         ('outcome = "reached"', 'outcome = "glory"', r"expect.outcome: must be one"),
         ("point_radius_m = 0.0", "point_radius_m = 0.0\ncircles = [[1, 2]]", r"world.circles: row 1 must be 3 numbers"),
@@ -293,6 +295,38 @@ def test_bad_scenario_files_are_refused_naming_file_and_key(tmp_path, old, new, 
     with pytest.raises(ScenarioError, match=message) as err:
         load_scenario(path)
     assert str(path) in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "old,new,message",
+    [
+        ("grid_m = 0.2", "grid_m = 0.0", r"camera.grid_m: must be positive, got 0.0$"),
+        ("fov_deg = 70.0", "fov_deg = 400.0", r"camera.fov_deg: must be in \(0, 360\], got 400.0$"),
+        ("[camera]", "[lidar]\nsteps = 1\n\n[camera]", r"lidar.steps: must be >= 2, got 1$"),
+        ("[camera]", "[lidar]\ndropout = 1.5\n\n[camera]", r"lidar.dropout: must be in \[0, 1\], got 1.5$"),
+        ("[camera]", "[lidar]\nmax_range_m = 0.01\n\n[camera]", r"lidar.max_range_m: must be more than min_range_m"),
+        (
+            "[camera]",
+            "[plant.motor]\ndead_band = 1.0\n\n[camera]",
+            r"plant.motor.dead_band: must be in \[0, 1\), got 1.0$",
+        ),
+        ("[camera]", "[plant.motor]\ngamma = 0\n\n[camera]", r"plant.motor.gamma: must be a positive number"),
+        ("track_m = 0.2", "track_m = 0.2\nfootprint_m = [0.1, 0.2]", None),  # a good one: loads
+    ],
+)
+def test_sensor_and_plant_values_are_refused_by_the_key_the_file_sets(tmp_path, old, new, message):
+    """Refused by the sensor's or motor's own checks, named as the scenario file names them
+    (lidar.steps, plant.motor.dead_band), never by the class field behind them."""
+    path = tmp_path / "bad.toml"
+    text = (PAPER_SPARSE.parent / "soft-patch.toml").read_text()
+    assert old in text
+    path.write_text(text.replace(old, new, 1))
+    if message is None:
+        assert load_scenario(path).camera is not None
+        return
+    with pytest.raises(ScenarioError, match=message) as err:
+        load_scenario(path)
+    assert str(err.value).startswith(f"{path}: ") and len(str(err.value).splitlines()) == 1
 
 
 def test_unknown_scenario_name_lists_the_packaged_ones():

@@ -16,7 +16,7 @@ from pathlib import Path
 from curlnav.bench.nav import BenchSetup, run_bench
 from curlnav.bench.worlds import GENERATED_KINDS, WorldsError, generate, load_barn_dir
 from curlnav.clikit import DEFAULT_PLANNER, add_force_option, add_planner_option, output_file, output_folder
-from curlnav.errors import CliError
+from curlnav.errors import CliError, SettingError
 from curlnav.planners import make_planner
 
 # BARN's published result for ROS move_base DWA (Gazebo, 50 worlds x 10 runs), from its README.
@@ -139,6 +139,10 @@ def run(args) -> int:
             chosen = overrides + extra
             try:
                 make_planner(name, BenchSetup().robot, dict(chosen))
+            except SettingError as exc:  # named as the user wrote it: --set cruise_speed=-2
+                option = "--sweep" if any(k == exc.field for k, _ in extra) else "--set"
+                given = dict(chosen)[exc.field]
+                raise CliError(f"{option} {exc.field}={given}: {exc.problem}") from None
             except ValueError as exc:
                 raise CliError(f"--set/--sweep: {exc}") from None
             label = " ".join([name] + [f"{k}={v}" for k, v in extra])

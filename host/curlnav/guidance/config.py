@@ -9,6 +9,8 @@ import math
 import numbers
 from dataclasses import dataclass, field
 
+from curlnav.errors import SettingError
+
 # The paper's robot (L between the wheels of one axle, W between the axles) and sigma^2 = 6 m^2:
 # (max(L, W)/2 + clearance)^2 / ln 2 = 6  gives  clearance = sqrt(6 ln 2) - 0.1.
 _PAPER_SIGMA2 = 6.0
@@ -76,11 +78,11 @@ class GuidanceConfig:
 
 def _require(name: str, value: object, *, minimum: float, strict: bool) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"GuidanceConfig.{name} must be a number, got {value!r}")
+        raise SettingError("GuidanceConfig", name, f"must be a number, got {value!r}")
     number = float(value)
     if not math.isfinite(number):
-        raise ValueError(f"GuidanceConfig.{name} must be finite, got {value!r}")
+        raise SettingError("GuidanceConfig", name, f"must be finite, got {value!r}")
     if number < minimum or (strict and number == minimum):
         bound = "greater than" if strict else "at least"
-        raise ValueError(f"GuidanceConfig.{name} must be {bound} {minimum:g}, got {value!r}")
+        raise SettingError("GuidanceConfig", name, f"must be {bound} {minimum:g}, got {value!r}")
     return number

@@ -12,6 +12,7 @@ import dataclasses
 import math
 from collections.abc import Mapping
 
+from curlnav.errors import SettingError
 from curlnav.planners.apf import PotentialFieldPlanner
 from curlnav.planners.base import Command, Observation, Planner, RobotSpec
 from curlnav.planners.curlnav import CurlnavPlanner
@@ -38,22 +39,29 @@ def make_planner(
         fields = {f.name: f for f in dataclasses.fields(settings)}
         changes = {}
         for key, value in overrides.items():
+
+            def bad(problem: str, message: str | None = None, key=key) -> SettingError:
+                return SettingError(f"planner {name!r}", key, problem, message or f"setting {key!r} {problem}")
+
             if key not in fields:
-                raise ValueError(f"planner {name!r} has no setting {key!r}: its settings are {', '.join(fields)}")
+                raise bad(
+                    f"is not a setting of the {name} planner: its settings are {', '.join(fields)}",
+                    f"planner {name!r} has no setting {key!r}: its settings are {', '.join(fields)}",
+                )
             kind = type(getattr(settings, key))
             try:
                 number = float(value)
             except (TypeError, ValueError):
-                raise ValueError(f"setting {key!r} must be a number, got {value!r}") from None
+                raise bad(f"must be a number, got {value!r}") from None
             if not math.isfinite(number):
-                raise ValueError(f"setting {key!r} must be finite, got {value!r}")
+                raise bad(f"must be finite, got {value!r}")
             # every setting is a gain, a distance, a time or a speed: none is negative, and a
             # planner that may not move or turn (a zero speed or rate) would never arrive
             positive = key.endswith(("_speed", "_rate", "cell", "max_failures"))
             if number < 0 or (positive and number == 0):
-                raise ValueError(f"setting {key!r} must be {'positive' if positive else 'at least 0'}, got {value!r}")
+                raise bad(f"must be {'positive' if positive else 'at least 0'}, got {value!r}")
             if kind is int and number != int(number):
-                raise ValueError(f"setting {key!r} must be a whole number, got {value!r}")
+                raise bad(f"must be a whole number, got {value!r}")
             changes[key] = kind(number)
         settings = dataclasses.replace(settings, **changes)
     return cls(robot or RobotSpec(), settings)

@@ -288,7 +288,37 @@ def config_from_dict(data: dict, source: str = "", base_dir: Path | None = None)
         if problem:
             raise ConfigError(f"{section}.calibration", problem, source)
         sections[section]["calibration"] = str(path)
-    return RuntimeConfig(**{s: _CLASSES[s](**v) for s, v in sections.items()})
+    config = RuntimeConfig(**{s: _CLASSES[s](**v) for s, v in sections.items()})
+    _check_control_cycle(config, source)
+    return config
+
+
+# What the control cycle's pieces call the keys they are built from (control_cycle): the
+# guidance's size is the robot's body, the planners' settings are guidance's keys.
+_CYCLE_KEYS = {
+    "track": "robot.width_m",
+    "wheelbase": "robot.length_m",
+    "clearance": "guidance.clearance_m",
+    "cruise_speed": "guidance.cruise",  # x robot.max_speed_mps
+    **{k: f"guidance.{k}" for k in ("t0", "h0", "s0", "sigma2")},
+}
+
+
+def _check_control_cycle(config: RuntimeConfig, source: str) -> None:
+    """Build the control cycle once, so that a value its planner or guidance refuses is
+    refused now, by the key the file has it under (`guidance.cruise`, not `cruise_speed`)."""
+    from curlnav.errors import SettingError
+    from curlnav.runtime.cycle import control_cycle
+
+    try:
+        control_cycle(config, (0.0, 0.0))
+    except SettingError as exc:
+        key = _CYCLE_KEYS.get(exc.field)
+        if key is None:
+            raise ConfigError(
+                "guidance", f"the {config.guidance.planner!r} planner refuses it: {exc}", source
+            ) from None
+        raise ConfigError(key, exc.problem, source) from None
 
 
 def _read_imu_calibration(path: Path) -> str:

@@ -16,6 +16,8 @@ import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+from curlnav.errors import SettingError
+
 
 @runtime_checkable
 class Plant(Protocol):
@@ -74,14 +76,17 @@ class MotorPlant:
     name: str = "motor"
 
     def __post_init__(self) -> None:
+        def bad(key: str, problem: str) -> SettingError:
+            return SettingError("motor", key, problem, f"motor {key} {problem}")
+
         if not (self.gamma > 0 and math.isfinite(self.gamma)):
-            raise ValueError(f"motor gamma must be a positive number (1/s), got {self.gamma}")
+            raise bad("gamma", f"must be a positive number (1/s), got {self.gamma}")
         if not (0.0 <= self.dead_band < 1.0):
-            raise ValueError(f"motor dead_band must be in [0, 1), got {self.dead_band}")
+            raise bad("dead_band", f"must be in [0, 1), got {self.dead_band}")
         for key in ("gain_left_forward", "gain_left_reverse", "gain_right_forward", "gain_right_reverse"):
             g = getattr(self, key)
             if not (math.isfinite(g) and g >= 0):
-                raise ValueError(f"motor {key} must be a number >= 0, got {g}")
+                raise bad(key, f"must be a number >= 0, got {g}")
         self.reset()
 
     def reset(self) -> None:

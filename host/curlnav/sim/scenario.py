@@ -19,6 +19,7 @@ from typing import Any, NoReturn, overload
 
 import numpy as np
 
+from curlnav.errors import SettingError
 from curlnav.guidance import GuidanceConfig
 from curlnav.sim.plant import IdealPlant, MotorPlant, Plant
 from curlnav.sim.sensors import Camera, Lidar
@@ -390,6 +391,8 @@ def _parse(data: dict, path: Path) -> Scenario:
     plant.done()
     try:
         MotorPlant(cruise, **motor)
+    except SettingError as exc:  # its fields are the table's keys
+        motor_t.fail(exc.field, exc.problem)
     except ValueError as exc:
         motor_t.fail(None, str(exc))
 
@@ -449,6 +452,9 @@ def _build(cls, table: _Table, keys: dict[str, str], ints: tuple[str, ...] = ())
     table.done()
     try:
         return cls(**kwargs)
+    except SettingError as exc:  # named by the key the file sets it with
+        key = next((k for k, arg in keys.items() if arg == exc.field), exc.field)
+        table.fail(key, exc.problem)
     except ValueError as exc:
         table.fail(None, str(exc))
 
@@ -535,5 +541,8 @@ def make_guidance_config(scenario: Scenario, config_cls):
             raise ScenarioError(f"{scenario.path}: guidance.{key}: must be a number or a string, got {value!r}")
     try:
         return config_cls(track=scenario.track, wheelbase=scenario.wheelbase, **scenario.guidance)
+    except SettingError as exc:  # the key as the file has it: guidance.t0, robot.track_m
+        key = {"track": "robot.track_m", "wheelbase": "robot.wheelbase_m"}.get(exc.field, f"guidance.{exc.field}")
+        raise ScenarioError(f"{scenario.path}: {key}: {exc.problem}") from exc
     except (TypeError, ValueError) as exc:
         raise ScenarioError(f"{scenario.path}: guidance: {exc}") from exc

@@ -12,8 +12,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from curlnav.errors import SettingError
 from curlnav.geometry import wrap_angle
 from curlnav.sim.world import World
+
+
+def _bad(sensor: str, name: str, problem: str) -> SettingError:
+    return SettingError(sensor, name, problem, f"{sensor} {name} {problem}")
 
 
 @dataclass
@@ -37,15 +42,21 @@ class Lidar:
 
     def __post_init__(self) -> None:
         if not (0 < self.fov_deg <= 360):
-            raise ValueError(f"lidar fov_deg must be in (0, 360], got {self.fov_deg}")
+            raise _bad("lidar", "fov_deg", f"must be in (0, 360], got {self.fov_deg}")
         if self.steps < 2:
-            raise ValueError(f"lidar steps must be >= 2, got {self.steps}")
-        if not (0 <= self.min_range_m < self.max_range_m):
-            raise ValueError(f"lidar ranges must satisfy 0 <= min < max, got {self.min_range_m}, {self.max_range_m}")
+            raise _bad("lidar", "steps", f"must be >= 2, got {self.steps}")
+        if self.min_range_m < 0:
+            raise _bad("lidar", "min_range_m", f"must be >= 0, got {self.min_range_m}")
+        if not self.min_range_m < self.max_range_m:
+            raise _bad(
+                "lidar", "max_range_m", f"must be more than min_range_m ({self.min_range_m}), got {self.max_range_m}"
+            )
         if self.rate_hz <= 0:
-            raise ValueError(f"lidar rate_hz must be positive, got {self.rate_hz}")
-        if self.range_noise_m < 0 or not (0 <= self.dropout <= 1):
-            raise ValueError("lidar range_noise_m must be >= 0 and dropout in [0, 1]")
+            raise _bad("lidar", "rate_hz", f"must be positive, got {self.rate_hz}")
+        if self.range_noise_m < 0:
+            raise _bad("lidar", "range_noise_m", f"must be >= 0, got {self.range_noise_m}")
+        if not (0 <= self.dropout <= 1):
+            raise _bad("lidar", "dropout", f"must be in [0, 1], got {self.dropout}")
         self.rng = np.random.default_rng(self.seed)
         half = np.radians(self.fov_deg) / 2
         #: Beam angles relative to the heading, radians, first step on the right. A full
@@ -169,9 +180,10 @@ class Camera:
 
     def __post_init__(self) -> None:
         if not (0 < self.fov_deg <= 360):
-            raise ValueError(f"camera fov_deg must be in (0, 360], got {self.fov_deg}")
-        if self.range_m <= 0 or self.grid_m <= 0 or self.rate_hz <= 0:
-            raise ValueError("camera range_m, grid_m and rate_hz must be positive")
+            raise _bad("camera", "fov_deg", f"must be in (0, 360], got {self.fov_deg}")
+        for name in ("range_m", "grid_m", "rate_hz"):
+            if getattr(self, name) <= 0:
+                raise _bad("camera", name, f"must be positive, got {getattr(self, name)}")
         self._samples: np.ndarray | None = None
         self._world: World | None = None
 
