@@ -9,4 +9,4 @@ ros-bags: setup
 	$(PY) tools/urglog_to_bags.py --log $(URG_LOG) --out $(BUILD)/ros
 bag-replay: ros-bags
 	$(VENV)/bin/curlnav bag-replay $(BUILD)/ros/urg04lx-mines.bag --scan /scan --odom /odom \
-		--target 5,0 --out out/bag-replay
+		--target 5,0 --out out/bag-replay --force

@@ -177,6 +177,24 @@ def number(
     return parse
 
 
+def coordinates(option: str, form: str = "X,Y", unit: str = "metres"):
+    """An argparse type: comma-separated finite numbers, as many as `form` names ("X,Y",
+    "X,Y,YAW_DEG"); the error names the option, the form and the value."""
+    count = form.count(",") + 1
+
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(v) for v in text.split(","))
+        except ValueError:
+            values = ()
+        if len(values) != count or not all(math.isfinite(v) for v in values):
+            raise argparse.ArgumentTypeError(f"{option} must be {form} ({unit}: finite numbers), got {text!r}")
+        return values
+
+    parse.__name__ = option.lstrip("-")
+    return parse
+
+
 def finite_float(text: str, option: str) -> float:
     """One finite number from text (a `NAME=VALUE` setting, a field of a list), or a CliError."""
     try:
@@ -327,6 +345,7 @@ __all__ = [
     "add_force_option",
     "add_planner_option",
     "apply_conventions",
+    "coordinates",
     "finite_float",
     "input_file",
     "missing_extra",

@@ -297,3 +297,34 @@ def test_a_bag_without_the_mount_transform_asks_for_one(tmp_path: Path, capsys: 
     assert status == 0
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert summary["mount"]["x"] == 0.3 and summary["mount"]["from"] == "given"
+
+
+def test_a_named_out_folder_with_results_is_kept_unless_force(
+    bags: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    out = tmp_path / "earlier"
+    out.mkdir()
+    (out / "summary.json").write_text('{"cycles": 1}\n')
+    args = [str(bags["ros1"]), "--scan", "/scan", "--odom", "/odom", "--limit", "3", "--out", str(out)]
+    err = _fails(capsys, *args)
+    assert "already holds summary.json" in err and "--force" in err
+    assert (out / "summary.json").read_text() == '{"cycles": 1}\n' and not (out / "commands.csv").exists()
+    assert main(["bag-replay", *args, "--target", "1,0", "--force"]) == 0
+    assert json.loads((out / "summary.json").read_text())["cycles"] == 3
+
+
+@pytest.mark.parametrize(
+    "option, value, words",
+    [
+        ("--target", "1", "--target must be X,Y"),
+        ("--mount", "0.1,0", "--mount must be X,Y,YAW_DEG"),
+        ("--limit", "0", "--limit"),
+    ],
+)
+def test_bad_option_values_are_one_line(
+    option: str, value: str, words: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        main(["bag-replay", "x.bag", "--scan", "/scan", "--odom", "/odom", "--target", "1,0", option, value])
+    err = capsys.readouterr().err.strip()
+    assert exit_.value.code == 2 and len(err.splitlines()) == 1 and words in err

@@ -74,7 +74,7 @@ def test_a_log_without_the_robot_exports_what_it_can_and_says_what_not(
 
 def test_export_refuses_what_is_not_a_run_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["log", "export", str(tmp_path / "none.mcap"), "--ros2", str(tmp_path / "b")]) == 2
-    assert "does not exist" in capsys.readouterr().err
+    assert "no such file" in capsys.readouterr().err
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 64)
     assert main(["log", "export", str(junk), "--ros2", str(tmp_path / "b")]) == 2

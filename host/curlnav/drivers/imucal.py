@@ -13,6 +13,7 @@ import argparse
 import time
 from pathlib import Path
 
+from curlnav.clikit import add_force_option, number
 from curlnav.errors import CliError
 
 
@@ -32,20 +33,22 @@ def register(subparsers) -> None:
         metavar="FILE",
         help="where to save the offsets (an existing file is kept unless --force)",
     )
-    p.add_argument("--force", action="store_true", help="write over an existing --out FILE")
-    p.add_argument("--timeout", type=float, default=300.0, metavar="S", help="give up after S seconds (default 300)")
+    add_force_option(p)
+    p.add_argument(
+        "--timeout",
+        type=number("--max-time", positive=True, unit="seconds"),
+        default=300.0,
+        metavar="S",
+        help="give up after S seconds (default 300)",
+    )
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
-    import math
-
     from curlnav.clikit import output_file
     from curlnav.drivers.bno055 import Bno055
     from curlnav.drivers.errors import DriverError
 
-    if not (math.isfinite(args.timeout) and args.timeout > 0):
-        raise CliError(f"imu-calibration: --max-time must be positive, got {args.timeout}")
     # checked before the minutes of moving the sensor about, not after
     output_file(args.save, "imu-calibration: --out", force=args.force)
     try:

@@ -14,7 +14,10 @@ import math
 from pathlib import Path
 from typing import Any
 
+from curlnav.clikit import add_force_option, coordinates, input_file, number, output_folder
 from curlnav.errors import CliError
+
+RESULTS = ("commands.csv", "bag-replay.png", "summary.json")  # what bag-replay writes into --out
 
 
 def register(subparsers: Any) -> None:
@@ -40,7 +43,7 @@ def register(subparsers: Any) -> None:
         metavar="DIR",
         help="the bag folder to write (must not exist, unless --force)",
     )
-    e.add_argument("--force", action="store_true", help="replace DIR if it exists")
+    add_force_option(e)
     e.set_defaults(func=export_main)
 
     def log_help(args: argparse.Namespace) -> int:
@@ -61,7 +64,13 @@ def register(subparsers: Any) -> None:
     b.add_argument("--scan", required=True, metavar="TOPIC", help="sensor_msgs/LaserScan topic")
     b.add_argument("--odom", required=True, metavar="TOPIC", help="nav_msgs/Odometry topic")
     b.add_argument("--imu", metavar="TOPIC", help="sensor_msgs/Imu topic: the heading from its orientation")
-    b.add_argument("--target", required=True, metavar="X,Y", help="the target in the odometry's frame, metres")
+    b.add_argument(
+        "--target",
+        type=coordinates("--target"),
+        required=True,
+        metavar="X,Y",
+        help="the target in the odometry's frame",
+    )
     b.add_argument(
         "--config",
         type=Path,
@@ -70,21 +79,28 @@ def register(subparsers: Any) -> None:
         "the bag has no transform); default: the Mines robot of the URG-04LX log",
     )
     b.add_argument(
-        "--mount", metavar="X,Y,YAW_DEG", help="the LIDAR's mount on the robot, instead of the bag's transforms"
+        "--mount",
+        type=coordinates("--mount", "X,Y,YAW_DEG", "metres, degrees"),
+        metavar="X,Y,YAW_DEG",
+        help="the LIDAR's mount on the robot, instead of the bag's transforms",
     )
     b.add_argument(
         "--no-deskew", action="store_true", help="place every beam from the scan's stamp, even with a time_increment"
     )
-    b.add_argument("--limit", type=int, metavar="N", help="replay only the first N scans")
-    b.add_argument("--out", type=Path, help="output folder (default out/bag-replay/BAG-NAME)")
+    b.add_argument(
+        "--limit", type=number("--limit", kind=int, minimum=1), metavar="N", help="replay only the first N scans"
+    )
+    b.add_argument(
+        "--out", type=Path, metavar="DIR", help="output folder (default out/bag-replay/BAG-NAME, replaced by each run)"
+    )
+    add_force_option(b)
     b.set_defaults(func=bag_replay_main)
 
 
 def export_main(args: argparse.Namespace) -> int:
     from curlnav.ros.export import describe, export_ros2
 
-    if not args.log.is_file():
-        raise CliError(f"log export: {args.log} does not exist")
+    input_file(args.log, "log export: LOG")
     try:
         report = export_ros2(args.log, args.ros2, overwrite=args.force)
     except (ValueError, KeyError) as exc:
@@ -95,28 +111,23 @@ def export_main(args: argparse.Namespace) -> int:
     return 0
 
 
-def _numbers(text: str, n: int, option: str) -> list[float]:
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        values = []
-    if len(values) != n or not all(math.isfinite(v) for v in values):
-        form = {2: "X,Y", 3: "X,Y,YAW_DEG"}[n]
-        raise CliError(f"bag-replay: {option} {text!r}: give {form} (numbers)")
-    return values
-
-
 def bag_replay_main(args: argparse.Namespace) -> int:
     from curlnav.perception.lidar import LidarMount
     from curlnav.ros.bagreplay import describe, replay_bag, write_outputs
     from curlnav.ros.bags import BagError
 
-    tx, ty = _numbers(args.target, 2, "--target")
-    if args.limit is not None and args.limit < 1:
-        raise CliError(f"bag-replay: --limit must be at least 1, got {args.limit}")
+    tx, ty = args.target
+    # the results are checked before the bag is read: a named folder's are kept unless --force
+    out = output_folder(
+        args.out or Path("out") / "bag-replay" / args.bag.name,
+        "bag-replay: --out",
+        RESULTS,
+        force=args.force,
+        replace=args.out is None,
+    )
     mount = fallback = None
     if args.mount:
-        mx, my, myaw = _numbers(args.mount, 3, "--mount")
+        mx, my, myaw = args.mount
         mount = LidarMount(mx, my, math.radians(myaw))
     config = None
     if args.config:
@@ -143,7 +154,6 @@ def bag_replay_main(args: argparse.Namespace) -> int:
         )
     except BagError as exc:
         raise CliError(f"bag-replay: {exc}") from None
-    out = args.out or Path("out") / "bag-replay" / args.bag.name
     files = write_outputs(rep, out)
     print(describe(rep))
     for name, path in files.items():
