@@ -154,7 +154,8 @@ def planner_settings(name: str) -> tuple[str, ...]:
 
     from curlnav.planners import PLANNERS
 
-    return tuple(f.name for f in dataclasses.fields(PLANNERS[name].Settings))
+    settings = PLANNERS[name].Settings  # type: ignore[attr-defined]  # every planner class has one
+    return tuple(f.name for f in dataclasses.fields(settings))
 
 
 def control_cycle(config, target, guidance: GuidanceConfig | None = None) -> ControlCycle:
