@@ -234,3 +234,22 @@ def test_export_refuses_to_overwrite_and_bad_logs(
     assert main(["log", "export", str(junk), "--ros2", str(tmp_path / "b2")]) == 2
     err = capsys.readouterr().err.strip()
     assert str(junk) in err and len(err.splitlines()) == 1
+
+
+def test_the_exported_bag_drives_bag_replay_with_its_imu_and_ground_truth(
+    twin_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Both directions meet: the bag written from the twin's log is a bag `bag-replay` reads,
+    with the true pose as the odometry and the exported IMU's orientation as the heading."""
+    import json
+
+    bag = tmp_path / "bag"
+    assert main(["log", "export", str(twin_run), "--ros2", str(bag)]) == 0
+    out = tmp_path / "replay"
+    argv = ["bag-replay", str(bag), "--scan", "/scan", "--odom", "/ground_truth/odom", "--imu", "/imu"]
+    assert main([*argv, "--target", "40,17.5", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "from tf base_link -> laser" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    _, topics = read_log(twin_run)
+    assert summary["cycles"] == summary["posed_cycles"] == len(topics["/scan"])  # each scan had its true pose
