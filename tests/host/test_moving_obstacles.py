@@ -324,11 +324,12 @@ def test_the_moving_target_line_is_met_or_not_on_its_numbers():
     assert ": NOT met" in moving_target_line("curlnav", [w("success")] * 8 + [w("timeout")] * 2)
 
 
-def test_dynamic_worlds_run_in_the_bench_with_their_own_target_line():
+def test_dynamic_worlds_run_in_the_bench_with_their_own_target_line(tmp_path):
     worlds = generate("dynamic", 2, seed=1)
-    report = run_bench(worlds, "curlnav", BenchSetup(seed=1), jobs=1, progress=False)
+    report = run_bench(worlds, "curlnav", BenchSetup(seed=1), jobs=1, progress=False, plot=(str(tmp_path), True))
     for res in report["worlds"]:
         assert res["kind"] == "dynamic" and res["outcome"] in ("success", "collision", "timeout", "no-way-through")
+        assert Path(res["plot"]).stat().st_size > 0  # the picture draws the movers' lanes and discs
     lines = target_lines([report])
     assert len(lines) == 2 and "moving-obstacle worlds: success >= 0.90, no collision against the robot" in lines[1]
     assert "collisions == 0" not in lines[0] and "mean score" not in lines[0]

@@ -59,7 +59,8 @@ def plot_run(nav: NavWorld, result: dict, footprint: Footprint, path: str | Path
         )
     )
     ax.set_aspect("equal")
-    ax.set_xlim(min(-5.0, *(w.movers[:, [0, 2]].ravel() - 0.3)), max(0.5, *(w.movers[:, [0, 2]].ravel() + 0.3)))
+    lane_x = np.concatenate([[-4.7, 0.2], w.movers[:, [0, 2]].ravel()])  # BARN's box and the lanes
+    ax.set_xlim(lane_x.min() - 0.3, lane_x.max() + 0.3)
     ax.set_ylim(min(0.0, poses[:, 1].min() - 0.5), max(14.0, nav.goal[1] + 1.0))
     ax.set_title(
         f"{result['world']} {result.get('planner', '')}\n{result['outcome']}, "
