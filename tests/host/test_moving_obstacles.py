@@ -445,3 +445,24 @@ def test_on_a_barn_world_driven_through_the_tracker_sees_no_mover():
         ranges = lidar.scan(nav.world, pose, 0.1 * k)
         moving += len(tracker.update(0.1 * k, pose, lidar.angles, ranges, lidar.hits(ranges, pose)).moving)
     assert moving == 0
+
+
+def test_without_a_scan_the_planner_steers_exactly_as_without_tracking():
+    """The runtime's cycle gives the planner hits but no raw scan: the tracker then has nothing
+    to compare and every hit is remembered as before."""
+    from curlnav.planners import make_planner
+    from curlnav.planners.base import Observation
+
+    nav = generate("dynamic", 1, seed=2)[0]
+    lidar = Lidar(fov_deg=270.0, steps=720, max_range_m=10.0)
+    on, off = (make_planner("curlnav", None, {"mover_horizon": h}) for h in (1.5, 0.0))
+    goal = np.array(nav.goal)
+    for p in (on, off):
+        p.reset(np.array(BARN_START), goal)
+    none = np.empty(0)
+    for k in range(20):
+        pose = np.array([-2.0, 3.0 + 0.1 * k, math.pi / 2])
+        hits = lidar.hits(lidar.scan(nav.world, pose, 0.1 * k), pose)
+        obs = Observation(0.1 * k, pose, np.array([0.0, 1.0]), goal, none, none, hits)
+        a, b = on.step(obs), off.step(obs)
+        assert (a.left, a.right, a.mode) == (b.left, b.right, b.mode)

@@ -14,6 +14,10 @@ of its centre, smoothed, is the mover's.
 What the planner does with it: the movers' hits are kept out of its memory (a mover's trail is
 not an obstacle) and their predicted positions over the next `horizon` seconds are added to
 what it steers round, so it keeps out of the way a mover is going.
+
+It needs the raw scan (beam angles from the heading and ranges, the beams cast from the
+observation's pose), as the simulator and the benchmark give it. A step without a scan (the
+runtime's control cycle passes none today) tracks nothing: every hit is fixed, as before.
 """
 
 from __future__ import annotations
