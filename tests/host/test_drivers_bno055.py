@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 import pytest
 
@@ -11,8 +10,10 @@ from curlnav.drivers import DeviceDisconnected, DeviceStatusError, DeviceTimeout
 from curlnav.drivers import bno055 as b
 from curlnav.drivers.bno055 import Bno055, Calibration, CalibrationStatus
 from curlnav.drivers.fakes.bno import FakeBno055
+from curlnav.drivers.fakes.clock import WaitClock
 
 pytestmark = pytest.mark.timeout(20)
+UPTIME_S = 86400.0 * 5 + 17.25  # the driver's clock at a robot's uptime, not at 0
 
 
 @pytest.fixture
@@ -142,12 +143,19 @@ def test_fake_answers_an_incomplete_command_with_a_character_timeout(imu):
     assert imu.link.read_exact(2, "timeout status", timeout=0.5) == bytes([0xEE, b.RECEIVE_CHARACTER_TIMEOUT])
 
 
-def test_silence_is_a_timeout(imu, fake):
-    fake.silent = True
-    t0 = time.monotonic()
-    with pytest.raises(DeviceTimeout, match="after 4 attempts"):
-        imu.heading_deg()
-    assert time.monotonic() - t0 < 1.5
+def test_silence_is_a_timeout_after_every_attempt_and_no_later(fake):
+    """On the driver's own clock (waits counted as asked, not as a loaded machine serves them):
+    each of the 4 attempts waits its 0.1 s for a reply and 5 ms for a late one to drain, then
+    the driver gives up. The wall-clock version is in tests/hil/test_wall_clock_bounds.py."""
+    timer = WaitClock(start=UPTIME_S)
+    with Bno055(fake.path, timeout=0.1, timer=timer) as imu:
+        assert imu.heading_deg() == pytest.approx(123.4375)
+        fake.silent = True
+        t0 = timer.now()
+        with pytest.raises(DeviceTimeout, match="after 4 attempts"):
+            imu.heading_deg()
+        elapsed = timer.now() - t0
+    assert 4 * 0.1 - 1e-6 <= elapsed <= 4 * (0.1 + 0.005) + 1e-9, elapsed
 
 
 def test_unplug_is_an_error_then_a_reconnect(imu, fake):

@@ -8,9 +8,11 @@ import pytest
 
 from curlnav.drivers import DeviceDisconnected, DeviceStatusError, DeviceTimeout, DriverError
 from curlnav.drivers.dwm1001 import Dwm1001, parse_position_line
+from curlnav.drivers.fakes.clock import WaitClock
 from curlnav.drivers.fakes.dwm import FakeDwm1001
 
 pytestmark = pytest.mark.timeout(20)
+UPTIME_S = 86400.0 * 5 + 17.25  # the driver's clock at a robot's uptime, not at 0
 
 
 @pytest.fixture
@@ -116,21 +118,35 @@ def test_malformed_lines_are_refused(line, problem):
         parse_position_line(line)
 
 
-def test_silence_is_a_timeout(uwb, fake):
-    fake.silent = True
-    t0 = time.monotonic()
-    with pytest.raises(DeviceTimeout, match="return value"):
-        uwb.pos_get()
-    assert time.monotonic() - t0 < 1.0
+def test_silence_is_a_timeout_at_its_deadline(fake):
+    """On the driver's own clock (waits counted as asked, not as a loaded machine serves them):
+    the TLV reply is given up on 0.3 s after the request, not sooner, not later. The wall-clock
+    version is in tests/hil/test_wall_clock_bounds.py."""
+    timer = WaitClock(start=UPTIME_S)
+    with Dwm1001(fake.path, timeout=0.3, timer=timer) as uwb:
+        assert uwb.pos_get().quality == 77
+        fake.silent = True
+        t0 = timer.now()
+        with pytest.raises(DeviceTimeout, match="return value"):
+            uwb.pos_get()
+        elapsed = timer.now() - t0
+    assert 0.3 - 1e-6 <= elapsed <= 0.3 + 0.005, elapsed
 
 
-def test_silent_stream_is_a_timeout(uwb, fake):
-    uwb.start_stream("lep")
-    uwb.read_position()
-    fake.silent = True
-    with pytest.raises(DeviceTimeout, match="no position line"):
-        for _ in range(200):  # lines already buffered still arrive
-            uwb.read_position()
+def test_silent_stream_is_a_timeout_at_its_deadline(fake):
+    """The lep stream stops: the buffered lines still arrive, then no position within 0.3 s of
+    the call that waits for one (on the driver's clock, as above)."""
+    timer = WaitClock(start=UPTIME_S)
+    with Dwm1001(fake.path, timeout=0.3, timer=timer) as uwb:
+        uwb.start_stream("lep")
+        uwb.read_position()
+        fake.silent = True
+        with pytest.raises(DeviceTimeout, match="no position line within 0.3 s"):
+            for _ in range(200):  # lines already buffered still arrive
+                t0 = timer.now()
+                uwb.read_position()
+        elapsed = timer.now() - t0
+    assert 0.3 - 1e-6 <= elapsed <= 0.3 + 0.005, elapsed
 
 
 def test_unplug_is_an_error_then_a_reconnect_resumes_the_stream(uwb, fake):
@@ -146,16 +162,33 @@ def test_unplug_is_an_error_then_a_reconnect_resumes_the_stream(uwb, fake):
     assert fake.shell and fake.stream == "lep"
 
 
+def wait_until(cond, what, limit_s=5.0):
+    """For a fake device's thread to get somewhere (a liveness bound, not a timing check)."""
+    deadline = time.monotonic() + limit_s
+    while not cond():
+        assert time.monotonic() < deadline, f"no {what} within {limit_s} s"
+        time.sleep(0.005)
+
+
 def test_latest_position_wins_over_a_backlog():
-    positions = iter(range(1, 10_000))
+    made = []  # position k is x = k / 100 m, on the k-th line the tag sends
+
+    def position(t):
+        made.append(t)
+        return len(made) / 100, 0.0, 0.0
+
     with (
-        FakeDwm1001(position_fn=lambda t: (next(positions) / 100, 0.0, 0.0), rate_hz=200) as fake,
+        FakeDwm1001(position_fn=position, rate_hz=200) as fake,
         Dwm1001(fake.path, timeout=0.3) as uwb,
     ):
         uwb.start_stream("lep")
-        uwb.read_position()
-        time.sleep(0.1)  # about 20 lines pile up
+        first = uwb.read_position()
+        # 20 lines pile up unread (counted, not slept for: a loaded machine sends fewer in a while)
+        wait_until(lambda: len(made) >= round(first.x_m * 100) + 21, "20 more lines")
+        sent_before = len(made) - 1  # the line being made may not be out yet
         latest = uwb.read_latest_position()
-        assert uwb.stats.stale_skipped >= 5
+        # every line already there was read and skipped: the one returned is at least as new
+        assert round(latest.x_m * 100) >= sent_before
+        assert uwb.stats.stale_skipped >= sent_before - round(first.x_m * 100) - 1
         following = uwb.read_position()
-        assert 0 < round((following.x_m - latest.x_m) * 100) <= 3  # the next line is fresh
+        assert round((following.x_m - latest.x_m) * 100) >= 1  # the next line, not an old one

@@ -12,10 +12,12 @@ from hypothesis import strategies as st
 
 from curlnav.drivers import ChecksumError, DeviceDisconnected, DeviceStatusError, DeviceTimeout, DriverError
 from curlnav.drivers import urg04lx as scip
+from curlnav.drivers.fakes.clock import WaitClock
 from curlnav.drivers.fakes.urg import N_STEPS, FakeUrg04lx, LogReplay, RaycastSource
 from curlnav.drivers.urg04lx import Urg04lx
 
 pytestmark = pytest.mark.timeout(20)
+UPTIME_S = 86400.0 * 5 + 17.25  # the driver's clock at a robot's uptime, not at 0
 
 LOG = Path(__file__).resolve().parents[3] / "shared" / "data" / "urg04lx-mines" / "exp1.dat"
 
@@ -236,15 +238,23 @@ def test_laser_malfunction_is_a_clear_error(urg, fake):
         urg.laser_on()
 
 
-def test_silence_is_a_timeout_not_a_hang(urg, fake):
-    urg.start()
-    urg.read_scan()
-    fake.silent = True
-    with pytest.raises(DeviceTimeout, match="no complete scan within 0.5 s"):
-        for _ in range(200):  # scans already in the pty buffer still arrive
-            t0 = time.monotonic()
-            urg.read_scan()
-    assert time.monotonic() - t0 < 1.5
+def test_silence_is_a_timeout_at_its_deadline_not_a_hang(fake):
+    """On the driver's own clock (waits counted as asked, not as a loaded machine serves them):
+    the scans already in the pty still arrive, then the call that waits for one more gives up
+    0.5 s after it began, not sooner, not later. The wall-clock version is in
+    tests/hil/test_wall_clock_bounds.py."""
+    timer = WaitClock(start=UPTIME_S)
+    with Urg04lx(fake.path, timeout=0.5, timer=timer) as urg:
+        urg.start()
+        urg.read_scan()
+        fake.silent = True
+        with pytest.raises(DeviceTimeout, match="no complete scan within 0.5 s"):
+            for _ in range(200):  # scans already in the pty buffer still arrive
+                t0 = timer.now()
+                urg.read_scan()
+        elapsed = timer.now() - t0
+    assert 0.5 - 1e-6 <= elapsed <= 0.5 + 0.005, elapsed
+    assert timer.silent_waits >= 1
 
 
 def test_silent_device_at_startup_is_a_timeout(log):
@@ -336,7 +346,12 @@ def test_fake_device_command_serves_a_fake_urg_to_another_process(tmp_path):
 def test_scans_in_flight_at_stop_are_skipped_not_counted_as_garbage(urg, fake):
     urg.start()
     urg.read_scan()
-    time.sleep(0.1)  # about ten scans pile up unread in the pty
+    # five scans pile up unread in the pty (about as many as it holds; counted, not slept for:
+    # a loaded machine sends fewer in a given time)
+    sent, deadline = fake.scans_sent, time.monotonic() + 5.0
+    while fake.scans_sent < sent + 5 and time.monotonic() < deadline:
+        time.sleep(0.005)
+    assert fake.scans_sent >= sent + 5
     urg.stop()
     assert urg.stats.garbage_lines == 0 and not urg.streaming
     urg.laser_on()

@@ -4,6 +4,11 @@ A serial port reports an unplug as `SerialException`/`OSError`; a silent device 
 Both become driver errors here, so no driver loops forever on a dead port. Input is buffered
 here and read in whatever chunks have arrived: pyserial's own `read_until` reads one byte per
 system call, which costs milliseconds on a 2 KB scan.
+
+Every deadline and every wait (for input, or a pause a device needs) goes through the link's
+`timer`: the wall clock on the robot (`WALL`); a test passes a clock of its own
+(`curlnav.drivers.fakes.clock.WaitClock`) and checks a timeout to the millisecond, on any
+machine load.
 """
 
 from __future__ import annotations
@@ -16,10 +21,35 @@ import serial
 from curlnav.drivers.errors import DeviceDisconnected, DeviceTimeout
 
 
+class WallTimer:
+    """Deadlines and waits on the wall clock: `time.monotonic()`, a wait for input blocks on the
+    port for its timeout, a pause sleeps."""
+
+    @staticmethod
+    def now() -> float:
+        return time.monotonic()
+
+    @staticmethod
+    def read(ser: serial.SerialBase, timeout: float) -> bytes:
+        """What has arrived, or (none yet) the first bytes within `timeout` s; b"" if none."""
+        ser.timeout = max(timeout, 0.0)
+        return ser.read(max(1, ser.in_waiting))
+
+    @staticmethod
+    def sleep(seconds: float) -> None:
+        time.sleep(seconds)
+
+
+WALL = WallTimer()
+
+
 class SerialLink:
-    def __init__(self, port: str, baudrate: int, timeout: float, logger: logging.Logger | None = None):
+    def __init__(
+        self, port: str, baudrate: int, timeout: float, logger: logging.Logger | None = None, timer=WALL
+    ):
         if timeout <= 0:
             raise ValueError(f"timeout must be positive, got {timeout!r}")
+        self.timer = timer
         self.port = port
         self.baudrate = baudrate
         self.timeout = timeout
@@ -68,8 +98,7 @@ class SerialLink:
         """Wait up to `timeout` for input and append all that has arrived; returns the count."""
         ser = self._require()
         try:
-            ser.timeout = max(timeout, 0.0)
-            chunk = ser.read(max(1, ser.in_waiting))
+            chunk = self.timer.read(ser, timeout)
         except (serial.SerialException, OSError) as exc:
             raise self._unplugged(exc, "read") from exc
         self._buf += chunk
@@ -77,9 +106,9 @@ class SerialLink:
 
     def read_exact(self, n: int, what: str, timeout: float | None = None) -> bytes:
         """Exactly `n` bytes, or DeviceTimeout saying how many of what arrived."""
-        deadline = time.monotonic() + (self.timeout if timeout is None else timeout)
+        deadline = self.timer.now() + (self.timeout if timeout is None else timeout)
         while len(self._buf) < n:
-            remaining = deadline - time.monotonic()
+            remaining = deadline - self.timer.now()
             if remaining <= 0:
                 got = bytes(self._buf)
                 self._buf.clear()
@@ -91,7 +120,7 @@ class SerialLink:
 
     def read_line(self, what: str, timeout: float | None = None, max_len: int = 4096) -> bytes:
         """One line including its LF (or `max_len` bytes of a runaway line), else DeviceTimeout."""
-        deadline = time.monotonic() + (self.timeout if timeout is None else timeout)
+        deadline = self.timer.now() + (self.timeout if timeout is None else timeout)
         start = 0
         while True:
             end = self._buf.find(b"\n", start)
@@ -104,7 +133,7 @@ class SerialLink:
                 del self._buf[:max_len]
                 return line
             start = len(self._buf)
-            remaining = deadline - time.monotonic()
+            remaining = deadline - self.timer.now()
             if remaining <= 0:
                 raise DeviceTimeout(self.port, f"timed out waiting for {what}: got partial line {bytes(self._buf)!r}")
             self._fill(remaining)
@@ -166,5 +195,5 @@ def reopen(link: SerialLink, attempt, attempts: int, delay: float) -> None:
         except (DeviceDisconnected, DeviceTimeout) as exc:
             last = exc
             link.close()
-            time.sleep(delay)
+            link.timer.sleep(delay)
     raise DeviceDisconnected(link.port, f"device did not come back after {attempts} attempts: {last}")

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from curlnav.drivers._link import Device, SerialLink, reopen
+from curlnav.drivers._link import WALL, Device, SerialLink, reopen
 from curlnav.drivers.errors import DeviceStatusError, DeviceTimeout, DriverError, ProtocolError
 
 START = 0xAA
@@ -173,12 +173,14 @@ class Bno055(Device):
         retries: int = 3,
         mode: int = MODE_NDOF,
         clock: Callable[[], float] = time.monotonic,
+        timer=WALL,
     ):
         if retries < 0:
             raise ValueError(f"retries must be >= 0, got {retries}")
         self.log = logger or logging.getLogger("curlnav.drivers.bno055")
         self.clock = clock  # stamps readings; a simulation passes its own time
-        self.link = SerialLink(port, baudrate, timeout, self.log)
+        self.timer = timer  # deadlines and waits (`curlnav.drivers._link.WallTimer`)
+        self.link = SerialLink(port, baudrate, timeout, self.log, timer)
         self.port = port
         self.retries = retries
         self.fusion_mode = mode
@@ -282,7 +284,7 @@ class Bno055(Device):
         if self.mode == mode:
             return
         self.write(OPR_MODE, bytes([mode]))
-        time.sleep(TO_CONFIG_S if mode == MODE_CONFIG else FROM_CONFIG_S)
+        self.timer.sleep(TO_CONFIG_S if mode == MODE_CONFIG else FROM_CONFIG_S)
         self.mode = mode
 
     def orientation(self) -> Orientation:

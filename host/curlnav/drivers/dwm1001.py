@@ -20,7 +20,7 @@ import time
 from dataclasses import dataclass
 from typing import Callable
 
-from curlnav.drivers._link import Device, SerialLink, reopen
+from curlnav.drivers._link import WALL, Device, SerialLink, reopen
 from curlnav.drivers.errors import DeviceDisconnected, DeviceStatusError, DeviceTimeout, DriverError, ProtocolError
 
 TLV_POS_GET = bytes([0x02, 0x00])
@@ -66,10 +66,12 @@ class Dwm1001(Device):
         timeout: float = 0.5,
         logger: logging.Logger | None = None,
         clock: Callable[[], float] = time.monotonic,
+        timer=WALL,
     ):
         self.log = logger or logging.getLogger("curlnav.drivers.dwm1001")
         self.clock = clock  # stamps positions; a simulation passes its own time
-        self.link = SerialLink(port, baudrate, timeout, self.log)
+        self.timer = timer  # deadlines and waits (`curlnav.drivers._link.WallTimer`)
+        self.link = SerialLink(port, baudrate, timeout, self.log, timer)
         self.port = port
         self.timeout = timeout
         self.shell = False
@@ -152,16 +154,16 @@ class Dwm1001(Device):
     def enter_shell(self) -> None:
         self.link.drain()
         self.link.write(ENTER)
-        time.sleep(0.05)  # two Enters within one second: well inside it
+        self.timer.sleep(0.05)  # two Enters within one second: well inside it
         self.link.write(ENTER)
         self._read_to_prompt("shell prompt after two Enters")
         self.shell = True
 
     def _read_to_prompt(self, what: str) -> bytes:
-        deadline = time.monotonic() + self.timeout
+        deadline = self.timer.now() + self.timeout
         buf = bytearray()
         while not buf.endswith(PROMPT):
-            remaining = deadline - time.monotonic()
+            remaining = deadline - self.timer.now()
             if remaining <= 0:
                 raise DeviceTimeout(self.port, f"no {what} within {self.timeout} s, got {bytes(buf[-60:])!r}")
             buf += self.link.read_exact(1, what, timeout=remaining)
@@ -188,7 +190,7 @@ class Dwm1001(Device):
             self.stop_stream()
         self.link.write(b"quit" + ENTER)
         self.link.read_line("echo of quit")
-        time.sleep(0.05)
+        self.timer.sleep(0.05)
         self.link.drain()
         self.shell = False
 
@@ -196,9 +198,9 @@ class Dwm1001(Device):
         """The next position of the lep/lec stream; malformed lines are counted and dropped."""
         if not self.streaming:
             raise DriverError(self.port, "read_position() needs start_stream() first")
-        deadline = time.monotonic() + self.timeout
+        deadline = self.timer.now() + self.timeout
         while True:
-            remaining = deadline - time.monotonic()
+            remaining = deadline - self.timer.now()
             if remaining <= 0:
                 raise DeviceTimeout(
                     self.port,

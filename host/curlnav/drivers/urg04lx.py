@@ -18,7 +18,7 @@ from typing import Callable
 
 import numpy as np
 
-from curlnav.drivers._link import Device, SerialLink, reopen
+from curlnav.drivers._link import WALL, Device, SerialLink, reopen
 from curlnav.drivers.errors import (
     ChecksumError,
     DeviceStatusError,
@@ -205,6 +205,7 @@ class Urg04lx(Device):
         cluster: int = 1,
         encoding: int = 3,
         clock: Callable[[], float] = time.monotonic,
+        timer=WALL,
     ):
         if encoding not in (2, 3):
             raise ValueError(f"encoding must be 2 (MS/GS) or 3 (MD/GD) characters, got {encoding!r}")
@@ -214,7 +215,8 @@ class Urg04lx(Device):
             raise ValueError(f"cluster count must be 1..99, got {cluster!r}")
         self.log = logger or logging.getLogger("curlnav.drivers.urg04lx")
         self.clock = clock  # stamps scans; a simulation passes its own time
-        self.link = SerialLink(port, baudrate, timeout, self.log)
+        self.timer = timer  # deadlines and waits (`curlnav.drivers._link.WallTimer`)
+        self.link = SerialLink(port, baudrate, timeout, self.log, timer)
         self.port = port
         self.timeout = timeout
         self.first_step, self.last_step, self.cluster, self.encoding = first_step, last_step, cluster, encoding
@@ -295,9 +297,9 @@ class Urg04lx(Device):
     # -- commands ----------------------------------------------------------------------------------
     def _read_echo(self, command: bytes, stale_is_garbage: bool = True) -> bytes:
         """Skip stale lines (the tail of a scan, garbage) until the echo of `command`."""
-        deadline = time.monotonic() + self.timeout
+        deadline = self.timer.now() + self.timeout
         while True:
-            remaining = deadline - time.monotonic()
+            remaining = deadline - self.timer.now()
             if remaining <= 0:
                 raise DeviceTimeout(self.port, f"no echo of {command.decode()} within {self.timeout} s")
             line = self.link.read_line(f"echo of {command.decode()}", timeout=remaining, max_len=256)
@@ -404,9 +406,9 @@ class Urg04lx(Device):
         if not self.streaming:
             raise DriverError(self.port, "read_scan() needs start() first")
         req = self._stream
-        deadline = time.monotonic() + self.timeout
+        deadline = self.timer.now() + self.timeout
         while True:
-            remaining = deadline - time.monotonic()
+            remaining = deadline - self.timer.now()
             if remaining <= 0:
                 raise DeviceTimeout(
                     self.port,
@@ -455,7 +457,7 @@ class Urg04lx(Device):
         self.link.drain()
         self.link.write(req.command + req.params + b"\n")
         self._read_echo(req.command + req.params)
-        return self._read_scan_body(req, scan_status=False, deadline=time.monotonic() + self.timeout)
+        return self._read_scan_body(req, scan_status=False, deadline=self.timer.now() + self.timeout)
 
     def _read_scan_body(self, req: _Request, scan_status: bool, deadline: float) -> Scan:
         what = req.command.decode()
@@ -480,7 +482,7 @@ class Urg04lx(Device):
         payload = bytearray()
         expected = req.count * req.width
         while True:
-            remaining = max(deadline - time.monotonic(), 0.001)
+            remaining = max(deadline - self.timer.now(), 0.001)
             line = self.link.read_line(f"{what} data", timeout=remaining, max_len=256)
             if line == b"\n":
                 break
@@ -514,10 +516,10 @@ class Urg04lx(Device):
 
     def _skip_to_blank(self, deadline: float) -> None:
         """After a bad line, drop the rest of that scan (up to its empty line or the next echo)."""
-        while time.monotonic() < deadline:
+        while self.timer.now() < deadline:
             try:
                 line = self.link.read_line(
-                    "rest of a corrupt scan", timeout=max(deadline - time.monotonic(), 0.001), max_len=256
+                    "rest of a corrupt scan", timeout=max(deadline - self.timer.now(), 0.001), max_len=256
                 )
             except DeviceTimeout:
                 return
