@@ -190,7 +190,7 @@ def test_two_instances_run_side_by_side(testfw):
         assert talk(b, b"two\n") == b"boot 1\ntwo\n"
 
 
-def test_real_time_mode_paces_simulated_time_to_the_clock(testfw):
+def real_time_pacing(testfw, wall_clock_bounds: bool):
     import time
 
     with VirtualUno(testfw) as uno:
@@ -210,8 +210,19 @@ def test_real_time_mode_paces_simulated_time_to_the_clock(testfw):
         paused = uno.command("pause")
         assert got == b"live\n"
         simulated = float(paused["t_ms"]) - start
-        # never ahead of the clock; behind it only as far as a loaded machine can push it
-        assert 0.4 * wall_ms < simulated < 1.1 * wall_ms + 50
+        # never ahead of the clock (a loaded machine only holds it back)
+        assert 0 < simulated < 1.1 * wall_ms + 50
+        if wall_clock_bounds:  # and behind it only as far as a loaded machine can push it
+            assert 0.4 * wall_ms < simulated
+
+
+def test_real_time_mode_paces_simulated_time_no_faster_than_the_clock(testfw):
+    real_time_pacing(testfw, wall_clock_bounds=False)
+
+
+@pytest.mark.twin
+def test_real_time_mode_paces_simulated_time_to_the_clock(testfw):
+    real_time_pacing(testfw, wall_clock_bounds=True)
 
 
 def test_eeprom_file_persists_between_harness_runs(testfw, tmp_path):
@@ -261,7 +272,7 @@ def test_a_hung_harness_times_out_and_is_stopped(testfw):
         uno.close()
 
 
-def test_delimiter_times_follow_each_frame_onto_the_wire(testfw):
+def delimiter_times(testfw, wall_clock_bounds: bool):
     """`get rx-delims`: one entry per 0x00 that went into the UART, after its write, in order."""
     import time
 
@@ -289,8 +300,19 @@ def test_delimiter_times_follow_each_frame_onto_the_wire(testfw):
         assert all(b > a for a, b in zip(live.wall_s, live.wall_s[1:]))
         assert all(b > a for a, b in zip(live.cycles, live.cycles[1:]))
         for wrote, arrived, frame in zip(written, live.wall_s, frames * 2):
-            # never sooner than its bytes take on the line (1496 cycles each at 16 MHz)
-            assert wrote + len(frame) * 1496 / 16e6 - 1e-6 < arrived < wrote + 1.0
+            # never sooner than its bytes take on the line (1496 cycles each at 16 MHz) ...
+            assert wrote + len(frame) * 1496 / 16e6 - 1e-6 < arrived
+            if wall_clock_bounds:  # ... and not much later, unless the machine is loaded
+                assert arrived < wrote + 1.0
         assert uno.rx_delimiter_times(8).wall_s == []
         with pytest.raises(VunoError, match="since=9 is past the 8"):
             uno.rx_delimiter_times(9)
+
+
+def test_delimiter_times_follow_each_frame_onto_the_wire(testfw):
+    delimiter_times(testfw, wall_clock_bounds=False)
+
+
+@pytest.mark.twin
+def test_delimiter_times_follow_each_frame_onto_the_wire_in_time(testfw):
+    delimiter_times(testfw, wall_clock_bounds=True)

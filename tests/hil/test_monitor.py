@@ -16,11 +16,11 @@ import pty
 import re
 import signal
 import subprocess
-import sys
 import threading
 import time
 
 import pytest
+from _proc import start
 
 from curlnav.cli import main
 from curlnav.protocol import Config, Drive, HelloReply, Status, Telemetry, encode
@@ -39,20 +39,9 @@ def start_uno(firmware, link):
     return uno
 
 
-def _ctrl_c_enabled():
-    # a test run started in the background inherits SIGINT ignored, and Python then gives no
-    # KeyboardInterrupt: the monitor must get Ctrl-C as it does in a terminal
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 def monitor(link, *args, **popen):
-    return subprocess.Popen(
-        [sys.executable, "-m", "curlnav", "monitor", "--port", link, *args],
-        stderr=subprocess.PIPE,
-        text=True,
-        preexec_fn=_ctrl_c_enabled,
-        **popen,
-    )
+    # the monitor gets Ctrl-C as in a terminal (its normal end: exit status 0)
+    return start(["monitor", "--port", link, *args], **popen)
 
 
 class Lines:

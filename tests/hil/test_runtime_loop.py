@@ -16,13 +16,11 @@ from __future__ import annotations
 
 import json
 import os
-import signal
-import subprocess
-import sys
 import threading
 import time
 
 import pytest
+from _proc import ctrl_c, running
 
 from curlnav.drivers.fakes.bno import FakeBno055
 from curlnav.drivers.fakes.dwm import FakeDwm1001
@@ -219,41 +217,12 @@ def test_ctrl_c_in_curlnav_run_ends_like_everywhere_else(rig, tmp_path):
 
     cfg, urg, bno, dwm, unos, link = rig
     log = tmp_path / "run.mcap"
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "curlnav",
-            "run",
-            "--config",
-            str(robot_toml(tmp_path, urg, bno, dwm, link)),
-            "--target",
-            "50,0",
-            "--log",
-            str(log),
-            "--skip-check",
-            "firmware.calibration",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=dict(os.environ, PYTHONUNBUFFERED="1"),
-        # a test run started in the background hands its children SIGINT ignored (Python then
-        # never raises KeyboardInterrupt): give `curlnav run` Ctrl-C as a terminal does
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-    )
-    try:
+    argv = ["run", "--config", str(robot_toml(tmp_path, urg, bno, dwm, link)), "--target", "50,0"]
+    with running([*argv, "--log", str(log), "--skip-check", "firmware.calibration"]) as proc:
         wait_for(lambda: urg.scans_sent > 15, 20, "the runtime to read scans")
         # in the loop: driving (every device opened and set up)
         wait_for(lambda: float(unos[0].wheels()["left_rps"]) > 0.1, 20, "the wheels to turn")
-        proc.send_signal(signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 130, (stdout, stderr)
-    assert "Traceback" not in stderr, stderr
+        stdout, stderr = ctrl_c(proc, timeout=30)
     assert "interrupted:" in stdout and "end: interrupted" in stdout
     result = json.loads(log.with_suffix(".result.json").read_text())
     assert result["outcome"] == "interrupted" and result["cycles"] > 5

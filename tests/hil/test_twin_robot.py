@@ -10,27 +10,14 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import signal
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
+from _proc import ctrl_c, running, wait_for_line
 
 from curlnav.runtime.log import read_log
 from curlnav.runtime.twin import Pause, run_twin
 from curlnav.sim.scenario import load_scenario
-
-REPO = Path(__file__).resolve().parents[2]
-
-
-def _ctrl_c_enabled() -> None:
-    # A test run started in the background (`make test &`, a CI runner) hands its children
-    # SIGINT ignored, and Python then never raises KeyboardInterrupt: give the child Ctrl-C as
-    # a terminal does.
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 @pytest.fixture(scope="module")
@@ -171,32 +158,15 @@ def test_ctrl_c_in_a_lockstep_twin_ends_like_a_robot(tmp_path, firmware):
     """Ctrl-C: STOP sent, the log closed and readable, result.json says "interrupted", exit
     status 130."""
     out = tmp_path / "out"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "curlnav", "twin", "twin-robot", "--out", str(out)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=REPO,
-        env=dict(os.environ, PYTHONUNBUFFERED="1"),
-        preexec_fn=_ctrl_c_enabled,
-    )
-    try:
-        for line in proc.stdout:
-            if "log: recording" in line:
-                break
+    with running(["twin", "twin-robot", "--out", str(out)]) as proc:
+        wait_for_line(proc, "log: recording")
         # a few seconds into the run (it takes 15 s simulated, about 6 s of wall time here);
         # not the log's size: the MCAP writer holds a 256 KB chunk, about the whole run
         time.sleep(2.0)
-        proc.send_signal(signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 130, (stdout, stderr)
+        stdout, stderr = ctrl_c(proc)
     result = json.loads((out / "result.json").read_text())
     assert result["outcome"] == "interrupted" and result["runtime"]["outcome"] == "interrupted"
-    assert "Traceback" not in stderr and "not running" not in stderr, stderr
+    assert "not running" not in stderr, stderr
     meta, topics = read_log(out / "run.mcap")
     assert not meta.get("truncated")  # closed properly
     last = topics["/command"][-1][1]
@@ -212,28 +182,10 @@ def test_ctrl_c_in_a_realtime_twin_ends_like_a_robot(tmp_path, firmware):
     exit status 1 and a result that called it a timeout, once with "harness is not running"
     (the terminal's SIGINT killed the virtual UNO), once with a device-unplugged warning."""
     out = tmp_path / "out"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "curlnav", "twin", "twin-robot", "--realtime", "--out", str(out)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=REPO,
-        env=dict(os.environ, PYTHONUNBUFFERED="1"),
-        start_new_session=True,
-        preexec_fn=_ctrl_c_enabled,
-    )
-    try:
-        for line in proc.stdout:
-            if "log: recording" in line:
-                break
+    with running(["twin", "twin-robot", "--realtime", "--out", str(out)], new_session=True) as proc:
+        wait_for_line(proc, "log: recording")
         time.sleep(3.0)
-        os.killpg(proc.pid, signal.SIGINT)  # as the terminal does: the whole process group
-        stdout, stderr = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 130, (stdout, stderr)
+        stdout, stderr = ctrl_c(proc, group=True)  # as the terminal does: the whole process group
     assert "not running" not in stderr and "unplugged" not in stderr, stderr
     result = json.loads((out / "result.json").read_text())
     assert result["outcome"] == "interrupted"

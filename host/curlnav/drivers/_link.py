@@ -44,9 +44,7 @@ WALL = WallTimer()
 
 
 class SerialLink:
-    def __init__(
-        self, port: str, baudrate: int, timeout: float, logger: logging.Logger | None = None, timer=WALL
-    ):
+    def __init__(self, port: str, baudrate: int, timeout: float, logger: logging.Logger | None = None, timer=WALL):
         if timeout <= 0:
             raise ValueError(f"timeout must be positive, got {timeout!r}")
         self.timer = timer
