@@ -3,16 +3,22 @@ benchmark's result survives the real stack (drivers, EKF, firmware, the virtual 
 
 Run with `make bench-twin` (or `.venv/bin/python tools/bench/twin_barn.py --help`). For each
 BARN world the program
-  - builds the world's scenario from the packaged `barn-10` scenario (Jackal footprint, BARN's
-    start and goal, the URG-04LX with its noise): the template's text with its `barn` file and
-    title changed, loaded by `curlnav.sim.scenario.load_scenario` like any scenario file;
+  - builds the world's scenario from the packaged `barn-10` scenario (BARN's start and goal,
+    the URG-04LX with its noise): the template's text with its `barn` file and title changed
+    and, unless --template-robot, the robot made a robot's rather than any default
+    (`BARN_ROBOT`: its own size and track, the LIDAR off-centre and turned, 240 degrees, blind
+    behind), loaded by `curlnav.sim.scenario.load_scenario` like any scenario file;
   - runs `run_twin(scenario, out)` in lockstep (deterministic), in a process of its own (each
-    run starts a harness and three fake devices);
+    run starts a harness and three fake devices), as a robot: its clocks at a seeded uptime
+    (the URG's stamp near its wrap) and the --pause faults in every run;
   - runs, as the baseline in the same run, the navigation benchmark's own per-world function
     (`curlnav.bench.nav.run_world`, perfect pose, no firmware, no drivers) twice: with the
     benchmark's setup as `curlnav bench nav` runs it (2 m/s Jackal, 270-degree 10 m LIDAR),
-    and with the twin's robot and LIDAR (1 m/s, track 0.43 m, URG-04LX 240 degrees 5.6 m), so
-    that what differs between the second and the twin is the stack, not the sensor or the speed.
+    and with the twin's robot and LIDAR (the same body, track and speed, the URG-04LX's 240
+    degrees and 5.6 m cast from where the twin's LIDAR sits and turned as it is), so that what
+    differs between the second and the twin is the stack, not the robot or the sensor.
+It prints whether the target is met: the twin's success within 0.02 of the matched
+simulator's, with no collision.
 It prints a line per world and writes OUT/twin-barn.md (the summary and the worlds where the
 twin and the simulator disagree), OUT/twin-barn.json (per world) and, per world,
 OUT/twin-barn/<world>/ with the twin's result.json and trajectory.png (run.mcap kept for the
@@ -50,6 +56,18 @@ PLANNER = "curlnav"
 # planner gets the same two settings.
 RUNTIME_CLEARANCE_M = 0.15
 RUNTIME_CRUISE = 1.0
+# The robot of the default run: its size, track and LIDAR mount differ from every default (the
+# Jackal of `RobotSpec` and of the template, the runtime configuration's, `LidarMount`'s and the
+# twin's own 0.4 x length ahead on the centre line): a 0.46 x 0.38 m body on a 0.34 m track,
+# the URG-04LX 0.13 m ahead of the centre, 0.025 m to the left, turned 4 degrees to the left.
+BARN_ROBOT = {
+    "footprint_m": (0.46, 0.38),
+    "track_m": 0.34,
+    "lidar_mount_x_m": 0.13,
+    "lidar_mount_y_m": 0.025,
+    "lidar_mount_yaw_deg": 4.0,
+}
+TARGET_SUCCESS_GAP = 0.02  # the twin's success within this of the matched simulator's
 
 
 class BenchError(RuntimeError):
@@ -139,16 +157,23 @@ def template_path() -> Path:
     return find_scenario(TEMPLATE)
 
 
-def world_scenario(template_text: str, csv_path: Path, name: str, folder: Path):
+def world_scenario(template_text: str, csv_path: Path, name: str, folder: Path, robot: dict | None = None):
     """The template scenario with BARN world `csv_path` in it, as a file in `folder`, loaded
-    (and so checked) by the scenario module itself."""
+    (and so checked) by the scenario module itself. `robot` (as `BARN_ROBOT`): the body, track
+    and LIDAR mount put in place of the template's."""
     from curlnav.sim.scenario import load_scenario
 
     number = int(name.split("-")[1])
-    edits = (
+    edits = [
         (r'^barn\s*=\s*"[^"]*"', f"barn = {json.dumps(str(csv_path))}"),
         (r'^title\s*=\s*"[^"]*"', f'title = "BARN world {number} through the LIDAR"'),
-    )
+    ]
+    if robot is not None:
+        length, width = robot["footprint_m"]
+        edits += [
+            (r"^footprint_m\s*=.*$", f"footprint_m = [{length!r}, {width!r}]"),
+            (r"^track_m\s*=.*$", f"track_m = {robot['track_m']!r}"),
+        ]
     text = template_text
     for pattern, line in edits:
         text, n = re.subn(pattern, line, text, count=2, flags=re.MULTILINE)
@@ -156,6 +181,13 @@ def world_scenario(template_text: str, csv_path: Path, name: str, folder: Path):
             raise BenchError(
                 f"{TEMPLATE}.toml: expected one line matching {pattern!r}, found {n}: the template has changed"
             )
+    if robot is not None:
+        if re.search(r"^\[twin\]", text, flags=re.MULTILINE):
+            raise BenchError(f"{TEMPLATE}.toml: has a [twin] table of its own: the template has changed")
+        mount = "".join(
+            f"{key} = {robot[key]!r}\n" for key in ("lidar_mount_x_m", "lidar_mount_y_m", "lidar_mount_yaw_deg")
+        )
+        text = text.rstrip("\n") + "\n\n[twin]\n" + mount
     path = folder / f"{name}.toml"
     path.write_text(text, encoding="utf-8")
     return load_scenario(path)
@@ -184,6 +216,58 @@ def matched_setup(scenario):
         lidar_dropout=lidar.dropout,
         planner_settings=(("clearance", RUNTIME_CLEARANCE_M), ("cruise_speed", RUNTIME_CRUISE * scenario.cruise_speed)),
     )
+
+
+def lidar_mount(scenario) -> tuple[float, float, float]:
+    """Where the twin puts the scenario's LIDAR: (x, y) on the robot, m, and its yaw, rad (as
+    `curlnav.runtime.twin.run_twin` reads the [twin] table)."""
+    tw = scenario.twin
+    return (
+        tw.get("lidar_mount_x_m", 0.4 * scenario.footprint.length),
+        tw.get("lidar_mount_y_m", 0.0),
+        math.radians(tw.get("lidar_mount_yaw_deg", 0.0)),
+    )
+
+
+class MountedLidar:
+    """The matched baseline's LIDAR where the twin's is: `run_world`'s step hook, which casts
+    each cycle's scan from the sensor's pose (the mount's offset and yaw on the robot's true
+    pose) instead of the robot's centre, and gives the planner what the runtime gives it: beam
+    angles from the heading (the sensor's angles + the mount's yaw), the ranges from the
+    sensor, the hits in the world frame."""
+
+    def __init__(self, nav, setup, mount: tuple[float, float, float]):
+        from curlnav.bench.nav import world_seed
+        from curlnav.sim.sensors import Lidar
+
+        self.world = nav.world
+        self.mount = mount
+        self.lidar = Lidar(
+            fov_deg=setup.lidar_fov_deg,
+            steps=setup.lidar_beams,
+            min_range_m=setup.lidar_min_m,
+            max_range_m=setup.lidar_max_m,
+            rate_hz=1.0 / setup.control_dt,
+            range_noise_m=setup.lidar_noise_m,
+            dropout=setup.lidar_dropout,
+            seed=world_seed(setup.seed, nav.name),
+        )
+        self.angles = self.lidar.angles + mount[2]
+
+    def __call__(self, obs, planner):
+        from curlnav.drivers.fakes.simlidar import sensor_pose  # the twin's own, for its fake URG
+
+        at = sensor_pose(obs.pose, *self.mount)
+        ranges = self.lidar.scan(self.world, at)
+        return planner.step(replace(obs, angles=self.angles, ranges=ranges, hits=self.lidar.hits(ranges, at)))
+
+
+def run_matched(nav, scenario) -> dict:
+    """The navigation benchmark's run of `nav` with the twin's robot and its LIDAR where it sits."""
+    from curlnav.bench.nav import run_world
+
+    setup = matched_setup(scenario)
+    return run_world(nav, PLANNER, setup, step_hook=MountedLidar(nav, setup, lidar_mount(scenario)))
 
 
 # ---- one world, in a worker process ---------------------------------------------------------
@@ -261,12 +345,20 @@ def log_checks(log_path: Path, poses: np.ndarray, step_s: float, circles: np.nda
     return {"estimation": estimation, "hits_off": hits_off}
 
 
-def run_twin_world(scenario, out: Path, keep_log: bool, pauses=(), robot_clocks=True) -> dict:
+def twin_run_options(args) -> dict:
+    """`run_twin`'s keyword arguments for every run, from the command line: how the twin is a
+    robot (its clocks, the faults). JSON-ready: they go into the report as they are."""
+    return {"robot_clocks": not args.zero_clocks, "pauses": list(args.pause)}
+
+
+def run_twin_world(scenario, out: Path, keep_log: bool, options: dict) -> dict:
+    """One twin run; `options` as `twin_run_options` gives them."""
     from curlnav.runtime.twin import STEP_S, Pause, run_twin
     from curlnav.sim.plot import plot_trajectory
 
+    kwargs = dict(options, pauses=[Pause.parse(p) for p in options.get("pauses", ())])
     t0 = time.monotonic()
-    result, rt = run_twin(scenario, out, robot_clocks=robot_clocks, pauses=[Pause.parse(p) for p in pauses])
+    result, rt = run_twin(scenario, out, **kwargs)
     wall = time.monotonic() - t0
     summary = result.summary()
     timing = rt.stats.summary()
@@ -331,10 +423,10 @@ def run_one(job: dict) -> dict:
     nav, out = job["nav"], Path(job["out"])
     record = {"world": nav.name, "reference_path_m": nav.reference_path_m}
     with tempfile.TemporaryDirectory(prefix="twin-barn-") as tmp:
-        scenario = world_scenario(job["template_text"], Path(job["csv"]), nav.name, Path(tmp))
+        scenario = world_scenario(job["template_text"], Path(job["csv"]), nav.name, Path(tmp), job["robot"])
         t0 = time.monotonic()
         record["sim"] = _sim_record(run_world(nav, PLANNER, BenchSetup()))
-        record["sim_matched"] = _sim_record(run_world(nav, PLANNER, matched_setup(scenario)))
+        record["sim_matched"] = _sim_record(run_matched(nav, scenario))
         record["sim_wall_s"] = round(time.monotonic() - t0, 2)
         out.mkdir(parents=True, exist_ok=True)
         warnings = Warnings()
@@ -343,7 +435,7 @@ def run_one(job: dict) -> dict:
         signal.alarm(job["wall_limit"])
         t0 = time.monotonic()
         try:
-            record["twin"] = run_twin_world(scenario, out, job["keep_logs"], job["pauses"], job["robot_clocks"])
+            record["twin"] = run_twin_world(scenario, out, job["keep_logs"], job["twin"])
         except WallLimit:
             record["twin"] = {
                 "outcome": "error",
@@ -448,9 +540,51 @@ def summarize(records: list[dict]) -> dict:
             },
         }
     out["all_three_reach"] = len(all_reach)
+    out["target"] = target(out)
     out["disagree_with_sim"] = [r["world"] for r in records if disagrees(r, "sim")]
     out["disagree_with_sim_matched"] = [r["world"] for r in records if disagrees(r, "sim_matched")]
     return out
+
+
+def target(summary: dict) -> dict:
+    """The twin's target: its success within TARGET_SUCCESS_GAP of the simulator's with the
+    same robot and LIDAR, and no collision (a run that broke counts as not reaching)."""
+    twin, sim = summary["twin"]["success_rate"], summary["sim_matched"]["success_rate"]
+    if twin is None or sim is None:
+        return {"met": False, "gap": None}
+    gap = round(abs(twin - sim), 4)
+    collisions = summary["twin"]["collisions"]
+    return {
+        "twin_success": twin,
+        "sim_matched_success": sim,
+        "gap": gap,
+        "max_gap": TARGET_SUCCESS_GAP,
+        "twin_collisions": collisions,
+        "met": gap <= TARGET_SUCCESS_GAP + 1e-9 and collisions == 0,
+    }
+
+
+def target_line(t: dict) -> str:
+    if t.get("gap") is None:
+        return "Target (twin within 0.02 of the matched simulator's success, no collision): no runs, NOT met."
+    return (
+        f"Target: twin success {t['twin_success']:.3f} vs the simulator with the twin's robot and LIDAR "
+        f"{t['sim_matched_success']:.3f}, gap {t['gap']:.3f} (at most {t['max_gap']}); twin collisions "
+        f"{t['twin_collisions']} (none allowed): {'met' if t['met'] else 'NOT met'}."
+    )
+
+
+def robot_sentence(robot: dict | None) -> str:
+    if robot is None:
+        return f"the {TEMPLATE} template's robot (BARN's Jackal, the LIDAR ahead on the centre line)"
+    (length, width), yaw = robot["footprint_m"], robot["lidar_mount_yaw_deg"]
+    side = "left" if robot["lidar_mount_y_m"] >= 0 else "right"
+    turn = "left" if yaw >= 0 else "right"
+    return (
+        f"a {length:g} x {width:g} m body on a {robot['track_m']:g} m track, the URG-04LX (240 degrees, "
+        f"blind behind) {robot['lidar_mount_x_m']:g} m ahead of the centre and "
+        f"{abs(robot['lidar_mount_y_m']):g} m to the {side}, turned {abs(yaw):g} degrees to the {turn}"
+    )
 
 
 def disagrees(r: dict, key: str) -> bool:
@@ -575,11 +709,15 @@ def markdown(report: dict) -> str:
             "at a seeded uptime (hours to weeks), the URG stamp near its wrap" if opts["robot_clocks"] else "from 0"
         )
         lines.append(
-            f"The twin as a robot: clocks {clocks}; faults "
+            f"The twin as a robot: {robot_sentence(report.get('robot'))}, the same in the "
+            f"simulator run with the twin's robot; clocks {clocks}; faults "
             f"{', '.join(opts['pauses']) or 'none'} in every run; late readings "
             f"refused and counted {dropped}, LIDAR returns dropped as self-hits "
             f"{self_hits}."
         )
+        lines.append("")
+    if "target" in s:
+        lines.append(target_line(s["target"]))
         lines.append("")
     lines.append(
         f"Command: `{report['command']}`; planner {PLANNER}; scenario template "
@@ -648,6 +786,12 @@ def main(argv: list[str] | None = None) -> int:
         help="start the twin's clocks at 0 (default: a robot's, at a seeded uptime)",
     )
     p.add_argument(
+        "--template-robot",
+        action="store_true",
+        help=f"the robot of the {TEMPLATE} template (BARN's Jackal, the LIDAR ahead on the centre line) "
+        "instead of BARN_ROBOT's (default: a body, track and LIDAR mount unlike any default)",
+    )
+    p.add_argument(
         "--from-json",
         type=Path,
         metavar="FILE",
@@ -669,6 +813,8 @@ def main(argv: list[str] | None = None) -> int:
                 Pause.parse(text)
             except ValueError as exc:
                 raise BenchError(str(exc)) from None
+        robot = None if args.template_robot else BARN_ROBOT
+        twin_options = twin_run_options(args)
         args.worlds_dir = args.worlds_dir.resolve()  # the scenario files live elsewhere
         worlds = select_worlds(args)
         from curlnav.bench.nav import BenchSetup
@@ -686,10 +832,17 @@ def main(argv: list[str] | None = None) -> int:
 
         with tempfile.TemporaryDirectory() as tmp:  # refuse a broken template before forking
             try:
-                first = world_scenario(template_text, csv_of(worlds[0]), worlds[0].name, Path(tmp))
+                first = world_scenario(template_text, csv_of(worlds[0]), worlds[0].name, Path(tmp), robot)
             except ScenarioError as exc:
                 raise BenchError(str(exc)) from None
-        setups = {"sim": asdict(BenchSetup()), "sim_matched": asdict(matched_setup(first))}
+        x, y, yaw = lidar_mount(first)
+        setups = {
+            "sim": asdict(BenchSetup()),
+            "sim_matched": dict(
+                asdict(matched_setup(first)),
+                lidar_mount={"x_m": x, "y_m": y, "yaw_deg": round(math.degrees(yaw), 6)},
+            ),
+        }
         args.out.mkdir(parents=True, exist_ok=True)
     except BenchError as exc:
         print(f"twin_barn: {exc}", file=sys.stderr)
@@ -704,8 +857,8 @@ def main(argv: list[str] | None = None) -> int:
             "template_text": template_text,
             "keep_logs": args.keep_logs,
             "wall_limit": args.wall_limit,
-            "pauses": args.pause,
-            "robot_clocks": not args.zero_clocks,
+            "twin": twin_options,
+            "robot": robot,
         }
         for nav in worlds
     ]
@@ -733,7 +886,8 @@ def main(argv: list[str] | None = None) -> int:
         "template": str(template),
         "planner": PLANNER,
         "setups": setups,
-        "twin_options": {"robot_clocks": not args.zero_clocks, "pauses": args.pause},
+        "twin_options": twin_options,
+        "robot": robot,
         "jobs": args.jobs,
         "wall_time_s": round(time.monotonic() - t0, 1),
         "summary": summarize(ordered),
