@@ -75,7 +75,7 @@ def wheel(line: str, side: str) -> tuple[int, int, int, str]:
     return int(ticks[:-1]), int(tps[:-3]), int(pwm[:-3]), direction
 
 
-def test_monitor_sees_the_wheels_turn_a_reset_and_a_killed_harness(firmware, tmp_path):
+def monitor_session(firmware, tmp_path, wall_clock_bounds: bool):
     link = str(tmp_path / "uno")
     unos = [start_uno(firmware, link)]
     proc = monitor(link, "--rate-hz", "10", "--duration", "20", stdout=subprocess.PIPE)
@@ -111,8 +111,10 @@ def test_monitor_sees_the_wheels_turn_a_reset_and_a_killed_harness(firmware, tmp
         assert wheel(stopped, "L")[2] == 0 and wheel(stopped, "R")[2] == 0
         hz = float(fields(stopped)["telem"][:-2])
         # 50 Hz by the firmware's clock; a loaded machine makes the paced harness lag, then
-        # catch up, so the rate seen on arrival swings around it
-        assert 20.0 < hz < 120.0, stopped
+        # catch up, so the rate seen on arrival swings around it (how far: on the wall clock)
+        assert hz > 0.0, stopped
+        if wall_clock_bounds:
+            assert 20.0 < hz < 120.0, stopped
         assert fields(stopped)["bad"] == "0"
 
         unos[0].command("fault corrupt-tx 0.02")
@@ -149,6 +151,15 @@ def test_monitor_sees_the_wheels_turn_a_reset_and_a_killed_harness(firmware, tmp
     assert "Traceback" not in err, err
     out._thread.join(2)
     assert out.lines[-1].startswith("monitor: ") and "handshakes 3," in out.lines[-1]
+
+
+def test_monitor_sees_the_wheels_turn_a_reset_and_a_killed_harness(firmware, tmp_path):
+    monitor_session(firmware, tmp_path, wall_clock_bounds=False)
+
+
+@pytest.mark.twin
+def test_monitor_shows_the_telemetry_rate_on_the_wall_clock(firmware, tmp_path):
+    monitor_session(firmware, tmp_path, wall_clock_bounds=True)
 
 
 def test_monitor_redraws_a_fixed_layout_on_a_terminal(firmware, tmp_path):
