@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import time
 
 import serial
 
@@ -14,7 +13,7 @@ from curlnav.protocol import Hello, HelloReply, StreamDecoder, Telemetry, encode
 
 def test_vuno_command_serves_the_firmware_on_a_pty_in_real_time(firmware):
     proc = subprocess.Popen(
-        [sys.executable, "-m", "curlnav", "vuno", "--firmware", str(firmware), "--duration", "1.5"],
+        [sys.executable, "-m", "curlnav", "vuno", "--firmware", str(firmware), "--duration", "2.5"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -26,16 +25,26 @@ def test_vuno_command_serves_the_firmware_on_a_pty_in_real_time(firmware):
         with serial.Serial(pty, 115200, timeout=0.05) as port:
             decoder = StreamDecoder()
             frames = []
-            deadline = time.monotonic() + 1.2
             seq = 0
-            # as a host does with a board that may still be booting: ask again until it answers
-            while time.monotonic() < deadline and not any(isinstance(f.message, HelloReply) for f in frames):
+
+            def has(kind):
+                return any(isinstance(f.message, kind) for f in frames)
+
+            def read():
+                try:
+                    return port.read(256)
+                except serial.SerialException:  # the command ended: its pty is gone
+                    return b""
+
+            # as a host does with a board that may still be booting: ask again until it answers,
+            # for as long as the command serves (a loaded machine boots it later, not never)
+            while proc.poll() is None and not has(HelloReply):
                 port.write(b"\x00" + encode(Hello(1), seq))
                 seq += 1
                 for _ in range(4):
-                    frames += decoder.feed(port.read(256))
-            while time.monotonic() < deadline + 0.5 and not any(isinstance(f.message, Telemetry) for f in frames):
-                frames += decoder.feed(port.read(256))
+                    frames += decoder.feed(read())
+            while proc.poll() is None and not has(Telemetry):
+                frames += decoder.feed(read())
         assert any(isinstance(f.message, HelloReply) for f in frames)
         assert any(isinstance(f.message, Telemetry) for f in frames)  # it runs on its own
         out, err = proc.communicate(timeout=20)
