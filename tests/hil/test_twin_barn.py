@@ -154,3 +154,11 @@ def test_two_worlds_twin_against_the_simulator(tmp_path, firmware, capsys):
         assert not (folder / "run.mcap").exists()  # kept only for runs that did not reach
     md = (tmp_path / "twin-barn.md").read_text()
     assert "| twin (runtime, drivers, EKF, firmware in the virtual UNO) | 2 | 1.000 |" in md
+
+
+def test_the_report_names_the_firmware_clock_once_the_twin_sets_it():
+    prog = _program()
+    runs = [{"twin": {"clocks": {"uptime_s": 5000.0, "urg_ms": 1}}}, {"twin": {"outcome": "error"}}]
+    assert prog._firmware_clock(runs) == ""
+    runs += [{"twin": {"clocks": {"fw_boot_ms": 2**32 - 4200}}}, {"twin": {"clocks": {"fw_boot_ms": 2**32 - 7900}}}]
+    assert prog._firmware_clock(runs) == ", the firmware's time_ms 4.2 to 7.9 s before its 32-bit wrap at boot"

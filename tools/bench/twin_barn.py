@@ -642,6 +642,19 @@ def _hits_sentence(tr: dict) -> str:
     )
 
 
+def _firmware_clock(records: list[dict]) -> str:
+    """Where the firmware's 32-bit time_ms stood at boot, from the runs' clocks (a twin that
+    sets it reports `fw_boot_ms`; one that does not, nothing)."""
+    before = [
+        (2**32 - r["twin"]["clocks"]["fw_boot_ms"]) / 1000.0
+        for r in records
+        if r["twin"].get("clocks", {}).get("fw_boot_ms")
+    ]
+    if not before:
+        return ""
+    return f", the firmware's time_ms {min(before):.1f} to {max(before):.1f} s before its 32-bit wrap at boot"
+
+
 def markdown(report: dict) -> str:
     s, records = report["summary"], report["worlds"]
     lines = [
@@ -706,7 +719,9 @@ def markdown(report: dict) -> str:
         dropped = sum(sum(r["twin"].get("readings_dropped", {}).values()) for r in records)
         self_hits = sum(r["twin"].get("self_hits", 0) for r in records)
         clocks = (
-            "at a seeded uptime (hours to weeks), the URG stamp near its wrap" if opts["robot_clocks"] else "from 0"
+            "at a seeded uptime (hours to weeks), the URG stamp near its wrap" + _firmware_clock(records)
+            if opts["robot_clocks"]
+            else "from 0"
         )
         lines.append(
             f"The twin as a robot: {robot_sentence(report.get('robot'))}, the same in the "
