@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 import pytest
 
@@ -11,8 +10,10 @@ from curlnav.drivers import DeviceDisconnected, DeviceStatusError, DeviceTimeout
 from curlnav.drivers import bno055 as b
 from curlnav.drivers.bno055 import Bno055, Calibration, CalibrationStatus
 from curlnav.drivers.fakes.bno import FakeBno055
+from curlnav.drivers.fakes.clock import WaitClock
 
 pytestmark = pytest.mark.timeout(20)
+UPTIME_S = 86400.0 * 5 + 17.25  # the driver's clock at a robot's uptime, not at 0
 
 
 @pytest.fixture
@@ -87,6 +88,26 @@ def test_bad_calibration_files_are_refused_with_the_reason(tmp_path, content, pr
     assert str(path) in str(err.value)
 
 
+def test_motion_reads_rates_acceleration_and_orientation_in_one_transfer(imu, fake):
+    fake.motion_fn = lambda t: ((0.01, -0.02, 0.5), (0.37, -1.25, 9.80665))
+    before = len(fake.requests)
+    m = imu.motion()
+    assert fake.requests[before:] == [bytes([0xAA, 0x01, b.ACC_DATA, 32])]  # 0x08 .. 0x27 at once
+    assert m.heading_deg == pytest.approx(123.4375)
+    assert m.accel_mps2 == pytest.approx((0.37, -1.25, 9.81))  # 1/100 m/s^2
+    assert m.gyro_dps == pytest.approx((0.5625, -1.125, 28.625))  # 1/16 degree/s of 0.01, -0.02, 0.5 rad/s
+    w, x, y, z = m.quaternion
+    assert b.quaternion_heading_deg(w, x, y, z) == pytest.approx(123.4375, abs=0.01)
+    fake.inject("truncated")  # a short reply is retried like any other read
+    assert imu.motion().accel_mps2 == m.accel_mps2 and imu.retried == 1
+
+
+def test_motion_outside_fusion_has_no_orientation(imu, fake):
+    imu.set_mode(b.MODE_CONFIG)
+    m = imu.motion()
+    assert m.quaternion is None and m.gyro_dps == (0.0, 0.0, 0.0)
+
+
 def test_transfer_lengths_are_limited_to_128(imu, fake):
     with pytest.raises(ValueError, match="1..128"):
         imu.read(0x00, 129)
@@ -142,12 +163,19 @@ def test_fake_answers_an_incomplete_command_with_a_character_timeout(imu):
     assert imu.link.read_exact(2, "timeout status", timeout=0.5) == bytes([0xEE, b.RECEIVE_CHARACTER_TIMEOUT])
 
 
-def test_silence_is_a_timeout(imu, fake):
-    fake.silent = True
-    t0 = time.monotonic()
-    with pytest.raises(DeviceTimeout, match="after 4 attempts"):
-        imu.heading_deg()
-    assert time.monotonic() - t0 < 1.5
+def test_silence_is_a_timeout_after_every_attempt_and_no_later(fake):
+    """On the driver's own clock (waits counted as asked, not as a loaded machine serves them):
+    each of the 4 attempts waits its 0.1 s for a reply and 5 ms for a late one to drain, then
+    the driver gives up. The wall-clock version is in tests/hil/test_wall_clock_bounds.py."""
+    timer = WaitClock(start=UPTIME_S)
+    with Bno055(fake.path, timeout=0.1, timer=timer) as imu:
+        assert imu.heading_deg() == pytest.approx(123.4375)
+        fake.silent = True
+        t0 = timer.now()
+        with pytest.raises(DeviceTimeout, match="after 4 attempts"):
+            imu.heading_deg()
+        elapsed = timer.now() - t0
+    assert 4 * 0.1 - 1e-6 <= elapsed <= 4 * (0.1 + 0.005) + 1e-9, elapsed
 
 
 def test_unplug_is_an_error_then_a_reconnect(imu, fake):

@@ -7,7 +7,7 @@
     [firmware]  port, baudrate, ttl_ms, telemetry_period_ms, calibration (optional motor
                 calibration file from `curlnav calibrate`: the board is given it at start
                 unless it holds it already)
-    [guidance]  planner ("curlnav" or "paper"), cruise, goal_tolerance_m, clearance_m,
+    [guidance]  planner (one of curlnav.planners': "curlnav", "paper", "apf", ...), cruise, goal_tolerance_m, clearance_m,
                 stale_after_s, alignment_speed, alignment_distance_m (the start-up straight
                 run for the heading), and the field constants t0, h0, s0 (each planner's own
                 default when left out) and sigma2 (the paper's planner only)
@@ -68,6 +68,13 @@ def _choice(*options):
     return check
 
 
+def _planner(v):
+    from curlnav.clikit import planner_names
+
+    names = planner_names()  # curlnav.planners' registry: a planner added there is a choice here
+    return "" if v in names else f"must be one of {', '.join(repr(o) for o in names)}"
+
+
 def _baud(v):
     return (
         ""
@@ -109,7 +116,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "calibration": (str, "", lambda v: ""),
     },
     "guidance": {
-        "planner": (str, "curlnav", _choice("curlnav", "paper")),
+        "planner": (str, "curlnav", _planner),
         "cruise": (float, 0.5, _range(0.01, 1.0)),
         "goal_tolerance_m": (float, 0.3, _positive),
         "clearance_m": (float, 0.15, _range(0.0, 5.0)),
@@ -259,6 +266,17 @@ def config_from_dict(data: dict, source: str = "", base_dir: Path | None = None)
             f"only the paper's planner takes it (planner = 'paper'); {g['planner']!r} sizes its field from clearance_m",
             source,
         )
+    if g["planner"] != "paper":
+        from curlnav.runtime.cycle import planner_settings
+
+        takes = planner_settings(g["planner"])
+        for key in ("t0", "h0", "s0"):
+            if g[key] is not None and key not in takes:
+                raise ConfigError(
+                    f"guidance.{key}",
+                    f"the {g['planner']!r} planner has no such constant (its settings: {', '.join(takes)})",
+                    source,
+                )
     for section, read in (("imu", _read_imu_calibration), ("firmware", _read_motor_calibration)):
         cal = sections[section]["calibration"]
         if not cal:
@@ -270,7 +288,37 @@ def config_from_dict(data: dict, source: str = "", base_dir: Path | None = None)
         if problem:
             raise ConfigError(f"{section}.calibration", problem, source)
         sections[section]["calibration"] = str(path)
-    return RuntimeConfig(**{s: _CLASSES[s](**v) for s, v in sections.items()})
+    config = RuntimeConfig(**{s: _CLASSES[s](**v) for s, v in sections.items()})
+    _check_control_cycle(config, source)
+    return config
+
+
+# What the control cycle's pieces call the keys they are built from (control_cycle): the
+# guidance's size is the robot's body, the planners' settings are guidance's keys.
+_CYCLE_KEYS = {
+    "track": "robot.width_m",
+    "wheelbase": "robot.length_m",
+    "clearance": "guidance.clearance_m",
+    "cruise_speed": "guidance.cruise",  # x robot.max_speed_mps
+    **{k: f"guidance.{k}" for k in ("t0", "h0", "s0", "sigma2")},
+}
+
+
+def _check_control_cycle(config: RuntimeConfig, source: str) -> None:
+    """Build the control cycle once, so that a value its planner or guidance refuses is
+    refused now, by the key the file has it under (`guidance.cruise`, not `cruise_speed`)."""
+    from curlnav.errors import SettingError
+    from curlnav.runtime.cycle import control_cycle
+
+    try:
+        control_cycle(config, (0.0, 0.0))
+    except SettingError as exc:
+        key = _CYCLE_KEYS.get(exc.field)
+        if key is None:
+            raise ConfigError(
+                "guidance", f"the {config.guidance.planner!r} planner refuses it: {exc}", source
+            ) from None
+        raise ConfigError(key, exc.problem, source) from None
 
 
 def _read_imu_calibration(path: Path) -> str:

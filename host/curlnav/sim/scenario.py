@@ -19,10 +19,11 @@ from typing import Any, NoReturn, overload
 
 import numpy as np
 
+from curlnav.errors import SettingError
 from curlnav.guidance import GuidanceConfig
 from curlnav.sim.plant import IdealPlant, MotorPlant, Plant
 from curlnav.sim.sensors import Camera, Lidar
-from curlnav.sim.world import BARN_CYLINDER_RADIUS_M, Footprint, World, load_barn_csv
+from curlnav.sim.world import Footprint, World, read_world_csv
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -390,6 +391,8 @@ def _parse(data: dict, path: Path) -> Scenario:
     plant.done()
     try:
         MotorPlant(cruise, **motor)
+    except SettingError as exc:  # its fields are the table's keys
+        motor_t.fail(exc.field, exc.problem)
     except ValueError as exc:
         motor_t.fail(None, str(exc))
 
@@ -449,6 +452,9 @@ def _build(cls, table: _Table, keys: dict[str, str], ints: tuple[str, ...] = ())
     table.done()
     try:
         return cls(**kwargs)
+    except SettingError as exc:  # named by the key the file sets it with
+        key = next((k for k, arg in keys.items() if arg == exc.field), exc.field)
+        table.fail(key, exc.problem)
     except ValueError as exc:
         table.fail(None, str(exc))
 
@@ -486,6 +492,7 @@ def _parse_world(t: _Table, path: Path) -> World:
     points = [t.rows("hard_points", 2, None), _paired(t, "hard_x", "hard_y", pairing), _point_rows(t, "hard_rows")]
     soft = [t.rows("soft_points", 2, None), _paired(t, "soft_x", "soft_y", pairing), _point_rows(t, "soft_rows")]
     circles = [t.rows("circles", 3, None)]
+    movers = [t.rows("movers", 6, None)]
     if t.has("barn"):
         barn = t.string("barn")
         barn_path = (path.parent / barn) if not Path(barn).is_absolute() else Path(barn)
@@ -496,10 +503,11 @@ def _parse_world(t: _Table, path: Path) -> World:
             else:
                 t.fail("barn", f"no BARN world file {barn!r} next to the scenario or packaged")
         try:
-            centres = load_barn_csv(barn_path)
+            content = read_world_csv(barn_path)  # fixed cylinders and movers
         except ValueError as exc:
             t.fail("barn", str(exc))
-        circles.append(np.column_stack([centres, np.full(len(centres), BARN_CYLINDER_RADIUS_M)]))
+        circles.append(content.circles)
+        movers.append(content.movers)
     try:
         world = World(
             points=np.vstack(points),
@@ -510,6 +518,7 @@ def _parse_world(t: _Table, path: Path) -> World:
             soft_points=np.vstack(soft),
             soft_circles=t.rows("soft_circles", 3, None),
             soft_polygons=t.polygons("soft_polygons"),
+            movers=np.vstack(movers),
         )
     except ValueError as exc:
         t.fail(None, str(exc))
@@ -535,5 +544,8 @@ def make_guidance_config(scenario: Scenario, config_cls):
             raise ScenarioError(f"{scenario.path}: guidance.{key}: must be a number or a string, got {value!r}")
     try:
         return config_cls(track=scenario.track, wheelbase=scenario.wheelbase, **scenario.guidance)
+    except SettingError as exc:  # the key as the file has it: guidance.t0, robot.track_m
+        key = {"track": "robot.track_m", "wheelbase": "robot.wheelbase_m"}.get(exc.field, f"guidance.{exc.field}")
+        raise ScenarioError(f"{scenario.path}: {key}: {exc.problem}") from exc
     except (TypeError, ValueError) as exc:
         raise ScenarioError(f"{scenario.path}: guidance: {exc}") from exc
