@@ -447,9 +447,38 @@ def test_on_a_barn_world_driven_through_the_tracker_sees_no_mover():
     assert moving == 0
 
 
+def test_the_tracker_casts_old_beams_from_the_lidar_within_its_reach():
+    """On a robot the LIDAR is off the centre (the runtime's scans start at its mount) and
+    reaches 5.6 m: a post coming into reach was behind a beam that returned nothing, which
+    says nothing about it; counted as seen free, fixed posts were taken for movers."""
+    from curlnav.planners.base import Observation
+    from curlnav.planners.tracking import MoverTracker
+
+    nav = generate("forest", 2, seed=2)[1]
+    lidar = Lidar(fov_deg=240.0, steps=682, max_range_m=5.6, range_noise_m=0.01, dropout=0.01, seed=1)
+    none = np.empty(0)
+    moving = {}
+    for case in ("lidar", "unlimited reach"):
+        tracker = MoverTracker()
+        moving[case] = 0
+        for k in range(30):  # up the box, turning a little, the LIDAR 0.3 m ahead and 5 cm left
+            t = 0.1 * k
+            pose = np.array([-2.0 + 0.2 * math.sin(t), 3.0 + 0.8 * t, math.pi / 2 + 0.3 * math.sin(2 * t)])
+            obs = Observation(
+                t, pose, np.zeros(2), np.array(nav.goal), none, none, np.empty((0, 2)), sensor=(0.3, 0.05)
+            )
+            at = obs.sensor_pose()
+            ranges = lidar.scan(nav.world, at, t)
+            hits = lidar.hits(ranges, at)
+            reach = math.inf if case == "unlimited reach" else lidar.max_range_m
+            moving[case] += len(tracker.update(t, at, lidar.angles, ranges, hits, reach).moving)
+    assert moving["lidar"] == 0
+    assert moving["unlimited reach"] > 0, moving  # what the runtime's planner did
+
+
 def test_without_a_scan_the_planner_steers_exactly_as_without_tracking():
-    """The runtime's cycle gives the planner hits but no raw scan: the tracker then has nothing
-    to compare and every hit is remembered as before."""
+    """A step given hits but no raw scan: the tracker then has nothing to compare and every hit
+    is remembered as before."""
     from curlnav.planners import make_planner
     from curlnav.planners.base import Observation
 

@@ -124,6 +124,7 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: 
             angles=lidar.angles,
             ranges=ranges,
             hits=lidar.hits(ranges, pose),
+            range_max=lidar.max_range_m,
         )
         t0 = time.perf_counter_ns()
         cmd = planner.step(obs) if step_hook is None else step_hook(obs, planner)

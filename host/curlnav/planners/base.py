@@ -44,6 +44,17 @@ class Observation:
     ranges: np.ndarray  # (S,) m, NaN where a beam returned nothing
     hits: np.ndarray  # (K, 2) the finite returns in the world frame
     soft: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))  # (M, 2) camera soft obstacles
+    # where the beams start: the LIDAR's position in the robot frame (x forward, y left), m
+    sensor: tuple[float, float] = (0.0, 0.0)
+    range_max: float = math.inf  # m: a beam that returned nothing saw no further than this
+
+    def sensor_pose(self) -> np.ndarray:
+        """The LIDAR's pose in the world frame (x, y, the robot's heading): where `angles` and
+        `ranges` are measured from."""
+        x, y, heading = (float(v) for v in self.pose)
+        c, s = math.cos(heading), math.sin(heading)
+        ox, oy = self.sensor
+        return np.array([x + c * ox - s * oy, y + s * ox + c * oy, heading])
 
 
 @dataclass

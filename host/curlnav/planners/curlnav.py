@@ -121,6 +121,7 @@ class CurlnavPlanner:
     def reset(self, pose: np.ndarray, goal: np.ndarray) -> None:
         self.guidance.reset()
         self.last_result = None  # the GuidanceResult of the last step (the field it steered by)
+        self.last_hits: np.ndarray | None = None
         self.sign = 0.0  # rotation in use: +1 counter-clockwise (obstacle on the left), -1
         self.escape_sign = 0.0  # forced rotation while escaping a loop or a stall
         self.failed: list[float] = []  # rotations that failed since the last progress
@@ -154,7 +155,7 @@ class CurlnavPlanner:
         x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
         movers = np.empty((0, 2))
         if self.tracker is not None:  # remember what does not move; see movers and their way
-            tracked = self.tracker.update(t, pose, obs.angles, obs.ranges, obs.hits)
+            tracked = self.tracker.update(t, obs.sensor_pose(), obs.angles, obs.ranges, obs.hits, obs.range_max)
             movers = around_robot(tracked, pose, self.robot.length / 2, self.robot.width / 2)
             obs = replace(obs, hits=tracked.fixed)
         self._remember(obs)
@@ -212,6 +213,7 @@ class CurlnavPlanner:
         if rotation:
             res.theta_target = heading + phi_field
         self.last_result = res
+        self.last_hits = obs.hits  # the hard hits the field was made from (movers' way included)
 
         # 2. Safety: the nearest open heading, a speed the free distance allows, a checked move.
         free = self._free_distance(local, dist=self.local_r)

@@ -15,9 +15,10 @@ What the planner does with it: the movers' hits are kept out of its memory (a mo
 not an obstacle) and their predicted positions over the next `horizon` seconds are added to
 what it steers round, so it keeps out of the way a mover is going.
 
-It needs the raw scan (beam angles from the heading and ranges, the beams cast from the
-observation's pose), as the simulator and the benchmark give it. A step without a scan (the
-runtime's control cycle passes none today) tracks nothing: every hit is fixed, as before.
+It needs the raw scan (beam angles from the heading and ranges) and the pose the beams start
+from: the LIDAR's, which on a robot is off the centre (`Observation.sensor_pose`); cast from the
+centre, a fixed post's old beams miss it and it is taken for a mover. A step without a scan
+tracks nothing: every hit is fixed.
 """
 
 from __future__ import annotations
@@ -68,10 +69,16 @@ class MoverTracker:
         # last cycle's movers: centre, velocity, cycles tracked
         self.prev: list[tuple[np.ndarray, np.ndarray, int]] = []
         self.prev_t: float | None = None
+        self.range_max = math.inf
 
-    def update(self, t: float, pose, angles: np.ndarray, ranges: np.ndarray, hits: np.ndarray) -> Tracked:
+    def update(
+        self, t: float, pose, angles: np.ndarray, ranges: np.ndarray, hits: np.ndarray, range_max: float = math.inf
+    ) -> Tracked:
+        """`pose`: where the beams start (the LIDAR's position, the robot's heading);
+        `range_max`: how far a beam that returned nothing saw (the LIDAR's reach)."""
         hits = np.asarray(hits, dtype=float).reshape(-1, 2)
         old = self._scan_before(t - self.lookback)
+        self.range_max = float(range_max)
         if len(angles) >= 2:
             self.scans.append((t, np.asarray(pose, dtype=float), np.asarray(angles), np.asarray(ranges), hits))
         empty = np.empty((0, 2))
@@ -166,7 +173,9 @@ class MoverTracker:
         n = len(angles)
         # The beam at the hit's bearing first: for almost every hit of a fixed world it stops
         # at or before the hit, and the rest need not be looked at.
-        free = (idx >= 0) & (idx < n)
+        # Out of the LIDAR's reach then, nothing was seen there: a beam with no return says
+        # nothing about a place beyond it (a post coming into range is not a mover).
+        free = (idx >= 0) & (idx < n) & (r + self.free_margin < self.range_max)
         free[free] = far[idx[free]] > r[free] + self.free_margin
         cand = np.flatnonzero(free)
         if len(cand):

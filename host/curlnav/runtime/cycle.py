@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from curlnav.drivers.urg04lx import RANGE_MAX_MM
 from curlnav.estimation.ekf import Estimate
 from curlnav.guidance import CurlGuidance, GuidanceConfig
 from curlnav.planners.base import Observation, Planner
@@ -61,6 +62,8 @@ class ControlCycle:
         ttl_ms: int = 300,
         goal_tolerance_m: float = 0.3,
         planner: Planner | None = None,
+        lidar_xy: tuple[float, float] = (0.0, 0.0),
+        lidar_range_m: float = RANGE_MAX_MM / 1000.0,
     ):
         tx, ty = (float(v) for v in target)
         if not (math.isfinite(tx) and math.isfinite(ty)):
@@ -82,6 +85,14 @@ class ControlCycle:
         self.ttl_ms = int(ttl_ms)
         self.goal_tolerance_m = float(goal_tolerance_m)
         self.last_result = None  # the GuidanceResult of the last step, None when it did not run
+        self.last_hits = None  # the hard hits the planner's field was made from, when it says
+        ox, oy = (float(v) for v in lidar_xy)
+        if not (math.isfinite(ox) and math.isfinite(oy)):
+            raise ValueError(f"lidar_xy must be finite, got ({ox}, {oy})")
+        self.lidar_xy = (ox, oy)  # where the scan's beams start, in the robot frame
+        if not lidar_range_m > 0.0:
+            raise ValueError(f"lidar_range_m must be positive, got {lidar_range_m}")
+        self.lidar_range_m = float(lidar_range_m)  # the reach of a beam that returned nothing
 
     @property
     def cruise(self) -> float:
@@ -112,7 +123,7 @@ class ControlCycle:
     def step(self, estimate: Estimate, hard_hits, soft_hits=None, scan=None) -> WheelCommand:
         """`scan`: (beam angles from the heading, ranges in m with NaN for no return), for a
         planner that reads the raw scan."""
-        self.last_result = None
+        self.last_result = self.last_hits = None
         if not estimate.usable:
             return WheelCommand(0.0, 0.0, 0, True, f"estimate not usable: {estimate.reason}", "")
         x, y, theta = estimate.x, estimate.y, estimate.theta
@@ -134,9 +145,12 @@ class ControlCycle:
             ranges=ranges,
             hits=_NO_HITS if hard_hits is None else np.asarray(hard_hits),
             soft=_NO_HITS if soft_hits is None else np.asarray(soft_hits),
+            sensor=self.lidar_xy,
+            range_max=self.lidar_range_m,
         )
         cmd = self.planner.step(obs)
         self.last_result = getattr(self.planner, "last_result", None)
+        self.last_hits = getattr(self.planner, "last_hits", None)
         if cmd.gave_up:
             return WheelCommand(0.0, 0.0, 0, True, "no way through", cmd.mode)
         left = min(1.0, max(-1.0, cmd.left))
@@ -182,4 +196,5 @@ def control_cycle(config, target, guidance: GuidanceConfig | None = None) -> Con
         ttl_ms=config.firmware.ttl_ms,
         goal_tolerance_m=g.goal_tolerance_m,
         planner=planner,
+        lidar_xy=(config.lidar.mount_x_m, config.lidar.mount_y_m),
     )

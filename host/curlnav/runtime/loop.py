@@ -634,7 +634,9 @@ class Runtime:
             timing[stage].append(dt)
         self.stats.cycles += 1
         if self.recorder:
-            self.recorder.cycle(now, scan, est, hits, command, self.cycle.last_result, soft)
+            self.recorder.cycle(
+                now, scan, est, hits, command, self.cycle.last_result, soft, field_hits=self.cycle.last_hits
+            )
         return command
 
     def cycle_once(self) -> WheelCommand | None:

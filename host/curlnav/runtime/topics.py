@@ -361,8 +361,10 @@ class RunTopics:
             )
         ]
 
-    def cycle(self, t: float, scan, est, hits, cmd, result=None, soft=None):
-        """The messages of one cycle: its scan, estimate, hits, field and scene."""
+    def cycle(self, t: float, scan, est, hits, cmd, result=None, soft=None, field_hits=None):
+        """The messages of one cycle: its scan, estimate, hits, field and scene. `field_hits`:
+        the hard hits the planner's field was made from, when they are not the LIDAR's (the
+        curlnav planner adds where movers are going); the field's split is drawn with them."""
         ts = stamp(t)
         out = [("/scan", scan.host_time, self.scan(scan))]
         out.append(
@@ -419,7 +421,8 @@ class RunTopics:
             d = None if result is None else result.d_soft
             out.append(("/hits/soft", t, self._cloud(ts, soft, d)))
         if result is not None and posed:
-            out.append(("/field", t, self.field(ts, est, hits, soft, result)))
+            used = hits if field_hits is None else field_hits
+            out.append(("/field", t, self.field(ts, est, used, soft, result)))
         out.append(("/scene", t, self.scene(ts, est, result if posed else None)))
         return out
 
