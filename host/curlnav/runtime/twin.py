@@ -749,8 +749,8 @@ def register(subparsers) -> None:
         default=[],
         metavar="WHAT@AT:FOR",
         help="a fault: the IMU or UWB reader thread (imu, uwb) or the whole host "
-        "(host) stops for FOR seconds, AT seconds into the run (repeatable); "
-        "result.json's faults say what the run did",
+        "(host) stops, or the LIDAR's cable is pulled (lidar), for FOR seconds, AT seconds "
+        "into the run (repeatable); result.json's faults say what the run did",
     )
     p.add_argument(
         "--zero-clocks",
