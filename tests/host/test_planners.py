@@ -214,8 +214,8 @@ def test_every_planner_gives_bounded_commands():
 
 
 def test_make_planner_refuses_unknown_names_and_settings():
-    with pytest.raises(ValueError, match="unknown planner 'dwa'"):
-        make_planner("dwa")
+    with pytest.raises(ValueError, match="unknown planner 'rrt'"):
+        make_planner("rrt")
     with pytest.raises(ValueError, match="no setting 'sigma'"):
         make_planner("paper", overrides={"sigma": 1.0})
     with pytest.raises(ValueError, match="whole number"):

@@ -3,7 +3,8 @@
 - `paper`: the paper's curl guidance and steering, unchanged;
 - `curlnav`: the same guidance with loop and stall escape, the shorter-way dense rotation and a
   safety layer (speed by clearance, stop and turn before contact);
-- `apf`: a classic artificial potential field (attractive + repulsive gradient) baseline.
+- `apf`: a classic artificial potential field (attractive + repulsive gradient) baseline;
+- `dwa`: the dynamic window approach (ROS base_local_planner / Nav2 DWB), the other baseline.
 """
 
 from __future__ import annotations
@@ -15,12 +16,14 @@ from collections.abc import Mapping
 from curlnav.planners.apf import PotentialFieldPlanner
 from curlnav.planners.base import Command, Observation, Planner, RobotSpec
 from curlnav.planners.curlnav import CurlnavPlanner
+from curlnav.planners.dwa import DwaPlanner
 from curlnav.planners.paper import PaperPlanner
 
 PLANNERS = {
     "paper": PaperPlanner,
     "curlnav": CurlnavPlanner,
     "apf": PotentialFieldPlanner,
+    "dwa": DwaPlanner,
 }
 
 
