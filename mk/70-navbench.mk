@@ -1,5 +1,5 @@
 # Navigation benchmark: the planners on BARN's worlds, summary table for the README.
-## bench-nav   all 150 BARN worlds (and 48 generated ones) x the paper, curlnav and apf planners -> build/bench/nav-*.json, nav-summary.md
+## bench-nav   all 150 BARN worlds (and 48 generated ones) x the paper, curlnav, apf and dwa planners -> build/bench/nav-*.json, nav-summary.md
 NAV_WORLDS ?= ../shared/worlds/barn
 # The curlnav planner's step is timed against its version at this revision (same run, same scans).
 NAV_STEP_BASELINE ?= 595fa04
@@ -7,9 +7,9 @@ NAV_STEP_BASELINE ?= 595fa04
 bench-nav: setup
 	@mkdir -p $(BUILD)/bench
 	$(VENV)/bin/curlnav bench nav --worlds $(NAV_WORLDS) --planner paper --planner curlnav \
-		--planner apf --force --out $(BUILD)/bench/nav-{planner}.json --markdown $(BUILD)/bench/nav-summary.md
+		--planner apf --planner dwa --force --out $(BUILD)/bench/nav-{planner}.json --markdown $(BUILD)/bench/nav-summary.md
 	$(VENV)/bin/curlnav bench nav --generate all --count 48 --seed 1 --planner paper --planner curlnav \
-		--planner apf --force --out $(BUILD)/bench/nav-generated-{planner}.json \
+		--planner apf --planner dwa --force --out $(BUILD)/bench/nav-generated-{planner}.json \
 		--markdown $(BUILD)/bench/nav-generated.md
 	$(VENV)/bin/curlnav bench steptime --worlds $(NAV_WORLDS) --every 10 --baseline $(NAV_STEP_BASELINE) \
 		--out $(BUILD)/bench/nav-steptime.json

@@ -195,9 +195,7 @@ def generate(kind: str, count: int, seed: int) -> list[NavWorld]:
         k = kinds[i % len(kinds)]
         j = i // len(kinds)
         rng = np.random.default_rng([seed, GENERATED_KINDS.index(k), j])
-        label, circles = _GENERATORS[k](rng, j)
-        world = World(circles=circles)
-        ref = reference_path_length(world, BARN_START[:2], BARN_GOAL)
+        label, world, ref = _draw(_GENERATORS[k], rng, j)
         worlds.append(
             NavWorld(
                 name=f"{k}-{j:03d}-{label}",
@@ -212,12 +210,35 @@ def generate(kind: str, count: int, seed: int) -> list[NavWorld]:
     return worlds
 
 
+def _draw(generator, rng: np.random.Generator, j: int) -> tuple[str, World, float | None]:
+    """One world from `generator` that is clearly passable (a way that keeps the robot's centre
+    its half width plus PASS_MARGIN_M from everything: a passage at least 0.51 m wide for the
+    0.43 m wide, 0.508 m long robot) or clearly blocked (no way even at the bare half width: a
+    gap narrower than the robot). A draw in between, whose narrowest way is only 0.43 to 0.51 m
+    wide, is neither a fair "way through" (the body's corners sweep wider than its width when it
+    turns in such a passage) nor a fair "no way": it is drawn again, from the same generator.
+    Returns the label, the world and its reference path length (None when blocked)."""
+    for _ in range(MAX_DRAWS):
+        label, circles = generator(rng, j)
+        world = World(circles=circles)
+        ref = reference_path_length(world, BARN_START[:2], BARN_GOAL)
+        if ref is None:
+            return label, world, None
+        if reference_path_length(world, BARN_START[:2], BARN_GOAL, half_width=REFERENCE_HALF_WIDTH_M + PASS_MARGIN_M):
+            return label, world, ref
+    raise WorldsError(f"world generator {generator.__name__}: no clearly passable or blocked world in {MAX_DRAWS} draws")
+
+
 # -- reference paths ---------------------------------------------------------------------------
 
 # Clearance the reference path keeps: the robot's half width, as BARN's planned paths assume a
 # robot that may turn on the spot to face the way through.
 REFERENCE_HALF_WIDTH_M = 0.430 / 2
 REFERENCE_GRID_M = 0.05
+# A generated world is passable when a way keeps the centre this much more than the half width
+# from every obstacle, blocked when there is none at the bare half width; see _draw.
+PASS_MARGIN_M = 0.04
+MAX_DRAWS = 50
 
 
 def reference_path_length(

@@ -52,7 +52,7 @@ def make_planner(
                 raise ValueError(f"setting {key!r} must be finite, got {value!r}")
             # every setting is a gain, a distance, a time or a speed: none is negative, and a
             # planner that may not move or turn (a zero speed or rate) would never arrive
-            positive = key.endswith(("_speed", "_rate", "cell", "max_failures"))
+            positive = key.endswith(("_speed", "_rate", "cell", "max_failures", "_budget"))
             if number < 0 or (positive and number == 0):
                 raise ValueError(f"setting {key!r} must be {'positive' if positive else 'at least 0'}, got {value!r}")
             if kind is int and number != int(number):

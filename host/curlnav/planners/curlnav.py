@@ -82,6 +82,7 @@ class CurlnavSettings:
     route_margin: float = 0.03  # m added to the half width: the route's clearance from hits
     route_every: float = 1.0  # s between searches while following a route
     max_routes: int = 6
+    route_budget: int = 400  # cells a route search may open per cycle (a cycle stays bounded)
 
 
 class CurlnavPlanner:
@@ -136,6 +137,7 @@ class CurlnavPlanner:
         self.routes = 0  # routes that failed since the last progress
         self.route_time = -math.inf
         self.waypoint = None
+        self.search = None  # the route search under way, if any
 
     # -- one cycle ---------------------------------------------------------------------------
 
@@ -158,17 +160,25 @@ class CurlnavPlanner:
             self.failed.clear()
             if self.routing:
                 self.routes += 1
-            if self.routes >= s.max_routes or not self._route(t, pose, goal):
-                self.events.append((t, "no way through"))
-                return Command(0.0, 0.0, mode="no-way-through", gave_up=True)
-            self.routing = True
-            self.escape_sign = 0.0
+            if self.routes >= s.max_routes:
+                return self._give_up(t)
+            self._start_search(t, pose, goal)
             self.best_time = t  # the route has its own time to make progress
-            self.events.append((t, "route"))
-        elif self.routing and t - self.route_time >= s.route_every:
-            if not self._route(t, pose, goal):
-                self.events.append((t, "no way through"))
-                return Command(0.0, 0.0, mode="no-way-through", gave_up=True)
+        elif self.routing and self.search is None and t - self.route_time >= s.route_every:
+            self._start_search(t, pose, goal)
+        if self.search is not None:
+            # The search opens at most route_budget cells a cycle; meanwhile the robot goes on
+            # as it was (escaping, or towards the last route's waypoint).
+            done, waypoint = self.search.advance(s.route_budget)
+            if done:
+                self.search = None
+                if waypoint is None:
+                    return self._give_up(t)
+                self.waypoint = waypoint
+                if not self.routing:
+                    self.routing = True
+                    self.escape_sign = 0.0
+                    self.events.append((t, "route"))
 
         # 1. The field: the paper's guidance, with our rotation when it is dense.
         res = self.guidance.step(pose[:2], heading, obs.velocity, goal, obs.hits, obs.soft)
@@ -272,6 +282,7 @@ class CurlnavPlanner:
             if self.routing:
                 self.events.append((t, "route done"))
             self.routing = False
+            self.search = None
             self.routes = 0
         cell = (math.floor(xy[0] / s.cell), math.floor(xy[1] / s.cell))
         looped = False
@@ -294,15 +305,18 @@ class CurlnavPlanner:
             self.visits = {cell: t}
         return False
 
-    def _route(self, t: float, pose, goal) -> bool:
-        """Search the local map for the way to the goal and aim at a point along it; False
-        when the map has none."""
+    def _start_search(self, t: float, pose, goal) -> None:
+        """Begin a search of the local map for the way to the goal (run by the cycles to come)."""
         self.route_time = t
-        self.waypoint = self.map.route(t, pose, goal)
-        if self.waypoint is None:
-            self.routing = False  # nothing to follow: a caller that goes on stepping (an open-loop
-            # replay after "no way through") gets the field again, not a route to nowhere
-        return self.waypoint is not None
+        self.search = self.map.search(t, pose, goal)
+
+    def _give_up(self, t: float) -> Command:
+        self.events.append((t, "no way through"))
+        # Nothing to follow: a caller that goes on stepping (an open-loop replay after "no way
+        # through") gets the field again, not a route to nowhere.
+        self.routing = False
+        self.search = None
+        return Command(0.0, 0.0, mode="no-way-through", gave_up=True)
 
     def _shorter_way(
         self, local: np.ndarray, phi_goal: float, dist_goal: float, dist: np.ndarray | None = None

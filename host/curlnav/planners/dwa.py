@@ -38,8 +38,8 @@ class DwaSettings:
     max_turn_rate: float = 2.0  # rad/s
     accel: float = 3.0  # m/s^2: the window is v_now +- accel x period
     turn_accel: float = 8.0  # rad/s^2
-    v_samples: int = 7
-    w_samples: int = 15
+    v_samples: int = 6
+    w_samples: int = 13
     horizon: float = 1.6  # s each sample is rolled out for
     rollout_step: float = 0.1  # s between footprint checks along a roll-out
     margin: float = 0.03  # m: least distance from the footprint to a hit
@@ -51,6 +51,11 @@ class DwaSettings:
     dist_weight: float = 0.5
     dist_scale: float = 3.0  # m: a free way along the arc beyond this costs nothing
     recovery_rate: float = 1.0  # rad/s: the turn on the spot when nothing is admissible
+
+
+def _norm(x, y):
+    """hypot(x, y) for arrays too small to overflow (several times faster than np.hypot)."""
+    return np.sqrt(x * x + y * y)
 
 
 class DwaPlanner:
@@ -68,8 +73,8 @@ class DwaPlanner:
                 raise ValueError(f"dwa setting {key!r} must be positive, got {getattr(s, key)!r}")
         self.ts = np.arange(1, int(round(s.horizon / s.rollout_step)) + 1) * s.rollout_step  # (P,)
         self.half_l, self.half_w = robot.length / 2, robot.width / 2
-        # Beyond this range a hit can neither touch a roll-out nor cost it clearance.
-        self.reach = s.top_speed * s.horizon + math.hypot(self.half_l, self.half_w) + s.clearance_scale
+        # Beyond this range a hit can neither touch a roll-out nor shorten its free way.
+        self.reach = max(s.top_speed * s.horizon + math.hypot(self.half_l, self.half_w) + s.margin, s.dist_scale)
 
     def reset(self, pose: np.ndarray, goal: np.ndarray) -> None:
         self.last_time: float | None = None
@@ -158,10 +163,21 @@ class DwaPlanner:
         hx, hy = local[None, :, 0], local[None, :, 1]
         line, free = self._line_distance(v, w, hx, hy)  # (T, K), (T,)
         centre = line.min(axis=1) - self.half_w
-        # Exact footprint test on the pairs close enough to touch.
-        reach = math.hypot(self.half_l, self.half_w) + self.s.margin
-        ti, ki = np.nonzero(line < reach)
-        foot = np.full(n, np.inf)
+        # The footprint holds the disc of its half width round its centre: a hit that close to
+        # the centre line is touched. Beyond the half diagonal it cannot be. Only the pairs in
+        # between take the exact footprint test at each pose.
+        # The start pose is the robot as it stands. Closer than the margin to a hit already (the
+        # wheels lag the arcs), an arc must not come closer still: a robot that may not move
+        # once inside the margin would stand there for ever.
+        d0 = float(
+            np.hypot(
+                np.maximum(np.abs(local[:, 0]) - self.half_l, 0.0), np.maximum(np.abs(local[:, 1]) - self.half_w, 0.0)
+            ).min()
+        )
+        margin = min(self.s.margin, 0.9 * d0)
+        foot = np.where((line < self.half_w + margin).any(axis=1), 0.0, np.inf)
+        band = (line < math.hypot(self.half_l, self.half_w) + margin) & np.isinf(foot)[:, None]
+        ti, ki = np.nonzero(band)
         if len(ti):
             c, sn = np.cos(th[ti]), np.sin(th[ti])  # (pairs, P)
             dx = local[ki, 0, None] - px[ti]
@@ -170,42 +186,42 @@ class DwaPlanner:
             dv = np.abs(c * dy - sn * dx) - self.half_w
             # Point to rectangle: outside along both axes, the corner's distance; inside on
             # one, the other's; inside on both, 0 (touching).
-            d = np.hypot(np.maximum(du, 0.0), np.maximum(dv, 0.0)).min(axis=1)
+            d = _norm(np.maximum(du, 0.0), np.maximum(dv, 0.0)).min(axis=1)
             np.minimum.at(foot, ti, d)
-        # The start pose is the robot as it stands: a hit it already touches rejects every arc.
-        d0 = np.hypot(
-            np.maximum(np.abs(local[:, 0]) - self.half_l, 0.0), np.maximum(np.abs(local[:, 1]) - self.half_w, 0.0)
-        ).min()
-        return np.minimum(foot, d0), centre, free
+        # Returned against the margin: an arc that keeps the reduced one passes.
+        foot = np.where((foot >= margin) & (foot > 0), np.maximum(foot, self.s.margin), np.minimum(foot, margin * 0.5))
+        return foot, centre, free
 
-    def _line_distance(self, v, w, hx, hy) -> np.ndarray:
+    def _line_distance(self, v, w, hx, hy) -> tuple[np.ndarray, np.ndarray]:
         """(T, K): distance from each hit to each arc's centre line over the horizon (the arc
-        from the robot's centre to its end, a segment when omega is 0, the point when v is)."""
-        H = self.s.horizon
-        v, w = v[:, None], w[:, None]
+        from the robot's centre to its end, a segment when omega is 0, the point when v is);
+        and (T,) Fox's "dist": how far along the whole arc (beyond the horizon, round the full
+        circle) the centre line goes before the body's corridor meets a hit."""
+        H, corridor = self.s.horizon, self.half_w + self.s.margin
+        line = np.empty((len(v), hx.shape[1]))
+        free = np.empty(len(v))
         straight = np.abs(w) * H < 1e-4
-        # A segment from the origin along x, length v H.
-        along = np.clip(hx, 0.0, v * H)
-        seg = np.hypot(hx - along, hy)
-        # An arc round (0, R), R = v / omega, swept by omega H from the robot's centre.
-        safe_w = np.where(straight, 1.0, w)
-        R = v / safe_w
-        rho = np.hypot(hx, hy - R)
-        sweep = np.abs(w * H)
-        # The hit's angle round the centre, from the robot's, in the direction of motion.
-        # (0 at the robot's position, in [0, 2 pi))
-        rel = np.mod(np.arctan2(hx, np.abs(R) - hy * np.sign(safe_w)), 2 * math.pi)
-        inside = rel <= sweep
-        end_x, end_y = R * np.sin(w * H), R * (1 - np.cos(w * H))
-        ends = np.minimum(np.hypot(hx, hy), np.hypot(hx - end_x, hy - end_y))
-        arc = np.where(inside, np.abs(rho - np.abs(R)), ends)
-        line = np.where(straight, seg, arc)
-        # Fox's "dist": how far along the whole arc (beyond the horizon, round the full circle)
-        # the centre line goes before the body's corridor meets a hit.
-        lateral = np.where(straight, np.where(hx > 0, np.abs(hy), np.inf), np.abs(rho - np.abs(R)))
-        length = np.where(straight, hx, rel * np.abs(R))
-        blocking = (lateral < self.half_w + self.s.margin) & (length > 0)
-        free = np.where(blocking, length - self.half_l, np.inf).min(axis=1)
+        if straight.any():  # a segment from the origin along x, length v H
+            vs = v[straight, None]
+            along = np.clip(hx, 0.0, vs * H)
+            line[straight] = _norm(hx - along, hy)
+            blocking = (hx > 0) & (np.abs(hy) < corridor)
+            free[straight] = np.where(blocking, hx - self.half_l, np.inf).min(axis=1)
+        turning = ~straight
+        if turning.any():  # an arc round (0, R), R = v / omega, swept by omega H
+            vt, wt = v[turning, None], w[turning, None]
+            R = vt / wt
+            absR, sign = np.abs(R), np.sign(wt)
+            lateral = np.abs(_norm(hx, hy - R) - absR)
+            # The hit's angle round the centre from the robot's, in the direction of motion,
+            # in [0, 2 pi).
+            rel = np.mod(np.arctan2(hx, absR - hy * sign), 2 * math.pi)
+            end_x, end_y = R * np.sin(wt * H), R * (1 - np.cos(wt * H))
+            ends = np.minimum(_norm(hx, hy), _norm(hx - end_x, hy - end_y))
+            line[turning] = np.where(rel <= np.abs(wt * H), lateral, ends)
+            length = rel * absR
+            blocking = (lateral < corridor) & (length > 0)
+            free[turning] = np.where(blocking, length - self.half_l, np.inf).min(axis=1)
         return line, np.maximum(free, 0.0)
 
     def _cost(self, pose, goal, v, ex, ey, eth, clear, free) -> np.ndarray:

@@ -99,29 +99,47 @@ class LocalMap:
         """The point `ahead` metres along the shortest 8-connected way from the robot's cell to
         the goal through open cells (a goal beyond the window is reached from the window's
         edge, straight), or None when there is none. A* with the straight-line distance as
-        its estimate: usually it opens a few hundred cells, at worst each reachable one once."""
-        n, c = self.size, self.cell
-        closed = self.closed(t, pose).ravel().tolist()
-        gx, gy = float(goal[0]), float(goal[1])
+        its estimate: usually it opens a few hundred cells, at worst each reachable one once.
+        The whole search at once; `search` is the same search a few cells per call."""
+        search = self.search(t, pose, goal, ahead)
+        while True:
+            done, waypoint = search.advance(math.inf)
+            if done:
+                return waypoint
+
+    def search(self, t: float, pose, goal, ahead: float = 1.2) -> RouteSearch:
+        """The route search of `route` on the map as it is now, to be run by `advance(budget)`
+        calls that each open at most `budget` cells (the planner's cycle stays bounded)."""
+        return RouteSearch(self, self.closed(t, pose), pose, goal, ahead)
+
+
+class RouteSearch:
+    """One A* search of a LocalMap's window, resumable: `advance(budget)` opens at most `budget`
+    cells and returns (True, waypoint or None) once the search has ended, (False, None) before."""
+
+    def __init__(self, lmap: LocalMap, closed: np.ndarray, pose, goal, ahead: float):
+        n, c = lmap.size, lmap.cell
+        self.map, self.n, self.c, self.ahead = lmap, n, c, ahead
+        self.origin = lmap.origin.copy()
+        self.closed = closed.ravel().tolist()
+        self.gx, self.gy = float(goal[0]), float(goal[1])
         si, sj = (int(v) for v in np.floor(np.asarray(pose[:2], dtype=float) / c) - self.origin)
+        self.result: tuple[bool, np.ndarray | None] | None = None
         if not (0 <= si < n and 0 <= sj < n):
-            return None
-        ox, oy = (self.origin[0] + 0.5) * c, (self.origin[1] + 0.5) * c
-        gi, gj = math.floor(gx / c) - self.origin[0], math.floor(gy / c) - self.origin[1]
-        goal_inside = 0 <= gi < n and 0 <= gj < n
-        goal_cell = gi * n + gj if goal_inside else -1
+            self.result = (True, None)
+            return
+        self.ox, self.oy = (self.origin[0] + 0.5) * c, (self.origin[1] + 0.5) * c
+        gi, gj = math.floor(self.gx / c) - self.origin[0], math.floor(self.gy / c) - self.origin[1]
+        self.goal_inside = 0 <= gi < n and 0 <= gj < n
+        self.goal_cell = gi * n + gj if self.goal_inside else -1
         start = si * n + sj
         # The robot's own cell may be closed (it stands close to something): start from it
         # all the same, it is where the robot is.
-        closed[start] = False
-
-        def h(i: int, j: int) -> float:  # A*'s heuristic: the straight line to the goal
-            return math.hypot(ox + i * c - gx, oy + j * c - gy)
-
-        best = {start: 0.0}
-        came = {start: -1}
-        frontier = [(h(si, sj), 0.0, start)]
-        steps = [
+        self.closed[start] = False
+        self.best = {start: 0.0}
+        self.came = {start: -1}
+        self.frontier = [(self._h(si, sj), 0.0, start)]
+        self.steps = [
             (1, 0, c),
             (-1, 0, c),
             (0, 1, c),
@@ -131,22 +149,35 @@ class LocalMap:
             (-1, 1, c * SQRT2),
             (-1, -1, c * SQRT2),
         ]
-        end = None
+        self.opened = 0  # cells opened so far
+
+    def _h(self, i: int, j: int) -> float:  # A*'s heuristic: the straight line to the goal
+        return math.hypot(self.ox + i * self.c - self.gx, self.oy + j * self.c - self.gy)
+
+    def advance(self, budget: float) -> tuple[bool, np.ndarray | None]:
+        if self.result is not None:
+            return self.result
+        n, closed, best, came, frontier = self.n, self.closed, self.best, self.came, self.frontier
         EXIT = -2  # the goal beyond the window, one straight step from any edge cell
+        opened = 0
         while frontier:
+            if opened >= budget:
+                self.opened += opened
+                return False, None
             f, g, k = heapq.heappop(frontier)
-            if k == EXIT or k == goal_cell:
-                end = k
-                break
+            if k == EXIT or k == self.goal_cell:
+                self.result = (True, self._waypoint(k))
+                return self.result
             if g > best.get(k, math.inf):
                 continue
+            opened += 1
             i, j = divmod(k, n)
-            if not goal_inside and (i == 0 or j == 0 or i == n - 1 or j == n - 1):
-                ge = g + h(i, j)
+            if not self.goal_inside and (i == 0 or j == 0 or i == n - 1 or j == n - 1):
+                ge = g + self._h(i, j)
                 if ge < best.get(EXIT, math.inf):
                     best[EXIT], came[EXIT] = ge, k
                     heapq.heappush(frontier, (ge, ge, EXIT))
-            for di, dj, w in steps:
+            for di, dj, w in self.steps:
                 a, b = i + di, j + dj
                 if not (0 <= a < n and 0 <= b < n):
                     continue
@@ -156,11 +187,15 @@ class LocalMap:
                 ng = g + w
                 if ng < best.get(m, math.inf):
                     best[m], came[m] = ng, k
-                    heapq.heappush(frontier, (ng + h(a, b), ng, m))
-        if end is None:
-            return None
+                    heapq.heappush(frontier, (ng + self._h(a, b), ng, m))
+        self.opened += opened
+        self.result = (True, None)
+        return self.result
+
+    def _waypoint(self, end: int) -> np.ndarray:
+        n, c, came = self.n, self.c, self.came
         path = []
-        k = came[end] if end == EXIT else end
+        k = came[end] if end == -2 else end
         while k != -1:
             path.append(k)
             k = came[k]
@@ -170,7 +205,7 @@ class LocalMap:
             (i0, j0), (i1, j1) = divmod(k, n), divmod(m, n)
             length += c * math.hypot(i1 - i0, j1 - j0)
             k = m
-            if length >= ahead:
+            if length >= self.ahead:
                 break
         i, j = divmod(k, n)
-        return self.centre(i, j)
+        return (np.stack([i, j], axis=-1) + self.origin + 0.5) * c
