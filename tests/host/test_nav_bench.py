@@ -355,3 +355,23 @@ def test_steptime_refuses_an_unknown_revision(capsys):
         pytest.skip("no ../shared/worlds/barn")
     assert main(["bench", "steptime", "--worlds", str(barn), "--baseline", "no-such-rev"]) == 2
     assert "--baseline no-such-rev: cannot read" in capsys.readouterr().err
+
+
+def test_a_generated_world_is_clearly_passable_or_clearly_blocked():
+    """A draw whose narrowest way is wider than the robot but within the margin (a wall
+    with a 0.50 m gap) is drawn again; 0.30 m is blocked, 0.60 m passable."""
+    from curlnav.bench import worlds as W
+
+    gaps = iter([0.50, 0.50, 0.60])
+
+    def wall_gap(rng, j):
+        gap, r = next(gaps), W.BARN_CYLINDER_RADIUS_M
+        left = W._row(W.BOX_X[0], 7.0, -2.0 - gap / 2 - r, 7.0)[1:]
+        right = W._row(-2.0 + gap / 2 + r, 7.0, W.BOX_X[1], 7.0)[:-1]
+        return f"g{gap:.2f}", W._cylinders(np.vstack([W.barn_box(), left, right]))
+
+    label, world, ref = W._draw(wall_gap, np.random.default_rng(0), 0)
+    assert label == "g0.60" and ref is not None
+    gaps = iter([0.30])
+    label, world, ref = W._draw(wall_gap, np.random.default_rng(0), 0)
+    assert label == "g0.30" and ref is None

@@ -350,3 +350,39 @@ def test_local_map_forgets_and_explores_beyond_what_it_knows():
     # Seen 10 s ago with a memory of 5 s: forgotten, the way is straight.
     wp = m.route(10.0, pose, (0.0, 3.0))
     assert abs(wp[0]) < 0.15 and wp[1] > 1.0
+
+
+def test_local_map_search_in_pieces_finds_the_route_of_the_whole_search():
+    from curlnav.planners.localmap import LocalMap
+
+    m = LocalMap(radius=ROBOT.width / 2 + 0.03)
+    pose = np.array([0.0, 0.0, math.pi / 2])
+    box = np.vstack(
+        [
+            _wall_with_gap(0.8),
+            [(x, -1.5) for x in np.arange(-3, 3, 0.01)],
+            [(-3.0, y) for y in np.arange(-1.5, 2, 0.01)],
+            [(3.0, y) for y in np.arange(-1.5, 2, 0.01)],
+        ]
+    )
+    m.update(0.0, pose, box)
+    whole = m.route(0.1, pose, (0.1, 4.0))
+    search = m.search(0.1, pose, (0.1, 4.0))
+    calls, opened = 0, 0
+    while True:
+        before = search.opened
+        done, wp = search.advance(25)
+        calls += 1
+        assert search.opened - before <= 25  # a call never opens more than its budget
+        if done:
+            break
+    assert calls > 2 and np.allclose(wp, whole)
+    # A closed wall: the search in pieces ends, with no way.
+    m.reset()
+    m.update(0.0, pose, np.vstack([box, _wall_with_gap(0.0)]))
+    search = m.search(0.1, pose, (0.1, 4.0))
+    for _ in range(10_000):
+        done, wp = search.advance(50)
+        if done:
+            break
+    assert done and wp is None
