@@ -212,8 +212,9 @@ def generate(kind: str, count: int, seed: int) -> list[NavWorld]:
 
 def _draw(generator, rng: np.random.Generator, j: int) -> tuple[str, World, float | None]:
     """One world from `generator` that is clearly passable (a way that keeps the robot's centre
-    its half width plus PASS_MARGIN_M from everything: a passage at least 0.51 m wide for the
-    0.43 m wide, 0.508 m long robot) or clearly blocked (no way even at the bare half width: a
+    its half width plus PASS_MARGIN_M from everything: a passage at least 0.51 m wide, about
+    0.55 m on the 5 cm grid of the search, for the 0.43 m wide, 0.508 m long robot) or clearly
+    blocked (no way even at the bare half width: a
     gap narrower than the robot). A draw in between, whose narrowest way is only 0.43 to 0.51 m
     wide, is neither a fair "way through" (the body's corners sweep wider than its width when it
     turns in such a passage) nor a fair "no way": it is drawn again, from the same generator.
