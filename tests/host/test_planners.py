@@ -368,7 +368,7 @@ def test_local_map_search_in_pieces_finds_the_route_of_the_whole_search():
     m.update(0.0, pose, box)
     whole = m.route(0.1, pose, (0.1, 4.0))
     search = m.search(0.1, pose, (0.1, 4.0))
-    calls, opened = 0, 0
+    calls = 0
     while True:
         before = search.opened
         done, wp = search.advance(25)

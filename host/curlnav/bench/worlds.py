@@ -227,7 +227,9 @@ def _draw(generator, rng: np.random.Generator, j: int) -> tuple[str, World, floa
             return label, world, None
         if reference_path_length(world, BARN_START[:2], BARN_GOAL, half_width=REFERENCE_HALF_WIDTH_M + PASS_MARGIN_M):
             return label, world, ref
-    raise WorldsError(f"world generator {generator.__name__}: no clearly passable or blocked world in {MAX_DRAWS} draws")
+    raise WorldsError(
+        f"world generator {generator.__name__}: no clearly passable or blocked world in {MAX_DRAWS} draws"
+    )
 
 
 # -- reference paths ---------------------------------------------------------------------------
