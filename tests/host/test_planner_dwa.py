@@ -67,14 +67,14 @@ def drive(planner, pose, goal, hits, steps, dt=0.1):
     return poses
 
 
-def test_goes_straight_at_the_goal_in_open_space_and_speeds_up_to_its_top_speed():
+def test_goes_straight_at_the_goal_in_open_space_and_speeds_up_to_its_cruise_speed():
     planner = make_planner("dwa")
     poses = drive(planner, (0.0, 0.0, math.pi / 2), (0.0, 20.0), (), steps=30)
     xs = [p[0] for p in poses]
     assert max(abs(x) for x in xs) < 1e-6  # never leaves the straight line
     assert all(abs(p[2] - math.pi / 2) < 1e-6 for p in poses)
     speed = (poses[-1][1] - poses[-2][1]) / 0.1
-    assert speed == pytest.approx(planner.settings.top_speed)
+    assert speed == pytest.approx(planner.settings.cruise_speed)
 
 
 def test_turns_away_from_a_wall_ahead_and_never_touches_it():
@@ -152,5 +152,5 @@ def test_a_chosen_arc_never_meets_a_hit_checked_the_plain_way(points, speed):
 def test_bad_settings_are_refused_with_their_name():
     with pytest.raises(ValueError, match="'v_samples' must be at least 2"):
         make_planner("dwa", overrides={"v_samples": 1})
-    with pytest.raises(ValueError, match="'top_speed' must be positive"):
-        make_planner("dwa", overrides={"top_speed": 0})
+    with pytest.raises(ValueError, match="'cruise_speed' must be positive"):
+        make_planner("dwa", overrides={"cruise_speed": 0})

@@ -34,7 +34,7 @@ from curlnav.planners.base import Command, Observation, RobotSpec, clip_command
 
 @dataclass(frozen=True)
 class DwaSettings:
-    top_speed: float = 1.5  # m/s forward limit (the robot's own is 2.0)
+    cruise_speed: float = 1.5  # m/s, the forward limit (the robot's own is 2.0)
     max_turn_rate: float = 2.0  # rad/s
     accel: float = 3.0  # m/s^2: the window is v_now +- accel x period
     turn_accel: float = 8.0  # rad/s^2
@@ -74,7 +74,7 @@ class DwaPlanner:
         self.ts = np.arange(1, int(round(s.horizon / s.rollout_step)) + 1) * s.rollout_step  # (P,)
         self.half_l, self.half_w = robot.length / 2, robot.width / 2
         # Beyond this range a hit can neither touch a roll-out nor shorten its free way.
-        self.reach = max(s.top_speed * s.horizon + math.hypot(self.half_l, self.half_w) + s.margin, s.dist_scale)
+        self.reach = max(s.cruise_speed * s.horizon + math.hypot(self.half_l, self.half_w) + s.margin, s.dist_scale)
 
     def reset(self, pose: np.ndarray, goal: np.ndarray) -> None:
         self.last_time: float | None = None
@@ -124,7 +124,7 @@ class DwaPlanner:
     def _window(self, v_now: float, w_now: float, period: float) -> tuple[np.ndarray, np.ndarray]:
         """The (v, omega) samples (T,) of the dynamic window, each within the wheel limit."""
         s = self.s
-        v_lo, v_hi = max(0.0, v_now - s.accel * period), min(s.top_speed, max(v_now, 0.0) + s.accel * period)
+        v_lo, v_hi = max(0.0, v_now - s.accel * period), min(s.cruise_speed, max(v_now, 0.0) + s.accel * period)
         w_lo = max(-s.max_turn_rate, w_now - s.turn_accel * period)
         w_hi = min(s.max_turn_rate, w_now + s.turn_accel * period)
         if v_lo > v_hi:  # faster than the limit (pushed, or a new limit): slow down
@@ -230,11 +230,11 @@ class DwaPlanner:
         wx, wy = pose[0] + c * ex - sn * ey, pose[1] + sn * ex + c * ey  # arc ends, world frame
         d_now = math.dist(pose[:2], goal)
         d_end = np.hypot(goal[0] - wx, goal[1] - wy)
-        goal_cost = (d_end - d_now) / (s.top_speed * s.horizon)
+        goal_cost = (d_end - d_now) / (s.cruise_speed * s.horizon)
         bearing = np.arctan2(goal[1] - wy, goal[0] - wx)
         heading_cost = np.abs(wrap_angle(bearing - (pose[2] + eth))) / math.pi
         clear_cost = np.maximum(0.0, 1.0 - clear / s.clearance_scale)
-        speed_cost = 1.0 - v / s.top_speed
+        speed_cost = 1.0 - v / s.cruise_speed
         dist_cost = np.maximum(0.0, 1.0 - free / s.dist_scale)
         return (
             s.dist_weight * dist_cost
