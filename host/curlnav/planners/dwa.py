@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from curlnav.errors import SettingError
 from curlnav.geometry import wrap_angle
 from curlnav.planners.base import Command, Observation, RobotSpec, clip_command
 
@@ -67,10 +68,12 @@ class DwaPlanner:
         self.settings = self.s = s = settings or DwaSettings()
         for key in ("v_samples", "w_samples"):
             if getattr(s, key) < 2:
-                raise ValueError(f"dwa setting {key!r} must be at least 2, got {getattr(s, key)!r}")
-        for key in ("horizon", "rollout_step", "accel", "turn_accel", "clearance_scale"):
+                problem = f"must be at least 2, got {getattr(s, key)!r}"
+                raise SettingError("planner 'dwa'", key, problem, f"dwa setting {key!r} {problem}")
+        for key in ("horizon", "rollout_step", "accel", "turn_accel", "clearance_scale", "dist_scale"):
             if not getattr(s, key) > 0:
-                raise ValueError(f"dwa setting {key!r} must be positive, got {getattr(s, key)!r}")
+                problem = f"must be positive, got {getattr(s, key)!r}"
+                raise SettingError("planner 'dwa'", key, problem, f"dwa setting {key!r} {problem}")
         self.ts = np.arange(1, int(round(s.horizon / s.rollout_step)) + 1) * s.rollout_step  # (P,)
         self.half_l, self.half_w = robot.length / 2, robot.width / 2
         # Beyond this range a hit can neither touch a roll-out nor shorten its free way.
