@@ -71,10 +71,25 @@ void board_irq_restore(uint8_t state)
 /* ---- 1 kHz tick (Timer2 CTC) ----------------------------------------------------------- */
 
 static volatile uint32_t millis;
+/* the glitch filter's last accepted edge of each wheel's A, aged by the tick (ISRs only) */
+static encoder_edge_t enc_last_edge[2] = {{ENCODER_EDGE_NEVER, 0}, {ENCODER_EDGE_NEVER, 0}};
+
+/* INT0/INT1 masked after a burst of glitches, until the next tick (see enc_edge_ok) */
+static volatile uint8_t enc_masked;
+static uint8_t enc_burst[2]; /* glitches of each wheel in this millisecond */
 
 ISR(TIMER2_COMPA_vect)
 {
     millis++;
+    encoder_edge_tick(&enc_last_edge[BOARD_MOTOR_LEFT]);
+    encoder_edge_tick(&enc_last_edge[BOARD_MOTOR_RIGHT]);
+    enc_burst[BOARD_MOTOR_LEFT] = 0;
+    enc_burst[BOARD_MOTOR_RIGHT] = 0;
+    uint8_t m = enc_masked;
+    if (m != 0) {
+        enc_masked = 0;
+        EIMSK |= m; /* an edge meanwhile left its flag set: it is served now */
+    }
 }
 
 uint32_t board_millis(void)
@@ -163,6 +178,8 @@ static void motors_init(void)
 static volatile int32_t enc_count[2];
 static volatile bool enc_quadrature;
 static uint8_t enc_state[2]; /* (A << 1) | B, quadrature only */
+static volatile uint16_t enc_min_subs;  /* CONFIG.min_edge_us in Timer2 counts */
+static volatile uint16_t enc_glitches[2];
 
 static inline __attribute__((always_inline)) uint8_t enc_read(uint8_t motor)
 {
@@ -190,8 +207,38 @@ static inline __attribute__((always_inline)) void enc_quad_update(uint8_t motor)
     enc_count[motor] += enc_quad_delta(motor);
 }
 
+/* The glitch filter (encoder.h): whether this edge of A is a tick. Inside an ISR the 1 kHz
+ * tick cannot run, which encoder_edge_sub accounts for. A rejected edge is counted and leaves
+ * the quadrature state alone: the next accepted edge reads the pins as they then are.
+ * FW_EDGE_BURST glitches within one millisecond (more than an edge's ringing) mask that wheel's
+ * interrupt until the next tick: a storm of edges (PWM noise on a hall line comes at tens of
+ * kHz on both wheels) would otherwise keep the CPU in these handlers, starve the tick (its
+ * interrupt comes after INT0/INT1) and end in a watchdog reset. So a wheel costs at most about
+ * FW_EDGE_BURST handler runs a millisecond, however fast the storm; an edge while masked leaves
+ * its flag set and is served, late but counted, at the tick (a second one is lost). */
+static inline __attribute__((always_inline)) bool enc_edge_ok(uint8_t motor)
+{
+    uint8_t sub = encoder_edge_sub(TCNT2, (TIFR2 & _BV(OCF2A)) != 0);
+    if (encoder_edge_accept(&enc_last_edge[motor], sub, enc_min_subs)) {
+        return true;
+    }
+    if (++enc_burst[motor] >= FW_EDGE_BURST) {
+        uint8_t bit = motor == BOARD_MOTOR_LEFT ? _BV(INT0) : _BV(INT1);
+        EIMSK &= (uint8_t)~bit;
+        enc_masked |= bit;
+    }
+    uint16_t n = enc_glitches[motor]; /* saturating, as counter_bump (see enc_quad_delta) */
+    if (n != UINT16_MAX) {
+        enc_glitches[motor] = (uint16_t)(n + 1u);
+    }
+    return false;
+}
+
 ISR(INT0_vect)
 {
+    if (!enc_edge_ok(BOARD_MOTOR_LEFT)) {
+        return;
+    }
     int8_t d = enc_quadrature ? enc_quad_delta(BOARD_MOTOR_LEFT)
                               : encoder_single_step(drive_sign[BOARD_MOTOR_LEFT]);
     enc_count[BOARD_MOTOR_LEFT] += d;
@@ -199,6 +246,9 @@ ISR(INT0_vect)
 
 ISR(INT1_vect)
 {
+    if (!enc_edge_ok(BOARD_MOTOR_RIGHT)) {
+        return;
+    }
     int8_t d = enc_quadrature ? enc_quad_delta(BOARD_MOTOR_RIGHT)
                               : encoder_single_step(drive_sign[BOARD_MOTOR_RIGHT]);
     enc_count[BOARD_MOTOR_RIGHT] += d;
@@ -226,6 +276,21 @@ void board_encoder_quadrature(bool quadrature)
         ENC_PCMSK &= (uint8_t)~(_BV(PCINT20) | _BV(PCINT21));
     }
     board_irq_restore(s);
+}
+
+void board_encoder_filter(uint16_t min_edge_us)
+{
+    uint8_t s = board_irq_save();
+    enc_min_subs = encoder_edge_min_subs(min_edge_us);
+    board_irq_restore(s);
+}
+
+uint16_t board_encoder_glitches(uint8_t motor)
+{
+    uint8_t s = board_irq_save();
+    uint16_t n = enc_glitches[motor];
+    board_irq_restore(s);
+    return n;
 }
 
 int32_t board_encoder_count(uint8_t motor)
