@@ -316,7 +316,9 @@ def _wall_with_gap(gap, y=2.0, x0=-3.0, x1=3.0, step=0.01):
     return np.column_stack([xs, np.full(len(xs), y)])
 
 
-@pytest.mark.parametrize("gap, passes", [(0.30, False), (0.38, False), (0.60, True), (0.80, True)])
+# 0.51 m: the generated worlds' narrowest passable way (half width + 0.04 m each side), which
+# leaves the centre only 1 cm more than the route's clearance: found whatever the cells' alignment.
+@pytest.mark.parametrize("gap, passes", [(0.30, False), (0.38, False), (0.51, True), (0.60, True), (0.80, True)])
 def test_local_map_routes_through_a_gap_only_when_the_robot_fits(gap, passes):
     from curlnav.planners.localmap import LocalMap
 

@@ -81,6 +81,7 @@ class CurlnavSettings:
     # when that map has no way left, or after `max_routes` routes have failed too.
     map_memory: float = 30.0  # s
     route_margin: float = 0.03  # m added to the half width: the route's clearance from hits
+    route_cell: float = 0.05  # m: the map's cells (a cell is closed when all of it is too close)
     route_every: float = 1.0  # s between searches while following a route
     max_routes: int = 6
     route_budget: int = 400  # cells a route search may open per cycle (a cycle stays bounded)
@@ -113,7 +114,12 @@ class CurlnavPlanner:
         self.half_w = robot.width / 2 + s.margin
         self.front = robot.length / 2 + s.margin
         self._times: dict[float, np.ndarray] = {}  # roll-out sample times by horizon
-        self.map = LocalMap(memory_s=s.map_memory, radius=robot.width / 2 + s.route_margin)
+        self.map = LocalMap(
+            cell=s.route_cell,
+            size=round(12.8 / s.route_cell),
+            memory_s=s.map_memory,
+            radius=robot.width / 2 + s.route_margin,
+        )
         self.local_r = np.empty(0)
         self.tracker = MoverTracker(horizon=s.mover_horizon) if s.mover_horizon > 0 else None
 
@@ -372,13 +378,19 @@ class CurlnavPlanner:
         s = self.s
         # The new hits first: np.unique keeps the first point of each cell (its sort is
         # stable), so a cell seen now takes the new point; the memory has one point per cell.
+        nh = len(obs.hits)
         pts = np.concatenate([obs.hits, self.mem_pts])
-        ts = np.concatenate([np.full(len(obs.hits), obs.time), self.mem_t])
-        near = np.hypot(pts[:, 0] - obs.pose[0], pts[:, 1] - obs.pose[1]) < 3.0
-        keep = near & (ts > obs.time - s.memory_time)
+        ts = np.empty(len(pts))
+        ts[:nh], ts[nh:] = obs.time, self.mem_t
+        keep = np.hypot(pts[:, 0] - obs.pose[0], pts[:, 1] - obs.pose[1]) < 3.0
+        keep &= ts > obs.time - s.memory_time
         pts, ts = pts[keep], ts[keep]
         keys = np.floor(pts / 0.04).astype(np.int64)
-        _, first = np.unique(keys[:, 0] * 1_000_003 + keys[:, 1], return_index=True)
+        key = keys[:, 0] * 1_000_003 + keys[:, 1]
+        # np.unique(key, return_index=True) without its overheads: the first of each run.
+        order = np.argsort(key, kind="stable")
+        sk = key[order]
+        first = order[np.concatenate(([True], sk[1:] != sk[:-1]))]
         self.mem_pts, self.mem_t = pts[first], ts[first]
 
     @staticmethod
@@ -387,10 +399,13 @@ class CurlnavPlanner:
         dx, dy = pts[:, 0] - pose[0], pts[:, 1] - pose[1]
         return np.column_stack([c * dx + s * dy, -s * dx + c * dy])
 
-    def _free_distance(self, local: np.ndarray, phi0: float = -math.pi, dist: np.ndarray | None = None) -> np.ndarray:
+    def _free_distance(
+        self, local: np.ndarray, phi0: float = -math.pi, dist: np.ndarray | None = None, hw: float | None = None
+    ) -> np.ndarray:
         """For each heading of the regular grid phi0 + k 2 pi / C (k = 0 .. C-1, robot frame;
         the default phi0 gives `self.candidates`), how far the robot's front can drive along it
-        before its corridor (width + margins) meets a hit; 0 if something already sits beside it.
+        before its corridor (half width `hw`, by default the robot's plus the margin) meets a
+        hit; 0 if something already sits beside it.
 
         A point at range r and bearing theta lies in the corridor of heading phi when
         |r sin(theta - phi)| < half width, that is |theta - phi| < asin(half width / r): a
@@ -406,7 +421,7 @@ class CurlnavPlanner:
             return free
         x, y = local[:, 0], local[:, 1]
         r = np.hypot(x, y) if dist is None else dist
-        hw = self.half_w
+        hw = self.half_w if hw is None else hw
         # Beyond hypot(half width, half length) a point is in no corridor it is behind.
         close = r < math.hypot(hw, self.robot.length / 2)
         # In a corridor, along > sqrt(r^2 - half width^2): beyond that no point is in reach.
@@ -431,7 +446,14 @@ class CurlnavPlanner:
                 start = np.cumsum(count) - count
                 k = np.repeat(lo - start, count) + np.arange(total)
                 d = np.repeat(rf, count) * np.cos(np.repeat(rel, count) - step * k) - self.front
-                np.minimum.at(free, k % n, d)
+                # The least d per heading: sorted by heading (a radix sort of small integers),
+                # then one minimum per run; np.minimum.at does the same ten times slower.
+                k %= n
+                order = np.argsort(k.astype(np.uint16), kind="stable")
+                k, d = k[order], d[order]
+                first = np.flatnonzero(np.concatenate(([True], k[1:] != k[:-1])))
+                heads = k[first]
+                free[heads] = np.minimum(free[heads], np.minimum.reduceat(d, first))
         return np.maximum(free, 0.0, out=free)
 
     def _open_heading(

@@ -4,13 +4,16 @@ the way from the robot towards the goal that it leaves open.
 The planner's cycle only appends each scan's hits to the memory, which forgets them after
 `memory_s`: what the planner knows is what it saw in the last seconds, not a survey. When a
 route is wanted, the map is built: a square window of cells centred on the robot, the hits on a
-grid four times as fine, each fine cell keeping the newest hit that fell into it (where it was). A route is a grid search from the robot to the goal over
-the cells the robot's centre may occupy: a cell is closed when a remembered hit lies within
-`radius` of its centre (the hit's own position, not its cell's, so a gap narrower than the
-robot stays shut whatever the cells' alignment). Cells never seen count as open, and the goal,
-when it lies beyond the window, is reached through the window's edge at the straight-line
-distance from there: the route explores what the map does not know. The search is A*, bounded
-by the window's size.
+grid four times as fine, each fine cell keeping the newest hit that fell into it (where it was).
+A route is a grid search from the robot to the goal over the cells the robot's centre may
+occupy. A cell is closed only when the whole cell lies within `radius` of one remembered hit
+(its centre within `radius` minus the cell's half diagonal of the hit's own position, not its
+cell's): a passage that leaves the robot's centre `radius` free somewhere across it keeps a
+chain of open cells whatever the cells' alignment, and a gap narrower than twice (`radius` minus
+the half diagonal) stays shut. The finer the cells, the closer that is to the exact clearance.
+Cells never seen count as open, and the goal, when it lies beyond the window, is reached
+through the window's edge at the straight-line distance from there: the route explores what the
+map does not know. The search is A*, bounded by the window's size.
 """
 
 from __future__ import annotations
@@ -26,19 +29,22 @@ FINE = 4  # hits are kept on a grid this many times finer than the route's
 
 
 class LocalMap:
-    def __init__(self, cell: float = 0.1, size: int = 128, memory_s: float = 30.0, radius: float = 0.245):
-        if not (cell > 0 and size >= 8 and memory_s > 0 and radius > 0):
+    def __init__(self, cell: float = 0.05, size: int = 256, memory_s: float = 30.0, radius: float = 0.245):
+        if not (cell > 0 and size >= 8 and memory_s > 0 and radius > cell * SQRT2 / 2):
             raise ValueError(
-                f"local map: cell, size, memory and radius must be positive, got "
-                f"{cell!r}, {size!r}, {memory_s!r}, {radius!r}"
+                f"local map: cell, size and memory must be positive and radius more than the "
+                f"cell's half diagonal, got {cell!r}, {size!r}, {memory_s!r}, {radius!r}"
             )
         self.cell, self.size, self.memory_s, self.radius = float(cell), int(size), memory_s, radius
+        # A cell is closed when its centre is within `reach` of a hit: then every point of it
+        # is within `radius` of that hit.
+        self.reach = radius - cell * SQRT2 / 2
         # The cells a hit can close, relative to its own: a point in cell (0, 0) is at least
         # (|di| - 1/2) cells from the centre of cell di.
-        k = int(math.ceil(radius / cell)) + 1
+        k = int(math.ceil(self.reach / cell)) + 1
         ox, oy = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij")
         gap = np.hypot(np.maximum(np.abs(ox) - 0.5, 0), np.maximum(np.abs(oy) - 0.5, 0))
-        keep = gap * cell < radius
+        keep = gap * cell < self.reach
         self._offsets = np.column_stack([ox[keep], oy[keep]])
         self.reset()
 
@@ -88,7 +94,7 @@ class LocalMap:
         cj = fj[:, None] // FINE + self._offsets[None, :, 1]
         cx = (ci + self.origin[0] + 0.5) * self.cell
         cy = (cj + self.origin[1] + 0.5) * self.cell
-        near = (cx - px[:, None]) ** 2 + (cy - py[:, None]) ** 2 < self.radius**2
+        near = (cx - px[:, None]) ** 2 + (cy - py[:, None]) ** 2 < self.reach**2
         near &= (ci >= 0) & (ci < n) & (cj >= 0) & (cj < n)
         out[ci[near], cj[near]] = True
         return out
