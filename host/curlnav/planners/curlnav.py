@@ -390,7 +390,10 @@ class CurlnavPlanner:
         # np.unique(key, return_index=True) without its overheads: the first of each run.
         order = np.argsort(key, kind="stable")
         sk = key[order]
-        first = order[np.concatenate(([True], sk[1:] != sk[:-1]))]
+        starts = np.empty(len(sk), dtype=bool)  # where a run of equal keys begins
+        starts[:1] = True
+        np.not_equal(sk[1:], sk[:-1], out=starts[1:])
+        first = order[starts]
         self.mem_pts, self.mem_t = pts[first], ts[first]
 
     @staticmethod
