@@ -4,7 +4,7 @@ the way from the robot towards the goal that it leaves open.
 The planner's cycle only appends each scan's hits to the memory, which forgets them after
 `memory_s`: what the planner knows is what it saw in the last seconds, not a survey. When a
 route is wanted, the map is built: a square window of cells centred on the robot, the hits on a
-grid four times as fine, each fine cell keeping the newest hit that fell into it (where it was).
+2.5 cm grid, each of its cells keeping the newest hit that fell into it (where it was).
 A route is a grid search from the robot to the goal over the cells the robot's centre may
 occupy. A cell is closed only when the whole cell lies within `radius` of one remembered hit
 (its centre within `radius` minus the cell's half diagonal of the hit's own position, not its
@@ -25,7 +25,7 @@ from collections import deque
 import numpy as np
 
 SQRT2 = math.sqrt(2.0)
-FINE = 4  # hits are kept on a grid this many times finer than the route's
+FINE_CELL = 0.025  # m: hits are kept one per cell of this grid (a whole fraction of the route's)
 
 
 class LocalMap:
@@ -39,6 +39,7 @@ class LocalMap:
         # A cell is closed when its centre is within `reach` of a hit: then every point of it
         # is within `radius` of that hit.
         self.reach = radius - cell * SQRT2 / 2
+        self.fine = max(1, round(cell / FINE_CELL))  # fine cells per route cell
         # The cells a hit can close, relative to its own: a point in cell (0, 0) is at least
         # (|di| - 1/2) cells from the centre of cell di.
         k = int(math.ceil(self.reach / cell)) + 1
@@ -68,14 +69,15 @@ class LocalMap:
         recent = [h for ts, h in reversed(self.scans) if ts > t - self.memory_s and len(h)]
         if not recent:
             self.points = np.empty((0, 2))
-            self.fine = np.empty((0, 2), dtype=np.int64)
+            self.fine_ij = np.empty((0, 2), dtype=np.int64)
             return
         pts = np.concatenate(recent)  # newest first
-        ij = np.floor(pts * (FINE / c)).astype(np.int64) - FINE * self.origin
-        ok = np.all((ij >= 0) & (ij < FINE * n), axis=1)
+        f = self.fine
+        ij = np.floor(pts * (f / c)).astype(np.int64) - f * self.origin
+        ok = np.all((ij >= 0) & (ij < f * n), axis=1)
         pts, ij = pts[ok], ij[ok]
-        _, first = np.unique(ij[:, 0] * (FINE * n) + ij[:, 1], return_index=True)
-        self.points, self.fine = pts[first], ij[first]
+        _, first = np.unique(ij[:, 0] * (f * n) + ij[:, 1], return_index=True)
+        self.points, self.fine_ij = pts[first], ij[first]
 
     def centre(self, i, j) -> np.ndarray:
         return (np.stack([i, j], axis=-1) + self.origin + 0.5) * self.cell
@@ -88,10 +90,10 @@ class LocalMap:
         out = np.zeros((n, n), dtype=bool)
         if len(self.points) == 0:
             return out
-        fi, fj = self.fine[:, 0], self.fine[:, 1]
+        fi, fj = self.fine_ij[:, 0], self.fine_ij[:, 1]
         px, py = self.points[:, 0], self.points[:, 1]
-        ci = fi[:, None] // FINE + self._offsets[None, :, 0]
-        cj = fj[:, None] // FINE + self._offsets[None, :, 1]
+        ci = fi[:, None] // self.fine + self._offsets[None, :, 0]
+        cj = fj[:, None] // self.fine + self._offsets[None, :, 1]
         cx = (ci + self.origin[0] + 0.5) * self.cell
         cy = (cj + self.origin[1] + 0.5) * self.cell
         near = (cx - px[:, None]) ** 2 + (cy - py[:, None]) ** 2 < self.reach**2
