@@ -211,13 +211,13 @@ def test_a_port_this_user_may_not_open(robot):
 def test_a_protocol_version_the_firmware_does_not_speak(robot, monkeypatch):
     """A host one protocol version ahead of the flashed firmware (an upgrade without
     re-flashing): the real firmware refuses its HELLO with NACK(unsupported_version)."""
-    import curlnav.runtime.loop as loop
+    import curlnav.runtime.firmware_port as port
 
-    monkeypatch.setattr(loop, "PROTOCOL_VERSION", loop.PROTOCOL_VERSION + 1)
+    monkeypatch.setattr(port, "PROTOCOL_VERSION", port.PROTOCOL_VERSION + 1)
     r = by_name(run_checks(robot.config()))
     fw = r["firmware.device"]
     assert fw.status == FAILED
-    assert f"does not speak protocol {loop.PROTOCOL_VERSION}" in fw.message
+    assert f"does not speak protocol {port.PROTOCOL_VERSION}" in fw.message
     assert "unsupported_version" in fw.message
     assert "flash the firmware of this release" in fw.fix
     assert r["firmware.calibration"].status == SKIPPED

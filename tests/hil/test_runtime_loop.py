@@ -306,7 +306,7 @@ def test_start_gives_the_board_its_settings_and_calibration_file(rig, tmp_path):
 
     from curlnav.calibration.files import load_file, write_messages
     from curlnav.calibration.sweep import read_calibration
-    from curlnav.runtime.loop import RequestLink
+    from curlnav.runtime.request_link import RequestLink
     from curlnav.sim.vuno import plant_calibration
 
     cfg, urg, bno, dwm, unos, link = rig

@@ -7,7 +7,7 @@ from collections import deque
 
 from curlnav.calibration.sweep import request
 from curlnav.protocol import Config, GetConfig, StreamDecoder, encode
-from curlnav.runtime.loop import RequestLink
+from curlnav.runtime.request_link import RequestLink
 
 
 def config_frame(period_ms: int):

@@ -42,7 +42,7 @@ import serial
 
 from curlnav.drivers.urg04lx import FIRST_STEP, LAST_STEP, decode
 from curlnav.protocol import Drive, encode
-from curlnav.runtime import loop
+from curlnav.runtime import firmware_port, loop
 from curlnav.runtime.twin import run_twin
 from curlnav.sim.scenario import ScenarioError, load_scenario
 from curlnav.sim.vuno import VunoError
@@ -77,7 +77,7 @@ class BenchError(RuntimeError):
 def probe_firmware_writes() -> None:
     """Time every frame the firmware port writes, as the write starts and as it returns (in
     this process only: the port's own code is unchanged, the wrapper adds two clock reads)."""
-    original = loop.FirmwarePort._write
+    original = firmware_port.FirmwarePort._write
 
     def timed_write(self, data: bytes) -> None:
         start = time.monotonic()
@@ -86,7 +86,7 @@ def probe_firmware_writes() -> None:
             self.bench_writes = []
         self.bench_writes.append((start, time.monotonic(), data.count(0), len(data)))
 
-    loop.FirmwarePort._write = timed_write
+    firmware_port.FirmwarePort._write = timed_write
 
 
 def probe_scan_writes() -> None:

@@ -282,8 +282,9 @@ def inspect_firmware(port: str, baudrate: int = 115200, handshake_s: float = UNO
     monitor's read-only port (the runtime's firmware link, which never sends a command)."""
     from curlnav.calibration.fit import CalibrationError
     from curlnav.calibration.sweep import read_calibration
-    from curlnav.runtime.loop import FirmwareLinkLost, RequestLink
+    from curlnav.runtime.firmware_port import FirmwareLinkLost
     from curlnav.runtime.monitor import MonitorPort
+    from curlnav.runtime.request_link import RequestLink
 
     was_on = hupcl_off(port)
     fw = MonitorPort(port, baudrate)
@@ -319,9 +320,9 @@ def inspect_firmware(port: str, baudrate: int = 115200, handshake_s: float = UNO
 
 
 def _host_version() -> int:
-    from curlnav.runtime import loop
+    from curlnav.runtime import firmware_port
 
-    return int(getattr(loop, "PROTOCOL_VERSION"))  # the version the runtime's HELLO asks for
+    return int(getattr(firmware_port, "PROTOCOL_VERSION"))  # the version the runtime's HELLO asks for
 
 
 def identify_firmware(port: str, baudrate: int = 115200, handshake_s: float = UNO_HANDSHAKE_S) -> Identity:

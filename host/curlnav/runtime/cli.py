@@ -197,7 +197,9 @@ def _prerun_checks(args: argparse.Namespace, config: RuntimeConfig, log_path: Pa
 def main(args: argparse.Namespace) -> int:
     from curlnav.drivers.errors import DriverError
     from curlnav.runtime.config import ConfigError, load_config
-    from curlnav.runtime.loop import FirmwareLinkLost, FirmwareSetupError, Runtime
+    from curlnav.runtime.firmware_port import FirmwareLinkLost
+    from curlnav.runtime.firmware_setup import FirmwareSetupError
+    from curlnav.runtime.loop import Runtime
 
     try:
         config = load_config(args.config)

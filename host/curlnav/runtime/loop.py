@@ -15,6 +15,9 @@ frame; the DRIVE's time-to-live stops it anyway if even that is lost) and are re
 reopened and re-handshaken (HELLO) before the next DRIVE. Ctrl-C sends STOP, then closes all.
 Until the estimator has its start-up heading alignment, the robot drives straight ahead at
 `alignment_speed`, and stops if anything is within `clearance_m` + its length ahead.
+
+The firmware's serial link is `firmware_port.FirmwarePort`, its set-up at connect
+`firmware_setup.configure_firmware`.
 """
 
 from __future__ import annotations
@@ -23,12 +26,10 @@ import logging
 import math
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import serial
 
 from curlnav.drivers.bno055 import Bno055
 from curlnav.drivers.dwm1001 import Dwm1001
@@ -41,10 +42,13 @@ from curlnav.estimation.history import PoseHistory
 from curlnav.estimation.odometry import WheelGeometry
 from curlnav.guidance import GuidanceConfig
 from curlnav.perception.lidar import LidarFilter, LidarMount, scan_hits, scan_to_robot_frame
-from curlnav.protocol import PROTOCOL_VERSION, Hello, HelloReply, StreamDecoder, Telemetry, encode, next_seq
+from curlnav.protocol import Telemetry
 from curlnav.runtime.clock import WallClock
 from curlnav.runtime.config import RuntimeConfig
 from curlnav.runtime.cycle import WheelCommand, control_cycle
+from curlnav.runtime.firmware_port import FirmwareLinkLost, FirmwarePort
+from curlnav.runtime.firmware_setup import FirmwareSetupError, configure_firmware
+from curlnav.runtime.request_link import RequestLink
 
 log = logging.getLogger("curlnav.runtime")
 
@@ -63,228 +67,6 @@ def robot_body(length_m: float, width_m: float, mount: LidarMount) -> tuple[floa
     sensor itself where it sits out beyond them (its own bracket and cable are in view)."""
     hl, hw = length_m / 2.0, width_m / 2.0
     return (min(-hl, mount.x), max(hl, mount.x), min(-hw, mount.y), max(hw, mount.y))
-
-
-class FirmwareLinkLost(RuntimeError):
-    pass
-
-
-class FirmwarePort:
-    """The firmware over its serial port: HELLO handshake, commands out, telemetry in.
-
-    A reader thread decodes everything the firmware sends; telemetry goes to `on_telemetry(t,
-    msg)`. Any serial error marks the link lost (`connected` False) until `connect()` works."""
-
-    def __init__(
-        self,
-        port: str,
-        baudrate: int = 115200,
-        on_telemetry=None,
-        handshake_timeout_s: float = 1.0,
-        silence_s: float = 0.5,
-        clock=None,
-    ):
-        self.port, self.baudrate = port, baudrate
-        self.on_telemetry = on_telemetry or (lambda t, m: None)
-        self.handshake_timeout_s = handshake_timeout_s
-        self.silence_s = silence_s  # the firmware streams telemetry; this long without a byte: lost
-        self.clock = clock or WallClock()
-        self.last_rx = 0.0
-        self.tx_bytes = 0  # written to the port, in all (across reconnects)
-        self.rx_bytes = 0  # read from the port and fully processed, in all
-        self._rx_done = threading.Condition()
-        self._replies: deque = deque(maxlen=256)
-        self.seq = 0
-        self.hello: HelloReply | None = None
-        self.handshakes = 0
-        self.telemetry_count = 0
-        self.telemetry_rejected = 0
-        self.bad_frames = 0
-        self.last_error = ""
-        self._ser: serial.Serial | None = None
-        self._reader: threading.Thread | None = None
-        self._stop = threading.Event()
-        self._hello_seen = threading.Event()
-        self._lock = threading.Lock()
-
-    @property
-    def connected(self) -> bool:
-        if self._ser is None or self.hello is None:
-            return False
-        if self.clock.now() - self.last_rx > self.silence_s:
-            self._lost(f"no byte from the firmware for {self.silence_s:g} s")
-            return False
-        return True
-
-    def connect(self) -> HelloReply:
-        """Open the port and handshake; FirmwareLinkLost if either fails."""
-        self.close()
-        try:
-            self._ser = serial.Serial(self.port, self.baudrate, timeout=0.02)
-        except (serial.SerialException, OSError) as exc:
-            self._ser = None
-            raise FirmwareLinkLost(f"{self.port}: cannot open: {exc}") from None
-        self._stop.clear()
-        self._hello_seen.clear()
-        self._reader = threading.Thread(target=self._read_loop, args=(self._ser,), daemon=True)
-        self._reader.start()
-        deadline = self.clock.now() + self.handshake_timeout_s
-        while self.clock.now() < deadline:
-            self._write(encode(Hello(PROTOCOL_VERSION), self._next()))
-            if self.clock.wait(self._hello_seen, 0.1):
-                self.handshakes += 1
-                return self.hello
-        self.close()
-        raise FirmwareLinkLost(f"{self.port}: no HELLO_REPLY within {self.handshake_timeout_s:g} s")
-
-    def _next(self) -> int:
-        seq = self.seq
-        self.seq = next_seq(seq)
-        return seq
-
-    def _write(self, data: bytes) -> None:
-        ser = self._ser
-        if ser is None:
-            raise FirmwareLinkLost(f"{self.port}: not connected")
-        try:
-            with self._lock:
-                ser.write(data)
-                self.tx_bytes += len(data)
-        except (serial.SerialException, OSError) as exc:
-            self._lost(f"write failed: {exc}")
-            raise FirmwareLinkLost(f"{self.port}: {self.last_error}") from None
-
-    def send_message(self, msg) -> int:
-        """Write any host-to-firmware message now; returns its sequence number."""
-        seq = self._next()
-        self._write(encode(msg, seq))
-        return seq
-
-    def replies(self) -> list:
-        """The reply frames (not telemetry) received since the last call, oldest first."""
-        out = []
-        while self._replies:
-            out.append(self._replies.popleft())
-        return out
-
-    def send(self, command: WheelCommand) -> int:
-        """Write one command frame now; returns its sequence number."""
-        if not self.connected:
-            raise FirmwareLinkLost(f"{self.port}: not connected ({self.last_error or 'no handshake'})")
-        seq = self._next()
-        self._write(command.frame(seq))
-        return seq
-
-    def _lost(self, why: str) -> None:
-        self.last_error = why
-        self.hello = None
-
-    def _read_loop(self, ser: serial.Serial) -> None:
-        decoder = StreamDecoder()
-        while not self._stop.is_set():
-            try:
-                # the first byte (waiting up to the timeout), then whatever else is there:
-                # read(n) alone would sit out the timeout until n bytes came
-                data = ser.read(1)
-                if data and ser.in_waiting:
-                    data += ser.read(ser.in_waiting)
-            except (serial.SerialException, OSError, TypeError) as exc:
-                if not self._stop.is_set():
-                    self._lost(f"read failed: {exc}")
-                return
-            if not data:
-                continue
-            now = self.clock.now()
-            self.last_rx = now
-            latest = None
-            for frame in decoder.feed(data):
-                msg = frame.message
-                if isinstance(msg, Telemetry):
-                    self.telemetry_count += 1
-                    latest = msg
-                elif isinstance(msg, HelloReply):
-                    self.hello = msg
-                    self._hello_seen.set()
-                else:  # ACK, NACK, CONFIG, CALIBRATION, STATUS: for whoever made a request
-                    self._replies.append(frame)
-            # the tick counters are cumulative: of frames that arrived together, the newest
-            # says all (and they would share one arrival time)
-            if latest is not None:
-                try:
-                    self.on_telemetry(now, latest)
-                except Exception as exc:  # noqa: BLE001 - counted; the reader goes on
-                    self.telemetry_rejected += 1
-                    log.warning("telemetry rejected: %s", exc)
-            self.bad_frames = sum(decoder.errors.values())  # counted and dropped, never silent
-            with self._rx_done:
-                self.rx_bytes += len(data)
-                self._rx_done.notify_all()
-
-    def wait_processed(self, total: int, timeout: float) -> bool:
-        """Block until `total` bytes (counted over the port's life) have been read and handled:
-        a lockstep simulation's way of knowing the firmware's output of a step has arrived."""
-        with self._rx_done:
-            return self._rx_done.wait_for(lambda: self.rx_bytes >= total, timeout)
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._reader is not None and self._reader is not threading.current_thread():
-            self._reader.join(timeout=1.0)
-        self._reader = None
-        if self._ser is not None:
-            try:
-                self._ser.close()
-            except (serial.SerialException, OSError):
-                pass
-        self._ser = None
-        self.hello = None
-
-
-class RequestLink:
-    """The runtime's firmware port as a request/reply link (`curlnav.calibration.sweep.Link`:
-    send, step), so the calibration module's requests and upload run over it unchanged."""
-
-    def __init__(self, port: FirmwarePort):
-        self.port = port
-
-    def send(self, msg) -> int:
-        self.port.replies()  # what came before this request cannot be its answer
-        return self.port.send_message(msg)
-
-    def step(self, ms: float) -> list:
-        self.port.clock.sleep(ms / 1000.0)
-        return self.port.replies()
-
-
-class FirmwareSetupError(RuntimeError):
-    """The firmware refused the configured settings or calibration."""
-
-
-def configure_firmware(link: RequestLink, ttl_ms: int, telemetry_period_ms: int, calibration=None) -> list[str]:
-    """Give the board the configuration's settings (SET_CONFIG, keeping what the file does not
-    set) and, when given, the motor calibration (SET_CALIBRATION per branch, read back), each
-    only if the board does not hold it already. Returns what was changed, for the events."""
-    from curlnav.calibration.fit import CalibrationError
-    from curlnav.calibration.sweep import read_calibration, request, upload
-    from curlnav.protocol import Ack, Config, GetConfig, SetConfig
-
-    changed = []
-    try:
-        have = request(link, GetConfig(), Config)
-        fields = {f.name: getattr(have, f.name) for f in SetConfig.FIELDS}
-        want = dict(fields, telemetry_period_ms=telemetry_period_ms, default_ttl_ms=ttl_ms)
-        if want != fields:
-            request(link, SetConfig(**want), Ack)
-            changed.append(f"settings (telemetry every {telemetry_period_ms} ms, TTL {ttl_ms} ms)")
-        if calibration:
-            held = [(c.branch, c.c0, c.c1, c.c2, c.c3, c.deadband_pwm) for c in read_calibration(link)]
-            given = [(m.branch, m.c0, m.c1, m.c2, m.c3, m.deadband_pwm) for m in calibration]
-            if held != given:
-                upload(link, calibration, save=False)
-                changed.append("motor calibration")
-    except CalibrationError as exc:
-        raise FirmwareSetupError(f"firmware set-up: {exc}") from None
-    return changed
 
 
 @dataclass

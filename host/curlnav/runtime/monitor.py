@@ -49,7 +49,7 @@ from curlnav.protocol.messages import (
     StatusFlag,
     StopMode,
 )
-from curlnav.runtime.loop import FirmwareLinkLost, FirmwarePort
+from curlnav.runtime.firmware_port import FirmwareLinkLost, FirmwarePort
 
 STATUS_PERIOD_S = 1.0  # GET_STATUS this often
 RATE_WINDOW_S = 2.0  # telemetry rate over the last this many seconds

@@ -749,8 +749,8 @@ def _pause(text: str) -> Pause:
 
 
 def main(args: argparse.Namespace) -> int:
+    from curlnav.runtime.firmware_setup import FirmwareSetupError
     from curlnav.runtime.live import LiveViewError, describe
-    from curlnav.runtime.loop import FirmwareSetupError
     from curlnav.sim.cli import open_scenario, report_expectation
     from curlnav.sim.plot import plot_trajectory
     from curlnav.sim.vuno import VunoError
