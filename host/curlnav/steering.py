@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import math
 
+from curlnav.geometry import PI as _PI
 from curlnav.geometry import TWO_PI as _TWO_PI
+from curlnav.geometry import wrap_angle
 
 _QUARTER = math.pi / 4.0
 _HALF = math.pi / 2.0
-_remainder = math.remainder  # the wrap of curlnav.geometry.wrap_angle, inlined in the hot path
+_remainder = math.remainder  # curlnav.geometry.wrap_angle's float path, inlined in the hot path
 
 
 def _fast(value) -> bool:
@@ -23,21 +25,22 @@ def _fast(value) -> bool:
 
 
 def misalignment(theta_target: float, heading: float) -> float:
-    """delta = theta_target - heading, wrapped to [-pi, pi] (rad)."""
+    """delta = theta_target - heading, wrapped to [-pi, pi) (rad)."""
     if _fast(theta_target) and _fast(heading):
         delta = theta_target - heading
         if delta - delta == 0.0:  # else an overflow, left to the general path below
-            return _remainder(delta, _TWO_PI)
+            delta = _remainder(delta, _TWO_PI)
+            return -_PI if delta == _PI else delta
     a = _finite(theta_target, "theta_target")
     b = _finite(heading, "heading")
-    return math.remainder(a - b, _TWO_PI)
+    return wrap_angle(a - b)
 
 
 def wheel_multipliers(delta: float) -> tuple[float, float]:
     """(left, right) motor multipliers in [-1, 1] for a misalignment delta (rad, any finite
-    value: it is wrapped to [-pi, pi] first). Positive delta (target to the left) slows the left
+    value: it is wrapped to [-pi, pi) first). Positive delta (target to the left) slows the left
     wheel; beyond +-pi/2 the outer wheel reverses too, down to both -1 at +-pi."""
-    d = _remainder(delta if _fast(delta) else _finite(delta, "delta"), _TWO_PI)
+    d = _remainder(delta if _fast(delta) else _finite(delta, "delta"), _TWO_PI)  # +pi and -pi give the same (-1, -1)
     # In each piece one wheel is at +-1 and the other varies; rounding at the ends of a piece
     # must not take the varying one out of [-1, 1].
     if d < -_HALF:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+from curlnav.geometry import wrap_angle
 from curlnav.guidance import GuidanceConfig
 
 
@@ -75,7 +76,7 @@ class LoopGuidance:
             gy += k * d * -dx * fade
 
         n = len(hard_hits)
-        theta = math.atan2(gy, gx) if (gx, gy) != (0.0, 0.0) else math.atan2(math.sin(heading), math.cos(heading))
+        theta = math.atan2(gy, gx) if (gx, gy) != (0.0, 0.0) else wrap_angle(heading)
         return {
             "field": (gx, gy),
             "theta_target": theta,

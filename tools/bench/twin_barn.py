@@ -41,6 +41,8 @@ from pathlib import Path
 
 import numpy as np
 
+from curlnav.geometry import wrap_angle
+
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_WORLDS = REPO.parent / "shared" / "worlds" / "barn"
 TEMPLATE = "barn-10"  # the packaged scenario every world's scenario is made from
@@ -225,7 +227,7 @@ def log_checks(log_path: Path, poses: np.ndarray, step_s: float, circles: np.nda
         k = min(len(poses) - 1, max(0, round((m["t"] - t0) / step_s)))
         x, y, th = poses[k]
         pos.append(math.hypot(m["x"] - x, m["y"] - y))
-        head.append(abs(math.degrees(math.remainder(m["theta"] - th, 2 * math.pi))))
+        head.append(abs(math.degrees(wrap_angle(m["theta"] - th))))
         at.append(m["t"] - t0)
     if not pos:
         return {"estimation": {"cycles_estimated": 0}, "hits_off": {}}

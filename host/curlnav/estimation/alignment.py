@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from curlnav.estimation.ekf import wrap
+from curlnav.geometry import wrap_angle
 
 
 class AlignmentError(RuntimeError):
@@ -80,7 +80,7 @@ class HeadingAlignment:
             return None
         yaw = np.asarray(self.yaw)
         yaw_mean = math.atan2(np.sin(yaw).mean(), np.cos(yaw).mean())
-        turn = float(np.abs(wrap(yaw - yaw_mean)).max())
+        turn = float(np.abs(wrap_angle(yaw - yaw_mean)).max())
         if turn > self.max_turn_rad:
             raise AlignmentError(
                 f"the robot turned by {math.degrees(turn):.1f} deg during the straight alignment run "
@@ -90,4 +90,4 @@ class HeadingAlignment:
         n = int(keep.sum())
         sigma = self.sigma_uwb_m * math.sqrt(12.0 / n) / distance
         end = (x0 + vx * t[-1], y0 + vy * t[-1])
-        return HeadingOffset(float(wrap(phi - yaw_mean)), sigma, phi, distance, n, end)
+        return HeadingOffset(wrap_angle(phi - yaw_mean), sigma, phi, distance, n, end)

@@ -27,12 +27,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from curlnav.geometry import wrap_angle
+
 CHI2_2DOF_999 = 13.82  # 99.9 % gate for a 2-D innovation
 SENSORS = ("uwb", "imu", "odometry")
-
-
-def wrap(a):
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 @dataclass(frozen=True)
@@ -129,21 +127,23 @@ class PoseEkf:
         self.P = np.diag([sigma_xy**2, sigma_xy**2, sigma_theta**2, 0.05**2, 0.05**2, sigma_offset**2])
         self.t = t
 
-    def _require(self) -> None:
-        if self.X is None:
+    def _require(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """The state, its covariance and its time; RuntimeError before `initialise`."""
+        if self.X is None or self.P is None or self.t is None:
             raise RuntimeError("the EKF needs initialise() (a start pose and IMU offset) before use")
+        return self.X, self.P, self.t
 
     # -- prediction ----------------------------------------------------------------------------------
     def predict(self, t: float) -> None:
-        self._require()
-        dt = t - self.t
+        _, _, t0 = self._require()
+        dt = t - t0
         if dt < 0:
             # Readings from different ports arrive a few milliseconds out of order: one slightly
             # older than the filter is applied at the filter's time. Much older is refused (the
             # caller counts it and goes on).
             if dt < -self.cfg.max_lag_s:
                 raise ValueError(
-                    f"EKF time went backwards: {t} is {-dt:.3f} s before {self.t} "
+                    f"EKF time went backwards: {t} is {-dt:.3f} s before {t0} "
                     f"(more than max_lag_s = {self.cfg.max_lag_s} s)"
                 )
             return
@@ -154,9 +154,10 @@ class PoseEkf:
 
     def _predicted(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """State and covariance dt seconds after the filter's time (the filter unchanged)."""
-        x, y, th, v, w, b = self.X
+        X0, P, _ = self._require()
+        x, y, th, v, w, b = X0
         c, s = math.cos(th), math.sin(th)
-        X = np.array([x + v * c * dt, y + v * s * dt, float(wrap(th + w * dt)), v, w, b])
+        X = np.array([x + v * c * dt, y + v * s * dt, wrap_angle(th + w * dt), v, w, b])
         F = np.eye(6)
         F[0, 2], F[0, 3] = -v * s * dt, c * dt
         F[1, 2], F[1, 3] = v * c * dt, s * dt
@@ -169,48 +170,50 @@ class PoseEkf:
         Q[4, 2] = Q[2, 4]
         for i in (0, 1):
             Q[i, i] = qa * dt**3 / 3
-        return X, F @ self.P @ F.T + Q
+        return X, F @ P @ F.T + Q
 
     def _update(self, z, h, H, R, angle_rows=()) -> float:
         """Standard EKF update; returns the squared Mahalanobis distance of the innovation."""
+        X, P, _ = self._require()
         y = np.asarray(z, dtype=float) - h
         for i in angle_rows:
-            y[i] = wrap(y[i])
-        S = H @ self.P @ H.T + R
+            y[i] = wrap_angle(float(y[i]))
+        S = H @ P @ H.T + R
         Sinv = np.linalg.inv(S)
         d2 = float(y @ Sinv @ y)
-        K = self.P @ H.T @ Sinv
-        self.X = self.X + K @ y
-        self.X[2] = wrap(self.X[2])
+        K = P @ H.T @ Sinv
+        self.X = X = X + K @ y
+        X[2] = wrap_angle(float(X[2]))
         I_KH = np.eye(6) - K @ H
-        self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T  # Joseph form: stays symmetric positive
+        self.P = I_KH @ P @ I_KH.T + K @ R @ K.T  # Joseph form: stays symmetric positive
         return d2
 
     # -- measurements -----------------------------------------------------------------------------
     def update_uwb(self, t: float, x: float, y: float) -> bool:
         """A DWM1001 fix; False if rejected by the gate (an outlier)."""
         self.predict(t)
-        th = self.X[2]
+        X, P, _ = self._require()
+        th = X[2]
         ox, oy = self.cfg.tag_offset
         c, s = math.cos(th), math.sin(th)
-        h = np.array([self.X[0] + c * ox - s * oy, self.X[1] + s * ox + c * oy])
+        h = np.array([X[0] + c * ox - s * oy, X[1] + s * ox + c * oy])
         H = np.zeros((2, 6))
         H[0, 0] = H[1, 1] = 1.0
         H[0, 2], H[1, 2] = -s * ox - c * oy, c * ox - s * oy
         R = np.eye(2) * self.cfg.sigma_uwb_m**2
         innovation = np.array([x, y]) - h
-        S = H @ self.P @ H.T + R
+        S = H @ P @ H.T + R
         if float(innovation @ np.linalg.solve(S, innovation)) > self.cfg.gate:
             self.rejected_uwb += 1
             self.rejected_in_row += 1
             if self.rejected_in_row < self.cfg.reseed_after:
                 return False
             # the fixes agree with each other, not with the filter: start position afresh
-            self.X[0] += innovation[0]
-            self.X[1] += innovation[1]
-            self.P[0:2, :] = 0.0
-            self.P[:, 0:2] = 0.0
-            self.P[0, 0] = self.P[1, 1] = self.cfg.sigma_uwb_m**2
+            X[0] += innovation[0]
+            X[1] += innovation[1]
+            P[0:2, :] = 0.0
+            P[:, 0:2] = 0.0
+            P[0, 0] = P[1, 1] = self.cfg.sigma_uwb_m**2
             self.reseeded_uwb += 1
             self.rejected_in_row = 0
             self.last["uwb"] = max(t, self.last["uwb"])
@@ -223,19 +226,19 @@ class PoseEkf:
     def update_imu(self, t: float, imu_yaw: float) -> None:
         """IMU heading in the IMU's frame, counter-clockwise, radians."""
         self.predict(t)
+        X, _, _ = self._require()
         H = np.zeros((1, 6))
         H[0, 2], H[0, 5] = 1.0, -1.0
-        self._update(
-            [imu_yaw], np.array([self.X[2] - self.X[5]]), H, np.array([[self.cfg.sigma_imu_rad**2]]), angle_rows=(0,)
-        )
+        self._update([imu_yaw], np.array([X[2] - X[5]]), H, np.array([[self.cfg.sigma_imu_rad**2]]), angle_rows=(0,))
         self.last["imu"] = max(t, self.last["imu"])
 
     def update_odometry(self, t: float, v: float, omega: float) -> None:
         self.predict(t)
+        X, _, _ = self._require()
         H = np.zeros((2, 6))
         H[0, 3] = H[1, 4] = 1.0
         R = np.diag([self.cfg.sigma_odo_v**2, self.cfg.sigma_odo_w**2])
-        self._update([v, omega], self.X[[3, 4]], H, R)
+        self._update([v, omega], X[[3, 4]], H, R)
         self.last["odometry"] = max(t, self.last["odometry"])
 
     # -- output ------------------------------------------------------------------------------------
@@ -243,8 +246,8 @@ class PoseEkf:
         """The pose at `now`, predicted from the filter's latest reading. The filter itself is
         left where it is: a reading that arrives a moment later, stamped before `now`, is
         still applied (an estimate moving the filter forward would make it look stale)."""
-        self._require()
-        X, P = self._predicted(now - self.t) if now > self.t else (self.X, self.P)
+        X0, P0, t0 = self._require()
+        X, P = self._predicted(now - t0) if now > t0 else (X0, P0)
         ages = {name: max(0.0, now - self.last[name]) for name in SENSORS}
         stale = frozenset(n for n in SENSORS if ages[n] > self.cfg.max_age.get(n, math.inf))
         # Without UWB, odometry and IMU dead-reckon the position, but only for a while.

@@ -15,14 +15,15 @@ import math
 import numpy as np
 
 from curlnav.estimation.alignment import HeadingAlignment, HeadingOffset
-from curlnav.estimation.ekf import SENSORS, EkfConfig, Estimate, PoseEkf, wrap
+from curlnav.estimation.ekf import SENSORS, EkfConfig, Estimate, PoseEkf
 from curlnav.estimation.odometry import Odometry, WheelGeometry
+from curlnav.geometry import wrap_angle
 
 MAX_TELEMETRY_GAP_S = 1.0  # longer between two TELEMETRY frames (firmware clock): start afresh
 
 
 def imu_yaw_from_heading_deg(heading_deg: float) -> float:
-    return float(wrap(-math.radians(heading_deg)))
+    return wrap_angle(-math.radians(heading_deg))
 
 
 class Estimator:
@@ -56,7 +57,7 @@ class Estimator:
                 t,
                 x,
                 y,
-                float(wrap(self.last_yaw + res.offset_rad)),
+                wrap_angle(self.last_yaw + res.offset_rad),
                 res.offset_rad,
                 sigma_xy=self.ekf.cfg.sigma_uwb_m,
                 sigma_offset=max(res.sigma_rad, math.radians(1)),

@@ -8,8 +8,9 @@ clock offset (the fastest transfer), so host time of a reading = sensor time + t
 from __future__ import annotations
 
 import bisect
-import math
 from collections import deque
+
+from curlnav.geometry import wrap_angle
 
 
 class ClockSync:
@@ -21,7 +22,7 @@ class ClockSync:
     def to_host(self, sensor_time: float, host_time: float) -> float:
         """Host time of a reading stamped `sensor_time` that arrived at `host_time`."""
         observed = host_time - sensor_time
-        if self.offset is None:
+        if self.offset is None or self._last_host is None:  # (both are set together)
             self.offset = observed
         else:
             # Let the minimum creep up slowly so a drifting sensor clock is followed.
@@ -65,5 +66,5 @@ class PoseHistory:
         t0, t1 = self._t[k - 1], self._t[k]
         (x0, y0, a0), (x1, y1, a1) = self._p[k - 1], self._p[k]
         f = (t - t0) / (t1 - t0)
-        da = (a1 - a0 + math.pi) % (2 * math.pi) - math.pi
-        return x0 + f * (x1 - x0), y0 + f * (y1 - y0), (a0 + f * da + math.pi) % (2 * math.pi) - math.pi
+        da = wrap_angle(a1 - a0)
+        return x0 + f * (x1 - x0), y0 + f * (y1 - y0), wrap_angle(a0 + f * da)

@@ -22,9 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from curlnav.estimation.alignment import HeadingAlignment
-from curlnav.estimation.ekf import EkfConfig, wrap
+from curlnav.estimation.ekf import EkfConfig
 from curlnav.estimation.estimator import Estimator
 from curlnav.estimation.odometry import WheelGeometry
+from curlnav.geometry import wrap_angle
 
 ROBOT = WheelGeometry(wheel_radius_m=0.035, track_m=0.17, ticks_per_rev=1200)
 
@@ -62,7 +63,7 @@ class EvalResult:
     def errors(self, which: str) -> tuple[np.ndarray, np.ndarray]:
         est = getattr(self, which)
         pos = np.hypot(*(est[:, :2] - self.truth[:, :2]).T)
-        head = np.abs(wrap(est[:, 2] - self.truth[:, 2]))
+        head = np.abs(wrap_angle(est[:, 2] - self.truth[:, 2]))
         return pos, head
 
     def metrics(self) -> dict:
@@ -76,8 +77,8 @@ class EvalResult:
                 "heading_p95_deg": float(np.degrees(np.percentile(head, 95))),
             }
         out["imu_offset_error_deg"] = {
-            "after_alignment": float(np.degrees(abs(wrap(self.offset_aligned - self.offset_true)))),
-            "at_end": float(np.degrees(abs(wrap(self.offset_final - self.offset_true)))),
+            "after_alignment": float(np.degrees(abs(wrap_angle(self.offset_aligned - self.offset_true)))),
+            "at_end": float(np.degrees(abs(wrap_angle(self.offset_final - self.offset_true)))),
         }
         out["rejected_uwb_outliers"] = self.rejected_uwb
         return out
@@ -166,7 +167,7 @@ def run(
             out_t.append(now)
             out_truth.append((x, y, th))
             out_ekf.append(e.pose)
-            out_raw.append((*est.last_fix, float(wrap(est.last_yaw + est.aligned.offset_rad))))
+            out_raw.append((*est.last_fix, wrap_angle(est.last_yaw + est.aligned.offset_rad)))
             stale.append((now, e.stale, e.usable))
     if not est.aligned:
         raise RuntimeError("the heading alignment never completed: the straight run was too short")

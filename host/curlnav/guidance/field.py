@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from curlnav.geometry import wrap_angle
 from curlnav.guidance.config import GuidanceConfig
 
 SPARSE = "sparse"
@@ -58,7 +59,7 @@ class GuidanceResult:
     """What one guidance step decided, in the world frame."""
 
     field: np.ndarray  # G = T + H + S at the robot, shape (2,)
-    theta_target: float  # atan2(G_y, G_x), rad; the heading itself when G is zero
+    theta_target: float  # atan2(G_y, G_x), rad; the heading itself (wrapped) when G is zero
     mode: str  # "sparse" or "dense"
     d_hard: np.ndarray  # D factor of each hard hit, shape (N,), values in {-1, 0, 1}
     d_soft: np.ndarray  # D factor of each soft hit, shape (M,)
@@ -317,7 +318,7 @@ class CurlGuidance:
             _refuse_huge(hard, soft, (x0, y0, xt, yt))
 
         if gx == 0.0 and gy == 0.0:
-            theta_target = _atan2(sin0, cos0)  # no preference: keep going as it points
+            theta_target = wrap_angle(theta0)  # no preference: keep going as it points
         else:
             theta_target = _atan2(gy, gx)
         return GuidanceResult(np.array((gx, gy)), theta_target, mode, d_hard, d_soft, mode != previous)

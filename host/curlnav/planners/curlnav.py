@@ -29,15 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from curlnav.geometry import TWO_PI, wrap_angle
 from curlnav.guidance import DENSE, CurlGuidance, GuidanceConfig
 from curlnav.planners.base import Command, Observation, RobotSpec, clip_command
 from curlnav.planners.localmap import LocalMap
-
-TWO_PI = 2.0 * math.pi
-
-
-def wrap(a):
-    return (a + math.pi) % TWO_PI - math.pi
 
 
 @dataclass(frozen=True)
@@ -172,7 +167,7 @@ class CurlnavPlanner:
 
         # 1. The field: the paper's guidance, with our rotation when it is dense.
         res = self.guidance.step(pose[:2], heading, obs.velocity, goal, obs.hits, obs.soft)
-        phi_goal = wrap(math.atan2(goal[1] - y, goal[0] - x) - heading)
+        phi_goal = wrap_angle(math.atan2(goal[1] - y, goal[0] - x) - heading)
         if self.routing:
             rotation, mode = 0.0, "route"
         elif self.escape_sign:
@@ -194,7 +189,7 @@ class CurlnavPlanner:
             field = self.waypoint - pose[:2]
         else:
             field = res.field
-        phi_field = wrap(math.atan2(field[1], field[0]) - heading) if np.any(field) else phi_goal
+        phi_field = wrap_angle(math.atan2(field[1], field[0]) - heading) if np.any(field) else phi_goal
         if rotation:
             res.theta_target = heading + phi_field
         self.last_result = res
@@ -318,7 +313,7 @@ class CurlnavPlanner:
         steps = np.arange(0, n // 2 + 1)
         cost = []
         for side in (1.0, -1.0):
-            ang = wrap(phi_goal + side * steps * (TWO_PI / n))
+            ang = wrap_angle(phi_goal + side * steps * (TWO_PI / n))
             free = grid[(side * steps).astype(np.int64) % n]
             need = min(self.s.lookahead * 2, dist_goal)
             open_ = np.flatnonzero(free >= need)
@@ -410,20 +405,20 @@ class CurlnavPlanner:
         """The candidate heading nearest the field's that is open; with a rotation in force,
         ties and near-ties go its way (+1: to the right of the blocked heading)."""
         s = self.s
-        err = np.abs(wrap(self.candidates - phi_field))
+        err = np.abs(wrap_angle(self.candidates - phi_field))
         if rotation:
             # A small bias to the side the rotation goes round keeps the choice from flipping.
-            side = np.sign(wrap(self.candidates - phi_field))
+            side = np.sign(wrap_angle(self.candidates - phi_field))
             err = err + 0.15 * (side == rotation)
         for need in (s.lookahead, 0.5 * (s.lookahead + s.min_lookahead), s.min_lookahead):
             ok = free >= need
             if ok.any():
                 # Heading changes towards the previous choice are cheaper: no flip-flopping.
-                cost = err + 0.1 * np.abs(wrap(self.candidates - self.last_phi)) / math.pi
+                cost = err + 0.1 * np.abs(wrap_angle(self.candidates - self.last_phi)) / math.pi
                 # The goal's bearing pulls too: a way towards the goal that opens is taken.
                 # Not while escaping: then the robot follows the obstacles, as a bug does.
                 if not (self.escape_sign or self.routing):
-                    cost = cost + s.goal_weight * np.abs(wrap(self.candidates - phi_goal))
+                    cost = cost + s.goal_weight * np.abs(wrap_angle(self.candidates - phi_goal))
                 if soft_cost is not None:
                     cost = cost + soft_cost
                 return float(self.candidates[np.argmin(np.where(ok, cost, np.inf))])
@@ -523,7 +518,7 @@ class CurlnavPlanner:
         for d in np.linspace(0.0, distance, 4)[1:]:
             px, py = x + d * math.cos(th), y + d * math.sin(th)
             close = np.hypot(trail[:, 0] - px, trail[:, 1] - py) < 0.08
-            close &= np.abs(wrap(trail[:, 2] - th)) < 0.2
+            close &= np.abs(wrap_angle(trail[:, 2] - th)) < 0.2
             if not close.any():
                 return False
         return True

@@ -40,6 +40,7 @@ import numpy as np
 
 from curlnav.drivers.fakes.urg import DUE_TOLERANCE_S
 from curlnav.drivers.urg04lx import TIMESTAMP_WRAP_MS
+from curlnav.geometry import wrap_angle
 from curlnav.runtime.cli import (
     EXIT_INTERRUPTED,
     add_foxglove_option,
@@ -96,7 +97,7 @@ class Physics:
             t0, t1 = self.times[i - 1], self.times[i]
             p0, p1 = self.poses[i - 1], self.poses[i]
         w = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
-        dth = math.remainder(p1[2] - p0[2], 2.0 * math.pi)
+        dth = wrap_angle(float(p1[2] - p0[2]))
         return (p0[0] + w * (p1[0] - p0[0]), p0[1] + w * (p1[1] - p0[1]), p0[2] + w * dth)
 
     def advance(self, dt: float, mode: str) -> str:
