@@ -54,7 +54,9 @@ __all__ = ["COMMAND_MODULES", "CliError", "build_parser", "main"]
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The parser with the real parser of `command` (every command when None; only the help
     lines of the others)."""
-    parser = argparse.ArgumentParser(
+    from curlnav.clikit import ConventionParser, apply_conventions
+
+    parser = ConventionParser(
         prog="curlnav", description="Map-free curl-field navigation for differential-drive robots."
     )
     parser.add_argument("--version", action="version", version=f"curlnav {__version__}")
@@ -72,8 +74,6 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     # --help lists the commands in the order of COMMAND_MODULES.
     order = {name: i for i, (name, _, _) in enumerate(entries) if name is not None}
     sub._choices_actions.sort(key=lambda a: order.get(a.dest, len(order)))
-    from curlnav.clikit import apply_conventions
-
     apply_conventions(parser)  # `--target -1,2` is a value; a usage error is one line
     return parser
 

@@ -13,6 +13,7 @@ import os
 import re
 import tempfile
 from pathlib import Path
+from typing import NoReturn
 
 from curlnav.errors import CliError
 
@@ -82,6 +83,14 @@ def _show_defaults(parser: argparse.ArgumentParser) -> None:
         action.help = f"{action.help} (default {default})" if action.help else f"default {default}"
 
 
+class ConventionParser(argparse.ArgumentParser):
+    """argparse's parser with a one-line usage error naming the command, exit status 2; the
+    sub-parsers made under it (`add_subparsers`) are of this class too."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
 class _HelpFormatter(argparse.HelpFormatter):
     """argparse's own, but the example line is printed as written (a command to copy)."""
 
@@ -94,9 +103,11 @@ class _HelpFormatter(argparse.HelpFormatter):
 def apply_conventions(parser: argparse.ArgumentParser) -> None:
     """The conventions argparse leaves to us, on `parser` and every sub-parser under it:
     `--target -1,2`, `--heading -90` and `--left -0.5` are values (no curlnav option is spelled
-    like a number); a usage error is one line, `curlnav run: --target: expected one argument
-    (see curlnav run --help)`, exit status 2; one name per idea (RENAMED); every --help shows
-    the defaults and ends with an example (EXAMPLES)."""
+    like a number); one name per idea (RENAMED); every --help shows the defaults and ends with
+    an example (EXAMPLES). The parser is a `ConventionParser`: a usage error is one line,
+    `curlnav run: --target: expected one argument (see curlnav run --help)`, exit status 2."""
+    if not isinstance(parser, ConventionParser):
+        raise TypeError(f"{parser.prog}: the command line's parser must be a ConventionParser")
     parser._negative_number_matcher = NEGATIVE_VALUE
     if parser.formatter_class is argparse.HelpFormatter:
         parser.formatter_class = _HelpFormatter
@@ -105,10 +116,6 @@ def apply_conventions(parser: argparse.ArgumentParser) -> None:
     if parser.prog in EXAMPLES and not parser.epilog:
         parser.epilog = "example: " + EXAMPLES[parser.prog]
 
-    def error(message: str):
-        parser.exit(2, f"{parser.prog}: {message} (see {parser.prog} --help)\n")
-
-    parser.error = error
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
             for sub in dict.fromkeys(action.choices.values()):
@@ -277,6 +284,7 @@ __all__ = [
     "FORCE_HINT",
     "NEGATIVE_VALUE",
     "RENAMED",
+    "ConventionParser",
     "add_force_option",
     "apply_conventions",
     "finite_float",

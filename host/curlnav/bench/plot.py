@@ -41,7 +41,7 @@ def plot_run(nav: NavWorld, result: dict, footprint: Footprint, path: str | Path
     if len(poses) > 1:
         segs = np.stack([poses[:-1, :2], poses[1:, :2]], axis=1)
         colours = [MODE_COLOURS.get(m, OTHER) for m in modes[: len(segs)]]
-        ax.add_collection(LineCollection(segs, colors=colours, linewidths=1.8, zorder=5))
+        ax.add_collection(LineCollection(list(segs), colors=colours, linewidths=1.8, zorder=5))
     end = result["contact_pose"] or poses[-1]
     touched = result["contact_pose"] is not None
     ax.add_patch(

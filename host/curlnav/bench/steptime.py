@@ -64,6 +64,8 @@ def load_baseline(rev: str):
     tmp = Path(tempfile.mkdtemp()) / "curlnav_baseline.py"
     tmp.write_text(src)
     spec = importlib.util.spec_from_file_location("curlnav_baseline", tmp)
+    if spec is None or spec.loader is None:
+        raise CliError(f"--baseline {rev}: cannot load {PLANNER_FILE} from {tmp}")
     module = importlib.util.module_from_spec(spec)
     sys.modules["curlnav_baseline"] = module
     spec.loader.exec_module(module)
@@ -89,8 +91,8 @@ def run(args) -> int:
         raise CliError(str(exc)) from None
     Baseline = load_baseline(args.baseline)
     setup = nav.BenchSetup()
-    times = {"current": [], "baseline": []}
-    cpu = {"current": [], "baseline": []}
+    times: dict[str, list[float]] = {"current": [], "baseline": []}
+    cpu: dict[str, list[float]] = {"current": [], "baseline": []}
     for w in worlds:
         base = Baseline(setup.robot)
         goal = np.asarray(w.goal, dtype=float)

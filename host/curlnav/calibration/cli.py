@@ -12,6 +12,7 @@ from curlnav.calibration.files import load_file, plot_agreement, plot_branches, 
 from curlnav.calibration.fit import BRANCH_NAMES, CalibrationError
 from curlnav.calibration.sweep import (
     Agreement,
+    Link,
     Polarity,
     Progress,
     Result,
@@ -113,6 +114,7 @@ def main(args: argparse.Namespace) -> int:
 
         output_folder(args.out, "calibrate: --out", ("calibration.toml", "agreement.png"), force=args.force)
     uno = board = None
+    link: Link
     try:
         if args.vuno:
             from curlnav.sim.vuno import FirmwareLink, VirtualUno, VunoError, firmware_path

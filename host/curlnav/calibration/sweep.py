@@ -13,7 +13,7 @@ import math
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Iterable, Protocol, Sequence
+from typing import Callable, Iterable, Protocol, Sequence, TypeVar, overload
 
 import serial
 
@@ -104,8 +104,23 @@ class SerialBoard:
         self.serial.close()
 
 
+M = TypeVar("M", bound=Message)
+
+
+@overload
+def request(link: Link, msg: Message, want: type[M], within_ms: float = ..., poll_ms: float = ...) -> M: ...
+@overload
 def request(
-    link: Link, msg: Message, want: type | tuple[type, ...], within_ms: float = 500.0, poll_ms: float = 5.0
+    link: Link, msg: Message, want: tuple[type[Message], ...], within_ms: float = ..., poll_ms: float = ...
+) -> Message: ...
+
+
+def request(
+    link: Link,
+    msg: Message,
+    want: type[Message] | tuple[type[Message], ...],
+    within_ms: float = 500.0,
+    poll_ms: float = 5.0,
 ) -> Message:
     """Send msg; step until a reply of the wanted type(s) or a NACK naming it arrives."""
     types = want if isinstance(want, tuple) else (want,)
@@ -243,7 +258,7 @@ def find_polarity(link: Link, pwm: int = 400, ms: float = 300.0, apply: bool = T
     return Polarity(cfg.encoder_polarity, after, ticks)
 
 
-def raw(left: int, right: int, ttl_ms: int = 500) -> Callable[[], Message]:
+def raw(left: float, right: float, ttl_ms: int = 500) -> Callable[[], Message]:
     return lambda: RawPwm(int(left), int(right), ttl_ms)
 
 

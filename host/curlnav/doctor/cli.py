@@ -15,7 +15,7 @@ from pathlib import Path
 from curlnav.errors import CliError
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "doctor",
         help="check everything a run depends on (ports, devices, firmware, config)",

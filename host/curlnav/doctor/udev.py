@@ -202,7 +202,7 @@ def parse_rules(text: str) -> list[list[tuple[str, str, str, str]]]:
 # ---- the command -------------------------------------------------------------------------------
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "udev-rules",
         help="udev rules giving each device a fixed name under /dev/curlnav/",

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
+from typing import TypeVar
 
 import serial
 
@@ -24,7 +25,7 @@ class SerialLink:
         self.baudrate = baudrate
         self.timeout = timeout
         self.log = logger or logging.getLogger("curlnav.drivers")
-        self._ser: serial.SerialBase | None = None
+        self._ser: serial.Serial | None = None
         self._buf = bytearray()
 
     @property
@@ -47,7 +48,7 @@ class SerialLink:
                 pass
             self._ser = None
 
-    def _require(self) -> serial.SerialBase:
+    def _require(self) -> serial.Serial:
         if self._ser is None:
             raise DeviceDisconnected(self.port, "port is not open")
         return self._ser
@@ -142,10 +143,19 @@ class SerialLink:
                 return dropped
 
 
+_D = TypeVar("_D", bound="Device")
+
+
 class Device:
     """What every driver shares: `with Driver(port) as d:` opens it and always closes it."""
 
-    def __enter__(self):
+    def open(self: _D) -> _D:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self: _D) -> _D:
         return self.open()
 
     def __exit__(self, *exc) -> None:

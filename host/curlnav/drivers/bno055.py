@@ -225,6 +225,7 @@ class Bno055(Device):
                 last = exc
             self.log.warning("%s: %s (attempt %d of %d)", what, last, attempt + 1, self.retries + 1)
             self.link.drain(quiet=0.005)  # a late or partial reply must not answer the next request
+        assert last is not None  # the loop runs at least once (retries >= 0), each failure sets it
         raise type(last)(
             self.port,
             f"{what} failed after {self.retries + 1} attempts: {_strip_port(last)}",

@@ -67,7 +67,7 @@ class EvalResult:
         return pos, head
 
     def metrics(self) -> dict:
-        out = {}
+        out: dict[str, object] = {}
         for which in ("ekf", "raw"):
             pos, head = self.errors(which)
             out[which] = {
@@ -163,13 +163,15 @@ def run(
         if k % enc_k == 0:
             est.on_encoders(now, int(ticks_l[k]), int(ticks_r[k]))
         if est.aligned and k % ctl_k == 0:
+            # aligned: the estimator has had a fix and a heading (the alignment needs both)
+            assert est.last_fix is not None and est.last_yaw is not None
             e = est.estimate(now)
             out_t.append(now)
             out_truth.append((x, y, th))
             out_ekf.append(e.pose)
             out_raw.append((*est.last_fix, wrap_angle(est.last_yaw + est.aligned.offset_rad)))
             stale.append((now, e.stale, e.usable))
-    if not est.aligned:
+    if not est.aligned or est.aligned_at is None or est.ekf.X is None:
         raise RuntimeError("the heading alignment never completed: the straight run was too short")
     return EvalResult(
         np.array(out_t),
@@ -188,7 +190,7 @@ def run(
 def evaluate(seeds=range(5), duration: float = 60.0, noise: SensorNoise = SensorNoise()) -> dict:
     """Metrics over several runs, errors pooled over all control ticks of all runs."""
     results = [run(seed, duration, noise) for seed in seeds]
-    pooled = {}
+    pooled: dict[str, object] = {}
     for which in ("ekf", "raw"):
         pos = np.concatenate([r.errors(which)[0] for r in results])
         head = np.concatenate([r.errors(which)[1] for r in results])

@@ -302,12 +302,12 @@ class CurlGuidance:
             else:
                 k = h0 if m == 0 else s0
             if n + m <= _DOT_MAX:  # a single-threaded BLAS dot (see _DOT_MAX)
-                total = _dot(d, weight).item()
+                weighted = _dot(d, weight).item()
             else:
-                _sum(_multiply(d, weight, product), 0, None, total)
-                total = total.item()
-            gx += k * total.imag
-            gy -= k * total.real
+                _sum(_multiply(d, weight, product), 0, out=total)
+                weighted = total.item()
+            gx += k * weighted.imag
+            gy -= k * weighted.real
             if m:
                 d_hard, d_soft = d_all[:n], d_all[n:]
             else:
@@ -403,7 +403,7 @@ class _Work:
         self.d, self.along = d, squares.real  # the latter once d conj(t) is in place
         self.views = (
             _PACK,
-            constants,
+            constants.data,  # its buffer, which _PACK writes into
             operands[0:1].reshape(()),  # z0 = x0 + i y0
             operands[1:2].reshape(()),  # conj(t)
             operands[2:3].reshape(()),  # conj(v)

@@ -173,8 +173,10 @@ def classify(image_bgr: np.ndarray, classes=DEFAULT_CLASSES, texture_window: int
         if h0 <= h1:
             m = cv2.inRange(hsv, (h0, *lo_sv), (h1, *hi_sv))
         else:
-            m = cv2.inRange(hsv, (h0, *lo_sv), (179, *hi_sv)) | cv2.inRange(hsv, (0, *lo_sv), (h1, *hi_sv))
-        m &= ((texture >= c.texture[0]) & (texture <= c.texture[1])).astype(np.uint8) * 255
+            m = cv2.bitwise_or(
+                cv2.inRange(hsv, (h0, *lo_sv), (179, *hi_sv)), cv2.inRange(hsv, (0, *lo_sv), (h1, *hi_sv))
+            )
+        m = cv2.bitwise_and(m, ((texture >= c.texture[0]) & (texture <= c.texture[1])).astype(np.uint8) * 255)
         m = cv2.morphologyEx(m, cv2.MORPH_OPEN, kernel)
         m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, kernel)
         n, lab, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)

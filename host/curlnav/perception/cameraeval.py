@@ -118,7 +118,7 @@ class CameraEval:
     example_score: tuple = (0, 0)
 
     def summary(self) -> dict:
-        out = {}
+        out: dict[str, object] = {}
         for k in KINDS:
             e = np.asarray(self.errors[k])
             out[k] = {

@@ -43,6 +43,11 @@ def _pair(table: dict, key: str, where: str, default=None) -> tuple[float, float
     return float(value[0]), float(value[1])
 
 
+def _int_pair(table: dict, key: str, where: str, default=None) -> tuple[int, int]:
+    lo, hi = _pair(table, key, where, default)
+    return int(lo), int(hi)
+
+
 def load_perception_config(path: str | Path = DEFAULT_CONFIG) -> tuple[LidarMount, LidarFilter, tuple[SoftClass, ...]]:
     path = Path(path)
     try:
@@ -72,10 +77,11 @@ def load_perception_config(path: str | Path = DEFAULT_CONFIG) -> tuple[LidarMoun
         decimate = lidar.get("decimate", 1)
         if isinstance(decimate, bool) or not isinstance(decimate, int):
             raise ConfigError(f"lidar.decimate: expected a whole number, got {decimate!r}")
+        x_min, x_max, y_min, y_max = (_number({"v": v}, "v", "lidar.body") for v in body)
         filt = LidarFilter(
             _number(lidar, "min_range_m", "lidar", 0.02),
             _number(lidar, "max_range_m", "lidar", 5.6),
-            tuple(_number({"v": v}, "v", "lidar.body") for v in body),
+            (x_min, x_max, y_min, y_max),
             decimate,
             _number(lidar, "min_spacing_m", "lidar", 0.0),
         )
@@ -86,11 +92,11 @@ def load_perception_config(path: str | Path = DEFAULT_CONFIG) -> tuple[LidarMoun
             if not isinstance(name, str) or not name:
                 raise ConfigError(f"{where}.name: expected a name, got {name!r}")
             where = f"camera.class {name!r}"
-            ints = {k: tuple(int(v) for v in _pair(c, k, where, [0, 255])) for k in ("saturation", "value")}
+            ints = {k: _int_pair(c, k, where, [0, 255]) for k in ("saturation", "value")}
             classes.append(
                 SoftClass(
                     name,
-                    tuple(int(v) for v in _pair(c, "hue", where)),
+                    _int_pair(c, "hue", where),
                     ints["saturation"],
                     ints["value"],
                     _pair(c, "texture", where, [0.0, 255.0]),

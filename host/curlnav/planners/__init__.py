@@ -13,11 +13,11 @@ import math
 from collections.abc import Mapping
 
 from curlnav.planners.apf import PotentialFieldPlanner
-from curlnav.planners.base import Command, Observation, Planner, RobotSpec
+from curlnav.planners.base import Command, Observation, Planner, PlannerClass, RobotSpec
 from curlnav.planners.curlnav import CurlnavPlanner
 from curlnav.planners.paper import PaperPlanner
 
-PLANNERS = {
+PLANNERS: dict[str, PlannerClass] = {
     "paper": PaperPlanner,
     "curlnav": CurlnavPlanner,
     "apf": PotentialFieldPlanner,

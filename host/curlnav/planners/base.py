@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 
 @dataclass(frozen=True)
@@ -60,6 +63,10 @@ class Command:
 class Planner(Protocol):
     name: str
 
+    @property
+    def settings(self) -> DataclassInstance:
+        """Its settings (a frozen dataclass: what `make_planner`'s overrides change)."""
+
     def reset(self, pose: np.ndarray, goal: np.ndarray) -> None:
         """Forget everything: a new run from `pose` to `goal`."""
 
@@ -71,3 +78,12 @@ def clip_command(left: float, right: float) -> tuple[float, float]:
     """Scale a wheel pair down together (keeping the turn radius) so both fit in [-1, 1]."""
     peak = max(abs(left), abs(right), 1.0)
     return left / peak, right / peak
+
+
+class PlannerClass(Protocol):
+    """A planner's class: its settings' class, and the constructor from a robot and settings."""
+
+    @property
+    def Settings(self) -> type[DataclassInstance]: ...
+
+    def __call__(self, robot: RobotSpec, settings: Any = None) -> Planner: ...

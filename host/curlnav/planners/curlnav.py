@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from curlnav.geometry import TWO_PI, wrap_angle
-from curlnav.guidance import DENSE, CurlGuidance, GuidanceConfig
+from curlnav.guidance import DENSE, CurlGuidance, GuidanceConfig, GuidanceResult
 from curlnav.planners.base import Command, Observation, RobotSpec, clip_command
 from curlnav.planners.localmap import LocalMap
 
@@ -110,7 +110,7 @@ class CurlnavPlanner:
 
     def reset(self, pose: np.ndarray, goal: np.ndarray) -> None:
         self.guidance.reset()
-        self.last_result = None  # the GuidanceResult of the last step (the field it steered by)
+        self.last_result: GuidanceResult | None = None  # the GuidanceResult of the last step (the field it steered by)
         self.sign = 0.0  # rotation in use: +1 counter-clockwise (obstacle on the left), -1
         self.escape_sign = 0.0  # forced rotation while escaping a loop or a stall
         self.failed: list[float] = []  # rotations that failed since the last progress
@@ -119,7 +119,7 @@ class CurlnavPlanner:
         # run began): every time kept per run starts at the first observation
         self.best_time: float | None = None
         self.visits: dict[tuple[int, int], float] = {}  # cell -> last time seen inside it
-        self.cell = None
+        self.cell: tuple[int, int] | None = None
         self.mem_pts = np.empty((0, 2))
         self.mem_t = np.empty(0)
         self.last_phi = 0.0
@@ -130,7 +130,7 @@ class CurlnavPlanner:
         self.routing = False  # following a route on the local map
         self.routes = 0  # routes that failed since the last progress
         self.route_time = -math.inf
-        self.waypoint = None
+        self.waypoint: np.ndarray | None = None
 
     # -- one cycle ---------------------------------------------------------------------------
 
@@ -275,7 +275,7 @@ class CurlnavPlanner:
             looped = last is not None and t - last > s.loop_age
             self.cell = cell
         self.visits[cell] = t
-        stalled = t - self.best_time > s.stall_time
+        stalled = self.best_time is not None and t - self.best_time > s.stall_time  # (set by step)
         if looped or stalled:
             current = self.escape_sign or self.sign or 1.0
             self.failed.append(current)

@@ -43,7 +43,8 @@ class LocalMap:
         self.reset()
 
     def reset(self) -> None:
-        self.origin = None  # (i, j) of the window's first cell on the world grid of cells
+        # (i, j) of the window's first cell on the world grid of cells (set by each closed())
+        self.origin = np.zeros(2, dtype=int)
         self.scans: deque = deque()  # (time, hits) of the last memory_s seconds, oldest first
 
     # -- memory -------------------------------------------------------------------------------

@@ -68,13 +68,13 @@ def _to_wire(spec: FieldSpec, text: str, raw: bool, raw_ok: bool = False) -> int
         if text.upper() in table.__members__:
             return int(table[text.upper()])
     if spec.flags and not raw and re.fullmatch(r"[A-Za-z_]+([+,][A-Za-z_]+)*", text):
-        table = FLAGS[spec.flags]
+        flags = FLAGS[spec.flags]
         value = 0
         for name in re.split(r"[+,]", text):
-            if name.upper() not in table.__members__:
-                known = ", ".join(m.lower() for m in table.__members__)
+            if name.upper() not in flags.__members__:
+                known = ", ".join(m.lower() for m in flags.__members__)
                 raise CliError(f"{where}: no flag {name!r} (known: {known})")
-            value |= int(table[name.upper()])
+            value |= int(flags[name.upper()])
         return value
     if spec.scale in SCALES and not raw:
         try:
@@ -105,7 +105,7 @@ def _readable(spec: FieldSpec, value: int):
         member = ENUMS[spec.enum]._value2member_map_.get(value)
         return member.name.lower() if member is not None else None
     if spec.flags:
-        return [m.name.lower() for m in FLAGS[spec.flags] if value & int(m)]
+        return [name.lower() for name, m in FLAGS[spec.flags].__members__.items() if value & int(m)]
     return None
 
 
@@ -187,7 +187,7 @@ def run_decode(args: argparse.Namespace) -> int:
                 print(json.dumps(frame_to_json(event)))
                 continue
             failed = True
-            err = {"error": event.reason, "detail": event.detail}
+            err: dict[str, object] = {"error": event.reason, "detail": event.detail}
             if event.header is not None:
                 err.update(msg_id=event.header.msg_id, seq=event.header.seq, version=event.header.version)
             print(json.dumps(err))

@@ -11,7 +11,6 @@ import binascii
 import struct
 from collections import Counter
 from dataclasses import dataclass
-from dataclasses import fields as dataclass_fields
 from typing import Iterable, Union
 
 from cobs import cobs
@@ -122,7 +121,7 @@ def validate(msg: Message) -> Message:
 
 
 def pack_payload(msg: Message) -> bytes:
-    values = [getattr(msg, f.name) for f in dataclass_fields(msg)]
+    values = [getattr(msg, f.name) for f in msg.FIELDS]
     try:
         return struct.pack(msg.FORMAT, *values)
     except struct.error as exc:

@@ -35,6 +35,7 @@ if TYPE_CHECKING:
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 LOG_LEVELS = ("debug", "info", "warning", "error")
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
+CLI_HANDLER = "curlnav.cli"  # the name of the handlers configure_logging adds (and replaces)
 
 
 def _target(text: str) -> tuple[float, float]:
@@ -95,19 +96,19 @@ def configure_logging(level: str, file: Path | None) -> Path | None:
     stderr, `level` and worse to `file` when given. Returns the file."""
     root = logging.getLogger("curlnav")
     for h in list(root.handlers):
-        if getattr(h, "_curlnav_cli", False):
+        if h.get_name() == CLI_HANDLER:
             root.removeHandler(h)
             h.close()
     lvl = getattr(logging, level.upper())
     root.setLevel(lvl)
-    handlers = [logging.StreamHandler(sys.stderr)]
+    handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
     handlers[0].setLevel(max(lvl, logging.WARNING))
     if file is not None:
         Path(file).parent.mkdir(parents=True, exist_ok=True)
         handlers.append(logging.FileHandler(file, encoding="utf-8"))
         handlers[-1].setLevel(lvl)
     for h in handlers:
-        h._curlnav_cli = True
+        h.set_name(CLI_HANDLER)
         h.setFormatter(logging.Formatter(LOG_FORMAT))
         root.addHandler(h)
     return file

@@ -11,16 +11,48 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from curlnav.estimation.ekf import Estimate
 from curlnav.guidance import CurlGuidance, GuidanceConfig
 from curlnav.planners.base import Observation, Planner
 from curlnav.planners.paper import PaperPlanner
 from curlnav.protocol import Drive, Stop, encode
 
 Q15 = 32767  # DRIVE carries ratios of full speed as Q15 (protocol/SPEC.md)
+
+
+class PoseEstimate(Protocol):
+    """What a cycle reads of an estimate: the estimator's `Estimate`, or one read back from a log."""
+
+    @property
+    def t(self) -> float: ...
+
+    @property
+    def x(self) -> float: ...
+
+    @property
+    def y(self) -> float: ...
+
+    @property
+    def theta(self) -> float: ...
+
+    @property
+    def v(self) -> float: ...
+
+    @property
+    def usable(self) -> bool: ...
+
+    @property
+    def reason(self) -> str: ...
+
+
+@runtime_checkable
+class GuidedPlanner(Protocol):
+    """A planner built on the paper's guidance (the runtime's planners are): its field is logged."""
+
+    guidance: CurlGuidance
 
 
 @dataclass(frozen=True)
@@ -72,9 +104,10 @@ class ControlCycle:
         if not (goal_tolerance_m > 0.0 and math.isfinite(goal_tolerance_m)):
             raise ValueError(f"goal_tolerance_m must be positive, got {goal_tolerance_m}")
         self.target = (tx, ty)
-        self._paper = planner is None  # the cycle's own paper planner, at the cruise ratio
+        # the cycle's own paper planner, at the cruise ratio, when it was given none
+        self._paper: PaperPlanner | None = None
         if planner is None:
-            planner = PaperPlanner.with_config(config or GuidanceConfig(), ratio=float(cruise))
+            planner = self._paper = PaperPlanner.with_config(config or GuidanceConfig(), ratio=float(cruise))
         self.planner: Planner = planner
         self._planner_started = False
         self.cruise = float(cruise)
@@ -93,20 +126,23 @@ class ControlCycle:
         if not (0.0 < value <= 1.0):
             raise ValueError(f"cruise must be in (0, 1] (a ratio of full speed), got {value}")
         self._cruise = float(value)
-        if self._paper:
-            self.planner.ratio = self._cruise  # type: ignore[attr-defined]
+        if self._paper is not None:
+            self._paper.ratio = self._cruise
 
     @property
     def guidance(self) -> CurlGuidance:
         """The planner's guidance (every planner the runtime drives has one)."""
-        return self.planner.guidance  # type: ignore[attr-defined]
+        planner = self.planner
+        if not isinstance(planner, GuidedPlanner):
+            raise AttributeError(f"the {planner.name!r} planner has no guidance")
+        return planner.guidance
 
     @property
     def guidance_config(self) -> GuidanceConfig:
         """The constants the planner's field is computed with."""
         return self.guidance.config
 
-    def step(self, estimate: Estimate, hard_hits, soft_hits=None, scan=None) -> WheelCommand:
+    def step(self, estimate: PoseEstimate, hard_hits, soft_hits=None, scan=None) -> WheelCommand:
         """`scan`: (beam angles from the heading, ranges in m with NaN for no return), for a
         planner that reads the raw scan."""
         self.last_result = None

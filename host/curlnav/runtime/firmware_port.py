@@ -8,6 +8,7 @@ from __future__ import annotations
 import logging
 import threading
 from collections import deque
+from typing import Protocol
 
 import serial
 
@@ -16,6 +17,15 @@ from curlnav.runtime.clock import WallClock
 from curlnav.runtime.cycle import WheelCommand
 
 log = logging.getLogger("curlnav.runtime")
+
+
+class ReadablePort(Protocol):
+    """What the reader thread uses of a serial port (pyserial's, or one that wraps it)."""
+
+    @property
+    def in_waiting(self) -> int: ...
+
+    def read(self, size: int = 1) -> bytes: ...
 
 
 class FirmwareLinkLost(RuntimeError):
@@ -84,9 +94,9 @@ class FirmwarePort:
         deadline = self.clock.now() + self.handshake_timeout_s
         while self.clock.now() < deadline:
             self._write(encode(Hello(PROTOCOL_VERSION), self._next()))
-            if self.clock.wait(self._hello_seen, 0.1):
+            if self.clock.wait(self._hello_seen, 0.1) and (reply := self.hello) is not None:
                 self.handshakes += 1
-                return self.hello
+                return reply
         self.close()
         raise FirmwareLinkLost(f"{self.port}: no HELLO_REPLY within {self.handshake_timeout_s:g} s")
 
@@ -132,7 +142,7 @@ class FirmwarePort:
         self.last_error = why
         self.hello = None
 
-    def _read_loop(self, ser: serial.Serial) -> None:
+    def _read_loop(self, ser: ReadablePort) -> None:
         decoder = StreamDecoder()
         while not self._stop.is_set():
             try:

@@ -143,7 +143,7 @@ def make_sinks(
     the log and the view are.
     Raises ValueError for a bad address, LiveViewError when the server cannot start, OSError
     when the log cannot be created."""
-    sinks = []
+    sinks: list[LiveView | McapRecorder] = []
     if foxglove is not None:
         host, port = foxglove if isinstance(foxglove, tuple) else parse_address(foxglove)
         view = LiveView(target, guidance, mount=mount, host=host, port=port)

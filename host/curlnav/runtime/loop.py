@@ -36,7 +36,7 @@ from curlnav.drivers.dwm1001 import Dwm1001
 from curlnav.drivers.errors import DriverError
 from curlnav.drivers.urg04lx import Urg04lx
 from curlnav.estimation.alignment import HeadingAlignment
-from curlnav.estimation.ekf import EkfConfig
+from curlnav.estimation.ekf import EkfConfig, Estimate
 from curlnav.estimation.estimator import Estimator
 from curlnav.estimation.history import PoseHistory
 from curlnav.estimation.odometry import WheelGeometry
@@ -149,7 +149,7 @@ class Runtime:
         self.stats = RuntimeStats()
         self.events: list[Event] = []
         self.last_command: WheelCommand | None = None
-        self.last_estimate = None
+        self.last_estimate: Estimate | None = None
         self.outcome = ""
         self._est_lock = threading.Lock()
         self._stop = threading.Event()
@@ -161,6 +161,9 @@ class Runtime:
         self.started_at: float | None = None  # clock.now() when run() began
         self.finished = False
         self.self_hits = 0  # returns dropped as the robot's own body (its box), in all
+        # the digital twin's report: the simulated robot's clocks at the start, the faults injected
+        self.clocks: dict = {}
+        self.faults: list = []
 
     # ---- sensors, read continuously ----------------------------------------------------------
 

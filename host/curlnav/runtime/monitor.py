@@ -14,6 +14,7 @@ a fresh handshake; Ctrl-C ends it cleanly.
 from __future__ import annotations
 
 import argparse
+import enum
 import math
 import os
 import shutil
@@ -57,9 +58,9 @@ HANDSHAKE_TIMEOUT_S = 2.5  # opening an UNO's port resets it (DTR): leave room f
 MIN_SILENCE_S = 0.5  # no byte for this long: the link is lost (longer for slow telemetry)
 
 
-def flag_names(value: int, flags: type) -> list[str]:
+def flag_names(value: int, flags: type[enum.IntFlag]) -> list[str]:
     """The names of the bits set in value; a bit the protocol does not name shows as bitN."""
-    known = {member.value: member.name.lower() for member in flags}
+    known = {member.value: name.lower() for name, member in flags.__members__.items()}
     return [known.get(1 << bit, f"bit{bit}") for bit in range(16) if value & (1 << bit)]
 
 
@@ -173,10 +174,10 @@ class MonitorPort(FirmwarePort):
         deadline = time.monotonic() + self.handshake_timeout_s
         while time.monotonic() < deadline:
             self.request(Hello(PROTOCOL_VERSION))
-            if self._hello_seen.wait(0.1):
+            if self._hello_seen.wait(0.1) and (reply := self.hello) is not None:
                 self.handshakes += 1
-                self._after_hello(self.hello)
-                return self.hello
+                self._after_hello(reply)
+                return reply
         self._lost(f"no HELLO_REPLY within {self.handshake_timeout_s:g} s after a restart")
         raise FirmwareLinkLost(f"{self.port}: {self.last_error}")
 
@@ -404,7 +405,7 @@ def screen_lines(view: View) -> list[str]:
         lines += ["command   -", "flags     -", "          -", "          -"]
     else:
         lines.append(f"command   seq {t.command_seq}, firmware clock {t.time_ms / 1000.0:.3f} s")
-        marks = [f"[{'x' if t.flags & f else ' '}] {f.name.lower()}" for f in StatusFlag]
+        marks = [f"[{'x' if t.flags & f else ' '}] {name.lower()}" for name, f in StatusFlag.__members__.items()]
         unnamed = flag_names(t.flags & ~sum(StatusFlag), StatusFlag)
         half = len(marks) // 2
         lines.append("flags     " + "  ".join(marks[:half]))

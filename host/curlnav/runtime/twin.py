@@ -35,6 +35,7 @@ import threading
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -49,6 +50,9 @@ from curlnav.runtime.cli import (
     runtime_failure,
 )
 from curlnav.runtime.loop import FINAL_REASONS
+
+if TYPE_CHECKING:
+    from curlnav.runtime.firmware_port import FirmwarePort
 
 STEP_S = 0.01  # lockstep: simulated seconds per step (firmware, physics and the IMU's rate)
 UWB_PERIOD_S = 0.1  # the DWM1001's 10 Hz position rate
@@ -66,12 +70,13 @@ class Physics:
         from curlnav.sim.kinematics import DiffDriveState
 
         self.scenario, self.uno, self.radius, self.period = scenario, uno, radius_m, period_s
-        self.state = DiffDriveState(*scenario.start, scenario.heading)
+        x, y = scenario.start
+        self.state = DiffDriveState(x, y, scenario.heading)
         self.poses = [np.array(self.state.pose)]
         self.wheel_speeds: list[tuple[float, float]] = []
         self.modes: list[str] = []
         self.outcome = ""
-        self.collision_pose = None
+        self.collision_pose: np.ndarray | None = None
         self.lock = threading.Lock()
         self._stop = threading.Event()
         self.error: Exception | None = None
@@ -163,7 +168,7 @@ class LockstepClock:
         self.uno, self.physics, self.step_s = uno, physics, step_s
         self.start = start
         self.t = self.world_t = start  # a robot's clock starts at its uptime, not at 0
-        self.port = None  # the runtime's FirmwarePort, once it exists
+        self.port: FirmwarePort | None = None  # the runtime's, once it exists
         self.host_offset = uno.host_bytes  # bytes the set-up wrote to the pty before the runtime
         self.fw_offset = uno.fw_bytes  # and read from it
         self.mode = lambda: "stop"
@@ -521,15 +526,17 @@ def run_twin(
         uno.set("wheel_radius", f"{radius:.9g}")
         radius = float(uno.params()["wheel_radius"])
         ticks_per_rev = _measure_ticks_per_rev(link, uno)
-        clocks = robot_clocks_at(seed) if robot_clocks else {"uptime_s": 0.0, "urg_ms": 0}
+        clocks: dict = robot_clocks_at(seed) if robot_clocks else {"uptime_s": 0.0, "urg_ms": 0}
+        clock: OffsetClock | LockstepClock
+        lockstep: LockstepClock | None = None
         if realtime:
             physics = Physics(scenario, uno, radius)
             clock = OffsetClock(clocks["uptime_s"] - time.monotonic())
             sensor_clock = time.monotonic
         else:
             physics = Physics(scenario, uno, radius, epoch=clocks["uptime_s"])
-            clock = LockstepClock(uno, physics, start=clocks["uptime_s"])
-            sensor_clock = lambda: clock.world_t  # noqa: E731
+            clock = lockstep = LockstepClock(uno, physics, start=clocks["uptime_s"])
+            sensor_clock = lambda: lockstep.world_t  # noqa: E731
         tw = scenario.twin
         if mount_x is None:  # the LIDAR near the front, on the centre line, unless told
             mount_x = tw.get("lidar_mount_x_m", 0.4 * scenario.footprint.length)
@@ -634,10 +641,11 @@ def run_twin(
             period = physics.period
             t0 = rt.started_at
         else:
-            clock.port, clock.mode = rt.firmware, mode
-            _lockstep(rt, clock, physics, urg, pauses)
-            period = clock.step_s
-            t0 = clock.start
+            assert lockstep is not None  # made with the lockstep clock above
+            lockstep.port, lockstep.mode = rt.firmware, mode
+            _lockstep(rt, lockstep, physics, urg, pauses)
+            period = lockstep.step_s
+            t0 = lockstep.start
         if rt.outcome == "interrupted":
             physics.outcome = "interrupted"
         elif not physics.outcome:
@@ -668,6 +676,7 @@ def run_twin(
 
     if interrupted and rt is None:
         raise KeyboardInterrupt
+    assert rt is not None  # any other failure before the runtime existed has been raised
     guide_ns = np.asarray(rt.stats.timing_s["guide"]) * 1e9
     result = RunResult(
         scenario=replace(scenario, dt=period),

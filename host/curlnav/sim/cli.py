@@ -147,6 +147,6 @@ def open_scenario(
     except ScenarioError as exc:
         raise CliError(str(exc)) from None
     default = out is None
-    out = Path("out") / command / scenario.name if default else Path(out)
+    out = Path("out") / command / scenario.name if out is None else Path(out)
     output_folder(out, f"{command}: --out", results, force=force, replace=default)
     return scenario, out

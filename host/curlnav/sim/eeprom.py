@@ -21,7 +21,7 @@ EEPROM_SIZE = 1024  # ATmega328P
 SETTINGS_VERSION = 2  # firmware/src/settings.h (the records' layout below)
 CALIB_BRANCHES = 4
 # (name, offset, payload length), as settings.h lays them out
-RECORDS = (("resets", 0, 2),)
+RECORDS: tuple[tuple[str, int, int], ...] = (("resets", 0, 2),)
 RECORDS += (("config", RECORDS[-1][1] + 4 + RECORDS[-1][2], Config.LENGTH),)
 RECORDS += (("calibration", RECORDS[-1][1] + 4 + RECORDS[-1][2], CALIB_BRANCHES * Calibration.LENGTH),)
 IMAGE_END = RECORDS[-1][1] + 4 + RECORDS[-1][2]

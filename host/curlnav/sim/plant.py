@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import ClassVar, Protocol, runtime_checkable
 
 
 @runtime_checkable
@@ -22,7 +22,8 @@ class Plant(Protocol):
     """Turns wheel multipliers into achieved wheel speeds."""
 
     #: The name recorded in result.json ("ideal", "motor", ...).
-    name: str
+    @property
+    def name(self) -> str: ...
 
     def reset(self) -> None:
         """Back to rest, as at the start of a run."""
@@ -71,7 +72,7 @@ class MotorPlant:
     gain_left_reverse: float = 1.0
     gain_right_forward: float = 1.0
     gain_right_reverse: float = 1.0
-    name: str = "motor"
+    name: ClassVar[str] = "motor"  # not a parameter: every other field is a number
 
     def __post_init__(self) -> None:
         if not (self.gamma > 0 and math.isfinite(self.gamma)):

@@ -15,6 +15,7 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.artist import Artist  # noqa: E402
 from matplotlib.collections import LineCollection, PatchCollection  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Circle, Patch, Polygon  # noqa: E402
@@ -50,17 +51,17 @@ def _extent(result: RunResult) -> tuple[np.ndarray, np.ndarray]:
 
 def _draw_world(ax, result: RunResult) -> None:
     w = result.scenario.world
-    patches = [Circle((x, y), r) for x, y, r in w.circles]
+    patches: list[Patch] = [Circle((x, y), r) for x, y, r in w.circles]
     if w.point_radius > 0:
         patches += [Circle((x, y), w.point_radius) for x, y in w.points]
     patches += [Polygon(p, closed=True) for p in w.polygons]
     if patches:
         ax.add_collection(PatchCollection(patches, facecolor=HARD, edgecolor=HARD, zorder=3))
     if len(w.segments):
-        ax.add_collection(LineCollection(w.segments.reshape(-1, 2, 2), colors=HARD, linewidths=2.0, zorder=3))
+        ax.add_collection(LineCollection(list(w.segments.reshape(-1, 2, 2)), colors=HARD, linewidths=2.0, zorder=3))
     if len(w.points) and w.point_radius == 0:
         ax.plot(w.points[:, 0], w.points[:, 1], "o", color=HARD, ms=6, zorder=3)
-    soft = [Circle((x, y), r) for x, y, r in w.soft_circles]
+    soft: list[Patch] = [Circle((x, y), r) for x, y, r in w.soft_circles]
     soft += [Polygon(p, closed=True) for p in w.soft_polygons]
     if soft:
         ax.add_collection(PatchCollection(soft, facecolor=SOFT, edgecolor=SOFT, alpha=0.35, zorder=2))
@@ -119,16 +120,20 @@ def _footprint_patch(result: RunResult, pose, **kw) -> Polygon:
     return Polygon(result.scenario.footprint.corners(*pose), closed=True, **kw)
 
 
+def _path_colours(result: RunResult) -> list[str]:
+    """The colour of each step of the path, by the mode it was driven in."""
+    return [MODE_COLOURS.get(m, "red") for m in result.modes[: max(len(result.poses) - 1, 0)]]
+
+
 def _trajectory(result: RunResult) -> LineCollection:
     xy = result.poses[:, :2]
     segs = np.stack([xy[:-1], xy[1:]], axis=1)
-    colours = [MODE_COLOURS.get(m, "red") for m in result.modes[: len(segs)]]
-    return LineCollection(segs, colors=colours, linewidths=2.0, zorder=4)
+    return LineCollection(list(segs), colors=_path_colours(result), linewidths=2.0, zorder=4)
 
 
 def _legend(ax, result: RunResult) -> None:
     w = result.scenario.world
-    handles = [
+    handles: list[Artist] = [
         Line2D([], [], marker="o", ls="", color=HARD, label="hard obstacle"),
         Line2D([], [], color="red", lw=2, label="path, sparse mode"),
         Line2D([], [], color=MODE_COLOURS["dense"], lw=2, label="path, dense mode"),
@@ -218,7 +223,7 @@ def animate_trajectory(result: RunResult, path: str | Path, max_frames: int = 10
     steps = result.steps
     frames = np.unique(np.linspace(0, steps, min(max_frames, steps + 1)).round().astype(int))
     full = _trajectory(result)
-    segs, colours = full.get_segments(), full.get_colors()
+    segs, colours = full.get_segments(), _path_colours(result)
     path_line = LineCollection([], linewidths=2.0, zorder=4, animated=True)
     ax.add_collection(path_line)
     robot = _footprint_patch(result, result.poses[0], facecolor="red", edgecolor="k", zorder=6, animated=True)
@@ -229,7 +234,7 @@ def animate_trajectory(result: RunResult, path: str | Path, max_frames: int = 10
     canvas = fig.canvas
     canvas.draw()
     background = canvas.copy_from_bbox(fig.bbox)
-    images = []
+    images: list[Image.Image] = []
     for k in frames:
         canvas.restore_region(background)
         path_line.set_segments(segs[:k])

@@ -94,7 +94,7 @@ class FakeUrg04lx(PtyDevice):
         self._rx = bytearray()
         self.scip2 = self.scip2_at_power_on
         self.laser = False
-        self._stream: tuple | None = None
+        self._stream: list | None = None
         self._t0 = self.clock()
         self._next_scan = 0.0
 
@@ -229,7 +229,7 @@ class FakeUrg04lx(PtyDevice):
     def _start_stream(self, line: bytes) -> None:
         status, p = self._parse_range(line, with_scans=True)
         self._reply(line, status)
-        if status != b"00":
+        if p is None:  # (exactly when the status is not 00)
             return
         first, last, cluster, interval, scans = p
         del interval  # the fake sends every scan; a real sensor skips `interval` scans between sends
@@ -242,7 +242,7 @@ class FakeUrg04lx(PtyDevice):
         status, p = self._parse_range(line, with_scans=False)
         if status == b"00" and not self.laser:
             status = b"10"
-        if status != b"00":
+        if status != b"00" or p is None:
             self._reply(line, status)
             return
         first, last, cluster = p[:3]
