@@ -184,6 +184,24 @@ def number(
     return parse
 
 
+def coordinates(option: str, form: str = "X,Y", unit: str = "metres"):
+    """An argparse type: comma-separated finite numbers, as many as `form` names ("X,Y",
+    "X,Y,YAW_DEG"); the error names the option, the form and the value."""
+    count = form.count(",") + 1
+
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(v) for v in text.split(","))
+        except ValueError:
+            values = ()
+        if len(values) != count or not all(math.isfinite(v) for v in values):
+            raise argparse.ArgumentTypeError(f"{option} must be {form} ({unit}: finite numbers), got {text!r}")
+        return values
+
+    parse.__name__ = option.lstrip("-")
+    return parse
+
+
 def finite_float(text: str, option: str) -> float:
     """One finite number from text (a `NAME=VALUE` setting, a field of a list), or a CliError."""
     try:
@@ -211,6 +229,52 @@ def input_file(path: str | os.PathLike, what: str, *, allow_empty: bool = False)
     if not allow_empty and p.is_file() and p.stat().st_size == 0:
         raise CliError(f"{what} {p}: the file is empty")
     return p
+
+
+# ---- the planner -------------------------------------------------------------------------------
+
+DEFAULT_PLANNER = "curlnav"
+
+
+def planner_names() -> tuple[str, ...]:
+    """Every planner a command or a configuration may name: curlnav.planners' registry, read
+    when asked (a planner added there is a choice everywhere)."""
+    from curlnav.planners import PLANNERS
+
+    return tuple(PLANNERS)
+
+
+def add_planner_option(
+    parser: argparse.ArgumentParser, what: str, *, repeatable: bool = False, default: str = DEFAULT_PLANNER
+) -> None:
+    """`--planner NAME`, its choices the registry's (the help lists them and the default).
+    `what` says what it picks ("the runtime's planner"). `repeatable`: each --planner adds one
+    or a comma-separated few (the parsed value is a list, None when none was given: the
+    default stands)."""
+    names = planner_names()
+    listed = ", ".join(names)
+    if not repeatable:
+        parser.add_argument(
+            "--planner", choices=names, default=default, help=f"{what}, one of {listed} (default {default})"
+        )
+        return
+
+    def planners(text: str) -> list[str]:
+        chosen = [p.strip() for p in text.split(",") if p.strip()]
+        unknown = [p for p in chosen if p not in names]
+        if unknown or not chosen:
+            raise argparse.ArgumentTypeError(f"unknown planner {text!r}: choose from {listed}")
+        return chosen
+
+    planners.__name__ = "planner"
+    parser.add_argument(
+        "--planner",
+        type=planners,
+        action="extend",
+        default=None,
+        metavar="NAME[,NAME...]",
+        help=f"{what}, of {listed} (repeatable, or several comma-separated; default {default})",
+    )
 
 
 # ---- outputs ---------------------------------------------------------------------------------
@@ -279,6 +343,7 @@ def output_folder(
 
 
 __all__ = [
+    "DEFAULT_PLANNER",
     "EXAMPLES",
     "EXTRAS",
     "FORCE_HINT",
@@ -286,11 +351,14 @@ __all__ = [
     "RENAMED",
     "ConventionParser",
     "add_force_option",
+    "add_planner_option",
     "apply_conventions",
+    "coordinates",
     "finite_float",
     "input_file",
     "missing_extra",
     "number",
     "output_file",
     "output_folder",
+    "planner_names",
 ]

@@ -50,7 +50,7 @@ class PoseEstimate(Protocol):
 
 @runtime_checkable
 class GuidedPlanner(Protocol):
-    """A planner built on the paper's guidance (the runtime's planners are): its field is logged."""
+    """A planner built on the paper's guidance (paper, curlnav): its field is logged."""
 
     guidance: CurlGuidance
 
@@ -104,6 +104,7 @@ class ControlCycle:
         if not (goal_tolerance_m > 0.0 and math.isfinite(goal_tolerance_m)):
             raise ValueError(f"goal_tolerance_m must be positive, got {goal_tolerance_m}")
         self.target = (tx, ty)
+        self._config = config or GuidanceConfig()  # for a planner with no curl field of its own
         # the cycle's own paper planner, at the cruise ratio, when it was given none
         self._paper: PaperPlanner | None = None
         if planner is None:
@@ -131,7 +132,7 @@ class ControlCycle:
 
     @property
     def guidance(self) -> CurlGuidance:
-        """The planner's guidance (every planner the runtime drives has one)."""
+        """The planner's guidance; AttributeError for a planner without a curl field (apf, dwa)."""
         planner = self.planner
         if not isinstance(planner, GuidedPlanner):
             raise AttributeError(f"the {planner.name!r} planner has no guidance")
@@ -139,8 +140,10 @@ class ControlCycle:
 
     @property
     def guidance_config(self) -> GuidanceConfig:
-        """The constants the planner's field is computed with."""
-        return self.guidance.config
+        """The constants the planner's field is computed with; for a planner without a curl
+        field (apf, dwa) the robot's own, which the logs' T/H/S split is drawn with."""
+        planner = self.planner
+        return planner.guidance.config if isinstance(planner, GuidedPlanner) else self._config
 
     def step(self, estimate: PoseEstimate, hard_hits, soft_hits=None, scan=None) -> WheelCommand:
         """`scan`: (beam angles from the heading, ranges in m with NaN for no return), for a
@@ -181,6 +184,16 @@ _NO_SCAN = np.empty(0)
 _NO_HITS = np.empty((0, 2))
 
 
+def planner_settings(name: str) -> tuple[str, ...]:
+    """The setting names of a `curlnav.planners` planner."""
+    import dataclasses
+
+    from curlnav.planners import PLANNERS
+
+    settings = PLANNERS[name].Settings
+    return tuple(f.name for f in dataclasses.fields(settings))
+
+
 def control_cycle(config, target, guidance: GuidanceConfig | None = None) -> ControlCycle:
     """The control cycle a runtime configuration asks for (`curlnav.runtime.config`): its
     planner for its robot, or the paper's guidance with `guidance` (default: the robot's size
@@ -191,9 +204,9 @@ def control_cycle(config, target, guidance: GuidanceConfig | None = None) -> Con
         from curlnav.planners import RobotSpec, make_planner
 
         robot = RobotSpec(length=r.length_m, width=r.width_m, track=r.track_m, max_speed=r.max_speed_mps)
-        planner = make_planner(
-            g.planner, robot, {"clearance": g.clearance_m, "cruise_speed": g.cruise * r.max_speed_mps, **g.constants()}
-        )
+        overrides = {"clearance": g.clearance_m, "cruise_speed": g.cruise * r.max_speed_mps, **g.constants()}
+        takes = planner_settings(g.planner)  # clearance_m is every planner's; apf sizes by rho_0
+        planner = make_planner(g.planner, robot, {k: v for k, v in overrides.items() if k in takes})
     # the field's L is across the robot (its width), W along it (its length), as the planners'
     guidance = guidance or GuidanceConfig(
         track=r.width_m, wheelbase=r.length_m, clearance=g.clearance_m, **g.constants()
