@@ -3,7 +3,8 @@
 - `paper`: the paper's curl guidance and steering, unchanged;
 - `curlnav`: the same guidance with loop and stall escape, the shorter-way dense rotation and a
   safety layer (speed by clearance, stop and turn before contact);
-- `apf`: a classic artificial potential field (attractive + repulsive gradient) baseline.
+- `apf`: a classic artificial potential field (attractive + repulsive gradient) baseline;
+- `dwa`: the dynamic window approach (ROS base_local_planner / Nav2 DWB), the other baseline.
 """
 
 from __future__ import annotations
@@ -16,12 +17,14 @@ from curlnav.errors import SettingError
 from curlnav.planners.apf import PotentialFieldPlanner
 from curlnav.planners.base import Command, Observation, Planner, PlannerClass, RobotSpec
 from curlnav.planners.curlnav import CurlnavPlanner
+from curlnav.planners.dwa import DwaPlanner
 from curlnav.planners.paper import PaperPlanner
 
 PLANNERS: dict[str, PlannerClass] = {
     "paper": PaperPlanner,
     "curlnav": CurlnavPlanner,
     "apf": PotentialFieldPlanner,
+    "dwa": DwaPlanner,
 }
 
 
@@ -57,7 +60,7 @@ def make_planner(
                 raise bad(f"must be finite, got {value!r}")
             # every setting is a gain, a distance, a time or a speed: none is negative, and a
             # planner that may not move or turn (a zero speed or rate) would never arrive
-            positive = key.endswith(("_speed", "_rate", "cell", "max_failures"))
+            positive = key.endswith(("_speed", "_rate", "cell", "max_failures", "_budget"))
             if number < 0 or (positive and number == 0):
                 raise bad(f"must be {'positive' if positive else 'at least 0'}, got {value!r}")
             if kind is int and number != int(number):

@@ -32,7 +32,7 @@ import numpy as np
 from curlnav.geometry import TWO_PI, wrap_angle
 from curlnav.guidance import DENSE, CurlGuidance, GuidanceConfig, GuidanceResult
 from curlnav.planners.base import Command, Observation, RobotSpec, clip_command
-from curlnav.planners.localmap import LocalMap
+from curlnav.planners.localmap import LocalMap, RouteSearch
 from curlnav.planners.tracking import MoverTracker, around_robot
 
 
@@ -78,6 +78,7 @@ class CurlnavSettings:
     route_margin: float = 0.03  # m added to the half width: the route's clearance from hits
     route_every: float = 1.0  # s between searches while following a route
     max_routes: int = 6
+    route_budget: int = 400  # cells a route search may open per cycle (a cycle stays bounded)
     # Moving returns (planners/tracking.py): hits on something that moves are not remembered,
     # and where they are going over the next `mover_horizon` s is steered round (0: off).
     mover_horizon: float = 1.5
@@ -116,6 +117,7 @@ class CurlnavPlanner:
     def reset(self, pose: np.ndarray, goal: np.ndarray) -> None:
         self.guidance.reset()
         self.last_result: GuidanceResult | None = None  # the GuidanceResult of the last step (the field it steered by)
+        self.last_hits: np.ndarray | None = None
         self.sign = 0.0  # rotation in use: +1 counter-clockwise (obstacle on the left), -1
         self.escape_sign = 0.0  # forced rotation while escaping a loop or a stall
         self.failed: list[float] = []  # rotations that failed since the last progress
@@ -138,6 +140,7 @@ class CurlnavPlanner:
         self.routes = 0  # routes that failed since the last progress
         self.route_time = -math.inf
         self.waypoint: np.ndarray | None = None
+        self.search: RouteSearch | None = None  # the route search under way, if any
 
     # -- one cycle ---------------------------------------------------------------------------
 
@@ -149,7 +152,7 @@ class CurlnavPlanner:
         x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
         movers = np.empty((0, 2))
         if self.tracker is not None:  # remember what does not move; see movers and their way
-            tracked = self.tracker.update(t, pose, obs.angles, obs.ranges, obs.hits)
+            tracked = self.tracker.update(t, obs.sensor_pose(), obs.angles, obs.ranges, obs.hits, obs.range_max)
             movers = around_robot(tracked, pose, self.robot.length / 2, self.robot.width / 2)
             obs = replace(obs, hits=tracked.fixed)
         self._remember(obs)
@@ -167,17 +170,25 @@ class CurlnavPlanner:
             self.failed.clear()
             if self.routing:
                 self.routes += 1
-            if self.routes >= s.max_routes or not self._route(t, pose, goal):
-                self.events.append((t, "no way through"))
-                return Command(0.0, 0.0, mode="no-way-through", gave_up=True)
-            self.routing = True
-            self.escape_sign = 0.0
+            if self.routes >= s.max_routes:
+                return self._give_up(t)
+            self._start_search(t, pose, goal)
             self.best_time = t  # the route has its own time to make progress
-            self.events.append((t, "route"))
-        elif self.routing and t - self.route_time >= s.route_every:
-            if not self._route(t, pose, goal):
-                self.events.append((t, "no way through"))
-                return Command(0.0, 0.0, mode="no-way-through", gave_up=True)
+        elif self.routing and self.search is None and t - self.route_time >= s.route_every:
+            self._start_search(t, pose, goal)
+        if self.search is not None:
+            # The search opens at most route_budget cells a cycle; meanwhile the robot goes on
+            # as it was (escaping, or towards the last route's waypoint).
+            done, waypoint = self.search.advance(s.route_budget)
+            if done:
+                self.search = None
+                if waypoint is None:
+                    return self._give_up(t)
+                self.waypoint = waypoint
+                if not self.routing:
+                    self.routing = True
+                    self.escape_sign = 0.0
+                    self.events.append((t, "route"))
 
         # 1. The field: the paper's guidance, with our rotation when it is dense.
         res = self.guidance.step(pose[:2], heading, obs.velocity, goal, obs.hits, obs.soft)
@@ -207,6 +218,7 @@ class CurlnavPlanner:
         if rotation:
             res.theta_target = heading + phi_field
         self.last_result = res
+        self.last_hits = obs.hits  # the hard hits the field was made from (movers' way included)
 
         # 2. Safety: the nearest open heading, a speed the free distance allows, a checked move.
         free = self._free_distance(local, dist=self.local_r)
@@ -281,6 +293,7 @@ class CurlnavPlanner:
             if self.routing:
                 self.events.append((t, "route done"))
             self.routing = False
+            self.search = None
             self.routes = 0
         cell = (math.floor(xy[0] / s.cell), math.floor(xy[1] / s.cell))
         looped = False
@@ -303,15 +316,18 @@ class CurlnavPlanner:
             self.visits = {cell: t}
         return False
 
-    def _route(self, t: float, pose, goal) -> bool:
-        """Search the local map for the way to the goal and aim at a point along it; False
-        when the map has none."""
+    def _start_search(self, t: float, pose, goal) -> None:
+        """Begin a search of the local map for the way to the goal (run by the cycles to come)."""
         self.route_time = t
-        self.waypoint = self.map.route(t, pose, goal)
-        if self.waypoint is None:
-            self.routing = False  # nothing to follow: a caller that goes on stepping (an open-loop
-            # replay after "no way through") gets the field again, not a route to nowhere
-        return self.waypoint is not None
+        self.search = self.map.search(t, pose, goal)
+
+    def _give_up(self, t: float) -> Command:
+        self.events.append((t, "no way through"))
+        # Nothing to follow: a caller that goes on stepping (an open-loop replay after "no way
+        # through") gets the field again, not a route to nowhere.
+        self.routing = False
+        self.search = None
+        return Command(0.0, 0.0, mode="no-way-through", gave_up=True)
 
     def _shorter_way(
         self, local: np.ndarray, phi_goal: float, dist_goal: float, dist: np.ndarray | None = None
