@@ -386,3 +386,25 @@ def test_a_missing_extra_is_named_with_its_install_line(tmp_path):
     assert proc.stderr.strip() == (
         "curlnav: this command needs matplotlib, which is not installed: pip install 'curlnav[plots]'"
     )
+
+
+@pytest.mark.parametrize("failure", ["driver", "firmware link"])
+def test_a_device_failure_in_the_twin_is_one_line_and_exit_1(monkeypatch, tmp_path, capsys, failure):
+    """A driver or the firmware link failing while the twin runs is a run-time failure: one
+    line naming it, exit status 1, no traceback (it used to escape as a traceback)."""
+    import curlnav.runtime.twin as twin
+    from curlnav.cli import main
+    from curlnav.drivers import DriverError
+    from curlnav.runtime.firmware_port import FirmwareLinkLost
+
+    def fails(*args, **kwargs):
+        if failure == "driver":
+            raise DriverError("/dev/pts/9", "no reply to MD within 0.5 s")
+        raise FirmwareLinkLost("firmware: link lost (no telemetry for 0.3 s)")
+
+    monkeypatch.setattr(twin, "run_twin", fails)
+    assert main(["twin", "paper-sparse", "--out", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("curlnav: twin: ") and "Traceback" not in err[0]
+    assert ("no reply to MD" if failure == "driver" else "link lost") in err[0]
+    assert err[0].removeprefix("curlnav: ") in (tmp_path / "out" / "run.log").read_text()  # and in the run's log

@@ -103,6 +103,7 @@ def configure_logging(level: str, file: Path | None) -> Path | None:
     root.setLevel(lvl)
     handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
     handlers[0].setLevel(max(lvl, logging.WARNING))
+    handlers[0].addFilter(lambda record: not getattr(record, "file_only", False))  # said on stderr already
     if file is not None:
         Path(file).parent.mkdir(parents=True, exist_ok=True)
         handlers.append(logging.FileHandler(file, encoding="utf-8"))
@@ -116,7 +117,7 @@ def configure_logging(level: str, file: Path | None) -> Path | None:
 
 def runtime_failure(message: str) -> int:
     """A failure at run time (not bad usage): one line on stderr, exit status 1."""
-    logging.getLogger("curlnav.runtime").error("%s", message)
+    logging.getLogger("curlnav.runtime").error("%s", message, extra={"file_only": True})
     print(f"curlnav: {message}", file=sys.stderr)
     return EXIT_FAILURE
 

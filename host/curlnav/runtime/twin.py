@@ -781,6 +781,8 @@ def _pause(text: str) -> Pause:
 
 
 def main(args: argparse.Namespace) -> int:
+    from curlnav.drivers import DriverError
+    from curlnav.runtime.firmware_port import FirmwareLinkLost
     from curlnav.runtime.firmware_setup import FirmwareSetupError
     from curlnav.runtime.live import LiveViewError, describe
     from curlnav.sim.cli import open_scenario, report_expectation
@@ -810,7 +812,7 @@ def main(args: argparse.Namespace) -> int:
             robot_clocks=not args.zero_clocks,
             pauses=args.pause,
         )
-    except (VunoError, LiveViewError, FirmwareSetupError) as exc:
+    except (VunoError, LiveViewError, FirmwareSetupError, DriverError, FirmwareLinkLost) as exc:
         return runtime_failure(f"twin: {exc}")
     except KeyboardInterrupt:  # before the runtime existed: nothing moved, nothing to stop
         (out / "result.json").write_text(json.dumps({"outcome": "interrupted"}) + "\n")
