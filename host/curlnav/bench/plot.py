@@ -39,7 +39,7 @@ def plot_run(nav: NavWorld, result: dict, footprint: Footprint, path: str | Path
     w = nav.world
     if w.has_movers:  # each mover's lane, and the movers where they are at the run's end
         ax.add_collection(
-            LineCollection(w.movers[:, :4].reshape(-1, 2, 2), colors=MOVER, linewidths=1.0, linestyles="dashed")
+            LineCollection(list(w.movers[:, :4].reshape(-1, 2, 2)), colors=MOVER, linewidths=1.0, linestyles="dashed")
         )
         ax.add_collection(
             PatchCollection([Circle((x, y), r) for x, y, r in w.movers_at(result["time_s"])], facecolor=MOVER, zorder=4)
@@ -50,7 +50,7 @@ def plot_run(nav: NavWorld, result: dict, footprint: Footprint, path: str | Path
     if len(poses) > 1:
         segs = np.stack([poses[:-1, :2], poses[1:, :2]], axis=1)
         colours = [MODE_COLOURS.get(m, OTHER) for m in modes[: len(segs)]]
-        ax.add_collection(LineCollection(segs, colors=colours, linewidths=1.8, zorder=5))
+        ax.add_collection(LineCollection(list(segs), colors=colours, linewidths=1.8, zorder=5))
     end = result["contact_pose"] or poses[-1]
     touched = result["contact_pose"] is not None
     ax.add_patch(

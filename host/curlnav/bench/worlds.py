@@ -13,6 +13,7 @@ import heapq
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -246,7 +247,14 @@ def _dynamic(rng: np.random.Generator, i: int) -> tuple[str, np.ndarray, np.ndar
     return label, circles, movers
 
 
-_GENERATORS = {"forest": _forest, "corridor": _corridor, "utrap": _utrap, "gap": _gap, "dynamic": _dynamic}
+_Generator = Callable[[np.random.Generator, int], "tuple[str, np.ndarray] | tuple[str, np.ndarray, np.ndarray]"]
+_GENERATORS: dict[str, _Generator] = {
+    "forest": _forest,
+    "corridor": _corridor,
+    "utrap": _utrap,
+    "gap": _gap,
+    "dynamic": _dynamic,
+}
 ALL_KINDS = GENERATED_KINDS + MOVING_KINDS
 
 
@@ -290,7 +298,7 @@ def _draw(generator, rng: np.random.Generator, j: int) -> tuple[str, World, floa
     Returns the label, the world and its reference path length (None when blocked)."""
     for _ in range(MAX_DRAWS):
         label, circles, *movers = generator(rng, j)
-        world = World(circles=circles, movers=movers[0] if movers else None)
+        world = World(circles=circles, movers=movers[0] if movers else np.empty((0, 6)))
         ref = reference_path_length(world, BARN_START[:2], BARN_GOAL)
         if ref is None:
             return label, world, None

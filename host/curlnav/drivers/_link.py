@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import time
+from typing import TypeVar
 
 import serial
 
@@ -30,7 +31,7 @@ class WallTimer:
         return time.monotonic()
 
     @staticmethod
-    def read(ser: serial.SerialBase, timeout: float) -> bytes:
+    def read(ser: serial.Serial, timeout: float) -> bytes:
         """What has arrived, or (none yet) the first bytes within `timeout` s; b"" if none."""
         ser.timeout = max(timeout, 0.0)
         return ser.read(max(1, ser.in_waiting))
@@ -52,7 +53,7 @@ class SerialLink:
         self.baudrate = baudrate
         self.timeout = timeout
         self.log = logger or logging.getLogger("curlnav.drivers")
-        self._ser: serial.SerialBase | None = None
+        self._ser: serial.Serial | None = None
         self._buf = bytearray()
 
     @property
@@ -75,7 +76,7 @@ class SerialLink:
                 pass
             self._ser = None
 
-    def _require(self) -> serial.SerialBase:
+    def _require(self) -> serial.Serial:
         if self._ser is None:
             raise DeviceDisconnected(self.port, "port is not open")
         return self._ser
@@ -169,10 +170,19 @@ class SerialLink:
                 return dropped
 
 
+_D = TypeVar("_D", bound="Device")
+
+
 class Device:
     """What every driver shares: `with Driver(port) as d:` opens it and always closes it."""
 
-    def __enter__(self):
+    def open(self: _D) -> _D:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self: _D) -> _D:
         return self.open()
 
     def __exit__(self, *exc) -> None:

@@ -29,16 +29,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from curlnav.guidance import DENSE, CurlGuidance, GuidanceConfig
+from curlnav.geometry import TWO_PI, wrap_angle
+from curlnav.guidance import DENSE, CurlGuidance, GuidanceConfig, GuidanceResult
 from curlnav.planners.base import Command, Observation, RobotSpec, clip_command
-from curlnav.planners.localmap import LocalMap
+from curlnav.planners.localmap import LocalMap, RouteSearch
 from curlnav.planners.tracking import MoverTracker, around_robot
-
-TWO_PI = 2.0 * math.pi
-
-
-def wrap(a):
-    return (a + math.pi) % TWO_PI - math.pi
 
 
 @dataclass(frozen=True)
@@ -127,7 +122,7 @@ class CurlnavPlanner:
 
     def reset(self, pose: np.ndarray, goal: np.ndarray) -> None:
         self.guidance.reset()
-        self.last_result = None  # the GuidanceResult of the last step (the field it steered by)
+        self.last_result: GuidanceResult | None = None  # the GuidanceResult of the last step (the field it steered by)
         self.last_hits: np.ndarray | None = None
         self.sign = 0.0  # rotation in use: +1 counter-clockwise (obstacle on the left), -1
         self.escape_sign = 0.0  # forced rotation while escaping a loop or a stall
@@ -137,7 +132,7 @@ class CurlnavPlanner:
         # run began): every time kept per run starts at the first observation
         self.best_time: float | None = None
         self.visits: dict[tuple[int, int], float] = {}  # cell -> last time seen inside it
-        self.cell = None
+        self.cell: tuple[int, int] | None = None
         self.mem_pts = np.empty((0, 2))
         self.mem_t = np.empty(0)
         self.last_phi = 0.0
@@ -150,8 +145,8 @@ class CurlnavPlanner:
         self.routing = False  # following a route on the local map
         self.routes = 0  # routes that failed since the last progress
         self.route_time = -math.inf
-        self.waypoint = None
-        self.search = None  # the route search under way, if any
+        self.waypoint: np.ndarray | None = None
+        self.search: RouteSearch | None = None  # the route search under way, if any
 
     # -- one cycle ---------------------------------------------------------------------------
 
@@ -203,7 +198,7 @@ class CurlnavPlanner:
 
         # 1. The field: the paper's guidance, with our rotation when it is dense.
         res = self.guidance.step(pose[:2], heading, obs.velocity, goal, obs.hits, obs.soft)
-        phi_goal = wrap(math.atan2(goal[1] - y, goal[0] - x) - heading)
+        phi_goal = wrap_angle(math.atan2(goal[1] - y, goal[0] - x) - heading)
         if self.routing:
             rotation, mode = 0.0, "route"
         elif self.escape_sign:
@@ -225,7 +220,7 @@ class CurlnavPlanner:
             field = self.waypoint - pose[:2]
         else:
             field = res.field
-        phi_field = wrap(math.atan2(field[1], field[0]) - heading) if np.any(field) else phi_goal
+        phi_field = wrap_angle(math.atan2(field[1], field[0]) - heading) if np.any(field) else phi_goal
         if rotation:
             res.theta_target = heading + phi_field
         self.last_result = res
@@ -313,7 +308,7 @@ class CurlnavPlanner:
             looped = last is not None and t - last > s.loop_age
             self.cell = cell
         self.visits[cell] = t
-        stalled = t - self.best_time > s.stall_time
+        stalled = self.best_time is not None and t - self.best_time > s.stall_time  # (set by step)
         if looped or stalled:
             current = self.escape_sign or self.sign or 1.0
             self.failed.append(current)
@@ -354,7 +349,7 @@ class CurlnavPlanner:
         steps = np.arange(0, n // 2 + 1)
         cost = []
         for side in (1.0, -1.0):
-            ang = wrap(phi_goal + side * steps * (TWO_PI / n))
+            ang = wrap_angle(phi_goal + side * steps * (TWO_PI / n))
             free = grid[(side * steps).astype(np.int64) % n]
             need = min(self.s.lookahead * 2, dist_goal)
             open_ = np.flatnonzero(free >= need)
@@ -465,20 +460,20 @@ class CurlnavPlanner:
         """The candidate heading nearest the field's that is open; with a rotation in force,
         ties and near-ties go its way (+1: to the right of the blocked heading)."""
         s = self.s
-        err = np.abs(wrap(self.candidates - phi_field))
+        err = np.abs(wrap_angle(self.candidates - phi_field))
         if rotation:
             # A small bias to the side the rotation goes round keeps the choice from flipping.
-            side = np.sign(wrap(self.candidates - phi_field))
+            side = np.sign(wrap_angle(self.candidates - phi_field))
             err = err + 0.15 * (side == rotation)
         for need in (s.lookahead, 0.5 * (s.lookahead + s.min_lookahead), s.min_lookahead):
             ok = free >= need
             if ok.any():
                 # Heading changes towards the previous choice are cheaper: no flip-flopping.
-                cost = err + 0.1 * np.abs(wrap(self.candidates - self.last_phi)) / math.pi
+                cost = err + 0.1 * np.abs(wrap_angle(self.candidates - self.last_phi)) / math.pi
                 # The goal's bearing pulls too: a way towards the goal that opens is taken.
                 # Not while escaping: then the robot follows the obstacles, as a bug does.
                 if not (self.escape_sign or self.routing):
-                    cost = cost + s.goal_weight * np.abs(wrap(self.candidates - phi_goal))
+                    cost = cost + s.goal_weight * np.abs(wrap_angle(self.candidates - phi_goal))
                 if soft_cost is not None:
                     cost = cost + soft_cost
                 return float(self.candidates[np.argmin(np.where(ok, cost, np.inf))])
@@ -578,7 +573,7 @@ class CurlnavPlanner:
         for d in np.linspace(0.0, distance, 4)[1:]:
             px, py = x + d * math.cos(th), y + d * math.sin(th)
             close = np.hypot(trail[:, 0] - px, trail[:, 1] - py) < 0.08
-            close &= np.abs(wrap(trail[:, 2] - th)) < 0.2
+            close &= np.abs(wrap_angle(trail[:, 2] - th)) < 0.2
             if not close.any():
                 return False
         return True

@@ -142,6 +142,7 @@ class WorldStep:
     def _attribute(self, move: Move) -> None:
         """Who drove into whom at `move`'s contact (see the module's rule)."""
         pose, t = move.contact, move.contact_time
+        assert pose is not None and t is not None  # called for a move that made contact
         if self.world.collides_static(self.footprint, pose)[0]:
             move.contact_with, move.against_robot = "fixed", True
             return
@@ -159,8 +160,9 @@ class WorldStep:
             )
             if best is None or approach > best[1]:
                 best = (int(m), approach, closing)
-        m, approach, closing = best
-        move.contact_with = f"mover {m}"
+        assert best is not None  # not the fixed geometry: a mover is touching
+        who, approach, closing = best
+        move.contact_with = f"mover {who}"
         move.approach_speed, move.closing_speed = approach, closing
         move.against_robot = approach > FAULT_SPEED_MPS and closing > 0
 
