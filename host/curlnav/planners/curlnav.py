@@ -397,13 +397,10 @@ class CurlnavPlanner:
         dx, dy = pts[:, 0] - pose[0], pts[:, 1] - pose[1]
         return np.column_stack([c * dx + s * dy, -s * dx + c * dy])
 
-    def _free_distance(
-        self, local: np.ndarray, phi0: float = -math.pi, dist: np.ndarray | None = None, hw: float | None = None
-    ) -> np.ndarray:
+    def _free_distance(self, local: np.ndarray, phi0: float = -math.pi, dist: np.ndarray | None = None) -> np.ndarray:
         """For each heading of the regular grid phi0 + k 2 pi / C (k = 0 .. C-1, robot frame;
         the default phi0 gives `self.candidates`), how far the robot's front can drive along it
-        before its corridor (half width `hw`, by default the robot's plus the margin) meets a
-        hit; 0 if something already sits beside it.
+        before its corridor (width + margins) meets a hit; 0 if something already sits beside it.
 
         A point at range r and bearing theta lies in the corridor of heading phi when
         |r sin(theta - phi)| < half width, that is |theta - phi| < asin(half width / r): a
@@ -419,7 +416,7 @@ class CurlnavPlanner:
             return free
         x, y = local[:, 0], local[:, 1]
         r = np.hypot(x, y) if dist is None else dist
-        hw = self.half_w if hw is None else hw
+        hw = self.half_w
         # Beyond hypot(half width, half length) a point is in no corridor it is behind.
         close = r < math.hypot(hw, self.robot.length / 2)
         # In a corridor, along > sqrt(r^2 - half width^2): beyond that no point is in reach.
@@ -444,14 +441,7 @@ class CurlnavPlanner:
                 start = np.cumsum(count) - count
                 k = np.repeat(lo - start, count) + np.arange(total)
                 d = np.repeat(rf, count) * np.cos(np.repeat(rel, count) - step * k) - self.front
-                # The least d per heading: sorted by heading (a radix sort of small integers),
-                # then one minimum per run; np.minimum.at does the same ten times slower.
-                k %= n
-                order = np.argsort(k.astype(np.uint16), kind="stable")
-                k, d = k[order], d[order]
-                first = np.flatnonzero(np.concatenate(([True], k[1:] != k[:-1])))
-                heads = k[first]
-                free[heads] = np.minimum(free[heads], np.minimum.reduceat(d, first))
+                np.minimum.at(free, k % n, d)
         return np.maximum(free, 0.0, out=free)
 
     def _open_heading(
