@@ -495,3 +495,56 @@ def test_without_a_scan_the_planner_steers_exactly_as_without_tracking():
         obs = Observation(0.1 * k, pose, np.array([0.0, 1.0]), goal, none, none, hits)
         a, b = on.step(obs), off.step(obs)
         assert (a.left, a.right, a.mode) == (b.left, b.right, b.mode)
+
+
+@pytest.mark.parametrize("lane_x, start_y, speed", [(1.6, -1.5, 1.0), (1.9, -1.5, 1.3), (1.9, -2.5, 1.3)])
+def test_a_mover_heading_for_the_robot_where_it_would_stop_is_got_out_of_the_way_of(lane_x, start_y, speed):
+    """A mover crossing the robot's way just ahead of it: the robot must not stop in the lane
+    and be run into (nor drive into it); it gets out of the way, and goes on to the goal. The
+    roll-out checks the mover where it will be at each moment, and a mover gone behind the
+    robot (where the LIDAR is blind) is carried on at its velocity. Before that the first two
+    ended with the mover running into the stopped robot; without the carrying on, the third
+    (the robot fleeing along the lane) lost the mover behind it and was run into too."""
+    world = World(circles=np.empty((0, 3)), movers=[[lane_x, start_y, lane_x, 4.0, speed, 0.2]])
+    nav = NavWorld(
+        name="crossing", kind="test", world=world, reference_path_m=8.0, start=(0.0, 0.0, 0.0), goal=(8.0, 0.0)
+    )
+    res = run_world(nav, "curlnav", BenchSetup(seed=1))
+    assert res["outcome"] == "success", (res["outcome"], res["time_s"], res["contact_with"])
+
+
+def test_the_tracker_carries_a_mover_on_behind_the_robot_until_the_scan_sees_through_it():
+    """A mover that goes out of the LIDAR's field of view (behind) is carried on at its velocity;
+    one that the scan sees through where it would be is dropped at once."""
+    from curlnav.planners.tracking import MoverTracker
+
+    lidar = Lidar(fov_deg=270.0, steps=720, max_range_m=10.0)
+    # the mover goes along y = -1 from x = 2 towards x = -6 at 1 m/s; the robot faces +x
+    world = World(movers=[[2.0, -1.0, -6.0, -1.0, 1.0, 0.2]])
+    tracker = MoverTracker(horizon=1.0, coast=1.0)
+    pose = np.array([0.0, 0.0, 0.0])
+    coasted = {}
+    for k in range(50):
+        t = 0.1 * k
+        ranges = lidar.scan(world, pose, t)
+        tracked = tracker.update(t, pose, lidar.angles, ranges, lidar.hits(ranges, pose))
+        coasted[round(t, 1)] = tracked.coasted.copy(), tracked.coasted_velocity.copy(), len(tracked.moving)
+    # behind the robot (x < -1, bearing beyond 135 degrees) the LIDAR cannot see it
+    seen_last = max(t for t, (_, _, n) in coasted.items() if n)
+    assert 1.5 < seen_last < 3.5
+    after = round(seen_last + 0.5, 1)
+    pts, vel = coasted[after][:2]
+    mover_now = world.mover_positions(after)[0]
+    assert len(pts) and np.all(np.hypot(*(pts - mover_now).T) < 0.4)
+    # (the visible side's centre drifts as the view of it turns: the velocity is rough)
+    assert np.all(vel[:, 0] < -0.7) and np.all(np.abs(vel[:, 1]) < 0.5)
+    assert len(coasted[round(seen_last + 1.3, 1)][0]) == 0  # no longer than `coast` s
+    # a track where the scan sees free space is not carried on
+    tracker = MoverTracker(horizon=1.0, coast=1.0)
+    for k in range(15):
+        t = 0.1 * k
+        ranges = lidar.scan(world, pose, t)
+        tracker.update(t, pose, lidar.angles, ranges, lidar.hits(ranges, pose))
+    empty_world = World(circles=[[5.0, 5.0, 0.1]])  # the mover vanishes in full view
+    ranges = lidar.scan(empty_world, pose, 1.5)
+    assert len(tracker.update(1.5, pose, lidar.angles, ranges, lidar.hits(ranges, pose)).coasted) == 0

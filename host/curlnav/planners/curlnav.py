@@ -87,6 +87,15 @@ class CurlnavSettings:
     # Moving returns (planners/tracking.py): hits on something that moves are not remembered,
     # and where they are going over the next `mover_horizon` s is steered round (0: off).
     mover_horizon: float = 1.5
+    # The roll-out checks the movers where they will be at each of its moments (a mover's hits
+    # moved along its velocity), `mover_margin` m off the footprint. When the command it settles
+    # on, held for `evade_time` s, would still meet a mover (one coming at a robot that has
+    # stopped in its way, say), the robot gets out of the way instead: of the moves free of
+    # fixed hits, the one that keeps the most clearance from the movers over `evade_time`
+    # (clearances beyond `evade_clearance` count alike, and then the one nearest the command).
+    mover_margin: float = 0.1  # m
+    evade_time: float = 1.5  # s (0: no evasion)
+    evade_clearance: float = 0.5  # m
 
 
 class CurlnavPlanner:
@@ -156,10 +165,19 @@ class CurlnavPlanner:
             self.best_time = t
         x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
         movers = np.empty((0, 2))
+        # the movers' hits and velocities in the robot frame, for the roll-out's moments
+        self.mover_pts = self.mover_vel = np.empty((0, 2))
         if self.tracker is not None:  # remember what does not move; see movers and their way
             tracked = self.tracker.update(t, obs.sensor_pose(), obs.angles, obs.ranges, obs.hits, obs.range_max)
             movers = around_robot(tracked, pose, self.robot.length / 2, self.robot.width / 2)
             obs = replace(obs, hits=tracked.fixed)
+            pts = np.vstack([tracked.moving, tracked.coasted])
+            if len(pts):
+                self.mover_pts = self._to_robot(pts, pose)
+                c, sn = math.cos(heading), math.sin(heading)
+                vel = np.vstack([tracked.moving_velocity, tracked.coasted_velocity])
+                vx, vy = vel[:, 0], vel[:, 1]
+                self.mover_vel = np.column_stack([c * vx + sn * vy, -sn * vx + c * vy])
         self._remember(obs)
         self.trail.append(tuple(float(v) for v in pose))
         self.v_now = float(obs.velocity @ (math.cos(heading), math.sin(heading)))  # signed
@@ -233,7 +251,9 @@ class CurlnavPlanner:
             soft_cost = s.soft_cost * (soft_free < s.soft_lookahead)
         phi = self._open_heading(free, phi_field, phi_goal, rotation, soft_cost)
         v, omega = self._speed(local, free, phi)
-        v, omega = self._checked(local, v, omega, phi)
+        # The roll-out: fixed hits (the memory) where they are, movers where they will be.
+        n_fixed = len(self.mem_pts)
+        v, omega = self._checked(local[:n_fixed], v, omega, phi, self.local_r[:n_fixed])
         self.last_phi = phi
         half = self.robot.track / 2
         left, right = clip_command((v - omega * half) / self.robot.max_speed, (v + omega * half) / self.robot.max_speed)
@@ -485,25 +505,69 @@ class CurlnavPlanner:
         v *= max(0.0, math.cos(phi))
         return max(v, 0.0), omega
 
-    def _collides(self, local: np.ndarray, v: float, omega: float, horizon: float) -> bool:
+    def _rollout(self, v, omega, ts: np.ndarray):
+        """Poses (x, y, heading in the robot frame; arrays (K, T)) of the commands (v, omega)
+        (arrays (K,) or numbers) at the moments `ts` (T,) s ahead. The wheels reach a new speed
+        with the motors' time constant, so the roll-out starts from the speed the robot has
+        now."""
+        v = np.asarray(v, dtype=float).reshape(-1, 1)
+        omega = np.asarray(omega, dtype=float).reshape(-1, 1)
+        tau = self.s.motor_lag
+        dist = v * ts + (self.v_now - v) * tau * (1.0 - np.exp(-ts / tau))
+        th = omega * ts
+        # Along the chord of the arc: the robot has turned th, the chord points at th / 2.
+        return dist * np.cos(th / 2), dist * np.sin(th / 2), th
+
+    def _horizon_times(self, horizon: float, count: int = 6) -> np.ndarray:
+        ts = self._times.get((horizon, count))
+        if ts is None:
+            ts = self._times[(horizon, count)] = np.linspace(0.0, horizon, count + 1)[1:]
+        return ts
+
+    def _mover_clearance(self, v, omega, ts: np.ndarray) -> np.ndarray:
+        """For each command (v, omega) (arrays (K,)) and each moment of `ts`, the least distance
+        between the footprint and a mover's hit, each hit where its velocity takes it by then
+        (0: they touch); (K, T), inf without movers."""
+        v = np.asarray(v, dtype=float).reshape(-1)
+        if len(self.mover_pts) == 0:
+            return np.full((len(v), len(ts)), np.inf)
+        px, py, th = self._rollout(v, omega, ts)  # (K, T)
+        mx = self.mover_pts[:, 0] + ts[:, None] * self.mover_vel[:, 0]  # (T, M)
+        my = self.mover_pts[:, 1] + ts[:, None] * self.mover_vel[:, 1]
+        dx, dy = mx[None] - px[..., None], my[None] - py[..., None]  # (K, T, M)
+        c, sn = np.cos(th)[..., None], np.sin(th)[..., None]
+        u, w = c * dx + sn * dy, -sn * dx + c * dy
+        du = np.maximum(np.abs(u) - self.robot.length / 2, 0.0)
+        dw = np.maximum(np.abs(w) - self.robot.width / 2, 0.0)
+        return np.hypot(du, dw).min(axis=2)
+
+    def _collides(
+        self, local: np.ndarray, v: float, omega: float, horizon: float, dist: np.ndarray | None = None
+    ) -> bool:
         """Does the footprint plus half the margin meet a recent hit within `horizon` seconds
-        of the command (v, omega)? The wheels reach a new speed with the motors' time constant,
-        so the roll-out starts from the speed the robot has now."""
+        of the command (v, omega), or come within `mover_margin` of a mover where it will be?
+        `dist`: the hits' ranges, if known."""
+        s = self.s
+        if len(self.mover_pts):
+            clear = self._mover_clearance(v, omega, self._horizon_times(horizon))
+            if clear.min() < s.margin / 2 + s.mover_margin:
+                return True
+        return self._collides_fixed(local, v, omega, horizon, dist)
+
+    def _collides_fixed(
+        self, local: np.ndarray, v: float, omega: float, horizon: float, dist: np.ndarray | None = None
+    ) -> bool:
+        """`_collides` for the fixed hits only."""
         s = self.s
         if len(local) == 0:
             return False
+        ts = self._horizon_times(horizon)
         v0 = self.v_now
-        near = local[self.local_r < 1.0 + max(abs(v), abs(v0)) * horizon]
+        r = np.hypot(local[:, 0], local[:, 1]) if dist is None else dist
+        near = local[r < 1.0 + max(abs(v), abs(v0)) * horizon]
         if len(near) == 0:
             return False
-        ts = self._times.get(horizon)
-        if ts is None:
-            ts = self._times[horizon] = np.linspace(0.0, horizon, 7)[1:]
-        tau = s.motor_lag
-        dist = v * ts + (v0 - v) * tau * (1.0 - np.exp(-ts / tau))
-        th = omega * ts
-        # Along the chord of the arc: the robot has turned th, the chord points at th / 2.
-        px, py = dist * np.cos(th / 2), dist * np.sin(th / 2)
+        px, py, th = (a[0] for a in self._rollout(v, omega, ts))
         c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
         dx, dy = near[None, :, 0] - px[:, None], near[None, :, 1] - py[:, None]
         u, w = c * dx + sn * dy, -sn * dx + c * dy
@@ -511,11 +575,18 @@ class CurlnavPlanner:
         b = self.robot.width / 2 + s.margin / 2
         return bool(np.any((np.abs(u) < a) & (np.abs(w) < b)))
 
-    def _checked(self, local: np.ndarray, v: float, omega: float, phi: float):
+    def _checked(self, local: np.ndarray, v: float, omega: float, phi: float, dist: np.ndarray | None = None):
         """The command, slowed or replaced so that the roll-out touches nothing: slower; turning
         on the spot (checked over a shorter time: a turn stops within a cycle or two); creeping
         forward while turning, when the spot is too tight to turn on; backing out along its own
-        track; turning the other way round; a stop."""
+        track; turning the other way round; a stop. Then, with movers about, out of their way
+        if that command would not keep clear of them (`_evade`)."""
+        v, omega = self._first_free(local, v, omega, dist)
+        if len(self.mover_pts) and self.s.evade_time > 0:
+            v, omega = self._evade(local, v, omega, dist)
+        return v, omega
+
+    def _first_free(self, local: np.ndarray, v: float, omega: float, dist: np.ndarray | None):
         s = self.s
         turn = s.rollout_time / 2
         if v == 0.0 and self.turn_dir and omega * self.turn_dir < 0:
@@ -535,13 +606,54 @@ class CurlnavPlanner:
         for v_try, w_try, horizon in options:
             if v_try < 0 and not self._retraces(v_try * horizon):
                 continue
-            if not self._collides(local, v_try, w_try, horizon):
-                if v_try == 0.0 and w_try:
-                    self.turn_dir = math.copysign(1.0, w_try)
-                elif v_try > 0.0:
-                    self.turn_dir = 0.0
+            if not self._collides(local, v_try, w_try, horizon, dist):
+                self._note_turn(v_try, w_try)
                 return v_try, w_try
         return 0.0, 0.0
+
+    def _note_turn(self, v: float, omega: float) -> None:
+        if v == 0.0 and omega:
+            self.turn_dir = math.copysign(1.0, omega)
+        elif v > 0.0:
+            self.turn_dir = 0.0
+
+    def _evade(self, local: np.ndarray, v: float, omega: float, dist: np.ndarray | None):
+        """Keep the command when, held for `evade_time`, it stays `mover_margin` clear of every
+        mover. Otherwise (a mover will reach the robot where it is going, or where it stands),
+        take the move that keeps clear of the movers longest over that time and, among those
+        that keep clear all of it, the one with the most clearance (beyond `evade_clearance`
+        all count alike, and the one nearest the command wins). The moves: the command slowed,
+        standing, a grid of forward speeds and turn rates, and straight back along its own
+        track; each free of fixed hits over the usual roll-out."""
+        s = self.s
+        ts = self._horizon_times(s.evade_time, max(6, round(s.evade_time / 0.05)))
+        need = s.margin / 2 + s.mover_margin
+        if self._mover_clearance(v, omega, ts).min() >= need:
+            return v, omega
+        top, rate = s.cruise_speed, s.max_turn_rate
+        moves = [(v * k, omega) for k in (1.0, 0.6, 0.3, 0.0)]
+        speeds = (0.0, s.backup_speed, 0.35 * top, 0.65 * top, top)
+        moves += [(sp, w) for sp in speeds for w in (-rate, -rate / 2, 0.0, rate / 2, rate)]
+        moves.append((-s.backup_speed, 0.0))
+        vs = np.array([m[0] for m in moves])
+        ws = np.array([m[1] for m in moves])
+        clear = self._mover_clearance(vs, ws, ts)  # (K, T)
+        touch = clear < need
+        # how many of the moments each move stays clear before it first comes too close
+        lasts = np.where(touch.any(axis=1), touch.argmax(axis=1), len(ts))
+        least = np.minimum(clear.min(axis=1), s.evade_clearance)
+        # nearest the command, as a fraction of the speed and turn ranges (a tie-break only)
+        near = np.abs(vs - v) / top + np.abs(ws - omega) / (2 * rate)
+        for k in np.lexsort((near, -np.round(least, 2), -lasts)):
+            v_try, w_try = float(vs[k]), float(ws[k])
+            if v_try < 0 and not self._retraces(v_try * s.rollout_time):
+                continue
+            horizon = s.rollout_time if v_try else s.rollout_time / 2
+            if self._collides_fixed(local, v_try, w_try, horizon, dist):
+                continue
+            self._note_turn(v_try, w_try)
+            return v_try, w_try
+        return v, omega
 
     def _retraces(self, distance: float) -> bool:
         """Would backing up `distance` (< 0) keep the robot on poses it has itself occupied a

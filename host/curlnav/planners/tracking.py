@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,6 +39,16 @@ class Tracked:
     moving: np.ndarray
     predicted: np.ndarray
     velocities: np.ndarray  # (K, 2) of the mover segments, m/s
+    # (len(moving), 2): each mover hit's velocity (its segment's; 0 below `min_speed` or before
+    # a segment has been followed for two cycles), m/s. Where a hit will be at a moment tau
+    # ahead is moving + tau * moving_velocity: the planner's roll-out checks that, moment by
+    # moment.
+    moving_velocity: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    # Movers not seen this cycle (gone behind the robot, where the LIDAR is blind, or behind
+    # something), carried on at their velocity for up to `coast` s unless the scan sees through
+    # where they would be: their hits moved on, and those hits' velocities.
+    coasted: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    coasted_velocity: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
 
     @property
     def seen(self) -> np.ndarray:
@@ -53,21 +63,25 @@ class MoverTracker:
         self,
         horizon: float = 1.0,
         lookback: float = 0.8,
+        min_lookback: float = 0.3,
         free_margin: float = 0.12,
         near_old: float = 0.12,
         gap: float = 0.25,
         max_size: float = 0.8,
         min_speed: float = 0.15,
+        coast: float = 1.0,
     ):
         self.horizon, self.lookback, self.free_margin = horizon, lookback, free_margin
+        self.min_lookback = min_lookback
+        self.coast = coast
         self.near_old = near_old
         self.gap, self.max_size, self.min_speed = gap, max_size, min_speed
         self.reset()
 
     def reset(self) -> None:
         self.scans: deque = deque(maxlen=64)  # (time, pose, angles, ranges, hits), oldest first
-        # last cycle's movers: centre, velocity, cycles tracked
-        self.prev: list[tuple[np.ndarray, np.ndarray, int]] = []
+        # last cycle's movers: centre, velocity, cycles tracked, hits, when last seen
+        self.prev: list[tuple[np.ndarray, np.ndarray, int, np.ndarray, float]] = []
         self.prev_t: float | None = None
         self.range_max = math.inf
 
@@ -78,11 +92,15 @@ class MoverTracker:
         `range_max`: how far a beam that returned nothing saw (the LIDAR's reach)."""
         hits = np.asarray(hits, dtype=float).reshape(-1, 2)
         old = self._scan_before(t - self.lookback)
+        if old is None and self.scans and self.scans[0][0] <= t - self.min_lookback + 1e-9:
+            # Just started: the first scan, once it is `min_lookback` old, until one is
+            # `lookback` old (a mover crossing the way in the first second is seen in time).
+            old = self.scans[0]
         self.range_max = float(range_max)
         if len(angles) >= 2:
             self.scans.append((t, np.asarray(pose, dtype=float), np.asarray(angles), np.asarray(ranges), hits))
         empty = np.empty((0, 2))
-        if old is None or len(hits) == 0:
+        if old is None:
             self.prev, self.prev_t = [], t
             return Tracked(hits, empty, empty, empty)
         on_free = self._on_free_space(hits, *old[1:4])
@@ -92,15 +110,20 @@ class MoverTracker:
         step = np.hypot(*np.diff(hits, axis=0).T)
         starts = np.concatenate([[0], np.flatnonzero(step > self.gap) + 1, [len(hits)]])
         moving = np.zeros(len(hits), dtype=bool)
+        hit_v = np.zeros((len(hits), 2))
         dt = t - self.prev_t if self.prev_t is not None else 0.0
         gate = 0.4 + 2.5 * dt  # how far a mover's centre may go between two cycles, m
         tracks, predicted, velocities = [], [empty], []
         # Per segment, all at once: its size, its centre, how many of its hits are on free space.
-        first = starts[:-1]
-        counts = np.diff(starts)
-        size = np.hypot(*(np.maximum.reduceat(hits, first) - np.minimum.reduceat(hits, first)).T)
-        centre = np.add.reduceat(hits, first) / counts[:, None]
-        n_free = np.add.reduceat(on_free.astype(np.int64), first)
+        first = starts[:-1] if len(hits) else np.empty(0, dtype=np.int64)  # no hits: no segment
+        counts = np.diff(starts)[: len(first)]
+        size = np.empty(0)
+        centre = np.empty((0, 2))
+        n_free = np.empty(0, dtype=np.int64)
+        if len(first):
+            size = np.hypot(*(np.maximum.reduceat(hits, first) - np.minimum.reduceat(hits, first)).T)
+            centre = np.add.reduceat(hits, first) / counts[:, None]
+            n_free = np.add.reduceat(on_free.astype(np.int64), first)
         near_track = np.zeros(len(first), dtype=bool)
         if self.prev and dt > 0:
             old_centres = np.array([track[0] for track in self.prev])
@@ -108,28 +131,55 @@ class MoverTracker:
             near_track = gaps.min(axis=1) < gate
         # A mover: short enough to be one body, and enough of it on free space now, or the
         # continuation of one. Only those segments are looked at one by one.
+        matched = set()
         for k in np.flatnonzero((size <= self.max_size) & ((n_free >= 2) | near_track)):
             a, b = int(starts[k]), int(starts[k + 1])
             seg, c = hits[a:b], centre[k]
-            match = self.prev[int(np.argmin(gaps[k]))] if near_track[k] else None
+            match = None
+            if near_track[k]:
+                matched.add(int(np.argmin(gaps[k])))
+                match = self.prev[int(np.argmin(gaps[k]))]
             moving[a:b] = True
             v, age = np.zeros(2), 0
             if match is not None:
-                pc, pv, page = match
+                pc, pv, page = match[:3]
                 measured = (c - pc) / dt
                 v = measured if page == 0 else 0.5 * pv + 0.5 * measured
                 speed = math.hypot(*v)
                 if speed > 2.5:
                     v *= 2.5 / speed
                 age = page + 1
-            tracks.append((c, v, age))
+            tracks.append((c, v, age, seg, t))
             velocities.append(v)
             if math.hypot(*v) >= self.min_speed:
-                # Copies of the mover's hits where they will be at a few moments of the horizon.
-                taus = np.linspace(0.0, self.horizon, 5)[1:]
-                predicted.append((seg[None, :, :] + taus[:, None, None] * v).reshape(-1, 2))
+                hit_v[a:b] = v
+                predicted.append(self._ahead(seg, v))
+        coasted, coasted_v = [empty], [empty]
+        for j, (pc, pv, page, pseg, seen) in enumerate(self.prev if dt > 0 else []):
+            if j in matched or page < 1 or math.hypot(*pv) < self.min_speed or t - seen > self.coast:
+                continue
+            seg = pseg + dt * pv
+            if self._on_free_space(seg, np.asarray(pose, dtype=float), np.asarray(angles), np.asarray(ranges)).any():
+                continue  # the scan sees through where it would be: it is not there
+            tracks.append((pc + dt * pv, pv, page, seg, seen))
+            coasted.append(seg)
+            coasted_v.append(np.tile(pv, (len(seg), 1)))
+            predicted.append(self._ahead(seg, pv))
         self.prev, self.prev_t = tracks, t
-        return Tracked(hits[~moving], hits[moving], np.vstack(predicted), np.array(velocities).reshape(-1, 2))
+        return Tracked(
+            hits[~moving],
+            hits[moving],
+            np.vstack(predicted),
+            np.array(velocities).reshape(-1, 2),
+            hit_v[moving],
+            np.vstack(coasted),
+            np.vstack(coasted_v),
+        )
+
+    def _ahead(self, seg: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Copies of a mover's hits where they will be at a few moments of the horizon."""
+        taus = np.linspace(0.0, self.horizon, 5)[1:]
+        return (seg[None, :, :] + taus[:, None, None] * v).reshape(-1, 2)
 
     def _scan_before(self, when: float):
         """The newest kept scan taken at or before `when`."""
@@ -197,4 +247,4 @@ def around_robot(tracked: Tracked, pose, half_length: float, half_width: float, 
         dx, dy = pred[:, 0] - pose[0], pred[:, 1] - pose[1]
         u, w = c * dx + s * dy, -s * dx + c * dy
         pred = pred[(np.abs(u) > half_length + keep_off) | (np.abs(w) > half_width + keep_off)]
-    return np.vstack([tracked.moving, pred])
+    return np.vstack([tracked.moving, tracked.coasted, pred])
