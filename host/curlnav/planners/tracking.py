@@ -205,7 +205,7 @@ class MoverTracker:
         mine = np.floor(hits / cell).astype(np.int64)
         around = np.array([(dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1)])
         cells = (mine[:, None, :] + around[None]).reshape(-1, 2)  # the 9 cells round each hit
-        return np.isin(keys(cells), old).reshape(len(hits), 9).any(axis=1)
+        return np.asarray(np.isin(keys(cells), old).reshape(len(hits), 9).any(axis=1))
 
     def _on_free_space(self, hits: np.ndarray, pose, angles: np.ndarray, ranges: np.ndarray) -> np.ndarray:
         """Was each hit's place seen free by the scan taken at `pose`: every beam passing within

@@ -35,11 +35,13 @@ import threading
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from curlnav.drivers.fakes.urg import DUE_TOLERANCE_S
 from curlnav.drivers.urg04lx import TIMESTAMP_WRAP_MS
+from curlnav.geometry import wrap_angle
 from curlnav.runtime.cli import (
     EXIT_INTERRUPTED,
     add_foxglove_option,
@@ -48,6 +50,9 @@ from curlnav.runtime.cli import (
     runtime_failure,
 )
 from curlnav.runtime.loop import FINAL_REASONS
+
+if TYPE_CHECKING:
+    from curlnav.runtime.firmware_port import FirmwarePort
 
 STEP_S = 0.01  # lockstep: simulated seconds per step (firmware, physics and the IMU's rate)
 UWB_PERIOD_S = 0.1  # the DWM1001's 10 Hz position rate
@@ -65,12 +70,13 @@ class Physics:
         from curlnav.sim.kinematics import DiffDriveState
 
         self.scenario, self.uno, self.radius, self.period = scenario, uno, radius_m, period_s
-        self.state = DiffDriveState(*scenario.start, scenario.heading)
+        x, y = scenario.start
+        self.state = DiffDriveState(x, y, scenario.heading)
         self.poses = [np.array(self.state.pose)]
         self.wheel_speeds: list[tuple[float, float]] = []
         self.modes: list[str] = []
         self.outcome = ""
-        self.collision_pose = None
+        self.collision_pose: np.ndarray | None = None
         self.lock = threading.Lock()
         self._stop = threading.Event()
         self.error: Exception | None = None
@@ -79,7 +85,7 @@ class Physics:
         # the robot's speed, turn rate and forward acceleration over the last step (the fake
         # IMU's rates and acceleration), and `on_pose(x, y, theta, v, omega)` after each step
         self.motion = (0.0, 0.0, 0.0)
-        self.on_pose = None
+        self.on_pose: Callable[[float, float, float, float, float], None] | None = None
         # the clock the poses are stamped with (the sensors' clock): `epoch` + simulated time
         self.now = lambda: epoch + self.t
         self.times = [epoch]
@@ -100,7 +106,7 @@ class Physics:
             t0, t1 = self.times[i - 1], self.times[i]
             p0, p1 = self.poses[i - 1], self.poses[i]
         w = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
-        dth = math.remainder(p1[2] - p0[2], 2.0 * math.pi)
+        dth = wrap_angle(float(p1[2] - p0[2]))
         return (p0[0] + w * (p1[0] - p0[0]), p0[1] + w * (p1[1] - p0[1]), p0[2] + w * dth)
 
     def advance(self, dt: float, mode: str) -> str:
@@ -170,7 +176,7 @@ class LockstepClock:
         self.uno, self.physics, self.step_s = uno, physics, step_s
         self.start = start
         self.t = self.world_t = start  # a robot's clock starts at its uptime, not at 0
-        self.port = None  # the runtime's FirmwarePort, once it exists
+        self.port: FirmwarePort | None = None  # the runtime's, once it exists
         self.host_offset = uno.host_bytes  # bytes the set-up wrote to the pty before the runtime
         self.fw_offset = uno.fw_bytes  # and read from it
         self.mode = lambda: "stop"
@@ -516,7 +522,7 @@ def run_twin(
     guidance = make_guidance_config(scenario, GuidanceConfig)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    clocks = robot_clocks_at(seed) if robot_clocks else {"uptime_s": 0.0, "urg_ms": 0, "fw_boot_ms": 0}
+    clocks: dict = robot_clocks_at(seed) if robot_clocks else {"uptime_s": 0.0, "urg_ms": 0, "fw_boot_ms": 0}
     # the firmware's millisecond clock starts where the robot's clocks say (the harness sets it
     # at boot)
     uno = VirtualUno(firmware or firmware_path(), seed=seed, extra_args=["--time-ms", str(clocks["fw_boot_ms"])])
@@ -537,14 +543,16 @@ def run_twin(
         uno.set("wheel_radius", f"{radius:.9g}")
         radius = float(uno.params()["wheel_radius"])
         ticks_per_rev = _measure_ticks_per_rev(link, uno)
+        clock: OffsetClock | LockstepClock
+        lockstep: LockstepClock | None = None
         if realtime:
             physics = Physics(scenario, uno, radius)
             clock = OffsetClock(clocks["uptime_s"] - time.monotonic())
             sensor_clock = time.monotonic
         else:
             physics = Physics(scenario, uno, radius, epoch=clocks["uptime_s"])
-            clock = LockstepClock(uno, physics, start=clocks["uptime_s"])
-            sensor_clock = lambda: clock.world_t  # noqa: E731
+            clock = lockstep = LockstepClock(uno, physics, start=clocks["uptime_s"])
+            sensor_clock = lambda: lockstep.world_t  # noqa: E731
         tw = scenario.twin
         if mount_x is None:  # the LIDAR near the front, on the centre line, unless told
             mount_x = tw.get("lidar_mount_x_m", 0.4 * scenario.footprint.length)
@@ -660,10 +668,11 @@ def run_twin(
             period = physics.period
             t0 = rt.started_at
         else:
-            clock.port, clock.mode = rt.firmware, mode
-            _lockstep(rt, clock, physics, urg, pauses)
-            period = clock.step_s
-            t0 = clock.start
+            assert lockstep is not None  # made with the lockstep clock above
+            lockstep.port, lockstep.mode = rt.firmware, mode
+            _lockstep(rt, lockstep, physics, urg, pauses)
+            period = lockstep.step_s
+            t0 = lockstep.start
         if rt.outcome == "interrupted":
             physics.outcome = "interrupted"
         elif not physics.outcome:
@@ -694,6 +703,7 @@ def run_twin(
 
     if interrupted and rt is None:
         raise KeyboardInterrupt
+    assert rt is not None  # any other failure before the runtime existed has been raised
     guide_ns = np.asarray(rt.stats.timing_s["guide"]) * 1e9
     result = RunResult(
         scenario=replace(scenario, dt=period),
@@ -771,8 +781,10 @@ def _pause(text: str) -> Pause:
 
 
 def main(args: argparse.Namespace) -> int:
+    from curlnav.drivers import DriverError
+    from curlnav.runtime.firmware_port import FirmwareLinkLost
+    from curlnav.runtime.firmware_setup import FirmwareSetupError
     from curlnav.runtime.live import LiveViewError, describe
-    from curlnav.runtime.loop import FirmwareSetupError
     from curlnav.sim.cli import open_scenario, report_expectation
     from curlnav.sim.plot import plot_trajectory
     from curlnav.sim.vuno import VunoError
@@ -800,7 +812,7 @@ def main(args: argparse.Namespace) -> int:
             robot_clocks=not args.zero_clocks,
             pauses=args.pause,
         )
-    except (VunoError, LiveViewError, FirmwareSetupError) as exc:
+    except (VunoError, LiveViewError, FirmwareSetupError, DriverError, FirmwareLinkLost) as exc:
         return runtime_failure(f"twin: {exc}")
     except KeyboardInterrupt:  # before the runtime existed: nothing moved, nothing to stop
         (out / "result.json").write_text(json.dumps({"outcome": "interrupted"}) + "\n")
