@@ -116,7 +116,7 @@ class CurlnavPlanner:
         self.candidates = np.radians(np.arange(-180.0, 180.0, 3.0))
         self.half_w = robot.width / 2 + s.margin
         self.front = robot.length / 2 + s.margin
-        self._times: dict[float, np.ndarray] = {}  # roll-out sample times by horizon
+        self._times: dict[tuple[float, int], np.ndarray] = {}  # roll-out sample times by horizon, count
         self.map = LocalMap(memory_s=s.map_memory, radius=robot.width / 2 + s.route_margin)
         self.local_r = np.empty(0)
         self.tracker = MoverTracker(horizon=s.mover_horizon) if s.mover_horizon > 0 else None
