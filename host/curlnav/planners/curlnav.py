@@ -138,6 +138,8 @@ class CurlnavPlanner:
         self.cell: tuple[int, int] | None = None
         self.mem_pts = np.empty((0, 2))
         self.mem_t = np.empty(0)
+        # the movers' hits and velocities in the robot frame (set each step)
+        self.mover_pts = self.mover_vel = np.empty((0, 2))
         self.last_phi = 0.0
         self.turn_dir = 0.0  # direction of the turn on the spot in progress, 0 when driving
         self.trail: deque = deque(maxlen=int(10 / 0.1))  # own recent poses, newest last
