@@ -350,7 +350,7 @@ static __attribute__((noinline)) void on_frame(uint8_t id, uint16_t seq, const u
  * worked out while the ttl, the CRC and the delimiter arrive (at least 5 bytes, about 7000
  * cycles at 115200 baud), so the delimiter finds it done. A frame that then fails a check
  * only wasted the work: control_apply uses it only for the command in force. */
-static void look_ahead(void)
+static __attribute__((noinline)) void look_ahead(void)
 {
     const uint8_t *b;
     if (cnp_decoder_partial(&decoder, &b) != CNP_HEADER_LEN + 4 || b[0] != CNP_PROTOCOL_VERSION ||
@@ -388,11 +388,19 @@ static __attribute__((noinline)) void on_byte(uint8_t byte)
     }
 }
 
-static inline void service_rx(void)
+/* Most bytes of a frame are data bytes inside a COBS run: they are decoded here, inline, and
+ * only code bytes and the delimiter take the call. At 1 Mbaud a byte arrives every 160 cycles,
+ * and a receive path slower than that falls further behind with every byte of a frame, so at
+ * its delimiter a DRIVE would still wait for the bytes before it. */
+static void service_rx(void)
 {
     uint8_t b;
     while (board_uart_getc(&b)) {
-        on_byte(b);
+        if (!cnp_decoder_feed_data(&decoder, b)) {
+            on_byte(b);
+        } else if (decoder.body_len == CNP_HEADER_LEN + 4) {
+            look_ahead();
+        }
     }
 }
 

@@ -321,26 +321,58 @@ static volatile uint8_t rx_head; /* ISR writes */
 static volatile uint8_t rx_tail; /* main loop writes */
 static volatile uint16_t rx_overruns;
 
-ISR(USART_RX_vect)
+/* The receive interrupt runs once per byte, every 160 cycles at 1 Mbaud, and the main loop
+ * decodes in what is left: in C it took 65 cycles, as avr-gcc saves r0, r1 and every register
+ * it uses. Written out it saves four and SREG and keeps the overrun flag in SREG's T bit.
+ * The byte goes to rx_ring[head] before the full test: that slot is the ring's free one, which
+ * the main loop never reads, so a full ring only drops it. Then head is published (the byte is
+ * stored first), or the loss counted (saturating, as counter_bump) when the ring is full or
+ * the UART itself lost a byte (DOR0, read before UDR0 as the data sheet asks). */
+ISR(USART_RX_vect, ISR_NAKED)
 {
-    bool lost = (UCSR0A & _BV(DOR0)) != 0; /* a byte was lost in the UART itself */
-    uint8_t b = UDR0;
-    uint8_t head = rx_head;
-    uint8_t next = (uint8_t)((head + 1u) & (RX_RING_SIZE - 1u));
-    if (next == rx_tail) {
-        lost = true;
-    } else {
-        rx_ring[head] = b;
-        board_barrier(); /* the byte is in the ring before the main loop can see it */
-        rx_head = next;
-    }
-    if (lost) {
-        /* saturating, as counter_bump, but without a call (see enc_quad_delta) */
-        uint16_t n = rx_overruns;
-        if (n != UINT16_MAX) {
-            rx_overruns = (uint16_t)(n + 1u);
-        }
-    }
+    __asm__ __volatile__(
+        "push r24\n\t"
+        "in   r24, __SREG__\n\t"
+        "push r24\n\t"
+        "push r25\n\t"
+        "push r30\n\t"
+        "push r31\n\t"
+        "lds  r25, %[ucsra]\n\t"
+        "bst  r25, %[dor]\n\t"          /* T: the UART lost a byte */
+        "lds  r25, %[udr]\n\t"
+        "lds  r24, %[head]\n\t"
+        "mov  r30, r24\n\t"
+        "ldi  r31, 0\n\t"
+        "subi r30, lo8(-(%[ring]))\n\t"
+        "sbci r31, hi8(-(%[ring]))\n\t"
+        "st   Z, r25\n\t"
+        "inc  r24\n\t"
+        "andi r24, %[mask]\n\t"
+        "lds  r25, %[tail]\n\t"
+        "cp   r24, r25\n\t"
+        "breq 1f\n\t"                   /* full: the byte is lost */
+        "sts  %[head], r24\n\t"
+        "brtc 2f\n"
+        "1:\n\t"
+        "lds  r24, %[ovr]\n\t"
+        "lds  r25, %[ovr]+1\n\t"
+        "adiw r24, 1\n\t"
+        "breq 2f\n\t"                   /* was 0xFFFF: stays */
+        "sts  %[ovr]+1, r25\n\t"
+        "sts  %[ovr], r24\n"
+        "2:\n\t"
+        "pop  r31\n\t"
+        "pop  r30\n\t"
+        "pop  r25\n\t"
+        "pop  r24\n\t"
+        "out  __SREG__, r24\n\t"
+        "pop  r24\n\t"
+        "reti"
+        :
+        : [ucsra] "n"(_SFR_MEM_ADDR(UCSR0A)), [udr] "n"(_SFR_MEM_ADDR(UDR0)), [dor] "n"(DOR0),
+          [head] "i"(&rx_head), [tail] "i"(&rx_tail), [ring] "i"(rx_ring),
+          [mask] "n"(RX_RING_SIZE - 1u), [ovr] "i"(&rx_overruns)
+        : "memory");
 }
 
 bool board_uart_getc(uint8_t *byte)

@@ -40,10 +40,15 @@ def test_ring_indices_are_published_after_a_compiler_barrier():
     without a barrier the compiler may move the plain access past the volatile store."""
     for name, publish in (
         ("txq.c", "ring_head = head;"),
-        ("board_avr.c", "rx_head = next;"),
         ("board_avr.c", "rx_tail = (uint8_t)"),
     ):
         text = (SRC / name).read_text()
         at = text.index(publish)
         before = text[:at].rstrip().splitlines()[-1]
         assert "board_barrier();" in before, f"{name}: no barrier before '{publish}'"
+    # the receive ISR is assembly: its byte is stored in the ring before the head is published
+    text = (SRC / "board_avr.c").read_text()
+    isr = text[text.index("ISR(USART_RX_vect, ISR_NAKED)") :]
+    isr = isr[: isr.index("\n}\n")]
+    store, publish = isr.index('"st   Z, r25'), isr.index('"sts  %[head], r24')
+    assert store < publish, "board_avr.c: the RX ISR publishes rx_head before storing the byte"

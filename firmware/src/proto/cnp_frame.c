@@ -6,34 +6,16 @@
 
 /* ---- CRC ---------------------------------------------------------------------------------- */
 
-/* One byte of CRC-16 poly 0x1021 (x^16 + x^12 + x^5 + 1) without a table: x, the byte shifted
- * out XOR the input, with the feedback of its own high nibble folded in (x ^= x >> 4), enters
- * at the polynomial's three lower terms at once (x << 12, x << 5, x). Written byte by byte,
- * since the AVR has no 16-bit shifts: the high byte gets the old low byte, x << 4 and x >> 3,
- * the low byte x << 5 and x. On the ATmega328P (tools/fwprof/crcbench.sh) that is about 23
- * cycles a byte; the same sum in 16-bit operations takes 45, a 16-entry nibble table 71 (and
- * 32 B of RAM: avr-gcc keeps const data there without PROGMEM), and a 512-byte table 17, but
- * only from flash, which needs <avr/pgmspace.h>. The decoder calls the function (once per
- * byte, between bytes); cnp_crc16, which the encoder runs over a whole frame, has it inline. */
-static inline __attribute__((always_inline)) uint16_t crc16_step(uint16_t crc, uint8_t byte)
-{
-    uint8_t x = (uint8_t)((crc >> 8) ^ byte);
-    x ^= (uint8_t)(x >> 4);
-    uint8_t hi = (uint8_t)((uint8_t)crc ^ (uint8_t)(x << 4) ^ (uint8_t)(x >> 3));
-    uint8_t lo = (uint8_t)((uint8_t)(x << 5) ^ x);
-    return (uint16_t)((uint16_t)hi << 8 | lo);
-}
-
 uint16_t cnp_crc16_update(uint16_t crc, uint8_t byte)
 {
-    return crc16_step(crc, byte);
+    return cnp_crc16_step(crc, byte);
 }
 
 uint16_t cnp_crc16(const uint8_t *p, size_t n)
 {
     uint16_t crc = CNP_CRC16_INIT;
     while (n--)
-        crc = crc16_step(crc, *p++);
+        crc = cnp_crc16_step(crc, *p++);
     return crc;
 }
 

@@ -25,6 +25,24 @@ extern "C" {
 
 /* ---- CRC-16/IBM-3740 (poly 0x1021, init 0xFFFF, no reflection, xorout 0; "123456789" -> 0x29B1) */
 #define CNP_CRC16_INIT 0xFFFFu
+/* One byte of CRC-16 poly 0x1021 (x^16 + x^12 + x^5 + 1) without a table: x, the byte shifted
+ * out XOR the input, with the feedback of its own high nibble folded in (x ^= x >> 4), enters
+ * at the polynomial's three lower terms at once (x << 12, x << 5, x). Written byte by byte,
+ * since the AVR has no 16-bit shifts: the high byte gets the old low byte, x << 4 and x >> 3,
+ * the low byte x << 5 and x. On the ATmega328P (tools/fwprof/crcbench.sh) that is about 23
+ * cycles a byte; the same sum in 16-bit operations takes 45, a 16-entry nibble table 71 (and
+ * 32 B of RAM: avr-gcc keeps const data there without PROGMEM), and a 512-byte table 17, but
+ * only from flash, which needs <avr/pgmspace.h>. Inline everywhere: in cnp_crc16, which the
+ * encoder runs over a whole frame, and in the decoder's per-byte step. */
+static inline __attribute__((always_inline)) uint16_t cnp_crc16_step(uint16_t crc, uint8_t byte)
+{
+    uint8_t x = (uint8_t)((crc >> 8) ^ byte);
+    x ^= (uint8_t)(x >> 4);
+    uint8_t hi = (uint8_t)((uint8_t)crc ^ (uint8_t)(x << 4) ^ (uint8_t)(x >> 3));
+    uint8_t lo = (uint8_t)((uint8_t)(x << 5) ^ x);
+    return (uint16_t)((uint16_t)hi << 8 | lo);
+}
+
 uint16_t cnp_crc16_update(uint16_t crc, uint8_t byte);
 uint16_t cnp_crc16(const uint8_t *p, size_t n);
 
@@ -91,6 +109,37 @@ typedef struct {
 
 void cnp_decoder_init(cnp_decoder_t *d);
 cnp_dec_status_t cnp_decoder_feed(cnp_decoder_t *d, uint8_t byte);
+
+/* The common case of cnp_decoder_feed, inline: a data byte inside a COBS run (not a code
+ * byte, not the delimiter, no overflow, not discarding: that state keeps run at 0). Takes it
+ * as cnp_decoder_feed would and returns true (the verdict is CNP_DEC_NONE), or leaves
+ * everything alone and returns false: then the byte goes to cnp_decoder_feed. A receive loop
+ * that tries this first saves the call and the general path for most bytes of a frame and
+ * decodes exactly the same (tests/firmware/test_frame checks it on every stream vector). */
+/* Appends one decoded byte; the CRC takes the byte two places behind it (the last two of a
+ * frame are its CRC). At most one decoded byte per encoded byte after the first, so
+ * body_len < len <= sizeof buf. */
+static inline __attribute__((always_inline)) void cnp_decoder_put(cnp_decoder_t *d, uint8_t byte)
+{
+    uint8_t k = d->body_len;
+    if (k >= 2)
+        d->crc = cnp_crc16_step(d->crc, d->buf[k - 2]);
+    d->buf[k] = byte;
+    d->body_len = (uint8_t)(k + 1u);
+}
+
+static inline __attribute__((always_inline)) bool cnp_decoder_feed_data(cnp_decoder_t *d,
+                                                                        uint8_t byte)
+{
+    uint8_t run = d->run;
+    uint8_t len = d->len;
+    if (byte == 0x00 || run == 0 || len >= sizeof d->buf)
+        return false;
+    d->len = (uint8_t)(len + 1u);
+    d->run = (uint8_t)(run - 1u);
+    cnp_decoder_put(d, byte);
+    return true;
+}
 
 /* The body decoded so far of the frame that is arriving, not yet checked (its CRC and
  * length are only known at the delimiter): for work that may start early and be thrown

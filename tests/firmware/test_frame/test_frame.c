@@ -1,6 +1,7 @@
 /* test_frame.c: the byte-at-a-time stream decoder against a reference that holds the encoded
  * frame and decides everything at the delimiter (whole-frame COBS decode, then the CRC over
- * the body), in the receiver check order of protocol/SPEC.md; and the encoder's empty payload. */
+ * the body), in the receiver check order of protocol/SPEC.md, fed alone and as the firmware's
+ * receive loop feeds it (the inline data-byte step first); and the encoder's empty payload. */
 #include <unity.h>
 
 #include "fwtest.h"
@@ -64,15 +65,41 @@ static uint32_t rng_next(void)
     return rng;
 }
 
+/* The firmware's receive loop: the inline data-byte step first, the general one for the rest. */
+static unsigned fast_bytes;
+static cnp_dec_status_t feed_split(cnp_decoder_t *d, uint8_t b)
+{
+    if (cnp_decoder_feed_data(d, b)) {
+        fast_bytes++;
+        return CNP_DEC_NONE;
+    }
+    return cnp_decoder_feed(d, b);
+}
+
+/* Every field the next byte depends on, and the results: the two ways of feeding agree. */
+static void assert_same_state(const cnp_decoder_t *a, const cnp_decoder_t *b)
+{
+    TEST_ASSERT_EQUAL_INT(a->len, b->len);
+    TEST_ASSERT_EQUAL_INT(a->discarding, b->discarding);
+    TEST_ASSERT_EQUAL_INT(a->body_len, b->body_len);
+    TEST_ASSERT_EQUAL_INT(a->run, b->run);
+    TEST_ASSERT_EQUAL_INT(a->zero_due, b->zero_due);
+    TEST_ASSERT_EQUAL_HEX16(a->crc, b->crc);
+    FW_ASSERT_BYTES(a->buf, b->buf, a->body_len);
+}
+
 /* Good frames (payload 0..48 bytes, many zeros, any version), each with a chance of a flipped
  * byte, a cut or a stray delimiter, between runs of noise: every verdict and every result
  * field must be the reference's. */
 static void test_incremental_equals_whole_frame_decode(void)
 {
-    cnp_decoder_t d;
+    cnp_decoder_t d, split;
     ref_t r = {0};
     unsigned seen[CNP_DEC_ERR_VERSION + 1] = {0};
+    unsigned total = 0;
     cnp_decoder_init(&d);
+    cnp_decoder_init(&split);
+    fast_bytes = 0;
     for (int k = 0; k < 40000; k++) {
         uint8_t payload[CNP_MAX_PAYLOAD], frame[CNP_MAX_FRAME];
         uint8_t len = (uint8_t)(rng_next() % (CNP_MAX_PAYLOAD + 1));
@@ -102,6 +129,9 @@ static void test_incremental_equals_whole_frame_decode(void)
             uint8_t b = i < n ? frame[i] : (rng_next() % 40 == 0 ? 0 : (uint8_t)rng_next());
             cnp_dec_status_t got = cnp_decoder_feed(&d, b), want = ref_feed(&r, b);
             TEST_ASSERT_EQUAL_INT(want, got);
+            TEST_ASSERT_EQUAL_INT(want, feed_split(&split, b));
+            assert_same_state(&d, &split);
+            total++;
             TEST_ASSERT_TRUE(d.len <= CNP_MAX_ENCODED);
             seen[got]++;
             if (got == CNP_DEC_FRAME || got == CNP_DEC_ERR_VERSION) {
@@ -110,12 +140,18 @@ static void test_incremental_equals_whole_frame_decode(void)
                 TEST_ASSERT_EQUAL_INT(r.seq, d.seq);
                 TEST_ASSERT_EQUAL_INT(r.payload_len, d.payload_len);
                 FW_ASSERT_BYTES(r.body + CNP_HEADER_LEN, d.payload, d.payload_len);
+                TEST_ASSERT_EQUAL_INT(d.version, split.version);
+                TEST_ASSERT_EQUAL_INT(d.msg_id, split.msg_id);
+                TEST_ASSERT_EQUAL_INT(d.seq, split.seq);
+                TEST_ASSERT_EQUAL_INT(d.payload_len, split.payload_len);
+                FW_ASSERT_BYTES(d.payload, split.payload, d.payload_len);
             }
         }
     }
-    /* the streams reached every verdict */
+    /* the streams reached every verdict, and most bytes took the inline step */
     for (int v = CNP_DEC_FRAME; v <= CNP_DEC_ERR_VERSION; v++)
         TEST_ASSERT_TRUE(seen[v] > 0);
+    TEST_ASSERT_TRUE(fast_bytes > total / 2);
 }
 
 /* A COBS code byte of 0xFF is a full 254-byte run: no zero follows it, and a frame that is
