@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from curlnav.geometry import wrap_angle
 from curlnav.guidance.config import GuidanceConfig
 
 SPARSE = "sparse"
@@ -58,7 +59,7 @@ class GuidanceResult:
     """What one guidance step decided, in the world frame."""
 
     field: np.ndarray  # G = T + H + S at the robot, shape (2,)
-    theta_target: float  # atan2(G_y, G_x), rad; the heading itself when G is zero
+    theta_target: float  # atan2(G_y, G_x), rad; the heading itself (wrapped) when G is zero
     mode: str  # "sparse" or "dense"
     d_hard: np.ndarray  # D factor of each hard hit, shape (N,), values in {-1, 0, 1}
     d_soft: np.ndarray  # D factor of each soft hit, shape (M,)
@@ -301,12 +302,12 @@ class CurlGuidance:
             else:
                 k = h0 if m == 0 else s0
             if n + m <= _DOT_MAX:  # a single-threaded BLAS dot (see _DOT_MAX)
-                total = _dot(d, weight).item()
+                weighted = _dot(d, weight).item()
             else:
-                _sum(_multiply(d, weight, product), 0, None, total)
-                total = total.item()
-            gx += k * total.imag
-            gy -= k * total.real
+                _sum(_multiply(d, weight, product), 0, out=total)
+                weighted = total.item()
+            gx += k * weighted.imag
+            gy -= k * weighted.real
             if m:
                 d_hard, d_soft = d_all[:n], d_all[n:]
             else:
@@ -317,7 +318,7 @@ class CurlGuidance:
             _refuse_huge(hard, soft, (x0, y0, xt, yt))
 
         if gx == 0.0 and gy == 0.0:
-            theta_target = _atan2(sin0, cos0)  # no preference: keep going as it points
+            theta_target = wrap_angle(theta0)  # no preference: keep going as it points
         else:
             theta_target = _atan2(gy, gx)
         return GuidanceResult(np.array((gx, gy)), theta_target, mode, d_hard, d_soft, mode != previous)
@@ -402,7 +403,7 @@ class _Work:
         self.d, self.along = d, squares.real  # the latter once d conj(t) is in place
         self.views = (
             _PACK,
-            constants,
+            constants.data,  # its buffer, which _PACK writes into
             operands[0:1].reshape(()),  # z0 = x0 + i y0
             operands[1:2].reshape(()),  # conj(t)
             operands[2:3].reshape(()),  # conj(v)
