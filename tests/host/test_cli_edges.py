@@ -408,3 +408,22 @@ def test_a_device_failure_in_the_twin_is_one_line_and_exit_1(monkeypatch, tmp_pa
     assert len(err) == 1 and err[0].startswith("curlnav: twin: ") and "Traceback" not in err[0]
     assert ("no reply to MD" if failure == "driver" else "link lost") in err[0]
     assert err[0].removeprefix("curlnav: ") in (tmp_path / "out" / "run.log").read_text()  # and in the run's log
+
+
+def test_the_runtime_log_writes_to_the_stderr_of_the_moment(monkeypatch, tmp_path):
+    """A command configures logging to stderr; a later caller that swaps stderr (a test's
+    capture, a redirect) gets the later warnings, not a 'Logging error' about a closed file."""
+    import io
+    import logging
+
+    from curlnav.runtime.cli import configure_logging
+
+    first = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", first)
+    configure_logging("info", tmp_path / "run.log")
+    first.close()
+    second = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", second)
+    logging.getLogger("curlnav.drivers").warning("bno: retried a read")
+    assert "bno: retried a read" in second.getvalue() and "Logging error" not in second.getvalue()
+    configure_logging("warning", None)

@@ -91,6 +91,23 @@ def add_log_level_option(p) -> None:
     )
 
 
+class _StderrHandler(logging.StreamHandler):
+    """A stream handler on whatever `sys.stderr` is when it writes, not the one it was made
+    with (a caller that swaps stderr, as a test's capture does, would leave it writing to a
+    closed file)."""
+
+    def __init__(self) -> None:
+        super().__init__(sys.stderr)
+
+    @property  # the stream is read when written to, never kept
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value) -> None:
+        pass
+
+
 def configure_logging(level: str, file: Path | None) -> Path | None:
     """The runtime's log ("curlnav.*" loggers): warnings and worse (or `level`, if higher) to
     stderr, `level` and worse to `file` when given. Returns the file."""
@@ -101,7 +118,7 @@ def configure_logging(level: str, file: Path | None) -> Path | None:
             h.close()
     lvl = getattr(logging, level.upper())
     root.setLevel(lvl)
-    handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
+    handlers: list[logging.Handler] = [_StderrHandler()]
     handlers[0].setLevel(max(lvl, logging.WARNING))
     handlers[0].addFilter(lambda record: not getattr(record, "file_only", False))  # said on stderr already
     if file is not None:
