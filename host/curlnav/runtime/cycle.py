@@ -219,6 +219,10 @@ def control_cycle(config, target, guidance: GuidanceConfig | None = None) -> Con
 
         robot = RobotSpec(length=r.length_m, width=r.width_m, track=r.track_m, max_speed=r.max_speed_mps)
         overrides = {"clearance": g.clearance_m, "cruise_speed": g.cruise * r.max_speed_mps, **g.constants()}
+        # The mover tracker compares scans as if each were taken from one pose; a robot's URG
+        # sweeps for 100 ms while it moves, and fixed posts were taken for movers (the twin's
+        # single-obstacle run then timed out dodging them): off on the robot until it models that.
+        overrides["mover_horizon"] = 0.0
         takes = planner_settings(g.planner)  # clearance_m is every planner's; apf sizes by rho_0
         planner = make_planner(g.planner, robot, {k: v for k, v in overrides.items() if k in takes})
     # the field's L is across the robot (its width), W along it (its length), as the planners'
