@@ -23,6 +23,7 @@ Three layers wrap the unchanged `CurlGuidance` (it still decides the field and t
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass, replace
@@ -63,6 +64,12 @@ class CurlnavSettings:
     soft_lookahead: float = 2.5  # m
     rollout_time: float = 0.6  # s of motion checked ahead for contact
     backup_speed: float = 0.3  # m/s, creeping, and backing out of a dead end along its track
+    # Squeezing through: while following a route, or when nothing is open otherwise, a heading
+    # whose corridor is free at `squeeze_margin` a side is open too, at `squeeze_cost` more
+    # (radians of heading error); along it the robot creeps (at most `backup_speed`) and the
+    # roll-out keeps `squeeze_margin` off the footprint (instead of margin / 2).
+    squeeze_margin: float = 0.03  # m (margin / 2: the roll-out's own)
+    squeeze_cost: float = 0.5
     motor_lag: float = 0.1  # s: time constant of the wheels' response (the roll-out uses it)
     memory_time: float = 4.0  # s that past hits are kept (the LIDAR is blind behind)
     # Loop and stall escape.
@@ -148,6 +155,8 @@ class CurlnavPlanner:
         self.mover_pts = self.mover_vel = np.empty((0, 2))
         self.last_phi = 0.0
         self.turn_dir = 0.0  # direction of the turn on the spot in progress, 0 when driving
+        self.squeezed = False  # creeping along a heading only the narrow corridor calls open
+        self.contact_margin = self.s.margin / 2  # the roll-out's margin round the footprint this cycle
         self.trail: deque = deque(maxlen=int(10 / 0.1))  # own recent poses, newest last
         self.events: list[tuple[float, str]] = []
         self.map.reset()
@@ -252,8 +261,13 @@ class CurlnavPlanner:
         if len(obs.soft):
             soft_free = self._free_distance(self._to_robot(obs.soft, pose))
             soft_cost = s.soft_cost * (soft_free < s.soft_lookahead)
-        phi = self._open_heading(free, phi_field, phi_goal, rotation, soft_cost)
-        v, omega = self._speed(local, free, phi)
+        # Where the usual corridor finds nothing open (or a route leads through a passage it
+        # calls shut), the corridor the roll-out checks, at a creep.
+        tight = functools.cache(lambda: self._free_distance(local, dist=self.local_r, margin=s.squeeze_margin))
+        phi, squeezed = self._open_heading(free, phi_field, phi_goal, rotation, soft_cost, tight)
+        v, omega = self._speed(local, tight() if squeezed else free, phi, squeezed)
+        self.squeezed = squeezed
+        self.contact_margin = s.squeeze_margin if squeezed else s.margin / 2
         # The roll-out: fixed hits (the memory) where they are, movers where they will be.
         n_fixed = len(self.mem_pts)
         v, omega = self._checked(local[:n_fixed], v, omega, phi, self.local_r[:n_fixed])
@@ -318,10 +332,14 @@ class CurlnavPlanner:
             self.escape_sign = 0.0
             self.sign = 0.0
             self.visits.clear()
-            if self.routing:
-                self.events.append((t, "route done"))
-            self.routing = False
-            self.search = None
+            # A route ends with progress, unless it is leading the robot through a squeeze: the
+            # field would turn it round in the passage (its way on is often only the narrow
+            # corridor's, and the blind rear looks open); it ends with the next progress.
+            if not (self.routing and self.squeezed):
+                if self.routing:
+                    self.events.append((t, "route done"))
+                self.routing = False
+                self.search = None
             self.routes = 0
         cell = (math.floor(xy[0] / s.cell), math.floor(xy[1] / s.cell))
         looped = False
@@ -419,10 +437,13 @@ class CurlnavPlanner:
         dx, dy = pts[:, 0] - pose[0], pts[:, 1] - pose[1]
         return np.column_stack([c * dx + s * dy, -s * dx + c * dy])
 
-    def _free_distance(self, local: np.ndarray, phi0: float = -math.pi, dist: np.ndarray | None = None) -> np.ndarray:
+    def _free_distance(
+        self, local: np.ndarray, phi0: float = -math.pi, dist: np.ndarray | None = None, margin: float | None = None
+    ) -> np.ndarray:
         """For each heading of the regular grid phi0 + k 2 pi / C (k = 0 .. C-1, robot frame;
         the default phi0 gives `self.candidates`), how far the robot's front can drive along it
         before its corridor (width + margins) meets a hit; 0 if something already sits beside it.
+        `margin`: the margin round the footprint, if not the setting's (`self.half_w`, `self.front`).
 
         A point at range r and bearing theta lies in the corridor of heading phi when
         |r sin(theta - phi)| < half width, that is |theta - phi| < asin(half width / r): a
@@ -438,11 +459,13 @@ class CurlnavPlanner:
             return free
         x, y = local[:, 0], local[:, 1]
         r = np.hypot(x, y) if dist is None else dist
-        hw = self.half_w
+        hw, front = self.half_w, self.front
+        if margin is not None:
+            hw, front = self.robot.width / 2 + margin, self.robot.length / 2 + margin
         # Beyond hypot(half width, half length) a point is in no corridor it is behind.
         close = r < math.hypot(hw, self.robot.length / 2)
         # In a corridor, along > sqrt(r^2 - half width^2): beyond that no point is in reach.
-        far = ~close & (r < math.hypot(reach + self.front, hw))
+        far = ~close & (r < math.hypot(reach + front, hw))
         if close.any():
             phis = phi0 + step * np.arange(n)
             cx, cy = x[close], y[close]
@@ -450,7 +473,7 @@ class CurlnavPlanner:
             along = c * cx + s_ * cy
             lateral = c * cy - s_ * cx
             in_path = (np.abs(lateral) < hw) & (along > -self.robot.length / 2)
-            free = np.minimum(free, np.where(in_path, along - self.front, reach).min(axis=1))
+            free = np.minimum(free, np.where(in_path, along - front, reach).min(axis=1))
         if far.any():
             rf = r[far]
             rel = np.arctan2(y[far], x[far]) - phi0
@@ -462,43 +485,67 @@ class CurlnavPlanner:
             if total:
                 start = np.cumsum(count) - count
                 k = np.repeat(lo - start, count) + np.arange(total)
-                d = np.repeat(rf, count) * np.cos(np.repeat(rel, count) - step * k) - self.front
+                d = np.repeat(rf, count) * np.cos(np.repeat(rel, count) - step * k) - front
                 np.minimum.at(free, k % n, d)
         return np.maximum(free, 0.0, out=free)
 
     def _open_heading(
-        self, free: np.ndarray, phi_field: float, phi_goal: float, rotation: float, soft_cost: np.ndarray | None = None
-    ) -> float:
+        self,
+        free: np.ndarray,
+        phi_field: float,
+        phi_goal: float,
+        rotation: float,
+        soft_cost: np.ndarray | None = None,
+        tight=None,
+    ) -> tuple[float, bool]:
         """The candidate heading nearest the field's that is open; with a rotation in force,
-        ties and near-ties go its way (+1: to the right of the blocked heading)."""
+        ties and near-ties go its way (+1: to the right of the blocked heading). `tight()`, if
+        given, is the free distance in the narrower corridor the roll-out checks (half the
+        margin): it is looked at while following a route (the route was searched with about
+        that clearance) and where the usual corridor has nothing open. A heading open only
+        there costs `squeeze_cost` more. Returns the heading and whether it is open only in
+        the narrow corridor (the robot then creeps)."""
         s = self.s
         err = np.abs(wrap_angle(self.candidates - phi_field))
         if rotation:
             # A small bias to the side the rotation goes round keeps the choice from flipping.
             side = np.sign(wrap_angle(self.candidates - phi_field))
             err = err + 0.15 * (side == rotation)
-        for need in (s.lookahead, 0.5 * (s.lookahead + s.min_lookahead), s.min_lookahead):
+        # Heading changes towards the previous choice are cheaper: no flip-flopping.
+        cost = err + 0.1 * np.abs(wrap_angle(self.candidates - self.last_phi)) / math.pi
+        # The goal's bearing pulls too: a way towards the goal that opens is taken.
+        # Not while escaping: then the robot follows the obstacles, as a bug does.
+        if not (self.escape_sign or self.routing):
+            cost = cost + s.goal_weight * np.abs(wrap_angle(self.candidates - phi_goal))
+        if soft_cost is not None:
+            cost = cost + soft_cost
+        needs = (s.lookahead, 0.5 * (s.lookahead + s.min_lookahead), s.min_lookahead)
+        narrow = None
+        if tight is not None and (self.routing or not np.any(free >= s.min_lookahead)):
+            narrow = tight()
+        for need in needs:
             ok = free >= need
+            squeeze = np.zeros(len(ok), dtype=bool)
+            if narrow is not None:
+                squeeze = ~ok & (narrow >= need)
+                ok = ok | squeeze
             if ok.any():
-                # Heading changes towards the previous choice are cheaper: no flip-flopping.
-                cost = err + 0.1 * np.abs(wrap_angle(self.candidates - self.last_phi)) / math.pi
-                # The goal's bearing pulls too: a way towards the goal that opens is taken.
-                # Not while escaping: then the robot follows the obstacles, as a bug does.
-                if not (self.escape_sign or self.routing):
-                    cost = cost + s.goal_weight * np.abs(wrap_angle(self.candidates - phi_goal))
-                if soft_cost is not None:
-                    cost = cost + soft_cost
-                return float(self.candidates[np.argmin(np.where(ok, cost, np.inf))])
-        return float(self.candidates[int(np.argmax(free))])
+                k = int(np.argmin(np.where(ok, cost + s.squeeze_cost * squeeze, np.inf)))
+                return float(self.candidates[k]), bool(squeeze[k])
+        if narrow is not None and narrow.max() > free.max():
+            return float(self.candidates[int(np.argmax(narrow))]), True
+        return float(self.candidates[int(np.argmax(free))]), False
 
-    def _speed(self, local: np.ndarray, free: np.ndarray, phi: float) -> tuple[float, float]:
-        """Forward speed and turn rate to follow heading `phi` (robot frame)."""
+    def _speed(self, local: np.ndarray, free: np.ndarray, phi: float, squeezed: bool = False) -> tuple[float, float]:
+        """Forward speed and turn rate to follow heading `phi` (robot frame); `squeezed`: through
+        a passage only the narrow corridor calls open (`free` is then that corridor's), at most
+        at the creep speed."""
         s = self.s
         omega = min(max(s.turn_gain * phi, -s.max_turn_rate), s.max_turn_rate)
         if abs(phi) > s.turn_in_place:
             return 0.0, omega
         ahead = float(free[np.argmin(np.abs(self.candidates))])
-        v = min(s.cruise_speed, ahead / s.brake_time)
+        v = min(s.backup_speed if squeezed else s.cruise_speed, ahead / s.brake_time)
         # Squeezing between obstacles: slow down with the clearance around the body.
         # Only points that can bring the limit below the cruise speed matter: the clearance
         # is at least the range minus the footprint's half diagonal.
@@ -583,8 +630,8 @@ class CurlnavPlanner:
         c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
         dx, dy = near[None, :, 0] - px[:, None], near[None, :, 1] - py[:, None]
         u, w = c * dx + sn * dy, -sn * dx + c * dy
-        a = self.robot.length / 2 + s.margin / 2
-        b = self.robot.width / 2 + s.margin / 2
+        a = self.robot.length / 2 + self.contact_margin
+        b = self.robot.width / 2 + self.contact_margin
         return bool(np.any((np.abs(u) < a) & (np.abs(w) < b)))
 
     def _checked(self, local: np.ndarray, v: float, omega: float, phi: float, dist: np.ndarray | None = None):
