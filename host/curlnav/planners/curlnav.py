@@ -18,7 +18,10 @@ Three layers wrap the unchanged `CurlGuidance` (it still decides the field and t
    around the body; each command is checked by rolling the footprint forward against the
    recent hits, and slowed, or turned into a turn on the spot, a creep, or a stop, before it
    can touch anything. It backs up only when nothing else is free, slowly, and only along its
-   own track (poses it occupied a moment ago).
+   own track (poses it occupied a moment ago). Where that corridor has nothing open, or while
+   a route leads through a passage it calls shut, a heading free in the narrower corridor the
+   roll-out checks is taken at a creep (squeezing through); a route that made progress in a
+   squeeze is followed on until the robot is out of it.
 """
 
 from __future__ import annotations
