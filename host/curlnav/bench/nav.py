@@ -55,6 +55,12 @@ class BenchSetup:
     lidar_noise_m: float = 0.01
     lidar_dropout: float = 0.01
     motor_gamma: float = 10.0  # 1/s: the wheels reach 63 % of a speed change in 0.1 s
+    # On: the scan a cycle gets was swept over the period before it, each part from where the
+    # robot was then (as a URG on a driving robot takes it, movers seen up to 100 ms late), its
+    # hits placed from those poses and the observation carrying them (`beam_poses`). Off (the
+    # benchmark's tables): the whole scan from the cycle's pose, movers from the cycle's time on.
+    lidar_sweep: bool = False
+    lidar_sectors: int = 8  # the sweep is cast in this many runs of beams, each from one pose
     seed: int = 0
     planner_settings: tuple[tuple[str, float], ...] = ()  # overrides of the planner's defaults
 
@@ -74,6 +80,20 @@ def barn_score(success: bool, time_s: float, reference_path_m: float) -> float:
 def world_seed(seed: int, name: str) -> int:
     """A per-world seed that does not depend on the process or the order of the runs."""
     return zlib.crc32(f"{seed}:{name}".encode())
+
+
+def _between(before: np.ndarray, now: np.ndarray, t: float, dt: float):
+    """`pose_at(time)` over the cycle that ended at `t`: from `before` (at t - dt) to `now`, in
+    a straight line, the heading the short way round."""
+    turn = math.remainder(float(now[2] - before[2]), 2 * math.pi)
+
+    def pose_at(when: float) -> np.ndarray:
+        f = min(1.0, max(0.0, 1.0 + (when - t) / dt))
+        p = before + f * (now - before)
+        p[2] = before[2] + f * turn
+        return p
+
+    return pose_at
 
 
 def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: bool = False, step_hook=None) -> dict:
@@ -113,9 +133,19 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: 
     contact_speed = None
     contact_move = None
     steps = 0
+    before = np.array(state.pose)  # the pose a cycle earlier: the sweep ran from there
     for k in range(max_steps):
         pose = np.array(state.pose)
-        ranges = lidar.scan(nav.world, pose, k * dt)
+        beam_poses = None
+        if setup.lidar_sweep:
+            ranges, beam_poses = lidar.sweep(
+                nav.world, _between(before, pose, k * dt, dt), k * dt - dt, setup.lidar_sectors
+            )
+            hits = lidar.hits(ranges, beam_poses)
+        else:
+            ranges = lidar.scan(nav.world, pose, k * dt)
+            hits = lidar.hits(ranges, pose)
+        before = pose
         obs = Observation(
             time=k * dt,
             pose=pose,
@@ -123,8 +153,9 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: 
             goal=goal,
             angles=lidar.angles,
             ranges=ranges,
-            hits=lidar.hits(ranges, pose),
+            hits=hits,
             range_max=lidar.max_range_m,
+            beam_poses=beam_poses,
         )
         t0 = time.perf_counter_ns()
         cmd = planner.step(obs) if step_hook is None else step_hook(obs, planner)

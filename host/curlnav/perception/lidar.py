@@ -168,9 +168,26 @@ def scan_hits(
     t = scan_time(scan, clock)
     if not deskew or len(scan.ranges_mm) < 2:
         return t, scan_to_hits(scan.ranges_mm, scan.angles, pose_at(t), mount, filt)
+    return t, scan_to_hits(scan.ranges_mm, scan.angles, sweep_poses(scan, pose_at, t), mount, filt)
+
+
+def sweep_poses(scan, pose_at, t: float) -> np.ndarray:
+    """The robot's pose (N, 3) at each beam's moment of a driver `Scan` whose middle beam was
+    measured at `t`: `pose_at` asked at DESKEW_SAMPLES moments of the sweep, the beams between
+    interpolated (the heading the short way round)."""
+    n = len(scan.ranges_mm)
+    if n < 2:
+        return np.tile(np.asarray(pose_at(t), dtype=float), (n, 1))
     offsets = _sweep_offset(scan)
     at = np.linspace(offsets[0], offsets[-1], DESKEW_SAMPLES)
     samples = np.array([pose_at(t + dt) for dt in at], dtype=float)
     samples[:, 2] = np.unwrap(samples[:, 2])
-    poses = np.column_stack([np.interp(offsets, at, samples[:, k]) for k in range(3)])
-    return t, scan_to_hits(scan.ranges_mm, scan.angles, poses, mount, filt)
+    return np.column_stack([np.interp(offsets, at, samples[:, k]) for k in range(3)])
+
+
+def mount_poses(robot_poses: np.ndarray, mount: LidarMount) -> np.ndarray:
+    """Where the sensor was, (N, 3) world x, y and the robot's heading, for robot poses (N, 3):
+    the start of each beam of a scan whose angles are taken from the heading."""
+    p = np.asarray(robot_poses, dtype=float).reshape(-1, 3)
+    c, s = np.cos(p[:, 2]), np.sin(p[:, 2])
+    return np.column_stack([p[:, 0] + c * mount.x - s * mount.y, p[:, 1] + s * mount.x + c * mount.y, p[:, 2]])

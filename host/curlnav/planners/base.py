@@ -50,6 +50,10 @@ class Observation:
     # where the beams start: the LIDAR's position in the robot frame (x forward, y left), m
     sensor: tuple[float, float] = (0.0, 0.0)
     range_max: float = math.inf  # m: a beam that returned nothing saw no further than this
+    # (S, 3) where each beam started: the LIDAR's world pose (x, y, heading) at that beam's
+    # moment, for a robot that moved during the sweep (a URG takes 100 ms per scan; `hits` are
+    # then placed from these poses too). None: every beam from `sensor_pose()`.
+    beam_poses: np.ndarray | None = None
 
     def sensor_pose(self) -> np.ndarray:
         """The LIDAR's pose in the world frame (x, y, the robot's heading): where `angles` and
@@ -58,6 +62,10 @@ class Observation:
         c, s = math.cos(heading), math.sin(heading)
         ox, oy = self.sensor
         return np.array([x + c * ox - s * oy, y + s * ox + c * oy, heading])
+
+    def sensor_poses(self) -> np.ndarray:
+        """Where the beams start: `beam_poses` (S, 3) when given, else `sensor_pose()` (3,)."""
+        return self.sensor_pose() if self.beam_poses is None else np.asarray(self.beam_poses, dtype=float)
 
 
 @dataclass

@@ -171,7 +171,7 @@ class CurlnavPlanner:
         # the movers' hits and velocities in the robot frame, for the roll-out's moments
         self.mover_pts = self.mover_vel = np.empty((0, 2))
         if self.tracker is not None:  # remember what does not move; see movers and their way
-            tracked = self.tracker.update(t, obs.sensor_pose(), obs.angles, obs.ranges, obs.hits, obs.range_max)
+            tracked = self.tracker.update(t, obs.sensor_poses(), obs.angles, obs.ranges, obs.hits, obs.range_max)
             movers = around_robot(tracked, pose, self.robot.length / 2, self.robot.width / 2)
             obs = replace(obs, hits=tracked.fixed)
             pts = np.vstack([tracked.moving, tracked.coasted])

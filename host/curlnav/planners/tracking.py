@@ -15,10 +15,14 @@ What the planner does with it: the movers' hits are kept out of its memory (a mo
 not an obstacle) and their predicted positions over the next `horizon` seconds are added to
 what it steers round, so it keeps out of the way a mover is going.
 
-It needs the raw scan (beam angles from the heading and ranges) and the pose the beams start
+It needs the raw scan (beam angles from the heading and ranges) and the poses the beams start
 from: the LIDAR's, which on a robot is off the centre (`Observation.sensor_pose`); cast from the
-centre, a fixed post's old beams miss it and it is taken for a mover. A step without a scan
-tracks nothing: every hit is fixed.
+centre, a fixed post's old beams miss it and it is taken for a mover. A URG takes 100 ms per
+sweep, and a robot driving or turning meanwhile measures each beam from another pose: the hits
+are placed from those (the runtime deskews them), and the old beams are cast from them too
+(`Observation.beam_poses`, one pose per beam). Cast from one pose, the old beams of a turning
+robot point beside the posts they hit, and fixed posts are taken for movers. A step without a
+scan tracks nothing: every hit is fixed.
 """
 
 from __future__ import annotations
@@ -79,33 +83,36 @@ class MoverTracker:
         self.reset()
 
     def reset(self) -> None:
-        self.scans: deque = deque(maxlen=64)  # (time, pose, angles, ranges, hits), oldest first
+        self.scans: deque[_Scan] = deque(maxlen=64)  # oldest first
         # last cycle's movers: centre, velocity, cycles tracked, hits, when last seen
         self.prev: list[tuple[np.ndarray, np.ndarray, int, np.ndarray, float]] = []
         self.prev_t: float | None = None
         self.range_max = math.inf
+        self.moving_hits = 0  # hits taken for movers since the reset (a fixed world's run: 0)
 
     def update(
         self, t: float, pose, angles: np.ndarray, ranges: np.ndarray, hits: np.ndarray, range_max: float = math.inf
     ) -> Tracked:
-        """`pose`: where the beams start (the LIDAR's position, the robot's heading);
+        """`pose`: where the beams start, the LIDAR's position and the robot's heading: (3,)
+        for the whole scan, or (S, 3) one per beam (where the sensor was at each beam's moment);
         `range_max`: how far a beam that returned nothing saw (the LIDAR's reach)."""
         hits = np.asarray(hits, dtype=float).reshape(-1, 2)
         old = self._scan_before(t - self.lookback)
-        if old is None and self.scans and self.scans[0][0] <= t - self.min_lookback + 1e-9:
+        if old is None and self.scans and self.scans[0].t <= t - self.min_lookback + 1e-9:
             # Just started: the first scan, once it is `min_lookback` old, until one is
             # `lookback` old (a mover crossing the way in the first second is seen in time).
             old = self.scans[0]
         self.range_max = float(range_max)
-        if len(angles) >= 2:
-            self.scans.append((t, np.asarray(pose, dtype=float), np.asarray(angles), np.asarray(ranges), hits))
+        now = _Scan(t, pose, angles, ranges, hits) if len(angles) >= 2 else None
+        if now is not None:
+            self.scans.append(now)
         empty = np.empty((0, 2))
         if old is None:
             self.prev, self.prev_t = [], t
             return Tracked(hits, empty, empty, empty)
-        on_free = self._on_free_space(hits, *old[1:4])
+        on_free = self._on_free_space(hits, old)
         if on_free.any():  # few: the near test only for those
-            on_free[on_free] = ~self._near(hits[on_free], old[4])
+            on_free[on_free] = ~self._near(hits[on_free], old)
         # Segments along the scan: consecutive hits closer than `gap`.
         step = np.hypot(*np.diff(hits, axis=0).T)
         starts = np.concatenate([[0], np.flatnonzero(step > self.gap) + 1, [len(hits)]])
@@ -159,13 +166,14 @@ class MoverTracker:
             if j in matched or page < 1 or math.hypot(*pv) < self.min_speed or t - seen > self.coast:
                 continue
             seg = pseg + dt * pv
-            if self._on_free_space(seg, np.asarray(pose, dtype=float), np.asarray(angles), np.asarray(ranges)).any():
+            if now is not None and self._on_free_space(seg, now).any():
                 continue  # the scan sees through where it would be: it is not there
             tracks.append((pc + dt * pv, pv, page, seg, seen))
             coasted.append(seg)
             coasted_v.append(np.tile(pv, (len(seg), 1)))
             predicted.append(self._ahead(seg, pv))
         self.prev, self.prev_t = tracks, t
+        self.moving_hits += int(moving.sum())
         return Tracked(
             hits[~moving],
             hits[moving],
@@ -185,56 +193,113 @@ class MoverTracker:
         """The newest kept scan taken at or before `when`."""
         found = None
         for scan in self.scans:
-            if scan[0] <= when + 1e-9:
+            if scan.t <= when + 1e-9:
                 found = scan
             else:
                 break
         return found
 
-    def _near(self, hits: np.ndarray, old_hits: np.ndarray) -> np.ndarray:
+    def _near(self, hits: np.ndarray, old: _Scan) -> np.ndarray:
         """Is each hit within about `near_old` of a hit of the old scan? (A beam grazing a post's
         edge from the old pose can pass beside a point of it; the post's old hits are near.)"""
-        if len(old_hits) == 0:
+        cells = old.cells(self.near_old)
+        if len(cells) == 0:
             return np.zeros(len(hits), dtype=bool)
-        cell = self.near_old
+        mine = np.floor(hits / self.near_old).astype(np.int64)
+        keys = (mine[:, 0] * _KEY)[:, None] + mine[:, 1][:, None] + _AROUND[None, :]  # the 9 cells round each
+        at = np.searchsorted(cells, keys).clip(0, len(cells) - 1)
+        return np.asarray((cells[at] == keys).any(axis=1))
 
-        def keys(cells):
-            return cells[:, 0] * 1_000_003 + cells[:, 1]
-
-        old = np.unique(keys(np.floor(old_hits / cell).astype(np.int64)))
-        mine = np.floor(hits / cell).astype(np.int64)
-        around = np.array([(dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1)])
-        cells = (mine[:, None, :] + around[None]).reshape(-1, 2)  # the 9 cells round each hit
-        return np.asarray(np.isin(keys(cells), old).reshape(len(hits), 9).any(axis=1))
-
-    def _on_free_space(self, hits: np.ndarray, pose, angles: np.ndarray, ranges: np.ndarray) -> np.ndarray:
-        """Was each hit's place seen free by the scan taken at `pose`: every beam passing within
-        `free_margin` of it, sideways, returned from beyond it (or returned nothing)? A beam
-        that only grazes a row of posts along its length passes beside their points; the
-        beams just beside it do not."""
-        rel = hits - pose[:2]
-        r = np.hypot(rel[:, 0], rel[:, 1])
-        bearing = (np.arctan2(rel[:, 1], rel[:, 0]) - pose[2] - angles[0]) % (2 * math.pi)
-        res = (angles[-1] - angles[0]) / (len(angles) - 1)
-        idx = np.round(bearing / res).astype(np.int64)
-        # Beams either side within free_margin of the point, at least one, at most MAX_SIDE.
-        side = np.clip(np.ceil(np.arctan2(self.free_margin, r) / res), 1, MAX_SIDE).astype(np.int64)
-        far = np.where(np.isfinite(ranges), ranges, np.inf)
-        n = len(angles)
+    def _on_free_space(self, hits: np.ndarray, scan: _Scan) -> np.ndarray:
+        """Was each hit's place seen free by `scan`: every beam passing within `free_margin` of
+        it, sideways, returned from beyond it (or returned nothing)? A beam that only grazes a
+        row of posts along its length passes beside their points; the beams just beside it do
+        not. Each beam starts where the sensor was at its moment (`_Scan`)."""
+        x, y, th = scan.ref
+        dx, dy = hits[:, 0] - x, hits[:, 1] - y
+        idx = np.rint(((np.arctan2(dy, dx) - th - scan.a0) % _TAU) / scan.res).astype(np.intp)
+        n = scan.n
+        if scan.per_beam:
+            # The beam towards a hit, from its own pose: the one whose pose and angle point at
+            # it. Seen from the middle beam's pose it is a few beams off (the robot turned and
+            # moved meanwhile); from that beam's pose again it is right (the sweep is fast
+            # against the robot: each pass shrinks the error some twentyfold).
+            for _ in range(2):
+                j = idx.clip(0, n - 1)
+                dx, dy = hits[:, 0] - scan.ox[j], hits[:, 1] - scan.oy[j]
+                idx = np.rint(((np.arctan2(dy, dx) - scan.th[j] - scan.a0) % _TAU) / scan.res).astype(np.intp)
+        r = np.sqrt(dx * dx + dy * dy)
         # The beam at the hit's bearing first: for almost every hit of a fixed world it stops
         # at or before the hit, and the rest need not be looked at.
         # Out of the LIDAR's reach then, nothing was seen there: a beam with no return says
         # nothing about a place beyond it (a post coming into range is not a mover).
         free = (idx >= 0) & (idx < n) & (r + self.free_margin < self.range_max)
-        free[free] = far[idx[free]] > r[free] + self.free_margin
         cand = np.flatnonzero(free)
-        if len(cand):
-            k = np.arange(-MAX_SIDE, MAX_SIDE + 1)
-            j = idx[cand, None] + k[None, :]  # (candidates, 2 MAX_SIDE + 1) beams round each
-            seen = np.where((j >= 0) & (j < n), far[np.clip(j, 0, n - 1)], -np.inf)  # outside the scan: not free
-            beyond = (seen > (r[cand] + self.free_margin)[:, None]) | (np.abs(k)[None, :] > side[cand, None])
-            free[cand] = beyond.all(axis=1)
+        if len(cand) == 0:
+            return free
+        ok = scan.far[idx[cand] + MAX_SIDE] > r[cand] + self.free_margin
+        free[cand[~ok]] = False
+        cand = cand[ok]
+        if len(cand) == 0:
+            return free
+        # Beams either side within free_margin of the point, at least one, at most MAX_SIDE.
+        rc = r[cand]
+        side = np.clip(np.ceil(np.arctan2(self.free_margin, rc) / scan.res), 1, MAX_SIDE)
+        j = idx[cand, None] + _SIDES[None, :]  # padded indices of the 2 MAX_SIDE + 1 beams round each
+        seen = scan.far[j]  # outside the scan: -inf, not free
+        if scan.per_beam:  # each beam's distance to the point from its own start
+            hx, hy = hits[cand, 0][:, None], hits[cand, 1][:, None]
+            reach = np.hypot(hx - scan.pox[j], hy - scan.poy[j])
+        else:
+            reach = rc[:, None]
+        beyond = (seen > reach + self.free_margin) | (_ABS_SIDES[None, :] > side[:, None])
+        free[cand] = beyond.all(axis=1)
         return free
+
+
+_TAU = 2 * math.pi
+_SIDES = np.arange(-MAX_SIDE, MAX_SIDE + 1) + MAX_SIDE  # offsets into a scan's padded arrays
+_ABS_SIDES = np.abs(np.arange(-MAX_SIDE, MAX_SIDE + 1))
+_KEY = 1_000_003  # a cell's key: ix * _KEY + iy
+_AROUND = np.array([dx * _KEY + dy for dx in (-1, 0, 1) for dy in (-1, 0, 1)], dtype=np.int64)
+
+
+class _Scan:
+    """One kept scan, made ready once for the later cycles that look through it: its ranges
+    with no return as infinitely far, padded MAX_SIDE beams either side with -inf (outside the
+    scan nothing was seen free), its beams' starts (one pose, or one per beam), and, when first
+    asked, the cells of its hits."""
+
+    __slots__ = ("t", "hits", "a0", "res", "n", "far", "ref", "per_beam", "ox", "oy", "th", "pox", "poy", "_cells")
+
+    def __init__(self, t: float, pose, angles, ranges, hits: np.ndarray):
+        self.t, self.hits = t, hits
+        angles = np.asarray(angles, dtype=float)
+        self.n = n = len(angles)
+        self.a0 = float(angles[0])
+        self.res = float(angles[-1] - angles[0]) / (n - 1)
+        far = np.asarray(ranges, dtype=float)
+        pad = np.full(MAX_SIDE, -np.inf)
+        self.far = np.concatenate([pad, np.where(np.isfinite(far), far, np.inf), pad])
+        poses = np.asarray(pose, dtype=float)
+        self.per_beam = poses.ndim == 2
+        if self.per_beam:
+            if poses.shape != (n, 3):
+                raise ValueError(f"beam poses must be one (x, y, heading) per beam ({n}, 3), got {poses.shape}")
+            self.ox, self.oy, self.th = poses[:, 0].copy(), poses[:, 1].copy(), poses[:, 2].copy()
+            self.pox = np.pad(self.ox, MAX_SIDE, mode="edge")
+            self.poy = np.pad(self.oy, MAX_SIDE, mode="edge")
+            self.ref = tuple(float(v) for v in poses[n // 2])
+        else:
+            self.ref = tuple(float(v) for v in poses[:3])
+        self._cells: np.ndarray | None = None
+
+    def cells(self, cell: float) -> np.ndarray:
+        """The sorted keys of the `cell`-sized cells its hits are in."""
+        if self._cells is None:
+            c = np.floor(self.hits / cell).astype(np.int64)
+            self._cells = np.unique(c[:, 0] * _KEY + c[:, 1])
+        return self._cells
 
 
 def around_robot(tracked: Tracked, pose, half_length: float, half_width: float, keep_off: float = 0.3) -> np.ndarray:

@@ -156,9 +156,11 @@ class ControlCycle:
         planner = self.planner
         return planner.guidance.config if isinstance(planner, GuidedPlanner) else self._config
 
-    def step(self, estimate: PoseEstimate, hard_hits, soft_hits=None, scan=None) -> WheelCommand:
+    def step(self, estimate: PoseEstimate, hard_hits, soft_hits=None, scan=None, beam_poses=None) -> WheelCommand:
         """`scan`: (beam angles from the heading, ranges in m with NaN for no return), for a
-        planner that reads the raw scan."""
+        planner that reads the raw scan; `beam_poses`: (S, 3) the LIDAR's world pose at each
+        beam's moment of the sweep (the hits were placed from them), None: all from the
+        estimate's pose and the mount."""
         self.last_result = self.last_hits = None
         if not estimate.usable:
             return WheelCommand(0.0, 0.0, 0, True, f"estimate not usable: {estimate.reason}", "")
@@ -183,6 +185,7 @@ class ControlCycle:
             soft=_NO_HITS if soft_hits is None else np.asarray(soft_hits),
             sensor=self.lidar_xy,
             range_max=self.lidar_range_m,
+            beam_poses=None if beam_poses is None or scan is None else np.asarray(beam_poses, dtype=float),
         )
         cmd = self.planner.step(obs)
         self.last_result = getattr(self.planner, "last_result", None)
@@ -219,10 +222,6 @@ def control_cycle(config, target, guidance: GuidanceConfig | None = None) -> Con
 
         robot = RobotSpec(length=r.length_m, width=r.width_m, track=r.track_m, max_speed=r.max_speed_mps)
         overrides = {"clearance": g.clearance_m, "cruise_speed": g.cruise * r.max_speed_mps, **g.constants()}
-        # The mover tracker compares scans as if each were taken from one pose; a robot's URG
-        # sweeps for 100 ms while it moves, and fixed posts were taken for movers (the twin's
-        # single-obstacle run then timed out dodging them): off on the robot until it models that.
-        overrides["mover_horizon"] = 0.0
         takes = planner_settings(g.planner)  # clearance_m is every planner's; apf sizes by rho_0
         planner = make_planner(g.planner, robot, {k: v for k, v in overrides.items() if k in takes})
     # the field's L is across the robot (its width), W along it (its length), as the planners'

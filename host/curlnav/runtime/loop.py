@@ -41,7 +41,15 @@ from curlnav.estimation.estimator import Estimator
 from curlnav.estimation.history import PoseHistory
 from curlnav.estimation.odometry import WheelGeometry
 from curlnav.guidance import GuidanceConfig
-from curlnav.perception.lidar import LidarFilter, LidarMount, scan_hits, scan_to_robot_frame
+from curlnav.perception.lidar import (
+    LidarFilter,
+    LidarMount,
+    mount_poses,
+    scan_time,
+    scan_to_hits,
+    scan_to_robot_frame,
+    sweep_poses,
+)
 from curlnav.protocol import Telemetry
 from curlnav.runtime.clock import WallClock
 from curlnav.runtime.config import RuntimeConfig
@@ -389,7 +397,10 @@ class Runtime:
                 except ValueError:
                     return est.x, est.y, est.theta
 
-            _, seen = scan_hits(scan, pose_at, None, self.mount, self.lidar_filter)
+            # each beam placed from the pose of its own moment in the sweep; the planner's
+            # mover tracker casts this scan's beams from there too, in later cycles
+            robot_poses = sweep_poses(scan, pose_at, scan_time(scan))
+            seen = scan_to_hits(scan.ranges_mm, scan.angles, robot_poses, self.mount, self.lidar_filter)
             hits = seen.points
             self.self_hits += seen.self_hits
             if self.camera is not None:
@@ -401,7 +412,7 @@ class Runtime:
             ranges = scan.ranges_mm / 1000.0
             ranges[scan.ranges_mm < 20] = np.nan  # below 20: the sensor's error codes
             beams = (scan.angles + self.mount.yaw, ranges)
-            command = self.cycle.step(est, hits, soft, beams)
+            command = self.cycle.step(est, hits, soft, beams, mount_poses(robot_poses, self.mount))
         elif est.reason.startswith("aligning"):
             command = self._alignment_command(scan)
         else:

@@ -29,8 +29,9 @@ class Lidar:
     Its mirror turns once per scan period, counter-clockwise, so beam i is measured
     `beam_offsets_s[i]` after the scan's first beam: (angle_i - angle_0) / (2 pi rate_hz), the
     URG's (and BARN's UST-10LX's) timing. Fixed geometry looks the same at every beam; a mover
-    is seen where it is at its beam's moment. The robot's own motion during a scan is not
-    modelled: every beam is cast from the scan's pose.
+    is seen where it is at its beam's moment. `scan` casts every beam from one pose; `sweep`
+    casts each part of the scan from where the sensor was at its moment, as a robot that drives
+    and turns during the sweep measures it.
 
     `range_noise_m` is the standard deviation of Gaussian noise added to each return;
     `dropout` the probability that a step returns nothing. Both draw from a generator seeded
@@ -83,15 +84,41 @@ class Lidar:
         """Ranges (steps,) in metres from the sensor at `pose` = (x, y, heading), the scan's
         first beam at time `t` (s, the world's clock: where its movers are); NaN where a beam
         returns nothing (out of range, below the minimum range, or dropped)."""
+        return self._finish(self._cast(world, pose, t, slice(0, self.steps)))
+
+    def sweep(self, world: World, pose_at, t: float = 0.0, sectors: int = 16) -> tuple[np.ndarray, np.ndarray]:
+        """A scan whose first beam is measured at time `t` and beam i `beam_offsets_s[i]` later,
+        each from the sensor's pose then: `pose_at(time)` = (x, y, heading). The beams are cast
+        in `sectors` runs, each from the pose at its middle beam's moment. Returns the ranges
+        (steps,) as `scan` does and the pose each beam was cast from (steps, 3): what
+        `hits(ranges, poses)` places them from, and the `Observation.beam_poses`."""
+        if sectors < 1:
+            raise _bad("lidar", "sectors", f"must be >= 1, got {sectors}")
+        bounds = np.linspace(0, self.steps, min(sectors, self.steps) + 1).round().astype(int)
+        r = np.empty(self.steps)
+        poses = np.empty((self.steps, 3))
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            mid = t + 0.5 * (self.beam_offsets_s[a] + self.beam_offsets_s[b - 1])
+            pose = np.asarray(pose_at(mid), dtype=float)[:3]
+            r[a:b] = self._cast(world, pose, t, slice(a, b))
+            poses[a:b] = pose
+        return self._finish(r), poses
+
+    def _cast(self, world: World, pose, t: float, beams: slice) -> np.ndarray:
+        """Distance along beams `beams` to the first thing each meets, from one pose, inf if none."""
         x, y, heading = (float(v) for v in pose)
         c, s = np.cos(heading), np.sin(heading)
-        dirs = self._dirs @ np.array([[c, s], [-s, c]])  # beams rotated into the world frame
+        dirs = self._dirs[beams] @ np.array([[c, s], [-s, c]])  # beams rotated into the world frame
         origin = np.array([x, y])
-        r = np.full(self.steps, np.inf)
-        r = np.minimum(r, _cast_circles(origin, heading, self.angles, world.hard_circles(), self.max_range_m))
+        angles = self.angles[beams]
+        r = _cast_circles(origin, heading, angles, world.hard_circles(), self.max_range_m)
         r = np.minimum(r, _cast_segments(origin, dirs, world.all_segments))
         if world.has_movers:
-            r = np.minimum(r, self._cast_movers(world, origin, dirs, t))
+            r = np.minimum(r, self._cast_movers(world, origin, dirs, t + self.beam_offsets_s[beams]))
+        return r
+
+    def _finish(self, r: np.ndarray) -> np.ndarray:
+        """Noise, dropouts and the range limits on cast distances."""
         if self.range_noise_m > 0:
             r = r + self.rng.normal(0.0, self.range_noise_m, self.steps)
         if self.dropout > 0:
@@ -99,10 +126,11 @@ class Lidar:
         r[(r < self.min_range_m) | (r > self.max_range_m)] = np.nan
         return r
 
-    def _cast_movers(self, world: World, origin: np.ndarray, dirs: np.ndarray, t: float) -> np.ndarray:
+    def _cast_movers(self, world: World, origin: np.ndarray, dirs: np.ndarray, times: np.ndarray) -> np.ndarray:
         """Distance along each beam to the first mover it meets where the mover is at the beam's
-        own time, inf if none. Movers are few: every (mover, beam) pair is tested."""
-        centres = world.mover_positions(t + self.beam_offsets_s)  # (steps, M, 2)
+        own time (`times`, one per beam), inf if none. Movers are few: every (mover, beam) pair
+        is tested."""
+        centres = world.mover_positions(times)  # (beams, M, 2)
         oc = centres - origin
         r = world.movers[:, 5]
         b = dirs[:, 0:1] * oc[..., 0] + dirs[:, 1:2] * oc[..., 1]  # (steps, M)
@@ -115,9 +143,11 @@ class Lidar:
         return dist.min(axis=1)
 
     def hits(self, ranges: np.ndarray, pose) -> np.ndarray:
-        """The returns of a scan taken at `pose` as world-frame points (K, 2); NaNs dropped."""
-        x, y, heading = (float(v) for v in pose)
+        """The returns of a scan taken at `pose` as world-frame points (K, 2); NaNs dropped.
+        `pose`: (x, y, heading), or one per beam (steps, 3) as `sweep` returns them."""
         ok = np.isfinite(ranges)
+        p = np.asarray(pose, dtype=float)
+        x, y, heading = (p[ok, 0], p[ok, 1], p[ok, 2]) if p.ndim == 2 else (float(v) for v in p[:3])
         a = self.angles[ok] + heading
         r = ranges[ok]
         return np.column_stack([x + r * np.cos(a), y + r * np.sin(a)])

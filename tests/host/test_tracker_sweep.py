@@ -1,0 +1,214 @@
+"""The mover tracker on a robot that drives and turns while its LIDAR sweeps: each beam is
+measured from where the sensor was at its moment, the hits are placed from those poses (the
+runtime deskews them), and the tracker casts an old scan's beams from them too. Cast from one
+pose per scan, a turning robot's old beams point beside the posts they hit and fixed posts are
+taken for movers (the lockstep twin's static run took 30 hits for movers)."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import curlnav
+from curlnav.bench.worlds import generate
+from curlnav.planners.base import Observation
+from curlnav.planners.tracking import MoverTracker
+from curlnav.sim.sensors import Lidar
+from curlnav.sim.world import World, read_world_csv
+
+BARN_DIR = Path(curlnav.__file__).parent / "data" / "worlds" / "barn"
+
+MOUNT = (0.145, 0.0)  # the URG ahead of the axle, as on the robot
+
+
+def _robot_at(t: float) -> np.ndarray:
+    """Up the box, weaving: forward at 0.8 m/s, the heading swinging at up to 1.8 rad/s."""
+    return np.array([-2.0 + 0.2 * math.sin(t), 3.0 + 0.8 * t, math.pi / 2 + 0.6 * math.sin(3 * t)])
+
+
+def _sensor_at(t: float) -> np.ndarray:
+    x, y, th = _robot_at(t)
+    c, s = math.cos(th), math.sin(th)
+    return np.array([x + c * MOUNT[0] - s * MOUNT[1], y + s * MOUNT[0] + c * MOUNT[1], th])
+
+
+def _urg(seed: int = 1) -> Lidar:
+    return Lidar(fov_deg=240.0, steps=682, max_range_m=5.6, range_noise_m=0.01, dropout=0.01, seed=seed)
+
+
+def _swept_run(world: World, one_pose: bool, steps: int = 30) -> tuple[int, int]:
+    """(hits taken for movers, hits seen) over `steps` cycles of the weaving robot: each scan
+    swept over the 100 ms before the cycle, its hits placed per beam; the tracker given each
+    beam's pose, or (`one_pose`) the cycle's one sensor pose as it used to be."""
+    lidar = _urg()
+    tracker = MoverTracker()
+    moving = seen = 0
+    for k in range(1, steps + 1):
+        t = 0.1 * k
+        ranges, poses = lidar.sweep(world, _sensor_at, t - lidar.period_s)
+        obs = Observation(
+            t,
+            _robot_at(t),
+            np.zeros(2),
+            np.zeros(2),
+            lidar.angles,
+            ranges,
+            lidar.hits(ranges, poses),
+            sensor=MOUNT,
+            range_max=lidar.max_range_m,
+            beam_poses=poses,
+        )
+        at = obs.sensor_pose() if one_pose else obs.sensor_poses()
+        tracked = tracker.update(t, at, obs.angles, obs.ranges, obs.hits, obs.range_max)
+        moving += len(tracked.moving)
+        seen += len(obs.hits)
+    return moving, seen
+
+
+def test_a_sweep_from_a_robot_standing_still_is_the_scan():
+    world = generate("forest", 2, seed=2)[1].world
+    lidar = Lidar(fov_deg=240.0, steps=682, max_range_m=5.6)
+    pose = np.array([-2.0, 3.0, 1.2])
+    ranges, poses = lidar.sweep(world, lambda t: pose, 0.0)
+    np.testing.assert_array_equal(ranges, lidar.scan(world, pose))
+    assert poses.shape == (682, 3) and np.all(poses == pose)
+
+
+def test_a_turning_robots_sweep_puts_the_posts_where_they_are_only_when_placed_per_beam():
+    world = World(circles=[[math.cos(a) * 2.0, math.sin(a) * 2.0, 0.1] for a in np.linspace(-2, 2, 9)])
+    lidar = Lidar(fov_deg=240.0, steps=682, max_range_m=5.6)
+
+    def turning(t):  # on the spot at 2 rad/s
+        return np.array([0.0, 0.0, 2.0 * t])
+
+    ranges, poses = lidar.sweep(world, turning, -0.05)
+    centres = world.circles[:, :2]
+
+    def off_surface(hits):
+        return np.abs(np.hypot(*(hits[:, None, :] - centres[None]).transpose(2, 0, 1)).min(axis=1) - 0.1)
+
+    assert off_surface(lidar.hits(ranges, poses)).max() < 0.01  # sectors of 43 beams: < 1 cm
+    assert off_surface(lidar.hits(ranges, poses[len(poses) // 2])).max() > 0.1  # one pose: beside
+
+
+@pytest.mark.parametrize("kind", ["barn", "forest"])
+def test_a_robot_weaving_through_fixed_posts_while_its_lidar_sweeps_sees_no_mover(kind):
+    if kind == "barn":  # BARN world 10's posts, the robot weaving up its middle
+        world = World(circles=read_world_csv(BARN_DIR / "world_010.csv").circles)
+    else:
+        world = generate("forest", 2, seed=2)[1].world
+    moving, seen = _swept_run(world, one_pose=False)
+    assert seen > 10000
+    assert moving == 0
+    if kind == "barn":
+        # the same scans cast from the cycle's one sensor pose, as the tracker did before:
+        # over a thousand hits on BARN's posts taken for movers
+        moving_one_pose, _ = _swept_run(world, one_pose=True)
+        assert moving_one_pose > 200, moving_one_pose
+
+
+def test_a_mover_is_still_told_from_the_posts_by_a_weaving_robot():
+    posts = [[2.0, 1.0, 0.1], [-1.0, 6.0, 0.1], [-3.5, 4.0, 0.15]]
+    # crossing the robot's way 4 m up, right to left at 1 m/s
+    world = World(circles=posts, movers=[[1.0, 6.5, -5.0, 6.5, 1.0, 0.2]])
+    lidar = _urg()
+    tracker = MoverTracker(horizon=1.0)
+    for k in range(1, 16):
+        t = 0.1 * k
+        ranges, poses = lidar.sweep(world, _sensor_at, t - lidar.period_s)
+        tracked = tracker.update(t, poses, lidar.angles, ranges, lidar.hits(ranges, poses), lidar.max_range_m)
+    mover = world.mover_positions(t - 0.05)[0]
+    assert len(tracked.moving) > 3
+    assert np.all(np.hypot(*(tracked.moving - mover).T) < 0.35)
+    assert np.all(np.hypot(*(tracked.fixed - mover).T) > 0.2)
+    [v] = tracked.velocities
+    assert v == pytest.approx([-1.0, 0.0], abs=0.35)
+
+
+def test_beam_poses_must_be_one_per_beam():
+    lidar = Lidar(fov_deg=240.0, steps=682, max_range_m=5.6)
+    ranges = lidar.scan(World(circles=[[2.0, 0.0, 0.1]]), (0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match=r"one \(x, y, heading\) per beam \(682, 3\), got \(10, 3\)"):
+        MoverTracker().update(0.0, np.zeros((10, 3)), lidar.angles, ranges, lidar.hits(ranges, (0, 0, 0)))
+
+
+def test_the_benchmark_sweeps_its_lidar_and_its_tracker_sees_no_mover_in_a_fixed_world():
+    """With `lidar_sweep` the benchmark's observation carries the pose each beam was cast from,
+    its hits are placed from them, and the planner's tracker, driven through BARN world 10,
+    takes none of them for a mover."""
+    from curlnav.bench.nav import BenchSetup, run_world
+    from curlnav.bench.worlds import NavWorld
+
+    nav = NavWorld(
+        name="barn-010",
+        kind="barn",
+        world=World(circles=read_world_csv(BARN_DIR / "world_010.csv").circles),
+        reference_path_m=10.0,
+    )
+    seen = []
+
+    def step(obs, planner):
+        seen.append((obs.beam_poses, obs.pose.copy(), planner.tracker.moving_hits))
+        return planner.step(obs)
+
+    res = run_world(nav, "curlnav", BenchSetup(lidar_sweep=True), step_hook=step)
+    assert res["outcome"] == "success"
+    assert all(p is not None and p.shape == (720, 3) for p, _, _ in seen)
+    # a driving robot's sweep: the first beams were cast from further back than the last
+    moved = [np.hypot(*(p[-1, :2] - p[0, :2])) for p, _, _ in seen[5:]]
+    assert max(moved) > 0.05
+    assert seen[-1][2] == 0  # hits taken for movers in the whole run (before the last step)
+
+
+def test_the_runtime_runs_the_tracker_and_hands_it_each_beams_pose():
+    """The runtime's curlnav planner tracks movers (it used to be turned off there), and the
+    cycle passes the LIDAR's pose of each beam's moment through to it."""
+    from curlnav.estimation.ekf import Estimate
+    from curlnav.runtime.config import config_from_dict
+    from curlnav.runtime.cycle import control_cycle
+
+    cfg = config_from_dict(
+        {
+            "robot": {"wheel_radius_m": 0.035, "track_m": 0.16, "ticks_per_rev": 1320.0},
+            "lidar": {"port": "/dev/ttyACM0"},
+            "imu": {"port": "/dev/ttyUSB0"},
+            "uwb": {"port": "/dev/ttyACM1"},
+            "firmware": {"port": "/dev/ttyACM2"},
+            "guidance": {"planner": "curlnav"},
+        },
+        "robot.toml",
+    )
+    cycle = control_cycle(cfg, (4.0, 0.0))
+    tracker = cycle.planner.tracker
+    assert tracker is not None
+    lidar = _urg()
+    world = World(circles=[[2.0, 0.3, 0.1]])
+    ranges, poses = lidar.sweep(world, lambda t: (0.1 * t, 0.0, 0.5 * t), 99.9)
+    est = Estimate(100.0, 0.0, 0.0, 0.05, 0.0, 0.0, 0.0, np.eye(6), {}, frozenset(), True, "")
+    cmd = cycle.step(est, lidar.hits(ranges, poses), None, (lidar.angles, ranges), poses)
+    assert not cmd.stop
+    [scan] = tracker.scans
+    assert scan.per_beam and np.array_equal(scan.ox, poses[:, 0]) and np.array_equal(scan.th, poses[:, 2])
+
+
+def test_the_runtimes_beam_poses_are_the_ones_its_hits_are_placed_from():
+    from curlnav.drivers.urg04lx import Scan
+    from curlnav.perception.lidar import LidarMount, mount_poses, scan_hits, scan_time, scan_to_hits, sweep_poses
+
+    scan = Scan(np.full(682, 2000, dtype=np.int32), 44, 1, 0, 50.0, 50.0, 0)
+    mount = LidarMount(x=0.2, y=0.05, yaw=0.1)
+
+    def pose_at(t):  # turning at 1 rad/s while driving at 0.5 m/s
+        return (0.5 * (t - 50.0), 0.0, 1.0 * (t - 50.0))
+
+    t = scan_time(scan)
+    robot = sweep_poses(scan, pose_at, t)
+    _, hits = scan_hits(scan, pose_at, None, mount)
+    np.testing.assert_array_equal(scan_to_hits(scan.ranges_mm, scan.angles, robot, mount).points, hits.points)
+    assert robot[-1, 2] - robot[0, 2] == pytest.approx(681 / 1024 * 0.1, rel=1e-6)  # the sweep's turn
+    sensor = mount_poses(robot, mount)
+    c, s = np.cos(robot[:, 2]), np.sin(robot[:, 2])
+    np.testing.assert_allclose(sensor[:, 0], robot[:, 0] + 0.2 * c - 0.05 * s)
+    np.testing.assert_allclose(sensor[:, 1], robot[:, 1] + 0.2 * s + 0.05 * c)
+    np.testing.assert_array_equal(sensor[:, 2], robot[:, 2])

@@ -1,0 +1,137 @@
+"""Mover tracker benchmark: the cost of one `MoverTracker.update` per cycle at BARN's 720 beams,
+against the tracker of an earlier git revision in the same run, on the same observations.
+
+The observations are recorded by driving the `curlnav` planner through a few BARN worlds and
+generated moving-obstacle worlds with the navigation benchmark's own world step, LIDAR and seed
+(the LIDAR swept, each beam from the pose of its moment). Both trackers are then fed the same
+cycles, each keeping its own state, timed alternately (who goes first swaps every cycle): the
+baseline with one sensor pose per scan (all it takes), the current one both ways (one pose, to
+check it answers as the baseline does, and per beam, as the planner calls it). Prints median,
+p90 and p99 of the thread's CPU time per update and writes them as JSON.
+
+    .venv/bin/python tools/bench/tracker_bench.py [--baseline REV] [--barn DIR] [--out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from curlnav.bench import nav
+from curlnav.bench.worlds import generate, load_barn_dir
+from curlnav.planners.tracking import MoverTracker
+
+ROOT = Path(__file__).resolve().parents[2]
+TRACKER_FILE = "host/curlnav/planners/tracking.py"
+
+
+def load_baseline(rev: str):
+    src = subprocess.run(
+        ["git", "-C", str(ROOT), "show", f"{rev}:{TRACKER_FILE}"], capture_output=True, text=True, check=True
+    ).stdout
+    path = Path(tempfile.mkdtemp()) / "tracking_baseline.py"
+    path.write_text(src)
+    spec = importlib.util.spec_from_file_location("tracking_baseline", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["tracking_baseline"] = module
+    spec.loader.exec_module(module)
+    return module.MoverTracker
+
+
+def record(worlds, setup: nav.BenchSetup) -> list[list]:
+    """Per world, the tracker's inputs of every cycle the planner ran."""
+    runs = []
+    for w in worlds:
+        cycles: list = []
+
+        def keep(obs, planner, cycles=cycles):
+            cycles.append(
+                (obs.time, obs.sensor_pose(), obs.sensor_poses(), obs.angles, obs.ranges, obs.hits, obs.range_max)
+            )
+            return planner.step(obs)
+
+        nav.run_world(w, "curlnav", setup, step_hook=keep)
+        runs.append(cycles)
+    return runs
+
+
+def stats(us) -> dict:
+    a = np.asarray(us, dtype=float)
+    return {
+        "updates": len(a),
+        "median_us": round(float(np.median(a)), 1),
+        "p90_us": round(float(np.percentile(a, 90)), 1),
+        "p99_us": round(float(np.percentile(a, 99)), 1),
+    }
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--baseline", default="5de0c76", help="git revision of the baseline tracker (5de0c76)")
+    ap.add_argument("--barn", default=str(ROOT.parent / "shared" / "worlds" / "barn"), help="BARN worlds directory")
+    ap.add_argument("--every", type=int, default=30, help="every K-th BARN world (30)")
+    ap.add_argument("--dynamic", type=int, default=6, help="generated moving-obstacle worlds (6)")
+    ap.add_argument("--out", default=str(ROOT / "build" / "bench" / "tracker.json"))
+    args = ap.parse_args()
+    Baseline = load_baseline(args.baseline)
+    worlds = load_barn_dir(args.barn)[:: args.every] + generate("dynamic", args.dynamic, seed=1)
+    setup = nav.BenchSetup(lidar_sweep=True)
+    runs = record(worlds, setup)
+    times: dict[str, list[float]] = {"baseline": [], "one pose": [], "per beam": []}
+    differ = 0
+    movers = {"baseline": 0, "one pose": 0, "per beam": 0}
+    for cycles in runs:
+        trackers = {"baseline": Baseline(), "one pose": MoverTracker(), "per beam": MoverTracker()}
+        names = list(trackers)
+        for k, (t, pose, poses, angles, ranges, hits, reach) in enumerate(cycles):
+            out = {}
+            for name in names[k % 3 :] + names[: k % 3]:  # who goes first rotates
+                at = poses if name == "per beam" else pose
+                c0 = time.thread_time_ns()
+                out[name] = trackers[name].update(t, at, angles, ranges, hits, reach)
+                times[name].append((time.thread_time_ns() - c0) / 1e3)
+                movers[name] += len(out[name].moving)
+            a, b = out["baseline"], out["one pose"]
+            if not (np.array_equal(a.moving, b.moving) and np.array_equal(a.predicted, b.predicted)):
+                differ += 1
+    result = {
+        "baseline": args.baseline,
+        "worlds": len(worlds),
+        "beams": setup.lidar_beams,
+        "cpu": {name: stats(v) for name, v in times.items()},
+        "mover_hits": movers,
+        "cycles_one_pose_differs_from_baseline": differ,
+    }
+    print(f"mover tracker update, {len(worlds)} worlds, {setup.lidar_beams} beams, thread CPU time per update")
+    print(f"{'':28s} {'updates':>8s} {'median us':>10s} {'p90 us':>8s} {'p99 us':>8s} {'mover hits':>10s}")
+    for name, label in (
+        ("baseline", f"baseline {args.baseline}, one pose"),
+        ("one pose", "current, one pose"),
+        ("per beam", "current, per-beam poses"),
+    ):
+        r = result["cpu"][name]
+        print(
+            f"{label:28s} {r['updates']:8d} {r['median_us']:10.1f} {r['p90_us']:8.1f} {r['p99_us']:8.1f} "
+            f"{movers[name]:10d}"
+        )
+    speedup = result["cpu"]["baseline"]["median_us"] / result["cpu"]["per beam"]["median_us"]
+    print(f"median speed-up, per beam against the baseline: {speedup:.2f}x")
+    print(f"cycles where the current tracker given one pose answers otherwise than the baseline: {differ}")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
