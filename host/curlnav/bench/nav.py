@@ -60,7 +60,6 @@ class BenchSetup:
     # hits placed from those poses and the observation carrying them (`beam_poses`). Off (the
     # benchmark's tables): the whole scan from the cycle's pose, movers from the cycle's time on.
     lidar_sweep: bool = False
-    lidar_sectors: int = 8  # the sweep is cast in this many runs of beams, each from one pose
     seed: int = 0
     planner_settings: tuple[tuple[str, float], ...] = ()  # overrides of the planner's defaults
 
@@ -82,18 +81,13 @@ def world_seed(seed: int, name: str) -> int:
     return zlib.crc32(f"{seed}:{name}".encode())
 
 
-def _between(before: np.ndarray, now: np.ndarray, t: float, dt: float):
-    """`pose_at(time)` over the cycle that ended at `t`: from `before` (at t - dt) to `now`, in
-    a straight line, the heading the short way round."""
-    turn = math.remainder(float(now[2] - before[2]), 2 * math.pi)
-
-    def pose_at(when: float) -> np.ndarray:
-        f = min(1.0, max(0.0, 1.0 + (when - t) / dt))
-        p = before + f * (now - before)
-        p[2] = before[2] + f * turn
-        return p
-
-    return pose_at
+def _between(before: np.ndarray, now: np.ndarray, when: np.ndarray, t: float, dt: float) -> np.ndarray:
+    """Poses (len(when), 3) at the times `when` of the cycle that ended at `t`: from `before`
+    (at t - dt) to `now` in a straight line, the heading the short way round."""
+    f = np.clip(1.0 + (np.asarray(when) - t) / dt, 0.0, 1.0)[:, None]
+    step = now - before
+    step[2] = math.remainder(float(step[2]), 2 * math.pi)
+    return before + f * step
 
 
 def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: bool = False, step_hook=None) -> dict:
@@ -138,9 +132,8 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: 
         pose = np.array(state.pose)
         beam_poses = None
         if setup.lidar_sweep:
-            ranges, beam_poses = lidar.sweep(
-                nav.world, _between(before, pose, k * dt, dt), k * dt - dt, setup.lidar_sectors
-            )
+            beam_poses = _between(before, pose, k * dt - dt + lidar.beam_offsets_s, k * dt, dt)
+            ranges = lidar.sweep(nav.world, beam_poses, k * dt - dt)
             hits = lidar.hits(ranges, beam_poses)
         else:
             ranges = lidar.scan(nav.world, pose, k * dt)

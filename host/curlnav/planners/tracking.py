@@ -217,17 +217,18 @@ class MoverTracker:
         not. Each beam starts where the sensor was at its moment (`_Scan`)."""
         x, y, th = scan.ref
         dx, dy = hits[:, 0] - x, hits[:, 1] - y
-        idx = np.rint(((np.arctan2(dy, dx) - th - scan.a0) % _TAU) / scan.res).astype(np.intp)
         n = scan.n
         if scan.per_beam:
-            # The beam towards a hit, from its own pose: the one whose pose and angle point at
-            # it. Seen from the middle beam's pose it is a few beams off (the robot turned and
-            # moved meanwhile); from that beam's pose again it is right (the sweep is fast
-            # against the robot: each pass shrinks the error some twentyfold).
+            # The beam towards a hit: the one whose world direction (its pose's heading plus its
+            # angle, increasing along the sweep) is the hit's bearing. The bearing from the
+            # middle beam's start first, then from the start of the beam found (the robot moved
+            # a few centimetres during the sweep; its turn is in the directions already).
             for _ in range(2):
+                idx = scan.beam_towards(np.arctan2(dy, dx))
                 j = idx.clip(0, n - 1)
                 dx, dy = hits[:, 0] - scan.ox[j], hits[:, 1] - scan.oy[j]
-                idx = np.rint(((np.arctan2(dy, dx) - scan.th[j] - scan.a0) % _TAU) / scan.res).astype(np.intp)
+        else:
+            idx = np.rint(((np.arctan2(dy, dx) - th - scan.a0) % _TAU) / scan.res).astype(np.intp)
         r = np.sqrt(dx * dx + dy * dy)
         # The beam at the hit's bearing first: for almost every hit of a fixed world it stops
         # at or before the hit, and the rest need not be looked at.
@@ -270,7 +271,23 @@ class _Scan:
     scan nothing was seen free), its beams' starts (one pose, or one per beam), and, when first
     asked, the cells of its hits."""
 
-    __slots__ = ("t", "hits", "a0", "res", "n", "far", "ref", "per_beam", "ox", "oy", "th", "pox", "poy", "_cells")
+    __slots__ = (
+        "t",
+        "hits",
+        "a0",
+        "res",
+        "n",
+        "far",
+        "ref",
+        "per_beam",
+        "ox",
+        "oy",
+        "th",
+        "phi",
+        "pox",
+        "poy",
+        "_cells",
+    )
 
     def __init__(self, t: float, pose, angles, ranges, hits: np.ndarray):
         self.t, self.hits = t, hits
@@ -282,17 +299,34 @@ class _Scan:
         pad = np.full(MAX_SIDE, -np.inf)
         self.far = np.concatenate([pad, np.where(np.isfinite(far), far, np.inf), pad])
         poses = np.asarray(pose, dtype=float)
+        if poses.ndim == 2 and poses.shape != (n, 3):
+            raise ValueError(f"beam poses must be one (x, y, heading) per beam ({n}, 3), got {poses.shape}")
+        phi = np.unwrap(poses[:, 2]) + angles if poses.ndim == 2 else None  # each beam's world direction
+        if phi is not None and not np.all(np.diff(phi) > 0):
+            # poses turning faster than the mirror (an estimate that jumped mid-sweep): the
+            # beams are not in order, and the scan counts as taken from its middle beam's pose
+            poses = poses[n // 2]
         self.per_beam = poses.ndim == 2
         if self.per_beam:
-            if poses.shape != (n, 3):
-                raise ValueError(f"beam poses must be one (x, y, heading) per beam ({n}, 3), got {poses.shape}")
             self.ox, self.oy, self.th = poses[:, 0].copy(), poses[:, 1].copy(), poses[:, 2].copy()
+            self.phi = phi
             self.pox = np.pad(self.ox, MAX_SIDE, mode="edge")
             self.poy = np.pad(self.oy, MAX_SIDE, mode="edge")
             self.ref = tuple(float(v) for v in poses[n // 2])
         else:
             self.ref = tuple(float(v) for v in poses[:3])
         self._cells: np.ndarray | None = None
+
+    def beam_towards(self, bearing: np.ndarray) -> np.ndarray:
+        """The index of the beam pointing nearest `bearing` (world frame, rad); -1 or n for a
+        bearing outside the scan by more than half a beam."""
+        phi, n = self.phi, self.n
+        b = phi[0] + (bearing - phi[0] + 0.5 * self.res) % _TAU - 0.5 * self.res
+        j = np.searchsorted(phi, b).clip(1, n - 1)
+        j -= (b - phi[j - 1]) < (phi[j] - b)
+        j[b > phi[-1] + 0.5 * self.res] = n
+        j[b < phi[0] - 0.5 * self.res] = -1
+        return j
 
     def cells(self, cell: float) -> np.ndarray:
         """The sorted keys of the `cell`-sized cells its hits are in."""

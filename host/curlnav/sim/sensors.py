@@ -86,23 +86,22 @@ class Lidar:
         returns nothing (out of range, below the minimum range, or dropped)."""
         return self._finish(self._cast(world, pose, t, slice(0, self.steps)))
 
-    def sweep(self, world: World, pose_at, t: float = 0.0, sectors: int = 16) -> tuple[np.ndarray, np.ndarray]:
-        """A scan whose first beam is measured at time `t` and beam i `beam_offsets_s[i]` later,
-        each from the sensor's pose then: `pose_at(time)` = (x, y, heading). The beams are cast
-        in `sectors` runs, each from the pose at its middle beam's moment. Returns the ranges
-        (steps,) as `scan` does and the pose each beam was cast from (steps, 3): what
-        `hits(ranges, poses)` places them from, and the `Observation.beam_poses`."""
-        if sectors < 1:
-            raise _bad("lidar", "sectors", f"must be >= 1, got {sectors}")
-        bounds = np.linspace(0, self.steps, min(sectors, self.steps) + 1).round().astype(int)
-        r = np.empty(self.steps)
-        poses = np.empty((self.steps, 3))
-        for a, b in zip(bounds[:-1], bounds[1:]):
-            mid = t + 0.5 * (self.beam_offsets_s[a] + self.beam_offsets_s[b - 1])
-            pose = np.asarray(pose_at(mid), dtype=float)[:3]
-            r[a:b] = self._cast(world, pose, t, slice(a, b))
-            poses[a:b] = pose
-        return self._finish(r), poses
+    def sweep(self, world: World, poses, t: float = 0.0) -> np.ndarray:
+        """Ranges (steps,) as `scan` gives them, of a scan whose first beam is measured at time
+        `t` and beam i `beam_offsets_s[i]` later, each from its own sensor pose `poses[i]`
+        (steps, 3): where a robot that drives and turns during the sweep had its sensor then.
+        `hits(ranges, poses)` places the returns from the same poses."""
+        poses = np.asarray(poses, dtype=float)
+        if poses.shape != (self.steps, 3):
+            raise ValueError(f"sweep poses must be one (x, y, heading) per beam ({self.steps}, 3), got {poses.shape}")
+        origins = poses[:, :2]
+        phi = np.unwrap(poses[:, 2]) + self.angles  # each beam's direction in the world frame
+        dirs = np.column_stack([np.cos(phi), np.sin(phi)])
+        r = _cast_circles_per_beam(origins, phi, world.hard_circles(), self.max_range_m)
+        r = np.minimum(r, _cast_segments(origins[:, None, :], dirs, world.all_segments))
+        if world.has_movers:
+            r = np.minimum(r, self._cast_movers(world, origins[:, None, :], dirs, t + self.beam_offsets_s))
+        return self._finish(r)
 
     def _cast(self, world: World, pose, t: float, beams: slice) -> np.ndarray:
         """Distance along beams `beams` to the first thing each meets, from one pose, inf if none."""
@@ -128,8 +127,8 @@ class Lidar:
 
     def _cast_movers(self, world: World, origin: np.ndarray, dirs: np.ndarray, times: np.ndarray) -> np.ndarray:
         """Distance along each beam to the first mover it meets where the mover is at the beam's
-        own time (`times`, one per beam), inf if none. Movers are few: every (mover, beam) pair
-        is tested."""
+        own time (`times`, one per beam), inf if none; `origin` (2,), or (beams, 1, 2) one per
+        beam. Movers are few: every (mover, beam) pair is tested."""
         centres = world.mover_positions(times)  # (beams, M, 2)
         oc = centres - origin
         r = world.movers[:, 5]
@@ -205,18 +204,72 @@ def _cast_circles(
     return t_min
 
 
+def _cast_circles_per_beam(origins: np.ndarray, phi: np.ndarray, circles: np.ndarray, reach: float) -> np.ndarray:
+    """Distance along each beam to the first circle it meets, inf if none, each beam from its
+    own origin (R, 2) in its own world direction `phi` (R,, increasing: the mirror turns faster
+    than the robot). As `_cast_circles`: a circle is tested only against the beams whose
+    direction is within its angular half-width, widened by how far the origins spread, of its
+    bearing from the middle origin; a circle that close to the origins against every beam."""
+    steps = len(phi)
+    t_min = np.full(steps, np.inf)
+    if len(circles) == 0:
+        return t_min
+    ref = origins[steps // 2]
+    spread = float(np.hypot(*(origins - ref).T).max())
+    oc = circles[:, :2] - ref
+    d = np.hypot(oc[:, 0], oc[:, 1])
+    r = circles[:, 2]
+    keep = np.flatnonzero(d - r - spread < reach)
+    near = keep[d[keep] <= r[keep] + 2 * spread + 1e-9]
+    far = keep[d[keep] > r[keep] + 2 * spread + 1e-9]
+    pairs_ray, pairs_circle = [np.repeat(np.arange(steps), len(near))], [np.tile(near, steps)]
+    if not np.all(np.diff(phi) > 0):  # a robot turning faster than the mirror: every pair
+        pairs_ray.append(np.repeat(np.arange(steps), len(far)))
+        pairs_circle.append(np.tile(far, steps))
+    elif len(far):
+        bearing = np.arctan2(oc[far, 1], oc[far, 0])
+        half = np.arcsin(np.minimum(1.0, (r[far] + spread) / d[far]))
+        for turns in range(
+            int(np.floor((phi[0] - np.pi) / (2 * np.pi))), int(np.ceil((phi[-1] + np.pi) / (2 * np.pi))) + 1
+        ):
+            b = bearing + 2 * np.pi * turns
+            lo = np.searchsorted(phi, b - half, side="left")
+            hi = np.searchsorted(phi, b + half, side="right")
+            count = hi - lo
+            total = int(count.sum())
+            if total == 0:
+                continue
+            first = np.repeat(lo, count)
+            offset = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
+            pairs_ray.append(first + offset)
+            pairs_circle.append(np.repeat(far, count))
+    ray = np.concatenate(pairs_ray)
+    idx = np.concatenate(pairs_circle)
+    if len(ray) == 0:
+        return t_min
+    c = circles[idx, :2] - origins[ray]
+    b = np.cos(phi[ray]) * c[:, 0] + np.sin(phi[ray]) * c[:, 1]
+    cc = c[:, 0] ** 2 + c[:, 1] ** 2
+    disc = b * b - cc + r[idx] ** 2
+    ok = (disc >= 0) & (b > 0)
+    t = np.where(cc <= r[idx] ** 2, 0.0, np.where(ok, b - np.sqrt(np.where(ok, disc, 0.0)), np.inf))
+    np.minimum.at(t_min, ray, t)  # the sensor inside a circle: blind on that beam
+    return t_min
+
+
 def _cast_segments(origin: np.ndarray, dirs: np.ndarray, segs: np.ndarray) -> np.ndarray:
-    """Distance along each unit ray (R, 2) to the first segment (S, 4) it crosses, inf if none."""
+    """Distance along each unit ray (R, 2) to the first segment (S, 4) it crosses, inf if none;
+    `origin` (2,) for every ray, or (R, 1, 2) one per ray."""
     if len(segs) == 0:
         return np.full(len(dirs), np.inf)
-    p = segs[:, :2] - origin  # (S, 2) segment start from sensor
+    p = segs[:, :2] - origin  # (S, 2) or (R, S, 2) segment start from sensor
     e = segs[:, 2:] - segs[:, :2]  # (S, 2) segment direction
     dx, dy = dirs[:, 0:1], dirs[:, 1:2]  # (R, 1)
     denom = dx * e[None, :, 1] - dy * e[None, :, 0]  # cross(d, e)
-    cross_pe = p[:, 0] * e[:, 1] - p[:, 1] * e[:, 0]  # cross(p, e)
-    cross_pd = p[None, :, 0] * dy - p[None, :, 1] * dx  # cross(p, d)
+    cross_pe = p[..., 0] * e[:, 1] - p[..., 1] * e[:, 0]  # cross(p, e)
+    cross_pd = p[..., 0] * dy - p[..., 1] * dx  # cross(p, d)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = cross_pe[None, :] / denom
+        t = cross_pe / denom
         u = cross_pd / denom
     ok = (denom != 0) & (t >= 0) & (u >= 0) & (u <= 1)
     return np.where(ok, t, np.inf).min(axis=1)
