@@ -301,8 +301,8 @@ class _Scan:
         poses = np.asarray(pose, dtype=float)
         if poses.ndim == 2 and poses.shape != (n, 3):
             raise ValueError(f"beam poses must be one (x, y, heading) per beam ({n}, 3), got {poses.shape}")
-        phi = np.unwrap(poses[:, 2]) + angles if poses.ndim == 2 else None  # each beam's world direction
-        if phi is not None and not np.all(np.diff(phi) > 0):
+        phi = np.unwrap(poses[:, 2]) + angles if poses.ndim == 2 else angles  # each beam's world direction
+        if poses.ndim == 2 and not np.all(np.diff(phi) > 0):
             # poses turning faster than the mirror (an estimate that jumped mid-sweep): the
             # beams are not in order, and the scan counts as taken from its middle beam's pose
             poses = poses[n // 2]
