@@ -363,7 +363,6 @@ def test_replay_says_when_the_log_lacks_the_soft_hits_a_cycle_had(tmp_path, caps
 
 
 def test_replay_rebuilds_the_runs_own_planner_from_its_configuration(tmp_path, capsys):
-    from curlnav.perception.lidar import scan_hits
     from curlnav.runtime.config import config_from_dict
     from curlnav.runtime.cycle import control_cycle
 
@@ -381,17 +380,30 @@ def test_replay_rebuilds_the_runs_own_planner_from_its_configuration(tmp_path, c
     cycle = control_cycle(config, TARGET)
     mount = LidarMount(config.lidar.mount_x_m, config.lidar.mount_y_m, math.radians(5.0))
     rec = McapRecorder(tmp_path / "run.mcap", TARGET, cycle.guidance.config, mount=mount, runtime_config=config)
+    from curlnav.estimation.history import PoseHistory
+    from curlnav.perception.lidar import mount_poses, scan_time, scan_to_hits, sweep_poses
+
+    history = PoseHistory()
     for k in range(25):  # the way the runtime calls its cycle (loop.Runtime.step)
         t = 5.0 + 0.1 * k
         ranges = np.full(682, 4000, dtype=np.int32)
         ranges[300:380] = 900 - 10 * k  # something ahead, closing in
         ranges[:3] = 5
         scan = Scan(ranges, 44, 1, 0, t - 0.02, t - 0.02, k)
-        est = _estimate(t, 0.03 * k, 0.0, 0.01 * k)
-        _, seen = scan_hits(scan, lambda _t: (est.x, est.y, est.theta), None, mount)
+        est = _estimate(t, 0.03 * k, 0.0, 0.3 * k)  # turning at 3 rad/s: each beam's pose matters
+        history.add(est.t, est.x, est.y, est.theta)
+
+        def pose_at(when, est=est):
+            try:
+                return history.at(when)
+            except ValueError:
+                return est.x, est.y, est.theta
+
+        robot = sweep_poses(scan, pose_at, scan_time(scan))
+        seen = scan_to_hits(scan.ranges_mm, scan.angles, robot, mount)
         beams = scan.ranges_mm / 1000.0
         beams[scan.ranges_mm < 20] = np.nan
-        cmd = cycle.step(est, seen.points, None, (scan.angles + mount.yaw, beams))
+        cmd = cycle.step(est, seen.points, None, (scan.angles + mount.yaw, beams), mount_poses(robot, mount))
         rec.command(t, cmd)
         rec.cycle(t, scan, est, seen.points, cmd, cycle.last_result)
     rec.close()

@@ -80,6 +80,7 @@ class MoverTracker:
         self.coast = coast
         self.near_old = near_old
         self.gap, self.max_size, self.min_speed = gap, max_size, min_speed
+        self._taus = np.linspace(0.0, horizon, 5)[1:, None, None]  # the horizon's moments
         self.reset()
 
     def reset(self) -> None:
@@ -114,7 +115,8 @@ class MoverTracker:
         if on_free.any():  # few: the near test only for those
             on_free[on_free] = ~self._near(hits[on_free], old)
         # Segments along the scan: consecutive hits closer than `gap`.
-        step = np.hypot(*np.diff(hits, axis=0).T)
+        d = hits[1:] - hits[:-1]
+        step = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
         starts = np.concatenate([[0], np.flatnonzero(step > self.gap) + 1, [len(hits)]])
         moving = np.zeros(len(hits), dtype=bool)
         hit_v = np.zeros((len(hits), 2))
@@ -186,8 +188,7 @@ class MoverTracker:
 
     def _ahead(self, seg: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Copies of a mover's hits where they will be at a few moments of the horizon."""
-        taus = np.linspace(0.0, self.horizon, 5)[1:]
-        return (seg[None, :, :] + taus[:, None, None] * v).reshape(-1, 2)
+        return (seg[None, :, :] + self._taus * v).reshape(-1, 2)
 
     def _scan_before(self, when: float):
         """The newest kept scan taken at or before `when`."""
@@ -225,7 +226,7 @@ class MoverTracker:
             # a few centimetres during the sweep; its turn is in the directions already).
             for _ in range(2):
                 idx = scan.beam_towards(np.arctan2(dy, dx))
-                j = idx.clip(0, n - 1)
+                j = np.minimum(np.maximum(idx, 0), n - 1)
                 dx, dy = hits[:, 0] - scan.ox[j], hits[:, 1] - scan.oy[j]
         else:
             idx = np.rint(((np.arctan2(dy, dx) - th - scan.a0) % _TAU) / scan.res).astype(np.intp)
@@ -245,7 +246,7 @@ class MoverTracker:
             return free
         # Beams either side within free_margin of the point, at least one, at most MAX_SIDE.
         rc = r[cand]
-        side = np.clip(np.ceil(np.arctan2(self.free_margin, rc) / scan.res), 1, MAX_SIDE)
+        side = np.minimum(np.maximum(np.ceil(np.arctan2(self.free_margin, rc) / scan.res), 1), MAX_SIDE)
         j = idx[cand, None] + _SIDES[None, :]  # padded indices of the 2 MAX_SIDE + 1 beams round each
         seen = scan.far[j]  # outside the scan: -inf, not free
         if scan.per_beam:  # each beam's distance to the point from its own start
@@ -301,8 +302,12 @@ class _Scan:
         poses = np.asarray(pose, dtype=float)
         if poses.ndim == 2 and poses.shape != (n, 3):
             raise ValueError(f"beam poses must be one (x, y, heading) per beam ({n}, 3), got {poses.shape}")
-        phi = np.unwrap(poses[:, 2]) + angles if poses.ndim == 2 else angles  # each beam's world direction
-        if poses.ndim == 2 and not np.all(np.diff(phi) > 0):
+        phi = angles
+        if poses.ndim == 2:  # each beam's world direction, the headings unwrapped round the middle's
+            th = poses[:, 2]
+            mid = th[n // 2]
+            phi = (th - mid + math.pi) % _TAU + (mid - math.pi) + angles
+        if poses.ndim == 2 and not (phi[1:] > phi[:-1]).all():
             # poses turning faster than the mirror (an estimate that jumped mid-sweep): the
             # beams are not in order, and the scan counts as taken from its middle beam's pose
             poses = poses[n // 2]
@@ -310,22 +315,21 @@ class _Scan:
         if self.per_beam:
             self.ox, self.oy, self.th = poses[:, 0].copy(), poses[:, 1].copy(), poses[:, 2].copy()
             self.phi = phi
-            self.pox = np.pad(self.ox, MAX_SIDE, mode="edge")
-            self.poy = np.pad(self.oy, MAX_SIDE, mode="edge")
+            self.pox = np.concatenate([np.full(MAX_SIDE, self.ox[0]), self.ox, np.full(MAX_SIDE, self.ox[-1])])
+            self.poy = np.concatenate([np.full(MAX_SIDE, self.oy[0]), self.oy, np.full(MAX_SIDE, self.oy[-1])])
             self.ref = tuple(float(v) for v in poses[n // 2])
         else:
             self.ref = tuple(float(v) for v in poses[:3])
         self._cells: np.ndarray | None = None
 
     def beam_towards(self, bearing: np.ndarray) -> np.ndarray:
-        """The index of the beam pointing nearest `bearing` (world frame, rad); -1 or n for a
+        """The index of the beam pointing nearest `bearing` (world frame, rad); n for a
         bearing outside the scan by more than half a beam."""
         phi, n = self.phi, self.n
         b = phi[0] + (bearing - phi[0] + 0.5 * self.res) % _TAU - 0.5 * self.res
-        j = np.searchsorted(phi, b).clip(1, n - 1)
+        j = np.minimum(np.maximum(np.searchsorted(phi, b), 1), n - 1)
         j -= (b - phi[j - 1]) < (phi[j] - b)
         j[b > phi[-1] + 0.5 * self.res] = n
-        j[b < phi[0] - 0.5 * self.res] = -1
         return j
 
     def cells(self, cell: float) -> np.ndarray:

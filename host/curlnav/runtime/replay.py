@@ -61,6 +61,29 @@ def _beams(scan: dict, yaw: float):
     return angles + yaw, ranges
 
 
+def _beam_poses(scan: dict, host_time: float, history, est, mount):
+    """The LIDAR's world pose at each beam's moment of a logged /scan, as the runtime gave them
+    to its planner: the driver's scan rebuilt from the message (its steps from the angles), each
+    beam's robot pose from the run's estimates so far (`history`, as the runtime kept it)."""
+    from curlnav.drivers.urg04lx import FRONT_STEP, STEPS_PER_TURN, Scan
+    from curlnav.perception.lidar import mount_poses, scan_time, sweep_poses
+
+    ranges = np.asarray(scan["ranges"], dtype=float)
+    n = len(ranges)
+    step = 2.0 * math.pi / STEPS_PER_TURN
+    cluster = max(1, round((scan["end_angle"] - scan["start_angle"]) / step / (n - 1))) if n > 1 else 1
+    first = round(scan["start_angle"] / step + FRONT_STEP - (cluster - 1) / 2.0)
+    raw = Scan(np.round(ranges * 1000.0), first, cluster, 0, host_time, host_time, 0)
+
+    def pose_at(t):
+        try:
+            return history.at(t)
+        except ValueError:
+            return est.x, est.y, est.theta
+
+    return mount_poses(sweep_poses(raw, pose_at, scan_time(raw)), mount)
+
+
 def replay(path: str | Path):
     """(times, recorded (K, 2), replayed (K, 2), poses (K, 3), all hit points, modes, meta) of
     a log; meta is the run's metadata plus "soft_hits_not_logged": the replayed cycles whose
@@ -88,8 +111,13 @@ def replay(path: str | Path):
     meta["soft_hits_not_logged"] = 0
     runtime = logged_config(meta)
     if runtime is not None:
+        from curlnav.estimation.history import PoseHistory
+        from curlnav.perception.lidar import LidarMount
+
         cycle = control_cycle(runtime, meta["target"], cfg)
         yaw = math.radians(runtime.lidar.mount_yaw_deg)
+        mount = LidarMount(runtime.lidar.mount_x_m, runtime.lidar.mount_y_m, yaw)
+        history = PoseHistory()  # the runtime's, rebuilt from the estimates as it kept them
         meta["cycle"] = f"the run's own ({runtime.guidance.planner} planner)"
     else:
         cycle = ControlCycle(meta["target"], config=cfg, cruise=1.0, ttl_ms=300)
@@ -101,9 +129,13 @@ def replay(path: str | Path):
         rec = commands[t]
         est = LoggedEstimate(p["t"], p["x"], p["y"], p["theta"], p["v"], True, "")
         if runtime is not None:  # the run's cycle, called as the runtime called it
+            history.add(est.t, est.x, est.y, est.theta)
             scan = scans.get(round(p["scan_time"] * 1e9)) if "scan_time" in p else None
-            beams = _beams(scan, yaw) if scan is not None else None
-            cmd = cycle.step(est, hits.get(t), soft.get(t), beams)
+            beams = beam_poses = None
+            if scan is not None:
+                beams = _beams(scan, yaw)
+                beam_poses = _beam_poses(scan, p["scan_time"], history, est, mount)
+            cmd = cycle.step(est, hits.get(t), soft.get(t), beams, beam_poses)
         else:
             if t not in hits or rec["stop"] or rec["mode"] not in ("sparse", "dense"):
                 continue
