@@ -44,6 +44,15 @@ class WallTimer:
 WALL = WallTimer()
 
 
+def close_quietly(ser) -> None:
+    """Close a serial port whose device may already be gone: an unplugged port can raise on
+    close, and there is nothing left to do about it but drop the handle."""
+    try:
+        ser.close()
+    except (serial.SerialException, OSError):
+        pass
+
+
 class SerialLink:
     def __init__(self, port: str, baudrate: int, timeout: float, logger: logging.Logger | None = None, timer=WALL):
         if timeout <= 0:
@@ -70,10 +79,7 @@ class SerialLink:
     def close(self) -> None:
         self._buf.clear()
         if self._ser is not None:
-            try:
-                self._ser.close()
-            except (serial.SerialException, OSError):
-                pass
+            close_quietly(self._ser)
             self._ser = None
 
     def _require(self) -> serial.Serial:

@@ -12,6 +12,7 @@ from typing import Protocol
 
 import serial
 
+from curlnav.drivers._link import close_quietly
 from curlnav.protocol import PROTOCOL_VERSION, Hello, HelloReply, StreamDecoder, Telemetry, encode, next_seq
 from curlnav.runtime.clock import WallClock
 from curlnav.runtime.cycle import WheelCommand
@@ -195,9 +196,6 @@ class FirmwarePort:
             self._reader.join(timeout=1.0)
         self._reader = None
         if self._ser is not None:
-            try:
-                self._ser.close()
-            except (serial.SerialException, OSError):
-                pass
+            close_quietly(self._ser)
         self._ser = None
         self.hello = None
