@@ -239,21 +239,11 @@ class MountedLidar:
     sensor, the hits in the world frame."""
 
     def __init__(self, nav, setup, mount: tuple[float, float, float]):
-        from curlnav.bench.nav import world_seed
-        from curlnav.sim.sensors import Lidar
+        from curlnav.bench.nav import world_lidar
 
         self.world = nav.world
         self.mount = mount
-        self.lidar = Lidar(
-            fov_deg=setup.lidar_fov_deg,
-            steps=setup.lidar_beams,
-            min_range_m=setup.lidar_min_m,
-            max_range_m=setup.lidar_max_m,
-            rate_hz=1.0 / setup.control_dt,
-            range_noise_m=setup.lidar_noise_m,
-            dropout=setup.lidar_dropout,
-            seed=world_seed(setup.seed, nav.name),
-        )
+        self.lidar = world_lidar(setup, nav.name)  # the benchmark's own, with its seed
         self.angles = self.lidar.angles + mount[2]
 
     def __call__(self, obs, planner):

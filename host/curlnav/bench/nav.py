@@ -76,13 +76,10 @@ def world_seed(seed: int, name: str) -> int:
     return zlib.crc32(f"{seed}:{name}".encode())
 
 
-def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: bool = False, step_hook=None) -> dict:
-    """One run of `planner_name` in `nav`; returns the per-world result (a JSON-ready dict).
-    `step_hook(obs, planner)`, if given, is called instead of `planner.step(obs)` (and must
-    return its command): `curlnav bench steptime` times a baseline on the same observations."""
-    robot = setup.robot
-    planner = make_planner(planner_name, robot, dict(setup.planner_settings))
-    lidar = Lidar(
+def world_lidar(setup: BenchSetup, world_name: str) -> Lidar:
+    """The setup's LIDAR for one world: a scan a control cycle, its noise and dropouts seeded
+    by the world's name (so every planner, and every baseline, sees the same draws there)."""
+    return Lidar(
         fov_deg=setup.lidar_fov_deg,
         steps=setup.lidar_beams,
         min_range_m=setup.lidar_min_m,
@@ -90,8 +87,17 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: 
         rate_hz=1.0 / setup.control_dt,
         range_noise_m=setup.lidar_noise_m,
         dropout=setup.lidar_dropout,
-        seed=world_seed(setup.seed, nav.name),
+        seed=world_seed(setup.seed, world_name),
     )
+
+
+def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: bool = False, step_hook=None) -> dict:
+    """One run of `planner_name` in `nav`; returns the per-world result (a JSON-ready dict).
+    `step_hook(obs, planner)`, if given, is called instead of `planner.step(obs)` (and must
+    return its command): `curlnav bench steptime` times a baseline on the same observations."""
+    robot = setup.robot
+    planner = make_planner(planner_name, robot, dict(setup.planner_settings))
+    lidar = world_lidar(setup, nav.name)
     plant = MotorPlant(cruise_speed=robot.max_speed, gamma=setup.motor_gamma)
     plant.reset()
     footprint = Footprint(robot.length, robot.width)
