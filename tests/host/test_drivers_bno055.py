@@ -10,7 +10,7 @@ from curlnav.drivers import DeviceDisconnected, DeviceStatusError, DeviceTimeout
 from curlnav.drivers import bno055 as b
 from curlnav.drivers.bno055 import Bno055, Calibration, CalibrationStatus
 from curlnav.drivers.fakes.bno import FakeBno055
-from curlnav.drivers.fakes.clock import WaitClock
+from curlnav.drivers.fakes.clock import WaitClock, time_to_give_up
 
 pytestmark = pytest.mark.timeout(20)
 UPTIME_S = 86400.0 * 5 + 17.25  # the driver's clock at a robot's uptime, not at 0
@@ -170,11 +170,7 @@ def test_silence_is_a_timeout_after_every_attempt_and_no_later(fake):
     timer = WaitClock(start=UPTIME_S)
     with Bno055(fake.path, timeout=0.1, timer=timer) as imu:
         assert imu.heading_deg() == pytest.approx(123.4375)
-        fake.silent = True
-        t0 = timer.now()
-        with pytest.raises(DeviceTimeout, match="after 4 attempts"):
-            imu.heading_deg()
-        elapsed = timer.now() - t0
+        elapsed = time_to_give_up(fake, imu.heading_deg, timer.now, match="after 4 attempts")
     assert 4 * 0.1 - 1e-6 <= elapsed <= 4 * (0.1 + 0.005) + 1e-9, elapsed
 
 

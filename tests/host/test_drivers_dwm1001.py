@@ -8,7 +8,7 @@ import pytest
 
 from curlnav.drivers import DeviceDisconnected, DeviceStatusError, DeviceTimeout, DriverError
 from curlnav.drivers.dwm1001 import Dwm1001, parse_position_line
-from curlnav.drivers.fakes.clock import WaitClock
+from curlnav.drivers.fakes.clock import WaitClock, time_to_give_up
 from curlnav.drivers.fakes.dwm import FakeDwm1001
 
 pytestmark = pytest.mark.timeout(20)
@@ -125,11 +125,7 @@ def test_silence_is_a_timeout_at_its_deadline(fake):
     timer = WaitClock(start=UPTIME_S)
     with Dwm1001(fake.path, timeout=0.3, timer=timer) as uwb:
         assert uwb.pos_get().quality == 77
-        fake.silent = True
-        t0 = timer.now()
-        with pytest.raises(DeviceTimeout, match="return value"):
-            uwb.pos_get()
-        elapsed = timer.now() - t0
+        elapsed = time_to_give_up(fake, uwb.pos_get, timer.now, match="return value")
     assert 0.3 - 1e-6 <= elapsed <= 0.3 + 0.005, elapsed
 
 
@@ -140,12 +136,8 @@ def test_silent_stream_is_a_timeout_at_its_deadline(fake):
     with Dwm1001(fake.path, timeout=0.3, timer=timer) as uwb:
         uwb.start_stream("lep")
         uwb.read_position()
-        fake.silent = True
-        with pytest.raises(DeviceTimeout, match="no position line within 0.3 s"):
-            for _ in range(200):  # lines already buffered still arrive
-                t0 = timer.now()
-                uwb.read_position()
-        elapsed = timer.now() - t0
+        # lines already buffered still arrive
+        elapsed = time_to_give_up(fake, uwb.read_position, timer.now, match="no position line within 0.3 s", tries=200)
     assert 0.3 - 1e-6 <= elapsed <= 0.3 + 0.005, elapsed
 
 

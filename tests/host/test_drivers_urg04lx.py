@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from curlnav.drivers import ChecksumError, DeviceDisconnected, DeviceStatusError, DeviceTimeout, DriverError
 from curlnav.drivers import urg04lx as scip
-from curlnav.drivers.fakes.clock import WaitClock
+from curlnav.drivers.fakes.clock import WaitClock, time_to_give_up
 from curlnav.drivers.fakes.urg import N_STEPS, FakeUrg04lx, LogReplay, RaycastSource
 from curlnav.drivers.urg04lx import Urg04lx
 
@@ -247,12 +247,8 @@ def test_silence_is_a_timeout_at_its_deadline_not_a_hang(fake):
     with Urg04lx(fake.path, timeout=0.5, timer=timer) as urg:
         urg.start()
         urg.read_scan()
-        fake.silent = True
-        with pytest.raises(DeviceTimeout, match="no complete scan within 0.5 s"):
-            for _ in range(200):  # scans already in the pty buffer still arrive
-                t0 = timer.now()
-                urg.read_scan()
-        elapsed = timer.now() - t0
+        # scans already in the pty buffer still arrive
+        elapsed = time_to_give_up(fake, urg.read_scan, timer.now, match="no complete scan within 0.5 s", tries=200)
     assert 0.5 - 1e-6 <= elapsed <= 0.5 + 0.005, elapsed
     assert timer.silent_waits >= 1
 

@@ -10,12 +10,18 @@ kept on differs from the wall clock:
     uses up a deadline as it would on the robot);
   - a pause counts exactly its length.
 `now()` starts at `start` (a robot's uptime, not 0).
+
+`time_to_give_up` times a driver's call on a fake fallen silent, on this clock or the wall's:
+the silence-timeout tests, the same on both clocks.
 """
 
 from __future__ import annotations
 
+import re
 import threading
 import time
+
+from curlnav.drivers.errors import DeviceTimeout
 
 
 class WaitClock:
@@ -46,3 +52,21 @@ class WaitClock:
     def sleep(self, seconds: float) -> None:
         time.sleep(seconds)
         self._advance(seconds)
+
+
+def time_to_give_up(fake, call, now, match: str, tries: int = 1) -> float:
+    """Silence `fake`, then call `call()` (up to `tries` times: a stream's buffered input still
+    arrives) until it raises `DeviceTimeout` with a message matching `match`; returns how long
+    that last call took on `now` (a `WaitClock`'s `now`, or `time.monotonic` for the wall).
+    AssertionError if no call times out, or the timeout says something else."""
+    fake.silent = True
+    for _ in range(tries):
+        t0 = now()
+        try:
+            call()
+        except DeviceTimeout as exc:
+            elapsed = now() - t0
+            if not re.search(match, str(exc)):
+                raise AssertionError(f"the timeout {str(exc)!r} does not match {match!r}") from exc
+            return elapsed
+    raise AssertionError(f"{tries} call(s) to a silent device and none timed out")
