@@ -55,6 +55,11 @@ class BenchSetup:
     lidar_noise_m: float = 0.01
     lidar_dropout: float = 0.01
     motor_gamma: float = 10.0  # 1/s: the wheels reach 63 % of a speed change in 0.1 s
+    # On: the scan a cycle gets was swept over the period before it, each part from where the
+    # robot was then (as a URG on a driving robot takes it, movers seen up to 100 ms late), its
+    # hits placed from those poses and the observation carrying them (`beam_poses`). Off (the
+    # benchmark's tables): the whole scan from the cycle's pose, movers from the cycle's time on.
+    lidar_sweep: bool = False
     seed: int = 0
     planner_settings: tuple[tuple[str, float], ...] = ()  # overrides of the planner's defaults
 
@@ -76,13 +81,19 @@ def world_seed(seed: int, name: str) -> int:
     return zlib.crc32(f"{seed}:{name}".encode())
 
 
-def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: bool = False, step_hook=None) -> dict:
-    """One run of `planner_name` in `nav`; returns the per-world result (a JSON-ready dict).
-    `step_hook(obs, planner)`, if given, is called instead of `planner.step(obs)` (and must
-    return its command): `curlnav bench steptime` times a baseline on the same observations."""
-    robot = setup.robot
-    planner = make_planner(planner_name, robot, dict(setup.planner_settings))
-    lidar = Lidar(
+def _between(before: np.ndarray, now: np.ndarray, when: np.ndarray, t: float, dt: float) -> np.ndarray:
+    """Poses (len(when), 3) at the times `when` of the cycle that ended at `t`: from `before`
+    (at t - dt) to `now` in a straight line, the heading the short way round."""
+    f = np.clip(1.0 + (np.asarray(when) - t) / dt, 0.0, 1.0)[:, None]
+    step = now - before
+    step[2] = math.remainder(float(step[2]), 2 * math.pi)
+    return before + f * step
+
+
+def world_lidar(setup: BenchSetup, world_name: str) -> Lidar:
+    """The setup's LIDAR for one world: a scan a control cycle, its noise and dropouts seeded
+    by the world's name (so every planner, and every baseline, sees the same draws there)."""
+    return Lidar(
         fov_deg=setup.lidar_fov_deg,
         steps=setup.lidar_beams,
         min_range_m=setup.lidar_min_m,
@@ -90,8 +101,17 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: 
         rate_hz=1.0 / setup.control_dt,
         range_noise_m=setup.lidar_noise_m,
         dropout=setup.lidar_dropout,
-        seed=world_seed(setup.seed, nav.name),
+        seed=world_seed(setup.seed, world_name),
     )
+
+
+def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: bool = False, step_hook=None) -> dict:
+    """One run of `planner_name` in `nav`; returns the per-world result (a JSON-ready dict).
+    `step_hook(obs, planner)`, if given, is called instead of `planner.step(obs)` (and must
+    return its command): `curlnav bench steptime` times a baseline on the same observations."""
+    robot = setup.robot
+    planner = make_planner(planner_name, robot, dict(setup.planner_settings))
+    lidar = world_lidar(setup, nav.name)
     plant = MotorPlant(cruise_speed=robot.max_speed, gamma=setup.motor_gamma)
     plant.reset()
     footprint = Footprint(robot.length, robot.width)
@@ -113,9 +133,18 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: 
     contact_speed = None
     contact_move = None
     steps = 0
+    before = np.array(state.pose)  # the pose a cycle earlier: the sweep ran from there
     for k in range(max_steps):
         pose = np.array(state.pose)
-        ranges = lidar.scan(nav.world, pose, k * dt)
+        beam_poses = None
+        if setup.lidar_sweep:
+            beam_poses = _between(before, pose, k * dt - dt + lidar.beam_offsets_s, k * dt, dt)
+            ranges = lidar.sweep(nav.world, beam_poses, k * dt - dt)
+            hits = lidar.hits(ranges, beam_poses)
+        else:
+            ranges = lidar.scan(nav.world, pose, k * dt)
+            hits = lidar.hits(ranges, pose)
+        before = pose
         obs = Observation(
             time=k * dt,
             pose=pose,
@@ -123,8 +152,9 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: 
             goal=goal,
             angles=lidar.angles,
             ranges=ranges,
-            hits=lidar.hits(ranges, pose),
+            hits=hits,
             range_max=lidar.max_range_m,
+            beam_poses=beam_poses,
         )
         t0 = time.perf_counter_ns()
         cmd = planner.step(obs) if step_hook is None else step_hook(obs, planner)
