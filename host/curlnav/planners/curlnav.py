@@ -115,6 +115,8 @@ class CurlnavPlanner:
         )
         self.guidance = CurlGuidance(self.config)
         self.candidates = np.radians(np.arange(-180.0, 180.0, 3.0))
+        grid = -math.pi + (TWO_PI / len(self.candidates)) * np.arange(len(self.candidates))
+        self._cand_cos, self._cand_sin = np.cos(grid), np.sin(grid)
         self.half_w = robot.width / 2 + s.margin
         self.front = robot.length / 2 + s.margin
         self._times: dict[tuple[float, int], np.ndarray] = {}  # roll-out sample times by horizon, count
@@ -452,19 +454,40 @@ class CurlnavPlanner:
             in_path = (np.abs(lateral) < hw) & (along > -self.robot.length / 2)
             free = np.minimum(free, np.where(in_path, along - self.front, reach).min(axis=1))
         if far.any():
-            rf = r[far]
-            rel = np.arctan2(y[far], x[far]) - phi0
+            if far.all():
+                xf, yf, rf = x, y, r
+            else:
+                xf, yf, rf = x[far], y[far], r[far]
+            rel = np.arctan2(yf, xf)
+            rel -= phi0
             half = np.arcsin(hw / rf)
             lo = np.ceil((rel - half) / step).astype(np.int64)
-            count = np.floor((rel + half) / step).astype(np.int64) - lo + 1
-            count = np.minimum(np.maximum(count, 0), n)
+            count = np.floor((rel + half) / step).astype(np.int64)
+            count -= lo
+            count += 1
+            np.clip(count, 0, n, out=count)
             total = int(count.sum())
             if total:
-                start = np.cumsum(count) - count
-                k = np.repeat(lo - start, count) + np.arange(total)
-                d = np.repeat(rf, count) * np.cos(np.repeat(rel, count) - step * k) - self.front
-                np.minimum.at(free, k % n, d)
+                start = np.cumsum(count)
+                start -= count
+                k = np.repeat(lo - start, count)
+                k += np.arange(total)
+                k %= n
+                # r cos(theta - phi_k) = x cos(phi_k) + y sin(phi_k): a table per heading, no
+                # cosine per (point, heading) pair.
+                cos_k, sin_k = self._grid_trig(phi0)
+                d = np.repeat(xf, count) * cos_k[k]
+                d += np.repeat(yf, count) * sin_k[k]
+                d -= self.front
+                np.minimum.at(free, k, d)
         return np.maximum(free, 0.0, out=free)
+
+    def _grid_trig(self, phi0: float) -> tuple[np.ndarray, np.ndarray]:
+        """cos and sin of the headings phi0 + k 2 pi / C (the default grid's kept)."""
+        if phi0 == -math.pi:
+            return self._cand_cos, self._cand_sin
+        phis = phi0 + (TWO_PI / len(self.candidates)) * np.arange(len(self.candidates))
+        return np.cos(phis), np.sin(phis)
 
     def _open_heading(
         self, free: np.ndarray, phi_field: float, phi_goal: float, rotation: float, soft_cost: np.ndarray | None = None
