@@ -47,6 +47,13 @@ class LocalMap:
         gap = np.hypot(np.maximum(np.abs(ox) - 0.5, 0), np.maximum(np.abs(oy) - 0.5, 0))
         keep = gap * cell < self.reach
         self._offsets = np.column_stack([ox[keep], oy[keep]])
+        # Offsets whose whole cell is within `reach` of every point of cell (0, 0) (the far
+        # corner at (|di| + 1/2) cells, with a margin for rounding): closed by any hit in it.
+        worst = np.hypot(np.abs(ox) + 0.5, np.abs(oy) + 0.5) * cell
+        inner = keep & (worst < self.reach - 1e-9)
+        self._inner = [(int(a), int(b)) for a, b in zip(ox[inner], oy[inner])]
+        self._ring = np.column_stack([ox[keep & ~inner], oy[keep & ~inner]])
+        self._pad = k
         self.reset()
 
     def reset(self) -> None:
@@ -74,10 +81,17 @@ class LocalMap:
             return
         pts = np.concatenate(recent)  # newest first
         f = self.fine
-        ij = np.floor(pts * (f / c)).astype(np.int64) - f * self.origin
-        ok = np.all((ij >= 0) & (ij < f * n), axis=1)
-        pts, ij = pts[ok], ij[ok]
-        _, first = np.unique(ij[:, 0] * (f * n) + ij[:, 1], return_index=True)
+        ij = np.floor(pts * (f / c)).astype(np.int64)
+        ij -= f * self.origin
+        side = f * n
+        ok = (ij[:, 0] >= 0) & (ij[:, 0] < side) & (ij[:, 1] >= 0) & (ij[:, 1] < side)
+        idx = np.flatnonzero(ok)
+        key = ij[idx, 0] * side + ij[idx, 1]
+        # The first (newest) point of each fine cell, without sorting: each cell keeps the
+        # least index that falls into it; the cells come out in key order, as np.unique's.
+        first_of = np.full(side * side, len(pts), dtype=np.int64)
+        np.minimum.at(first_of, key, idx)
+        first = first_of[first_of < len(pts)]
         self.points, self.fine_ij = pts[first], ij[first]
 
     def centre(self, i, j) -> np.ndarray:
@@ -92,9 +106,17 @@ class LocalMap:
         if len(self.points) == 0:
             return out
         fi, fj = self.fine_ij[:, 0], self.fine_ij[:, 1]
+        ci0, cj0 = fi // self.fine, fj // self.fine
+        # The inner offsets close their cell whatever the point's place in its own cell: a
+        # dilation of the occupied cells, one shifted OR each. The others take the exact test.
+        k = self._pad
+        occ = np.zeros((n + 2 * k, n + 2 * k), dtype=bool)
+        occ[ci0 + k, cj0 + k] = True
+        for oi, oj in self._inner:
+            out |= occ[k - oi : k - oi + n, k - oj : k - oj + n]
         px, py = self.points[:, 0], self.points[:, 1]
-        ci = fi[:, None] // self.fine + self._offsets[None, :, 0]
-        cj = fj[:, None] // self.fine + self._offsets[None, :, 1]
+        ci = ci0[:, None] + self._ring[None, :, 0]
+        cj = cj0[:, None] + self._ring[None, :, 1]
         cx = (ci + self.origin[0] + 0.5) * self.cell
         cy = (cj + self.origin[1] + 0.5) * self.cell
         near = (cx - px[:, None]) ** 2 + (cy - py[:, None]) ** 2 < self.reach**2
@@ -124,97 +146,119 @@ class LocalMap:
 
 class RouteSearch:
     """One A* search of a LocalMap's window, resumable: `advance(budget)` opens at most `budget`
-    cells and returns (True, waypoint or None) once the search has ended, (False, None) before."""
+    cells and returns (True, waypoint or None) once the search has ended, (False, None) before.
+
+    The cells are numbered on the window with a border of closed cells round it, (i + 1) (n + 2)
+    + (j + 1): a step never leaves the grid, and the numbers keep the (i, j) order (ties in the
+    queue go the same way)."""
+
+    EXIT = -2  # the goal beyond the window, one straight step from any edge cell
 
     def __init__(self, lmap: LocalMap, closed: np.ndarray, pose, goal, ahead: float):
         n, c = lmap.size, lmap.cell
         self.map, self.n, self.c, self.ahead = lmap, n, c, ahead
         self.origin = lmap.origin.copy()
-        self.closed = closed.ravel().tolist()
         self.gx, self.gy = float(goal[0]), float(goal[1])
         si, sj = (int(v) for v in np.floor(np.asarray(pose[:2], dtype=float) / c) - self.origin)
         self.result: tuple[bool, np.ndarray | None] | None = None
+        self.opened = 0  # cells opened so far
         if not (0 <= si < n and 0 <= sj < n):
             self.result = (True, None)
             return
+        w = self.w = n + 2
+        padded = np.ones((w, w), dtype=bool)
+        padded[1:-1, 1:-1] = closed
+        self.closed = padded.ravel().tolist()
         self.ox, self.oy = (self.origin[0] + 0.5) * c, (self.origin[1] + 0.5) * c
+        # A*'s heuristic, the straight line to the goal, from its two legs per row and column
+        self.hx = [self.ox + i * c - self.gx for i in range(n)]
+        self.hy = [self.oy + j * c - self.gy for j in range(n)]
         gi, gj = math.floor(self.gx / c) - self.origin[0], math.floor(self.gy / c) - self.origin[1]
         self.goal_inside = 0 <= gi < n and 0 <= gj < n
-        self.goal_cell = gi * n + gj if self.goal_inside else -1
-        start = si * n + sj
+        self.goal_cell = (gi + 1) * w + gj + 1 if self.goal_inside else -1
+        # the cells on the window's edge (an exit towards a goal beyond it)
+        edge = np.zeros((w, w), dtype=bool)
+        edge[1:-1, 1:-1] = True
+        edge[2:-2, 2:-2] = False
+        self.edge = edge.ravel().tolist()
+        start = (si + 1) * w + sj + 1
         # The robot's own cell may be closed (it stands close to something): start from it
         # all the same, it is where the robot is.
         self.closed[start] = False
-        self.best = {start: 0.0}
-        self.came = {start: -1}
+        self.best = [math.inf] * (w * w)
+        self.came = [-1] * (w * w)
+        self.best[start] = 0.0
+        self.exit_best, self.exit_came = math.inf, -1
         self.frontier = [(self._h(si, sj), 0.0, start)]
+        d = c * SQRT2
+        # (step in the numbering, its length, the two side cells a diagonal must not cut between)
         self.steps = [
-            (1, 0, c),
-            (-1, 0, c),
-            (0, 1, c),
-            (0, -1, c),
-            (1, 1, c * SQRT2),
-            (1, -1, c * SQRT2),
-            (-1, 1, c * SQRT2),
-            (-1, -1, c * SQRT2),
+            (w, c, 0, 0),
+            (-w, c, 0, 0),
+            (1, c, 0, 0),
+            (-1, c, 0, 0),
+            (w + 1, d, w, 1),
+            (w - 1, d, w, -1),
+            (-w + 1, d, -w, 1),
+            (-w - 1, d, -w, -1),
         ]
-        self.opened = 0  # cells opened so far
 
     def _h(self, i: int, j: int) -> float:  # A*'s heuristic: the straight line to the goal
-        return math.hypot(self.ox + i * self.c - self.gx, self.oy + j * self.c - self.gy)
+        return math.hypot(self.hx[i], self.hy[j])
 
     def advance(self, budget: float) -> tuple[bool, np.ndarray | None]:
         if self.result is not None:
             return self.result
-        n, closed, best, came, frontier = self.n, self.closed, self.best, self.came, self.frontier
-        EXIT = -2  # the goal beyond the window, one straight step from any edge cell
+        w, closed, best, came, frontier = self.w, self.closed, self.best, self.came, self.frontier
+        hx, hy, edge, steps = self.hx, self.hy, self.edge, self.steps
+        hypot, push, pop = math.hypot, heapq.heappush, heapq.heappop
+        EXIT, goal_cell, exits = self.EXIT, self.goal_cell, not self.goal_inside
         opened = 0
         while frontier:
             if opened >= budget:
                 self.opened += opened
                 return False, None
-            f, g, k = heapq.heappop(frontier)
-            if k == EXIT or k == self.goal_cell:
+            f, g, k = pop(frontier)
+            if k == EXIT or k == goal_cell:
+                self.opened += opened
                 self.result = (True, self._waypoint(k))
                 return self.result
-            if g > best.get(k, math.inf):
+            if g > best[k]:
                 continue
             opened += 1
-            i, j = divmod(k, n)
-            if not self.goal_inside and (i == 0 or j == 0 or i == n - 1 or j == n - 1):
-                ge = g + self._h(i, j)
-                if ge < best.get(EXIT, math.inf):
-                    best[EXIT], came[EXIT] = ge, k
-                    heapq.heappush(frontier, (ge, ge, EXIT))
-            for di, dj, w in self.steps:
-                a, b = i + di, j + dj
-                if not (0 <= a < n and 0 <= b < n):
-                    continue
-                m = a * n + b
-                if closed[m] or (di and dj and (closed[a * n + j] or closed[i * n + b])):
+            if exits and edge[k]:
+                i, j = divmod(k, w)
+                ge = g + hypot(hx[i - 1], hy[j - 1])
+                if ge < self.exit_best:
+                    self.exit_best, self.exit_came = ge, k
+                    push(frontier, (ge, ge, EXIT))
+            for dk, step, side_a, side_b in steps:
+                m = k + dk
+                if closed[m] or (side_a and (closed[k + side_a] or closed[k + side_b])):
                     continue  # no corner cutting between two closed cells
-                ng = g + w
-                if ng < best.get(m, math.inf):
+                ng = g + step
+                if ng < best[m]:
                     best[m], came[m] = ng, k
-                    heapq.heappush(frontier, (ng + self._h(a, b), ng, m))
+                    a, b = divmod(m, w)
+                    push(frontier, (ng + hypot(hx[a - 1], hy[b - 1]), ng, m))
         self.opened += opened
         self.result = (True, None)
         return self.result
 
     def _waypoint(self, end: int) -> np.ndarray:
-        n, c, came = self.n, self.c, self.came
+        w, c, came = self.w, self.c, self.came
         path = []
-        k = came[end] if end == -2 else end
+        k = self.exit_came if end == self.EXIT else end
         while k != -1:
             path.append(k)
             k = came[k]
         path.reverse()  # from the robot's cell on
         length, k = 0.0, path[0]
         for m in path[1:]:
-            (i0, j0), (i1, j1) = divmod(k, n), divmod(m, n)
+            (i0, j0), (i1, j1) = divmod(k, w), divmod(m, w)
             length += c * math.hypot(i1 - i0, j1 - j0)
             k = m
             if length >= self.ahead:
                 break
-        i, j = divmod(k, n)
-        return (np.stack([i, j], axis=-1) + self.origin + 0.5) * c
+        i, j = divmod(k, w)
+        return (np.stack([i - 1, j - 1], axis=-1) + self.origin + 0.5) * c
