@@ -495,11 +495,11 @@ class CurlnavPlanner:
         """The candidate heading nearest the field's that is open; with a rotation in force,
         ties and near-ties go its way (+1: to the right of the blocked heading)."""
         s = self.s
-        err = np.abs(wrap_angle(self.candidates - phi_field))
+        off = wrap_angle(self.candidates - phi_field)
+        err = np.abs(off)
         if rotation:
             # A small bias to the side the rotation goes round keeps the choice from flipping.
-            side = np.sign(wrap_angle(self.candidates - phi_field))
-            err = err + 0.15 * (side == rotation)
+            err += 0.15 * (np.sign(off) == rotation)
         for need in (s.lookahead, 0.5 * (s.lookahead + s.min_lookahead), s.min_lookahead):
             ok = free >= need
             if ok.any():
