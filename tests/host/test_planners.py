@@ -388,3 +388,43 @@ def test_local_map_search_in_pieces_finds_the_route_of_the_whole_search():
         if done:
             break
     assert done and wp is None
+
+
+@pytest.mark.parametrize("cell", [0.05, 0.1])
+def test_local_map_closes_exactly_the_cells_within_reach_of_the_newest_hit_per_fine_cell(cell):
+    """closed() against its definition, cell by cell: a cell is closed when its centre is within
+    `reach` of a kept hit, the newest of its 2.5 cm cell, in the window round the robot."""
+    from curlnav.planners.localmap import FINE_CELL, LocalMap
+
+    rng = np.random.default_rng(7)
+    m = LocalMap(cell=cell, size=64, memory_s=2.0, radius=ROBOT.width / 2 + 0.03)
+    pose = np.array([0.37, -0.21, 0.0])
+    scans = []
+    for k in range(30):  # 3 s of scans: the first second is forgotten
+        hits = pose[:2] + rng.uniform(-2.0, 2.0, size=(6, 2))
+        if k % 3 == 0:  # hits on the fine grid's lines, and hits repeated in later scans
+            hits[:2] = np.round(hits[:2] / FINE_CELL) * FINE_CELL
+        if k:
+            hits[2:4] = scans[-1][1][2:4] + rng.normal(size=(2, 2)) * 0.01
+        scans.append((0.1 * k, hits))
+        m.update(0.1 * k, pose, hits)
+    t = 0.1 * 29
+    got = m.closed(t, pose)
+    # the brute force: newest first, one hit per fine cell of the window
+    f = round(cell / FINE_CELL)
+    origin = np.floor(pose[:2] / cell).astype(int) - m.size // 2
+    kept: dict[tuple[int, int], np.ndarray] = {}
+    for ts, hits in reversed(scans):
+        if ts <= t - m.memory_s:
+            continue
+        for p in hits:
+            i, j = (int(v) for v in np.floor(p * (f / cell)).astype(np.int64) - f * origin)
+            if 0 <= i < f * m.size and 0 <= j < f * m.size:
+                kept.setdefault((i, j), p)
+    pts = np.array(list(kept.values()))
+    ii, jj = np.meshgrid(np.arange(m.size), np.arange(m.size), indexing="ij")
+    cx, cy = (ii + origin[0] + 0.5) * cell, (jj + origin[1] + 0.5) * cell
+    d2 = (cx[..., None] - pts[:, 0]) ** 2 + (cy[..., None] - pts[:, 1]) ** 2
+    want = (d2 < m.reach**2).any(axis=2)
+    assert 0.05 < want.mean() < 0.95  # some cells closed, some open
+    assert np.array_equal(got, want)
