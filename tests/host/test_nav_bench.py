@@ -356,6 +356,20 @@ def test_steptime_times_the_planner_against_a_git_revision(tmp_path, capsys):
     assert "current, CPU: median" in printed
 
 
+def test_steptime_baseline_runs_on_the_package_as_it_was_at_the_revision():
+    """The baseline planner imports its guidance, local map and tracker from the revision's
+    copy, not from today's package (else a faster helper would speed the baseline up too)."""
+    import curlnav.planners.localmap as today
+    from curlnav.bench.steptime import load_baseline
+
+    Baseline = load_baseline("HEAD")
+    module = sys.modules[Baseline.__module__]
+    assert Baseline.__module__ == "curlnav_at_HEAD.planners.curlnav"
+    assert module.LocalMap is not today.LocalMap
+    assert module.LocalMap.__module__ == "curlnav_at_HEAD.planners.localmap"
+    assert Path(module.__file__).read_text().count("curlnav_at_HEAD.") >= 3  # its own imports renamed
+
+
 def test_steptime_refuses_an_unknown_revision(capsys):
     barn = Path(__file__).resolve().parents[3] / "shared" / "worlds" / "barn"
     if not barn.is_dir():

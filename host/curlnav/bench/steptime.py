@@ -5,8 +5,9 @@ of itself, in the same process, on the same observations.
 
 The robot is driven by the current planner through each world (the navigation benchmark's own
 world step, LIDAR and seed); at every cycle the baseline planner, the file
-host/curlnav/planners/curlnav.py as it was at git revision BASELINE, loaded from the
-repository's history, is given the same observation (it keeps its own state) and both steps are
+host/curlnav/planners/curlnav.py as it was at git revision BASELINE, with the package it
+imports as it was there too (loaded from the repository's history under a name of its own), is
+given the same observation (it keeps its own state) and both steps are
 timed, alternating which goes first. Prints and writes median, p99 and max for both, of the
 wall time and of the thread's CPU time (the latter leaves out the time the process waited for
 a core: on a loaded machine it is the fairer comparison).
@@ -14,10 +15,13 @@ a core: on a loaded machine it is the fairer comparison).
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
+import io
 import json
+import re
 import subprocess
 import sys
+import tarfile
 import tempfile
 import time
 from pathlib import Path
@@ -48,27 +52,49 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def load_baseline(rev: str):
-    """The planner class of PLANNER_FILE at git revision `rev` (a module of its own)."""
-    root = Path(__file__).resolve().parents[3]
+def _git(root: Path, rev: str, *args: str, text: bool = True):
     try:
-        src = subprocess.run(
-            ["git", "-C", str(root), "show", f"{rev}:{PLANNER_FILE}"], capture_output=True, text=True, check=True
-        ).stdout
+        return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=text, check=True).stdout
     except (OSError, subprocess.CalledProcessError) as exc:
         detail = getattr(exc, "stderr", "") or str(exc)
+        if isinstance(detail, bytes):
+            detail = detail.decode(errors="replace")
         raise CliError(
             f"--baseline {rev}: cannot read {PLANNER_FILE} there: "
             f"{detail.strip().splitlines()[-1] if detail.strip() else exc}"
         ) from None
-    tmp = Path(tempfile.mkdtemp()) / "curlnav_baseline.py"
-    tmp.write_text(src)
-    spec = importlib.util.spec_from_file_location("curlnav_baseline", tmp)
-    if spec is None or spec.loader is None:
-        raise CliError(f"--baseline {rev}: cannot load {PLANNER_FILE} from {tmp}")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["curlnav_baseline"] = module
-    spec.loader.exec_module(module)
+
+
+# `from curlnav.x import y`, `import curlnav.x`, `from curlnav import x`: the package's own imports
+_OWN_IMPORT = re.compile(r"^(\s*)(from|import)(\s+)curlnav(?=[.\s])", re.MULTILINE)
+
+
+def load_baseline(rev: str):
+    """The planner class of PLANNER_FILE at git revision `rev`, with the whole package as it
+    was there (guidance, local map, tracker...): a copy of host/curlnav at `rev` imported under a
+    name of its own, so that the baseline's step is the step it had, not the old planner on
+    today's helpers."""
+    root = Path(__file__).resolve().parents[3]
+    _git(root, rev, "cat-file", "-e", f"{rev}:{PLANNER_FILE}")
+    archive = _git(root, rev, "archive", "--format=tar", rev, "host/curlnav", text=False)
+    name = "curlnav_at_" + re.sub(r"[^0-9A-Za-z_]", "_", rev)
+    tmp = Path(tempfile.mkdtemp())
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        if hasattr(tarfile, "data_filter"):  # Python 3.10.12 and newer: refuse odd members
+            tar.extractall(tmp, filter="data")
+        else:
+            tar.extractall(tmp)
+    pkg = tmp / name
+    (tmp / "host" / "curlnav").rename(pkg)
+    for f in pkg.rglob("*.py"):
+        f.write_text(_OWN_IMPORT.sub(lambda m: f"{m[1]}{m[2]}{m[3]}{name}", f.read_text()))
+    sys.path.insert(0, str(tmp))
+    try:
+        module = importlib.import_module(f"{name}.planners.curlnav")
+    except Exception as exc:  # the revision's code itself fails to import
+        raise CliError(f"--baseline {rev}: cannot import {PLANNER_FILE} from there: {exc}") from None
+    finally:
+        sys.path.remove(str(tmp))
     return module.CurlnavPlanner
 
 
