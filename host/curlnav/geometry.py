@@ -36,6 +36,11 @@ def wrap_angle(a):
         return -PI if w == PI else w
     # a - 2 pi round(a / 2 pi): exact where |a| < pi (the quotient rounds to zero); the rounding
     # of a / 2 pi can leave a value a hair beyond either end, which one more turn brings inside.
-    w = arr - TWO_PI * np.round(arr / TWO_PI)
-    w = np.where(w >= PI, w - TWO_PI, w)
-    return np.where(w < -PI, w + TWO_PI, w)
+    q = arr / TWO_PI
+    np.round(q, out=q)
+    q *= TWO_PI
+    w = arr - q
+    if w.size and (w.max() >= PI or w.min() < -PI):  # rare: test first, fix only then
+        w = np.where(w >= PI, w - TWO_PI, w)
+        w = np.where(w < -PI, w + TWO_PI, w)
+    return w

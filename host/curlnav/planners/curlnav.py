@@ -277,34 +277,34 @@ class CurlnavPlanner:
         if math.hypot(*m) < 1e-3:
             m = np.array([math.cos(heading), math.sin(heading)])
 
-        def factors(pts):
-            pts = np.asarray(pts, dtype=float).reshape(-1, 2)
-            rel = pts - pose[:2]
-            ahead = rel @ m > 0
-            lateral = (m[0] * rel[:, 1] - m[1] * rel[:, 0]) / math.hypot(*m)  # > 0: on the left
-            # rotation +1 goes round with the group on the left; -1 with it on the right.
-            far_side = rotation * lateral < -self.half_w
-            return np.where(far_side, -rotation, rotation) * ahead
-
-        d_hard, d_soft = factors(obs.hits), factors(obs.soft)
+        m_norm = math.hypot(*m)
+        cfg = self.config
         # G = T0 (r_T - r_0)/|r_T - r_0| + sum_i k_i D_i (y_i - y0, -(x_i - x0)) exp(-r_i^2/sigma^2)
         # (k = H0 for hard hits, S0 for soft ones), as guidance.field_at computes it, without
         # its input checks (these are a scan's hits). A hit adds k r exp(-r^2 / sigma^2): from
         # 6 sigma on (a factor below 1e-15) it is lost in rounding, and is not summed.
-        cfg = self.config
         to_goal = np.asarray(obs.goal, dtype=float) - pose[:2]
         norm = math.hypot(to_goal[0], to_goal[1])
         field = cfg.t0 * to_goal / norm if norm > 0 else np.zeros(2)
-        for pts, d, k in ((obs.hits, d_hard, cfg.h0), (obs.soft, d_soft, cfg.s0)):
+        factors = []
+        for pts, k in ((obs.hits, cfg.h0), (obs.soft, cfg.s0)):
             pts = np.asarray(pts, dtype=float).reshape(-1, 2)
             if len(pts) == 0:
+                factors.append(np.zeros(0))
                 continue
             rel = pts - pose[:2]
+            ahead = rel @ m > 0
+            lateral = (m[0] * rel[:, 1] - m[1] * rel[:, 0]) / m_norm  # > 0: on the left
+            # rotation +1 goes round with the group on the left; -1 with it on the right.
+            far_side = rotation * lateral < -self.half_w
+            d = np.where(far_side, -rotation, rotation) * ahead
+            factors.append(d)
             r2 = np.einsum("ij,ij->i", rel, rel)
             near = r2 < 36.0 * cfg.sigma2_effective
             rel = rel[near]
             w = k * d[near] * np.exp(r2[near] * (-1.0 / cfg.sigma2_effective))
             field = field + np.array([w @ rel[:, 1], -(w @ rel[:, 0])])
+        d_hard, d_soft = factors
         return field, d_hard, d_soft
 
     # -- loop and stall escape ---------------------------------------------------------------
