@@ -418,8 +418,8 @@ class CurlnavPlanner:
     @staticmethod
     def _to_robot(pts: np.ndarray, pose) -> np.ndarray:
         c, s = math.cos(pose[2]), math.sin(pose[2])
-        dx, dy = pts[:, 0] - pose[0], pts[:, 1] - pose[1]
-        return np.column_stack([c * dx + s * dy, -s * dx + c * dy])
+        # (c dx + s dy, -s dx + c dy) for each offset (dx, dy): one product with the rotation
+        return (pts - pose[:2]) @ np.array(((c, -s), (s, c)))
 
     def _free_distance(self, local: np.ndarray, phi0: float = -math.pi, dist: np.ndarray | None = None) -> np.ndarray:
         """For each heading of the regular grid phi0 + k 2 pi / C (k = 0 .. C-1, robot frame;
