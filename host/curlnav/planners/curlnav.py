@@ -146,6 +146,7 @@ class CurlnavPlanner:
         self.cell: tuple[int, int] | None = None
         self.mem_pts = np.empty((0, 2))
         self.mem_t = np.empty(0)
+        self.mem_key = np.empty(0, dtype=np.int64)  # each remembered hit's cell, ascending
         # the movers' hits and velocities in the robot frame (set each step)
         self.mover_pts = self.mover_vel = np.empty((0, 2))
         self.last_phi = 0.0
@@ -401,18 +402,21 @@ class CurlnavPlanner:
         pts = np.concatenate([obs.hits, self.mem_pts])
         ts = np.empty(len(pts))
         ts[:nh], ts[nh:] = obs.time, self.mem_t
+        # the cells of the new hits; the memory's own are kept from the cycle that made them
+        cells = np.floor(obs.hits / 0.04).astype(np.int64)
+        key = np.concatenate([cells[:, 0] * 1_000_003 + cells[:, 1], self.mem_key])
         keep = np.hypot(pts[:, 0] - obs.pose[0], pts[:, 1] - obs.pose[1]) < 3.0
         keep &= ts > obs.time - s.memory_time
-        pts, ts = pts[keep], ts[keep]
-        keys = np.floor(pts / 0.04).astype(np.int64)
-        key = keys[:, 0] * 1_000_003 + keys[:, 1]
-        # np.unique(key, return_index=True) without its overheads: the first of each run.
+        pts, ts, key = pts[keep], ts[keep], key[keep]
+        # np.unique(key, return_index=True) without its overheads: the first of each run (the
+        # memory's part is already in order: the stable sort finds it as one run).
         order = np.argsort(key, kind="stable")
         sk = key[order]
         starts = np.empty(len(sk), dtype=bool)  # where a run of equal keys begins
         starts[:1] = True
         np.not_equal(sk[1:], sk[:-1], out=starts[1:])
         first = order[starts]
+        self.mem_key = sk[starts]
         self.mem_pts, self.mem_t = pts[first], ts[first]
 
     @staticmethod
