@@ -125,6 +125,8 @@ class CurlnavPlanner:
         )
         self.guidance = CurlGuidance(self.config)
         self.candidates = np.radians(np.arange(-180.0, 180.0, 3.0))
+        grid = -math.pi + (TWO_PI / len(self.candidates)) * np.arange(len(self.candidates))
+        self._cand_cos, self._cand_sin = np.cos(grid), np.sin(grid)
         self.half_w = robot.width / 2 + s.margin
         self.front = robot.length / 2 + s.margin
         self._times: dict[tuple[float, int], np.ndarray] = {}  # roll-out sample times by horizon, count
@@ -154,6 +156,7 @@ class CurlnavPlanner:
         self.cell: tuple[int, int] | None = None
         self.mem_pts = np.empty((0, 2))
         self.mem_t = np.empty(0)
+        self.mem_key = np.empty(0, dtype=np.int64)  # each remembered hit's cell, ascending
         # the movers' hits and velocities in the robot frame (set each step)
         self.mover_pts = self.mover_vel = np.empty((0, 2))
         self.last_phi = 0.0
@@ -292,34 +295,34 @@ class CurlnavPlanner:
         if math.hypot(*m) < 1e-3:
             m = np.array([math.cos(heading), math.sin(heading)])
 
-        def factors(pts):
-            pts = np.asarray(pts, dtype=float).reshape(-1, 2)
-            rel = pts - pose[:2]
-            ahead = rel @ m > 0
-            lateral = (m[0] * rel[:, 1] - m[1] * rel[:, 0]) / math.hypot(*m)  # > 0: on the left
-            # rotation +1 goes round with the group on the left; -1 with it on the right.
-            far_side = rotation * lateral < -self.half_w
-            return np.where(far_side, -rotation, rotation) * ahead
-
-        d_hard, d_soft = factors(obs.hits), factors(obs.soft)
+        m_norm = math.hypot(*m)
+        cfg = self.config
         # G = T0 (r_T - r_0)/|r_T - r_0| + sum_i k_i D_i (y_i - y0, -(x_i - x0)) exp(-r_i^2/sigma^2)
         # (k = H0 for hard hits, S0 for soft ones), as guidance.field_at computes it, without
         # its input checks (these are a scan's hits). A hit adds k r exp(-r^2 / sigma^2): from
         # 6 sigma on (a factor below 1e-15) it is lost in rounding, and is not summed.
-        cfg = self.config
         to_goal = np.asarray(obs.goal, dtype=float) - pose[:2]
         norm = math.hypot(to_goal[0], to_goal[1])
         field = cfg.t0 * to_goal / norm if norm > 0 else np.zeros(2)
-        for pts, d, k in ((obs.hits, d_hard, cfg.h0), (obs.soft, d_soft, cfg.s0)):
+        factors = []
+        for pts, k in ((obs.hits, cfg.h0), (obs.soft, cfg.s0)):
             pts = np.asarray(pts, dtype=float).reshape(-1, 2)
             if len(pts) == 0:
+                factors.append(np.zeros(0))
                 continue
             rel = pts - pose[:2]
+            ahead = rel @ m > 0
+            lateral = (m[0] * rel[:, 1] - m[1] * rel[:, 0]) / m_norm  # > 0: on the left
+            # rotation +1 goes round with the group on the left; -1 with it on the right.
+            far_side = rotation * lateral < -self.half_w
+            d = np.where(far_side, -rotation, rotation) * ahead
+            factors.append(d)
             r2 = np.einsum("ij,ij->i", rel, rel)
             near = r2 < 36.0 * cfg.sigma2_effective
             rel = rel[near]
             w = k * d[near] * np.exp(r2[near] * (-1.0 / cfg.sigma2_effective))
             field = field + np.array([w @ rel[:, 1], -(w @ rel[:, 0])])
+        d_hard, d_soft = factors
         return field, d_hard, d_soft
 
     # -- loop and stall escape ---------------------------------------------------------------
@@ -420,25 +423,28 @@ class CurlnavPlanner:
         pts = np.concatenate([obs.hits, self.mem_pts])
         ts = np.empty(len(pts))
         ts[:nh], ts[nh:] = obs.time, self.mem_t
+        # the cells of the new hits; the memory's own are kept from the cycle that made them
+        cells = np.floor(obs.hits / 0.04).astype(np.int64)
+        key = np.concatenate([cells[:, 0] * 1_000_003 + cells[:, 1], self.mem_key])
         keep = np.hypot(pts[:, 0] - obs.pose[0], pts[:, 1] - obs.pose[1]) < 3.0
         keep &= ts > obs.time - s.memory_time
-        pts, ts = pts[keep], ts[keep]
-        keys = np.floor(pts / 0.04).astype(np.int64)
-        key = keys[:, 0] * 1_000_003 + keys[:, 1]
-        # np.unique(key, return_index=True) without its overheads: the first of each run.
+        pts, ts, key = pts[keep], ts[keep], key[keep]
+        # np.unique(key, return_index=True) without its overheads: the first of each run (the
+        # memory's part is already in order: the stable sort finds it as one run).
         order = np.argsort(key, kind="stable")
         sk = key[order]
         starts = np.empty(len(sk), dtype=bool)  # where a run of equal keys begins
         starts[:1] = True
         np.not_equal(sk[1:], sk[:-1], out=starts[1:])
         first = order[starts]
+        self.mem_key = sk[starts]
         self.mem_pts, self.mem_t = pts[first], ts[first]
 
     @staticmethod
     def _to_robot(pts: np.ndarray, pose) -> np.ndarray:
         c, s = math.cos(pose[2]), math.sin(pose[2])
-        dx, dy = pts[:, 0] - pose[0], pts[:, 1] - pose[1]
-        return np.column_stack([c * dx + s * dy, -s * dx + c * dy])
+        # (c dx + s dy, -s dx + c dy) for each offset (dx, dy): one product with the rotation
+        return (pts - pose[:2]) @ np.array(((c, -s), (s, c)))
 
     def _free_distance(
         self, local: np.ndarray, phi0: float = -math.pi, dist: np.ndarray | None = None, margin: float | None = None
@@ -478,19 +484,40 @@ class CurlnavPlanner:
             in_path = (np.abs(lateral) < hw) & (along > -self.robot.length / 2)
             free = np.minimum(free, np.where(in_path, along - front, reach).min(axis=1))
         if far.any():
-            rf = r[far]
-            rel = np.arctan2(y[far], x[far]) - phi0
+            if far.all():
+                xf, yf, rf = x, y, r
+            else:
+                xf, yf, rf = x[far], y[far], r[far]
+            rel = np.arctan2(yf, xf)
+            rel -= phi0
             half = np.arcsin(hw / rf)
             lo = np.ceil((rel - half) / step).astype(np.int64)
-            count = np.floor((rel + half) / step).astype(np.int64) - lo + 1
-            count = np.minimum(np.maximum(count, 0), n)
+            count = np.floor((rel + half) / step).astype(np.int64)
+            count -= lo
+            count += 1
+            np.clip(count, 0, n, out=count)
             total = int(count.sum())
             if total:
-                start = np.cumsum(count) - count
-                k = np.repeat(lo - start, count) + np.arange(total)
-                d = np.repeat(rf, count) * np.cos(np.repeat(rel, count) - step * k) - front
-                np.minimum.at(free, k % n, d)
+                start = np.cumsum(count)
+                start -= count
+                k = np.repeat(lo - start, count)
+                k += np.arange(total)
+                k %= n
+                # r cos(theta - phi_k) = x cos(phi_k) + y sin(phi_k): a table per heading, no
+                # cosine per (point, heading) pair.
+                cos_k, sin_k = self._grid_trig(phi0)
+                d = np.repeat(xf, count) * cos_k[k]
+                d += np.repeat(yf, count) * sin_k[k]
+                d -= front
+                np.minimum.at(free, k, d)
         return np.maximum(free, 0.0, out=free)
+
+    def _grid_trig(self, phi0: float) -> tuple[np.ndarray, np.ndarray]:
+        """cos and sin of the headings phi0 + k 2 pi / C (the default grid's kept)."""
+        if phi0 == -math.pi:
+            return self._cand_cos, self._cand_sin
+        phis = phi0 + (TWO_PI / len(self.candidates)) * np.arange(len(self.candidates))
+        return np.cos(phis), np.sin(phis)
 
     def _open_heading(
         self,
@@ -509,11 +536,11 @@ class CurlnavPlanner:
         there costs `squeeze_cost` more. Returns the heading and whether it is open only in
         the narrow corridor (the robot then creeps)."""
         s = self.s
-        err = np.abs(wrap_angle(self.candidates - phi_field))
+        off = wrap_angle(self.candidates - phi_field)
+        err = np.abs(off)
         if rotation:
             # A small bias to the side the rotation goes round keeps the choice from flipping.
-            side = np.sign(wrap_angle(self.candidates - phi_field))
-            err = err + 0.15 * (side == rotation)
+            err += 0.15 * (np.sign(off) == rotation)
         # Heading changes towards the previous choice are cheaper: no flip-flopping.
         cost = err + 0.1 * np.abs(wrap_angle(self.candidates - self.last_phi)) / math.pi
         # The goal's bearing pulls too: a way towards the goal that opens is taken.
@@ -620,7 +647,6 @@ class CurlnavPlanner:
         self, local: np.ndarray, v: float, omega: float, horizon: float, dist: np.ndarray | None = None
     ) -> bool:
         """`_collides` for the fixed hits only."""
-        s = self.s
         if len(local) == 0:
             return False
         ts = self._horizon_times(horizon)
