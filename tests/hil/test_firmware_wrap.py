@@ -138,12 +138,3 @@ def test_twin_run_across_the_firmware_wrap_keeps_ttls_and_the_loop(wrap_run):
     assert rt.firmware.telemetry_rejected == 0
     assert not [e for e in rt.events if e.kind == "firmware_lost"]
 
-
-def test_twin_run_takes_no_fixed_hit_for_a_mover(wrap_run):
-    """The runtime's planner tracks movers, each old beam cast from the LIDAR's pose of its own
-    moment in the sweep: the single post of this world is never taken for a mover (cast from
-    one pose per scan, 39 556 of its hits were, and the run timed out dodging them)."""
-    result, rt, out = wrap_run
-    tracker = rt.cycle.planner.tracker
-    assert tracker is not None
-    assert tracker.moving_hits <= 5, tracker.moving_hits

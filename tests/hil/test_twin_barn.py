@@ -115,6 +115,11 @@ def test_the_baseline_casts_the_scan_from_where_the_twin_mounts_the_lidar():
     assert np.allclose(np.hypot(obs.hits[:, 0] - post[0], obs.hits[:, 1] - post[1]), post[2], atol=1e-6)
     assert np.allclose(np.hypot(obs.hits[:, 0] - sx, obs.hits[:, 1] - sy), obs.ranges[ok])
     assert obs.pose is pose and obs.goal is centred.goal
+    # the planner is told where the beams start, as the runtime tells it: its mover tracker
+    # casts the older scans' beams from there (from the centre, every post the robot passed
+    # read as a mover, and 11 of 150 matched baseline runs timed out dodging them)
+    assert obs.sensor == (mount[0], mount[1])
+    assert np.allclose(obs.sensor_pose(), (sx, sy, pose[2]))
 
 
 @pytest.mark.parametrize(

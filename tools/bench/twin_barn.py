@@ -236,7 +236,7 @@ class MountedLidar:
     each cycle's scan from the sensor's pose (the mount's offset and yaw on the robot's true
     pose) instead of the robot's centre, and gives the planner what the runtime gives it: beam
     angles from the heading (the sensor's angles + the mount's yaw), the ranges from the
-    sensor, the hits in the world frame."""
+    sensor, the hits in the world frame, the sensor's place on the robot."""
 
     def __init__(self, nav, setup, mount: tuple[float, float, float]):
         from curlnav.bench.nav import world_lidar
@@ -251,7 +251,10 @@ class MountedLidar:
 
         at = sensor_pose(obs.pose, *self.mount)
         ranges = self.lidar.scan(self.world, at)
-        return planner.step(replace(obs, angles=self.angles, ranges=ranges, hits=self.lidar.hits(ranges, at)))
+        hits = self.lidar.hits(ranges, at)
+        # where the beams start (the mount's offset), as the runtime tells the planner: its mover
+        # tracker casts older scans' beams from there
+        return planner.step(replace(obs, angles=self.angles, ranges=ranges, hits=hits, sensor=self.mount[:2]))
 
 
 def run_matched(nav, scenario) -> dict:

@@ -222,6 +222,12 @@ def control_cycle(config, target, guidance: GuidanceConfig | None = None) -> Con
 
         robot = RobotSpec(length=r.length_m, width=r.width_m, track=r.track_m, max_speed=r.max_speed_mps)
         overrides = {"clearance": g.clearance_m, "cruise_speed": g.cruise * r.max_speed_mps, **g.constants()}
+        # The mover tracker casts older scans' beams from each beam's own pose (the runtime hands
+        # them over), yet on the twin it still takes fixed posts for movers (4160 hits in barn-10;
+        # BARN 14, 58 and 262 timed out dodging them, all reached with it off), likely from the
+        # estimate's corrections between scans: off on the robot until it compares scans in a
+        # frame that does not jump.
+        overrides["mover_horizon"] = 0.0
         takes = planner_settings(g.planner)  # clearance_m is every planner's; apf sizes by rho_0
         planner = make_planner(g.planner, robot, {k: v for k, v in overrides.items() if k in takes})
     # the field's L is across the robot (its width), W along it (its length), as the planners'
