@@ -137,4 +137,3 @@ def test_twin_run_across_the_firmware_wrap_keeps_ttls_and_the_loop(wrap_run):
     assert max(gaps[w - 5 : w + 5]) <= 2 * min(gaps)
     assert rt.firmware.telemetry_rejected == 0
     assert not [e for e in rt.events if e.kind == "firmware_lost"]
-
