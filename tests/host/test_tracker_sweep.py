@@ -169,9 +169,10 @@ def test_the_benchmark_sweeps_its_lidar_and_its_tracker_sees_no_mover_in_a_fixed
     assert seen[-1][2] == 0  # hits taken for movers in the whole run (before the last step)
 
 
-def test_the_runtime_runs_the_tracker_and_hands_it_each_beams_pose():
-    """The runtime's curlnav planner tracks movers (it used to be turned off there), and the
-    cycle passes the LIDAR's pose of each beam's moment through to it."""
+def test_the_runtime_hands_the_planner_each_beams_pose_and_runs_it_without_the_tracker():
+    """The cycle passes the LIDAR's pose of each beam's moment through to the planner; the
+    runtime's curlnav planner runs without the mover tracker (docs/runtime.md: on the twin it
+    still takes fixed posts for movers)."""
     from curlnav.estimation.ekf import Estimate
     from curlnav.runtime.config import config_from_dict
     from curlnav.runtime.cycle import control_cycle
@@ -188,8 +189,10 @@ def test_the_runtime_runs_the_tracker_and_hands_it_each_beams_pose():
         "robot.toml",
     )
     cycle = control_cycle(cfg, (4.0, 0.0))
-    tracker = cycle.planner.tracker
-    assert tracker is not None
+    assert cycle.planner.tracker is None
+    given = []
+    step = cycle.planner.step
+    cycle.planner.step = lambda obs: given.append(obs) or step(obs)
     lidar = _urg()
     world = World(circles=[[2.0, 0.3, 0.1]])
     poses = _sweep_poses(lidar, lambda t: (0.1 * t, 0.0, 0.5 * t), 99.9)
@@ -197,8 +200,8 @@ def test_the_runtime_runs_the_tracker_and_hands_it_each_beams_pose():
     est = Estimate(100.0, 0.0, 0.0, 0.05, 0.0, 0.0, 0.0, np.eye(6), {}, frozenset(), True, "")
     cmd = cycle.step(est, lidar.hits(ranges, poses), None, (lidar.angles, ranges), poses)
     assert not cmd.stop
-    [scan] = tracker.scans
-    assert scan.per_beam and np.array_equal(scan.ox, poses[:, 0]) and np.array_equal(scan.th, poses[:, 2])
+    [obs] = given
+    assert np.array_equal(obs.beam_poses, poses)
 
 
 def test_the_runtimes_beam_poses_are_the_ones_its_hits_are_placed_from():

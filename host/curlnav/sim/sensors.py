@@ -182,14 +182,7 @@ def _cast_circles(
     for shift in shifts:
         lo = np.ceil((rel + shift - half - a0) / res).astype(int).clip(0, steps)
         hi = np.floor((rel + shift + half - a0) / res).astype(int).clip(-1, steps - 1)
-        count = np.maximum(hi - lo + 1, 0)
-        total = int(count.sum())
-        if total == 0:
-            continue
-        first = np.repeat(lo, count)
-        offset = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
-        pairs_ray.append(first + offset)
-        pairs_circle.append(np.repeat(np.arange(len(d)), count))
+        _add_runs(pairs_ray, pairs_circle, lo, np.maximum(hi - lo + 1, 0), np.arange(len(d)))
     if not pairs_ray:
         return t_min
     ray = np.concatenate(pairs_ray)
@@ -202,6 +195,18 @@ def _cast_circles(
     t = b[ok] - np.sqrt(disc[ok])
     np.minimum.at(t_min, ray[ok], t)
     return t_min
+
+
+def _add_runs(rays: list, owners: list, lo: np.ndarray, count: np.ndarray, circle: np.ndarray) -> None:
+    """Append the (beam, circle) pairs of runs of beams: circle[i] against the `count[i]` beams
+    from `lo[i]` on (nothing for an empty run)."""
+    total = int(count.sum())
+    if total == 0:
+        return
+    first = np.repeat(lo, count)
+    offset = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
+    rays.append(first + offset)
+    owners.append(np.repeat(circle, count))
 
 
 def _cast_circles_per_beam(origins: np.ndarray, phi: np.ndarray, circles: np.ndarray, reach: float) -> np.ndarray:
@@ -235,14 +240,7 @@ def _cast_circles_per_beam(origins: np.ndarray, phi: np.ndarray, circles: np.nda
             b = bearing + 2 * np.pi * turns
             lo = np.searchsorted(phi, b - half, side="left")
             hi = np.searchsorted(phi, b + half, side="right")
-            count = hi - lo
-            total = int(count.sum())
-            if total == 0:
-                continue
-            first = np.repeat(lo, count)
-            offset = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
-            pairs_ray.append(first + offset)
-            pairs_circle.append(np.repeat(far, count))
+            _add_runs(pairs_ray, pairs_circle, lo, hi - lo, far)
     ray = np.concatenate(pairs_ray)
     idx = np.concatenate(pairs_circle)
     if len(ray) == 0:
