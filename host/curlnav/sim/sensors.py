@@ -178,7 +178,8 @@ def _cast_circles(
     res = (angles[-1] - a0) / (steps - 1)
     # A circle straddling the back of a full-circle scan shows up at rel and rel +- 2 pi.
     shifts = (0.0, -2 * np.pi, 2 * np.pi) if angles[-1] - a0 > np.pi else (0.0,)
-    pairs_ray, pairs_circle = [], []
+    pairs_ray: list[np.ndarray] = []
+    pairs_circle: list[np.ndarray] = []
     for shift in shifts:
         lo = np.ceil((rel + shift - half - a0) / res).astype(int).clip(0, steps)
         hi = np.floor((rel + shift + half - a0) / res).astype(int).clip(-1, steps - 1)
