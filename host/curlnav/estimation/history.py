@@ -53,6 +53,13 @@ class PoseHistory:
             self._t.popleft()
             self._p.popleft()
 
+    def at_or(self, t: float, fallback: tuple[float, float, float]) -> tuple[float, float, float]:
+        """`at(t)`, or `fallback` (the cycle's own pose) where the history does not cover t."""
+        try:
+            return self.at(t)
+        except ValueError:
+            return fallback
+
     def at(self, t: float) -> tuple[float, float, float]:
         if not self._t:
             raise ValueError("no pose recorded yet")

@@ -392,10 +392,7 @@ class Runtime:
             self.history.add(est.t, est.x, est.y, est.theta)
 
             def pose_at(t):
-                try:
-                    return self.history.at(t)
-                except ValueError:
-                    return est.x, est.y, est.theta
+                return self.history.at_or(t, (est.x, est.y, est.theta))
 
             # each beam placed from the pose of its own moment in the sweep; the planner's
             # mover tracker casts this scan's beams from there too, in later cycles

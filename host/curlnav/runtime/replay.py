@@ -76,10 +76,7 @@ def _beam_poses(scan: dict, host_time: float, history, est, mount):
     raw = Scan(np.round(ranges * 1000.0), first, cluster, 0, host_time, host_time, 0)
 
     def pose_at(t):
-        try:
-            return history.at(t)
-        except ValueError:
-            return est.x, est.y, est.theta
+        return history.at_or(t, (est.x, est.y, est.theta))
 
     return mount_poses(sweep_poses(raw, pose_at, scan_time(raw)), mount)
 
