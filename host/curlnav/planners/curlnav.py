@@ -269,7 +269,7 @@ class CurlnavPlanner:
             soft_cost = s.soft_cost * (soft_free < s.soft_lookahead)
         # Where the usual corridor finds nothing open (or a route leads through a passage it
         # calls shut), the corridor the roll-out checks, at a creep.
-        tight = functools.cache(lambda: self._free_distance(local, dist=self.local_r, margin=s.squeeze_margin))
+        tight = functools.cache(lambda: self._narrow_free(local, self.local_r))
         phi, squeezed = self._open_heading(free, phi_field, phi_goal, rotation, soft_cost, tight)
         v, omega = self._speed(local, tight() if squeezed else free, phi, squeezed)
         self.squeezed = squeezed
@@ -512,6 +512,18 @@ class CurlnavPlanner:
                 np.minimum.at(free, k, d)
         return np.maximum(free, 0.0, out=free)
 
+    def _narrow_free(self, local: np.ndarray, dist: np.ndarray) -> np.ndarray:
+        """The free distance in the narrower corridor the roll-out checks (`squeeze_margin` a
+        side). A hit already that close to the footprint where the robot stands narrows it by
+        the footprint only: the roll-out lets the robot slide past such a hit, not come closer
+        (`_collides_fixed`), and the heading along the passage must stay open for that."""
+        s = self.s
+        close = self._box_distance(local[:, 0], local[:, 1]) < s.squeeze_margin
+        if not close.any():
+            return self._free_distance(local, dist=dist, margin=s.squeeze_margin)
+        free = self._free_distance(local[~close], dist=dist[~close], margin=s.squeeze_margin)
+        return np.minimum(free, self._free_distance(local[close], dist=dist[close], margin=0.0))
+
     def _grid_trig(self, phi0: float) -> tuple[np.ndarray, np.ndarray]:
         """cos and sin of the headings phi0 + k 2 pi / C (the default grid's kept)."""
         if phi0 == -math.pi:
@@ -661,7 +673,26 @@ class CurlnavPlanner:
         u, w = c * dx + sn * dy, -sn * dx + c * dy
         a = self.robot.length / 2 + self.contact_margin
         b = self.robot.width / 2 + self.contact_margin
-        return bool(np.any((np.abs(u) < a) & (np.abs(w) < b)))
+        inside = (np.abs(u) < a) & (np.abs(w) < b)
+        if not inside.any():
+            return False
+        # A hit already within the margin where the robot stands (a noisy return beside it in
+        # a tight passage, most often) refuses only the moves that bring the footprint closer
+        # to it: standing still there is no safer than sliding past it, and keeps the robot
+        # there until the time runs out. Every other hit keeps the margin.
+        already = (np.abs(near[:, 0]) < a) & (np.abs(near[:, 1]) < b)
+        if not already.any() or inside[:, ~already].any():
+            return True
+        d0 = self._box_distance(near[already, 0], near[already, 1])
+        closer = self._box_distance(u[:, already], w[:, already]) < d0 - 1e-9
+        return bool(np.any(inside[:, already] & closer))
+
+    def _box_distance(self, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Signed distance of the points (u, w) (robot frame) from the footprint: > 0 outside,
+        < 0 inside (by how far the nearest side is)."""
+        du = np.abs(u) - self.robot.length / 2
+        dw = np.abs(w) - self.robot.width / 2
+        return np.hypot(np.maximum(du, 0.0), np.maximum(dw, 0.0)) + np.minimum(np.maximum(du, dw), 0.0)
 
     def _checked(self, local: np.ndarray, v: float, omega: float, phi: float, dist: np.ndarray | None = None):
         """The command, slowed or replaced so that the roll-out touches nothing: slower; turning
