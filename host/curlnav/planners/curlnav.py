@@ -17,8 +17,10 @@ Three layers wrap the unchanged `CurlGuidance` (it still decides the field and t
    enough in the scan; the speed is scaled by the free distance ahead and by the clearance
    around the body; each command is checked by rolling the footprint forward against the
    recent hits, and slowed, or turned into a turn on the spot, a creep, or a stop, before it
-   can touch anything. It backs up only when nothing else is free, slowly, and only along its
-   own track (poses it occupied a moment ago). Where that corridor has nothing open, or while
+   can touch anything (a hit already within the roll-out's margin, a noisy return beside the
+   robot in a tight passage, refuses only the moves that come closer to it). It backs up only
+   when nothing else is free, slowly, and only along its own track (poses it occupied a moment
+   ago). Where that corridor has nothing open, or while
    a route leads through a passage it calls shut, a heading free in the narrower corridor the
    roll-out checks is taken at a creep (squeezing through); a route that made progress in a
    squeeze is followed on until the robot is out of it.
