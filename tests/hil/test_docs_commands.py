@@ -98,8 +98,8 @@ def test_documented_command_runs(workdir, doc, line, command, refusal):
     if name in HARDWARE or any(own in argv for own in OWN_FILES):
         return  # parsed; running it needs the robot or the reader's own file
     for path in argv:
-        if path.startswith(("build/ros", str(SHARED))) and not (workdir / path).exists():
-            pytest.skip(f"{path} is not there (built by make test-ros / the shared data)")
+        if path.startswith(("build/ros", "build/bench", str(SHARED))) and not (workdir / path).exists():
+            pytest.skip(f"{path} is not there (built by make test-ros / make bench-nav / the shared data)")
     extra = LIMITS.get(name, []) if refusal is None else []
     if refusal is None and name in FORCE and "--out" in argv or name == "log export":
         extra = extra + ["--force"]

@@ -291,6 +291,61 @@ def test_cli_writes_reports_and_a_markdown_table(tmp_path, capsys):
         assert "path" not in rep["worlds"][0]  # the picture has it; the JSON stays small
     table = md.read_text()
     assert table.startswith("| planner |") and "| curlnav |" in table
+    # The same table and target lines again from the saved reports, nothing run.
+    again = tmp_path / "again.md"
+    reports = [str(tmp_path / f"nav-{name}.json") for name in ("curlnav", "paper")]
+    assert main(["bench", "nav-table", *reports, "--markdown", str(again)]) == 0
+    assert again.read_text() == table
+    assert capsys.readouterr().out == printed
+
+
+def _report(tmp_path, name: str, drop: tuple[str, ...] = (), **changes) -> str:
+    doc = {
+        "planner": name,
+        "label": name,
+        "setup": {"seed": 1, "lidar_beams": 720, "planner_settings": []},
+        "summary": {"success_rate": 1.0},
+        "worlds": [{"world": "gap-000"}],
+        "worlds_source": {"dirs": [], "generate": "gap", "count": 1, "every": 1},
+        "jobs": 1,
+        "wall_time_s": 1.0,
+        **changes,
+    }
+    path = tmp_path / f"{name}.json"
+    path.write_text(json.dumps({k: v for k, v in doc.items() if k not in drop}))
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    "second, message",
+    [
+        ({"worlds": [{"world": "gap-001"}]}, "b.json: not the same benchmark as {a}: another list of worlds"),
+        ({"worlds_source": {"dirs": ["x"]}}, "b.json: not the same benchmark as {a}: other worlds"),
+        ({"setup": {"seed": 2, "lidar_beams": 720}}, "not the same benchmark as {a}: another benchmark set-up (seed)"),
+        ({"planner": "a", "label": "a"}, "planner a given twice"),
+        ({"worlds": "none"}, "b.json: its 'worlds' is not a list of world results"),
+        ({"drop": ("summary", "jobs")}, "b.json: not a bench nav report (no summary, jobs)"),
+    ],
+)
+def test_nav_table_refuses_reports_of_another_benchmark(tmp_path, capsys, second, message):
+    a = _report(tmp_path, "a")
+    b = _report(tmp_path, "b", **second)
+    assert main(["bench", "nav-table", a, b]) == 2
+    assert message.format(a=a) in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "content, message",
+    [(None, "no such file"), ("{", "not JSON (line 1"), ("[1]", "not a bench nav report"), (b"\xff", "not a text")],
+)
+def test_nav_table_refuses_a_file_that_is_no_report(tmp_path, capsys, content, message):
+    path = tmp_path / "r.json"
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    elif content is not None:
+        path.write_text(content)
+    assert main(["bench", "nav-table", str(path)]) == 2
+    assert f"bench nav-table: {path}: {message}" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(

@@ -11,6 +11,7 @@ import importlib
 # Modules that define `curlnav bench <name>` commands, in the order `--help` lists them.
 BENCH_MODULES: list[str] = [
     "curlnav.bench.navcli",
+    "curlnav.bench.navtable",
     "curlnav.bench.steptime",
 ]
 

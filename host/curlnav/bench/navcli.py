@@ -226,8 +226,15 @@ def text_table(reports) -> str:
         return "  ".join(c.rjust(w) for c, w in zip(cells, widths))
 
     out = [line(head)] + [line(r) for r in rows]
-    walls = ", ".join(f"{r.get('label', r['planner'])} {r['wall_time_s']:.0f} s" for r in reports)
-    out.append(f"wall time on {reports[0]['jobs']} processes: {walls}")
+    jobs = {r["jobs"] for r in reports}
+    if len(jobs) == 1:  # one run of all the planners, or runs alike
+        walls = ", ".join(f"{r.get('label', r['planner'])} {r['wall_time_s']:.0f} s" for r in reports)
+        out.append(f"wall time on {jobs.pop()} processes: {walls}")
+    else:
+        walls = ", ".join(
+            f"{r.get('label', r['planner'])} {r['wall_time_s']:.0f} s on {r['jobs']} processes" for r in reports
+        )
+        out.append(f"wall time: {walls}")
     return "\n".join(out)
 
 
