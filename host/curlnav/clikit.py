@@ -38,6 +38,7 @@ RENAMED = {
 EXAMPLES = {
     "curlnav sim": "curlnav sim paper-gap --out out/gap --animate",
     "curlnav bench nav": "curlnav bench nav --generate gap --count 12 --seed 3 --planner curlnav",
+    "curlnav bench nav-table": "curlnav bench nav-table build/bench/nav-paper.json build/bench/nav-curlnav.json",
     "curlnav proto encode": "curlnav proto encode DRIVE --left 0.5 --right -0.25 --ttl-ms 200 --seq 7",
     "curlnav proto decode": "curlnav proto decode 0401020701024003e0c803a7a100",
     "curlnav lidar-replay": "curlnav lidar-replay --scan 300 --out out/perception/scan300.png",
