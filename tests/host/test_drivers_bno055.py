@@ -182,3 +182,26 @@ def test_unplug_is_an_error_then_a_reconnect(imu, fake):
     imu.reconnect()
     assert fake.mode == b.MODE_NDOF
     assert imu.heading_deg() == pytest.approx(123.4375)
+
+
+def test_a_reading_is_stamped_when_it_was_asked_for_not_when_the_reply_came(fake):
+    """The chip answers from its registers as the request arrives; a reply that takes 40 ms (a
+    busy host, a slow port) must not make the reading 40 ms younger than it is (a robot turning
+    at 2 rad/s turns 4.6 degrees in that time)."""
+    now = [UPTIME_S]
+
+    def clock() -> float:
+        return now[0]
+
+    def heading(t: float) -> float:  # sampled as the request arrives; the reply then takes 40 ms
+        now[0] += 0.040
+        return 90.0
+
+    fake.heading_fn = heading
+    with Bno055(fake.path, timeout=0.2, clock=clock) as imu:
+        asked = now[0]
+        m = imu.motion()
+        assert now[0] == pytest.approx(asked + 0.040)  # the reply came 40 ms after the request
+        assert m.host_time == asked
+        asked = now[0]
+        assert imu.orientation().host_time == asked

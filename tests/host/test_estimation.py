@@ -319,3 +319,69 @@ def test_a_firmware_restart_is_a_fresh_reference_not_a_jump():
     est.on_telemetry(0.06, Telemetry(23, 10, 10, 0, 0, 0, 0, 0, 0))
     assert est.odometry.v == pytest.approx(10 * GEOM.metres_per_tick / 0.02)
     assert est.odometry.pose[0] == pytest.approx(moved[0] + 10 * GEOM.metres_per_tick)
+
+
+# -- the odometry frame ----------------------------------------------------------------------
+
+
+def _drive(frame, t0: float, t1: float, v: float, omega: float, slip: float = 1.0, imu: bool = True, yaw0=0.0):
+    """Wheel updates at 50 Hz and IMU headings at 100 Hz of a robot driving at v, turning at
+    omega; the wheels report `slip` times the true turn (tracks skid)."""
+    for k in range(round((t1 - t0) * 100) + 1):
+        t = t0 + k * 0.01
+        if imu:
+            frame.on_imu(t, yaw0 + omega * (t - t0))
+        if k % 2 == 0 and k > 0:
+            frame.on_wheels(t, v * 0.02, slip * omega * 0.02, v, slip * omega)
+
+
+def test_the_odometry_frame_turns_with_the_imu_not_with_skidding_tracks():
+    from curlnav.estimation.estimator import OdometryFrame
+
+    frame = OdometryFrame()
+    _drive(frame, 100.0, 102.0, 0.5, 1.0, slip=1.6, yaw0=2.5)  # the IMU's own heading starts anywhere
+    x, y, th = frame.pose(102.0)
+    # a 1 m arc of radius 0.5 m turned by 2 rad, from (0, 0, 0)
+    assert th == pytest.approx(2.0, abs=1e-6)
+    assert (x, y) == pytest.approx((0.5 * math.sin(2.0), 0.5 * (1 - math.cos(2.0))), abs=0.01)
+
+
+def test_the_odometry_frame_turns_with_the_wheels_across_a_gap_of_the_imu_and_never_jumps():
+    from curlnav.estimation.estimator import OdometryFrame
+
+    frame = OdometryFrame()
+    _drive(frame, 0.0, 1.0, 0.4, 0.5)
+    _drive(frame, 1.0, 2.0, 0.4, 0.5, slip=1.2, imu=False)  # the IMU silent for a second
+    assert frame.pose(2.0)[2] == pytest.approx(0.5 + 0.6, abs=1e-6)  # the wheels' turn meanwhile
+    frame.on_imu(2.01, 3.0)  # back, at a heading of its own: no jump
+    frame.on_imu(2.02, 3.005)
+    assert frame.pose(2.02)[2] == pytest.approx(1.1 + 0.005, abs=1e-6)
+
+
+def test_the_odometry_frame_carries_the_pose_on_to_the_cycles_time():
+    from curlnav.estimation.estimator import OdometryFrame
+
+    frame = OdometryFrame()
+    _drive(frame, 0.0, 1.0, 0.5, 2.0)
+    x, y, th = frame.pose(1.0)
+    later = frame.pose(1.03)  # 30 ms after the last readings: at their rates
+    assert later[2] == pytest.approx(th + 2.0 * 0.03, abs=1e-6)
+    assert math.hypot(later[0] - x, later[1] - y) == pytest.approx(0.5 * 0.03, abs=1e-4)
+    assert frame.pose(5.0)[2] == pytest.approx(th + 2.0 * 0.1, abs=1e-6)  # never more than 0.1 s on
+
+
+def test_a_uwb_fix_corrects_the_estimate_and_leaves_the_odometry_frame_alone():
+    from curlnav.estimation.estimator import Estimator
+
+    est = Estimator(WheelGeometry(0.035, 0.16, 1320.0))
+    est.ekf.initialise(0.0, 0.0, 0.0, 0.0, 0.0)
+    for k in range(1, 51):  # straight on at 0.33 m/s
+        t = 0.02 * k
+        est.on_imu_heading_deg(t, 0.0)
+        est.on_encoders(t, 40 * k, 40 * k)
+    before = est.odom.pose(1.0)
+    guess = est.estimate(1.0)
+    est.on_uwb(1.0, guess.x + 0.3, guess.y - 0.2)
+    moved = est.estimate(1.0)
+    assert math.hypot(moved.x - guess.x, moved.y - guess.y) > 0.05
+    assert est.odom.pose(1.0) == before

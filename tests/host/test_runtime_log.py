@@ -241,6 +241,7 @@ def test_hits_scan_pose_and_transforms_are_what_the_cycle_had(run_log):
             "usable": False,
             "reason": "no UWB fix yet",
             "stale": [],
+            "odom": None,
         }
     ]
 

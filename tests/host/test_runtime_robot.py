@@ -127,7 +127,7 @@ class Recorder:
     def __init__(self):
         self.hits = []
 
-    def cycle(self, t, scan, est, hits, command, result, soft, field_hits=None):
+    def cycle(self, t, scan, est, hits, command, result, soft, field_hits=None, odom=None):
         self.hits.append(hits)
 
     def command(self, t, command):

@@ -169,18 +169,14 @@ def test_the_benchmark_sweeps_its_lidar_and_its_tracker_sees_no_mover_in_a_fixed
     assert seen[-1][2] == 0  # hits taken for movers in the whole run (before the last step)
 
 
-def test_the_runtime_hands_the_planner_each_beams_pose_and_runs_it_without_the_tracker():
-    """The cycle passes the LIDAR's pose of each beam's moment through to the planner; the
-    runtime's curlnav planner runs without the mover tracker (docs/runtime.md: on the twin it
-    still takes fixed posts for movers)."""
-    from curlnav.estimation.ekf import Estimate
+def _runtime_cycle():
     from curlnav.runtime.config import config_from_dict
     from curlnav.runtime.cycle import control_cycle
 
     cfg = config_from_dict(
         {
             "robot": {"wheel_radius_m": 0.035, "track_m": 0.16, "ticks_per_rev": 1320.0},
-            "lidar": {"port": "/dev/ttyACM0"},
+            "lidar": {"port": "/dev/ttyACM0", "mount_x_m": MOUNT[0]},
             "imu": {"port": "/dev/ttyUSB0"},
             "uwb": {"port": "/dev/ttyACM1"},
             "firmware": {"port": "/dev/ttyACM2"},
@@ -188,8 +184,67 @@ def test_the_runtime_hands_the_planner_each_beams_pose_and_runs_it_without_the_t
         },
         "robot.toml",
     )
-    cycle = control_cycle(cfg, (4.0, 0.0))
-    assert cycle.planner.tracker is None
+    return control_cycle(cfg, (-2.0, 9.0))
+
+
+def _jumpy_runtime_run(with_odom: bool, steps: int = 30) -> int:
+    """Hits the runtime's planner takes for movers in a fixed world (BARN 10), the robot weaving
+    up it, the estimate as a robot's is: a little behind the truth and corrected every cycle
+    (a UWB fix, the IMU offset), within a degree or two and a few cm of it. The odometry frame
+    (`with_odom`): the truth, shifted and turned (where the robot started counting), as smooth
+    as the wheels and the IMU make it."""
+    from curlnav.estimation.ekf import Estimate
+    from curlnav.planners import OdomScan
+    from curlnav.planners.base import Shift
+
+    world = World(circles=read_world_csv(BARN_DIR / "world_010.csv").circles)
+    cycle = _runtime_cycle()
+    lidar = _urg()
+    rng = np.random.default_rng(5)
+    odom_frame = Shift((0.0, 0.0), (7.0, -3.0), 1.0)  # world -> odometry, for the truth
+    before = np.zeros(3)
+    for k in range(1, steps + 1):
+        t = 1000.0 + 0.1 * k
+        truth = _robot_at(0.1 * k)
+        # this cycle's estimate: 20 ms behind (its readings come in late, as the twin's do)
+        # and off by its last correction
+        error = _robot_at(0.1 * k - 0.02) - truth
+        error += np.array([*rng.normal(0.0, 0.02, 2), rng.normal(0.0, math.radians(0.5))])
+        est_pose = truth + error
+
+        # each beam's, as the runtime deskews: between the last cycle's estimate and this one's
+        def est_at(u, k=k, error=error, before=before):
+            w = min(max((u - 0.1 * (k - 1)) / 0.1, 0.0), 1.0)
+            return _sensor_at(u) + (1.0 - w) * before + w * error
+
+        before = error
+        poses = _sweep_poses(lidar, est_at, 0.1 * k - lidar.period_s)
+        true_poses = _sweep_poses(lidar, _sensor_at, 0.1 * k - lidar.period_s)
+        ranges = lidar.sweep(world, true_poses, 0.1 * k - lidar.period_s)
+        est = Estimate(t, *est_pose, 0.8, 0.0, 0.0, np.eye(6), {}, frozenset(), True, "")
+        odom = None
+        if with_odom:
+            o_poses = np.column_stack([odom_frame.points(true_poses[:, :2]), true_poses[:, 2] + 1.0])
+            o_pose = np.array([*odom_frame.points(truth[:2])[0], truth[2] + 1.0])
+            odom = OdomScan(o_pose, lidar.hits(ranges, o_poses), o_poses)
+        cycle.step(est, lidar.hits(ranges, poses), None, (lidar.angles, ranges), poses, odom)
+    return cycle.planner.tracker.moving_hits
+
+
+def test_the_runtime_tracks_movers_in_the_odometry_frame_and_takes_no_fixed_post_for_one():
+    """A robot's estimate is corrected between scans (half a degree is 4 cm at 5 m): compared in
+    the world frame, posts seen through the corrections look like movers; the runtime hands
+    the planner each scan in its odometry frame too, and there they do not."""
+    assert _jumpy_runtime_run(with_odom=False) > 200  # what the estimate's lag and corrections do
+    assert _jumpy_runtime_run(with_odom=True) == 0
+
+
+def test_the_runtime_runs_the_mover_tracker_and_hands_it_the_odometry_frame():
+    from curlnav.estimation.ekf import Estimate
+    from curlnav.planners import OdomScan
+
+    cycle = _runtime_cycle()
+    assert cycle.planner.tracker is not None
     given = []
     step = cycle.planner.step
     cycle.planner.step = lambda obs: given.append(obs) or step(obs)
@@ -198,10 +253,12 @@ def test_the_runtime_hands_the_planner_each_beams_pose_and_runs_it_without_the_t
     poses = _sweep_poses(lidar, lambda t: (0.1 * t, 0.0, 0.5 * t), 99.9)
     ranges = lidar.sweep(world, poses, 99.9)
     est = Estimate(100.0, 0.0, 0.0, 0.05, 0.0, 0.0, 0.0, np.eye(6), {}, frozenset(), True, "")
-    cmd = cycle.step(est, lidar.hits(ranges, poses), None, (lidar.angles, ranges), poses)
+    odom = OdomScan(np.array([3.0, 1.0, 0.4]), lidar.hits(ranges, poses), poses)
+    cmd = cycle.step(est, lidar.hits(ranges, poses), None, (lidar.angles, ranges), None, odom)
     assert not cmd.stop
     [obs] = given
-    assert np.array_equal(obs.beam_poses, poses)
+    assert obs.odom is odom and obs.beam_poses is None
+    np.testing.assert_array_equal(obs.odom_sensor_poses(), poses)
 
 
 def test_the_runtimes_beam_poses_are_the_ones_its_hits_are_placed_from():
@@ -238,3 +295,26 @@ def test_beam_poses_out_of_order_count_as_the_middle_beams_pose():
     tracker.update(0.0, poses, lidar.angles, ranges, lidar.hits(ranges, (0, 0, 0)))
     [scan] = tracker.scans
     assert not scan.per_beam and scan.ref == (0.0, 0.0, -0.5)
+
+
+def test_a_fixed_post_once_taken_for_a_mover_is_let_go_when_it_shows_no_sign_of_moving():
+    """One scan placed wrong (a late stamp, a jump of the pose) makes a standing post look like
+    a mover; followed from cycle to cycle by position alone, it stayed one for good, and the
+    robot standing beside it, its predictions round it, never moved again (the twin's barn-0
+    with the host paused). With no hit on free space and no speed of its own for `coast` s, it
+    is a fixed post again."""
+    lidar = _urg()
+    world = World(circles=[[1.5, 0.0, 0.1], [1.0, 1.2, 0.1]])
+    tracker = MoverTracker()
+    still = np.array([0.0, 0.0, 0.0])
+    flagged = []
+    for k in range(40):
+        t = 0.1 * k
+        ranges = lidar.scan(world, still)
+        # the first scans placed 0.4 m to the left of where they were taken: their beams
+        # passed where the posts now stand
+        placed = still + (0.0, 0.4, 0.0) if k < 3 else still
+        hits = lidar.hits(ranges, placed)
+        flagged.append(len(tracker.update(t, placed, lidar.angles, ranges, hits, 5.6).moving))
+    assert max(flagged[8:12]) > 0  # the posts are taken for movers once the wrong scans are old
+    assert flagged[-10:] == [0] * 10  # and let go again

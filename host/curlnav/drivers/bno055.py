@@ -203,6 +203,7 @@ class Bno055(Device):
             raise ValueError(f"retries must be >= 0, got {retries}")
         self.log = logger or logging.getLogger("curlnav.drivers.bno055")
         self.clock = clock  # stamps readings; a simulation passes its own time
+        self.requested_at = math.nan  # when the latest read was asked for (its reading's stamp)
         self.timer = timer  # deadlines and waits (`curlnav.drivers._link.WallTimer`)
         self.link = SerialLink(port, baudrate, timeout, self.log, timer)
         self.port = port
@@ -263,6 +264,10 @@ class Bno055(Device):
         what = f"read of {length} bytes at {register:#04x}"
 
         def transfer() -> bytes:
+            # the chip answers from its data registers as the request arrives: the reading is
+            # of this moment, not of the reply's (the reply takes milliseconds, and a busy host
+            # reads it later still)
+            self.requested_at = self.clock()
             self.link.write(bytes([START, READ, register, length]))
             head = self.link.read_exact(1, f"reply to the {what}")[0]
             if head == STATUS:
@@ -315,7 +320,7 @@ class Bno055(Device):
     def orientation(self) -> Orientation:
         raw = self.read(EUL_DATA, 6)
         h, r, p = (int.from_bytes(raw[i : i + 2], "little", signed=True) / EUL_LSB_PER_DEG for i in (0, 2, 4))
-        return Orientation(h % 360.0, r, p, self.clock())
+        return Orientation(h % 360.0, r, p, self.requested_at)
 
     def heading_deg(self) -> float:
         return self.orientation().heading_deg
@@ -330,7 +335,7 @@ class Bno055(Device):
         q = tuple(v / QUA_LSB for v in words[12:16])
         norm = math.sqrt(sum(v * v for v in q))
         quaternion = q if 0.9 < norm < 1.1 else None  # all zeros until the fusion has a solution
-        return MotionReading(h % 360.0, r, p, quaternion, gyr, acc, self.clock())  # type: ignore[arg-type]
+        return MotionReading(h % 360.0, r, p, quaternion, gyr, acc, self.requested_at)  # type: ignore[arg-type]
 
     def quaternion(self) -> tuple[float, float, float, float]:
         raw = self.read(QUA_DATA, 8)

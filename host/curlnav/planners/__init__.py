@@ -15,7 +15,7 @@ from collections.abc import Mapping
 
 from curlnav.errors import SettingError
 from curlnav.planners.apf import PotentialFieldPlanner
-from curlnav.planners.base import Command, Observation, Planner, PlannerClass, RobotSpec
+from curlnav.planners.base import Command, Observation, OdomScan, Planner, PlannerClass, RobotSpec
 from curlnav.planners.curlnav import CurlnavPlanner
 from curlnav.planners.dwa import DwaPlanner
 from curlnav.planners.paper import PaperPlanner
@@ -70,4 +70,4 @@ def make_planner(
     return cls(robot or RobotSpec(), settings)
 
 
-__all__ = ["PLANNERS", "Command", "Observation", "Planner", "RobotSpec", "make_planner"]
+__all__ = ["PLANNERS", "Command", "Observation", "OdomScan", "Planner", "RobotSpec", "make_planner"]

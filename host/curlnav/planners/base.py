@@ -9,7 +9,7 @@ obstacle list. It answers with the two wheel multipliers (ratios of the robot's 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
@@ -54,6 +54,9 @@ class Observation:
     # moment, for a robot that moved during the sweep (a URG takes 100 ms per scan; `hits` are
     # then placed from these poses too). None: every beam from `sensor_pose()`.
     beam_poses: np.ndarray | None = None
+    # The same cycle in the odometry frame, on a robot (None: a simulator's pose, the truth,
+    # does not jump). The mover tracker compares scans there.
+    odom: OdomScan | None = None
 
     def sensor_pose(self) -> np.ndarray:
         """The LIDAR's pose in the world frame (x, y, the robot's heading): where `angles` and
@@ -66,6 +69,60 @@ class Observation:
     def sensor_poses(self) -> np.ndarray:
         """Where the beams start: `beam_poses` (S, 3) when given, else `sensor_pose()` (3,)."""
         return self.sensor_pose() if self.beam_poses is None else np.asarray(self.beam_poses, dtype=float)
+
+    def to_odom(self) -> Shift | None:
+        """The change from the world frame to the odometry frame at this moment (None without
+        `odom`)."""
+        return None if self.odom is None else Shift.between(self.pose, self.odom.pose)
+
+    def odom_sensor_poses(self) -> np.ndarray:
+        """Where the beams start in the odometry frame: `odom.beam_poses` (S, 3) when given,
+        else the LIDAR's pose from `odom.pose` (3,)."""
+        if self.odom is None:
+            raise ValueError("no odometry frame in this observation")
+        if self.odom.beam_poses is not None:
+            return np.asarray(self.odom.beam_poses, dtype=float)
+        return replace(self, pose=np.asarray(self.odom.pose, dtype=float)).sensor_pose()
+
+
+@dataclass
+class OdomScan:
+    """A cycle's scan in the odometry frame (`curlnav.estimation.estimator.OdometryFrame`: the
+    wheels' travel along the IMU's heading, never corrected, so it drifts but does not jump):
+    two scans a second apart agree there on where a fixed post is, to millimetres, where the
+    estimate's corrections in between move them apart by centimetres."""
+
+    pose: np.ndarray  # (3,) the robot's pose there at the cycle's time
+    hits: np.ndarray  # (K, 2) the scan's returns placed from the odometry-frame poses
+    beam_poses: np.ndarray | None = None  # (S, 3) the LIDAR's pose there at each beam's moment
+
+
+@dataclass(frozen=True)
+class Shift:
+    """A rigid change of frame: a point p becomes R (p - origin) + to, R turning by `turn`."""
+
+    origin: tuple[float, float]
+    to: tuple[float, float]
+    turn: float
+
+    @classmethod
+    def between(cls, pose, other) -> Shift:
+        """The change that takes `pose` (x, y, heading) in one frame to `other` in another."""
+        return cls((float(pose[0]), float(pose[1])), (float(other[0]), float(other[1])), float(other[2] - pose[2]))
+
+    def inverse(self) -> Shift:
+        return Shift(self.to, self.origin, -self.turn)
+
+    def vectors(self, v: np.ndarray) -> np.ndarray:
+        """(N, 2) directions or velocities, turned (not moved)."""
+        c, s = math.cos(self.turn), math.sin(self.turn)
+        v = np.asarray(v, dtype=float).reshape(-1, 2)
+        return np.column_stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]])
+
+    def points(self, p: np.ndarray) -> np.ndarray:
+        """(N, 2) points in the new frame."""
+        p = np.asarray(p, dtype=float).reshape(-1, 2)
+        return self.vectors(p - self.origin) + self.to
 
 
 @dataclass

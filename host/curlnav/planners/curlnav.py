@@ -188,7 +188,15 @@ class CurlnavPlanner:
         # the movers' hits and velocities in the robot frame, for the roll-out's moments
         self.mover_pts = self.mover_vel = np.empty((0, 2))
         if self.tracker is not None:  # remember what does not move; see movers and their way
-            tracked = self.tracker.update(t, obs.sensor_poses(), obs.angles, obs.ranges, obs.hits, obs.range_max)
+            shift = obs.to_odom()  # on a robot: the scans compared in its odometry frame
+            if shift is None:
+                tracked = self.tracker.update(t, obs.sensor_poses(), obs.angles, obs.ranges, obs.hits, obs.range_max)
+            else:  # what it finds, back in the world frame
+                odom = obs.odom
+                assert odom is not None
+                beams = obs.odom_sensor_poses()
+                tracked = self.tracker.update(t, beams, obs.angles, obs.ranges, odom.hits, obs.range_max)
+                tracked = tracked.shifted(shift.inverse())
             movers = around_robot(tracked, pose, self.robot.length / 2, self.robot.width / 2)
             obs = replace(obs, hits=tracked.fixed)
             pts = np.vstack([tracked.moving, tracked.coasted])

@@ -33,6 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from curlnav.planners.base import Shift
+
 
 @dataclass
 class Tracked:
@@ -57,6 +59,18 @@ class Tracked:
     @property
     def seen(self) -> np.ndarray:
         return np.vstack([self.fixed, self.moving, self.predicted])
+
+    def shifted(self, shift: Shift) -> Tracked:
+        """The same, in another frame (points moved, velocities turned)."""
+        return Tracked(
+            shift.points(self.fixed),
+            shift.points(self.moving),
+            shift.points(self.predicted),
+            shift.vectors(self.velocities),
+            shift.vectors(self.moving_velocity),
+            shift.points(self.coasted),
+            shift.vectors(self.coasted_velocity),
+        )
 
 
 MAX_SIDE = 12  # beams checked either side of a hit in the older scan
@@ -85,8 +99,9 @@ class MoverTracker:
 
     def reset(self) -> None:
         self.scans: deque[_Scan] = deque(maxlen=64)  # oldest first
-        # last cycle's movers: centre, velocity, cycles tracked, hits, when last seen
-        self.prev: list[tuple[np.ndarray, np.ndarray, int, np.ndarray, float]] = []
+        # last cycle's movers: centre, velocity, cycles tracked, hits, when last seen, when last
+        # seen moving (on free space, or at `min_speed` or more)
+        self.prev: list[tuple[np.ndarray, np.ndarray, int, np.ndarray, float, float]] = []
         self.prev_t: float | None = None
         self.range_max = math.inf
         self.moving_hits = 0  # hits taken for movers since the reset (a fixed world's run: 0)
@@ -146,10 +161,15 @@ class MoverTracker:
             seg, c = hits[a:b], centre[k]
             match = None
             if near_track[k]:
-                matched.add(int(np.argmin(gaps[k])))
                 match = self.prev[int(np.argmin(gaps[k]))]
+                if n_free[k] < 2 and t - match[5] > self.coast:
+                    # a continuation with no sign of moving for `coast` s (no hit on free space,
+                    # not its own speed): something standing there, a fixed one once taken
+                    # for a mover by a scan that was off, or a mover that stopped
+                    continue
+                matched.add(int(np.argmin(gaps[k])))
             moving[a:b] = True
-            v, age = np.zeros(2), 0
+            v, age, moved = np.zeros(2), 0, t
             if match is not None:
                 pc, pv, page = match[:3]
                 measured = (c - pc) / dt
@@ -158,19 +178,21 @@ class MoverTracker:
                 if speed > 2.5:
                     v *= 2.5 / speed
                 age = page + 1
-            tracks.append((c, v, age, seg, t))
+                if n_free[k] < 2 and speed < self.min_speed:
+                    moved = match[5]
+            tracks.append((c, v, age, seg, t, moved))
             velocities.append(v)
             if math.hypot(*v) >= self.min_speed:
                 hit_v[a:b] = v
                 predicted.append(self._ahead(seg, v))
         coasted, coasted_v = [empty], [empty]
-        for j, (pc, pv, page, pseg, seen) in enumerate(self.prev if dt > 0 else []):
+        for j, (pc, pv, page, pseg, seen, moved) in enumerate(self.prev if dt > 0 else []):
             if j in matched or page < 1 or math.hypot(*pv) < self.min_speed or t - seen > self.coast:
                 continue
             seg = pseg + dt * pv
             if now is not None and self._on_free_space(seg, now).any():
                 continue  # the scan sees through where it would be: it is not there
-            tracks.append((pc + dt * pv, pv, page, seg, seen))
+            tracks.append((pc + dt * pv, pv, page, seg, seen, moved))
             coasted.append(seg)
             coasted_v.append(np.tile(pv, (len(seg), 1)))
             predicted.append(self._ahead(seg, pv))

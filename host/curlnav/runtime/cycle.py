@@ -156,11 +156,14 @@ class ControlCycle:
         planner = self.planner
         return planner.guidance.config if isinstance(planner, GuidedPlanner) else self._config
 
-    def step(self, estimate: PoseEstimate, hard_hits, soft_hits=None, scan=None, beam_poses=None) -> WheelCommand:
+    def step(
+        self, estimate: PoseEstimate, hard_hits, soft_hits=None, scan=None, beam_poses=None, odom=None
+    ) -> WheelCommand:
         """`scan`: (beam angles from the heading, ranges in m with NaN for no return), for a
         planner that reads the raw scan; `beam_poses`: (S, 3) the LIDAR's world pose at each
         beam's moment of the sweep (the hits were placed from them), None: all from the
-        estimate's pose and the mount."""
+        estimate's pose and the mount; `odom`: the scan in the odometry frame
+        (`curlnav.planners.OdomScan`), where the planner compares one scan with the next."""
         self.last_result = self.last_hits = None
         if not estimate.usable:
             return WheelCommand(0.0, 0.0, 0, True, f"estimate not usable: {estimate.reason}", "")
@@ -187,6 +190,8 @@ class ControlCycle:
             range_max=self.lidar_range_m,
             beam_poses=None if beam_poses is None or scan is None else np.asarray(beam_poses, dtype=float),
         )
+        if odom is not None and scan is not None:
+            obs.odom = odom
         cmd = self.planner.step(obs)
         self.last_result = getattr(self.planner, "last_result", None)
         self.last_hits = getattr(self.planner, "last_hits", None)
@@ -222,12 +227,6 @@ def control_cycle(config, target, guidance: GuidanceConfig | None = None) -> Con
 
         robot = RobotSpec(length=r.length_m, width=r.width_m, track=r.track_m, max_speed=r.max_speed_mps)
         overrides = {"clearance": g.clearance_m, "cruise_speed": g.cruise * r.max_speed_mps, **g.constants()}
-        # The mover tracker casts older scans' beams from each beam's own pose (the runtime hands
-        # them over), yet on the twin it still takes fixed posts for movers (4160 hits in barn-10;
-        # BARN 14, 58 and 262 timed out dodging them, all reached with it off), likely from the
-        # estimate's corrections between scans: off on the robot until it compares scans in a
-        # frame that does not jump.
-        overrides["mover_horizon"] = 0.0
         takes = planner_settings(g.planner)  # clearance_m is every planner's; apf sizes by rho_0
         planner = make_planner(g.planner, robot, {k: v for k, v in overrides.items() if k in takes})
     # the field's L is across the robot (its width), W along it (its length), as the planners'

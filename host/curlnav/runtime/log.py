@@ -54,8 +54,8 @@ class TopicSink:
     def command(self, t: float, cmd) -> None:
         self._emit(self.topics.command(t, cmd))
 
-    def cycle(self, t: float, scan, est, hits, cmd, result=None, soft=None, field_hits=None) -> None:
-        self._emit(self.topics.cycle(t, scan, est, hits, cmd, result, soft, field_hits))
+    def cycle(self, t: float, scan, est, hits, cmd, result=None, soft=None, field_hits=None, odom=None) -> None:
+        self._emit(self.topics.cycle(t, scan, est, hits, cmd, result, soft, field_hits, odom))
 
     def imu(self, t: float, reading) -> None:
         self._emit(self.topics.imu(t, reading))

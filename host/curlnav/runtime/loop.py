@@ -50,6 +50,7 @@ from curlnav.perception.lidar import (
     scan_to_robot_frame,
     sweep_poses,
 )
+from curlnav.planners.base import OdomScan
 from curlnav.protocol import Telemetry
 from curlnav.runtime.clock import WallClock
 from curlnav.runtime.config import RuntimeConfig
@@ -128,6 +129,7 @@ class Runtime:
             self.geometry, ekf, HeadingAlignment(min_distance_m=g.alignment_distance_m, sigma_uwb_m=ekf.sigma_uwb_m)
         )
         self.history = PoseHistory()
+        self.odom_history = PoseHistory()  # the same moments in the odometry frame
         self.mount = LidarMount(
             config.lidar.mount_x_m,
             config.lidar.mount_y_m,
@@ -211,7 +213,7 @@ class Runtime:
         """One reading of a sensor ("imu" or "uwb"), stamped, not yet given to the estimator."""
         if name == "imu":
             motion = self.imu.motion()  # one transfer: heading for the estimator, the rest logged
-            t = self.clock.now()
+            t = motion.host_time  # stamped when it was asked for (the runtime's clock)
             if self.recorder:
                 self.recorder.imu(t, motion)
             return (t, motion.heading_deg)
@@ -385,20 +387,29 @@ class Runtime:
         timing["wait"].append(t0 - arrived)
         with self._est_lock:
             est = self.estimator.estimate(now)
+            odom = self.estimator.odom.pose(est.t)
         self.last_estimate = est
         t1 = time.monotonic()
         soft = None
         if est.usable:
             self.history.add(est.t, est.x, est.y, est.theta)
+            self.odom_history.add(est.t, *odom)
 
             def pose_at(t):
                 return self.history.at_or(t, (est.x, est.y, est.theta))
 
-            # each beam placed from the pose of its own moment in the sweep; the planner's
-            # mover tracker casts this scan's beams from there too, in later cycles
+            def odom_at(t):
+                return self.odom_history.at_or(t, odom)
+
+            # each beam placed from the pose of its own moment in the sweep
             robot_poses = sweep_poses(scan, pose_at, scan_time(scan))
             seen = scan_to_hits(scan.ranges_mm, scan.angles, robot_poses, self.mount, self.lidar_filter)
             hits = seen.points
+            # the same scan in the odometry frame, where the planner's mover tracker compares it
+            # with later ones: placed, and its beams started, from the poses there
+            odom_poses = sweep_poses(scan, odom_at, scan_time(scan))
+            odom_hits = scan_to_hits(scan.ranges_mm, scan.angles, odom_poses, self.mount, self.lidar_filter)
+            odom_scan = OdomScan(np.asarray(odom, dtype=float), odom_hits.points, mount_poses(odom_poses, self.mount))
             self.self_hits += seen.self_hits
             if self.camera is not None:
                 soft = self.camera(now, est)
@@ -409,7 +420,7 @@ class Runtime:
             ranges = scan.ranges_mm / 1000.0
             ranges[scan.ranges_mm < 20] = np.nan  # below 20: the sensor's error codes
             beams = (scan.angles + self.mount.yaw, ranges)
-            command = self.cycle.step(est, hits, soft, beams, mount_poses(robot_poses, self.mount))
+            command = self.cycle.step(est, hits, soft, beams, odom=odom_scan)
         elif est.reason.startswith("aligning"):
             command = self._alignment_command(scan)
         else:
@@ -428,7 +439,7 @@ class Runtime:
         self.stats.cycles += 1
         if self.recorder:
             self.recorder.cycle(
-                now, scan, est, hits, command, self.cycle.last_result, soft, field_hits=self.cycle.last_hits
+                now, scan, est, hits, command, self.cycle.last_result, soft, field_hits=self.cycle.last_hits, odom=odom
             )
         return command
 

@@ -61,24 +61,47 @@ def _beams(scan: dict, yaw: float):
     return angles + yaw, ranges
 
 
-def _beam_poses(scan: dict, host_time: float, history, est, mount):
-    """The LIDAR's world pose at each beam's moment of a logged /scan, as the runtime gave them
-    to its planner: the driver's scan rebuilt from the message (its steps from the angles), each
-    beam's robot pose from the run's estimates so far (`history`, as the runtime kept it)."""
+def _raw_scan(scan: dict, host_time: float):
+    """The driver's scan rebuilt from a logged /scan message (its steps from the angles)."""
     from curlnav.drivers.urg04lx import FRONT_STEP, STEPS_PER_TURN, Scan
-    from curlnav.perception.lidar import mount_poses, scan_time, sweep_poses
 
     ranges = np.asarray(scan["ranges"], dtype=float)
     n = len(ranges)
     step = 2.0 * math.pi / STEPS_PER_TURN
     cluster = max(1, round((scan["end_angle"] - scan["start_angle"]) / step / (n - 1))) if n > 1 else 1
     first = round(scan["start_angle"] / step + FRONT_STEP - (cluster - 1) / 2.0)
-    raw = Scan(np.round(ranges * 1000.0), first, cluster, 0, host_time, host_time, 0)
+    return Scan(np.round(ranges * 1000.0), first, cluster, 0, host_time, host_time, 0)
+
+
+def _sweep(raw, history, now) -> np.ndarray:
+    """The robot's pose at each beam's moment from the run's poses so far (`history`, as the
+    runtime kept it; `now`, the cycle's, where it does not reach)."""
+    from curlnav.perception.lidar import scan_time, sweep_poses
 
     def pose_at(t):
-        return history.at_or(t, (est.x, est.y, est.theta))
+        return history.at_or(t, now)
 
-    return mount_poses(sweep_poses(raw, pose_at, scan_time(raw)), mount)
+    return sweep_poses(raw, pose_at, scan_time(raw))
+
+
+def _beam_poses(scan: dict, host_time: float, history, now, mount):
+    """The LIDAR's world pose at each beam's moment of a logged /scan, as a runtime from before
+    the odometry frame gave them to its planner."""
+    from curlnav.perception.lidar import mount_poses
+
+    return mount_poses(_sweep(_raw_scan(scan, host_time), history, now), mount)
+
+
+def _odom_scan(scan: dict, host_time: float, history, now, mount, filt):
+    """The scan in the odometry frame, as the runtime gave it to its planner: its hits placed,
+    and its beams started, from the odometry-frame poses (`history`, `now`: the run's there)."""
+    from curlnav.perception.lidar import mount_poses, scan_to_hits
+    from curlnav.planners.base import OdomScan
+
+    raw = _raw_scan(scan, host_time)
+    poses = _sweep(raw, history, now)
+    hits = scan_to_hits(raw.ranges_mm, raw.angles, poses, mount, filt).points
+    return OdomScan(np.asarray(now, dtype=float), hits, mount_poses(poses, mount))
 
 
 def replay(path: str | Path):
@@ -109,12 +132,15 @@ def replay(path: str | Path):
     runtime = logged_config(meta)
     if runtime is not None:
         from curlnav.estimation.history import PoseHistory
-        from curlnav.perception.lidar import LidarMount
+        from curlnav.perception.lidar import LidarFilter, LidarMount
+        from curlnav.runtime.loop import robot_body
 
         cycle = control_cycle(runtime, meta["target"], cfg)
         yaw = math.radians(runtime.lidar.mount_yaw_deg)
         mount = LidarMount(runtime.lidar.mount_x_m, runtime.lidar.mount_y_m, yaw)
+        filt = LidarFilter(body=robot_body(runtime.robot.length_m, runtime.robot.width_m, mount))  # the runtime's
         history = PoseHistory()  # the runtime's, rebuilt from the estimates as it kept them
+        odom_history = PoseHistory()  # and its odometry-frame poses (logs from before: none)
         meta["cycle"] = f"the run's own ({runtime.guidance.planner} planner)"
     else:
         cycle = ControlCycle(meta["target"], config=cfg, cruise=1.0, ttl_ms=300)
@@ -127,12 +153,18 @@ def replay(path: str | Path):
         est = LoggedEstimate(p["t"], p["x"], p["y"], p["theta"], p["v"], True, "")
         if runtime is not None:  # the run's cycle, called as the runtime called it
             history.add(est.t, est.x, est.y, est.theta)
+            odom_pose = tuple(p["odom"]) if p.get("odom") is not None else None
+            if odom_pose is not None:
+                odom_history.add(est.t, *odom_pose)
             scan = scans.get(round(p["scan_time"] * 1e9)) if "scan_time" in p else None
-            beams = beam_poses = None
+            beams = beam_poses = odom = None
             if scan is not None:
                 beams = _beams(scan, yaw)
-                beam_poses = _beam_poses(scan, p["scan_time"], history, est, mount)
-            cmd = cycle.step(est, hits.get(t), soft.get(t), beams, beam_poses)
+                if odom_pose is None:  # a log from before the odometry frame: the world frame
+                    beam_poses = _beam_poses(scan, p["scan_time"], history, (est.x, est.y, est.theta), mount)
+                else:
+                    odom = _odom_scan(scan, p["scan_time"], odom_history, odom_pose, mount, filt)
+            cmd = cycle.step(est, hits.get(t), soft.get(t), beams, beam_poses, odom)
         else:
             if t not in hits or rec["stop"] or rec["mode"] not in ("sparse", "dense"):
                 continue

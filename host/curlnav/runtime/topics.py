@@ -170,8 +170,12 @@ SCHEMAS: dict[str, dict] = {
             "usable": _BOOL,
             "reason": _STRING,
             "stale": {"type": "array", "items": _STRING},
+            # the robot's pose in the odometry frame at t (x, y, theta), where the planner
+            # compares scans; logs from before it have none
+            "odom": {"type": ["array", "null"], "items": _NUMBER, "minItems": 3, "maxItems": 3},
         },
         "curlnav.Estimate",
+        optional=("odom",),
     ),
     "/command": _object(
         {"left": _NUMBER, "right": _NUMBER, "ttl_ms": _UINT, "stop": _BOOL, "reason": _STRING, "mode": _STRING},
@@ -361,10 +365,11 @@ class RunTopics:
             )
         ]
 
-    def cycle(self, t: float, scan, est, hits, cmd, result=None, soft=None, field_hits=None):
+    def cycle(self, t: float, scan, est, hits, cmd, result=None, soft=None, field_hits=None, odom=None):
         """The messages of one cycle: its scan, estimate, hits, field and scene. `field_hits`:
         the hard hits the planner's field was made from, when they are not the LIDAR's (the
-        curlnav planner adds where movers are going); the field's split is drawn with them."""
+        curlnav planner adds where movers are going); the field's split is drawn with them.
+        `odom`: the robot's pose in the odometry frame at the estimate's time."""
         ts = stamp(t)
         out = [("/scan", scan.host_time, self.scan(scan))]
         out.append(
@@ -382,6 +387,7 @@ class RunTopics:
                     "usable": bool(est.usable),
                     "reason": est.reason,
                     "stale": sorted(est.stale),
+                    "odom": None if odom is None else [float(v) for v in odom],
                 },
             )
         )
