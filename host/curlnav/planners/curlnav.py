@@ -26,7 +26,6 @@ Three layers wrap the unchanged `CurlGuidance` (it still decides the field and t
 
 from __future__ import annotations
 
-import functools
 import math
 from collections import deque
 from dataclasses import dataclass, replace
@@ -35,9 +34,12 @@ import numpy as np
 
 from curlnav.geometry import TWO_PI, wrap_angle
 from curlnav.guidance import DENSE, CurlGuidance, GuidanceConfig, GuidanceResult
+from curlnav.planners import kernels
 from curlnav.planners.base import Command, Observation, RobotSpec, clip_command
 from curlnav.planners.localmap import LocalMap, RouteSearch
 from curlnav.planners.tracking import MoverTracker, around_robot
+
+_NONE = np.empty(0)  # an absent optional array, for the kernels
 
 
 @dataclass(frozen=True)
@@ -127,9 +129,11 @@ class CurlnavPlanner:
         self.candidates = np.radians(np.arange(-180.0, 180.0, 3.0))
         grid = -math.pi + (TWO_PI / len(self.candidates)) * np.arange(len(self.candidates))
         self._cand_cos, self._cand_sin = np.cos(grid), np.sin(grid)
+        self._straight = int(np.argmin(np.abs(self.candidates)))  # the heading straight ahead
         self.half_w = robot.width / 2 + s.margin
         self.front = robot.length / 2 + s.margin
         self._times: dict[tuple[float, int], np.ndarray] = {}  # roll-out sample times by horizon, count
+        self._lags: dict[int, np.ndarray] = {}  # and their 1 - exp(-t / motor_lag), by the times' id
         self.map = LocalMap(
             cell=s.route_cell,
             size=round(12.8 / s.route_cell),
@@ -201,6 +205,7 @@ class CurlnavPlanner:
         self.v_now = float(obs.velocity @ (math.cos(heading), math.sin(heading)))  # signed
         local = self._to_robot(np.vstack([self.mem_pts, movers]), pose)  # recent hits in the robot frame
         self.local_r = np.hypot(local[:, 0], local[:, 1])  # and their ranges
+        self._local = local
         dist_goal = math.dist((x, y), goal)
         self.map.update(t, pose, obs.hits)
         if len(movers):
@@ -269,9 +274,9 @@ class CurlnavPlanner:
             soft_cost = s.soft_cost * (soft_free < s.soft_lookahead)
         # Where the usual corridor finds nothing open (or a route leads through a passage it
         # calls shut), the corridor the roll-out checks, at a creep.
-        tight = functools.cache(lambda: self._free_distance(local, dist=self.local_r, margin=s.squeeze_margin))
-        phi, squeezed = self._open_heading(free, phi_field, phi_goal, rotation, soft_cost, tight)
-        v, omega = self._speed(local, tight() if squeezed else free, phi, squeezed)
+        self._tight = None  # computed when first needed (_tight_free)
+        phi, squeezed = self._open_heading(free, phi_field, phi_goal, rotation, soft_cost, self._tight_free)
+        v, omega = self._speed(local, self._tight_free() if squeezed else free, phi, squeezed)
         self.squeezed = squeezed
         self.contact_margin = s.squeeze_margin if squeezed else s.margin / 2
         # The roll-out: fixed hits (the memory) where they are, movers where they will be.
@@ -281,6 +286,12 @@ class CurlnavPlanner:
         half = self.robot.track / 2
         left, right = clip_command((v - omega * half) / self.robot.max_speed, (v + omega * half) / self.robot.max_speed)
         return Command(left, right, mode=mode)
+
+    def _tight_free(self) -> np.ndarray:
+        """This cycle's free distances in the roll-out's narrower corridor (`squeeze_margin`)."""
+        if self._tight is None:
+            self._tight = self._free_distance(self._local, dist=self.local_r, margin=self.s.squeeze_margin)
+        return self._tight
 
     def _dense_field(self, obs: Observation, rotation: float):
         """Dense mode's field with one change: only the group being gone round turns with the
@@ -305,23 +316,20 @@ class CurlnavPlanner:
         norm = math.hypot(to_goal[0], to_goal[1])
         field = cfg.t0 * to_goal / norm if norm > 0 else np.zeros(2)
         factors = []
+        x0, y0, mx, my = float(pose[0]), float(pose[1]), float(m[0]), float(m[1])
         for pts, k in ((obs.hits, cfg.h0), (obs.soft, cfg.s0)):
-            pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+            pts = np.ascontiguousarray(pts, dtype=float).reshape(-1, 2)
             if len(pts) == 0:
                 factors.append(np.zeros(0))
                 continue
-            rel = pts - pose[:2]
-            ahead = rel @ m > 0
-            lateral = (m[0] * rel[:, 1] - m[1] * rel[:, 0]) / m_norm  # > 0: on the left
-            # rotation +1 goes round with the group on the left; -1 with it on the right.
-            far_side = rotation * lateral < -self.half_w
-            d = np.where(far_side, -rotation, rotation) * ahead
+            # D: the rotation ahead of the motion (+1 goes round with the group on the left,
+            # -1 with it on the right), the opposite beyond the half width on the far side
+            d, sx, sy = kernels.dense_field(
+                pts, x0, y0, mx, my, m_norm, float(rotation), self.half_w, float(k),
+                -1.0 / cfg.sigma2_effective, 36.0 * cfg.sigma2_effective,
+            )  # fmt: skip
             factors.append(d)
-            r2 = np.einsum("ij,ij->i", rel, rel)
-            near = r2 < 36.0 * cfg.sigma2_effective
-            rel = rel[near]
-            w = k * d[near] * np.exp(r2[near] * (-1.0 / cfg.sigma2_effective))
-            field = field + np.array([w @ rel[:, 1], -(w @ rel[:, 0])])
+            field = field + np.array([sx, sy])
         d_hard, d_soft = factors
         return field, d_hard, d_soft
 
@@ -416,29 +424,13 @@ class CurlnavPlanner:
     def _remember(self, obs: Observation) -> None:
         """Keep the hits of the last `memory_time` seconds near the robot, thinned to one per
         4 cm cell: the rear the LIDAR cannot see was in view a moment ago."""
-        s = self.s
-        # The new hits first: np.unique keeps the first point of each cell (its sort is
-        # stable), so a cell seen now takes the new point; the memory has one point per cell.
-        nh = len(obs.hits)
-        pts = np.concatenate([obs.hits, self.mem_pts])
-        ts = np.empty(len(pts))
-        ts[:nh], ts[nh:] = obs.time, self.mem_t
-        # the cells of the new hits; the memory's own are kept from the cycle that made them
-        cells = np.floor(obs.hits / 0.04).astype(np.int64)
-        key = np.concatenate([cells[:, 0] * 1_000_003 + cells[:, 1], self.mem_key])
-        keep = np.hypot(pts[:, 0] - obs.pose[0], pts[:, 1] - obs.pose[1]) < 3.0
-        keep &= ts > obs.time - s.memory_time
-        pts, ts, key = pts[keep], ts[keep], key[keep]
-        # np.unique(key, return_index=True) without its overheads: the first of each run (the
-        # memory's part is already in order: the stable sort finds it as one run).
-        order = np.argsort(key, kind="stable")
-        sk = key[order]
-        starts = np.empty(len(sk), dtype=bool)  # where a run of equal keys begins
-        starts[:1] = True
-        np.not_equal(sk[1:], sk[:-1], out=starts[1:])
-        first = order[starts]
-        self.mem_key = sk[starts]
-        self.mem_pts, self.mem_t = pts[first], ts[first]
+        # Within 3 m and memory_time s; a cell seen now takes the new point (the first new hit
+        # in it); the memory keeps each point's cell key (ascending), computed once.
+        hits = np.ascontiguousarray(obs.hits, dtype=float).reshape(-1, 2)
+        self.mem_pts, self.mem_t, self.mem_key = kernels.remember(
+            hits, float(obs.time), self.mem_pts, self.mem_t, self.mem_key,
+            float(obs.pose[0]), float(obs.pose[1]), self.s.memory_time, 3.0, 0.04,
+        )  # fmt: skip
 
     @staticmethod
     def _to_robot(pts: np.ndarray, pose) -> np.ndarray:
@@ -460,57 +452,26 @@ class CurlnavPlanner:
         pairs that matter are computed (a few per point), not points x headings. The points
         so close that they can lie in the corridor of a heading they are behind take the plain
         test on every heading."""
-        n = len(self.candidates)
-        step = TWO_PI / n
         reach = 4.0
-        free = np.full(n, reach)
         if len(local) == 0:
-            return free
-        x, y = local[:, 0], local[:, 1]
-        r = np.hypot(x, y) if dist is None else dist
+            return np.full(len(self.candidates), reach)
+        local = np.ascontiguousarray(local, dtype=float)
+        r = np.hypot(local[:, 0], local[:, 1]) if dist is None else np.ascontiguousarray(dist, dtype=float)
         hw, front = self.half_w, self.front
         if margin is not None:
             hw, front = self.robot.width / 2 + margin, self.robot.length / 2 + margin
-        # Beyond hypot(half width, half length) a point is in no corridor it is behind.
-        close = r < math.hypot(hw, self.robot.length / 2)
-        # In a corridor, along > sqrt(r^2 - half width^2): beyond that no point is in reach.
-        far = ~close & (r < math.hypot(reach + front, hw))
-        if close.any():
-            phis = phi0 + step * np.arange(n)
-            cx, cy = x[close], y[close]
-            c, s_ = np.cos(phis)[:, None], np.sin(phis)[:, None]
-            along = c * cx + s_ * cy
-            lateral = c * cy - s_ * cx
-            in_path = (np.abs(lateral) < hw) & (along > -self.robot.length / 2)
-            free = np.minimum(free, np.where(in_path, along - front, reach).min(axis=1))
-        if far.any():
-            if far.all():
-                xf, yf, rf = x, y, r
-            else:
-                xf, yf, rf = x[far], y[far], r[far]
-            rel = np.arctan2(yf, xf)
-            rel -= phi0
-            half = np.arcsin(hw / rf)
-            lo = np.ceil((rel - half) / step).astype(np.int64)
-            count = np.floor((rel + half) / step).astype(np.int64)
-            count -= lo
-            count += 1
-            np.clip(count, 0, n, out=count)
-            total = int(count.sum())
-            if total:
-                start = np.cumsum(count)
-                start -= count
-                k = np.repeat(lo - start, count)
-                k += np.arange(total)
-                k %= n
-                # r cos(theta - phi_k) = x cos(phi_k) + y sin(phi_k): a table per heading, no
-                # cosine per (point, heading) pair.
-                cos_k, sin_k = self._grid_trig(phi0)
-                d = np.repeat(xf, count) * cos_k[k]
-                d += np.repeat(yf, count) * sin_k[k]
-                d -= front
-                np.minimum.at(free, k, d)
-        return np.maximum(free, 0.0, out=free)
+        # Beyond hypot(half width, half length) a point is in no corridor it is behind; in a
+        # corridor, along > sqrt(r^2 - half width^2): beyond the second bound none is in reach.
+        # r cos(theta - phi_k) = x cos(phi_k) + y sin(phi_k): a table per heading, no cosine
+        # per (point, heading) pair.
+        cos_k, sin_k = self._grid_trig(phi0)
+        rel = np.arctan2(local[:, 1], local[:, 0])
+        rel -= phi0
+        half = np.arcsin(hw / np.maximum(r, hw))  # (points within hw take the plain test)
+        return kernels.free_distance(
+            local, r, rel, half, math.hypot(hw, self.robot.length / 2), math.hypot(reach + front, hw),
+            hw, front, self.robot.length / 2, reach, cos_k, sin_k,
+        )  # fmt: skip
 
     def _grid_trig(self, phi0: float) -> tuple[np.ndarray, np.ndarray]:
         """cos and sin of the headings phi0 + k 2 pi / C (the default grid's kept)."""
@@ -536,35 +497,22 @@ class CurlnavPlanner:
         there costs `squeeze_cost` more. Returns the heading and whether it is open only in
         the narrow corridor (the robot then creeps)."""
         s = self.s
-        off = wrap_angle(self.candidates - phi_field)
-        err = np.abs(off)
-        if rotation:
-            # A small bias to the side the rotation goes round keeps the choice from flipping.
-            err += 0.15 * (np.sign(off) == rotation)
-        # Heading changes towards the previous choice are cheaper: no flip-flopping.
-        cost = err + 0.1 * np.abs(wrap_angle(self.candidates - self.last_phi)) / math.pi
-        # The goal's bearing pulls too: a way towards the goal that opens is taken.
-        # Not while escaping: then the robot follows the obstacles, as a bug does.
-        if not (self.escape_sign or self.routing):
-            cost = cost + s.goal_weight * np.abs(wrap_angle(self.candidates - phi_goal))
-        if soft_cost is not None:
-            cost = cost + soft_cost
-        needs = (s.lookahead, 0.5 * (s.lookahead + s.min_lookahead), s.min_lookahead)
-        narrow = None
-        if tight is not None and (self.routing or not np.any(free >= s.min_lookahead)):
+        # The error from the field's heading, plus a small bias to the side a rotation goes
+        # round (keeps the choice from flipping); heading changes towards the previous choice
+        # are cheaper (no flip-flopping); the goal's bearing pulls too (a way towards the goal
+        # that opens is taken), but not while escaping: then the robot follows the obstacles,
+        # as a bug does.
+        goal_weight = 0.0 if (self.escape_sign or self.routing) else s.goal_weight
+        cost = kernels.heading_cost(
+            self.candidates, float(phi_field), float(phi_goal), float(self.last_phi), float(rotation),
+            goal_weight, _NONE if soft_cost is None else np.ascontiguousarray(soft_cost, dtype=float),
+        )  # fmt: skip
+        needs = np.array((s.lookahead, 0.5 * (s.lookahead + s.min_lookahead), s.min_lookahead))
+        narrow = _NONE
+        if tight is not None and (self.routing or not (free >= s.min_lookahead).any()):
             narrow = tight()
-        for need in needs:
-            ok = free >= need
-            squeeze = np.zeros(len(ok), dtype=bool)
-            if narrow is not None:
-                squeeze = ~ok & (narrow >= need)
-                ok = ok | squeeze
-            if ok.any():
-                k = int(np.argmin(np.where(ok, cost + s.squeeze_cost * squeeze, np.inf)))
-                return float(self.candidates[k]), bool(squeeze[k])
-        if narrow is not None and narrow.max() > free.max():
-            return float(self.candidates[int(np.argmax(narrow))]), True
-        return float(self.candidates[int(np.argmax(free))]), False
+        k, squeeze = kernels.open_heading(free, narrow, cost, needs, s.squeeze_cost)
+        return float(self.candidates[k]), bool(squeeze)
 
     def _speed(self, local: np.ndarray, free: np.ndarray, phi: float, squeezed: bool = False) -> tuple[float, float]:
         """Forward speed and turn rate to follow heading `phi` (robot frame); `squeezed`: through
@@ -574,7 +522,7 @@ class CurlnavPlanner:
         omega = min(max(s.turn_gain * phi, -s.max_turn_rate), s.max_turn_rate)
         if abs(phi) > s.turn_in_place:
             return 0.0, omega
-        ahead = float(free[np.argmin(np.abs(self.candidates))])
+        ahead = float(free[self._straight])
         v = min(s.backup_speed if squeezed else s.cruise_speed, ahead / s.brake_time)
         # Squeezing between obstacles: slow down with the clearance around the body.
         # Only points that can bring the limit below the cruise speed matter: the clearance
@@ -585,11 +533,10 @@ class CurlnavPlanner:
             + max(0.0, (s.cruise_speed - 0.25) / s.side_gain)
             + 1e-6
         )
-        local = local[self.local_r < bound]
-        if len(local):
-            du = np.maximum(np.abs(local[:, 0]) - self.robot.length / 2, 0.0)
-            dv = np.maximum(np.abs(local[:, 1]) - self.robot.width / 2, 0.0)
-            clear = float(np.min(np.hypot(du, dv)))
+        clear = kernels.side_clearance(
+            np.ascontiguousarray(local, dtype=float), self.local_r, bound, self.robot.length / 2, self.robot.width / 2
+        )
+        if clear < math.inf:
             v = min(v, 0.25 + s.side_gain * max(clear - s.margin / 2, 0.0))
         v *= max(0.0, math.cos(phi))
         return max(v, 0.0), omega
@@ -613,6 +560,13 @@ class CurlnavPlanner:
             ts = self._times[(horizon, count)] = np.linspace(0.0, horizon, count + 1)[1:]
         return ts
 
+    def _lag(self, ts: np.ndarray) -> np.ndarray:
+        """1 - exp(-ts / motor_lag) for a horizon's moments (as `_rollout` computes it)."""
+        lag = self._lags.get(id(ts))
+        if lag is None:
+            lag = self._lags[id(ts)] = 1.0 - np.exp(-ts / self.s.motor_lag)
+        return lag
+
     def _mover_clearance(self, v, omega, ts: np.ndarray) -> np.ndarray:
         """For each command (v, omega) (arrays (K,)) and each moment of `ts`, the least distance
         between the footprint and a mover's hit, each hit where its velocity takes it by then
@@ -620,15 +574,14 @@ class CurlnavPlanner:
         v = np.asarray(v, dtype=float).reshape(-1)
         if len(self.mover_pts) == 0:
             return np.full((len(v), len(ts)), np.inf)
-        px, py, th = self._rollout(v, omega, ts)  # (K, T)
-        mx = self.mover_pts[:, 0] + ts[:, None] * self.mover_vel[:, 0]  # (T, M)
-        my = self.mover_pts[:, 1] + ts[:, None] * self.mover_vel[:, 1]
-        dx, dy = mx[None] - px[..., None], my[None] - py[..., None]  # (K, T, M)
-        c, sn = np.cos(th)[..., None], np.sin(th)[..., None]
-        u, w = c * dx + sn * dy, -sn * dx + c * dy
-        du = np.maximum(np.abs(u) - self.robot.length / 2, 0.0)
-        dw = np.maximum(np.abs(w) - self.robot.width / 2, 0.0)
-        return np.hypot(du, dw).min(axis=2)
+        omega = np.asarray(omega, dtype=float).reshape(-1)
+        if len(omega) != len(v):
+            omega = np.full(len(v), omega[0])
+        return kernels.mover_clearance(
+            np.ascontiguousarray(self.mover_pts, dtype=float), np.ascontiguousarray(self.mover_vel, dtype=float),
+            np.ascontiguousarray(v), np.ascontiguousarray(omega), float(self.v_now), self.s.motor_lag,
+            ts, self._lag(ts), self.robot.length / 2, self.robot.width / 2,
+        )  # fmt: skip
 
     def _collides(
         self, local: np.ndarray, v: float, omega: float, horizon: float, dist: np.ndarray | None = None
@@ -652,16 +605,14 @@ class CurlnavPlanner:
         ts = self._horizon_times(horizon)
         v0 = self.v_now
         r = np.hypot(local[:, 0], local[:, 1]) if dist is None else dist
-        near = local[r < 1.0 + max(abs(v), abs(v0)) * horizon]
-        if len(near) == 0:
-            return False
-        px, py, th = (a[0] for a in self._rollout(v, omega, ts))
-        c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
-        dx, dy = near[None, :, 0] - px[:, None], near[None, :, 1] - py[:, None]
-        u, w = c * dx + sn * dy, -sn * dx + c * dy
         a = self.robot.length / 2 + self.contact_margin
         b = self.robot.width / 2 + self.contact_margin
-        return bool(np.any((np.abs(u) < a) & (np.abs(w) < b)))
+        # the points within reach of the roll-out, inside the footprint at one of its poses?
+        return kernels.collides_fixed(
+            np.ascontiguousarray(local, dtype=float), np.ascontiguousarray(r, dtype=float),
+            1.0 + max(abs(v), abs(v0)) * horizon, float(v), float(omega), float(v0), self.s.motor_lag,
+            ts, self._lag(ts), a, b,
+        )  # fmt: skip
 
     def _checked(self, local: np.ndarray, v: float, omega: float, phi: float, dist: np.ndarray | None = None):
         """The command, slowed or replaced so that the roll-out touches nothing: slower; turning

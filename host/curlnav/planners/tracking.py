@@ -33,6 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from curlnav.planners import kernels
+
 
 @dataclass
 class Tracked:
@@ -97,7 +99,7 @@ class MoverTracker:
         """`pose`: where the beams start, the LIDAR's position and the robot's heading: (3,)
         for the whole scan, or (S, 3) one per beam (where the sensor was at each beam's moment);
         `range_max`: how far a beam that returned nothing saw (the LIDAR's reach)."""
-        hits = np.asarray(hits, dtype=float).reshape(-1, 2)
+        hits = np.ascontiguousarray(hits, dtype=float).reshape(-1, 2)
         old = self._scan_before(t - self.lookback)
         if old is None and self.scans and self.scans[0].t <= t - self.min_lookback + 1e-9:
             # Just started: the first scan, once it is `min_lookback` old, until one is
@@ -114,25 +116,15 @@ class MoverTracker:
         on_free = self._on_free_space(hits, old)
         if on_free.any():  # few: the near test only for those
             on_free[on_free] = ~self._near(hits[on_free], old)
-        # Segments along the scan: consecutive hits closer than `gap`.
-        d = hits[1:] - hits[:-1]
-        step = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
-        starts = np.concatenate([[0], np.flatnonzero(step > self.gap) + 1, [len(hits)]])
+        # Segments along the scan (consecutive hits closer than `gap`), all at once: each one's
+        # size, its centre, how many of its hits are on free space.
+        starts, size, centre, n_free = kernels.segments(hits, on_free, self.gap)
         moving = np.zeros(len(hits), dtype=bool)
         hit_v = np.zeros((len(hits), 2))
         dt = t - self.prev_t if self.prev_t is not None else 0.0
         gate = 0.4 + 2.5 * dt  # how far a mover's centre may go between two cycles, m
         tracks, predicted, velocities = [], [empty], []
-        # Per segment, all at once: its size, its centre, how many of its hits are on free space.
-        first = starts[:-1] if len(hits) else np.empty(0, dtype=np.int64)  # no hits: no segment
-        counts = np.diff(starts)[: len(first)]
-        size = np.empty(0)
-        centre = np.empty((0, 2))
-        n_free = np.empty(0, dtype=np.int64)
-        if len(first):
-            size = np.hypot(*(np.maximum.reduceat(hits, first) - np.minimum.reduceat(hits, first)).T)
-            centre = np.add.reduceat(hits, first) / counts[:, None]
-            n_free = np.add.reduceat(on_free.astype(np.int64), first)
+        first = starts[:-1]
         near_track = np.zeros(len(first), dtype=bool)
         if self.prev and dt > 0:
             old_centres = np.array([track[0] for track in self.prev])
@@ -216,52 +208,30 @@ class MoverTracker:
         it, sideways, returned from beyond it (or returned nothing)? A beam that only grazes a
         row of posts along its length passes beside their points; the beams just beside it do
         not. Each beam starts where the sensor was at its moment (`_Scan`)."""
+        # The beam towards a hit: with one pose per beam, the one whose world direction (its
+        # pose's heading plus its angle, increasing along the sweep) is the hit's bearing: the
+        # bearing from the middle beam's start first, then from the start of the beam found
+        # (the robot moved a few centimetres during the sweep; its turn is in the directions
+        # already). That beam first: for almost every hit of a fixed world it stops at or
+        # before the hit, and the rest need not be looked at. Out of the LIDAR's reach then,
+        # nothing was seen there: a beam with no return says nothing about a place beyond it
+        # (a post coming into range is not a mover). Then the beams either side within
+        # free_margin of the point (at least one, at most MAX_SIDE; outside the scan: -inf,
+        # not free), each one's distance to the point from its own start.
         x, y, th = scan.ref
-        dx, dy = hits[:, 0] - x, hits[:, 1] - y
-        n = scan.n
-        if scan.per_beam:
-            # The beam towards a hit: the one whose world direction (its pose's heading plus its
-            # angle, increasing along the sweep) is the hit's bearing. The bearing from the
-            # middle beam's start first, then from the start of the beam found (the robot moved
-            # a few centimetres during the sweep; its turn is in the directions already).
-            for _ in range(2):
-                idx = scan.beam_towards(np.arctan2(dy, dx))
-                j = np.minimum(np.maximum(idx, 0), n - 1)
-                dx, dy = hits[:, 0] - scan.ox[j], hits[:, 1] - scan.oy[j]
-        else:
-            idx = np.rint(((np.arctan2(dy, dx) - th - scan.a0) % _TAU) / scan.res).astype(np.intp)
-        r = np.sqrt(dx * dx + dy * dy)
-        # The beam at the hit's bearing first: for almost every hit of a fixed world it stops
-        # at or before the hit, and the rest need not be looked at.
-        # Out of the LIDAR's reach then, nothing was seen there: a beam with no return says
-        # nothing about a place beyond it (a post coming into range is not a mover).
-        free = (idx >= 0) & (idx < n) & (r + self.free_margin < self.range_max)
-        cand = np.flatnonzero(free)
-        if len(cand) == 0:
-            return free
-        ok = scan.far[idx[cand] + MAX_SIDE] > r[cand] + self.free_margin
-        free[cand[~ok]] = False
-        cand = cand[ok]
-        if len(cand) == 0:
-            return free
-        # Beams either side within free_margin of the point, at least one, at most MAX_SIDE.
-        rc = r[cand]
-        side = np.minimum(np.maximum(np.ceil(np.arctan2(self.free_margin, rc) / scan.res), 1), MAX_SIDE)
-        j = idx[cand, None] + _SIDES[None, :]  # padded indices of the 2 MAX_SIDE + 1 beams round each
-        seen = scan.far[j]  # outside the scan: -inf, not free
-        if scan.per_beam:  # each beam's distance to the point from its own start
-            hx, hy = hits[cand, 0][:, None], hits[cand, 1][:, None]
-            reach = np.hypot(hx - scan.pox[j], hy - scan.poy[j])
-        else:
-            reach = rc[:, None]
-        beyond = (seen > reach + self.free_margin) | (_ABS_SIDES[None, :] > side[:, None])
-        free[cand] = beyond.all(axis=1)
-        return free
+        hits = np.ascontiguousarray(hits, dtype=float).reshape(-1, 2)
+        e = _NONE
+        return kernels.on_free_space(
+            hits, x, y, th, scan.a0, scan.res, scan.far, scan.per_beam,
+            scan.phi if scan.per_beam else e, scan.ox if scan.per_beam else e, scan.oy if scan.per_beam else e,
+            scan.pox if scan.per_beam else e, scan.poy if scan.per_beam else e, self.free_margin, self.range_max,
+        )  # fmt: skip
 
 
 _TAU = 2 * math.pi
-_SIDES = np.arange(-MAX_SIDE, MAX_SIDE + 1) + MAX_SIDE  # offsets into a scan's padded arrays
-_ABS_SIDES = np.abs(np.arange(-MAX_SIDE, MAX_SIDE + 1))
+_NONE = np.empty(0)
+_NO_POSES = np.empty((0, 3))
+assert MAX_SIDE == kernels.MAX_SIDE
 _KEY = 1_000_003  # a cell's key: ix * _KEY + iy
 _AROUND = np.array([dx * _KEY + dy for dx in (-1, 0, 1) for dy in (-1, 0, 1)], dtype=np.int64)
 
@@ -296,18 +266,15 @@ class _Scan:
         self.n = n = len(angles)
         self.a0 = float(angles[0])
         self.res = float(angles[-1] - angles[0]) / (n - 1)
-        far = np.asarray(ranges, dtype=float)
-        pad = np.full(MAX_SIDE, -np.inf)
-        self.far = np.concatenate([pad, np.where(np.isfinite(far), far, np.inf), pad])
         poses = np.asarray(pose, dtype=float)
         if poses.ndim == 2 and poses.shape != (n, 3):
             raise ValueError(f"beam poses must be one (x, y, heading) per beam ({n}, 3), got {poses.shape}")
-        phi = angles
-        if poses.ndim == 2:  # each beam's world direction, the headings unwrapped round the middle's
-            th = poses[:, 2]
-            mid = th[n // 2]
-            phi = (th - mid + math.pi) % _TAU + (mid - math.pi) + angles
-        if poses.ndim == 2 and not (phi[1:] > phi[:-1]).all():
+        # the ranges with no return as infinitely far; with a pose per beam, each beam's world
+        # direction (the headings unwrapped round the middle's) and start
+        per_beam = np.ascontiguousarray(poses) if poses.ndim == 2 else _NO_POSES
+        ranges = np.ascontiguousarray(ranges, dtype=float)
+        self.far, phi, ordered, pox, poy = kernels.scan_arrays(ranges, np.ascontiguousarray(angles), per_beam)
+        if poses.ndim == 2 and not ordered:
             # poses turning faster than the mirror (an estimate that jumped mid-sweep): the
             # beams are not in order, and the scan counts as taken from its middle beam's pose
             poses = poses[n // 2]
@@ -315,8 +282,7 @@ class _Scan:
         if self.per_beam:
             self.ox, self.oy, self.th = poses[:, 0].copy(), poses[:, 1].copy(), poses[:, 2].copy()
             self.phi = phi
-            self.pox = np.concatenate([np.full(MAX_SIDE, self.ox[0]), self.ox, np.full(MAX_SIDE, self.ox[-1])])
-            self.poy = np.concatenate([np.full(MAX_SIDE, self.oy[0]), self.oy, np.full(MAX_SIDE, self.oy[-1])])
+            self.pox, self.poy = pox, poy
             self.ref = tuple(float(v) for v in poses[n // 2])
         else:
             self.ref = tuple(float(v) for v in poses[:3])

@@ -1,0 +1,595 @@
+"""Compiled inner loops of the `curlnav` planner and its helpers (numba, plain loops).
+
+At a LIDAR's few hundred hits a numpy expression costs its call, not its arithmetic: a step
+made of a few hundred array calls lasts milliseconds. Each function here is one of those
+expressions written as the loop it stands for, compiled once (`cache=True` keeps the machine
+code under __pycache__, so a later process loads it instead of compiling). The arithmetic is
+the numpy code's, in the same order and without fast-math: sums, products, comparisons and
+cos/sin/hypot/sqrt give the same bits; exp, atan2 and asin come from the C library here and
+may differ from numpy's vectorised ones in the last bit.
+
+Inputs are float64 arrays (C-contiguous (N, 2) for points) and Python numbers; the callers in
+planners/ convert. `warm_up()` compiles or loads every kernel (a few seconds the first time).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+PI = math.pi
+TWO_PI = 2.0 * math.pi
+MAX_SIDE = 12  # tracking.MAX_SIDE: beams checked either side of a hit in an older scan
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def wrap(a: float) -> float:
+    """geometry.wrap_angle for one element of an array (the same rounding, the same seam)."""
+    q = np.rint(a / TWO_PI) * TWO_PI
+    w = a - q
+    if w >= PI:
+        w -= TWO_PI
+    if w < -PI:
+        w += TWO_PI
+    return w
+
+
+@_jit
+def free_distance(pts, r, rel, half, r_close, r_far, hw, front, half_length, reach, cos_k, sin_k):
+    """CurlnavPlanner._free_distance's grid: for each heading phi0 + k 2 pi / C (cos_k, sin_k
+    its cos and sin), how far the front can go before the corridor of half width `hw` meets a
+    point of `pts` (ranges `r`); `reach` where nothing does, never below 0. Points within
+    `r_close` take the plain test on every heading; those within `r_far` only the run of
+    headings whose corridor they can be in: |rel - k 2 pi / C| <= half, where `rel` is each
+    point's bearing less phi0 and `half` = asin(hw / r) (numpy's, vectorised: the arcs come
+    out as numpy's code found them)."""
+    n = cos_k.shape[0]
+    step = TWO_PI / n
+    free = np.full(n, reach)
+    for i in range(pts.shape[0]):
+        ri = r[i]
+        x = pts[i, 0]
+        y = pts[i, 1]
+        if ri < r_close:
+            for k in range(n):
+                c = cos_k[k]
+                s = sin_k[k]
+                along = c * x + s * y
+                lateral = c * y - s * x
+                if abs(lateral) < hw and along > -half_length:
+                    d = along - front
+                    if d < free[k]:
+                        free[k] = d
+        elif ri < r_far:
+            lo = np.int64(np.ceil((rel[i] - half[i]) / step))
+            count = np.int64(np.floor((rel[i] + half[i]) / step)) - lo + 1
+            if count > n:
+                count = n
+            k = lo % n  # one division per point; then the run, wrapping round the grid
+            for _ in range(count):
+                d = x * cos_k[k] + y * sin_k[k] - front
+                if d < free[k]:
+                    free[k] = d
+                k += 1
+                if k == n:
+                    k = 0
+    for k in range(n):
+        if free[k] < 0.0:
+            free[k] = 0.0
+    return free
+
+
+@_jit
+def heading_cost(candidates, phi_field, phi_goal, last_phi, rotation, goal_weight, soft_cost):
+    """CurlnavPlanner._open_heading's cost of each candidate heading: the error from the field's
+    heading (plus 0.15 on the side a rotation goes round), a tenth of pi's share of the turn
+    from the last choice, `goal_weight` per radian from the goal's bearing (0: not counted),
+    and `soft_cost` (an empty array: none)."""
+    n = candidates.shape[0]
+    cost = np.empty(n)
+    soft = soft_cost.shape[0] == n
+    for k in range(n):
+        c = candidates[k]
+        off = wrap(c - phi_field)
+        err = abs(off)
+        if rotation != 0.0:
+            side = 1.0 if off > 0.0 else (-1.0 if off < 0.0 else 0.0)
+            err += 0.15 * (1.0 if side == rotation else 0.0)
+        v = err + 0.1 * abs(wrap(c - last_phi)) / PI
+        if goal_weight != 0.0:
+            v = v + goal_weight * abs(wrap(c - phi_goal))
+        if soft:
+            v = v + soft_cost[k]
+        cost[k] = v
+    return cost
+
+
+@_jit
+def open_heading(free, narrow, cost, needs, squeeze_cost):
+    """The choice of _open_heading: for each need in turn (m of free corridor), the cheapest
+    heading free that far, in `free` or, if `narrow` is not empty, in `narrow` at
+    `squeeze_cost` more; else the freest heading. Returns (index, open only in `narrow`)."""
+    n = free.shape[0]
+    has_narrow = narrow.shape[0] == n
+    for need in needs:
+        best = -1
+        best_cost = np.inf
+        best_squeeze = False
+        for k in range(n):
+            ok = free[k] >= need
+            squeeze = False
+            if has_narrow and not ok and narrow[k] >= need:
+                squeeze = True
+            if ok or squeeze:
+                c = cost[k] + squeeze_cost * (1.0 if squeeze else 0.0)
+                if best < 0 or c < best_cost:
+                    best, best_cost, best_squeeze = k, c, squeeze
+        if best >= 0:
+            return best, best_squeeze
+    top = 0
+    for k in range(n):
+        if free[k] > free[top]:
+            top = k
+    if has_narrow:
+        wide = 0
+        for k in range(n):
+            if narrow[k] > narrow[wide]:
+                wide = k
+        if narrow[wide] > free[top]:
+            return wide, True
+    return top, False
+
+
+@_jit
+def _within(dx, dy, radius):
+    """hypot(dx, dy) < radius, with the hypot (slow in the C library) only where the squares'
+    sum (within a few units in the last place of it) cannot tell."""
+    q = dx * dx + dy * dy
+    r2 = radius * radius
+    if q < r2 * (1.0 - 1e-12):
+        return True
+    if q > r2 * (1.0 + 1e-12):
+        return False
+    return math.hypot(dx, dy) < radius
+
+
+@_jit
+def remember(hits, now, mem_pts, mem_t, mem_key, x0, y0, memory_time, radius, cell):
+    """CurlnavPlanner._remember: the new hits and the memory within `radius` of (x0, y0) and
+    younger than `memory_time`, one point per `cell` cell (the new hit first seen in it, else
+    the memory's), in the order of the cells' keys ix * 1_000_003 + iy. The memory comes with
+    its keys ascending, one point per key. Returns points, times, keys."""
+    nh = hits.shape[0]
+    nm = mem_pts.shape[0]
+    new_key = np.empty(nh, dtype=np.int64)
+    new_idx = np.empty(nh, dtype=np.int64)
+    kept = 0
+    if now > now - memory_time:  # (a new hit's own age test)
+        for i in range(nh):
+            if _within(hits[i, 0] - x0, hits[i, 1] - y0, radius):
+                cx = np.int64(np.floor(hits[i, 0] / cell))
+                cy = np.int64(np.floor(hits[i, 1] / cell))
+                new_key[kept] = cx * 1_000_003 + cy
+                new_idx[kept] = i
+                kept += 1
+    new_key = new_key[:kept]
+    new_idx = new_idx[:kept]
+    order = np.argsort(new_key, kind="mergesort")  # stable: the first hit of a cell leads
+    limit = now - memory_time
+    out_pts = np.empty((kept + nm, 2))
+    out_t = np.empty(kept + nm)
+    out_key = np.empty(kept + nm, dtype=np.int64)
+    n = 0
+    a = 0
+    b = 0
+    while True:
+        while b < nm and not (mem_t[b] > limit and _within(mem_pts[b, 0] - x0, mem_pts[b, 1] - y0, radius)):
+            b += 1
+        if a >= kept and b >= nm:
+            break
+        if b >= nm or (a < kept and new_key[order[a]] <= mem_key[b]):
+            key = new_key[order[a]]
+            i = new_idx[order[a]]
+            out_pts[n, 0], out_pts[n, 1] = hits[i, 0], hits[i, 1]
+            out_t[n] = now
+            out_key[n] = key
+            n += 1
+            a += 1
+            while a < kept and new_key[order[a]] == key:
+                a += 1
+            if b < nm and mem_key[b] == key:
+                b += 1
+        else:
+            out_pts[n, 0], out_pts[n, 1] = mem_pts[b, 0], mem_pts[b, 1]
+            out_t[n] = mem_t[b]
+            out_key[n] = mem_key[b]
+            n += 1
+            b += 1
+    return out_pts[:n], out_t[:n], out_key[:n]
+
+
+@_jit
+def dense_field(pts, x0, y0, mx, my, m_norm, rotation, half_w, k, neg_inv_sigma2, cutoff):
+    """CurlnavPlanner._dense_field for one kind of hit (weight `k`): each hit's D factor
+    (`rotation` ahead of the motion (mx, my), the opposite beyond `half_w` on the far side, 0
+    behind) and the sum of k D_i (y_i - y0, -(x_i - x0)) exp(-r_i^2 / sigma^2) over the hits
+    with r_i^2 < cutoff. Returns (D, sum x, sum y)."""
+    n = pts.shape[0]
+    d = np.empty(n)
+    sx = 0.0
+    sy = 0.0
+    for i in range(n):
+        rx = pts[i, 0] - x0
+        ry = pts[i, 1] - y0
+        ahead = 1.0 if rx * mx + ry * my > 0.0 else 0.0
+        lateral = (mx * ry - my * rx) / m_norm
+        di = (-rotation if rotation * lateral < -half_w else rotation) * ahead
+        d[i] = di
+        r2 = rx * rx + ry * ry
+        if r2 < cutoff:
+            w = k * di * math.exp(r2 * neg_inv_sigma2)
+            sx += w * ry
+            sy += w * rx
+    return d, sx, -sy
+
+
+@_jit
+def rollout(v, omega, v_now, tau, ts, lag):
+    """CurlnavPlanner._rollout of one command (v, omega): the poses (x, y, heading; robot
+    frame) at the moments `ts`, the speed going from `v_now` to v with time constant `tau`
+    (`lag` = 1 - exp(-ts / tau)), along the chord of the arc."""
+    t = ts.shape[0]
+    px = np.empty(t)
+    py = np.empty(t)
+    th = np.empty(t)
+    for j in range(t):
+        dist = v * ts[j] + (v_now - v) * tau * lag[j]
+        a = omega * ts[j]
+        px[j] = dist * math.cos(a / 2)
+        py[j] = dist * math.sin(a / 2)
+        th[j] = a
+    return px, py, th
+
+
+@_jit
+def collides_fixed(pts, r, bound, v, omega, v_now, tau, ts, lag, a, b):
+    """CurlnavPlanner._collides_fixed: does a point of `pts` (ranges `r`) closer than `bound`
+    lie inside the footprint's rectangle (half sides a, b) at one of the roll-out's poses of
+    the command (v, omega) (`rollout`)?"""
+    px, py, th = rollout(v, omega, v_now, tau, ts, lag)
+    t = px.shape[0]
+    cs = np.cos(th)
+    sn = np.sin(th)
+    for i in range(pts.shape[0]):
+        if not r[i] < bound:
+            continue
+        for j in range(t):
+            c = cs[j]
+            s = sn[j]
+            dx = pts[i, 0] - px[j]
+            dy = pts[i, 1] - py[j]
+            u = c * dx + s * dy
+            w = -s * dx + c * dy
+            if abs(u) < a and abs(w) < b:
+                return True
+    return False
+
+
+@_jit
+def mover_clearance(mover_pts, mover_vel, vs, ws, v_now, tau, ts, lag, half_length, half_width):
+    """CurlnavPlanner._mover_clearance: for the roll-out (`rollout`) of each command (vs, ws)
+    (K,) at the moments `ts` (T,), the least distance from the footprint to a mover's hit
+    moved on by its velocity to that moment; (K, T), inf without movers."""
+    kk = vs.shape[0]
+    tt = ts.shape[0]
+    m = mover_pts.shape[0]
+    out = np.full((kk, tt), np.inf)
+    for q in range(kk):
+        px, py, th = rollout(vs[q], ws[q], v_now, tau, ts, lag)
+        for j in range(tt):
+            t = ts[j]
+            c = math.cos(th[j])
+            s = math.sin(th[j])
+            best = np.inf
+            for i in range(m):
+                dx = (mover_pts[i, 0] + t * mover_vel[i, 0]) - px[j]
+                dy = (mover_pts[i, 1] + t * mover_vel[i, 1]) - py[j]
+                u = c * dx + s * dy
+                w = -s * dx + c * dy
+                du = abs(u) - half_length
+                if du < 0.0:
+                    du = 0.0
+                dw = abs(w) - half_width
+                if dw < 0.0:
+                    dw = 0.0
+                g = math.hypot(du, dw)
+                if g < best:
+                    best = g
+            out[q, j] = best
+    return out
+
+
+@_jit
+def side_clearance(pts, r, bound, half_length, half_width):
+    """CurlnavPlanner._speed's clearance: the least distance from the footprint (half sides
+    half_length, half_width) to a point of `pts` with range `r` below `bound`; inf if none."""
+    best = np.inf
+    for i in range(pts.shape[0]):
+        if not r[i] < bound:
+            continue
+        du = abs(pts[i, 0]) - half_length
+        if du < 0.0:
+            du = 0.0
+        dv = abs(pts[i, 1]) - half_width
+        if dv < 0.0:
+            dv = 0.0
+        g = math.hypot(du, dv)
+        if g < best:
+            best = g
+    return best
+
+
+@_jit
+def _beam_towards(bearing, phi, res):
+    """_Scan.beam_towards for one bearing."""
+    n = phi.shape[0]
+    b = phi[0] + (bearing - phi[0] + 0.5 * res) % TWO_PI - 0.5 * res
+    j = np.searchsorted(phi, b)
+    if j < 1:
+        j = 1
+    if j > n - 1:
+        j = n - 1
+    if (b - phi[j - 1]) < (phi[j] - b):
+        j -= 1
+    if b > phi[n - 1] + 0.5 * res:
+        j = n
+    return j
+
+
+@_jit
+def on_free_space(hits, x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy, free_margin, range_max):
+    """MoverTracker._on_free_space against one older scan: its start (x, y, th) and first angle
+    and step, its ranges `far` padded MAX_SIDE either side with -inf; per beam (`per_beam`)
+    its directions `phi` and starts (ox, oy), padded (pox, poy). True where every beam passing
+    within `free_margin` of the hit returned from beyond it."""
+    nh = hits.shape[0]
+    n = far.shape[0] - 2 * MAX_SIDE
+    out = np.zeros(nh, dtype=np.bool_)
+    for i in range(nh):
+        hx = hits[i, 0]
+        hy = hits[i, 1]
+        dx = hx - x
+        dy = hy - y
+        if per_beam:
+            idx = 0
+            for _ in range(2):
+                idx = _beam_towards(math.atan2(dy, dx), phi, res)
+                j = min(max(idx, 0), n - 1)
+                dx = hx - ox[j]
+                dy = hy - oy[j]
+        else:
+            idx = np.int64(np.rint(((math.atan2(dy, dx) - th - a0) % TWO_PI) / res))
+        r = math.sqrt(dx * dx + dy * dy)
+        if not (idx >= 0 and idx < n and r + free_margin < range_max):
+            continue
+        if not far[idx + MAX_SIDE] > r + free_margin:
+            continue
+        side = np.ceil(math.atan2(free_margin, r) / res)
+        side = min(max(side, 1.0), float(MAX_SIDE))
+        free = True
+        for o in range(-MAX_SIDE, MAX_SIDE + 1):
+            if abs(o) > side:
+                continue
+            jj = idx + o + MAX_SIDE
+            if per_beam:
+                reach = math.hypot(hx - pox[jj], hy - poy[jj])
+            else:
+                reach = r
+            if not far[jj] > reach + free_margin:
+                free = False
+                break
+        out[i] = free
+    return out
+
+
+@_jit
+def pairwise_sum(a):
+    """numpy's summation of a float64 run (its pairwise_sum, block 128, 8 accumulators): the
+    same bits as np.add.reduce on a strided run."""
+    n = a.shape[0]
+    if n < 8:
+        res = -0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    if n <= 128:
+        r0, r1, r2, r3 = a[0], a[1], a[2], a[3]
+        r4, r5, r6, r7 = a[4], a[5], a[6], a[7]
+        i = 8
+        while i < n - (n % 8):
+            r0 += a[i]
+            r1 += a[i + 1]
+            r2 += a[i + 2]
+            r3 += a[i + 3]
+            r4 += a[i + 4]
+            r5 += a[i + 5]
+            r6 += a[i + 6]
+            r7 += a[i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += a[i]
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return pairwise_sum(a[:n2]) + pairwise_sum(a[n2:])
+
+
+@_jit
+def segments(hits, on_free, gap):
+    """MoverTracker.update's segments along the scan (consecutive hits closer than `gap`):
+    their starts (and the end), the diagonal of each one's bounding box, its centre and how
+    many of its hits `on_free` marks."""
+    n = hits.shape[0]
+    starts = np.empty(n + 1, dtype=np.int64)
+    ns = 0
+    for i in range(n):
+        if i == 0:
+            starts[ns] = 0
+            ns += 1
+        else:
+            dx = hits[i, 0] - hits[i - 1, 0]
+            dy = hits[i, 1] - hits[i - 1, 1]
+            if math.sqrt(dx * dx + dy * dy) > gap:
+                starts[ns] = i
+                ns += 1
+    starts[ns] = n
+    size = np.empty(ns)
+    centre = np.empty((ns, 2))
+    n_free = np.zeros(ns, dtype=np.int64)
+    for s in range(ns):
+        a, b = starts[s], starts[s + 1]
+        lo_x = hi_x = hits[a, 0]
+        lo_y = hi_y = hits[a, 1]
+        nf = 1 if on_free[a] else 0
+        for i in range(a + 1, b):
+            hx, hy = hits[i, 0], hits[i, 1]
+            lo_x = min(lo_x, hx)
+            hi_x = max(hi_x, hx)
+            lo_y = min(lo_y, hy)
+            hi_y = max(hi_y, hy)
+            if on_free[i]:
+                nf += 1
+        size[s] = math.hypot(hi_x - lo_x, hi_y - lo_y)
+        # np.add.reduceat's sum: the first, plus the pairwise sum of the rest
+        centre[s, 0] = (hits[a, 0] + pairwise_sum(hits[a + 1 : b, 0])) / (b - a)
+        centre[s, 1] = (hits[a, 1] + pairwise_sum(hits[a + 1 : b, 1])) / (b - a)
+        n_free[s] = nf
+    return starts[: ns + 1], size, centre, n_free
+
+
+@_jit
+def scan_arrays(ranges, angles, poses):
+    """tracking._Scan's arrays: the ranges with no return (NaN, inf) as +inf, padded MAX_SIDE
+    either side with -inf; with one pose per beam ((S, 3), else (0, 3)) each beam's world
+    direction (the headings unwrapped round the middle beam's, plus its angle), whether those
+    increase along the sweep, and the beams' starts padded with the end ones."""
+    n = ranges.shape[0]
+    far = np.empty(n + 2 * MAX_SIDE)
+    for i in range(MAX_SIDE):
+        far[i] = -np.inf
+        far[n + MAX_SIDE + i] = -np.inf
+    for i in range(n):
+        v = ranges[i]
+        far[MAX_SIDE + i] = v if math.isfinite(v) else np.inf
+    if poses.shape[0] != n or n == 0:
+        return far, angles.copy(), False, np.empty(0), np.empty(0)
+    phi = np.empty(n)
+    mid = poses[n // 2, 2]
+    ordered = True
+    for i in range(n):
+        phi[i] = (poses[i, 2] - mid + PI) % TWO_PI + (mid - PI) + angles[i]
+        if i and not phi[i] > phi[i - 1]:
+            ordered = False
+    pox = np.empty(n + 2 * MAX_SIDE)
+    poy = np.empty(n + 2 * MAX_SIDE)
+    for i in range(MAX_SIDE):
+        pox[i], poy[i] = poses[0, 0], poses[0, 1]
+        pox[n + MAX_SIDE + i], poy[n + MAX_SIDE + i] = poses[n - 1, 0], poses[n - 1, 1]
+    for i in range(n):
+        pox[MAX_SIDE + i], poy[MAX_SIDE + i] = poses[i, 0], poses[i, 1]
+    return far, phi, ordered, pox, poy
+
+
+@_jit
+def window_points(pts, scale, i0, j0, side):
+    """LocalMap._window: of the points (newest first), the first in each of the side x side
+    fine cells (floor(p * scale) - (i0, j0)) of the window, in the cells' order. Returns the
+    points' indices."""
+    first = np.full(side * side, -1, dtype=np.int64)
+    for p in range(pts.shape[0] - 1, -1, -1):  # the newest (lowest index) writes last
+        i = np.int64(np.floor(pts[p, 0] * scale)) - i0
+        j = np.int64(np.floor(pts[p, 1] * scale)) - j0
+        if i >= 0 and i < side and j >= 0 and j < side:
+            first[i * side + j] = p
+    count = 0
+    for c in range(side * side):
+        if first[c] >= 0:
+            count += 1
+    out = np.empty(count, dtype=np.int64)
+    q = 0
+    for c in range(side * side):
+        if first[c] >= 0:
+            out[q] = first[c]
+            q += 1
+    return out
+
+
+@_jit
+def closed_cells(points, fine_ij, fine, n, o0, o1, cell, reach2, inner, ring):
+    """LocalMap.closed's grid (n x n bools): each point closes the cells at the `inner` offsets
+    of its own cell, and those at the `ring` offsets whose centre lies within sqrt(reach2) of
+    it."""
+    out = np.zeros((n, n), dtype=np.bool_)
+    seen = np.zeros((n, n), dtype=np.bool_)
+    for p in range(points.shape[0]):
+        ci0 = fine_ij[p, 0] // fine
+        cj0 = fine_ij[p, 1] // fine
+        if 0 <= ci0 < n and 0 <= cj0 < n:
+            fresh = not seen[ci0, cj0]
+            seen[ci0, cj0] = True
+        else:
+            fresh = True
+        if fresh:
+            for q in range(inner.shape[0]):
+                ci = ci0 + inner[q, 0]
+                cj = cj0 + inner[q, 1]
+                if 0 <= ci < n and 0 <= cj < n:
+                    out[ci, cj] = True
+        px = points[p, 0]
+        py = points[p, 1]
+        for q in range(ring.shape[0]):
+            ci = ci0 + ring[q, 0]
+            cj = cj0 + ring[q, 1]
+            if 0 <= ci < n and 0 <= cj < n:
+                cx = (ci + o0 + 0.5) * cell
+                cy = (cj + o1 + 0.5) * cell
+                if (cx - px) * (cx - px) + (cy - py) * (cy - py) < reach2:
+                    out[ci, cj] = True
+    return out
+
+
+def warm_up() -> float:
+    """Compile (or load from the cache) every kernel on tiny inputs; returns the seconds taken."""
+    import time
+
+    t0 = time.perf_counter()
+    p = np.zeros((1, 2))
+    e = np.empty(0)
+    v1 = np.ones(1)
+    grid = np.zeros(4)
+    free_distance(p, v1, v1, v1, 0.5, 4.5, 0.3, 0.3, 0.25, 4.0, np.ones(4), grid)
+    heading_cost(grid, 0.0, 0.0, 0.0, 1.0, 0.5, e)
+    open_heading(grid, e, grid, np.array([0.8, 0.5, 0.3]), 0.5)
+    remember(p, 0.0, p, v1, np.zeros(1, dtype=np.int64), 0.0, 0.0, 4.0, 3.0, 0.04)
+    dense_field(p, 0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.3, 1.0, -1.0, 36.0)
+    collides_fixed(p, v1, 1.0, 0.5, 0.5, 0.0, 0.1, v1, v1, 0.3, 0.3)
+    mover_clearance(p, p, v1, v1, 0.0, 0.1, v1, v1, 0.25, 0.2)
+    side_clearance(p, v1, 1.0, 0.25, 0.2)
+    phi = np.array([0.0, 0.1])
+    far = np.zeros(2 + 2 * MAX_SIDE)
+    pad = np.zeros(2 + 2 * MAX_SIDE)
+    on_free_space(p, 0.0, 0.0, 0.0, 0.0, 0.1, far, True, phi, phi, phi, pad, pad, 0.12, 30.0)
+    on_free_space(p, 0.0, 0.0, 0.0, 0.0, 0.1, far, False, phi, phi, phi, pad, pad, 0.12, 30.0)
+    segments(p, np.zeros(1, dtype=np.bool_), 0.25)
+    scan_arrays(phi, phi, np.zeros((2, 3)))
+    scan_arrays(phi, phi, np.zeros((0, 3)))
+    window_points(p, 20.0, 0, 0, 4)
+    off = np.zeros((1, 2), dtype=np.int64)
+    closed_cells(p, off, 2, 4, 0, 0, 0.05, 0.04, off, off)
+    return time.perf_counter() - t0
