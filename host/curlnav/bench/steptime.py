@@ -11,6 +11,11 @@ given the same observation (it keeps its own state) and both steps are
 timed, alternating which goes first. Prints and writes median, p99 and max for both, of the
 wall time and of the thread's CPU time (the latter leaves out the time the process waited for
 a core: on a loaded machine it is the fairer comparison).
+
+The compiled kernels (planners/kernels.py) are made ready before the first timed step, as the
+planner does when it is made, and the time that took is printed (compiling, or loading the
+compiled code from __pycache__); a kernel compiled again during the timed steps (a call with
+other argument types) is reported too.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ import numpy as np
 from curlnav.bench import nav
 from curlnav.bench.worlds import WorldsError, load_barn_dir
 from curlnav.errors import CliError
+from curlnav.planners import kernels
 from curlnav.planners.base import Observation
 
 PLANNER_FILE = "host/curlnav/planners/curlnav.py"
@@ -116,6 +122,17 @@ def run(args) -> int:
     except WorldsError as exc:
         raise CliError(str(exc)) from None
     Baseline = load_baseline(args.baseline)
+    # The kernels first (the current planner's, and the baseline's if it has its own): not
+    # in a timed step.
+    t0 = time.perf_counter()
+    kernels.ensure_ready()
+    ready_s = time.perf_counter() - t0
+    base_kernels = sys.modules.get(Baseline.__module__.rsplit(".", 1)[0] + ".kernels")
+    t0 = time.perf_counter()
+    if base_kernels is not None and hasattr(base_kernels, "warm_up"):
+        base_kernels.warm_up()
+    base_ready_s = time.perf_counter() - t0
+    compiled = kernels.signature_count()
     setup = nav.BenchSetup()
     times: dict[str, list[float]] = {"current": [], "baseline": []}
     cpu: dict[str, list[float]] = {"current": [], "baseline": []}
@@ -142,7 +159,11 @@ def run(args) -> int:
             return cmd
 
         nav.run_world(w, "curlnav", setup, step_hook=timed_step)
+    recompiled = kernels.signature_count() - compiled
     result = {
+        "kernels_ready_s": round(ready_s, 3),
+        "baseline_kernels_ready_s": round(base_ready_s, 3),
+        "kernels_compiled_in_timed_steps": recompiled,
         "baseline": args.baseline,
         "worlds": len(worlds),
         "beams": setup.lidar_beams,
@@ -151,6 +172,11 @@ def run(args) -> int:
         "current_cpu": stats(cpu["current"]),
         "baseline_cpu": stats(cpu["baseline"]),
     }
+    print(
+        f"kernels ready before the first timed step: {ready_s:.2f} s (compiled, or loaded from __pycache__)"
+        + (f"; the baseline's {base_ready_s:.2f} s" if base_kernels is not None else "")
+        + f"; compiled during the timed steps: {recompiled}"
+    )
     for name, key in (
         ("current", "current"),
         (f"baseline {args.baseline}", "baseline_step"),

@@ -113,6 +113,7 @@ class CurlnavPlanner:
     def __init__(self, robot: RobotSpec, settings: CurlnavSettings | None = None):
         self.robot = robot
         self.settings = self.s = s = settings or CurlnavSettings()
+        kernels.ensure_ready()  # compiled (or loaded) now, not in the first cycle
         # A gap counts as passable when the robot's width and the safety margins fit: the
         # safety layer, not the field, keeps the distance (see docs/tuning.md).
         # The field's size is the body's: its width across (L), its length along (W).

@@ -564,8 +564,27 @@ def closed_cells(points, fine_ij, fine, n, o0, o1, cell, reach2, inner, ring):
     return out
 
 
+_ready_s: float | None = None  # how long this process's warm_up took, once it has run
+
+
+def ensure_ready() -> float:
+    """`warm_up` once per process (the planner calls it when it is made, so that no cycle of
+    the robot's loop waits for a compilation); returns the seconds that first call took."""
+    global _ready_s
+    if _ready_s is None:
+        _ready_s = warm_up()
+    return _ready_s
+
+
+def signature_count() -> int:
+    """How many compiled versions the kernels have (more after `warm_up`: a call with other
+    argument types compiled one more)."""
+    return sum(len(f.signatures) for f in globals().values() if isinstance(f, numba.core.registry.CPUDispatcher))
+
+
 def warm_up() -> float:
-    """Compile (or load from the cache) every kernel on tiny inputs; returns the seconds taken."""
+    """Compile (or load from the cache) every kernel on tiny inputs of the types the planner
+    passes; returns the seconds taken."""
     import time
 
     t0 = time.perf_counter()

@@ -24,6 +24,8 @@ from collections import deque
 
 import numpy as np
 
+from curlnav.planners import kernels
+
 SQRT2 = math.sqrt(2.0)
 FINE_CELL = 0.025  # m: hits are kept one per cell of this grid (a whole fraction of the route's)
 
@@ -51,9 +53,8 @@ class LocalMap:
         # corner at (|di| + 1/2) cells, with a margin for rounding): closed by any hit in it.
         worst = np.hypot(np.abs(ox) + 0.5, np.abs(oy) + 0.5) * cell
         inner = keep & (worst < self.reach - 1e-9)
-        self._inner = [(int(a), int(b)) for a, b in zip(ox[inner], oy[inner])]
-        self._ring = np.column_stack([ox[keep & ~inner], oy[keep & ~inner]])
-        self._pad = k
+        self._inner_offsets = np.ascontiguousarray(np.column_stack([ox[inner], oy[inner]]), dtype=np.int64)
+        self._ring = np.ascontiguousarray(np.column_stack([ox[keep & ~inner], oy[keep & ~inner]]), dtype=np.int64)
         self.reset()
 
     def reset(self) -> None:
@@ -79,20 +80,14 @@ class LocalMap:
             self.points = np.empty((0, 2))
             self.fine_ij = np.empty((0, 2), dtype=np.int64)
             return
-        pts = np.concatenate(recent)  # newest first
+        pts = np.ascontiguousarray(np.concatenate(recent), dtype=float)  # newest first
         f = self.fine
-        ij = np.floor(pts * (f / c)).astype(np.int64)
-        ij -= f * self.origin
-        side = f * n
-        ok = (ij[:, 0] >= 0) & (ij[:, 0] < side) & (ij[:, 1] >= 0) & (ij[:, 1] < side)
-        idx = np.flatnonzero(ok)
-        key = ij[idx, 0] * side + ij[idx, 1]
-        # The first (newest) point of each fine cell, without sorting: each cell keeps the
-        # least index that falls into it; the cells come out in key order, as np.unique's.
-        first_of = np.full(side * side, len(pts), dtype=np.int64)
-        np.minimum.at(first_of, key, idx)
-        first = first_of[first_of < len(pts)]
-        self.points, self.fine_ij = pts[first], ij[first]
+        # The first (newest) point of each fine cell of the window, the cells in key order.
+        i0, j0 = (int(v) for v in f * self.origin)
+        first = kernels.window_points(pts, f / c, i0, j0, f * n)
+        self.points = pts[first]
+        self.fine_ij = np.floor(self.points * (f / c)).astype(np.int64)
+        self.fine_ij -= f * self.origin
 
     def centre(self, i, j) -> np.ndarray:
         return (np.stack([i, j], axis=-1) + self.origin + 0.5) * self.cell
@@ -105,24 +100,12 @@ class LocalMap:
         out = np.zeros((n, n), dtype=bool)
         if len(self.points) == 0:
             return out
-        fi, fj = self.fine_ij[:, 0], self.fine_ij[:, 1]
-        ci0, cj0 = fi // self.fine, fj // self.fine
-        # The inner offsets close their cell whatever the point's place in its own cell: a
-        # dilation of the occupied cells, one shifted OR each. The others take the exact test.
-        k = self._pad
-        occ = np.zeros((n + 2 * k, n + 2 * k), dtype=bool)
-        occ[ci0 + k, cj0 + k] = True
-        for oi, oj in self._inner:
-            out |= occ[k - oi : k - oi + n, k - oj : k - oj + n]
-        px, py = self.points[:, 0], self.points[:, 1]
-        ci = ci0[:, None] + self._ring[None, :, 0]
-        cj = cj0[:, None] + self._ring[None, :, 1]
-        cx = (ci + self.origin[0] + 0.5) * self.cell
-        cy = (cj + self.origin[1] + 0.5) * self.cell
-        near = (cx - px[:, None]) ** 2 + (cy - py[:, None]) ** 2 < self.reach**2
-        near &= (ci >= 0) & (ci < n) & (cj >= 0) & (cj < n)
-        out[ci[near], cj[near]] = True
-        return out
+        # The inner offsets close their cell whatever the point's place in its own cell (once
+        # per occupied cell); the others take the exact test.
+        return kernels.closed_cells(
+            self.points, self.fine_ij, self.fine, n, int(self.origin[0]), int(self.origin[1]),
+            self.cell, self.reach**2, self._inner_offsets, self._ring,
+        )  # fmt: skip
 
     # -- route ----------------------------------------------------------------------------------
 

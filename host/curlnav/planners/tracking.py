@@ -83,6 +83,7 @@ class MoverTracker:
         self.near_old = near_old
         self.gap, self.max_size, self.min_speed = gap, max_size, min_speed
         self._taus = np.linspace(0.0, horizon, 5)[1:, None, None]  # the horizon's moments
+        kernels.ensure_ready()  # compiled (or loaded) now, not in the first cycle
         self.reset()
 
     def reset(self) -> None:

@@ -1,0 +1,442 @@
+"""The planner's compiled kernels (planners/kernels.py) against straightforward numpy versions of
+the same computations, on random inputs, empty arrays and edge cases."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from curlnav.geometry import TWO_PI, wrap_angle
+from curlnav.planners import kernels as K
+
+coord = st.floats(-6.0, 6.0, allow_nan=False, allow_infinity=False)
+
+
+def points(max_size: int = 60, elements=coord):
+    return st.integers(0, max_size).flatmap(lambda n: arrays(np.float64, (n, 2), elements=elements))
+
+
+FAST = settings(max_examples=60, deadline=None)
+
+
+def test_warm_up_makes_every_kernel_ready():
+    assert K.ensure_ready() >= 0.0
+    before = K.signature_count()
+    K.warm_up()  # the same types again: nothing new to compile
+    assert K.signature_count() == before > 0
+
+
+# -- free distance ------------------------------------------------------------------------------
+
+
+def free_distance_ref(local, phi0, hw, front, half_length, reach=4.0, n=120):
+    """Every (point, heading) pair: the corridor test written out."""
+    phis = phi0 + (TWO_PI / n) * np.arange(n)
+    free = np.full(n, reach)
+    r = np.hypot(local[:, 0], local[:, 1])
+    for k, phi in enumerate(phis):
+        c, s = math.cos(phi), math.sin(phi)
+        along = c * local[:, 0] + s * local[:, 1]
+        lateral = c * local[:, 1] - s * local[:, 0]
+        close = r < math.hypot(hw, half_length)
+        inside = (np.abs(lateral) < hw) & (along > -half_length) & close
+        # beyond the close ring a point blocks the headings within asin(hw / r) of its bearing
+        far = ~close & (r < math.hypot(reach + front, hw))
+        bearing = np.arctan2(local[:, 1], local[:, 0])
+        off = np.abs(wrap_angle(bearing - phi))
+        inside |= far & (off <= np.arcsin(np.minimum(hw / np.maximum(r, 1e-300), 1.0)))
+        if inside.any():
+            free[k] = min(reach, float((along[inside] - front).min()))
+    return np.maximum(free, 0.0)
+
+
+def free_distance_kernel(local, phi0, hw, front, half_length, reach=4.0, n=120):
+    local = np.ascontiguousarray(local, dtype=float).reshape(-1, 2)
+    phis = phi0 + (TWO_PI / n) * np.arange(n)
+    r = np.hypot(local[:, 0], local[:, 1])
+    rel = np.arctan2(local[:, 1], local[:, 0]) - phi0
+    half = np.arcsin(hw / np.maximum(r, hw))
+    return K.free_distance(
+        local, r, rel, half, math.hypot(hw, half_length), math.hypot(reach + front, hw),
+        hw, front, half_length, reach, np.cos(phis), np.sin(phis),
+    )  # fmt: skip
+
+
+@FAST
+@given(points(80), st.floats(-math.pi, math.pi))
+def test_free_distance_matches_the_pairwise_test(local, phi0):
+    got = free_distance_kernel(local, phi0, 0.275, 0.314, 0.254)
+    want = free_distance_ref(local, phi0, 0.275, 0.314, 0.254)
+    # the two differ only for a point within rounding of a corridor's edge; none of these is
+    np.testing.assert_allclose(got, want, atol=1e-9)
+
+
+def test_free_distance_edges():
+    empty = free_distance_kernel(np.empty((0, 2)), -math.pi, 0.275, 0.314, 0.254)
+    np.testing.assert_array_equal(empty, np.full(120, 4.0))
+    # a point on the robot: every heading it is beside or ahead of is blocked at 0
+    on = free_distance_kernel(np.zeros((1, 2)), -math.pi, 0.275, 0.314, 0.254)
+    assert on.min() == 0.0 and (on == 0.0).all()
+    # one post 2 m straight ahead: the heading to it is free up to the post less the front
+    ahead = free_distance_kernel(np.array([[2.0, 0.0]]), -math.pi, 0.275, 0.314, 0.254)
+    assert ahead[60] == pytest.approx(2.0 - 0.314)
+    assert ahead[0] == 4.0  # behind: nothing
+    # a point just beyond the reach is ignored, one just inside is not
+    far = free_distance_kernel(np.array([[4.4, 0.0], [-4.2, 0.0]]), -math.pi, 0.275, 0.314, 0.254)
+    assert far[60] == 4.0 and far[0] == pytest.approx(4.2 - 0.314)
+
+
+# -- open heading -------------------------------------------------------------------------------
+
+
+def heading_cost_ref(cand, phi_field, phi_goal, last_phi, rotation, goal_weight, soft):
+    off = wrap_angle(cand - phi_field)
+    err = np.abs(off)
+    if rotation:
+        err += 0.15 * (np.sign(off) == rotation)
+    cost = err + 0.1 * np.abs(wrap_angle(cand - last_phi)) / math.pi
+    if goal_weight:
+        cost = cost + goal_weight * np.abs(wrap_angle(cand - phi_goal))
+    if soft is not None:
+        cost = cost + soft
+    return cost
+
+
+def open_heading_ref(free, narrow, cost, needs, squeeze_cost):
+    for need in needs:
+        ok = free >= need
+        squeeze = np.zeros(len(ok), dtype=bool)
+        if narrow is not None:
+            squeeze = ~ok & (narrow >= need)
+            ok = ok | squeeze
+        if ok.any():
+            k = int(np.argmin(np.where(ok, cost + squeeze_cost * squeeze, np.inf)))
+            return k, bool(squeeze[k])
+    if narrow is not None and narrow.max() > free.max():
+        return int(np.argmax(narrow)), True
+    return int(np.argmax(free)), False
+
+
+angle = st.floats(-7.0, 7.0)
+cand = np.radians(np.arange(-180.0, 180.0, 3.0))
+distances = arrays(np.float64, 120, elements=st.sampled_from([0.0, 0.2, 0.35, 0.5, 0.6, 0.8, 1.5, 4.0]))
+
+
+@FAST
+@given(angle, angle, angle, st.sampled_from([0.0, 1.0, -1.0]), st.sampled_from([0.0, 0.5]), st.booleans())
+def test_heading_cost_is_the_array_expression(phi_field, phi_goal, last_phi, rotation, goal_weight, soft):
+    soft_cost = (np.arange(120) % 7 == 0) * 1.0 if soft else None
+    got = K.heading_cost(cand, phi_field, phi_goal, last_phi, rotation, goal_weight, soft_cost if soft else np.empty(0))
+    want = heading_cost_ref(cand, phi_field, phi_goal, last_phi, rotation, goal_weight, soft_cost)
+    np.testing.assert_array_equal(got, want)
+
+
+@FAST
+@given(distances, distances, st.booleans(), st.integers(0, 2**31))
+def test_open_heading_choice(free, narrow, with_narrow, seed):
+    cost = np.random.default_rng(seed).uniform(0, 3, 120).round(1)  # ties on purpose: the first wins
+    needs = np.array([0.8, 0.575, 0.35])
+    got = K.open_heading(free, narrow if with_narrow else np.empty(0), cost, needs, 0.5)
+    want = open_heading_ref(free, narrow if with_narrow else None, cost, needs, 0.5)
+    assert (int(got[0]), bool(got[1])) == want
+
+
+def test_open_heading_nothing_open():
+    free = np.zeros(120)
+    assert K.open_heading(free, np.empty(0), np.ones(120), np.array([0.8]), 0.5) == (0, False)
+    narrow = np.zeros(120)
+    narrow[7] = 0.1
+    assert K.open_heading(free, narrow, np.ones(120), np.array([0.8]), 0.5) == (7, True)
+
+
+# -- memory -------------------------------------------------------------------------------------
+
+
+def remember_ref(hits, now, mem_pts, mem_t, x0, y0, memory_time=4.0, radius=3.0, cell=0.04):
+    """np.unique on the cells of [new, memory]: the first point of each cell."""
+    pts = np.concatenate([hits, mem_pts])
+    ts = np.concatenate([np.full(len(hits), now), mem_t])
+    keep = (np.hypot(pts[:, 0] - x0, pts[:, 1] - y0) < radius) & (ts > now - memory_time)
+    pts, ts = pts[keep], ts[keep]
+    c = np.floor(pts / cell).astype(np.int64)
+    key = c[:, 0] * 1_000_003 + c[:, 1]
+    uniq, first = np.unique(key, return_index=True)
+    return pts[first], ts[first], uniq
+
+
+@FAST
+@given(points(80, st.floats(-4.0, 4.0)), points(80, st.floats(-4.0, 4.0)), st.integers(0, 2**31))
+def test_remember_keeps_the_first_point_per_cell(new, old, seed):
+    rng = np.random.default_rng(seed)
+    # a memory as remember leaves it: one point per cell, keys ascending
+    old_t = rng.uniform(0.0, 6.0, len(old))
+    mem_pts, mem_t, mem_key = remember_ref(old, 6.0, np.empty((0, 2)), np.empty(0), 0.0, 0.0, 100.0, 100.0)
+    mem_t = old_t[: len(mem_pts)]
+    # some new hits in cells the memory has (the new point wins), some twice in one cell
+    if len(mem_pts) and len(new):
+        new[: len(new) // 2] = mem_pts[rng.integers(0, len(mem_pts), len(new) // 2)] + 0.001
+    x0, y0 = rng.uniform(-1, 1, 2)
+    got = K.remember(new, 7.0, mem_pts, mem_t, mem_key, x0, y0, 4.0, 3.0, 0.04)
+    want = remember_ref(new, 7.0, mem_pts, mem_t, x0, y0)
+    for g, w in zip(got, want):
+        np.testing.assert_array_equal(g, w)
+
+
+def test_remember_empty_and_all_forgotten():
+    e2, e1, ek = np.empty((0, 2)), np.empty(0), np.empty(0, dtype=np.int64)
+    pts, ts, key = K.remember(e2, 1.0, e2, e1, ek, 0.0, 0.0, 4.0, 3.0, 0.04)
+    assert pts.shape == (0, 2) and ts.shape == (0,) and key.shape == (0,)
+    old = np.array([[1.0, 1.0], [2.5, 0.0]])
+    pts, ts, key = K.remember(e2, 10.0, old, np.array([1.0, 9.0]), np.array([1, 2]), 0.0, 0.0, 4.0, 3.0, 0.04)
+    np.testing.assert_array_equal(pts, [[2.5, 0.0]])  # the first too old
+    far = K.remember(np.array([[3.5, 0.0]]), 10.0, e2, e1, ek, 0.0, 0.0, 4.0, 3.0, 0.04)[0]
+    assert len(far) == 0  # beyond the radius
+
+
+# -- dense field ---------------------------------------------------------------------------------
+
+
+def dense_field_ref(pts, x0, y0, m, rotation, half_w, k, sigma2):
+    rel = pts - (x0, y0)
+    ahead = rel @ m > 0
+    lateral = (m[0] * rel[:, 1] - m[1] * rel[:, 0]) / math.hypot(*m)
+    d = np.where(rotation * lateral < -half_w, -rotation, rotation) * ahead
+    r2 = (rel**2).sum(axis=1)
+    near = r2 < 36.0 * sigma2
+    w = k * d[near] * np.exp(-r2[near] / sigma2)
+    return d, float(w @ rel[near, 1]), float(-(w @ rel[near, 0]))
+
+
+@FAST
+@given(points(80, st.floats(-20.0, 20.0)), st.sampled_from([1.0, -1.0]), angle, st.floats(0.1, 3.0))
+def test_dense_field_matches(pts, rotation, heading, speed):
+    m = speed * np.array([math.cos(heading), math.sin(heading)])
+    d, sx, sy = K.dense_field(pts, 0.3, -0.2, m[0], m[1], math.hypot(*m), rotation, 0.275, 1.0, -1 / 0.2, 36 * 0.2)
+    d_ref, sx_ref, sy_ref = dense_field_ref(pts, 0.3, -0.2, m, rotation, 0.275, 1.0, 0.2)
+    np.testing.assert_array_equal(d, d_ref)
+    assert sx == pytest.approx(sx_ref, abs=1e-12) and sy == pytest.approx(sy_ref, abs=1e-12)
+
+
+# -- roll-out checks -----------------------------------------------------------------------------
+
+
+def rollout_ref(v, omega, v_now, tau, ts):
+    dist = v * ts + (v_now - v) * tau * (1.0 - np.exp(-ts / tau))
+    th = omega * ts
+    return dist * np.cos(th / 2), dist * np.sin(th / 2), th
+
+
+ts = np.linspace(0.0, 0.6, 7)[1:]
+lag = 1.0 - np.exp(-ts / 0.1)
+speed = st.floats(-2.0, 2.0)
+
+
+@FAST
+@given(points(60, st.floats(-1.5, 1.5)), speed, st.floats(-3.0, 3.0), speed)
+def test_collides_fixed_matches(pts, v, omega, v_now):
+    r = np.hypot(pts[:, 0], pts[:, 1])
+    bound = 1.0 + max(abs(v), abs(v_now)) * 0.6
+    px, py, th = rollout_ref(v, omega, v_now, 0.1, ts)
+    near = pts[r < bound]
+    c, s = np.cos(th)[:, None], np.sin(th)[:, None]
+    dx, dy = near[None, :, 0] - px[:, None], near[None, :, 1] - py[:, None]
+    u, w = c * dx + s * dy, -s * dx + c * dy
+    want = bool(np.any((np.abs(u) < 0.284) & (np.abs(w) < 0.245)))
+    assert K.collides_fixed(pts, r, bound, v, omega, v_now, 0.1, ts, lag, 0.284, 0.245) == want
+
+
+@FAST
+@given(points(20, st.floats(-3.0, 3.0)), arrays(np.float64, 4, elements=speed), speed)
+def test_mover_clearance_matches(movers, vs, v_now):
+    rng = np.random.default_rng(len(movers))
+    vel = rng.uniform(-1.5, 1.5, movers.shape)
+    ws = np.array([-3.0, 0.0, 1.5, 3.0])
+    got = K.mover_clearance(movers, vel, vs, ws, v_now, 0.1, ts, lag, 0.254, 0.215)
+    px, py, th = rollout_ref(vs[:, None], ws[:, None], v_now, 0.1, ts)
+    mx = movers[:, 0] + ts[:, None] * vel[:, 0]
+    my = movers[:, 1] + ts[:, None] * vel[:, 1]
+    dx, dy = mx[None] - px[..., None], my[None] - py[..., None]
+    c, s = np.cos(th)[..., None], np.sin(th)[..., None]
+    u, w = c * dx + s * dy, -s * dx + c * dy
+    du = np.maximum(np.abs(u) - 0.254, 0.0)
+    dw = np.maximum(np.abs(w) - 0.215, 0.0)
+    want = np.hypot(du, dw).min(axis=2, initial=np.inf)
+    np.testing.assert_array_equal(got, want)
+
+
+@FAST
+@given(points(60, st.floats(-2.0, 2.0)), st.floats(0.0, 3.0))
+def test_side_clearance_matches(pts, bound):
+    r = np.hypot(pts[:, 0], pts[:, 1])
+    near = pts[r < bound]
+    du = np.maximum(np.abs(near[:, 0]) - 0.254, 0.0)
+    dv = np.maximum(np.abs(near[:, 1]) - 0.215, 0.0)
+    want = float(np.min(np.hypot(du, dv))) if len(near) else math.inf
+    assert K.side_clearance(pts, r, bound, 0.254, 0.215) == want
+
+
+# -- the mover tracker ---------------------------------------------------------------------------
+
+
+def pairwise_cases():
+    return st.integers(0, 400).flatmap(lambda n: arrays(np.float64, n + 1, elements=st.floats(-1e3, 1e3)))
+
+
+@FAST
+@given(pairwise_cases())
+def test_pairwise_sum_is_numpys(a):
+    assert a[0] + K.pairwise_sum(a[1:]) == np.add.reduceat(a, [0])[0]
+
+
+@FAST
+@given(points(120, st.floats(-3.0, 3.0)), st.integers(0, 2**31))
+def test_segments_match_reduceat(hits, seed):
+    on_free = np.random.default_rng(seed).random(len(hits)) < 0.3
+    starts, size, centre, n_free = K.segments(hits, on_free, 0.25)
+    d = hits[1:] - hits[:-1]
+    want = np.concatenate([[0], np.flatnonzero(np.sqrt((d * d).sum(axis=1)) > 0.25) + 1, [len(hits)]])
+    if len(hits) == 0:
+        assert len(size) == 0 and list(starts) == [0]
+        return
+    np.testing.assert_array_equal(starts, want)
+    first = want[:-1]
+    np.testing.assert_array_equal(
+        size, np.hypot(*(np.maximum.reduceat(hits, first) - np.minimum.reduceat(hits, first)).T)
+    )
+    np.testing.assert_array_equal(centre, np.add.reduceat(hits, first) / np.diff(want)[:, None])
+    np.testing.assert_array_equal(n_free, np.add.reduceat(on_free.astype(np.int64), first))
+
+
+def scan(n=90, per_beam=True, seed=0, turn=0.3):
+    rng = np.random.default_rng(seed)
+    angles = np.linspace(-2.0, 2.0, n)
+    ranges = rng.uniform(0.3, 5.0, n)
+    ranges[rng.random(n) < 0.2] = np.nan
+    poses = np.column_stack([np.linspace(0.0, 0.1, n), np.linspace(0.0, 0.02, n), np.linspace(0.0, turn, n)])
+    return angles, ranges, poses if per_beam else poses[n // 2]
+
+
+def on_free_space_ref(hits, angles, ranges, poses, free_margin=0.12, range_max=5.5, side_max=12):
+    """Each hit against every beam, by brute force: the beam nearest its bearing from that
+    beam's own start must return from beyond it, and so must the beams within free_margin."""
+    n = len(angles)
+    res = (angles[-1] - angles[0]) / (n - 1)
+    poses = np.broadcast_to(poses, (n, 3))
+    far = np.where(np.isfinite(ranges), ranges, np.inf)
+    out = np.zeros(len(hits), dtype=bool)
+    for i, (hx, hy) in enumerate(hits):
+        # the beam pointing nearest the hit: found from the middle's start, then its own
+        # (outside the scan after the first look: from the last beam's start)
+        x, y = poses[n // 2, 0], poses[n // 2, 1]
+        for look in range(2):
+            bearing = math.atan2(hy - y, hx - x)
+            err = np.abs(wrap_angle(poses[:, 2] + angles - bearing))
+            j = int(np.argmin(err))
+            outside = j in (0, n - 1) and err[j] > 0.5 * res  # beyond either end
+            x, y = poses[n - 1 if outside else j, :2]
+        if outside:
+            continue
+        r = math.hypot(hx - x, hy - y)
+        if not (r + free_margin < range_max and far[j] > r + free_margin):
+            continue
+        side = min(max(math.ceil(math.atan2(free_margin, r) / res), 1), side_max)
+        ok = True
+        for o in range(-side, side + 1):
+            b = j + o
+            if not 0 <= b < n:
+                ok = False
+                break
+            if not far[b] > math.hypot(hx - poses[b, 0], hy - poses[b, 1]) + free_margin:
+                ok = False
+                break
+        out[i] = ok
+    return out
+
+
+@pytest.mark.parametrize("per_beam", [True, False])
+@pytest.mark.parametrize("seed", range(6))
+def test_on_free_space_matches_the_brute_force(per_beam, seed):
+    from curlnav.planners.tracking import MoverTracker, _Scan
+
+    angles, ranges, poses = scan(per_beam=per_beam, seed=seed)
+    old = _Scan(0.0, poses, angles, ranges, np.empty((0, 2)))
+    assert old.per_beam == per_beam
+    rng = np.random.default_rng(100 + seed)
+    hits = rng.uniform(-4.0, 4.0, (300, 2))
+    tracker = MoverTracker()
+    tracker.range_max = 5.5
+    got = tracker._on_free_space(hits, old)
+    want = on_free_space_ref(hits, angles, ranges, poses)
+    assert got.any() and not got.all()
+    # a hit within rounding of the middle between two beams may take either: none here is
+    np.testing.assert_array_equal(got, want)
+    assert len(tracker._on_free_space(np.empty((0, 2)), old)) == 0
+
+
+def test_scan_arrays():
+    angles, ranges, poses = scan(n=40, turn=1.0)
+    far, phi, ordered, pox, poy = K.scan_arrays(ranges, angles, poses)
+    pad = np.full(K.MAX_SIDE, -np.inf)
+    np.testing.assert_array_equal(far, np.concatenate([pad, np.where(np.isfinite(ranges), ranges, np.inf), pad]))
+    th = poses[:, 2]
+    mid = th[20]
+    np.testing.assert_array_equal(phi, (th - mid + math.pi) % TWO_PI + (mid - math.pi) + angles)
+    assert ordered
+    np.testing.assert_array_equal(pox[: K.MAX_SIDE], np.full(K.MAX_SIDE, poses[0, 0]))
+    np.testing.assert_array_equal(pox[K.MAX_SIDE : -K.MAX_SIDE], poses[:, 0])
+    np.testing.assert_array_equal(poy[-K.MAX_SIDE :], np.full(K.MAX_SIDE, poses[-1, 1]))
+    # headings turning faster than the mirror: out of order
+    fast = poses.copy()
+    fast[:, 2] = np.linspace(0.0, -8.0, 40)
+    assert not K.scan_arrays(ranges, angles, fast)[2]
+    # one pose for the scan
+    far1, phi1, ordered1, pox1, _ = K.scan_arrays(ranges, angles, np.empty((0, 3)))
+    np.testing.assert_array_equal(far1, far)
+    assert not ordered1 and len(pox1) == 0
+
+
+# -- the local map -------------------------------------------------------------------------------
+
+
+@FAST
+@given(points(200, st.floats(-1.0, 1.0)), st.integers(-3, 3), st.integers(-3, 3))
+def test_window_points_keeps_the_first_per_cell(pts, i0, j0):
+    side, scale = 16, 8.0
+    got = K.window_points(pts, scale, i0, j0, side)
+    ij = np.floor(pts * scale).astype(np.int64) - (i0, j0)
+    ok = ((ij >= 0) & (ij < side)).all(axis=1)
+    key = ij[:, 0] * side + ij[:, 1]
+    idx = np.flatnonzero(ok)
+    _, first = np.unique(key[idx], return_index=True)  # np.unique: the first of each, keys in order
+    np.testing.assert_array_equal(got, idx[first])
+
+
+@FAST
+@given(points(150, st.floats(0.0, 1.6)))
+def test_closed_cells_match_the_exact_test(pts):
+    """Every cell whose centre is within reach of a point is closed, and no other."""
+    from curlnav.planners.localmap import LocalMap
+
+    lmap = LocalMap(cell=0.05, size=32, memory_s=10.0, radius=0.1)
+    lmap.update(0.0, None, pts)
+    got = lmap.closed(0.0, np.array([0.8, 0.8, 0.0]))
+    n, c = lmap.size, lmap.cell
+    centres = (np.stack(np.meshgrid(np.arange(n), np.arange(n), indexing="ij"), axis=-1) + lmap.origin + 0.5) * c
+    # the points the map keeps: one per 2.5 cm cell (the newest), those inside the window
+    kept = lmap.points
+    want = np.zeros((n, n), dtype=bool)
+    for p in kept:
+        want |= np.hypot(*(centres - p).transpose(2, 0, 1)) < lmap.reach
+    # the inner offsets close by the cell, not the point: the same cells up to rounding at the
+    # ring's edge, where the exact test decides; compare away from it
+    d = np.full((n, n), np.inf)
+    for p in kept:
+        d = np.minimum(d, np.hypot(*(centres - p).transpose(2, 0, 1)))
+    sure = np.abs(d - lmap.reach) > 1e-9
+    np.testing.assert_array_equal(got[sure], want[sure])
+    assert got.shape == (n, n)
