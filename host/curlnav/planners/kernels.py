@@ -69,7 +69,11 @@ def free_distance(pts, r, rel, half, r_close, r_far, hw, front, half_length, rea
             count = np.int64(np.floor((rel[i] + half[i]) / step)) - lo + 1
             if count > n:
                 count = n
-            k = lo % n  # one division per point; then the run, wrapping round the grid
+            k = lo  # lo mod n (|lo| is within a few turns of the grid), then the run, wrapping round
+            while k < 0:
+                k += n
+            while k >= n:
+                k -= n
             for _ in range(count):
                 d = x * cos_k[k] + y * sin_k[k] - front
                 if d < free[k]:
@@ -178,7 +182,7 @@ def remember(hits, now, mem_pts, mem_t, mem_key, x0, y0, memory_time, radius, ce
                 kept += 1
     new_key = new_key[:kept]
     new_idx = new_idx[:kept]
-    order = np.argsort(new_key, kind="mergesort")  # stable: the first hit of a cell leads
+    order = np.argsort(new_key)  # equal keys in any order: the first hit of each is looked for
     limit = now - memory_time
     out_pts = np.empty((kept + nm, 2))
     out_t = np.empty(kept + nm)
@@ -194,13 +198,14 @@ def remember(hits, now, mem_pts, mem_t, mem_key, x0, y0, memory_time, radius, ce
         if b >= nm or (a < kept and new_key[order[a]] <= mem_key[b]):
             key = new_key[order[a]]
             i = new_idx[order[a]]
+            a += 1
+            while a < kept and new_key[order[a]] == key:
+                i = min(i, new_idx[order[a]])  # the first of the cell's new hits
+                a += 1
             out_pts[n, 0], out_pts[n, 1] = hits[i, 0], hits[i, 1]
             out_t[n] = now
             out_key[n] = key
             n += 1
-            a += 1
-            while a < kept and new_key[order[a]] == key:
-                a += 1
             if b < nm and mem_key[b] == key:
                 b += 1
         else:
@@ -351,28 +356,44 @@ def _beam_towards(bearing, phi, res):
 
 
 @_jit
-def on_free_space(hits, x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy, free_margin, range_max):
+def beam_offsets(hits, bearing, phi, res, ox, oy):
+    """For each hit, its offset from the start of the beam pointing nearest `bearing` (world
+    directions `phi` of beams starting at (ox, oy); the last beam's start for a bearing beyond
+    the scan's end): where MoverTracker._on_free_space looks from a second time."""
+    nh = hits.shape[0]
+    n = phi.shape[0]
+    dx = np.empty(nh)
+    dy = np.empty(nh)
+    for i in range(nh):
+        j = min(max(_beam_towards(bearing[i], phi, res), 0), n - 1)
+        dx[i] = hits[i, 0] - ox[j]
+        dy[i] = hits[i, 1] - oy[j]
+    return dx, dy
+
+
+@_jit
+def on_free_space(hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy, free_margin, range_max):
     """MoverTracker._on_free_space against one older scan: its start (x, y, th) and first angle
     and step, its ranges `far` padded MAX_SIDE either side with -inf; per beam (`per_beam`)
-    its directions `phi` and starts (ox, oy), padded (pox, poy). True where every beam passing
-    within `free_margin` of the hit returned from beyond it."""
+    its directions `phi` and starts (ox, oy), padded (pox, poy). `bearing`: each hit's
+    direction from (x, y), or per beam from the start of the beam found first (numpy's
+    arctan2, vectorised). True where every beam passing within `free_margin` of the hit
+    returned from beyond it."""
     nh = hits.shape[0]
     n = far.shape[0] - 2 * MAX_SIDE
     out = np.zeros(nh, dtype=np.bool_)
     for i in range(nh):
         hx = hits[i, 0]
         hy = hits[i, 1]
-        dx = hx - x
-        dy = hy - y
         if per_beam:
-            idx = 0
-            for _ in range(2):
-                idx = _beam_towards(math.atan2(dy, dx), phi, res)
-                j = min(max(idx, 0), n - 1)
-                dx = hx - ox[j]
-                dy = hy - oy[j]
+            idx = _beam_towards(bearing[i], phi, res)
+            j = min(max(idx, 0), n - 1)
+            dx = hx - ox[j]
+            dy = hy - oy[j]
         else:
-            idx = np.int64(np.rint(((math.atan2(dy, dx) - th - a0) % TWO_PI) / res))
+            idx = np.int64(np.rint(((bearing[i] - th - a0) % TWO_PI) / res))
+            dx = hx - x
+            dy = hy - y
         r = math.sqrt(dx * dx + dy * dy)
         if not (idx >= 0 and idx < n and r + free_margin < range_max):
             continue
@@ -603,8 +624,9 @@ def warm_up() -> float:
     phi = np.array([0.0, 0.1])
     far = np.zeros(2 + 2 * MAX_SIDE)
     pad = np.zeros(2 + 2 * MAX_SIDE)
-    on_free_space(p, 0.0, 0.0, 0.0, 0.0, 0.1, far, True, phi, phi, phi, pad, pad, 0.12, 30.0)
-    on_free_space(p, 0.0, 0.0, 0.0, 0.0, 0.1, far, False, phi, phi, phi, pad, pad, 0.12, 30.0)
+    beam_offsets(p, v1, phi, 0.1, phi, phi)
+    on_free_space(p, v1, 0.0, 0.0, 0.0, 0.0, 0.1, far, True, phi, phi, phi, pad, pad, 0.12, 30.0)
+    on_free_space(p, v1, 0.0, 0.0, 0.0, 0.0, 0.1, far, False, phi, phi, phi, pad, pad, 0.12, 30.0)
     segments(p, np.zeros(1, dtype=np.bool_), 0.25)
     scan_arrays(phi, phi, np.zeros((2, 3)))
     scan_arrays(phi, phi, np.zeros((0, 3)))

@@ -172,11 +172,11 @@ class MoverTracker:
         return Tracked(
             hits[~moving],
             hits[moving],
-            np.vstack(predicted),
+            _stacked(predicted),
             np.array(velocities).reshape(-1, 2),
             hit_v[moving],
-            np.vstack(coasted),
-            np.vstack(coasted_v),
+            _stacked(coasted),
+            _stacked(coasted_v),
         )
 
     def _ahead(self, seg: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -184,14 +184,12 @@ class MoverTracker:
         return (seg[None, :, :] + self._taus * v).reshape(-1, 2)
 
     def _scan_before(self, when: float):
-        """The newest kept scan taken at or before `when`."""
-        found = None
-        for scan in self.scans:
+        """The newest kept scan taken at or before `when` (the scans are kept in time order:
+        looked for from the newest)."""
+        for scan in reversed(self.scans):
             if scan.t <= when + 1e-9:
-                found = scan
-            else:
-                break
-        return found
+                return scan
+        return None
 
     def _near(self, hits: np.ndarray, old: _Scan) -> np.ndarray:
         """Is each hit within about `near_old` of a hit of the old scan? (A beam grazing a post's
@@ -222,8 +220,12 @@ class MoverTracker:
         x, y, th = scan.ref
         hits = np.ascontiguousarray(hits, dtype=float).reshape(-1, 2)
         e = _NONE
+        bearing = np.arctan2(hits[:, 1] - y, hits[:, 0] - x)
+        if scan.per_beam:
+            dx, dy = kernels.beam_offsets(hits, bearing, scan.phi, scan.res, scan.ox, scan.oy)
+            bearing = np.arctan2(dy, dx)
         return kernels.on_free_space(
-            hits, x, y, th, scan.a0, scan.res, scan.far, scan.per_beam,
+            hits, bearing, x, y, th, scan.a0, scan.res, scan.far, scan.per_beam,
             scan.phi if scan.per_beam else e, scan.ox if scan.per_beam else e, scan.oy if scan.per_beam else e,
             scan.pox if scan.per_beam else e, scan.poy if scan.per_beam else e, self.free_margin, self.range_max,
         )  # fmt: skip
@@ -305,6 +307,11 @@ class _Scan:
             c = np.floor(self.hits / cell).astype(np.int64)
             self._cells = np.unique(c[:, 0] * _KEY + c[:, 1])
         return self._cells
+
+
+def _stacked(parts: list[np.ndarray]) -> np.ndarray:
+    """np.vstack of the parts; the one part itself when there is only one (the usual empty)."""
+    return parts[0] if len(parts) == 1 else np.vstack(parts)
 
 
 def around_robot(tracked: Tracked, pose, half_length: float, half_width: float, keep_off: float = 0.3) -> np.ndarray:
