@@ -142,6 +142,8 @@ class CurlnavPlanner:
             radius=robot.width / 2 + s.route_margin,
         )
         self.local_r = np.empty(0)
+        self._local = np.empty((0, 2))  # this cycle's recent hits in the robot frame
+        self._tight: np.ndarray | None = None  # their free distances in the narrow corridor, once needed
         self.tracker = MoverTracker(horizon=s.mover_horizon) if s.mover_horizon > 0 else None
 
     # -- state -------------------------------------------------------------------------------
