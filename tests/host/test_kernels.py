@@ -15,6 +15,7 @@ from curlnav.geometry import TWO_PI, wrap_angle
 from curlnav.planners import kernels as K
 
 coord = st.floats(-6.0, 6.0, allow_nan=False, allow_infinity=False)
+angle = st.floats(-7.0, 7.0)
 
 
 def points(max_size: int = 60, elements=coord):
@@ -89,69 +90,6 @@ def test_free_distance_edges():
     # a point just beyond the reach is ignored, one just inside is not
     far = free_distance_kernel(np.array([[4.4, 0.0], [-4.2, 0.0]]), -math.pi, 0.275, 0.314, 0.254)
     assert far[60] == 4.0 and far[0] == pytest.approx(4.2 - 0.314)
-
-
-# -- open heading -------------------------------------------------------------------------------
-
-
-def heading_cost_ref(cand, phi_field, phi_goal, last_phi, rotation, goal_weight, soft):
-    off = wrap_angle(cand - phi_field)
-    err = np.abs(off)
-    if rotation:
-        err += 0.15 * (np.sign(off) == rotation)
-    cost = err + 0.1 * np.abs(wrap_angle(cand - last_phi)) / math.pi
-    if goal_weight:
-        cost = cost + goal_weight * np.abs(wrap_angle(cand - phi_goal))
-    if soft is not None:
-        cost = cost + soft
-    return cost
-
-
-def open_heading_ref(free, narrow, cost, needs, squeeze_cost):
-    for need in needs:
-        ok = free >= need
-        squeeze = np.zeros(len(ok), dtype=bool)
-        if narrow is not None:
-            squeeze = ~ok & (narrow >= need)
-            ok = ok | squeeze
-        if ok.any():
-            k = int(np.argmin(np.where(ok, cost + squeeze_cost * squeeze, np.inf)))
-            return k, bool(squeeze[k])
-    if narrow is not None and narrow.max() > free.max():
-        return int(np.argmax(narrow)), True
-    return int(np.argmax(free)), False
-
-
-angle = st.floats(-7.0, 7.0)
-cand = np.radians(np.arange(-180.0, 180.0, 3.0))
-distances = arrays(np.float64, 120, elements=st.sampled_from([0.0, 0.2, 0.35, 0.5, 0.6, 0.8, 1.5, 4.0]))
-
-
-@FAST
-@given(angle, angle, angle, st.sampled_from([0.0, 1.0, -1.0]), st.sampled_from([0.0, 0.5]), st.booleans())
-def test_heading_cost_is_the_array_expression(phi_field, phi_goal, last_phi, rotation, goal_weight, soft):
-    soft_cost = (np.arange(120) % 7 == 0) * 1.0 if soft else None
-    got = K.heading_cost(cand, phi_field, phi_goal, last_phi, rotation, goal_weight, soft_cost if soft else np.empty(0))
-    want = heading_cost_ref(cand, phi_field, phi_goal, last_phi, rotation, goal_weight, soft_cost)
-    np.testing.assert_array_equal(got, want)
-
-
-@FAST
-@given(distances, distances, st.booleans(), st.integers(0, 2**31))
-def test_open_heading_choice(free, narrow, with_narrow, seed):
-    cost = np.random.default_rng(seed).uniform(0, 3, 120).round(1)  # ties on purpose: the first wins
-    needs = np.array([0.8, 0.575, 0.35])
-    got = K.open_heading(free, narrow if with_narrow else np.empty(0), cost, needs, 0.5)
-    want = open_heading_ref(free, narrow if with_narrow else None, cost, needs, 0.5)
-    assert (int(got[0]), bool(got[1])) == want
-
-
-def test_open_heading_nothing_open():
-    free = np.zeros(120)
-    assert K.open_heading(free, np.empty(0), np.ones(120), np.array([0.8]), 0.5) == (0, False)
-    narrow = np.zeros(120)
-    narrow[7] = 0.1
-    assert K.open_heading(free, narrow, np.ones(120), np.array([0.8]), 0.5) == (7, True)
 
 
 # -- memory -------------------------------------------------------------------------------------

@@ -39,8 +39,6 @@ from curlnav.planners.base import Command, Observation, RobotSpec, clip_command
 from curlnav.planners.localmap import LocalMap, RouteSearch
 from curlnav.planners.tracking import MoverTracker, around_robot
 
-_NONE = np.empty(0)  # an absent optional array, for the kernels
-
 
 @dataclass(frozen=True)
 class CurlnavSettings:
@@ -500,22 +498,35 @@ class CurlnavPlanner:
         there costs `squeeze_cost` more. Returns the heading and whether it is open only in
         the narrow corridor (the robot then creeps)."""
         s = self.s
-        # The error from the field's heading, plus a small bias to the side a rotation goes
-        # round (keeps the choice from flipping); heading changes towards the previous choice
-        # are cheaper (no flip-flopping); the goal's bearing pulls too (a way towards the goal
-        # that opens is taken), but not while escaping: then the robot follows the obstacles,
-        # as a bug does.
-        goal_weight = 0.0 if (self.escape_sign or self.routing) else s.goal_weight
-        cost = kernels.heading_cost(
-            self.candidates, float(phi_field), float(phi_goal), float(self.last_phi), float(rotation),
-            goal_weight, _NONE if soft_cost is None else np.ascontiguousarray(soft_cost, dtype=float),
-        )  # fmt: skip
-        needs = np.array((s.lookahead, 0.5 * (s.lookahead + s.min_lookahead), s.min_lookahead))
-        narrow = _NONE
-        if tight is not None and (self.routing or not (free >= s.min_lookahead).any()):
+        off = wrap_angle(self.candidates - phi_field)
+        err = np.abs(off)
+        if rotation:
+            # A small bias to the side the rotation goes round keeps the choice from flipping.
+            err += 0.15 * (np.sign(off) == rotation)
+        # Heading changes towards the previous choice are cheaper: no flip-flopping.
+        cost = err + 0.1 * np.abs(wrap_angle(self.candidates - self.last_phi)) / math.pi
+        # The goal's bearing pulls too: a way towards the goal that opens is taken.
+        # Not while escaping: then the robot follows the obstacles, as a bug does.
+        if not (self.escape_sign or self.routing):
+            cost = cost + s.goal_weight * np.abs(wrap_angle(self.candidates - phi_goal))
+        if soft_cost is not None:
+            cost = cost + soft_cost
+        needs = (s.lookahead, 0.5 * (s.lookahead + s.min_lookahead), s.min_lookahead)
+        narrow = None
+        if tight is not None and (self.routing or not np.any(free >= s.min_lookahead)):
             narrow = tight()
-        k, squeeze = kernels.open_heading(free, narrow, cost, needs, s.squeeze_cost)
-        return float(self.candidates[k]), bool(squeeze)
+        for need in needs:
+            ok = free >= need
+            squeeze = np.zeros(len(ok), dtype=bool)
+            if narrow is not None:
+                squeeze = ~ok & (narrow >= need)
+                ok = ok | squeeze
+            if ok.any():
+                k = int(np.argmin(np.where(ok, cost + s.squeeze_cost * squeeze, np.inf)))
+                return float(self.candidates[k]), bool(squeeze[k])
+        if narrow is not None and narrow.max() > free.max():
+            return float(self.candidates[int(np.argmax(narrow))]), True
+        return float(self.candidates[int(np.argmax(free))]), False
 
     def _speed(self, local: np.ndarray, free: np.ndarray, phi: float, squeezed: bool = False) -> tuple[float, float]:
         """Forward speed and turn rate to follow heading `phi` (robot frame); `squeezed`: through

@@ -27,18 +27,6 @@ _jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
-def wrap(a: float) -> float:
-    """geometry.wrap_angle for one element of an array (the same rounding, the same seam)."""
-    q = np.rint(a / TWO_PI) * TWO_PI
-    w = a - q
-    if w >= PI:
-        w -= TWO_PI
-    if w < -PI:
-        w += TWO_PI
-    return w
-
-
-@_jit
 def free_distance(pts, r, rel, half, r_close, r_far, hw, front, half_length, reach, cos_k, sin_k):
     """CurlnavPlanner._free_distance's grid: for each heading phi0 + k 2 pi / C (cos_k, sin_k
     its cos and sin), how far the front can go before the corridor of half width `hw` meets a
@@ -85,67 +73,6 @@ def free_distance(pts, r, rel, half, r_close, r_far, hw, front, half_length, rea
         if free[k] < 0.0:
             free[k] = 0.0
     return free
-
-
-@_jit
-def heading_cost(candidates, phi_field, phi_goal, last_phi, rotation, goal_weight, soft_cost):
-    """CurlnavPlanner._open_heading's cost of each candidate heading: the error from the field's
-    heading (plus 0.15 on the side a rotation goes round), a tenth of pi's share of the turn
-    from the last choice, `goal_weight` per radian from the goal's bearing (0: not counted),
-    and `soft_cost` (an empty array: none)."""
-    n = candidates.shape[0]
-    cost = np.empty(n)
-    soft = soft_cost.shape[0] == n
-    for k in range(n):
-        c = candidates[k]
-        off = wrap(c - phi_field)
-        err = abs(off)
-        if rotation != 0.0:
-            side = 1.0 if off > 0.0 else (-1.0 if off < 0.0 else 0.0)
-            err += 0.15 * (1.0 if side == rotation else 0.0)
-        v = err + 0.1 * abs(wrap(c - last_phi)) / PI
-        if goal_weight != 0.0:
-            v = v + goal_weight * abs(wrap(c - phi_goal))
-        if soft:
-            v = v + soft_cost[k]
-        cost[k] = v
-    return cost
-
-
-@_jit
-def open_heading(free, narrow, cost, needs, squeeze_cost):
-    """The choice of _open_heading: for each need in turn (m of free corridor), the cheapest
-    heading free that far, in `free` or, if `narrow` is not empty, in `narrow` at
-    `squeeze_cost` more; else the freest heading. Returns (index, open only in `narrow`)."""
-    n = free.shape[0]
-    has_narrow = narrow.shape[0] == n
-    for need in needs:
-        best = -1
-        best_cost = np.inf
-        best_squeeze = False
-        for k in range(n):
-            ok = free[k] >= need
-            squeeze = False
-            if has_narrow and not ok and narrow[k] >= need:
-                squeeze = True
-            if ok or squeeze:
-                c = cost[k] + squeeze_cost * (1.0 if squeeze else 0.0)
-                if best < 0 or c < best_cost:
-                    best, best_cost, best_squeeze = k, c, squeeze
-        if best >= 0:
-            return best, best_squeeze
-    top = 0
-    for k in range(n):
-        if free[k] > free[top]:
-            top = k
-    if has_narrow:
-        wide = 0
-        for k in range(n):
-            if narrow[k] > narrow[wide]:
-                wide = k
-        if narrow[wide] > free[top]:
-            return wide, True
-    return top, False
 
 
 @_jit
@@ -610,12 +537,9 @@ def warm_up() -> float:
 
     t0 = time.perf_counter()
     p = np.zeros((1, 2))
-    e = np.empty(0)
     v1 = np.ones(1)
     grid = np.zeros(4)
     free_distance(p, v1, v1, v1, 0.5, 4.5, 0.3, 0.3, 0.25, 4.0, np.ones(4), grid)
-    heading_cost(grid, 0.0, 0.0, 0.0, 1.0, 0.5, e)
-    open_heading(grid, e, grid, np.array([0.8, 0.5, 0.3]), 0.5)
     remember(p, 0.0, p, v1, np.zeros(1, dtype=np.int64), 0.0, 0.0, 4.0, 3.0, 0.04)
     dense_field(p, 0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.3, 1.0, -1.0, 36.0)
     collides_fixed(p, v1, 1.0, 0.5, 0.5, 0.0, 0.1, v1, v1, 0.3, 0.3)
