@@ -17,8 +17,10 @@ Three layers wrap the unchanged `CurlGuidance` (it still decides the field and t
    enough in the scan; the speed is scaled by the free distance ahead and by the clearance
    around the body; each command is checked by rolling the footprint forward against the
    recent hits, and slowed, or turned into a turn on the spot, a creep, or a stop, before it
-   can touch anything. It backs up only when nothing else is free, slowly, and only along its
-   own track (poses it occupied a moment ago). Where that corridor has nothing open, or while
+   can touch anything (a hit already within the roll-out's margin, a noisy return beside the
+   robot in a tight passage, refuses only the moves that come closer to it). It backs up only
+   when nothing else is free, slowly, and only along its own track (poses it occupied a moment
+   ago). Where that corridor has nothing open, or while
    a route leads through a passage it calls shut, a heading free in the narrower corridor the
    roll-out checks is taken at a creep (squeezing through); a route that made progress in a
    squeeze is followed on until the robot is out of it.
@@ -291,7 +293,7 @@ class CurlnavPlanner:
     def _tight_free(self) -> np.ndarray:
         """This cycle's free distances in the roll-out's narrower corridor (`squeeze_margin`)."""
         if self._tight is None:
-            self._tight = self._free_distance(self._local, dist=self.local_r, margin=self.s.squeeze_margin)
+            self._tight = self._narrow_free(self._local, self.local_r)
         return self._tight
 
     def _dense_field(self, obs: Observation, rotation: float):
@@ -474,6 +476,18 @@ class CurlnavPlanner:
             hw, front, self.robot.length / 2, reach, cos_k, sin_k,
         )  # fmt: skip
 
+    def _narrow_free(self, local: np.ndarray, dist: np.ndarray) -> np.ndarray:
+        """The free distance in the narrower corridor the roll-out checks (`squeeze_margin` a
+        side). A hit already that close to the footprint where the robot stands narrows it by
+        the footprint only: the roll-out lets the robot slide past such a hit, not come closer
+        (`_collides_fixed`), and the heading along the passage must stay open for that."""
+        s = self.s
+        close = self._box_distance(local[:, 0], local[:, 1]) < s.squeeze_margin
+        if not close.any():
+            return self._free_distance(local, dist=dist, margin=s.squeeze_margin)
+        free = self._free_distance(local[~close], dist=dist[~close], margin=s.squeeze_margin)
+        return np.minimum(free, self._free_distance(local[close], dist=dist[close], margin=0.0))
+
     def _grid_trig(self, phi0: float) -> tuple[np.ndarray, np.ndarray]:
         """cos and sin of the headings phi0 + k 2 pi / C (the default grid's kept)."""
         if phi0 == -math.pi:
@@ -621,12 +635,39 @@ class CurlnavPlanner:
         r = np.hypot(local[:, 0], local[:, 1]) if dist is None else dist
         a = self.robot.length / 2 + self.contact_margin
         b = self.robot.width / 2 + self.contact_margin
-        # the points within reach of the roll-out, inside the footprint at one of its poses?
-        return kernels.collides_fixed(
+        # The points within reach of the roll-out, inside the footprint at one of its poses?
+        # Usually none (compiled); where some are, the rule for hits already that close.
+        bound = 1.0 + max(abs(v), abs(v0)) * horizon
+        if not kernels.collides_fixed(
             np.ascontiguousarray(local, dtype=float), np.ascontiguousarray(r, dtype=float),
-            1.0 + max(abs(v), abs(v0)) * horizon, float(v), float(omega), float(v0), self.s.motor_lag,
-            ts, self._lag(ts), a, b,
-        )  # fmt: skip
+            bound, float(v), float(omega), float(v0), self.s.motor_lag, ts, self._lag(ts), a, b,
+        ):  # fmt: skip
+            return False
+        near = local[r < bound]
+        px, py, th = (q[0] for q in self._rollout(v, omega, ts))
+        c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
+        dx, dy = near[None, :, 0] - px[:, None], near[None, :, 1] - py[:, None]
+        u, w = c * dx + sn * dy, -sn * dx + c * dy
+        inside = (np.abs(u) < a) & (np.abs(w) < b)
+        if not inside.any():
+            return False
+        # A hit already within the margin where the robot stands (a noisy return beside it in
+        # a tight passage, most often) refuses only the moves that bring the footprint closer
+        # to it: standing still there is no safer than sliding past it, and keeps the robot
+        # there until the time runs out. Every other hit keeps the margin.
+        already = (np.abs(near[:, 0]) < a) & (np.abs(near[:, 1]) < b)
+        if not already.any() or inside[:, ~already].any():
+            return True
+        d0 = self._box_distance(near[already, 0], near[already, 1])
+        closer = self._box_distance(u[:, already], w[:, already]) < d0 - 1e-9
+        return bool(np.any(inside[:, already] & closer))
+
+    def _box_distance(self, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Signed distance of the points (u, w) (robot frame) from the footprint: > 0 outside,
+        < 0 inside (by how far the nearest side is)."""
+        du = np.abs(u) - self.robot.length / 2
+        dw = np.abs(w) - self.robot.width / 2
+        return np.hypot(np.maximum(du, 0.0), np.maximum(dw, 0.0)) + np.minimum(np.maximum(du, dw), 0.0)
 
     def _checked(self, local: np.ndarray, v: float, omega: float, phi: float, dist: np.ndarray | None = None):
         """The command, slowed or replaced so that the roll-out touches nothing: slower; turning
