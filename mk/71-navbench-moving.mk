@@ -1,6 +1,6 @@
 # Navigation benchmark on moving-obstacle worlds (generated), run by bench-nav.
 ## bench-nav-moving  24 moving-obstacle worlds (12 open, 12 cluttered) x the planners -> build/bench/nav-dynamic-*.json, nav-dynamic.md (about 1 to 3 minutes)
-NAV_MOVING_PLANNERS ?= $(NAV_ALL_PLANNERS)
+NAV_MOVING_PLANNERS ?= $(NAV_PLANNERS)
 .PHONY: bench-nav-moving
 bench-nav-moving: setup
 	@mkdir -p $(BUILD)/bench
