@@ -55,3 +55,18 @@ def test_no_two_subpackages_import_each_other():
                 edges.setdefault(here, set()).add(there)
     cycles = sorted(f"{a} <-> {b}" for a in edges for b in edges[a] if a < b and a in edges.get(b, ()))
     assert cycles == [], cycles
+
+
+def test_the_tools_that_only_talk_to_the_board_start_without_the_planners():
+    """`curlnav monitor` and `curlnav doctor` watch the firmware and the sensors: they must not
+    pull in the planners and their compiled kernels (numba: about a second to import on this
+    machine, more on a Jetson, and on a loaded one the monitor missed its first handshake)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, curlnav.runtime.monitor, curlnav.doctor.devices, curlnav.runtime.firmware_port\n"
+        "print(sorted(m for m in ('numba', 'curlnav.planners', 'curlnav.runtime.cycle') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

@@ -8,14 +8,16 @@ from __future__ import annotations
 import logging
 import threading
 from collections import deque
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import serial
 
 from curlnav.drivers._link import close_quietly
 from curlnav.protocol import PROTOCOL_VERSION, Hello, HelloReply, StreamDecoder, Telemetry, encode, next_seq
 from curlnav.runtime.clock import WallClock
-from curlnav.runtime.cycle import WheelCommand
+
+if TYPE_CHECKING:  # the cycle brings in the planners and their compiled kernels: not for a port
+    from curlnav.runtime.cycle import WheelCommand
 
 log = logging.getLogger("curlnav.runtime")
 
