@@ -70,8 +70,8 @@ def check(path: Path) -> dict:
     from curlnav.perception.lidar import LidarFilter, LidarMount
     from curlnav.planners.tracking import MoverTracker
     from curlnav.runtime.log import read_log
-    from curlnav.runtime.loop import robot_body
-    from curlnav.runtime.replay import _beams, _odom_scan, logged_config
+    from curlnav.runtime.loop import odom_scan, robot_body
+    from curlnav.runtime.replay import _beams, _raw_scan, logged_config
 
     meta, topics = read_log(path)
     runtime = logged_config(meta)
@@ -111,7 +111,7 @@ def check(path: Path) -> dict:
         angles, ranges = _beams(scan, yaw)
         for name in frames:
             history = truth if name == "truth" else histories[name]
-            placed = _odom_scan(scan, p["scan_time"], history, now[name], mount, filt)
+            placed = odom_scan(_raw_scan(scan, p["scan_time"]), history, now[name], mount, filt)
             trackers[name].update(t, placed.beam_poses, angles, ranges, placed.hits, filt.max_range_m)
     times_a = np.asarray(times)
     arrays = {name: np.asarray(poses[name]).reshape(-1, 3) for name in frames}

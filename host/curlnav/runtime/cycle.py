@@ -189,9 +189,8 @@ class ControlCycle:
             sensor=self.lidar_xy,
             range_max=self.lidar_range_m,
             beam_poses=None if beam_poses is None or scan is None else np.asarray(beam_poses, dtype=float),
+            odom=None if scan is None else odom,
         )
-        if odom is not None and scan is not None:
-            obs.odom = odom
         cmd = self.planner.step(obs)
         self.last_result = getattr(self.planner, "last_result", None)
         self.last_hits = getattr(self.planner, "last_hits", None)

@@ -78,6 +78,19 @@ def robot_body(length_m: float, width_m: float, mount: LidarMount) -> tuple[floa
     return (min(-hl, mount.x), max(hl, mount.x), min(-hw, mount.y), max(hw, mount.y))
 
 
+def odom_scan(scan, history: PoseHistory, now, mount: LidarMount, filt: LidarFilter) -> OdomScan:
+    """A driver scan in the odometry frame, where the planner's mover tracker compares it with
+    later ones: its hits placed, and its beams started, from the odometry-frame poses of each
+    beam's moment (`history`; `now`, the cycle's pose there, where it does not reach)."""
+
+    def pose_at(t):
+        return history.at_or(t, now)
+
+    poses = sweep_poses(scan, pose_at, scan_time(scan))
+    hits = scan_to_hits(scan.ranges_mm, scan.angles, poses, mount, filt).points
+    return OdomScan(np.asarray(now, dtype=float), hits, mount_poses(poses, mount))
+
+
 @dataclass
 class Event:
     t: float
@@ -398,18 +411,11 @@ class Runtime:
             def pose_at(t):
                 return self.history.at_or(t, (est.x, est.y, est.theta))
 
-            def odom_at(t):
-                return self.odom_history.at_or(t, odom)
-
             # each beam placed from the pose of its own moment in the sweep
             robot_poses = sweep_poses(scan, pose_at, scan_time(scan))
             seen = scan_to_hits(scan.ranges_mm, scan.angles, robot_poses, self.mount, self.lidar_filter)
             hits = seen.points
-            # the same scan in the odometry frame, where the planner's mover tracker compares it
-            # with later ones: placed, and its beams started, from the poses there
-            odom_poses = sweep_poses(scan, odom_at, scan_time(scan))
-            odom_hits = scan_to_hits(scan.ranges_mm, scan.angles, odom_poses, self.mount, self.lidar_filter)
-            odom_scan = OdomScan(np.asarray(odom, dtype=float), odom_hits.points, mount_poses(odom_poses, self.mount))
+            in_odom = odom_scan(scan, self.odom_history, odom, self.mount, self.lidar_filter)
             self.self_hits += seen.self_hits
             if self.camera is not None:
                 soft = self.camera(now, est)
@@ -420,7 +426,7 @@ class Runtime:
             ranges = scan.ranges_mm / 1000.0
             ranges[scan.ranges_mm < 20] = np.nan  # below 20: the sensor's error codes
             beams = (scan.angles + self.mount.yaw, ranges)
-            command = self.cycle.step(est, hits, soft, beams, odom=odom_scan)
+            command = self.cycle.step(est, hits, soft, beams, odom=in_odom)
         elif est.reason.startswith("aligning"):
             command = self._alignment_command(scan)
         else:

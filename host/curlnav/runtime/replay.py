@@ -92,18 +92,6 @@ def _beam_poses(scan: dict, host_time: float, history, now, mount):
     return mount_poses(_sweep(_raw_scan(scan, host_time), history, now), mount)
 
 
-def _odom_scan(scan: dict, host_time: float, history, now, mount, filt):
-    """The scan in the odometry frame, as the runtime gave it to its planner: its hits placed,
-    and its beams started, from the odometry-frame poses (`history`, `now`: the run's there)."""
-    from curlnav.perception.lidar import mount_poses, scan_to_hits
-    from curlnav.planners.base import OdomScan
-
-    raw = _raw_scan(scan, host_time)
-    poses = _sweep(raw, history, now)
-    hits = scan_to_hits(raw.ranges_mm, raw.angles, poses, mount, filt).points
-    return OdomScan(np.asarray(now, dtype=float), hits, mount_poses(poses, mount))
-
-
 def replay(path: str | Path):
     """(times, recorded (K, 2), replayed (K, 2), poses (K, 3), all hit points, modes, meta) of
     a log; meta is the run's metadata plus "soft_hits_not_logged": the replayed cycles whose
@@ -133,7 +121,7 @@ def replay(path: str | Path):
     if runtime is not None:
         from curlnav.estimation.history import PoseHistory
         from curlnav.perception.lidar import LidarFilter, LidarMount
-        from curlnav.runtime.loop import robot_body
+        from curlnav.runtime.loop import odom_scan, robot_body
 
         cycle = control_cycle(runtime, meta["target"], cfg)
         yaw = math.radians(runtime.lidar.mount_yaw_deg)
@@ -163,7 +151,7 @@ def replay(path: str | Path):
                 if odom_pose is None:  # a log from before the odometry frame: the world frame
                     beam_poses = _beam_poses(scan, p["scan_time"], history, (est.x, est.y, est.theta), mount)
                 else:
-                    odom = _odom_scan(scan, p["scan_time"], odom_history, odom_pose, mount, filt)
+                    odom = odom_scan(_raw_scan(scan, p["scan_time"]), odom_history, odom_pose, mount, filt)
             cmd = cycle.step(est, hits.get(t), soft.get(t), beams, beam_poses, odom)
         else:
             if t not in hits or rec["stop"] or rec["mode"] not in ("sparse", "dense"):
