@@ -37,9 +37,13 @@ import numpy as np
 from curlnav.geometry import TWO_PI, wrap_angle
 from curlnav.guidance import DENSE, CurlGuidance, GuidanceConfig, GuidanceResult
 from curlnav.planners import kernels
-from curlnav.planners.base import Command, Observation, RobotSpec, clip_command
+from curlnav.planners.base import Command, Observation, RobotSpec, Shift, clip_command
 from curlnav.planners.localmap import LocalMap, RouteSearch
 from curlnav.planners.tracking import MoverTracker, around_robot
+
+_NO_POINTS = np.empty((0, 2))  # (handed only to kernels: a read-only array would be another type to them)
+_NO_FACTORS = np.zeros(0)
+_NO_FACTORS.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -135,6 +139,10 @@ class CurlnavPlanner:
         self.front = robot.length / 2 + s.margin
         self._times: dict[tuple[float, int], np.ndarray] = {}  # roll-out sample times by horizon, count
         self._lags: dict[int, np.ndarray] = {}  # and their 1 - exp(-t / motor_lag), by the times' id
+        self._stacks: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}  # two horizons' stacked
+        self._evade_grid: tuple[np.ndarray, np.ndarray] | None = None  # _evade's fixed moves
+        # _first_free's options that turn on the spot, by the options' count (6, or 9 when driving)
+        self._turning = {n: np.array([k in (n - 6, n - 1) for k in range(n)]) for n in (6, 9)}
         self.map = LocalMap(
             cell=s.route_cell,
             size=round(12.8 / s.route_cell),
@@ -189,38 +197,39 @@ class CurlnavPlanner:
         if self.best_time is None:
             self.best_time = t
         x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
-        movers = np.empty((0, 2))
-        # the movers' hits and velocities in the robot frame, for the roll-out's moments
-        self.mover_pts = self.mover_vel = np.empty((0, 2))
+        c, sn = math.cos(heading), math.sin(heading)
+        hits = obs.hits  # the hits that do not move (all of them without the tracker)
+        movers = moving_vel = coasted_vel = _NO_POINTS
+        n_tracked = 0  # the movers' hits seen now or coasted (their first rows), with velocities
         if self.tracker is not None:  # remember what does not move; see movers and their way
-            shift = obs.to_odom()  # on a robot: the scans compared in its odometry frame
-            if shift is None:
-                tracked = self.tracker.update(t, obs.sensor_poses(), obs.angles, obs.ranges, obs.hits, obs.range_max)
-            else:  # what it finds, back in the world frame
-                odom = obs.odom
-                assert odom is not None
+            odom = obs.odom
+            if odom is None:
+                tracked = self.tracker.update(t, obs.sensor_poses(), obs.angles, obs.ranges, hits, obs.range_max)
+            else:  # on a robot: the scans compared in its odometry frame; what it finds, back in the world frame
+                shift = Shift.between(pose, odom.pose)
                 beams = obs.odom_sensor_poses()
                 tracked = self.tracker.update(t, beams, obs.angles, obs.ranges, odom.hits, obs.range_max)
                 tracked = tracked.shifted(shift.inverse())
             movers = around_robot(tracked, pose, self.robot.length / 2, self.robot.width / 2)
-            obs = replace(obs, hits=tracked.fixed)
-            pts = np.vstack([tracked.moving, tracked.coasted])
-            if len(pts):
-                self.mover_pts = self._to_robot(pts, pose)
-                c, sn = math.cos(heading), math.sin(heading)
-                vel = np.vstack([tracked.moving_velocity, tracked.coasted_velocity])
-                vx, vy = vel[:, 0], vel[:, 1]
-                self.mover_vel = np.column_stack([c * vx + sn * vy, -sn * vx + c * vy])
-        self._remember(obs)
-        self.trail.append(tuple(float(v) for v in pose))
-        self.v_now = float(obs.velocity @ (math.cos(heading), math.sin(heading)))  # signed
-        local = self._to_robot(np.vstack([self.mem_pts, movers]), pose)  # recent hits in the robot frame
-        self.local_r = np.hypot(local[:, 0], local[:, 1])  # and their ranges
+            hits = tracked.fixed
+            n_tracked = len(tracked.moving) + len(tracked.coasted)
+            if n_tracked:
+                moving_vel, coasted_vel = tracked.moving_velocity, tracked.coasted_velocity
+        self._remember(t, x, y, hits)
+        self.trail.append((x, y, heading))
+        # The recent hits in the robot frame and their ranges; the movers' hits and velocities
+        # there too, for the roll-out's moments; the speed along the heading (signed).
+        local, self.local_r, self.mover_vel, self.v_now = kernels.robot_frame(
+            self.mem_pts, np.ascontiguousarray(movers, dtype=float), np.ascontiguousarray(moving_vel, dtype=float),
+            np.ascontiguousarray(coasted_vel, dtype=float), x, y, c, sn, float(obs.velocity[0]), float(obs.velocity[1]),
+        )  # fmt: skip
+        n_fixed = len(self.mem_pts)
+        self.mover_pts = local[n_fixed : n_fixed + n_tracked]
         self._local = local
         dist_goal = math.dist((x, y), goal)
-        self.map.update(t, pose, obs.hits)
+        self.map.update(t, pose, hits)
         if len(movers):
-            obs = replace(obs, hits=np.vstack([obs.hits, movers]))
+            hits = np.vstack([hits, movers])
 
         if self._watch_progress(t, (x, y), dist_goal):
             # Both rotations failed: look for the way on the map, give up only without one.
@@ -248,7 +257,7 @@ class CurlnavPlanner:
                     self.events.append((t, "route"))
 
         # 1. The field: the paper's guidance, with our rotation when it is dense.
-        res = self.guidance.step(pose[:2], heading, obs.velocity, goal, obs.hits, obs.soft)
+        res = self.guidance.step(pose[:2], heading, obs.velocity, goal, hits, obs.soft)
         phi_goal = wrap_angle(math.atan2(goal[1] - y, goal[0] - x) - heading)
         if self.routing:
             rotation, mode = 0.0, "route"
@@ -263,7 +272,7 @@ class CurlnavPlanner:
         if rotation:
             if res.mode == DENSE:
                 self.guidance.hold_rotation(rotation)
-            field, d_hard, d_soft = self._dense_field(obs, rotation)
+            field, d_hard, d_soft = self._dense_field(obs, rotation, hits)
             # what the logs show: the field this cycle steered by, and the D factors it was
             # made with (so that the logged T + H + S adds up to the logged G)
             res.field, res.d_hard, res.d_soft = field, d_hard, d_soft
@@ -271,11 +280,12 @@ class CurlnavPlanner:
             field = self.waypoint - pose[:2]
         else:
             field = res.field
-        phi_field = wrap_angle(math.atan2(field[1], field[0]) - heading) if np.any(field) else phi_goal
+        fx, fy = float(field[0]), float(field[1])
+        phi_field = wrap_angle(math.atan2(fy, fx) - heading) if fx != 0.0 or fy != 0.0 else phi_goal
         if rotation:
             res.theta_target = heading + phi_field
         self.last_result = res
-        self.last_hits = obs.hits  # the hard hits the field was made from (movers' way included)
+        self.last_hits = hits  # the hard hits the field was made from (movers' way included)
 
         # 2. Safety: the nearest open heading, a speed the free distance allows, a checked move.
         free = self._free_distance(local, dist=self.local_r)
@@ -291,7 +301,6 @@ class CurlnavPlanner:
         self.squeezed = squeezed
         self.contact_margin = s.squeeze_margin if squeezed else s.margin / 2
         # The roll-out: fixed hits (the memory) where they are, movers where they will be.
-        n_fixed = len(self.mem_pts)
         v, omega = self._checked(local[:n_fixed], v, omega, phi, self.local_r[:n_fixed])
         self.last_phi = phi
         half = self.robot.track / 2
@@ -304,45 +313,43 @@ class CurlnavPlanner:
             self._tight = self._narrow_free(self._local, self.local_r)
         return self._tight
 
-    def _dense_field(self, obs: Observation, rotation: float):
+    def _dense_field(self, obs: Observation, rotation: float, hits: np.ndarray | None = None):
         """Dense mode's field with one change: only the group being gone round turns with the
         common rotation. Hits clearly on the other side of the robot's path (beyond its half
         width) take the opposite sign, so that they too push the robot forward instead of
         back (with one sign for all, an obstacle on the far side pushes the robot round it and
-        the robot orbits in the open). Soft hits (the camera's) take the same rule. Returns the
-        field and the D factors of the hard and the soft hits."""
+        the robot orbits in the open). Soft hits (the camera's) take the same rule. `hits`: the
+        hard hits, if not the observation's. Returns the field and the D factors of the hard
+        and the soft hits."""
         pose = obs.pose
-        heading = float(pose[2])
-        m = np.asarray(obs.velocity, dtype=float)
-        if math.hypot(*m) < 1e-3:
-            m = np.array([math.cos(heading), math.sin(heading)])
-
-        m_norm = math.hypot(*m)
+        x0, y0, heading = float(pose[0]), float(pose[1]), float(pose[2])
+        mx, my = float(obs.velocity[0]), float(obs.velocity[1])
+        if math.hypot(mx, my) < 1e-3:
+            mx, my = math.cos(heading), math.sin(heading)
+        m_norm = math.hypot(mx, my)
         cfg = self.config
         # G = T0 (r_T - r_0)/|r_T - r_0| + sum_i k_i D_i (y_i - y0, -(x_i - x0)) exp(-r_i^2/sigma^2)
         # (k = H0 for hard hits, S0 for soft ones), as guidance.field_at computes it, without
         # its input checks (these are a scan's hits). A hit adds k r exp(-r^2 / sigma^2): from
         # 6 sigma on (a factor below 1e-15) it is lost in rounding, and is not summed.
-        to_goal = np.asarray(obs.goal, dtype=float) - pose[:2]
-        norm = math.hypot(to_goal[0], to_goal[1])
-        field = cfg.t0 * to_goal / norm if norm > 0 else np.zeros(2)
+        gx, gy = float(obs.goal[0]) - x0, float(obs.goal[1]) - y0
+        norm = math.hypot(gx, gy)
+        fx, fy = (cfg.t0 * gx / norm, cfg.t0 * gy / norm) if norm > 0 else (0.0, 0.0)
         factors = []
-        x0, y0, mx, my = float(pose[0]), float(pose[1]), float(m[0]), float(m[1])
-        for pts, k in ((obs.hits, cfg.h0), (obs.soft, cfg.s0)):
-            pts = np.ascontiguousarray(pts, dtype=float).reshape(-1, 2)
+        for pts, k in ((obs.hits if hits is None else hits, cfg.h0), (obs.soft, cfg.s0)):
             if len(pts) == 0:
-                factors.append(np.zeros(0))
+                factors.append(_NO_FACTORS)
                 continue
             # D: the rotation ahead of the motion (+1 goes round with the group on the left,
             # -1 with it on the right), the opposite beyond the half width on the far side
             d, sx, sy = kernels.dense_field(
-                pts, x0, y0, mx, my, m_norm, float(rotation), self.half_w, float(k),
-                -1.0 / cfg.sigma2_effective, 36.0 * cfg.sigma2_effective,
+                np.ascontiguousarray(pts, dtype=float).reshape(-1, 2), x0, y0, mx, my, m_norm, float(rotation),
+                self.half_w, float(k), -1.0 / cfg.sigma2_effective, 36.0 * cfg.sigma2_effective,
             )  # fmt: skip
             factors.append(d)
-            field = field + np.array([sx, sy])
+            fx, fy = fx + sx, fy + sy
         d_hard, d_soft = factors
-        return field, d_hard, d_soft
+        return np.array([fx, fy]), d_hard, d_soft
 
     # -- loop and stall escape ---------------------------------------------------------------
 
@@ -432,15 +439,14 @@ class CurlnavPlanner:
 
     # -- safety layer ------------------------------------------------------------------------
 
-    def _remember(self, obs: Observation) -> None:
-        """Keep the hits of the last `memory_time` seconds near the robot, thinned to one per
-        4 cm cell: the rear the LIDAR cannot see was in view a moment ago."""
+    def _remember(self, t: float, x: float, y: float, hits: np.ndarray) -> None:
+        """Keep the hits of the last `memory_time` seconds near the robot (at x, y), thinned to
+        one per 4 cm cell: the rear the LIDAR cannot see was in view a moment ago."""
         # Within 3 m and memory_time s; a cell seen now takes the new point (the first new hit
-        # in it); the memory keeps each point's cell key (ascending), computed once.
-        hits = np.ascontiguousarray(obs.hits, dtype=float).reshape(-1, 2)
-        self.mem_pts, self.mem_t, self.mem_key = kernels.remember(
-            hits, float(obs.time), self.mem_pts, self.mem_t, self.mem_key,
-            float(obs.pose[0]), float(obs.pose[1]), self.s.memory_time, 3.0, 0.04,
+        # in it); the memory keeps each point's cell key, computed once.
+        self.mem_pts, self.mem_t, self.mem_key = kernels.remember_cells(
+            np.ascontiguousarray(hits, dtype=float).reshape(-1, 2), float(t), self.mem_pts, self.mem_t, self.mem_key,
+            x, y, self.s.memory_time, 3.0, 0.04,
         )  # fmt: skip
 
     @staticmethod
@@ -625,50 +631,59 @@ class CurlnavPlanner:
         """Does the footprint plus half the margin meet a recent hit within `horizon` seconds
         of the command (v, omega), or come within `mover_margin` of a mover where it will be?
         `dist`: the hits' ranges, if known."""
-        s = self.s
-        if len(self.mover_pts):
-            clear = self._mover_clearance(v, omega, self._horizon_times(horizon))
-            if clear.min() < s.margin / 2 + s.mover_margin:
-                return True
-        return self._collides_fixed(local, v, omega, horizon, dist)
+        ts = self._horizon_times(horizon)
+        return self._try_moves(local, dist, np.array([float(v)]), np.array([float(omega)]), ts, ts) < 0
 
     def _collides_fixed(
         self, local: np.ndarray, v: float, omega: float, horizon: float, dist: np.ndarray | None = None
     ) -> bool:
-        """`_collides` for the fixed hits only."""
-        if len(local) == 0:
-            return False
+        """`_collides` for the fixed hits only. A hit already within the margin where the
+        robot stands (a noisy return beside it in a tight passage, most often) refuses only the
+        moves that bring the footprint closer to it: standing still there is no safer than
+        sliding past it, and keeps the robot there until the time runs out. Every other hit
+        keeps the margin."""
         ts = self._horizon_times(horizon)
-        v0 = self.v_now
-        r = np.hypot(local[:, 0], local[:, 1]) if dist is None else dist
-        a = self.robot.length / 2 + self.contact_margin
-        b = self.robot.width / 2 + self.contact_margin
-        # The points within reach of the roll-out, inside the footprint at one of its poses?
-        # Usually none (compiled); where some are, the rule for hits already that close.
-        bound = 1.0 + max(abs(v), abs(v0)) * horizon
-        if not kernels.collides_fixed(
-            np.ascontiguousarray(local, dtype=float), np.ascontiguousarray(r, dtype=float),
-            bound, float(v), float(omega), float(v0), self.s.motor_lag, ts, self._lag(ts), a, b,
-        ):  # fmt: skip
-            return False
-        near = local[r < bound]
-        px, py, th = (q[0] for q in self._rollout(v, omega, ts))
-        c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
-        dx, dy = near[None, :, 0] - px[:, None], near[None, :, 1] - py[:, None]
-        u, w = c * dx + sn * dy, -sn * dx + c * dy
-        inside = (np.abs(u) < a) & (np.abs(w) < b)
-        if not inside.any():
-            return False
-        # A hit already within the margin where the robot stands (a noisy return beside it in
-        # a tight passage, most often) refuses only the moves that bring the footprint closer
-        # to it: standing still there is no safer than sliding past it, and keeps the robot
-        # there until the time runs out. Every other hit keeps the margin.
-        already = (np.abs(near[:, 0]) < a) & (np.abs(near[:, 1]) < b)
-        if not already.any() or inside[:, ~already].any():
-            return True
-        d0 = self._box_distance(near[already, 0], near[already, 1])
-        closer = self._box_distance(u[:, already], w[:, already]) < d0 - 1e-9
-        return bool(np.any(inside[:, already] & closer))
+        local = np.ascontiguousarray(local, dtype=float).reshape(-1, 2)
+        r = np.hypot(local[:, 0], local[:, 1]) if dist is None else np.ascontiguousarray(dist, dtype=float)
+        a, b = self.robot.length / 2 + self.contact_margin, self.robot.width / 2 + self.contact_margin
+        return kernels.fixed_contact(
+            local, r, float(v), float(omega), float(self.v_now), self.s.motor_lag, ts, self._lag(ts), a, b,
+            self.robot.length / 2, self.robot.width / 2,
+        )  # fmt: skip
+
+    def _try_moves(
+        self,
+        local: np.ndarray,
+        dist: np.ndarray | None,
+        vs: np.ndarray,
+        ws: np.ndarray,
+        ts_move: np.ndarray,
+        ts_turn: np.ndarray,
+        start: int = 0,
+        movers: bool = True,
+        turning: np.ndarray | None = None,
+    ) -> int:
+        """The first of the moves (vs[k], ws[k]) from `start` on that `_collides` lets through
+        (checked over `ts_move`'s moments, or `ts_turn`'s where `turning` (default: where it
+        stands, vs == 0); `movers`: the movers checked too), -1 if none."""
+        local = np.ascontiguousarray(local, dtype=float).reshape(-1, 2)
+        r = np.hypot(local[:, 0], local[:, 1]) if dist is None else np.ascontiguousarray(dist, dtype=float)
+        ts2, lag2 = self._moments(ts_move, ts_turn)
+        a, b = self.robot.length / 2 + self.contact_margin, self.robot.width / 2 + self.contact_margin
+        mover_pts = self.mover_pts if movers else _NO_POINTS
+        return kernels.first_free(
+            local, r, np.ascontiguousarray(mover_pts, dtype=float), np.ascontiguousarray(self.mover_vel, dtype=float),
+            vs, ws, (vs == 0.0 if turning is None else turning).view(np.int8), ts2, lag2, start, float(self.v_now), self.s.motor_lag, a, b,
+            self.robot.length / 2, self.robot.width / 2, self.s.margin / 2 + self.s.mover_margin,
+        )  # fmt: skip
+
+    def _moments(self, ts_move: np.ndarray, ts_turn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The two horizons' moments and their lags stacked ((2, T) each), kept by the pair."""
+        key = (id(ts_move), id(ts_turn))
+        got = self._stacks.get(key)
+        if got is None:
+            got = self._stacks[key] = (np.stack([ts_move, ts_turn]), np.stack([self._lag(ts_move), self._lag(ts_turn)]))
+        return got
 
     def _box_distance(self, u: np.ndarray, w: np.ndarray) -> np.ndarray:
         """Signed distance of the points (u, w) (robot frame) from the footprint: > 0 outside,
@@ -695,23 +710,25 @@ class CurlnavPlanner:
             # A turn on the spot that had to go the long way round keeps going that way:
             # switching back each time the short way frees up a little is a flip-flop.
             omega = -omega
-        options = [(v * k, omega, s.rollout_time) for k in (1.0, 0.6, 0.3) if v > 0]
+        # The options in order (a turn on the spot checked over `turn`, the rest over
+        # rollout_time): the command, slowed; turning on the spot; creeping while turning,
+        # half turning, straight; backing up along its track; turning the other way.
         creep = s.backup_speed
-        options += [
-            (0.0, omega, turn),
-            (creep, omega, s.rollout_time),
-            (creep, 0.5 * omega, s.rollout_time),
-            (creep, 0.0, s.rollout_time),
-            (-s.backup_speed, 0.0, s.rollout_time),
-            (0.0, -omega, turn),
-        ]
-        for v_try, w_try, horizon in options:
-            if v_try < 0 and not self._retraces(v_try * horizon):
-                continue
-            if not self._collides(local, v_try, w_try, horizon, dist):
+        vs = [v * k for k in (1.0, 0.6, 0.3) if v > 0] + [0.0, creep, creep, creep, -s.backup_speed, 0.0]
+        ws = [omega] * (len(vs) - 6) + [omega, omega, 0.5 * omega, 0.0, 0.0, -omega]
+        v_opt, w_opt = np.array(vs, dtype=float), np.array(ws, dtype=float)
+        turning = self._turning[len(vs)]  # the two turns on the spot
+        ts_move, ts_turn = self._horizon_times(s.rollout_time), self._horizon_times(turn)
+        k = 0
+        while True:
+            k = self._try_moves(local, dist, v_opt, w_opt, ts_move, ts_turn, start=k, turning=turning)
+            if k < 0:
+                return 0.0, 0.0
+            v_try, w_try = vs[k], ws[k]
+            if v_try >= 0 or self._retraces(v_try * s.rollout_time):
                 self._note_turn(v_try, w_try)
                 return v_try, w_try
-        return 0.0, 0.0
+            k += 1  # backing up only along its own track
 
     def _note_turn(self, v: float, omega: float) -> None:
         if v == 0.0 and omega:
@@ -730,32 +747,51 @@ class CurlnavPlanner:
         s = self.s
         ts = self._horizon_times(s.evade_time, max(6, round(s.evade_time / 0.05)))
         need = s.margin / 2 + s.mover_margin
-        if self._mover_clearance(v, omega, ts).min() >= need:
+        cap = max(s.evade_clearance, need)  # clearances beyond count alike
+        pts = np.ascontiguousarray(self.mover_pts, dtype=float)
+        vel = np.ascontiguousarray(self.mover_vel, dtype=float)
+        args = (float(self.v_now), s.motor_lag, ts, self._lag(ts), self.robot.length / 2, self.robot.width / 2, need, cap)
+        lasts, _ = kernels.mover_scores(pts, vel, np.array([float(v)]), np.array([float(omega)]), *args)
+        if lasts[0] == len(ts):
             return v, omega
-        top, rate = s.cruise_speed, s.max_turn_rate
-        moves = [(v * k, omega) for k in (1.0, 0.6, 0.3, 0.0)]
-        speeds = (0.0, s.backup_speed, 0.35 * top, 0.65 * top, top)
-        moves += [(sp, w) for sp in speeds for w in (-rate, -rate / 2, 0.0, rate / 2, rate)]
-        moves.append((-s.backup_speed, 0.0))
-        vs = np.array([m[0] for m in moves])
-        ws = np.array([m[1] for m in moves])
-        clear = self._mover_clearance(vs, ws, ts)  # (K, T)
-        touch = clear < need
-        # how many of the moments each move stays clear before it first comes too close
-        lasts = np.where(touch.any(axis=1), touch.argmax(axis=1), len(ts))
-        least = np.minimum(clear.min(axis=1), s.evade_clearance)
+        vs, ws = self._evade_moves(v, omega)
+        # how many of the moments each move stays clear before it first comes too close, and
+        # its least clearance (up to evade_clearance)
+        lasts, least = kernels.mover_scores(pts, vel, vs, ws, *args)
+        least = np.minimum(least, s.evade_clearance)
         # nearest the command, as a fraction of the speed and turn ranges (a tie-break only)
-        near = np.abs(vs - v) / top + np.abs(ws - omega) / (2 * rate)
-        for k in np.lexsort((near, -np.round(least, 2), -lasts)):
+        near = np.abs(vs - v) / s.cruise_speed + np.abs(ws - omega) / (2 * s.max_turn_rate)
+        order = np.lexsort((near, -np.round(least, 2), -lasts))
+        vs, ws = vs[order], ws[order]
+        ts_move, ts_turn = self._horizon_times(s.rollout_time), self._horizon_times(s.rollout_time / 2)
+        k = 0
+        while True:  # the first free of fixed hits, in that order
+            k = self._try_moves(local, dist, vs, ws, ts_move, ts_turn, start=k, movers=False)
+            if k < 0:
+                return v, omega
             v_try, w_try = float(vs[k]), float(ws[k])
-            if v_try < 0 and not self._retraces(v_try * s.rollout_time):
-                continue
-            horizon = s.rollout_time if v_try else s.rollout_time / 2
-            if self._collides_fixed(local, v_try, w_try, horizon, dist):
-                continue
-            self._note_turn(v_try, w_try)
-            return v_try, w_try
-        return v, omega
+            if v_try >= 0 or self._retraces(v_try * s.rollout_time):
+                self._note_turn(v_try, w_try)
+                return v_try, w_try
+            k += 1
+
+    def _evade_moves(self, v: float, omega: float) -> tuple[np.ndarray, np.ndarray]:
+        """_evade's moves: the command slowed and stopped, then the grid (kept), then back."""
+        s = self.s
+        grid = self._evade_grid
+        if grid is None:
+            top, rate = s.cruise_speed, s.max_turn_rate
+            speeds = (0.0, s.backup_speed, 0.35 * top, 0.65 * top, top)
+            moves = [(sp, w) for sp in speeds for w in (-rate, -rate / 2, 0.0, rate / 2, rate)]
+            moves.append((-s.backup_speed, 0.0))
+            grid = self._evade_grid = (
+                np.array([0.0] * 4 + [m[0] for m in moves]),
+                np.array([0.0] * 4 + [m[1] for m in moves]),
+            )
+        vs, ws = grid[0].copy(), grid[1].copy()
+        vs[:4] = (v * 1.0, v * 0.6, v * 0.3, v * 0.0)
+        ws[:4] = omega
+        return vs, ws
 
     def _retraces(self, distance: float) -> bool:
         """Would backing up `distance` (< 0) keep the robot on poses it has itself occupied a

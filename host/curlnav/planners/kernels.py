@@ -18,6 +18,8 @@ import math
 
 import numba
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 
 PI = math.pi
 TWO_PI = 2.0 * math.pi
@@ -512,6 +514,230 @@ def closed_cells(points, fine_ij, fine, n, o0, o1, cell, reach2, inner, ring):
     return out
 
 
+# -- CurlnavPlanner.step's glue, its memory and its roll-out checks ------------------------------
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a * b + c, rounded once (the fused multiply-add numpy's matmul and dot get from OpenBLAS
+    on this machine's CPUs: `robot_frame` gives their bits)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+
+    return sig, codegen
+
+
+@_jit
+def robot_frame(mem_pts, movers, moving_vel, coasted_vel, x, y, c, s, vx, vy):
+    """CurlnavPlanner.step's robot frame, for a robot at (x, y) heading h (c, s = cos h, sin h):
+    the memory's points and then the movers' ((N, 2), (M, 2), world frame) as `_to_robot`
+    turns them (numpy's matmul (pts - (x, y)) @ ((c, -s), (s, c)), each coordinate
+    fma(dy, r1, dx * r0) there) and their ranges (np.hypot); the velocities moving_vel then
+    coasted_vel turned the same way (np.column_stack([c vx + s vy, -s vx + c vy]), plain
+    products); and the velocity (vx, vy) along the heading (numpy's dot: fma(vy, s, vx c)).
+    Returns (local (N + M, 2), ranges, velocities, speed)."""
+    nm = mem_pts.shape[0]
+    n = nm + movers.shape[0]
+    local = np.empty((n, 2))
+    r = np.empty(n)
+    for i in range(n):
+        if i < nm:
+            dx = mem_pts[i, 0] - x
+            dy = mem_pts[i, 1] - y
+        else:
+            dx = movers[i - nm, 0] - x
+            dy = movers[i - nm, 1] - y
+        u = _fma(dy, s, dx * c)
+        w = _fma(dy, c, dx * -s)
+        local[i, 0] = u
+        local[i, 1] = w
+        r[i] = math.hypot(u, w)
+    na = moving_vel.shape[0]
+    vel = np.empty((na + coasted_vel.shape[0], 2))
+    for i in range(vel.shape[0]):
+        if i < na:
+            ux, uy = moving_vel[i, 0], moving_vel[i, 1]
+        else:
+            ux, uy = coasted_vel[i - na, 0], coasted_vel[i - na, 1]
+        vel[i, 0] = c * ux + s * uy
+        vel[i, 1] = -s * ux + c * uy
+    return local, r, vel, _fma(vy, s, vx * c)
+
+
+@_jit
+def remember_cells(hits, now, mem_pts, mem_t, mem_key, x0, y0, memory_time, radius, cell):
+    """CurlnavPlanner._remember: the new hits and the memory within `radius` of (x0, y0) and
+    younger than `memory_time`, one point per `cell` cell (key ix * 1_000_003 + iy): the first
+    new hit seen in a cell, else the memory's point there (the memory holds one per cell).
+    The new points come first, in the scan's order, then the memory's kept, in its order;
+    the cells are found in a hash table, not by sorting. Returns points, times, keys."""
+    nh = hits.shape[0]
+    nm = mem_pts.shape[0]
+    bits = 6
+    while (1 << bits) < 2 * (nh + nm):
+        bits += 1
+    mask = (1 << bits) - 1
+    slot_key = np.empty(1 << bits, dtype=np.int64)
+    used = np.zeros(1 << bits, dtype=np.bool_)
+    out_pts = np.empty((nh + nm, 2))
+    out_t = np.empty(nh + nm)
+    out_key = np.empty(nh + nm, dtype=np.int64)
+    n = 0
+    limit = now - memory_time
+    for src in range(2):
+        if src == 0 and not now > limit:  # (a new hit's own age test)
+            continue
+        for i in range(nh if src == 0 else nm):
+            if src == 0:
+                px, py = hits[i, 0], hits[i, 1]
+                if not _within(px - x0, py - y0, radius):
+                    continue
+                key = np.int64(np.floor(px / cell)) * 1_000_003 + np.int64(np.floor(py / cell))
+            else:
+                px, py = mem_pts[i, 0], mem_pts[i, 1]
+                if not (mem_t[i] > limit and _within(px - x0, py - y0, radius)):
+                    continue
+                key = mem_key[i]
+            h = (key * np.int64(-7046029254386353131)) >> np.int64(64 - bits)
+            h &= mask
+            while used[h] and slot_key[h] != key:
+                h = (h + 1) & mask
+            if used[h]:
+                continue  # the cell has its point
+            used[h] = True
+            slot_key[h] = key
+            out_pts[n, 0], out_pts[n, 1] = px, py
+            out_t[n] = now if src == 0 else mem_t[i]
+            out_key[n] = key
+            n += 1
+    return out_pts[:n], out_t[:n], out_key[:n]
+
+
+@_jit
+def _box_distance(u, w, half_length, half_width):
+    """CurlnavPlanner._box_distance of one point."""
+    du = abs(u) - half_length
+    dw = abs(w) - half_width
+    return math.hypot(max(du, 0.0), max(dw, 0.0)) + min(max(du, dw), 0.0)
+
+
+@_jit
+def fixed_contact(pts, r, v, omega, v_now, tau, ts, lag, a, b, half_length, half_width):
+    """CurlnavPlanner._collides_fixed: over the roll-out (`rollout`) of the command (v, omega)
+    at the moments `ts` (the last one its horizon), does a point of `pts` (ranges `r`) closer
+    than 1 + max(|v|, |v_now|) horizon come inside the rectangle of half sides (a, b)? A point
+    already inside it at the start counts only at a pose where it is closer to the footprint
+    (half sides half_length, half_width; `_box_distance`) than it is now."""
+    if pts.shape[0] == 0:
+        return False
+    bound = 1.0 + max(abs(v), abs(v_now)) * ts[ts.shape[0] - 1]
+    px, py, th = rollout(v, omega, v_now, tau, ts, lag)
+    cs = np.cos(th)
+    sn = np.sin(th)
+    for i in range(pts.shape[0]):
+        if not r[i] < bound:
+            continue
+        x = pts[i, 0]
+        y = pts[i, 1]
+        already = abs(x) < a and abs(y) < b
+        d0 = _box_distance(x, y, half_length, half_width) if already else 0.0
+        for j in range(ts.shape[0]):
+            dx = x - px[j]
+            dy = y - py[j]
+            u = cs[j] * dx + sn[j] * dy
+            w = -sn[j] * dx + cs[j] * dy
+            if abs(u) < a and abs(w) < b:
+                if not already or _box_distance(u, w, half_length, half_width) < d0 - 1e-9:
+                    return True
+    return False
+
+
+@_jit
+def _mover_scores(mover_pts, mover_vel, v, omega, v_now, tau, ts, lag, half_length, half_width, need, cap):
+    """For the roll-out of one command: the first moment at which the footprint comes closer
+    than `need` to a mover's hit where its velocity takes it (len(ts) if never), and the least
+    clearance over all moments, capped at `cap` (>= need): `mover_clearance`'s row, with a
+    distance computed only where it can be the least so far (its squares' sum (within a few
+    units in the last place of it) below the least's), and a moment skipped where the
+    bounding box of the movers is further from the footprint than `cap`."""
+    px, py, th = rollout(v, omega, v_now, tau, ts, lag)
+    m = mover_pts.shape[0]
+    reach = math.hypot(half_length, half_width) + cap + 1e-9
+    first = ts.shape[0]
+    low = cap
+    for j in range(ts.shape[0]):
+        t = ts[j]
+        lo_x = lo_y = np.inf
+        hi_x = hi_y = -np.inf
+        for i in range(m):
+            mx = mover_pts[i, 0] + t * mover_vel[i, 0]
+            my = mover_pts[i, 1] + t * mover_vel[i, 1]
+            lo_x, hi_x = min(lo_x, mx), max(hi_x, mx)
+            lo_y, hi_y = min(lo_y, my), max(hi_y, my)
+        gx = max(lo_x - px[j], px[j] - hi_x, 0.0)
+        gy = max(lo_y - py[j], py[j] - hi_y, 0.0)
+        if gx * gx + gy * gy > reach * reach:
+            continue  # every hit further than cap
+        c = math.cos(th[j])
+        s = math.sin(th[j])
+        best = cap
+        best2 = cap * cap * (1.0 + 1e-12)
+        for i in range(m):
+            dx = (mover_pts[i, 0] + t * mover_vel[i, 0]) - px[j]
+            dy = (mover_pts[i, 1] + t * mover_vel[i, 1]) - py[j]
+            u = c * dx + s * dy
+            w = -s * dx + c * dy
+            du = max(abs(u) - half_length, 0.0)
+            dw = max(abs(w) - half_width, 0.0)
+            if du * du + dw * dw >= best2:
+                continue
+            g = math.hypot(du, dw)
+            if g < best:
+                best = g
+                best2 = g * g * (1.0 + 1e-12)
+        if best < need and first == ts.shape[0]:
+            first = j
+        low = min(low, best)
+    return first, low
+
+
+@_jit
+def mover_scores(mover_pts, mover_vel, vs, ws, v_now, tau, ts, lag, half_length, half_width, need, cap):
+    """CurlnavPlanner._evade's scores of the commands (vs, ws) (K,) over the moments `ts`
+    (`mover_clearance` (K, T) with `clear`): how many moments each stays clear (clear >= need)
+    before it first comes too close (np.where(touch.any(1), touch.argmax(1), T)), and its
+    least clearance capped at `cap` (np.minimum(clear.min(1), cap), cap >= need)."""
+    k = vs.shape[0]
+    lasts = np.empty(k, dtype=np.int64)
+    least = np.empty(k)
+    for q in range(k):
+        lasts[q], least[q] = _mover_scores(
+            mover_pts, mover_vel, vs[q], ws[q], v_now, tau, ts, lag, half_length, half_width, need, cap
+        )
+    return lasts, least
+
+
+@_jit
+def first_free(pts, r, mover_pts, mover_vel, vs, ws, which, ts2, lag2, start, v_now, tau, a, b, hl, hw, need):
+    """CurlnavPlanner._first_free's (and _evade's) trial of the moves (vs[k], ws[k]) in order
+    from `start`: the first that `_collides` lets through, each over the moments
+    ts2[which[k]] (lags lag2[which[k]]): no mover's hit where it will be closer than `need`
+    to the footprint (`_mover_scores`; no movers: none checked) and no fixed point met
+    (`fixed_contact`, rectangle (a, b), footprint (hl, hw)); -1 when none is."""
+    for k in range(start, vs.shape[0]):
+        ts = ts2[which[k]]
+        lag = lag2[which[k]]
+        if mover_pts.shape[0]:
+            first, _ = _mover_scores(mover_pts, mover_vel, vs[k], ws[k], v_now, tau, ts, lag, hl, hw, need, need)
+            if first < ts.shape[0]:
+                continue
+        if not fixed_contact(pts, r, vs[k], ws[k], v_now, tau, ts, lag, a, b, hl, hw):
+            return k
+    return -1
+
+
 _ready_s: float | None = None  # how long this process's warm_up took, once it has run
 
 
@@ -557,4 +783,10 @@ def warm_up() -> float:
     window_points(p, 20.0, 0, 0, 4)
     off = np.zeros((1, 2), dtype=np.int64)
     closed_cells(p, off, 2, 4, 0, 0, 0.05, 0.04, off, off)
+    robot_frame(p, p, p, p, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+    remember_cells(p, 0.0, p, v1, np.zeros(1, dtype=np.int64), 0.0, 0.0, 4.0, 3.0, 0.04)
+    fixed_contact(p, v1, 0.5, 0.5, 0.0, 0.1, v1, v1, 0.3, 0.3, 0.25, 0.2)
+    mover_scores(p, p, v1, v1, 0.0, 0.1, v1, v1, 0.25, 0.2, 0.1, 0.5)
+    ts2 = np.ones((2, 1))
+    first_free(p, v1, p, p, v1, v1, np.zeros(1, dtype=np.int8), ts2, ts2, 0, 0.0, 0.1, 0.3, 0.3, 0.25, 0.2, 0.1)
     return time.perf_counter() - t0
