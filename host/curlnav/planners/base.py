@@ -9,7 +9,7 @@ obstacle list. It answers with the two wheel multipliers (ratios of the robot's 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
@@ -61,28 +61,37 @@ class Observation:
     def sensor_pose(self) -> np.ndarray:
         """The LIDAR's pose in the world frame (x, y, the robot's heading): where `angles` and
         `ranges` are measured from."""
-        x, y, heading = (float(v) for v in self.pose)
-        c, s = math.cos(heading), math.sin(heading)
-        ox, oy = self.sensor
-        return np.array([x + c * ox - s * oy, y + s * ox + c * oy, heading])
+        return _lidar_pose(self.pose, self.sensor)
 
     def sensor_poses(self) -> np.ndarray:
         """Where the beams start: `beam_poses` (S, 3) when given, else `sensor_pose()` (3,)."""
-        return self.sensor_pose() if self.beam_poses is None else np.asarray(self.beam_poses, dtype=float)
+        if self.beam_poses is None:
+            return _lidar_pose(self.pose, self.sensor)
+        return np.asarray(self.beam_poses, dtype=float)
 
     def to_odom(self) -> Shift | None:
         """The change from the world frame to the odometry frame at this moment (None without
         `odom`)."""
-        return None if self.odom is None else Shift.between(self.pose, self.odom.pose)
+        odom = self.odom
+        return None if odom is None else Shift.between(self.pose, odom.pose)
 
     def odom_sensor_poses(self) -> np.ndarray:
         """Where the beams start in the odometry frame: `odom.beam_poses` (S, 3) when given,
         else the LIDAR's pose from `odom.pose` (3,)."""
-        if self.odom is None:
+        odom = self.odom
+        if odom is None:
             raise ValueError("no odometry frame in this observation")
-        if self.odom.beam_poses is not None:
-            return np.asarray(self.odom.beam_poses, dtype=float)
-        return replace(self, pose=np.asarray(self.odom.pose, dtype=float)).sensor_pose()
+        if odom.beam_poses is not None:
+            return np.asarray(odom.beam_poses, dtype=float)
+        return _lidar_pose(odom.pose, self.sensor)
+
+
+def _lidar_pose(pose, sensor: tuple[float, float]) -> np.ndarray:
+    """The pose (x, y, heading) of a LIDAR mounted at `sensor` (robot frame) on a robot at `pose`."""
+    x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
+    c, s = math.cos(heading), math.sin(heading)
+    ox, oy = sensor
+    return np.array([x + c * ox - s * oy, y + s * ox + c * oy, heading])
 
 
 @dataclass

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -44,6 +44,7 @@ from curlnav.planners.tracking import MoverTracker, around_robot
 _NO_POINTS = np.empty((0, 2))  # (handed only to kernels: a read-only array would be another type to them)
 _NO_FACTORS = np.zeros(0)
 _NO_FACTORS.flags.writeable = False
+_ONE_MOVE = np.zeros(1, dtype=np.int8)  # `_try_moves`'s `which` for one move over one set of moments
 
 
 @dataclass(frozen=True)
@@ -139,10 +140,13 @@ class CurlnavPlanner:
         self.front = robot.length / 2 + s.margin
         self._times: dict[tuple[float, int], np.ndarray] = {}  # roll-out sample times by horizon, count
         self._lags: dict[int, np.ndarray] = {}  # and their 1 - exp(-t / motor_lag), by the times' id
-        self._stacks: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}  # two horizons' stacked
+        # The roll-out's moments and those of a turn on the spot (half as long), with their lags
+        # (`_try_moves`'s rows 0 and 1), and which of _first_free's options turn on the spot (by
+        # the options' count: 6, or 9 when driving).
+        move, turn = self._horizon_times(s.rollout_time), self._horizon_times(s.rollout_time / 2)
+        self._moments = (np.stack([move, turn]), np.stack([self._lag(move), self._lag(turn)]))
+        self._turning = {n: np.array([k in (n - 6, n - 1) for k in range(n)], dtype=np.int8) for n in (6, 9)}
         self._evade_grid: tuple[np.ndarray, np.ndarray] | None = None  # _evade's fixed moves
-        # _first_free's options that turn on the spot, by the options' count (6, or 9 when driving)
-        self._turning = {n: np.array([k in (n - 6, n - 1) for k in range(n)]) for n in (6, 9)}
         self.map = LocalMap(
             cell=s.route_cell,
             size=round(12.8 / s.route_cell),
@@ -226,7 +230,8 @@ class CurlnavPlanner:
         n_fixed = len(self.mem_pts)
         self.mover_pts = local[n_fixed : n_fixed + n_tracked]
         self._local = local
-        dist_goal = math.dist((x, y), goal)
+        gx, gy = float(goal[0]), float(goal[1])
+        dist_goal = math.hypot(x - gx, y - gy)  # (math.dist's value)
         self.map.update(t, pose, hits)
         if len(movers):
             hits = np.vstack([hits, movers])
@@ -258,7 +263,7 @@ class CurlnavPlanner:
 
         # 1. The field: the paper's guidance, with our rotation when it is dense.
         res = self.guidance.step(pose[:2], heading, obs.velocity, goal, hits, obs.soft)
-        phi_goal = wrap_angle(math.atan2(goal[1] - y, goal[0] - x) - heading)
+        phi_goal = wrap_angle(math.atan2(gy - y, gx - x) - heading)
         if self.routing:
             rotation, mode = 0.0, "route"
         elif self.escape_sign:
@@ -631,8 +636,11 @@ class CurlnavPlanner:
         """Does the footprint plus half the margin meet a recent hit within `horizon` seconds
         of the command (v, omega), or come within `mover_margin` of a mover where it will be?
         `dist`: the hits' ranges, if known."""
+        local = np.ascontiguousarray(local, dtype=float).reshape(-1, 2)
+        r = np.hypot(local[:, 0], local[:, 1]) if dist is None else np.ascontiguousarray(dist, dtype=float)
         ts = self._horizon_times(horizon)
-        return self._try_moves(local, dist, np.array([float(v)]), np.array([float(omega)]), ts, ts) < 0
+        moments = (ts[None, :], self._lag(ts)[None, :])
+        return self._try_moves(local, r, np.array([float(v)]), np.array([float(omega)]), _ONE_MOVE, moments=moments) < 0
 
     def _collides_fixed(
         self, local: np.ndarray, v: float, omega: float, horizon: float, dist: np.ndarray | None = None
@@ -654,36 +662,25 @@ class CurlnavPlanner:
     def _try_moves(
         self,
         local: np.ndarray,
-        dist: np.ndarray | None,
+        dist: np.ndarray,
         vs: np.ndarray,
         ws: np.ndarray,
-        ts_move: np.ndarray,
-        ts_turn: np.ndarray,
+        which: np.ndarray,
         start: int = 0,
         movers: bool = True,
-        turning: np.ndarray | None = None,
+        moments: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> int:
-        """The first of the moves (vs[k], ws[k]) from `start` on that `_collides` lets through
-        (checked over `ts_move`'s moments, or `ts_turn`'s where `turning` (default: where it
-        stands, vs == 0); `movers`: the movers checked too), -1 if none."""
-        local = np.ascontiguousarray(local, dtype=float).reshape(-1, 2)
-        r = np.hypot(local[:, 0], local[:, 1]) if dist is None else np.ascontiguousarray(dist, dtype=float)
-        ts2, lag2 = self._moments(ts_move, ts_turn)
-        a, b = self.robot.length / 2 + self.contact_margin, self.robot.width / 2 + self.contact_margin
-        mover_pts = self.mover_pts if movers else _NO_POINTS
+        """The first of the moves (vs[k], ws[k]) from `start` on that `_collides` lets through,
+        -1 if none; each checked over the moments moments[0][which[k]] (default: 0 the
+        roll-out's, 1 a turn on the spot's, half as long); `movers`: the movers checked too.
+        `local` and `dist`: float arrays, C-contiguous."""
+        s, robot, margin = self.s, self.robot, self.contact_margin
+        ts2, lag2 = self._moments if moments is None else moments
         return kernels.first_free(
-            local, r, np.ascontiguousarray(mover_pts, dtype=float), np.ascontiguousarray(self.mover_vel, dtype=float),
-            vs, ws, (vs == 0.0 if turning is None else turning).view(np.int8), ts2, lag2, start, float(self.v_now), self.s.motor_lag, a, b,
-            self.robot.length / 2, self.robot.width / 2, self.s.margin / 2 + self.s.mover_margin,
+            local, dist, self.mover_pts if movers else _NO_POINTS, self.mover_vel, vs, ws, which, ts2, lag2, start,
+            self.v_now, s.motor_lag, robot.length / 2 + margin, robot.width / 2 + margin, robot.length / 2,
+            robot.width / 2, s.margin / 2 + s.mover_margin,
         )  # fmt: skip
-
-    def _moments(self, ts_move: np.ndarray, ts_turn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The two horizons' moments and their lags stacked ((2, T) each), kept by the pair."""
-        key = (id(ts_move), id(ts_turn))
-        got = self._stacks.get(key)
-        if got is None:
-            got = self._stacks[key] = (np.stack([ts_move, ts_turn]), np.stack([self._lag(ts_move), self._lag(ts_turn)]))
-        return got
 
     def _box_distance(self, u: np.ndarray, w: np.ndarray) -> np.ndarray:
         """Signed distance of the points (u, w) (robot frame) from the footprint: > 0 outside,
@@ -705,23 +702,26 @@ class CurlnavPlanner:
 
     def _first_free(self, local: np.ndarray, v: float, omega: float, dist: np.ndarray | None):
         s = self.s
-        turn = s.rollout_time / 2
         if v == 0.0 and self.turn_dir and omega * self.turn_dir < 0:
             # A turn on the spot that had to go the long way round keeps going that way:
             # switching back each time the short way frees up a little is a flip-flop.
             omega = -omega
-        # The options in order (a turn on the spot checked over `turn`, the rest over
-        # rollout_time): the command, slowed; turning on the spot; creeping while turning,
-        # half turning, straight; backing up along its track; turning the other way.
+        # The options in order: the command, slowed; turning on the spot (checked over half the
+        # roll-out's time: a turn stops within a cycle or two); creeping while turning, half
+        # turning, straight; backing up along its own track; turning the other way.
         creep = s.backup_speed
-        vs = [v * k for k in (1.0, 0.6, 0.3) if v > 0] + [0.0, creep, creep, creep, -s.backup_speed, 0.0]
-        ws = [omega] * (len(vs) - 6) + [omega, omega, 0.5 * omega, 0.0, 0.0, -omega]
-        v_opt, w_opt = np.array(vs, dtype=float), np.array(ws, dtype=float)
-        turning = self._turning[len(vs)]  # the two turns on the spot
-        ts_move, ts_turn = self._horizon_times(s.rollout_time), self._horizon_times(turn)
+        vs = (v, v * 0.6, v * 0.3) if v > 0 else ()
+        ws = (omega,) * len(vs)
+        vs += (0.0, creep, creep, creep, -s.backup_speed, 0.0)
+        ws += (omega, omega, 0.5 * omega, 0.0, 0.0, -omega)
+        if dist is None:
+            local = np.ascontiguousarray(local, dtype=float).reshape(-1, 2)
+            dist = np.hypot(local[:, 0], local[:, 1])
+        v_opt, w_opt = np.array(vs), np.array(ws)
+        which = self._turning[len(vs)]
         k = 0
         while True:
-            k = self._try_moves(local, dist, v_opt, w_opt, ts_move, ts_turn, start=k, turning=turning)
+            k = self._try_moves(local, dist, v_opt, w_opt, which, start=k)
             if k < 0:
                 return 0.0, 0.0
             v_try, w_try = vs[k], ws[k]
@@ -748,25 +748,42 @@ class CurlnavPlanner:
         ts = self._horizon_times(s.evade_time, max(6, round(s.evade_time / 0.05)))
         need = s.margin / 2 + s.mover_margin
         cap = max(s.evade_clearance, need)  # clearances beyond count alike
-        pts = np.ascontiguousarray(self.mover_pts, dtype=float)
-        vel = np.ascontiguousarray(self.mover_vel, dtype=float)
-        args = (float(self.v_now), s.motor_lag, ts, self._lag(ts), self.robot.length / 2, self.robot.width / 2, need, cap)
-        lasts, _ = kernels.mover_scores(pts, vel, np.array([float(v)]), np.array([float(omega)]), *args)
+        half_length, half_width = self.robot.length / 2, self.robot.width / 2
+        lag = self._lag(ts)
+        movers = self.mover_pts, self.mover_vel
+        lasts, _ = kernels.mover_scores(
+            *movers,
+            np.array([v]),
+            np.array([omega]),
+            self.v_now,
+            s.motor_lag,
+            ts,
+            lag,
+            half_length,
+            half_width,
+            need,
+            cap,
+        )
         if lasts[0] == len(ts):
             return v, omega
         vs, ws = self._evade_moves(v, omega)
         # how many of the moments each move stays clear before it first comes too close, and
         # its least clearance (up to evade_clearance)
-        lasts, least = kernels.mover_scores(pts, vel, vs, ws, *args)
+        lasts, least = kernels.mover_scores(
+            *movers, vs, ws, self.v_now, s.motor_lag, ts, lag, half_length, half_width, need, cap
+        )
         least = np.minimum(least, s.evade_clearance)
         # nearest the command, as a fraction of the speed and turn ranges (a tie-break only)
         near = np.abs(vs - v) / s.cruise_speed + np.abs(ws - omega) / (2 * s.max_turn_rate)
         order = np.lexsort((near, -np.round(least, 2), -lasts))
         vs, ws = vs[order], ws[order]
-        ts_move, ts_turn = self._horizon_times(s.rollout_time), self._horizon_times(s.rollout_time / 2)
+        if dist is None:
+            local = np.ascontiguousarray(local, dtype=float).reshape(-1, 2)
+            dist = np.hypot(local[:, 0], local[:, 1])
+        which = (vs == 0.0).view(np.int8)  # standing: checked as a turn on the spot
         k = 0
         while True:  # the first free of fixed hits, in that order
-            k = self._try_moves(local, dist, vs, ws, ts_move, ts_turn, start=k, movers=False)
+            k = self._try_moves(local, dist, vs, ws, which, start=k, movers=False)
             if k < 0:
                 return v, omega
             v_try, w_try = float(vs[k]), float(ws[k])

@@ -572,47 +572,59 @@ def remember_cells(hits, now, mem_pts, mem_t, mem_key, x0, y0, memory_time, radi
     younger than `memory_time`, one point per `cell` cell (key ix * 1_000_003 + iy): the first
     new hit seen in a cell, else the memory's point there (the memory holds one per cell).
     The new points come first, in the scan's order, then the memory's kept, in its order;
-    the cells are found in a hash table, not by sorting. Returns points, times, keys."""
+    the new points' cells are found in a hash table (open addressing), not by sorting.
+    Returns points, times, keys."""
     nh = hits.shape[0]
     nm = mem_pts.shape[0]
     bits = 6
-    while (1 << bits) < 2 * (nh + nm):
+    while (1 << bits) < 2 * nh:
         bits += 1
     mask = (1 << bits) - 1
-    slot_key = np.empty(1 << bits, dtype=np.int64)
-    used = np.zeros(1 << bits, dtype=np.bool_)
+    slot = np.full(1 << bits, -1, dtype=np.int32)  # index into the output, -1: empty
     out_pts = np.empty((nh + nm, 2))
     out_t = np.empty(nh + nm)
     out_key = np.empty(nh + nm, dtype=np.int64)
     n = 0
     limit = now - memory_time
-    for src in range(2):
-        if src == 0 and not now > limit:  # (a new hit's own age test)
-            continue
-        for i in range(nh if src == 0 else nm):
-            if src == 0:
-                px, py = hits[i, 0], hits[i, 1]
-                if not _within(px - x0, py - y0, radius):
-                    continue
-                key = np.int64(np.floor(px / cell)) * 1_000_003 + np.int64(np.floor(py / cell))
-            else:
-                px, py = mem_pts[i, 0], mem_pts[i, 1]
-                if not (mem_t[i] > limit and _within(px - x0, py - y0, radius)):
-                    continue
-                key = mem_key[i]
-            h = (key * np.int64(-7046029254386353131)) >> np.int64(64 - bits)
-            h &= mask
-            while used[h] and slot_key[h] != key:
+    if now > limit:  # (a new hit's own age test)
+        for i in range(nh):
+            px, py = hits[i, 0], hits[i, 1]
+            if not _within(px - x0, py - y0, radius):
+                continue
+            key = np.int64(np.floor(px / cell)) * 1_000_003 + np.int64(np.floor(py / cell))
+            h = _cell_slot(key, bits, mask)
+            while slot[h] >= 0 and out_key[slot[h]] != key:
                 h = (h + 1) & mask
-            if used[h]:
-                continue  # the cell has its point
-            used[h] = True
-            slot_key[h] = key
+            if slot[h] >= 0:
+                continue  # the cell has its new point
+            slot[h] = n
             out_pts[n, 0], out_pts[n, 1] = px, py
-            out_t[n] = now if src == 0 else mem_t[i]
+            out_t[n] = now
             out_key[n] = key
             n += 1
+    fresh = n
+    for i in range(nm):
+        px, py = mem_pts[i, 0], mem_pts[i, 1]
+        if not (mem_t[i] > limit and _within(px - x0, py - y0, radius)):
+            continue
+        key = mem_key[i]
+        if fresh:
+            h = _cell_slot(key, bits, mask)
+            while slot[h] >= 0 and out_key[slot[h]] != key:
+                h = (h + 1) & mask
+            if slot[h] >= 0:
+                continue  # seen now: the new point replaces it
+        out_pts[n, 0], out_pts[n, 1] = px, py
+        out_t[n] = mem_t[i]
+        out_key[n] = key
+        n += 1
     return out_pts[:n], out_t[:n], out_key[:n]
+
+
+@_jit
+def _cell_slot(key, bits, mask):
+    """A cell key's first slot in a table of 2**bits (Fibonacci hashing)."""
+    return ((key * np.int64(-7046029254386353131)) >> np.int64(64 - bits)) & mask
 
 
 @_jit
