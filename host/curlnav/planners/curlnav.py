@@ -751,18 +751,10 @@ class CurlnavPlanner:
         half_length, half_width = self.robot.length / 2, self.robot.width / 2
         lag = self._lag(ts)
         movers = self.mover_pts, self.mover_vel
+        # whether the command comes too close (no clearance beyond `need` asked for)
+        command = np.array([v]), np.array([omega])
         lasts, _ = kernels.mover_scores(
-            *movers,
-            np.array([v]),
-            np.array([omega]),
-            self.v_now,
-            s.motor_lag,
-            ts,
-            lag,
-            half_length,
-            half_width,
-            need,
-            cap,
+            *movers, *command, self.v_now, s.motor_lag, ts, lag, half_length, half_width, need, need
         )
         if lasts[0] == len(ts):
             return v, omega

@@ -666,49 +666,79 @@ def fixed_contact(pts, r, v, omega, v_now, tau, ts, lag, a, b, half_length, half
     return False
 
 
+CHUNK = 8  # mover hits per bounding box in `_moved` (consecutive hits: neighbours in the scan)
+
+
 @_jit
-def _mover_scores(mover_pts, mover_vel, v, omega, v_now, tau, ts, lag, half_length, half_width, need, cap):
-    """For the roll-out of one command: the first moment at which the footprint comes closer
-    than `need` to a mover's hit where its velocity takes it (len(ts) if never), and the least
-    clearance over all moments, capped at `cap` (>= need): `mover_clearance`'s row, with a
-    distance computed only where it can be the least so far (its squares' sum (within a few
-    units in the last place of it) below the least's), and a moment skipped where the
-    bounding box of the movers is further from the footprint than `cap`."""
-    px, py, th = rollout(v, omega, v_now, tau, ts, lag)
+def _moved(mover_pts, mover_vel, ts):
+    """The movers' hits where their velocities take them at each moment of `ts`
+    (mover_pts + t mover_vel: (T, M) x and y), and the bounding boxes (lo x, hi x, lo y, hi y)
+    of each CHUNK consecutive hits there ((T, ceil(M / CHUNK), 4))."""
+    tt = ts.shape[0]
     m = mover_pts.shape[0]
+    nb = (m + CHUNK - 1) // CHUNK
+    mx = np.empty((tt, m))
+    my = np.empty((tt, m))
+    boxes = np.empty((tt, nb, 4))
+    for j in range(tt):
+        t = ts[j]
+        for q in range(nb):
+            lo_x = lo_y = np.inf
+            hi_x = hi_y = -np.inf
+            for i in range(q * CHUNK, min(m, (q + 1) * CHUNK)):
+                x = mover_pts[i, 0] + t * mover_vel[i, 0]
+                y = mover_pts[i, 1] + t * mover_vel[i, 1]
+                mx[j, i] = x
+                my[j, i] = y
+                lo_x, hi_x = min(lo_x, x), max(hi_x, x)
+                lo_y, hi_y = min(lo_y, y), max(hi_y, y)
+            boxes[j, q, 0], boxes[j, q, 1], boxes[j, q, 2], boxes[j, q, 3] = lo_x, hi_x, lo_y, hi_y
+    return mx, my, boxes
+
+
+@_jit
+def _mover_scores(mx, my, boxes, v, omega, v_now, tau, ts, lag, half_length, half_width, need, cap):
+    """For the roll-out of one command: the first moment at which the footprint comes closer
+    than `need` to a mover's hit where its velocity takes it (`_moved`; len(ts) if never),
+    and the least clearance over all moments, capped at `cap` (>= need): `mover_clearance`'s
+    row. At each moment a box of hits further from the footprint's centre than its half
+    diagonal plus `cap` is skipped, the least of the others' squared distances found, and
+    the distance (hypot) computed only for the hits whose squares' sum is that least (within
+    a few units in the last place of it): the least of those is the least of all."""
+    px, py, th = rollout(v, omega, v_now, tau, ts, lag)
+    m = mx.shape[1]
     reach = math.hypot(half_length, half_width) + cap + 1e-9
+    near = np.empty(m, dtype=np.int64)  # the hits looked at, and their offsets from the footprint
+    du = np.empty(m)
+    dw = np.empty(m)
     first = ts.shape[0]
     low = cap
     for j in range(ts.shape[0]):
-        t = ts[j]
-        lo_x = lo_y = np.inf
-        hi_x = hi_y = -np.inf
-        for i in range(m):
-            mx = mover_pts[i, 0] + t * mover_vel[i, 0]
-            my = mover_pts[i, 1] + t * mover_vel[i, 1]
-            lo_x, hi_x = min(lo_x, mx), max(hi_x, mx)
-            lo_y, hi_y = min(lo_y, my), max(hi_y, my)
-        gx = max(lo_x - px[j], px[j] - hi_x, 0.0)
-        gy = max(lo_y - py[j], py[j] - hi_y, 0.0)
-        if gx * gx + gy * gy > reach * reach:
-            continue  # every hit further than cap
         c = math.cos(th[j])
         s = math.sin(th[j])
+        n = 0
+        least2 = cap * cap * (1.0 + 1e-12)  # beyond: cap
+        for q in range(boxes.shape[1]):
+            gx = max(boxes[j, q, 0] - px[j], px[j] - boxes[j, q, 1], 0.0)
+            gy = max(boxes[j, q, 2] - py[j], py[j] - boxes[j, q, 3], 0.0)
+            if gx * gx + gy * gy > reach * reach:
+                continue  # every hit in the box further than cap
+            for i in range(q * CHUNK, min(m, (q + 1) * CHUNK)):
+                dx = mx[j, i] - px[j]
+                dy = my[j, i] - py[j]
+                u = c * dx + s * dy
+                w = -s * dx + c * dy
+                a = max(abs(u) - half_length, 0.0)
+                b = max(abs(w) - half_width, 0.0)
+                d2 = a * a + b * b
+                if d2 < least2:
+                    near[n], du[n], dw[n] = i, a, b
+                    n += 1
+                    least2 = min(least2, d2 * (1.0 + 1e-12))
         best = cap
-        best2 = cap * cap * (1.0 + 1e-12)
-        for i in range(m):
-            dx = (mover_pts[i, 0] + t * mover_vel[i, 0]) - px[j]
-            dy = (mover_pts[i, 1] + t * mover_vel[i, 1]) - py[j]
-            u = c * dx + s * dy
-            w = -s * dx + c * dy
-            du = max(abs(u) - half_length, 0.0)
-            dw = max(abs(w) - half_width, 0.0)
-            if du * du + dw * dw >= best2:
-                continue
-            g = math.hypot(du, dw)
-            if g < best:
-                best = g
-                best2 = g * g * (1.0 + 1e-12)
+        for k in range(n):
+            if du[k] * du[k] + dw[k] * dw[k] <= least2:  # (<=: the least may be 0, touching)
+                best = min(best, math.hypot(du[k], dw[k]))
         if best < need and first == ts.shape[0]:
             first = j
         low = min(low, best)
@@ -724,9 +754,10 @@ def mover_scores(mover_pts, mover_vel, vs, ws, v_now, tau, ts, lag, half_length,
     k = vs.shape[0]
     lasts = np.empty(k, dtype=np.int64)
     least = np.empty(k)
+    mx, my, boxes = _moved(mover_pts, mover_vel, ts)
     for q in range(k):
         lasts[q], least[q] = _mover_scores(
-            mover_pts, mover_vel, vs[q], ws[q], v_now, tau, ts, lag, half_length, half_width, need, cap
+            mx, my, boxes, vs[q], ws[q], v_now, tau, ts, lag, half_length, half_width, need, cap
         )
     return lasts, least
 
@@ -738,11 +769,13 @@ def first_free(pts, r, mover_pts, mover_vel, vs, ws, which, ts2, lag2, start, v_
     ts2[which[k]] (lags lag2[which[k]]): no mover's hit where it will be closer than `need`
     to the footprint (`_mover_scores`; no movers: none checked) and no fixed point met
     (`fixed_contact`, rectangle (a, b), footprint (hl, hw)); -1 when none is."""
+    moved = [_moved(mover_pts, mover_vel, ts2[h]) for h in range(ts2.shape[0])]
     for k in range(start, vs.shape[0]):
         ts = ts2[which[k]]
         lag = lag2[which[k]]
         if mover_pts.shape[0]:
-            first, _ = _mover_scores(mover_pts, mover_vel, vs[k], ws[k], v_now, tau, ts, lag, hl, hw, need, need)
+            mx, my, boxes = moved[which[k]]
+            first, _ = _mover_scores(mx, my, boxes, vs[k], ws[k], v_now, tau, ts, lag, hl, hw, need, need)
             if first < ts.shape[0]:
                 continue
         if not fixed_contact(pts, r, vs[k], ws[k], v_now, tau, ts, lag, a, b, hl, hw):
