@@ -201,7 +201,6 @@ class CurlnavPlanner:
         if self.best_time is None:
             self.best_time = t
         x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
-        c, sn = math.cos(heading), math.sin(heading)
         hits = obs.hits  # the hits that do not move (all of them without the tracker)
         movers = moving_vel = coasted_vel = _NO_POINTS
         n_tracked = 0  # the movers' hits seen now or coasted (their first rows), with velocities
@@ -219,14 +218,10 @@ class CurlnavPlanner:
             n_tracked = len(tracked.moving) + len(tracked.coasted)
             if n_tracked:
                 moving_vel, coasted_vel = tracked.moving_velocity, tracked.coasted_velocity
-        self._remember(t, x, y, hits)
+        # The memory, then the recent hits in the robot frame and their ranges; the movers' hits
+        # and velocities there too, for the roll-out's moments; the speed along the heading.
+        local = self._remember(t, pose, hits, movers, moving_vel, coasted_vel, obs.velocity)
         self.trail.append((x, y, heading))
-        # The recent hits in the robot frame and their ranges; the movers' hits and velocities
-        # there too, for the roll-out's moments; the speed along the heading (signed).
-        local, self.local_r, self.mover_vel, self.v_now = kernels.robot_frame(
-            self.mem_pts, np.ascontiguousarray(movers, dtype=float), np.ascontiguousarray(moving_vel, dtype=float),
-            np.ascontiguousarray(coasted_vel, dtype=float), x, y, c, sn, float(obs.velocity[0]), float(obs.velocity[1]),
-        )  # fmt: skip
         n_fixed = len(self.mem_pts)
         self.mover_pts = local[n_fixed : n_fixed + n_tracked]
         self._local = local
@@ -444,15 +439,32 @@ class CurlnavPlanner:
 
     # -- safety layer ------------------------------------------------------------------------
 
-    def _remember(self, t: float, x: float, y: float, hits: np.ndarray) -> None:
-        """Keep the hits of the last `memory_time` seconds near the robot (at x, y), thinned to
-        one per 4 cm cell: the rear the LIDAR cannot see was in view a moment ago."""
+    def _remember(
+        self,
+        t: float,
+        pose: np.ndarray,
+        hits: np.ndarray,
+        movers: np.ndarray = _NO_POINTS,
+        moving_vel: np.ndarray = _NO_POINTS,
+        coasted_vel: np.ndarray = _NO_POINTS,
+        velocity: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Keep the hits of the last `memory_time` seconds near the robot, thinned to one per
+        4 cm cell: the rear the LIDAR cannot see was in view a moment ago. Returns the memory
+        and then `movers` in the robot frame (their ranges: `local_r`); the first movers'
+        velocities (`moving_vel`, then `coasted_vel`) turned into it (`mover_vel`), and the
+        world-frame `velocity` along the heading (`v_now`, signed)."""
         # Within 3 m and memory_time s; a cell seen now takes the new point (the first new hit
         # in it); the memory keeps each point's cell key, computed once.
-        self.mem_pts, self.mem_t, self.mem_key = kernels.remember_cells(
+        x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
+        vx, vy = (0.0, 0.0) if velocity is None else (float(velocity[0]), float(velocity[1]))
+        self.mem_pts, self.mem_t, self.mem_key, local, self.local_r, self.mover_vel, self.v_now = kernels.memory_frame(
             np.ascontiguousarray(hits, dtype=float).reshape(-1, 2), float(t), self.mem_pts, self.mem_t, self.mem_key,
-            x, y, self.s.memory_time, 3.0, 0.04,
+            self.s.memory_time, 3.0, 0.04, np.ascontiguousarray(movers, dtype=float),
+            np.ascontiguousarray(moving_vel, dtype=float), np.ascontiguousarray(coasted_vel, dtype=float),
+            x, y, math.cos(heading), math.sin(heading), vx, vy,
         )  # fmt: skip
+        return local
 
     @staticmethod
     def _to_robot(pts: np.ndarray, pose) -> np.ndarray:

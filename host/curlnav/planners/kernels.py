@@ -628,6 +628,18 @@ def _cell_slot(key, bits, mask):
 
 
 @_jit
+def memory_frame(
+    hits, now, mem_pts, mem_t, mem_key, memory_time, radius, cell, movers, moving_vel, coasted_vel, x, y, c, s, vx, vy
+):
+    """CurlnavPlanner._remember in one call: `remember_cells` round (x, y), then `robot_frame`
+    of the memory it keeps and the movers. Returns the memory (points, times, keys) and
+    robot_frame's (local, ranges, velocities, speed)."""
+    pts, t, key = remember_cells(hits, now, mem_pts, mem_t, mem_key, x, y, memory_time, radius, cell)
+    local, r, vel, speed = robot_frame(pts, movers, moving_vel, coasted_vel, x, y, c, s, vx, vy)
+    return pts, t, key, local, r, vel, speed
+
+
+@_jit
 def _box_distance(u, w, half_length, half_width):
     """CurlnavPlanner._box_distance of one point."""
     du = abs(u) - half_length
@@ -830,6 +842,7 @@ def warm_up() -> float:
     closed_cells(p, off, 2, 4, 0, 0, 0.05, 0.04, off, off)
     robot_frame(p, p, p, p, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
     remember_cells(p, 0.0, p, v1, np.zeros(1, dtype=np.int64), 0.0, 0.0, 4.0, 3.0, 0.04)
+    memory_frame(p, 0.0, p, v1, np.zeros(1, dtype=np.int64), 4.0, 3.0, 0.04, p, p, p, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
     fixed_contact(p, v1, 0.5, 0.5, 0.0, 0.1, v1, v1, 0.3, 0.3, 0.25, 0.2)
     mover_scores(p, p, v1, v1, 0.0, 0.1, v1, v1, 0.25, 0.2, 0.1, 0.5)
     ts2 = np.ones((2, 1))
