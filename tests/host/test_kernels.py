@@ -92,50 +92,6 @@ def test_free_distance_edges():
     assert far[60] == 4.0 and far[0] == pytest.approx(4.2 - 0.314)
 
 
-# -- memory -------------------------------------------------------------------------------------
-
-
-def remember_ref(hits, now, mem_pts, mem_t, x0, y0, memory_time=4.0, radius=3.0, cell=0.04):
-    """np.unique on the cells of [new, memory]: the first point of each cell."""
-    pts = np.concatenate([hits, mem_pts])
-    ts = np.concatenate([np.full(len(hits), now), mem_t])
-    keep = (np.hypot(pts[:, 0] - x0, pts[:, 1] - y0) < radius) & (ts > now - memory_time)
-    pts, ts = pts[keep], ts[keep]
-    c = np.floor(pts / cell).astype(np.int64)
-    key = c[:, 0] * 1_000_003 + c[:, 1]
-    uniq, first = np.unique(key, return_index=True)
-    return pts[first], ts[first], uniq
-
-
-@FAST
-@given(points(80, st.floats(-4.0, 4.0)), points(80, st.floats(-4.0, 4.0)), st.integers(0, 2**31))
-def test_remember_keeps_the_first_point_per_cell(new, old, seed):
-    rng = np.random.default_rng(seed)
-    # a memory as remember leaves it: one point per cell, keys ascending
-    old_t = rng.uniform(0.0, 6.0, len(old))
-    mem_pts, mem_t, mem_key = remember_ref(old, 6.0, np.empty((0, 2)), np.empty(0), 0.0, 0.0, 100.0, 100.0)
-    mem_t = old_t[: len(mem_pts)]
-    # some new hits in cells the memory has (the new point wins), some twice in one cell
-    if len(mem_pts) and len(new):
-        new[: len(new) // 2] = mem_pts[rng.integers(0, len(mem_pts), len(new) // 2)] + 0.001
-    x0, y0 = rng.uniform(-1, 1, 2)
-    got = K.remember(new, 7.0, mem_pts, mem_t, mem_key, x0, y0, 4.0, 3.0, 0.04)
-    want = remember_ref(new, 7.0, mem_pts, mem_t, x0, y0)
-    for g, w in zip(got, want):
-        np.testing.assert_array_equal(g, w)
-
-
-def test_remember_empty_and_all_forgotten():
-    e2, e1, ek = np.empty((0, 2)), np.empty(0), np.empty(0, dtype=np.int64)
-    pts, ts, key = K.remember(e2, 1.0, e2, e1, ek, 0.0, 0.0, 4.0, 3.0, 0.04)
-    assert pts.shape == (0, 2) and ts.shape == (0,) and key.shape == (0,)
-    old = np.array([[1.0, 1.0], [2.5, 0.0]])
-    pts, ts, key = K.remember(e2, 10.0, old, np.array([1.0, 9.0]), np.array([1, 2]), 0.0, 0.0, 4.0, 3.0, 0.04)
-    np.testing.assert_array_equal(pts, [[2.5, 0.0]])  # the first too old
-    far = K.remember(np.array([[3.5, 0.0]]), 10.0, e2, e1, ek, 0.0, 0.0, 4.0, 3.0, 0.04)[0]
-    assert len(far) == 0  # beyond the radius
-
-
 # -- dense field ---------------------------------------------------------------------------------
 
 
@@ -172,20 +128,6 @@ def rollout_ref(v, omega, v_now, tau, ts):
 ts = np.linspace(0.0, 0.6, 7)[1:]
 lag = 1.0 - np.exp(-ts / 0.1)
 speed = st.floats(-2.0, 2.0)
-
-
-@FAST
-@given(points(60, st.floats(-1.5, 1.5)), speed, st.floats(-3.0, 3.0), speed)
-def test_collides_fixed_matches(pts, v, omega, v_now):
-    r = np.hypot(pts[:, 0], pts[:, 1])
-    bound = 1.0 + max(abs(v), abs(v_now)) * 0.6
-    px, py, th = rollout_ref(v, omega, v_now, 0.1, ts)
-    near = pts[r < bound]
-    c, s = np.cos(th)[:, None], np.sin(th)[:, None]
-    dx, dy = near[None, :, 0] - px[:, None], near[None, :, 1] - py[:, None]
-    u, w = c * dx + s * dy, -s * dx + c * dy
-    want = bool(np.any((np.abs(u) < 0.284) & (np.abs(w) < 0.245)))
-    assert K.collides_fixed(pts, r, bound, v, omega, v_now, 0.1, ts, lag, 0.284, 0.245) == want
 
 
 @FAST

@@ -600,19 +600,6 @@ class CurlnavPlanner:
         v *= max(0.0, math.cos(phi))
         return max(v, 0.0), omega
 
-    def _rollout(self, v, omega, ts: np.ndarray):
-        """Poses (x, y, heading in the robot frame; arrays (K, T)) of the commands (v, omega)
-        (arrays (K,) or numbers) at the moments `ts` (T,) s ahead. The wheels reach a new speed
-        with the motors' time constant, so the roll-out starts from the speed the robot has
-        now."""
-        v = np.asarray(v, dtype=float).reshape(-1, 1)
-        omega = np.asarray(omega, dtype=float).reshape(-1, 1)
-        tau = self.s.motor_lag
-        dist = v * ts + (self.v_now - v) * tau * (1.0 - np.exp(-ts / tau))
-        th = omega * ts
-        # Along the chord of the arc: the robot has turned th, the chord points at th / 2.
-        return dist * np.cos(th / 2), dist * np.sin(th / 2), th
-
     def _horizon_times(self, horizon: float, count: int = 6) -> np.ndarray:
         ts = self._times.get((horizon, count))
         if ts is None:
@@ -620,7 +607,7 @@ class CurlnavPlanner:
         return ts
 
     def _lag(self, ts: np.ndarray) -> np.ndarray:
-        """1 - exp(-ts / motor_lag) for a horizon's moments (as `_rollout` computes it)."""
+        """1 - exp(-ts / motor_lag) for a horizon's moments (the roll-out's lag of the wheels)."""
         lag = self._lags.get(id(ts))
         if lag is None:
             lag = self._lags[id(ts)] = 1.0 - np.exp(-ts / self.s.motor_lag)
@@ -722,10 +709,9 @@ class CurlnavPlanner:
         # roll-out's time: a turn stops within a cycle or two); creeping while turning, half
         # turning, straight; backing up along its own track; turning the other way.
         creep = s.backup_speed
-        vs = (v, v * 0.6, v * 0.3) if v > 0 else ()
-        ws = (omega,) * len(vs)
-        vs += (0.0, creep, creep, creep, -s.backup_speed, 0.0)
-        ws += (omega, omega, 0.5 * omega, 0.0, 0.0, -omega)
+        slowed: tuple[float, ...] = (v, v * 0.6, v * 0.3) if v > 0 else ()
+        vs = slowed + (0.0, creep, creep, creep, -s.backup_speed, 0.0)
+        ws = (omega,) * len(slowed) + (omega, omega, 0.5 * omega, 0.0, 0.0, -omega)
         if dist is None:
             local = np.ascontiguousarray(local, dtype=float).reshape(-1, 2)
             dist = np.hypot(local[:, 0], local[:, 1])

@@ -91,62 +91,6 @@ def _within(dx, dy, radius):
 
 
 @_jit
-def remember(hits, now, mem_pts, mem_t, mem_key, x0, y0, memory_time, radius, cell):
-    """CurlnavPlanner._remember: the new hits and the memory within `radius` of (x0, y0) and
-    younger than `memory_time`, one point per `cell` cell (the new hit first seen in it, else
-    the memory's), in the order of the cells' keys ix * 1_000_003 + iy. The memory comes with
-    its keys ascending, one point per key. Returns points, times, keys."""
-    nh = hits.shape[0]
-    nm = mem_pts.shape[0]
-    new_key = np.empty(nh, dtype=np.int64)
-    new_idx = np.empty(nh, dtype=np.int64)
-    kept = 0
-    if now > now - memory_time:  # (a new hit's own age test)
-        for i in range(nh):
-            if _within(hits[i, 0] - x0, hits[i, 1] - y0, radius):
-                cx = np.int64(np.floor(hits[i, 0] / cell))
-                cy = np.int64(np.floor(hits[i, 1] / cell))
-                new_key[kept] = cx * 1_000_003 + cy
-                new_idx[kept] = i
-                kept += 1
-    new_key = new_key[:kept]
-    new_idx = new_idx[:kept]
-    order = np.argsort(new_key)  # equal keys in any order: the first hit of each is looked for
-    limit = now - memory_time
-    out_pts = np.empty((kept + nm, 2))
-    out_t = np.empty(kept + nm)
-    out_key = np.empty(kept + nm, dtype=np.int64)
-    n = 0
-    a = 0
-    b = 0
-    while True:
-        while b < nm and not (mem_t[b] > limit and _within(mem_pts[b, 0] - x0, mem_pts[b, 1] - y0, radius)):
-            b += 1
-        if a >= kept and b >= nm:
-            break
-        if b >= nm or (a < kept and new_key[order[a]] <= mem_key[b]):
-            key = new_key[order[a]]
-            i = new_idx[order[a]]
-            a += 1
-            while a < kept and new_key[order[a]] == key:
-                i = min(i, new_idx[order[a]])  # the first of the cell's new hits
-                a += 1
-            out_pts[n, 0], out_pts[n, 1] = hits[i, 0], hits[i, 1]
-            out_t[n] = now
-            out_key[n] = key
-            n += 1
-            if b < nm and mem_key[b] == key:
-                b += 1
-        else:
-            out_pts[n, 0], out_pts[n, 1] = mem_pts[b, 0], mem_pts[b, 1]
-            out_t[n] = mem_t[b]
-            out_key[n] = mem_key[b]
-            n += 1
-            b += 1
-    return out_pts[:n], out_t[:n], out_key[:n]
-
-
-@_jit
 def dense_field(pts, x0, y0, mx, my, m_norm, rotation, half_w, k, neg_inv_sigma2, cutoff):
     """CurlnavPlanner._dense_field for one kind of hit (weight `k`): each hit's D factor
     (`rotation` ahead of the motion (mx, my), the opposite beyond `half_w` on the far side, 0
@@ -173,9 +117,10 @@ def dense_field(pts, x0, y0, mx, my, m_norm, rotation, half_w, k, neg_inv_sigma2
 
 @_jit
 def rollout(v, omega, v_now, tau, ts, lag):
-    """CurlnavPlanner._rollout of one command (v, omega): the poses (x, y, heading; robot
-    frame) at the moments `ts`, the speed going from `v_now` to v with time constant `tau`
-    (`lag` = 1 - exp(-ts / tau)), along the chord of the arc."""
+    """The roll-out of one command (v, omega): the poses (x, y, heading; robot frame) at the
+    moments `ts`, the speed going from `v_now` to v with time constant `tau` (`lag` =
+    1 - exp(-ts / tau)), along the chord of the arc (the robot has turned th, the chord
+    points at th / 2)."""
     t = ts.shape[0]
     px = np.empty(t)
     py = np.empty(t)
@@ -187,30 +132,6 @@ def rollout(v, omega, v_now, tau, ts, lag):
         py[j] = dist * math.sin(a / 2)
         th[j] = a
     return px, py, th
-
-
-@_jit
-def collides_fixed(pts, r, bound, v, omega, v_now, tau, ts, lag, a, b):
-    """CurlnavPlanner._collides_fixed: does a point of `pts` (ranges `r`) closer than `bound`
-    lie inside the footprint's rectangle (half sides a, b) at one of the roll-out's poses of
-    the command (v, omega) (`rollout`)?"""
-    px, py, th = rollout(v, omega, v_now, tau, ts, lag)
-    t = px.shape[0]
-    cs = np.cos(th)
-    sn = np.sin(th)
-    for i in range(pts.shape[0]):
-        if not r[i] < bound:
-            continue
-        for j in range(t):
-            c = cs[j]
-            s = sn[j]
-            dx = pts[i, 0] - px[j]
-            dy = pts[i, 1] - py[j]
-            u = c * dx + s * dy
-            w = -s * dx + c * dy
-            if abs(u) < a and abs(w) < b:
-                return True
-    return False
 
 
 @_jit
@@ -823,9 +744,7 @@ def warm_up() -> float:
     v1 = np.ones(1)
     grid = np.zeros(4)
     free_distance(p, v1, v1, v1, 0.5, 4.5, 0.3, 0.3, 0.25, 4.0, np.ones(4), grid)
-    remember(p, 0.0, p, v1, np.zeros(1, dtype=np.int64), 0.0, 0.0, 4.0, 3.0, 0.04)
     dense_field(p, 0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.3, 1.0, -1.0, 36.0)
-    collides_fixed(p, v1, 1.0, 0.5, 0.5, 0.0, 0.1, v1, v1, 0.3, 0.3)
     mover_clearance(p, p, v1, v1, 0.0, 0.1, v1, v1, 0.25, 0.2)
     side_clearance(p, v1, 1.0, 0.25, 0.2)
     phi = np.array([0.0, 0.1])
