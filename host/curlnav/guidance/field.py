@@ -1,25 +1,27 @@
-"""The curl guidance field G = T + H + S of the paper (section II), vectorized over the hits.
+"""The curl guidance field G = T + H + S of the paper (section II), over a scan's hits.
 
 One `CurlGuidance.step` per control cycle turns the robot's state, the target and the world-frame
 hits into the field, its direction, the direction factors D and the sparse/dense mode. The
 formulas and every choice the paper leaves open are written out in docs/algorithm.md.
 
-The hits are handled as complex numbers z = x + iy (a zero-copy view of the (N, 2) array), which
-packs the paper's 2-D vector arithmetic into few numpy calls: at a LIDAR's few hundred hits the
-cost of a step is the number of calls, not the arithmetic. (numpy's complex products may fuse a
-multiply and an add, so a hit within rounding of the target line or of abeam may count for either
-side, as it may in any other order of the same arithmetic.)
+At a LIDAR's few hundred hits the cost of a step is the number of calls it makes, not the
+arithmetic: the loops over the hits (where each is, in front or behind, along and across the
+line to the target, the mode switch, the D factors and weights) are compiled
+(guidance/kernels.py); the exponentials and the weighted sum are numpy's, as a vectorised
+exp and one BLAS dot product of the hits as complex numbers z = x + iy. (A hit within rounding
+of the target line or of abeam may count for either side, as it may in any other order of the
+same arithmetic.)
 """
 
 from __future__ import annotations
 
 import math
-import struct
 from dataclasses import dataclass
 
 import numpy as np
 
 from curlnav.geometry import wrap_angle
+from curlnav.guidance import kernels
 from curlnav.guidance.config import GuidanceConfig
 
 SPARSE = "sparse"
@@ -38,20 +40,13 @@ _DOT_MAX = 8192
 _ROW_STRIDES = (16, 8)  # of a C-contiguous (N, 2) float64 array
 # Below this share of the total, the weighted vote for the first dense sign counts as a tie.
 _TIE = 1e-9
-_COMPLEX = np.dtype(np.complex128)
 _NDARRAY = np.ndarray
 _FLOAT = np.dtype(np.float64)
-_ZERO = np.zeros(())  # a ready-made operand is cheaper than a Python 0.0 in a ufunc call
-_ZERO.setflags(write=False)
-_INF = math.inf
-_PACK = struct.Struct("7d").pack_into  # the step's constants into the work operands
 
 # The functions of the hot path, looked up once.
-_subtract, _multiply, _negative = np.subtract, np.multiply, np.negative
-_square, _exp, _greater, _copysign = np.square, np.exp, np.greater, np.copysign
-_add, _sum, _dot = np.add, np.add.reduce, np.dot
+_look, _decide = kernels.look, kernels.decide
+_multiply, _exp, _sum, _dot = np.multiply, np.exp, np.add.reduce, np.dot
 _hypot, _cos, _sin, _atan2, _isfinite = math.hypot, math.cos, math.sin, math.atan2, math.isfinite
-_copysign1 = math.copysign
 
 
 @dataclass(slots=True)
@@ -80,7 +75,8 @@ class CurlGuidance:
         if not isinstance(config, GuidanceConfig):
             raise TypeError(f"config must be a GuidanceConfig, got {type(config).__name__}")
         self.config = config
-        self._work = _Work(0)
+        self._work = _Work(1024)  # grown when a step has more hits
+        kernels.ensure_ready()  # compiled (or loaded) now, not in the first cycle
         self.reset()
 
     @property
@@ -189,123 +185,35 @@ class CurlGuidance:
                 self.dense_sign = 0.0
         else:
             pts = hard if m == 0 else (soft if n == 0 else np.concatenate((hard, soft)))
+            count = n + m
             work = self._work
-            if work.count != n + m:
-                work = self._work = _Work(n + m)
-            (
-                pack,
-                constants,
-                z0,
-                t_conj,
-                m_conj,
-                fall,
-                d,
-                d_column,
-                d_xy,
-                squares,
-                squares_xy,
-                square_x,
-                square_y,
-                lateral,
-                fade,
-                ahead,
-                side,
-                nearest_left,
-                nearest_right,
-                weight,
-                weight_re,
-                product,
-                dot,
-                total,
-            ) = work.views
-            # The step's constants go into the 0-d operands in one write: a ready-made operand
-            # is cheaper for a ufunc than a Python number.
-            pack(constants, 0, x0, y0, tx, -ty, mx, -my, k_fall)
-            # The hits as complex numbers z_i = x_i + i y_i (a view of the (N, 2) array):
-            # d_i = z_i - z0, the hit seen from the robot.
-            z = pts.view(_COMPLEX)
-            _subtract(z, z0, d_column)
-            _square(d_xy, squares_xy)
-            _add(square_x, square_y, fade)  # |r_i - r_0|^2
-            # A NaN or infinite coordinate makes its squared distance NaN or inf, and the
-            # search for the largest finds the first NaN or else an inf; nothing so far
-            # has warned.
-            if not fade.item(fade.argmax()) < _INF:
+            if work.capacity < count:
+                work = self._work = _Work(max(count, 2 * work.capacity))
+            d_xy, exponent, along, side, ahead, weight_xy = work.buffers
+            finite, i_left, i_right = _look(pts, x0, y0, tx, ty, mx, my, k_fall, d_xy, exponent, along, side, ahead)
+            if not finite:
                 _refuse_non_finite(hard, "hard_hits")
                 _refuse_non_finite(soft, "soft_hits")
                 _refuse_huge(hard, soft, (x0, y0, xt, yt))  # finite, but squares overflow
-            _multiply(fade, fall, fade)
+            fade = exponent[:count]
             _exp(fade, fade)  # exp(-|r_i - r_0|^2 / sigma^2)
-            # In front of the motion: v . (r_i - r_0) = Re(d conj(v)) > 0.
-            _multiply(d, m_conj, product)
-            _greater(dot, _ZERO, ahead)
-            # d conj(t) = along + i side: the hit along the robot-to-target line and across
-            # it (left positive); the sides are copied out contiguous for the searches.
-            _multiply(d, t_conj, squares)
-            side[:] = lateral  # (a slice copy: cheaper than a ufunc)
-            hit = d.item
-
-            # The mode switch (see _gap). The hits nearest the line on each side: the smallest
-            # side >= +0 and the negative one closest to zero. Read as unsigned integers the
-            # non-negative doubles come first, in order of size; read as signed ones the
-            # negative doubles come first, -0 lowest and then in order of size. Usually these
-            # two lie between robot and target, and then they are the references of the
-            # passage; if not, the band of candidates is searched.
-            width = pass_width if mode == SPARSE else exit_width
-            i_left, i_right = nearest_left(), nearest_right()
-            left, right = side.item(i_left), side.item(i_right)
-            if not (_copysign1(1.0, left) > 0.0 and left <= width and _copysign1(1.0, right) < 0.0 and right >= -width):
-                gap = _INF  # no hit at all on one side within the width: the line is open
-            else:
-                half = distance / 2.0
-                ref_left, ref_right = hit(i_left), hit(i_right)
-                if not (
-                    abs(tx * ref_left.real + ty * ref_left.imag - half) <= half
-                    and abs(tx * ref_right.real + ty * ref_right.imag - half) <= half
-                ):
-                    gap = self._gap(work, half, width)  # a nearest hit is beyond an end
-                else:
-                    gap = abs(ref_left - ref_right)  # above the gap
-                    if gap >= width:
-                        gap = left - right  # below it
-                        if gap <= width:
-                            gap = self._gap(work, half, width)
-            if mode == SPARSE:
-                if gap < pass_width:
-                    mode = self.mode = DENSE
-                    self.dense_sign = self._first_dense_sign(work, n, tx, ty, mx, my)
-            elif gap > exit_width:
-                mode = self.mode = SPARSE
-                self.dense_sign = 0.0
-
-            # D: +1 left of the line, -1 right, 0 behind; the held sign when dense. A cast of
-            # the booleans is much cheaper than arithmetic on them.
-            sign = self.dense_sign
-            d_all = ahead.astype(_FLOAT)
-            if mode == SPARSE:
-                _copysign(d_all, side, d_all)
-            elif sign == -1.0 and type(sign) is float:
-                _negative(d_all, d_all)
-            elif not (sign == 1.0 and type(sign) is float):
-                _multiply(d_all, sign, d_all)
-
+            d_all = np.empty(count)
+            dense, sign, k = _decide(
+                d_xy, fade, along, side, ahead, n, i_left, i_right, distance / 2.0, mode == SPARSE,
+                pass_width, exit_width, self.dense_sign, h0, s0, _TIE, tx, ty, mx, my, d_all, weight_xy,
+            )  # fmt: skip
+            if dense != (mode == DENSE):
+                mode = self.mode = DENSE if dense else SPARSE
+            self.dense_sign = sign
             # H + S = sum_i k_i D_i (y_i - y0, -(x_i - x0)) exp(-|r_i - r_0|^2 / sigma^2)
             #       = -i sum_i k_i D_i d_i exp(-|r_i - r_0|^2 / sigma^2)
-            # The weights go into the real part of a complex array whose imaginary part
-            # stays zero: a complex times real product would convert the reals chunk by
-            # chunk first.
-            w = _multiply(d_all, fade, weight_re)
-            if m and n and h0 != s0:
-                w[:n] *= h0
-                w[n:] *= s0
-                k = 1.0
-            else:
-                k = h0 if m == 0 else s0
-            if n + m <= _DOT_MAX:  # a single-threaded BLAS dot (see _DOT_MAX)
+            # with the hits as complex numbers d_i = (x_i - x0) + i (y_i - y0) and the weights
+            # in the real parts of a complex array (its imaginary parts stay zero).
+            d, weight = work.d[:count], work.weight[:count]
+            if count <= _DOT_MAX:  # a single-threaded BLAS dot (see _DOT_MAX)
                 weighted = _dot(d, weight).item()
             else:
-                _sum(_multiply(d, weight, product), 0, out=total)
-                weighted = total.item()
+                weighted = _sum(_multiply(d, weight)).item()
             gx += k * weighted.imag
             gy -= k * weighted.real
             if m:
@@ -323,109 +231,22 @@ class CurlGuidance:
             theta_target = _atan2(gy, gx)
         return GuidanceResult(np.array((gx, gy)), theta_target, mode, d_hard, d_soft, mode != previous)
 
-    def _gap(self, work: _Work, half: float, width: float) -> float:
-        """Width of the passage the robot-to-target line crosses, m; inf when nothing straddles it.
-
-        Candidates lie between the robot and the target (|along - half| <= half) and within
-        the current switching width of the line: a pair that straddles the line closer than
-        that width cannot have a member farther out. The candidate nearest the line on each
-        side is a reference, and the gap is the smallest distance from a reference to a
-        candidate on the other side. It lies between the references' lateral spacing and their
-        distance, so when those two bounds already settle the comparison with the width, the
-        bound is returned.
-        """
-        side = work.side
-        d, along = work.d, work.along
-        # The references first, among the hits between robot and target: the others get the
-        # side +inf, which neither search prefers to any candidate.
-        offset = _subtract(along, half, work.key)
-        np.abs(offset, offset)
-        key = np.where(offset <= half, side, _INF)
-        i_left, i_right = key.view(np.uint64).argmin(), key.view(np.int64).argmin()
-        left, right = key.item(i_left), key.item(i_right)
-        if not (_copysign1(1.0, left) > 0.0 and left <= width and _copysign1(1.0, right) < 0.0 and right >= -width):
-            return math.inf  # no candidate on one side: the line is open
-        ref_left, ref_right = d.item(i_left), d.item(i_right)
-        upper = abs(ref_left - ref_right)
-        if upper < width:
-            return upper
-        lower = left - right
-        if lower > width:
-            return lower
-        inside = (offset <= half) & (np.abs(side) <= width)
-        lateral, hits = side[inside], d[inside]
-        right_side = np.signbit(lateral)
-        to_right = float(np.abs(hits[right_side] - ref_left).min())
-        to_left = float(np.abs(hits[~right_side] - ref_right).min())
-        return min(to_right, to_left)
-
-    def _first_dense_sign(self, work: _Work, n: int, tx, ty, mx, my) -> float:
-        """The rotation dense mode starts with: the one most of the field already has.
-
-        Each obstacle in front votes with its sparse sign, weighted by the strength of its
-        field k_i |r_i - r_0| exp(-|r_i - r_0|^2 / sigma^2); so entering dense mode flips the
-        least field. A tie follows the motion: moving to the left of the target line keeps
-        obstacles on the right (D = -1); otherwise D = +1 (counter-clockwise, as in the paper's
-        Figure 7).
-        """
-        cfg = self._config
-        strength = np.abs(work.d) * work.fade
-        strength *= work.ahead
-        if strength.shape[0] > n:
-            strength[:n] *= cfg.h0
-            strength[n:] *= cfg.s0
-        total = float(strength.sum())
-        vote = float(np.copysign(strength, work.side).sum())  # left minus right
-        if abs(vote) > _TIE * total:
-            return 1.0 if vote > 0.0 else -1.0
-        return -1.0 if tx * my - ty * mx > 0.0 else 1.0
-
 
 class _Work:
-    """Work arrays, and views of them, for one hit count: made once and reused from step to
-    step, so a step allocates little and does not pay for making views."""
+    """Work arrays for up to `capacity` hits, made once and reused from step to step (a step
+    uses the first of each), so a step allocates little."""
 
-    def __init__(self, count: int):
-        self.count = count
-        constants = np.zeros(7)
-        operands = constants[:6].view(np.complex128)  # z0, conj(t), conj(v)
-        self.constants = constants
-        d = np.empty(count, dtype=np.complex128)
-        # One complex array holds in turn the squares, d conj(v), d conj(t) and the weighted
-        # hits: each is used up before the next is made, and the working set stays small.
-        squares = product = np.empty(count, dtype=np.complex128)
-        weight = np.zeros(count, dtype=np.complex128)  # the imaginary part stays zero
-        fade = np.empty(count)
-        side = np.empty(count)
-        ahead = np.empty(count, dtype=bool)
-        self.fade, self.side, self.ahead = fade, side, ahead
-        self.key = np.empty(count)
-        self.d, self.along = d, squares.real  # the latter once d conj(t) is in place
-        self.views = (
-            _PACK,
-            constants.data,  # its buffer, which _PACK writes into
-            operands[0:1].reshape(()),  # z0 = x0 + i y0
-            operands[1:2].reshape(()),  # conj(t)
-            operands[2:3].reshape(()),  # conj(v)
-            constants[6:7].reshape(()),  # -1/sigma^2
-            d,
-            d.reshape(count, 1),  # the shape of an (N, 2) array seen as complex
-            d.view(np.float64).reshape(count, 2),
-            squares,
-            squares.view(np.float64).reshape(count, 2),
-            squares.real,  # dx^2 while the squares are there
-            squares.imag,  # dy^2, later the sides
-            squares.imag,
-            fade,
-            ahead,
-            side,
-            side.view(np.uint64).argmin,  # nearest on the left
-            side.view(np.int64).argmin,  # nearest on the right
-            weight,
-            weight.real,
-            product,
-            product.real,  # Re(d conj(v))
-            np.zeros((), dtype=np.complex128),  # the sum
+    def __init__(self, capacity: int):
+        self.capacity = capacity
+        self.d = np.empty(capacity, dtype=np.complex128)  # the hits from the robot, as complex numbers
+        self.weight = np.zeros(capacity, dtype=np.complex128)  # the imaginary parts stay zero
+        self.buffers = (
+            self.d.view(np.float64).reshape(capacity, 2),
+            np.empty(capacity),  # -|d|^2 / sigma^2, then exp of it
+            np.empty(capacity),  # along the line to the target
+            np.empty(capacity),  # across it
+            np.empty(capacity, dtype=bool),  # in front of the motion
+            self.weight.view(np.float64).reshape(capacity, 2),
         )
 
 

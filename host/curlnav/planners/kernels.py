@@ -19,6 +19,8 @@ import math
 import numba
 import numpy as np
 
+from curlnav.guidance import kernels as guidance_kernels
+
 PI = math.pi
 TWO_PI = 2.0 * math.pi
 MAX_SIDE = 12  # tracking.MAX_SIDE: beams checked either side of a hit in an older scan
@@ -527,7 +529,8 @@ def ensure_ready() -> float:
 def signature_count() -> int:
     """How many compiled versions the kernels have (more after `warm_up`: a call with other
     argument types compiled one more)."""
-    return sum(len(f.signatures) for f in globals().values() if isinstance(f, numba.core.registry.CPUDispatcher))
+    own = sum(len(f.signatures) for f in globals().values() if isinstance(f, numba.core.registry.CPUDispatcher))
+    return own + sum(len(f.signatures) for f in guidance_kernels.dispatchers())
 
 
 def warm_up() -> float:
@@ -536,6 +539,7 @@ def warm_up() -> float:
     import time
 
     t0 = time.perf_counter()
+    guidance_kernels.ensure_ready()  # the guidance's loops (CurlGuidance.step) too
     p = np.zeros((1, 2))
     v1 = np.ones(1)
     grid = np.zeros(4)
