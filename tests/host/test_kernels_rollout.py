@@ -49,90 +49,89 @@ def fma(a: float, b: float, c: float) -> float:
 
 
 @FAST
-@given(points(30), points(10), points(5), st.floats(-7.0, 7.0), coord, coord, speed, speed)
-def test_robot_frame_is_the_matmul_written_out(mem, movers, vel, heading, x, y, vx, vy):
+@given(points(30), points(10), st.floats(-7.0, 7.0), coord, coord, speed, speed)
+def test_robot_frame_is_the_matmul_written_out(mem, movers, heading, x, y, vx, vy):
     c, s = math.cos(heading), math.sin(heading)
-    moving, coasted = vel[: len(vel) // 2], vel[len(vel) // 2 :]
-    local, r, v_rob, v_now = K.robot_frame(mem, movers, moving, coasted, x, y, c, s, vx, vy)
+    local, r, v_now = K.robot_frame(mem, movers, x, y, c, s, vx, vy)
     pts = np.concatenate([mem, movers])
     # (pts - (x, y)) @ ((c, -s), (s, c)), each entry one fused multiply-add (as OpenBLAS's here)
     want = np.array([(fma(p[1] - y, s, (p[0] - x) * c), fma(p[1] - y, c, (p[0] - x) * -s)) for p in pts])
-    np.testing.assert_array_equal(local, want.reshape(-1, 2))
-    np.testing.assert_array_equal(r, np.hypot(want.reshape(-1, 2)[:, 0], want.reshape(-1, 2)[:, 1]))
+    want = want.reshape(-1, 2)
+    np.testing.assert_array_equal(local, want)
+    np.testing.assert_array_equal(r, np.hypot(want[:, 0], want[:, 1]))
     # numpy's own product on this machine: the same within a unit in the last place
     np.testing.assert_allclose(local, (pts - (x, y)) @ np.array(((c, -s), (s, c))), rtol=1e-15, atol=1e-14)
-    np.testing.assert_array_equal(
-        v_rob, np.column_stack([c * vel[:, 0] + s * vel[:, 1], -s * vel[:, 0] + c * vel[:, 1]])
-    )
     assert v_now == fma(vy, s, vx * c)
     assert v_now == pytest.approx(float(np.array([vx, vy]) @ (c, s)), abs=1e-15)
+    # a memory's rows (x, y, time, key): the first two columns are the points
+    mem4 = np.column_stack([mem, np.ones(len(mem)), np.zeros(len(mem))])
+    np.testing.assert_array_equal(K.robot_frame(mem4, movers, x, y, c, s, vx, vy)[0], local)
 
 
 def test_robot_frame_empty():
     e = np.empty((0, 2))
-    local, r, vel, v_now = K.robot_frame(e, e, e, e, 1.0, 2.0, 1.0, 0.0, 0.5, 0.0)
-    assert local.shape == (0, 2) and r.shape == (0,) and vel.shape == (0, 2) and v_now == 0.5
+    local, r, v_now = K.robot_frame(e, e, 1.0, 2.0, 1.0, 0.0, 0.5, 0.0)
+    assert local.shape == (0, 2) and r.shape == (0,) and v_now == 0.5
 
 
 # -- the memory -----------------------------------------------------------------------------------
 
+NO_MEMORY = np.empty((0, 4))
 
-def remember_ref(hits, now, mem_pts, mem_t, mem_key, x0, y0, memory_time=4.0, radius=3.0, cell=0.04):
+
+def remember_ref(hits, now, mem, x0, y0, memory_time=4.0, radius=3.0, cell=0.04):
     """The rule, one point at a time: the new hits in their order (the first in each cell), then
-    the memory's points in cells no new hit took."""
+    the memory's points in cells no new hit took. Rows: x, y, time seen, cell key."""
     out = {}
     if now > now - memory_time:
         for p in hits:
             if math.hypot(p[0] - x0, p[1] - y0) < radius:
                 key = int(math.floor(p[0] / cell)) * 1_000_003 + int(math.floor(p[1] / cell))
-                out.setdefault(key, (p, now))
-    for p, t, key in zip(mem_pts, mem_t, mem_key):
-        if t > now - memory_time and math.hypot(p[0] - x0, p[1] - y0) < radius:
-            out.setdefault(int(key), (p, t))
-    pts = np.array([v[0] for v in out.values()]).reshape(-1, 2)
-    return pts, np.array([v[1] for v in out.values()], dtype=float), np.array(list(out), dtype=np.int64)
+                out.setdefault(key, (p[0], p[1], now, float(key)))
+    for row in mem:
+        if row[2] > now - memory_time and math.hypot(row[0] - x0, row[1] - y0) < radius:
+            out.setdefault(int(row[3]), tuple(row))
+    return np.array(list(out.values()), dtype=float).reshape(-1, 4)
 
 
 def a_memory(pts, rng):
-    """A memory as remember_cells leaves it: one point per cell, with its time and key."""
-    e2, e1, ek = np.empty((0, 2)), np.empty(0), np.empty(0, dtype=np.int64)
-    mem_pts, _, mem_key = K.remember_cells(pts, 0.0, e2, e1, ek, 0.0, 0.0, 100.0, 100.0, 0.04)
-    return mem_pts, rng.uniform(0.0, 6.0, len(mem_pts)), mem_key
+    """A memory as remember_cells leaves it (one point per cell), seen at random times."""
+    mem = K.remember_cells(pts, 0.0, NO_MEMORY, 0.0, 0.0, 100.0, 100.0, 0.04)
+    mem[:, 2] = rng.uniform(0.0, 6.0, len(mem))
+    return mem
 
 
 @FAST
 @given(points(80, st.floats(-4.0, 4.0)), points(80, st.floats(-4.0, 4.0)), st.integers(0, 2**31))
 def test_remember_cells_keeps_the_first_new_point_per_cell(new, old, seed):
     rng = np.random.default_rng(seed)
-    mem_pts, mem_t, mem_key = a_memory(old, rng)
+    mem = a_memory(old, rng)
     # some new hits in cells the memory has (the new point wins), some twice in one cell
-    if len(mem_pts) and len(new):
-        new[: len(new) // 2] = mem_pts[rng.integers(0, len(mem_pts), len(new) // 2)] + 0.001
+    if len(mem) and len(new):
+        new[: len(new) // 2] = mem[rng.integers(0, len(mem), len(new) // 2), :2] + 0.001
     x0, y0 = rng.uniform(-1, 1, 2)
-    got = K.remember_cells(new, 7.0, mem_pts, mem_t, mem_key, x0, y0, 4.0, 3.0, 0.04)
-    want = remember_ref(new, 7.0, mem_pts, mem_t, mem_key, x0, y0)
-    for g, w in zip(got, want):
-        np.testing.assert_array_equal(g, w)
-    assert len(np.unique(got[2])) == len(got[2])  # one point per cell
+    got = K.remember_cells(new, 7.0, mem, x0, y0, 4.0, 3.0, 0.04)
+    np.testing.assert_array_equal(got, remember_ref(new, 7.0, mem, x0, y0))
+    assert len(np.unique(got[:, 3])) == len(got)  # one point per cell
 
 
 def test_remember_cells_empty_forgotten_and_far():
-    e2, e1, ek = np.empty((0, 2)), np.empty(0), np.empty(0, dtype=np.int64)
-    pts, ts, key = K.remember_cells(e2, 1.0, e2, e1, ek, 0.0, 0.0, 4.0, 3.0, 0.04)
-    assert pts.shape == (0, 2) and ts.shape == (0,) and key.shape == (0,)
-    old = np.array([[1.0, 1.0], [2.5, 0.0]])
-    pts, ts, _ = K.remember_cells(e2, 10.0, old, np.array([1.0, 9.0]), np.array([1, 2]), 0.0, 0.0, 4.0, 3.0, 0.04)
-    np.testing.assert_array_equal(pts, [[2.5, 0.0]])  # the first too old
-    far = K.remember_cells(np.array([[3.5, 0.0]]), 10.0, e2, e1, ek, 0.0, 0.0, 4.0, 3.0, 0.04)[0]
-    assert len(far) == 0  # beyond the radius
+    e2 = np.empty((0, 2))
+    assert K.remember_cells(e2, 1.0, NO_MEMORY, 0.0, 0.0, 4.0, 3.0, 0.04).shape == (0, 4)
+    old = np.array([[1.0, 1.0, 1.0, 1.0], [2.5, 0.0, 9.0, 2.0]])
+    kept = K.remember_cells(e2, 10.0, old, 0.0, 0.0, 4.0, 3.0, 0.04)
+    np.testing.assert_array_equal(kept, old[1:])  # the first too old
+    assert len(K.remember_cells(np.array([[3.5, 0.0]]), 10.0, NO_MEMORY, 0.0, 0.0, 4.0, 3.0, 0.04)) == 0  # too far
     # no memory time: nothing is kept, not even what is seen now
-    assert len(K.remember_cells(np.array([[1.0, 0.0]]), 10.0, old, np.array([10.0, 10.0]), np.array([1, 2]),
-                                0.0, 0.0, 0.0, 3.0, 0.04)[0]) == 0  # fmt: skip
-    # a scan of one cell, many times over (a full hash table's probing)
+    assert len(K.remember_cells(np.array([[1.0, 0.0]]), 10.0, old, 0.0, 0.0, 0.0, 3.0, 0.04)) == 0
+    # a scan of one cell, many times over (a full hash table's probing): its first point
     same = np.full((500, 2), 0.01)
     same[0] = 0.015
-    pts, _, key = K.remember_cells(same, 1.0, e2, e1, ek, 0.0, 0.0, 4.0, 3.0, 0.04)
-    np.testing.assert_array_equal(pts, [[0.015, 0.015]])
+    kept = K.remember_cells(same, 1.0, NO_MEMORY, 0.0, 0.0, 4.0, 3.0, 0.04)
+    np.testing.assert_array_equal(kept[:, :2], [[0.015, 0.015]])
+    # a key far from the origin stays exact in its float
+    far = K.remember_cells(np.array([[9000.01, -7000.02]]), 1.0, NO_MEMORY, 9000.0, -7000.0, 4.0, 3.0, 0.04)
+    assert far[0, 3] == math.floor(9000.01 / 0.04) * 1_000_003 + math.floor(-7000.02 / 0.04)
 
 
 @FAST
@@ -142,12 +141,23 @@ def test_memory_frame_is_remember_cells_then_robot_frame(new, old, movers, seed)
     mem = a_memory(old, rng)
     x, y, h = rng.uniform(-1, 1, 3)
     c, s = math.cos(h), math.sin(h)
-    vel = rng.uniform(-1, 1, (3, 2))
-    got = K.memory_frame(new, 5.0, *mem, 4.0, 3.0, 0.04, movers, vel[:2], vel[2:], x, y, c, s, 0.3, -0.2)
-    kept = K.remember_cells(new, 5.0, *mem, x, y, 4.0, 3.0, 0.04)
-    framed = K.robot_frame(kept[0], movers, vel[:2], vel[2:], x, y, c, s, 0.3, -0.2)
-    for g, w in zip(got, kept + framed):
+    got = K.memory_frame(new, 5.0, mem, 4.0, 3.0, 0.04, movers, x, y, c, s, 0.3, -0.2)
+    kept = K.remember_cells(new, 5.0, mem, x, y, 4.0, 3.0, 0.04)
+    for g, w in zip(got, (kept, *K.robot_frame(kept, movers, x, y, c, s, 0.3, -0.2))):
         np.testing.assert_array_equal(g, w)
+
+
+def test_the_planner_remembers_and_turns_the_movers_velocities():
+    planner = make_planner("curlnav")
+    planner.reset(np.zeros(3), np.array([5.0, 0.0]))
+    pose = np.array([1.0, 2.0, 0.7])
+    hits, movers = np.array([[2.0, 2.0], [1.0, 3.5]]), np.array([[1.5, 1.0]])
+    local = planner._remember(1.0, pose, hits, movers, np.array([[1.0, 0.0]]), np.empty((0, 2)), np.array([0.5, 0.5]))
+    np.testing.assert_allclose(local, planner._to_robot(np.vstack([hits, movers]), pose), atol=1e-15)
+    np.testing.assert_array_equal(planner.local_r, np.hypot(local[:, 0], local[:, 1]))
+    np.testing.assert_allclose(planner.mover_vel, [[math.cos(0.7), -math.sin(0.7)]], atol=1e-15)
+    assert planner.v_now == pytest.approx(0.5 * math.cos(0.7) + 0.5 * math.sin(0.7))
+    assert len(planner.mem) == 2  # the movers are not remembered
 
 
 # -- fixed contact ----------------------------------------------------------------------------------

@@ -173,11 +173,9 @@ class CurlnavPlanner:
         self.best_time: float | None = None
         self.visits: dict[tuple[int, int], float] = {}  # cell -> last time seen inside it
         self.cell: tuple[int, int] | None = None
-        self.mem_pts = np.empty((0, 2))
-        self.mem_t = np.empty(0)
-        self.mem_key = np.empty(0, dtype=np.int64)  # each remembered hit's cell, ascending
+        self.mem = np.empty((0, 4))  # the remembered hits: x, y, time seen, cell key (kernels.remember_cells)
         # the movers' hits and velocities in the robot frame (set each step)
-        self.mover_pts = self.mover_vel = np.empty((0, 2))
+        self.mover_pts = self.mover_vel = _NO_POINTS
         self.last_phi = 0.0
         self.turn_dir = 0.0  # direction of the turn on the spot in progress, 0 when driving
         self.squeezed = False  # creeping along a heading only the narrow corridor calls open
@@ -222,7 +220,7 @@ class CurlnavPlanner:
         # and velocities there too, for the roll-out's moments; the speed along the heading.
         local = self._remember(t, pose, hits, movers, moving_vel, coasted_vel, obs.velocity)
         self.trail.append((x, y, heading))
-        n_fixed = len(self.mem_pts)
+        n_fixed = len(self.mem)
         self.mover_pts = local[n_fixed : n_fixed + n_tracked]
         self._local = local
         gx, gy = float(goal[0]), float(goal[1])
@@ -457,13 +455,17 @@ class CurlnavPlanner:
         # Within 3 m and memory_time s; a cell seen now takes the new point (the first new hit
         # in it); the memory keeps each point's cell key, computed once.
         x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
+        c, s = math.cos(heading), math.sin(heading)
         vx, vy = (0.0, 0.0) if velocity is None else (float(velocity[0]), float(velocity[1]))
-        self.mem_pts, self.mem_t, self.mem_key, local, self.local_r, self.mover_vel, self.v_now = kernels.memory_frame(
-            np.ascontiguousarray(hits, dtype=float).reshape(-1, 2), float(t), self.mem_pts, self.mem_t, self.mem_key,
-            self.s.memory_time, 3.0, 0.04, np.ascontiguousarray(movers, dtype=float),
-            np.ascontiguousarray(moving_vel, dtype=float), np.ascontiguousarray(coasted_vel, dtype=float),
-            x, y, math.cos(heading), math.sin(heading), vx, vy,
+        self.mem, local, self.local_r, self.v_now = kernels.memory_frame(
+            np.ascontiguousarray(hits, dtype=float).reshape(-1, 2), float(t), self.mem, self.s.memory_time, 3.0, 0.04,
+            np.ascontiguousarray(movers, dtype=float), x, y, c, s, vx, vy,
         )  # fmt: skip
+        self.mover_vel = _NO_POINTS
+        if len(moving_vel) or len(coasted_vel):
+            vel = np.vstack([moving_vel, coasted_vel])
+            vx, vy = vel[:, 0], vel[:, 1]
+            self.mover_vel = np.column_stack([c * vx + s * vy, -s * vx + c * vy])
         return local
 
     @staticmethod

@@ -453,22 +453,20 @@ def _fma(typingctx, a, b, c):
 
 
 @_jit
-def robot_frame(mem_pts, movers, moving_vel, coasted_vel, x, y, c, s, vx, vy):
+def robot_frame(pts, movers, x, y, c, s, vx, vy):
     """CurlnavPlanner.step's robot frame, for a robot at (x, y) heading h (c, s = cos h, sin h):
-    the memory's points and then the movers' ((N, 2), (M, 2), world frame) as `_to_robot`
-    turns them (numpy's matmul (pts - (x, y)) @ ((c, -s), (s, c)), each coordinate
-    fma(dy, r1, dx * r0) there) and their ranges (np.hypot); the velocities moving_vel then
-    coasted_vel turned the same way (np.column_stack([c vx + s vy, -s vx + c vy]), plain
-    products); and the velocity (vx, vy) along the heading (numpy's dot: fma(vy, s, vx c)).
-    Returns (local (N + M, 2), ranges, velocities, speed)."""
-    nm = mem_pts.shape[0]
+    the points (the first two columns of `pts`) and then the movers' ((M, 2)), world frame, as
+    `_to_robot` turns them (numpy's matmul (p - (x, y)) @ ((c, -s), (s, c)), each coordinate
+    fma(dy, r1, dx * r0) there), their ranges (np.hypot), and the velocity (vx, vy) along the
+    heading (numpy's dot: fma(vy, s, vx c)). Returns (local (N + M, 2), ranges, speed)."""
+    nm = pts.shape[0]
     n = nm + movers.shape[0]
     local = np.empty((n, 2))
     r = np.empty(n)
     for i in range(n):
         if i < nm:
-            dx = mem_pts[i, 0] - x
-            dy = mem_pts[i, 1] - y
+            dx = pts[i, 0] - x
+            dy = pts[i, 1] - y
         else:
             dx = movers[i - nm, 0] - x
             dy = movers[i - nm, 1] - y
@@ -477,36 +475,26 @@ def robot_frame(mem_pts, movers, moving_vel, coasted_vel, x, y, c, s, vx, vy):
         local[i, 0] = u
         local[i, 1] = w
         r[i] = math.hypot(u, w)
-    na = moving_vel.shape[0]
-    vel = np.empty((na + coasted_vel.shape[0], 2))
-    for i in range(vel.shape[0]):
-        if i < na:
-            ux, uy = moving_vel[i, 0], moving_vel[i, 1]
-        else:
-            ux, uy = coasted_vel[i - na, 0], coasted_vel[i - na, 1]
-        vel[i, 0] = c * ux + s * uy
-        vel[i, 1] = -s * ux + c * uy
-    return local, r, vel, _fma(vy, s, vx * c)
+    return local, r, _fma(vy, s, vx * c)
 
 
 @_jit
-def remember_cells(hits, now, mem_pts, mem_t, mem_key, x0, y0, memory_time, radius, cell):
+def remember_cells(hits, now, mem, x0, y0, memory_time, radius, cell):
     """CurlnavPlanner._remember: the new hits and the memory within `radius` of (x0, y0) and
     younger than `memory_time`, one point per `cell` cell (key ix * 1_000_003 + iy): the first
     new hit seen in a cell, else the memory's point there (the memory holds one per cell).
+    The memory is (N, 4): x, y, the time seen, the cell's key (an integer, exact in a float).
     The new points come first, in the scan's order, then the memory's kept, in its order;
     the new points' cells are found in a hash table (open addressing), not by sorting.
-    Returns points, times, keys."""
+    Returns the new memory."""
     nh = hits.shape[0]
-    nm = mem_pts.shape[0]
+    nm = mem.shape[0]
     bits = 6
     while (1 << bits) < 2 * nh:
         bits += 1
     mask = (1 << bits) - 1
     slot = np.full(1 << bits, -1, dtype=np.int32)  # index into the output, -1: empty
-    out_pts = np.empty((nh + nm, 2))
-    out_t = np.empty(nh + nm)
-    out_key = np.empty(nh + nm, dtype=np.int64)
+    out = np.empty((nh + nm, 4))
     n = 0
     limit = now - memory_time
     if now > limit:  # (a new hit's own age test)
@@ -516,32 +504,28 @@ def remember_cells(hits, now, mem_pts, mem_t, mem_key, x0, y0, memory_time, radi
                 continue
             key = np.int64(np.floor(px / cell)) * 1_000_003 + np.int64(np.floor(py / cell))
             h = _cell_slot(key, bits, mask)
-            while slot[h] >= 0 and out_key[slot[h]] != key:
+            while slot[h] >= 0 and np.int64(out[slot[h], 3]) != key:
                 h = (h + 1) & mask
             if slot[h] >= 0:
                 continue  # the cell has its new point
             slot[h] = n
-            out_pts[n, 0], out_pts[n, 1] = px, py
-            out_t[n] = now
-            out_key[n] = key
+            out[n, 0], out[n, 1], out[n, 2], out[n, 3] = px, py, now, float(key)
             n += 1
     fresh = n
     for i in range(nm):
-        px, py = mem_pts[i, 0], mem_pts[i, 1]
-        if not (mem_t[i] > limit and _within(px - x0, py - y0, radius)):
+        px, py = mem[i, 0], mem[i, 1]
+        if not (mem[i, 2] > limit and _within(px - x0, py - y0, radius)):
             continue
-        key = mem_key[i]
         if fresh:
+            key = np.int64(mem[i, 3])
             h = _cell_slot(key, bits, mask)
-            while slot[h] >= 0 and out_key[slot[h]] != key:
+            while slot[h] >= 0 and np.int64(out[slot[h], 3]) != key:
                 h = (h + 1) & mask
             if slot[h] >= 0:
                 continue  # seen now: the new point replaces it
-        out_pts[n, 0], out_pts[n, 1] = px, py
-        out_t[n] = mem_t[i]
-        out_key[n] = key
+        out[n, 0], out[n, 1], out[n, 2], out[n, 3] = px, py, mem[i, 2], mem[i, 3]
         n += 1
-    return out_pts[:n], out_t[:n], out_key[:n]
+    return out[:n]
 
 
 @_jit
@@ -551,15 +535,13 @@ def _cell_slot(key, bits, mask):
 
 
 @_jit
-def memory_frame(
-    hits, now, mem_pts, mem_t, mem_key, memory_time, radius, cell, movers, moving_vel, coasted_vel, x, y, c, s, vx, vy
-):
+def memory_frame(hits, now, mem, memory_time, radius, cell, movers, x, y, c, s, vx, vy):
     """CurlnavPlanner._remember in one call: `remember_cells` round (x, y), then `robot_frame`
-    of the memory it keeps and the movers. Returns the memory (points, times, keys) and
-    robot_frame's (local, ranges, velocities, speed)."""
-    pts, t, key = remember_cells(hits, now, mem_pts, mem_t, mem_key, x, y, memory_time, radius, cell)
-    local, r, vel, speed = robot_frame(pts, movers, moving_vel, coasted_vel, x, y, c, s, vx, vy)
-    return pts, t, key, local, r, vel, speed
+    of the memory it keeps and the movers. Returns the memory and robot_frame's (local,
+    ranges, speed)."""
+    kept = remember_cells(hits, now, mem, x, y, memory_time, radius, cell)
+    local, r, speed = robot_frame(kept, movers, x, y, c, s, vx, vy)
+    return kept, local, r, speed
 
 
 @_jit
@@ -763,9 +745,11 @@ def warm_up() -> float:
     window_points(p, 20.0, 0, 0, 4)
     off = np.zeros((1, 2), dtype=np.int64)
     closed_cells(p, off, 2, 4, 0, 0, 0.05, 0.04, off, off)
-    robot_frame(p, p, p, p, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
-    remember_cells(p, 0.0, p, v1, np.zeros(1, dtype=np.int64), 0.0, 0.0, 4.0, 3.0, 0.04)
-    memory_frame(p, 0.0, p, v1, np.zeros(1, dtype=np.int64), 4.0, 3.0, 0.04, p, p, p, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+    mem = np.zeros((1, 4))
+    robot_frame(p, p, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+    robot_frame(mem, p, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+    remember_cells(p, 0.0, mem, 0.0, 0.0, 4.0, 3.0, 0.04)
+    memory_frame(p, 0.0, mem, 4.0, 3.0, 0.04, p, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
     fixed_contact(p, v1, 0.5, 0.5, 0.0, 0.1, v1, v1, 0.3, 0.3, 0.25, 0.2)
     mover_scores(p, p, v1, v1, 0.0, 0.1, v1, v1, 0.25, 0.2, 0.1, 0.5)
     ts2 = np.ones((2, 1))
