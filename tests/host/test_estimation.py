@@ -12,6 +12,7 @@ from curlnav.estimation.alignment import AlignmentError, HeadingAlignment
 from curlnav.estimation.history import ClockSync, PoseHistory
 from curlnav.estimation.odometry import Odometry, WheelGeometry, integrate, unwrap_counts
 from curlnav.estimation.simeval import run
+from curlnav.geometry import wrap_angle
 from curlnav.perception.axes import check_lidar_axes
 from curlnav.perception.lidar import LidarMount
 
@@ -90,6 +91,51 @@ def test_stale_uwb_degrades_then_makes_the_estimate_unusable():
     assert require_usable(ekf.estimate(7.0)).usable
 
 
+def late_readings_run(lag: float, speed=0.5, rate=3.0, t_end=3.0):
+    """A robot driving a circle (speed m/s, turning `rate` rad/s): odometry of each moment as it
+    happens, IMU headings and UWB fixes of exact values but delivered `lag` s late (a busy
+    thread), each stamped with its own moment. Returns the worst heading (rad) and position
+    (m) errors of the filter over the last second."""
+    ekf = PoseEkf()
+    ekf.initialise(0.0, 0.0, 0.0, 0.0, 0.0)
+    pending = []  # (delivery time, kind, stamp)
+    worst_th = worst_xy = 0.0
+    t = 0.0
+    while t < t_end - 1e-9:
+        t = round(t + 0.01, 6)
+        ekf.update_odometry(t, speed, rate)
+        if round(t * 100) % 2 == 0:
+            pending.append((t + lag, "imu", t))
+        if round(t * 100) % 10 == 0:
+            pending.append((t + lag, "uwb", t))
+        for item in [p for p in pending if p[0] <= t + 1e-9]:
+            pending.remove(item)
+            _, kind, ts = item
+            if kind == "imu":
+                ekf.update_imu(ts, wrap_angle(rate * ts))
+            else:
+                r = speed / rate
+                ekf.update_uwb(ts, r * math.sin(rate * ts), r * (1 - math.cos(rate * ts)))
+        if t > t_end - 1.0:
+            est = ekf.estimate(t)
+            r = speed / rate
+            worst_th = max(worst_th, abs(wrap_angle(est.theta - rate * t)))
+            worst_xy = max(worst_xy, math.hypot(est.x - r * math.sin(rate * t), est.y - r * (1 - math.cos(rate * t))))
+    return worst_th, worst_xy
+
+
+def test_late_readings_are_applied_as_of_their_own_time():
+    # Turning at 3 rad/s, a heading 20 ms old is 3.4 degrees behind and a fix 50 ms old 2.5 cm:
+    # compared with the state now, they would pull the estimate back by about that much.
+    # On time the filter is within 0.35 degrees and 4 mm (its constant-speed model on a circle);
+    # late, it must be as good (applied at the filter's time: 2.2 degrees and 9 mm at 20 ms).
+    on_time_th, on_time_xy = late_readings_run(0.0)
+    assert on_time_th < math.radians(0.5) and on_time_xy < 0.005
+    for lag in (0.02, 0.05):
+        th, xy = late_readings_run(lag)
+        assert th < on_time_th + math.radians(0.05) and xy < on_time_xy + 0.001, (lag, math.degrees(th), xy)
+
+
 def test_stale_imu_is_flagged():
     ekf = driving_filter(imu_until=4.0)
     est = ekf.estimate(5.0)
@@ -100,7 +146,7 @@ def test_ekf_needs_initialising_and_time_order():
     with pytest.raises(RuntimeError, match="initialise"):
         PoseEkf().update_uwb(0.0, 1.0, 1.0)
     ekf = driving_filter(t_end=1.0)
-    ekf.update_imu(0.95, -0.2)  # 50 ms out of order: applied at the filter's time
+    ekf.update_imu(0.95, -0.2)  # 50 ms out of order: applied as of its own time
     assert ekf.t == pytest.approx(1.0)
     with pytest.raises(ValueError, match="backwards"):
         ekf.predict(0.5)

@@ -12,7 +12,9 @@ Measurements:
     UWB (DWM1001)       z = [x, y] + R(theta) t_tag            R_uwb = sigma_uwb^2 I
     IMU (BNO055)        z = theta - b                          R_imu = sigma_imu^2
     odometry (encoders) z = [v, omega]                         R_odo = diag(sigma_v^2, sigma_w^2)
-UWB fixes whose Mahalanobis distance exceeds the 99.9 % chi-square gate are rejected and counted.
+A reading a little older than the filter (ports deliver out of order, threads are late) is
+compared with the state as it was at the reading's time (the model run back) and corrects the
+state now. UWB fixes whose Mahalanobis distance exceeds the 99.9 % chi-square gate are rejected and counted.
 When `reseed_after` fixes in a row are rejected, the filter is what is wrong (odometry that
 drifted, a wheel that slipped): the position is re-seeded from the fix, and that is counted too.
 
@@ -30,6 +32,8 @@ import numpy as np
 from curlnav.geometry import wrap_angle
 
 CHI2_2DOF_999 = 13.82  # 99.9 % gate for a 2-D innovation
+_EYE6 = np.eye(6)
+_EYE6.setflags(write=False)
 SENSORS = ("uwb", "imu", "odometry")
 
 
@@ -134,23 +138,43 @@ class PoseEkf:
         return self.X, self.P, self.t
 
     # -- prediction ----------------------------------------------------------------------------------
-    def predict(self, t: float) -> None:
+    def predict(self, t: float) -> float:
+        """Move the filter to `t`; returns how much older than the filter a reading stamped `t`
+        is (0 when it is not). Readings from different ports arrive a few milliseconds out of
+        order: one up to `max_lag_s` older than the filter is applied as of its own time (the
+        measurement compared with the state run back to it, `_as_of`). Much older is refused
+        (the caller counts it and goes on)."""
         _, _, t0 = self._require()
         dt = t - t0
         if dt < 0:
-            # Readings from different ports arrive a few milliseconds out of order: one slightly
-            # older than the filter is applied at the filter's time. Much older is refused (the
-            # caller counts it and goes on).
             if dt < -self.cfg.max_lag_s:
                 raise ValueError(
                     f"EKF time went backwards: {t} is {-dt:.3f} s before {t0} "
                     f"(more than max_lag_s = {self.cfg.max_lag_s} s)"
                 )
-            return
-        if dt == 0:
-            return
-        self.X, self.P = self._predicted(dt)
-        self.t = t
+            return -dt
+        if dt > 0:
+            self.X, self.P = self._predicted(dt)
+            self.t = t
+        return 0.0
+
+    def _as_of(self, lag: float) -> tuple[np.ndarray, np.ndarray]:
+        """The state `lag` s before the filter's time, the motion model run back without noise,
+        and its Jacobian with respect to the state now: a reading of that moment is compared
+        with the first and updates the state now through the second (turning at 3 rad/s, a
+        heading 20 ms old is 3.4 degrees behind)."""
+        X, _, _ = self._require()
+        if lag == 0.0:
+            return X, _EYE6
+        x, y, th, v, w, b = X
+        dt = -lag
+        c, s = math.cos(th), math.sin(th)
+        back = np.array([x + v * c * dt, y + v * s * dt, wrap_angle(th + w * dt), v, w, b])
+        F = np.eye(6)
+        F[0, 2], F[0, 3] = -v * s * dt, c * dt
+        F[1, 2], F[1, 3] = v * c * dt, s * dt
+        F[2, 4] = dt
+        return back, F
 
     def _predicted(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """State and covariance dt seconds after the filter's time (the filter unchanged)."""
@@ -191,15 +215,16 @@ class PoseEkf:
     # -- measurements -----------------------------------------------------------------------------
     def update_uwb(self, t: float, x: float, y: float) -> bool:
         """A DWM1001 fix; False if rejected by the gate (an outlier)."""
-        self.predict(t)
+        then, F = self._as_of(self.predict(t))
         X, P, _ = self._require()
-        th = X[2]
+        th = then[2]
         ox, oy = self.cfg.tag_offset
         c, s = math.cos(th), math.sin(th)
-        h = np.array([X[0] + c * ox - s * oy, X[1] + s * ox + c * oy])
+        h = np.array([then[0] + c * ox - s * oy, then[1] + s * ox + c * oy])
         H = np.zeros((2, 6))
         H[0, 0] = H[1, 1] = 1.0
         H[0, 2], H[1, 2] = -s * ox - c * oy, c * ox - s * oy
+        H = H @ F
         R = np.eye(2) * self.cfg.sigma_uwb_m**2
         innovation = np.array([x, y]) - h
         S = H @ P @ H.T + R
@@ -225,15 +250,15 @@ class PoseEkf:
 
     def update_imu(self, t: float, imu_yaw: float) -> None:
         """IMU heading in the IMU's frame, counter-clockwise, radians."""
-        self.predict(t)
-        X, _, _ = self._require()
+        then, F = self._as_of(self.predict(t))
         H = np.zeros((1, 6))
         H[0, 2], H[0, 5] = 1.0, -1.0
-        self._update([imu_yaw], np.array([X[2] - X[5]]), H, np.array([[self.cfg.sigma_imu_rad**2]]), angle_rows=(0,))
+        h = np.array([then[2] - then[5]])
+        self._update([imu_yaw], h, H @ F, np.array([[self.cfg.sigma_imu_rad**2]]), angle_rows=(0,))
         self.last["imu"] = max(t, self.last["imu"])
 
     def update_odometry(self, t: float, v: float, omega: float) -> None:
-        self.predict(t)
+        self.predict(t)  # (speeds a moment old: the model keeps them constant, nothing to run back)
         X, _, _ = self._require()
         H = np.zeros((2, 6))
         H[0, 3] = H[1, 4] = 1.0
