@@ -464,8 +464,8 @@ class CurlnavPlanner:
         self.mover_vel = _NO_POINTS
         if len(moving_vel) or len(coasted_vel):
             vel = np.vstack([moving_vel, coasted_vel])
-            vx, vy = vel[:, 0], vel[:, 1]
-            self.mover_vel = np.column_stack([c * vx + s * vy, -s * vx + c * vy])
+            ux, uy = vel[:, 0], vel[:, 1]
+            self.mover_vel = np.column_stack([c * ux + s * uy, -s * ux + c * uy])
         return local
 
     @staticmethod
