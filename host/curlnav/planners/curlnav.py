@@ -41,6 +41,8 @@ from curlnav.planners.base import Command, Observation, RobotSpec, clip_command
 from curlnav.planners.localmap import LocalMap, RouteSearch
 from curlnav.planners.tracking import MoverTracker, around_robot
 
+_NONE = np.empty(0)  # an absent array, for the kernels
+
 
 @dataclass(frozen=True)
 class CurlnavSettings:
@@ -278,14 +280,18 @@ class CurlnavPlanner:
         self.last_hits = obs.hits  # the hard hits the field was made from (movers' way included)
 
         # 2. Safety: the nearest open heading, a speed the free distance allows, a checked move.
-        free = self._free_distance(local, dist=self.local_r)
+        # Where the usual corridor finds nothing open (or a route leads through a passage it
+        # calls shut), the corridor the roll-out checks, at a creep: computed when first needed
+        # (_tight_free), and with the usual one in one pass while following a route.
+        self._tight = None
+        if self.routing:
+            free, self._tight = self._both_free(local, self.local_r)
+        else:
+            free = self._free_distance(local, dist=self.local_r)
         soft_cost = None
         if len(obs.soft):
             soft_free = self._free_distance(self._to_robot(obs.soft, pose))
             soft_cost = s.soft_cost * (soft_free < s.soft_lookahead)
-        # Where the usual corridor finds nothing open (or a route leads through a passage it
-        # calls shut), the corridor the roll-out checks, at a creep.
-        self._tight = None  # computed when first needed (_tight_free)
         phi, squeezed = self._open_heading(free, phi_field, phi_goal, rotation, soft_cost, self._tight_free)
         v, omega = self._speed(local, self._tight_free() if squeezed else free, phi, squeezed)
         self.squeezed = squeezed
@@ -408,27 +414,11 @@ class CurlnavPlanner:
         compare robot -> edge of the group -> goal on both sides. +1 passes on the right of
         the group (counter-clockwise round it), -1 on the left."""
         # The headings phi_goal +- k * 3 degrees (k = 0 .. 60), from one grid starting at the
-        # goal's bearing: k to the left, -k (mod the grid) to the right.
-        n = len(self.candidates)
+        # goal's bearing: k to the left, -k (mod the grid) to the right. Going round on the left
+        # keeps the group on the right: clockwise, D = -1 (kernels.shorter_way: the sweep).
         grid = self._free_distance(local, phi_goal, dist)
-        steps = np.arange(0, n // 2 + 1)
-        cost = []
-        for side in (1.0, -1.0):
-            ang = wrap_angle(phi_goal + side * steps * (TWO_PI / n))
-            free = grid[(side * steps).astype(np.int64) % n]
-            need = min(self.s.lookahead * 2, dist_goal)
-            open_ = np.flatnonzero(free >= need)
-            if len(open_) == 0:
-                cost.append(math.inf)
-                continue
-            k = open_[0]
-            reach = max(float(free[max(k - 1, 0)]), self.front) + self.front
-            edge = reach * np.array([math.cos(ang[k]), math.sin(ang[k])])
-            to_goal = dist_goal * np.array([math.cos(phi_goal), math.sin(phi_goal)]) - edge
-            cost.append(reach + float(np.hypot(*to_goal)))
-        left_cost, right_cost = cost
-        # Going round on the left keeps the group on the right: clockwise, D = -1.
-        return -1.0 if left_cost < right_cost else 1.0
+        need = min(self.s.lookahead * 2, dist_goal)
+        return kernels.shorter_way(grid, float(phi_goal), float(dist_goal), float(need), self.front)
 
     # -- safety layer ------------------------------------------------------------------------
 
@@ -468,21 +458,33 @@ class CurlnavPlanner:
             return np.full(len(self.candidates), reach)
         local = np.ascontiguousarray(local, dtype=float)
         r = np.hypot(local[:, 0], local[:, 1]) if dist is None else np.ascontiguousarray(dist, dtype=float)
-        hw, front = self.half_w, self.front
-        if margin is not None:
-            hw, front = self.robot.width / 2 + margin, self.robot.length / 2 + margin
-        # Beyond hypot(half width, half length) a point is in no corridor it is behind; in a
-        # corridor, along > sqrt(r^2 - half width^2): beyond the second bound none is in reach.
+        hw, front, r_close, r_far = self._corridor(margin)
+        # Beyond r_close = hypot(half width, half length) a point is in no corridor it is behind;
+        # in a corridor, along > sqrt(r^2 - half width^2): beyond r_far none is in reach.
         # r cos(theta - phi_k) = x cos(phi_k) + y sin(phi_k): a table per heading, no cosine
         # per (point, heading) pair.
         cos_k, sin_k = self._grid_trig(phi0)
+        half_length = self.robot.length / 2
+        free, exact = kernels.corridor_free(local, r, phi0, hw, front, r_close, r_far, half_length, reach, cos_k, sin_k)
+        if exact:
+            return free
+        # A point within rounding of a corridor's edge: numpy's arcs decide, as they always have.
         rel = np.arctan2(local[:, 1], local[:, 0])
         rel -= phi0
         half = np.arcsin(hw / np.maximum(r, hw))  # (points within hw take the plain test)
-        return kernels.free_distance(
-            local, r, rel, half, math.hypot(hw, self.robot.length / 2), math.hypot(reach + front, hw),
-            hw, front, self.robot.length / 2, reach, cos_k, sin_k,
-        )  # fmt: skip
+        return kernels.free_distance(local, r, rel, half, r_close, r_far, hw, front, half_length, reach, cos_k, sin_k)
+
+    def _corridor(self, margin: float | None = None) -> tuple[float, float, float, float]:
+        """Half width, front, r_close and r_far (see `_free_distance`) of the corridor with
+        `margin` round the footprint (None: the setting's, `self.half_w` and `self.front`)."""
+        cache = self.__dict__.setdefault("_corridors", {})
+        geo = cache.get(margin)
+        if geo is None:
+            hw, front = self.half_w, self.front
+            if margin is not None:
+                hw, front = self.robot.width / 2 + margin, self.robot.length / 2 + margin
+            geo = cache[margin] = (hw, front, math.hypot(hw, self.robot.length / 2), math.hypot(4.0 + front, hw))
+        return geo
 
     def _narrow_free(self, local: np.ndarray, dist: np.ndarray) -> np.ndarray:
         """The free distance in the narrower corridor the roll-out checks (`squeeze_margin` a
@@ -490,11 +492,39 @@ class CurlnavPlanner:
         the footprint only: the roll-out lets the robot slide past such a hit, not come closer
         (`_collides_fixed`), and the heading along the passage must stay open for that."""
         s = self.s
+        if len(local):
+            _, narrow, exact = self._corridors_free(local, dist, want_usual=False)
+            if exact:
+                return narrow
         close = self._box_distance(local[:, 0], local[:, 1]) < s.squeeze_margin
         if not close.any():
             return self._free_distance(local, dist=dist, margin=s.squeeze_margin)
         free = self._free_distance(local[~close], dist=dist[~close], margin=s.squeeze_margin)
         return np.minimum(free, self._free_distance(local[close], dist=dist[close], margin=0.0))
+
+    def _both_free(self, local: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`_free_distance(local, dist=dist)` and `_narrow_free(local, dist)`, in one pass when
+        they can be."""
+        if len(local):
+            free, narrow, exact = self._corridors_free(local, dist, want_usual=True)
+            if exact:
+                return free, narrow
+        return self._free_distance(local, dist=dist), self._narrow_free(local, dist)
+
+    def _corridors_free(self, local: np.ndarray, dist: np.ndarray, want_usual: bool):
+        """kernels.corridors_free on this planner's corridors: (usual, narrow, exact)."""
+        s = self.s
+        geo = self.__dict__.get("_corridor_rows")
+        if geo is None:
+            geo = self._corridor_rows = tuple(
+                np.array(self._corridor(m)) for m in (None, s.squeeze_margin, 0.0)
+            )  # fmt: skip
+        usual, squeeze, bare = geo
+        return kernels.corridors_free(
+            np.ascontiguousarray(local, dtype=float), np.ascontiguousarray(dist, dtype=float),
+            self._cand_cos, self._cand_sin, usual, squeeze, bare, self.robot.length / 2, self.robot.width / 2,
+            s.squeeze_margin, 4.0, want_usual,
+        )  # fmt: skip
 
     def _grid_trig(self, phi0: float) -> tuple[np.ndarray, np.ndarray]:
         """cos and sin of the headings phi0 + k 2 pi / C (the default grid's kept)."""
@@ -520,35 +550,27 @@ class CurlnavPlanner:
         there costs `squeeze_cost` more. Returns the heading and whether it is open only in
         the narrow corridor (the robot then creeps)."""
         s = self.s
-        off = wrap_angle(self.candidates - phi_field)
-        err = np.abs(off)
-        if rotation:
-            # A small bias to the side the rotation goes round keeps the choice from flipping.
-            err += 0.15 * (np.sign(off) == rotation)
-        # Heading changes towards the previous choice are cheaper: no flip-flopping.
-        cost = err + 0.1 * np.abs(wrap_angle(self.candidates - self.last_phi)) / math.pi
-        # The goal's bearing pulls too: a way towards the goal that opens is taken.
-        # Not while escaping: then the robot follows the obstacles, as a bug does.
-        if not (self.escape_sign or self.routing):
-            cost = cost + s.goal_weight * np.abs(wrap_angle(self.candidates - phi_goal))
-        if soft_cost is not None:
-            cost = cost + soft_cost
+        # The cost of each candidate (kernels.open_heading): its offset from the field's heading;
+        # with a rotation, a small bias to the side the rotation goes round keeps the choice
+        # from flipping; heading changes towards the previous choice are cheaper (no
+        # flip-flopping); the goal's bearing pulls too (a way towards the goal that opens is
+        # taken), but not while escaping: then the robot follows the obstacles, as a bug does.
+        # Then the cheapest heading open at the lookahead, at less, at the least; else the freest.
+        goal_weight = -1.0 if (self.escape_sign or self.routing) else s.goal_weight
+        soft = _NONE if soft_cost is None else np.ascontiguousarray(soft_cost, dtype=float)
         needs = (s.lookahead, 0.5 * (s.lookahead + s.min_lookahead), s.min_lookahead)
         narrow = None
-        if tight is not None and (self.routing or not np.any(free >= s.min_lookahead)):
+        if tight is not None and self.routing:
             narrow = tight()
-        for need in needs:
-            ok = free >= need
-            squeeze = np.zeros(len(ok), dtype=bool)
-            if narrow is not None:
-                squeeze = ~ok & (narrow >= need)
-                ok = ok | squeeze
-            if ok.any():
-                k = int(np.argmin(np.where(ok, cost + s.squeeze_cost * squeeze, np.inf)))
-                return float(self.candidates[k]), bool(squeeze[k])
-        if narrow is not None and narrow.max() > free.max():
-            return float(self.candidates[int(np.argmax(narrow))]), True
-        return float(self.candidates[int(np.argmax(free))]), False
+        while True:
+            k, squeeze = kernels.open_heading(
+                self.candidates, free, _NONE if narrow is None else narrow, narrow is not None, tight is not None,
+                float(phi_field), float(self.last_phi), float(phi_goal), goal_weight, float(rotation), soft,
+                needs, s.min_lookahead, s.squeeze_cost,
+            )  # fmt: skip
+            if k >= 0:
+                return float(self.candidates[k]), bool(squeeze)
+            narrow = tight()  # nothing open in the usual corridor: the narrow one is looked at
 
     def _speed(self, local: np.ndarray, free: np.ndarray, phi: float, squeezed: bool = False) -> tuple[float, float]:
         """Forward speed and turn rate to follow heading `phi` (robot frame); `squeezed`: through

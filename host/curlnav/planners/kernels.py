@@ -75,6 +75,319 @@ def free_distance(pts, r, rel, half, r_close, r_far, hw, front, half_length, rea
     return free
 
 
+# -- the heading choice and the free distances (CurlnavPlanner's safety layer) -------------------
+
+# The corridors' runs of headings are found from bearings and arcs computed here to within
+# 1.2e-5 rad (A&S 4.4.49), not numpy's arctan2 and arcsin (vectorised, they differ from the C
+# library's in the last bit, and cost more than the rest). A run's end within EDGE_TOL of a grid
+# heading is settled by the corridor test on that heading itself (|lateral| <= half width, what
+# numpy's arcs stand for); within LATERAL_TOL m of the corridor's edge only numpy's arcs can
+# tell, and the kernel says so (the caller then takes `free_distance` with numpy's arcs).
+EDGE_TOL = 1e-4  # rad
+LATERAL_TOL = 1e-9  # m
+
+
+@_jit
+def _atan01(z):
+    """atan(z) for 0 <= z <= 1, within 1.2e-5 rad."""
+    z2 = z * z
+    return z * (0.9998660 + z2 * (-0.3302995 + z2 * (0.1801410 + z2 * (-0.0851330 + z2 * 0.0208351))))
+
+
+@_jit
+def _approx_atan2(y, x):
+    """atan2(y, x) within 1.2e-5 rad (the seam's side may differ: callers work modulo 2 pi)."""
+    ax = abs(x)
+    ay = abs(y)
+    if ax >= ay:
+        a = _atan01(ay / ax) if ax > 0.0 else 0.0
+    else:
+        a = 0.5 * PI - _atan01(ax / ay)
+    if x < 0.0:
+        a = PI - a
+    return -a if y < 0.0 else a
+
+
+@_jit
+def _in_corridor(x, y, c, s, hw):
+    """1 if (x, y) lies in the corridor of half width hw of the heading (c, s) (|lateral| <= hw),
+    0 if not, -1 if it lies within LATERAL_TOL of its edge."""
+    lateral = abs(c * y - s * x)
+    if abs(lateral - hw) < LATERAL_TOL:
+        return -1
+    return 1 if lateral <= hw else 0
+
+
+_inline = numba.njit(cache=True, nogil=True, inline="always")  # helpers of the kernels below
+
+PLAIN = -1  # a run's count for a point within r_close: the plain test on every heading
+
+
+@_jit
+def _settled_run(x, y, a, b, hw, cos_k, sin_k):
+    """`_runs` for a point whose run's end a (first heading ceil(a)) or b (last floor(b)) is
+    within EDGE_TOL of a grid heading: that heading is in the run if the point lies in its
+    corridor. Returns (first heading mod C, count), count -2 where only numpy's arcs can tell."""
+    n = cos_k.shape[0]
+    tol = EDGE_TOL / (TWO_PI / n)
+    lo = np.floor(a + 0.5)  # the integer nearest a
+    if abs(a - lo) < tol:  # the first heading is lo if the point is in its corridor, else lo + 1
+        km = _wrap_index(np.int64(lo), n)
+        inside = _in_corridor(x, y, cos_k[km], sin_k[km], hw)
+        if inside < 0:
+            return 0, -2
+        lo += 1 - inside
+    else:
+        lo = np.ceil(a)
+    hi = np.floor(b + 0.5)
+    if abs(b - hi) < tol:  # the last is hi if the point is in its corridor, else hi - 1
+        km = _wrap_index(np.int64(hi), n)
+        inside = _in_corridor(x, y, cos_k[km], sin_k[km], hw)
+        if inside < 0:
+            return 0, -2
+        hi -= 1 - inside
+    else:
+        hi = np.floor(b)
+    count = np.int64(hi - lo) + 1
+    return _wrap_index(np.int64(lo), n), min(max(count, 0), n)
+
+
+@_inline
+def _wrap_index(k, n):
+    """k mod n for k within a few turns of the grid (no integer division)."""
+    while k < 0:
+        k += n
+    while k >= n:
+        k -= n
+    return k
+
+
+@_inline
+def _runs(pts, r, phi0, hw, r_close, r_far, cos_k, sin_k, k0, count, group, which):
+    """For each point i with group[i] == which, the run of grid headings phi0 + k 2 pi / C
+    (k = k0[i], k0[i] + 1, ... mod C; count[i] of them) whose corridor of half width hw it lies
+    in, as `free_distance` finds it from numpy's arcs: ceil((rel - half) / step) .. floor((rel
+    + half) / step), rel its bearing less phi0, half = asin(hw / r). count PLAIN within r_close,
+    0 beyond r_far. Returns False where only numpy's arcs can tell (see EDGE_TOL)."""
+    n = cos_k.shape[0]
+    per_rad = n / TWO_PI  # grid steps per radian (rounding is within the tolerance)
+    tol = EDGE_TOL * per_rad
+    for i in range(pts.shape[0]):
+        if group[i] != which:
+            continue
+        ri = r[i]
+        k0[i] = 0
+        if ri < r_close:
+            count[i] = PLAIN
+            continue
+        if not ri < r_far:
+            count[i] = 0
+            continue
+        x = pts[i, 0]
+        y = pts[i, 1]
+        rel = _approx_atan2(y, x) - phi0
+        q = math.sqrt(ri * ri - hw * hw)  # asin(hw / r) = atan(hw / q), r > hw here
+        half = _atan01(hw / q) if hw <= q else 0.5 * PI - _atan01(q / hw)
+        a = (rel - half) * per_rad
+        b = (rel + half) * per_rad
+        lo = np.ceil(a)
+        hi = np.floor(b)
+        da = lo - a
+        db = b - hi
+        if da < tol or da > 1.0 - tol or db < tol or db > 1.0 - tol:  # (rare)
+            k0[i], count[i] = _settled_run(x, y, a, b, hw, cos_k, sin_k)
+            if count[i] < 0:
+                return False
+            continue
+        c = np.int64(hi - lo) + 1
+        k0[i] = _wrap_index(np.int64(lo), n)
+        count[i] = min(c, n) if c > 0 else 0
+    return True
+
+
+@_inline
+def _lower(free, pts, k0, count, group, which, hw, front, half_length, cos_k, sin_k):
+    """Lowers `free` by the runs (`_runs`) of the points with group[i] == which: along - front
+    on each heading of the run, or on each heading whose corridor (hw) the point is beside or
+    ahead of (PLAIN); then not below 0."""
+    n = cos_k.shape[0]
+    for i in range(pts.shape[0]):
+        if group[i] != which:
+            continue
+        x = pts[i, 0]
+        y = pts[i, 1]
+        c = count[i]
+        if c == PLAIN:
+            for k in range(n):
+                cs = cos_k[k]
+                sn = sin_k[k]
+                along = cs * x + sn * y
+                lateral = cs * y - sn * x
+                if abs(lateral) < hw and along > -half_length:
+                    d = along - front
+                    if d < free[k]:
+                        free[k] = d
+            continue
+        k = k0[i]
+        for _ in range(c):
+            d = x * cos_k[k] + y * sin_k[k] - front
+            if d < free[k]:
+                free[k] = d
+            k += 1
+            if k == n:
+                k = 0
+    for k in range(n):
+        if free[k] < 0.0:
+            free[k] = 0.0
+
+
+@_jit
+def corridor_free(pts, r, phi0, hw, front, r_close, r_far, half_length, reach, cos_k, sin_k):
+    """`free_distance` without numpy's arcs: the same grid, from bearings and arcs of its own
+    (see EDGE_TOL). Returns the grid and whether it is numpy's (False: a point lies within
+    LATERAL_TOL of a corridor's edge; the grid is then not to be used)."""
+    m = pts.shape[0]
+    k0 = np.empty(m, dtype=np.int64)
+    count = np.empty(m, dtype=np.int64)
+    group = np.zeros(m, dtype=np.int64)
+    free = np.full(cos_k.shape[0], reach)
+    # the runs first, then the distances: two short loops keep the processor busier than one
+    if not _runs(pts, r, phi0, hw, r_close, r_far, cos_k, sin_k, k0, count, group, 0):
+        return free, False
+    _lower(free, pts, k0, count, group, 0, hw, front, half_length, cos_k, sin_k)
+    return free, True
+
+
+@_jit
+def box_distance(u, w, half_length, half_width):
+    """CurlnavPlanner._box_distance of one point: signed distance from the footprint."""
+    du = abs(u) - half_length
+    dw = abs(w) - half_width
+    return math.hypot(max(du, 0.0), max(dw, 0.0)) + min(max(du, dw), 0.0)
+
+
+@_jit
+def corridors_free(
+    pts, r, cos_k, sin_k, usual, squeeze, bare, half_length, half_width, squeeze_margin, reach, want_usual
+):
+    """CurlnavPlanner._free_distance (the usual corridor, if `want_usual`) and _narrow_free in one
+    call, on the default grid (phi0 = -pi; cos_k, sin_k). `usual`, `squeeze`, `bare`: each
+    corridor's (half width, front, r_close, r_far) as `corridor_free` takes them; a point within
+    `squeeze_margin` of the footprint (`box_distance`) narrows the narrow corridor by the
+    footprint only (`bare`). Returns (usual, narrow, exact) as `corridor_free` does."""
+    m = pts.shape[0]
+    n = cos_k.shape[0]
+    free = np.full(n, reach)
+    narrow = np.full(n, reach)
+    k0 = np.empty(m, dtype=np.int64)
+    count = np.empty(m, dtype=np.int64)
+    group = np.zeros(m, dtype=np.int64)
+    if want_usual:
+        if not _runs(pts, r, -PI, usual[0], usual[2], usual[3], cos_k, sin_k, k0, count, group, 0):
+            return free, narrow, False
+        _lower(free, pts, k0, count, group, 0, usual[0], usual[1], half_length, cos_k, sin_k)
+    for i in range(m):
+        group[i] = 2 if box_distance(pts[i, 0], pts[i, 1], half_length, half_width) < squeeze_margin else 1
+    for g, geo in ((1, squeeze), (2, bare)):
+        if not _runs(pts, r, -PI, geo[0], geo[2], geo[3], cos_k, sin_k, k0, count, group, g):
+            return free, narrow, False
+        _lower(narrow, pts, k0, count, group, g, geo[0], geo[1], half_length, cos_k, sin_k)
+    return free, narrow, True
+
+
+@_jit
+def wrap(a):
+    """geometry.wrap_angle of one angle as its array form computes it: a - 2 pi round(a / 2 pi)
+    (half to even), then one turn more where that lands on pi or a hair beyond either end."""
+    w = a - np.rint(a / TWO_PI) * TWO_PI
+    if w >= PI:
+        w -= TWO_PI
+    if w < -PI:
+        w += TWO_PI
+    return w
+
+
+@_jit
+def open_heading(cand, free, narrow, use_narrow, ask_narrow, phi_field, last_phi, phi_goal, goal_weight,
+                 rotation, soft, needs, min_lookahead, squeeze_cost):  # fmt: skip
+    """CurlnavPlanner._open_heading's arithmetic: each candidate heading's cost (its offset from
+    the field's heading, the rotation's bias, the pull towards the last choice, the goal's pull
+    (goal_weight < 0: none) and `soft` (empty: none)), then for each need in turn the cheapest
+    heading open at it in `free` or (use_narrow) at squeeze_cost more in `narrow`; else the
+    freest. With ask_narrow (and not use_narrow), -1 when nothing is open at min_lookahead: the
+    narrow corridor is to be looked at. Returns the candidate's index and whether it is open
+    only in the narrow corridor."""
+    n = cand.shape[0]
+    cost = np.empty(n)
+    any_open = False
+    for k in range(n):
+        off = wrap(cand[k] - phi_field)
+        err = abs(off)
+        if rotation != 0.0:
+            sign = 1.0 if off > 0.0 else (-1.0 if off < 0.0 else 0.0)
+            err += 0.15 if sign == rotation else 0.0
+        c = err + 0.1 * abs(wrap(cand[k] - last_phi)) / PI
+        if goal_weight >= 0.0:
+            c = c + goal_weight * abs(wrap(cand[k] - phi_goal))
+        if soft.shape[0]:
+            c = c + soft[k]
+        cost[k] = c
+        if free[k] >= min_lookahead:
+            any_open = True
+    if ask_narrow and not use_narrow and not any_open:
+        return -1, False
+    for need in needs:
+        best = np.inf
+        kbest = -1
+        squeezed = False
+        for k in range(n):
+            ok = free[k] >= need
+            sq = use_narrow and not ok and narrow[k] >= need
+            if ok or sq:
+                c = cost[k] + squeeze_cost * (1.0 if sq else 0.0)
+                if kbest < 0 or c < best:
+                    best = c
+                    kbest = k
+                    squeezed = sq
+        if kbest >= 0:
+            return kbest, squeezed
+    kf = np.argmax(free)
+    if use_narrow:
+        kn = np.argmax(narrow)
+        if narrow[kn] > free[kf]:
+            return kn, True
+    return kf, False
+
+
+@_jit
+def shorter_way(grid, phi_goal, dist_goal, need, front):
+    """CurlnavPlanner._shorter_way's sweep over the grid of free distances from the goal's
+    bearing (grid[k]: heading phi_goal + k 2 pi / C): for the left (+) and the right side the
+    first heading open at `need`, and the way robot -> edge of the group -> goal past it.
+    Returns the rotation: -1 when the left way is the shorter, else +1."""
+    n = grid.shape[0]
+    step = TWO_PI / n
+    cost = np.full(2, np.inf)
+    for q in range(2):
+        side = 1.0 if q == 0 else -1.0
+        k = -1
+        for j in range(n // 2 + 1):
+            if grid[np.int64(side * j) % n] >= need:
+                k = j
+                break
+        if k < 0:
+            continue
+        before = grid[np.int64(side * max(k - 1, 0)) % n]
+        reach = max(before, front) + front
+        ang = wrap(phi_goal + side * k * step)
+        ex = reach * math.cos(ang)
+        ey = reach * math.sin(ang)
+        gx = dist_goal * math.cos(phi_goal) - ex
+        gy = dist_goal * math.sin(phi_goal) - ey
+        cost[q] = reach + math.hypot(gx, gy)
+    return -1.0 if cost[0] < cost[1] else 1.0
+
+
 @_jit
 def _within(dx, dy, radius):
     """hypot(dx, dy) < radius, with the hypot (slow in the C library) only where the squares'
@@ -540,6 +853,11 @@ def warm_up() -> float:
     v1 = np.ones(1)
     grid = np.zeros(4)
     free_distance(p, v1, v1, v1, 0.5, 4.5, 0.3, 0.3, 0.25, 4.0, np.ones(4), grid)
+    corridor_free(p, v1, -PI, 0.3, 0.3, 0.5, 4.5, 0.25, 4.0, np.ones(4), grid)
+    geo = np.array([0.3, 0.3, 0.5, 4.5])
+    corridors_free(p, v1, np.ones(4), grid, geo, geo, geo, 0.25, 0.2, 0.03, 4.0, True)
+    open_heading(grid, grid, grid, True, True, 0.0, 0.0, 0.0, 0.5, 1.0, grid, (0.8, 0.5, 0.35), 0.35, 0.5)
+    shorter_way(grid, 0.0, 1.0, 1.0, 0.3)
     remember(p, 0.0, p, v1, np.zeros(1, dtype=np.int64), 0.0, 0.0, 4.0, 3.0, 0.04)
     dense_field(p, 0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.3, 1.0, -1.0, 36.0)
     collides_fixed(p, v1, 1.0, 0.5, 0.5, 0.0, 0.1, v1, v1, 0.3, 0.3)
