@@ -96,15 +96,14 @@ def _atan01(z):
 
 @_jit
 def _approx_atan2(y, x):
-    """atan2(y, x) within 1.2e-5 rad (the seam's side may differ: callers work modulo 2 pi)."""
+    """atan2(y, x) within 1.2e-5 rad (the seam's side may differ: callers work modulo 2 pi).
+    Written without branches on the signs (they are a coin toss from one point to the next)."""
     ax = abs(x)
     ay = abs(y)
-    if ax >= ay:
-        a = _atan01(ay / ax) if ax > 0.0 else 0.0
-    else:
-        a = 0.5 * PI - _atan01(ax / ay)
-    if x < 0.0:
-        a = PI - a
+    big = max(ax, ay)
+    a = _atan01(min(ax, ay) / big) if big > 0.0 else 0.0
+    a = 0.5 * PI - a if ay > ax else a
+    a = PI - a if x < 0.0 else a
     return -a if y < 0.0 else a
 
 
@@ -229,13 +228,11 @@ def _lower(free, pts, k0, count, group, which, hw, front, half_length, cos_k, si
                         free[k] = d
             continue
         k = k0[i]
-        for _ in range(c):
-            d = x * cos_k[k] + y * sin_k[k] - front
-            if d < free[k]:
-                free[k] = d
-            k += 1
-            if k == n:
-                k = 0
+        end = min(k + c, n)
+        for j in range(k, end):
+            free[j] = min(free[j], x * cos_k[j] + y * sin_k[j] - front)
+        for j in range(k + c - end):  # the run wrapping round the grid's end
+            free[j] = min(free[j], x * cos_k[j] + y * sin_k[j] - front)
     for k in range(n):
         if free[k] < 0.0:
             free[k] = 0.0
