@@ -585,14 +585,17 @@ class CurlnavPlanner:
         # Squeezing between obstacles: slow down with the clearance around the body.
         # Only points that can bring the limit below the cruise speed matter: the clearance
         # is at least the range minus the footprint's half diagonal.
-        bound = (
-            math.hypot(self.robot.length, self.robot.width) / 2
-            + s.margin / 2
-            + max(0.0, (s.cruise_speed - 0.25) / s.side_gain)
-            + 1e-6
-        )
+        bound = self.__dict__.get("_side_bound")  # (the same every cycle: worked out once)
+        if bound is None:
+            bound = self._side_bound = (
+                math.hypot(self.robot.length, self.robot.width) / 2
+                + s.margin / 2
+                + max(0.0, (s.cruise_speed - 0.25) / s.side_gain)
+                + 1e-6
+            )
+        robot = self.robot
         clear = kernels.side_clearance(
-            np.ascontiguousarray(local, dtype=float), self.local_r, bound, self.robot.length / 2, self.robot.width / 2
+            np.ascontiguousarray(local, dtype=float), self.local_r, bound, robot.length / 2, robot.width / 2
         )
         if clear < math.inf:
             v = min(v, 0.25 + s.side_gain * max(clear - s.margin / 2, 0.0))
