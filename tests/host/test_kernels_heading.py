@@ -259,3 +259,18 @@ def test_shorter_way_with_nothing_open_either_side():
     assert planner._shorter_way(ring, 0.0, 6.0) == 1.0  # inf against inf: the default
     grid_ = planner._free_distance(ring, 0.0)
     assert shorter_way_reference(planner, grid_, 0.0, 6.0) == 1.0
+
+
+def test_settings_replaced_after_a_cycle_are_the_ones_used():
+    from dataclasses import replace
+
+    planner = make_planner("curlnav")
+    rng = np.random.default_rng(3)
+    r, bearing = rng.uniform(0.45, 2.5, 40), rng.uniform(-math.pi, math.pi, 40)
+    local = np.column_stack([r * np.cos(bearing), r * np.sin(bearing)])
+    r = np.hypot(local[:, 0], local[:, 1])
+    before = planner._narrow_free(local, r)
+    planner.settings = planner.s = replace(planner.s, squeeze_margin=0.05)
+    after = planner._narrow_free(local, r)
+    assert not np.array_equal(after, before)  # a wider corridor: shorter free distances somewhere
+    np.testing.assert_array_equal(after, narrow_reference(planner, local))

@@ -41,8 +41,6 @@ from curlnav.planners.base import Command, Observation, RobotSpec, clip_command
 from curlnav.planners.localmap import LocalMap, RouteSearch
 from curlnav.planners.tracking import MoverTracker, around_robot
 
-_NONE = np.empty(0)  # an absent array, for the kernels
-
 
 @dataclass(frozen=True)
 class CurlnavSettings:
@@ -106,6 +104,9 @@ class CurlnavSettings:
     mover_margin: float = 0.1  # m
     evade_time: float = 1.5  # s (0: no evasion)
     evade_clearance: float = 0.5  # m
+
+
+_NONE = np.empty(0)  # an absent array, for the kernels (writable: a read-only one is another type)
 
 
 class CurlnavPlanner:
@@ -514,12 +515,10 @@ class CurlnavPlanner:
     def _corridors_free(self, local: np.ndarray, dist: np.ndarray, want_usual: bool):
         """kernels.corridors_free on this planner's corridors: (usual, narrow, exact)."""
         s = self.s
-        geo = self.__dict__.get("_corridor_rows")
-        if geo is None:
-            geo = self._corridor_rows = tuple(
-                np.array(self._corridor(m)) for m in (None, s.squeeze_margin, 0.0)
-            )  # fmt: skip
-        usual, squeeze, bare = geo
+        known = self.__dict__.get("_corridor_rows")  # worked out once per settings
+        if known is None or known[0] is not s:
+            known = self._corridor_rows = (s, *(np.array(self._corridor(m)) for m in (None, s.squeeze_margin, 0.0)))
+        _, usual, squeeze, bare = known
         return kernels.corridors_free(
             np.ascontiguousarray(local, dtype=float), np.ascontiguousarray(dist, dtype=float),
             self._cand_cos, self._cand_sin, usual, squeeze, bare, self.robot.length / 2, self.robot.width / 2,
@@ -585,14 +584,17 @@ class CurlnavPlanner:
         # Squeezing between obstacles: slow down with the clearance around the body.
         # Only points that can bring the limit below the cruise speed matter: the clearance
         # is at least the range minus the footprint's half diagonal.
-        bound = self.__dict__.get("_side_bound")  # (the same every cycle: worked out once)
-        if bound is None:
-            bound = self._side_bound = (
+        known = self.__dict__.get("_side_bound")  # (the same every cycle: worked out once per settings)
+        if known is not None and known[0] is s:
+            bound = known[1]
+        else:
+            bound = (
                 math.hypot(self.robot.length, self.robot.width) / 2
                 + s.margin / 2
                 + max(0.0, (s.cruise_speed - 0.25) / s.side_gain)
                 + 1e-6
             )
+            self._side_bound = (s, bound)
         robot = self.robot
         clear = kernels.side_clearance(
             np.ascontiguousarray(local, dtype=float), self.local_r, bound, robot.length / 2, robot.width / 2
