@@ -114,15 +114,20 @@ class Shift:
         return Shift(self.to, self.origin, -self.turn)
 
     def vectors(self, v: np.ndarray) -> np.ndarray:
-        """(N, 2) directions or velocities, turned (not moved)."""
-        c, s = math.cos(self.turn), math.sin(self.turn)
-        v = np.asarray(v, dtype=float).reshape(-1, 2)
-        return np.column_stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]])
+        """(N, 2) directions or velocities, turned (not moved): (c x - s y, s x + c y)."""
+        return self._shifted(v, False)
 
     def points(self, p: np.ndarray) -> np.ndarray:
-        """(N, 2) points in the new frame."""
-        p = np.asarray(p, dtype=float).reshape(-1, 2)
-        return self.vectors(p - self.origin) + self.to
+        """(N, 2) points in the new frame: the offsets from `origin` turned, plus `to`."""
+        return self._shifted(p, True)
+
+    def _shifted(self, p: np.ndarray, move: bool) -> np.ndarray:
+        from curlnav.planners import kernels  # (numba: only where a planner runs)
+
+        c, s = math.cos(self.turn), math.sin(self.turn)
+        p = np.ascontiguousarray(p, dtype=float).reshape(-1, 2)
+        (ox, oy), (tx, ty) = self.origin, self.to
+        return kernels.shift_points(p, float(ox), float(oy), float(tx), float(ty), c, s, move)
 
 
 @dataclass

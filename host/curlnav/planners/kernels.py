@@ -455,6 +455,245 @@ def scan_arrays(ranges, angles, poses):
 
 
 @_jit
+def hit_offsets(hits, x, y):
+    """Each hit less (x, y), as two contiguous runs (dx, dy): hits[:, 0] - x, hits[:, 1] - y,
+    the arguments of MoverTracker._on_free_space's np.arctan2 (numpy's, vectorised)."""
+    n = hits.shape[0]
+    dx = np.empty(n)
+    dy = np.empty(n)
+    for i in range(n):
+        dx[i] = hits[i, 0] - x
+        dy[i] = hits[i, 1] - y
+    return dx, dy
+
+
+@_jit
+def cell_keys(hits, cell):
+    """_Scan.cells: the sorted distinct keys ix * 1_000_003 + iy of the `cell`-sized cells the
+    hits are in (np.unique of floor(hits / cell) as int64)."""
+    n = hits.shape[0]
+    keys = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        keys[i] = np.int64(np.floor(hits[i, 0] / cell)) * 1_000_003 + np.int64(np.floor(hits[i, 1] / cell))
+    keys.sort()
+    m = 0
+    for i in range(n):
+        if i == 0 or keys[i] != keys[m - 1]:
+            keys[m] = keys[i]
+            m += 1
+    return keys[:m].copy()
+
+
+@_jit
+def clear_near(hits, on_free, cells, cell):
+    """MoverTracker.update's near test, in place: a hit marked `on_free` is unmarked when one of
+    the 9 cells round its own (floor(hit / cell)) is among the old scan's sorted `cells`
+    (np.searchsorted, clipped, then equality: MoverTracker._near)."""
+    m = cells.shape[0]
+    if m == 0:
+        return
+    for i in range(hits.shape[0]):
+        if not on_free[i]:
+            continue
+        ix = np.int64(np.floor(hits[i, 0] / cell))
+        iy = np.int64(np.floor(hits[i, 1] / cell))
+        for q in range(9):
+            key = ix * 1_000_003 + iy + ((q // 3 - 1) * 1_000_003 + (q % 3 - 1))
+            at = np.searchsorted(cells, key)
+            if at > m - 1:
+                at = m - 1
+            if cells[at] == key:
+                on_free[i] = False
+                break
+
+
+@_jit
+def mover_segments(hits, on_free, gap, max_size, old_centres, gate):
+    """MoverTracker.update's segments (`segments`) and the ones that may be movers. For each
+    segment the nearest of last cycle's mover centres `old_centres` (np.hypot of the
+    differences; the first of equal ones, as np.argmin) and whether it is nearer than `gate`
+    (none without old centres); the segments that are short enough (size <= max_size) with 2
+    or more hits on free space or near a track, in order. Returns starts (and the end), centres,
+    hits on free space, near, nearest, the candidates' indices."""
+    starts, size, centre, n_free = segments(hits, on_free, gap)
+    ns = size.shape[0]
+    m = old_centres.shape[0]
+    near = np.zeros(ns, dtype=np.bool_)
+    nearest = np.zeros(ns, dtype=np.int64)
+    cands = np.empty(ns, dtype=np.int64)
+    nc = 0
+    for k in range(ns):
+        if m:
+            best = math.hypot(centre[k, 0] - old_centres[0, 0], centre[k, 1] - old_centres[0, 1])
+            bj = 0
+            if not math.isnan(best):
+                for j in range(1, m):
+                    g = math.hypot(centre[k, 0] - old_centres[j, 0], centre[k, 1] - old_centres[j, 1])
+                    if g < best or math.isnan(g):
+                        best = g
+                        bj = j
+                        if math.isnan(g):
+                            break
+            nearest[k] = bj
+            near[k] = best < gate
+        if size[k] <= max_size and (n_free[k] >= 2 or near[k]):
+            cands[nc] = k
+            nc += 1
+    return starts, centre, n_free, near, nearest, cands[:nc].copy()
+
+
+@_jit
+def moved_on(segs, lo, hi, vel, dt):
+    """Coasting movers' hits moved on by dt: rows lo[q]:hi[q] of `segs` plus dt * vel[q] (the
+    product first, as pseg + dt * pv)."""
+    out = np.empty_like(segs)
+    for q in range(lo.shape[0]):
+        mx = dt * vel[q, 0]
+        my = dt * vel[q, 1]
+        for i in range(lo[q], hi[q]):
+            out[i, 0] = segs[i, 0] + mx
+            out[i, 1] = segs[i, 1] + my
+    return out
+
+
+@_jit
+def any_in(flags, lo, hi):
+    """For each run lo[q]:hi[q], whether a flag in it is set (np.any of each slice)."""
+    out = np.zeros(lo.shape[0], dtype=np.bool_)
+    for q in range(lo.shape[0]):
+        for i in range(lo[q], hi[q]):
+            if flags[i]:
+                out[q] = True
+                break
+    return out
+
+
+@_jit
+def tracked_arrays(hits, lo, hi, vel, fast, coasted, c_lo, c_hi, c_vel, taus):
+    """MoverTracker.update's output arrays: the movers are the runs lo[q]:hi[q] of `hits` (in
+    order, apart), at velocity vel[q], `fast` ones (min_speed or more) predicted and given
+    their velocity per hit (0 otherwise); the coasted ones the runs c_lo[q]:c_hi[q] of
+    `coasted` at c_vel[q]. Returns hits[~moving], hits[moving], the per-hit velocities, the
+    predictions (each predicted run's hits plus tau * v for each tau, tau by tau: the fast
+    movers in order, then the coasted ones) and the coasted hits' velocities."""
+    n = hits.shape[0]
+    nm = 0
+    for q in range(lo.shape[0]):
+        nm += hi[q] - lo[q]
+    np_ = 0
+    for q in range(lo.shape[0]):
+        if fast[q]:
+            np_ += hi[q] - lo[q]
+    nc = 0
+    for q in range(c_lo.shape[0]):
+        nc += c_hi[q] - c_lo[q]
+    nt = taus.shape[0]
+    fixed = np.empty((n - nm, 2))
+    moving = np.empty((nm, 2))
+    moving_v = np.zeros((nm, 2))
+    predicted = np.empty((nt * (np_ + nc), 2))
+    coasted_v = np.empty((nc, 2))
+    f = 0
+    mv = 0
+    p = 0
+    prev_end = 0
+    for q in range(lo.shape[0]):
+        for i in range(prev_end, lo[q]):
+            fixed[f, 0], fixed[f, 1] = hits[i, 0], hits[i, 1]
+            f += 1
+        for i in range(lo[q], hi[q]):
+            moving[mv, 0], moving[mv, 1] = hits[i, 0], hits[i, 1]
+            if fast[q]:
+                moving_v[mv, 0], moving_v[mv, 1] = vel[q, 0], vel[q, 1]
+            mv += 1
+        if fast[q]:
+            for k in range(nt):
+                dx = taus[k] * vel[q, 0]
+                dy = taus[k] * vel[q, 1]
+                for i in range(lo[q], hi[q]):
+                    predicted[p, 0] = hits[i, 0] + dx
+                    predicted[p, 1] = hits[i, 1] + dy
+                    p += 1
+        prev_end = hi[q]
+    for i in range(prev_end, n):
+        fixed[f, 0], fixed[f, 1] = hits[i, 0], hits[i, 1]
+        f += 1
+    for q in range(c_lo.shape[0]):
+        for i in range(c_lo[q], c_hi[q]):
+            coasted_v[i, 0], coasted_v[i, 1] = c_vel[q, 0], c_vel[q, 1]
+        for k in range(nt):
+            dx = taus[k] * c_vel[q, 0]
+            dy = taus[k] * c_vel[q, 1]
+            for i in range(c_lo[q], c_hi[q]):
+                predicted[p, 0] = coasted[i, 0] + dx
+                predicted[p, 1] = coasted[i, 1] + dy
+                p += 1
+    return fixed, moving, moving_v, predicted, coasted_v
+
+
+@_jit
+def around_robot(moving, coasted, pred, x, y, c, s, lim_u, lim_w):
+    """tracking.around_robot: `moving`, `coasted`, then the predictions whose offset from
+    (x, y), turned into the robot's frame (u = c dx + s dy, w = -s dx + c dy), is beyond
+    lim_u along or lim_w across, stacked."""
+    nm = moving.shape[0]
+    nc = coasted.shape[0]
+    keep = np.zeros(pred.shape[0], dtype=np.bool_)
+    nk = 0
+    for i in range(pred.shape[0]):
+        dx = pred[i, 0] - x
+        dy = pred[i, 1] - y
+        u = c * dx + s * dy
+        w = -s * dx + c * dy
+        if abs(u) > lim_u or abs(w) > lim_w:
+            keep[i] = True
+            nk += 1
+    out = np.empty((nm + nc + nk, 2))
+    for i in range(nm):
+        out[i, 0], out[i, 1] = moving[i, 0], moving[i, 1]
+    for i in range(nc):
+        out[nm + i, 0], out[nm + i, 1] = coasted[i, 0], coasted[i, 1]
+    q = nm + nc
+    for i in range(pred.shape[0]):
+        if keep[i]:
+            out[q, 0], out[q, 1] = pred[i, 0], pred[i, 1]
+            q += 1
+    return out
+
+
+@_jit
+def shift_points(p, ox, oy, tx, ty, c, s, move):
+    """Shift.points (`move`: (c (x - ox) - s (y - oy) + tx, s (x - ox) + c (y - oy) + ty)) or
+    Shift.vectors (not `move`: (c x - s y, s x + c y)) of (N, 2) rows."""
+    out = np.empty_like(p)
+    for i in range(p.shape[0]):
+        if move:
+            dx = p[i, 0] - ox
+            dy = p[i, 1] - oy
+            out[i, 0] = (c * dx - s * dy) + tx
+            out[i, 1] = (s * dx + c * dy) + ty
+        else:
+            out[i, 0] = c * p[i, 0] - s * p[i, 1]
+            out[i, 1] = s * p[i, 0] + c * p[i, 1]
+    return out
+
+
+@_jit
+def shift_tracked(fixed, moving, predicted, coasted, velocities, moving_v, coasted_v, ox, oy, tx, ty, c, s):
+    """Tracked.shifted: the four point arrays moved (`shift_points`), the three velocity arrays
+    turned, in one call."""
+    return (
+        shift_points(fixed, ox, oy, tx, ty, c, s, True),
+        shift_points(moving, ox, oy, tx, ty, c, s, True),
+        shift_points(predicted, ox, oy, tx, ty, c, s, True),
+        shift_points(coasted, ox, oy, tx, ty, c, s, True),
+        shift_points(velocities, ox, oy, tx, ty, c, s, False),
+        shift_points(moving_v, ox, oy, tx, ty, c, s, False),
+        shift_points(coasted_v, ox, oy, tx, ty, c, s, False),
+    )
+
+
+@_jit
 def window_points(pts, scale, i0, j0, side):
     """LocalMap._window: of the points (newest first), the first in each of the side x side
     fine cells (floor(p * scale) - (i0, j0)) of the window, in the cells' order. Returns the
@@ -554,6 +793,17 @@ def warm_up() -> float:
     segments(p, np.zeros(1, dtype=np.bool_), 0.25)
     scan_arrays(phi, phi, np.zeros((2, 3)))
     scan_arrays(phi, phi, np.zeros((0, 3)))
+    ix = np.zeros(1, dtype=np.int64)
+    no = np.zeros(1, dtype=np.bool_)
+    hit_offsets(p, 0.0, 0.0)
+    clear_near(p, no, cell_keys(p, 0.12), 0.12)
+    mover_segments(p, no, 0.25, 0.8, p, 0.4)
+    any_in(no, ix, ix)
+    moved_on(p, ix, ix, p, 0.1)
+    tracked_arrays(p, ix, ix, p, no, p, ix, ix, p, v1)
+    around_robot(p, p, p, 0.0, 0.0, 1.0, 0.0, 0.5, 0.5)
+    shift_points(p, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, True)
+    shift_tracked(p, p, p, p, p, p, p, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
     window_points(p, 20.0, 0, 0, 4)
     off = np.zeros((1, 2), dtype=np.int64)
     closed_cells(p, off, 2, 4, 0, 0, 0.05, 0.04, off, off)

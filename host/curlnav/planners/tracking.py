@@ -27,6 +27,7 @@ scan tracks nothing: every hit is fixed.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -62,16 +63,16 @@ class Tracked:
         return np.vstack([self.fixed, self.moving, self.predicted])
 
     def shifted(self, shift: Shift) -> Tracked:
-        """The same, in another frame (points moved, velocities turned)."""
-        return Tracked(
-            shift.points(self.fixed),
-            shift.points(self.moving),
-            shift.points(self.predicted),
-            shift.vectors(self.velocities),
-            shift.vectors(self.moving_velocity),
-            shift.points(self.coasted),
-            shift.vectors(self.coasted_velocity),
-        )
+        """The same, in another frame (points moved, velocities turned: Shift.points and
+        Shift.vectors, all in one kernel call)."""
+        c, s = math.cos(shift.turn), math.sin(shift.turn)
+        (ox, oy), (tx, ty) = shift.origin, shift.to
+        fixed, moving, predicted, coasted, velocities, moving_v, coasted_v = kernels.shift_tracked(
+            _points(self.fixed), _points(self.moving), _points(self.predicted), _points(self.coasted),
+            _points(self.velocities), _points(self.moving_velocity), _points(self.coasted_velocity),
+            float(ox), float(oy), float(tx), float(ty), c, s,
+        )  # fmt: skip
+        return Tracked(fixed, moving, predicted, velocities, moving_v, coasted, coasted_v)
 
 
 MAX_SIDE = 12  # beams checked either side of a hit in the older scan
@@ -95,16 +96,19 @@ class MoverTracker:
         self.coast = coast
         self.near_old = near_old
         self.gap, self.max_size, self.min_speed = gap, max_size, min_speed
-        self._taus = np.linspace(0.0, horizon, 5)[1:, None, None]  # the horizon's moments
+        self._taus = np.linspace(0.0, horizon, 5)[1:].copy()  # the horizon's moments
         kernels.ensure_ready()  # compiled (or loaded) now, not in the first cycle
         self.reset()
 
     def reset(self) -> None:
         self.scans: deque[_Scan] = deque(maxlen=64)  # oldest first
         # last cycle's movers: centre, velocity, cycles tracked, hits, when last seen, when last
-        # seen moving (on free space, or at `min_speed` or more)
-        self.prev: list[tuple[np.ndarray, np.ndarray, int, np.ndarray, float, float]] = []
+        # seen moving (on free space, or at `min_speed` or more): (cx, cy, vx, vy, cycles, hits,
+        # seen, moved)
+        self.prev: list[tuple[float, float, float, float, int, np.ndarray, float, float]] = []
         self.prev_t: float | None = None
+        self._prev_centres = _NO_POINTS  # their centres, (len(prev), 2)
+        self._in_order = True  # the scans' times never went back since the reset
         self.range_max = math.inf
         self.moving_hits = 0  # hits taken for movers since the reset (a fixed world's run: 0)
 
@@ -123,105 +127,126 @@ class MoverTracker:
         self.range_max = float(range_max)
         now = _Scan(t, pose, angles, ranges, hits) if len(angles) >= 2 else None
         if now is not None:
+            if self.scans and t < self.scans[-1].t:
+                self._in_order = False
             self.scans.append(now)
         empty = np.empty((0, 2))
         if old is None:
             self.prev, self.prev_t = [], t
+            self._prev_centres = _NO_POINTS
             return Tracked(hits, empty, empty, empty)
         on_free = self._on_free_space(hits, old)
         if on_free.any():  # few: the near test only for those
-            on_free[on_free] = ~self._near(hits[on_free], old)
-        # Segments along the scan (consecutive hits closer than `gap`), all at once: each one's
-        # size, its centre, how many of its hits are on free space.
-        starts, size, centre, n_free = kernels.segments(hits, on_free, self.gap)
-        moving = np.zeros(len(hits), dtype=bool)
-        hit_v = np.zeros((len(hits), 2))
+            kernels.clear_near(hits, on_free, old.cells(self.near_old), self.near_old)
         dt = t - self.prev_t if self.prev_t is not None else 0.0
         gate = 0.4 + 2.5 * dt  # how far a mover's centre may go between two cycles, m
-        tracks, predicted, velocities = [], [empty], []
-        first = starts[:-1]
-        near_track = np.zeros(len(first), dtype=bool)
-        if self.prev and dt > 0:
-            old_centres = np.array([track[0] for track in self.prev])
-            gaps = np.hypot(*(centre[:, None, :] - old_centres[None]).transpose(2, 0, 1))
-            near_track = gaps.min(axis=1) < gate
-        # A mover: short enough to be one body, and enough of it on free space now, or the
-        # continuation of one. Only those segments are looked at one by one.
+        # Segments along the scan (consecutive hits closer than `gap`), all at once: each one's
+        # centre, how many of its hits are on free space, the nearest of last cycle's movers and
+        # whether it is within the gate. A mover: short enough to be one body, and enough of it
+        # on free space now, or the continuation of one. Only those segments are looked at one
+        # by one.
+        old_centres = self._prev_centres if self.prev and dt > 0 else _NO_POINTS
+        starts, centre, n_free, near_track, nearest, cands = kernels.mover_segments(
+            hits, on_free, self.gap, self.max_size, old_centres, gate
+        )
+        prev = self.prev if dt > 0 else []
+        if len(cands) == 0 and not prev:  # nothing moves (a fixed world's every cycle)
+            self.prev, self.prev_t = [], t
+            self._prev_centres = _NO_POINTS
+            return Tracked(hits.copy(), empty, empty, empty, empty, empty, empty)
+        tracks: list[tuple[float, float, float, float, int, np.ndarray, float, float]] = []
+        runs: list[tuple[int, int]] = []  # the mover segments' hits
+        velocities: list[tuple[float, float]] = []
+        fast: list[bool] = []  # at `min_speed` or more: predicted, and its hits given its velocity
         matched = set()
-        for k in np.flatnonzero((size <= self.max_size) & ((n_free >= 2) | near_track)):
-            a, b = int(starts[k]), int(starts[k + 1])
-            seg, c = hits[a:b], centre[k]
+        starts_l, n_free_l, near_l, nearest_l = starts.tolist(), n_free.tolist(), near_track.tolist(), nearest.tolist()
+        centres = centre.tolist()
+        for k in cands.tolist():
+            a, b = starts_l[k], starts_l[k + 1]
+            cx, cy = centres[k]
             match = None
-            if near_track[k]:
-                match = self.prev[int(np.argmin(gaps[k]))]
-                if n_free[k] < 2 and t - match[5] > self.coast:
+            if near_l[k]:
+                match = self.prev[nearest_l[k]]
+                if n_free_l[k] < 2 and t - match[7] > self.coast:
                     # a continuation with no sign of moving for `coast` s (no hit on free space,
                     # not its own speed): something standing there, a fixed one once taken
                     # for a mover by a scan that was off, or a mover that stopped
                     continue
-                matched.add(int(np.argmin(gaps[k])))
-            moving[a:b] = True
-            v, age, moved = np.zeros(2), 0, t
+                matched.add(nearest_l[k])
+            vx, vy, age, moved = 0.0, 0.0, 0, t
             if match is not None:
-                pc, pv, page = match[:3]
-                measured = (c - pc) / dt
-                v = measured if page == 0 else 0.5 * pv + 0.5 * measured
-                speed = math.hypot(*v)
+                pcx, pcy, pvx, pvy, page = match[:5]
+                mx, my = (cx - pcx) / dt, (cy - pcy) / dt
+                vx, vy = (mx, my) if page == 0 else (0.5 * pvx + 0.5 * mx, 0.5 * pvy + 0.5 * my)
+                speed = math.hypot(vx, vy)
                 if speed > 2.5:
-                    v *= 2.5 / speed
+                    scale = 2.5 / speed
+                    vx, vy = vx * scale, vy * scale
                 age = page + 1
-                if n_free[k] < 2 and speed < self.min_speed:
-                    moved = match[5]
-            tracks.append((c, v, age, seg, t, moved))
-            velocities.append(v)
-            if math.hypot(*v) >= self.min_speed:
-                hit_v[a:b] = v
-                predicted.append(self._ahead(seg, v))
-        coasted, coasted_v = [empty], [empty]
-        for j, (pc, pv, page, pseg, seen, moved) in enumerate(self.prev if dt > 0 else []):
-            if j in matched or page < 1 or math.hypot(*pv) < self.min_speed or t - seen > self.coast:
-                continue
-            seg = pseg + dt * pv
-            if now is not None and self._on_free_space(seg, now).any():
-                continue  # the scan sees through where it would be: it is not there
-            tracks.append((pc + dt * pv, pv, page, seg, seen, moved))
-            coasted.append(seg)
-            coasted_v.append(np.tile(pv, (len(seg), 1)))
-            predicted.append(self._ahead(seg, pv))
-        self.prev, self.prev_t = tracks, t
-        self.moving_hits += int(moving.sum())
-        return Tracked(
-            hits[~moving],
-            hits[moving],
-            _stacked(predicted),
-            np.array(velocities).reshape(-1, 2),
-            hit_v[moving],
-            _stacked(coasted),
-            _stacked(coasted_v),
+                if n_free_l[k] < 2 and speed < self.min_speed:
+                    moved = match[7]
+            tracks.append((cx, cy, vx, vy, age, hits[a:b], t, moved))
+            runs.append((a, b))
+            velocities.append((vx, vy))
+            fast.append(math.hypot(vx, vy) >= self.min_speed)
+        # Movers not seen this cycle, carried on at their velocity, unless the scan sees through
+        # where they would be now.
+        coasting = [
+            j
+            for j, (_, _, pvx, pvy, page, _, seen, _) in enumerate(prev)
+            if not (j in matched or page < 1 or math.hypot(pvx, pvy) < self.min_speed or t - seen > self.coast)
+        ]
+        coasted, c_lo, c_hi, c_vel = empty, _NO_INDEX, _NO_INDEX, _NO_POINTS
+        if coasting:
+            segs = [prev[j][5] for j in coasting]
+            sizes = np.array([len(seg) for seg in segs], dtype=np.int64)
+            c_hi = np.cumsum(sizes)
+            c_lo = c_hi - sizes
+            c_vel = np.array([prev[j][2:4] for j in coasting])
+            coasted = kernels.moved_on(_stacked(segs), c_lo, c_hi, c_vel, dt)
+            if now is not None:
+                seen_through = kernels.any_in(self._on_free_space(coasted, now), c_lo, c_hi)
+                if seen_through.any():  # it is not there
+                    keep = ~seen_through
+                    coasting = [j for j, kept in zip(coasting, keep.tolist()) if kept]
+                    rows = np.repeat(keep, sizes)
+                    coasted, sizes, c_vel = np.ascontiguousarray(coasted[rows]), sizes[keep], c_vel[keep]
+                    c_hi = np.cumsum(sizes)
+                    c_lo = c_hi - sizes
+            for q, j in enumerate(coasting):
+                pcx, pcy, pvx, pvy, page, _, seen, moved = prev[j]
+                seg = coasted[c_lo[q] : c_hi[q]]
+                tracks.append((pcx + dt * pvx, pcy + dt * pvy, pvx, pvy, page, seg, seen, moved))
+        lo_hi = np.array(runs, dtype=np.int64).reshape(-1, 2)
+        vel = np.array(velocities).reshape(-1, 2)
+        fixed, moving, moving_v, predicted, coasted_v = kernels.tracked_arrays(
+            hits,
+            np.ascontiguousarray(lo_hi[:, 0]),
+            np.ascontiguousarray(lo_hi[:, 1]),
+            vel,
+            np.array(fast, dtype=np.bool_),
+            coasted,
+            c_lo,
+            c_hi,
+            c_vel,
+            self._taus,
         )
-
-    def _ahead(self, seg: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Copies of a mover's hits where they will be at a few moments of the horizon."""
-        return (seg[None, :, :] + self._taus * v).reshape(-1, 2)
+        self.prev, self.prev_t = tracks, t
+        self._prev_centres = np.array([track[:2] for track in tracks]).reshape(-1, 2)
+        self.moving_hits += len(moving)
+        return Tracked(fixed, moving, predicted, vel, moving_v, coasted, coasted_v)
 
     def _scan_before(self, when: float):
         """The newest kept scan taken at or before `when` (the scans are kept in time order:
-        looked for from the newest)."""
-        for scan in reversed(self.scans):
+        found by bisection; looked for from the newest if a clock went back)."""
+        scans = self.scans
+        if self._in_order:
+            i = bisect.bisect_right(scans, when + 1e-9, key=_scan_time)
+            return scans[i - 1] if i else None
+        for scan in reversed(scans):
             if scan.t <= when + 1e-9:
                 return scan
         return None
-
-    def _near(self, hits: np.ndarray, old: _Scan) -> np.ndarray:
-        """Is each hit within about `near_old` of a hit of the old scan? (A beam grazing a post's
-        edge from the old pose can pass beside a point of it; the post's old hits are near.)"""
-        cells = old.cells(self.near_old)
-        if len(cells) == 0:
-            return np.zeros(len(hits), dtype=bool)
-        mine = np.floor(hits / self.near_old).astype(np.int64)
-        keys = (mine[:, 0] * _KEY)[:, None] + mine[:, 1][:, None] + _AROUND[None, :]  # the 9 cells round each
-        at = np.searchsorted(cells, keys).clip(0, len(cells) - 1)
-        return np.asarray((cells[at] == keys).any(axis=1))
 
     def _on_free_space(self, hits: np.ndarray, scan: _Scan) -> np.ndarray:
         """Was each hit's place seen free by `scan`: every beam passing within `free_margin` of
@@ -241,7 +266,8 @@ class MoverTracker:
         x, y, th = scan.ref
         hits = np.ascontiguousarray(hits, dtype=float).reshape(-1, 2)
         e = _NONE
-        bearing = np.arctan2(hits[:, 1] - y, hits[:, 0] - x)
+        dx, dy = kernels.hit_offsets(hits, x, y)
+        bearing = np.arctan2(dy, dx)  # numpy's (vectorised), as the kernels' callers all take it
         if scan.per_beam:
             dx, dy = kernels.beam_offsets(hits, bearing, scan.phi, scan.res, scan.ox, scan.oy)
             bearing = np.arctan2(dy, dx)
@@ -255,9 +281,13 @@ class MoverTracker:
 _TAU = 2 * math.pi
 _NONE = np.empty(0)
 _NO_POSES = np.empty((0, 3))
+_NO_POINTS = np.empty((0, 2))
+_NO_INDEX = np.empty(0, dtype=np.int64)
 assert MAX_SIDE == kernels.MAX_SIDE
-_KEY = 1_000_003  # a cell's key: ix * _KEY + iy
-_AROUND = np.array([dx * _KEY + dy for dx in (-1, 0, 1) for dy in (-1, 0, 1)], dtype=np.int64)
+
+
+def _scan_time(scan: _Scan) -> float:
+    return scan.t
 
 
 class _Scan:
@@ -307,9 +337,9 @@ class _Scan:
             self.ox, self.oy, self.th = poses[:, 0].copy(), poses[:, 1].copy(), poses[:, 2].copy()
             self.phi = phi
             self.pox, self.poy = pox, poy
-            self.ref = tuple(float(v) for v in poses[n // 2])
+            self.ref = tuple(poses[n // 2].tolist())
         else:
-            self.ref = tuple(float(v) for v in poses[:3])
+            self.ref = tuple(poses[:3].tolist())
         self._cells: np.ndarray | None = None
 
     def beam_towards(self, bearing: np.ndarray) -> np.ndarray:
@@ -325,8 +355,7 @@ class _Scan:
     def cells(self, cell: float) -> np.ndarray:
         """The sorted keys of the `cell`-sized cells its hits are in."""
         if self._cells is None:
-            c = np.floor(self.hits / cell).astype(np.int64)
-            self._cells = np.unique(c[:, 0] * _KEY + c[:, 1])
+            self._cells = kernels.cell_keys(self.hits, cell)
         return self._cells
 
 
@@ -339,10 +368,17 @@ def around_robot(tracked: Tracked, pose, half_length: float, half_width: float, 
     """The movers' hits now and their predictions, less the predictions within `keep_off` of
     the footprint at `pose`: a prediction over the robot would only pin it where the mover is
     going; it is the field round the rest that moves it out of the way."""
-    pred = tracked.predicted
-    if len(pred):
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        dx, dy = pred[:, 0] - pose[0], pred[:, 1] - pose[1]
-        u, w = c * dx + s * dy, -s * dx + c * dy
-        pred = pred[(np.abs(u) > half_length + keep_off) | (np.abs(w) > half_width + keep_off)]
-    return np.vstack([tracked.moving, tracked.coasted, pred])
+    moving, coasted, pred = tracked.moving, tracked.coasted, tracked.predicted
+    if not (len(moving) or len(coasted) or len(pred)):
+        return np.empty((0, 2))
+    heading = float(pose[2])
+    c, s = math.cos(heading), math.sin(heading)
+    return kernels.around_robot(
+        _points(moving), _points(coasted), _points(pred), float(pose[0]), float(pose[1]), c, s,
+        half_length + keep_off, half_width + keep_off,
+    )  # fmt: skip
+
+
+def _points(p: np.ndarray) -> np.ndarray:
+    """(N, 2) float64, C-contiguous (what the kernels take)."""
+    return np.ascontiguousarray(p, dtype=float).reshape(-1, 2)
