@@ -266,10 +266,22 @@ def side_clearance(pts, r, bound, half_length, half_width):
 
 
 @_jit
+def _mod_two_pi(v):
+    """v % TWO_PI (Python's: fmod, then + TWO_PI below 0), without the fmod's cost where
+    |v| < TWO_PI: there fmod(v, TWO_PI) is v itself. (At v = -0.0 it gives -0.0 for +0.0;
+    the callers round it to a beam's index, the same.)"""
+    if 0.0 <= v < TWO_PI:
+        return v
+    if -TWO_PI < v < 0.0:
+        return v + TWO_PI
+    return v % TWO_PI
+
+
+@_jit
 def _beam_towards(bearing, phi, res):
     """_Scan.beam_towards for one bearing."""
     n = phi.shape[0]
-    b = phi[0] + (bearing - phi[0] + 0.5 * res) % TWO_PI - 0.5 * res
+    b = phi[0] + _mod_two_pi(bearing - phi[0] + 0.5 * res) - 0.5 * res
     j = np.searchsorted(phi, b)
     if j < 1:
         j = 1
@@ -318,7 +330,7 @@ def on_free_space(hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, 
             dx = hx - ox[j]
             dy = hy - oy[j]
         else:
-            idx = np.int64(np.rint(((bearing[i] - th - a0) % TWO_PI) / res))
+            idx = np.int64(np.rint(_mod_two_pi(bearing[i] - th - a0) / res))
             dx = hx - x
             dy = hy - y
         r = math.sqrt(dx * dx + dy * dy)
@@ -422,11 +434,9 @@ def segments(hits, on_free, gap):
 
 
 @_jit
-def scan_arrays(ranges, angles, poses):
-    """tracking._Scan's arrays: the ranges with no return (NaN, inf) as +inf, padded MAX_SIDE
-    either side with -inf; with one pose per beam ((S, 3), else (0, 3)) each beam's world
-    direction (the headings unwrapped round the middle beam's, plus its angle), whether those
-    increase along the sweep, and the beams' starts padded with the end ones."""
+def padded_ranges(ranges):
+    """scan_arrays' ranges: no return (NaN, inf) as +inf, padded MAX_SIDE either side with
+    -inf."""
     n = ranges.shape[0]
     far = np.empty(n + 2 * MAX_SIDE)
     for i in range(MAX_SIDE):
@@ -435,6 +445,17 @@ def scan_arrays(ranges, angles, poses):
     for i in range(n):
         v = ranges[i]
         far[MAX_SIDE + i] = v if math.isfinite(v) else np.inf
+    return far
+
+
+@_jit
+def scan_arrays(ranges, angles, poses):
+    """tracking._Scan's arrays: the ranges with no return (NaN, inf) as +inf, padded MAX_SIDE
+    either side with -inf; with one pose per beam ((S, 3), else (0, 3)) each beam's world
+    direction (the headings unwrapped round the middle beam's, plus its angle), whether those
+    increase along the sweep, and the beams' starts padded with the end ones."""
+    n = ranges.shape[0]
+    far = padded_ranges(ranges)
     if poses.shape[0] != n or n == 0:
         return far, angles.copy(), False, np.empty(0), np.empty(0)
     phi = np.empty(n)
@@ -508,38 +529,80 @@ def clear_near(hits, on_free, cells, cell):
 
 
 @_jit
+def _run_sum(a):
+    """pairwise_sum, with the short runs (under 8: a plain sum from -0.0) summed here."""
+    n = a.shape[0]
+    if n < 8:
+        res = -0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    return pairwise_sum(a)
+
+
+@_jit
 def mover_segments(hits, on_free, gap, max_size, old_centres, gate):
-    """MoverTracker.update's segments (`segments`) and the ones that may be movers. For each
-    segment the nearest of last cycle's mover centres `old_centres` (np.hypot of the
-    differences; the first of equal ones, as np.argmin) and whether it is nearer than `gate`
-    (none without old centres); the segments that are short enough (size <= max_size) with 2
-    or more hits on free space or near a track, in order. Returns starts (and the end), centres,
-    hits on free space, near, nearest, the candidates' indices."""
-    starts, size, centre, n_free = segments(hits, on_free, gap)
-    ns = size.shape[0]
+    """MoverTracker.update's segments (those of `segments`) that may be movers: short enough
+    (size <= max_size), with 2 or more hits on free space or near one of last cycle's mover
+    centres `old_centres` (nearer than `gate`; the nearest by np.hypot of the differences, the
+    first of equal ones as np.argmin; none without old centres). A segment's centre is only
+    worked out when it is needed (there are old centres, or it is a candidate). Returns, for
+    the candidates in order, (a, b, hits on free space, near, nearest) with a:b the segment's
+    hits, and their centres."""
+    n = hits.shape[0]
     m = old_centres.shape[0]
-    near = np.zeros(ns, dtype=np.bool_)
-    nearest = np.zeros(ns, dtype=np.int64)
-    cands = np.empty(ns, dtype=np.int64)
+    cand = np.empty((n, 5), dtype=np.int64)
+    cand_centre = np.empty((n, 2))
     nc = 0
-    for k in range(ns):
-        if m:
-            best = math.hypot(centre[k, 0] - old_centres[0, 0], centre[k, 1] - old_centres[0, 1])
+    a = 0
+    while a < n:
+        b = a + 1
+        while b < n:
+            dx = hits[b, 0] - hits[b - 1, 0]
+            dy = hits[b, 1] - hits[b - 1, 1]
+            if math.sqrt(dx * dx + dy * dy) > gap:
+                break
+            b += 1
+        lo_x = hi_x = hits[a, 0]
+        lo_y = hi_y = hits[a, 1]
+        nf = 1 if on_free[a] else 0
+        for i in range(a + 1, b):
+            hx, hy = hits[i, 0], hits[i, 1]
+            lo_x = min(lo_x, hx)
+            hi_x = max(hi_x, hx)
+            lo_y = min(lo_y, hy)
+            hi_y = max(hi_y, hy)
+            if on_free[i]:
+                nf += 1
+        small = math.hypot(hi_x - lo_x, hi_y - lo_y) <= max_size
+        if m or (small and nf >= 2):
+            # np.add.reduceat's sum: the first, plus the pairwise sum of the rest
+            cx = (hits[a, 0] + _run_sum(hits[a + 1 : b, 0])) / (b - a)
+            cy = (hits[a, 1] + _run_sum(hits[a + 1 : b, 1])) / (b - a)
+            near = False
             bj = 0
-            if not math.isnan(best):
-                for j in range(1, m):
-                    g = math.hypot(centre[k, 0] - old_centres[j, 0], centre[k, 1] - old_centres[j, 1])
-                    if g < best or math.isnan(g):
-                        best = g
-                        bj = j
-                        if math.isnan(g):
-                            break
-            nearest[k] = bj
-            near[k] = best < gate
-        if size[k] <= max_size and (n_free[k] >= 2 or near[k]):
-            cands[nc] = k
-            nc += 1
-    return starts, centre, n_free, near, nearest, cands[:nc].copy()
+            if m:
+                best = math.hypot(cx - old_centres[0, 0], cy - old_centres[0, 1])
+                if not math.isnan(best):
+                    for j in range(1, m):
+                        g = math.hypot(cx - old_centres[j, 0], cy - old_centres[j, 1])
+                        if g < best or math.isnan(g):
+                            best = g
+                            bj = j
+                            if math.isnan(g):
+                                break
+                near = best < gate
+            if small and (nf >= 2 or near):
+                cand[nc, 0] = a
+                cand[nc, 1] = b
+                cand[nc, 2] = nf
+                cand[nc, 3] = 1 if near else 0
+                cand[nc, 4] = bj
+                cand_centre[nc, 0] = cx
+                cand_centre[nc, 1] = cy
+                nc += 1
+        a = b
+    return cand[:nc].copy(), cand_centre[:nc].copy()
 
 
 @_jit
@@ -795,6 +858,7 @@ def warm_up() -> float:
     scan_arrays(phi, phi, np.zeros((0, 3)))
     ix = np.zeros(1, dtype=np.int64)
     no = np.zeros(1, dtype=np.bool_)
+    padded_ranges(phi)
     hit_offsets(p, 0.0, 0.0)
     clear_near(p, no, cell_keys(p, 0.12), 0.12)
     mover_segments(p, no, 0.25, 0.8, p, 0.4)

@@ -102,6 +102,7 @@ class MoverTracker:
 
     def reset(self) -> None:
         self.scans: deque[_Scan] = deque(maxlen=64)  # oldest first
+        self._times: deque[float] = deque(maxlen=64)  # their times
         # last cycle's movers: centre, velocity, cycles tracked, hits, when last seen, when last
         # seen moving (on free space, or at `min_speed` or more): (cx, cy, vx, vy, cycles, hits,
         # seen, moved)
@@ -130,13 +131,14 @@ class MoverTracker:
             if self.scans and t < self.scans[-1].t:
                 self._in_order = False
             self.scans.append(now)
+            self._times.append(t)
         empty = np.empty((0, 2))
         if old is None:
             self.prev, self.prev_t = [], t
             self._prev_centres = _NO_POINTS
             return Tracked(hits, empty, empty, empty)
         on_free = self._on_free_space(hits, old)
-        if on_free.any():  # few: the near test only for those
+        if np.count_nonzero(on_free):  # few: the near test only for those
             kernels.clear_near(hits, on_free, old.cells(self.near_old), self.near_old)
         dt = t - self.prev_t if self.prev_t is not None else 0.0
         gate = 0.4 + 2.5 * dt  # how far a mover's centre may go between two cycles, m
@@ -146,11 +148,9 @@ class MoverTracker:
         # on free space now, or the continuation of one. Only those segments are looked at one
         # by one.
         old_centres = self._prev_centres if self.prev and dt > 0 else _NO_POINTS
-        starts, centre, n_free, near_track, nearest, cands = kernels.mover_segments(
-            hits, on_free, self.gap, self.max_size, old_centres, gate
-        )
+        cand, cand_centre = kernels.mover_segments(hits, on_free, self.gap, self.max_size, old_centres, gate)
         prev = self.prev if dt > 0 else []
-        if len(cands) == 0 and not prev:  # nothing moves (a fixed world's every cycle)
+        if len(cand) == 0 and not prev:  # nothing moves (a fixed world's every cycle)
             self.prev, self.prev_t = [], t
             self._prev_centres = _NO_POINTS
             return Tracked(hits.copy(), empty, empty, empty, empty, empty, empty)
@@ -159,20 +159,16 @@ class MoverTracker:
         velocities: list[tuple[float, float]] = []
         fast: list[bool] = []  # at `min_speed` or more: predicted, and its hits given its velocity
         matched = set()
-        starts_l, n_free_l, near_l, nearest_l = starts.tolist(), n_free.tolist(), near_track.tolist(), nearest.tolist()
-        centres = centre.tolist()
-        for k in cands.tolist():
-            a, b = starts_l[k], starts_l[k + 1]
-            cx, cy = centres[k]
+        for (a, b, n_free, near, nearest), (cx, cy) in zip(cand.tolist(), cand_centre.tolist()):
             match = None
-            if near_l[k]:
-                match = self.prev[nearest_l[k]]
-                if n_free_l[k] < 2 and t - match[7] > self.coast:
+            if near:
+                match = self.prev[nearest]
+                if n_free < 2 and t - match[7] > self.coast:
                     # a continuation with no sign of moving for `coast` s (no hit on free space,
                     # not its own speed): something standing there, a fixed one once taken
                     # for a mover by a scan that was off, or a mover that stopped
                     continue
-                matched.add(nearest_l[k])
+                matched.add(nearest)
             vx, vy, age, moved = 0.0, 0.0, 0, t
             if match is not None:
                 pcx, pcy, pvx, pvy, page = match[:5]
@@ -183,7 +179,7 @@ class MoverTracker:
                     scale = 2.5 / speed
                     vx, vy = vx * scale, vy * scale
                 age = page + 1
-                if n_free_l[k] < 2 and speed < self.min_speed:
+                if n_free < 2 and speed < self.min_speed:
                     moved = match[7]
             tracks.append((cx, cy, vx, vy, age, hits[a:b], t, moved))
             runs.append((a, b))
@@ -241,7 +237,7 @@ class MoverTracker:
         found by bisection; looked for from the newest if a clock went back)."""
         scans = self.scans
         if self._in_order:
-            i = bisect.bisect_right(scans, when + 1e-9, key=_scan_time)
+            i = bisect.bisect_right(self._times, when + 1e-9)
             return scans[i - 1] if i else None
         for scan in reversed(scans):
             if scan.t <= when + 1e-9:
@@ -263,19 +259,13 @@ class MoverTracker:
         # (a post coming into range is not a mover). Then the beams either side within
         # free_margin of the point (at least one, at most MAX_SIDE; outside the scan: -inf,
         # not free), each one's distance to the point from its own start.
-        x, y, th = scan.ref
         hits = np.ascontiguousarray(hits, dtype=float).reshape(-1, 2)
-        e = _NONE
-        dx, dy = kernels.hit_offsets(hits, x, y)
+        dx, dy = kernels.hit_offsets(hits, scan.ref[0], scan.ref[1])
         bearing = np.arctan2(dy, dx)  # numpy's (vectorised), as the kernels' callers all take it
         if scan.per_beam:
             dx, dy = kernels.beam_offsets(hits, bearing, scan.phi, scan.res, scan.ox, scan.oy)
             bearing = np.arctan2(dy, dx)
-        return kernels.on_free_space(
-            hits, bearing, x, y, th, scan.a0, scan.res, scan.far, scan.per_beam,
-            scan.phi if scan.per_beam else e, scan.ox if scan.per_beam else e, scan.oy if scan.per_beam else e,
-            scan.pox if scan.per_beam else e, scan.poy if scan.per_beam else e, self.free_margin, self.range_max,
-        )  # fmt: skip
+        return kernels.on_free_space(hits, bearing, *scan.free_args, self.free_margin, self.range_max)
 
 
 _TAU = 2 * math.pi
@@ -284,10 +274,6 @@ _NO_POSES = np.empty((0, 3))
 _NO_POINTS = np.empty((0, 2))
 _NO_INDEX = np.empty(0, dtype=np.int64)
 assert MAX_SIDE == kernels.MAX_SIDE
-
-
-def _scan_time(scan: _Scan) -> float:
-    return scan.t
 
 
 class _Scan:
@@ -311,6 +297,7 @@ class _Scan:
         "phi",
         "pox",
         "poy",
+        "free_args",
         "_cells",
     )
 
@@ -325,9 +312,13 @@ class _Scan:
             raise ValueError(f"beam poses must be one (x, y, heading) per beam ({n}, 3), got {poses.shape}")
         # the ranges with no return as infinitely far; with a pose per beam, each beam's world
         # direction (the headings unwrapped round the middle's) and start
-        per_beam = np.ascontiguousarray(poses) if poses.ndim == 2 else _NO_POSES
         ranges = np.ascontiguousarray(ranges, dtype=float)
-        self.far, phi, ordered, pox, poy = kernels.scan_arrays(ranges, np.ascontiguousarray(angles), per_beam)
+        if poses.ndim == 2:
+            self.far, phi, ordered, pox, poy = kernels.scan_arrays(
+                ranges, np.ascontiguousarray(angles), np.ascontiguousarray(poses)
+            )
+        else:
+            self.far, ordered = kernels.padded_ranges(ranges), False
         if poses.ndim == 2 and not ordered:
             # poses turning faster than the mirror (an estimate that jumped mid-sweep): the
             # beams are not in order, and the scan counts as taken from its middle beam's pose
@@ -340,6 +331,12 @@ class _Scan:
             self.ref = tuple(poses[n // 2].tolist())
         else:
             self.ref = tuple(poses[:3].tolist())
+        # what kernels.on_free_space takes of it, in its order
+        e = _NONE
+        self.free_args = (
+            *self.ref, self.a0, self.res, self.far, self.per_beam,
+            *((self.phi, self.ox, self.oy, self.pox, self.poy) if self.per_beam else (e, e, e, e, e)),
+        )  # fmt: skip
         self._cells: np.ndarray | None = None
 
     def beam_towards(self, bearing: np.ndarray) -> np.ndarray:
