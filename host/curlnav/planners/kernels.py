@@ -606,6 +606,31 @@ def mover_segments(hits, on_free, gap, max_size, old_centres, gate):
 
 
 @_jit
+def free_movers(
+    hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy, free_margin, range_max,
+    old_hits, cells, have_cells, near_old, gap, max_size, old_centres, gate,
+):  # fmt: skip
+    """MoverTracker.update's look at the hits against an older scan, in one call: which are on
+    free space (`on_free_space`, its arguments first), less those near a hit of that scan
+    (`clear_near`, with the scan's `cells`; when it has none yet (not `have_cells`) and a hit
+    needs them, made from `old_hits`: `cell_keys`), then the segments that may be movers
+    (`mover_segments`, its arguments last). Returns mover_segments' two arrays, the cells and
+    whether they are the scan's (known now)."""
+    on_free = on_free_space(
+        hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy, free_margin, range_max
+    )
+    for i in range(on_free.shape[0]):
+        if on_free[i]:  # few: the near test only when there are some
+            if not have_cells:
+                cells = cell_keys(old_hits, near_old)
+                have_cells = True
+            clear_near(hits, on_free, cells, near_old)
+            break
+    cand, cand_centre = mover_segments(hits, on_free, gap, max_size, old_centres, gate)
+    return cand, cand_centre, cells, have_cells
+
+
+@_jit
 def moved_on(segs, lo, hi, vel, dt):
     """Coasting movers' hits moved on by dt: rows lo[q]:hi[q] of `segs` plus dt * vel[q] (the
     product first, as pseg + dt * pv)."""
@@ -862,6 +887,11 @@ def warm_up() -> float:
     hit_offsets(p, 0.0, 0.0)
     clear_near(p, no, cell_keys(p, 0.12), 0.12)
     mover_segments(p, no, 0.25, 0.8, p, 0.4)
+    for per_beam in (True, False):
+        free_movers(
+            p, v1, 0.0, 0.0, 0.0, 0.0, 0.1, far, per_beam, phi, phi, phi, pad, pad, 0.12, 30.0,
+            p, ix, False, 0.12, 0.25, 0.8, p, 0.4,
+        )  # fmt: skip
     any_in(no, ix, ix)
     moved_on(p, ix, ix, p, 0.1)
     tracked_arrays(p, ix, ix, p, no, p, ix, ix, p, v1)

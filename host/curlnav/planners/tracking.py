@@ -137,18 +137,24 @@ class MoverTracker:
             self.prev, self.prev_t = [], t
             self._prev_centres = _NO_POINTS
             return Tracked(hits, empty, empty, empty)
-        on_free = self._on_free_space(hits, old)
-        if np.count_nonzero(on_free):  # few: the near test only for those
-            kernels.clear_near(hits, on_free, old.cells(self.near_old), self.near_old)
         dt = t - self.prev_t if self.prev_t is not None else 0.0
         gate = 0.4 + 2.5 * dt  # how far a mover's centre may go between two cycles, m
-        # Segments along the scan (consecutive hits closer than `gap`), all at once: each one's
-        # centre, how many of its hits are on free space, the nearest of last cycle's movers and
-        # whether it is within the gate. A mover: short enough to be one body, and enough of it
-        # on free space now, or the continuation of one. Only those segments are looked at one
-        # by one.
+        # Which hits are on free space (`_on_free_space`), less those near a hit of the old scan
+        # (`near_old`: a beam grazing a post's edge from the old pose can pass beside a point of
+        # it; the post's old hits are near). Then the segments along the scan (consecutive hits
+        # closer than `gap`), all at once: each one's size, how many of its hits are on free
+        # space, the nearest of last cycle's movers and whether it is within the gate. A mover:
+        # short enough to be one body, and enough of it on free space now, or the continuation
+        # of one. Only those segments are looked at one by one.
         old_centres = self._prev_centres if self.prev and dt > 0 else _NO_POINTS
-        cand, cand_centre = kernels.mover_segments(hits, on_free, self.gap, self.max_size, old_centres, gate)
+        have_cells = old._cells is not None
+        cand, cand_centre, cells, known = kernels.free_movers(
+            hits, self._bearings(hits, old), *old.free_args, self.free_margin, self.range_max,
+            old.hits, old._cells if have_cells else _NO_INDEX, have_cells, self.near_old,
+            self.gap, self.max_size, old_centres, gate,
+        )  # fmt: skip
+        if known:
+            old._cells = cells
         prev = self.prev if dt > 0 else []
         if len(cand) == 0 and not prev:  # nothing moves (a fixed world's every cycle)
             self.prev, self.prev_t = [], t
@@ -260,12 +266,20 @@ class MoverTracker:
         # free_margin of the point (at least one, at most MAX_SIDE; outside the scan: -inf,
         # not free), each one's distance to the point from its own start.
         hits = np.ascontiguousarray(hits, dtype=float).reshape(-1, 2)
+        bearing = self._bearings(hits, scan)
+        return kernels.on_free_space(hits, bearing, *scan.free_args, self.free_margin, self.range_max)
+
+    @staticmethod
+    def _bearings(hits: np.ndarray, scan: _Scan) -> np.ndarray:
+        """on_free_space's `bearing`: each hit's direction from the scan's start, or with a pose
+        per beam from the start of the beam found that way (numpy's arctan2, vectorised, as the
+        kernels' callers all take it)."""
         dx, dy = kernels.hit_offsets(hits, scan.ref[0], scan.ref[1])
-        bearing = np.arctan2(dy, dx)  # numpy's (vectorised), as the kernels' callers all take it
+        bearing = np.arctan2(dy, dx)
         if scan.per_beam:
             dx, dy = kernels.beam_offsets(hits, bearing, scan.phi, scan.res, scan.ox, scan.oy)
             bearing = np.arctan2(dy, dx)
-        return kernels.on_free_space(hits, bearing, *scan.free_args, self.free_margin, self.range_max)
+        return bearing
 
 
 _TAU = 2 * math.pi
@@ -305,38 +319,36 @@ class _Scan:
         self.t, self.hits = t, hits
         angles = np.asarray(angles, dtype=float)
         self.n = n = len(angles)
-        self.a0 = float(angles[0])
-        self.res = float(angles[-1] - angles[0]) / (n - 1)
+        first, last = float(angles[0]), float(angles[-1])
+        self.a0, self.res = a0, res = first, (last - first) / (n - 1)
         poses = np.asarray(pose, dtype=float)
-        if poses.ndim == 2 and poses.shape != (n, 3):
-            raise ValueError(f"beam poses must be one (x, y, heading) per beam ({n}, 3), got {poses.shape}")
+        ranges = np.ascontiguousarray(ranges, dtype=float)
+        e = _NONE
         # the ranges with no return as infinitely far; with a pose per beam, each beam's world
         # direction (the headings unwrapped round the middle's) and start
-        ranges = np.ascontiguousarray(ranges, dtype=float)
         if poses.ndim == 2:
+            if poses.shape != (n, 3):
+                raise ValueError(f"beam poses must be one (x, y, heading) per beam ({n}, 3), got {poses.shape}")
             self.far, phi, ordered, pox, poy = kernels.scan_arrays(
                 ranges, np.ascontiguousarray(angles), np.ascontiguousarray(poses)
             )
+            if not ordered:
+                # poses turning faster than the mirror (an estimate that jumped mid-sweep): the
+                # beams are not in order, and the scan counts as taken from its middle beam's pose
+                poses = poses[n // 2]
         else:
-            self.far, ordered = kernels.padded_ranges(ranges), False
-        if poses.ndim == 2 and not ordered:
-            # poses turning faster than the mirror (an estimate that jumped mid-sweep): the
-            # beams are not in order, and the scan counts as taken from its middle beam's pose
-            poses = poses[n // 2]
+            self.far = kernels.padded_ranges(ranges)
         self.per_beam = poses.ndim == 2
+        # free_args: what kernels.on_free_space takes of it, in its order
         if self.per_beam:
             self.ox, self.oy, self.th = poses[:, 0].copy(), poses[:, 1].copy(), poses[:, 2].copy()
             self.phi = phi
             self.pox, self.poy = pox, poy
             self.ref = tuple(poses[n // 2].tolist())
+            self.free_args = (*self.ref, a0, res, self.far, True, phi, self.ox, self.oy, pox, poy)
         else:
-            self.ref = tuple(poses[:3].tolist())
-        # what kernels.on_free_space takes of it, in its order
-        e = _NONE
-        self.free_args = (
-            *self.ref, self.a0, self.res, self.far, self.per_beam,
-            *((self.phi, self.ox, self.oy, self.pox, self.poy) if self.per_beam else (e, e, e, e, e)),
-        )  # fmt: skip
+            self.ref = ref = tuple(poses[:3].tolist())
+            self.free_args = (*ref, a0, res, self.far, False, e, e, e, e, e)
         self._cells: np.ndarray | None = None
 
     def beam_towards(self, bearing: np.ndarray) -> np.ndarray:
