@@ -238,7 +238,7 @@ class MoverTracker:
         self.moving_hits += len(moving)
         return Tracked(fixed, moving, predicted, vel, moving_v, coasted, coasted_v)
 
-    def _scan_before(self, when: float):
+    def _scan_before(self, when: float) -> _Scan | None:
         """The newest kept scan taken at or before `when` (the scans are kept in time order:
         found by bisection; looked for from the newest if a clock went back)."""
         scans = self.scans
@@ -286,6 +286,10 @@ _TAU = 2 * math.pi
 _NONE = np.empty(0)
 _NO_POSES = np.empty((0, 3))
 _NO_POINTS = np.empty((0, 2))
+# a scan's arguments of kernels.on_free_space: x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy
+_FreeArgs = tuple[
+    float, float, float, float, float, np.ndarray, bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
+]
 _NO_INDEX = np.empty(0, dtype=np.int64)
 assert MAX_SIDE == kernels.MAX_SIDE
 
@@ -344,11 +348,11 @@ class _Scan:
             self.ox, self.oy, self.th = poses[:, 0].copy(), poses[:, 1].copy(), poses[:, 2].copy()
             self.phi = phi
             self.pox, self.poy = pox, poy
-            self.ref = tuple(poses[n // 2].tolist())
-            self.free_args = (*self.ref, a0, res, self.far, True, phi, self.ox, self.oy, pox, poy)
+            self.ref = x, y, th = tuple(poses[n // 2].tolist())
+            self.free_args: _FreeArgs = (x, y, th, a0, res, self.far, True, phi, self.ox, self.oy, pox, poy)
         else:
-            self.ref = ref = tuple(poses[:3].tolist())
-            self.free_args = (*ref, a0, res, self.far, False, e, e, e, e, e)
+            self.ref = x, y, th = tuple(poses[:3].tolist())
+            self.free_args = (x, y, th, a0, res, self.far, False, e, e, e, e, e)
         self._cells: np.ndarray | None = None
 
     def beam_towards(self, bearing: np.ndarray) -> np.ndarray:

@@ -1,0 +1,432 @@
+"""The mover tracker's compiled loops (planners/kernels.py, after `scan_arrays`) against the
+numpy code they stand for, bit for bit, on random inputs and edge cases; and the whole
+`MoverTracker.update` against its numpy form on runs with movers (coasting, a step without a
+scan, a clock that goes back, one pose per scan and one per beam)."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from curlnav.bench.worlds import generate
+from curlnav.planners import kernels as K
+from curlnav.planners.base import Shift
+from curlnav.planners.tracking import MoverTracker, Tracked, _Scan, around_robot
+from curlnav.sim.sensors import Lidar
+
+TWO_PI = 2 * math.pi
+KEY = 1_000_003
+FIELDS = ("fixed", "moving", "predicted", "velocities", "moving_velocity", "coasted", "coasted_velocity")
+
+
+def same_bits(a, b) -> bool:
+    a, b = np.asarray(a), np.asarray(b)
+    if a.shape != b.shape or a.dtype != b.dtype:
+        return False
+    if a.dtype == np.float64:
+        return np.array_equal(a.view(np.uint64), b.view(np.uint64))
+    return np.array_equal(a, b)
+
+
+coords = st.floats(-20.0, 20.0, allow_nan=False, allow_subnormal=False)
+
+
+def point_arrays(max_size=60):
+    return st.integers(0, max_size).flatmap(lambda n: arrays(np.float64, (n, 2), elements=coords))
+
+
+def walk(rng, n, step=0.12):
+    """Hits along a scan: a random walk with jumps (segments of a few hits and gaps)."""
+    steps = rng.normal(0.0, step, (n, 2))
+    steps[rng.random(n) < 0.15] *= 20.0
+    return np.ascontiguousarray(np.cumsum(steps, axis=0))
+
+
+# --- the pieces ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "v",
+    [0.0, -0.0, 1.0, -1.0, TWO_PI, -TWO_PI, np.nextafter(TWO_PI, 0), -np.nextafter(TWO_PI, 0), 7.0, -7.0,
+     20.0, -20.0, 1e-300, -1e-300, 5e-324, -5e-324, math.inf, -math.inf, math.nan],
+)  # fmt: skip
+def test_mod_two_pi_is_pythons(v):
+    got, want = K._mod_two_pi(v), v % TWO_PI
+    if v == 0.0:  # -0.0 stays -0.0 (Python's gives +0.0): the same beam index either way
+        assert got == 0.0
+    else:
+        assert same_bits(np.float64(got), np.float64(want)), (v, got, want)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-40.0, 40.0, allow_nan=False))
+def test_mod_two_pi_matches_on_random_values(v):
+    got, want = K._mod_two_pi(v), v % TWO_PI
+    assert got == want or (v == 0.0 and got == 0.0)
+    if v != 0.0:
+        assert math.copysign(1.0, got) == math.copysign(1.0, want)
+
+
+@settings(max_examples=100, deadline=None)
+@given(point_arrays(), st.floats(-5, 5), st.floats(-5, 5))
+def test_hit_offsets(hits, x, y):
+    dx, dy = K.hit_offsets(np.ascontiguousarray(hits), x, y)
+    assert same_bits(dx, hits[:, 0] - x) and same_bits(dy, hits[:, 1] - y)
+
+
+def _unique_cells(hits, cell):
+    c = np.floor(hits / cell).astype(np.int64)
+    return np.unique(c[:, 0] * KEY + c[:, 1])
+
+
+def _near_reference(hits, old_hits, cell):
+    """MoverTracker._near as it was: the 9 cells round each hit looked up among the old
+    scan's."""
+    cells = _unique_cells(old_hits, cell)
+    if len(cells) == 0:
+        return np.zeros(len(hits), dtype=bool)
+    around = np.array([dx * KEY + dy for dx in (-1, 0, 1) for dy in (-1, 0, 1)], dtype=np.int64)
+    mine = np.floor(hits / cell).astype(np.int64)
+    keys = (mine[:, 0] * KEY)[:, None] + mine[:, 1][:, None] + around[None, :]
+    at = np.searchsorted(cells, keys).clip(0, len(cells) - 1)
+    return np.asarray((cells[at] == keys).any(axis=1))
+
+
+@settings(max_examples=100, deadline=None)
+@given(point_arrays(80), st.sampled_from([0.12, 0.05, 1.0]))
+def test_cell_keys_are_the_sorted_distinct_cells(hits, cell):
+    assert same_bits(K.cell_keys(np.ascontiguousarray(hits), cell), _unique_cells(hits, cell))
+
+
+@settings(max_examples=100, deadline=None)
+@given(point_arrays(50), point_arrays(50), st.integers(0, 2**31))
+def test_clear_near_unmarks_the_hits_near_old_ones(hits, old_hits, seed):
+    hits = np.ascontiguousarray(hits)
+    rng = np.random.default_rng(seed)
+    if len(old_hits) and len(hits):  # some hits right beside old ones
+        pick = rng.integers(0, len(old_hits), len(hits) // 2)
+        hits[: len(pick)] = old_hits[pick] + rng.normal(0.0, 0.1, (len(pick), 2))
+    on_free = rng.random(len(hits)) < 0.7
+    want = on_free.copy()
+    want[want] = ~_near_reference(hits[want], old_hits, 0.12)
+    got = on_free.copy()
+    K.clear_near(hits, got, K.cell_keys(np.ascontiguousarray(old_hits), 0.12), 0.12)
+    np.testing.assert_array_equal(got, want)
+
+
+def _candidates_reference(hits, on_free, gap, max_size, old_centres, gate):
+    """MoverTracker.update's numpy selection of the segments that may be movers."""
+    starts, size, centre, n_free = K.segments(hits, on_free, gap)
+    near = np.zeros(len(size), dtype=bool)
+    nearest = np.zeros(len(size), dtype=np.int64)
+    if len(old_centres):
+        gaps = np.hypot(*(centre[:, None, :] - old_centres[None]).transpose(2, 0, 1))
+        near = gaps.min(axis=1) < gate
+        nearest = gaps.argmin(axis=1)
+    ks = np.flatnonzero((size <= max_size) & ((n_free >= 2) | near))
+    cand = np.array([[starts[k], starts[k + 1], n_free[k], near[k], nearest[k]] for k in ks], dtype=np.int64)
+    return cand.reshape(-1, 5), centre[ks].reshape(-1, 2)
+
+
+def test_segments_kernel_sums_like_numpy():
+    """segments' centres (which mover_segments gives for its candidates) are np.add.reduceat's."""
+    rng = np.random.default_rng(3)
+    hits = walk(rng, 400, step=0.05)
+    starts, _, centre, _ = K.segments(hits, np.zeros(400, dtype=bool), 0.25)
+    counts = np.diff(starts)
+    assert counts.max() > 20  # long segments: the pairwise sum's blocks are used
+    assert same_bits(centre, np.add.reduceat(hits, starts[:-1], axis=0) / counts[:, None])
+
+
+@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("tracks", [0, 1, 4])
+def test_mover_segments_match_the_numpy_selection(seed, tracks):
+    rng = np.random.default_rng(seed)
+    n = [0, 1, 2, 7, 50, 300][seed % 6]
+    hits = walk(rng, n, step=[0.05, 0.12, 0.3][seed % 3])
+    on_free = rng.random(n) < [0.0, 0.3, 0.9][seed % 3]
+    old_centres = hits[rng.integers(0, n, tracks)] + rng.normal(0, 0.3, (tracks, 2)) if n else np.empty((0, 2))
+    old_centres = np.ascontiguousarray(old_centres.reshape(-1, 2))
+    got = K.mover_segments(hits, on_free, 0.25, 0.8, old_centres, 0.65)
+    want = _candidates_reference(hits, on_free, 0.25, 0.8, old_centres, 0.65)
+    assert same_bits(got[0], want[0]) and same_bits(got[1], want[1])
+    if n >= 50 and on_free.mean() > 0.5:
+        assert len(got[0])  # the test looks at candidates
+
+
+def test_mover_segments_nearest_is_the_first_of_equal_ones():
+    hits = np.array([[0.0, 0.0], [0.1, 0.0], [0.2, 0.0]])
+    centres = np.array([[0.1, 1.0], [0.1, -1.0], [0.1, 0.5]])  # the first two equally far
+    cand, _ = K.mover_segments(hits, np.zeros(3, dtype=bool), 0.25, 0.8, centres, 1.2)
+    assert cand.tolist() == [[0, 3, 0, 1, 2]]
+    cand, _ = K.mover_segments(hits, np.zeros(3, dtype=bool), 0.25, 0.8, centres[:2].copy(), 1.2)
+    assert cand.tolist() == [[0, 3, 0, 1, 0]]
+    cand, _ = K.mover_segments(hits, np.zeros(3, dtype=bool), 0.25, 0.8, centres[:2].copy(), 0.5)
+    assert cand.tolist() == []  # not near, no hit on free space
+
+
+def test_moved_on_and_any_in():
+    rng = np.random.default_rng(0)
+    segs = rng.normal(size=(9, 2))
+    lo, hi = np.array([0, 4, 5], dtype=np.int64), np.array([4, 5, 9], dtype=np.int64)
+    vel = rng.normal(size=(3, 2))
+    got = K.moved_on(segs, lo, hi, vel, 0.1)
+    want = np.vstack([segs[a:b] + 0.1 * vel[q] for q, (a, b) in enumerate(zip(lo, hi))])
+    assert same_bits(got, want)
+    flags = np.zeros(9, dtype=bool)
+    flags[4] = True
+    assert K.any_in(flags, lo, hi).tolist() == [False, True, False]
+    assert K.any_in(flags, lo[:0], hi[:0]).tolist() == []
+
+
+def _split_reference(hits, runs, vel, fast, coasted_parts, coasted_vel, taus):
+    moving = np.zeros(len(hits), dtype=bool)
+    hit_v = np.zeros((len(hits), 2))
+    predicted = [np.empty((0, 2))]
+    for (a, b), v, f in zip(runs, vel, fast):
+        moving[a:b] = True
+        if f:
+            hit_v[a:b] = v
+            predicted.append((hits[a:b][None] + taus[:, None, None] * v).reshape(-1, 2))
+    coasted_v = [np.empty((0, 2))]
+    for seg, v in zip(coasted_parts, coasted_vel):
+        coasted_v.append(np.tile(v, (len(seg), 1)))
+        predicted.append((seg[None] + taus[:, None, None] * v).reshape(-1, 2))
+    return hits[~moving], hits[moving], hit_v[moving], np.vstack(predicted), np.vstack(coasted_v)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_tracked_arrays_split_like_numpy(seed):
+    rng = np.random.default_rng(seed)
+    n = [0, 3, 40, 200][seed % 4]
+    hits = rng.normal(size=(n, 2))
+    cuts = np.sort(rng.choice(n + 1, size=min(n + 1, 2 * (seed % 3)), replace=False)) if n else np.empty(0, int)
+    runs = [(int(a), int(b)) for a, b in zip(cuts[::2], cuts[1::2]) if b > a]
+    vel = rng.normal(size=(len(runs), 2))
+    fast = rng.random(len(runs)) < 0.6
+    parts = [rng.normal(size=(int(k), 2)) for k in rng.integers(1, 6, seed % 3)]
+    cvel = rng.normal(size=(len(parts), 2))
+    taus = np.linspace(0.0, 1.0, 5)[1:].copy()
+    sizes = np.array([len(p) for p in parts], dtype=np.int64)
+    c_hi = np.cumsum(sizes)
+    got = K.tracked_arrays(
+        hits, np.array([a for a, _ in runs], dtype=np.int64), np.array([b for _, b in runs], dtype=np.int64),
+        vel.reshape(-1, 2), fast, np.vstack([np.empty((0, 2))] + parts), c_hi - sizes, c_hi, cvel.reshape(-1, 2), taus,
+    )  # fmt: skip
+    want = _split_reference(hits, runs, vel, fast, parts, cvel, taus)
+    for g, w in zip(got, want):
+        assert same_bits(g, w)
+
+
+def _around_reference(tracked, pose, half_length, half_width, keep_off=0.3):
+    pred = tracked.predicted
+    if len(pred):
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        dx, dy = pred[:, 0] - pose[0], pred[:, 1] - pose[1]
+        u, w = c * dx + s * dy, -s * dx + c * dy
+        pred = pred[(np.abs(u) > half_length + keep_off) | (np.abs(w) > half_width + keep_off)]
+    return np.vstack([tracked.moving, tracked.coasted, pred])
+
+
+@settings(max_examples=100, deadline=None)
+@given(point_arrays(10), point_arrays(10), point_arrays(40), st.floats(-3, 3), st.floats(-3, 3), st.floats(-7, 7))
+def test_around_robot_is_the_numpy_filter(moving, coasted, predicted, x, y, heading):
+    e = np.empty((0, 2))
+    tracked = Tracked(e, moving, predicted / 10.0, e, e, coasted)
+    pose = np.array([x, y, heading]) / 10.0
+    assert same_bits(around_robot(tracked, pose, 0.254, 0.215), _around_reference(tracked, pose, 0.254, 0.215))
+
+
+def _shift_points_reference(shift, p):
+    c, s = math.cos(shift.turn), math.sin(shift.turn)
+    v = np.asarray(p, dtype=float).reshape(-1, 2) - shift.origin
+    return np.column_stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]]) + shift.to
+
+
+def _shift_vectors_reference(shift, v):
+    c, s = math.cos(shift.turn), math.sin(shift.turn)
+    v = np.asarray(v, dtype=float).reshape(-1, 2)
+    return np.column_stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]])
+
+
+@settings(max_examples=100, deadline=None)
+@given(point_arrays(30), coords, coords, coords, coords, st.floats(-7, 7))
+def test_shift_points_vectors_and_inverse(p, ox, oy, tx, ty, turn):
+    shift = Shift((ox, oy), (tx, ty), turn)
+    assert same_bits(shift.points(p), _shift_points_reference(shift, p))
+    assert same_bits(shift.vectors(p), _shift_vectors_reference(shift, p))
+    back = shift.inverse()
+    assert back == Shift((tx, ty), (ox, oy), -turn)
+    np.testing.assert_allclose(back.points(shift.points(p)), p.reshape(-1, 2), atol=1e-9)
+
+
+def test_shift_takes_lists_and_single_points():
+    shift = Shift((1.0, 2.0), (0.0, 0.0), 0.5)
+    assert same_bits(shift.points([3.0, 4.0]), _shift_points_reference(shift, [3.0, 4.0]))
+    assert shift.vectors(np.empty((0, 2))).shape == (0, 2)
+    signs = Shift((0.0, 0.0), (0.0, 0.0), 0.0).vectors(np.array([[-0.0, -0.0]]))
+    assert same_bits(signs, _shift_vectors_reference(Shift((0.0, 0.0), (0.0, 0.0), 0.0), [[-0.0, -0.0]]))
+
+
+def test_tracked_shifted_is_shift_on_each_field():
+    rng = np.random.default_rng(5)
+    tracked = Tracked(*(rng.normal(size=(k, 2)) for k in (30, 6, 24, 2, 6, 3, 3)))
+    shift = Shift((0.3, -1.2), (7.0, 2.0), 0.8)
+    moved = tracked.shifted(shift)
+    for name in FIELDS:
+        ref = _shift_vectors_reference if "veloc" in name else _shift_points_reference
+        assert same_bits(getattr(moved, name), ref(shift, getattr(tracked, name))), name
+
+
+# --- the whole update against its numpy form --------------------------------------------
+
+
+class NumpyTracker(MoverTracker):
+    """MoverTracker.update as it was written in numpy (the same decisions), for reference."""
+
+    def reset(self) -> None:
+        super().reset()
+        self.ref_prev: list = []
+
+    def update(self, t, pose, angles, ranges, hits, range_max=math.inf):
+        hits = np.ascontiguousarray(hits, dtype=float).reshape(-1, 2)
+        old = None
+        for scan in reversed(self.scans):
+            if scan.t <= t - self.lookback + 1e-9:
+                old = scan
+                break
+        if old is None and self.scans and self.scans[0].t <= t - self.min_lookback + 1e-9:
+            old = self.scans[0]
+        self.range_max = float(range_max)
+        now = _Scan(t, pose, angles, ranges, hits) if len(angles) >= 2 else None
+        if now is not None:
+            self.scans.append(now)
+        empty = np.empty((0, 2))
+        if old is None:
+            self.ref_prev, self.prev_t = [], t
+            return Tracked(hits, empty, empty, empty)
+        on_free = self._on_free_space(hits, old)
+        if on_free.any():
+            on_free[on_free] = ~_near_reference(hits[on_free], old.hits, self.near_old)
+        starts, size, centre, n_free = K.segments(hits, on_free, self.gap)
+        moving = np.zeros(len(hits), dtype=bool)
+        hit_v = np.zeros((len(hits), 2))
+        dt = t - self.prev_t if self.prev_t is not None else 0.0
+        gate = 0.4 + 2.5 * dt
+        tracks, predicted, velocities = [], [empty], []
+        near_track = np.zeros(len(starts) - 1, dtype=bool)
+        taus = np.linspace(0.0, self.horizon, 5)[1:, None, None]
+        if self.ref_prev and dt > 0:
+            old_centres = np.array([track[0] for track in self.ref_prev])
+            gaps = np.hypot(*(centre[:, None, :] - old_centres[None]).transpose(2, 0, 1))
+            near_track = gaps.min(axis=1) < gate
+        matched = set()
+        for k in np.flatnonzero((size <= self.max_size) & ((n_free >= 2) | near_track)):
+            a, b = int(starts[k]), int(starts[k + 1])
+            seg, c = hits[a:b], centre[k]
+            match = None
+            if near_track[k]:
+                match = self.ref_prev[int(np.argmin(gaps[k]))]
+                if n_free[k] < 2 and t - match[5] > self.coast:
+                    continue
+                matched.add(int(np.argmin(gaps[k])))
+            moving[a:b] = True
+            v, age, moved = np.zeros(2), 0, t
+            if match is not None:
+                pc, pv, page = match[:3]
+                measured = (c - pc) / dt
+                v = measured if page == 0 else 0.5 * pv + 0.5 * measured
+                speed = math.hypot(*v)
+                if speed > 2.5:
+                    v *= 2.5 / speed
+                age = page + 1
+                if n_free[k] < 2 and speed < self.min_speed:
+                    moved = match[5]
+            tracks.append((c, v, age, seg, t, moved))
+            velocities.append(v)
+            if math.hypot(*v) >= self.min_speed:
+                hit_v[a:b] = v
+                predicted.append((seg[None] + taus * v).reshape(-1, 2))
+        coasted, coasted_v = [empty], [empty]
+        for j, (pc, pv, page, pseg, seen, moved) in enumerate(self.ref_prev if dt > 0 else []):
+            if j in matched or page < 1 or math.hypot(*pv) < self.min_speed or t - seen > self.coast:
+                continue
+            seg = pseg + dt * pv
+            if now is not None and self._on_free_space(seg, now).any():
+                continue
+            tracks.append((pc + dt * pv, pv, page, seg, seen, moved))
+            coasted.append(seg)
+            coasted_v.append(np.tile(pv, (len(seg), 1)))
+            predicted.append((seg[None] + taus * pv).reshape(-1, 2))
+        self.ref_prev, self.prev_t = tracks, t
+        self.moving_hits += int(moving.sum())
+        return Tracked(
+            hits[~moving], hits[moving], np.vstack(predicted), np.array(velocities).reshape(-1, 2),
+            hit_v[moving], np.vstack(coasted), np.vstack(coasted_v),
+        )  # fmt: skip
+
+
+def _drive(nav, per_beam: bool, steps: int, dt: float, seed: int):
+    """A robot driving up a moving-obstacle world from its start, weaving, one cycle every
+    `dt` (one cycle without a scan, and the clock going back once): each cycle's (t, pose,
+    angles, ranges, hits, range_max)."""
+    lidar = Lidar(fov_deg=240.0, steps=341, max_range_m=5.6, range_noise_m=0.01, dropout=0.02, seed=seed)
+    rng = np.random.default_rng(seed)
+    t = 3.0  # clocks start at uptime
+    pose = np.array(nav.start, dtype=float)
+    for k in range(steps):
+        t += dt if k != steps // 2 else -0.35
+        th = pose[2] + 0.3 * rng.normal()
+        pose = pose + np.array([0.5 * dt * math.cos(th), 0.5 * dt * math.sin(th), 0.1 * rng.normal()])
+        if per_beam:  # turning during the sweep
+            poses = np.array([pose + np.array([0.0, 0.5 * o, 0.8 * o]) for o in lidar.beam_offsets_s])
+            ranges = lidar.sweep(nav.world, poses, t - lidar.period_s)
+            at = poses
+        else:
+            ranges = lidar.scan(nav.world, pose, t)
+            at = pose
+        if k == steps // 3:
+            yield t, at, np.empty(0), np.empty(0), np.empty((0, 2)), lidar.max_range_m
+        else:
+            yield t, at, lidar.angles, ranges, lidar.hits(ranges, at), lidar.max_range_m
+
+
+@pytest.mark.parametrize("per_beam", [False, True])
+@pytest.mark.parametrize("index", [0, 3, 5])
+def test_update_is_the_numpy_trackers_bit_for_bit(per_beam, index):
+    nav = generate("dynamic", 6, seed=1)[index]
+    fast, ref = MoverTracker(), NumpyTracker()
+    movers = coasts = 0
+    for args in _drive(nav, per_beam, steps=90, dt=0.1, seed=index):
+        got, want = fast.update(*args), ref.update(*args)
+        for name in FIELDS:
+            assert same_bits(getattr(got, name), getattr(want, name)), (name, args[0])
+        assert fast.moving_hits == ref.moving_hits
+        assert [tr[:2] for tr in fast.prev] == [tuple(tr[0].tolist()) for tr in ref.ref_prev]
+        movers += len(got.moving)
+        coasts += len(got.coasted)
+    assert movers > 0  # the runs have movers in them
+
+
+def test_update_coasts_a_mover_gone_out_of_sight_like_numpy():
+    """A mover followed for a while that goes round behind the robot, where the LIDAR is
+    blind: carried on, as the numpy tracker does it, with its predictions."""
+    from curlnav.sim.world import World
+
+    lidar = Lidar(fov_deg=240.0, steps=341, max_range_m=5.6)
+    fast, ref = MoverTracker(), NumpyTracker()
+    pose = np.array([0.0, 0.0, 0.0])
+    coasted = 0
+    for k in range(32):
+        t = 1.0 + 0.1 * k
+        world = World(circles=[[1.5 - 1.0 * (t - 1.0), 1.2, 0.15], [3.0, -1.0, 0.2]])
+        ranges = lidar.scan(world, pose, t)
+        args = (t, pose, lidar.angles, ranges, lidar.hits(ranges, pose), lidar.max_range_m)
+        got, want = fast.update(*args), ref.update(*args)
+        for name in FIELDS:
+            assert same_bits(getattr(got, name), getattr(want, name)), (name, t)
+        coasted += len(got.coasted)
+    assert coasted > 0
