@@ -73,8 +73,10 @@ def test_mod_two_pi_matches_on_random_values(v):
 @settings(max_examples=100, deadline=None)
 @given(point_arrays(), st.floats(-5, 5), st.floats(-5, 5))
 def test_hit_offsets(hits, x, y):
-    dx, dy = K.hit_offsets(np.ascontiguousarray(hits), x, y)
-    assert same_bits(dx, hits[:, 0] - x) and same_bits(dy, hits[:, 1] - y)
+    out = np.full((2, len(hits) + 3), 7.0)
+    K.hit_offsets(np.ascontiguousarray(hits), x, y, out)
+    assert same_bits(out[0, : len(hits)], hits[:, 0] - x) and same_bits(out[1, : len(hits)], hits[:, 1] - y)
+    assert (out[:, len(hits) :] == 7.0).all()
 
 
 def _unique_cells(hits, cell):
@@ -131,6 +133,13 @@ def _candidates_reference(hits, on_free, gap, max_size, old_centres, gate):
     return cand.reshape(-1, 5), centre[ks].reshape(-1, 2)
 
 
+def _mover_segments(hits, on_free, gap, max_size, old_centres, gate):
+    cand = np.full((len(hits), 5), -1, dtype=np.int64)
+    centre = np.full((len(hits), 2), np.nan)
+    nc = K.mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, centre)
+    return cand[:nc], centre[:nc]
+
+
 def test_segments_kernel_sums_like_numpy():
     """segments' centres (which mover_segments gives for its candidates) are np.add.reduceat's."""
     rng = np.random.default_rng(3)
@@ -150,7 +159,7 @@ def test_mover_segments_match_the_numpy_selection(seed, tracks):
     on_free = rng.random(n) < [0.0, 0.3, 0.9][seed % 3]
     old_centres = hits[rng.integers(0, n, tracks)] + rng.normal(0, 0.3, (tracks, 2)) if n else np.empty((0, 2))
     old_centres = np.ascontiguousarray(old_centres.reshape(-1, 2))
-    got = K.mover_segments(hits, on_free, 0.25, 0.8, old_centres, 0.65)
+    got = _mover_segments(hits, on_free, 0.25, 0.8, old_centres, 0.65)
     want = _candidates_reference(hits, on_free, 0.25, 0.8, old_centres, 0.65)
     assert same_bits(got[0], want[0]) and same_bits(got[1], want[1])
     if n >= 50 and on_free.mean() > 0.5:
@@ -160,11 +169,11 @@ def test_mover_segments_match_the_numpy_selection(seed, tracks):
 def test_mover_segments_nearest_is_the_first_of_equal_ones():
     hits = np.array([[0.0, 0.0], [0.1, 0.0], [0.2, 0.0]])
     centres = np.array([[0.1, 1.0], [0.1, -1.0], [0.1, 0.5]])  # the first two equally far
-    cand, _ = K.mover_segments(hits, np.zeros(3, dtype=bool), 0.25, 0.8, centres, 1.2)
+    cand, _ = _mover_segments(hits, np.zeros(3, dtype=bool), 0.25, 0.8, centres, 1.2)
     assert cand.tolist() == [[0, 3, 0, 1, 2]]
-    cand, _ = K.mover_segments(hits, np.zeros(3, dtype=bool), 0.25, 0.8, centres[:2].copy(), 1.2)
+    cand, _ = _mover_segments(hits, np.zeros(3, dtype=bool), 0.25, 0.8, centres[:2].copy(), 1.2)
     assert cand.tolist() == [[0, 3, 0, 1, 0]]
-    cand, _ = K.mover_segments(hits, np.zeros(3, dtype=bool), 0.25, 0.8, centres[:2].copy(), 0.5)
+    cand, _ = _mover_segments(hits, np.zeros(3, dtype=bool), 0.25, 0.8, centres[:2].copy(), 0.5)
     assert cand.tolist() == []  # not near, no hit on free space
 
 

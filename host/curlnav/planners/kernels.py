@@ -478,16 +478,12 @@ def scan_arrays(ranges, angles, poses):
 
 
 @_jit
-def hit_offsets(hits, x, y):
-    """Each hit less (x, y), as two contiguous runs (dx, dy): hits[:, 0] - x, hits[:, 1] - y,
-    the arguments of MoverTracker._on_free_space's np.arctan2 (numpy's, vectorised)."""
-    n = hits.shape[0]
-    dx = np.empty(n)
-    dy = np.empty(n)
-    for i in range(n):
-        dx[i] = hits[i, 0] - x
-        dy[i] = hits[i, 1] - y
-    return dx, dy
+def hit_offsets(hits, x, y, out):
+    """Each hit less (x, y), into the rows of `out` (2, >= len(hits)): hits[:, 0] - x and
+    hits[:, 1] - y, the arguments of MoverTracker._bearings' np.arctan2 (numpy's, vectorised)."""
+    for i in range(hits.shape[0]):
+        out[0, i] = hits[i, 0] - x
+        out[1, i] = hits[i, 1] - y
 
 
 @_jit
@@ -543,18 +539,17 @@ def _run_sum(a):
 
 
 @_jit
-def mover_segments(hits, on_free, gap, max_size, old_centres, gate):
+def mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre):
     """MoverTracker.update's segments (those of `segments`) that may be movers: short enough
     (size <= max_size), with 2 or more hits on free space or near one of last cycle's mover
     centres `old_centres` (nearer than `gate`; the nearest by np.hypot of the differences, the
     first of equal ones as np.argmin; none without old centres). A segment's centre is only
-    worked out when it is needed (there are old centres, or it is a candidate). Returns, for
-    the candidates in order, (a, b, hits on free space, near, nearest) with a:b the segment's
-    hits, and their centres."""
+    worked out when it is needed (there are old centres, or it is a candidate). Writes, for
+    the candidates in order, (a, b, hits on free space, near, nearest) into the rows of `cand`
+    (int64, (>= len(hits), 5)), with a:b the segment's hits, and their centres into
+    `cand_centre`; returns how many there are."""
     n = hits.shape[0]
     m = old_centres.shape[0]
-    cand = np.empty((n, 5), dtype=np.int64)
-    cand_centre = np.empty((n, 2))
     nc = 0
     a = 0
     while a < n:
@@ -604,20 +599,20 @@ def mover_segments(hits, on_free, gap, max_size, old_centres, gate):
                 cand_centre[nc, 1] = cy
                 nc += 1
         a = b
-    return cand[:nc].copy(), cand_centre[:nc].copy()
+    return nc
 
 
 @_jit
 def free_movers(
     hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy, free_margin, range_max,
-    old_hits, cells, have_cells, near_old, gap, max_size, old_centres, gate,
+    old_hits, cells, have_cells, near_old, gap, max_size, old_centres, gate, cand, cand_centre,
 ):  # fmt: skip
     """MoverTracker.update's look at the hits against an older scan, in one call: which are on
     free space (`on_free_space`, its arguments first), less those near a hit of that scan
     (`clear_near`, with the scan's `cells`; when it has none yet (not `have_cells`) and a hit
     needs them, made from `old_hits`: `cell_keys`), then the segments that may be movers
-    (`mover_segments`, its arguments last). Returns mover_segments' two arrays, the cells and
-    whether they are the scan's (known now)."""
+    (`mover_segments`, its arguments last). Returns how many candidates it wrote, the cells
+    and whether they are the scan's (known now)."""
     on_free = on_free_space(
         hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy, free_margin, range_max
     )
@@ -628,8 +623,8 @@ def free_movers(
                 have_cells = True
             clear_near(hits, on_free, cells, near_old)
             break
-    cand, cand_centre = mover_segments(hits, on_free, gap, max_size, old_centres, gate)
-    return cand, cand_centre, cells, have_cells
+    nc = mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre)
+    return nc, cells, have_cells
 
 
 @_jit
@@ -888,13 +883,14 @@ def warm_up() -> float:
     ix = np.zeros(1, dtype=np.int64)
     no = np.zeros(1, dtype=np.bool_)
     padded_ranges(phi)
-    hit_offsets(p, 0.0, 0.0)
+    hit_offsets(p, 0.0, 0.0, np.zeros((2, 1)))
+    cand = np.zeros((1, 5), dtype=np.int64)
     clear_near(p, no, cell_keys(p, 0.12), 0.12)
-    mover_segments(p, no, 0.25, 0.8, p, 0.4)
+    mover_segments(p, no, 0.25, 0.8, p, 0.4, cand, p)
     for per_beam in (True, False):
         free_movers(
             p, v1, 0.0, 0.0, 0.0, 0.0, 0.1, far, per_beam, phi, phi, phi, pad, pad, 0.12, 30.0,
-            p, ix, False, 0.12, 0.25, 0.8, p, 0.4,
+            p, ix, False, 0.12, 0.25, 0.8, p, 0.4, cand, p,
         )  # fmt: skip
     any_in(no, ix, ix)
     moved_on(p, ix, ix, p, 0.1)

@@ -98,6 +98,11 @@ class MoverTracker:
         self.gap, self.max_size, self.min_speed = gap, max_size, min_speed
         self._taus = np.linspace(0.0, horizon, 5)[1:].copy()  # the horizon's moments
         kernels.ensure_ready()  # compiled (or loaded) now, not in the first cycle
+        # the kernels' work arrays, grown to the most hits seen: the hits' offsets from an old
+        # scan's start (arctan2's arguments), the candidate segments and their centres
+        self._offsets = np.empty((2, 0))
+        self._cand = np.empty((0, 5), dtype=np.int64)
+        self._cand_centre = np.empty((0, 2))
         self.reset()
 
     def reset(self) -> None:
@@ -148,15 +153,18 @@ class MoverTracker:
         # of one. Only those segments are looked at one by one.
         old_centres = self._prev_centres if self.prev and dt > 0 else _NO_POINTS
         have_cells = old._cells is not None
-        cand, cand_centre, cells, known = kernels.free_movers(
+        if len(self._cand) < len(hits):  # room for a candidate per hit
+            self._cand = np.empty((2 * len(hits), 5), dtype=np.int64)
+            self._cand_centre = np.empty((2 * len(hits), 2))
+        nc, cells, known = kernels.free_movers(
             hits, self._bearings(hits, old), *old.free_args, self.free_margin, self.range_max,
             old.hits, old._cells if have_cells else _NO_INDEX, have_cells, self.near_old,
-            self.gap, self.max_size, old_centres, gate,
+            self.gap, self.max_size, old_centres, gate, self._cand, self._cand_centre,
         )  # fmt: skip
         if known:
             old._cells = cells
         prev = self.prev if dt > 0 else []
-        if len(cand) == 0 and not prev:  # nothing moves (a fixed world's every cycle)
+        if nc == 0 and not prev:  # nothing moves (a fixed world's every cycle)
             self.prev, self.prev_t = [], t
             self._prev_centres = _NO_POINTS
             return Tracked(hits.copy(), empty, empty, empty, empty, empty, empty)
@@ -165,7 +173,7 @@ class MoverTracker:
         velocities: list[tuple[float, float]] = []
         fast: list[bool] = []  # at `min_speed` or more: predicted, and its hits given its velocity
         matched = set()
-        for (a, b, n_free, near, nearest), (cx, cy) in zip(cand.tolist(), cand_centre.tolist()):
+        for (a, b, n_free, near, nearest), (cx, cy) in zip(self._cand[:nc].tolist(), self._cand_centre[:nc].tolist()):
             match = None
             if near:
                 match = self.prev[nearest]
@@ -269,13 +277,16 @@ class MoverTracker:
         bearing = self._bearings(hits, scan)
         return kernels.on_free_space(hits, bearing, *scan.free_args, self.free_margin, self.range_max)
 
-    @staticmethod
-    def _bearings(hits: np.ndarray, scan: _Scan) -> np.ndarray:
+    def _bearings(self, hits: np.ndarray, scan: _Scan) -> np.ndarray:
         """on_free_space's `bearing`: each hit's direction from the scan's start, or with a pose
         per beam from the start of the beam found that way (numpy's arctan2, vectorised, as the
         kernels' callers all take it)."""
-        dx, dy = kernels.hit_offsets(hits, scan.ref[0], scan.ref[1])
-        bearing = np.arctan2(dy, dx)
+        n = len(hits)
+        if self._offsets.shape[1] < n:
+            self._offsets = np.empty((2, 2 * n))
+        d = self._offsets
+        kernels.hit_offsets(hits, scan.ref[0], scan.ref[1], d)
+        bearing = np.arctan2(d[1, :n], d[0, :n])
         if scan.per_beam:
             dx, dy = kernels.beam_offsets(hits, bearing, scan.phi, scan.res, scan.ox, scan.oy)
             bearing = np.arctan2(dy, dx)
