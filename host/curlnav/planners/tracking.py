@@ -308,8 +308,9 @@ assert MAX_SIDE == kernels.MAX_SIDE
 class _Scan:
     """One kept scan, made ready once for the later cycles that look through it: its ranges
     with no return as infinitely far, padded MAX_SIDE beams either side with -inf (outside the
-    scan nothing was seen free), its beams' starts (one pose, or one per beam), and, when first
-    asked, the cells of its hits."""
+    scan nothing was seen free), its beams' starts (one pose, or one per beam), and, once a
+    later cycle needs them (kernels.free_movers makes them), the sorted keys of the `near_old`
+    cells its hits are in."""
 
     __slots__ = (
         "t",
@@ -375,12 +376,6 @@ class _Scan:
         j -= (b - phi[j - 1]) < (phi[j] - b)
         j[b > phi[-1] + 0.5 * self.res] = n
         return j
-
-    def cells(self, cell: float) -> np.ndarray:
-        """The sorted keys of the `cell`-sized cells its hits are in."""
-        if self._cells is None:
-            self._cells = kernels.cell_keys(self.hits, cell)
-        return self._cells
 
 
 def _stacked(parts: list[np.ndarray]) -> np.ndarray:
