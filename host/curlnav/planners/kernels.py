@@ -578,10 +578,22 @@ def side_clearance(pts, r, bound, half_length, half_width):
 
 
 @_jit
+def _mod_two_pi(v):
+    """v % TWO_PI (Python's: fmod, then + TWO_PI below 0), without the fmod's cost where
+    |v| < TWO_PI: there fmod(v, TWO_PI) is v itself. (At v = -0.0 it gives -0.0 for +0.0;
+    the callers round it to a beam's index, the same.)"""
+    if 0.0 <= v < TWO_PI:
+        return v
+    if -TWO_PI < v < 0.0:
+        return v + TWO_PI
+    return v % TWO_PI
+
+
+@_jit
 def _beam_towards(bearing, phi, res):
     """_Scan.beam_towards for one bearing."""
     n = phi.shape[0]
-    b = phi[0] + (bearing - phi[0] + 0.5 * res) % TWO_PI - 0.5 * res
+    b = phi[0] + _mod_two_pi(bearing - phi[0] + 0.5 * res) - 0.5 * res
     j = np.searchsorted(phi, b)
     if j < 1:
         j = 1
@@ -630,7 +642,7 @@ def on_free_space(hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, 
             dx = hx - ox[j]
             dy = hy - oy[j]
         else:
-            idx = np.int64(np.rint(((bearing[i] - th - a0) % TWO_PI) / res))
+            idx = np.int64(np.rint(_mod_two_pi(bearing[i] - th - a0) / res))
             dx = hx - x
             dy = hy - y
         r = math.sqrt(dx * dx + dy * dy)
@@ -734,11 +746,9 @@ def segments(hits, on_free, gap):
 
 
 @_jit
-def scan_arrays(ranges, angles, poses):
-    """tracking._Scan's arrays: the ranges with no return (NaN, inf) as +inf, padded MAX_SIDE
-    either side with -inf; with one pose per beam ((S, 3), else (0, 3)) each beam's world
-    direction (the headings unwrapped round the middle beam's, plus its angle), whether those
-    increase along the sweep, and the beams' starts padded with the end ones."""
+def padded_ranges(ranges):
+    """scan_arrays' ranges: no return (NaN, inf) as +inf, padded MAX_SIDE either side with
+    -inf."""
     n = ranges.shape[0]
     far = np.empty(n + 2 * MAX_SIDE)
     for i in range(MAX_SIDE):
@@ -747,6 +757,17 @@ def scan_arrays(ranges, angles, poses):
     for i in range(n):
         v = ranges[i]
         far[MAX_SIDE + i] = v if math.isfinite(v) else np.inf
+    return far
+
+
+@_jit
+def scan_arrays(ranges, angles, poses):
+    """tracking._Scan's arrays: the ranges with no return (NaN, inf) as +inf, padded MAX_SIDE
+    either side with -inf; with one pose per beam ((S, 3), else (0, 3)) each beam's world
+    direction (the headings unwrapped round the middle beam's, plus its angle), whether those
+    increase along the sweep, and the beams' starts padded with the end ones."""
+    n = ranges.shape[0]
+    far = padded_ranges(ranges)
     if poses.shape[0] != n or n == 0:
         return far, angles.copy(), False, np.empty(0), np.empty(0)
     phi = np.empty(n)
@@ -764,6 +785,307 @@ def scan_arrays(ranges, angles, poses):
     for i in range(n):
         pox[MAX_SIDE + i], poy[MAX_SIDE + i] = poses[i, 0], poses[i, 1]
     return far, phi, ordered, pox, poy
+
+
+@_jit
+def hit_offsets(hits, x, y, out):
+    """Each hit less (x, y), into the rows of `out` (2, >= len(hits)): hits[:, 0] - x and
+    hits[:, 1] - y, the arguments of MoverTracker._bearings' np.arctan2 (numpy's, vectorised)."""
+    for i in range(hits.shape[0]):
+        out[0, i] = hits[i, 0] - x
+        out[1, i] = hits[i, 1] - y
+
+
+@_jit
+def cell_keys(hits, cell):
+    """_Scan.cells: the sorted distinct keys ix * 1_000_003 + iy of the `cell`-sized cells the
+    hits are in (np.unique of floor(hits / cell) as int64)."""
+    n = hits.shape[0]
+    keys = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        keys[i] = np.int64(np.floor(hits[i, 0] / cell)) * 1_000_003 + np.int64(np.floor(hits[i, 1] / cell))
+    keys.sort()
+    m = 0
+    for i in range(n):
+        if i == 0 or keys[i] != keys[m - 1]:
+            keys[m] = keys[i]
+            m += 1
+    return keys[:m].copy()
+
+
+@_jit
+def clear_near(hits, on_free, cells, cell):
+    """MoverTracker.update's near test, in place: a hit marked `on_free` is unmarked when one of
+    the 9 cells round its own (floor(hit / cell)) is among the old scan's sorted `cells`
+    (np.searchsorted, clipped, then equality: MoverTracker._near)."""
+    m = cells.shape[0]
+    if m == 0:
+        return
+    for i in range(hits.shape[0]):
+        if not on_free[i]:
+            continue
+        ix = np.int64(np.floor(hits[i, 0] / cell))
+        iy = np.int64(np.floor(hits[i, 1] / cell))
+        for q in range(9):
+            key = ix * 1_000_003 + iy + ((q // 3 - 1) * 1_000_003 + (q % 3 - 1))
+            at = np.searchsorted(cells, key)
+            if at > m - 1:
+                at = m - 1
+            if cells[at] == key:
+                on_free[i] = False
+                break
+
+
+@_jit
+def _run_sum(a):
+    """pairwise_sum, with the short runs (under 8: a plain sum from -0.0) summed here."""
+    n = a.shape[0]
+    if n < 8:
+        res = -0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    return pairwise_sum(a)
+
+
+@_jit
+def mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre):
+    """MoverTracker.update's segments (those of `segments`) that may be movers: short enough
+    (size <= max_size), with 2 or more hits on free space or near one of last cycle's mover
+    centres `old_centres` (nearer than `gate`; the nearest by np.hypot of the differences, the
+    first of equal ones as np.argmin; none without old centres). A segment's centre is only
+    worked out when it is needed (there are old centres, or it is a candidate). Writes, for
+    the candidates in order, (a, b, hits on free space, near, nearest) into the rows of `cand`
+    (int64, (>= len(hits), 5)), with a:b the segment's hits, and their centres into
+    `cand_centre`; returns how many there are."""
+    n = hits.shape[0]
+    m = old_centres.shape[0]
+    nc = 0
+    a = 0
+    while a < n:
+        b = a + 1
+        while b < n:
+            dx = hits[b, 0] - hits[b - 1, 0]
+            dy = hits[b, 1] - hits[b - 1, 1]
+            if math.sqrt(dx * dx + dy * dy) > gap:
+                break
+            b += 1
+        lo_x = hi_x = hits[a, 0]
+        lo_y = hi_y = hits[a, 1]
+        nf = 1 if on_free[a] else 0
+        for i in range(a + 1, b):
+            hx, hy = hits[i, 0], hits[i, 1]
+            lo_x = min(lo_x, hx)
+            hi_x = max(hi_x, hx)
+            lo_y = min(lo_y, hy)
+            hi_y = max(hi_y, hy)
+            if on_free[i]:
+                nf += 1
+        small = math.hypot(hi_x - lo_x, hi_y - lo_y) <= max_size
+        if m or (small and nf >= 2):
+            # np.add.reduceat's sum: the first, plus the pairwise sum of the rest
+            cx = (hits[a, 0] + _run_sum(hits[a + 1 : b, 0])) / (b - a)
+            cy = (hits[a, 1] + _run_sum(hits[a + 1 : b, 1])) / (b - a)
+            near = False
+            bj = 0
+            if m:
+                best = math.hypot(cx - old_centres[0, 0], cy - old_centres[0, 1])
+                if not math.isnan(best):
+                    for j in range(1, m):
+                        g = math.hypot(cx - old_centres[j, 0], cy - old_centres[j, 1])
+                        if g < best or math.isnan(g):
+                            best = g
+                            bj = j
+                            if math.isnan(g):
+                                break
+                near = best < gate
+            if small and (nf >= 2 or near):
+                cand[nc, 0] = a
+                cand[nc, 1] = b
+                cand[nc, 2] = nf
+                cand[nc, 3] = 1 if near else 0
+                cand[nc, 4] = bj
+                cand_centre[nc, 0] = cx
+                cand_centre[nc, 1] = cy
+                nc += 1
+        a = b
+    return nc
+
+
+@_jit
+def free_movers(
+    hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy, free_margin, range_max,
+    old_hits, cells, have_cells, near_old, gap, max_size, old_centres, gate, cand, cand_centre,
+):  # fmt: skip
+    """MoverTracker.update's look at the hits against an older scan, in one call: which are on
+    free space (`on_free_space`, its arguments first), less those near a hit of that scan
+    (`clear_near`, with the scan's `cells`; when it has none yet (not `have_cells`) and a hit
+    needs them, made from `old_hits`: `cell_keys`), then the segments that may be movers
+    (`mover_segments`, its arguments last). Returns how many candidates it wrote, the cells
+    and whether they are the scan's (known now)."""
+    on_free = on_free_space(
+        hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy, free_margin, range_max
+    )
+    for i in range(on_free.shape[0]):
+        if on_free[i]:  # few: the near test only when there are some
+            if not have_cells:
+                cells = cell_keys(old_hits, near_old)
+                have_cells = True
+            clear_near(hits, on_free, cells, near_old)
+            break
+    nc = mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre)
+    return nc, cells, have_cells
+
+
+@_jit
+def moved_on(segs, lo, hi, vel, dt):
+    """Coasting movers' hits moved on by dt: rows lo[q]:hi[q] of `segs` plus dt * vel[q] (the
+    product first, as pseg + dt * pv)."""
+    out = np.empty_like(segs)
+    for q in range(lo.shape[0]):
+        mx = dt * vel[q, 0]
+        my = dt * vel[q, 1]
+        for i in range(lo[q], hi[q]):
+            out[i, 0] = segs[i, 0] + mx
+            out[i, 1] = segs[i, 1] + my
+    return out
+
+
+@_jit
+def any_in(flags, lo, hi):
+    """For each run lo[q]:hi[q], whether a flag in it is set (np.any of each slice)."""
+    out = np.zeros(lo.shape[0], dtype=np.bool_)
+    for q in range(lo.shape[0]):
+        for i in range(lo[q], hi[q]):
+            if flags[i]:
+                out[q] = True
+                break
+    return out
+
+
+@_jit
+def tracked_arrays(hits, lo, hi, vel, fast, coasted, c_lo, c_hi, c_vel, taus):
+    """MoverTracker.update's output arrays: the movers are the runs lo[q]:hi[q] of `hits` (in
+    order, apart), at velocity vel[q], `fast` ones (min_speed or more) predicted and given
+    their velocity per hit (0 otherwise); the coasted ones the runs c_lo[q]:c_hi[q] of
+    `coasted` at c_vel[q]. Returns hits[~moving], hits[moving], the per-hit velocities, the
+    predictions (each predicted run's hits plus tau * v for each tau, tau by tau: the fast
+    movers in order, then the coasted ones) and the coasted hits' velocities."""
+    n = hits.shape[0]
+    nm = 0
+    for q in range(lo.shape[0]):
+        nm += hi[q] - lo[q]
+    np_ = 0
+    for q in range(lo.shape[0]):
+        if fast[q]:
+            np_ += hi[q] - lo[q]
+    nc = 0
+    for q in range(c_lo.shape[0]):
+        nc += c_hi[q] - c_lo[q]
+    nt = taus.shape[0]
+    fixed = np.empty((n - nm, 2))
+    moving = np.empty((nm, 2))
+    moving_v = np.zeros((nm, 2))
+    predicted = np.empty((nt * (np_ + nc), 2))
+    coasted_v = np.empty((nc, 2))
+    f = 0
+    mv = 0
+    p = 0
+    prev_end = 0
+    for q in range(lo.shape[0]):
+        for i in range(prev_end, lo[q]):
+            fixed[f, 0], fixed[f, 1] = hits[i, 0], hits[i, 1]
+            f += 1
+        for i in range(lo[q], hi[q]):
+            moving[mv, 0], moving[mv, 1] = hits[i, 0], hits[i, 1]
+            if fast[q]:
+                moving_v[mv, 0], moving_v[mv, 1] = vel[q, 0], vel[q, 1]
+            mv += 1
+        if fast[q]:
+            for k in range(nt):
+                dx = taus[k] * vel[q, 0]
+                dy = taus[k] * vel[q, 1]
+                for i in range(lo[q], hi[q]):
+                    predicted[p, 0] = hits[i, 0] + dx
+                    predicted[p, 1] = hits[i, 1] + dy
+                    p += 1
+        prev_end = hi[q]
+    for i in range(prev_end, n):
+        fixed[f, 0], fixed[f, 1] = hits[i, 0], hits[i, 1]
+        f += 1
+    for q in range(c_lo.shape[0]):
+        for i in range(c_lo[q], c_hi[q]):
+            coasted_v[i, 0], coasted_v[i, 1] = c_vel[q, 0], c_vel[q, 1]
+        for k in range(nt):
+            dx = taus[k] * c_vel[q, 0]
+            dy = taus[k] * c_vel[q, 1]
+            for i in range(c_lo[q], c_hi[q]):
+                predicted[p, 0] = coasted[i, 0] + dx
+                predicted[p, 1] = coasted[i, 1] + dy
+                p += 1
+    return fixed, moving, moving_v, predicted, coasted_v
+
+
+@_jit
+def around_robot(moving, coasted, pred, x, y, c, s, lim_u, lim_w):
+    """tracking.around_robot: `moving`, `coasted`, then the predictions whose offset from
+    (x, y), turned into the robot's frame (u = c dx + s dy, w = -s dx + c dy), is beyond
+    lim_u along or lim_w across, stacked."""
+    nm = moving.shape[0]
+    nc = coasted.shape[0]
+    keep = np.zeros(pred.shape[0], dtype=np.bool_)
+    nk = 0
+    for i in range(pred.shape[0]):
+        dx = pred[i, 0] - x
+        dy = pred[i, 1] - y
+        u = c * dx + s * dy
+        w = -s * dx + c * dy
+        if abs(u) > lim_u or abs(w) > lim_w:
+            keep[i] = True
+            nk += 1
+    out = np.empty((nm + nc + nk, 2))
+    for i in range(nm):
+        out[i, 0], out[i, 1] = moving[i, 0], moving[i, 1]
+    for i in range(nc):
+        out[nm + i, 0], out[nm + i, 1] = coasted[i, 0], coasted[i, 1]
+    q = nm + nc
+    for i in range(pred.shape[0]):
+        if keep[i]:
+            out[q, 0], out[q, 1] = pred[i, 0], pred[i, 1]
+            q += 1
+    return out
+
+
+@_jit
+def shift_points(p, ox, oy, tx, ty, c, s, move):
+    """Shift.points (`move`: (c (x - ox) - s (y - oy) + tx, s (x - ox) + c (y - oy) + ty)) or
+    Shift.vectors (not `move`: (c x - s y, s x + c y)) of (N, 2) rows."""
+    out = np.empty_like(p)
+    for i in range(p.shape[0]):
+        if move:
+            dx = p[i, 0] - ox
+            dy = p[i, 1] - oy
+            out[i, 0] = (c * dx - s * dy) + tx
+            out[i, 1] = (s * dx + c * dy) + ty
+        else:
+            out[i, 0] = c * p[i, 0] - s * p[i, 1]
+            out[i, 1] = s * p[i, 0] + c * p[i, 1]
+    return out
+
+
+@_jit
+def shift_tracked(fixed, moving, predicted, coasted, velocities, moving_v, coasted_v, ox, oy, tx, ty, c, s):
+    """Tracked.shifted: the four point arrays moved (`shift_points`), the three velocity arrays
+    turned, in one call."""
+    return (
+        shift_points(fixed, ox, oy, tx, ty, c, s, True),
+        shift_points(moving, ox, oy, tx, ty, c, s, True),
+        shift_points(predicted, ox, oy, tx, ty, c, s, True),
+        shift_points(coasted, ox, oy, tx, ty, c, s, True),
+        shift_points(velocities, ox, oy, tx, ty, c, s, False),
+        shift_points(moving_v, ox, oy, tx, ty, c, s, False),
+        shift_points(coasted_v, ox, oy, tx, ty, c, s, False),
+    )
 
 
 @_jit
@@ -873,6 +1195,24 @@ def warm_up() -> float:
     segments(p, np.zeros(1, dtype=np.bool_), 0.25)
     scan_arrays(phi, phi, np.zeros((2, 3)))
     scan_arrays(phi, phi, np.zeros((0, 3)))
+    ix = np.zeros(1, dtype=np.int64)
+    no = np.zeros(1, dtype=np.bool_)
+    padded_ranges(phi)
+    hit_offsets(p, 0.0, 0.0, np.zeros((2, 1)))
+    cand = np.zeros((1, 5), dtype=np.int64)
+    clear_near(p, no, cell_keys(p, 0.12), 0.12)
+    mover_segments(p, no, 0.25, 0.8, p, 0.4, cand, p)
+    for per_beam in (True, False):
+        free_movers(
+            p, v1, 0.0, 0.0, 0.0, 0.0, 0.1, far, per_beam, phi, phi, phi, pad, pad, 0.12, 30.0,
+            p, ix, False, 0.12, 0.25, 0.8, p, 0.4, cand, p,
+        )  # fmt: skip
+    any_in(no, ix, ix)
+    moved_on(p, ix, ix, p, 0.1)
+    tracked_arrays(p, ix, ix, p, no, p, ix, ix, p, v1)
+    around_robot(p, p, p, 0.0, 0.0, 1.0, 0.0, 0.5, 0.5)
+    shift_points(p, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, True)
+    shift_tracked(p, p, p, p, p, p, p, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
     window_points(p, 20.0, 0, 0, 4)
     off = np.zeros((1, 2), dtype=np.int64)
     closed_cells(p, off, 2, 4, 0, 0, 0.05, 0.04, off, off)
