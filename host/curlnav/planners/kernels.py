@@ -79,6 +79,316 @@ def free_distance(pts, r, rel, half, r_close, r_far, hw, front, half_length, rea
     return free
 
 
+# -- the heading choice and the free distances (CurlnavPlanner's safety layer) -------------------
+
+# The corridors' runs of headings are found from bearings and arcs computed here to within
+# 1.2e-5 rad (A&S 4.4.49), not numpy's arctan2 and arcsin (vectorised, they differ from the C
+# library's in the last bit, and cost more than the rest). A run's end within EDGE_TOL of a grid
+# heading is settled by the corridor test on that heading itself (|lateral| <= half width, what
+# numpy's arcs stand for); within LATERAL_TOL m of the corridor's edge only numpy's arcs can
+# tell, and the kernel says so (the caller then takes `free_distance` with numpy's arcs).
+EDGE_TOL = 1e-4  # rad
+LATERAL_TOL = 1e-9  # m
+
+
+@_jit
+def _atan01(z):
+    """atan(z) for 0 <= z <= 1, within 1.2e-5 rad."""
+    z2 = z * z
+    return z * (0.9998660 + z2 * (-0.3302995 + z2 * (0.1801410 + z2 * (-0.0851330 + z2 * 0.0208351))))
+
+
+@_jit
+def _approx_atan2(y, x):
+    """atan2(y, x) within 1.2e-5 rad (the seam's side may differ: callers work modulo 2 pi).
+    Written without branches on the signs (they are a coin toss from one point to the next)."""
+    ax = abs(x)
+    ay = abs(y)
+    big = max(ax, ay)
+    a = _atan01(min(ax, ay) / big) if big > 0.0 else 0.0
+    a = 0.5 * PI - a if ay > ax else a
+    a = PI - a if x < 0.0 else a
+    return -a if y < 0.0 else a
+
+
+@_jit
+def _in_corridor(x, y, c, s, hw):
+    """1 if (x, y) lies in the corridor of half width hw of the heading (c, s) (|lateral| <= hw),
+    0 if not, -1 if it lies within LATERAL_TOL of its edge."""
+    lateral = abs(c * y - s * x)
+    if abs(lateral - hw) < LATERAL_TOL:
+        return -1
+    return 1 if lateral <= hw else 0
+
+
+_inline = numba.njit(cache=True, nogil=True, inline="always")  # helpers of the kernels below
+
+PLAIN = -1  # a run's count for a point within r_close: the plain test on every heading
+
+
+@_jit
+def _settled_run(x, y, a, b, hw, cos_k, sin_k):
+    """`_runs` for a point whose run's end a (first heading ceil(a)) or b (last floor(b)) is
+    within EDGE_TOL of a grid heading: that heading is in the run if the point lies in its
+    corridor. Returns (first heading mod C, count), count -2 where only numpy's arcs can tell."""
+    n = cos_k.shape[0]
+    tol = EDGE_TOL / (TWO_PI / n)
+    lo = np.floor(a + 0.5)  # the integer nearest a
+    if abs(a - lo) < tol:  # the first heading is lo if the point is in its corridor, else lo + 1
+        km = _wrap_index(np.int64(lo), n)
+        inside = _in_corridor(x, y, cos_k[km], sin_k[km], hw)
+        if inside < 0:
+            return 0, -2
+        lo += 1 - inside
+    else:
+        lo = np.ceil(a)
+    hi = np.floor(b + 0.5)
+    if abs(b - hi) < tol:  # the last is hi if the point is in its corridor, else hi - 1
+        km = _wrap_index(np.int64(hi), n)
+        inside = _in_corridor(x, y, cos_k[km], sin_k[km], hw)
+        if inside < 0:
+            return 0, -2
+        hi -= 1 - inside
+    else:
+        hi = np.floor(b)
+    count = np.int64(hi - lo) + 1
+    return _wrap_index(np.int64(lo), n), min(max(count, 0), n)
+
+
+@_inline
+def _wrap_index(k, n):
+    """k mod n for k within a few turns of the grid (no integer division)."""
+    while k < 0:
+        k += n
+    while k >= n:
+        k -= n
+    return k
+
+
+@_inline
+def _runs(pts, r, phi0, hw, r_close, r_far, cos_k, sin_k, k0, count, group, which):
+    """For each point i with group[i] == which, the run of grid headings phi0 + k 2 pi / C
+    (k = k0[i], k0[i] + 1, ... mod C; count[i] of them) whose corridor of half width hw it lies
+    in, as `free_distance` finds it from numpy's arcs: ceil((rel - half) / step) .. floor((rel
+    + half) / step), rel its bearing less phi0, half = asin(hw / r). count PLAIN within r_close,
+    0 beyond r_far. Returns False where only numpy's arcs can tell (see EDGE_TOL)."""
+    n = cos_k.shape[0]
+    per_rad = n / TWO_PI  # grid steps per radian (rounding is within the tolerance)
+    tol = EDGE_TOL * per_rad
+    for i in range(pts.shape[0]):
+        if group[i] != which:
+            continue
+        ri = r[i]
+        k0[i] = 0
+        if ri < r_close:
+            count[i] = PLAIN
+            continue
+        if not ri < r_far:
+            count[i] = 0
+            continue
+        x = pts[i, 0]
+        y = pts[i, 1]
+        rel = _approx_atan2(y, x) - phi0
+        q = math.sqrt(ri * ri - hw * hw)  # asin(hw / r) = atan(hw / q), r > hw here
+        half = _atan01(hw / q) if hw <= q else 0.5 * PI - _atan01(q / hw)
+        a = (rel - half) * per_rad
+        b = (rel + half) * per_rad
+        lo = np.ceil(a)
+        hi = np.floor(b)
+        da = lo - a
+        db = b - hi
+        if da < tol or da > 1.0 - tol or db < tol or db > 1.0 - tol:  # (rare)
+            k0[i], count[i] = _settled_run(x, y, a, b, hw, cos_k, sin_k)
+            if count[i] < 0:
+                return False
+            continue
+        c = np.int64(hi - lo) + 1
+        k0[i] = _wrap_index(np.int64(lo), n)
+        count[i] = min(c, n) if c > 0 else 0
+    return True
+
+
+@_inline
+def _lower(free, pts, k0, count, group, which, hw, front, half_length, cos_k, sin_k):
+    """Lowers `free` by the runs (`_runs`) of the points with group[i] == which: along - front
+    on each heading of the run, or on each heading whose corridor (hw) the point is beside or
+    ahead of (PLAIN); then not below 0."""
+    n = cos_k.shape[0]
+    for i in range(pts.shape[0]):
+        if group[i] != which:
+            continue
+        x = pts[i, 0]
+        y = pts[i, 1]
+        c = count[i]
+        if c == PLAIN:
+            for k in range(n):
+                cs = cos_k[k]
+                sn = sin_k[k]
+                along = cs * x + sn * y
+                lateral = cs * y - sn * x
+                if abs(lateral) < hw and along > -half_length:
+                    d = along - front
+                    if d < free[k]:
+                        free[k] = d
+            continue
+        k = k0[i]
+        end = min(k + c, n)
+        for j in range(k, end):
+            free[j] = min(free[j], x * cos_k[j] + y * sin_k[j] - front)
+        for j in range(k + c - end):  # the run wrapping round the grid's end
+            free[j] = min(free[j], x * cos_k[j] + y * sin_k[j] - front)
+    for k in range(n):
+        if free[k] < 0.0:
+            free[k] = 0.0
+
+
+@_jit
+def corridor_free(pts, r, phi0, hw, front, r_close, r_far, half_length, reach, cos_k, sin_k):
+    """`free_distance` without numpy's arcs: the same grid, from bearings and arcs of its own
+    (see EDGE_TOL). Returns the grid and whether it is numpy's (False: a point lies within
+    LATERAL_TOL of a corridor's edge; the grid is then not to be used)."""
+    m = pts.shape[0]
+    k0 = np.empty(m, dtype=np.int64)
+    count = np.empty(m, dtype=np.int64)
+    group = np.zeros(m, dtype=np.int64)
+    free = np.full(cos_k.shape[0], reach)
+    # the runs first, then the distances: two short loops keep the processor busier than one
+    if not _runs(pts, r, phi0, hw, r_close, r_far, cos_k, sin_k, k0, count, group, 0):
+        return free, False
+    _lower(free, pts, k0, count, group, 0, hw, front, half_length, cos_k, sin_k)
+    return free, True
+
+
+@_jit
+def box_distance(u, w, half_length, half_width):
+    """CurlnavPlanner._box_distance of one point: signed distance from the footprint."""
+    du = abs(u) - half_length
+    dw = abs(w) - half_width
+    return math.hypot(max(du, 0.0), max(dw, 0.0)) + min(max(du, dw), 0.0)
+
+
+@_jit
+def corridors_free(
+    pts, r, cos_k, sin_k, usual, squeeze, bare, half_length, half_width, squeeze_margin, reach, want_usual
+):
+    """CurlnavPlanner._free_distance (the usual corridor, if `want_usual`) and _narrow_free in one
+    call, on the default grid (phi0 = -pi; cos_k, sin_k). `usual`, `squeeze`, `bare`: each
+    corridor's (half width, front, r_close, r_far) as `corridor_free` takes them; a point within
+    `squeeze_margin` of the footprint (`box_distance`) narrows the narrow corridor by the
+    footprint only (`bare`). Returns (usual, narrow, exact) as `corridor_free` does."""
+    m = pts.shape[0]
+    n = cos_k.shape[0]
+    free = np.full(n, reach)
+    narrow = np.full(n, reach)
+    k0 = np.empty(m, dtype=np.int64)
+    count = np.empty(m, dtype=np.int64)
+    group = np.zeros(m, dtype=np.int64)
+    if want_usual:
+        if not _runs(pts, r, -PI, usual[0], usual[2], usual[3], cos_k, sin_k, k0, count, group, 0):
+            return free, narrow, False
+        _lower(free, pts, k0, count, group, 0, usual[0], usual[1], half_length, cos_k, sin_k)
+    for i in range(m):
+        group[i] = 2 if box_distance(pts[i, 0], pts[i, 1], half_length, half_width) < squeeze_margin else 1
+    for g, geo in ((1, squeeze), (2, bare)):
+        if not _runs(pts, r, -PI, geo[0], geo[2], geo[3], cos_k, sin_k, k0, count, group, g):
+            return free, narrow, False
+        _lower(narrow, pts, k0, count, group, g, geo[0], geo[1], half_length, cos_k, sin_k)
+    return free, narrow, True
+
+
+@_jit
+def wrap(a):
+    """geometry.wrap_angle of one angle as its array form computes it: a - 2 pi round(a / 2 pi)
+    (half to even), then one turn more where that lands on pi or a hair beyond either end."""
+    w = a - np.rint(a / TWO_PI) * TWO_PI
+    if w >= PI:
+        w -= TWO_PI
+    if w < -PI:
+        w += TWO_PI
+    return w
+
+
+@_jit
+def open_heading(cand, free, narrow, use_narrow, ask_narrow, phi_field, last_phi, phi_goal, goal_weight,
+                 rotation, soft, needs, min_lookahead, squeeze_cost):  # fmt: skip
+    """CurlnavPlanner._open_heading's arithmetic: each candidate heading's cost (its offset from
+    the field's heading, the rotation's bias, the pull towards the last choice, the goal's pull
+    (goal_weight < 0: none) and `soft` (empty: none)), then for each need in turn the cheapest
+    heading open at it in `free` or (use_narrow) at squeeze_cost more in `narrow`; else the
+    freest. With ask_narrow (and not use_narrow), -1 when nothing is open at min_lookahead: the
+    narrow corridor is to be looked at. Returns the candidate's index and whether it is open
+    only in the narrow corridor."""
+    n = cand.shape[0]
+    cost = np.empty(n)
+    any_open = False
+    for k in range(n):
+        off = wrap(cand[k] - phi_field)
+        err = abs(off)
+        if rotation != 0.0:
+            sign = 1.0 if off > 0.0 else (-1.0 if off < 0.0 else 0.0)
+            err += 0.15 if sign == rotation else 0.0
+        c = err + 0.1 * abs(wrap(cand[k] - last_phi)) / PI
+        if goal_weight >= 0.0:
+            c = c + goal_weight * abs(wrap(cand[k] - phi_goal))
+        if soft.shape[0]:
+            c = c + soft[k]
+        cost[k] = c
+        if free[k] >= min_lookahead:
+            any_open = True
+    if ask_narrow and not use_narrow and not any_open:
+        return -1, False
+    for need in needs:
+        best = np.inf
+        kbest = -1
+        squeezed = False
+        for k in range(n):
+            ok = free[k] >= need
+            sq = use_narrow and not ok and narrow[k] >= need
+            if ok or sq:
+                c = cost[k] + squeeze_cost * (1.0 if sq else 0.0)
+                if kbest < 0 or c < best:
+                    best = c
+                    kbest = k
+                    squeezed = sq
+        if kbest >= 0:
+            return kbest, squeezed
+    kf = np.argmax(free)
+    if use_narrow:
+        kn = np.argmax(narrow)
+        if narrow[kn] > free[kf]:
+            return kn, True
+    return kf, False
+
+
+@_jit
+def shorter_way(grid, phi_goal, dist_goal, need, front):
+    """CurlnavPlanner._shorter_way's sweep over the grid of free distances from the goal's
+    bearing (grid[k]: heading phi_goal + k 2 pi / C): for the left (+) and the right side the
+    first heading open at `need`, and the way robot -> edge of the group -> goal past it.
+    Returns the rotation: -1 when the left way is the shorter, else +1."""
+    n = grid.shape[0]
+    step = TWO_PI / n
+    cost = np.full(2, np.inf)
+    for q in range(2):
+        side = 1.0 if q == 0 else -1.0
+        k = -1
+        for j in range(n // 2 + 1):
+            if grid[np.int64(side * j) % n] >= need:
+                k = j
+                break
+        if k < 0:
+            continue
+        before = grid[np.int64(side * max(k - 1, 0)) % n]
+        reach = max(before, front) + front
+        ang = wrap(phi_goal + side * k * step)
+        ex = reach * math.cos(ang)
+        ey = reach * math.sin(ang)
+        gx = dist_goal * math.cos(phi_goal) - ex
+        gy = dist_goal * math.sin(phi_goal) - ey
+        cost[q] = reach + math.hypot(gx, gy)
+    return -1.0 if cost[0] < cost[1] else 1.0
+
+
 @_jit
 def _within(dx, dy, radius):
     """hypot(dx, dy) < radius, with the hypot (slow in the C library) only where the squares'
@@ -191,10 +501,22 @@ def side_clearance(pts, r, bound, half_length, half_width):
 
 
 @_jit
+def _mod_two_pi(v):
+    """v % TWO_PI (Python's: fmod, then + TWO_PI below 0), without the fmod's cost where
+    |v| < TWO_PI: there fmod(v, TWO_PI) is v itself. (At v = -0.0 it gives -0.0 for +0.0;
+    the callers round it to a beam's index, the same.)"""
+    if 0.0 <= v < TWO_PI:
+        return v
+    if -TWO_PI < v < 0.0:
+        return v + TWO_PI
+    return v % TWO_PI
+
+
+@_jit
 def _beam_towards(bearing, phi, res):
     """_Scan.beam_towards for one bearing."""
     n = phi.shape[0]
-    b = phi[0] + (bearing - phi[0] + 0.5 * res) % TWO_PI - 0.5 * res
+    b = phi[0] + _mod_two_pi(bearing - phi[0] + 0.5 * res) - 0.5 * res
     j = np.searchsorted(phi, b)
     if j < 1:
         j = 1
@@ -243,7 +565,7 @@ def on_free_space(hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, 
             dx = hx - ox[j]
             dy = hy - oy[j]
         else:
-            idx = np.int64(np.rint(((bearing[i] - th - a0) % TWO_PI) / res))
+            idx = np.int64(np.rint(_mod_two_pi(bearing[i] - th - a0) / res))
             dx = hx - x
             dy = hy - y
         r = math.sqrt(dx * dx + dy * dy)
@@ -347,11 +669,9 @@ def segments(hits, on_free, gap):
 
 
 @_jit
-def scan_arrays(ranges, angles, poses):
-    """tracking._Scan's arrays: the ranges with no return (NaN, inf) as +inf, padded MAX_SIDE
-    either side with -inf; with one pose per beam ((S, 3), else (0, 3)) each beam's world
-    direction (the headings unwrapped round the middle beam's, plus its angle), whether those
-    increase along the sweep, and the beams' starts padded with the end ones."""
+def padded_ranges(ranges):
+    """scan_arrays' ranges: no return (NaN, inf) as +inf, padded MAX_SIDE either side with
+    -inf."""
     n = ranges.shape[0]
     far = np.empty(n + 2 * MAX_SIDE)
     for i in range(MAX_SIDE):
@@ -360,6 +680,17 @@ def scan_arrays(ranges, angles, poses):
     for i in range(n):
         v = ranges[i]
         far[MAX_SIDE + i] = v if math.isfinite(v) else np.inf
+    return far
+
+
+@_jit
+def scan_arrays(ranges, angles, poses):
+    """tracking._Scan's arrays: the ranges with no return (NaN, inf) as +inf, padded MAX_SIDE
+    either side with -inf; with one pose per beam ((S, 3), else (0, 3)) each beam's world
+    direction (the headings unwrapped round the middle beam's, plus its angle), whether those
+    increase along the sweep, and the beams' starts padded with the end ones."""
+    n = ranges.shape[0]
+    far = padded_ranges(ranges)
     if poses.shape[0] != n or n == 0:
         return far, angles.copy(), False, np.empty(0), np.empty(0)
     phi = np.empty(n)
@@ -377,6 +708,307 @@ def scan_arrays(ranges, angles, poses):
     for i in range(n):
         pox[MAX_SIDE + i], poy[MAX_SIDE + i] = poses[i, 0], poses[i, 1]
     return far, phi, ordered, pox, poy
+
+
+@_jit
+def hit_offsets(hits, x, y, out):
+    """Each hit less (x, y), into the rows of `out` (2, >= len(hits)): hits[:, 0] - x and
+    hits[:, 1] - y, the arguments of MoverTracker._bearings' np.arctan2 (numpy's, vectorised)."""
+    for i in range(hits.shape[0]):
+        out[0, i] = hits[i, 0] - x
+        out[1, i] = hits[i, 1] - y
+
+
+@_jit
+def cell_keys(hits, cell):
+    """_Scan.cells: the sorted distinct keys ix * 1_000_003 + iy of the `cell`-sized cells the
+    hits are in (np.unique of floor(hits / cell) as int64)."""
+    n = hits.shape[0]
+    keys = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        keys[i] = np.int64(np.floor(hits[i, 0] / cell)) * 1_000_003 + np.int64(np.floor(hits[i, 1] / cell))
+    keys.sort()
+    m = 0
+    for i in range(n):
+        if i == 0 or keys[i] != keys[m - 1]:
+            keys[m] = keys[i]
+            m += 1
+    return keys[:m].copy()
+
+
+@_jit
+def clear_near(hits, on_free, cells, cell):
+    """MoverTracker.update's near test, in place: a hit marked `on_free` is unmarked when one of
+    the 9 cells round its own (floor(hit / cell)) is among the old scan's sorted `cells`
+    (np.searchsorted, clipped, then equality: MoverTracker._near)."""
+    m = cells.shape[0]
+    if m == 0:
+        return
+    for i in range(hits.shape[0]):
+        if not on_free[i]:
+            continue
+        ix = np.int64(np.floor(hits[i, 0] / cell))
+        iy = np.int64(np.floor(hits[i, 1] / cell))
+        for q in range(9):
+            key = ix * 1_000_003 + iy + ((q // 3 - 1) * 1_000_003 + (q % 3 - 1))
+            at = np.searchsorted(cells, key)
+            if at > m - 1:
+                at = m - 1
+            if cells[at] == key:
+                on_free[i] = False
+                break
+
+
+@_jit
+def _run_sum(a):
+    """pairwise_sum, with the short runs (under 8: a plain sum from -0.0) summed here."""
+    n = a.shape[0]
+    if n < 8:
+        res = -0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    return pairwise_sum(a)
+
+
+@_jit
+def mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre):
+    """MoverTracker.update's segments (those of `segments`) that may be movers: short enough
+    (size <= max_size), with 2 or more hits on free space or near one of last cycle's mover
+    centres `old_centres` (nearer than `gate`; the nearest by np.hypot of the differences, the
+    first of equal ones as np.argmin; none without old centres). A segment's centre is only
+    worked out when it is needed (there are old centres, or it is a candidate). Writes, for
+    the candidates in order, (a, b, hits on free space, near, nearest) into the rows of `cand`
+    (int64, (>= len(hits), 5)), with a:b the segment's hits, and their centres into
+    `cand_centre`; returns how many there are."""
+    n = hits.shape[0]
+    m = old_centres.shape[0]
+    nc = 0
+    a = 0
+    while a < n:
+        b = a + 1
+        while b < n:
+            dx = hits[b, 0] - hits[b - 1, 0]
+            dy = hits[b, 1] - hits[b - 1, 1]
+            if math.sqrt(dx * dx + dy * dy) > gap:
+                break
+            b += 1
+        lo_x = hi_x = hits[a, 0]
+        lo_y = hi_y = hits[a, 1]
+        nf = 1 if on_free[a] else 0
+        for i in range(a + 1, b):
+            hx, hy = hits[i, 0], hits[i, 1]
+            lo_x = min(lo_x, hx)
+            hi_x = max(hi_x, hx)
+            lo_y = min(lo_y, hy)
+            hi_y = max(hi_y, hy)
+            if on_free[i]:
+                nf += 1
+        small = math.hypot(hi_x - lo_x, hi_y - lo_y) <= max_size
+        if m or (small and nf >= 2):
+            # np.add.reduceat's sum: the first, plus the pairwise sum of the rest
+            cx = (hits[a, 0] + _run_sum(hits[a + 1 : b, 0])) / (b - a)
+            cy = (hits[a, 1] + _run_sum(hits[a + 1 : b, 1])) / (b - a)
+            near = False
+            bj = 0
+            if m:
+                best = math.hypot(cx - old_centres[0, 0], cy - old_centres[0, 1])
+                if not math.isnan(best):
+                    for j in range(1, m):
+                        g = math.hypot(cx - old_centres[j, 0], cy - old_centres[j, 1])
+                        if g < best or math.isnan(g):
+                            best = g
+                            bj = j
+                            if math.isnan(g):
+                                break
+                near = best < gate
+            if small and (nf >= 2 or near):
+                cand[nc, 0] = a
+                cand[nc, 1] = b
+                cand[nc, 2] = nf
+                cand[nc, 3] = 1 if near else 0
+                cand[nc, 4] = bj
+                cand_centre[nc, 0] = cx
+                cand_centre[nc, 1] = cy
+                nc += 1
+        a = b
+    return nc
+
+
+@_jit
+def free_movers(
+    hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy, free_margin, range_max,
+    old_hits, cells, have_cells, near_old, gap, max_size, old_centres, gate, cand, cand_centre,
+):  # fmt: skip
+    """MoverTracker.update's look at the hits against an older scan, in one call: which are on
+    free space (`on_free_space`, its arguments first), less those near a hit of that scan
+    (`clear_near`, with the scan's `cells`; when it has none yet (not `have_cells`) and a hit
+    needs them, made from `old_hits`: `cell_keys`), then the segments that may be movers
+    (`mover_segments`, its arguments last). Returns how many candidates it wrote, the cells
+    and whether they are the scan's (known now)."""
+    on_free = on_free_space(
+        hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy, free_margin, range_max
+    )
+    for i in range(on_free.shape[0]):
+        if on_free[i]:  # few: the near test only when there are some
+            if not have_cells:
+                cells = cell_keys(old_hits, near_old)
+                have_cells = True
+            clear_near(hits, on_free, cells, near_old)
+            break
+    nc = mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre)
+    return nc, cells, have_cells
+
+
+@_jit
+def moved_on(segs, lo, hi, vel, dt):
+    """Coasting movers' hits moved on by dt: rows lo[q]:hi[q] of `segs` plus dt * vel[q] (the
+    product first, as pseg + dt * pv)."""
+    out = np.empty_like(segs)
+    for q in range(lo.shape[0]):
+        mx = dt * vel[q, 0]
+        my = dt * vel[q, 1]
+        for i in range(lo[q], hi[q]):
+            out[i, 0] = segs[i, 0] + mx
+            out[i, 1] = segs[i, 1] + my
+    return out
+
+
+@_jit
+def any_in(flags, lo, hi):
+    """For each run lo[q]:hi[q], whether a flag in it is set (np.any of each slice)."""
+    out = np.zeros(lo.shape[0], dtype=np.bool_)
+    for q in range(lo.shape[0]):
+        for i in range(lo[q], hi[q]):
+            if flags[i]:
+                out[q] = True
+                break
+    return out
+
+
+@_jit
+def tracked_arrays(hits, lo, hi, vel, fast, coasted, c_lo, c_hi, c_vel, taus):
+    """MoverTracker.update's output arrays: the movers are the runs lo[q]:hi[q] of `hits` (in
+    order, apart), at velocity vel[q], `fast` ones (min_speed or more) predicted and given
+    their velocity per hit (0 otherwise); the coasted ones the runs c_lo[q]:c_hi[q] of
+    `coasted` at c_vel[q]. Returns hits[~moving], hits[moving], the per-hit velocities, the
+    predictions (each predicted run's hits plus tau * v for each tau, tau by tau: the fast
+    movers in order, then the coasted ones) and the coasted hits' velocities."""
+    n = hits.shape[0]
+    nm = 0
+    for q in range(lo.shape[0]):
+        nm += hi[q] - lo[q]
+    np_ = 0
+    for q in range(lo.shape[0]):
+        if fast[q]:
+            np_ += hi[q] - lo[q]
+    nc = 0
+    for q in range(c_lo.shape[0]):
+        nc += c_hi[q] - c_lo[q]
+    nt = taus.shape[0]
+    fixed = np.empty((n - nm, 2))
+    moving = np.empty((nm, 2))
+    moving_v = np.zeros((nm, 2))
+    predicted = np.empty((nt * (np_ + nc), 2))
+    coasted_v = np.empty((nc, 2))
+    f = 0
+    mv = 0
+    p = 0
+    prev_end = 0
+    for q in range(lo.shape[0]):
+        for i in range(prev_end, lo[q]):
+            fixed[f, 0], fixed[f, 1] = hits[i, 0], hits[i, 1]
+            f += 1
+        for i in range(lo[q], hi[q]):
+            moving[mv, 0], moving[mv, 1] = hits[i, 0], hits[i, 1]
+            if fast[q]:
+                moving_v[mv, 0], moving_v[mv, 1] = vel[q, 0], vel[q, 1]
+            mv += 1
+        if fast[q]:
+            for k in range(nt):
+                dx = taus[k] * vel[q, 0]
+                dy = taus[k] * vel[q, 1]
+                for i in range(lo[q], hi[q]):
+                    predicted[p, 0] = hits[i, 0] + dx
+                    predicted[p, 1] = hits[i, 1] + dy
+                    p += 1
+        prev_end = hi[q]
+    for i in range(prev_end, n):
+        fixed[f, 0], fixed[f, 1] = hits[i, 0], hits[i, 1]
+        f += 1
+    for q in range(c_lo.shape[0]):
+        for i in range(c_lo[q], c_hi[q]):
+            coasted_v[i, 0], coasted_v[i, 1] = c_vel[q, 0], c_vel[q, 1]
+        for k in range(nt):
+            dx = taus[k] * c_vel[q, 0]
+            dy = taus[k] * c_vel[q, 1]
+            for i in range(c_lo[q], c_hi[q]):
+                predicted[p, 0] = coasted[i, 0] + dx
+                predicted[p, 1] = coasted[i, 1] + dy
+                p += 1
+    return fixed, moving, moving_v, predicted, coasted_v
+
+
+@_jit
+def around_robot(moving, coasted, pred, x, y, c, s, lim_u, lim_w):
+    """tracking.around_robot: `moving`, `coasted`, then the predictions whose offset from
+    (x, y), turned into the robot's frame (u = c dx + s dy, w = -s dx + c dy), is beyond
+    lim_u along or lim_w across, stacked."""
+    nm = moving.shape[0]
+    nc = coasted.shape[0]
+    keep = np.zeros(pred.shape[0], dtype=np.bool_)
+    nk = 0
+    for i in range(pred.shape[0]):
+        dx = pred[i, 0] - x
+        dy = pred[i, 1] - y
+        u = c * dx + s * dy
+        w = -s * dx + c * dy
+        if abs(u) > lim_u or abs(w) > lim_w:
+            keep[i] = True
+            nk += 1
+    out = np.empty((nm + nc + nk, 2))
+    for i in range(nm):
+        out[i, 0], out[i, 1] = moving[i, 0], moving[i, 1]
+    for i in range(nc):
+        out[nm + i, 0], out[nm + i, 1] = coasted[i, 0], coasted[i, 1]
+    q = nm + nc
+    for i in range(pred.shape[0]):
+        if keep[i]:
+            out[q, 0], out[q, 1] = pred[i, 0], pred[i, 1]
+            q += 1
+    return out
+
+
+@_jit
+def shift_points(p, ox, oy, tx, ty, c, s, move):
+    """Shift.points (`move`: (c (x - ox) - s (y - oy) + tx, s (x - ox) + c (y - oy) + ty)) or
+    Shift.vectors (not `move`: (c x - s y, s x + c y)) of (N, 2) rows."""
+    out = np.empty_like(p)
+    for i in range(p.shape[0]):
+        if move:
+            dx = p[i, 0] - ox
+            dy = p[i, 1] - oy
+            out[i, 0] = (c * dx - s * dy) + tx
+            out[i, 1] = (s * dx + c * dy) + ty
+        else:
+            out[i, 0] = c * p[i, 0] - s * p[i, 1]
+            out[i, 1] = s * p[i, 0] + c * p[i, 1]
+    return out
+
+
+@_jit
+def shift_tracked(fixed, moving, predicted, coasted, velocities, moving_v, coasted_v, ox, oy, tx, ty, c, s):
+    """Tracked.shifted: the four point arrays moved (`shift_points`), the three velocity arrays
+    turned, in one call."""
+    return (
+        shift_points(fixed, ox, oy, tx, ty, c, s, True),
+        shift_points(moving, ox, oy, tx, ty, c, s, True),
+        shift_points(predicted, ox, oy, tx, ty, c, s, True),
+        shift_points(coasted, ox, oy, tx, ty, c, s, True),
+        shift_points(velocities, ox, oy, tx, ty, c, s, False),
+        shift_points(moving_v, ox, oy, tx, ty, c, s, False),
+        shift_points(coasted_v, ox, oy, tx, ty, c, s, False),
+    )
 
 
 @_jit
@@ -545,20 +1177,12 @@ def memory_frame(hits, now, mem, memory_time, radius, cell, movers, x, y, c, s, 
 
 
 @_jit
-def _box_distance(u, w, half_length, half_width):
-    """CurlnavPlanner._box_distance of one point."""
-    du = abs(u) - half_length
-    dw = abs(w) - half_width
-    return math.hypot(max(du, 0.0), max(dw, 0.0)) + min(max(du, dw), 0.0)
-
-
-@_jit
 def fixed_contact(pts, r, v, omega, v_now, tau, ts, lag, a, b, half_length, half_width):
     """CurlnavPlanner._collides_fixed: over the roll-out (`rollout`) of the command (v, omega)
     at the moments `ts` (the last one its horizon), does a point of `pts` (ranges `r`) closer
     than 1 + max(|v|, |v_now|) horizon come inside the rectangle of half sides (a, b)? A point
     already inside it at the start counts only at a pose where it is closer to the footprint
-    (half sides half_length, half_width; `_box_distance`) than it is now."""
+    (half sides half_length, half_width; `box_distance`) than it is now."""
     if pts.shape[0] == 0:
         return False
     bound = 1.0 + max(abs(v), abs(v_now)) * ts[ts.shape[0] - 1]
@@ -571,14 +1195,14 @@ def fixed_contact(pts, r, v, omega, v_now, tau, ts, lag, a, b, half_length, half
         x = pts[i, 0]
         y = pts[i, 1]
         already = abs(x) < a and abs(y) < b
-        d0 = _box_distance(x, y, half_length, half_width) if already else 0.0
+        d0 = box_distance(x, y, half_length, half_width) if already else 0.0
         for j in range(ts.shape[0]):
             dx = x - px[j]
             dy = y - py[j]
             u = cs[j] * dx + sn[j] * dy
             w = -sn[j] * dx + cs[j] * dy
             if abs(u) < a and abs(w) < b:
-                if not already or _box_distance(u, w, half_length, half_width) < d0 - 1e-9:
+                if not already or box_distance(u, w, half_length, half_width) < d0 - 1e-9:
                     return True
     return False
 
@@ -730,6 +1354,11 @@ def warm_up() -> float:
     v1 = np.ones(1)
     grid = np.zeros(4)
     free_distance(p, v1, v1, v1, 0.5, 4.5, 0.3, 0.3, 0.25, 4.0, np.ones(4), grid)
+    corridor_free(p, v1, -PI, 0.3, 0.3, 0.5, 4.5, 0.25, 4.0, np.ones(4), grid)
+    geo = np.array([0.3, 0.3, 0.5, 4.5])
+    corridors_free(p, v1, np.ones(4), grid, geo, geo, geo, 0.25, 0.2, 0.03, 4.0, True)
+    open_heading(grid, grid, grid, True, True, 0.0, 0.0, 0.0, 0.5, 1.0, grid, (0.8, 0.5, 0.35), 0.35, 0.5)
+    shorter_way(grid, 0.0, 1.0, 1.0, 0.3)
     dense_field(p, 0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.3, 1.0, -1.0, 36.0)
     mover_clearance(p, p, v1, v1, 0.0, 0.1, v1, v1, 0.25, 0.2)
     side_clearance(p, v1, 1.0, 0.25, 0.2)
@@ -742,6 +1371,24 @@ def warm_up() -> float:
     segments(p, np.zeros(1, dtype=np.bool_), 0.25)
     scan_arrays(phi, phi, np.zeros((2, 3)))
     scan_arrays(phi, phi, np.zeros((0, 3)))
+    ix = np.zeros(1, dtype=np.int64)
+    no = np.zeros(1, dtype=np.bool_)
+    padded_ranges(phi)
+    hit_offsets(p, 0.0, 0.0, np.zeros((2, 1)))
+    cand = np.zeros((1, 5), dtype=np.int64)
+    clear_near(p, no, cell_keys(p, 0.12), 0.12)
+    mover_segments(p, no, 0.25, 0.8, p, 0.4, cand, p)
+    for per_beam in (True, False):
+        free_movers(
+            p, v1, 0.0, 0.0, 0.0, 0.0, 0.1, far, per_beam, phi, phi, phi, pad, pad, 0.12, 30.0,
+            p, ix, False, 0.12, 0.25, 0.8, p, 0.4, cand, p,
+        )  # fmt: skip
+    any_in(no, ix, ix)
+    moved_on(p, ix, ix, p, 0.1)
+    tracked_arrays(p, ix, ix, p, no, p, ix, ix, p, v1)
+    around_robot(p, p, p, 0.0, 0.0, 1.0, 0.0, 0.5, 0.5)
+    shift_points(p, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, True)
+    shift_tracked(p, p, p, p, p, p, p, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
     window_points(p, 20.0, 0, 0, 4)
     off = np.zeros((1, 2), dtype=np.int64)
     closed_cells(p, off, 2, 4, 0, 0, 0.05, 0.04, off, off)
