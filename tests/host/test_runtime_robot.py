@@ -225,3 +225,26 @@ def test_guidance_sizes_are_named_for_what_they_are_and_agree():
     # across the robot (L) is its width, along it (W) its length, in both
     assert (paper.track, paper.wheelbase) == (0.3, 0.5)
     assert (curl.guidance_config.track, curl.guidance_config.wheelbase) == (0.3, 0.5)
+
+
+# ---- the odometry frame's scan only for a planner that compares scans ---------------------------
+
+
+@pytest.mark.parametrize("planner, compares", [("curlnav", True), ("paper", False), ("dwa", False)])
+def test_the_scan_is_placed_in_the_odometry_frame_only_for_a_planner_that_compares_scans(
+    monkeypatch, planner, compares
+):
+    import curlnav.runtime.loop as loop
+
+    placed = []
+    real = loop.odom_scan
+    monkeypatch.setattr(loop, "odom_scan", lambda *a: placed.append(1) or real(*a))
+    rt, t = aligned_runtime(make_config(guidance={"planner": planner}))
+    assert rt.cycle.compares_scans is compares
+    given = []
+    step = rt.cycle.planner.step
+    rt.cycle.planner.step = lambda obs: given.append(obs) or step(obs)
+    scan = small_robot_scan(1500, 10.0)
+    rt.step(Scan(scan.ranges_mm, 44, 1, 0, t, t, 1))
+    assert len(given) == 1 and len(placed) == int(compares)
+    assert (given[0].odom is not None) is compares

@@ -163,6 +163,12 @@ class CurlnavPlanner:
 
     # -- state -------------------------------------------------------------------------------
 
+    @property
+    def compares_scans(self) -> bool:
+        """Whether it compares one scan with the next (its mover tracker, on unless
+        `mover_horizon` is 0): the runtime then hands it each scan in the odometry frame too."""
+        return self.tracker is not None
+
     def reset(self, pose: np.ndarray, goal: np.ndarray) -> None:
         self.guidance.reset()
         self.last_result: GuidanceResult | None = None  # the GuidanceResult of the last step (the field it steered by)

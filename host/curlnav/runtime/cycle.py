@@ -142,6 +142,12 @@ class ControlCycle:
             self._paper.ratio = self._cruise
 
     @property
+    def compares_scans(self) -> bool:
+        """Does the planner compare one scan with the next (the curlnav planner's mover
+        tracker)? Only then does it need each scan in the odometry frame (`step`'s `odom`)."""
+        return bool(getattr(self.planner, "compares_scans", False))
+
+    @property
     def guidance(self) -> CurlGuidance:
         """The planner's guidance; AttributeError for a planner without a curl field (apf, dwa)."""
         planner = self.planner

@@ -415,7 +415,10 @@ class Runtime:
             robot_poses = sweep_poses(scan, pose_at, scan_time(scan))
             seen = scan_to_hits(scan.ranges_mm, scan.angles, robot_poses, self.mount, self.lidar_filter)
             hits = seen.points
-            in_odom = odom_scan(scan, self.odom_history, odom, self.mount, self.lidar_filter)
+            # the scan in the odometry frame, for a planner that compares one scan with the next
+            in_odom = None
+            if self.cycle.compares_scans:
+                in_odom = odom_scan(scan, self.odom_history, odom, self.mount, self.lidar_filter)
             self.self_hits += seen.self_hits
             if self.camera is not None:
                 soft = self.camera(now, est)
