@@ -119,36 +119,6 @@ def test_dense_field_matches(pts, rotation, heading, speed):
 # -- roll-out checks -----------------------------------------------------------------------------
 
 
-def rollout_ref(v, omega, v_now, tau, ts):
-    dist = v * ts + (v_now - v) * tau * (1.0 - np.exp(-ts / tau))
-    th = omega * ts
-    return dist * np.cos(th / 2), dist * np.sin(th / 2), th
-
-
-ts = np.linspace(0.0, 0.6, 7)[1:]
-lag = 1.0 - np.exp(-ts / 0.1)
-speed = st.floats(-2.0, 2.0)
-
-
-@FAST
-@given(points(20, st.floats(-3.0, 3.0)), arrays(np.float64, 4, elements=speed), speed)
-def test_mover_clearance_matches(movers, vs, v_now):
-    rng = np.random.default_rng(len(movers))
-    vel = rng.uniform(-1.5, 1.5, movers.shape)
-    ws = np.array([-3.0, 0.0, 1.5, 3.0])
-    got = K.mover_clearance(movers, vel, vs, ws, v_now, 0.1, ts, lag, 0.254, 0.215)
-    px, py, th = rollout_ref(vs[:, None], ws[:, None], v_now, 0.1, ts)
-    mx = movers[:, 0] + ts[:, None] * vel[:, 0]
-    my = movers[:, 1] + ts[:, None] * vel[:, 1]
-    dx, dy = mx[None] - px[..., None], my[None] - py[..., None]
-    c, s = np.cos(th)[..., None], np.sin(th)[..., None]
-    u, w = c * dx + s * dy, -s * dx + c * dy
-    du = np.maximum(np.abs(u) - 0.254, 0.0)
-    dw = np.maximum(np.abs(w) - 0.215, 0.0)
-    want = np.hypot(du, dw).min(axis=2, initial=np.inf)
-    np.testing.assert_array_equal(got, want)
-
-
 @FAST
 @given(points(60, st.floats(-2.0, 2.0)), st.floats(0.0, 3.0))
 def test_side_clearance_matches(pts, bound):
@@ -171,25 +141,6 @@ def pairwise_cases():
 @given(pairwise_cases())
 def test_pairwise_sum_is_numpys(a):
     assert a[0] + K.pairwise_sum(a[1:]) == np.add.reduceat(a, [0])[0]
-
-
-@FAST
-@given(points(120, st.floats(-3.0, 3.0)), st.integers(0, 2**31))
-def test_segments_match_reduceat(hits, seed):
-    on_free = np.random.default_rng(seed).random(len(hits)) < 0.3
-    starts, size, centre, n_free = K.segments(hits, on_free, 0.25)
-    d = hits[1:] - hits[:-1]
-    want = np.concatenate([[0], np.flatnonzero(np.sqrt((d * d).sum(axis=1)) > 0.25) + 1, [len(hits)]])
-    if len(hits) == 0:
-        assert len(size) == 0 and list(starts) == [0]
-        return
-    np.testing.assert_array_equal(starts, want)
-    first = want[:-1]
-    np.testing.assert_array_equal(
-        size, np.hypot(*(np.maximum.reduceat(hits, first) - np.minimum.reduceat(hits, first)).T)
-    )
-    np.testing.assert_array_equal(centre, np.add.reduceat(hits, first) / np.diff(want)[:, None])
-    np.testing.assert_array_equal(n_free, np.add.reduceat(on_free.astype(np.int64), first))
 
 
 def scan(n=90, per_beam=True, seed=0, turn=0.3):

@@ -235,10 +235,6 @@ def test_mover_scores_match_the_clearance(movers, vs, v_now, seed):
         touch = clear < need
         np.testing.assert_array_equal(lasts, np.where(touch.any(axis=1), touch.argmax(axis=1), len(ts)))
         np.testing.assert_array_equal(least, np.minimum(clear.min(axis=1), cap))
-    # and the planner's own clearance matrix is the same one
-    planner = make_planner("curlnav")
-    planner.mover_pts, planner.mover_vel, planner.v_now = movers, vel, v_now
-    np.testing.assert_array_equal(planner._mover_clearance(vs, ws, ts), clear)
 
 
 def test_mover_scores_without_movers_and_far_away():

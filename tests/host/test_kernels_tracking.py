@@ -119,9 +119,24 @@ def test_clear_near_unmarks_the_hits_near_old_ones(hits, old_hits, seed):
     np.testing.assert_array_equal(got, want)
 
 
+def segments_reference(hits, on_free, gap):
+    """The tracker's segments along the scan in numpy: the runs of consecutive hits closer
+    than `gap` (their starts and the end), each one's bounding-box diagonal, centre (np.add.
+    reduceat's sum) and hits marked `on_free`."""
+    d = hits[1:] - hits[:-1]
+    starts = np.concatenate([[0], np.flatnonzero(np.sqrt((d * d).sum(axis=1)) > gap) + 1, [len(hits)]])
+    if len(hits) == 0:
+        return starts.astype(np.int64), np.empty(0), np.empty((0, 2)), np.empty(0, dtype=np.int64)
+    first = starts[:-1]
+    size = np.hypot(*(np.maximum.reduceat(hits, first) - np.minimum.reduceat(hits, first)).T)
+    centre = np.add.reduceat(hits, first, axis=0) / np.diff(starts)[:, None]
+    n_free = np.add.reduceat(on_free.astype(np.int64), first)
+    return starts.astype(np.int64), size, centre, n_free
+
+
 def _candidates_reference(hits, on_free, gap, max_size, old_centres, gate):
     """MoverTracker.update's numpy selection of the segments that may be movers."""
-    starts, size, centre, n_free = K.segments(hits, on_free, gap)
+    starts, size, centre, n_free = segments_reference(hits, on_free, gap)
     near = np.zeros(len(size), dtype=bool)
     nearest = np.zeros(len(size), dtype=np.int64)
     if len(old_centres):
@@ -140,14 +155,15 @@ def _mover_segments(hits, on_free, gap, max_size, old_centres, gate):
     return cand[:nc], centre[:nc]
 
 
-def test_segments_kernel_sums_like_numpy():
-    """segments' centres (which mover_segments gives for its candidates) are np.add.reduceat's."""
+def test_mover_segments_centres_sum_like_numpy():
+    """mover_segments' centres of long segments are np.add.reduceat's (its pairwise sum)."""
     rng = np.random.default_rng(3)
     hits = walk(rng, 400, step=0.05)
-    starts, _, centre, _ = K.segments(hits, np.zeros(400, dtype=bool), 0.25)
-    counts = np.diff(starts)
+    cand, centre = _mover_segments(hits, np.ones(400, dtype=bool), 0.25, 1e9, np.empty((0, 2)), 0.4)
+    counts = cand[:, 1] - cand[:, 0]
     assert counts.max() > 20  # long segments: the pairwise sum's blocks are used
-    assert same_bits(centre, np.add.reduceat(hits, starts[:-1], axis=0) / counts[:, None])
+    want = [np.add.reduceat(hits[a:b], [0], axis=0)[0] / (b - a) for a, b in cand[:, :2]]
+    assert same_bits(centre, np.array(want))
 
 
 @pytest.mark.parametrize("seed", range(12))
@@ -320,7 +336,7 @@ class NumpyTracker(MoverTracker):
         on_free = self._on_free_space(hits, old)
         if on_free.any():
             on_free[on_free] = ~_near_reference(hits[on_free], old.hits, self.near_old)
-        starts, size, centre, n_free = K.segments(hits, on_free, self.gap)
+        starts, size, centre, n_free = segments_reference(hits, on_free, self.gap)
         moving = np.zeros(len(hits), dtype=bool)
         hit_v = np.zeros((len(hits), 2))
         dt = t - self.prev_t if self.prev_t is not None else 0.0

@@ -648,42 +648,15 @@ class CurlnavPlanner:
             lag = self._lags[id(ts)] = 1.0 - np.exp(-ts / self.s.motor_lag)
         return lag
 
-    def _mover_clearance(self, v, omega, ts: np.ndarray) -> np.ndarray:
-        """For each command (v, omega) (arrays (K,)) and each moment of `ts`, the least distance
-        between the footprint and a mover's hit, each hit where its velocity takes it by then
-        (0: they touch); (K, T), inf without movers."""
-        v = np.asarray(v, dtype=float).reshape(-1)
-        if len(self.mover_pts) == 0:
-            return np.full((len(v), len(ts)), np.inf)
-        omega = np.asarray(omega, dtype=float).reshape(-1)
-        if len(omega) != len(v):
-            omega = np.full(len(v), omega[0])
-        return kernels.mover_clearance(
-            np.ascontiguousarray(self.mover_pts, dtype=float), np.ascontiguousarray(self.mover_vel, dtype=float),
-            np.ascontiguousarray(v), np.ascontiguousarray(omega), float(self.v_now), self.s.motor_lag,
-            ts, self._lag(ts), self.robot.length / 2, self.robot.width / 2,
-        )  # fmt: skip
-
-    def _collides(
-        self, local: np.ndarray, v: float, omega: float, horizon: float, dist: np.ndarray | None = None
-    ) -> bool:
-        """Does the footprint plus half the margin meet a recent hit within `horizon` seconds
-        of the command (v, omega), or come within `mover_margin` of a mover where it will be?
-        `dist`: the hits' ranges, if known."""
-        local = np.ascontiguousarray(local, dtype=float).reshape(-1, 2)
-        r = np.hypot(local[:, 0], local[:, 1]) if dist is None else np.ascontiguousarray(dist, dtype=float)
-        ts = self._horizon_times(horizon)
-        moments = (ts[None, :], self._lag(ts)[None, :])
-        return self._try_moves(local, r, np.array([float(v)]), np.array([float(omega)]), _ONE_MOVE, moments=moments) < 0
-
     def _collides_fixed(
         self, local: np.ndarray, v: float, omega: float, horizon: float, dist: np.ndarray | None = None
     ) -> bool:
-        """`_collides` for the fixed hits only. A hit already within the margin where the
-        robot stands (a noisy return beside it in a tight passage, most often) refuses only the
-        moves that bring the footprint closer to it: standing still there is no safer than
-        sliding past it, and keeps the robot there until the time runs out. Every other hit
-        keeps the margin."""
+        """Does the footprint plus the roll-out's margin meet one of the fixed hits `local`
+        within `horizon` seconds of the command (v, omega)? A hit already within the margin
+        where the robot stands (a noisy return beside it in a tight passage, most often)
+        refuses only the moves that bring the footprint closer to it: standing still there is
+        no safer than sliding past it, and keeps the robot there until the time runs out.
+        Every other hit keeps the margin. (The rule `_try_moves` applies, for one move.)"""
         ts = self._horizon_times(horizon)
         local = np.ascontiguousarray(local, dtype=float).reshape(-1, 2)
         r = np.hypot(local[:, 0], local[:, 1]) if dist is None else np.ascontiguousarray(dist, dtype=float)
@@ -704,8 +677,8 @@ class CurlnavPlanner:
         movers: bool = True,
         moments: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> int:
-        """The first of the moves (vs[k], ws[k]) from `start` on that `_collides` lets through,
-        -1 if none; each checked over the moments moments[0][which[k]] (default: 0 the
+        """The first of the moves (vs[k], ws[k]) from `start` on that meets no fixed hit and
+        comes no closer than `mover_margin` to a mover where it will be, -1 if none; each checked over the moments moments[0][which[k]] (default: 0 the
         roll-out's, 1 a turn on the spot's, half as long); `movers`: the movers checked too.
         `local` and `dist`: float arrays, C-contiguous."""
         s, robot, margin = self.s, self.robot, self.contact_margin

@@ -447,40 +447,6 @@ def rollout(v, omega, v_now, tau, ts, lag):
 
 
 @_jit
-def mover_clearance(mover_pts, mover_vel, vs, ws, v_now, tau, ts, lag, half_length, half_width):
-    """CurlnavPlanner._mover_clearance: for the roll-out (`rollout`) of each command (vs, ws)
-    (K,) at the moments `ts` (T,), the least distance from the footprint to a mover's hit
-    moved on by its velocity to that moment; (K, T), inf without movers."""
-    kk = vs.shape[0]
-    tt = ts.shape[0]
-    m = mover_pts.shape[0]
-    out = np.full((kk, tt), np.inf)
-    for q in range(kk):
-        px, py, th = rollout(vs[q], ws[q], v_now, tau, ts, lag)
-        for j in range(tt):
-            t = ts[j]
-            c = math.cos(th[j])
-            s = math.sin(th[j])
-            best = np.inf
-            for i in range(m):
-                dx = (mover_pts[i, 0] + t * mover_vel[i, 0]) - px[j]
-                dy = (mover_pts[i, 1] + t * mover_vel[i, 1]) - py[j]
-                u = c * dx + s * dy
-                w = -s * dx + c * dy
-                du = abs(u) - half_length
-                if du < 0.0:
-                    du = 0.0
-                dw = abs(w) - half_width
-                if dw < 0.0:
-                    dw = 0.0
-                g = math.hypot(du, dw)
-                if g < best:
-                    best = g
-            out[q, j] = best
-    return out
-
-
-@_jit
 def side_clearance(pts, r, bound, half_length, half_width):
     """CurlnavPlanner._speed's clearance: the least distance from the footprint (half sides
     half_length, half_width) to a point of `pts` with range `r` below `bound`; inf if none."""
@@ -626,49 +592,6 @@ def pairwise_sum(a):
 
 
 @_jit
-def segments(hits, on_free, gap):
-    """MoverTracker.update's segments along the scan (consecutive hits closer than `gap`):
-    their starts (and the end), the diagonal of each one's bounding box, its centre and how
-    many of its hits `on_free` marks."""
-    n = hits.shape[0]
-    starts = np.empty(n + 1, dtype=np.int64)
-    ns = 0
-    for i in range(n):
-        if i == 0:
-            starts[ns] = 0
-            ns += 1
-        else:
-            dx = hits[i, 0] - hits[i - 1, 0]
-            dy = hits[i, 1] - hits[i - 1, 1]
-            if math.sqrt(dx * dx + dy * dy) > gap:
-                starts[ns] = i
-                ns += 1
-    starts[ns] = n
-    size = np.empty(ns)
-    centre = np.empty((ns, 2))
-    n_free = np.zeros(ns, dtype=np.int64)
-    for s in range(ns):
-        a, b = starts[s], starts[s + 1]
-        lo_x = hi_x = hits[a, 0]
-        lo_y = hi_y = hits[a, 1]
-        nf = 1 if on_free[a] else 0
-        for i in range(a + 1, b):
-            hx, hy = hits[i, 0], hits[i, 1]
-            lo_x = min(lo_x, hx)
-            hi_x = max(hi_x, hx)
-            lo_y = min(lo_y, hy)
-            hi_y = max(hi_y, hy)
-            if on_free[i]:
-                nf += 1
-        size[s] = math.hypot(hi_x - lo_x, hi_y - lo_y)
-        # np.add.reduceat's sum: the first, plus the pairwise sum of the rest
-        centre[s, 0] = (hits[a, 0] + pairwise_sum(hits[a + 1 : b, 0])) / (b - a)
-        centre[s, 1] = (hits[a, 1] + pairwise_sum(hits[a + 1 : b, 1])) / (b - a)
-        n_free[s] = nf
-    return starts[: ns + 1], size, centre, n_free
-
-
-@_jit
 def padded_ranges(ranges):
     """scan_arrays' ranges: no return (NaN, inf) as +inf, padded MAX_SIDE either side with
     -inf."""
@@ -773,8 +696,9 @@ def _run_sum(a):
 
 @_jit
 def mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre):
-    """MoverTracker.update's segments (those of `segments`) that may be movers: short enough
-    (size <= max_size), with 2 or more hits on free space or near one of last cycle's mover
+    """MoverTracker.update's segments along the scan (runs of consecutive hits closer than
+    `gap`) that may be movers: short enough (the diagonal of the bounding box)
+    <= max_size, with 2 or more hits on free space or near one of last cycle's mover
     centres `old_centres` (nearer than `gate`; the nearest by np.hypot of the differences, the
     first of equal ones as np.argmin; none without old centres). A segment's centre is only
     worked out when it is needed (there are old centres, or it is a candidate). Writes, for
@@ -1241,8 +1165,9 @@ def _moved(mover_pts, mover_vel, ts):
 def _mover_scores(mx, my, boxes, v, omega, v_now, tau, ts, lag, half_length, half_width, need, cap):
     """For the roll-out of one command: the first moment at which the footprint comes closer
     than `need` to a mover's hit where its velocity takes it (`_moved`; len(ts) if never),
-    and the least clearance over all moments, capped at `cap` (>= need): `mover_clearance`'s
-    row. At each moment a box of hits further from the footprint's centre than its half
+    and the least clearance over all moments, capped at `cap` (>= need); the clearance at a
+    moment is the least distance between the footprint (half sides half_length, half_width)
+    at the roll-out's pose and a mover's hit (0: they touch). At each moment a box of hits further from the footprint's centre than its half
     diagonal plus `cap` is skipped, the least of the others' squared distances found, and
     the distance (hypot) computed only for the hits whose squares' sum is that least (within
     a few units in the last place of it): the least of those is the least of all."""
@@ -1289,7 +1214,7 @@ def _mover_scores(mx, my, boxes, v, omega, v_now, tau, ts, lag, half_length, hal
 @_jit
 def mover_scores(mover_pts, mover_vel, vs, ws, v_now, tau, ts, lag, half_length, half_width, need, cap):
     """CurlnavPlanner._evade's scores of the commands (vs, ws) (K,) over the moments `ts`
-    (`mover_clearance` (K, T) with `clear`): how many moments each stays clear (clear >= need)
+    (`_mover_scores`' clearance, clear (K, T)): how many moments each stays clear (clear >= need)
     before it first comes too close (np.where(touch.any(1), touch.argmax(1), T)), and its
     least clearance capped at `cap` (np.minimum(clear.min(1), cap), cap >= need)."""
     k = vs.shape[0]
@@ -1306,7 +1231,7 @@ def mover_scores(mover_pts, mover_vel, vs, ws, v_now, tau, ts, lag, half_length,
 @_jit
 def first_free(pts, r, mover_pts, mover_vel, vs, ws, which, ts2, lag2, start, v_now, tau, a, b, hl, hw, need):
     """CurlnavPlanner._first_free's (and _evade's) trial of the moves (vs[k], ws[k]) in order
-    from `start`: the first that `_collides` lets through, each over the moments
+    from `start`: the first that meets nothing, each over the moments
     ts2[which[k]] (lags lag2[which[k]]): no mover's hit where it will be closer than `need`
     to the footprint (`_mover_scores`; no movers: none checked) and no fixed point met
     (`fixed_contact`, rectangle (a, b), footprint (hl, hw)); -1 when none is."""
@@ -1360,7 +1285,6 @@ def warm_up() -> float:
     open_heading(grid, grid, grid, True, True, 0.0, 0.0, 0.0, 0.5, 1.0, grid, (0.8, 0.5, 0.35), 0.35, 0.5)
     shorter_way(grid, 0.0, 1.0, 1.0, 0.3)
     dense_field(p, 0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.3, 1.0, -1.0, 36.0)
-    mover_clearance(p, p, v1, v1, 0.0, 0.1, v1, v1, 0.25, 0.2)
     side_clearance(p, v1, 1.0, 0.25, 0.2)
     phi = np.array([0.0, 0.1])
     far = np.zeros(2 + 2 * MAX_SIDE)
@@ -1368,7 +1292,6 @@ def warm_up() -> float:
     beam_offsets(p, v1, phi, 0.1, phi, phi)
     on_free_space(p, v1, 0.0, 0.0, 0.0, 0.0, 0.1, far, True, phi, phi, phi, pad, pad, 0.12, 30.0)
     on_free_space(p, v1, 0.0, 0.0, 0.0, 0.0, 0.1, far, False, phi, phi, phi, pad, pad, 0.12, 30.0)
-    segments(p, np.zeros(1, dtype=np.bool_), 0.25)
     scan_arrays(phi, phi, np.zeros((2, 3)))
     scan_arrays(phi, phi, np.zeros((0, 3)))
     ix = np.zeros(1, dtype=np.int64)
