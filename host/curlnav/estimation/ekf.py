@@ -100,6 +100,19 @@ def require_usable(est: Estimate) -> Estimate:
     return est
 
 
+def _motion(X: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The state dt seconds on (dt < 0: back) by the constant-velocity unicycle model, and the
+    model's Jacobian."""
+    x, y, th, v, w, b = X
+    c, s = math.cos(th), math.sin(th)
+    moved = np.array([x + v * c * dt, y + v * s * dt, wrap_angle(th + w * dt), v, w, b])
+    F = np.eye(6)
+    F[0, 2], F[0, 3] = -v * s * dt, c * dt
+    F[1, 2], F[1, 3] = v * c * dt, s * dt
+    F[2, 4] = dt
+    return moved, F
+
+
 class PoseEkf:
     def __init__(self, config: EkfConfig = EkfConfig()):
         self.cfg = config
@@ -166,26 +179,12 @@ class PoseEkf:
         X, _, _ = self._require()
         if lag == 0.0:
             return X, _EYE6
-        x, y, th, v, w, b = X
-        dt = -lag
-        c, s = math.cos(th), math.sin(th)
-        back = np.array([x + v * c * dt, y + v * s * dt, wrap_angle(th + w * dt), v, w, b])
-        F = np.eye(6)
-        F[0, 2], F[0, 3] = -v * s * dt, c * dt
-        F[1, 2], F[1, 3] = v * c * dt, s * dt
-        F[2, 4] = dt
-        return back, F
+        return _motion(X, -lag)
 
     def _predicted(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """State and covariance dt seconds after the filter's time (the filter unchanged)."""
         X0, P, _ = self._require()
-        x, y, th, v, w, b = X0
-        c, s = math.cos(th), math.sin(th)
-        X = np.array([x + v * c * dt, y + v * s * dt, wrap_angle(th + w * dt), v, w, b])
-        F = np.eye(6)
-        F[0, 2], F[0, 3] = -v * s * dt, c * dt
-        F[1, 2], F[1, 3] = v * c * dt, s * dt
-        F[2, 4] = dt
+        X, F = _motion(X0, dt)
         qa, qw, qb = self.cfg.accel_noise**2, self.cfg.alpha_noise**2, self.cfg.offset_walk**2
         # Discrete white-noise acceleration model for (position, v) and (theta, omega).
         Q = np.zeros((6, 6))

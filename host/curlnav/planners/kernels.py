@@ -28,6 +28,24 @@ TWO_PI = 2.0 * math.pi
 MAX_SIDE = 12  # tracking.MAX_SIDE: beams checked either side of a hit in an older scan
 
 _jit = numba.njit(cache=True, nogil=True)
+_inline = numba.njit(cache=True, nogil=True, inline="always")  # helpers of the kernels
+
+
+@_inline
+def _plain_corridors(free, x, y, cos_k, sin_k, hw, front, half_length):
+    """Lowers `free` (per heading (cos_k, sin_k)) to along - front on each heading whose
+    corridor of half width `hw` the point (x, y) is beside or ahead of (along > -half_length):
+    the test for the points so close that they can lie in the corridor of a heading they are
+    behind."""
+    for k in range(cos_k.shape[0]):
+        c = cos_k[k]
+        s = sin_k[k]
+        along = c * x + s * y
+        lateral = c * y - s * x
+        if abs(lateral) < hw and along > -half_length:
+            d = along - front
+            if d < free[k]:
+                free[k] = d
 
 
 @_jit
@@ -47,15 +65,7 @@ def free_distance(pts, r, rel, half, r_close, r_far, hw, front, half_length, rea
         x = pts[i, 0]
         y = pts[i, 1]
         if ri < r_close:
-            for k in range(n):
-                c = cos_k[k]
-                s = sin_k[k]
-                along = c * x + s * y
-                lateral = c * y - s * x
-                if abs(lateral) < hw and along > -half_length:
-                    d = along - front
-                    if d < free[k]:
-                        free[k] = d
+            _plain_corridors(free, x, y, cos_k, sin_k, hw, front, half_length)
         elif ri < r_far:
             lo = np.int64(np.ceil((rel[i] - half[i]) / step))
             count = np.int64(np.floor((rel[i] + half[i]) / step)) - lo + 1
@@ -120,8 +130,6 @@ def _in_corridor(x, y, c, s, hw):
         return -1
     return 1 if lateral <= hw else 0
 
-
-_inline = numba.njit(cache=True, nogil=True, inline="always")  # helpers of the kernels below
 
 PLAIN = -1  # a run's count for a point within r_close: the plain test on every heading
 
@@ -221,15 +229,7 @@ def _lower(free, pts, k0, count, group, which, hw, front, half_length, cos_k, si
         y = pts[i, 1]
         c = count[i]
         if c == PLAIN:
-            for k in range(n):
-                cs = cos_k[k]
-                sn = sin_k[k]
-                along = cs * x + sn * y
-                lateral = cs * y - sn * x
-                if abs(lateral) < hw and along > -half_length:
-                    d = along - front
-                    if d < free[k]:
-                        free[k] = d
+            _plain_corridors(free, x, y, cos_k, sin_k, hw, front, half_length)
             continue
         k = k0[i]
         end = min(k + c, n)
