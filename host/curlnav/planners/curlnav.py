@@ -44,7 +44,6 @@ from curlnav.planners.tracking import MoverTracker, around_robot
 _NO_POINTS = np.empty((0, 2))  # shared, never written (read-only, it would be another type to the kernels)
 _NO_FACTORS = np.zeros(0)
 _NO_FACTORS.flags.writeable = False
-_ONE_MOVE = np.zeros(1, dtype=np.int8)  # `_try_moves`'s `which` for one move over one set of moments
 
 
 @dataclass(frozen=True)

@@ -810,6 +810,20 @@ def any_in(flags, lo, hi):
     return out
 
 
+@_inline
+def _predict(predicted, p, pts, lo, hi, vx, vy, taus):
+    """Writes the points pts[lo:hi] moved on at (vx, vy) to each moment of `taus` (moment by
+    moment) into the rows of `predicted` from `p` on; returns the next free row."""
+    for k in range(taus.shape[0]):
+        dx = taus[k] * vx
+        dy = taus[k] * vy
+        for i in range(lo, hi):
+            predicted[p, 0] = pts[i, 0] + dx
+            predicted[p, 1] = pts[i, 1] + dy
+            p += 1
+    return p
+
+
 @_jit
 def tracked_arrays(hits, lo, hi, vel, fast, coasted, c_lo, c_hi, c_vel, taus):
     """MoverTracker.update's output arrays: the movers are the runs lo[q]:hi[q] of `hits` (in
@@ -849,13 +863,7 @@ def tracked_arrays(hits, lo, hi, vel, fast, coasted, c_lo, c_hi, c_vel, taus):
                 moving_v[mv, 0], moving_v[mv, 1] = vel[q, 0], vel[q, 1]
             mv += 1
         if fast[q]:
-            for k in range(nt):
-                dx = taus[k] * vel[q, 0]
-                dy = taus[k] * vel[q, 1]
-                for i in range(lo[q], hi[q]):
-                    predicted[p, 0] = hits[i, 0] + dx
-                    predicted[p, 1] = hits[i, 1] + dy
-                    p += 1
+            p = _predict(predicted, p, hits, lo[q], hi[q], vel[q, 0], vel[q, 1], taus)
         prev_end = hi[q]
     for i in range(prev_end, n):
         fixed[f, 0], fixed[f, 1] = hits[i, 0], hits[i, 1]
@@ -863,13 +871,7 @@ def tracked_arrays(hits, lo, hi, vel, fast, coasted, c_lo, c_hi, c_vel, taus):
     for q in range(c_lo.shape[0]):
         for i in range(c_lo[q], c_hi[q]):
             coasted_v[i, 0], coasted_v[i, 1] = c_vel[q, 0], c_vel[q, 1]
-        for k in range(nt):
-            dx = taus[k] * c_vel[q, 0]
-            dy = taus[k] * c_vel[q, 1]
-            for i in range(c_lo[q], c_hi[q]):
-                predicted[p, 0] = coasted[i, 0] + dx
-                predicted[p, 1] = coasted[i, 1] + dy
-                p += 1
+        p = _predict(predicted, p, coasted, c_lo[q], c_hi[q], c_vel[q, 0], c_vel[q, 1], taus)
     return fixed, moving, moving_v, predicted, coasted_v
 
 
