@@ -124,11 +124,8 @@ def narrow_reference(planner, local):
 def test_corridors_free_is_the_usual_and_the_narrow_grid(near, far):
     planner = make_planner("curlnav")
     local = np.vstack([near, far]) if len(near) + len(far) else np.empty((0, 2))
-    r = np.hypot(local[:, 0], local[:, 1])
-    both = planner._both_free(local, r)
-    np.testing.assert_array_equal(both[0], numpy_arcs(local, -math.pi))
-    np.testing.assert_array_equal(both[1], narrow_reference(planner, local))
-    np.testing.assert_array_equal(planner._narrow_free(local, r), both[1])
+    np.testing.assert_array_equal(planner._free_distance(local), numpy_arcs(local, -math.pi))
+    np.testing.assert_array_equal(planner._narrow_free(local), narrow_reference(planner, local))
 
 
 # -- the heading choice ---------------------------------------------------------------------------
@@ -268,9 +265,8 @@ def test_settings_replaced_after_a_cycle_are_the_ones_used():
     rng = np.random.default_rng(3)
     r, bearing = rng.uniform(0.45, 2.5, 40), rng.uniform(-math.pi, math.pi, 40)
     local = np.column_stack([r * np.cos(bearing), r * np.sin(bearing)])
-    r = np.hypot(local[:, 0], local[:, 1])
-    before = planner._narrow_free(local, r)
+    before = planner._narrow_free(local)
     planner.settings = planner.s = replace(planner.s, squeeze_margin=0.05)
-    after = planner._narrow_free(local, r)
+    after = planner._narrow_free(local)
     assert not np.array_equal(after, before)  # a wider corridor: shorter free distances somewhere
     np.testing.assert_array_equal(after, narrow_reference(planner, local))

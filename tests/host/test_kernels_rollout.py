@@ -45,33 +45,68 @@ def fma(a: float, b: float, c: float) -> float:
     return float(Fraction(a) * Fraction(b) + Fraction(c))
 
 
-# -- the robot frame ------------------------------------------------------------------------------
+# -- the robot frame and the usual corridor (local_view) -------------------------------------------
+
+GEO = np.array([HW + 0.06, HL + 0.06, math.hypot(HW + 0.06, HL), math.hypot(4.0 + HL + 0.06, HW + 0.06)])
+GRID = -math.pi + (2 * math.pi / 120) * np.arange(120)
+COS, SIN = np.cos(GRID), np.sin(GRID)
+NO_VEL = np.empty((0, 2))
+
+
+def view(hits, now, mem, movers, x, y, heading, vx=0.0, vy=0.0, velocities=NO_VEL):
+    c, s = math.cos(heading), math.sin(heading)
+    return K.local_view(hits, now, mem, 4.0, 3.0, 0.04, movers, velocities, x, y, c, s, vx, vy, GEO, HL, 4.0, COS, SIN)
+
+
+def corridor_ref(local):
+    """The usual corridor's grid from numpy's arcs (CurlnavPlanner._free_distance as it was)."""
+    local = local.reshape(-1, 2)
+    r = np.hypot(local[:, 0], local[:, 1])
+    rel = np.arctan2(local[:, 1], local[:, 0]) + math.pi
+    half = np.arcsin(GEO[0] / np.maximum(r, GEO[0]))
+    return K.free_distance(local, r, rel, half, GEO[2], GEO[3], GEO[0], GEO[1], HL, 4.0, COS, SIN)
 
 
 @FAST
-@given(points(30), points(10), st.floats(-7.0, 7.0), coord, coord, speed, speed)
-def test_robot_frame_is_the_matmul_written_out(mem, movers, heading, x, y, vx, vy):
+@given(points(30), points(10), st.floats(-7.0, 7.0), coord, coord, speed, speed, points(5))
+def test_local_view_is_the_matmul_written_out(mem, movers, heading, x, y, vx, vy, vel):
     c, s = math.cos(heading), math.sin(heading)
-    local, r, v_now = K.robot_frame(mem, movers, x, y, c, s, vx, vy)
-    pts = np.concatenate([mem, movers])
+    # a memory of points seen now: remember_cells keeps them all, in their order
+    mem4 = np.column_stack([mem, np.full(len(mem), 1.0), np.arange(len(mem), dtype=float)])
+    kept, local, r, v_now, free, exact, turned = view(np.empty((0, 2)), 1.0, mem4, movers, x, y, heading, vx, vy, vel)
+    pts = np.concatenate([kept[:, :2], movers])
     # (pts - (x, y)) @ ((c, -s), (s, c)), each entry one fused multiply-add (as OpenBLAS's here)
     want = np.array([(fma(p[1] - y, s, (p[0] - x) * c), fma(p[1] - y, c, (p[0] - x) * -s)) for p in pts])
     want = want.reshape(-1, 2)
     np.testing.assert_array_equal(local, want)
-    np.testing.assert_array_equal(r, np.hypot(want[:, 0], want[:, 1]))
+    # the ranges: within a unit in the last place of np.hypot's (the squares underflow below 1e-154 m)
+    np.testing.assert_allclose(r, np.hypot(want[:, 0], want[:, 1]), rtol=2.3e-16, atol=1e-150)
     # numpy's own product on this machine: the same within a unit in the last place
     np.testing.assert_allclose(local, (pts - (x, y)) @ np.array(((c, -s), (s, c))), rtol=1e-15, atol=1e-14)
     assert v_now == fma(vy, s, vx * c)
     assert v_now == pytest.approx(float(np.array([vx, vy]) @ (c, s)), abs=1e-15)
-    # a memory's rows (x, y, time, key): the first two columns are the points
-    mem4 = np.column_stack([mem, np.ones(len(mem)), np.zeros(len(mem))])
-    np.testing.assert_array_equal(K.robot_frame(mem4, movers, x, y, c, s, vx, vy)[0], local)
+    # the usual corridor's grid: numpy's arcs' (random points are never within 1e-9 m of an edge)
+    assert exact
+    np.testing.assert_array_equal(free, corridor_ref(local))
+    # the movers' velocities turned into the robot frame, as numpy's column_stack of them
+    ux, uy = vel[:, 0], vel[:, 1]
+    np.testing.assert_array_equal(turned, np.column_stack([c * ux + s * uy, -s * ux + c * uy]).reshape(-1, 2))
 
 
-def test_robot_frame_empty():
+def test_local_view_empty_and_on_an_edge():
     e = np.empty((0, 2))
-    local, r, v_now = K.robot_frame(e, e, 1.0, 2.0, 1.0, 0.0, 0.5, 0.0)
-    assert local.shape == (0, 2) and r.shape == (0,) and v_now == 0.5
+    kept, local, r, v_now, free, exact, turned = view(e, 1.0, NO_MEMORY, e, 1.0, 2.0, 0.0, 0.5)
+    assert local.shape == (0, 2) and r.shape == (0,) and v_now == 0.5 and kept.shape == (0, 4)
+    assert exact and (free == 4.0).all() and turned.shape == (0, 2)
+    # a point on the robot blocks every heading; one 2 m ahead the heading to it
+    _, _, _, _, free, exact, _ = view(e, 1.0, NO_MEMORY, np.array([[3.0, 2.0]]), 1.0, 2.0, 0.0)
+    assert exact and free[60] == pytest.approx(2.0 - GEO[1]) and free[0] == 4.0
+    _, _, _, _, free, exact, _ = view(e, 1.0, NO_MEMORY, np.array([[1.0, 2.0]]), 1.0, 2.0, 0.0)
+    assert exact and (free == 0.0).all()
+    # a point exactly on a corridor's edge: only numpy's arcs can place it
+    phi = GRID[37]
+    edge = np.array([[1.5 * math.cos(phi) - GEO[0] * math.sin(phi), 1.5 * math.sin(phi) + GEO[0] * math.cos(phi)]])
+    assert not view(e, 1.0, NO_MEMORY, edge, 0.0, 0.0, 0.0)[5]
 
 
 # -- the memory -----------------------------------------------------------------------------------
@@ -136,15 +171,13 @@ def test_remember_cells_empty_forgotten_and_far():
 
 @FAST
 @given(points(40, st.floats(-3.0, 3.0)), points(40, st.floats(-3.0, 3.0)), points(6), st.integers(0, 2**31))
-def test_memory_frame_is_remember_cells_then_robot_frame(new, old, movers, seed):
+def test_local_view_keeps_the_memory_remember_cells_keeps(new, old, movers, seed):
     rng = np.random.default_rng(seed)
     mem = a_memory(old, rng)
     x, y, h = rng.uniform(-1, 1, 3)
-    c, s = math.cos(h), math.sin(h)
-    got = K.memory_frame(new, 5.0, mem, 4.0, 3.0, 0.04, movers, x, y, c, s, 0.3, -0.2)
-    kept = K.remember_cells(new, 5.0, mem, x, y, 4.0, 3.0, 0.04)
-    for g, w in zip(got, (kept, *K.robot_frame(kept, movers, x, y, c, s, 0.3, -0.2))):
-        np.testing.assert_array_equal(g, w)
+    kept, local, *_ = view(new, 5.0, mem, movers, x, y, h, 0.3, -0.2)
+    np.testing.assert_array_equal(kept, K.remember_cells(new, 5.0, mem, x, y, 4.0, 3.0, 0.04))
+    assert len(local) == len(kept) + len(movers)
 
 
 def test_the_planner_remembers_and_turns_the_movers_velocities():
@@ -154,7 +187,8 @@ def test_the_planner_remembers_and_turns_the_movers_velocities():
     hits, movers = np.array([[2.0, 2.0], [1.0, 3.5]]), np.array([[1.5, 1.0]])
     local = planner._remember(1.0, pose, hits, movers, np.array([[1.0, 0.0]]), np.empty((0, 2)), np.array([0.5, 0.5]))
     np.testing.assert_allclose(local, planner._to_robot(np.vstack([hits, movers]), pose), atol=1e-15)
-    np.testing.assert_array_equal(planner.local_r, np.hypot(local[:, 0], local[:, 1]))
+    np.testing.assert_allclose(planner.local_r, np.hypot(local[:, 0], local[:, 1]), rtol=2.3e-16, atol=0)
+    np.testing.assert_array_equal(planner._usual_free, planner._free_distance(local))  # the usual corridor's grid
     np.testing.assert_allclose(planner.mover_vel, [[math.cos(0.7), -math.sin(0.7)]], atol=1e-15)
     assert planner.v_now == pytest.approx(0.5 * math.cos(0.7) + 0.5 * math.sin(0.7))
     assert len(planner.mem) == 2  # the movers are not remembered

@@ -113,6 +113,13 @@ class CurlnavSettings:
 _NONE = np.empty(0)  # an absent array, for the kernels (writable: a read-only one is another type)
 
 
+def _floats(v, n: int) -> list[float]:
+    """The first n entries of a pose, goal or velocity as Python floats (one call for an array)."""
+    if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (n,):
+        return v.tolist()
+    return [float(v[i]) for i in range(n)]
+
+
 class CurlnavPlanner:
     name = "curlnav"
     Settings = CurlnavSettings
@@ -206,7 +213,7 @@ class CurlnavPlanner:
         t, pose, goal = obs.time, obs.pose, obs.goal
         if self.best_time is None:
             self.best_time = t
-        x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
+        x, y, heading = _floats(pose, 3)
         hits = obs.hits  # the hits that do not move (all of them without the tracker)
         movers = moving_vel = coasted_vel = _NO_POINTS
         n_tracked = 0  # the movers' hits seen now or coasted (their first rows), with velocities
@@ -229,9 +236,9 @@ class CurlnavPlanner:
         local = self._remember(t, pose, hits, movers, moving_vel, coasted_vel, obs.velocity)
         self.trail.append((x, y, heading))
         n_fixed = len(self.mem)
-        self.mover_pts = local[n_fixed : n_fixed + n_tracked]
+        self.mover_pts = local[n_fixed : n_fixed + n_tracked] if n_tracked else _NO_POINTS
         self._local = local
-        gx, gy = float(goal[0]), float(goal[1])
+        gx, gy = _floats(goal, 2)
         dist_goal = math.hypot(x - gx, y - gy)  # (math.dist's value)
         self.map.update(t, pose, hits)
         if len(movers):
@@ -271,7 +278,7 @@ class CurlnavPlanner:
             rotation, mode = self.escape_sign, "escape"
         elif res.mode == DENSE:
             if not self.sign:  # chosen once, held until the robot makes progress
-                self.sign = self._shorter_way(local, phi_goal, dist_goal, self.local_r)
+                self.sign = self._shorter_way(local, phi_goal, dist_goal)
             rotation, mode = self.sign, "dense"
         else:
             rotation, mode = 0.0, "sparse"
@@ -298,29 +305,92 @@ class CurlnavPlanner:
         # calls shut), the corridor the roll-out checks, at a creep: computed when first needed
         # (_tight_free), and with the usual one in one pass while following a route.
         self._tight = None
+        free = self._usual_free
+        if free is None:
+            free = self._free_distance(local)
         if self.routing:
-            free, self._tight = self._both_free(local, self.local_r)
-        else:
-            free = self._free_distance(local, dist=self.local_r)
+            self._tight = self._narrow_free(local)
         soft_cost = None
         if len(obs.soft):
             soft_free = self._free_distance(self._to_robot(obs.soft, pose))
             soft_cost = s.soft_cost * (soft_free < s.soft_lookahead)
-        phi, squeezed = self._open_heading(free, phi_field, phi_goal, rotation, soft_cost, self._tight_free)
-        v, omega = self._speed(local, self._tight_free() if squeezed else free, phi, squeezed)
+        left, right = self._safe_move(local, n_fixed, free, phi_field, phi_goal, rotation, soft_cost)
+        return Command(left, right, mode)
+
+    def _safe_move(
+        self,
+        local: np.ndarray,
+        n_fixed: int,
+        free: np.ndarray,
+        phi_field: float,
+        phi_goal: float,
+        rotation: float,
+        soft_cost: np.ndarray | None,
+    ) -> tuple[float, float]:
+        """This cycle's `_open_heading` (the narrow corridor looked at when it is wanted), `_speed`
+        along it and `_checked` move, in one call where it can be (kernels.safe_command: the same
+        decisions); `local`: the memory's first `n_fixed` points (the fixed hits the roll-out
+        checks), then the movers. Returns the wheels' multipliers."""
+        s = self.s
+        goal_weight = -1.0 if (self.escape_sign or self.routing) else s.goal_weight
+        soft = _NONE if soft_cost is None else np.ascontiguousarray(soft_cost, dtype=float)
+        consts, turning6, turning9 = self._consts()
+        r = self.local_r
+        narrow = self._tight  # (while following a route: known already)
+        while True:
+            status, phi, squeezed, v, omega, k, turn_dir, left, right = kernels.safe_command(
+                self.candidates, free, _NONE if narrow is None else narrow, narrow is not None, phi_field,
+                self.last_phi, phi_goal, goal_weight, rotation, soft, local, r, n_fixed, self.mover_pts,
+                self.mover_vel, self.v_now, self.turn_dir, consts, *self._moments, turning6, turning9,
+            )  # fmt: skip
+            if status != kernels.NEED_NARROW:
+                break
+            narrow = self._tight_free()  # nothing open in the usual corridor: the narrow one is looked at
         self.squeezed = squeezed
         self.contact_margin = s.squeeze_margin if squeezed else s.margin / 2
-        # The roll-out: fixed hits (the memory) where they are, movers where they will be.
-        v, omega = self._checked(local[:n_fixed], v, omega, phi, self.local_r[:n_fixed])
         self.last_phi = phi
+        if status == kernels.BACKING_UP:  # backing up only along its own track (`_first_free` from there on)
+            v, omega = self._first_free(local[:n_fixed], v, omega, r[:n_fixed], start=k)
+        else:
+            self.turn_dir = turn_dir
+        if len(self.mover_pts) and s.evade_time > 0:  # (`_checked`'s last step)
+            v, omega = self._evade(local[:n_fixed], v, omega, r[:n_fixed])
+        elif status != kernels.BACKING_UP:
+            return left, right
         half = self.robot.track / 2
-        left, right = clip_command((v - omega * half) / self.robot.max_speed, (v + omega * half) / self.robot.max_speed)
-        return Command(left, right, mode=mode)
+        return clip_command((v - omega * half) / self.robot.max_speed, (v + omega * half) / self.robot.max_speed)
+
+    def _consts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The settings and sizes `kernels.safe_command` takes (its `consts`, by the kernels' C_
+        indices) and _first_free's turns on the spot among 6 and 9 options; worked out once per
+        settings and robot."""
+        known = self.__dict__.get("_const_rows")
+        if known is not None and known[0] is self.s and known[1] is self.robot:
+            return known[2]
+        s, robot, K = self.s, self.robot, kernels
+        c = np.zeros(K.C_COUNT)
+        c[K.C_LOOKAHEAD], c[K.C_MIN_LOOKAHEAD] = s.lookahead, s.min_lookahead
+        c[K.C_MID_LOOKAHEAD] = 0.5 * (s.lookahead + s.min_lookahead)
+        c[K.C_SQUEEZE_COST], c[K.C_TURN_GAIN], c[K.C_MAX_TURN_RATE] = s.squeeze_cost, s.turn_gain, s.max_turn_rate
+        c[K.C_TURN_IN_PLACE], c[K.C_BACKUP_SPEED], c[K.C_CRUISE_SPEED] = s.turn_in_place, s.backup_speed, s.cruise_speed
+        c[K.C_BRAKE_TIME], c[K.C_SIDE_GAIN], c[K.C_MARGIN] = s.brake_time, s.side_gain, s.margin
+        # Only points that can bring the side clearance's limit below the cruise speed matter:
+        # the clearance is at least the range minus the footprint's half diagonal.
+        c[K.C_SIDE_BOUND] = (
+            math.hypot(robot.length, robot.width) / 2 + s.margin / 2 + max(0.0, (s.cruise_speed - 0.25) / s.side_gain)
+        ) + 1e-6
+        c[K.C_SQUEEZE_MARGIN], c[K.C_MOTOR_LAG] = s.squeeze_margin, s.motor_lag
+        c[K.C_HALF_LENGTH], c[K.C_HALF_WIDTH] = robot.length / 2, robot.width / 2
+        c[K.C_MOVER_NEED] = s.margin / 2 + s.mover_margin
+        c[K.C_HALF_TRACK], c[K.C_MAX_SPEED], c[K.C_STRAIGHT] = robot.track / 2, robot.max_speed, self._straight
+        rows = (c, self._turning[6], self._turning[9])
+        self._const_rows = (s, robot, rows)
+        return rows
 
     def _tight_free(self) -> np.ndarray:
         """This cycle's free distances in the roll-out's narrower corridor (`squeeze_margin`)."""
         if self._tight is None:
-            self._tight = self._narrow_free(self._local, self.local_r)
+            self._tight = self._narrow_free(self._local)
         return self._tight
 
     def _dense_field(self, obs: Observation, rotation: float, hits: np.ndarray | None = None):
@@ -417,9 +487,7 @@ class CurlnavPlanner:
         self.search = None
         return Command(0.0, 0.0, mode="no-way-through", gave_up=True)
 
-    def _shorter_way(
-        self, local: np.ndarray, phi_goal: float, dist_goal: float, dist: np.ndarray | None = None
-    ) -> float:
+    def _shorter_way(self, local: np.ndarray, phi_goal: float, dist_goal: float) -> float:
         """The rotation that goes round the blocking group the shorter way, as the scan shows
         it: from the goal's bearing, sweep left and right to the first open heading, and
         compare robot -> edge of the group -> goal on both sides. +1 passes on the right of
@@ -427,7 +495,7 @@ class CurlnavPlanner:
         # The headings phi_goal +- k * 3 degrees (k = 0 .. 60), from one grid starting at the
         # goal's bearing: k to the left, -k (mod the grid) to the right. Going round on the left
         # keeps the group on the right: clockwise, D = -1 (kernels.shorter_way: the sweep).
-        grid = self._free_distance(local, phi_goal, dist)
+        grid = self._free_distance(local, phi_goal)
         need = min(self.s.lookahead * 2, dist_goal)
         return kernels.shorter_way(grid, float(phi_goal), float(dist_goal), float(need), self.front)
 
@@ -447,21 +515,23 @@ class CurlnavPlanner:
         4 cm cell: the rear the LIDAR cannot see was in view a moment ago. Returns the memory
         and then `movers` in the robot frame (their ranges: `local_r`); the first movers'
         velocities (`moving_vel`, then `coasted_vel`) turned into it (`mover_vel`), and the
-        world-frame `velocity` along the heading (`v_now`, signed)."""
+        world-frame `velocity` along the heading (`v_now`, signed); and the usual corridor's free
+        distances of all those points (`_free_distance`'s default grid), for `step`."""
         # Within 3 m and memory_time s; a cell seen now takes the new point (the first new hit
         # in it); the memory keeps each point's cell key, computed once.
-        x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
+        x, y, heading = _floats(pose, 3)
         c, s = math.cos(heading), math.sin(heading)
-        vx, vy = (0.0, 0.0) if velocity is None else (float(velocity[0]), float(velocity[1]))
-        self.mem, local, self.local_r, self.v_now = kernels.memory_frame(
-            np.ascontiguousarray(hits, dtype=float).reshape(-1, 2), float(t), self.mem, self.s.memory_time, 3.0, 0.04,
-            np.ascontiguousarray(movers, dtype=float), x, y, c, s, vx, vy,
-        )  # fmt: skip
-        self.mover_vel = _NO_POINTS
+        vx, vy = (0.0, 0.0) if velocity is None else _floats(velocity, 2)
+        # The usual corridor's free distances come out of the same pass (kernels.local_view).
+        velocities = _NO_POINTS
         if len(moving_vel) or len(coasted_vel):
-            vel = np.vstack([moving_vel, coasted_vel])
-            ux, uy = vel[:, 0], vel[:, 1]
-            self.mover_vel = np.column_stack([c * ux + s * uy, -s * ux + c * uy])
+            velocities = np.ascontiguousarray(np.vstack([moving_vel, coasted_vel]), dtype=float)
+        self.mem, local, self.local_r, self.v_now, free, exact, self.mover_vel = kernels.local_view(
+            np.ascontiguousarray(hits, dtype=float).reshape(-1, 2), float(t), self.mem, self.s.memory_time, 3.0, 0.04,
+            np.ascontiguousarray(movers, dtype=float), velocities, x, y, c, s, vx, vy, self._usual_row(), self.robot.length / 2,
+            4.0, self._cand_cos, self._cand_sin,
+        )  # fmt: skip
+        self._usual_free = free if exact else None  # (None: a point on a corridor's edge, numpy's arcs decide)
         return local
 
     @staticmethod
@@ -470,9 +540,7 @@ class CurlnavPlanner:
         # (c dx + s dy, -s dx + c dy) for each offset (dx, dy): one product with the rotation
         return (pts - pose[:2]) @ np.array(((c, -s), (s, c)))
 
-    def _free_distance(
-        self, local: np.ndarray, phi0: float = -math.pi, dist: np.ndarray | None = None, margin: float | None = None
-    ) -> np.ndarray:
+    def _free_distance(self, local: np.ndarray, phi0: float = -math.pi, margin: float | None = None) -> np.ndarray:
         """For each heading of the regular grid phi0 + k 2 pi / C (k = 0 .. C-1, robot frame;
         the default phi0 gives `self.candidates`), how far the robot's front can drive along it
         before its corridor (width + margins) meets a hit; 0 if something already sits beside it.
@@ -488,7 +556,7 @@ class CurlnavPlanner:
         if len(local) == 0:
             return np.full(len(self.candidates), reach)
         local = np.ascontiguousarray(local, dtype=float)
-        r = np.hypot(local[:, 0], local[:, 1]) if dist is None else np.ascontiguousarray(dist, dtype=float)
+        r = np.hypot(local[:, 0], local[:, 1])
         hw, front, r_close, r_far = self._corridor(margin)
         # Beyond r_close = hypot(half width, half length) a point is in no corridor it is behind;
         # in a corridor, along > sqrt(r^2 - half width^2): beyond r_far none is in reach.
@@ -517,42 +585,47 @@ class CurlnavPlanner:
             geo = cache[margin] = (hw, front, math.hypot(hw, self.robot.length / 2), math.hypot(4.0 + front, hw))
         return geo
 
-    def _narrow_free(self, local: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    def _narrow_free(self, local: np.ndarray) -> np.ndarray:
         """The free distance in the narrower corridor the roll-out checks (`squeeze_margin` a
         side). A hit already that close to the footprint where the robot stands narrows it by
         the footprint only: the roll-out lets the robot slide past such a hit, not come closer
         (`_collides_fixed`), and the heading along the passage must stay open for that."""
         s = self.s
         if len(local):
-            _, narrow, exact = self._corridors_free(local, dist, want_usual=False)
+            narrow, exact = self._corridors_free(local)
             if exact:
                 return narrow
         close = self._box_distance(local[:, 0], local[:, 1]) < s.squeeze_margin
         if not close.any():
-            return self._free_distance(local, dist=dist, margin=s.squeeze_margin)
-        free = self._free_distance(local[~close], dist=dist[~close], margin=s.squeeze_margin)
-        return np.minimum(free, self._free_distance(local[close], dist=dist[close], margin=0.0))
+            return self._free_distance(local, margin=s.squeeze_margin)
+        free = self._free_distance(local[~close], margin=s.squeeze_margin)
+        return np.minimum(free, self._free_distance(local[close], margin=0.0))
 
-    def _both_free(self, local: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """`_free_distance(local, dist=dist)` and `_narrow_free(local, dist)`, in one pass when
-        they can be."""
-        if len(local):
-            free, narrow, exact = self._corridors_free(local, dist, want_usual=True)
-            if exact:
-                return free, narrow
-        return self._free_distance(local, dist=dist), self._narrow_free(local, dist)
-
-    def _corridors_free(self, local: np.ndarray, dist: np.ndarray, want_usual: bool):
-        """kernels.corridors_free on this planner's corridors: (usual, narrow, exact)."""
+    def _corridor_rows_now(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The usual, the squeeze and the bare corridor's (half width, front, r_close, r_far),
+        as arrays for the kernels (worked out once per settings)."""
         s = self.s
-        known = self.__dict__.get("_corridor_rows")  # worked out once per settings
+        known = self.__dict__.get("_corridor_rows")
         if known is None or known[0] is not s:
-            known = self._corridor_rows = (s, *(np.array(self._corridor(m)) for m in (None, s.squeeze_margin, 0.0)))
-        _, usual, squeeze, bare = known
+            usual, squeeze, bare = (np.array(self._corridor(m)) for m in (None, s.squeeze_margin, 0.0))
+            known = self._corridor_rows = (s, usual, squeeze, bare)
+        return known[1], known[2], known[3]
+
+    def _usual_row(self) -> np.ndarray:
+        """The usual corridor's (half width, front, r_close, r_far) for the kernels."""
+        known = self.__dict__.get("_corridor_rows")
+        if known is not None and known[0] is self.s:
+            return known[1]
+        return self._corridor_rows_now()[0]
+
+    def _corridors_free(self, local: np.ndarray) -> tuple[np.ndarray, bool]:
+        """kernels.corridors_free on this planner's narrow corridors: (narrow, exact)."""
+        s = self.s
+        _, squeeze, bare = self._corridor_rows_now()
+        local = np.ascontiguousarray(local, dtype=float)
         return kernels.corridors_free(
-            np.ascontiguousarray(local, dtype=float), np.ascontiguousarray(dist, dtype=float),
-            self._cand_cos, self._cand_sin, usual, squeeze, bare, self.robot.length / 2, self.robot.width / 2,
-            s.squeeze_margin, 4.0, want_usual,
+            local, np.hypot(local[:, 0], local[:, 1]), self._cand_cos, self._cand_sin, squeeze, bare,
+            self.robot.length / 2, self.robot.width / 2, s.squeeze_margin, 4.0,
         )  # fmt: skip
 
     def _grid_trig(self, phi0: float) -> tuple[np.ndarray, np.ndarray]:
@@ -604,35 +677,13 @@ class CurlnavPlanner:
     def _speed(self, local: np.ndarray, free: np.ndarray, phi: float, squeezed: bool = False) -> tuple[float, float]:
         """Forward speed and turn rate to follow heading `phi` (robot frame); `squeezed`: through
         a passage only the narrow corridor calls open (`free` is then that corridor's), at most
-        at the creep speed."""
-        s = self.s
-        omega = min(max(s.turn_gain * phi, -s.max_turn_rate), s.max_turn_rate)
-        if abs(phi) > s.turn_in_place:
-            return 0.0, omega
-        ahead = float(free[self._straight])
-        v = min(s.backup_speed if squeezed else s.cruise_speed, ahead / s.brake_time)
-        # Squeezing between obstacles: slow down with the clearance around the body.
-        # Only points that can bring the limit below the cruise speed matter: the clearance
-        # is at least the range minus the footprint's half diagonal.
-        known = self.__dict__.get("_side_bound")  # (the same every cycle: worked out once per settings)
-        if known is not None and known[0] is s:
-            bound = known[1]
-        else:
-            bound = (
-                math.hypot(self.robot.length, self.robot.width) / 2
-                + s.margin / 2
-                + max(0.0, (s.cruise_speed - 0.25) / s.side_gain)
-                + 1e-6
-            )
-            self._side_bound = (s, bound)
-        robot = self.robot
-        clear = kernels.side_clearance(
-            np.ascontiguousarray(local, dtype=float), self.local_r, bound, robot.length / 2, robot.width / 2
-        )
-        if clear < math.inf:
-            v = min(v, 0.25 + s.side_gain * max(clear - s.margin / 2, 0.0))
-        v *= max(0.0, math.cos(phi))
-        return max(v, 0.0), omega
+        at the creep speed. The speed is at most the free distance ahead over `brake_time`;
+        squeezing between obstacles, it slows down with the clearance around the body; it
+        falls with the heading error, to 0 beyond `turn_in_place` (kernels.speed)."""
+        local = np.ascontiguousarray(local, dtype=float).reshape(-1, 2)
+        r = np.hypot(local[:, 0], local[:, 1])
+        v, omega = kernels.speed(float(phi), float(free[self._straight]), squeezed, local, r, self._consts()[0])
+        return v, omega
 
     def _horizon_times(self, horizon: float, count: int = 6) -> np.ndarray:
         ts = self._times.get((horizon, count))
@@ -706,30 +757,25 @@ class CurlnavPlanner:
             v, omega = self._evade(local, v, omega, dist)
         return v, omega
 
-    def _first_free(self, local: np.ndarray, v: float, omega: float, dist: np.ndarray | None):
+    def _first_free(self, local: np.ndarray, v: float, omega: float, dist: np.ndarray | None, start: int = 0):
+        """The first of the options (`_checked`) from `start` on that the roll-out finds free."""
         s = self.s
-        if v == 0.0 and self.turn_dir and omega * self.turn_dir < 0:
-            # A turn on the spot that had to go the long way round keeps going that way:
-            # switching back each time the short way frees up a little is a flip-flop.
-            omega = -omega
-        # The options in order: the command, slowed; turning on the spot (checked over half the
-        # roll-out's time: a turn stops within a cycle or two); creeping while turning, half
-        # turning, straight; backing up along its own track; turning the other way.
-        creep = s.backup_speed
-        slowed: tuple[float, ...] = (v, v * 0.6, v * 0.3) if v > 0 else ()
-        vs = slowed + (0.0, creep, creep, creep, -s.backup_speed, 0.0)
-        ws = (omega,) * len(slowed) + (omega, omega, 0.5 * omega, 0.0, 0.0, -omega)
+        # The options in order (kernels.move_options): the command, slowed; turning on the spot
+        # (checked over half the roll-out's time: a turn stops within a cycle or two); creeping
+        # while turning, half turning, straight; backing up along its own track; turning the
+        # other way. A turn on the spot that had to go the long way round keeps going that way:
+        # switching back each time the short way frees up a little is a flip-flop.
+        vs, ws = kernels.move_options(float(v), float(omega), float(self.turn_dir), s.backup_speed)
+        local = np.ascontiguousarray(local, dtype=float).reshape(-1, 2)
         if dist is None:
-            local = np.ascontiguousarray(local, dtype=float).reshape(-1, 2)
             dist = np.hypot(local[:, 0], local[:, 1])
-        v_opt, w_opt = np.array(vs), np.array(ws)
         which = self._turning[len(vs)]
-        k = 0
+        k = start
         while True:
-            k = self._try_moves(local, dist, v_opt, w_opt, which, start=k)
+            k = self._try_moves(local, np.ascontiguousarray(dist, dtype=float), vs, ws, which, start=k)
             if k < 0:
                 return 0.0, 0.0
-            v_try, w_try = vs[k], ws[k]
+            v_try, w_try = float(vs[k]), float(ws[k])
             if v_try >= 0 or self._retraces(v_try * s.rollout_time):
                 self._note_turn(v_try, w_try)
                 return v_try, w_try

@@ -268,32 +268,25 @@ def box_distance(u, w, half_length, half_width):
 
 
 @_jit
-def corridors_free(
-    pts, r, cos_k, sin_k, usual, squeeze, bare, half_length, half_width, squeeze_margin, reach, want_usual
-):
-    """CurlnavPlanner._free_distance (the usual corridor, if `want_usual`) and _narrow_free in one
-    call, on the default grid (phi0 = -pi; cos_k, sin_k). `usual`, `squeeze`, `bare`: each
-    corridor's (half width, front, r_close, r_far) as `corridor_free` takes them; a point within
-    `squeeze_margin` of the footprint (`box_distance`) narrows the narrow corridor by the
-    footprint only (`bare`). Returns (usual, narrow, exact) as `corridor_free` does."""
+def corridors_free(pts, r, cos_k, sin_k, squeeze, bare, half_length, half_width, squeeze_margin, reach):
+    """CurlnavPlanner._narrow_free in one call, on the default grid (phi0 = -pi; cos_k, sin_k):
+    `squeeze`, `bare`: each corridor's (half width, front, r_close, r_far) as `corridor_free`
+    takes them; a point within `squeeze_margin` of the footprint (`box_distance`) narrows the
+    narrow corridor by the footprint only (`bare`), the others by `squeeze`. Returns (narrow,
+    exact) as `corridor_free` does."""
     m = pts.shape[0]
     n = cos_k.shape[0]
-    free = np.full(n, reach)
     narrow = np.full(n, reach)
     k0 = np.empty(m, dtype=np.int64)
     count = np.empty(m, dtype=np.int64)
     group = np.zeros(m, dtype=np.int64)
-    if want_usual:
-        if not _runs(pts, r, -PI, usual[0], usual[2], usual[3], cos_k, sin_k, k0, count, group, 0):
-            return free, narrow, False
-        _lower(free, pts, k0, count, group, 0, usual[0], usual[1], half_length, cos_k, sin_k)
     for i in range(m):
         group[i] = 2 if box_distance(pts[i, 0], pts[i, 1], half_length, half_width) < squeeze_margin else 1
     for g, geo in ((1, squeeze), (2, bare)):
         if not _runs(pts, r, -PI, geo[0], geo[2], geo[3], cos_k, sin_k, k0, count, group, g):
-            return free, narrow, False
+            return narrow, False
         _lower(narrow, pts, k0, count, group, g, geo[0], geo[1], half_length, cos_k, sin_k)
-    return free, narrow, True
+    return narrow, True
 
 
 @_jit
@@ -389,7 +382,7 @@ def shorter_way(grid, phi_goal, dist_goal, need, front):
     return -1.0 if cost[0] < cost[1] else 1.0
 
 
-@_jit
+@_inline
 def _within(dx, dy, radius):
     """hypot(dx, dy) < radius, with the hypot (slow in the C library) only where the squares'
     sum (within a few units in the last place of it) cannot tell."""
@@ -1001,39 +994,13 @@ def closed_cells(points, fine_ij, fine, n, o0, o1, cell, reach2, inner, ring):
 @intrinsic
 def _fma(typingctx, a, b, c):
     """a * b + c, rounded once (the fused multiply-add numpy's matmul and dot get from OpenBLAS
-    on this machine's CPUs: `robot_frame` gives their bits)."""
+    on this machine's CPUs: `local_view` gives their bits)."""
     sig = types.float64(types.float64, types.float64, types.float64)
 
     def codegen(context, builder, signature, args):
         return builder.fma(*args)
 
     return sig, codegen
-
-
-@_jit
-def robot_frame(pts, movers, x, y, c, s, vx, vy):
-    """CurlnavPlanner.step's robot frame, for a robot at (x, y) heading h (c, s = cos h, sin h):
-    the points (the first two columns of `pts`) and then the movers' ((M, 2)), world frame, as
-    `_to_robot` turns them (numpy's matmul (p - (x, y)) @ ((c, -s), (s, c)), each coordinate
-    fma(dy, r1, dx * r0) there), their ranges (np.hypot), and the velocity (vx, vy) along the
-    heading (numpy's dot: fma(vy, s, vx c)). Returns (local (N + M, 2), ranges, speed)."""
-    nm = pts.shape[0]
-    n = nm + movers.shape[0]
-    local = np.empty((n, 2))
-    r = np.empty(n)
-    for i in range(n):
-        if i < nm:
-            dx = pts[i, 0] - x
-            dy = pts[i, 1] - y
-        else:
-            dx = movers[i - nm, 0] - x
-            dy = movers[i - nm, 1] - y
-        u = _fma(dy, s, dx * c)
-        w = _fma(dy, c, dx * -s)
-        local[i, 0] = u
-        local[i, 1] = w
-        r[i] = math.hypot(u, w)
-    return local, r, _fma(vy, s, vx * c)
 
 
 @_jit
@@ -1093,13 +1060,101 @@ def _cell_slot(key, bits, mask):
 
 
 @_jit
-def memory_frame(hits, now, mem, memory_time, radius, cell, movers, x, y, c, s, vx, vy):
-    """CurlnavPlanner._remember in one call: `remember_cells` round (x, y), then `robot_frame`
-    of the memory it keeps and the movers. Returns the memory and robot_frame's (local,
-    ranges, speed)."""
+def local_view(hits, now, mem, memory_time, radius, cell, movers, velocities, x, y, c, s, vx, vy, geo, half_length,
+               reach, cos_k, sin_k):  # fmt: skip
+    """CurlnavPlanner._remember and the usual corridor's `_free_distance` in one call:
+    `remember_cells` round (x, y); the memory it keeps and then the movers ((M, 2)) in the
+    robot frame, as numpy's matmul (p - (x, y)) @ ((c, -s), (s, c)) turns them (c, s: cos and
+    sin of the heading; each coordinate fma(dy, r1, dx * r0) there), with their ranges (the
+    square root of the squares' sum, within a unit in the last place of np.hypot's: the
+    kernels that take them only compare them with bounds that have room to spare); the
+    velocity (vx, vy) along the heading (numpy's dot: fma(vy, s, vx c)); the movers'
+    `velocities` ((V, 2), world frame) turned into the robot frame (c vx + s vy, -s vx + c vy,
+    numpy's column_stack of them); and `corridor_free`'s grid of all those points (phi0 = -pi,
+    the corridor `geo` = (half width, front, r_close, r_far); the runs of headings found as
+    `_runs` finds them, the ranges compared with r_close and r_far as np.hypot's would be).
+    Returns (memory, local, ranges, speed, grid, exact, turned velocities)."""
     kept = remember_cells(hits, now, mem, x, y, memory_time, radius, cell)
-    local, r, speed = robot_frame(kept, movers, x, y, c, s, vx, vy)
-    return kept, local, r, speed
+    nm = kept.shape[0]
+    n = nm + movers.shape[0]
+    nk = cos_k.shape[0]
+    local = np.empty((n, 2))
+    r = np.empty(n)
+    k0 = np.empty(n, dtype=np.int64)
+    count = np.empty(n, dtype=np.int64)
+    hw, front, r_close, r_far = geo[0], geo[1], geo[2], geo[3]
+    hw2 = hw * hw
+    per_rad = nk / TWO_PI  # grid steps per radian (rounding is within the tolerance)
+    tol = EDGE_TOL * per_rad
+    exact = True
+    # the points in the robot frame and their runs first, then the distances (two short loops)
+    for i in range(n):
+        if i < nm:
+            dx = kept[i, 0] - x
+            dy = kept[i, 1] - y
+        else:
+            dx = movers[i - nm, 0] - x
+            dy = movers[i - nm, 1] - y
+        u = _fma(dy, s, dx * c)
+        w = _fma(dy, c, dx * -s)
+        local[i, 0] = u
+        local[i, 1] = w
+        q2 = u * u + w * w
+        r[i] = math.sqrt(q2)
+        k0[i] = 0
+        if _within(u, w, r_close):
+            count[i] = PLAIN
+            continue
+        if not _within(u, w, r_far):
+            count[i] = 0
+            continue
+        rel = _approx_atan2(w, u) + PI  # less phi0 = -pi
+        q = math.sqrt(q2 - hw2)  # asin(hw / r) = atan(hw / q), r > hw here
+        half = _atan01(hw / q) if hw <= q else 0.5 * PI - _atan01(q / hw)
+        a = (rel - half) * per_rad
+        b = (rel + half) * per_rad
+        lo = np.ceil(a)
+        hi = np.floor(b)
+        da = lo - a
+        db = b - hi
+        if da < tol or da > 1.0 - tol or db < tol or db > 1.0 - tol:  # (rare)
+            k0[i], count[i] = _settled_run(u, w, a, b, hw, cos_k, sin_k)
+            if count[i] < 0:
+                exact = False
+            continue
+        cnt = np.int64(hi - lo) + 1
+        k = np.int64(lo)
+        while k < 0:
+            k += nk
+        while k >= nk:
+            k -= nk
+        k0[i] = k
+        count[i] = min(cnt, nk) if cnt > 0 else 0
+    free = np.full(nk, reach)
+    if exact:
+        for i in range(n):
+            px = local[i, 0]
+            py = local[i, 1]
+            cnt = count[i]
+            if cnt == PLAIN:
+                _plain_corridors(free, px, py, cos_k, sin_k, hw, front, half_length)
+                continue
+            k = k0[i]
+            end = min(k + cnt, nk)
+            for j in range(k, end):
+                free[j] = min(free[j], px * cos_k[j] + py * sin_k[j] - front)
+            for j in range(k + cnt - end):  # the run wrapping round the grid's end
+                free[j] = min(free[j], px * cos_k[j] + py * sin_k[j] - front)
+        for k in range(nk):
+            if free[k] < 0.0:
+                free[k] = 0.0
+    turned = np.empty((velocities.shape[0], 2))
+    for i in range(velocities.shape[0]):
+        ux = velocities[i, 0]
+        uy = velocities[i, 1]
+        turned[i, 0] = c * ux + s * uy
+        turned[i, 1] = -s * ux + c * uy
+    return kept, local, r, _fma(vy, s, vx * c), free, exact, turned
 
 
 @_jit
@@ -1251,6 +1306,100 @@ def first_free(pts, r, mover_pts, mover_vel, vs, ws, which, ts2, lag2, start, v_
     return -1
 
 
+# The constants `safe_command` takes, by index into its `consts` array (CurlnavPlanner._consts).
+(C_LOOKAHEAD, C_MID_LOOKAHEAD, C_MIN_LOOKAHEAD, C_SQUEEZE_COST, C_TURN_GAIN, C_MAX_TURN_RATE, C_TURN_IN_PLACE,
+ C_BACKUP_SPEED, C_CRUISE_SPEED, C_BRAKE_TIME, C_SIDE_BOUND, C_SIDE_GAIN, C_MARGIN, C_SQUEEZE_MARGIN, C_MOTOR_LAG,
+ C_HALF_LENGTH, C_HALF_WIDTH, C_MOVER_NEED, C_HALF_TRACK, C_MAX_SPEED, C_STRAIGHT, C_COUNT) = range(22)  # fmt: skip
+
+NEED_NARROW = 1  # safe_command's status: the narrow corridor's free distances are wanted
+BACKING_UP = 2  # the first free move backs up: whether it retraces the robot's track is for the caller
+
+
+@_jit
+def speed(phi, ahead, squeezed, pts, r, consts):
+    """CurlnavPlanner._speed's arithmetic: forward speed and turn rate to follow heading `phi`
+    (robot frame), `ahead` the free distance straight ahead; at most the creep speed when
+    `squeezed`; slowed by the clearance round the body (`side_clearance` of the points `pts`,
+    ranges `r`) and by the heading error."""
+    rate = consts[C_MAX_TURN_RATE]
+    omega = min(max(consts[C_TURN_GAIN] * phi, -rate), rate)
+    if abs(phi) > consts[C_TURN_IN_PLACE]:
+        return 0.0, omega
+    v = min(consts[C_BACKUP_SPEED] if squeezed else consts[C_CRUISE_SPEED], ahead / consts[C_BRAKE_TIME])
+    clear = side_clearance(pts, r, consts[C_SIDE_BOUND], consts[C_HALF_LENGTH], consts[C_HALF_WIDTH])
+    if clear < np.inf:
+        v = min(v, 0.25 + consts[C_SIDE_GAIN] * max(clear - consts[C_MARGIN] / 2, 0.0))
+    v *= max(0.0, math.cos(phi))
+    return max(v, 0.0), omega
+
+
+@_jit
+def move_options(v, omega, turn_dir, creep):
+    """CurlnavPlanner._first_free's options in order, (vs, ws): the command slowed (when it
+    drives forward), turning on the spot, creeping while turning, half turning, straight,
+    backing up, turning the other way; a turn on the spot against the one in progress
+    (`turn_dir`) goes the way that one went."""
+    if v == 0.0 and turn_dir != 0.0 and omega * turn_dir < 0:
+        omega = -omega
+    n = 9 if v > 0 else 6
+    vs = np.empty(n)
+    ws = np.empty(n)
+    q = 0
+    if v > 0:
+        vs[0], vs[1], vs[2] = v, v * 0.6, v * 0.3
+        ws[0] = ws[1] = ws[2] = omega
+        q = 3
+    vs[q], vs[q + 1], vs[q + 2], vs[q + 3], vs[q + 4], vs[q + 5] = 0.0, creep, creep, creep, -creep, 0.0
+    ws[q], ws[q + 1], ws[q + 2], ws[q + 3], ws[q + 4], ws[q + 5] = omega, omega, 0.5 * omega, 0.0, 0.0, -omega
+    return vs, ws
+
+
+@_jit
+def safe_command(cand, free, narrow, use_narrow, phi_field, last_phi, phi_goal, goal_weight, rotation, soft, pts, r,
+                 n_fixed, mover_pts, mover_vel, v_now, turn_dir, consts, ts2, lag2, turning6, turning9):  # fmt: skip
+    """CurlnavPlanner.step's safety layer in one call: `open_heading` (with `free`, and `narrow`
+    if use_narrow), `speed` along it (the narrow grid's distance ahead when the heading is open
+    only there), then `first_free` of `move_options` against the first n_fixed points of `pts`
+    (the fixed hits; ranges `r`) and the movers, with the roll-out's margin (squeeze_margin
+    when squeezed, margin / 2 otherwise), and the turn on the spot in progress noted
+    (CurlnavPlanner._note_turn); the wheels' multipliers of the move (clip_command). Returns
+    (status, heading, squeezed, v, omega, k, turn_dir, left, right): status NEED_NARROW (the
+    heading's choice wants the narrow grid: nothing else is set), BACKING_UP (move k backs up;
+    v, omega are the speed's, before the roll-out) or 0."""
+    needs = (consts[C_LOOKAHEAD], consts[C_MID_LOOKAHEAD], consts[C_MIN_LOOKAHEAD])
+    k, squeezed = open_heading(cand, free, narrow, use_narrow, True, phi_field, last_phi, phi_goal, goal_weight,
+                               rotation, soft, needs, consts[C_MIN_LOOKAHEAD], consts[C_SQUEEZE_COST])  # fmt: skip
+    if k < 0:
+        return NEED_NARROW, 0.0, False, 0.0, 0.0, -1, turn_dir, 0.0, 0.0
+    phi = cand[k]
+    ahead = narrow[np.int64(consts[C_STRAIGHT])] if squeezed else free[np.int64(consts[C_STRAIGHT])]
+    v, omega = speed(phi, ahead, squeezed, pts, r, consts)
+    vs, ws = move_options(v, omega, turn_dir, consts[C_BACKUP_SPEED])
+    which = turning9 if vs.shape[0] == 9 else turning6
+    half_length = consts[C_HALF_LENGTH]
+    half_width = consts[C_HALF_WIDTH]
+    contact = consts[C_SQUEEZE_MARGIN] if squeezed else consts[C_MARGIN] / 2
+    m = first_free(pts[:n_fixed], r[:n_fixed], mover_pts, mover_vel, vs, ws, which, ts2, lag2, 0, v_now,
+                   consts[C_MOTOR_LAG], half_length + contact, half_width + contact, half_length, half_width,
+                   consts[C_MOVER_NEED])  # fmt: skip
+    if m < 0:
+        v_try = w_try = 0.0
+    else:
+        v_try, w_try = vs[m], ws[m]
+        if v_try < 0:
+            return BACKING_UP, phi, squeezed, v, omega, m, turn_dir, 0.0, 0.0
+        if v_try == 0.0 and w_try:
+            turn_dir = 1.0 if w_try > 0 else -1.0
+        elif v_try > 0.0:
+            turn_dir = 0.0
+    half = consts[C_HALF_TRACK]
+    top = consts[C_MAX_SPEED]
+    left = (v_try - w_try * half) / top
+    right = (v_try + w_try * half) / top
+    peak = max(abs(left), abs(right), 1.0)
+    return 0, phi, squeezed, v_try, w_try, m, turn_dir, left / peak, right / peak
+
+
 _ready_s: float | None = None  # how long this process's warm_up took, once it has run
 
 
@@ -1283,7 +1432,7 @@ def warm_up() -> float:
     free_distance(p, v1, v1, v1, 0.5, 4.5, 0.3, 0.3, 0.25, 4.0, np.ones(4), grid)
     corridor_free(p, v1, -PI, 0.3, 0.3, 0.5, 4.5, 0.25, 4.0, np.ones(4), grid)
     geo = np.array([0.3, 0.3, 0.5, 4.5])
-    corridors_free(p, v1, np.ones(4), grid, geo, geo, geo, 0.25, 0.2, 0.03, 4.0, True)
+    corridors_free(p, v1, np.ones(4), grid, geo, geo, 0.25, 0.2, 0.03, 4.0)
     open_heading(grid, grid, grid, True, True, 0.0, 0.0, 0.0, 0.5, 1.0, grid, (0.8, 0.5, 0.35), 0.35, 0.5)
     shorter_way(grid, 0.0, 1.0, 1.0, 0.3)
     dense_field(p, 0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.3, 1.0, -1.0, 36.0)
@@ -1318,12 +1467,19 @@ def warm_up() -> float:
     off = np.zeros((1, 2), dtype=np.int64)
     closed_cells(p, off, 2, 4, 0, 0, 0.05, 0.04, off, off)
     mem = np.zeros((1, 4))
-    robot_frame(p, p, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
-    robot_frame(mem, p, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
     remember_cells(p, 0.0, mem, 0.0, 0.0, 4.0, 3.0, 0.04)
-    memory_frame(p, 0.0, mem, 4.0, 3.0, 0.04, p, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+    local_view(p, 0.0, mem, 4.0, 3.0, 0.04, p, p, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, geo, 0.25, 4.0, np.ones(4), grid)
     fixed_contact(p, v1, 0.5, 0.5, 0.0, 0.1, v1, v1, 0.3, 0.3, 0.25, 0.2)
     mover_scores(p, p, v1, v1, 0.0, 0.1, v1, v1, 0.25, 0.2, 0.1, 0.5)
     ts2 = np.ones((2, 1))
     first_free(p, v1, p, p, v1, v1, np.zeros(1, dtype=np.int8), ts2, ts2, 0, 0.0, 0.1, 0.3, 0.3, 0.25, 0.2, 0.1)
+    consts = np.zeros(C_COUNT)
+    consts[C_MAX_SPEED] = consts[C_BRAKE_TIME] = 1.0
+    t6, t9 = np.zeros(6, dtype=np.int8), np.zeros(9, dtype=np.int8)
+    heads = np.zeros(4)
+    speed(0.0, 1.0, False, p, v1, consts)
+    move_options(0.5, 0.5, 0.0, 0.3)
+    for narrow in (grid, np.ones(4)):
+        safe_command(heads, grid, narrow, True, 0.0, 0.0, 0.0, 0.5, 1.0, grid, p, v1, 1, p, p, 0.0, 0.0, consts, ts2, ts2,
+                     t6, t9)  # fmt: skip
     return time.perf_counter() - t0
