@@ -113,13 +113,6 @@ class CurlnavSettings:
 _NONE = np.empty(0)  # an absent array, for the kernels (writable: a read-only one is another type)
 
 
-def _floats(v, n: int) -> list[float]:
-    """The first n entries of a pose, goal or velocity as Python floats (one call for an array)."""
-    if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (n,):
-        return v.tolist()
-    return [float(v[i]) for i in range(n)]
-
-
 class CurlnavPlanner:
     name = "curlnav"
     Settings = CurlnavSettings
@@ -156,6 +149,7 @@ class CurlnavPlanner:
         self._moments = (np.stack([move, turn]), np.stack([self._lag(move), self._lag(turn)]))
         self._turning = {n: np.array([k in (n - 6, n - 1) for k in range(n)], dtype=np.int8) for n in (6, 9)}
         self._evade_grid: tuple[np.ndarray, np.ndarray] | None = None  # _evade's fixed moves
+        self._const_rows: tuple = (None, None, None)  # _consts' settings, robot and arrays
         self.map = LocalMap(
             cell=s.route_cell,
             size=round(12.8 / s.route_cell),
@@ -213,7 +207,7 @@ class CurlnavPlanner:
         t, pose, goal = obs.time, obs.pose, obs.goal
         if self.best_time is None:
             self.best_time = t
-        x, y, heading = _floats(pose, 3)
+        x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
         hits = obs.hits  # the hits that do not move (all of them without the tracker)
         movers = moving_vel = coasted_vel = _NO_POINTS
         n_tracked = 0  # the movers' hits seen now or coasted (their first rows), with velocities
@@ -238,7 +232,7 @@ class CurlnavPlanner:
         n_fixed = len(self.mem)
         self.mover_pts = local[n_fixed : n_fixed + n_tracked] if n_tracked else _NO_POINTS
         self._local = local
-        gx, gy = _floats(goal, 2)
+        gx, gy = float(goal[0]), float(goal[1])
         dist_goal = math.hypot(x - gx, y - gy)  # (math.dist's value)
         self.map.update(t, pose, hits)
         if len(movers):
@@ -364,8 +358,8 @@ class CurlnavPlanner:
         """The settings and sizes `kernels.safe_command` takes (its `consts`, by the kernels' C_
         indices) and _first_free's turns on the spot among 6 and 9 options; worked out once per
         settings and robot."""
-        known = self.__dict__.get("_const_rows")
-        if known is not None and known[0] is self.s and known[1] is self.robot:
+        known = self._const_rows
+        if known[0] is self.s and known[1] is self.robot:
             return known[2]
         s, robot, K = self.s, self.robot, kernels
         c = np.zeros(K.C_COUNT)
@@ -519,9 +513,9 @@ class CurlnavPlanner:
         distances of all those points (`_free_distance`'s default grid), for `step`."""
         # Within 3 m and memory_time s; a cell seen now takes the new point (the first new hit
         # in it); the memory keeps each point's cell key, computed once.
-        x, y, heading = _floats(pose, 3)
+        x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
         c, s = math.cos(heading), math.sin(heading)
-        vx, vy = (0.0, 0.0) if velocity is None else _floats(velocity, 2)
+        vx, vy = (0.0, 0.0) if velocity is None else (float(velocity[0]), float(velocity[1]))
         # The usual corridor's free distances come out of the same pass (kernels.local_view).
         velocities = _NO_POINTS
         if len(moving_vel) or len(coasted_vel):

@@ -1141,10 +1141,14 @@ def local_view(hits, now, mem, memory_time, radius, cell, movers, velocities, x,
                 continue
             k = k0[i]
             end = min(k + cnt, nk)
-            for j in range(k, end):
-                free[j] = min(free[j], px * cos_k[j] + py * sin_k[j] - front)
+            for j in range(k, end):  # (min(f, d) as a select: no branch to mispredict)
+                d = px * cos_k[j] + py * sin_k[j] - front
+                f = free[j]
+                free[j] = d if d < f else f
             for j in range(k + cnt - end):  # the run wrapping round the grid's end
-                free[j] = min(free[j], px * cos_k[j] + py * sin_k[j] - front)
+                d = px * cos_k[j] + py * sin_k[j] - front
+                f = free[j]
+                free[j] = d if d < f else f
         for k in range(nk):
             if free[k] < 0.0:
                 free[k] = 0.0
@@ -1163,18 +1167,27 @@ def fixed_contact(pts, r, v, omega, v_now, tau, ts, lag, a, b, half_length, half
     at the moments `ts` (the last one its horizon), does a point of `pts` (ranges `r`) closer
     than 1 + max(|v|, |v_now|) horizon come inside the rectangle of half sides (a, b)? A point
     already inside it at the start counts only at a pose where it is closer to the footprint
-    (half sides half_length, half_width; `box_distance`) than it is now."""
+    (half sides half_length, half_width; `box_distance`) than it is now. (A point further from
+    the robot than the roll-out's furthest pose plus the rectangle's half diagonal cannot come
+    inside it, and is not looked at.)"""
     if pts.shape[0] == 0:
         return False
     bound = 1.0 + max(abs(v), abs(v_now)) * ts[ts.shape[0] - 1]
     px, py, th = rollout(v, omega, v_now, tau, ts, lag)
     cs = np.cos(th)
     sn = np.sin(th)
+    furthest = 0.0
+    for j in range(ts.shape[0]):
+        furthest = max(furthest, px[j] * px[j] + py[j] * py[j])
+    reach = math.sqrt(furthest) + math.sqrt(a * a + b * b)
+    reach2 = reach * reach * (1.0 + 1e-9) + 1e-12  # (room for the rounding of the rotation)
     for i in range(pts.shape[0]):
         if not r[i] < bound:
             continue
         x = pts[i, 0]
         y = pts[i, 1]
+        if x * x + y * y > reach2:
+            continue
         already = abs(x) < a and abs(y) < b
         d0 = box_distance(x, y, half_length, half_width) if already else 0.0
         for j in range(ts.shape[0]):
