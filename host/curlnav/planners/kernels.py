@@ -1072,35 +1072,60 @@ def local_view(hits, now, mem, memory_time, radius, cell, movers, velocities, x,
     `velocities` ((V, 2), world frame) turned into the robot frame (c vx + s vy, -s vx + c vy,
     numpy's column_stack of them); and `corridor_free`'s grid of all those points (phi0 = -pi,
     the corridor `geo` = (half width, front, r_close, r_far); the runs of headings found as
-    `_runs` finds them, the ranges compared with r_close and r_far as np.hypot's would be).
-    Returns (memory, local, ranges, speed, grid, exact, turned velocities)."""
+    `_runs` finds them, with the same arithmetic, the ranges compared with r_close and r_far as
+    np.hypot's would be). Returns (memory, local, ranges, speed, grid, exact, turned
+    velocities)."""
     kept = remember_cells(hits, now, mem, x, y, memory_time, radius, cell)
     nm = kept.shape[0]
     n = nm + movers.shape[0]
     nk = cos_k.shape[0]
     local = np.empty((n, 2))
     r = np.empty(n)
-    k0 = np.empty(n, dtype=np.int64)
-    count = np.empty(n, dtype=np.int64)
+    lo_end = np.empty(n)  # each point's run's ends in grid steps (`_runs`' a and b)
+    hi_end = np.empty(n)
     hw, front, r_close, r_far = geo[0], geo[1], geo[2], geo[3]
     hw2 = hw * hw
     per_rad = nk / TWO_PI  # grid steps per radian (rounding is within the tolerance)
     tol = EDGE_TOL * per_rad
-    exact = True
-    # the points in the robot frame and their runs first, then the distances (two short loops)
+    # 1. the points in the robot frame, their ranges and the ends of their runs of headings,
+    # for every point alike (no branches: the processor's vector units do several at once)
+    for i in range(nm):
+        dx = kept[i, 0] - x
+        dy = kept[i, 1] - y
+        local[i, 0] = _fma(dy, s, dx * c)
+        local[i, 1] = _fma(dy, c, dx * -s)
+    for i in range(nm, n):
+        dx = movers[i - nm, 0] - x
+        dy = movers[i - nm, 1] - y
+        local[i, 0] = _fma(dy, s, dx * c)
+        local[i, 1] = _fma(dy, c, dx * -s)
     for i in range(n):
-        if i < nm:
-            dx = kept[i, 0] - x
-            dy = kept[i, 1] - y
-        else:
-            dx = movers[i - nm, 0] - x
-            dy = movers[i - nm, 1] - y
-        u = _fma(dy, s, dx * c)
-        w = _fma(dy, c, dx * -s)
-        local[i, 0] = u
-        local[i, 1] = w
+        u = local[i, 0]
+        w = local[i, 1]
         q2 = u * u + w * w
         r[i] = math.sqrt(q2)
+        au = abs(u)
+        aw = abs(w)
+        z = min(au, aw) / max(max(au, aw), 1e-300)  # _approx_atan2(w, u), written out
+        z2 = z * z
+        t = z * (0.9998660 + z2 * (-0.3302995 + z2 * (0.1801410 + z2 * (-0.0851330 + z2 * 0.0208351))))
+        t = 0.5 * PI - t if aw > au else t
+        t = PI - t if u < 0.0 else t
+        rel = (-t if w < 0.0 else t) + PI  # less phi0 = -pi
+        q = math.sqrt(max(q2 - hw2, 0.0))  # asin(hw / r) = atan(hw / q) (r > hw where it is used)
+        h = min(hw, q) / max(max(hw, q), 1e-300)
+        h2 = h * h
+        g = h * (0.9998660 + h2 * (-0.3302995 + h2 * (0.1801410 + h2 * (-0.0851330 + h2 * 0.0208351))))
+        half = g if hw <= q else 0.5 * PI - g
+        lo_end[i] = (rel - half) * per_rad
+        hi_end[i] = (rel + half) * per_rad
+    # 2. each point's run (`_runs`), then 3. the distances along the runs (`_lower`)
+    k0 = np.empty(n, dtype=np.int64)
+    count = np.empty(n, dtype=np.int64)
+    exact = True
+    for i in range(n):
+        u = local[i, 0]
+        w = local[i, 1]
         k0[i] = 0
         if _within(u, w, r_close):
             count[i] = PLAIN
@@ -1108,11 +1133,8 @@ def local_view(hits, now, mem, memory_time, radius, cell, movers, velocities, x,
         if not _within(u, w, r_far):
             count[i] = 0
             continue
-        rel = _approx_atan2(w, u) + PI  # less phi0 = -pi
-        q = math.sqrt(q2 - hw2)  # asin(hw / r) = atan(hw / q), r > hw here
-        half = _atan01(hw / q) if hw <= q else 0.5 * PI - _atan01(q / hw)
-        a = (rel - half) * per_rad
-        b = (rel + half) * per_rad
+        a = lo_end[i]
+        b = hi_end[i]
         lo = np.ceil(a)
         hi = np.floor(b)
         da = lo - a
@@ -1121,6 +1143,7 @@ def local_view(hits, now, mem, memory_time, radius, cell, movers, velocities, x,
             k0[i], count[i] = _settled_run(u, w, a, b, hw, cos_k, sin_k)
             if count[i] < 0:
                 exact = False
+                break
             continue
         cnt = np.int64(hi - lo) + 1
         k = np.int64(lo)
