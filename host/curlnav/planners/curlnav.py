@@ -328,7 +328,8 @@ class CurlnavPlanner:
         s = self.s
         goal_weight = -1.0 if (self.escape_sign or self.routing) else s.goal_weight
         soft = _NONE if soft_cost is None else np.ascontiguousarray(soft_cost, dtype=float)
-        consts, turning6, turning9 = self._consts()
+        known = self._const_rows  # (`_consts`, inline: the same every cycle)
+        consts, turning6, turning9 = known[2] if known[0] is s and known[1] is self.robot else self._consts()
         r = self.local_r
         narrow = self._tight  # (while following a route: known already)
         while True:

@@ -1010,7 +1010,8 @@ def remember_cells(hits, now, mem, x0, y0, memory_time, radius, cell):
     new hit seen in a cell, else the memory's point there (the memory holds one per cell).
     The memory is (N, 4): x, y, the time seen, the cell's key (an integer, exact in a float).
     The new points come first, in the scan's order, then the memory's kept, in its order;
-    the new points' cells are found in a hash table (open addressing), not by sorting.
+    the new points' cells are found in a hash table (open addressing), not by sorting (a hit
+    in the cell of the hit before it is not looked up again).
     Returns the new memory."""
     nh = hits.shape[0]
     nm = mem.shape[0]
@@ -1023,11 +1024,17 @@ def remember_cells(hits, now, mem, x0, y0, memory_time, radius, cell):
     n = 0
     limit = now - memory_time
     if now > limit:  # (a new hit's own age test)
+        last = np.int64(0)  # the cell of the last new hit looked up, once there is one
+        looked = False
         for i in range(nh):
             px, py = hits[i, 0], hits[i, 1]
             if not _within(px - x0, py - y0, radius):
                 continue
             key = np.int64(np.floor(px / cell)) * 1_000_003 + np.int64(np.floor(py / cell))
+            if looked and key == last:
+                continue  # the scan's neighbour in the same cell: it has its new point
+            last = key
+            looked = True
             h = _cell_slot(key, bits, mask)
             while slot[h] >= 0 and np.int64(out[slot[h], 3]) != key:
                 h = (h + 1) & mask
