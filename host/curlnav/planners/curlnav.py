@@ -111,6 +111,14 @@ class CurlnavSettings:
 
 
 _NONE = np.empty(0)  # an absent array, for the kernels (writable: a read-only one is another type)
+_FLOAT = np.dtype(float)
+
+
+def _points(a) -> np.ndarray:
+    """`a` as the kernels take points: a C-contiguous float (N, 2) array (itself if it is one)."""
+    if type(a) is np.ndarray and a.dtype is _FLOAT and a.ndim == 2 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=float).reshape(-1, 2)
 
 
 class CurlnavPlanner:
@@ -150,6 +158,7 @@ class CurlnavPlanner:
         self._turning = {n: np.array([k in (n - 6, n - 1) for k in range(n)], dtype=np.int8) for n in (6, 9)}
         self._evade_grid: tuple[np.ndarray, np.ndarray] | None = None  # _evade's fixed moves
         self._const_rows: tuple = (None, None, None)  # _consts' settings, robot and arrays
+        self._corridor_rows: tuple = (None, None, None, None)  # _corridor_rows_now's settings and arrays
         self.map = LocalMap(
             cell=s.route_cell,
             size=round(12.8 / s.route_cell),
@@ -227,7 +236,7 @@ class CurlnavPlanner:
                 moving_vel, coasted_vel = tracked.moving_velocity, tracked.coasted_velocity
         # The memory, then the recent hits in the robot frame and their ranges; the movers' hits
         # and velocities there too, for the roll-out's moments; the speed along the heading.
-        local = self._remember(t, pose, hits, movers, moving_vel, coasted_vel, obs.velocity)
+        local = self._remember(t, (x, y, heading), hits, movers, moving_vel, coasted_vel, obs.velocity)
         self.trail.append((x, y, heading))
         n_fixed = len(self.mem)
         self.mover_pts = local[n_fixed : n_fixed + n_tracked] if n_tracked else _NO_POINTS
@@ -521,10 +530,11 @@ class CurlnavPlanner:
         velocities = _NO_POINTS
         if len(moving_vel) or len(coasted_vel):
             velocities = np.ascontiguousarray(np.vstack([moving_vel, coasted_vel]), dtype=float)
+        rows = self._corridor_rows
+        usual = rows[1] if rows[0] is self.s else self._corridor_rows_now()[0]
         self.mem, local, self.local_r, self.v_now, free, exact, self.mover_vel = kernels.local_view(
-            np.ascontiguousarray(hits, dtype=float).reshape(-1, 2), float(t), self.mem, self.s.memory_time, 3.0, 0.04,
-            np.ascontiguousarray(movers, dtype=float), velocities, x, y, c, s, vx, vy, self._usual_row(), self.robot.length / 2,
-            4.0, self._cand_cos, self._cand_sin,
+            _points(hits), float(t), self.mem, self.s.memory_time, 3.0, 0.04, _points(movers), velocities, x, y, c, s,
+            vx, vy, usual, self.robot.length / 2, 4.0, self._cand_cos, self._cand_sin,
         )  # fmt: skip
         self._usual_free = free if exact else None  # (None: a point on a corridor's edge, numpy's arcs decide)
         return local
@@ -600,18 +610,11 @@ class CurlnavPlanner:
         """The usual, the squeeze and the bare corridor's (half width, front, r_close, r_far),
         as arrays for the kernels (worked out once per settings)."""
         s = self.s
-        known = self.__dict__.get("_corridor_rows")
-        if known is None or known[0] is not s:
+        known = self._corridor_rows
+        if known[0] is not s:
             usual, squeeze, bare = (np.array(self._corridor(m)) for m in (None, s.squeeze_margin, 0.0))
             known = self._corridor_rows = (s, usual, squeeze, bare)
         return known[1], known[2], known[3]
-
-    def _usual_row(self) -> np.ndarray:
-        """The usual corridor's (half width, front, r_close, r_far) for the kernels."""
-        known = self.__dict__.get("_corridor_rows")
-        if known is not None and known[0] is self.s:
-            return known[1]
-        return self._corridor_rows_now()[0]
 
     def _corridors_free(self, local: np.ndarray) -> tuple[np.ndarray, bool]:
         """kernels.corridors_free on this planner's narrow corridors: (narrow, exact)."""
