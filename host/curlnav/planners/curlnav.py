@@ -508,7 +508,7 @@ class CurlnavPlanner:
     def _remember(
         self,
         t: float,
-        pose: np.ndarray,
+        pose: np.ndarray | tuple[float, float, float],
         hits: np.ndarray,
         movers: np.ndarray = _NO_POINTS,
         moving_vel: np.ndarray = _NO_POINTS,
