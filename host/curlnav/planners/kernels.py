@@ -1335,15 +1335,19 @@ def first_free(pts, r, mover_pts, mover_vel, vs, ws, which, ts2, lag2, start, v_
     ts2[which[k]] (lags lag2[which[k]]): no mover's hit where it will be closer than `need`
     to the footprint (`_mover_scores`; no movers: none checked) and no fixed point met
     (`fixed_contact`, rectangle (a, b), footprint (hl, hw)); -1 when none is."""
+    if mover_pts.shape[0] == 0:  # (the usual case: only the fixed points, nothing to move on)
+        for k in range(start, vs.shape[0]):
+            if not fixed_contact(pts, r, vs[k], ws[k], v_now, tau, ts2[which[k]], lag2[which[k]], a, b, hl, hw):
+                return k
+        return -1
     moved = [_moved(mover_pts, mover_vel, ts2[h]) for h in range(ts2.shape[0])]
     for k in range(start, vs.shape[0]):
         ts = ts2[which[k]]
         lag = lag2[which[k]]
-        if mover_pts.shape[0]:
-            mx, my, boxes = moved[which[k]]
-            first, _ = _mover_scores(mx, my, boxes, vs[k], ws[k], v_now, tau, ts, lag, hl, hw, need, need)
-            if first < ts.shape[0]:
-                continue
+        mx, my, boxes = moved[which[k]]
+        first, _ = _mover_scores(mx, my, boxes, vs[k], ws[k], v_now, tau, ts, lag, hl, hw, need, need)
+        if first < ts.shape[0]:
+            continue
         if not fixed_contact(pts, r, vs[k], ws[k], v_now, tau, ts, lag, a, b, hl, hw):
             return k
     return -1
