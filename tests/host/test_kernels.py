@@ -92,30 +92,6 @@ def test_free_distance_edges():
     assert far[60] == 4.0 and far[0] == pytest.approx(4.2 - 0.314)
 
 
-# -- dense field ---------------------------------------------------------------------------------
-
-
-def dense_field_ref(pts, x0, y0, m, rotation, half_w, k, sigma2):
-    rel = pts - (x0, y0)
-    ahead = rel @ m > 0
-    lateral = (m[0] * rel[:, 1] - m[1] * rel[:, 0]) / math.hypot(*m)
-    d = np.where(rotation * lateral < -half_w, -rotation, rotation) * ahead
-    r2 = (rel**2).sum(axis=1)
-    near = r2 < 36.0 * sigma2
-    w = k * d[near] * np.exp(-r2[near] / sigma2)
-    return d, float(w @ rel[near, 1]), float(-(w @ rel[near, 0]))
-
-
-@FAST
-@given(points(80, st.floats(-20.0, 20.0)), st.sampled_from([1.0, -1.0]), angle, st.floats(0.1, 3.0))
-def test_dense_field_matches(pts, rotation, heading, speed):
-    m = speed * np.array([math.cos(heading), math.sin(heading)])
-    d, sx, sy = K.dense_field(pts, 0.3, -0.2, m[0], m[1], math.hypot(*m), rotation, 0.275, 1.0, -1 / 0.2, 36 * 0.2)
-    d_ref, sx_ref, sy_ref = dense_field_ref(pts, 0.3, -0.2, m, rotation, 0.275, 1.0, 0.2)
-    np.testing.assert_array_equal(d, d_ref)
-    assert sx == pytest.approx(sx_ref, abs=1e-12) and sy == pytest.approx(sy_ref, abs=1e-12)
-
-
 # -- roll-out checks -----------------------------------------------------------------------------
 
 

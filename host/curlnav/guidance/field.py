@@ -5,12 +5,13 @@ hits into the field, its direction, the direction factors D and the sparse/dense
 formulas and every choice the paper leaves open are written out in docs/algorithm.md.
 
 At a LIDAR's few hundred hits the cost of a step is the number of calls it makes, not the
-arithmetic: the loops over the hits (where each is, in front or behind, along and across the
-line to the target, the mode switch, the D factors and weights) are compiled
-(guidance/kernels.py); the exponentials and the weighted sum are numpy's, as a vectorised
-exp and one BLAS dot product of the hits as complex numbers z = x + iy. (A hit within rounding
-of the target line or of abeam may count for either side, as it may in any other order of the
-same arithmetic.)
+arithmetic, and more so when the rest of the control cycle has evicted the caches: the usual
+step (float64 arrays in) is one compiled call (guidance/kernels.py's `step`), from the inputs to
+the field, its direction, the mode and the D factors. Its exponentials are the C library's exp,
+its weighted sum a plain loop over the hits in order (hard, then soft). Any other input is
+checked and converted here first, and refused with an error naming it when it is malformed.
+(A hit within rounding of the target line or of abeam may count for either side, as it may in
+any other order of the same arithmetic.)
 """
 
 from __future__ import annotations
@@ -27,26 +28,16 @@ from curlnav.guidance.config import GuidanceConfig
 SPARSE = "sparse"
 DENSE = "dense"
 
+# No hits, for the step's kernel (writable: a read-only array is another type to it).
 _NO_HITS = np.empty((0, 2), dtype=np.float64)
-_NO_HITS.setflags(write=False)
-# Up to this many hits the weighted sum is one BLAS dot product (zdotu), several times cheaper
-# than a ufunc product and sum. OpenBLAS (0.3.31 in the numpy 2.4 wheels) runs its level-1 dot
-# in the calling thread below 10 000 elements and splits it over threads above: on a busy
-# two-core robot computer that wake-up turns microseconds into milliseconds, so larger counts
-# keep the ufunc sum.
-# Measured: process CPU time equals wall time for np.dot of two complex vectors up to 8192
-# elements, and is about twice the wall time from 16 384 on.
-_DOT_MAX = 8192
 _ROW_STRIDES = (16, 8)  # of a C-contiguous (N, 2) float64 array
 # Below this share of the total, the weighted vote for the first dense sign counts as a tie.
 _TIE = 1e-9
-_NDARRAY = np.ndarray
 _FLOAT = np.dtype(np.float64)
 
-# The functions of the hot path, looked up once.
-_look, _decide = kernels.look, kernels.decide
-_multiply, _exp, _sum, _dot = np.multiply, np.exp, np.add.reduce, np.dot
-_hypot, _cos, _sin, _atan2, _isfinite = math.hypot, math.cos, math.sin, math.atan2, math.isfinite
+_step = kernels.step  # looked up once: the hot path
+_OK, _UNUSUAL, _OVERFLOW = kernels.OK, kernels.UNUSUAL, kernels.OVERFLOW
+_isfinite = math.isfinite
 
 
 @dataclass(slots=True)
@@ -75,7 +66,6 @@ class CurlGuidance:
         if not isinstance(config, GuidanceConfig):
             raise TypeError(f"config must be a GuidanceConfig, got {type(config).__name__}")
         self.config = config
-        self._work = _Work(1024)  # grown when a step has more hits
         kernels.ensure_ready()  # compiled (or loaded) now, not in the first cycle
         self.reset()
 
@@ -85,17 +75,19 @@ class CurlGuidance:
 
     @config.setter
     def config(self, config: GuidanceConfig) -> None:
-        # The constants a step needs, read once: at a few hundred hits a step lasts some ten
-        # microseconds, and each property lookup is a visible part of that.
+        # The constants a step needs, read once, as the kernel takes them (kernels.PARAMS).
         self._config = config
-        self._constants = (
-            config.t0,
-            config.h0,
-            config.s0,
-            config.standstill_speed,
-            config.pass_width_effective,
-            config.exit_width,
-            -1.0 / config.sigma2_effective,
+        self._params = np.array(
+            [
+                config.t0,
+                config.h0,
+                config.s0,
+                config.standstill_speed,
+                config.pass_width_effective,
+                config.exit_width,
+                -1.0 / config.sigma2_effective,
+                _TIE,
+            ]
         )
 
     def reset(self) -> None:
@@ -119,36 +111,40 @@ class CurlGuidance:
         position, velocity, target: (2,) world frame (m, m/s, m); heading: rad;
         hard_hits (N, 2), soft_hits (M, 2): world-frame hits, numpy arrays or sequences.
         Raises ValueError naming the input when one is malformed, NaN or infinite.
+
+        T points at the target with constant norm T0; each hit in front of the motion adds
+        k D exp(-|r_i - r_0|^2 / sigma^2) (y_i - y0, -(x_i - x0)), with D from the side of the
+        target line it is on (sparse) or the held rotation (dense); the mode switches on the
+        width of the passage the target line crosses (docs/algorithm.md, sections 1 to 3).
         """
-        try:  # the usual case in one go; anything unusual is looked at input by input
-            x0, y0 = position
-            vx, vy = velocity
-            xt, yt = target
-            x0, y0, theta0 = float(x0), float(y0), float(heading)
-            vx, vy, xt, yt = float(vx), float(vy), float(xt), float(yt)
-            usual = (
-                _isfinite(x0)
-                and _isfinite(y0)
-                and _isfinite(theta0)
-                and _isfinite(vx)
-                and _isfinite(vy)
-                and _isfinite(xt)
-                and _isfinite(yt)
+        previous = self.mode
+        try:  # the usual inputs, float64 arrays, in one call; the kernel checks shapes and values
+            status, dense, sign, field, theta, d_hard, d_soft = _step(
+                hard_hits, _NO_HITS if soft_hits is None else soft_hits, position, velocity, target, heading,
+                previous == SPARSE, self.dense_sign, self._params,
+            )  # fmt: skip
+        except (TypeError, ValueError):  # other types (the kernel is compiled for those only; an
+            # empty list has no type to it): converted below
+            status = _UNUSUAL
+        if status:  # not OK: anything unusual is looked at input by input
+            status, dense, sign, field, theta, d_hard, d_soft = self._checked_step(
+                position, heading, velocity, target, hard_hits, soft_hits, previous == SPARSE
             )
-        except (TypeError, ValueError):
-            usual = False
-        if not usual:
-            x0, y0 = _vector(position, "position")
-            theta0 = _scalar(heading, "heading")
-            vx, vy = _vector(velocity, "velocity")
-            xt, yt = _vector(target, "target")
-        # NaN and inf in the hits are looked for below, from the squared distances a step needs
-        # anyway, before any arithmetic that such a hit would make numpy warn about.
-        hard = hard_hits
-        if not (
-            type(hard) is _NDARRAY and hard.dtype is _FLOAT and hard.strides == _ROW_STRIDES and hard.shape[1] == 2
-        ):  # anything but the usual contiguous (N, 2) floats
-            hard = _hits(hard_hits, "hard_hits", check=False)
+        mode = self.mode = DENSE if dense else SPARSE
+        self.dense_sign = sign
+        if theta != theta:  # a zero field (the kernel's NaN): no preference, keep going as it points
+            theta = wrap_angle(float(heading))
+        return GuidanceResult(field, theta, mode, d_hard, d_soft, mode != previous)
+
+    def _checked_step(self, position, heading, velocity, target, hard_hits, soft_hits, sparse: bool):
+        """The step's kernel on inputs looked at one by one and converted: raises ValueError
+        naming the first malformed, NaN or infinite input (in the order of the arguments), or
+        saying that finite coordinates overflow the field; else returns the kernel's result."""
+        x0, y0 = _vector(position, "position")
+        theta0 = _scalar(heading, "heading")
+        vx, vy = _vector(velocity, "velocity")
+        xt, yt = _vector(target, "target")
+        hard = _hits(hard_hits, "hard_hits", check=False)
         if soft_hits is None:
             soft = _NO_HITS
         else:
@@ -157,97 +153,21 @@ class CurlGuidance:
             except Exception:
                 _refuse_non_finite(hard, "hard_hits")  # the error of the earlier input first
                 raise
-        n, m = len(hard), len(soft)
-        t0, h0, s0, standstill, pass_width, exit_width, k_fall = self._constants
-
-        # T = T0 (r_T - r_0) / |r_T - r_0|: constant norm; zero on the target itself.
-        ux, uy = xt - x0, yt - y0
-        distance = _hypot(ux, uy)
-        cos0, sin0 = _cos(theta0), _sin(theta0)
-        if distance > 0.0:
-            tx, ty = ux / distance, uy / distance
-            gx, gy = t0 * tx, t0 * ty
-        else:
-            tx, ty = cos0, sin0  # the line to the target degenerates: look along the heading
-            gx = gy = 0.0
-        # "Behind" is judged against the velocity, or the heading when standing still.
-        if _hypot(vx, vy) < standstill:
-            mx, my = cos0, sin0
-        else:
-            mx, my = vx, vy
-
-        mode = previous = self.mode
-        if n + m == 0:
-            d_hard = np.empty(0)
-            d_soft = np.empty(0)
-            if mode == DENSE:  # no hits: the line is open
-                mode = self.mode = SPARSE
-                self.dense_sign = 0.0
-        else:
-            pts = hard if m == 0 else (soft if n == 0 else np.concatenate((hard, soft)))
-            count = n + m
-            work = self._work
-            if work.capacity < count:
-                work = self._work = _Work(max(count, 2 * work.capacity))
-            d_xy, exponent, along, side, ahead, weight_xy = work.buffers
-            finite, i_left, i_right = _look(pts, x0, y0, tx, ty, mx, my, k_fall, d_xy, exponent, along, side, ahead)
-            if not finite:
-                _refuse_non_finite(hard, "hard_hits")
-                _refuse_non_finite(soft, "soft_hits")
-                _refuse_huge(hard, soft, (x0, y0, xt, yt))  # finite, but squares overflow
-            fade = exponent[:count]
-            _exp(fade, fade)  # exp(-|r_i - r_0|^2 / sigma^2)
-            d_all = np.empty(count)
-            dense, sign, k = _decide(
-                d_xy, fade, along, side, ahead, n, i_left, i_right, distance / 2.0, mode == SPARSE,
-                pass_width, exit_width, self.dense_sign, h0, s0, _TIE, tx, ty, mx, my, d_all, weight_xy,
-            )  # fmt: skip
-            if dense != (mode == DENSE):
-                mode = self.mode = DENSE if dense else SPARSE
-            self.dense_sign = sign
-            # H + S = sum_i k_i D_i (y_i - y0, -(x_i - x0)) exp(-|r_i - r_0|^2 / sigma^2)
-            #       = -i sum_i k_i D_i d_i exp(-|r_i - r_0|^2 / sigma^2)
-            # with the hits as complex numbers d_i = (x_i - x0) + i (y_i - y0) and the weights
-            # in the real parts of a complex array (its imaginary parts stay zero).
-            d, weight = work.d[:count], work.weight[:count]
-            if count <= _DOT_MAX:  # a single-threaded BLAS dot (see _DOT_MAX)
-                weighted = _dot(d, weight).item()
-            else:
-                weighted = _sum(_multiply(d, weight)).item()
-            gx += k * weighted.imag
-            gy -= k * weighted.real
-            if m:
-                d_hard, d_soft = d_all[:n], d_all[n:]
-            else:
-                d_hard, d_soft = d_all, np.empty(0)
-        if not (_isfinite(gx) and _isfinite(gy)):
-            # Finite coordinates so large that the field overflows (NaN and inf were refused
-            # above); the mode they gave is kept, as the step has looked at them.
+        _refuse_non_finite(hard, "hard_hits")
+        _refuse_non_finite(soft, "soft_hits")
+        out = _step(
+            hard, soft, np.array((x0, y0)), np.array((vx, vy)), np.array((xt, yt)), theta0, sparse,
+            float(self.dense_sign), self._params,
+        )  # fmt: skip
+        status = out[0]
+        if status == _OVERFLOW:
+            # Finite coordinates so large that the field overflows; the mode they gave is kept,
+            # as the step has looked at them.
+            self.mode = DENSE if out[1] else SPARSE
+            self.dense_sign = out[2]
+        if status != _OK:  # finite, but their squares or the field overflow
             _refuse_huge(hard, soft, (x0, y0, xt, yt))
-
-        if gx == 0.0 and gy == 0.0:
-            theta_target = wrap_angle(theta0)  # no preference: keep going as it points
-        else:
-            theta_target = _atan2(gy, gx)
-        return GuidanceResult(np.array((gx, gy)), theta_target, mode, d_hard, d_soft, mode != previous)
-
-
-class _Work:
-    """Work arrays for up to `capacity` hits, made once and reused from step to step (a step
-    uses the first of each), so a step allocates little."""
-
-    def __init__(self, capacity: int):
-        self.capacity = capacity
-        self.d = np.empty(capacity, dtype=np.complex128)  # the hits from the robot, as complex numbers
-        self.weight = np.zeros(capacity, dtype=np.complex128)  # the imaginary parts stay zero
-        self.buffers = (
-            self.d.view(np.float64).reshape(capacity, 2),
-            np.empty(capacity),  # -|d|^2 / sigma^2, then exp of it
-            np.empty(capacity),  # along the line to the target
-            np.empty(capacity),  # across it
-            np.empty(capacity, dtype=bool),  # in front of the motion
-            self.weight.view(np.float64).reshape(capacity, 2),
-        )
+        return out
 
 
 def field_at(points, target, hard_hits, soft_hits, d_hard, d_soft, config=None) -> np.ndarray:
@@ -309,7 +229,8 @@ def _vector(value, name: str) -> tuple[float, float]:
 
 
 def _hits(value, name: str, check: bool = True) -> np.ndarray:
-    """value as a C-contiguous (N, 2) float64 array; NaN and inf refused unless not `check`."""
+    """value as a C-contiguous, writable (N, 2) float64 array (the type the step's kernel is
+    compiled for); NaN and inf refused if `check`."""
     if type(value) is np.ndarray and value.dtype is _FLOAT:
         a = value  # the usual case, without a conversion call
     else:
@@ -323,6 +244,8 @@ def _hits(value, name: str, check: bool = True) -> np.ndarray:
         raise ValueError(f"{name} must have shape (N, 2), got shape {a.shape}")
     if a.strides != _ROW_STRIDES and not a.flags.c_contiguous:  # (16, 8): contiguous rows
         a = np.ascontiguousarray(a)
+    if not a.flags.writeable:
+        a = a.copy()
     if check:
         _refuse_non_finite(a, name)
     return a

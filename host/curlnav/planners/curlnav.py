@@ -42,8 +42,6 @@ from curlnav.planners.localmap import LocalMap, RouteSearch
 from curlnav.planners.tracking import MoverTracker, around_robot
 
 _NO_POINTS = np.empty((0, 2))  # shared, never written (read-only, it would be another type to the kernels)
-_NO_FACTORS = np.zeros(0)
-_NO_FACTORS.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -331,35 +329,26 @@ class CurlnavPlanner:
         the robot orbits in the open). Soft hits (the camera's) take the same rule. `hits`: the
         hard hits, if not the observation's. Returns the field and the D factors of the hard
         and the soft hits."""
-        pose = obs.pose
-        x0, y0, heading = float(pose[0]), float(pose[1]), float(pose[2])
-        mx, my = float(obs.velocity[0]), float(obs.velocity[1])
-        if math.hypot(mx, my) < 1e-3:
-            mx, my = math.cos(heading), math.sin(heading)
-        m_norm = math.hypot(mx, my)
-        cfg = self.config
         # G = T0 (r_T - r_0)/|r_T - r_0| + sum_i k_i D_i (y_i - y0, -(x_i - x0)) exp(-r_i^2/sigma^2)
         # (k = H0 for hard hits, S0 for soft ones), as guidance.field_at computes it, without
-        # its input checks (these are a scan's hits). A hit adds k r exp(-r^2 / sigma^2): from
-        # 6 sigma on (a factor below 1e-15) it is lost in rounding, and is not summed.
-        gx, gy = float(obs.goal[0]) - x0, float(obs.goal[1]) - y0
-        norm = math.hypot(gx, gy)
-        fx, fy = (cfg.t0 * gx / norm, cfg.t0 * gy / norm) if norm > 0 else (0.0, 0.0)
-        factors = []
-        for pts, k in ((obs.hits if hits is None else hits, cfg.h0), (obs.soft, cfg.s0)):
-            if len(pts) == 0:
-                factors.append(_NO_FACTORS)
-                continue
-            # D: the rotation ahead of the motion (+1 goes round with the group on the left,
-            # -1 with it on the right), the opposite beyond the half width on the far side
-            d, sx, sy = kernels.dense_field(
-                np.ascontiguousarray(pts, dtype=float).reshape(-1, 2), x0, y0, mx, my, m_norm, float(rotation),
-                self.half_w, float(k), -1.0 / cfg.sigma2_effective, 36.0 * cfg.sigma2_effective,
+        # its input checks (these are a scan's hits), in one kernel call. D: the rotation ahead
+        # of the motion (+1 goes round with the group on the left, -1 with it on the right), the
+        # opposite beyond the half width on the far side.
+        cfg = self.config
+        hard = obs.hits if hits is None else hits
+        try:
+            return kernels.dense_field(
+                hard, obs.soft, obs.pose, obs.velocity, obs.goal, rotation, self.half_w, cfg.t0, cfg.h0, cfg.s0,
+                cfg.sigma2_effective,
             )  # fmt: skip
-            factors.append(d)
-            fx, fy = fx + sx, fy + sy
-        d_hard, d_soft = factors
-        return np.array([fx, fy]), d_hard, d_soft
+        except (TypeError, ValueError):  # not the float64 arrays the kernel is compiled for: converted
+            hard, soft, pose, velocity, goal = (
+                np.array(a, dtype=float) for a in (hard, obs.soft, obs.pose, obs.velocity, obs.goal)
+            )
+            return kernels.dense_field(
+                hard.reshape(-1, 2), soft.reshape(-1, 2), pose, velocity, goal, rotation, self.half_w, cfg.t0, cfg.h0,
+                cfg.s0, cfg.sigma2_effective,
+            )  # fmt: skip
 
     # -- loop and stall escape ---------------------------------------------------------------
 

@@ -403,28 +403,68 @@ def _within(dx, dy, radius):
 
 
 @_jit
-def dense_field(pts, x0, y0, mx, my, m_norm, rotation, half_w, k, neg_inv_sigma2, cutoff):
-    """CurlnavPlanner._dense_field for one kind of hit (weight `k`): each hit's D factor
-    (`rotation` ahead of the motion (mx, my), the opposite beyond `half_w` on the far side, 0
-    behind) and the sum of k D_i (y_i - y0, -(x_i - x0)) exp(-r_i^2 / sigma^2) over the hits
-    with r_i^2 < cutoff. Returns (D, sum x, sum y)."""
-    n = pts.shape[0]
-    d = np.empty(n)
-    sx = 0.0
-    sy = 0.0
-    for i in range(n):
-        rx = pts[i, 0] - x0
-        ry = pts[i, 1] - y0
-        ahead = 1.0 if rx * mx + ry * my > 0.0 else 0.0
-        lateral = (mx * ry - my * rx) / m_norm
-        di = (-rotation if rotation * lateral < -half_w else rotation) * ahead
-        d[i] = di
-        r2 = rx * rx + ry * ry
-        if r2 < cutoff:
-            w = k * di * math.exp(r2 * neg_inv_sigma2)
-            sx += w * ry
-            sy += w * rx
-    return d, sx, -sy
+def dense_field(hard, soft, pose, velocity, goal, rotation, half_w, t0, h0, s0, sigma2):
+    """CurlnavPlanner._dense_field in one call: the field G = T + H + S at the robot (pose: x, y,
+    heading) for the hard and the soft hits ((N, 2), (M, 2); weights h0 and s0), with each hit's
+    D factor `rotation` ahead of the motion (the velocity, or the heading below 1 mm/s), the
+    opposite beyond `half_w` on the far side of the motion's line, 0 behind. T is
+    t0 (goal - r_0) / |goal - r_0| (zero on the goal); each kind adds
+    sum k D_i (y_i - y0, -(x_i - x0)) exp(-r_i^2 / sigma^2) over its hits with r_i^2 < 36 sigma^2
+    (beyond, a hit's share is below 1e-15 of its distance: lost in rounding) and D_i != 0,
+    summed in hit order with the C library's exp. Returns (field (2,), D of the hard hits, D of
+    the soft). (It replaces the per-kind kernel, the conversions and the sum of T and the two
+    kinds' sums in Python: the same arithmetic in the same order.)"""
+    if hard.shape[1] != 2 or soft.shape[1] != 2:
+        raise ValueError("dense_field: the hits must have shape (N, 2)")
+    if pose.shape[0] < 3 or velocity.shape[0] < 2 or goal.shape[0] < 2:
+        raise ValueError("dense_field: pose (x, y, heading), velocity and goal (x, y) too short")
+    x0 = pose[0]
+    y0 = pose[1]
+    heading = pose[2]
+    mx = velocity[0]
+    my = velocity[1]
+    if math.hypot(mx, my) < 1e-3:
+        mx = math.cos(heading)
+        my = math.sin(heading)
+    m_norm = math.hypot(mx, my)
+    gx = goal[0] - x0
+    gy = goal[1] - y0
+    norm = math.hypot(gx, gy)
+    field = np.zeros(2)
+    if norm > 0:
+        field[0] = t0 * gx / norm
+        field[1] = t0 * gy / norm
+    neg_inv_sigma2 = -1.0 / sigma2
+    cutoff = 36.0 * sigma2
+    n = hard.shape[0]
+    d = np.empty(n + soft.shape[0])
+    for kind in range(2):
+        pts, k, first = (hard, h0, 0) if kind == 0 else (soft, s0, n)
+        if pts.shape[0] == 0:
+            continue
+        sx = 0.0
+        sy = 0.0
+        for i in range(pts.shape[0]):
+            rx = pts[i, 0] - x0
+            ry = pts[i, 1] - y0
+            ahead = 1.0 if rx * mx + ry * my > 0.0 else 0.0
+            lateral = (mx * ry - my * rx) / m_norm
+            di = (-rotation if rotation * lateral < -half_w else rotation) * ahead
+            d[first + i] = di
+            r2 = rx * rx + ry * ry
+            if r2 < cutoff and di != 0.0:  # (a hit behind adds nothing)
+                w = k * di * math.exp(r2 * neg_inv_sigma2)
+                sx += w * ry
+                sy += w * rx
+        field[0] += sx
+        field[1] += -sy
+    return field, d[:n], d[n:]
+
+
+# The kernels handed an observation's arrays as they come: compiled (by warm_up) for the types
+# the planner passes and locked to them, so that a call with others raises TypeError at once
+# instead of compiling in a control cycle (the caller then converts its inputs).
+_LOCKED = (dense_field,)
 
 
 @_jit
@@ -1286,7 +1326,8 @@ def warm_up() -> float:
     corridors_free(p, v1, np.ones(4), grid, geo, geo, geo, 0.25, 0.2, 0.03, 4.0, True)
     open_heading(grid, grid, grid, True, True, 0.0, 0.0, 0.0, 0.5, 1.0, grid, (0.8, 0.5, 0.35), 0.35, 0.5)
     shorter_way(grid, 0.0, 1.0, 1.0, 0.3)
-    dense_field(p, 0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.3, 1.0, -1.0, 36.0)
+    xy = np.zeros(2)
+    dense_field(p, p, np.zeros(3), xy, xy, 1.0, 0.3, 0.01, 1.0, 1.0, 1.0)
     side_clearance(p, v1, 1.0, 0.25, 0.2)
     phi = np.array([0.0, 0.1])
     far = np.zeros(2 + 2 * MAX_SIDE)
@@ -1326,4 +1367,6 @@ def warm_up() -> float:
     mover_scores(p, p, v1, v1, 0.0, 0.1, v1, v1, 0.25, 0.2, 0.1, 0.5)
     ts2 = np.ones((2, 1))
     first_free(p, v1, p, p, v1, v1, np.zeros(1, dtype=np.int8), ts2, ts2, 0, 0.0, 0.1, 0.3, 0.3, 0.25, 0.2, 0.1)
+    for kernel in _LOCKED:
+        kernel.disable_compile()
     return time.perf_counter() - t0
