@@ -445,7 +445,7 @@ def assert_same(fast, slow):
     assert math.remainder(fast.theta_target - slow["theta_target"], math.tau) == pytest.approx(0.0, abs=1e-9)
 
 
-def test_vectorized_step_equals_the_per_hit_loop_along_a_run():
+def test_compiled_step_equals_the_per_hit_loop_along_a_run():
     rng = np.random.default_rng(3)
     fast, slow = CurlGuidance(), LoopGuidance()
     position, heading = np.array([0.0, 0.0]), 0.0
@@ -497,7 +497,7 @@ def near_tie(position, heading, velocity, target, hits, loop_gap) -> bool:
     velocity=st.tuples(st.floats(-2, 2), st.floats(-2, 2)),
     target=st.tuples(st.floats(-15, 15), st.floats(-15, 15)),
 )
-def test_vectorized_step_equals_the_loop_on_random_scenes(hard, soft, velocity, target):
+def test_compiled_step_equals_the_loop_on_random_scenes(hard, soft, velocity, target):
     fast, slow = CurlGuidance(), LoopGuidance()
     for k in range(2):  # the second step starts from the mode the first one chose
         position = (0.1 * k, 0.05 * k)

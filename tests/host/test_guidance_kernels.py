@@ -293,6 +293,18 @@ def test_other_input_types_give_the_result_of_the_usual_arrays(how):
         assert a.field.tolist() == b.field.tolist()
         assert a.d_hard.tolist() == b.d_hard.tolist() and a.d_soft.tolist() == b.d_soft.tolist()
         hard = hard[::-1].copy()
+    # arrays the kernel refuses send this caller's later steps straight to the checked path
+    assert other._usual_types == (how == "list") and usual._usual_types
+
+
+def test_a_refused_step_keeps_the_usual_path():
+    guide = CurlGuidance()
+    xy, hits = np.zeros(2), np.ones((3, 2))
+    with pytest.raises(ValueError, match="heading must be a number"):
+        guide.step(xy, "north", xy, np.array([5.0, 0.0]), hits)
+    with pytest.raises(ValueError, match=r"hard_hits\[0\] .* is not finite"):
+        guide.step(xy, 0.0, xy, np.array([5.0, 0.0]), np.array([(np.nan, 0.0)]))
+    assert guide._usual_types
 
 
 def test_a_result_depends_only_on_the_inputs_and_the_state():

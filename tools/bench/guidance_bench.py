@@ -1,4 +1,4 @@
-"""Speed of one guidance + steering step against N LIDAR-like hits, vectorized versus a per-hit loop.
+"""Speed of one guidance + steering step against N LIDAR-like hits, compiled versus a per-hit loop.
 
 Run with `make bench` (or `.venv/bin/python tools/bench/guidance_bench.py`). For each N the robot
 steps through a fixed sequence of poses in a walled room with a pillar between it and the target,

@@ -34,9 +34,11 @@ _ROW_STRIDES = (16, 8)  # of a C-contiguous (N, 2) float64 array
 # Below this share of the total, the weighted vote for the first dense sign counts as a tie.
 _TIE = 1e-9
 _FLOAT = np.dtype(np.float64)
+_NDARRAY = np.ndarray
 
-_step = kernels.step  # looked up once: the hot path
+_step, _step_at = kernels.step, kernels.step_at  # looked up once: the hot path
 _OK, _UNUSUAL, _OVERFLOW = kernels.OK, kernels.UNUSUAL, kernels.OVERFLOW
+_OTHER_TYPES = -1  # the usual path's kernel refused the inputs' types
 _isfinite = math.isfinite
 
 
@@ -67,6 +69,7 @@ class CurlGuidance:
             raise TypeError(f"config must be a GuidanceConfig, got {type(config).__name__}")
         self.config = config
         kernels.ensure_ready()  # compiled (or loaded) now, not in the first cycle
+        self._usual_types = True  # the caller's arrays are of the types the kernel takes
         self.reset()
 
     @property
@@ -118,18 +121,33 @@ class CurlGuidance:
         width of the passage the target line crosses (docs/algorithm.md, sections 1 to 3).
         """
         previous = self.mode
-        try:  # the usual inputs, float64 arrays, in one call; the kernel checks shapes and values
-            status, dense, sign, field, theta, d_hard, d_soft = _step(
-                hard_hits, _NO_HITS if soft_hits is None else soft_hits, position, velocity, target, heading,
-                previous == SPARSE, self.dense_sign, self._params,
-            )  # fmt: skip
-        except (TypeError, ValueError):  # other types (the kernel is compiled for those only; an
-            # empty list has no type to it): converted below
-            status = _UNUSUAL
+        soft = _NO_HITS if soft_hits is None else soft_hits
+        status = _UNUSUAL
+        if (
+            self._usual_types
+            and type(hard_hits) is _NDARRAY
+            and type(soft) is _NDARRAY
+            and type(position) is _NDARRAY
+            and type(velocity) is _NDARRAY
+            and type(target) is _NDARRAY
+        ):  # the usual inputs, arrays, in one call; the kernel checks shapes and values
+            try:
+                status, dense, sign, field, theta, d_hard, d_soft = _step(
+                    hard_hits, soft, position, velocity, target, heading, previous == SPARSE, self.dense_sign,
+                    self._params,
+                )  # fmt: skip
+            except (TypeError, ValueError):  # not float64, C-contiguous and writable (see below)
+                status = _OTHER_TYPES
         if status:  # not OK: anything unusual is looked at input by input
+            other_types = status == _OTHER_TYPES
             status, dense, sign, field, theta, d_hard, d_soft = self._checked_step(
                 position, heading, velocity, target, hard_hits, soft_hits, previous == SPARSE
             )
+            if other_types:
+                # The kernel is compiled for float64, C-contiguous, writable arrays only, and
+                # finding out that these are not is slow: since they made a good step, this
+                # caller's inputs go straight to the checked path from now on (the same result).
+                self._usual_types = False
         mode = self.mode = DENSE if dense else SPARSE
         self.dense_sign = sign
         if theta != theta:  # a zero field (the kernel's NaN): no preference, keep going as it points
@@ -153,19 +171,17 @@ class CurlGuidance:
             except Exception:
                 _refuse_non_finite(hard, "hard_hits")  # the error of the earlier input first
                 raise
-        _refuse_non_finite(hard, "hard_hits")
-        _refuse_non_finite(soft, "soft_hits")
-        out = _step(
-            hard, soft, np.array((x0, y0)), np.array((vx, vy)), np.array((xt, yt)), theta0, sparse,
-            float(self.dense_sign), self._params,
-        )  # fmt: skip
+        out = _step_at(hard, soft, x0, y0, theta0, vx, vy, xt, yt, sparse, float(self.dense_sign), self._params)
         status = out[0]
-        if status == _OVERFLOW:
+        if status == _UNUSUAL:  # a hit not finite, or finite but its square overflows
+            _refuse_non_finite(hard, "hard_hits")
+            _refuse_non_finite(soft, "soft_hits")
+            _refuse_huge(hard, soft, (x0, y0, xt, yt))
+        elif status == _OVERFLOW:
             # Finite coordinates so large that the field overflows; the mode they gave is kept,
             # as the step has looked at them.
             self.mode = DENSE if out[1] else SPARSE
             self.dense_sign = out[2]
-        if status != _OK:  # finite, but their squares or the field overflow
             _refuse_huge(hard, soft, (x0, y0, xt, yt))
         return out
 

@@ -14,7 +14,8 @@ hit order (the hard hits, then the soft ones); see docs/algorithm.md section 7.
 `step` is compiled for the types a planner passes (float64 arrays, C-contiguous and writable;
 Python or numpy floats) and for no other: `ensure_ready()` compiles (or loads) it once per
 process and then locks it, so a call with other types raises TypeError at once instead of
-compiling in a control cycle. `CurlGuidance.step` then converts its inputs and calls it again.
+compiling in a control cycle. `CurlGuidance.step` then converts its inputs and calls `step_at`,
+the same step with the robot's state and the target as numbers.
 """
 
 from __future__ import annotations
@@ -62,17 +63,26 @@ def step(hard, soft, position, velocity, target, heading, sparse, sign, params):
     summed in hit order, hits behind the motion (D = 0) left out; fade_i = math.exp (the C
     library's), computed for the hits in front only. It replaces numpy's vectorised exp and the
     BLAS dot product the step used to make, which summed in another order."""
+    if position.shape[0] != 2 or velocity.shape[0] != 2 or target.shape[0] != 2:
+        no = np.empty(0)
+        return UNUSUAL, False, sign, np.zeros(2), math.nan, no, no
+    return step_at(
+        hard, soft, position[0], position[1], heading, velocity[0], velocity[1], target[0], target[1], sparse, sign,
+        params,
+    )  # fmt: skip
+
+
+@_jit
+def step_at(hard, soft, x0, y0, theta0, vx, vy, xt, yt, sparse, sign, params):
+    """`step` with the robot's position (x0, y0), heading theta0, velocity (vx, vy) and the
+    target (xt, yt) as numbers (the entry for inputs that were not float64 arrays)."""
     n = hard.shape[0]
     m = soft.shape[0]
     count = n + m
     field = np.zeros(2)
     d_all = np.empty(count)
-    if hard.shape[1] != 2 or soft.shape[1] != 2 or position.shape[0] != 2:
+    if hard.shape[1] != 2 or soft.shape[1] != 2 or params.shape[0] != len(PARAMS):
         return UNUSUAL, False, sign, field, math.nan, d_all[:n], d_all[n:]
-    if velocity.shape[0] != 2 or target.shape[0] != 2 or params.shape[0] != len(PARAMS):
-        return UNUSUAL, False, sign, field, math.nan, d_all[:n], d_all[n:]
-    x0, y0, theta0 = position[0], position[1], heading
-    vx, vy, xt, yt = velocity[0], velocity[1], target[0], target[1]
     if not (
         math.isfinite(x0)
         and math.isfinite(y0)
@@ -297,7 +307,7 @@ _ready_s: float | None = None
 
 
 def ensure_ready() -> float:
-    """Compile (or load from __pycache__) `step` once per process, on tiny inputs of the types a
+    """Compile (or load from __pycache__) `step` and `step_at` once per process, on tiny inputs of the types a
     planner passes, so that no control cycle waits for it, and lock it to those types (a call
     with others raises TypeError; CurlGuidance.step converts them); returns the seconds the
     first call took."""
@@ -308,11 +318,13 @@ def ensure_ready() -> float:
         xy = np.zeros(2)
         params = np.array([0.01, 1.0, 1.0, 1e-3, 0.5, 1.0, -1.0, 1e-9])
         step(hits, hits, xy, xy, xy, 0.0, True, 0.0, params)
-        step.disable_compile()
+        step_at(hits, hits, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, True, 0.0, params)
+        for kernel in (step, step_at):
+            kernel.disable_compile()
         _ready_s = time.perf_counter() - t0
     return _ready_s
 
 
 def dispatchers() -> list:
     """The compiled functions a step calls (for counting their compiled versions)."""
-    return [step]
+    return [step, step_at]
