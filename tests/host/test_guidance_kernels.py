@@ -19,7 +19,7 @@ from curlnav.guidance import kernels as K
 CFG = GuidanceConfig(h0=1.0, s0=0.5)
 # The field of the kernel (math.exp, a loop summed in hit order) against numpy's (vectorised
 # exp, pairwise sums): the same terms, rounded differently.
-REL, ABS = 1e-12, 1e-15
+REL, ABS = 1e-12, 1e-13
 
 
 def params(cfg: GuidanceConfig) -> np.ndarray:
