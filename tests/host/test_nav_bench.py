@@ -146,6 +146,36 @@ class _Straight:
         return Command(self.settings.speed, self.settings.speed, mode="straight")
 
 
+class _Clocked(_Straight):
+    """_Straight, keeping the times it is given and noting its first cycle as an event."""
+
+    name = "clocked"
+    made: list[_Clocked] = []  # every one made, newest last
+
+    def reset(self, pose, goal):
+        self.times, self.events = [], []
+        _Clocked.made.append(self)
+
+    def step(self, obs):
+        if not self.times:
+            self.events.append((obs.time, "first cycle"))
+        self.times.append(obs.time)
+        return Command(0.0, 0.0, mode="straight")
+
+
+def test_the_planner_clock_starts_at_an_uptime_and_the_report_at_the_run_start(monkeypatch):
+    # A robot's host clock counts from its boot: the planner is handed those times, one cycle
+    # apart; the report's times (events, the outcome's) are the run's own, from 0.
+    monkeypatch.setitem(PLANNERS, "clocked", _Clocked)
+    open_world = NavWorld("open", "test", World(circles=np.empty((0, 3))), reference_path_m=10.0, time_limit_s=1.0)
+    res = run_world(open_world, "clocked", SETUP)
+    times = np.array(_Clocked.made[-1].times)
+    assert SETUP.clock_start_s > 3600.0 and times[0] == SETUP.clock_start_s
+    assert np.allclose(np.diff(times), SETUP.control_dt, atol=1e-9) and len(times) == 10
+    assert res["events"] == [[0.0, "first cycle"]]
+    assert res["outcome"] == "timeout" and res["time_s"] == 1.0
+
+
 def test_contact_is_a_collision_at_the_right_place(monkeypatch):
     monkeypatch.setitem(PLANNERS, "straight", _Straight)
     wall = World(circles=np.array([[x, 5.0, 0.075] for x in np.arange(-3.0, -1.0, 0.15)]))

@@ -60,6 +60,11 @@ class BenchSetup:
     # hits placed from those poses and the observation carrying them (`beam_poses`). Off (the
     # benchmark's tables): the whole scan from the cycle's pose, movers from the cycle's time on.
     lidar_sweep: bool = False
+    # The planner's clock at the first cycle: a robot's host clock counts from its boot, not
+    # from the run's start (here an uptime of four days), so a planner that takes the first
+    # observation's time for 0 fails here as it would on the robot. The world's own time (the
+    # movers' motion) starts at 0; the report's times are the run's, from its start.
+    clock_start_s: float = 4 * 86400.0 + 1234.5
     seed: int = 0
     planner_settings: tuple[tuple[str, float], ...] = ()  # overrides of the planner's defaults
 
@@ -146,7 +151,7 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: 
             hits = lidar.hits(ranges, pose)
         before = pose
         obs = Observation(
-            time=k * dt,
+            time=setup.clock_start_s + k * dt,
             pose=pose,
             velocity=np.array(state.velocity),
             goal=goal,
@@ -211,7 +216,7 @@ def run_world(nav: NavWorld, planner_name: str, setup: BenchSetup, record_path: 
         if contact_move is None or contact_move.approach_speed is None
         else round(contact_move.approach_speed, 4),
         # What the planner noticed on the way (loops, stalls, escapes), if it keeps a log.
-        "events": [[round(t, 2), e] for t, e in getattr(planner, "events", [])],
+        "events": [[round(t - setup.clock_start_s, 2), e] for t, e in getattr(planner, "events", [])],
     }
     if record_path:
         result["path"] = [[round(float(v), 4) for v in p] for p in path]
