@@ -37,7 +37,7 @@ _FLOAT = np.dtype(np.float64)
 _NDARRAY = np.ndarray
 
 _step, _step_at = kernels.step, kernels.step_at  # looked up once: the hot path
-_OK, _UNUSUAL, _OVERFLOW = kernels.OK, kernels.UNUSUAL, kernels.OVERFLOW
+_UNUSUAL, _OVERFLOW = kernels.UNUSUAL, kernels.OVERFLOW  # (kernels.OK is 0)
 _OTHER_TYPES = -1  # the usual path's kernel refused the inputs' types
 _isfinite = math.isfinite
 
