@@ -192,43 +192,21 @@ def on_free_space_ref(hits, angles, ranges, poses, free_margin=0.12, range_max=5
 @pytest.mark.parametrize("per_beam", [True, False])
 @pytest.mark.parametrize("seed", range(6))
 def test_on_free_space_matches_the_brute_force(per_beam, seed):
-    from curlnav.planners.tracking import MoverTracker, _Scan
+    from curlnav.planners.tracking import MoverTracker
 
     angles, ranges, poses = scan(per_beam=per_beam, seed=seed)
-    old = _Scan(0.0, poses, angles, ranges, np.empty((0, 2)))
-    assert old.per_beam == per_beam
+    tracker = MoverTracker()
+    tracker.update(0.0, poses, angles, ranges, np.empty((0, 2)), 5.5)
+    old = tracker.newest_slot()
+    assert tracker._imeta[old, K.SLOT_PER_BEAM] == per_beam
     rng = np.random.default_rng(100 + seed)
     hits = rng.uniform(-4.0, 4.0, (300, 2))
-    tracker = MoverTracker()
-    tracker.range_max = 5.5
     got = tracker._on_free_space(hits, old)
     want = on_free_space_ref(hits, angles, ranges, poses)
     assert got.any() and not got.all()
     # a hit within rounding of the middle between two beams may take either: none here is
     np.testing.assert_array_equal(got, want)
     assert len(tracker._on_free_space(np.empty((0, 2)), old)) == 0
-
-
-def test_scan_arrays():
-    angles, ranges, poses = scan(n=40, turn=1.0)
-    far, phi, ordered, pox, poy = K.scan_arrays(ranges, angles, poses)
-    pad = np.full(K.MAX_SIDE, -np.inf)
-    np.testing.assert_array_equal(far, np.concatenate([pad, np.where(np.isfinite(ranges), ranges, np.inf), pad]))
-    th = poses[:, 2]
-    mid = th[20]
-    np.testing.assert_array_equal(phi, (th - mid + math.pi) % TWO_PI + (mid - math.pi) + angles)
-    assert ordered
-    np.testing.assert_array_equal(pox[: K.MAX_SIDE], np.full(K.MAX_SIDE, poses[0, 0]))
-    np.testing.assert_array_equal(pox[K.MAX_SIDE : -K.MAX_SIDE], poses[:, 0])
-    np.testing.assert_array_equal(poy[-K.MAX_SIDE :], np.full(K.MAX_SIDE, poses[-1, 1]))
-    # headings turning faster than the mirror: out of order
-    fast = poses.copy()
-    fast[:, 2] = np.linspace(0.0, -8.0, 40)
-    assert not K.scan_arrays(ranges, angles, fast)[2]
-    # one pose for the scan
-    far1, phi1, ordered1, pox1, _ = K.scan_arrays(ranges, angles, np.empty((0, 3)))
-    np.testing.assert_array_equal(far1, far)
-    assert not ordered1 and len(pox1) == 0
 
 
 # -- the local map -------------------------------------------------------------------------------

@@ -318,7 +318,12 @@ def test_sensor_poses_in_both_frames():
     at_odom = replace(obs, pose=obs.odom.pose, odom=None)
     np.testing.assert_array_equal(obs.odom_sensor_poses(), at_odom.sensor_pose())
     shift = obs.to_odom()
-    np.testing.assert_allclose(shift.points(obs.sensor_poses()[None, :2])[0], obs.odom_sensor_poses()[:2], atol=1e-12)
+    # one pose per scan: a tuple of floats (what the mover tracker takes, no array made)
+    assert type(obs.sensor_poses()) is tuple and all(type(v) is float for v in obs.odom_sensor_poses())
+    np.testing.assert_allclose(shift.points(obs.sensor_poses()[:2])[0], obs.odom_sensor_poses()[:2], atol=1e-12)
+    on_centre = replace(obs, sensor=(0.0, 0.0))
+    assert on_centre.sensor_poses() == (1.0, 2.0, 0.5)
+    np.testing.assert_array_equal(on_centre.sensor_pose(), obs.pose)
     beams = np.arange(9.0).reshape(3, 3)
     np.testing.assert_array_equal(replace(obs, beam_poses=beams).sensor_poses(), beams)
     with pytest.raises(ValueError, match="no odometry frame"):

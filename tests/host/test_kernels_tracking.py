@@ -1,9 +1,12 @@
-"""The mover tracker's compiled loops (planners/kernels.py, after `scan_arrays`) against the
-numpy code they stand for, bit for bit, on random inputs and edge cases; and the whole
-`MoverTracker.update` against its numpy form on runs with movers (coasting, a step without a
-scan, a clock that goes back, one pose per scan and one per beam)."""
+"""The mover tracker's compiled loops (planners/kernels.py, from the ring of kept scans on)
+against the numpy code they stand for, bit for bit (the C library's atan2 where numpy's
+arctan2 was: a last-bit difference would only matter for a hit exactly between two beams), on
+random inputs and edge cases; and the whole `MoverTracker.update` against its numpy form on
+runs with movers (coasting, a step without a scan, a clock that goes back, more scans than
+are kept, one pose per scan and one per beam)."""
 
 import math
+from collections import deque
 
 import numpy as np
 import pytest
@@ -14,11 +17,12 @@ from hypothesis.extra.numpy import arrays
 from curlnav.bench.worlds import generate
 from curlnav.planners import kernels as K
 from curlnav.planners.base import Shift
-from curlnav.planners.tracking import MoverTracker, Tracked, _Scan, around_robot
+from curlnav.planners.tracking import SCANS, MoverTracker, Tracked, around_robot
 from curlnav.sim.sensors import Lidar
 
 TWO_PI = 2 * math.pi
 KEY = 1_000_003
+M = K.MAX_SIDE
 FIELDS = ("fixed", "moving", "predicted", "velocities", "moving_velocity", "coasted", "coasted_velocity")
 
 
@@ -70,15 +74,6 @@ def test_mod_two_pi_matches_on_random_values(v):
         assert math.copysign(1.0, got) == math.copysign(1.0, want)
 
 
-@settings(max_examples=100, deadline=None)
-@given(point_arrays(), st.floats(-5, 5), st.floats(-5, 5))
-def test_hit_offsets(hits, x, y):
-    out = np.full((2, len(hits) + 3), 7.0)
-    K.hit_offsets(np.ascontiguousarray(hits), x, y, out)
-    assert same_bits(out[0, : len(hits)], hits[:, 0] - x) and same_bits(out[1, : len(hits)], hits[:, 1] - y)
-    assert (out[:, len(hits) :] == 7.0).all()
-
-
 def _unique_cells(hits, cell):
     c = np.floor(hits / cell).astype(np.int64)
     return np.unique(c[:, 0] * KEY + c[:, 1])
@@ -100,7 +95,9 @@ def _near_reference(hits, old_hits, cell):
 @settings(max_examples=100, deadline=None)
 @given(point_arrays(80), st.sampled_from([0.12, 0.05, 1.0]))
 def test_cell_keys_are_the_sorted_distinct_cells(hits, cell):
-    assert same_bits(K.cell_keys(np.ascontiguousarray(hits), cell), _unique_cells(hits, cell))
+    out = np.full(len(hits) + 2, -7, dtype=np.int64)
+    m = K._cell_keys(np.ascontiguousarray(hits), cell, out)
+    assert same_bits(out[:m], _unique_cells(hits, cell))
 
 
 @settings(max_examples=100, deadline=None)
@@ -115,7 +112,7 @@ def test_clear_near_unmarks_the_hits_near_old_ones(hits, old_hits, seed):
     want = on_free.copy()
     want[want] = ~_near_reference(hits[want], old_hits, 0.12)
     got = on_free.copy()
-    K.clear_near(hits, got, K.cell_keys(np.ascontiguousarray(old_hits), 0.12), 0.12)
+    K.clear_near(hits, got, _unique_cells(old_hits, 0.12), 0.12)
     np.testing.assert_array_equal(got, want)
 
 
@@ -306,6 +303,74 @@ def test_tracked_shifted_is_shift_on_each_field():
         assert same_bits(getattr(moved, name), ref(shift, getattr(tracked, name))), name
 
 
+# --- the kept scans and the free-space test ----------------------------------------------
+
+
+class RefScan:
+    """A kept scan as the tracker's numpy code made it (kernels._keep_scan): the ranges with
+    no return as +inf padded MAX_SIDE either side with -inf; with one pose per beam the beams'
+    world directions (the headings unwrapped round the middle's) and starts padded with the
+    end ones, unless the directions do not increase (then one pose: the middle beam's)."""
+
+    def __init__(self, t, pose, angles, ranges, hits):
+        n = self.n = len(angles)
+        self.t, self.hits = t, hits
+        self.a0 = float(angles[0])
+        self.res = (float(angles[-1]) - self.a0) / (n - 1)
+        pad = np.full(M, -np.inf)
+        self.far = np.concatenate([pad, np.where(np.isfinite(ranges), ranges, np.inf), pad])
+        poses = np.asarray(pose, dtype=float)
+        self.per_beam = poses.ndim == 2
+        if self.per_beam:
+            mid = poses[n // 2, 2]
+            self.phi = (poses[:, 2] - mid + math.pi) % TWO_PI + (mid - math.pi) + angles
+            self.per_beam = bool((np.diff(self.phi) > 0).all())
+            self.ox, self.oy = poses[:, 0], poses[:, 1]
+            self.pox = np.concatenate([np.full(M, poses[0, 0]), poses[:, 0], np.full(M, poses[-1, 0])])
+            self.poy = np.concatenate([np.full(M, poses[0, 1]), poses[:, 1], np.full(M, poses[-1, 1])])
+            self.ref = poses[n // 2]
+        else:
+            self.ref = poses[:3]
+
+    def beam_towards(self, bearing):
+        """The index of the beam pointing nearest `bearing`; n outside the scan by more than
+        half a beam."""
+        phi, n, res = self.phi, self.n, self.res
+        b = phi[0] + (bearing - phi[0] + 0.5 * res) % TWO_PI - 0.5 * res
+        j = np.minimum(np.maximum(np.searchsorted(phi, b), 1), n - 1)
+        j -= (b - phi[j - 1]) < (phi[j] - b)
+        j[b > phi[-1] + 0.5 * res] = n
+        return j
+
+    def on_free(self, hits, free_margin=0.12, range_max=math.inf):
+        """MoverTracker._on_free_space in numpy (np.arctan2), one hit at a time after the
+        bearings."""
+        hits = np.asarray(hits, dtype=float).reshape(-1, 2)
+        n, res, far = self.n, self.res, self.far
+        x, y, th = self.ref
+        bearing = np.arctan2(hits[:, 1] - y, hits[:, 0] - x)
+        if self.per_beam:
+            j = np.clip(self.beam_towards(bearing), 0, n - 1)
+            bearing = np.arctan2(hits[:, 1] - self.oy[j], hits[:, 0] - self.ox[j])
+            idx = self.beam_towards(bearing)
+            j = np.clip(idx, 0, n - 1)
+            dx, dy = hits[:, 0] - self.ox[j], hits[:, 1] - self.oy[j]
+        else:
+            idx = np.rint(((bearing - th - self.a0) % TWO_PI) / res).astype(np.int64)
+            dx, dy = hits[:, 0] - x, hits[:, 1] - y
+        r = np.sqrt(dx * dx + dy * dy)
+        out = np.zeros(len(hits), dtype=bool)
+        for i, (hx, hy) in enumerate(hits):
+            if not (0 <= idx[i] < n and r[i] + free_margin < range_max and far[idx[i] + M] > r[i] + free_margin):
+                continue
+            side = min(max(math.ceil(math.atan2(free_margin, r[i]) / res), 1), M)
+            out[i] = all(
+                far[jj] > (math.hypot(hx - self.pox[jj], hy - self.poy[jj]) if self.per_beam else r[i]) + free_margin
+                for jj in range(idx[i] - side + M, idx[i] + side + M + 1)
+            )
+        return out
+
+
 # --- the whole update against its numpy form --------------------------------------------
 
 
@@ -315,25 +380,26 @@ class NumpyTracker(MoverTracker):
     def reset(self) -> None:
         super().reset()
         self.ref_prev: list = []
+        self.ref_scans: deque[RefScan] = deque(maxlen=SCANS)
 
     def update(self, t, pose, angles, ranges, hits, range_max=math.inf):
         hits = np.ascontiguousarray(hits, dtype=float).reshape(-1, 2)
         old = None
-        for scan in reversed(self.scans):
+        for scan in reversed(self.ref_scans):
             if scan.t <= t - self.lookback + 1e-9:
                 old = scan
                 break
-        if old is None and self.scans and self.scans[0].t <= t - self.min_lookback + 1e-9:
-            old = self.scans[0]
+        if old is None and self.ref_scans and self.ref_scans[0].t <= t - self.min_lookback + 1e-9:
+            old = self.ref_scans[0]
         self.range_max = float(range_max)
-        now = _Scan(t, pose, angles, ranges, hits) if len(angles) >= 2 else None
+        now = RefScan(t, pose, angles, ranges, hits) if len(angles) >= 2 else None
         if now is not None:
-            self.scans.append(now)
+            self.ref_scans.append(now)
         empty = np.empty((0, 2))
         if old is None:
             self.ref_prev, self.prev_t = [], t
             return Tracked(hits, empty, empty, empty)
-        on_free = self._on_free_space(hits, old)
+        on_free = old.on_free(hits, self.free_margin, self.range_max)
         if on_free.any():
             on_free[on_free] = ~_near_reference(hits[on_free], old.hits, self.near_old)
         starts, size, centre, n_free = segments_reference(hits, on_free, self.gap)
@@ -380,7 +446,7 @@ class NumpyTracker(MoverTracker):
             if j in matched or page < 1 or math.hypot(*pv) < self.min_speed or t - seen > self.coast:
                 continue
             seg = pseg + dt * pv
-            if now is not None and self._on_free_space(seg, now).any():
+            if now is not None and now.on_free(seg, self.free_margin, self.range_max).any():
                 continue
             tracks.append((pc + dt * pv, pv, page, seg, seen, moved))
             coasted.append(seg)
@@ -455,3 +521,190 @@ def test_update_coasts_a_mover_gone_out_of_sight_like_numpy():
             assert same_bits(getattr(got, name), getattr(want, name)), (name, t)
         coasted += len(got.coasted)
     assert coasted > 0
+
+
+def _sweep(n=90, per_beam=True, seed=0, turn=0.3):
+    """A scan: n beams over 4 rad, a fifth returning nothing, from one pose or one per beam."""
+    rng = np.random.default_rng(seed)
+    angles = np.linspace(-2.0, 2.0, n)
+    ranges = rng.uniform(0.3, 5.0, n)
+    ranges[rng.random(n) < 0.2] = np.nan
+    ranges[rng.random(n) < 0.05] = np.inf
+    poses = np.column_stack([np.linspace(0.3, 0.4, n), np.linspace(-0.2, -0.18, n), np.linspace(1.0, 1.0 + turn, n)])
+    return angles, ranges, poses if per_beam else poses[n // 2]
+
+
+def _kept(tracker, slot):
+    """The ring slot's contents: (t, n, per_beam, hits, far, phi, pox, poy, (x, y, th), a0, res)."""
+    n = int(tracker._imeta[slot, K.SLOT_N])
+    nh = int(tracker._imeta[slot, K.SLOT_HITS])
+    b = tracker._beams[slot]
+    meta = tracker._meta[slot]
+    return dict(
+        t=meta[K.SLOT_T], n=n, per_beam=bool(tracker._imeta[slot, K.SLOT_PER_BEAM]),
+        hits=tracker._kept[slot, :nh], far=b[K.FAR, : n + 2 * M], phi=b[K.PHI, :n],
+        pox=b[K.POX, : n + 2 * M], poy=b[K.POY, : n + 2 * M],
+        ref=meta[[K.SLOT_X, K.SLOT_Y, K.SLOT_TH]], a0=meta[K.SLOT_A0], res=meta[K.SLOT_RES],
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("case", ["one pose", "per beam", "out of order", "tuple"])
+def test_a_kept_scan_is_the_numpy_scan(case):
+    angles, ranges, poses = _sweep(n=40, per_beam=case != "one pose" and case != "tuple", turn=1.0)
+    if case == "out of order":  # headings turning faster than the mirror
+        poses = poses.copy()
+        poses[:, 2] = np.linspace(0.0, -8.0, 40)
+    hits = np.random.default_rng(1).normal(size=(17, 2))
+    tracker = MoverTracker()
+    pose = tuple(poses.tolist()) if case == "tuple" else poses
+    tracker.update(2.5, pose, angles, ranges, hits, 5.6)
+    got, want = _kept(tracker, tracker.newest_slot()), RefScan(2.5, poses, angles, ranges, hits)
+    assert got["t"] == 2.5 and got["n"] == 40 and got["per_beam"] == want.per_beam == (case == "per beam")
+    assert same_bits(got["hits"], hits) and same_bits(got["far"], want.far)
+    assert same_bits(got["ref"], np.asarray(want.ref, dtype=float))
+    assert got["a0"] == want.a0 and got["res"] == want.res
+    if case == "per beam":
+        assert same_bits(got["phi"], want.phi)
+        assert same_bits(got["pox"], want.pox) and same_bits(got["poy"], want.poy)
+
+
+@pytest.mark.parametrize("per_beam", [False, True])
+@pytest.mark.parametrize("seed", range(4))
+def test_free_in_scan_is_the_numpy_test(per_beam, seed):
+    """Random hits, and hits placed a hair either side of the middle between two beams and of
+    the scan's ends (where the quick bearing may not settle the beam and atan2 does)."""
+    angles, ranges, poses = _sweep(per_beam=per_beam, seed=seed)
+    tracker = MoverTracker()
+    tracker.update(0.0, poses, angles, ranges, np.empty((0, 2)), 5.5)
+    slot = tracker.newest_slot()
+    ref = RefScan(0.0, poses, angles, ranges, np.empty((0, 2)))
+    rng = np.random.default_rng(seed)
+    x, y, th = ref.ref
+    res = ref.res
+    k = np.arange(len(angles) + 1) - 0.5  # the middles between beams, and half a beam outside
+    tiny = np.array([-3e-5, -1e-9, 0.0, 1e-9, 3e-5])
+    a = (th + angles[0] + res * k[:, None] + tiny[None, :]).ravel()
+    r = rng.uniform(0.2, 6.0, a.size)
+    placed = np.column_stack([x + r * np.cos(a), y + r * np.sin(a)])
+    hits = np.vstack([rng.uniform(-5.0, 5.0, (400, 2)), placed])
+    got = tracker._on_free_space(hits, slot)
+    want = ref.on_free(hits, tracker.free_margin, 5.5)
+    assert got.any() and not got.all()
+    np.testing.assert_array_equal(got, want)
+    assert tracker._on_free_space(np.empty((0, 2)), slot).shape == (0,)
+
+
+def test_free_in_scan_behind_the_robot_and_at_the_wrap():
+    """A scan all round (its first beam straight behind): bearings either side of the seam
+    of 2 pi, beyond the LIDAR's reach and on beams that returned nothing."""
+    n = 360
+    angles = np.linspace(-math.pi, math.pi, n, endpoint=False)
+    ranges = np.full(n, 3.0)
+    ranges[::7] = np.nan
+    tracker = MoverTracker()
+    pose = (1.0, 2.0, 0.4)
+    tracker.update(0.0, pose, angles, ranges, np.empty((0, 2)), 5.0)
+    ref = RefScan(0.0, np.array(pose), angles, ranges, np.empty((0, 2)))
+    a = 0.4 + np.concatenate(
+        [np.linspace(-math.pi - 1e-3, -math.pi + 1e-3, 41), np.linspace(math.pi - 1e-3, math.pi + 1e-3, 41)]
+    )
+    r = np.concatenate([np.full(41, 1.0), np.full(41, 4.9)])
+    hits = np.column_stack([1.0 + r * np.cos(a), 2.0 + r * np.sin(a)])
+    hits = np.vstack([hits, [[1.0 + 6.0, 2.0]], [[1.0, 2.0]]])  # beyond the reach; on the sensor
+    got = tracker._on_free_space(hits, tracker.newest_slot())
+    np.testing.assert_array_equal(got, ref.on_free(hits, tracker.free_margin, 5.0))
+    assert got.any()
+
+
+def test_the_older_scan_is_the_newest_at_lookback_and_the_ring_wraps():
+    """kernels.track_scan's choice of the older scan against a list of every scan kept (the
+    newest taken at or before t - lookback; until there is one, the first once it is
+    min_lookback old), over more scans than are kept, with steps without a scan and the clock
+    going back twice."""
+    tracker = MoverTracker()
+    angles, ranges, pose = _sweep(n=20, per_beam=False)
+    hits = np.array([[1.0, 1.0]])
+    kept: deque[float] = deque(maxlen=SCANS)
+    rng = np.random.default_rng(4)
+    t = 100.0
+    chosen = 0
+    for k in range(200):
+        t += 0.05 if k not in (70, 150) else -0.6
+        with_scan = k % 9 != 4
+        old = None
+        for tk in reversed(kept):
+            if tk <= t - tracker.lookback + 1e-9:
+                old = tk
+                break
+        if old is None and kept and kept[0] <= t - tracker.min_lookback + 1e-9:
+            old = kept[0]
+        seen = []
+        real = K.track_scan
+
+        def spy(*args, seen=seen):
+            out = real(*args)
+            seen.append(out)
+            return out
+
+        K.track_scan = spy
+        try:
+            tracker.update(t, pose, angles if with_scan else angles[:0], ranges, hits + rng.normal(0, 0.01, 2), 5.6)
+        finally:
+            K.track_scan = real
+        slot, now, _ = seen[0]
+        assert (slot < 0) == (old is None), k
+        if old is not None:
+            assert tracker._meta[slot, K.SLOT_T] == old
+            chosen += 1
+        assert (now >= 0) == with_scan
+        if with_scan:
+            kept.append(t)
+        assert tracker._ring[1] == len(kept)
+    assert chosen > 150
+
+
+def test_the_ring_grows_with_longer_scans_and_more_hits():
+    """A scan with more beams or more hits than any before: the arrays grow, the kept scans
+    are copied over and still compared as before."""
+    nav = generate("dynamic", 6, seed=1)[3]
+    fast, ref = MoverTracker(), NumpyTracker()
+    for k, (t, pose, angles, ranges, hits, range_max) in enumerate(_drive(nav, False, steps=40, dt=0.1, seed=2)):
+        if k % 10 == 9 and len(angles):  # now and then a finer scan: twice the beams
+            angles = np.repeat(angles, 2)[:-1] + np.tile([0.0, 0.5 * (angles[1] - angles[0])], len(angles))[:-1]
+            ranges = np.repeat(ranges, 2)[:-1]
+            hits = np.vstack([hits, hits + 0.001])
+        got, want = (
+            fast.update(t, pose, angles, ranges, hits, range_max),
+            ref.update(t, pose, angles, ranges, hits, range_max),
+        )
+        for name in FIELDS:
+            assert same_bits(getattr(got, name), getattr(want, name)), (name, t)
+    assert fast._beams_room == 681 and fast._hits_room >= 2 * 300
+
+
+def test_bad_beam_poses_are_refused():
+    angles, ranges, poses = _sweep(n=20)
+    with pytest.raises(ValueError, match=r"one \(x, y, heading\) per beam \(20, 3\), got \(19, 3\)"):
+        MoverTracker().update(0.0, poses[:19], angles, ranges, np.empty((0, 2)))
+
+
+def test_a_fixed_world_cycle_is_one_kernel_call(monkeypatch):
+    """Nothing moves: update calls kernels.track_scan and nothing else compiled, and gives the
+    hits themselves as the fixed ones."""
+    nav = generate("forest", 2, seed=2)[1]
+    lidar = Lidar(fov_deg=270.0, steps=720, max_range_m=10.0)
+    tracker = MoverTracker()
+    calls = []
+    for name in dir(K):
+        f = getattr(K, name)
+        if hasattr(f, "signatures") and name != "track_scan":
+            monkeypatch.setattr(K, name, lambda *a, _n=name, _f=f: calls.append(_n) or _f(*a))
+    pose = np.array(nav.start, dtype=float)
+    for k in range(30):
+        t = 5.0 + 0.05 * k
+        ranges = lidar.scan(nav.world, pose, t)
+        hits = lidar.hits(ranges, pose)
+        out = tracker.update(t, tuple(pose.tolist()), lidar.angles, ranges, hits, 10.0)
+        assert out.fixed is hits and len(out.moving) == len(out.predicted) == len(out.coasted) == 0
+        pose = pose + np.array([0.02, 0.01, 0.01])
+    assert calls == [] and tracker.moving_hits == 0

@@ -12,6 +12,7 @@ import pytest
 
 import curlnav
 from curlnav.bench.worlds import generate
+from curlnav.planners import kernels as K
 from curlnav.planners.base import Observation
 from curlnav.planners.tracking import MoverTracker
 from curlnav.sim.sensors import Lidar
@@ -293,8 +294,9 @@ def test_beam_poses_out_of_order_count_as_the_middle_beams_pose():
     poses[341:, 2] = -0.5  # the heading jumps back half a radian at the middle beam
     tracker = MoverTracker()
     tracker.update(0.0, poses, lidar.angles, ranges, lidar.hits(ranges, (0, 0, 0)))
-    [scan] = tracker.scans
-    assert not scan.per_beam and scan.ref == (0.0, 0.0, -0.5)
+    slot = tracker.newest_slot()
+    assert tracker._ring[1] == 1 and not tracker._imeta[slot, K.SLOT_PER_BEAM]  # the one kept scan
+    assert tracker._meta[slot, [K.SLOT_X, K.SLOT_Y, K.SLOT_TH]].tolist() == [0.0, 0.0, -0.5]
 
 
 def test_a_fixed_post_once_taken_for_a_mover_is_let_go_when_it_shows_no_sign_of_moving():

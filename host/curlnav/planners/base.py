@@ -63,10 +63,12 @@ class Observation:
         `ranges` are measured from."""
         return _lidar_pose(self.pose, self.sensor)
 
-    def sensor_poses(self) -> np.ndarray:
-        """Where the beams start: `beam_poses` (S, 3) when given, else `sensor_pose()` (3,)."""
+    def sensor_poses(self) -> np.ndarray | tuple[float, float, float]:
+        """Where the beams start: `beam_poses` (S, 3) when given, else the LIDAR's pose (x, y,
+        the robot's heading) as a tuple of floats (what the mover tracker takes for one pose
+        per scan: no array made every cycle)."""
         if self.beam_poses is None:
-            return _lidar_pose(self.pose, self.sensor)
+            return _lidar_xyh(self.pose, self.sensor)
         return np.asarray(self.beam_poses, dtype=float)
 
     def to_odom(self) -> Shift | None:
@@ -75,23 +77,30 @@ class Observation:
         odom = self.odom
         return None if odom is None else Shift.between(self.pose, odom.pose)
 
-    def odom_sensor_poses(self) -> np.ndarray:
+    def odom_sensor_poses(self) -> np.ndarray | tuple[float, float, float]:
         """Where the beams start in the odometry frame: `odom.beam_poses` (S, 3) when given,
-        else the LIDAR's pose from `odom.pose` (3,)."""
+        else the LIDAR's pose from `odom.pose` (x, y, heading) as a tuple of floats."""
         odom = self.odom
         if odom is None:
             raise ValueError("no odometry frame in this observation")
         if odom.beam_poses is not None:
             return np.asarray(odom.beam_poses, dtype=float)
-        return _lidar_pose(odom.pose, self.sensor)
+        return _lidar_xyh(odom.pose, self.sensor)
 
 
 def _lidar_pose(pose, sensor: tuple[float, float]) -> np.ndarray:
     """The pose (x, y, heading) of a LIDAR mounted at `sensor` (robot frame) on a robot at `pose`."""
+    return np.array(_lidar_xyh(pose, sensor))
+
+
+def _lidar_xyh(pose, sensor: tuple[float, float]) -> tuple[float, float, float]:
+    """_lidar_pose as a tuple of floats."""
     x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
-    c, s = math.cos(heading), math.sin(heading)
     ox, oy = sensor
-    return np.array([x + c * ox - s * oy, y + s * ox + c * oy, heading])
+    if ox == 0.0 and oy == 0.0:  # a LIDAR on the centre: the robot's pose (the same numbers)
+        return x, y, heading
+    c, s = math.cos(heading), math.sin(heading)
+    return x + c * ox - s * oy, y + s * ox + c * oy, heading
 
 
 @dataclass

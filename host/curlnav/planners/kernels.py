@@ -478,9 +478,25 @@ def _mod_two_pi(v):
     return v % TWO_PI
 
 
+# The mover tracker keeps its scans in a ring of arrays (MoverTracker.__init__ makes them, row
+# `slot` for one scan): `beams` (R, 4, W) the scan's ranges with no return as +inf, padded
+# MAX_SIDE either side with -inf (FAR), its beams' starts padded with the end ones (POX, POY)
+# and their world directions (PHI, the first n); `meta` (R, 6) float and `imeta` (R, 4) int
+# its numbers; `kept` (R, H, 2) its hits and `cells` (R, H) the sorted keys of the cells they
+# are in (made when a later cycle first needs them); `ring` (2,) the next slot and how many
+# scans are kept (at most R - 1: the slot written next is never one looked through).
+FAR, POX, POY, PHI = 0, 1, 2, 3  # rows of beams[slot]
+SLOT_T, SLOT_X, SLOT_Y, SLOT_TH, SLOT_A0, SLOT_RES = 0, 1, 2, 3, 4, 5  # columns of meta
+SLOT_N, SLOT_PER_BEAM, SLOT_HITS, SLOT_CELLS = 0, 1, 2, 3  # columns of imeta (cells: -1 not yet)
+ATAN_TOL = 2e-5  # rad: more than _approx_atan2's error (1.2e-5) and the rounding after it
+
+
 @_jit
 def _beam_towards(bearing, phi, res):
-    """_Scan.beam_towards for one bearing."""
+    """The index of the beam of world directions `phi` (increasing) pointing nearest
+    `bearing`; len(phi) for a bearing outside the scan by more than half a beam (numpy's
+    form: b = phi[0] + (bearing - phi[0] + res / 2) % 2 pi - res / 2, np.searchsorted, the
+    nearer neighbour)."""
     n = phi.shape[0]
     b = phi[0] + _mod_two_pi(bearing - phi[0] + 0.5 * res) - 0.5 * res
     j = np.searchsorted(phi, b)
@@ -496,65 +512,192 @@ def _beam_towards(bearing, phi, res):
 
 
 @_jit
-def beam_offsets(hits, bearing, phi, res, ox, oy):
-    """For each hit, its offset from the start of the beam pointing nearest `bearing` (world
-    directions `phi` of beams starting at (ox, oy); the last beam's start for a bearing beyond
-    the scan's end): where MoverTracker._on_free_space looks from a second time."""
-    nh = hits.shape[0]
-    n = phi.shape[0]
-    dx = np.empty(nh)
-    dy = np.empty(nh)
-    for i in range(nh):
-        j = min(max(_beam_towards(bearing[i], phi, res), 0), n - 1)
-        dx[i] = hits[i, 0] - ox[j]
-        dy[i] = hits[i, 1] - oy[j]
-    return dx, dy
+def _hit_free(hx, hy, n, x, y, th, a0, res, far, per_beam, phi, pox, poy, free_margin, range_max):
+    """MoverTracker._on_free_space for one hit against a kept scan of n beams from (x, y, th)
+    (its first angle a0 and step res, its padded ranges `far`; with a pose per beam its
+    directions `phi` and padded starts (pox, poy)): was the hit's place seen free, every beam
+    passing within `free_margin` of it, sideways, returning from beyond it? The beam towards
+    it: the one along its bearing from the scan's start (math.atan2: np.arctan2(dy, dx) up to
+    the last bit), with a pose per beam found from the middle beam's start first, then from
+    the start of the beam found. Out of the LIDAR's reach, nothing was seen (False); then the
+    beams either side within free_margin of the point (at least one, at most MAX_SIDE;
+    outside the scan: -inf, not free), each one's distance to the point from its own start."""
+    bearing = math.atan2(hy - y, hx - x)
+    if per_beam:
+        j = min(max(_beam_towards(bearing, phi, res), 0), n - 1)
+        bearing = math.atan2(hy - poy[j + MAX_SIDE], hx - pox[j + MAX_SIDE])
+        idx = _beam_towards(bearing, phi, res)
+        j = min(max(idx, 0), n - 1)
+        dx = hx - pox[j + MAX_SIDE]
+        dy = hy - poy[j + MAX_SIDE]
+    else:
+        idx = np.int64(np.rint(_mod_two_pi(bearing - th - a0) / res))
+        dx = hx - x
+        dy = hy - y
+    r = math.sqrt(dx * dx + dy * dy)
+    if not (idx >= 0 and idx < n and r + free_margin < range_max):
+        return False
+    if not far[idx + MAX_SIDE] > r + free_margin:
+        return False
+    side = np.ceil(math.atan2(free_margin, r) / res)
+    side = min(max(side, 1.0), float(MAX_SIDE))
+    for o in range(-MAX_SIDE, MAX_SIDE + 1):
+        if abs(o) > side:
+            continue
+        jj = idx + o + MAX_SIDE
+        if per_beam:
+            reach = math.hypot(hx - pox[jj], hy - poy[jj])
+        else:
+            reach = r
+        if not far[jj] > reach + free_margin:
+            return False
+    return True
 
 
 @_jit
-def on_free_space(hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy, free_margin, range_max):
-    """MoverTracker._on_free_space against one older scan: its start (x, y, th) and first angle
-    and step, its ranges `far` padded MAX_SIDE either side with -inf; per beam (`per_beam`)
-    its directions `phi` and starts (ox, oy), padded (pox, poy). `bearing`: each hit's
-    direction from (x, y), or per beam from the start of the beam found first (numpy's
-    arctan2, vectorised). True where every beam passing within `free_margin` of the hit
-    returned from beyond it."""
-    nh = hits.shape[0]
-    n = far.shape[0] - 2 * MAX_SIDE
-    out = np.zeros(nh, dtype=np.bool_)
-    for i in range(nh):
-        hx = hits[i, 0]
-        hy = hits[i, 1]
-        if per_beam:
-            idx = _beam_towards(bearing[i], phi, res)
-            j = min(max(idx, 0), n - 1)
-            dx = hx - ox[j]
-            dy = hy - oy[j]
-        else:
-            idx = np.int64(np.rint(_mod_two_pi(bearing[i] - th - a0) / res))
+def free_in_scan(hits, slot, beams, meta, imeta, free_margin, range_max, out):
+    """MoverTracker._on_free_space: `_hit_free` for each hit against the kept scan in `slot`,
+    into the bool array `out` (>= len(hits)); returns whether any is free."""
+    n = imeta[slot, SLOT_N]
+    x, y, th = meta[slot, SLOT_X], meta[slot, SLOT_Y], meta[slot, SLOT_TH]
+    a0, res = meta[slot, SLOT_A0], meta[slot, SLOT_RES]
+    per_beam = imeta[slot, SLOT_PER_BEAM] != 0
+    far, pox, poy, phi = beams[slot, FAR], beams[slot, POX], beams[slot, POY], beams[slot, PHI, :n]
+    sure = ATAN_TOL / res
+    some = False
+    for i in range(hits.shape[0]):
+        hx, hy = hits[i, 0], hits[i, 1]
+        if not per_beam:
+            # Most hits of a fixed world are settled by the beam towards them stopping at or
+            # before them: that beam found first from a bearing within ATAN_TOL of atan2's
+            # (_approx_atan2, a third of its cost) where that cannot round to another beam (nor
+            # wrap round), and such a hit settled as not free without atan2.
             dx = hx - x
             dy = hy - y
-        r = math.sqrt(dx * dx + dy * dy)
-        if not (idx >= 0 and idx < n and r + free_margin < range_max):
-            continue
-        if not far[idx + MAX_SIDE] > r + free_margin:
-            continue
-        side = np.ceil(math.atan2(free_margin, r) / res)
-        side = min(max(side, 1.0), float(MAX_SIDE))
-        free = True
-        for o in range(-MAX_SIDE, MAX_SIDE + 1):
-            if abs(o) > side:
-                continue
-            jj = idx + o + MAX_SIDE
-            if per_beam:
-                reach = math.hypot(hx - pox[jj], hy - poy[jj])
-            else:
-                reach = r
-            if not far[jj] > reach + free_margin:
-                free = False
-                break
+            v = _mod_two_pi(_approx_atan2(dy, dx) - th - a0) / res
+            k = np.rint(v)
+            if abs(v - k) < 0.5 - sure and sure < v < TWO_PI / res - sure:
+                r = math.sqrt(dx * dx + dy * dy)
+                idx = np.int64(k)
+                if not (idx >= 0 and idx < n and r + free_margin < range_max and far[idx + MAX_SIDE] > r + free_margin):
+                    out[i] = False
+                    continue
+        free = _hit_free(hx, hy, n, x, y, th, a0, res, far, per_beam, phi, pox, poy, free_margin, range_max)
         out[i] = free
-    return out
+        some = some or free
+    return some
+
+
+@_jit
+def _keep_scan(slot, t, x, y, th, poses, angles, ranges, hits, beams, meta, imeta, kept):
+    """Writes a scan into the ring's `slot` (what tracking's _Scan made of it): its ranges
+    with no return (NaN, inf) as +inf, padded MAX_SIDE either side with -inf; with one pose
+    per beam ((S, 3), else (0, 3) and the one pose x, y, th) each beam's world direction (the
+    headings unwrapped round the middle beam's, plus its angle) and start, padded with the end
+    ones. Beams whose directions do not increase along the sweep (poses turning faster than
+    the mirror: an estimate that jumped mid-sweep) are not in order: the scan then counts as
+    taken from its middle beam's pose. The first angle and the step, the hits."""
+    n = ranges.shape[0]
+    far = beams[slot, FAR]
+    for i in range(MAX_SIDE):
+        far[i] = -np.inf
+        far[n + MAX_SIDE + i] = -np.inf
+    for i in range(n):
+        v = ranges[i]
+        far[MAX_SIDE + i] = v if math.isfinite(v) else np.inf
+    per_beam = poses.shape[0] == n
+    if per_beam:
+        phi = beams[slot, PHI]
+        mid = poses[n // 2, 2]
+        for i in range(n):
+            phi[i] = (poses[i, 2] - mid + PI) % TWO_PI + (mid - PI) + angles[i]
+            if i and not phi[i] > phi[i - 1]:
+                per_beam = False
+        x, y, th = poses[n // 2, 0], poses[n // 2, 1], mid
+    if per_beam:
+        pox = beams[slot, POX]
+        poy = beams[slot, POY]
+        for i in range(MAX_SIDE):
+            pox[i], poy[i] = poses[0, 0], poses[0, 1]
+            pox[n + MAX_SIDE + i], poy[n + MAX_SIDE + i] = poses[n - 1, 0], poses[n - 1, 1]
+        for i in range(n):
+            pox[MAX_SIDE + i], poy[MAX_SIDE + i] = poses[i, 0], poses[i, 1]
+    meta[slot, SLOT_T] = t
+    meta[slot, SLOT_X] = x
+    meta[slot, SLOT_Y] = y
+    meta[slot, SLOT_TH] = th
+    meta[slot, SLOT_A0] = angles[0]
+    meta[slot, SLOT_RES] = (angles[n - 1] - angles[0]) / (n - 1)
+    imeta[slot, SLOT_N] = n
+    imeta[slot, SLOT_PER_BEAM] = 1 if per_beam else 0
+    imeta[slot, SLOT_HITS] = hits.shape[0]
+    imeta[slot, SLOT_CELLS] = -1
+    for i in range(hits.shape[0]):
+        kept[slot, i, 0] = hits[i, 0]
+        kept[slot, i, 1] = hits[i, 1]
+
+
+@_jit
+def _cell_keys(hits, cell, out):
+    """The sorted distinct keys ix * 1_000_003 + iy of the `cell`-sized cells the hits are in
+    (np.unique of floor(hits / cell) as int64), into `out`; returns how many."""
+    n = hits.shape[0]
+    for i in range(n):
+        out[i] = np.int64(np.floor(hits[i, 0] / cell)) * 1_000_003 + np.int64(np.floor(hits[i, 1] / cell))
+    out[:n].sort()
+    m = 0
+    for i in range(n):
+        if i == 0 or out[i] != out[m - 1]:
+            out[m] = out[i]
+            m += 1
+    return m
+
+
+@_jit
+def track_scan(
+    t, x, y, th, poses, angles, ranges, hits, beams, meta, imeta, kept, cells, ring,
+    lookback, min_lookback, free_margin, range_max, near_old, gap, max_size, old_centres, gate, cand, cand_centre,
+):  # fmt: skip
+    """MoverTracker.update's work on a new scan, in one call. The older scan it is compared
+    with: the newest kept one taken at or before t - lookback (MoverTracker._scan_before),
+    else, once the first kept one is `min_lookback` old, that one. The new scan (two beams or
+    more) kept in the next slot (`_keep_scan`; the oldest of R - 1 dropped). Then, against
+    the older scan: which hits are on free space (`_hit_free`), less those near a hit of that
+    scan (`clear_near`, with its cells, made from its hits the first time they are needed:
+    `_cell_keys`), and the segments that may be movers (`mover_segments`, its arguments
+    last). Returns the older scan's slot (-1: none), the new one's (-1: no scan) and how many
+    candidates it wrote."""
+    slots = meta.shape[0]
+    head, count = ring[0], ring[1]
+    old = -1
+    when = (t - lookback) + 1e-9
+    for k in range(count):
+        s = (head - 1 - k) % slots
+        if meta[s, SLOT_T] <= when:
+            old = s
+            break
+    first = (head - count) % slots
+    if old < 0 and count and meta[first, SLOT_T] <= (t - min_lookback) + 1e-9:
+        old = first
+    now = -1
+    if angles.shape[0] >= 2:
+        now = head
+        _keep_scan(now, t, x, y, th, poses, angles, ranges, hits, beams, meta, imeta, kept)
+        ring[0] = (head + 1) % slots
+        ring[1] = min(count + 1, slots - 1)
+    if old < 0:
+        return old, now, 0
+    on_free = np.empty(hits.shape[0], dtype=np.bool_)
+    if free_in_scan(
+        hits, old, beams, meta, imeta, free_margin, range_max, on_free
+    ):  # few: the near test only when there are some
+        m = imeta[old, SLOT_CELLS]
+        if m < 0:
+            m = _cell_keys(kept[old, : imeta[old, SLOT_HITS]], near_old, cells[old])
+            imeta[old, SLOT_CELLS] = m
+        clear_near(hits, on_free, cells[old, :m], near_old)
+    nc = mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre)
+    return old, now, nc
 
 
 @_jit
@@ -592,71 +735,15 @@ def pairwise_sum(a):
 
 
 @_jit
-def padded_ranges(ranges):
-    """scan_arrays' ranges: no return (NaN, inf) as +inf, padded MAX_SIDE either side with
-    -inf."""
-    n = ranges.shape[0]
-    far = np.empty(n + 2 * MAX_SIDE)
-    for i in range(MAX_SIDE):
-        far[i] = -np.inf
-        far[n + MAX_SIDE + i] = -np.inf
-    for i in range(n):
-        v = ranges[i]
-        far[MAX_SIDE + i] = v if math.isfinite(v) else np.inf
-    return far
-
-
-@_jit
-def scan_arrays(ranges, angles, poses):
-    """tracking._Scan's arrays: the ranges with no return (NaN, inf) as +inf, padded MAX_SIDE
-    either side with -inf; with one pose per beam ((S, 3), else (0, 3)) each beam's world
-    direction (the headings unwrapped round the middle beam's, plus its angle), whether those
-    increase along the sweep, and the beams' starts padded with the end ones."""
-    n = ranges.shape[0]
-    far = padded_ranges(ranges)
-    if poses.shape[0] != n or n == 0:
-        return far, angles.copy(), False, np.empty(0), np.empty(0)
-    phi = np.empty(n)
-    mid = poses[n // 2, 2]
-    ordered = True
-    for i in range(n):
-        phi[i] = (poses[i, 2] - mid + PI) % TWO_PI + (mid - PI) + angles[i]
-        if i and not phi[i] > phi[i - 1]:
-            ordered = False
-    pox = np.empty(n + 2 * MAX_SIDE)
-    poy = np.empty(n + 2 * MAX_SIDE)
-    for i in range(MAX_SIDE):
-        pox[i], poy[i] = poses[0, 0], poses[0, 1]
-        pox[n + MAX_SIDE + i], poy[n + MAX_SIDE + i] = poses[n - 1, 0], poses[n - 1, 1]
-    for i in range(n):
-        pox[MAX_SIDE + i], poy[MAX_SIDE + i] = poses[i, 0], poses[i, 1]
-    return far, phi, ordered, pox, poy
-
-
-@_jit
-def hit_offsets(hits, x, y, out):
-    """Each hit less (x, y), into the rows of `out` (2, >= len(hits)): hits[:, 0] - x and
-    hits[:, 1] - y, the arguments of MoverTracker._bearings' np.arctan2 (numpy's, vectorised)."""
-    for i in range(hits.shape[0]):
-        out[0, i] = hits[i, 0] - x
-        out[1, i] = hits[i, 1] - y
-
-
-@_jit
-def cell_keys(hits, cell):
-    """_Scan.cells: the sorted distinct keys ix * 1_000_003 + iy of the `cell`-sized cells the
-    hits are in (np.unique of floor(hits / cell) as int64)."""
-    n = hits.shape[0]
-    keys = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        keys[i] = np.int64(np.floor(hits[i, 0] / cell)) * 1_000_003 + np.int64(np.floor(hits[i, 1] / cell))
-    keys.sort()
-    m = 0
-    for i in range(n):
-        if i == 0 or keys[i] != keys[m - 1]:
-            keys[m] = keys[i]
-            m += 1
-    return keys[:m].copy()
+def _run_sum(a):
+    """pairwise_sum, with the short runs (under 8: a plain sum from -0.0) summed here."""
+    n = a.shape[0]
+    if n < 8:
+        res = -0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    return pairwise_sum(a)
 
 
 @_jit
@@ -680,18 +767,6 @@ def clear_near(hits, on_free, cells, cell):
             if cells[at] == key:
                 on_free[i] = False
                 break
-
-
-@_jit
-def _run_sum(a):
-    """pairwise_sum, with the short runs (under 8: a plain sum from -0.0) summed here."""
-    n = a.shape[0]
-    if n < 8:
-        res = -0.0
-        for i in range(n):
-            res += a[i]
-        return res
-    return pairwise_sum(a)
 
 
 @_jit
@@ -757,31 +832,6 @@ def mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_c
                 nc += 1
         a = b
     return nc
-
-
-@_jit
-def free_movers(
-    hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy, free_margin, range_max,
-    old_hits, cells, have_cells, near_old, gap, max_size, old_centres, gate, cand, cand_centre,
-):  # fmt: skip
-    """MoverTracker.update's look at the hits against an older scan, in one call: which are on
-    free space (`on_free_space`, its arguments first), less those near a hit of that scan
-    (`clear_near`, with the scan's `cells`; when it has none yet (not `have_cells`) and a hit
-    needs them, made from `old_hits`: `cell_keys`), then the segments that may be movers
-    (`mover_segments`, its arguments last). Returns how many candidates it wrote, the cells
-    and whether they are the scan's (known now)."""
-    on_free = on_free_space(
-        hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy, free_margin, range_max
-    )
-    for i in range(on_free.shape[0]):
-        if on_free[i]:  # few: the near test only when there are some
-            if not have_cells:
-                cells = cell_keys(old_hits, near_old)
-                have_cells = True
-            clear_near(hits, on_free, cells, near_old)
-            break
-    nc = mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre)
-    return nc, cells, have_cells
 
 
 @_jit
@@ -1288,26 +1338,23 @@ def warm_up() -> float:
     shorter_way(grid, 0.0, 1.0, 1.0, 0.3)
     dense_field(p, 0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.3, 1.0, -1.0, 36.0)
     side_clearance(p, v1, 1.0, 0.25, 0.2)
-    phi = np.array([0.0, 0.1])
-    far = np.zeros(2 + 2 * MAX_SIDE)
-    pad = np.zeros(2 + 2 * MAX_SIDE)
-    beam_offsets(p, v1, phi, 0.1, phi, phi)
-    on_free_space(p, v1, 0.0, 0.0, 0.0, 0.0, 0.1, far, True, phi, phi, phi, pad, pad, 0.12, 30.0)
-    on_free_space(p, v1, 0.0, 0.0, 0.0, 0.0, 0.1, far, False, phi, phi, phi, pad, pad, 0.12, 30.0)
-    scan_arrays(phi, phi, np.zeros((2, 3)))
-    scan_arrays(phi, phi, np.zeros((0, 3)))
     ix = np.zeros(1, dtype=np.int64)
     no = np.zeros(1, dtype=np.bool_)
-    padded_ranges(phi)
-    hit_offsets(p, 0.0, 0.0, np.zeros((2, 1)))
     cand = np.zeros((1, 5), dtype=np.int64)
-    clear_near(p, no, cell_keys(p, 0.12), 0.12)
+    clear_near(p, no, ix, 0.12)
     mover_segments(p, no, 0.25, 0.8, p, 0.4, cand, p)
-    for per_beam in (True, False):
-        free_movers(
-            p, v1, 0.0, 0.0, 0.0, 0.0, 0.1, far, per_beam, phi, phi, phi, pad, pad, 0.12, 30.0,
-            p, ix, False, 0.12, 0.25, 0.8, p, 0.4, cand, p,
+    # the tracker's ring of kept scans (MoverTracker._room), two beams, a scan with one pose
+    # and one with a pose per beam (the planner passes poses as given, C-contiguous)
+    ring = np.zeros(2, dtype=np.int64)
+    beams, meta = np.zeros((3, 4, 2 + 2 * MAX_SIDE)), np.zeros((3, 6))
+    imeta, kept, cells = np.zeros((3, 4), dtype=np.int64), np.zeros((3, 2, 2)), np.zeros((3, 2), dtype=np.int64)
+    two, hits2 = np.array([0.0, 0.1]), np.array([[1.0, 0.0], [1.0, 0.1]])
+    for t, poses in ((0.0, np.zeros((0, 3))), (1.0, np.zeros((2, 3))), (2.0, np.zeros((0, 3)))):
+        track_scan(
+            t, 0.0, 0.0, 0.0, poses, two, two, hits2, beams, meta, imeta, kept, cells, ring,
+            0.8, 0.3, 0.12, 30.0, 0.12, 0.25, 0.8, p, 0.4, cand, p,
         )  # fmt: skip
+    free_in_scan(p, 0, beams, meta, imeta, 0.12, 30.0, no)
     any_in(no, ix, ix)
     moved_on(p, ix, ix, p, 0.1)
     tracked_arrays(p, ix, ix, p, no, p, ix, ix, p, v1)

@@ -27,10 +27,7 @@ scan tracks nothing: every hit is fixed.
 
 from __future__ import annotations
 
-import bisect
 import math
-from collections import deque
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -38,25 +35,36 @@ from curlnav.planners import kernels
 from curlnav.planners.base import Shift
 
 
-@dataclass
 class Tracked:
     """One cycle's hits, split: `fixed` (remembered as before), `moving` (seen now, never
-    remembered), `predicted` (where the movers will be over the horizon)."""
+    remembered), `predicted` (where the movers will be over the horizon).
 
-    fixed: np.ndarray
-    moving: np.ndarray
-    predicted: np.ndarray
-    velocities: np.ndarray  # (K, 2) of the mover segments, m/s
-    # (len(moving), 2): each mover hit's velocity (its segment's; 0 below `min_speed` or before
-    # a segment has been followed for two cycles), m/s. Where a hit will be at a moment tau
-    # ahead is moving + tau * moving_velocity: the planner's roll-out checks that, moment by
-    # moment.
-    moving_velocity: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
-    # Movers not seen this cycle (gone behind the robot, where the LIDAR is blind, or behind
-    # something), carried on at their velocity for up to `coast` s unless the scan sees through
-    # where they would be: their hits moved on, and those hits' velocities.
-    coasted: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
-    coasted_velocity: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    `velocities`: (K, 2) of the mover segments, m/s. `moving_velocity`: (len(moving), 2) each
+    mover hit's velocity (its segment's; 0 below `min_speed` or before a segment has been
+    followed for two cycles), m/s: where a hit will be at a moment tau ahead is moving + tau *
+    moving_velocity (the planner's roll-out checks that, moment by moment). `coasted`: movers
+    not seen this cycle (gone behind the robot, where the LIDAR is blind, or behind
+    something), carried on at their velocity for up to `coast` s unless the scan sees through
+    where they would be: their hits moved on; `coasted_velocity` those hits' velocities.
+    (A plain class with slots: made every cycle, it costs less than a dataclass with default
+    factories; the defaults are one shared empty array, never written.)"""
+
+    __slots__ = ("fixed", "moving", "predicted", "velocities", "moving_velocity", "coasted", "coasted_velocity")
+
+    def __init__(
+        self,
+        fixed: np.ndarray,
+        moving: np.ndarray,
+        predicted: np.ndarray,
+        velocities: np.ndarray,
+        moving_velocity: np.ndarray | None = None,
+        coasted: np.ndarray | None = None,
+        coasted_velocity: np.ndarray | None = None,
+    ):
+        self.fixed, self.moving, self.predicted, self.velocities = fixed, moving, predicted, velocities
+        self.moving_velocity = _NO_POINTS if moving_velocity is None else moving_velocity
+        self.coasted = _NO_POINTS if coasted is None else coasted
+        self.coasted_velocity = _NO_POINTS if coasted_velocity is None else coasted_velocity
 
     @property
     def seen(self) -> np.ndarray:
@@ -76,6 +84,7 @@ class Tracked:
 
 
 MAX_SIDE = 12  # beams checked either side of a hit in the older scan
+SCANS = 64  # scans kept (the oldest dropped): over a second at the LIDAR's 40 Hz
 
 
 class MoverTracker:
@@ -98,23 +107,29 @@ class MoverTracker:
         self.gap, self.max_size, self.min_speed = gap, max_size, min_speed
         self._taus = np.linspace(0.0, horizon, 5)[1:].copy()  # the horizon's moments
         kernels.ensure_ready()  # compiled (or loaded) now, not in the first cycle
-        # the kernels' work arrays, grown to the most hits seen: the hits' offsets from an old
-        # scan's start (arctan2's arguments), the candidate segments and their centres
-        self._offsets = np.empty((2, 0))
+        # the kernels' work arrays, grown to the most hits seen: the candidate segments and
+        # their centres
         self._cand = np.empty((0, 5), dtype=np.int64)
         self._cand_centre = np.empty((0, 2))
+        # The kept scans: a ring of SCANS + 1 slots in arrays (kernels.track_scan writes and
+        # reads them; the layout is described there), grown to the most beams and hits seen.
+        self._beams_room = self._hits_room = 0
+        self._beams = np.empty((SCANS + 1, 4, 2 * MAX_SIDE))
+        self._meta = np.zeros((SCANS + 1, 6))
+        self._imeta = np.zeros((SCANS + 1, 4), dtype=np.int64)
+        self._kept = np.empty((SCANS + 1, 0, 2))
+        self._cells = np.empty((SCANS + 1, 0), dtype=np.int64)
+        self._ring = np.zeros(2, dtype=np.int64)  # the next slot, how many scans are kept
         self.reset()
 
     def reset(self) -> None:
-        self.scans: deque[_Scan] = deque(maxlen=64)  # oldest first
-        self._times: deque[float] = deque(maxlen=64)  # their times
+        self._ring[:] = 0  # no scan kept
         # last cycle's movers: centre, velocity, cycles tracked, hits, when last seen, when last
         # seen moving (on free space, or at `min_speed` or more): (cx, cy, vx, vy, cycles, hits,
         # seen, moved)
         self.prev: list[tuple[float, float, float, float, int, np.ndarray, float, float]] = []
         self.prev_t: float | None = None
         self._prev_centres = _NO_POINTS  # their centres, (len(prev), 2)
-        self._in_order = True  # the scans' times never went back since the reset
         self.range_max = math.inf
         self.moving_hits = 0  # hits taken for movers since the reset (a fixed world's run: 0)
 
@@ -122,52 +137,57 @@ class MoverTracker:
         self, t: float, pose, angles: np.ndarray, ranges: np.ndarray, hits: np.ndarray, range_max: float = math.inf
     ) -> Tracked:
         """`pose`: where the beams start, the LIDAR's position and the robot's heading: (3,)
-        for the whole scan, or (S, 3) one per beam (where the sensor was at each beam's moment);
-        `range_max`: how far a beam that returned nothing saw (the LIDAR's reach)."""
-        hits = np.ascontiguousarray(hits, dtype=float).reshape(-1, 2)
-        old = self._scan_before(t - self.lookback)
-        if old is None and self.scans and self.scans[0].t <= t - self.min_lookback + 1e-9:
-            # Just started: the first scan, once it is `min_lookback` old, until one is
-            # `lookback` old (a mover crossing the way in the first second is seen in time).
-            old = self.scans[0]
-        self.range_max = float(range_max)
-        now = _Scan(t, pose, angles, ranges, hits) if len(angles) >= 2 else None
-        if now is not None:
-            if self.scans and t < self.scans[-1].t:
-                self._in_order = False
-            self.scans.append(now)
-            self._times.append(t)
-        empty = np.empty((0, 2))
-        if old is None:
-            self.prev, self.prev_t = [], t
-            self._prev_centres = _NO_POINTS
-            return Tracked(hits, empty, empty, empty)
-        dt = t - self.prev_t if self.prev_t is not None else 0.0
-        gate = 0.4 + 2.5 * dt  # how far a mover's centre may go between two cycles, m
-        # Which hits are on free space (`_on_free_space`), less those near a hit of the old scan
-        # (`near_old`: a beam grazing a post's edge from the old pose can pass beside a point of
-        # it; the post's old hits are near). Then the segments along the scan (consecutive hits
-        # closer than `gap`), all at once: each one's size, how many of its hits are on free
-        # space, the nearest of last cycle's movers and whether it is within the gate. A mover:
-        # short enough to be one body, and enough of it on free space now, or the continuation
-        # of one. Only those segments are looked at one by one.
-        old_centres = self._prev_centres if self.prev and dt > 0 else _NO_POINTS
-        have_cells = old._cells is not None
+        (or a tuple) for the whole scan, or (S, 3) one per beam (where the sensor was at each
+        beam's moment); `range_max`: how far a beam that returned nothing saw (the LIDAR's
+        reach)."""
+        hits = _points(hits)
+        n = len(angles)
+        if type(pose) is tuple:  # one pose, as Observation.sensor_poses gives it
+            x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+            poses = _NO_POSES
+        else:
+            poses = np.asarray(pose, dtype=float)
+            x = y = th = 0.0  # with a pose per beam: the middle one's (track_scan)
+            if poses.ndim == 2:
+                if n >= 2 and poses.shape != (n, 3):
+                    raise ValueError(f"beam poses must be one (x, y, heading) per beam ({n}, 3), got {poses.shape}")
+                poses = np.ascontiguousarray(poses)
+            else:
+                x, y, th = map(float, poses[:3].tolist())
+                poses = _NO_POSES
+        if n > self._beams_room or len(hits) > self._hits_room:
+            self._room(n, len(hits))
+        self.range_max = range_max = float(range_max)
         if len(self._cand) < len(hits):  # room for a candidate per hit
             self._cand = np.empty((2 * len(hits), 5), dtype=np.int64)
             self._cand_centre = np.empty((2 * len(hits), 2))
-        nc, cells, known = kernels.free_movers(
-            hits, self._bearings(hits, old), *old.free_args, self.free_margin, self.range_max,
-            old.hits, old._cells if have_cells else _NO_INDEX, have_cells, self.near_old,
+        prev_t = self.prev_t
+        dt = t - prev_t if prev_t is not None else 0.0
+        gate = 0.4 + 2.5 * dt  # how far a mover's centre may go between two cycles, m
+        # The older scan (about `lookback` ago; just started: the first scan, once it is
+        # `min_lookback` old, until one is `lookback` old, so that a mover crossing the way in
+        # the first second is seen in time), and this one kept. Which hits are on free space
+        # (`_on_free_space`) then, less those near a hit of the old scan (`near_old`: a beam
+        # grazing a post's edge from the old pose can pass beside a point of it; the post's
+        # old hits are near). Then the segments along the scan (consecutive hits closer than
+        # `gap`), all at once: each one's size, how many of its hits are on free space, the
+        # nearest of last cycle's movers and whether it is within the gate. A mover: short
+        # enough to be one body, and enough of it on free space now, or the continuation of
+        # one. All in one kernel call; only the candidate segments are looked at one by one.
+        old_centres = self._prev_centres if self.prev and dt > 0 else _NO_POINTS
+        old, now, nc = kernels.track_scan(
+            float(t), x, y, th, poses, _beams(angles), _beams(ranges), hits,
+            self._beams, self._meta, self._imeta, self._kept, self._cells, self._ring,
+            self.lookback, self.min_lookback, self.free_margin, range_max, self.near_old,
             self.gap, self.max_size, old_centres, gate, self._cand, self._cand_centre,
         )  # fmt: skip
-        if known:
-            old._cells = cells
-        prev = self.prev if dt > 0 else []
-        if nc == 0 and not prev:  # nothing moves (a fixed world's every cycle)
+        if old < 0 or (nc == 0 and not (self.prev and dt > 0)):
+            # no older scan yet, or nothing moves (a fixed world's every cycle)
             self.prev, self.prev_t = [], t
             self._prev_centres = _NO_POINTS
-            return Tracked(hits.copy(), empty, empty, empty, empty, empty, empty)
+            return Tracked(hits, _NO_POINTS, _NO_POINTS, _NO_POINTS)
+        prev = self.prev if dt > 0 else []
+        empty = np.empty((0, 2))
         tracks: list[tuple[float, float, float, float, int, np.ndarray, float, float]] = []
         runs: list[tuple[int, int]] = []  # the mover segments' hits
         velocities: list[tuple[float, float]] = []
@@ -214,7 +234,7 @@ class MoverTracker:
             c_lo = c_hi - sizes
             c_vel = np.array([prev[j][2:4] for j in coasting])
             coasted = kernels.moved_on(_stacked(segs), c_lo, c_hi, c_vel, dt)
-            if now is not None:
+            if now >= 0:
                 seen_through = kernels.any_in(self._on_free_space(coasted, now), c_lo, c_hi)
                 if seen_through.any():  # it is not there
                     keep = ~seen_through
@@ -246,136 +266,53 @@ class MoverTracker:
         self.moving_hits += len(moving)
         return Tracked(fixed, moving, predicted, vel, moving_v, coasted, coasted_v)
 
-    def _scan_before(self, when: float) -> _Scan | None:
-        """The newest kept scan taken at or before `when` (the scans are kept in time order:
-        found by bisection; looked for from the newest if a clock went back)."""
-        scans = self.scans
-        if self._in_order:
-            i = bisect.bisect_right(self._times, when + 1e-9)
-            return scans[i - 1] if i else None
-        for scan in reversed(scans):
-            if scan.t <= when + 1e-9:
-                return scan
-        return None
+    def _on_free_space(self, hits: np.ndarray, slot: int) -> np.ndarray:
+        """Was each hit's place seen free by the kept scan in `slot`: every beam passing within
+        `free_margin` of it, sideways, returned from beyond it (or returned nothing)? A beam
+        that only grazes a row of posts along its length passes beside their points; the beams
+        just beside it do not. Each beam starts where the sensor was at its moment.
 
-    def _on_free_space(self, hits: np.ndarray, scan: _Scan) -> np.ndarray:
-        """Was each hit's place seen free by `scan`: every beam passing within `free_margin` of
-        it, sideways, returned from beyond it (or returned nothing)? A beam that only grazes a
-        row of posts along its length passes beside their points; the beams just beside it do
-        not. Each beam starts where the sensor was at its moment (`_Scan`)."""
-        # The beam towards a hit: with one pose per beam, the one whose world direction (its
-        # pose's heading plus its angle, increasing along the sweep) is the hit's bearing: the
-        # bearing from the middle beam's start first, then from the start of the beam found
-        # (the robot moved a few centimetres during the sweep; its turn is in the directions
-        # already). That beam first: for almost every hit of a fixed world it stops at or
-        # before the hit, and the rest need not be looked at. Out of the LIDAR's reach then,
-        # nothing was seen there: a beam with no return says nothing about a place beyond it
-        # (a post coming into range is not a mover). Then the beams either side within
-        # free_margin of the point (at least one, at most MAX_SIDE; outside the scan: -inf,
-        # not free), each one's distance to the point from its own start.
-        hits = np.ascontiguousarray(hits, dtype=float).reshape(-1, 2)
-        bearing = self._bearings(hits, scan)
-        return kernels.on_free_space(hits, bearing, *scan.free_args, self.free_margin, self.range_max)
+        The beam towards a hit: with one pose per beam, the one whose world direction (its
+        pose's heading plus its angle, increasing along the sweep) is the hit's bearing: the
+        bearing from the middle beam's start first, then from the start of the beam found (the
+        robot moved a few centimetres during the sweep; its turn is in the directions
+        already). That beam first: for almost every hit of a fixed world it stops at or before
+        the hit, and the rest need not be looked at. Out of the LIDAR's reach then, nothing
+        was seen there: a beam with no return says nothing about a place beyond it (a post
+        coming into range is not a mover). Then the beams either side within free_margin of
+        the point (at least one, at most MAX_SIDE; outside the scan: -inf, not free), each
+        one's distance to the point from its own start (kernels._hit_free)."""
+        hits = _points(hits)
+        out = np.empty(len(hits), dtype=np.bool_)
+        kernels.free_in_scan(hits, slot, self._beams, self._meta, self._imeta, self.free_margin, self.range_max, out)
+        return out
 
-    def _bearings(self, hits: np.ndarray, scan: _Scan) -> np.ndarray:
-        """on_free_space's `bearing`: each hit's direction from the scan's start, or with a pose
-        per beam from the start of the beam found that way (numpy's arctan2, vectorised, as the
-        kernels' callers all take it)."""
-        n = len(hits)
-        if self._offsets.shape[1] < n:
-            self._offsets = np.empty((2, 2 * n))
-        d = self._offsets
-        kernels.hit_offsets(hits, scan.ref[0], scan.ref[1], d)
-        bearing = np.arctan2(d[1, :n], d[0, :n])
-        if scan.per_beam:
-            dx, dy = kernels.beam_offsets(hits, bearing, scan.phi, scan.res, scan.ox, scan.oy)
-            bearing = np.arctan2(dy, dx)
-        return bearing
+    def newest_slot(self) -> int:
+        """The ring slot of the newest kept scan (-1: none kept)."""
+        head, count = self._ring.tolist()
+        return (head - 1) % (SCANS + 1) if count else -1
+
+    def _room(self, beams: int, hits: int) -> None:
+        """The ring's arrays grown to hold scans of `beams` beams and `hits` hits (their kept
+        contents copied over)."""
+        nb, nh = max(beams, self._beams_room), max(hits, self._hits_room)
+        if nb > self._beams_room:
+            grown = np.empty((SCANS + 1, 4, nb + 2 * MAX_SIDE))
+            grown[:, :, : self._beams.shape[2]] = self._beams
+            self._beams, self._beams_room = grown, nb
+        if nh > self._hits_room:
+            nh = max(nh, 2 * self._hits_room)  # hits vary from scan to scan: room to spare
+            kept = np.empty((SCANS + 1, nh, 2))
+            kept[:, : self._kept.shape[1]] = self._kept
+            cells = np.empty((SCANS + 1, nh), dtype=np.int64)
+            cells[:, : self._cells.shape[1]] = self._cells
+            self._kept, self._cells, self._hits_room = kept, cells, nh
 
 
-_TAU = 2 * math.pi
-_NONE = np.empty(0)
 _NO_POSES = np.empty((0, 3))
 _NO_POINTS = np.empty((0, 2))
-# a scan's arguments of kernels.on_free_space: x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy
-_FreeArgs = tuple[
-    float, float, float, float, float, np.ndarray, bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
-]
 _NO_INDEX = np.empty(0, dtype=np.int64)
 assert MAX_SIDE == kernels.MAX_SIDE
-
-
-class _Scan:
-    """One kept scan, made ready once for the later cycles that look through it: its ranges
-    with no return as infinitely far, padded MAX_SIDE beams either side with -inf (outside the
-    scan nothing was seen free), its beams' starts (one pose, or one per beam), and, once a
-    later cycle needs them (kernels.free_movers makes them), the sorted keys of the `near_old`
-    cells its hits are in."""
-
-    __slots__ = (
-        "t",
-        "hits",
-        "a0",
-        "res",
-        "n",
-        "far",
-        "ref",
-        "per_beam",
-        "ox",
-        "oy",
-        "th",
-        "phi",
-        "pox",
-        "poy",
-        "free_args",
-        "_cells",
-    )
-
-    def __init__(self, t: float, pose, angles, ranges, hits: np.ndarray):
-        self.t, self.hits = t, hits
-        angles = np.asarray(angles, dtype=float)
-        self.n = n = len(angles)
-        first, last = float(angles[0]), float(angles[-1])
-        self.a0, self.res = a0, res = first, (last - first) / (n - 1)
-        poses = np.asarray(pose, dtype=float)
-        ranges = np.ascontiguousarray(ranges, dtype=float)
-        e = _NONE
-        # the ranges with no return as infinitely far; with a pose per beam, each beam's world
-        # direction (the headings unwrapped round the middle's) and start
-        if poses.ndim == 2:
-            if poses.shape != (n, 3):
-                raise ValueError(f"beam poses must be one (x, y, heading) per beam ({n}, 3), got {poses.shape}")
-            self.far, phi, ordered, pox, poy = kernels.scan_arrays(
-                ranges, np.ascontiguousarray(angles), np.ascontiguousarray(poses)
-            )
-            if not ordered:
-                # poses turning faster than the mirror (an estimate that jumped mid-sweep): the
-                # beams are not in order, and the scan counts as taken from its middle beam's pose
-                poses = poses[n // 2]
-        else:
-            self.far = kernels.padded_ranges(ranges)
-        self.per_beam = poses.ndim == 2
-        # free_args: what kernels.on_free_space takes of it, in its order
-        if self.per_beam:
-            self.ox, self.oy, self.th = poses[:, 0].copy(), poses[:, 1].copy(), poses[:, 2].copy()
-            self.phi = phi
-            self.pox, self.poy = pox, poy
-            self.ref = x, y, th = tuple(poses[n // 2].tolist())
-            self.free_args: _FreeArgs = (x, y, th, a0, res, self.far, True, phi, self.ox, self.oy, pox, poy)
-        else:
-            self.ref = x, y, th = tuple(poses[:3].tolist())
-            self.free_args = (x, y, th, a0, res, self.far, False, e, e, e, e, e)
-        self._cells: np.ndarray | None = None
-
-    def beam_towards(self, bearing: np.ndarray) -> np.ndarray:
-        """The index of the beam pointing nearest `bearing` (world frame, rad); n for a
-        bearing outside the scan by more than half a beam."""
-        phi, n = self.phi, self.n
-        b = phi[0] + (bearing - phi[0] + 0.5 * self.res) % _TAU - 0.5 * self.res
-        j = np.minimum(np.maximum(np.searchsorted(phi, b), 1), n - 1)
-        j -= (b - phi[j - 1]) < (phi[j] - b)
-        j[b > phi[-1] + 0.5 * self.res] = n
-        return j
 
 
 def _stacked(parts: list[np.ndarray]) -> np.ndarray:
@@ -389,7 +326,7 @@ def around_robot(tracked: Tracked, pose, half_length: float, half_width: float, 
     going; it is the field round the rest that moves it out of the way."""
     moving, coasted, pred = tracked.moving, tracked.coasted, tracked.predicted
     if not (len(moving) or len(coasted) or len(pred)):
-        return np.empty((0, 2))
+        return _NO_POINTS
     heading = float(pose[2])
     c, s = math.cos(heading), math.sin(heading)
     return kernels.around_robot(
@@ -398,6 +335,18 @@ def around_robot(tracked: Tracked, pose, half_length: float, half_width: float, 
     )  # fmt: skip
 
 
-def _points(p: np.ndarray) -> np.ndarray:
-    """(N, 2) float64, C-contiguous (what the kernels take)."""
+def _points(p) -> np.ndarray:
+    """(N, 2) float64, C-contiguous (what the kernels take): `p` itself when it is one."""
+    if type(p) is np.ndarray and p.ndim == 2 and p.shape[1] == 2 and p.dtype == _F8 and p.flags.c_contiguous:
+        return p
     return np.ascontiguousarray(p, dtype=float).reshape(-1, 2)
+
+
+def _beams(a) -> np.ndarray:
+    """(S,) float64, C-contiguous: `a` itself when it is one."""
+    if type(a) is np.ndarray and a.ndim == 1 and a.dtype == _F8 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=float).reshape(-1)
+
+
+_F8 = np.dtype(np.float64)
