@@ -488,7 +488,7 @@ def _mod_two_pi(v):
 FAR, POX, POY, PHI = 0, 1, 2, 3  # rows of beams[slot]
 SLOT_T, SLOT_X, SLOT_Y, SLOT_TH, SLOT_A0, SLOT_RES = 0, 1, 2, 3, 4, 5  # columns of meta
 SLOT_N, SLOT_PER_BEAM, SLOT_HITS, SLOT_CELLS = 0, 1, 2, 3  # columns of imeta (cells: -1 not yet)
-ATAN_TOL = 2e-5  # rad: more than _approx_atan2's error (1.2e-5) and the rounding after it
+ATAN_TOL = 2e-5  # rad: more than _quick_atan2's error (1.2e-5) and the rounding after it
 
 
 @_jit
@@ -554,35 +554,63 @@ def _hit_free(hx, hy, n, x, y, th, a0, res, far, per_beam, phi, pox, poy, free_m
     return True
 
 
+@_inline
+def _quick_atan2(y, x):
+    """atan2(y, x) within 1.2e-5 rad: _approx_atan2's polynomial (A&S 4.4.49), inlined and
+    without branches so that a loop of it is vectorised."""
+    ax = abs(x)
+    ay = abs(y)
+    big = max(ax, ay)
+    z = min(ax, ay) / big if big > 0.0 else 0.0
+    z2 = z * z
+    a = z * (0.9998660 + z2 * (-0.3302995 + z2 * (0.1801410 + z2 * (-0.0851330 + z2 * 0.0208351))))
+    a = 0.5 * PI - a if ay > ax else a
+    a = PI - a if x < 0.0 else a
+    return -a if y < 0.0 else a
+
+
 @_jit
 def free_in_scan(hits, slot, beams, meta, imeta, free_margin, range_max, out):
     """MoverTracker._on_free_space: `_hit_free` for each hit against the kept scan in `slot`,
-    into the bool array `out` (>= len(hits)); returns whether any is free."""
+    into the bool array `out` (>= len(hits)); returns whether any is free.
+
+    With one pose for the scan, most hits of a fixed world are settled by the beam towards
+    them stopping at or before them. That beam is found first, for all hits in one vectorised
+    loop, from a bearing within ATAN_TOL of atan2's (`_quick_atan2`); where that cannot round
+    to another beam (nor wrap round), such a hit is settled as not free without atan2, with
+    the same distance as `_hit_free`'s. The others go through `_hit_free`."""
+    nh = hits.shape[0]
     n = imeta[slot, SLOT_N]
     x, y, th = meta[slot, SLOT_X], meta[slot, SLOT_Y], meta[slot, SLOT_TH]
     a0, res = meta[slot, SLOT_A0], meta[slot, SLOT_RES]
     per_beam = imeta[slot, SLOT_PER_BEAM] != 0
     far, pox, poy, phi = beams[slot, FAR], beams[slot, POX], beams[slot, POY], beams[slot, PHI, :n]
+    work = np.empty((4, nh))
+    dx, dy, v, r = work[0], work[1], work[2], work[3]
     sure = ATAN_TOL / res
+    per_res = 1.0 / res
+    if not per_beam:
+        for i in range(nh):
+            dx[i] = hits[i, 0] - x
+            dy[i] = hits[i, 1] - y
+        for i in range(nh):  # the beam's position along the scan, r the hit's distance
+            a = _quick_atan2(dy[i], dx[i]) - th - a0
+            v[i] = (a - TWO_PI * np.floor(a * (1.0 / TWO_PI))) * per_res
+            r[i] = math.sqrt(dx[i] * dx[i] + dy[i] * dy[i])
+    turn = TWO_PI * per_res  # beams in a full turn
     some = False
-    for i in range(hits.shape[0]):
-        hx, hy = hits[i, 0], hits[i, 1]
+    for i in range(nh):
         if not per_beam:
-            # Most hits of a fixed world are settled by the beam towards them stopping at or
-            # before them: that beam found first from a bearing within ATAN_TOL of atan2's
-            # (_approx_atan2, a third of its cost) where that cannot round to another beam (nor
-            # wrap round), and such a hit settled as not free without atan2.
-            dx = hx - x
-            dy = hy - y
-            v = _mod_two_pi(_approx_atan2(dy, dx) - th - a0) / res
-            k = np.rint(v)
-            if abs(v - k) < 0.5 - sure and sure < v < TWO_PI / res - sure:
-                r = math.sqrt(dx * dx + dy * dy)
+            k = np.rint(v[i])
+            if abs(v[i] - k) < 0.5 - sure and sure < v[i] < turn - sure:
                 idx = np.int64(k)
-                if not (idx >= 0 and idx < n and r + free_margin < range_max and far[idx + MAX_SIDE] > r + free_margin):
+                reach = r[i] + free_margin
+                if not (idx < n and reach < range_max and far[idx + MAX_SIDE] > reach):
                     out[i] = False
                     continue
-        free = _hit_free(hx, hy, n, x, y, th, a0, res, far, per_beam, phi, pox, poy, free_margin, range_max)
+        free = _hit_free(
+            hits[i, 0], hits[i, 1], n, x, y, th, a0, res, far, per_beam, phi, pox, poy, free_margin, range_max
+        )
         out[i] = free
         some = some or free
     return some

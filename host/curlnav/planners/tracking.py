@@ -34,6 +34,10 @@ import numpy as np
 from curlnav.planners import kernels
 from curlnav.planners.base import Shift
 
+_NO_POSES = np.empty((0, 3))
+_NO_POINTS = np.empty((0, 2))  # shared by every Tracked without movers: never written
+_NO_INDEX = np.empty(0, dtype=np.int64)
+
 
 class Tracked:
     """One cycle's hits, split: `fixed` (remembered as before), `moving` (seen now, never
@@ -47,7 +51,7 @@ class Tracked:
     something), carried on at their velocity for up to `coast` s unless the scan sees through
     where they would be: their hits moved on; `coasted_velocity` those hits' velocities.
     (A plain class with slots: made every cycle, it costs less than a dataclass with default
-    factories; the defaults are one shared empty array, never written.)"""
+    factories.)"""
 
     __slots__ = ("fixed", "moving", "predicted", "velocities", "moving_velocity", "coasted", "coasted_velocity")
 
@@ -57,14 +61,12 @@ class Tracked:
         moving: np.ndarray,
         predicted: np.ndarray,
         velocities: np.ndarray,
-        moving_velocity: np.ndarray | None = None,
-        coasted: np.ndarray | None = None,
-        coasted_velocity: np.ndarray | None = None,
+        moving_velocity: np.ndarray = _NO_POINTS,
+        coasted: np.ndarray = _NO_POINTS,
+        coasted_velocity: np.ndarray = _NO_POINTS,
     ):
         self.fixed, self.moving, self.predicted, self.velocities = fixed, moving, predicted, velocities
-        self.moving_velocity = _NO_POINTS if moving_velocity is None else moving_velocity
-        self.coasted = _NO_POINTS if coasted is None else coasted
-        self.coasted_velocity = _NO_POINTS if coasted_velocity is None else coasted_velocity
+        self.moving_velocity, self.coasted, self.coasted_velocity = moving_velocity, coasted, coasted_velocity
 
     @property
     def seen(self) -> np.ndarray:
@@ -309,9 +311,6 @@ class MoverTracker:
             self._kept, self._cells, self._hits_room = kept, cells, nh
 
 
-_NO_POSES = np.empty((0, 3))
-_NO_POINTS = np.empty((0, 2))
-_NO_INDEX = np.empty(0, dtype=np.int64)
 assert MAX_SIDE == kernels.MAX_SIDE
 
 
