@@ -616,7 +616,8 @@ def test_free_in_scan_behind_the_robot_and_at_the_wrap():
     assert got.any()
 
 
-def test_the_older_scan_is_the_newest_at_lookback_and_the_ring_wraps():
+@pytest.mark.parametrize("start", [100.0, 4 * 86400.0])  # a clock at an uptime of four days
+def test_the_older_scan_is_the_newest_at_lookback_and_the_ring_wraps(start):
     """kernels.track_scan's choice of the older scan against a list of every scan kept (the
     newest taken at or before t - lookback; until there is one, the first once it is
     min_lookback old), over more scans than are kept, with steps without a scan and the clock
@@ -626,7 +627,7 @@ def test_the_older_scan_is_the_newest_at_lookback_and_the_ring_wraps():
     hits = np.array([[1.0, 1.0]])
     kept: deque[float] = deque(maxlen=SCANS)
     rng = np.random.default_rng(4)
-    t = 100.0
+    t = start
     chosen = 0
     for k in range(200):
         t += 0.05 if k not in (70, 150) else -0.6

@@ -578,7 +578,9 @@ def free_in_scan(hits, slot, beams, meta, imeta, free_margin, range_max, out):
     them stopping at or before them. That beam is found first, for all hits in one vectorised
     loop, from a bearing within ATAN_TOL of atan2's (`_quick_atan2`); where that cannot round
     to another beam (nor wrap round), such a hit is settled as not free without atan2, with
-    the same distance as `_hit_free`'s. The others go through `_hit_free`."""
+    the same distance as `_hit_free`'s. The others go through `_hit_free`. (A beam next to
+    the right one would give the same answer, as `_hit_free` looks at the beams either side
+    too: the margin keeps the quick look to what is certain all the same.)"""
     nh = hits.shape[0]
     n = imeta[slot, SLOT_N]
     x, y, th = meta[slot, SLOT_X], meta[slot, SLOT_Y], meta[slot, SLOT_TH]
@@ -803,34 +805,39 @@ def mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_c
     `gap`) that may be movers: short enough (the diagonal of the bounding box)
     <= max_size, with 2 or more hits on free space or near one of last cycle's mover
     centres `old_centres` (nearer than `gate`; the nearest by np.hypot of the differences, the
-    first of equal ones as np.argmin; none without old centres). A segment's centre is only
-    worked out when it is needed (there are old centres, or it is a candidate). Writes, for
+    first of equal ones as np.argmin; none without old centres). A segment's size and centre
+    are only worked out when they are needed (there are old centres, or it has 2 hits on free
+    space; its centre: or it is a candidate). Writes, for
     the candidates in order, (a, b, hits on free space, near, nearest) into the rows of `cand`
     (int64, (>= len(hits), 5)), with a:b the segment's hits, and their centres into
     `cand_centre`; returns how many there are."""
     n = hits.shape[0]
     m = old_centres.shape[0]
+    apart = np.empty(n, dtype=np.bool_)  # hit i further than `gap` from hit i - 1: a vectorised loop
+    for i in range(1, n):
+        dx = hits[i, 0] - hits[i - 1, 0]
+        dy = hits[i, 1] - hits[i - 1, 1]
+        apart[i] = math.sqrt(dx * dx + dy * dy) > gap
     nc = 0
     a = 0
     while a < n:
         b = a + 1
-        while b < n:
-            dx = hits[b, 0] - hits[b - 1, 0]
-            dy = hits[b, 1] - hits[b - 1, 1]
-            if math.sqrt(dx * dx + dy * dy) > gap:
-                break
+        nf = 1 if on_free[a] else 0
+        while b < n and not apart[b]:
+            if on_free[b]:
+                nf += 1
             b += 1
+        if not m and nf < 2:  # no old centres: only a segment with 2 hits on free space may be one
+            a = b
+            continue
         lo_x = hi_x = hits[a, 0]
         lo_y = hi_y = hits[a, 1]
-        nf = 1 if on_free[a] else 0
         for i in range(a + 1, b):
             hx, hy = hits[i, 0], hits[i, 1]
             lo_x = min(lo_x, hx)
             hi_x = max(hi_x, hx)
             lo_y = min(lo_y, hy)
             hi_y = max(hi_y, hy)
-            if on_free[i]:
-                nf += 1
         small = math.hypot(hi_x - lo_x, hi_y - lo_y) <= max_size
         if m or (small and nf >= 2):
             # np.add.reduceat's sum: the first, plus the pairwise sum of the rest

@@ -109,8 +109,8 @@ class MoverTracker:
         self.gap, self.max_size, self.min_speed = gap, max_size, min_speed
         self._taus = np.linspace(0.0, horizon, 5)[1:].copy()  # the horizon's moments
         kernels.ensure_ready()  # compiled (or loaded) now, not in the first cycle
-        # the kernels' work arrays, grown to the most hits seen: the candidate segments and
-        # their centres
+        # the kernels' work arrays, grown with the ring (`_room`) to the most hits seen: the
+        # candidate segments and their centres
         self._cand = np.empty((0, 5), dtype=np.int64)
         self._cand_centre = np.empty((0, 2))
         # The kept scans: a ring of SCANS + 1 slots in arrays (kernels.track_scan writes and
@@ -160,9 +160,6 @@ class MoverTracker:
         if n > self._beams_room or len(hits) > self._hits_room:
             self._room(n, len(hits))
         self.range_max = range_max = float(range_max)
-        if len(self._cand) < len(hits):  # room for a candidate per hit
-            self._cand = np.empty((2 * len(hits), 5), dtype=np.int64)
-            self._cand_centre = np.empty((2 * len(hits), 2))
         prev_t = self.prev_t
         dt = t - prev_t if prev_t is not None else 0.0
         gate = 0.4 + 2.5 * dt  # how far a mover's centre may go between two cycles, m
@@ -296,7 +293,7 @@ class MoverTracker:
 
     def _room(self, beams: int, hits: int) -> None:
         """The ring's arrays grown to hold scans of `beams` beams and `hits` hits (their kept
-        contents copied over)."""
+        contents copied over), and the candidate segments' arrays with them."""
         nb, nh = max(beams, self._beams_room), max(hits, self._hits_room)
         if nb > self._beams_room:
             grown = np.empty((SCANS + 1, 4, nb + 2 * MAX_SIDE))
@@ -309,6 +306,9 @@ class MoverTracker:
             cells = np.empty((SCANS + 1, nh), dtype=np.int64)
             cells[:, : self._cells.shape[1]] = self._cells
             self._kept, self._cells, self._hits_room = kept, cells, nh
+            # and room for a candidate segment per hit
+            self._cand = np.empty((nh, 5), dtype=np.int64)
+            self._cand_centre = np.empty((nh, 2))
 
 
 assert MAX_SIDE == kernels.MAX_SIDE
