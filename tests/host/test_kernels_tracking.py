@@ -709,3 +709,17 @@ def test_a_fixed_world_cycle_is_one_kernel_call(monkeypatch):
         assert out.fixed is hits and len(out.moving) == len(out.predicted) == len(out.coasted) == 0
         pose = pose + np.array([0.02, 0.01, 0.01])
     assert calls == [] and tracker.moving_hits == 0
+
+
+def test_settings_given_as_ints_compile_nothing_more():
+    """MoverTracker(lookback=1, gap=1, ...) and an int clock and reach: the kernels run the
+    versions warm_up compiled."""
+    K.ensure_ready()
+    before = K.signature_count()
+    tracker = MoverTracker(horizon=1, lookback=1, min_lookback=0, free_margin=0, near_old=1, gap=1, max_size=1)
+    angles, ranges, pose = _sweep(n=30, per_beam=False)
+    hits = np.random.default_rng(0).normal(size=(12, 2))
+    for t in range(4):
+        tracker.update(t, (0, 0, 0), angles, ranges, hits, 10)
+        tracker.update(t + 0.5, pose, angles, ranges, hits, 10)
+    assert K.signature_count() == before

@@ -102,11 +102,12 @@ class MoverTracker:
         min_speed: float = 0.15,
         coast: float = 1.0,
     ):
-        self.horizon, self.lookback, self.free_margin = horizon, lookback, free_margin
-        self.min_lookback = min_lookback
-        self.coast = coast
-        self.near_old = near_old
-        self.gap, self.max_size, self.min_speed = gap, max_size, min_speed
+        # floats, as the kernels were compiled for (an int would compile another version)
+        self.horizon, self.lookback, self.free_margin = float(horizon), float(lookback), float(free_margin)
+        self.min_lookback = float(min_lookback)
+        self.coast = float(coast)
+        self.near_old = float(near_old)
+        self.gap, self.max_size, self.min_speed = float(gap), float(max_size), float(min_speed)
         self._taus = np.linspace(0.0, horizon, 5)[1:].copy()  # the horizon's moments
         kernels.ensure_ready()  # compiled (or loaded) now, not in the first cycle
         # the kernels' work arrays, grown with the ring (`_room`) to the most hits seen: the
