@@ -537,12 +537,11 @@ def _sweep(n=90, per_beam=True, seed=0, turn=0.3):
 def _kept(tracker, slot):
     """The ring slot's contents: (t, n, per_beam, hits, far, phi, pox, poy, (x, y, th), a0, res)."""
     n = int(tracker._imeta[slot, K.SLOT_N])
-    nh = int(tracker._imeta[slot, K.SLOT_HITS])
     b = tracker._beams[slot]
     meta = tracker._meta[slot]
     return dict(
         t=meta[K.SLOT_T], n=n, per_beam=bool(tracker._imeta[slot, K.SLOT_PER_BEAM]),
-        hits=tracker._kept[slot, :nh], far=b[K.FAR, : n + 2 * M], phi=b[K.PHI, :n],
+        hits=tracker._scan_hits[slot], far=b[K.FAR, : n + 2 * M], phi=b[K.PHI, :n],
         pox=b[K.POX, : n + 2 * M], poy=b[K.POY, : n + 2 * M],
         ref=meta[[K.SLOT_X, K.SLOT_Y, K.SLOT_TH]], a0=meta[K.SLOT_A0], res=meta[K.SLOT_RES],
     )  # fmt: skip
@@ -560,7 +559,7 @@ def test_a_kept_scan_is_the_numpy_scan(case):
     tracker.update(2.5, pose, angles, ranges, hits, 5.6)
     got, want = _kept(tracker, tracker.newest_slot()), RefScan(2.5, poses, angles, ranges, hits)
     assert got["t"] == 2.5 and got["n"] == 40 and got["per_beam"] == want.per_beam == (case == "per beam")
-    assert same_bits(got["hits"], hits) and same_bits(got["far"], want.far)
+    assert got["hits"] is hits and same_bits(got["far"], want.far)
     assert same_bits(got["ref"], np.asarray(want.ref, dtype=float))
     assert got["a0"] == want.a0 and got["res"] == want.res
     if case == "per beam":
@@ -723,3 +722,26 @@ def test_settings_given_as_ints_compile_nothing_more():
         tracker.update(t, (0, 0, 0), angles, ranges, hits, 10)
         tracker.update(t + 0.5, pose, angles, ranges, hits, 10)
     assert K.signature_count() == before
+
+
+def test_an_older_scans_cells_are_made_once(monkeypatch):
+    """With hits on free space the near test needs the older scan's cells: made from its hits
+    the first time (kernels.near_movers), looked up in the ring by every later cycle that
+    compares with the same scan (two cycles a scan here: the LIDAR at half the loop's rate)."""
+    nav = generate("dynamic", 6, seed=1)[0]
+    fast, ref = MoverTracker(), NumpyTracker()
+    made: list[int] = []
+    real = K.near_movers
+    monkeypatch.setattr(K, "near_movers", lambda *a: made.append(a[2]) or real(*a))
+    cycles = list(_drive(nav, False, steps=60, dt=0.1, seed=3))
+    for k, (t, pose, angles, ranges, hits, range_max) in enumerate(cycles):
+        for dt in (0.0, 0.05):  # the same scan seen by two cycles; only the first keeps it
+            a = angles if dt == 0.0 else angles[:0]
+            got, want = (
+                fast.update(t + dt, pose, a, ranges, hits, range_max),
+                ref.update(t + dt, pose, a, ranges, hits, range_max),
+            )
+            for name in FIELDS:
+                assert same_bits(getattr(got, name), getattr(want, name)), (name, t)
+    assert made and len(made) == len(set(made)) < len(cycles)
+    assert fast.moving_hits == ref.moving_hits > 0

@@ -481,13 +481,14 @@ def _mod_two_pi(v):
 # The mover tracker keeps its scans in a ring of arrays (MoverTracker.__init__ makes them, row
 # `slot` for one scan): `beams` (R, 4, W) the scan's ranges with no return as +inf, padded
 # MAX_SIDE either side with -inf (FAR), its beams' starts padded with the end ones (POX, POY)
-# and their world directions (PHI, the first n); `meta` (R, 6) float and `imeta` (R, 4) int
-# its numbers; `kept` (R, H, 2) its hits and `cells` (R, H) the sorted keys of the cells they
-# are in (made when a later cycle first needs them); `ring` (2,) the next slot and how many
-# scans are kept (at most R - 1: the slot written next is never one looked through).
+# and their world directions (PHI, the first n); `meta` (R, 6) float and `imeta` (R, 3) int
+# its numbers; `cells` (R, H) the sorted keys of the cells its hits are in (made from them,
+# kept by MoverTracker, when a later cycle first needs them: `near_movers`); `ring` (2,) the
+# next slot and how many scans are kept (at most R - 1: the slot written next is never one
+# looked through).
 FAR, POX, POY, PHI = 0, 1, 2, 3  # rows of beams[slot]
 SLOT_T, SLOT_X, SLOT_Y, SLOT_TH, SLOT_A0, SLOT_RES = 0, 1, 2, 3, 4, 5  # columns of meta
-SLOT_N, SLOT_PER_BEAM, SLOT_HITS, SLOT_CELLS = 0, 1, 2, 3  # columns of imeta (cells: -1 not yet)
+SLOT_N, SLOT_PER_BEAM, SLOT_CELLS = 0, 1, 2  # columns of imeta (cells: -1 not made yet)
 ATAN_TOL = 2e-5  # rad: more than _quick_atan2's error (1.2e-5) and the rounding after it
 
 
@@ -619,14 +620,14 @@ def free_in_scan(hits, slot, beams, meta, imeta, free_margin, range_max, out):
 
 
 @_jit
-def _keep_scan(slot, t, x, y, th, poses, angles, ranges, hits, beams, meta, imeta, kept):
+def _keep_scan(slot, t, x, y, th, poses, angles, ranges, beams, meta, imeta):
     """Writes a scan into the ring's `slot` (what tracking's _Scan made of it): its ranges
     with no return (NaN, inf) as +inf, padded MAX_SIDE either side with -inf; with one pose
     per beam ((S, 3), else (0, 3) and the one pose x, y, th) each beam's world direction (the
     headings unwrapped round the middle beam's, plus its angle) and start, padded with the end
     ones. Beams whose directions do not increase along the sweep (poses turning faster than
     the mirror: an estimate that jumped mid-sweep) are not in order: the scan then counts as
-    taken from its middle beam's pose. The first angle and the step, the hits."""
+    taken from its middle beam's pose. The first angle and the step; its cells not made."""
     n = ranges.shape[0]
     far = beams[slot, FAR]
     for i in range(MAX_SIDE):
@@ -660,11 +661,7 @@ def _keep_scan(slot, t, x, y, th, poses, angles, ranges, hits, beams, meta, imet
     meta[slot, SLOT_RES] = (angles[n - 1] - angles[0]) / (n - 1)
     imeta[slot, SLOT_N] = n
     imeta[slot, SLOT_PER_BEAM] = 1 if per_beam else 0
-    imeta[slot, SLOT_HITS] = hits.shape[0]
     imeta[slot, SLOT_CELLS] = -1
-    for i in range(hits.shape[0]):
-        kept[slot, i, 0] = hits[i, 0]
-        kept[slot, i, 1] = hits[i, 1]
 
 
 @_jit
@@ -685,18 +682,18 @@ def _cell_keys(hits, cell, out):
 
 @_jit
 def track_scan(
-    t, x, y, th, poses, angles, ranges, hits, beams, meta, imeta, kept, cells, ring,
+    t, x, y, th, poses, angles, ranges, hits, beams, meta, imeta, cells, ring, on_free,
     lookback, min_lookback, free_margin, range_max, near_old, gap, max_size, old_centres, gate, cand, cand_centre,
 ):  # fmt: skip
     """MoverTracker.update's work on a new scan, in one call. The older scan it is compared
-    with: the newest kept one taken at or before t - lookback (MoverTracker._scan_before),
-    else, once the first kept one is `min_lookback` old, that one. The new scan (two beams or
-    more) kept in the next slot (`_keep_scan`; the oldest of R - 1 dropped). Then, against
-    the older scan: which hits are on free space (`_hit_free`), less those near a hit of that
-    scan (`clear_near`, with its cells, made from its hits the first time they are needed:
-    `_cell_keys`), and the segments that may be movers (`mover_segments`, its arguments
-    last). Returns the older scan's slot (-1: none), the new one's (-1: no scan) and how many
-    candidates it wrote."""
+    with: the newest kept one taken at or before t - lookback, else, once the first kept one
+    is `min_lookback` old, that one. The new scan (two beams or more) kept in the next slot
+    (`_keep_scan`; the oldest of R - 1 dropped). Then, against the older scan: which hits are
+    on free space (`free_in_scan`, into `on_free`), less those near a hit of that scan
+    (`clear_near`, with its cells), and the segments that may be movers (`mover_segments`, its
+    arguments last). Returns the older scan's slot (-1: none), the new one's (-1: no scan) and
+    how many candidates it wrote; -1 candidates when a hit is on free space and the older
+    scan's cells are not made yet: `near_movers` then goes on with its hits."""
     slots = meta.shape[0]
     head, count = ring[0], ring[1]
     old = -1
@@ -712,22 +709,31 @@ def track_scan(
     now = -1
     if angles.shape[0] >= 2:
         now = head
-        _keep_scan(now, t, x, y, th, poses, angles, ranges, hits, beams, meta, imeta, kept)
+        _keep_scan(now, t, x, y, th, poses, angles, ranges, beams, meta, imeta)
         ring[0] = (head + 1) % slots
         ring[1] = min(count + 1, slots - 1)
     if old < 0:
         return old, now, 0
-    on_free = np.empty(hits.shape[0], dtype=np.bool_)
-    if free_in_scan(
-        hits, old, beams, meta, imeta, free_margin, range_max, on_free
-    ):  # few: the near test only when there are some
+    if free_in_scan(hits, old, beams, meta, imeta, free_margin, range_max, on_free):
+        # few (none in a fixed world): the near test only when there are some
         m = imeta[old, SLOT_CELLS]
         if m < 0:
-            m = _cell_keys(kept[old, : imeta[old, SLOT_HITS]], near_old, cells[old])
-            imeta[old, SLOT_CELLS] = m
+            return old, now, -1
         clear_near(hits, on_free, cells[old, :m], near_old)
-    nc = mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre)
-    return old, now, nc
+    return old, now, mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre)
+
+
+@_jit
+def near_movers(
+    hits, on_free, old, old_hits, imeta, cells, near_old, gap, max_size, old_centres, gate, cand, cand_centre
+):
+    """track_scan's end where the older scan's cells were not made yet: made from its hits
+    `old_hits` (`_cell_keys`, kept in its row of `cells`), then the near test and the
+    segments; returns how many candidates it wrote."""
+    m = _cell_keys(old_hits, near_old, cells[old])
+    imeta[old, SLOT_CELLS] = m
+    clear_near(hits, on_free, cells[old, :m], near_old)
+    return mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre)
 
 
 @_jit
@@ -1382,13 +1388,14 @@ def warm_up() -> float:
     # and one with a pose per beam (the planner passes poses as given, C-contiguous)
     ring = np.zeros(2, dtype=np.int64)
     beams, meta = np.zeros((3, 4, 2 + 2 * MAX_SIDE)), np.zeros((3, 6))
-    imeta, kept, cells = np.zeros((3, 4), dtype=np.int64), np.zeros((3, 2, 2)), np.zeros((3, 2), dtype=np.int64)
-    two, hits2 = np.array([0.0, 0.1]), np.array([[1.0, 0.0], [1.0, 0.1]])
+    imeta, cells = np.zeros((3, 3), dtype=np.int64), np.zeros((3, 2), dtype=np.int64)
+    two, hits2, free2 = np.array([0.0, 0.1]), np.array([[1.0, 0.0], [1.0, 0.1]]), np.zeros(2, dtype=np.bool_)
     for t, poses in ((0.0, np.zeros((0, 3))), (1.0, np.zeros((2, 3))), (2.0, np.zeros((0, 3)))):
         track_scan(
-            t, 0.0, 0.0, 0.0, poses, two, two, hits2, beams, meta, imeta, kept, cells, ring,
+            t, 0.0, 0.0, 0.0, poses, two, two, hits2, beams, meta, imeta, cells, ring, free2,
             0.8, 0.3, 0.12, 30.0, 0.12, 0.25, 0.8, p, 0.4, cand, p,
         )  # fmt: skip
+    near_movers(hits2, free2, 0, hits2, imeta, cells, 0.12, 0.25, 0.8, p, 0.4, cand, p)
     free_in_scan(p, 0, beams, meta, imeta, 0.12, 30.0, no)
     any_in(no, ix, ix)
     moved_on(p, ix, ix, p, 0.1)

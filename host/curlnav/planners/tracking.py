@@ -119,14 +119,15 @@ class MoverTracker:
         self._beams_room = self._hits_room = 0
         self._beams = np.empty((SCANS + 1, 4, 2 * MAX_SIDE))
         self._meta = np.zeros((SCANS + 1, 6))
-        self._imeta = np.zeros((SCANS + 1, 4), dtype=np.int64)
-        self._kept = np.empty((SCANS + 1, 0, 2))
+        self._imeta = np.zeros((SCANS + 1, 3), dtype=np.int64)
         self._cells = np.empty((SCANS + 1, 0), dtype=np.int64)
+        self._on_free = np.empty(0, dtype=np.bool_)  # each hit on free space (track_scan)
         self._ring = np.zeros(2, dtype=np.int64)  # the next slot, how many scans are kept
         self.reset()
 
     def reset(self) -> None:
         self._ring[:] = 0  # no scan kept
+        self._scan_hits: list[np.ndarray] = [_NO_POINTS] * (SCANS + 1)  # each slot's scan's hits
         # last cycle's movers: centre, velocity, cycles tracked, hits, when last seen, when last
         # seen moving (on free space, or at `min_speed` or more): (cx, cy, vx, vy, cycles, hits,
         # seen, moved)
@@ -177,10 +178,17 @@ class MoverTracker:
         old_centres = self._prev_centres if self.prev and dt > 0 else _NO_POINTS
         old, now, nc = kernels.track_scan(
             float(t), x, y, th, poses, _beams(angles), _beams(ranges), hits,
-            self._beams, self._meta, self._imeta, self._kept, self._cells, self._ring,
+            self._beams, self._meta, self._imeta, self._cells, self._ring, self._on_free,
             self.lookback, self.min_lookback, self.free_margin, range_max, self.near_old,
             self.gap, self.max_size, old_centres, gate, self._cand, self._cand_centre,
         )  # fmt: skip
+        if now >= 0:
+            self._scan_hits[now] = hits
+        if nc < 0:  # a hit on free space, and the older scan's cells not made yet
+            nc = kernels.near_movers(
+                hits, self._on_free, old, self._scan_hits[old], self._imeta, self._cells, self.near_old,
+                self.gap, self.max_size, old_centres, gate, self._cand, self._cand_centre,
+            )  # fmt: skip
         if old < 0 or (nc == 0 and not (self.prev and dt > 0)):
             # no older scan yet, or nothing moves (a fixed world's every cycle)
             self.prev, self.prev_t = [], t
@@ -302,12 +310,11 @@ class MoverTracker:
             self._beams, self._beams_room = grown, nb
         if nh > self._hits_room:
             nh = max(nh, 2 * self._hits_room)  # hits vary from scan to scan: room to spare
-            kept = np.empty((SCANS + 1, nh, 2))
-            kept[:, : self._kept.shape[1]] = self._kept
             cells = np.empty((SCANS + 1, nh), dtype=np.int64)
             cells[:, : self._cells.shape[1]] = self._cells
-            self._kept, self._cells, self._hits_room = kept, cells, nh
-            # and room for a candidate segment per hit
+            self._cells, self._hits_room = cells, nh
+            # and the work arrays: a flag and room for a candidate segment per hit
+            self._on_free = np.empty(nh, dtype=np.bool_)
             self._cand = np.empty((nh, 5), dtype=np.int64)
             self._cand_centre = np.empty((nh, 2))
 
