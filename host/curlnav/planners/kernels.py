@@ -511,9 +511,26 @@ def _mod_two_pi(v):
     return v % TWO_PI
 
 
+# The mover tracker keeps its scans in a ring of arrays (MoverTracker.__init__ makes them, row
+# `slot` for one scan): `beams` (R, 4, W) the scan's ranges with no return as +inf, padded
+# MAX_SIDE either side with -inf (FAR), its beams' starts padded with the end ones (POX, POY)
+# and their world directions (PHI, the first n); `meta` (R, 6) float and `imeta` (R, 3) int
+# its numbers; `cells` (R, H) the sorted keys of the cells its hits are in (made from them,
+# kept by MoverTracker, when a later cycle first needs them: `near_movers`); `ring` (2,) the
+# next slot and how many scans are kept (at most R - 1: the slot written next is never one
+# looked through).
+FAR, POX, POY, PHI = 0, 1, 2, 3  # rows of beams[slot]
+SLOT_T, SLOT_X, SLOT_Y, SLOT_TH, SLOT_A0, SLOT_RES = 0, 1, 2, 3, 4, 5  # columns of meta
+SLOT_N, SLOT_PER_BEAM, SLOT_CELLS = 0, 1, 2  # columns of imeta (cells: -1 not made yet)
+ATAN_TOL = 2e-5  # rad: more than _quick_atan2's error (1.2e-5) and the rounding after it
+
+
 @_jit
 def _beam_towards(bearing, phi, res):
-    """_Scan.beam_towards for one bearing."""
+    """The index of the beam of world directions `phi` (increasing) pointing nearest
+    `bearing`; len(phi) for a bearing outside the scan by more than half a beam (numpy's
+    form: b = phi[0] + (bearing - phi[0] + res / 2) % 2 pi - res / 2, np.searchsorted, the
+    nearer neighbour)."""
     n = phi.shape[0]
     b = phi[0] + _mod_two_pi(bearing - phi[0] + 0.5 * res) - 0.5 * res
     j = np.searchsorted(phi, b)
@@ -529,65 +546,227 @@ def _beam_towards(bearing, phi, res):
 
 
 @_jit
-def beam_offsets(hits, bearing, phi, res, ox, oy):
-    """For each hit, its offset from the start of the beam pointing nearest `bearing` (world
-    directions `phi` of beams starting at (ox, oy); the last beam's start for a bearing beyond
-    the scan's end): where MoverTracker._on_free_space looks from a second time."""
-    nh = hits.shape[0]
-    n = phi.shape[0]
-    dx = np.empty(nh)
-    dy = np.empty(nh)
-    for i in range(nh):
-        j = min(max(_beam_towards(bearing[i], phi, res), 0), n - 1)
-        dx[i] = hits[i, 0] - ox[j]
-        dy[i] = hits[i, 1] - oy[j]
-    return dx, dy
+def _hit_free(hx, hy, n, x, y, th, a0, res, far, per_beam, phi, pox, poy, free_margin, range_max):
+    """MoverTracker._on_free_space for one hit against a kept scan of n beams from (x, y, th)
+    (its first angle a0 and step res, its padded ranges `far`; with a pose per beam its
+    directions `phi` and padded starts (pox, poy)): was the hit's place seen free, every beam
+    passing within `free_margin` of it, sideways, returning from beyond it? The beam towards
+    it: the one along its bearing from the scan's start (math.atan2: np.arctan2(dy, dx) up to
+    the last bit), with a pose per beam found from the middle beam's start first, then from
+    the start of the beam found. Out of the LIDAR's reach, nothing was seen (False); then the
+    beams either side within free_margin of the point (at least one, at most MAX_SIDE;
+    outside the scan: -inf, not free), each one's distance to the point from its own start."""
+    bearing = math.atan2(hy - y, hx - x)
+    if per_beam:
+        j = min(max(_beam_towards(bearing, phi, res), 0), n - 1)
+        bearing = math.atan2(hy - poy[j + MAX_SIDE], hx - pox[j + MAX_SIDE])
+        idx = _beam_towards(bearing, phi, res)
+        j = min(max(idx, 0), n - 1)
+        dx = hx - pox[j + MAX_SIDE]
+        dy = hy - poy[j + MAX_SIDE]
+    else:
+        idx = np.int64(np.rint(_mod_two_pi(bearing - th - a0) / res))
+        dx = hx - x
+        dy = hy - y
+    r = math.sqrt(dx * dx + dy * dy)
+    if not (idx >= 0 and idx < n and r + free_margin < range_max):
+        return False
+    if not far[idx + MAX_SIDE] > r + free_margin:
+        return False
+    side = np.ceil(math.atan2(free_margin, r) / res)
+    side = min(max(side, 1.0), float(MAX_SIDE))
+    for o in range(-MAX_SIDE, MAX_SIDE + 1):
+        if abs(o) > side:
+            continue
+        jj = idx + o + MAX_SIDE
+        if per_beam:
+            reach = math.hypot(hx - pox[jj], hy - poy[jj])
+        else:
+            reach = r
+        if not far[jj] > reach + free_margin:
+            return False
+    return True
+
+
+@_inline
+def _quick_atan2(y, x):
+    """atan2(y, x) within 1.2e-5 rad: _approx_atan2's polynomial (A&S 4.4.49), inlined and
+    without branches so that a loop of it is vectorised."""
+    ax = abs(x)
+    ay = abs(y)
+    big = max(ax, ay)
+    z = min(ax, ay) / big if big > 0.0 else 0.0
+    z2 = z * z
+    a = z * (0.9998660 + z2 * (-0.3302995 + z2 * (0.1801410 + z2 * (-0.0851330 + z2 * 0.0208351))))
+    a = 0.5 * PI - a if ay > ax else a
+    a = PI - a if x < 0.0 else a
+    return -a if y < 0.0 else a
 
 
 @_jit
-def on_free_space(hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy, free_margin, range_max):
-    """MoverTracker._on_free_space against one older scan: its start (x, y, th) and first angle
-    and step, its ranges `far` padded MAX_SIDE either side with -inf; per beam (`per_beam`)
-    its directions `phi` and starts (ox, oy), padded (pox, poy). `bearing`: each hit's
-    direction from (x, y), or per beam from the start of the beam found first (numpy's
-    arctan2, vectorised). True where every beam passing within `free_margin` of the hit
-    returned from beyond it."""
+def free_in_scan(hits, slot, beams, meta, imeta, free_margin, range_max, out):
+    """MoverTracker._on_free_space: `_hit_free` for each hit against the kept scan in `slot`,
+    into the bool array `out` (>= len(hits)); returns whether any is free.
+
+    With one pose for the scan, most hits of a fixed world are settled by the beam towards
+    them stopping at or before them. That beam is found first, for all hits in one vectorised
+    loop, from a bearing within ATAN_TOL of atan2's (`_quick_atan2`); where that cannot round
+    to another beam (nor wrap round), such a hit is settled as not free without atan2, with
+    the same distance as `_hit_free`'s. The others go through `_hit_free`. (A beam next to
+    the right one would give the same answer, as `_hit_free` looks at the beams either side
+    too: the margin keeps the quick look to what is certain all the same.)"""
     nh = hits.shape[0]
-    n = far.shape[0] - 2 * MAX_SIDE
-    out = np.zeros(nh, dtype=np.bool_)
+    n = imeta[slot, SLOT_N]
+    x, y, th = meta[slot, SLOT_X], meta[slot, SLOT_Y], meta[slot, SLOT_TH]
+    a0, res = meta[slot, SLOT_A0], meta[slot, SLOT_RES]
+    per_beam = imeta[slot, SLOT_PER_BEAM] != 0
+    far, pox, poy, phi = beams[slot, FAR], beams[slot, POX], beams[slot, POY], beams[slot, PHI, :n]
+    work = np.empty((4, nh))
+    dx, dy, v, r = work[0], work[1], work[2], work[3]
+    sure = ATAN_TOL / res
+    per_res = 1.0 / res
+    if not per_beam:
+        for i in range(nh):
+            dx[i] = hits[i, 0] - x
+            dy[i] = hits[i, 1] - y
+        for i in range(nh):  # the beam's position along the scan, r the hit's distance
+            a = _quick_atan2(dy[i], dx[i]) - th - a0
+            v[i] = (a - TWO_PI * np.floor(a * (1.0 / TWO_PI))) * per_res
+            r[i] = math.sqrt(dx[i] * dx[i] + dy[i] * dy[i])
+    turn = TWO_PI * per_res  # beams in a full turn
+    some = False
     for i in range(nh):
-        hx = hits[i, 0]
-        hy = hits[i, 1]
-        if per_beam:
-            idx = _beam_towards(bearing[i], phi, res)
-            j = min(max(idx, 0), n - 1)
-            dx = hx - ox[j]
-            dy = hy - oy[j]
-        else:
-            idx = np.int64(np.rint(_mod_two_pi(bearing[i] - th - a0) / res))
-            dx = hx - x
-            dy = hy - y
-        r = math.sqrt(dx * dx + dy * dy)
-        if not (idx >= 0 and idx < n and r + free_margin < range_max):
-            continue
-        if not far[idx + MAX_SIDE] > r + free_margin:
-            continue
-        side = np.ceil(math.atan2(free_margin, r) / res)
-        side = min(max(side, 1.0), float(MAX_SIDE))
-        free = True
-        for o in range(-MAX_SIDE, MAX_SIDE + 1):
-            if abs(o) > side:
-                continue
-            jj = idx + o + MAX_SIDE
-            if per_beam:
-                reach = math.hypot(hx - pox[jj], hy - poy[jj])
-            else:
-                reach = r
-            if not far[jj] > reach + free_margin:
-                free = False
-                break
+        if not per_beam:
+            k = np.rint(v[i])
+            if abs(v[i] - k) < 0.5 - sure and sure < v[i] < turn - sure:
+                idx = np.int64(k)
+                reach = r[i] + free_margin
+                if not (idx < n and reach < range_max and far[idx + MAX_SIDE] > reach):
+                    out[i] = False
+                    continue
+        free = _hit_free(
+            hits[i, 0], hits[i, 1], n, x, y, th, a0, res, far, per_beam, phi, pox, poy, free_margin, range_max
+        )
         out[i] = free
-    return out
+        some = some or free
+    return some
+
+
+@_jit
+def _keep_scan(slot, t, x, y, th, poses, angles, ranges, beams, meta, imeta):
+    """Writes a scan into the ring's `slot` (what tracking's _Scan made of it): its ranges
+    with no return (NaN, inf) as +inf, padded MAX_SIDE either side with -inf; with one pose
+    per beam ((S, 3), else (0, 3) and the one pose x, y, th) each beam's world direction (the
+    headings unwrapped round the middle beam's, plus its angle) and start, padded with the end
+    ones. Beams whose directions do not increase along the sweep (poses turning faster than
+    the mirror: an estimate that jumped mid-sweep) are not in order: the scan then counts as
+    taken from its middle beam's pose. The first angle and the step; its cells not made."""
+    n = ranges.shape[0]
+    far = beams[slot, FAR]
+    for i in range(MAX_SIDE):
+        far[i] = -np.inf
+        far[n + MAX_SIDE + i] = -np.inf
+    for i in range(n):
+        v = ranges[i]
+        far[MAX_SIDE + i] = v if math.isfinite(v) else np.inf
+    per_beam = poses.shape[0] == n
+    if per_beam:
+        phi = beams[slot, PHI]
+        mid = poses[n // 2, 2]
+        for i in range(n):
+            phi[i] = (poses[i, 2] - mid + PI) % TWO_PI + (mid - PI) + angles[i]
+            if i and not phi[i] > phi[i - 1]:
+                per_beam = False
+        x, y, th = poses[n // 2, 0], poses[n // 2, 1], mid
+    if per_beam:
+        pox = beams[slot, POX]
+        poy = beams[slot, POY]
+        for i in range(MAX_SIDE):
+            pox[i], poy[i] = poses[0, 0], poses[0, 1]
+            pox[n + MAX_SIDE + i], poy[n + MAX_SIDE + i] = poses[n - 1, 0], poses[n - 1, 1]
+        for i in range(n):
+            pox[MAX_SIDE + i], poy[MAX_SIDE + i] = poses[i, 0], poses[i, 1]
+    meta[slot, SLOT_T] = t
+    meta[slot, SLOT_X] = x
+    meta[slot, SLOT_Y] = y
+    meta[slot, SLOT_TH] = th
+    meta[slot, SLOT_A0] = angles[0]
+    meta[slot, SLOT_RES] = (angles[n - 1] - angles[0]) / (n - 1)
+    imeta[slot, SLOT_N] = n
+    imeta[slot, SLOT_PER_BEAM] = 1 if per_beam else 0
+    imeta[slot, SLOT_CELLS] = -1
+
+
+@_jit
+def _cell_keys(hits, cell, out):
+    """The sorted distinct keys ix * 1_000_003 + iy of the `cell`-sized cells the hits are in
+    (np.unique of floor(hits / cell) as int64), into `out`; returns how many."""
+    n = hits.shape[0]
+    for i in range(n):
+        out[i] = np.int64(np.floor(hits[i, 0] / cell)) * 1_000_003 + np.int64(np.floor(hits[i, 1] / cell))
+    out[:n].sort()
+    m = 0
+    for i in range(n):
+        if i == 0 or out[i] != out[m - 1]:
+            out[m] = out[i]
+            m += 1
+    return m
+
+
+@_jit
+def track_scan(
+    t, x, y, th, poses, angles, ranges, hits, beams, meta, imeta, cells, ring, on_free,
+    lookback, min_lookback, free_margin, range_max, near_old, gap, max_size, old_centres, gate, cand, cand_centre,
+):  # fmt: skip
+    """MoverTracker.update's work on a new scan, in one call. The older scan it is compared
+    with: the newest kept one taken at or before t - lookback, else, once the first kept one
+    is `min_lookback` old, that one. The new scan (two beams or more) kept in the next slot
+    (`_keep_scan`; the oldest of R - 1 dropped). Then, against the older scan: which hits are
+    on free space (`free_in_scan`, into `on_free`), less those near a hit of that scan
+    (`clear_near`, with its cells), and the segments that may be movers (`mover_segments`, its
+    arguments last). Returns the older scan's slot (-1: none), the new one's (-1: no scan) and
+    how many candidates it wrote; -1 candidates when a hit is on free space and the older
+    scan's cells are not made yet: `near_movers` then goes on with its hits."""
+    slots = meta.shape[0]
+    head, count = ring[0], ring[1]
+    old = -1
+    when = (t - lookback) + 1e-9
+    for k in range(count):
+        s = (head - 1 - k) % slots
+        if meta[s, SLOT_T] <= when:
+            old = s
+            break
+    first = (head - count) % slots
+    if old < 0 and count and meta[first, SLOT_T] <= (t - min_lookback) + 1e-9:
+        old = first
+    now = -1
+    if angles.shape[0] >= 2:
+        now = head
+        _keep_scan(now, t, x, y, th, poses, angles, ranges, beams, meta, imeta)
+        ring[0] = (head + 1) % slots
+        ring[1] = min(count + 1, slots - 1)
+    if old < 0:
+        return old, now, 0
+    if free_in_scan(hits, old, beams, meta, imeta, free_margin, range_max, on_free):
+        # few (none in a fixed world): the near test only when there are some
+        m = imeta[old, SLOT_CELLS]
+        if m < 0:
+            return old, now, -1
+        clear_near(hits, on_free, cells[old, :m], near_old)
+    return old, now, mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre)
+
+
+@_jit
+def near_movers(
+    hits, on_free, old, old_hits, imeta, cells, near_old, gap, max_size, old_centres, gate, cand, cand_centre
+):
+    """track_scan's end where the older scan's cells were not made yet: made from its hits
+    `old_hits` (`_cell_keys`, kept in its row of `cells`), then the near test and the
+    segments; returns how many candidates it wrote."""
+    m = _cell_keys(old_hits, near_old, cells[old])
+    imeta[old, SLOT_CELLS] = m
+    clear_near(hits, on_free, cells[old, :m], near_old)
+    return mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre)
 
 
 @_jit
@@ -625,71 +804,15 @@ def pairwise_sum(a):
 
 
 @_jit
-def padded_ranges(ranges):
-    """scan_arrays' ranges: no return (NaN, inf) as +inf, padded MAX_SIDE either side with
-    -inf."""
-    n = ranges.shape[0]
-    far = np.empty(n + 2 * MAX_SIDE)
-    for i in range(MAX_SIDE):
-        far[i] = -np.inf
-        far[n + MAX_SIDE + i] = -np.inf
-    for i in range(n):
-        v = ranges[i]
-        far[MAX_SIDE + i] = v if math.isfinite(v) else np.inf
-    return far
-
-
-@_jit
-def scan_arrays(ranges, angles, poses):
-    """tracking._Scan's arrays: the ranges with no return (NaN, inf) as +inf, padded MAX_SIDE
-    either side with -inf; with one pose per beam ((S, 3), else (0, 3)) each beam's world
-    direction (the headings unwrapped round the middle beam's, plus its angle), whether those
-    increase along the sweep, and the beams' starts padded with the end ones."""
-    n = ranges.shape[0]
-    far = padded_ranges(ranges)
-    if poses.shape[0] != n or n == 0:
-        return far, angles.copy(), False, np.empty(0), np.empty(0)
-    phi = np.empty(n)
-    mid = poses[n // 2, 2]
-    ordered = True
-    for i in range(n):
-        phi[i] = (poses[i, 2] - mid + PI) % TWO_PI + (mid - PI) + angles[i]
-        if i and not phi[i] > phi[i - 1]:
-            ordered = False
-    pox = np.empty(n + 2 * MAX_SIDE)
-    poy = np.empty(n + 2 * MAX_SIDE)
-    for i in range(MAX_SIDE):
-        pox[i], poy[i] = poses[0, 0], poses[0, 1]
-        pox[n + MAX_SIDE + i], poy[n + MAX_SIDE + i] = poses[n - 1, 0], poses[n - 1, 1]
-    for i in range(n):
-        pox[MAX_SIDE + i], poy[MAX_SIDE + i] = poses[i, 0], poses[i, 1]
-    return far, phi, ordered, pox, poy
-
-
-@_jit
-def hit_offsets(hits, x, y, out):
-    """Each hit less (x, y), into the rows of `out` (2, >= len(hits)): hits[:, 0] - x and
-    hits[:, 1] - y, the arguments of MoverTracker._bearings' np.arctan2 (numpy's, vectorised)."""
-    for i in range(hits.shape[0]):
-        out[0, i] = hits[i, 0] - x
-        out[1, i] = hits[i, 1] - y
-
-
-@_jit
-def cell_keys(hits, cell):
-    """_Scan.cells: the sorted distinct keys ix * 1_000_003 + iy of the `cell`-sized cells the
-    hits are in (np.unique of floor(hits / cell) as int64)."""
-    n = hits.shape[0]
-    keys = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        keys[i] = np.int64(np.floor(hits[i, 0] / cell)) * 1_000_003 + np.int64(np.floor(hits[i, 1] / cell))
-    keys.sort()
-    m = 0
-    for i in range(n):
-        if i == 0 or keys[i] != keys[m - 1]:
-            keys[m] = keys[i]
-            m += 1
-    return keys[:m].copy()
+def _run_sum(a):
+    """pairwise_sum, with the short runs (under 8: a plain sum from -0.0) summed here."""
+    n = a.shape[0]
+    if n < 8:
+        res = -0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    return pairwise_sum(a)
 
 
 @_jit
@@ -716,51 +839,44 @@ def clear_near(hits, on_free, cells, cell):
 
 
 @_jit
-def _run_sum(a):
-    """pairwise_sum, with the short runs (under 8: a plain sum from -0.0) summed here."""
-    n = a.shape[0]
-    if n < 8:
-        res = -0.0
-        for i in range(n):
-            res += a[i]
-        return res
-    return pairwise_sum(a)
-
-
-@_jit
 def mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre):
     """MoverTracker.update's segments along the scan (runs of consecutive hits closer than
     `gap`) that may be movers: short enough (the diagonal of the bounding box)
     <= max_size, with 2 or more hits on free space or near one of last cycle's mover
     centres `old_centres` (nearer than `gate`; the nearest by np.hypot of the differences, the
-    first of equal ones as np.argmin; none without old centres). A segment's centre is only
-    worked out when it is needed (there are old centres, or it is a candidate). Writes, for
+    first of equal ones as np.argmin; none without old centres). A segment's size and centre
+    are only worked out when they are needed (there are old centres, or it has 2 hits on free
+    space; its centre: or it is a candidate). Writes, for
     the candidates in order, (a, b, hits on free space, near, nearest) into the rows of `cand`
     (int64, (>= len(hits), 5)), with a:b the segment's hits, and their centres into
     `cand_centre`; returns how many there are."""
     n = hits.shape[0]
     m = old_centres.shape[0]
+    apart = np.empty(n, dtype=np.bool_)  # hit i further than `gap` from hit i - 1: a vectorised loop
+    for i in range(1, n):
+        dx = hits[i, 0] - hits[i - 1, 0]
+        dy = hits[i, 1] - hits[i - 1, 1]
+        apart[i] = math.sqrt(dx * dx + dy * dy) > gap
     nc = 0
     a = 0
     while a < n:
         b = a + 1
-        while b < n:
-            dx = hits[b, 0] - hits[b - 1, 0]
-            dy = hits[b, 1] - hits[b - 1, 1]
-            if math.sqrt(dx * dx + dy * dy) > gap:
-                break
+        nf = 1 if on_free[a] else 0
+        while b < n and not apart[b]:
+            if on_free[b]:
+                nf += 1
             b += 1
+        if not m and nf < 2:  # no old centres: only a segment with 2 hits on free space may be one
+            a = b
+            continue
         lo_x = hi_x = hits[a, 0]
         lo_y = hi_y = hits[a, 1]
-        nf = 1 if on_free[a] else 0
         for i in range(a + 1, b):
             hx, hy = hits[i, 0], hits[i, 1]
             lo_x = min(lo_x, hx)
             hi_x = max(hi_x, hx)
             lo_y = min(lo_y, hy)
             hi_y = max(hi_y, hy)
-            if on_free[i]:
-                nf += 1
         small = math.hypot(hi_x - lo_x, hi_y - lo_y) <= max_size
         if m or (small and nf >= 2):
             # np.add.reduceat's sum: the first, plus the pairwise sum of the rest
@@ -790,31 +906,6 @@ def mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_c
                 nc += 1
         a = b
     return nc
-
-
-@_jit
-def free_movers(
-    hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy, free_margin, range_max,
-    old_hits, cells, have_cells, near_old, gap, max_size, old_centres, gate, cand, cand_centre,
-):  # fmt: skip
-    """MoverTracker.update's look at the hits against an older scan, in one call: which are on
-    free space (`on_free_space`, its arguments first), less those near a hit of that scan
-    (`clear_near`, with the scan's `cells`; when it has none yet (not `have_cells`) and a hit
-    needs them, made from `old_hits`: `cell_keys`), then the segments that may be movers
-    (`mover_segments`, its arguments last). Returns how many candidates it wrote, the cells
-    and whether they are the scan's (known now)."""
-    on_free = on_free_space(
-        hits, bearing, x, y, th, a0, res, far, per_beam, phi, ox, oy, pox, poy, free_margin, range_max
-    )
-    for i in range(on_free.shape[0]):
-        if on_free[i]:  # few: the near test only when there are some
-            if not have_cells:
-                cells = cell_keys(old_hits, near_old)
-                have_cells = True
-            clear_near(hits, on_free, cells, near_old)
-            break
-    nc = mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre)
-    return nc, cells, have_cells
 
 
 @_jit
@@ -1525,26 +1616,24 @@ def warm_up() -> float:
     xy = np.zeros(2)
     dense_field(p, p, np.zeros(3), xy, xy, 1.0, 0.3, 0.01, 1.0, 1.0, 1.0)
     side_clearance(p, v1, 1.0, 0.25, 0.2)
-    phi = np.array([0.0, 0.1])
-    far = np.zeros(2 + 2 * MAX_SIDE)
-    pad = np.zeros(2 + 2 * MAX_SIDE)
-    beam_offsets(p, v1, phi, 0.1, phi, phi)
-    on_free_space(p, v1, 0.0, 0.0, 0.0, 0.0, 0.1, far, True, phi, phi, phi, pad, pad, 0.12, 30.0)
-    on_free_space(p, v1, 0.0, 0.0, 0.0, 0.0, 0.1, far, False, phi, phi, phi, pad, pad, 0.12, 30.0)
-    scan_arrays(phi, phi, np.zeros((2, 3)))
-    scan_arrays(phi, phi, np.zeros((0, 3)))
     ix = np.zeros(1, dtype=np.int64)
     no = np.zeros(1, dtype=np.bool_)
-    padded_ranges(phi)
-    hit_offsets(p, 0.0, 0.0, np.zeros((2, 1)))
     cand = np.zeros((1, 5), dtype=np.int64)
-    clear_near(p, no, cell_keys(p, 0.12), 0.12)
+    clear_near(p, no, ix, 0.12)
     mover_segments(p, no, 0.25, 0.8, p, 0.4, cand, p)
-    for per_beam in (True, False):
-        free_movers(
-            p, v1, 0.0, 0.0, 0.0, 0.0, 0.1, far, per_beam, phi, phi, phi, pad, pad, 0.12, 30.0,
-            p, ix, False, 0.12, 0.25, 0.8, p, 0.4, cand, p,
+    # the tracker's ring of kept scans (MoverTracker._room), two beams, a scan with one pose
+    # and one with a pose per beam (the planner passes poses as given, C-contiguous)
+    ring = np.zeros(2, dtype=np.int64)
+    beams, meta = np.zeros((3, 4, 2 + 2 * MAX_SIDE)), np.zeros((3, 6))
+    imeta, cells = np.zeros((3, 3), dtype=np.int64), np.zeros((3, 2), dtype=np.int64)
+    two, hits2, free2 = np.array([0.0, 0.1]), np.array([[1.0, 0.0], [1.0, 0.1]]), np.zeros(2, dtype=np.bool_)
+    for t, poses in ((0.0, np.zeros((0, 3))), (1.0, np.zeros((2, 3))), (2.0, np.zeros((0, 3)))):
+        track_scan(
+            t, 0.0, 0.0, 0.0, poses, two, two, hits2, beams, meta, imeta, cells, ring, free2,
+            0.8, 0.3, 0.12, 30.0, 0.12, 0.25, 0.8, p, 0.4, cand, p,
         )  # fmt: skip
+    near_movers(hits2, free2, 0, hits2, imeta, cells, 0.12, 0.25, 0.8, p, 0.4, cand, p)
+    free_in_scan(p, 0, beams, meta, imeta, 0.12, 30.0, no)
     any_in(no, ix, ix)
     moved_on(p, ix, ix, p, 0.1)
     tracked_arrays(p, ix, ix, p, no, p, ix, ix, p, v1)
