@@ -363,3 +363,14 @@ def test_sensor_poses_in_both_frames():
     with pytest.raises(ValueError, match="no odometry frame"):
         replace(obs, odom=None).odom_sensor_poses()
     assert replace(obs, odom=None).to_odom() is None
+
+
+def test_the_points_go_to_the_kernels_as_they_are_only_when_they_can():
+    from curlnav.planners.curlnav import _points
+
+    a = np.zeros((3, 2))
+    assert _points(a) is a
+    for other in (np.zeros((3, 2), dtype=">f8"), np.zeros((3, 2), dtype=np.float32), np.zeros((3, 3))[:, :2]):
+        got = _points(other)
+        assert got is not other and got.dtype == np.float64 and got.flags.c_contiguous and got.shape == (3, 2)
+    assert _points([1.0, 2.0]).shape == (1, 2) and _points(np.empty(0)).shape == (0, 2)

@@ -109,12 +109,12 @@ class CurlnavSettings:
 
 
 _NONE = np.empty(0)  # an absent array, for the kernels (writable: a read-only one is another type)
-_FLOAT = np.dtype(float)
+_FLOAT = np.dtype(float)  # (native float64: another byte order is converted)
 
 
 def _points(a) -> np.ndarray:
     """`a` as the kernels take points: a C-contiguous float (N, 2) array (itself if it is one)."""
-    if type(a) is np.ndarray and a.dtype is _FLOAT and a.ndim == 2 and a.flags.c_contiguous:
+    if type(a) is np.ndarray and a.ndim == 2 and a.dtype == _FLOAT and a.flags.c_contiguous:
         return a
     return np.ascontiguousarray(a, dtype=float).reshape(-1, 2)
 
