@@ -1578,6 +1578,265 @@ def safe_command(cand, free, narrow, use_narrow, phi_field, last_phi, phi_goal, 
     return 0, phi, squeezed, v_try, w_try, m, turn_dir, left / peak, right / peak
 
 
+# -- LocalMap's route search (RouteSearch) ------------------------------------------------------
+
+
+@_inline
+def _product_error(x, y):
+    """The rounding error of x * y (x * y - fl(x * y), exact: Veltkamp's split, Dekker's
+    product)."""
+    z = x * y
+    split = 134217729.0  # 2**27 + 1
+    a = split * x
+    xh = a - (a - x)
+    xl = x - xh
+    b = split * y
+    yh = b - (b - y)
+    yl = y - yh
+    return ((xh * yh - z) + xh * yl + xl * yh) + xl * yl
+
+
+@_jit
+def py_hypot(x, y):
+    """Python's math.hypot(x, y) bit for bit (CPython's vector_norm: the squares summed
+    without loss on the scale of the larger leg, the root corrected once), which is not the C
+    library's hypot (numba's math.hypot, numpy's np.hypot): they differ in the last bit for
+    some values, and A*'s order of ties follows those bits."""
+    x = abs(x)
+    y = abs(y)
+    top = x if x > y else y
+    if math.isinf(top):
+        return top
+    if math.isnan(x) or math.isnan(y):
+        return math.nan
+    if top == 0.0:
+        return top
+    factor = 1.0
+    if math.frexp(top)[1] < -1023:  # subnormal legs: on the scale of the smallest normal number
+        factor = 2.2250738585072014e-308
+        x, y, top = x / factor, y / factor, top / factor
+    scale = math.ldexp(1.0, -math.frexp(top)[1])
+    csum, frac1, frac2 = 1.0, 0.0, 0.0
+    for v in (x * scale, y * scale):
+        hi = v * v
+        frac1 += _product_error(v, v)
+        s = csum + hi
+        frac2 += hi - (s - csum)
+        csum = s
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi = -h * h
+    frac1 += _product_error(-h, h)
+    s = csum + hi
+    frac2 += hi - (s - csum)
+    csum = s
+    h += (csum - 1.0 + (frac1 + frac2)) / (2.0 * h)
+    return factor * (h / scale)
+
+
+@_inline
+def _before(heap, a, b):
+    """Heap entry a before b: (f, g, cell) compared as heapq compares the tuples."""
+    if heap[a, 0] != heap[b, 0]:
+        return heap[a, 0] < heap[b, 0]
+    if heap[a, 1] != heap[b, 1]:
+        return heap[a, 1] < heap[b, 1]
+    return heap[a, 2] < heap[b, 2]
+
+
+@_inline
+def _swap(heap, a, b):
+    for q in range(3):
+        v = heap[a, q]
+        heap[a, q] = heap[b, q]
+        heap[b, q] = v
+
+
+@_jit
+def _heap_push(heap, size, f, g, cell):
+    """heapq.heappush of (f, g, cell) on the binary heap heap[:size] (rows f, g, cell); grows
+    the array when full. Returns the heap (the same array or a larger copy)."""
+    if size == heap.shape[0]:
+        bigger = np.empty((2 * size, 3))
+        bigger[:size] = heap
+        heap = bigger
+    heap[size, 0] = f
+    heap[size, 1] = g
+    heap[size, 2] = cell
+    q = size
+    while q > 0:
+        parent = (q - 1) >> 1
+        if not _before(heap, q, parent):
+            break
+        _swap(heap, q, parent)
+        q = parent
+    return heap
+
+
+@_jit
+def _heap_pop(heap, size):
+    """heapq.heappop of the heap heap[:size] (size > 0): the first entry moves to the row
+    `size - 1`, the rest is a heap again."""
+    last = size - 1
+    _swap(heap, 0, last)
+    q = 0
+    while True:
+        child = 2 * q + 1
+        if child >= last:
+            break
+        if child + 1 < last and _before(heap, child + 1, child):
+            child += 1
+        if not _before(heap, child, q):
+            break
+        _swap(heap, q, child)
+        q = child
+
+
+ROUTE_EXIT = -2  # RouteSearch.EXIT: the goal beyond the window, one straight step from any edge cell
+
+
+@_jit
+def route_start(closed, si, sj, ox, oy, c, gx, gy):
+    """RouteSearch.__init__'s state for the n x n window `closed` and the robot's cell (si, sj)
+    (inside it): the cells numbered on the window with a border of closed cells round it,
+    k = (i + 1) w + (j + 1), w = n + 2; closed (w * w, uint8; the robot's own cell open),
+    best (the shortest way found to each cell, inf), came (the cell it came from, -1), the
+    heuristic's legs hx[i] = ox + i c - gx and hy[j] = oy + j c - gy, the heap (rows f, g,
+    cell) holding the start (h, 0, start), and ints = (heap size, the exit's cell, cells opened)
+    and exit_best = [inf] (the exit's best way). Replaces the padded bool array's tolist, the
+    lists [inf] * w * w, [-1] * w * w and the Python heap list."""
+    n = closed.shape[0]
+    w = n + 2
+    padded = np.ones(w * w, dtype=np.uint8)
+    for i in range(n):
+        for j in range(n):
+            padded[(i + 1) * w + j + 1] = 1 if closed[i, j] else 0
+    start = (si + 1) * w + sj + 1
+    padded[start] = 0
+    best = np.full(w * w, np.inf)
+    came = np.full(w * w, -1, dtype=np.int64)
+    best[start] = 0.0
+    hx = np.empty(n)
+    hy = np.empty(n)
+    for i in range(n):
+        hx[i] = ox + i * c - gx
+        hy[i] = oy + i * c - gy
+    heap = np.empty((1024, 3))
+    heap[0, 0] = py_hypot(hx[si], hy[sj])
+    heap[0, 1] = 0.0
+    heap[0, 2] = start
+    ints = np.zeros(3, dtype=np.int64)
+    ints[0] = 1
+    ints[1] = -1
+    exit_best = np.full(1, np.inf)
+    return padded, best, came, hx, hy, heap, ints, exit_best
+
+
+@_jit
+def route_advance(budget, closed, best, came, heap, ints, exit_best, hx, hy, goal_cell, exits, c):
+    """RouteSearch.advance's loop: A* from the heap (rows f, g, cell; ints[0] of them) over the
+    w x w cells, opening at most `budget` cells (ints[2] counts them all), with the 8 steps of
+    length c or c sqrt(2) (no diagonal between two closed side cells), and, when `exits`, an
+    edge cell's straight way (Python's hypot) to a goal beyond the window as the cell
+    ROUTE_EXIT (exit_best[0] and ints[1] its best way and cell). Returns (status, end, heap):
+    status 0 when the budget ran out, 1 when the search reached `end` (goal_cell or
+    ROUTE_EXIT), 2 when the heap ran empty (no route); heap the heap array (grown or not)."""
+    n = hx.shape[0]
+    w = n + 2
+    d = c * math.sqrt(2.0)  # SQRT2 * c's bits: math.sqrt is correctly rounded
+    size = ints[0]
+    opened = 0
+    status = 2
+    end = -1
+    while size > 0:
+        if opened >= budget:
+            status = 0
+            break
+        _heap_pop(heap, size)
+        size -= 1
+        g = heap[size, 1]
+        k = np.int64(heap[size, 2])
+        if k == ROUTE_EXIT or k == goal_cell:
+            status = 1
+            end = k
+            break
+        if g > best[k]:
+            continue
+        opened += 1
+        i = k // w
+        j = k - i * w
+        if exits and (i == 1 or i == n or j == 1 or j == n):
+            ge = g + py_hypot(hx[i - 1], hy[j - 1])
+            if ge < exit_best[0]:
+                exit_best[0] = ge
+                ints[1] = k
+                heap = _heap_push(heap, size, ge, ge, ROUTE_EXIT)
+                size += 1
+        for s in range(8):
+            if s == 0:
+                dk, step, side_a, side_b = w, c, 0, 0
+            elif s == 1:
+                dk, step, side_a, side_b = -w, c, 0, 0
+            elif s == 2:
+                dk, step, side_a, side_b = 1, c, 0, 0
+            elif s == 3:
+                dk, step, side_a, side_b = -1, c, 0, 0
+            elif s == 4:
+                dk, step, side_a, side_b = w + 1, d, w, 1
+            elif s == 5:
+                dk, step, side_a, side_b = w - 1, d, w, -1
+            elif s == 6:
+                dk, step, side_a, side_b = -w + 1, d, -w, 1
+            else:
+                dk, step, side_a, side_b = -w - 1, d, -w, -1
+            m = k + dk
+            if closed[m] or (side_a != 0 and (closed[k + side_a] or closed[k + side_b])):
+                continue  # no corner cutting between two closed cells
+            ng = g + step
+            if ng < best[m]:
+                best[m] = ng
+                came[m] = k
+                a = m // w
+                b = m - a * w
+                heap = _heap_push(heap, size, ng + py_hypot(hx[a - 1], hy[b - 1]), ng, m)
+                size += 1
+    ints[0] = size
+    ints[2] += opened
+    return status, end, heap
+
+
+@_jit
+def route_waypoint(came, end, w, c, ahead, o0, o1):
+    """RouteSearch._waypoint: the centre (world frame, the window's first cell at (o0, o1)) of
+    the cell `ahead` metres along the way that `came` leads back from `end` to the start (the
+    way's length summed cell step by cell step, c * Python's hypot of the step)."""
+    count = 0
+    k = end
+    while k != -1:
+        count += 1
+        k = came[k]
+    path = np.empty(count, dtype=np.int64)
+    k = end
+    for q in range(count - 1, -1, -1):  # from the robot's cell on
+        path[q] = k
+        k = came[k]
+    length = 0.0
+    k = path[0]
+    for q in range(1, count):
+        m = path[q]
+        i0 = k // w
+        i1 = m // w
+        length += c * py_hypot(np.float64(i1 - i0), np.float64((m - i1 * w) - (k - i0 * w)))
+        k = m
+        if length >= ahead:
+            break
+    i = k // w
+    j = k - i * w
+    out = np.empty(2)
+    out[0] = (i - 1 + o0 + 0.5) * c
+    out[1] = (j - 1 + o1 + 0.5) * c
+    return out
+
+
 _ready_s: float | None = None  # how long this process's warm_up took, once it has run
 
 
@@ -1643,6 +1902,12 @@ def warm_up() -> float:
     window_points(p, 20.0, 0, 0, 4)
     off = np.zeros((1, 2), dtype=np.int64)
     closed_cells(p, off, 2, 4, 0, 0, 0.05, 0.04, off, off)
+    # the route search (RouteSearch) on a 2 x 2 window, the goal beyond it and inside it
+    for goal_cell, exits in ((-1, True), (5, False)):
+        rs = route_start(np.zeros((2, 2), dtype=np.bool_), 0, 0, 0.025, 0.025, 0.05, 1.0, 1.0)
+        status, end, heap = route_advance(1 << 62, rs[0], rs[1], rs[2], rs[5], rs[6], rs[7], rs[3], rs[4], goal_cell,
+                                          exits, 0.05)  # fmt: skip
+        route_waypoint(rs[2], 5, 4, 0.05, 1.2, 0, 0)
     mem = np.zeros((1, 4))
     remember_cells(p, 0.0, mem, 0.0, 0.0, 4.0, 3.0, 0.04)
     local_view(p, 0.0, mem, 4.0, 3.0, 0.04, p, p, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, geo, 0.25, 4.0, np.ones(4), grid)

@@ -18,7 +18,6 @@ map does not know. The search is A*, bounded by the window's size.
 
 from __future__ import annotations
 
-import heapq
 import math
 from collections import deque
 
@@ -133,115 +132,58 @@ class RouteSearch:
 
     The cells are numbered on the window with a border of closed cells round it, (i + 1) (n + 2)
     + (j + 1): a step never leaves the grid, and the numbers keep the (i, j) order (ties in the
-    queue go the same way)."""
+    queue go the same way). The search's state lives in arrays (closed cells, best ways, the
+    cells they came from, the queue as a binary heap of (f, g, cell) in heapq's order) that the
+    compiled loop of kernels.route_advance works on; the heuristic is Python's math.hypot, bit
+    for bit (kernels.py_hypot), so that ties break as they would in plain Python."""
 
-    EXIT = -2  # the goal beyond the window, one straight step from any edge cell
+    EXIT = kernels.ROUTE_EXIT  # the goal beyond the window, one straight step from any edge cell
+    NO_LIMIT = 1 << 62  # a budget of math.inf: no limit
 
     def __init__(self, lmap: LocalMap, closed: np.ndarray, pose, goal, ahead: float):
         n, c = lmap.size, lmap.cell
-        self.map, self.n, self.c, self.ahead = lmap, n, c, ahead
+        self.map, self.n, self.c, self.ahead = lmap, n, c, float(ahead)
+        self.o0, self.o1 = int(lmap.origin[0]), int(lmap.origin[1])
         self.origin = lmap.origin.copy()
         self.gx, self.gy = float(goal[0]), float(goal[1])
-        si, sj = (int(v) for v in np.floor(np.asarray(pose[:2], dtype=float) / c) - self.origin)
+        si, sj = math.floor(float(pose[0]) / c) - self.o0, math.floor(float(pose[1]) / c) - self.o1
         self.result: tuple[bool, np.ndarray | None] | None = None
-        self.opened = 0  # cells opened so far
         if not (0 <= si < n and 0 <= sj < n):
+            self.ints = np.zeros(3, dtype=np.int64)  # nothing opened
             self.result = (True, None)
             return
         w = self.w = n + 2
-        padded = np.ones((w, w), dtype=bool)
-        padded[1:-1, 1:-1] = closed
-        self.closed = padded.ravel().tolist()
-        self.ox, self.oy = (self.origin[0] + 0.5) * c, (self.origin[1] + 0.5) * c
-        # A*'s heuristic, the straight line to the goal, from its two legs per row and column
-        self.hx = [self.ox + i * c - self.gx for i in range(n)]
-        self.hy = [self.oy + j * c - self.gy for j in range(n)]
-        gi, gj = math.floor(self.gx / c) - self.origin[0], math.floor(self.gy / c) - self.origin[1]
+        self.ox, self.oy = (self.o0 + 0.5) * c, (self.o1 + 0.5) * c
+        gi, gj = math.floor(self.gx / c) - self.o0, math.floor(self.gy / c) - self.o1
         self.goal_inside = 0 <= gi < n and 0 <= gj < n
         self.goal_cell = (gi + 1) * w + gj + 1 if self.goal_inside else -1
-        # the cells on the window's edge (an exit towards a goal beyond it)
-        edge = np.zeros((w, w), dtype=bool)
-        edge[1:-1, 1:-1] = True
-        edge[2:-2, 2:-2] = False
-        self.edge = edge.ravel().tolist()
-        start = (si + 1) * w + sj + 1
-        # The robot's own cell may be closed (it stands close to something): start from it
-        # all the same, it is where the robot is.
-        self.closed[start] = False
-        self.best = [math.inf] * (w * w)
-        self.came = [-1] * (w * w)
-        self.best[start] = 0.0
-        self.exit_best, self.exit_came = math.inf, -1
-        self.frontier = [(self._h(si, sj), 0.0, start)]
-        d = c * SQRT2
-        # (step in the numbering, its length, the two side cells a diagonal must not cut between)
-        self.steps = [
-            (w, c, 0, 0),
-            (-w, c, 0, 0),
-            (1, c, 0, 0),
-            (-1, c, 0, 0),
-            (w + 1, d, w, 1),
-            (w - 1, d, w, -1),
-            (-w + 1, d, -w, 1),
-            (-w - 1, d, -w, -1),
-        ]
+        # The robot's own cell may be closed (it stands close to something): the search starts
+        # from it all the same, it is where the robot is. A*'s heuristic, the straight line to
+        # the goal, from its two legs per row (hx) and column (hy).
+        (self.closed, self.best, self.came, self.hx, self.hy, self.heap, self.ints, self.exit_best) = (
+            kernels.route_start(closed, si, sj, self.ox, self.oy, c, self.gx, self.gy)
+        )
 
-    def _h(self, i: int, j: int) -> float:  # A*'s heuristic: the straight line to the goal
-        return math.hypot(self.hx[i], self.hy[j])
+    @property
+    def opened(self) -> int:
+        """Cells opened so far."""
+        return int(self.ints[2])
 
     def advance(self, budget: float) -> tuple[bool, np.ndarray | None]:
         if self.result is not None:
             return self.result
-        w, closed, best, came, frontier = self.w, self.closed, self.best, self.came, self.frontier
-        hx, hy, edge, steps = self.hx, self.hy, self.edge, self.steps
-        hypot, push, pop = math.hypot, heapq.heappush, heapq.heappop
-        EXIT, goal_cell, exits = self.EXIT, self.goal_cell, not self.goal_inside
-        opened = 0
-        while frontier:
-            if opened >= budget:
-                self.opened += opened
-                return False, None
-            f, g, k = pop(frontier)
-            if k == EXIT or k == goal_cell:
-                self.opened += opened
-                self.result = (True, self._waypoint(k))
-                return self.result
-            if g > best[k]:
-                continue
-            opened += 1
-            if exits and edge[k]:
-                i, j = divmod(k, w)
-                ge = g + hypot(hx[i - 1], hy[j - 1])
-                if ge < self.exit_best:
-                    self.exit_best, self.exit_came = ge, k
-                    push(frontier, (ge, ge, EXIT))
-            for dk, step, side_a, side_b in steps:
-                m = k + dk
-                if closed[m] or (side_a and (closed[k + side_a] or closed[k + side_b])):
-                    continue  # no corner cutting between two closed cells
-                ng = g + step
-                if ng < best[m]:
-                    best[m], came[m] = ng, k
-                    a, b = divmod(m, w)
-                    push(frontier, (ng + hypot(hx[a - 1], hy[b - 1]), ng, m))
-        self.opened += opened
-        self.result = (True, None)
+        limit = math.ceil(budget) if budget < self.NO_LIMIT else self.NO_LIMIT
+        status, end, self.heap = kernels.route_advance(
+            limit, self.closed, self.best, self.came, self.heap, self.ints, self.exit_best,
+            self.hx, self.hy, self.goal_cell, not self.goal_inside, self.c,
+        )  # fmt: skip
+        if status == 0:
+            return False, None
+        self.result = (True, self._waypoint(end) if status == 1 else None)
         return self.result
 
     def _waypoint(self, end: int) -> np.ndarray:
-        w, c, came = self.w, self.c, self.came
-        path = []
-        k = self.exit_came if end == self.EXIT else end
-        while k != -1:
-            path.append(k)
-            k = came[k]
-        path.reverse()  # from the robot's cell on
-        length, k = 0.0, path[0]
-        for m in path[1:]:
-            (i0, j0), (i1, j1) = divmod(k, w), divmod(m, w)
-            length += c * math.hypot(i1 - i0, j1 - j0)
-            k = m
-            if length >= self.ahead:
-                break
-        i, j = divmod(k, w)
-        return (np.stack([i - 1, j - 1], axis=-1) + self.origin + 0.5) * c
+        """The centre of the cell `ahead` metres along the way found to `end` (the goal's cell,
+        or EXIT: the edge cell the exit came from)."""
+        k = int(self.ints[1]) if end == self.EXIT else end
+        return kernels.route_waypoint(self.came, k, self.w, self.c, self.ahead, self.o0, self.o1)
