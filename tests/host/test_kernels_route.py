@@ -135,6 +135,10 @@ def run_both(lmap, closed, pose, goal, ahead, budgets):
         calls += 1
         assert d1 == d2 and fast.opened == slow.opened, (calls, budget)
         assert same_bits(w1, w2), (w1, w2)
+        if slow.result is None or not d1:  # the same queue (its f's bit for bit), ways and cells
+            size = int(fast.ints[0])
+            assert sorted(map(tuple, fast.heap[:size].tolist())) == sorted(slow.frontier)
+            assert fast.best.tolist() == slow.best and fast.came.tolist() == slow.came
         if d1:
             # once ended, the answer stays
             d3, w3 = fast.advance(budget)
