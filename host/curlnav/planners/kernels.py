@@ -217,27 +217,32 @@ def _runs(pts, r, phi0, hw, r_close, r_far, cos_k, sin_k, k0, count, group, whic
 
 
 @_inline
+def _lower_point(free, x, y, k, c, hw, front, half_length, cos_k, sin_k):
+    """Lowers `free` by the point (x, y) with the run of c headings from k (`_runs`): along -
+    front on each heading of the run, or on each heading whose corridor (hw) the point is
+    beside or ahead of (c == PLAIN). (min(f, d) as a select: no branch to mispredict.)"""
+    if c == PLAIN:
+        _plain_corridors(free, x, y, cos_k, sin_k, hw, front, half_length)
+        return
+    end = min(k + c, cos_k.shape[0])
+    for j in range(k, end):
+        d = x * cos_k[j] + y * sin_k[j] - front
+        f = free[j]
+        free[j] = d if d < f else f
+    for j in range(k + c - end):  # the run wrapping round the grid's end
+        d = x * cos_k[j] + y * sin_k[j] - front
+        f = free[j]
+        free[j] = d if d < f else f
+
+
+@_inline
 def _lower(free, pts, k0, count, group, which, hw, front, half_length, cos_k, sin_k):
-    """Lowers `free` by the runs (`_runs`) of the points with group[i] == which: along - front
-    on each heading of the run, or on each heading whose corridor (hw) the point is beside or
-    ahead of (PLAIN); then not below 0."""
-    n = cos_k.shape[0]
+    """Lowers `free` by the runs (`_runs`) of the points with group[i] == which
+    (`_lower_point`); then not below 0."""
     for i in range(pts.shape[0]):
-        if group[i] != which:
-            continue
-        x = pts[i, 0]
-        y = pts[i, 1]
-        c = count[i]
-        if c == PLAIN:
-            _plain_corridors(free, x, y, cos_k, sin_k, hw, front, half_length)
-            continue
-        k = k0[i]
-        end = min(k + c, n)
-        for j in range(k, end):
-            free[j] = min(free[j], x * cos_k[j] + y * sin_k[j] - front)
-        for j in range(k + c - end):  # the run wrapping round the grid's end
-            free[j] = min(free[j], x * cos_k[j] + y * sin_k[j] - front)
-    for k in range(n):
+        if group[i] == which:
+            _lower_point(free, pts[i, 0], pts[i, 1], k0[i], count[i], hw, front, half_length, cos_k, sin_k)
+    for k in range(cos_k.shape[0]):
         if free[k] < 0.0:
             free[k] = 0.0
 
@@ -1294,22 +1299,7 @@ def local_view(hits, now, mem, memory_time, radius, cell, movers, velocities, x,
     free = np.full(nk, reach)
     if exact:
         for i in range(n):
-            px = local[i, 0]
-            py = local[i, 1]
-            cnt = count[i]
-            if cnt == PLAIN:
-                _plain_corridors(free, px, py, cos_k, sin_k, hw, front, half_length)
-                continue
-            k = k0[i]
-            end = min(k + cnt, nk)
-            for j in range(k, end):  # (min(f, d) as a select: no branch to mispredict)
-                d = px * cos_k[j] + py * sin_k[j] - front
-                f = free[j]
-                free[j] = d if d < f else f
-            for j in range(k + cnt - end):  # the run wrapping round the grid's end
-                d = px * cos_k[j] + py * sin_k[j] - front
-                f = free[j]
-                free[j] = d if d < f else f
+            _lower_point(free, local[i, 0], local[i, 1], k0[i], count[i], hw, front, half_length, cos_k, sin_k)
         for k in range(nk):
             if free[k] < 0.0:
                 free[k] = 0.0
