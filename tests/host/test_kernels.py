@@ -192,13 +192,17 @@ def test_on_free_space_matches_the_brute_force(per_beam, seed):
 @given(points(200, st.floats(-1.0, 1.0)), st.integers(-3, 3), st.integers(-3, 3))
 def test_window_points_keeps_the_first_per_cell(pts, i0, j0):
     side, scale = 16, 8.0
-    got = K.window_points(pts, scale, i0, j0, side)
+    scratch = np.full(side * side, -1, dtype=np.int32)
+    got, got_ij = K.window_points(pts, scale, i0, j0, side, scratch)
     ij = np.floor(pts * scale).astype(np.int64) - (i0, j0)
     ok = ((ij >= 0) & (ij < side)).all(axis=1)
     key = ij[:, 0] * side + ij[:, 1]
     idx = np.flatnonzero(ok)
     _, first = np.unique(key[idx], return_index=True)  # np.unique: the first of each, keys in order
-    np.testing.assert_array_equal(got, idx[first])
+    np.testing.assert_array_equal(got, pts[idx[first]])
+    np.testing.assert_array_equal(got_ij, ij[idx[first]])
+    assert got.shape == (len(first), 2) and got_ij.dtype == np.int64
+    assert (scratch == -1).all()  # the scratch is left as it was found
 
 
 @FAST

@@ -1067,11 +1067,12 @@ def shift_tracked(fixed, moving, predicted, coasted, velocities, moving_v, coast
 
 
 @_jit
-def window_points(pts, scale, i0, j0, side):
+def window_points(pts, scale, i0, j0, side, first):
     """LocalMap._window: of the points (newest first), the first in each of the side x side
-    fine cells (floor(p * scale) - (i0, j0)) of the window, in the cells' order. Returns the
-    points' indices."""
-    first = np.full(side * side, -1, dtype=np.int64)
+    fine cells (floor(p * scale) - (i0, j0)) of the window, in the cells' order, and their fine
+    cells (replaces pts[indices] and np.floor(points * scale).astype(np.int64) - (i0, j0)).
+    `first` is the caller's side * side scratch of -1's (int32), left as it was found. Returns
+    (points, fine_ij)."""
     for p in range(pts.shape[0] - 1, -1, -1):  # the newest (lowest index) writes last
         i = np.int64(np.floor(pts[p, 0] * scale)) - i0
         j = np.int64(np.floor(pts[p, 1] * scale)) - j0
@@ -1081,13 +1082,19 @@ def window_points(pts, scale, i0, j0, side):
     for c in range(side * side):
         if first[c] >= 0:
             count += 1
-    out = np.empty(count, dtype=np.int64)
+    points = np.empty((count, 2))
+    fine_ij = np.empty((count, 2), dtype=np.int64)
     q = 0
     for c in range(side * side):
-        if first[c] >= 0:
-            out[q] = first[c]
+        p = first[c]
+        if p >= 0:
+            first[c] = -1
+            points[q, 0] = pts[p, 0]
+            points[q, 1] = pts[p, 1]
+            fine_ij[q, 0] = c // side
+            fine_ij[q, 1] = c % side
             q += 1
-    return out
+    return points, fine_ij
 
 
 @_jit
@@ -1889,7 +1896,7 @@ def warm_up() -> float:
     around_robot(p, p, p, 0.0, 0.0, 1.0, 0.0, 0.5, 0.5)
     shift_points(p, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, True)
     shift_tracked(p, p, p, p, p, p, p, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
-    window_points(p, 20.0, 0, 0, 4)
+    window_points(p, 20.0, 0, 0, 4, np.full(16, -1, dtype=np.int32))
     off = np.zeros((1, 2), dtype=np.int64)
     closed_cells(p, off, 2, 4, 0, 0, 0.05, 0.04, off, off)
     # the route search (RouteSearch) on a 2 x 2 window, the goal beyond it and inside it

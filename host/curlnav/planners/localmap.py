@@ -53,6 +53,8 @@ class LocalMap:
         worst = np.hypot(np.abs(ox) + 0.5, np.abs(oy) + 0.5) * cell
         inner = keep & (worst < self.reach - 1e-9)
         self._inner_offsets = np.ascontiguousarray(np.column_stack([ox[inner], oy[inner]]), dtype=np.int64)
+        # window_points' scratch: per fine cell of the window, its newest point (-1: none)
+        self._first = np.full((self.fine * self.size) ** 2, -1, dtype=np.int32)
         self._ring = np.ascontiguousarray(np.column_stack([ox[keep & ~inner], oy[keep & ~inner]]), dtype=np.int64)
         self.reset()
 
@@ -83,10 +85,7 @@ class LocalMap:
         f = self.fine
         # The first (newest) point of each fine cell of the window, the cells in key order.
         i0, j0 = (int(v) for v in f * self.origin)
-        first = kernels.window_points(pts, f / c, i0, j0, f * n)
-        self.points = pts[first]
-        self.fine_ij = np.floor(self.points * (f / c)).astype(np.int64)
-        self.fine_ij -= f * self.origin
+        self.points, self.fine_ij = kernels.window_points(pts, f / c, i0, j0, f * n, self._first)
 
     def centre(self, i, j) -> np.ndarray:
         return (np.stack([i, j], axis=-1) + self.origin + 0.5) * self.cell
