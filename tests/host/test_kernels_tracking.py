@@ -651,7 +651,7 @@ def test_the_older_scan_is_the_newest_at_lookback_and_the_ring_wraps(start):
             tracker.update(t, pose, angles if with_scan else angles[:0], ranges, hits + rng.normal(0, 0.01, 2), 5.6)
         finally:
             K.track_scan = real
-        slot, now, _ = seen[0]
+        slot, now, _ = seen[-1]  # (the first cycle: after one call that finds no room)
         assert (slot < 0) == (old is None), k
         if old is not None:
             assert tracker._meta[slot, K.SLOT_T] == old
@@ -732,7 +732,7 @@ def test_an_older_scans_cells_are_made_once(monkeypatch):
     fast, ref = MoverTracker(), NumpyTracker()
     made: list[int] = []
     real = K.near_movers
-    monkeypatch.setattr(K, "near_movers", lambda *a: made.append(a[2]) or real(*a))
+    monkeypatch.setattr(K, "near_movers", lambda *a: made.append(a[1]) or real(*a))  # the older slot
     cycles = list(_drive(nav, False, steps=60, dt=0.1, seed=3))
     for k, (t, pose, angles, ranges, hits, range_max) in enumerate(cycles):
         for dt in (0.0, 0.05):  # the same scan seen by two cycles; only the first keeps it

@@ -220,17 +220,18 @@ class CurlnavPlanner:
         n_tracked = 0  # the movers' hits seen now or coasted (their first rows), with velocities
         if self.tracker is not None:  # remember what does not move; see movers and their way
             odom = obs.odom
-            if odom is None:
-                tracked = self.tracker.update(t, obs.sensor_poses(), obs.angles, obs.ranges, hits, obs.range_max)
+            if odom is None:  # the beams from the LIDAR on the robot at `pose`, or from each one's pose
+                at = pose if obs.beam_poses is None else obs.sensor_poses()
+                tracked = self.tracker.update(t, at, obs.angles, obs.ranges, hits, obs.range_max, obs.sensor)
             else:  # on a robot: the scans compared in its odometry frame; what it finds, back in the world frame
                 shift = Shift.between(pose, odom.pose)
-                beams = obs.odom_sensor_poses()
-                tracked = self.tracker.update(t, beams, obs.angles, obs.ranges, odom.hits, obs.range_max)
+                at = odom.pose if odom.beam_poses is None else obs.odom_sensor_poses()
+                tracked = self.tracker.update(t, at, obs.angles, obs.ranges, odom.hits, obs.range_max, obs.sensor)
                 tracked = tracked.shifted(shift.inverse())
-            movers = around_robot(tracked, pose, self.robot.length / 2, self.robot.width / 2)
             hits = tracked.fixed
             n_tracked = len(tracked.moving) + len(tracked.coasted)
-            if n_tracked:
+            if n_tracked:  # (and predictions: there are none without these)
+                movers = around_robot(tracked, pose, self.robot.length / 2, self.robot.width / 2)
                 moving_vel, coasted_vel = tracked.moving_velocity, tracked.coasted_velocity
         # The memory, then the recent hits in the robot frame and their ranges; the movers' hits
         # and velocities there too, for the roll-out's moments; the speed along the heading.

@@ -462,7 +462,7 @@ def dense_field(hard, soft, pose, velocity, goal, rotation, half_w, t0, h0, s0, 
 # The kernels handed an observation's arrays as they come: compiled (by warm_up) for the types
 # the planner passes and locked to them, so that a call with others raises TypeError at once
 # instead of compiling in a control cycle (the caller then converts its inputs).
-_LOCKED = (dense_field,)
+_LOCKED: tuple = (dense_field,)
 
 
 @_jit
@@ -516,14 +516,14 @@ def _mod_two_pi(v):
     return v % TWO_PI
 
 
-# The mover tracker keeps its scans in a ring of arrays (MoverTracker.__init__ makes them, row
-# `slot` for one scan): `beams` (R, 4, W) the scan's ranges with no return as +inf, padded
+# The mover tracker keeps its scans in a ring of arrays (views into its state, `tracker_views`;
+# row `slot` for one scan): `beams` (R, 4, W) the scan's ranges with no return as +inf, padded
 # MAX_SIDE either side with -inf (FAR), its beams' starts padded with the end ones (POX, POY)
 # and their world directions (PHI, the first n); `meta` (R, 6) float and `imeta` (R, 3) int
 # its numbers; `cells` (R, H) the sorted keys of the cells its hits are in (made from them,
-# kept by MoverTracker, when a later cycle first needs them: `near_movers`); `ring` (2,) the
-# next slot and how many scans are kept (at most R - 1: the slot written next is never one
-# looked through).
+# kept by MoverTracker, when a later cycle first needs them: `near_movers`); the ring's next
+# slot and how many scans are kept (at most R - 1: the slot written next is never one looked
+# through) are the state's I_HEAD_SLOT and I_COUNT.
 FAR, POX, POY, PHI = 0, 1, 2, 3  # rows of beams[slot]
 SLOT_T, SLOT_X, SLOT_Y, SLOT_TH, SLOT_A0, SLOT_RES = 0, 1, 2, 3, 4, 5  # columns of meta
 SLOT_N, SLOT_PER_BEAM, SLOT_CELLS = 0, 1, 2  # columns of imeta (cells: -1 not made yet)
@@ -578,17 +578,56 @@ def _hit_free(hx, hy, n, x, y, th, a0, res, far, per_beam, phi, pox, poy, free_m
         return False
     if not far[idx + MAX_SIDE] > r + free_margin:
         return False
-    side = np.ceil(math.atan2(free_margin, r) / res)
-    side = min(max(side, 1.0), float(MAX_SIDE))
+    if not per_beam:
+        return _beside_free(far, idx, r, free_margin, res)
+    side = _side_beams(r, free_margin, res)
     for o in range(-MAX_SIDE, MAX_SIDE + 1):
         if abs(o) > side:
             continue
         jj = idx + o + MAX_SIDE
-        if per_beam:
-            reach = math.hypot(hx - pox[jj], hy - poy[jj])
-        else:
-            reach = r
-        if not far[jj] > reach + free_margin:
+        if not far[jj] > math.hypot(hx - pox[jj], hy - poy[jj]) + free_margin:
+            return False
+    return True
+
+
+@_inline
+def _side_beams(r, free_margin, res):
+    """How many beams either side of the one towards a point r away pass within free_margin
+    of it: ceil(atan2(free_margin, r) / res), at least 1, at most MAX_SIDE (a float). From
+    `_quick_atan2` where its error (under ATAN_TOL) cannot change the ceiling (the same
+    number), else from math.atan2."""
+    q = _quick_atan2(free_margin, r)
+    side = np.ceil((q - ATAN_TOL) / res)
+    if side != np.ceil((q + ATAN_TOL) / res):
+        side = np.ceil(math.atan2(free_margin, r) / res)
+    return min(max(side, 1.0), float(MAX_SIDE))
+
+
+@_inline
+def _may_be_free(far, idx, n, reach, range_max):
+    """Whether `_hit_free` may find a point `reach` - free_margin away along beam idx (of a
+    scan of n) free: inside the scan and the LIDAR's reach, that beam and the next one either
+    side (it looks at one or more each side) returning from beyond `reach`."""
+    return (
+        idx < n
+        and reach < range_max
+        and far[idx + MAX_SIDE] > reach
+        and far[idx + MAX_SIDE - 1] > reach
+        and far[idx + MAX_SIDE + 1] > reach
+    )
+
+
+@_inline
+def _beside_free(far, idx, r, free_margin, res):
+    """_hit_free's last test with one pose for the scan: every beam either side of beam idx
+    within free_margin of the point r away (`_side_beams`) returned from beyond r +
+    free_margin (`far` padded: outside the scan -inf, not free)."""
+    side = _side_beams(r, free_margin, res)
+    reach = r + free_margin
+    for o in range(-MAX_SIDE, MAX_SIDE + 1):
+        if abs(o) > side:
+            continue
+        if not far[idx + o + MAX_SIDE] > reach:
             return False
     return True
 
@@ -616,10 +655,13 @@ def free_in_scan(hits, slot, beams, meta, imeta, free_margin, range_max, out):
     With one pose for the scan, most hits of a fixed world are settled by the beam towards
     them stopping at or before them. That beam is found first, for all hits in one vectorised
     loop, from a bearing within ATAN_TOL of atan2's (`_quick_atan2`); where that cannot round
-    to another beam (nor wrap round), such a hit is settled as not free without atan2, with
-    the same distance as `_hit_free`'s. The others go through `_hit_free`. (A beam next to
-    the right one would give the same answer, as `_hit_free` looks at the beams either side
-    too: the margin keeps the quick look to what is certain all the same.)"""
+    to another beam (nor wrap round), such a hit is settled without atan2, with the same
+    distance as `_hit_free`'s: not free when that beam stops at or before it, or the next one
+    either side does (`_may_be_free`), else by the beams either side (`_beside_free`). Where
+    it may round to either of two beams, the hit is not free when neither may find it so;
+    the others go through `_hit_free`. (A beam next to the right one would give the same
+    answer, as `_hit_free` looks at the beams either side too: the margin keeps the quick look
+    to what is certain all the same.) `out` may be bool or int64."""
     nh = hits.shape[0]
     n = imeta[slot, SLOT_N]
     x, y, th = meta[slot, SLOT_X], meta[slot, SLOT_Y], meta[slot, SLOT_TH]
@@ -641,14 +683,24 @@ def free_in_scan(hits, slot, beams, meta, imeta, free_margin, range_max, out):
     turn = TWO_PI * per_res  # beams in a full turn
     some = False
     for i in range(nh):
-        if not per_beam:
+        if not per_beam and sure < v[i] < turn - sure:  # (not where the bearing may wrap round)
             k = np.rint(v[i])
-            if abs(v[i] - k) < 0.5 - sure and sure < v[i] < turn - sure:
+            reach = r[i] + free_margin
+            if abs(v[i] - k) < 0.5 - sure:  # the beam: k
                 idx = np.int64(k)
-                reach = r[i] + free_margin
-                if not (idx < n and reach < range_max and far[idx + MAX_SIDE] > reach):
+                if not _may_be_free(far, idx, n, reach, range_max):
                     out[i] = False
                     continue
+                free = _beside_free(far, idx, r[i], free_margin, res)
+                out[i] = free
+                some = some or free
+                continue
+            # within `sure` of the middle between two beams: the beam is one of them, and
+            # where neither may find it free, it is not
+            idx = np.int64(np.floor(v[i]))
+            if not (_may_be_free(far, idx, n, reach, range_max) or _may_be_free(far, idx + 1, n, reach, range_max)):
+                out[i] = False
+                continue
         free = _hit_free(
             hits[i, 0], hits[i, 1], n, x, y, th, a0, res, far, per_beam, phi, pox, poy, free_margin, range_max
         )
@@ -718,60 +770,170 @@ def _cell_keys(hits, cell, out):
     return m
 
 
+# The tracker's whole state is two flat arrays (MoverTracker makes them and grows them with
+# the scans, `_room`), so that a cycle's kernel call takes few arguments (each one costs its
+# unboxing, several microseconds for twenty-odd). Laid out as `tracker_views` reads them:
+# `fstate` (float64) its settings and numbers (the F_ indices), then `meta`, `beams`,
+# `cand_centre` and `centres` (last cycle's mover centres, the first I_CENTRES rows);
+# `istate` (int64) its numbers (the I_ indices: the ring's next slot and count first, `ring`),
+# then `imeta`, `cells`, `cand` and `on_free` (each hit on free space, 0 or 1).
+F_LOOKBACK, F_MIN_LOOKBACK, F_FREE_MARGIN, F_NEAR_OLD, F_GAP, F_MAX_SIZE = 0, 1, 2, 3, 4, 5  # the settings
+F_RANGE_MAX, F_PREV_T, F_DT = 6, 7, 8  # the last scan's reach, the last cycle's time, the time since the one before
+F_HEAD = 9
+I_HEAD_SLOT, I_COUNT, I_SLOTS, I_WIDTH, I_ROOM, I_HAS_T, I_CENTRES = 0, 1, 2, 3, 4, 5, 6
+I_HEAD = 7  # the ring's next slot and count, its slots R, the beams' rows W and hits' room H,
+# whether F_PREV_T is set, how many centres
+STILL, NEED_CELLS, NO_ROOM, BAD_POSES = -1, -2, -3, -4  # track_scan's answers other than a count
+
+
+def tracker_views(fstate: np.ndarray, istate: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The arrays of the tracker's state (views into it): meta (R, 6), beams (R, 4, W),
+    cand_centre (H, 2), centres (H, 2), imeta (R, 3), cells (R, H), cand (H, 5) and
+    on_free (H,). (Plain slicing: MoverTracker's views, and compiled, `_tracker_views`, the
+    kernels'.)"""
+    r, w, h = istate[I_SLOTS], istate[I_WIDTH], istate[I_ROOM]
+    o = F_HEAD
+    meta = fstate[o : o + 6 * r].reshape((r, 6))
+    o += 6 * r
+    beams = fstate[o : o + 4 * w * r].reshape((r, 4, w))
+    o += 4 * w * r
+    cand_centre = fstate[o : o + 2 * h].reshape((h, 2))
+    o += 2 * h
+    centres = fstate[o : o + 2 * h].reshape((h, 2))
+    o = I_HEAD
+    imeta = istate[o : o + 3 * r].reshape((r, 3))
+    o += 3 * r
+    cells = istate[o : o + h * r].reshape((r, h))
+    o += h * r
+    cand = istate[o : o + 5 * h].reshape((h, 5))
+    o += 5 * h
+    on_free = istate[o : o + h]
+    return meta, beams, cand_centre, centres, imeta, cells, cand, on_free
+
+
+_tracker_views = _inline(tracker_views)
+
+
+def tracker_state(slots: int, width: int, room: int, settings) -> tuple[np.ndarray, np.ndarray]:
+    """A new tracker state (fstate, istate) of R slots, W = beams + 2 MAX_SIDE per beams' row
+    and room for H hits: `settings` (lookback, min_lookback, free_margin, near_old, gap,
+    max_size) in it, no scan kept, no time, no centres, no reach (+inf); the rest not
+    written (a slot's rows are written when a scan is kept in it)."""
+    fstate = np.empty(F_HEAD + slots * (6 + 4 * width) + 4 * room)
+    istate = np.empty(I_HEAD + slots * (3 + room) + 6 * room, dtype=np.int64)
+    fstate[:F_HEAD] = 0.0
+    istate[:I_HEAD] = 0
+    fstate[F_LOOKBACK : F_MAX_SIZE + 1] = settings
+    fstate[F_RANGE_MAX] = np.inf
+    istate[I_SLOTS], istate[I_WIDTH], istate[I_ROOM] = slots, width, room
+    return fstate, istate
+
+
+@_inline
+def _segments_end(hits, fstate, istate, m):
+    """track_scan's and near_movers' end: the segments that may be movers (`mover_segments`
+    with last cycle's m mover centres), or none without looking when no hit is on free space
+    and there are no centres (no segment then has the 2 hits on free space it needs);
+    STILL (the centres forgotten) when there are none and no centres."""
+    _, _, cand_centre, centres, _, _, cand, on_free = _tracker_views(fstate, istate)
+    nh = hits.shape[0]
+    nc = 0
+    some = m > 0
+    for i in range(nh):
+        if on_free[i]:
+            some = True
+            break
+    if some:
+        gate = 0.4 + 2.5 * fstate[F_DT]  # how far a mover's centre may go between two cycles, m
+        nc = mover_segments(
+            hits, on_free, fstate[F_GAP], fstate[F_MAX_SIZE], centres[:m], gate, cand, cand_centre
+        )  # fmt: skip
+    if nc == 0 and m == 0:
+        istate[I_CENTRES] = 0
+        return STILL
+    return nc
+
+
 @_jit
-def track_scan(
-    t, x, y, th, poses, angles, ranges, hits, beams, meta, imeta, cells, ring, on_free,
-    lookback, min_lookback, free_margin, range_max, near_old, gap, max_size, old_centres, gate, cand, cand_centre,
-):  # fmt: skip
-    """MoverTracker.update's work on a new scan, in one call. The older scan it is compared
-    with: the newest kept one taken at or before t - lookback, else, once the first kept one
-    is `min_lookback` old, that one. The new scan (two beams or more) kept in the next slot
-    (`_keep_scan`; the oldest of R - 1 dropped). Then, against the older scan: which hits are
-    on free space (`free_in_scan`, into `on_free`), less those near a hit of that scan
-    (`clear_near`, with its cells), and the segments that may be movers (`mover_segments`, its
-    arguments last). Returns the older scan's slot (-1: none), the new one's (-1: no scan) and
-    how many candidates it wrote; -1 candidates when a hit is on free space and the older
-    scan's cells are not made yet: `near_movers` then goes on with its hits."""
+def track_scan(t, pose, ox, oy, angles, ranges, hits, range_max, fstate, istate):
+    """MoverTracker.update's work on a new scan, in one call. `pose`: where the beams start,
+    (3,) the robot's pose with the LIDAR at (ox, oy) on it (Observation.sensor_pose's
+    arithmetic), or (S, 3) the LIDAR's pose at each beam's moment. The older scan it is
+    compared with: the newest kept one taken at or before t - lookback, else, once the first
+    kept one is `min_lookback` old, that one. The new scan (two beams or more) kept in the
+    next slot (`_keep_scan`; the oldest of R - 1 dropped). Then, against the older scan: which
+    hits are on free space (`free_in_scan`, into `on_free`), less those near a hit of that
+    scan (`clear_near`, with its cells), and the segments that may be movers (`_segments_end`).
+    Returns the older scan's slot (-1: none), the new one's (-1: no scan) and how many
+    candidates it wrote, or: STILL, nothing moves (no older scan, or no candidate and no
+    mover last cycle); NEED_CELLS, a hit is on free space and the older scan's cells are not
+    made yet (`near_movers` then goes on with its hits); NO_ROOM, the state is too small for
+    this scan (nothing done); BAD_POSES, not one pose per beam (nothing done)."""
+    n = angles.shape[0]
+    if pose.ndim == 2:
+        if n >= 2 and (pose.shape[0] != n or pose.shape[1] != 3):
+            return -1, -1, BAD_POSES
+        poses = pose
+        x = y = th = 0.0  # with a pose per beam: the middle one's (_keep_scan)
+    else:
+        if pose.shape[0] != 3:
+            return -1, -1, BAD_POSES
+        poses = np.empty((0, 3))
+        x, y, th = pose[0], pose[1], pose[2]
+        if not (ox == 0.0 and oy == 0.0):
+            c, s = math.cos(th), math.sin(th)
+            x, y = x + c * ox - s * oy, y + s * ox + c * oy
+    if (n >= 2 and n + 2 * MAX_SIDE > istate[I_WIDTH]) or hits.shape[0] > istate[I_ROOM]:
+        return -1, -1, NO_ROOM
+    meta, beams, _, _, imeta, cells, _, on_free = _tracker_views(fstate, istate)
+    dt = t - fstate[F_PREV_T] if istate[I_HAS_T] else 0.0
+    fstate[F_PREV_T], fstate[F_DT], istate[I_HAS_T] = t, dt, 1
+    fstate[F_RANGE_MAX] = range_max
+    m = istate[I_CENTRES] if dt > 0 else 0
     slots = meta.shape[0]
-    head, count = ring[0], ring[1]
+    head, count = istate[I_HEAD_SLOT], istate[I_COUNT]
     old = -1
-    when = (t - lookback) + 1e-9
+    when = (t - fstate[F_LOOKBACK]) + 1e-9
     for k in range(count):
         s = (head - 1 - k) % slots
         if meta[s, SLOT_T] <= when:
             old = s
             break
     first = (head - count) % slots
-    if old < 0 and count and meta[first, SLOT_T] <= (t - min_lookback) + 1e-9:
+    if old < 0 and count and meta[first, SLOT_T] <= (t - fstate[F_MIN_LOOKBACK]) + 1e-9:
         old = first
     now = -1
-    if angles.shape[0] >= 2:
+    if n >= 2:
         now = head
         _keep_scan(now, t, x, y, th, poses, angles, ranges, beams, meta, imeta)
-        ring[0] = (head + 1) % slots
-        ring[1] = min(count + 1, slots - 1)
+        istate[I_HEAD_SLOT] = (head + 1) % slots
+        istate[I_COUNT] = min(count + 1, slots - 1)
     if old < 0:
-        return old, now, 0
-    if free_in_scan(hits, old, beams, meta, imeta, free_margin, range_max, on_free):
+        istate[I_CENTRES] = 0
+        return old, now, STILL
+    if free_in_scan(hits, old, beams, meta, imeta, fstate[F_FREE_MARGIN], range_max, on_free):
         # few (none in a fixed world): the near test only when there are some
-        m = imeta[old, SLOT_CELLS]
-        if m < 0:
-            return old, now, -1
-        clear_near(hits, on_free, cells[old, :m], near_old)
-    return old, now, mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre)
+        mc = imeta[old, SLOT_CELLS]
+        if mc < 0:
+            return old, now, NEED_CELLS
+        clear_near(hits, on_free, cells[old, :mc], fstate[F_NEAR_OLD])
+    return old, now, _segments_end(hits, fstate, istate, m)
 
 
 @_jit
-def near_movers(
-    hits, on_free, old, old_hits, imeta, cells, near_old, gap, max_size, old_centres, gate, cand, cand_centre
-):
+def near_movers(hits, old, old_hits, fstate, istate):
     """track_scan's end where the older scan's cells were not made yet: made from its hits
     `old_hits` (`_cell_keys`, kept in its row of `cells`), then the near test and the
-    segments; returns how many candidates it wrote."""
-    m = _cell_keys(old_hits, near_old, cells[old])
-    imeta[old, SLOT_CELLS] = m
-    clear_near(hits, on_free, cells[old, :m], near_old)
-    return mover_segments(hits, on_free, gap, max_size, old_centres, gate, cand, cand_centre)
+    segments; returns how many candidates it wrote, or STILL."""
+    _, _, _, _, imeta, cells, _, on_free = _tracker_views(fstate, istate)
+    near_old = fstate[F_NEAR_OLD]
+    mc = _cell_keys(old_hits, near_old, cells[old])
+    imeta[old, SLOT_CELLS] = mc
+    clear_near(hits, on_free, cells[old, :mc], near_old)
+    return _segments_end(hits, fstate, istate, istate[I_CENTRES] if fstate[F_DT] > 0 else 0)
+
+
+_LOCKED += (track_scan,)  # handed an observation's arrays as they come, too
 
 
 @_jit
@@ -1879,16 +2041,12 @@ def warm_up() -> float:
     mover_segments(p, no, 0.25, 0.8, p, 0.4, cand, p)
     # the tracker's ring of kept scans (MoverTracker._room), two beams, a scan with one pose
     # and one with a pose per beam (the planner passes poses as given, C-contiguous)
-    ring = np.zeros(2, dtype=np.int64)
-    beams, meta = np.zeros((3, 4, 2 + 2 * MAX_SIDE)), np.zeros((3, 6))
-    imeta, cells = np.zeros((3, 3), dtype=np.int64), np.zeros((3, 2), dtype=np.int64)
-    two, hits2, free2 = np.array([0.0, 0.1]), np.array([[1.0, 0.0], [1.0, 0.1]]), np.zeros(2, dtype=np.bool_)
-    for t, poses in ((0.0, np.zeros((0, 3))), (1.0, np.zeros((2, 3))), (2.0, np.zeros((0, 3)))):
-        track_scan(
-            t, 0.0, 0.0, 0.0, poses, two, two, hits2, beams, meta, imeta, cells, ring, free2,
-            0.8, 0.3, 0.12, 30.0, 0.12, 0.25, 0.8, p, 0.4, cand, p,
-        )  # fmt: skip
-    near_movers(hits2, free2, 0, hits2, imeta, cells, 0.12, 0.25, 0.8, p, 0.4, cand, p)
+    fstate, istate = tracker_state(3, 2 + 2 * MAX_SIDE, 2, (0.8, 0.3, 0.12, 0.12, 0.25, 0.8))
+    meta, beams, _, _, imeta, _, _, _ = tracker_views(fstate, istate)
+    two, hits2 = np.array([0.0, 0.1]), np.array([[1.0, 0.0], [1.0, 0.1]])
+    for t, pose in ((0.0, np.zeros(3)), (1.0, np.zeros((2, 3))), (2.0, np.zeros(3))):
+        track_scan(t, pose, 0.0, 0.0, two, two, hits2, 30.0, fstate, istate)
+    near_movers(hits2, 0, hits2, fstate, istate)
     free_in_scan(p, 0, beams, meta, imeta, 0.12, 30.0, no)
     any_in(no, ix, ix)
     moved_on(p, ix, ix, p, 0.1)

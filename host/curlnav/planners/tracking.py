@@ -34,7 +34,6 @@ import numpy as np
 from curlnav.planners import kernels
 from curlnav.planners.base import Shift
 
-_NO_POSES = np.empty((0, 3))
 _NO_POINTS = np.empty((0, 2))  # shared by every Tracked without movers: never written
 _NO_INDEX = np.empty(0, dtype=np.int64)
 
@@ -110,61 +109,74 @@ class MoverTracker:
         self.gap, self.max_size, self.min_speed = float(gap), float(max_size), float(min_speed)
         self._taus = np.linspace(0.0, horizon, 5)[1:].copy()  # the horizon's moments
         kernels.ensure_ready()  # compiled (or loaded) now, not in the first cycle
-        # the kernels' work arrays, grown with the ring (`_room`) to the most hits seen: the
-        # candidate segments and their centres
-        self._cand = np.empty((0, 5), dtype=np.int64)
-        self._cand_centre = np.empty((0, 2))
-        # The kept scans: a ring of SCANS + 1 slots in arrays (kernels.track_scan writes and
-        # reads them; the layout is described there), grown to the most beams and hits seen.
+        # The state, in two flat arrays the kernels read and write (laid out as
+        # kernels.tracker_views says): the kept scans, a ring of SCANS + 1 slots (the layout is
+        # described in kernels), and the work arrays of a cycle (the candidate segments and
+        # their centres, each hit on free space) and last cycle's mover centres; grown (`_room`)
+        # to the most beams and hits seen.
+        settings = (self.lookback, self.min_lookback, self.free_margin, self.near_old, self.gap, self.max_size)
+        self._f, self._i = kernels.tracker_state(SCANS + 1, 2 * MAX_SIDE, 0, settings)
         self._beams_room = self._hits_room = 0
-        self._beams = np.empty((SCANS + 1, 4, 2 * MAX_SIDE))
-        self._meta = np.zeros((SCANS + 1, 6))
-        self._imeta = np.zeros((SCANS + 1, 3), dtype=np.int64)
-        self._cells = np.empty((SCANS + 1, 0), dtype=np.int64)
-        self._on_free = np.empty(0, dtype=np.bool_)  # each hit on free space (track_scan)
-        self._ring = np.zeros(2, dtype=np.int64)  # the next slot, how many scans are kept
+        self._views()
+        self._still = Tracked(_NO_POINTS, _NO_POINTS, _NO_POINTS, _NO_POINTS)  # update's answer when nothing moves
+        self._usual_types = True  # update's inputs the arrays kernels.track_scan takes as they are
         self.reset()
+
+    def _views(self) -> None:
+        """The state's arrays by name (views into it)."""
+        views = kernels.tracker_views(self._f, self._i)
+        self._meta, self._beams, self._cand_centre, self._centres, self._imeta, self._cells, self._cand = views[:7]
+        self._ring = self._i[kernels.I_HEAD_SLOT : kernels.I_COUNT + 1]  # the next slot, how many scans are kept
 
     def reset(self) -> None:
         self._ring[:] = 0  # no scan kept
+        self._i[kernels.I_HAS_T] = self._i[kernels.I_CENTRES] = 0  # no cycle yet, no centres
+        self._f[kernels.F_RANGE_MAX] = math.inf
         self._scan_hits: list[np.ndarray] = [_NO_POINTS] * (SCANS + 1)  # each slot's scan's hits
         # last cycle's movers: centre, velocity, cycles tracked, hits, when last seen, when last
         # seen moving (on free space, or at `min_speed` or more): (cx, cy, vx, vy, cycles, hits,
-        # seen, moved)
+        # seen, moved); their centres are the first rows of the state's `centres` too
         self.prev: list[tuple[float, float, float, float, int, np.ndarray, float, float]] = []
-        self.prev_t: float | None = None
-        self._prev_centres = _NO_POINTS  # their centres, (len(prev), 2)
-        self.range_max = math.inf
         self.moving_hits = 0  # hits taken for movers since the reset (a fixed world's run: 0)
 
+    @property
+    def prev_t(self) -> float | None:
+        """The time of the last cycle (None: none since the reset)."""
+        return float(self._f[kernels.F_PREV_T]) if self._i[kernels.I_HAS_T] else None
+
+    @prev_t.setter
+    def prev_t(self, t: float | None) -> None:
+        self._i[kernels.I_HAS_T] = t is not None
+        self._f[kernels.F_PREV_T] = 0.0 if t is None else t
+
+    @property
+    def range_max(self) -> float:
+        """How far a beam of the last scan that returned nothing saw (its `range_max`)."""
+        return float(self._f[kernels.F_RANGE_MAX])
+
+    @range_max.setter
+    def range_max(self, reach: float) -> None:
+        self._f[kernels.F_RANGE_MAX] = reach
+
     def update(
-        self, t: float, pose, angles: np.ndarray, ranges: np.ndarray, hits: np.ndarray, range_max: float = math.inf
+        self,
+        t: float,
+        pose,
+        angles: np.ndarray,
+        ranges: np.ndarray,
+        hits: np.ndarray,
+        range_max: float = math.inf,
+        sensor: tuple[float, float] = (0.0, 0.0),
     ) -> Tracked:
-        """`pose`: where the beams start, the LIDAR's position and the robot's heading: (3,)
-        (or a tuple) for the whole scan, or (S, 3) one per beam (where the sensor was at each
-        beam's moment); `range_max`: how far a beam that returned nothing saw (the LIDAR's
-        reach)."""
-        hits = _points(hits)
-        n = len(angles)
-        if type(pose) is tuple:  # one pose, as Observation.sensor_poses gives it
-            x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
-            poses = _NO_POSES
-        else:
-            poses = np.asarray(pose, dtype=float)
-            x = y = th = 0.0  # with a pose per beam: the middle one's (track_scan)
-            if poses.ndim == 2:
-                if n >= 2 and poses.shape != (n, 3):
-                    raise ValueError(f"beam poses must be one (x, y, heading) per beam ({n}, 3), got {poses.shape}")
-                poses = np.ascontiguousarray(poses)
-            else:
-                x, y, th = map(float, poses[:3].tolist())
-                poses = _NO_POSES
-        if n > self._beams_room or len(hits) > self._hits_room:
-            self._room(n, len(hits))
-        self.range_max = range_max = float(range_max)
-        prev_t = self.prev_t
-        dt = t - prev_t if prev_t is not None else 0.0
-        gate = 0.4 + 2.5 * dt  # how far a mover's centre may go between two cycles, m
+        """`pose`: where the beams start: (3,) (or a tuple) the LIDAR's position and the robot's
+        heading for the whole scan, or the robot's pose with the LIDAR mounted at `sensor` on
+        it (robot frame: Observation.sensor_pose's arithmetic, in the kernel); or (S, 3) one
+        per beam (where the sensor was at each beam's moment; `sensor` is not used then);
+        `range_max`: how far a beam that returned nothing saw (the LIDAR's reach).
+
+        A cycle where nothing moves (every cycle in a fixed world) answers with the tracker's
+        own Tracked, `fixed` the hits and nothing else, refilled by every such cycle (no
+        object made): what is needed of it is to be taken before the next update."""
         # The older scan (about `lookback` ago; just started: the first scan, once it is
         # `min_lookback` old, until one is `lookback` old, so that a mover crossing the way in
         # the first second is seen in time), and this one kept. Which hits are on free space
@@ -174,26 +186,34 @@ class MoverTracker:
         # `gap`), all at once: each one's size, how many of its hits are on free space, the
         # nearest of last cycle's movers and whether it is within the gate. A mover: short
         # enough to be one body, and enough of it on free space now, or the continuation of
-        # one. All in one kernel call; only the candidate segments are looked at one by one.
-        old_centres = self._prev_centres if self.prev and dt > 0 else _NO_POINTS
-        old, now, nc = kernels.track_scan(
-            float(t), x, y, th, poses, _beams(angles), _beams(ranges), hits,
-            self._beams, self._meta, self._imeta, self._cells, self._ring, self._on_free,
-            self.lookback, self.min_lookback, self.free_margin, range_max, self.near_old,
-            self.gap, self.max_size, old_centres, gate, self._cand, self._cand_centre,
-        )  # fmt: skip
+        # one. All in one kernel call (the usual inputs, float64 arrays, as they come); only
+        # the candidate segments are looked at one by one.
+        old = now = -1
+        nc = kernels.BAD_POSES
+        if self._usual_types:
+            try:
+                old, now, nc = kernels.track_scan(
+                    t, pose, sensor[0], sensor[1], angles, ranges, hits, range_max, self._f, self._i
+                )  # fmt: skip
+            except (TypeError, ValueError):
+                # not the arrays the kernel is compiled for (finding that out is slow): this
+                # caller's inputs are converted from now on
+                self._usual_types = False
+        if nc <= kernels.NO_ROOM:  # more beams or hits than the state holds, or other inputs
+            hits, (old, now, nc) = self._track_converted(t, pose, sensor, angles, ranges, hits, range_max)
         if now >= 0:
             self._scan_hits[now] = hits
-        if nc < 0:  # a hit on free space, and the older scan's cells not made yet
-            nc = kernels.near_movers(
-                hits, self._on_free, old, self._scan_hits[old], self._imeta, self._cells, self.near_old,
-                self.gap, self.max_size, old_centres, gate, self._cand, self._cand_centre,
-            )  # fmt: skip
-        if old < 0 or (nc == 0 and not (self.prev and dt > 0)):
-            # no older scan yet, or nothing moves (a fixed world's every cycle)
-            self.prev, self.prev_t = [], t
-            self._prev_centres = _NO_POINTS
-            return Tracked(hits, _NO_POINTS, _NO_POINTS, _NO_POINTS)
+        if nc == kernels.NEED_CELLS:  # a hit on free space, and the older scan's cells not made yet
+            nc = kernels.near_movers(hits, old, self._scan_hits[old], self._f, self._i)
+        if nc == kernels.STILL:
+            # no older scan yet, or nothing moves (a fixed world's every cycle): the tracker's
+            # own answer for that, refilled
+            if self.prev:
+                self.prev = []
+            still = self._still
+            still.fixed = hits
+            return still
+        dt = float(self._f[kernels.F_DT])  # since the last cycle (0 for the first)
         prev = self.prev if dt > 0 else []
         empty = np.empty((0, 2))
         tracks: list[tuple[float, float, float, float, int, np.ndarray, float, float]] = []
@@ -269,8 +289,12 @@ class MoverTracker:
             c_vel,
             self._taus,
         )
-        self.prev, self.prev_t = tracks, t
-        self._prev_centres = np.array([track[:2] for track in tracks]).reshape(-1, 2)
+        self.prev = tracks
+        if len(tracks) > self._hits_room:
+            self._room(0, len(tracks))
+        if tracks:
+            self._centres[: len(tracks)] = [track[:2] for track in tracks]
+        self._i[kernels.I_CENTRES] = len(tracks)
         self.moving_hits += len(moving)
         return Tracked(fixed, moving, predicted, vel, moving_v, coasted, coasted_v)
 
@@ -301,22 +325,48 @@ class MoverTracker:
         return (head - 1) % (SCANS + 1) if count else -1
 
     def _room(self, beams: int, hits: int) -> None:
-        """The ring's arrays grown to hold scans of `beams` beams and `hits` hits (their kept
-        contents copied over), and the candidate segments' arrays with them."""
-        nb, nh = max(beams, self._beams_room), max(hits, self._hits_room)
-        if nb > self._beams_room:
-            grown = np.empty((SCANS + 1, 4, nb + 2 * MAX_SIDE))
-            grown[:, :, : self._beams.shape[2]] = self._beams
-            self._beams, self._beams_room = grown, nb
-        if nh > self._hits_room:
-            nh = max(nh, 2 * self._hits_room)  # hits vary from scan to scan: room to spare
-            cells = np.empty((SCANS + 1, nh), dtype=np.int64)
-            cells[:, : self._cells.shape[1]] = self._cells
-            self._cells, self._hits_room = cells, nh
-            # and the work arrays: a flag and room for a candidate segment per hit
-            self._on_free = np.empty(nh, dtype=np.bool_)
-            self._cand = np.empty((nh, 5), dtype=np.int64)
-            self._cand_centre = np.empty((nh, 2))
+        """The state grown to hold scans of `beams` beams and `hits` hits (room for as many
+        hits as beams at least, a scan's most, and for twice as many as before: they vary
+        from scan to scan), the kept scans, the numbers and last cycle's centres copied over."""
+        nb = max(beams, self._beams_room)
+        nh = max(hits, self._hits_room, nb)
+        if hits > self._hits_room:
+            nh = max(nh, 2 * self._hits_room)
+        f, i, meta, kept, centres, imeta, cells = (
+            self._f, self._i, self._meta, self._beams, self._centres, self._imeta, self._cells
+        )  # fmt: skip
+        self._f, self._i = kernels.tracker_state(
+            SCANS + 1, nb + 2 * MAX_SIDE, nh, f[kernels.F_LOOKBACK : kernels.F_MAX_SIZE + 1]
+        )
+        self._f[: kernels.F_HEAD] = f[: kernels.F_HEAD]
+        self._i[: kernels.I_HEAD] = i[: kernels.I_HEAD]
+        self._i[kernels.I_WIDTH], self._i[kernels.I_ROOM] = nb + 2 * MAX_SIDE, nh
+        self._views()
+        self._meta[:] = meta
+        self._beams[:, :, : kept.shape[2]] = kept
+        self._centres[: len(centres)] = centres
+        self._imeta[:] = imeta
+        self._cells[:, : cells.shape[1]] = cells
+        self._beams_room, self._hits_room = nb, nh
+
+    def _track_converted(self, t, pose, sensor, angles, ranges, hits, range_max):
+        """kernels.track_scan on inputs made what it takes (float64 arrays, C-contiguous and
+        writable; the poses checked), in a state with room for them; returns the hits as
+        converted and its answer."""
+        hits, angles, ranges = _usual(hits, 2), _usual(angles, 1), _usual(ranges, 1)
+        n = len(angles)
+        poses = np.require(pose, dtype=float, requirements=("C", "W"))
+        if poses.ndim == 2:
+            if n >= 2 and poses.shape != (n, 3):
+                raise ValueError(f"beam poses must be one (x, y, heading) per beam ({n}, 3), got {poses.shape}")
+        elif poses.shape != (3,):
+            raise ValueError(f"a pose must be (x, y, heading), got shape {poses.shape}")
+        ox, oy = (float(v) for v in sensor)
+        if n > self._beams_room or len(hits) > self._hits_room:
+            self._room(n, len(hits))
+        return hits, kernels.track_scan(
+            float(t), poses, ox, oy, angles, ranges, hits, float(range_max), self._f, self._i
+        )
 
 
 assert MAX_SIDE == kernels.MAX_SIDE
@@ -349,11 +399,15 @@ def _points(p) -> np.ndarray:
     return np.ascontiguousarray(p, dtype=float).reshape(-1, 2)
 
 
-def _beams(a) -> np.ndarray:
-    """(S,) float64, C-contiguous: `a` itself when it is one."""
-    if type(a) is np.ndarray and a.ndim == 1 and a.dtype == _F8 and a.flags.c_contiguous:
-        return a
-    return np.ascontiguousarray(a, dtype=float).reshape(-1)
+def _usual(a, ndim: int) -> np.ndarray:
+    """`a` as the kernels take it: float64, C-contiguous, writable; (N, 2) points (ndim 2) or
+    (N,) values (ndim 1); `a` itself when it is one."""
+    a = np.require(a, dtype=float, requirements=("C", "W"))
+    if ndim == 2 and (a.ndim != 2 or a.shape[1] != 2):
+        a = a.reshape(-1, 2)
+    elif ndim == 1 and a.ndim != 1:
+        a = a.reshape(-1)
+    return a
 
 
 _F8 = np.dtype(np.float64)
