@@ -9,7 +9,12 @@ baseline with one sensor pose per scan (all it takes), the current one both ways
 check it answers as the baseline does, and per beam, as the planner calls it). Prints median,
 p90 and p99 of the thread's CPU time per update and writes them as JSON.
 
-    .venv/bin/python tools/bench/tracker_bench.py [--baseline REV] [--barn DIR] [--out FILE]
+A baseline whose tracker calls compiled kernels runs that revision's kernels (planners/kernels.py
+loaded beside the current one, compiled once into build/bench/baseline-REV). `--evict KIB`
+touches that much memory before each update, as the simulator's step does between two of the
+planner's cycles: each update then pays its cold caches, as in the planner.
+
+    .venv/bin/python tools/bench/tracker_bench.py [--baseline REV] [--barn DIR] [--evict KIB] [--out FILE]
 """
 
 from __future__ import annotations
@@ -31,12 +36,29 @@ from curlnav.planners.tracking import MoverTracker
 
 ROOT = Path(__file__).resolve().parents[2]
 TRACKER_FILE = "host/curlnav/planners/tracking.py"
+KERNELS_FILE = "host/curlnav/planners/kernels.py"
+
+
+def _show(rev: str, path: str) -> str:
+    return subprocess.run(
+        ["git", "-C", str(ROOT), "show", f"{rev}:{path}"], capture_output=True, text=True, check=True
+    ).stdout
 
 
 def load_baseline(rev: str):
-    src = subprocess.run(
-        ["git", "-C", str(ROOT), "show", f"{rev}:{TRACKER_FILE}"], capture_output=True, text=True, check=True
-    ).stdout
+    src = _show(rev, TRACKER_FILE)
+    if "from curlnav.planners import kernels" in src:  # that revision's kernels, with its tracker
+        where = ROOT / "build" / "bench" / f"baseline-{rev}"
+        where.mkdir(parents=True, exist_ok=True)
+        kernels_src, kernels_path = _show(rev, KERNELS_FILE), where / "kernels_baseline.py"
+        if not kernels_path.exists() or kernels_path.read_text() != kernels_src:  # (else: its compiled cache)
+            kernels_path.write_text(kernels_src)
+        spec = importlib.util.spec_from_file_location("kernels_baseline", kernels_path)
+        assert spec is not None and spec.loader is not None
+        kernels = importlib.util.module_from_spec(spec)
+        sys.modules["kernels_baseline"] = kernels
+        spec.loader.exec_module(kernels)
+        src = src.replace("from curlnav.planners import kernels", "import kernels_baseline as kernels")
     path = Path(tempfile.mkdtemp()) / "tracking_baseline.py"
     path.write_text(src)
     spec = importlib.util.spec_from_file_location("tracking_baseline", path)
@@ -80,8 +102,10 @@ def main() -> int:
     ap.add_argument("--barn", default=str(ROOT.parent / "shared" / "worlds" / "barn"), help="BARN worlds directory")
     ap.add_argument("--every", type=int, default=30, help="every K-th BARN world (30)")
     ap.add_argument("--dynamic", type=int, default=6, help="generated moving-obstacle worlds (6)")
+    ap.add_argument("--evict", type=int, default=0, help="KiB of memory touched before each update (0)")
     ap.add_argument("--out", default=str(ROOT / "build" / "bench" / "tracker.json"))
     args = ap.parse_args()
+    junk = np.zeros(args.evict * 128)
     Baseline = load_baseline(args.baseline)
     worlds = load_barn_dir(args.barn)[:: args.every] + generate("dynamic", args.dynamic, seed=1)
     setup = nav.BenchSetup(lidar_sweep=True)
@@ -96,6 +120,8 @@ def main() -> int:
             out = {}
             for name in names[k % 3 :] + names[: k % 3]:  # who goes first rotates
                 at = poses if name == "per beam" else pose
+                if args.evict:
+                    junk += 1.0
                 c0 = time.thread_time_ns()
                 out[name] = trackers[name].update(t, at, angles, ranges, hits, reach)
                 times[name].append((time.thread_time_ns() - c0) / 1e3)
@@ -107,11 +133,13 @@ def main() -> int:
         "baseline": args.baseline,
         "worlds": len(worlds),
         "beams": setup.lidar_beams,
+        "evict_kib": args.evict,
         "cpu": {name: stats(v) for name, v in times.items()},
         "mover_hits": movers,
         "cycles_one_pose_differs_from_baseline": differ,
     }
-    print(f"mover tracker update, {len(worlds)} worlds, {setup.lidar_beams} beams, thread CPU time per update")
+    cold = f", {args.evict} KiB touched before each" if args.evict else ""
+    print(f"mover tracker update, {len(worlds)} worlds, {setup.lidar_beams} beams, thread CPU time per update{cold}")
     print(f"{'':28s} {'updates':>8s} {'median us':>10s} {'p90 us':>8s} {'p99 us':>8s} {'mover hits':>10s}")
     for name, label in (
         ("baseline", f"baseline {args.baseline}, one pose"),
