@@ -295,3 +295,27 @@ def test_side_beams_at_the_steps():
         for r in (np.nextafter(r0, 0.0), r0, np.nextafter(r0, math.inf), r0 * (1 - 1e-7), r0 * (1 + 1e-7)):
             want = min(max(math.ceil(math.atan2(fm, r) / res), 1), M)
             assert K._side_beams(float(r), fm, res) == float(want), (j, r)
+
+
+@pytest.mark.parametrize("frame", ["world", "odometry"])
+def test_the_planner_hands_the_tracker_its_lidars_pose(frame):
+    """CurlnavPlanner.step gives the tracker the robot's pose and the LIDAR's mount (no beam
+    poses): the scan kept is cast from Observation.sensor_pose, or in the odometry frame from
+    odom_sensor_poses."""
+    from curlnav.planners import make_planner
+    from curlnav.planners.base import OdomScan
+
+    planner = make_planner("curlnav")
+    pose, goal = np.array([1.0, 2.0, 0.4]), np.array([6.0, 2.0])
+    planner.reset(pose, goal)
+    angles = np.linspace(-2.0, 2.0, 40)
+    ranges = np.full(40, 3.0)
+    odom = OdomScan(np.array([-4.0, 7.5, 1.9]), np.zeros((0, 2))) if frame == "odometry" else None
+    obs = Observation(
+        10.0, pose, np.zeros(2), goal, angles, ranges, np.zeros((0, 2)), sensor=(0.2, -0.05), range_max=5.0, odom=odom
+    )
+    planner.step(obs)
+    tracker = planner.tracker
+    assert tracker is not None
+    want = obs.sensor_pose() if odom is None else np.array(obs.odom_sensor_poses())
+    assert same_bits(tracker._meta[tracker.newest_slot(), [K.SLOT_X, K.SLOT_Y, K.SLOT_TH]], want)

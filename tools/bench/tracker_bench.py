@@ -111,9 +111,11 @@ def main() -> int:
     setup = nav.BenchSetup(lidar_sweep=True)
     runs = record(worlds, setup)
     times: dict[str, list[float]] = {"baseline": [], "one pose": [], "per beam": []}
+    by_kind: dict[str, dict[str, list[float]]] = {kind: {name: [] for name in times} for kind in ("barn", "dynamic")}
     differ = 0
     movers = {"baseline": 0, "one pose": 0, "per beam": 0}
-    for cycles in runs:
+    for w, cycles in zip(worlds, runs):
+        kind = "dynamic" if w.name.startswith("dynamic") else "barn"
         trackers = {"baseline": Baseline(), "one pose": MoverTracker(), "per beam": MoverTracker()}
         names = list(trackers)
         for k, (t, pose, poses, angles, ranges, hits, reach) in enumerate(cycles):
@@ -125,6 +127,7 @@ def main() -> int:
                 c0 = time.thread_time_ns()
                 out[name] = trackers[name].update(t, at, angles, ranges, hits, reach)
                 times[name].append((time.thread_time_ns() - c0) / 1e3)
+                by_kind[kind][name].append(times[name][-1])
                 movers[name] += len(out[name].moving)
             a, b = out["baseline"], out["one pose"]
             if not (np.array_equal(a.moving, b.moving) and np.array_equal(a.predicted, b.predicted)):
@@ -135,6 +138,7 @@ def main() -> int:
         "beams": setup.lidar_beams,
         "evict_kib": args.evict,
         "cpu": {name: stats(v) for name, v in times.items()},
+        "cpu_by_kind": {kind: {name: stats(v) for name, v in kt.items() if v} for kind, kt in by_kind.items()},
         "mover_hits": movers,
         "cycles_one_pose_differs_from_baseline": differ,
     }
@@ -151,6 +155,11 @@ def main() -> int:
             f"{label:28s} {r['updates']:8d} {r['median_us']:10.1f} {r['p90_us']:8.1f} {r['p99_us']:8.1f} "
             f"{movers[name]:10d}"
         )
+    for kind, label in (("barn", "BARN worlds (fixed)"), ("dynamic", "moving-obstacle worlds")):
+        cpu = result["cpu_by_kind"][kind]
+        if cpu:
+            line = ", ".join(f"{name} {cpu[name]['median_us']:.1f}" for name in times)
+            print(f"  {label}: median us {line}")
     speedup = result["cpu"]["baseline"]["median_us"] / result["cpu"]["per beam"]["median_us"]
     print(f"median speed-up, per beam against the baseline: {speedup:.2f}x")
     print(f"cycles where the current tracker given one pose answers otherwise than the baseline: {differ}")

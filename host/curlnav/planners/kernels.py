@@ -713,9 +713,9 @@ def free_in_scan(hits, slot, beams, meta, imeta, free_margin, range_max, out):
 def _keep_scan(slot, t, x, y, th, poses, angles, ranges, beams, meta, imeta):
     """Writes a scan into the ring's `slot` (what tracking's _Scan made of it): its ranges
     with no return (NaN, inf) as +inf, padded MAX_SIDE either side with -inf; with one pose
-    per beam ((S, 3), else (0, 3) and the one pose x, y, th) each beam's world direction (the
-    headings unwrapped round the middle beam's, plus its angle) and start, padded with the end
-    ones. Beams whose directions do not increase along the sweep (poses turning faster than
+    per beam ((S, 3), else any other number of rows and the one pose x, y, th) each beam's
+    world direction (the headings unwrapped round the middle beam's, plus its angle) and
+    start, padded with the end ones. Beams whose directions do not increase along the sweep (poses turning faster than
     the mirror: an estimate that jumped mid-sweep) are not in order: the scan then counts as
     taken from its middle beam's pose. The first angle and the step; its cells not made."""
     n = ranges.shape[0]
@@ -878,7 +878,7 @@ def track_scan(t, pose, ox, oy, angles, ranges, hits, range_max, fstate, istate)
     else:
         if pose.shape[0] != 3:
             return -1, -1, BAD_POSES
-        poses = np.empty((0, 3))
+        poses = pose.reshape((1, 3))  # (a view: not one per beam, as a scan kept has two or more)
         x, y, th = pose[0], pose[1], pose[2]
         if not (ox == 0.0 and oy == 0.0):
             c, s = math.cos(th), math.sin(th)
@@ -911,8 +911,11 @@ def track_scan(t, pose, ox, oy, angles, ranges, hits, range_max, fstate, istate)
     if old < 0:
         istate[I_CENTRES] = 0
         return old, now, STILL
-    if free_in_scan(hits, old, beams, meta, imeta, fstate[F_FREE_MARGIN], range_max, on_free):
-        # few (none in a fixed world): the near test only when there are some
+    if not free_in_scan(hits, old, beams, meta, imeta, fstate[F_FREE_MARGIN], range_max, on_free):
+        if m == 0:  # no hit on free space and no centres: no segment may be a mover
+            istate[I_CENTRES] = 0
+            return old, now, STILL
+    else:  # few (none in a fixed world): the near test only when there are some
         mc = imeta[old, SLOT_CELLS]
         if mc < 0:
             return old, now, NEED_CELLS

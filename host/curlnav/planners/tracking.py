@@ -188,8 +188,6 @@ class MoverTracker:
         # enough to be one body, and enough of it on free space now, or the continuation of
         # one. All in one kernel call (the usual inputs, float64 arrays, as they come); only
         # the candidate segments are looked at one by one.
-        old = now = -1
-        nc = kernels.BAD_POSES
         if self._usual_types:
             try:
                 old, now, nc = kernels.track_scan(
@@ -199,13 +197,17 @@ class MoverTracker:
                 # not the arrays the kernel is compiled for (finding that out is slow): this
                 # caller's inputs are converted from now on
                 self._usual_types = False
-        if nc <= kernels.NO_ROOM:  # more beams or hits than the state holds, or other inputs
-            hits, (old, now, nc) = self._track_converted(t, pose, sensor, angles, ranges, hits, range_max)
+                old, now, nc = -1, -1, _BAD_POSES
+        else:
+            old, now, nc = -1, -1, _BAD_POSES
+        if nc != _STILL:
+            if nc <= _NO_ROOM:  # more beams or hits than the state holds, or other inputs
+                hits, (old, now, nc) = self._track_converted(t, pose, sensor, angles, ranges, hits, range_max)
+            if nc == _NEED_CELLS:  # a hit on free space, and the older scan's cells not made yet
+                nc = kernels.near_movers(hits, old, self._scan_hits[old], self._f, self._i)
         if now >= 0:
             self._scan_hits[now] = hits
-        if nc == kernels.NEED_CELLS:  # a hit on free space, and the older scan's cells not made yet
-            nc = kernels.near_movers(hits, old, self._scan_hits[old], self._f, self._i)
-        if nc == kernels.STILL:
+        if nc == _STILL:
             # no older scan yet, or nothing moves (a fixed world's every cycle): the tracker's
             # own answer for that, refilled
             if self.prev:
@@ -411,3 +413,4 @@ def _usual(a, ndim: int) -> np.ndarray:
 
 
 _F8 = np.dtype(np.float64)
+_STILL, _NEED_CELLS, _NO_ROOM, _BAD_POSES = kernels.STILL, kernels.NEED_CELLS, kernels.NO_ROOM, kernels.BAD_POSES
