@@ -19,6 +19,7 @@ import math
 import numba
 import numpy as np
 from numba import types
+from llvmlite import ir
 from numba.extending import intrinsic
 
 from curlnav.guidance import kernels as guidance_kernels
@@ -1146,6 +1147,49 @@ def _fma(typingctx, a, b, c):
     return sig, codegen
 
 
+RUN_BLOCK = 16  # headings `_lower_block` takes at once (4 vectors of 4)
+LANES = 4
+
+
+@intrinsic
+def _lower_block(typingctx, f2, c2, s2, base, u, w, front, lo, hi):
+    """For t = 0 .. RUN_BLOCK - 1 with lo <= t < hi: f2[base + t] = u c2[base + t] + w s2[base +
+    t] - front where that is below it (`_lower_point`'s step, the same arithmetic, no fused
+    multiply-add). Written as LANES-wide vector operations (LLVM's own vectorizer unrolls such a
+    short loop into scalar code first): a point's whole run in a few instructions and no branch.
+    base + RUN_BLOCK must be within the arrays (the caller's tables have the room)."""
+    i64 = types.int64
+    sig = types.void(f2, c2, s2, i64, types.float64, types.float64, types.float64, i64, i64)
+
+    def codegen(context, builder, signature, args):
+        dbl, i32, i64_ = ir.DoubleType(), ir.IntType(32), ir.IntType(64)
+        vec, ivec = ir.VectorType(dbl, LANES), ir.VectorType(i64_, LANES)
+
+        def splat(value, ty):
+            one = builder.insert_element(ir.Constant(ty, ir.Undefined), value, ir.Constant(i32, 0))
+            return builder.shuffle_vector(one, ir.Constant(ty, ir.Undefined), ir.Constant(ir.VectorType(i32, LANES), [0] * LANES))
+
+        data = [context.make_array(signature.args[k])(context, builder, args[k]).data for k in range(3)]
+        uu, ww, ff = splat(args[4], vec), splat(args[5], vec), splat(args[6], vec)
+        lo_v, hi_v = splat(args[7], ivec), splat(args[8], ivec)
+        for q in range(RUN_BLOCK // LANES):
+            at = builder.add(args[3], ir.Constant(i64_, q * LANES))
+            fp, cp, sp = (builder.bitcast(builder.gep(p, [at]), vec.as_pointer()) for p in data)
+            f = builder.load(fp, align=8)
+            d = builder.fsub(builder.fadd(builder.fmul(uu, builder.load(cp, align=8)),
+                                          builder.fmul(ww, builder.load(sp, align=8))), ff)
+            t = ir.Constant(ivec, [q * LANES + k for k in range(LANES)])
+            take = builder.and_(builder.icmp_signed(">=", t, lo_v), builder.icmp_signed("<", t, hi_v))
+            take = builder.and_(take, builder.fcmp_ordered("<", d, f))
+            builder.store(builder.select(take, d, f), fp, align=8)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+EMPTY_CELL = np.int64(-(2**63))  # an empty slot of remember_cells' table (no cell of |x|, |y| < 3e11 m has this key)
+
+
 @_jit
 def remember_cells(hits, now, mem, x0, y0, memory_time, radius, cell):
     """CurlnavPlanner._remember: the new hits and the memory within `radius` of (x0, y0) and
@@ -1153,53 +1197,92 @@ def remember_cells(hits, now, mem, x0, y0, memory_time, radius, cell):
     new hit seen in a cell, else the memory's point there (the memory holds one per cell).
     The memory is (N, 4): x, y, the time seen, the cell's key (an integer, exact in a float).
     The new points come first, in the scan's order, then the memory's kept, in its order;
-    the new points' cells are found in a hash table (open addressing), not by sorting (a hit
-    in the cell of the hit before it is not looked up again).
+    the new points' cells are found in a hash table of keys (open addressing), not by sorting
+    (a hit in the cell of the hit before it is not looked up again).
+    In passes the processor can run ahead in: the hits' cells and radius tests for all (no
+    branches, several at once), the hits that need a look-up gathered, then the look-ups; a
+    row is written whether or not it is kept, and the count moves on only if it is.
     Returns the new memory."""
     nh = hits.shape[0]
     nm = mem.shape[0]
+    r2 = radius * radius  # (`_within`'s test, its hypot only where the squares' sum cannot tell)
+    r2_lo = r2 * (1.0 - 1e-12)
+    r2_hi = r2 * (1.0 + 1e-12)
+    keys = np.empty(nh, dtype=np.int64)
+    inside = np.empty(nh, dtype=np.int64)  # 1 within the radius, 0 not (2: only hypot can tell)
+    unsure = 0
+    for i in range(nh):
+        px = hits[i, 0]
+        py = hits[i, 1]
+        dx = px - x0
+        dy = py - y0
+        q = dx * dx + dy * dy
+        f = 1 if q < r2_lo else (0 if q > r2_hi else 2)
+        inside[i] = f
+        unsure += f == 2
+        keys[i] = np.int64(np.floor(px / cell)) * 1_000_003 + np.int64(np.floor(py / cell))
+    if unsure:
+        for i in range(nh):
+            if inside[i] == 2:
+                inside[i] = 1 if math.hypot(hits[i, 0] - x0, hits[i, 1] - y0) < radius else 0
     bits = 6
     while (1 << bits) < 2 * nh:
         bits += 1
     mask = (1 << bits) - 1
-    slot = np.full(1 << bits, -1, dtype=np.int32)  # index into the output, -1: empty
+    table = np.full(1 << bits, EMPTY_CELL, dtype=np.int64)  # the new points' cell keys
     out = np.empty((nh + nm, 4))
     n = 0
     limit = now - memory_time
     if now > limit:  # (a new hit's own age test)
-        last = np.int64(0)  # the cell of the last new hit looked up, once there is one
-        looked = False
+        # the hits to look up: within the radius, not in the cell of the one before (reusing `inside`)
+        m = 0
+        last = np.int64(0)
+        first = True
         for i in range(nh):
-            px, py = hits[i, 0], hits[i, 1]
-            if not _within(px - x0, py - y0, radius):
-                continue
-            key = np.int64(np.floor(px / cell)) * 1_000_003 + np.int64(np.floor(py / cell))
-            if looked and key == last:
-                continue  # the scan's neighbour in the same cell: it has its new point
-            last = key
-            looked = True
+            key = keys[i]
+            f = inside[i] == 1
+            inside[m] = i
+            m += f & (first | (key != last))
+            last = key if f else last
+            first = first & (not f)
+        for j in range(m):
+            i = inside[j]
+            key = keys[i]
             h = _cell_slot(key, bits, mask)
-            while slot[h] >= 0 and np.int64(out[slot[h], 3]) != key:
+            e = table[h]
+            while e != EMPTY_CELL and e != key:
                 h = (h + 1) & mask
-            if slot[h] >= 0:
-                continue  # the cell has its new point
-            slot[h] = n
-            out[n, 0], out[n, 1], out[n, 2], out[n, 3] = px, py, now, float(key)
-            n += 1
+                e = table[h]
+            table[h] = key
+            out[n, 0] = hits[i, 0]
+            out[n, 1] = hits[i, 1]
+            out[n, 2] = now
+            out[n, 3] = float(key)
+            n += e != key  # a new cell (else it has its new point)
     fresh = n
     for i in range(nm):
-        px, py = mem[i, 0], mem[i, 1]
-        if not (mem[i, 2] > limit and _within(px - x0, py - y0, radius)):
-            continue
+        px = mem[i, 0]
+        py = mem[i, 1]
+        dx = px - x0
+        dy = py - y0
+        q = dx * dx + dy * dy
+        keep = q < r2_lo
+        if not keep and not q > r2_hi:  # (rare)
+            keep = math.hypot(dx, dy) < radius
+        keep = keep & (mem[i, 2] > limit)
         if fresh:
             key = np.int64(mem[i, 3])
             h = _cell_slot(key, bits, mask)
-            while slot[h] >= 0 and np.int64(out[slot[h], 3]) != key:
+            e = table[h]
+            while e != EMPTY_CELL and e != key:
                 h = (h + 1) & mask
-            if slot[h] >= 0:
-                continue  # seen now: the new point replaces it
-        out[n, 0], out[n, 1], out[n, 2], out[n, 3] = px, py, mem[i, 2], mem[i, 3]
-        n += 1
+                e = table[h]
+            keep = keep & (e != key)  # seen now: the new point replaces it
+        out[n, 0] = px
+        out[n, 1] = py
+        out[n, 2] = mem[i, 2]
+        out[n, 3] = mem[i, 3]
+        n += keep
     return out[:n]
 
 
@@ -1207,6 +1290,31 @@ def remember_cells(hits, now, mem, x0, y0, memory_time, radius, cell):
 def _cell_slot(key, bits, mask):
     """A cell key's first slot in a table of 2**bits (Fibonacci hashing)."""
     return ((key * np.int64(-7046029254386353131)) >> np.int64(64 - bits)) & mask
+
+
+@_inline
+def _run_ends(u, w, hw, hw2, per_rad):
+    """The ends a, b (in grid steps from phi0 = -pi) of the run of headings whose corridor of half
+    width hw the point (u, w) lies in: (bearing -/+ asin(hw / r)) per_rad, the bearing as
+    `_approx_atan2` and the arc as `_runs` take them (written out: no branches)."""
+    q2 = u * u + w * w
+    au = abs(u)
+    aw = abs(w)
+    z = min(au, aw) / max(max(au, aw), 1e-300)
+    z2 = z * z
+    t = z * (0.9998660 + z2 * (-0.3302995 + z2 * (0.1801410 + z2 * (-0.0851330 + z2 * 0.0208351))))
+    t = 0.5 * PI - t if aw > au else t
+    t = PI - t if u < 0.0 else t
+    rel = (-t if w < 0.0 else t) + PI  # less phi0 = -pi
+    q = math.sqrt(max(q2 - hw2, 0.0))  # asin(hw / r) = atan(hw / q) (r > hw where it is used)
+    h = min(hw, q) / max(max(hw, q), 1e-300)
+    h2 = h * h
+    g = h * (0.9998660 + h2 * (-0.3302995 + h2 * (0.1801410 + h2 * (-0.0851330 + h2 * 0.0208351))))
+    half = g if hw <= q else 0.5 * PI - g
+    return (rel - half) * per_rad, (rel + half) * per_rad
+
+
+RARE = -3  # local_view's count of a point whose run the plain pass leaves to the careful one
 
 
 @_jit
@@ -1224,21 +1332,27 @@ def local_view(hits, now, mem, memory_time, radius, cell, movers, velocities, x,
     the corridor `geo` = (half width, front, r_close, r_far); the runs of headings found as
     `_runs` finds them, with the same arithmetic, the ranges compared with r_close and r_far as
     np.hypot's would be). Returns (memory, local, ranges, speed, grid, exact, turned
-    velocities)."""
+    velocities).
+    The runs come from one pass without branches for every point (ranges, bearings, arcs, the
+    usual case's run), which marks the rare points (within r_close, near or beyond r_far, a
+    run's end on a grid heading) for a second, careful pass; the distances are then lowered a
+    block of RUN_BLOCK headings at a time (`_lower_block`) on tables that run twice round the
+    grid (a run that wraps round stays in one piece), folded back at the end."""
     kept = remember_cells(hits, now, mem, x, y, memory_time, radius, cell)
     nm = kept.shape[0]
     n = nm + movers.shape[0]
     nk = cos_k.shape[0]
     local = np.empty((n, 2))
     r = np.empty(n)
-    lo_end = np.empty(n)  # each point's run's ends in grid steps (`_runs`' a and b)
-    hi_end = np.empty(n)
+    ends = np.empty((n, 2))  # each point's run's ends in grid steps (`_runs`' a and b)
+    runs = np.empty((n, 2), dtype=np.int64)  # its first heading and count (RARE: not yet known)
     hw, front, r_close, r_far = geo[0], geo[1], geo[2], geo[3]
     hw2 = hw * hw
     per_rad = nk / TWO_PI  # grid steps per radian (rounding is within the tolerance)
     tol = EDGE_TOL * per_rad
-    # 1. the points in the robot frame, their ranges and the ends of their runs of headings,
-    # for every point alike (no branches: the processor's vector units do several at once)
+    close_hi = r_close * r_close * (1.0 + 1e-12)  # (`_within`'s bounds: beyond them it is sure)
+    far_lo = r_far * r_far * (1.0 - 1e-12)
+    # 1. the points in the robot frame
     for i in range(nm):
         dx = kept[i, 0] - x
         dy = kept[i, 1] - y
@@ -1249,67 +1363,94 @@ def local_view(hits, now, mem, memory_time, radius, cell, movers, velocities, x,
         dy = movers[i - nm, 1] - y
         local[i, 0] = _fma(dy, s, dx * c)
         local[i, 1] = _fma(dy, c, dx * -s)
+    # 2. their ranges and runs (`_runs`), the usual case for every point alike
+    rare = 0
     for i in range(n):
         u = local[i, 0]
         w = local[i, 1]
         q2 = u * u + w * w
         r[i] = math.sqrt(q2)
-        au = abs(u)
-        aw = abs(w)
-        z = min(au, aw) / max(max(au, aw), 1e-300)  # _approx_atan2(w, u), written out
-        z2 = z * z
-        t = z * (0.9998660 + z2 * (-0.3302995 + z2 * (0.1801410 + z2 * (-0.0851330 + z2 * 0.0208351))))
-        t = 0.5 * PI - t if aw > au else t
-        t = PI - t if u < 0.0 else t
-        rel = (-t if w < 0.0 else t) + PI  # less phi0 = -pi
-        q = math.sqrt(max(q2 - hw2, 0.0))  # asin(hw / r) = atan(hw / q) (r > hw where it is used)
-        h = min(hw, q) / max(max(hw, q), 1e-300)
-        h2 = h * h
-        g = h * (0.9998660 + h2 * (-0.3302995 + h2 * (0.1801410 + h2 * (-0.0851330 + h2 * 0.0208351))))
-        half = g if hw <= q else 0.5 * PI - g
-        lo_end[i] = (rel - half) * per_rad
-        hi_end[i] = (rel + half) * per_rad
-    # 2. each point's run (`_runs`), then 3. the distances along the runs (`_lower`)
-    k0 = np.empty(n, dtype=np.int64)
-    count = np.empty(n, dtype=np.int64)
-    exact = True
-    for i in range(n):
-        u = local[i, 0]
-        w = local[i, 1]
-        k0[i] = 0
-        if _within(u, w, r_close):
-            count[i] = PLAIN
-            continue
-        if not _within(u, w, r_far):
-            count[i] = 0
-            continue
-        a = lo_end[i]
-        b = hi_end[i]
+        a, b = _run_ends(u, w, hw, hw2, per_rad)
+        ends[i, 0] = a
+        ends[i, 1] = b
         lo = np.ceil(a)
         hi = np.floor(b)
         da = lo - a
         db = b - hi
-        if da < tol or da > 1.0 - tol or db < tol or db > 1.0 - tol:  # (rare)
-            k0[i], count[i] = _settled_run(u, w, a, b, hw, cos_k, sin_k)
-            if count[i] < 0:
-                exact = False
-                break
-            continue
         cnt = np.int64(hi - lo) + 1
         k = np.int64(lo)
-        while k < 0:
-            k += nk
-        while k >= nk:
-            k -= nk
-        k0[i] = k
-        count[i] = min(cnt, nk) if cnt > 0 else 0
+        k = k + nk if k < 0 else k
+        k = k - nk if k >= nk else k
+        odd = (q2 <= close_hi) | (not q2 < far_lo) | (da < tol) | (da > 1.0 - tol) | (db < tol) | (db > 1.0 - tol)
+        odd = odd | (k < 0) | (k >= nk)
+        runs[i, 0] = k
+        runs[i, 1] = RARE if odd else (min(cnt, nk) if cnt > 0 else 0)
+        rare += odd
+    exact = True
+    if rare:  # 2b. the rare points, as `_runs` takes them
+        for i in range(n):
+            if runs[i, 1] != RARE:
+                continue
+            u = local[i, 0]
+            w = local[i, 1]
+            runs[i, 0] = 0
+            if _within(u, w, r_close):
+                runs[i, 1] = PLAIN
+                continue
+            if not _within(u, w, r_far):
+                runs[i, 1] = 0
+                continue
+            a = ends[i, 0]
+            b = ends[i, 1]
+            lo = np.ceil(a)
+            hi = np.floor(b)
+            da = lo - a
+            db = b - hi
+            if da < tol or da > 1.0 - tol or db < tol or db > 1.0 - tol:
+                runs[i, 0], runs[i, 1] = _settled_run(u, w, a, b, hw, cos_k, sin_k)
+                if runs[i, 1] < 0:
+                    exact = False
+                    break
+                continue
+            cnt = np.int64(hi - lo) + 1
+            runs[i, 0] = _wrap_index(np.int64(lo), nk)
+            runs[i, 1] = min(cnt, nk) if cnt > 0 else 0
+    # 3. the distances along the runs (`_lower`): a block of headings at a time
     free = np.full(nk, reach)
     if exact:
+        size = 2 * nk + RUN_BLOCK
+        c2 = np.empty(size)
+        s2 = np.empty(size)
+        f2 = np.full(size, reach)
+        for j in range(size):
+            jj = j - nk if j >= nk else j
+            jj = jj - nk if jj >= nk else jj
+            c2[j] = cos_k[jj]
+            s2[j] = sin_k[jj]
         for i in range(n):
-            _lower_point(free, local[i, 0], local[i, 1], k0[i], count[i], hw, front, half_length, cos_k, sin_k)
-        for k in range(nk):
-            if free[k] < 0.0:
-                free[k] = 0.0
+            cnt = runs[i, 1]
+            u = local[i, 0]
+            w = local[i, 1]
+            if cnt == PLAIN:
+                _plain_corridors(free, u, w, cos_k, sin_k, hw, front, half_length)
+                continue
+            k = runs[i, 0]
+            base = k & ~(LANES - 1)  # (the blocks' vectors where the points before stored theirs)
+            lo = k - base
+            hi = lo + cnt
+            _lower_block(f2, c2, s2, base, u, w, front, lo, hi)
+            while hi > RUN_BLOCK:  # (a run longer than a block: a point close by)
+                base += RUN_BLOCK
+                lo -= RUN_BLOCK
+                hi -= RUN_BLOCK
+                _lower_block(f2, c2, s2, base, u, w, front, lo, hi)
+        for j in range(nk):
+            f = free[j]
+            d = f2[j]
+            f = d if d < f else f
+            d = f2[j + nk]
+            f = d if d < f else f
+            free[j] = 0.0 if f < 0.0 else f
     turned = np.empty((velocities.shape[0], 2))
     for i in range(velocities.shape[0]):
         ux = velocities[i, 0]
