@@ -18,8 +18,8 @@ import math
 
 import numba
 import numpy as np
-from numba import types
 from llvmlite import ir
+from numba import types
 from numba.extending import intrinsic
 
 from curlnav.guidance import kernels as guidance_kernels
@@ -1167,7 +1167,9 @@ def _lower_block(typingctx, f2, c2, s2, base, u, w, front, lo, hi):
 
         def splat(value, ty):
             one = builder.insert_element(ir.Constant(ty, ir.Undefined), value, ir.Constant(i32, 0))
-            return builder.shuffle_vector(one, ir.Constant(ty, ir.Undefined), ir.Constant(ir.VectorType(i32, LANES), [0] * LANES))
+            return builder.shuffle_vector(
+                one, ir.Constant(ty, ir.Undefined), ir.Constant(ir.VectorType(i32, LANES), [0] * LANES)
+            )
 
         data = [context.make_array(signature.args[k])(context, builder, args[k]).data for k in range(3)]
         uu, ww, ff = splat(args[4], vec), splat(args[5], vec), splat(args[6], vec)
@@ -1176,8 +1178,10 @@ def _lower_block(typingctx, f2, c2, s2, base, u, w, front, lo, hi):
             at = builder.add(args[3], ir.Constant(i64_, q * LANES))
             fp, cp, sp = (builder.bitcast(builder.gep(p, [at]), vec.as_pointer()) for p in data)
             f = builder.load(fp, align=8)
-            d = builder.fsub(builder.fadd(builder.fmul(uu, builder.load(cp, align=8)),
-                                          builder.fmul(ww, builder.load(sp, align=8))), ff)
+            d = builder.fsub(
+                builder.fadd(builder.fmul(uu, builder.load(cp, align=8)), builder.fmul(ww, builder.load(sp, align=8))),
+                ff,
+            )
             t = ir.Constant(ivec, [q * LANES + k for k in range(LANES)])
             take = builder.and_(builder.icmp_signed(">=", t, lo_v), builder.icmp_signed("<", t, hi_v))
             take = builder.and_(take, builder.fcmp_ordered("<", d, f))
