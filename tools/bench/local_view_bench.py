@@ -52,6 +52,7 @@ def load_baseline(rev: str):
 def record(worlds, setup: nav.BenchSetup) -> list[tuple]:
     """Every local_view call of the planner on the worlds: its arguments, copied."""
     calls: list[tuple] = []
+    kernels.ensure_ready()  # (its own calls on tiny inputs are not the planner's)
     real = kernels.local_view
 
     def keep(*args):
