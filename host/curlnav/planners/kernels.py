@@ -1191,6 +1191,7 @@ def _lower_block(typingctx, f2, c2, s2, base, u, w, front, lo, hi):
     return sig, codegen
 
 
+TABLE_ROOM = 4  # remember_cells' table: slots per look-up, at least
 EMPTY_CELL = np.int64(-(2**63))  # an empty slot of remember_cells' table (no cell of |x|, |y| < 3e11 m has this key)
 
 
@@ -1229,17 +1230,11 @@ def remember_cells(hits, now, mem, x0, y0, memory_time, radius, cell):
         for i in range(nh):
             if inside[i] == 2:
                 inside[i] = 1 if math.hypot(hits[i, 0] - x0, hits[i, 1] - y0) < radius else 0
-    bits = 6
-    while (1 << bits) < 2 * nh:
-        bits += 1
-    mask = (1 << bits) - 1
-    table = np.full(1 << bits, EMPTY_CELL, dtype=np.int64)  # the new points' cell keys
     out = np.empty((nh + nm, 4))
     n = 0
     limit = now - memory_time
+    m = 0  # the hits to look up: within the radius, not in the cell of the one before (reusing `inside`)
     if now > limit:  # (a new hit's own age test)
-        # the hits to look up: within the radius, not in the cell of the one before (reusing `inside`)
-        m = 0
         last = np.int64(0)
         first = True
         for i in range(nh):
@@ -1249,20 +1244,25 @@ def remember_cells(hits, now, mem, x0, y0, memory_time, radius, cell):
             m += f & (first | (key != last))
             last = key if f else last
             first = first & (not f)
-        for j in range(m):
-            i = inside[j]
-            key = keys[i]
-            h = _cell_slot(key, bits, mask)
+    bits = 4
+    while (1 << bits) < TABLE_ROOM * m:
+        bits += 1
+    mask = (1 << bits) - 1
+    table = np.full(1 << bits, EMPTY_CELL, dtype=np.int64)  # the new points' cell keys
+    for j in range(m):
+        i = inside[j]
+        key = keys[i]
+        h = _cell_slot(key, bits, mask)
+        e = table[h]
+        while e != EMPTY_CELL and e != key:
+            h = (h + 1) & mask
             e = table[h]
-            while e != EMPTY_CELL and e != key:
-                h = (h + 1) & mask
-                e = table[h]
-            table[h] = key
-            out[n, 0] = hits[i, 0]
-            out[n, 1] = hits[i, 1]
-            out[n, 2] = now
-            out[n, 3] = float(key)
-            n += e != key  # a new cell (else it has its new point)
+        table[h] = key
+        out[n, 0] = hits[i, 0]
+        out[n, 1] = hits[i, 1]
+        out[n, 2] = now
+        out[n, 3] = float(key)
+        n += e != key  # a new cell (else it has its new point)
     fresh = n
     for i in range(nm):
         px = mem[i, 0]
