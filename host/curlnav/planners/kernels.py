@@ -1318,6 +1318,13 @@ def _run_ends(u, w, hw, hw2, per_rad):
     return (rel - half) * per_rad, (rel + half) * per_rad
 
 
+@_jit
+def _plain_point(free, x, y, cos_k, sin_k, hw, front, half_length):
+    """`_plain_corridors` as a call of its own (local_view's rare case: its code stays out of
+    the loop's)."""
+    _plain_corridors(free, x, y, cos_k, sin_k, hw, front, half_length)
+
+
 RARE = -3  # local_view's count of a point whose run the plain pass leaves to the careful one
 
 
@@ -1436,18 +1443,19 @@ def local_view(hits, now, mem, memory_time, radius, cell, movers, velocities, x,
             u = local[i, 0]
             w = local[i, 1]
             if cnt == PLAIN:
-                _plain_corridors(free, u, w, cos_k, sin_k, hw, front, half_length)
+                _plain_point(free, u, w, cos_k, sin_k, hw, front, half_length)
                 continue
             k = runs[i, 0]
             base = k & ~(LANES - 1)  # (the blocks' vectors where the points before stored theirs)
             lo = k - base
             hi = lo + cnt
-            _lower_block(f2, c2, s2, base, u, w, front, lo, hi)
-            while hi > RUN_BLOCK:  # (a run longer than a block: a point close by)
-                base += RUN_BLOCK
+            while True:
+                _lower_block(f2, c2, s2, base, u, w, front, lo, hi)
+                if hi <= RUN_BLOCK:
+                    break
+                base += RUN_BLOCK  # (a run longer than a block: a point close by)
                 lo -= RUN_BLOCK
                 hi -= RUN_BLOCK
-                _lower_block(f2, c2, s2, base, u, w, front, lo, hi)
         for j in range(nk):
             f = free[j]
             d = f2[j]
