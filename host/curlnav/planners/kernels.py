@@ -18,7 +18,7 @@ import math
 
 import numba
 import numpy as np
-from llvmlite import ir
+from llvmlite import ir  # type: ignore[import-untyped]  # (no type information published)
 from numba import types
 from numba.extending import intrinsic
 
