@@ -10,6 +10,7 @@ from collections import deque
 
 import numpy as np
 import pytest
+from bitwise import same_bits
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -24,15 +25,6 @@ TWO_PI = 2 * math.pi
 KEY = 1_000_003
 M = K.MAX_SIDE
 FIELDS = ("fixed", "moving", "predicted", "velocities", "moving_velocity", "coasted", "coasted_velocity")
-
-
-def same_bits(a, b) -> bool:
-    a, b = np.asarray(a), np.asarray(b)
-    if a.shape != b.shape or a.dtype != b.dtype:
-        return False
-    if a.dtype == np.float64:
-        return np.array_equal(a.view(np.uint64), b.view(np.uint64))
-    return np.array_equal(a, b)
 
 
 coords = st.floats(-20.0, 20.0, allow_nan=False, allow_subnormal=False)

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from bitwise import same_bits
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -21,15 +22,6 @@ M = K.MAX_SIDE
 TWO_PI = 2 * math.pi
 FIELDS = ("fixed", "moving", "predicted", "velocities", "moving_velocity", "coasted", "coasted_velocity")
 FAST = settings(max_examples=80, deadline=None)
-
-
-def same_bits(a, b) -> bool:
-    a, b = np.asarray(a), np.asarray(b)
-    if a.shape != b.shape or a.dtype != b.dtype:
-        return False
-    if a.dtype == np.float64:
-        return np.array_equal(a.view(np.uint64), b.view(np.uint64))
-    return np.array_equal(a, b)
 
 
 # --- the layout -------------------------------------------------------------------------------

@@ -16,37 +16,27 @@ median, p90 and p99 of the thread's CPU time per call and writes them as JSON.
 from __future__ import annotations
 
 import argparse
-import importlib.util
-import json
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from curlnav.bench import nav
-from curlnav.bench.worlds import load_barn_dir
-from curlnav.planners import kernels
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-ROOT = Path(__file__).resolve().parents[2]
+from revision import ROOT, git_show, import_source, percentiles, write_report  # noqa: E402
+
+from curlnav.bench import nav  # noqa: E402
+from curlnav.bench.worlds import load_barn_dir  # noqa: E402
+from curlnav.planners import kernels  # noqa: E402
+
 KERNELS_FILE = "host/curlnav/planners/kernels.py"
 EVICT_BYTES = 1 << 20
 
 
 def load_baseline(rev: str):
-    src = subprocess.run(
-        ["git", "-C", str(ROOT), "show", f"{rev}:{KERNELS_FILE}"], capture_output=True, text=True, check=True
-    ).stdout
-    path = Path(tempfile.mkdtemp()) / "kernels_baseline.py"
-    path.write_text(src)
-    spec = importlib.util.spec_from_file_location("kernels_baseline", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["kernels_baseline"] = module
-    spec.loader.exec_module(module)
-    return module.local_view
+    """That revision's local_view (its kernels module imported beside the current one)."""
+    return import_source("kernels_baseline", git_show(rev, KERNELS_FILE), rev).local_view
 
 
 def record(worlds, setup: nav.BenchSetup) -> list[tuple]:
@@ -69,13 +59,7 @@ def record(worlds, setup: nav.BenchSetup) -> list[tuple]:
 
 
 def stats(us) -> dict:
-    a = np.asarray(us, dtype=float)
-    return {
-        "calls": len(a),
-        "median_us": round(float(np.median(a)), 1),
-        "p90_us": round(float(np.percentile(a, 90)), 1),
-        "p99_us": round(float(np.percentile(a, 99)), 1),
-    }
+    return {"calls": len(us), **percentiles(us)}
 
 
 def same(a: tuple, b: tuple) -> bool:
@@ -136,10 +120,7 @@ def main() -> int:
         speedup = result["cpu"][mode]["baseline"]["median_us"] / result["cpu"][mode]["current"]["median_us"]
         print(f"median speed-up, {mode}: {speedup:.2f}x")
     print(f"calls where the current kernel's outputs differ from the baseline's: {differ}")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"wrote {out}")
+    write_report(result, args.out)
     return 0
 
 

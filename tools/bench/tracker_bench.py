@@ -20,53 +20,32 @@ planner's cycles: each update then pays its cold caches, as in the planner.
 from __future__ import annotations
 
 import argparse
-import importlib.util
-import json
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from curlnav.bench import nav
-from curlnav.bench.worlds import generate, load_barn_dir
-from curlnav.planners.tracking import MoverTracker
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-ROOT = Path(__file__).resolve().parents[2]
+from revision import ROOT, git_show, import_source, percentiles, write_report  # noqa: E402
+
+from curlnav.bench import nav  # noqa: E402
+from curlnav.bench.worlds import generate, load_barn_dir  # noqa: E402
+from curlnav.planners.tracking import MoverTracker  # noqa: E402
+
 TRACKER_FILE = "host/curlnav/planners/tracking.py"
 KERNELS_FILE = "host/curlnav/planners/kernels.py"
 
 
-def _show(rev: str, path: str) -> str:
-    return subprocess.run(
-        ["git", "-C", str(ROOT), "show", f"{rev}:{path}"], capture_output=True, text=True, check=True
-    ).stdout
-
-
 def load_baseline(rev: str):
-    src = _show(rev, TRACKER_FILE)
-    if "from curlnav.planners import kernels" in src:  # that revision's kernels, with its tracker
-        where = ROOT / "build" / "bench" / f"baseline-{rev}"
-        where.mkdir(parents=True, exist_ok=True)
-        kernels_src, kernels_path = _show(rev, KERNELS_FILE), where / "kernels_baseline.py"
-        if not kernels_path.exists() or kernels_path.read_text() != kernels_src:  # (else: its compiled cache)
-            kernels_path.write_text(kernels_src)
-        spec = importlib.util.spec_from_file_location("kernels_baseline", kernels_path)
-        assert spec is not None and spec.loader is not None
-        kernels = importlib.util.module_from_spec(spec)
-        sys.modules["kernels_baseline"] = kernels
-        spec.loader.exec_module(kernels)
+    """That revision's MoverTracker; one whose tracker calls compiled kernels runs that revision's
+    kernels (imported beside the current ones, compiled once into build/bench/baseline-REV)."""
+    src = git_show(rev, TRACKER_FILE)
+    if "from curlnav.planners import kernels" in src:
+        import_source("kernels_baseline", git_show(rev, KERNELS_FILE), rev)
         src = src.replace("from curlnav.planners import kernels", "import kernels_baseline as kernels")
-    path = Path(tempfile.mkdtemp()) / "tracking_baseline.py"
-    path.write_text(src)
-    spec = importlib.util.spec_from_file_location("tracking_baseline", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["tracking_baseline"] = module
-    spec.loader.exec_module(module)
-    return module.MoverTracker
+    return import_source("tracking_baseline", src, rev).MoverTracker
 
 
 def record(worlds, setup: nav.BenchSetup) -> list[list]:
@@ -87,13 +66,7 @@ def record(worlds, setup: nav.BenchSetup) -> list[list]:
 
 
 def stats(us) -> dict:
-    a = np.asarray(us, dtype=float)
-    return {
-        "updates": len(a),
-        "median_us": round(float(np.median(a)), 1),
-        "p90_us": round(float(np.percentile(a, 90)), 1),
-        "p99_us": round(float(np.percentile(a, 99)), 1),
-    }
+    return {"updates": len(us), **percentiles(us)}
 
 
 def main() -> int:
@@ -163,10 +136,7 @@ def main() -> int:
     speedup = result["cpu"]["baseline"]["median_us"] / result["cpu"]["per beam"]["median_us"]
     print(f"median speed-up, per beam against the baseline: {speedup:.2f}x")
     print(f"cycles where the current tracker given one pose answers otherwise than the baseline: {differ}")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"wrote {out}")
+    write_report(result, args.out)
     return 0
 
 
