@@ -200,21 +200,27 @@ def _runs(pts, r, phi0, hw, r_close, r_far, cos_k, sin_k, k0, count, group, whic
         rel = _approx_atan2(y, x) - phi0
         q = math.sqrt(ri * ri - hw * hw)  # asin(hw / r) = atan(hw / q), r > hw here
         half = _atan01(hw / q) if hw <= q else 0.5 * PI - _atan01(q / hw)
-        a = (rel - half) * per_rad
-        b = (rel + half) * per_rad
-        lo = np.ceil(a)
-        hi = np.floor(b)
-        da = lo - a
-        db = b - hi
-        if da < tol or da > 1.0 - tol or db < tol or db > 1.0 - tol:  # (rare)
-            k0[i], count[i] = _settled_run(x, y, a, b, hw, cos_k, sin_k)
-            if count[i] < 0:
-                return False
-            continue
-        c = np.int64(hi - lo) + 1
-        k0[i] = _wrap_index(np.int64(lo), n)
-        count[i] = min(c, n) if c > 0 else 0
+        k0[i], count[i] = _run_from_ends(x, y, (rel - half) * per_rad, (rel + half) * per_rad, hw, tol, cos_k, sin_k)
+        if count[i] < 0:
+            return False
     return True
+
+
+@_inline
+def _run_from_ends(x, y, a, b, hw, tol, cos_k, sin_k):
+    """The run (first heading, count) of the grid headings from ceil(a) to floor(b) (the ends of
+    the point (x, y)'s run in grid steps, `_runs`), wrapped into the grid; where an end lies
+    within `tol` of a grid heading (rare), `_settled_run` decides (count < 0: only numpy's arcs
+    can tell)."""
+    n = cos_k.shape[0]
+    lo = np.ceil(a)
+    hi = np.floor(b)
+    da = lo - a
+    db = b - hi
+    if da < tol or da > 1.0 - tol or db < tol or db > 1.0 - tol:
+        return _settled_run(x, y, a, b, hw, cos_k, sin_k)
+    c = np.int64(hi - lo) + 1
+    return _wrap_index(np.int64(lo), n), (min(c, n) if c > 0 else np.int64(0))
 
 
 @_inline
@@ -1432,13 +1438,7 @@ def remember_cells(hits, now, mem, x0, y0, memory_time, radius, cell):
     for i in range(nm):
         px = mem[i, 0]
         py = mem[i, 1]
-        dx = px - x0
-        dy = py - y0
-        q = dx * dx + dy * dy
-        keep = q < r2_lo
-        if not keep and not q > r2_hi:  # (rare)
-            keep = math.hypot(dx, dy) < radius
-        keep = keep & (mem[i, 2] > limit)
+        keep = _within(px - x0, py - y0, radius) & (mem[i, 2] > limit)
         if fresh:
             key = np.int64(mem[i, 3])
             h = _cell_slot(key, bits, mask)
@@ -1465,20 +1465,16 @@ def _cell_slot(key, bits, mask):
 def _run_ends(u, w, hw, hw2, per_rad):
     """The ends a, b (in grid steps from phi0 = -pi) of the run of headings whose corridor of half
     width hw the point (u, w) lies in: (bearing -/+ asin(hw / r)) per_rad, the bearing as
-    `_approx_atan2` and the arc as `_runs` take them (written out: no branches)."""
+    `_approx_atan2` and the arc as `_runs` take them (`_atan01` of each ratio, no branches)."""
     q2 = u * u + w * w
     au = abs(u)
     aw = abs(w)
-    z = min(au, aw) / max(max(au, aw), 1e-300)
-    z2 = z * z
-    t = z * (0.9998660 + z2 * (-0.3302995 + z2 * (0.1801410 + z2 * (-0.0851330 + z2 * 0.0208351))))
+    t = _atan01(min(au, aw) / max(max(au, aw), 1e-300))
     t = 0.5 * PI - t if aw > au else t
     t = PI - t if u < 0.0 else t
     rel = (-t if w < 0.0 else t) + PI  # less phi0 = -pi
     q = math.sqrt(max(q2 - hw2, 0.0))  # asin(hw / r) = atan(hw / q) (r > hw where it is used)
-    h = min(hw, q) / max(max(hw, q), 1e-300)
-    h2 = h * h
-    g = h * (0.9998660 + h2 * (-0.3302995 + h2 * (0.1801410 + h2 * (-0.0851330 + h2 * 0.0208351))))
+    g = _atan01(min(hw, q) / max(max(hw, q), 1e-300))
     half = g if hw <= q else 0.5 * PI - g
     return (rel - half) * per_rad, (rel + half) * per_rad
 
@@ -1576,21 +1572,10 @@ def local_view(hits, now, mem, memory_time, radius, cell, movers, velocities, x,
             if not _within(u, w, r_far):
                 runs[i, 1] = 0
                 continue
-            a = ends[i, 0]
-            b = ends[i, 1]
-            lo = np.ceil(a)
-            hi = np.floor(b)
-            da = lo - a
-            db = b - hi
-            if da < tol or da > 1.0 - tol or db < tol or db > 1.0 - tol:
-                runs[i, 0], runs[i, 1] = _settled_run(u, w, a, b, hw, cos_k, sin_k)
-                if runs[i, 1] < 0:
-                    exact = False
-                    break
-                continue
-            cnt = np.int64(hi - lo) + 1
-            runs[i, 0] = _wrap_index(np.int64(lo), nk)
-            runs[i, 1] = min(cnt, nk) if cnt > 0 else 0
+            runs[i, 0], runs[i, 1] = _run_from_ends(u, w, ends[i, 0], ends[i, 1], hw, tol, cos_k, sin_k)
+            if runs[i, 1] < 0:
+                exact = False
+                break
     # 3. the distances along the runs (`_lower`): a block of headings at a time
     free = np.full(nk, reach)
     if exact:
